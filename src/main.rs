@@ -1,0 +1,236 @@
+//! The `medrob` command line. Exit codes: 0 all expectations met, 1 an expectation failed
+//! (or the run stopped early), 2 bad input (scene, flags, assets).
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+use medrob::model::Model;
+use medrob::run::{RunOptions, run};
+use medrob::scene;
+
+#[derive(Parser)]
+#[command(name = "medrob", version, about = "Physics-simulated surgical robotics testbed: run scene files headless, check expectations, record to rerun")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a scene: print a summary, check its expectations (exit 0/1), optionally record.
+    Run {
+        /// The scene file (TOML).
+        scene: PathBuf,
+        /// Write a rerun recording (.rrd) here.
+        #[arg(long, value_name = "FILE")]
+        record: Option<PathBuf>,
+        /// Write the JSON report here.
+        #[arg(long, value_name = "FILE")]
+        report: Option<PathBuf>,
+        /// Override a scene value, e.g. --set scene.seed=8 (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// No progress bar and no summary (the exit code and --report still tell).
+        #[arg(long, short)]
+        quiet: bool,
+    },
+    /// Check a scene without running it.
+    Validate {
+        /// The scene file (TOML).
+        scene: PathBuf,
+        /// Override a scene value (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Print the effective scene (after --set) too.
+        #[arg(long)]
+        print_resolved: bool,
+    },
+    /// List the shipped scenes and robot models.
+    List {
+        /// Folder of scenes.
+        #[arg(long, default_value = "scenes")]
+        scenes: PathBuf,
+        /// Folder of robot models.
+        #[arg(long, default_value = "assets/robots")]
+        robots: PathBuf,
+    },
+    /// Benchmarks (JSON on stdout).
+    Bench {
+        #[command(subcommand)]
+        which: BenchCommand,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// Core loop speed with recording off and on.
+    Core {
+        /// Scene to run (default: scenes/arm_trajectory.toml).
+        #[arg(long)]
+        scene: Option<PathBuf>,
+        /// Runs per variant; the median is reported.
+        #[arg(long, default_value_t = 5)]
+        repeats: usize,
+    },
+}
+
+fn bad_input(msg: impl std::fmt::Display) -> ExitCode {
+    eprintln!("error: {msg}");
+    ExitCode::from(2)
+}
+
+fn describe(model: &Model) -> String {
+    let mut s = format!(
+        "{}: \"{}\", {} ticks at {} Hz ({} s), seed {}, controller {} Hz (every {:.2} ticks), record {} Hz",
+        model.file.display(),
+        model.name,
+        model.n_ticks,
+        model.sim.physics_hz,
+        model.duration_s,
+        model.seed,
+        model.controller.rate_hz,
+        model.controller.schedule.period_ticks(),
+        model.record_hz
+    );
+    for r in &model.robots {
+        s.push_str(&format!(
+            "\n  robot {}: {} ({} joints), servo ω = {:.1} rad/s, latency {} ticks",
+            r.id,
+            r.description.file.display(),
+            r.description.dof(),
+            r.servo.omega_rad_s,
+            r.servo.latency_ticks
+        ));
+    }
+    for b in &model.bodies {
+        s.push_str(&format!("\n  body {}: {:?}", b.id, b.kind).replace("Kinematic(", "kinematic (").as_str());
+    }
+    s.push_str(&format!("\n  {} expectation(s)", model.expectations.len()));
+    s
+}
+
+fn check_output_path(p: &Path) -> Result<(), String> {
+    let parent = p.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    if !parent.is_dir() {
+        return Err(format!("{}: the folder {} does not exist", p.display(), parent.display()));
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let _ = e.print();
+            return ExitCode::from(code);
+        }
+    };
+    match cli.command {
+        Command::Run { scene, record, report, set, quiet } => {
+            for p in record.iter().chain(report.iter()) {
+                if let Err(m) = check_output_path(p) {
+                    return bad_input(m);
+                }
+            }
+            let model = match scene::load(&scene, &set) {
+                Ok(m) => m,
+                Err(e) => return bad_input(e),
+            };
+            let result = match run(&model, &RunOptions { record, progress: !quiet }) {
+                Ok(r) => r,
+                Err(e) => return bad_input(e),
+            };
+            if !quiet {
+                print!("{}", result.summary());
+            }
+            if let Some(path) = report {
+                if let Err(e) = std::fs::write(&path, result.to_json()) {
+                    return bad_input(format!("{}: cannot write the report: {e}", path.display()));
+                }
+            }
+            ExitCode::from(result.exit_code())
+        }
+        Command::Validate { scene, set, print_resolved } => match scene::load(&scene, &set) {
+            Ok(model) => {
+                println!("ok: {}", describe(&model));
+                if print_resolved {
+                    println!("\n{}", model.effective_toml);
+                }
+                ExitCode::SUCCESS
+            }
+            Err(e) => bad_input(e),
+        },
+        Command::List { scenes, robots } => list(&scenes, &robots),
+        Command::Bench { which } => match which {
+            BenchCommand::Core { scene, repeats } => {
+                let scene = scene.unwrap_or_else(medrob::bench::default_core_scene);
+                match medrob::bench::core(&scene, repeats) {
+                    Ok(b) => {
+                        println!("{}", serde_json::to_string_pretty(&b).unwrap_or_default());
+                        ExitCode::SUCCESS
+                    }
+                    Err(e) => bad_input(e),
+                }
+            }
+        },
+    }
+}
+
+fn sorted_files(dir: &Path, ext: &str) -> Result<Vec<PathBuf>, String> {
+    let rd = std::fs::read_dir(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let mut v: Vec<PathBuf> = rd
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == ext))
+        .collect();
+    v.sort();
+    Ok(v)
+}
+
+fn list(scenes: &Path, robots: &Path) -> ExitCode {
+    let scene_files = match sorted_files(scenes, "toml") {
+        Ok(v) => v,
+        Err(e) => return bad_input(e),
+    };
+    println!("scenes ({}):", scenes.display());
+    let mut any_bad = false;
+    for f in scene_files {
+        match scene::load(&f, &[]) {
+            Ok(m) => {
+                let robots: Vec<&str> = m.robots.iter().map(|r| r.id.as_str()).collect();
+                println!(
+                    "  {:32} {:>6} s  robots: {:16} {} expectation(s)  \"{}\"",
+                    f.display(),
+                    m.duration_s,
+                    robots.join(", "),
+                    m.expectations.len(),
+                    m.name
+                );
+            }
+            Err(e) => {
+                any_bad = true;
+                println!("  {:32} INVALID: {}", f.display(), e.to_string().lines().next().unwrap_or(""));
+            }
+        }
+    }
+    println!("robots ({}):", robots.display());
+    match sorted_files(robots, "urdf") {
+        Ok(files) => {
+            for f in files {
+                match medrob::sim::urdf::RobotDescription::from_file(&f) {
+                    Ok(d) => println!("  {:32} {} joints: {}", f.display(), d.dof(), d.joint_names.join(", ")),
+                    Err(e) => {
+                        any_bad = true;
+                        println!("  {:32} INVALID: {}", f.display(), e.message);
+                    }
+                }
+            }
+        }
+        Err(e) => return bad_input(e),
+    }
+    println!("controller modes: joint_trajectory");
+    println!("body kinds: static, kinematic (motion: sinusoid, waypoints), dynamic");
+    if any_bad { ExitCode::from(2) } else { ExitCode::SUCCESS }
+}

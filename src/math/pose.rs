@@ -1,0 +1,73 @@
+use nalgebra::{Isometry3, Rotation3, Translation3, UnitQuaternion, Vector3};
+
+/// Rotation from roll-pitch-yaw angles (rad): `R(z, yaw) · R(y, pitch) · R(x, roll)`.
+///
+/// This is the URDF `rpy` convention and the book's yaw-pitch-roll order (§2.2, eq. 2.5–2.6;
+/// spec kinematics.md §2 "URDF rpy = (r, p, y) means R(z,y)R(y,p)R(x,r)").
+pub fn rotation_from_rpy(roll: f64, pitch: f64, yaw: f64) -> UnitQuaternion<f64> {
+    let r = Rotation3::from_axis_angle(&Vector3::z_axis(), yaw)
+        * Rotation3::from_axis_angle(&Vector3::y_axis(), pitch)
+        * Rotation3::from_axis_angle(&Vector3::x_axis(), roll);
+    UnitQuaternion::from_rotation_matrix(&r)
+}
+
+/// The pose `T(xyz) · R(rpy)` (metres, radians), i.e. a URDF `<origin xyz rpy>`.
+pub fn pose_from_xyz_rpy(xyz: [f64; 3], rpy: [f64; 3]) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::new(xyz[0], xyz[1], xyz[2]),
+        rotation_from_rpy(rpy[0], rpy[1], rpy[2]),
+    )
+}
+
+/// Wraps an angle to (−π, π] (spec kinematics.md §0, atan2 convention).
+pub fn wrap_angle(a: f64) -> f64 {
+    let two_pi = std::f64::consts::TAU;
+    let mut w = a.rem_euclid(two_pi);
+    if w > std::f64::consts::PI {
+        w -= two_pi;
+    }
+    w
+}
+
+/// 64-bit FNV-1a hash: a stable hash for seeds, digests and scene hashes (std's
+/// `DefaultHasher` promises no stability across releases; style.md §6 "Determinism").
+pub fn fnv1a64(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in bytes {
+        h ^= u64::from(*b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    #[test]
+    fn rpy_order_is_z_then_y_then_x() {
+        // Yaw 90° alone turns x into y.
+        let q = rotation_from_rpy(0.0, 0.0, std::f64::consts::FRAC_PI_2);
+        assert_relative_eq!(q * Vector3::x(), Vector3::y(), epsilon = 1e-12);
+        // Roll then yaw: x-axis unaffected by roll, then yawed to y.
+        let q = rotation_from_rpy(0.3, 0.0, std::f64::consts::FRAC_PI_2);
+        assert_relative_eq!(q * Vector3::x(), Vector3::y(), epsilon = 1e-12);
+        // Pitch 90° turns z into x (right-hand rule about y).
+        let q = rotation_from_rpy(0.0, std::f64::consts::FRAC_PI_2, 0.0);
+        assert_relative_eq!(q * Vector3::z(), Vector3::x(), epsilon = 1e-12);
+    }
+
+    #[test]
+    fn wrap_angle_range() {
+        assert_relative_eq!(wrap_angle(3.0 * std::f64::consts::PI), std::f64::consts::PI);
+        assert_relative_eq!(wrap_angle(-std::f64::consts::PI), std::f64::consts::PI);
+        assert_relative_eq!(wrap_angle(0.5), 0.5);
+    }
+
+    #[test]
+    fn fnv_known_value() {
+        // FNV-1a 64 of "a" is 0xaf63dc4c8601ec8c (reference value of the algorithm).
+        assert_eq!(fnv1a64(b"a"), 0xaf63_dc4c_8601_ec8c);
+    }
+}

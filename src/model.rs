@@ -1,0 +1,244 @@
+//! The compiled, immutable model of a run (style.md §2.1): ids resolved to indices, all
+//! units SI, rates as schedules, random scene elements drawn from the seed. Built once by
+//! [`crate::scene::load`]; everything that changes per step lives in [`crate::run`].
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use nalgebra::{Isometry3, Translation3, Unit, Vector3};
+
+use crate::clock::{Schedule, Tick};
+use crate::kinematics::CubicTrajectory;
+use crate::sim::SimParams;
+use crate::sim::servo::ServoModel;
+use crate::sim::shape::Shape;
+use crate::sim::urdf::RobotDescription;
+
+/// Everything a run needs, read-only.
+#[derive(Clone, Debug)]
+pub struct Model {
+    /// Scene name.
+    pub name: String,
+    /// The scene file.
+    pub file: PathBuf,
+    /// FNV-1a of the effective scene text (after `--set`) and of every asset it loads.
+    pub scene_hash: u64,
+    /// The one seed.
+    pub seed: u64,
+    /// Engine parameters.
+    pub sim: SimParams,
+    /// Simulated duration (s).
+    pub duration_s: f64,
+    /// Number of physics steps.
+    pub n_ticks: Tick,
+    /// Recording rate (Hz).
+    pub record_hz: f64,
+    /// Whether the floor plane exists.
+    pub floor: bool,
+    /// Robots in scene order.
+    pub robots: Vec<RobotModel>,
+    /// Bodies in scene order.
+    pub bodies: Vec<BodyModel>,
+    /// The controller.
+    pub controller: ControllerModel,
+    /// Pass/fail conditions.
+    pub expectations: Vec<Expectation>,
+    /// The effective scene text (after `--set`).
+    pub effective_toml: String,
+}
+
+/// A robot placed in the room.
+#[derive(Clone, Debug)]
+pub struct RobotModel {
+    /// Scene id.
+    pub id: String,
+    /// Kinematics, limits, geometry.
+    pub description: Arc<RobotDescription>,
+    /// Where its base is.
+    pub world_from_base: Isometry3<f64>,
+    /// Initial joint values (rad / m).
+    pub initial_q: Vec<f64>,
+    /// Servo model of its drives.
+    pub servo: ServoModel,
+}
+
+/// How a body moves.
+#[derive(Clone, Debug, PartialEq)]
+pub enum BodyKind {
+    /// Fixed.
+    Static,
+    /// Moved by physics.
+    Dynamic {
+        /// Mass (kg).
+        mass_kg: f64,
+    },
+    /// Moved by a script.
+    Kinematic(BodyMotion),
+}
+
+/// A scripted motion of a kinematic body.
+#[derive(Clone, Debug, PartialEq)]
+pub enum BodyMotion {
+    /// Stays at its initial pose.
+    Still,
+    /// `initial pose + axis · amplitude · sin(2π t / period + phase)`.
+    Sinusoid {
+        /// Direction (world).
+        axis: Unit<Vector3<f64>>,
+        /// Amplitude (m).
+        amplitude_m: f64,
+        /// Period (s).
+        period_s: f64,
+        /// Phase (rad).
+        phase_rad: f64,
+    },
+    /// Linear in position, slerp in rotation, between timed poses; holds before the first
+    /// and after the last. Times already include the seeded start delay, positions the
+    /// seeded offsets.
+    Waypoints {
+        /// (time s, world_from_body).
+        points: Vec<(f64, Isometry3<f64>)>,
+    },
+}
+
+impl BodyMotion {
+    /// `world_from_body` at time `t_s`, for a body that starts at `initial`.
+    pub fn pose_at(&self, initial: &Isometry3<f64>, t_s: f64) -> Isometry3<f64> {
+        match self {
+            BodyMotion::Still => *initial,
+            BodyMotion::Sinusoid {
+                axis,
+                amplitude_m,
+                period_s,
+                phase_rad,
+            } => {
+                let s = (std::f64::consts::TAU * t_s / period_s + phase_rad).sin();
+                Translation3::from(axis.into_inner() * (amplitude_m * s)) * initial
+            }
+            BodyMotion::Waypoints { points } => {
+                let Some(first) = points.first() else { return *initial };
+                if t_s <= first.0 {
+                    return first.1;
+                }
+                let i = points.partition_point(|p| p.0 <= t_s);
+                if i >= points.len() {
+                    return points[points.len() - 1].1;
+                }
+                let (t0, p0) = points[i - 1];
+                let (t1, p1) = points[i];
+                p0.lerp_slerp(&p1, (t_s - t0) / (t1 - t0))
+            }
+        }
+    }
+}
+
+/// A body in the room.
+#[derive(Clone, Debug)]
+pub struct BodyModel {
+    /// Scene id.
+    pub id: String,
+    /// Geometry (body frame = shape frame).
+    pub shape: Shape,
+    /// Initial `world_from_body`.
+    pub world_from_body: Isometry3<f64>,
+    /// Static, dynamic or kinematic.
+    pub kind: BodyKind,
+    /// Coulomb friction.
+    pub friction: f64,
+}
+
+/// The control stack of the run.
+#[derive(Clone, Debug)]
+pub struct ControllerModel {
+    /// Control rate (Hz).
+    pub rate_hz: f64,
+    /// When it runs.
+    pub schedule: Schedule,
+    /// What it does.
+    pub mode: ControlMode,
+}
+
+/// Control modes (more come with later issues).
+#[derive(Clone, Debug)]
+pub enum ControlMode {
+    /// Each robot follows a joint plan; robots without a plan hold their initial pose.
+    JointTrajectory {
+        /// One plan per robot, in robot order.
+        plans: Vec<JointPlan>,
+    },
+}
+
+/// A robot's joint-space plan and the points where it must have settled.
+#[derive(Clone, Debug)]
+pub struct JointPlan {
+    /// Reference trajectory (rad / m).
+    pub trajectory: CubicTrajectory,
+    /// Settling checks, in time order.
+    pub settle_checks: Vec<SettleCheck>,
+}
+
+/// "At `t_s` the arm rests at `q`", for the settled-error metric.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SettleCheck {
+    /// Label used in metric names (`wp2`: waypoint index 2).
+    pub label: String,
+    /// When it is checked (s): end of the hold, or the end of the run for the last waypoint.
+    pub t_s: f64,
+    /// The waypoint (rad / m).
+    pub q: Vec<f64>,
+}
+
+/// `min ≤ metric ≤ max`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Expectation {
+    /// Metric name.
+    pub metric: String,
+    /// Inclusive lower bound.
+    pub min: Option<f64>,
+    /// Inclusive upper bound.
+    pub max: Option<f64>,
+}
+
+impl Model {
+    /// Names of every metric this scene's report will carry, in report order.
+    pub fn metric_names(&self) -> Vec<String> {
+        let mut names = vec![
+            "run_completed".to_string(),
+            "contacts_robot_body".to_string(),
+            "contacts_robot_robot".to_string(),
+            "contact_time_robot_body_s".to_string(),
+            "real_time_factor".to_string(),
+            "steps_per_second".to_string(),
+        ];
+        let ControlMode::JointTrajectory { plans } = &self.controller.mode;
+        for (r, plan) in self.robots.iter().zip(plans) {
+            for m in [
+                "tracking_error_rms_rad",
+                "tracking_error_max_rad",
+                "tracking_error_bound_rad",
+                "tracking_error_bound_ratio",
+                "settled_joint_error_max_rad",
+                "flange_path_length_m",
+                "saturated_ticks",
+                "contacts_robot_body",
+            ] {
+                names.push(format!("{}.{m}", r.id));
+            }
+            for c in &plan.settle_checks {
+                names.push(format!("{}.settled_joint_error_{}_rad", r.id, c.label));
+            }
+        }
+        for b in &self.bodies {
+            names.push(format!("{}.robot_contacts", b.id));
+            if !matches!(b.kind, BodyKind::Static) {
+                names.push(format!("{}.displacement_m", b.id));
+            }
+        }
+        names
+    }
+
+    /// Metrics that depend on the machine (wall clock), left out of determinism checks.
+    pub fn is_performance_metric(name: &str) -> bool {
+        matches!(name, "real_time_factor" | "steps_per_second")
+    }
+}

@@ -1,0 +1,326 @@
+//! Rerun recordings (`--record out.rrd`), written headless.
+//!
+//! Entity tree (shared/design.md §6): `world` (Z-up view coordinates), `world/floor`,
+//! `world/robots/<id>/<link>` (pose per record tick) with its collision shapes as static
+//! children `collision_<k>`, `world/robots/<id>/flange_path` (line strip), `world/bodies/<id>`
+//! (pose; static bodies once) with child `shape`, `metrics/…` time series, and `events`
+//! (text log). Timelines `sim_time` (s) and `step` (tick). Samples are buffered during the
+//! run and sent as columns at the end, so recording costs the loop little; a run without
+//! `--record` builds no recorder at all.
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::Isometry3;
+use rerun::blueprint::{Blueprint, ContainerLike, Horizontal, Spatial3DView, Tabs, TimeSeriesView, Vertical};
+use rerun::{RecordingStream, TimeColumn};
+
+use crate::metrics::{Metrics, Simulated};
+use crate::model::{BodyKind, Model};
+use crate::run::Simulation;
+use crate::sim::shape::{PlacedShape, Shape};
+
+/// The recording could not be created or written.
+#[derive(Debug, thiserror::Error)]
+#[error("recording {path}: {message}")]
+pub struct RecordError {
+    /// The .rrd path.
+    pub path: PathBuf,
+    /// What failed.
+    pub message: String,
+}
+
+#[derive(Default)]
+struct PoseTrack {
+    entity: String,
+    translations: Vec<[f32; 3]>,
+    rotations_xyzw: Vec<[f32; 4]>,
+}
+
+impl PoseTrack {
+    fn push(&mut self, p: &Isometry3<f64>) {
+        let t = p.translation.vector;
+        let q = p.rotation.quaternion();
+        self.translations.push([t.x as f32, t.y as f32, t.z as f32]);
+        self.rotations_xyzw.push([q.i as f32, q.j as f32, q.k as f32, q.w as f32]);
+    }
+}
+
+struct Series {
+    entity: String,
+    values: Vec<f64>,
+}
+
+/// Buffers a run's samples and writes them to an `.rrd` file.
+pub struct Recorder {
+    rec: RecordingStream,
+    path: PathBuf,
+    steps: Vec<i64>,
+    times_s: Vec<f64>,
+    links: Vec<Vec<(usize, PoseTrack)>>,
+    bodies: Vec<Option<PoseTrack>>,
+    flange_paths: Vec<Vec<[f32; 3]>>,
+    tracking: Vec<Series>,
+    joints: Vec<Vec<(Series, Series)>>,
+    contacts: Series,
+}
+
+const ROBOT_COLOR: [u8; 4] = [230, 140, 40, 255];
+const STATIC_COLOR: [u8; 4] = [150, 150, 160, 255];
+const KINEMATIC_COLOR: [u8; 4] = [200, 60, 60, 255];
+const DYNAMIC_COLOR: [u8; 4] = [60, 120, 210, 255];
+
+fn err(path: &Path, e: impl std::fmt::Display) -> RecordError {
+    RecordError {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    }
+}
+
+fn blueprint(model: &Model) -> Blueprint {
+    let mut plots: Vec<ContainerLike> = vec![
+        TimeSeriesView::new("Joint tracking error (rad)").with_origin("metrics/tracking_error_rad").into(),
+        TimeSeriesView::new("Robot–body contacts").with_origin("metrics/contacts_robot_body").into(),
+    ];
+    if !model.robots.is_empty() {
+        let tabs: Vec<ContainerLike> = model
+            .robots
+            .iter()
+            .map(|r| TimeSeriesView::new(format!("{} joints (rad)", r.id)).with_origin(format!("metrics/joints/{}", r.id)).into())
+            .collect();
+        plots.push(Tabs::new(tabs).into());
+    }
+    Blueprint::new(Horizontal::new([
+        Spatial3DView::new("Operating room").with_origin("world").into(),
+        Vertical::new(plots).into(),
+    ]))
+}
+
+fn log_shape(rec: &RecordingStream, entity: &str, ps: &PlacedShape, color: [u8; 4]) -> rerun::RecordingStreamResult<()> {
+    let t = ps.body_from_shape.translation.vector;
+    let q = ps.body_from_shape.rotation.quaternion();
+    rec.log_static(
+        entity,
+        &rerun::Transform3D::from_translation_rotation(
+            [t.x as f32, t.y as f32, t.z as f32],
+            rerun::Quaternion::from_xyzw([q.i as f32, q.j as f32, q.k as f32, q.w as f32]),
+        ),
+    )?;
+    match ps.shape {
+        Shape::Box { half_extents_m: h } => rec.log_static(
+            entity,
+            &rerun::Boxes3D::from_half_sizes([[h[0] as f32, h[1] as f32, h[2] as f32]])
+                .with_colors([color])
+                .with_fill_mode(rerun::FillMode::Solid),
+        ),
+        Shape::Sphere { radius_m } => rec.log_static(
+            entity,
+            &rerun::Ellipsoids3D::from_radii([radius_m as f32])
+                .with_colors([color])
+                .with_fill_mode(rerun::FillMode::Solid),
+        ),
+        Shape::Capsule { half_length_m, radius_m } => rec.log_static(
+            entity,
+            &rerun::Capsules3D::from_lengths_and_radii([2.0 * half_length_m as f32], [radius_m as f32])
+                .with_translations([[0.0, 0.0, -(half_length_m as f32)]])
+                .with_colors([color]),
+        ),
+        Shape::Cylinder { half_length_m, radius_m } => rec.log_static(
+            entity,
+            &rerun::Cylinders3D::from_lengths_and_radii([2.0 * half_length_m as f32], [radius_m as f32])
+                .with_colors([color])
+                .with_fill_mode(rerun::FillMode::Solid),
+        ),
+    }
+}
+
+impl Recorder {
+    /// Opens `path` and logs the static parts: view coordinates, blueprint, geometry.
+    pub fn create(model: &Model, path: &Path) -> Result<Self, RecordError> {
+        let rec = rerun::RecordingStreamBuilder::new("medrob")
+            .recording_id(format!("{}-{:016x}-seed{}", model.name.replace(' ', "_"), model.scene_hash, model.seed))
+            .with_blueprint(blueprint(model))
+            .save(path)
+            .map_err(|e| err(path, e))?;
+        rec.set_log_time_enabled(false);
+        let e = |x| err(path, x);
+        rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP()).map_err(e)?;
+        if model.floor {
+            let floor = PlacedShape {
+                body_from_shape: Isometry3::translation(0.0, 0.0, -0.005),
+                shape: Shape::Box { half_extents_m: [2.5, 2.5, 0.005] },
+            };
+            log_shape(&rec, "world/floor", &floor, [90, 90, 95, 255]).map_err(e)?;
+        }
+        let mut links = Vec::new();
+        let mut flange_paths = Vec::new();
+        let mut tracking = Vec::new();
+        let mut joints = Vec::new();
+        for r in &model.robots {
+            let d = &r.description;
+            let mut tracks = Vec::new();
+            for (li, name) in d.tree.links.iter().enumerate() {
+                let entity = format!("world/robots/{}/{}", r.id, name);
+                for (k, ps) in d.link_shapes[li].iter().enumerate() {
+                    log_shape(&rec, &format!("{entity}/collision_{k}"), ps, ROBOT_COLOR).map_err(e)?;
+                }
+                tracks.push((li, PoseTrack { entity, ..PoseTrack::default() }));
+            }
+            links.push(tracks);
+            flange_paths.push(Vec::new());
+            tracking.push(Series {
+                entity: format!("metrics/tracking_error_rad/{}", r.id),
+                values: Vec::new(),
+            });
+            joints.push(
+                d.joint_names
+                    .iter()
+                    .map(|j| {
+                        (
+                            Series { entity: format!("metrics/joints/{}/{j}/q_rad", r.id), values: Vec::new() },
+                            Series { entity: format!("metrics/joints/{}/{j}/q_ref_rad", r.id), values: Vec::new() },
+                        )
+                    })
+                    .collect(),
+            );
+        }
+        let mut bodies = Vec::new();
+        for b in &model.bodies {
+            let entity = format!("world/bodies/{}", b.id);
+            let color = match b.kind {
+                BodyKind::Static => STATIC_COLOR,
+                BodyKind::Kinematic(_) => KINEMATIC_COLOR,
+                BodyKind::Dynamic { .. } => DYNAMIC_COLOR,
+            };
+            let shape = PlacedShape { body_from_shape: Isometry3::identity(), shape: b.shape };
+            log_shape(&rec, &format!("{entity}/shape"), &shape, color).map_err(e)?;
+            if matches!(b.kind, BodyKind::Static) {
+                let t = b.world_from_body.translation.vector;
+                let q = b.world_from_body.rotation.quaternion();
+                rec.log_static(
+                    entity.as_str(),
+                    &rerun::Transform3D::from_translation_rotation(
+                        [t.x as f32, t.y as f32, t.z as f32],
+                        rerun::Quaternion::from_xyzw([q.i as f32, q.j as f32, q.k as f32, q.w as f32]),
+                    ),
+                )
+                .map_err(e)?;
+                bodies.push(None);
+            } else {
+                bodies.push(Some(PoseTrack { entity, ..PoseTrack::default() }));
+            }
+        }
+        Ok(Self {
+            rec,
+            path: path.to_path_buf(),
+            steps: Vec::new(),
+            times_s: Vec::new(),
+            links,
+            bodies,
+            flange_paths,
+            tracking,
+            joints,
+            contacts: Series { entity: "metrics/contacts_robot_body".into(), values: Vec::new() },
+        })
+    }
+
+    /// Buffers one sample of the simulation (called at the record rate).
+    pub fn observe(&mut self, sim: &Simulation<'_>, metrics: &Metrics) {
+        let model = sim.model();
+        let tick = sim.state().tick;
+        self.steps.push(tick as i64);
+        self.times_s.push(tick as f64 * model.sim.dt_s());
+        let crate::model::ControlMode::JointTrajectory { plans } = &model.controller.mode;
+        for (i, r) in model.robots.iter().enumerate() {
+            let poses = sim.link_poses(i);
+            for (li, track) in &mut self.links[i] {
+                track.push(&poses[*li]);
+            }
+            let f = poses[r.description.flange].translation.vector;
+            self.flange_paths[i].push([f.x as f32, f.y as f32, f.z as f32]);
+            self.tracking[i].values.push(metrics.tracking_error_now(i));
+            let q = &sim.state().servos[i].q;
+            let mut q_ref = vec![0.0; q.len()];
+            plans[i].trajectory.eval_into(tick as f64 * model.sim.dt_s(), &mut q_ref, None);
+            for (j, (qs, rs)) in self.joints[i].iter_mut().enumerate() {
+                qs.values.push(q[j]);
+                rs.values.push(q_ref[j]);
+            }
+        }
+        for (i, track) in self.bodies.iter_mut().enumerate() {
+            if let Some(t) = track {
+                t.push(&sim.world().body_pose(i));
+            }
+        }
+        self.contacts.values.push(metrics.contacts_robot_body() as f64);
+    }
+
+    fn timelines(&self) -> [TimeColumn; 2] {
+        [
+            TimeColumn::new_sequence("step", self.steps.iter().copied()),
+            TimeColumn::new_duration_secs("sim_time", self.times_s.iter().copied()),
+        ]
+    }
+
+    /// Sends the buffered samples, the flange paths, the events and the final metrics, and
+    /// flushes the file.
+    pub fn finish(self, simulated: &Simulated) -> Result<(), RecordError> {
+        let e = |x: rerun::RecordingStreamError| err(&self.path, x);
+        for tracks in &self.links {
+            for (_, t) in tracks {
+                self.send_track(t)?;
+            }
+        }
+        for t in self.bodies.iter().flatten() {
+            self.send_track(t)?;
+        }
+        for s in self.tracking.iter().chain(std::iter::once(&self.contacts)) {
+            self.send_series(s)?;
+        }
+        for js in &self.joints {
+            for (q, r) in js {
+                self.send_series(q)?;
+                self.send_series(r)?;
+            }
+        }
+        for (tracks, path) in self.links.iter().zip(&self.flange_paths) {
+            if let Some((_, first)) = tracks.first() {
+                let robot_entity = first.entity.rsplit_once('/').map_or("world/robots", |(a, _)| a);
+                self.rec
+                    .log_static(
+                        format!("{robot_entity}/flange_path"),
+                        &rerun::LineStrips3D::new([path.clone()]).with_colors([[255, 220, 0, 255]]),
+                    )
+                    .map_err(e)?;
+            }
+        }
+        for ev in &simulated.events {
+            self.rec.set_time_sequence("step", ev.tick as i64);
+            self.rec.set_duration_secs("sim_time", ev.t_s);
+            self.rec
+                .log("events", &rerun::TextLog::new(format!("{}: {}", ev.kind, ev.message)).with_level(rerun::TextLogLevel::WARN))
+                .map_err(e)?;
+        }
+        let summary: Vec<String> = simulated.metrics.iter().map(|(k, v)| format!("{k} = {v}")).collect();
+        self.rec
+            .log_static("report", &rerun::TextDocument::new(summary.join("\n")))
+            .map_err(e)?;
+        self.rec.flush_blocking().map_err(|x| err(&self.path, x))?;
+        Ok(())
+    }
+
+    fn send_track(&self, t: &PoseTrack) -> Result<(), RecordError> {
+        let cols = rerun::Transform3D::default()
+            .with_many_translation(t.translations.iter().copied())
+            .with_many_quaternion(t.rotations_xyzw.iter().map(|q| rerun::Quaternion::from_xyzw(*q)))
+            .columns_of_unit_batches()
+            .map_err(|x| err(&self.path, x))?;
+        self.rec.send_columns(t.entity.as_str(), self.timelines(), cols).map_err(|x| err(&self.path, x))
+    }
+
+    fn send_series(&self, s: &Series) -> Result<(), RecordError> {
+        let cols = rerun::Scalars::new(s.values.iter().copied())
+            .columns_of_unit_batches()
+            .map_err(|x| err(&self.path, x))?;
+        self.rec.send_columns(s.entity.as_str(), self.timelines(), cols).map_err(|x| err(&self.path, x))
+    }
+}

@@ -1,0 +1,268 @@
+//! The run: one step function shared by the CLI, the tests and the benchmarks
+//! (style.md §2.2), and the loop around it.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use nalgebra::Isometry3;
+
+use crate::clock::{Schedule, ScheduleCursor, Tick};
+use crate::control::{self, Commands, ControllerState};
+use crate::math::fnv1a64;
+use crate::metrics::Metrics;
+use crate::model::{BodyKind, Model};
+use crate::record::{RecordError, Recorder};
+use crate::report::Report;
+use crate::sim::servo::ServoState;
+use crate::sim::{Contact, World};
+
+/// Everything of a run that changes per step, apart from the rapier world (style.md §2.1).
+#[derive(Clone, Debug, PartialEq)]
+pub struct State {
+    /// Ticks done.
+    pub tick: Tick,
+    /// One servo state per robot.
+    pub servos: Vec<ServoState>,
+    /// The controller's state.
+    pub controller: ControllerState,
+}
+
+/// What one step produced, for metrics and the recorder.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct StepReport {
+    /// Whether the controller ran in this step.
+    pub controller_ran: bool,
+    /// Robots whose drives hit a limit in this step.
+    pub saturated: Vec<bool>,
+    /// rapier quarantined a body with non-finite numbers.
+    pub non_finite: bool,
+}
+
+/// A world, its state and the per-step scratch buffers.
+pub struct Simulation<'m> {
+    model: &'m Model,
+    world: World,
+    state: State,
+    /// `world_from_link` of every link of every robot, after the last step (f64 ground truth).
+    link_poses: Vec<Vec<Isometry3<f64>>>,
+    commands: Commands,
+    contacts: Vec<Contact>,
+    report: StepReport,
+}
+
+impl<'m> Simulation<'m> {
+    /// Builds the world of `model` at tick 0: robots at their initial joint values, bodies
+    /// at their initial poses.
+    pub fn new(model: &'m Model) -> Self {
+        let mut world = World::new(model.sim);
+        if model.floor {
+            world.add_floor();
+        }
+        let mut link_poses = Vec::with_capacity(model.robots.len());
+        let mut servos = Vec::with_capacity(model.robots.len());
+        for r in &model.robots {
+            let mut poses = Vec::new();
+            // The initial joint values were checked against the chain when the scene was
+            // compiled, so FK cannot fail here; an empty pose list would only hide links.
+            if r.description.tree.link_poses_into(&r.initial_q, &mut poses).is_ok() {
+                for p in &mut poses {
+                    *p = r.world_from_base * *p;
+                }
+            }
+            world.add_robot(&r.description, &poses);
+            link_poses.push(poses);
+            servos.push(r.servo.initial_state(&r.initial_q));
+        }
+        for b in &model.bodies {
+            let (kinematic, mass) = match &b.kind {
+                BodyKind::Static => (false, None),
+                BodyKind::Dynamic { mass_kg } => (false, Some(*mass_kg)),
+                BodyKind::Kinematic(_) => (true, None),
+            };
+            let start = match &b.kind {
+                BodyKind::Kinematic(m) => m.pose_at(&b.world_from_body, 0.0),
+                _ => b.world_from_body,
+            };
+            world.add_body(&b.shape, &start, kinematic, mass, b.friction);
+        }
+        let commands = Commands::for_robots(model.robots.iter().map(|r| r.description.dof()));
+        Self {
+            model,
+            world,
+            state: State {
+                tick: 0,
+                servos,
+                controller: ControllerState::initial(&model.controller),
+            },
+            link_poses,
+            commands,
+            contacts: Vec::new(),
+            report: StepReport {
+                saturated: vec![false; model.robots.len()],
+                ..StepReport::default()
+            },
+        }
+    }
+
+    /// Advances from tick n to n + 1, in this order (style.md §6 "One tick"):
+    /// 1. kinematic bodies get their scripted poses for t[n+1];
+    /// 2. (sensors sample — none yet);
+    /// 3. the controller runs if due at n, and its set-points enter the servo latency queues;
+    /// 4. each robot's servo integrates q[n] → q[n+1] and the links are posed by forward
+    ///    kinematics at q[n+1] (kinematic bodies);
+    /// 5. rapier steps (contacts, dynamic bodies pushed by the links);
+    /// 6. the touching pairs are collected for metrics, which (with the recorder) only read.
+    pub fn step(&mut self) -> &StepReport {
+        let model = self.model;
+        let n = self.state.tick;
+        let dt = model.sim.dt_s();
+        let t_next = (n + 1) as f64 * dt;
+        for (i, b) in model.bodies.iter().enumerate() {
+            if let BodyKind::Kinematic(m) = &b.kind {
+                self.world.set_body_next_pose(i, &m.pose_at(&b.world_from_body, t_next));
+            }
+        }
+        self.report.controller_ran = control::update(&model.controller, &mut self.state.controller, n, dt, &mut self.commands);
+        for (i, r) in model.robots.iter().enumerate() {
+            let servo = &mut self.state.servos[i];
+            if self.commands.fresh[i] {
+                r.servo.command(servo, n, &self.commands.joint[i]);
+            }
+            self.report.saturated[i] = r.servo.step(servo, n);
+            let poses = &mut self.link_poses[i];
+            if r.description.tree.link_poses_into(&servo.q, poses).is_ok() {
+                for p in poses.iter_mut() {
+                    *p = r.world_from_base * *p;
+                }
+                self.world.set_robot_next_poses(i, poses);
+            }
+        }
+        self.world.step();
+        self.state.tick = n + 1;
+        self.world.contacts_into(&mut self.contacts);
+        self.report.non_finite = self.world.has_non_finite();
+        &self.report
+    }
+
+    /// The model being run.
+    pub fn model(&self) -> &'m Model {
+        self.model
+    }
+
+    /// The run state.
+    pub fn state(&self) -> &State {
+        &self.state
+    }
+
+    /// The rapier world (ground truth: for metrics and the recorder only).
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// `world_from_link` of every link of robot `i` (ground truth).
+    pub fn link_poses(&self, i: usize) -> &[Isometry3<f64>] {
+        &self.link_poses[i]
+    }
+
+    /// Robot links touching something after the last step.
+    pub fn contacts(&self) -> &[Contact] {
+        &self.contacts
+    }
+
+    /// The last step's report.
+    pub fn last_report(&self) -> &StepReport {
+        &self.report
+    }
+
+    /// A stable digest of the state: tick, every joint position and velocity (bitwise), and
+    /// every rapier body pose.
+    pub fn digest(&self) -> u64 {
+        let mut bytes = Vec::new();
+        bytes.extend_from_slice(&self.state.tick.to_le_bytes());
+        for s in &self.state.servos {
+            for v in s.q.iter().chain(&s.v) {
+                bytes.extend_from_slice(&v.to_bits().to_le_bytes());
+            }
+        }
+        bytes.extend_from_slice(&self.world.digest().to_le_bytes());
+        fnv1a64(&bytes)
+    }
+}
+
+/// How to run.
+#[derive(Clone, Debug, Default)]
+pub struct RunOptions {
+    /// Write a rerun recording here.
+    pub record: Option<PathBuf>,
+    /// Show a progress bar (only honoured on a terminal).
+    pub progress: bool,
+}
+
+/// A run that could not be carried out (as opposed to one whose expectations failed).
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The recording could not be written.
+    #[error(transparent)]
+    Record(#[from] RecordError),
+}
+
+/// Runs `model` to its end (or until the physics produce non-finite numbers), returning
+/// the report. Recording, when asked for, is buffered in memory and written at the end.
+pub fn run(model: &Model, opts: &RunOptions) -> Result<Report, RunError> {
+    let mut recorder = opts.record.as_deref().map(|p| Recorder::create(model, p)).transpose()?;
+    let started = Instant::now();
+    let mut sim = Simulation::new(model);
+    let mut metrics = Metrics::new(model);
+    metrics.observe(&sim);
+    let record_schedule = Schedule::new(model.record_hz, model.sim.physics_hz);
+    let mut record_cursor = ScheduleCursor::default();
+    if let Some(r) = recorder.as_mut() {
+        if record_cursor.due(&record_schedule, 0) {
+            r.observe(&sim, &metrics);
+        }
+    }
+    let bar = progress_bar(opts.progress, model.n_ticks);
+    let mut completed = true;
+    while sim.state().tick < model.n_ticks {
+        sim.step();
+        metrics.observe(&sim);
+        if sim.last_report().non_finite {
+            completed = false;
+        }
+        let tick = sim.state().tick;
+        if let Some(r) = recorder.as_mut() {
+            if record_cursor.due(&record_schedule, tick) || !completed {
+                r.observe(&sim, &metrics);
+            }
+        }
+        if let Some(b) = &bar {
+            if tick % 1000 == 0 {
+                b.set_position(tick);
+            }
+        }
+        if !completed {
+            break;
+        }
+    }
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    let simulated = metrics.finish(&sim, completed);
+    if let Some(r) = recorder {
+        r.finish(&simulated)?;
+    }
+    let wall_s = started.elapsed().as_secs_f64();
+    Ok(Report::new(model, simulated, sim.digest(), wall_s, sim.state().tick))
+}
+
+fn progress_bar(wanted: bool, n: u64) -> Option<indicatif::ProgressBar> {
+    use std::io::IsTerminal;
+    if !wanted || !std::io::stderr().is_terminal() {
+        return None;
+    }
+    let bar = indicatif::ProgressBar::new(n);
+    if let Ok(style) = indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} ticks  {elapsed} ~{eta} left") {
+        bar.set_style(style);
+    }
+    Some(bar)
+}

@@ -1,0 +1,629 @@
+//! Semantic checks of a parsed scene and its compilation into a [`Model`].
+
+use std::path::Path;
+use std::sync::Arc;
+
+use nalgebra::{Isometry3, Translation3, Unit, Vector3};
+use rand::RngExt;
+
+use crate::clock::Schedule;
+use crate::kinematics::{CubicTrajectory, JointKind, Knot};
+use crate::math::{fnv1a64, pose_from_xyz_rpy};
+use crate::model::{
+    BodyKind, BodyModel, BodyMotion, ControlMode, ControllerModel, Expectation, JointPlan, Model, RobotModel,
+    SettleCheck,
+};
+use crate::rng::rng_for;
+use crate::scene::keypath::KeyPath;
+use crate::scene::schema::*;
+use crate::scene::Problem;
+use crate::sim::SimParams;
+use crate::sim::servo::ServoModel;
+use crate::sim::shape::Shape;
+use crate::sim::urdf::RobotDescription;
+
+/// Collects problems; each check pushes and carries on, so one run reports them all.
+struct Checker {
+    problems: Vec<Problem>,
+}
+
+impl Checker {
+    fn positive(&mut self, p: KeyPath, v: f64) -> bool {
+        if v > 0.0 && v.is_finite() {
+            true
+        } else {
+            self.problems.push(Problem::at(p, v, "must be a positive number"));
+            false
+        }
+    }
+
+    fn non_negative(&mut self, p: KeyPath, v: f64) -> bool {
+        if v >= 0.0 && v.is_finite() {
+            true
+        } else {
+            self.problems.push(Problem::at(p, v, "must be zero or positive"));
+            false
+        }
+    }
+
+    fn finite(&mut self, p: KeyPath, v: &[f64]) -> bool {
+        if v.iter().all(|x| x.is_finite()) {
+            true
+        } else {
+            self.problems.push(Problem::at(p, format!("{v:?}"), "must be finite numbers"));
+            false
+        }
+    }
+
+    fn id(&mut self, p: KeyPath, id: &str, seen: &mut Vec<String>) {
+        if id.is_empty() || !id.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
+            self.problems.push(Problem::at(
+                p,
+                format!("\"{id}\""),
+                "ids must be non-empty and use only letters, digits, `_` and `-` (they name metrics and recording entities)",
+            ));
+        } else if seen.iter().any(|s| s == id) {
+            self.problems.push(Problem::at(p, format!("\"{id}\""), "this id is already used by another robot or body"));
+        } else {
+            seen.push(id.to_string());
+        }
+    }
+
+    fn pose(&mut self, p: KeyPath, pose: &PoseSpec) -> Isometry3<f64> {
+        self.finite(p.key("xyz_m"), &pose.xyz_m);
+        self.finite(p.key("rpy_deg"), &pose.rpy_deg);
+        pose_from_xyz_rpy(pose.xyz_m, pose.rpy_deg.map(f64::to_radians))
+    }
+}
+
+/// Joint values as written (deg for revolute, m for prismatic) → rad / m.
+fn joint_values_from_scene(desc: &RobotDescription, v: &[f64]) -> Vec<f64> {
+    desc.tree
+        .moving_joints()
+        .zip(v)
+        .map(|(j, x)| if j.kind == JointKind::Prismatic { *x } else { x.to_radians() })
+        .collect()
+}
+
+fn check_joint_values(c: &mut Checker, p: &KeyPath, desc: &RobotDescription, written: &[f64], robot_id: &str) -> Option<Vec<f64>> {
+    if written.len() != desc.dof() {
+        c.problems.push(Problem::at(
+            p.clone(),
+            format!("{written:?}"),
+            format!("robot `{robot_id}` has {} joints, {} values given", desc.dof(), written.len()),
+        ));
+        return None;
+    }
+    if !c.finite(p.clone(), written) {
+        return None;
+    }
+    let q = joint_values_from_scene(desc, written);
+    let mut ok = true;
+    for (i, ((qi, lim), j)) in q.iter().zip(&desc.limits).zip(desc.tree.moving_joints()).enumerate() {
+        if *qi < lim.lower - 1e-12 || *qi > lim.upper + 1e-12 {
+            let (lo, hi, unit) = if j.kind == JointKind::Prismatic {
+                (lim.lower, lim.upper, "m")
+            } else {
+                (lim.lower.to_degrees(), lim.upper.to_degrees(), "deg")
+            };
+            c.problems.push(Problem::at(
+                p.index(i),
+                written[i],
+                format!("outside the limits of joint `{}` in {}: [{lo:.3}, {hi:.3}] {unit}", j.name, desc.file.display()),
+            ));
+            ok = false;
+        }
+    }
+    ok.then_some(q)
+}
+
+pub(super) fn compile(file: &SceneFile, scene_path: &Path, base_dir: &Path, effective: &str) -> Result<Model, Vec<Problem>> {
+    let mut c = Checker { problems: Vec::new() };
+    let root = KeyPath::root();
+    let sp = root.key("scene");
+    let s = &file.scene;
+    if s.name.trim().is_empty() {
+        c.problems.push(Problem::at(sp.key("name"), "\"\"", "must not be empty"));
+    }
+    let hz_ok = c.positive(sp.key("physics_hz"), s.physics_hz);
+    let dur_ok = c.positive(sp.key("duration_s"), s.duration_s);
+    c.positive(sp.key("record_hz"), s.record_hz);
+    c.finite(sp.key("gravity_z_mps2"), &[s.gravity_z_mps2]);
+    let mut n_ticks = 0;
+    if hz_ok && dur_ok {
+        let steps = s.duration_s * s.physics_hz;
+        if (steps - steps.round()).abs() > 1e-6 * steps.max(1.0) {
+            c.problems.push(Problem::at(
+                sp.key("duration_s"),
+                s.duration_s,
+                format!(
+                    "is not a whole number of physics steps (duration_s × physics_hz = {steps}); use a multiple of {} s",
+                    1.0 / s.physics_hz
+                ),
+            ));
+        } else {
+            n_ticks = steps.round() as u64;
+        }
+    }
+    if hz_ok && s.record_hz > s.physics_hz {
+        c.problems.push(Problem::at(sp.key("record_hz"), s.record_hz, format!("exceeds physics_hz = {}", s.physics_hz)));
+    }
+    let dt = 1.0 / s.physics_hz;
+
+    let mut hash_input = effective.as_bytes().to_vec();
+    let mut ids = Vec::new();
+    let mut robots = Vec::new();
+    for (i, r) in file.robot.iter().enumerate() {
+        let rp = root.key("robot").index(i);
+        c.id(rp.key("id"), &r.id, &mut ids);
+        let urdf_path = base_dir.join(&r.urdf);
+        let desc = if !urdf_path.is_file() {
+            c.problems.push(Problem::at(
+                rp.key("urdf"),
+                format!("\"{}\"", r.urdf),
+                format!("file not found: {} (paths are relative to the scene file)", urdf_path.display()),
+            ));
+            None
+        } else {
+            match RobotDescription::from_file(&urdf_path) {
+                Ok(d) => {
+                    if let Ok(bytes) = std::fs::read(&urdf_path) {
+                        hash_input.extend_from_slice(&bytes);
+                    }
+                    Some(Arc::new(d))
+                }
+                Err(e) => {
+                    c.problems.push(Problem::at(rp.key("urdf"), format!("\"{}\"", r.urdf), format!("bad URDF: {}", e.message)));
+                    None
+                }
+            }
+        };
+        let world_from_base = c.pose(rp.key("base"), &r.base);
+        let bw_ok = c.positive(rp.key("servo").key("bandwidth_hz"), r.servo.bandwidth_hz);
+        c.non_negative(rp.key("servo").key("latency_ms"), r.servo.latency_ms);
+        if bw_ok && hz_ok && r.servo.bandwidth_hz * std::f64::consts::TAU * dt >= 1.0 {
+            c.problems.push(Problem::at(
+                rp.key("servo").key("bandwidth_hz"),
+                r.servo.bandwidth_hz,
+                format!(
+                    "is too high for physics_hz = {}: the discrete lag needs bandwidth_hz < physics_hz / 2π = {:.1}",
+                    s.physics_hz,
+                    s.physics_hz / std::f64::consts::TAU
+                ),
+            ));
+        }
+        let Some(desc) = desc else { continue };
+        let initial_q = match &r.initial_q_deg {
+            Some(v) => check_joint_values(&mut c, &rp.key("initial_q_deg"), &desc, v, &r.id),
+            None => {
+                let zero = vec![0.0; desc.dof()];
+                check_joint_values(&mut c, &rp.key("initial_q_deg"), &desc, &zero, &r.id)
+            }
+        };
+        let Some(initial_q) = initial_q else { continue };
+        let latency_ticks = if r.servo.latency_ms > 0.0 && hz_ok {
+            (r.servo.latency_ms * 1e-3 * s.physics_hz - 1e-9).ceil() as u64
+        } else {
+            0
+        };
+        robots.push((
+            i,
+            RobotModel {
+                id: r.id.clone(),
+                world_from_base,
+                initial_q,
+                servo: ServoModel {
+                    limits: desc.limits.clone(),
+                    omega_rad_s: std::f64::consts::TAU * r.servo.bandwidth_hz,
+                    latency_ticks,
+                    // Filled in once the controller's period is known.
+                    interpolation_ticks: 1,
+                    dt_s: dt,
+                },
+                description: desc,
+            },
+        ));
+    }
+
+    let mut bodies = Vec::new();
+    for (i, b) in file.body.iter().enumerate() {
+        let bp = root.key("body").index(i);
+        c.id(bp.key("id"), &b.id, &mut ids);
+        let world_from_body = c.pose(bp.key("pose"), &b.pose);
+        c.non_negative(bp.key("friction"), b.friction);
+        let shape = compile_shape(&mut c, &bp.key("shape"), &b.shape);
+        let kind = match b.kind {
+            BodyKindSpec::Dynamic => match b.mass_kg {
+                Some(m) if m > 0.0 && m.is_finite() => Some(BodyKind::Dynamic { mass_kg: m }),
+                Some(m) => {
+                    c.problems.push(Problem::at(bp.key("mass_kg"), m, "must be a positive number"));
+                    None
+                }
+                None => {
+                    c.problems.push(Problem::missing(bp.key("mass_kg"), "a dynamic body needs mass_kg"));
+                    None
+                }
+            },
+            _ if b.mass_kg.is_some() => {
+                c.problems.push(Problem::at(
+                    bp.key("mass_kg"),
+                    b.mass_kg.unwrap_or_default(),
+                    "only dynamic bodies have a mass (set kind = \"dynamic\" or remove mass_kg)",
+                ));
+                None
+            }
+            BodyKindSpec::Static => Some(BodyKind::Static),
+            BodyKindSpec::Kinematic => Some(BodyKind::Kinematic(BodyMotion::Still)),
+        };
+        if b.motion.is_some() && b.kind != BodyKindSpec::Kinematic {
+            c.problems.push(Problem::missing(bp.key("motion"), "only kinematic bodies have a scripted motion"));
+        }
+        let kind = match (kind, &b.motion) {
+            (Some(BodyKind::Kinematic(_)), Some(m)) => {
+                compile_motion(&mut c, &bp.key("motion"), m, &world_from_body, file.scene.seed, &b.id).map(BodyKind::Kinematic)
+            }
+            (k, _) => k,
+        };
+        if let (Some(shape), Some(kind)) = (shape, kind) {
+            bodies.push(BodyModel {
+                id: b.id.clone(),
+                shape,
+                world_from_body,
+                kind,
+                friction: b.friction,
+            });
+        }
+    }
+
+    // Controller.
+    let default_ctrl = ControllerSection {
+        mode: ControlModeSpec::JointTrajectory,
+        rate_hz: 250.0,
+        trajectory: Vec::new(),
+    };
+    let ctrl = file.controller.as_ref().unwrap_or(&default_ctrl);
+    let cp = root.key("controller");
+    let rate_ok = c.positive(cp.key("rate_hz"), ctrl.rate_hz);
+    if rate_ok && hz_ok && ctrl.rate_hz > s.physics_hz {
+        c.problems.push(Problem::at(cp.key("rate_hz"), ctrl.rate_hz, format!("exceeds physics_hz = {}", s.physics_hz)));
+    }
+    let mut plans: Vec<Option<JointPlan>> = vec![None; robots.len()];
+    for (ti, t) in ctrl.trajectory.iter().enumerate() {
+        let tp = cp.key("trajectory").index(ti);
+        let Some(scene_index) = file.robot.iter().position(|r| r.id == t.robot) else {
+            let known: Vec<&str> = file.robot.iter().map(|r| r.id.as_str()).collect();
+            c.problems.push(Problem::at(
+                tp.key("robot"),
+                format!("\"{}\"", t.robot),
+                format!("no robot has this id (robots: {})", if known.is_empty() { "none".into() } else { known.join(", ") }),
+            ));
+            continue;
+        };
+        if ctrl.trajectory[..ti].iter().any(|o| o.robot == t.robot) {
+            c.problems.push(Problem::at(tp.key("robot"), format!("\"{}\"", t.robot), "this robot already has a trajectory"));
+            continue;
+        }
+        let Some(slot) = robots.iter().position(|(i, _)| *i == scene_index) else { continue };
+        if let Some(plan) = compile_plan(&mut c, &tp, t, &robots[slot].1, s.duration_s) {
+            plans[slot] = Some(plan);
+        }
+    }
+    let interpolation_ticks = if rate_ok && hz_ok { (s.physics_hz / ctrl.rate_hz).round().max(1.0) as u64 } else { 1 };
+    for (_, r) in &mut robots {
+        r.servo.interpolation_ticks = interpolation_ticks;
+    }
+    let plans: Vec<JointPlan> = plans
+        .into_iter()
+        .zip(&robots)
+        .map(|(p, (_, r))| p.unwrap_or_else(|| hold_plan(&r.initial_q, s.duration_s)))
+        .collect();
+
+    let robots: Vec<RobotModel> = robots.into_iter().map(|(_, r)| r).collect();
+    let mut model = Model {
+        name: s.name.clone(),
+        file: scene_path.to_path_buf(),
+        scene_hash: fnv1a64(&hash_input),
+        seed: s.seed,
+        sim: SimParams {
+            physics_hz: s.physics_hz,
+            gravity_z_mps2: s.gravity_z_mps2,
+        },
+        duration_s: s.duration_s,
+        n_ticks,
+        record_hz: s.record_hz,
+        floor: s.floor,
+        robots,
+        bodies,
+        controller: ControllerModel {
+            rate_hz: ctrl.rate_hz,
+            schedule: Schedule::new(if rate_ok { ctrl.rate_hz } else { 1.0 }, if hz_ok { s.physics_hz } else { 1.0 }),
+            mode: ControlMode::JointTrajectory { plans },
+        },
+        expectations: Vec::new(),
+        effective_toml: effective.to_string(),
+    };
+
+    // Expectations are checked against the metrics this model will produce, so a typo in
+    // a metric name fails validation instead of failing the run.
+    let names = model.metric_names();
+    for (i, e) in file.expect.iter().enumerate() {
+        let ep = root.key("expect").index(i);
+        if !names.iter().any(|n| n == &e.metric) {
+            c.problems.push(Problem::at(
+                ep.key("metric"),
+                format!("\"{}\"", e.metric),
+                format!("unknown metric; this scene reports: {}", names.join(", ")),
+            ));
+        }
+        match (e.min, e.max) {
+            (None, None) => c.problems.push(Problem::missing(ep.clone(), "an expectation needs min, max or both")),
+            (Some(lo), Some(hi)) if lo > hi => {
+                c.problems.push(Problem::at(ep.key("min"), lo, format!("is above max = {hi}")));
+            }
+            _ => {}
+        }
+        if let Some(v) = e.min {
+            c.finite(ep.key("min"), &[v]);
+        }
+        if let Some(v) = e.max {
+            c.finite(ep.key("max"), &[v]);
+        }
+        model.expectations.push(Expectation {
+            metric: e.metric.clone(),
+            min: e.min,
+            max: e.max,
+        });
+    }
+
+    if c.problems.is_empty() { Ok(model) } else { Err(c.problems) }
+}
+
+fn compile_shape(c: &mut Checker, p: &KeyPath, s: &ShapeSpec) -> Option<Shape> {
+    let unused = |c: &mut Checker, key: &str, present: bool, kind: &str| {
+        if present {
+            c.problems.push(Problem::missing(p.key(key), format!("is not used by a {kind}")));
+        }
+    };
+    let need = |c: &mut Checker, key: &str, v: Option<f64>, kind: &str| -> Option<f64> {
+        match v {
+            None => {
+                c.problems.push(Problem::missing(p.key(key), format!("a {kind} needs {key}")));
+                None
+            }
+            Some(x) => c.positive(p.key(key), x).then_some(x),
+        }
+    };
+    match s.kind {
+        ShapeKindSpec::Box => {
+            unused(c, "radius_m", s.radius_m.is_some(), "box");
+            unused(c, "length_m", s.length_m.is_some(), "box");
+            let Some(size) = s.size_m else {
+                c.problems.push(Problem::missing(p.key("size_m"), "a box needs size_m = [x, y, z]"));
+                return None;
+            };
+            if size.iter().all(|v| *v > 0.0 && v.is_finite()) {
+                Some(Shape::Box {
+                    half_extents_m: size.map(|v| v / 2.0),
+                })
+            } else {
+                c.problems.push(Problem::at(p.key("size_m"), format!("{size:?}"), "sizes must be positive numbers"));
+                None
+            }
+        }
+        ShapeKindSpec::Sphere => {
+            unused(c, "size_m", s.size_m.is_some(), "sphere");
+            unused(c, "length_m", s.length_m.is_some(), "sphere");
+            need(c, "radius_m", s.radius_m, "sphere").map(|r| Shape::Sphere { radius_m: r })
+        }
+        ShapeKindSpec::Capsule | ShapeKindSpec::Cylinder => {
+            let kind = if s.kind == ShapeKindSpec::Capsule { "capsule" } else { "cylinder" };
+            unused(c, "size_m", s.size_m.is_some(), kind);
+            let r = need(c, "radius_m", s.radius_m, kind);
+            let l = need(c, "length_m", s.length_m, kind);
+            let (r, l) = (r?, l?);
+            Some(if s.kind == ShapeKindSpec::Capsule {
+                Shape::Capsule {
+                    half_length_m: l / 2.0,
+                    radius_m: r,
+                }
+            } else {
+                Shape::Cylinder {
+                    half_length_m: l / 2.0,
+                    radius_m: r,
+                }
+            })
+        }
+    }
+}
+
+fn compile_motion(
+    c: &mut Checker,
+    p: &KeyPath,
+    m: &MotionSpec,
+    initial: &Isometry3<f64>,
+    seed: u64,
+    body_id: &str,
+) -> Option<BodyMotion> {
+    let before = c.problems.len();
+    c.non_negative(p.key("jitter_start_s"), m.jitter_start_s);
+    c.non_negative(p.key("jitter_m"), m.jitter_m);
+    c.finite(p.key("phase_deg"), &[m.phase_deg]);
+    let mut rng = rng_for(seed, &format!("bodies/{body_id}/motion"));
+    let delay_s = if m.jitter_start_s > 0.0 && m.jitter_start_s.is_finite() {
+        rng.random_range(0.0..=m.jitter_start_s)
+    } else {
+        0.0
+    };
+    let motion = match m.kind {
+        MotionKindSpec::Sinusoid => {
+            for (key, present) in [("points", m.points.is_some())] {
+                if present {
+                    c.problems.push(Problem::missing(p.key(key), "is not used by a sinusoid"));
+                }
+            }
+            let axis = match m.axis {
+                None => {
+                    c.problems.push(Problem::missing(p.key("axis"), "a sinusoid needs axis = [x, y, z]"));
+                    None
+                }
+                Some(a) => {
+                    let v = Vector3::from(a);
+                    let u = Unit::try_new(v, 1e-12).filter(|_| v.iter().all(|x| x.is_finite()));
+                    if u.is_none() {
+                        c.problems.push(Problem::at(p.key("axis"), format!("{a:?}"), "must be a non-zero direction"));
+                    }
+                    u
+                }
+            };
+            let amplitude_m = match m.amplitude_m {
+                None => {
+                    c.problems.push(Problem::missing(p.key("amplitude_m"), "a sinusoid needs amplitude_m"));
+                    None
+                }
+                Some(a) => c.finite(p.key("amplitude_m"), &[a]).then_some(a),
+            };
+            let period_s = match m.period_s {
+                None => {
+                    c.problems.push(Problem::missing(p.key("period_s"), "a sinusoid needs period_s"));
+                    None
+                }
+                Some(t) => c.positive(p.key("period_s"), t).then_some(t),
+            };
+            if m.jitter_m != 0.0 {
+                c.problems.push(Problem::at(p.key("jitter_m"), m.jitter_m, "applies to waypoints only"));
+            }
+            let phase_rad = m.phase_deg.to_radians() - std::f64::consts::TAU * delay_s / period_s.unwrap_or(1.0);
+            BodyMotion::Sinusoid {
+                axis: axis?,
+                amplitude_m: amplitude_m?,
+                period_s: period_s?,
+                phase_rad,
+            }
+        }
+        MotionKindSpec::Waypoints => {
+            for (key, present) in [
+                ("axis", m.axis.is_some()),
+                ("amplitude_m", m.amplitude_m.is_some()),
+                ("period_s", m.period_s.is_some()),
+            ] {
+                if present {
+                    c.problems.push(Problem::missing(p.key(key), "is not used by a waypoint motion"));
+                }
+            }
+            let Some(points) = &m.points else {
+                c.problems.push(Problem::missing(p.key("points"), "a waypoint motion needs points = [{ t_s, xyz_m }, ..]"));
+                return None;
+            };
+            if points.is_empty() {
+                c.problems.push(Problem::at(p.key("points"), "[]", "needs at least one point"));
+            }
+            let mut out = Vec::with_capacity(points.len());
+            let jitter = if m.jitter_m > 0.0 && m.jitter_m.is_finite() { m.jitter_m } else { 0.0 };
+            for (i, pt) in points.iter().enumerate() {
+                let pp = p.key("points").index(i);
+                if !(pt.t_s >= 0.0 && pt.t_s.is_finite()) {
+                    c.problems.push(Problem::at(pp.key("t_s"), pt.t_s, "must be zero or positive"));
+                }
+                if i > 0 && !(pt.t_s > points[i - 1].t_s) {
+                    c.problems.push(Problem::at(pp.key("t_s"), pt.t_s, format!("must be after the previous point's t_s = {}", points[i - 1].t_s)));
+                }
+                let pose = c.pose(pp.clone(), &PoseSpec { xyz_m: pt.xyz_m, rpy_deg: pt.rpy_deg });
+                let offset = Vector3::new(
+                    rng.random_range(-1.0..=1.0),
+                    rng.random_range(-1.0..=1.0),
+                    rng.random_range(-1.0..=1.0),
+                ) * jitter;
+                out.push((pt.t_s + delay_s, Translation3::from(offset) * pose));
+            }
+            let _ = initial;
+            BodyMotion::Waypoints { points: out }
+        }
+    };
+    (c.problems.len() == before).then_some(motion)
+}
+
+fn hold_plan(q: &[f64], duration_s: f64) -> JointPlan {
+    JointPlan {
+        trajectory: CubicTrajectory::hold(q.to_vec()),
+        settle_checks: vec![SettleCheck {
+            label: "hold".into(),
+            t_s: duration_s,
+            q: q.to_vec(),
+        }],
+    }
+}
+
+fn compile_plan(c: &mut Checker, tp: &KeyPath, t: &TrajectorySection, robot: &RobotModel, duration_s: f64) -> Option<JointPlan> {
+    let before = c.problems.len();
+    if t.waypoints.is_empty() {
+        c.problems.push(Problem::at(tp.key("waypoints"), "[]", "needs at least one waypoint"));
+        return None;
+    }
+    let desc = &robot.description;
+    let mut knots = vec![Knot {
+        t_s: 0.0,
+        q: robot.initial_q.clone(),
+        stop: true,
+    }];
+    let mut checks = Vec::new();
+    let mut prev_end = 0.0;
+    let n = t.waypoints.len();
+    for (i, w) in t.waypoints.iter().enumerate() {
+        let wp = tp.key("waypoints").index(i);
+        let q = check_joint_values(c, &wp.key("q_deg"), desc, &w.q_deg, &robot.id);
+        c.non_negative(wp.key("hold_s"), w.hold_s);
+        if !(w.t_s >= 0.0 && w.t_s.is_finite()) {
+            c.problems.push(Problem::at(wp.key("t_s"), w.t_s, "must be zero or positive"));
+            continue;
+        }
+        if w.t_s > duration_s {
+            c.problems.push(Problem::at(wp.key("t_s"), w.t_s, format!("is after the end of the run (scene.duration_s = {duration_s})")));
+        }
+        if i > 0 && !(w.t_s > prev_end) {
+            c.problems.push(Problem::at(
+                wp.key("t_s"),
+                w.t_s,
+                format!("must be after the previous waypoint ends (t_s + hold_s = {prev_end})"),
+            ));
+        }
+        let Some(q) = q else { continue };
+        if w.t_s == 0.0 {
+            if q.iter().zip(&robot.initial_q).any(|(a, b)| (a - b).abs() > 1e-9) {
+                c.problems.push(Problem::at(
+                    wp.key("t_s"),
+                    0,
+                    format!("a waypoint at t_s = 0 must equal robot `{}`'s initial_q_deg (or start later)", robot.id),
+                ));
+            }
+            knots.clear();
+        }
+        let last = i + 1 == n;
+        knots.push(Knot { t_s: w.t_s, q: q.clone(), stop: w.hold_s > 0.0 || last });
+        let end = w.t_s + w.hold_s;
+        if w.hold_s > 0.0 {
+            knots.push(Knot { t_s: end, q: q.clone(), stop: true });
+        }
+        if w.hold_s > 0.0 || last {
+            let check_t = if last && w.hold_s == 0.0 { duration_s } else { end.min(duration_s) };
+            checks.push(SettleCheck {
+                label: format!("wp{i}"),
+                t_s: check_t,
+                q,
+            });
+        }
+        prev_end = end;
+    }
+    if c.problems.len() != before {
+        return None;
+    }
+    match CubicTrajectory::new(knots) {
+        Ok(trajectory) => Some(JointPlan {
+            trajectory,
+            settle_checks: checks,
+        }),
+        Err(e) => {
+            c.problems.push(Problem::missing(tp.key("waypoints"), e.to_string()));
+            None
+        }
+    }
+}

@@ -1,0 +1,149 @@
+//! `--set key.path=value` overrides, applied to the TOML document before it is parsed
+//! (style.md §5.3), so untouched keys keep their positions for error messages.
+
+use toml_edit::{DocumentMut, Item, Table, Value};
+
+use crate::scene::keypath::{KeyPath, Seg};
+
+/// One `--set` flag.
+#[derive(Clone, Debug)]
+pub struct Override {
+    /// The flag as given, for messages.
+    pub flag: String,
+    /// Where to write.
+    pub path: KeyPath,
+    /// What to write.
+    pub value: Value,
+}
+
+/// A `--set` flag that cannot be applied.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("--set {flag}: {message}")]
+pub struct OverrideError {
+    /// The flag as given.
+    pub flag: String,
+    /// What is wrong.
+    pub message: String,
+}
+
+impl Override {
+    /// Parses `key.path=value`. The value is read as a TOML value (`3`, `2.5`, `true`,
+    /// `[1, 2]`, `"text"`); anything that is not one is taken as a string.
+    pub fn parse(flag: &str) -> Result<Self, OverrideError> {
+        let err = |message: String| OverrideError {
+            flag: flag.to_string(),
+            message,
+        };
+        let (k, v) = flag
+            .split_once('=')
+            .ok_or_else(|| err("expected key.path=value".into()))?;
+        let path = KeyPath::parse(k.trim()).map_err(err)?;
+        let raw = v.trim();
+        let value = raw.parse::<Value>().unwrap_or_else(|_| Value::from(raw));
+        Ok(Self {
+            flag: flag.to_string(),
+            path,
+            value,
+        })
+    }
+
+    /// Writes the value into `doc`. Every part of the path but the last must exist; the last
+    /// key is created if its table lacks it (the schema then rejects unknown keys).
+    pub fn apply(&self, doc: &mut DocumentMut) -> Result<(), OverrideError> {
+        let err = |message: String| OverrideError {
+            flag: self.flag.clone(),
+            message,
+        };
+        let Some((last, parents)) = self.path.0.split_last() else {
+            return Err(err("the key path is empty".into()));
+        };
+        let mut node = NodeMut::Table(doc.as_table_mut());
+        let mut walked = KeyPath::root();
+        for seg in parents {
+            walked = match seg {
+                Seg::Key(k) => walked.key(k),
+                Seg::Index(i) => walked.index(*i),
+            };
+            node = node
+                .child(seg)
+                .ok_or_else(|| err(format!("`{walked}` does not exist in the scene")))?;
+        }
+        let value = self.value.clone();
+        match (node, last) {
+            (NodeMut::Table(t), Seg::Key(k)) | (NodeMut::Item(Item::Table(t)), Seg::Key(k)) => {
+                t.insert(k, Item::Value(value));
+            }
+            (NodeMut::Item(Item::Value(Value::InlineTable(t))), Seg::Key(k))
+            | (NodeMut::Value(Value::InlineTable(t)), Seg::Key(k)) => {
+                t.insert(k, value);
+            }
+            (NodeMut::Item(Item::Value(Value::Array(a))), Seg::Index(i)) | (NodeMut::Value(Value::Array(a)), Seg::Index(i)) => {
+                if *i >= a.len() {
+                    return Err(err(format!("`{walked}` has {} entries, index {i} is out of range", a.len())));
+                }
+                a.replace(*i, value);
+            }
+            (NodeMut::Item(Item::ArrayOfTables(_)), Seg::Index(_)) => {
+                return Err(err(format!("`{}` is a table; set one of its keys instead", self.path)));
+            }
+            _ => return Err(err(format!("`{walked}` is not a table or array that `{}` can be set in", self.path))),
+        }
+        Ok(())
+    }
+}
+
+enum NodeMut<'a> {
+    Table(&'a mut Table),
+    Item(&'a mut Item),
+    Value(&'a mut Value),
+}
+
+impl<'a> NodeMut<'a> {
+    fn child(self, seg: &Seg) -> Option<NodeMut<'a>> {
+        match (self, seg) {
+            (NodeMut::Table(t), Seg::Key(k)) | (NodeMut::Item(Item::Table(t)), Seg::Key(k)) => t.get_mut(k).map(NodeMut::Item),
+            (NodeMut::Item(Item::Value(Value::InlineTable(t))), Seg::Key(k)) | (NodeMut::Value(Value::InlineTable(t)), Seg::Key(k)) => {
+                t.get_mut(k).map(NodeMut::Value)
+            }
+            (NodeMut::Item(Item::ArrayOfTables(a)), Seg::Index(i)) => a.get_mut(*i).map(NodeMut::Table),
+            (NodeMut::Item(Item::Value(Value::Array(a))), Seg::Index(i)) | (NodeMut::Value(Value::Array(a)), Seg::Index(i)) => {
+                a.get_mut(*i).map(NodeMut::Value)
+            }
+            _ => None,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn apply(text: &str, flag: &str) -> Result<String, OverrideError> {
+        let mut doc: DocumentMut = text.parse().unwrap();
+        Override::parse(flag)?.apply(&mut doc)?;
+        Ok(doc.to_string())
+    }
+
+    #[test]
+    fn sets_values_in_tables_arrays_of_tables_inline_tables_and_arrays() {
+        let text = "[scene]\nseed = 1\n\n[[robot]]\nid = \"a\"\nservo = { bandwidth_hz = 3 }\nq = [1, 2]\n";
+        assert!(apply(text, "scene.seed=7").unwrap().contains("seed = 7"));
+        assert!(apply(text, "robot[0].servo.bandwidth_hz=12.5").unwrap().contains("bandwidth_hz = 12.5"));
+        assert!(apply(text, "robot[0].q[1]=5").unwrap().contains("q = [1,5]") || apply(text, "robot[0].q[1]=5").unwrap().contains("5]"));
+        assert!(apply(text, "scene.name=Hello world").unwrap().contains("name = \"Hello world\""));
+        // Untouched lines keep their place.
+        let out = apply(text, "scene.seed=7").unwrap();
+        assert_eq!(out.lines().nth(4), Some("id = \"a\""));
+    }
+
+    #[test]
+    fn missing_parents_and_bad_indices_name_the_flag() {
+        let text = "[scene]\nseed = 1\n\n[[robot]]\nid = \"a\"\nq = [1, 2]\n";
+        let e = apply(text, "robot[3].id=x").unwrap_err();
+        assert_eq!(e.flag, "robot[3].id=x");
+        assert!(e.message.contains("`robot[3]` does not exist"), "{e}");
+        let e = apply(text, "robot[0].q[9]=1").unwrap_err();
+        assert!(e.message.contains("out of range"), "{e}");
+        assert!(Override::parse("scene.seed").is_err());
+    }
+}

@@ -1,0 +1,296 @@
+//! The scene file as written: plain serde data mirroring the TOML (shared/design.md §5).
+//! Units are in the key names where they are not SI. Unknown keys are collected by the
+//! loader (serde_ignored) and rejected, so a typo is an error, not a silent default.
+
+use serde::{Deserialize, Serialize};
+
+/// A whole scene file.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+pub struct SceneFile {
+    /// `[scene]`: name, timing, seed.
+    pub scene: SceneSection,
+    /// `[[robot]]`: arms from URDF.
+    #[serde(default)]
+    pub robot: Vec<RobotSection>,
+    /// `[[body]]`: tables, boxes, instruments.
+    #[serde(default)]
+    pub body: Vec<BodySection>,
+    /// `[controller]`: the control mode and its plan.
+    #[serde(default)]
+    pub controller: Option<ControllerSection>,
+    /// `[[expect]]`: pass/fail conditions on metrics.
+    #[serde(default)]
+    pub expect: Vec<ExpectSection>,
+}
+
+fn default_physics_hz() -> f64 {
+    1000.0
+}
+fn default_record_hz() -> f64 {
+    50.0
+}
+fn default_true() -> bool {
+    true
+}
+fn default_gravity() -> f64 {
+    -9.81
+}
+
+/// `[scene]`.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+pub struct SceneSection {
+    /// Human-readable name.
+    pub name: String,
+    /// Simulated time (s); must be a whole number of physics steps.
+    pub duration_s: f64,
+    /// Physics rate (Hz). Default 1000.
+    #[serde(default = "default_physics_hz")]
+    pub physics_hz: f64,
+    /// The one seed of every random element. Default 0.
+    #[serde(default)]
+    pub seed: u64,
+    /// Rate of the recording (Hz), when `--record` is given. Default 50.
+    #[serde(default = "default_record_hz")]
+    pub record_hz: f64,
+    /// Whether a floor plane (z = 0) exists. Default true.
+    #[serde(default = "default_true")]
+    pub floor: bool,
+    /// Gravity along world z (m/s²). Default −9.81.
+    #[serde(default = "default_gravity")]
+    pub gravity_z_mps2: f64,
+}
+
+/// A pose: translation (m) then rotation by roll-pitch-yaw (deg), `R(z,yaw)R(y,pitch)R(x,roll)`.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, Default)]
+pub struct PoseSpec {
+    /// Position (m). Default origin.
+    #[serde(default)]
+    pub xyz_m: [f64; 3],
+    /// Roll, pitch, yaw (deg). Default zero.
+    #[serde(default)]
+    pub rpy_deg: [f64; 3],
+}
+
+/// `[[robot]]`.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+pub struct RobotSection {
+    /// Unique id, used by controllers, metrics and the recording.
+    pub id: String,
+    /// URDF file, relative to the scene file.
+    pub urdf: String,
+    /// `world_from_base`. Default identity.
+    #[serde(default)]
+    pub base: PoseSpec,
+    /// Initial joint values (deg; m for prismatic joints). Default all zero.
+    #[serde(default)]
+    pub initial_q_deg: Option<Vec<f64>>,
+    /// Servo model of the joint drives.
+    #[serde(default)]
+    pub servo: ServoSection,
+}
+
+fn default_bandwidth() -> f64 {
+    8.0
+}
+fn default_latency() -> f64 {
+    2.0
+}
+
+/// `servo = { .. }` of a robot: the position-servo model (see `sim::servo::ServoModel`).
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+pub struct ServoSection {
+    /// First-order lag bandwidth (Hz). Default 8.
+    #[serde(default = "default_bandwidth")]
+    pub bandwidth_hz: f64,
+    /// Command latency (ms), rounded up to whole physics steps. Default 2.
+    #[serde(default = "default_latency")]
+    pub latency_ms: f64,
+}
+
+impl Default for ServoSection {
+    fn default() -> Self {
+        Self {
+            bandwidth_hz: default_bandwidth(),
+            latency_ms: default_latency(),
+        }
+    }
+}
+
+/// How a body moves.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum BodyKindSpec {
+    /// Fixed in the room (table, wall).
+    Static,
+    /// Moved by a scripted `motion`; pushes dynamic bodies, is not pushed.
+    Kinematic,
+    /// Moved by physics: gravity and contacts (needs `mass_kg`).
+    Dynamic,
+}
+
+/// Primitive shape kinds.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum ShapeKindSpec {
+    /// Box of full size `size_m`.
+    Box,
+    /// Sphere of `radius_m`.
+    Sphere,
+    /// Capsule along local z: `radius_m`, `length_m` of the cylindrical part.
+    Capsule,
+    /// Cylinder along local z: `radius_m`, `length_m`.
+    Cylinder,
+}
+
+/// `shape = { kind = "box", size_m = [..] }` and the like.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+pub struct ShapeSpec {
+    /// Which primitive.
+    pub kind: ShapeKindSpec,
+    /// Full box size (m), for boxes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub size_m: Option<[f64; 3]>,
+    /// Radius (m), for spheres, capsules, cylinders.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub radius_m: Option<f64>,
+    /// Length along z (m), for capsules (cylindrical part) and cylinders.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub length_m: Option<f64>,
+}
+
+fn default_friction() -> f64 {
+    0.5
+}
+
+/// `[[body]]`.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+pub struct BodySection {
+    /// Unique id.
+    pub id: String,
+    /// static, kinematic or dynamic.
+    pub kind: BodyKindSpec,
+    /// Geometry.
+    pub shape: ShapeSpec,
+    /// Initial `world_from_body`.
+    #[serde(default)]
+    pub pose: PoseSpec,
+    /// Mass (kg), dynamic bodies only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mass_kg: Option<f64>,
+    /// Coulomb friction coefficient. Default 0.5.
+    #[serde(default = "default_friction")]
+    pub friction: f64,
+    /// Scripted motion, kinematic bodies only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub motion: Option<MotionSpec>,
+}
+
+/// Motion kinds of kinematic bodies.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum MotionKindSpec {
+    /// `pose + axis · amplitude · sin(2π t / period + phase)`.
+    Sinusoid,
+    /// Piecewise-linear through timed poses (rotation by slerp).
+    Waypoints,
+}
+
+/// `motion = { .. }` of a kinematic body.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+pub struct MotionSpec {
+    /// sinusoid or waypoints.
+    pub kind: MotionKindSpec,
+    /// Sinusoid direction (world, normalised). Sinusoid only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub axis: Option<[f64; 3]>,
+    /// Sinusoid amplitude (m).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub amplitude_m: Option<f64>,
+    /// Sinusoid period (s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub period_s: Option<f64>,
+    /// Sinusoid phase (deg). Default 0.
+    #[serde(default)]
+    pub phase_deg: f64,
+    /// Waypoints: timed poses (world). Waypoints only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub points: Option<Vec<MotionPoint>>,
+    /// Seeded random delay of the whole motion, uniform in [0, jitter_start_s] (s). Default 0.
+    #[serde(default)]
+    pub jitter_start_s: f64,
+    /// Seeded random offset of each waypoint position, uniform in ±jitter_m per axis (m). Default 0.
+    #[serde(default)]
+    pub jitter_m: f64,
+}
+
+/// One timed pose of a waypoint motion.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+pub struct MotionPoint {
+    /// Time (s) from the start of the run (before jitter).
+    pub t_s: f64,
+    /// Position (m).
+    pub xyz_m: [f64; 3],
+    /// Orientation (deg). Default zero.
+    #[serde(default)]
+    pub rpy_deg: [f64; 3],
+}
+
+/// Control modes.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum ControlModeSpec {
+    /// Timed joint waypoints per robot, cubic interpolation (book Ex. 4.8).
+    JointTrajectory,
+}
+
+fn default_control_hz() -> f64 {
+    250.0
+}
+
+/// `[controller]`.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+pub struct ControllerSection {
+    /// The control mode.
+    pub mode: ControlModeSpec,
+    /// Control rate (Hz). Default 250.
+    #[serde(default = "default_control_hz")]
+    pub rate_hz: f64,
+    /// `[[controller.trajectory]]`: one joint plan per robot (joint_trajectory mode).
+    #[serde(default)]
+    pub trajectory: Vec<TrajectorySection>,
+}
+
+/// One robot's joint plan.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+pub struct TrajectorySection {
+    /// Robot id.
+    pub robot: String,
+    /// Timed joint waypoints.
+    pub waypoints: Vec<WaypointSpec>,
+}
+
+/// A timed joint waypoint.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+pub struct WaypointSpec {
+    /// Arrival time (s).
+    pub t_s: f64,
+    /// Joint values (deg; m for prismatic joints).
+    pub q_deg: Vec<f64>,
+    /// Time to stay at the waypoint (s). With hold_s > 0 the arm stops here, and its settled
+    /// joint error is measured at the end of the hold. Default 0 (pass through).
+    #[serde(default)]
+    pub hold_s: f64,
+}
+
+/// `[[expect]]`: `min ≤ metric ≤ max`.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+pub struct ExpectSection {
+    /// Metric name as listed in the report.
+    pub metric: String,
+    /// Lower bound (inclusive).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min: Option<f64>,
+    /// Upper bound (inclusive).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max: Option<f64>,
+}

@@ -1,0 +1,294 @@
+use nalgebra::Isometry3;
+use rapier3d::prelude::*;
+
+use crate::math::fnv1a64;
+use crate::sim::convert::{from_rapier, to_rapier};
+use crate::sim::shape::{PlacedShape, Shape};
+use crate::sim::urdf::RobotDescription;
+
+/// Engine parameters (style.md §1.3).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SimParams {
+    /// Physics rate (Hz); dt = 1 / physics_hz.
+    pub physics_hz: f64,
+    /// Gravity along world z (m/s², negative = down).
+    pub gravity_z_mps2: f64,
+}
+
+/// Distance (m) at or below which two colliders count as touching. rapier's solver stops a
+/// pushed dynamic body a hair before zero distance (speculative contacts), so zero would
+/// miss every push; 1 mm is rapier's allowed linear error at length_unit = 1 m.
+pub const CONTACT_DISTANCE_M: f32 = 1e-3;
+
+impl SimParams {
+    /// Step length (s).
+    pub fn dt_s(&self) -> f64 {
+        1.0 / self.physics_hz
+    }
+}
+
+/// What a collider belongs to, stored in its `user_data`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Entity {
+    /// Link `link` of robot `robot` (indices in scene order and in the robot's link list).
+    RobotLink {
+        /// Robot index.
+        robot: usize,
+        /// Link index.
+        link: usize,
+    },
+    /// Scene body `index`.
+    Body(usize),
+    /// The floor plane.
+    Floor,
+}
+
+impl Entity {
+    fn encode(self) -> u128 {
+        match self {
+            Entity::RobotLink { robot, link } => (1u128 << 64) | ((robot as u128) << 32) | link as u128,
+            Entity::Body(i) => (2u128 << 64) | i as u128,
+            Entity::Floor => 3u128 << 64,
+        }
+    }
+
+    fn decode(v: u128) -> Option<Self> {
+        let lo = (v & 0xffff_ffff) as usize;
+        let mid = ((v >> 32) & 0xffff_ffff) as usize;
+        match v >> 64 {
+            1 => Some(Entity::RobotLink { robot: mid, link: lo }),
+            2 => Some(Entity::Body(lo)),
+            3 => Some(Entity::Floor),
+            _ => None,
+        }
+    }
+}
+
+/// A touching pair found after a step: a robot link and what it touches.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub struct Contact {
+    /// The robot link.
+    pub robot: usize,
+    /// Its link index.
+    pub link: usize,
+    /// What it touches (another robot's link, a body or the floor).
+    pub other: Entity,
+}
+
+struct RobotBodies {
+    links: Vec<Option<RigidBodyHandle>>,
+    colliders: Vec<(ColliderHandle, usize)>,
+}
+
+/// The rapier world and the map from medrob entities to rapier handles.
+pub struct World {
+    physics: PhysicsWorld,
+    robots: Vec<RobotBodies>,
+    bodies: Vec<RigidBodyHandle>,
+}
+
+/// Interaction groups: the floor, scene bodies, then one group per robot so that a robot's
+/// own links (which overlap at every joint) never pair with each other.
+const FLOOR_GROUP: Group = Group::GROUP_1;
+const BODY_GROUP: Group = Group::GROUP_2;
+/// Robots beyond this many share the last group and do not see each other's contacts.
+pub const MAX_SEPARATE_ROBOTS: usize = 30;
+
+fn robot_group(robot: usize) -> Group {
+    Group::from_bits_truncate(1 << (2 + robot.min(MAX_SEPARATE_ROBOTS - 1)))
+}
+
+fn collider_builder(shape: &Shape) -> ColliderBuilder {
+    match *shape {
+        Shape::Box { half_extents_m: h } => ColliderBuilder::cuboid(h[0] as f32, h[1] as f32, h[2] as f32),
+        Shape::Sphere { radius_m } => ColliderBuilder::ball(radius_m as f32),
+        Shape::Capsule { half_length_m, radius_m } => ColliderBuilder::capsule_z(half_length_m as f32, radius_m as f32),
+        Shape::Cylinder { half_length_m, radius_m } => {
+            // rapier's cylinders run along y; URDF's along z.
+            let y_to_z = Isometry3::rotation(nalgebra::Vector3::x() * std::f64::consts::FRAC_PI_2);
+            ColliderBuilder::cylinder(half_length_m as f32, radius_m as f32).position(to_rapier(&y_to_z))
+        }
+    }
+}
+
+fn placed_collider(ps: &PlacedShape) -> ColliderBuilder {
+    // Compose the shape's own offset (cylinders) with its placement in the body.
+    let b = collider_builder(&ps.shape);
+    let offset = from_rapier(&b.position);
+    b.position(to_rapier(&(ps.body_from_shape * offset)))
+}
+
+impl World {
+    /// An empty world: Z up, gravity along −z, fixed step 1 / physics_hz.
+    pub fn new(params: SimParams) -> Self {
+        let mut physics = PhysicsWorld::new();
+        physics.gravity = Vector::new(0.0, 0.0, params.gravity_z_mps2 as f32);
+        physics.integration_parameters.dt = params.dt_s() as f32;
+        Self {
+            physics,
+            robots: Vec::new(),
+            bodies: Vec::new(),
+        }
+    }
+
+    /// Adds the floor: a static half-space z ≤ 0.
+    pub fn add_floor(&mut self) {
+        let h = self.physics.bodies.insert(RigidBodyBuilder::fixed());
+        let c = ColliderBuilder::new(SharedShape::halfspace(Vector::Z))
+            .collision_groups(InteractionGroups::new(FLOOR_GROUP, Group::ALL, InteractionTestMode::And))
+            .user_data(Entity::Floor.encode());
+        self.physics.colliders.insert_with_parent(c, h, &mut self.physics.bodies);
+    }
+
+    /// Adds a robot whose links sit at `world_from_links`; returns its index. Each link with
+    /// collision shapes becomes a kinematic body; its colliders report contacts with
+    /// everything but the robot's own links (and, for the root link, the floor it stands on).
+    pub fn add_robot(&mut self, desc: &RobotDescription, world_from_links: &[Isometry3<f64>]) -> usize {
+        let index = self.robots.len();
+        let own = robot_group(index);
+        let mut links = Vec::with_capacity(desc.link_shapes.len());
+        let mut colliders = Vec::new();
+        for (li, shapes) in desc.link_shapes.iter().enumerate() {
+            if shapes.is_empty() {
+                links.push(None);
+                continue;
+            }
+            let body = RigidBodyBuilder::kinematic_position_based().pose(to_rapier(&world_from_links[li]));
+            let h = self.physics.bodies.insert(body);
+            let mut filter = Group::ALL & !own;
+            if li == desc.root {
+                filter &= !FLOOR_GROUP;
+            }
+            for ps in shapes {
+                let c = placed_collider(ps)
+                    .collision_groups(InteractionGroups::new(own, filter, InteractionTestMode::And))
+                    .active_collision_types(ActiveCollisionTypes::all())
+                    .user_data(Entity::RobotLink { robot: index, link: li }.encode());
+                let ch = self.physics.colliders.insert_with_parent(c, h, &mut self.physics.bodies);
+                colliders.push((ch, li));
+            }
+            links.push(Some(h));
+        }
+        self.robots.push(RobotBodies { links, colliders });
+        index
+    }
+
+    /// Adds a scene body; returns its index. `mass_kg` makes it dynamic; `kinematic` makes it
+    /// follow [`Self::set_body_next_pose`]; neither makes it static.
+    pub fn add_body(
+        &mut self,
+        shape: &Shape,
+        world_from_body: &Isometry3<f64>,
+        kinematic: bool,
+        mass_kg: Option<f64>,
+        friction: f64,
+    ) -> usize {
+        let index = self.bodies.len();
+        let builder = match (kinematic, mass_kg) {
+            (true, _) => RigidBodyBuilder::kinematic_position_based(),
+            (false, Some(_)) => RigidBodyBuilder::dynamic().can_sleep(false),
+            (false, None) => RigidBodyBuilder::fixed(),
+        };
+        let h = self.physics.bodies.insert(builder.pose(to_rapier(world_from_body)));
+        let mut c = collider_builder(shape)
+            .friction(friction as f32)
+            .collision_groups(InteractionGroups::new(BODY_GROUP, Group::ALL, InteractionTestMode::And))
+            .user_data(Entity::Body(index).encode());
+        if let Some(m) = mass_kg {
+            c = c.mass(m as f32);
+        }
+        self.physics.colliders.insert_with_parent(c, h, &mut self.physics.bodies);
+        self.bodies.push(h);
+        index
+    }
+
+    /// Sets where the links of `robot` will be after the next step (kinematic bodies; rapier
+    /// infers their velocity, so they push dynamic bodies).
+    pub fn set_robot_next_poses(&mut self, robot: usize, world_from_links: &[Isometry3<f64>]) {
+        for (li, h) in self.robots[robot].links.iter().enumerate() {
+            if let Some(h) = h {
+                if let Some(b) = self.physics.bodies.get_mut(*h) {
+                    b.set_next_kinematic_position(to_rapier(&world_from_links[li]));
+                }
+            }
+        }
+    }
+
+    /// Sets where kinematic body `index` will be after the next step.
+    pub fn set_body_next_pose(&mut self, index: usize, world_from_body: &Isometry3<f64>) {
+        if let Some(b) = self.physics.bodies.get_mut(self.bodies[index]) {
+            b.set_next_kinematic_position(to_rapier(world_from_body));
+        }
+    }
+
+    /// Current pose of scene body `index`.
+    pub fn body_pose(&self, index: usize) -> Isometry3<f64> {
+        self.physics
+            .bodies
+            .get(self.bodies[index])
+            .map(|b| from_rapier(b.position()))
+            .unwrap_or_else(Isometry3::identity)
+    }
+
+    /// Current pose of link `link` of `robot`, if it has a body (links without collision
+    /// shapes have none).
+    pub fn link_pose(&self, robot: usize, link: usize) -> Option<Isometry3<f64>> {
+        let h = self.robots.get(robot)?.links.get(link)?.as_ref()?;
+        self.physics.bodies.get(*h).map(|b| from_rapier(b.position()))
+    }
+
+    /// Advances the physics by one step.
+    pub fn step(&mut self) {
+        self.physics.step();
+    }
+
+    /// True when rapier quarantined a body with non-finite numbers.
+    pub fn has_non_finite(&self) -> bool {
+        !self.physics.quarantine().is_empty()
+    }
+
+    /// Robot links touching something (distance ≤ [`CONTACT_DISTANCE_M`]) after the last
+    /// step, sorted, one entry per (robot, link, other). rapier keeps predicted contacts up
+    /// to its prediction distance in its manifolds; only points this close count here.
+    pub fn contacts_into(&self, out: &mut Vec<Contact>) {
+        out.clear();
+        for (robot, rb) in self.robots.iter().enumerate() {
+            for &(ch, link) in &rb.colliders {
+                let Some(c1) = self.physics.colliders.get(ch) else { continue };
+                for pair in self.physics.narrow_phase.contact_pairs_with(ch) {
+                    let other_h = if pair.collider1 == ch { pair.collider2 } else { pair.collider1 };
+                    let Some(c2) = self.physics.colliders.get(other_h) else { continue };
+                    // rapier recycles manifolds of pairs that barely move relative to each
+                    // other (a link pushing a body), so their stored distances can be stale;
+                    // the exact distance of the two shapes is cheap for primitives.
+                    let touching = match rapier3d::parry::query::distance(c1.position(), c1.shape(), c2.position(), c2.shape()) {
+                        Ok(d) => d.distance <= CONTACT_DISTANCE_M,
+                        Err(_) => pair
+                            .manifolds()
+                            .iter()
+                            .any(|m| m.points.iter().any(|p| p.dist <= CONTACT_DISTANCE_M)),
+                    };
+                    if !touching {
+                        continue;
+                    }
+                    let Some(other) = Entity::decode(c2.user_data) else { continue };
+                    out.push(Contact { robot, link, other });
+                }
+            }
+        }
+        out.sort();
+        out.dedup();
+    }
+
+    /// A stable 64-bit digest of every body pose (bitwise), for determinism checks.
+    pub fn digest(&self) -> u64 {
+        let mut bytes = Vec::with_capacity(self.physics.bodies.len() * 28);
+        for (_, b) in self.physics.bodies.iter() {
+            let p = b.position();
+            for v in [p.translation.x, p.translation.y, p.translation.z, p.rotation.x, p.rotation.y, p.rotation.z, p.rotation.w] {
+                bytes.extend_from_slice(&v.to_bits().to_le_bytes());
+            }
+        }
+        fnv1a64(&bytes)
+    }
+}
