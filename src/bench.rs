@@ -71,7 +71,17 @@ pub fn core(scene_path: &Path, repeats: usize) -> Result<CoreBench, BenchError> 
     let (mut off, mut on) = (Vec::new(), Vec::new());
     for _ in 0..repeats {
         off.push(run(&model, &RunOptions::default())?.performance.wall_time_s);
-        on.push(run(&model, &RunOptions { record: Some(rrd.clone()), progress: false })?.performance.wall_time_s);
+        on.push(
+            run(
+                &model,
+                &RunOptions {
+                    record: Some(rrd.clone()),
+                    progress: false,
+                },
+            )?
+            .performance
+            .wall_time_s,
+        );
     }
     let _ = std::fs::remove_file(&rrd);
     let (t_off, t_on) = (median(off), median(on));

@@ -105,8 +105,15 @@ mod tests {
 
     #[test]
     fn count_matches_cursor() {
-        for (rate, hz, last) in [(50.0, 1000.0, 10_000), (30.0, 1000.0, 4321), (7.0, 240.0, 999)] {
-            assert_eq!(Schedule::new(rate, hz).count_through(last), due_ticks(rate, hz, last).len() as u64);
+        for (rate, hz, last) in [
+            (50.0, 1000.0, 10_000),
+            (30.0, 1000.0, 4321),
+            (7.0, 240.0, 999),
+        ] {
+            assert_eq!(
+                Schedule::new(rate, hz).count_through(last),
+                due_ticks(rate, hz, last).len() as u64
+            );
         }
     }
 }

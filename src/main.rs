@@ -11,7 +11,11 @@ use medrob::run::{RunOptions, run};
 use medrob::scene;
 
 #[derive(Parser)]
-#[command(name = "medrob", version, about = "Physics-simulated surgical robotics testbed: run scene files headless, check expectations, record to rerun")]
+#[command(
+    name = "medrob",
+    version,
+    about = "Physics-simulated surgical robotics testbed: run scene files headless, check expectations, record to rerun"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -105,16 +109,27 @@ fn describe(model: &Model) -> String {
         ));
     }
     for b in &model.bodies {
-        s.push_str(&format!("\n  body {}: {:?}", b.id, b.kind).replace("Kinematic(", "kinematic (").as_str());
+        s.push_str(
+            &format!("\n  body {}: {:?}", b.id, b.kind)
+                .replace("Kinematic(", "kinematic (")
+                .as_str(),
+        );
     }
     s.push_str(&format!("\n  {} expectation(s)", model.expectations.len()));
     s
 }
 
 fn check_output_path(p: &Path) -> Result<(), String> {
-    let parent = p.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let parent = p
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     if !parent.is_dir() {
-        return Err(format!("{}: the folder {} does not exist", p.display(), parent.display()));
+        return Err(format!(
+            "{}: the folder {} does not exist",
+            p.display(),
+            parent.display()
+        ));
     }
     Ok(())
 }
@@ -129,7 +144,13 @@ fn main() -> ExitCode {
         }
     };
     match cli.command {
-        Command::Run { scene, record, report, set, quiet } => {
+        Command::Run {
+            scene,
+            record,
+            report,
+            set,
+            quiet,
+        } => {
             for p in record.iter().chain(report.iter()) {
                 if let Err(m) = check_output_path(p) {
                     return bad_input(m);
@@ -139,7 +160,13 @@ fn main() -> ExitCode {
                 Ok(m) => m,
                 Err(e) => return bad_input(e),
             };
-            let result = match run(&model, &RunOptions { record, progress: !quiet }) {
+            let result = match run(
+                &model,
+                &RunOptions {
+                    record,
+                    progress: !quiet,
+                },
+            ) {
                 Ok(r) => r,
                 Err(e) => return bad_input(e),
             };
@@ -153,7 +180,11 @@ fn main() -> ExitCode {
             }
             ExitCode::from(result.exit_code())
         }
-        Command::Validate { scene, set, print_resolved } => match scene::load(&scene, &set) {
+        Command::Validate {
+            scene,
+            set,
+            print_resolved,
+        } => match scene::load(&scene, &set) {
             Ok(model) => {
                 println!("ok: {}", describe(&model));
                 if print_resolved {
@@ -211,7 +242,11 @@ fn list(scenes: &Path, robots: &Path) -> ExitCode {
             }
             Err(e) => {
                 any_bad = true;
-                println!("  {:32} INVALID: {}", f.display(), e.to_string().lines().next().unwrap_or(""));
+                println!(
+                    "  {:32} INVALID: {}",
+                    f.display(),
+                    e.to_string().lines().next().unwrap_or("")
+                );
             }
         }
     }
@@ -220,7 +255,12 @@ fn list(scenes: &Path, robots: &Path) -> ExitCode {
         Ok(files) => {
             for f in files {
                 match medrob::sim::urdf::RobotDescription::from_file(&f) {
-                    Ok(d) => println!("  {:32} {} joints: {}", f.display(), d.dof(), d.joint_names.join(", ")),
+                    Ok(d) => println!(
+                        "  {:32} {} joints: {}",
+                        f.display(),
+                        d.dof(),
+                        d.joint_names.join(", ")
+                    ),
                     Err(e) => {
                         any_bad = true;
                         println!("  {:32} INVALID: {}", f.display(), e.message);
@@ -232,5 +272,9 @@ fn list(scenes: &Path, robots: &Path) -> ExitCode {
     }
     println!("controller modes: joint_trajectory");
     println!("body kinds: static, kinematic (motion: sinusoid, waypoints), dynamic");
-    if any_bad { ExitCode::from(2) } else { ExitCode::SUCCESS }
+    if any_bad {
+        ExitCode::from(2)
+    } else {
+        ExitCode::SUCCESS
+    }
 }

@@ -99,7 +99,7 @@ impl Metrics {
                     settle_ticks: plan
                         .settle_checks
                         .iter()
-                        .map(|c| ((c.t_s * hz - 1e-9).ceil().max(0.0) as Tick).min(model.n_ticks))
+                        .map(|c| (c.t_s * hz - 1e-9).ceil().max(0.0) as Tick)
                         .collect(),
                     settled: vec![f64::NAN; plan.settle_checks.len()],
                     contacts: 0,
@@ -151,7 +151,8 @@ impl Metrics {
                 m.max_abs[j] = m.max_abs[j].max(e);
                 m.sum_sq += e * e;
                 if tick > 0 {
-                    m.ref_speed_max[j] = m.ref_speed_max[j].max((m.ref_now[j] - m.ref_prev[j]).abs() / dt);
+                    m.ref_speed_max[j] =
+                        m.ref_speed_max[j].max((m.ref_now[j] - m.ref_prev[j]).abs() / dt);
                 }
             }
             m.samples += q.len() as u64;
@@ -163,7 +164,11 @@ impl Metrics {
             m.flange_prev = flange;
             for (k, check) in plan.settle_checks.iter().enumerate() {
                 if m.settle_ticks[k] == tick {
-                    m.settled[k] = q.iter().zip(&check.q).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+                    m.settled[k] = q
+                        .iter()
+                        .zip(&check.q)
+                        .map(|(a, b)| (a - b).abs())
+                        .fold(0.0, f64::max);
                 }
             }
         }
@@ -174,29 +179,55 @@ impl Metrics {
             self.pairs_now.push(match c.other {
                 Entity::Body(b) => PairKey::RobotBody(c.robot, b),
                 Entity::Floor => PairKey::RobotFloor(c.robot),
-                Entity::RobotLink { robot, .. } => PairKey::RobotRobot(c.robot.min(robot), c.robot.max(robot)),
+                Entity::RobotLink { robot, .. } => {
+                    PairKey::RobotRobot(c.robot.min(robot), c.robot.max(robot))
+                }
             });
         }
         self.pairs_now.sort();
         self.pairs_now.dedup();
-        if self.pairs_now.iter().any(|p| !matches!(p, PairKey::RobotRobot(..))) {
+        if self
+            .pairs_now
+            .iter()
+            .any(|p| !matches!(p, PairKey::RobotRobot(..)))
+        {
             self.contact_ticks_robot_body += 1;
         }
-        let started: Vec<PairKey> = self.pairs_now.iter().filter(|p| self.pairs_prev.binary_search(p).is_err()).cloned().collect();
+        let started: Vec<PairKey> = self
+            .pairs_now
+            .iter()
+            .filter(|p| self.pairs_prev.binary_search(p).is_err())
+            .cloned()
+            .collect();
         for p in started {
             let (msg, robots): (String, Vec<usize>) = match p {
                 PairKey::RobotBody(r, b) => {
                     self.contacts_robot_body += 1;
                     self.body_contacts[b] += 1;
-                    (format!("robot `{}` touches body `{}`", model.robots[r].id, model.bodies[b].id), vec![r])
+                    (
+                        format!(
+                            "robot `{}` touches body `{}`",
+                            model.robots[r].id, model.bodies[b].id
+                        ),
+                        vec![r],
+                    )
                 }
                 PairKey::RobotFloor(r) => {
                     self.contacts_robot_body += 1;
-                    (format!("robot `{}` touches the floor", model.robots[r].id), vec![r])
+                    (
+                        format!("robot `{}` touches the floor", model.robots[r].id),
+                        vec![r],
+                    )
                 }
                 PairKey::RobotRobot(a, b) => {
                     self.contacts_robot_robot += 1;
-                    (format!("robot `{}` touches robot `{}`", model.robots[a].id, model.robots[b].id), vec![])
+                    (
+                        format!(
+                            "robot `{}` touches robot `{}`",
+                            model.robots[a].id, model.robots[b].id
+                        ),
+                        vec![],
+                    )
                 }
             };
             for r in robots {
@@ -206,7 +237,12 @@ impl Metrics {
         }
         std::mem::swap(&mut self.pairs_prev, &mut self.pairs_now);
         if sim.last_report().non_finite {
-            self.event(tick, dt, "non_finite", "rapier quarantined a body with non-finite numbers; the run stops".into());
+            self.event(
+                tick,
+                dt,
+                "non_finite",
+                "rapier quarantined a body with non-finite numbers; the run stops".into(),
+            );
         }
     }
 
@@ -229,25 +265,58 @@ impl Metrics {
     pub fn finish(self, sim: &Simulation<'_>, completed: bool) -> Simulated {
         let model = sim.model();
         let mut out = BTreeMap::new();
-        out.insert("run_completed".to_string(), if completed { 1.0 } else { 0.0 });
-        out.insert("contacts_robot_body".into(), self.contacts_robot_body as f64);
-        out.insert("contacts_robot_robot".into(), self.contacts_robot_robot as f64);
-        out.insert("contact_time_robot_body_s".into(), self.contact_ticks_robot_body as f64 * model.sim.dt_s());
+        out.insert(
+            "run_completed".to_string(),
+            if completed { 1.0 } else { 0.0 },
+        );
+        out.insert(
+            "contacts_robot_body".into(),
+            self.contacts_robot_body as f64,
+        );
+        out.insert(
+            "contacts_robot_robot".into(),
+            self.contacts_robot_robot as f64,
+        );
+        out.insert(
+            "contact_time_robot_body_s".into(),
+            self.contact_ticks_robot_body as f64 * model.sim.dt_s(),
+        );
         let ControlMode::JointTrajectory { plans } = &model.controller.mode;
         for (i, (r, plan)) in model.robots.iter().zip(plans).enumerate() {
             let m = &self.robots[i];
             let id = &r.id;
-            let bound = r.servo.tracking_bound(&m.ref_speed_max, model.controller.schedule.period_ticks() * model.sim.dt_s());
+            let bound = r.servo.tracking_bound(
+                &m.ref_speed_max,
+                model.controller.schedule.period_ticks() * model.sim.dt_s(),
+            );
             let ratio = m
                 .max_abs
                 .iter()
                 .zip(&bound)
-                .map(|(e, b)| if *b > 0.0 { e / b } else if *e > 1e-12 { f64::INFINITY } else { 0.0 })
+                .map(|(e, b)| {
+                    if *b > 0.0 {
+                        e / b
+                    } else if *e > 1e-12 {
+                        f64::INFINITY
+                    } else {
+                        0.0
+                    }
+                })
                 .fold(0.0, f64::max);
-            let rms = if m.samples > 0 { (m.sum_sq / m.samples as f64).sqrt() } else { 0.0 };
+            let rms = if m.samples > 0 {
+                (m.sum_sq / m.samples as f64).sqrt()
+            } else {
+                0.0
+            };
             out.insert(format!("{id}.tracking_error_rms_rad"), rms);
-            out.insert(format!("{id}.tracking_error_max_rad"), m.max_abs.iter().copied().fold(0.0, f64::max));
-            out.insert(format!("{id}.tracking_error_bound_rad"), bound.iter().copied().fold(0.0, f64::max));
+            out.insert(
+                format!("{id}.tracking_error_max_rad"),
+                m.max_abs.iter().copied().fold(0.0, f64::max),
+            );
+            out.insert(
+                format!("{id}.tracking_error_bound_rad"),
+                bound.iter().copied().fold(0.0, f64::max),
+            );
             out.insert(format!("{id}.tracking_error_bound_ratio"), ratio);
             let settled_max = if m.settled.iter().any(|v| v.is_nan()) {
                 f64::NAN
@@ -259,18 +328,27 @@ impl Metrics {
                 out.insert(format!("{id}.settled_joint_error_{}_rad", c.label), *v);
             }
             out.insert(format!("{id}.flange_path_length_m"), m.path_length_m);
-            out.insert(format!("{id}.saturated_ticks"), sim.state().servos[i].saturated_ticks as f64);
+            out.insert(
+                format!("{id}.saturated_ticks"),
+                sim.state().servos[i].saturated_ticks as f64,
+            );
             out.insert(format!("{id}.contacts_robot_body"), m.contacts as f64);
         }
         for (i, b) in model.bodies.iter().enumerate() {
-            out.insert(format!("{}.robot_contacts", b.id), self.body_contacts[i] as f64);
+            out.insert(
+                format!("{}.robot_contacts", b.id),
+                self.body_contacts[i] as f64,
+            );
             if !matches!(b.kind, BodyKind::Static) {
                 let start = match &b.kind {
                     BodyKind::Kinematic(m) => m.pose_at(&b.world_from_body, 0.0),
                     _ => b.world_from_body,
                 };
                 let now = sim.world().body_pose(i);
-                out.insert(format!("{}.displacement_m", b.id), (now.translation.vector - start.translation.vector).norm());
+                out.insert(
+                    format!("{}.displacement_m", b.id),
+                    (now.translation.vector - start.translation.vector).norm(),
+                );
             }
         }
         Simulated {

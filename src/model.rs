@@ -116,7 +116,9 @@ impl BodyMotion {
                 Translation3::from(axis.into_inner() * (amplitude_m * s)) * initial
             }
             BodyMotion::Waypoints { points } => {
-                let Some(first) = points.first() else { return *initial };
+                let Some(first) = points.first() else {
+                    return *initial;
+                };
                 if t_s <= first.0 {
                     return first.1;
                 }
@@ -183,6 +185,7 @@ pub struct SettleCheck {
     /// Label used in metric names (`wp2`: waypoint index 2).
     pub label: String,
     /// When it is checked (s): end of the hold, or the end of the run for the last waypoint.
+    /// A check after the end of the run is not measured (the metric is null).
     pub t_s: f64,
     /// The waypoint (rad / m).
     pub q: Vec<f64>,

@@ -11,7 +11,9 @@
 use std::path::{Path, PathBuf};
 
 use nalgebra::Isometry3;
-use rerun::blueprint::{Blueprint, ContainerLike, Horizontal, Spatial3DView, Tabs, TimeSeriesView, Vertical};
+use rerun::blueprint::{
+    Blueprint, ContainerLike, Horizontal, Spatial3DView, Tabs, TimeSeriesView, Vertical,
+};
 use rerun::{RecordingStream, TimeColumn};
 
 use crate::metrics::{Metrics, Simulated};
@@ -41,7 +43,8 @@ impl PoseTrack {
         let t = p.translation.vector;
         let q = p.rotation.quaternion();
         self.translations.push([t.x as f32, t.y as f32, t.z as f32]);
-        self.rotations_xyzw.push([q.i as f32, q.j as f32, q.k as f32, q.w as f32]);
+        self.rotations_xyzw
+            .push([q.i as f32, q.j as f32, q.k as f32, q.w as f32]);
     }
 }
 
@@ -78,24 +81,39 @@ fn err(path: &Path, e: impl std::fmt::Display) -> RecordError {
 
 fn blueprint(model: &Model) -> Blueprint {
     let mut plots: Vec<ContainerLike> = vec![
-        TimeSeriesView::new("Joint tracking error (rad)").with_origin("metrics/tracking_error_rad").into(),
-        TimeSeriesView::new("Robot–body contacts").with_origin("metrics/contacts_robot_body").into(),
+        TimeSeriesView::new("Joint tracking error (rad)")
+            .with_origin("metrics/tracking_error_rad")
+            .into(),
+        TimeSeriesView::new("Robot–body contacts")
+            .with_origin("metrics/contacts_robot_body")
+            .into(),
     ];
     if !model.robots.is_empty() {
         let tabs: Vec<ContainerLike> = model
             .robots
             .iter()
-            .map(|r| TimeSeriesView::new(format!("{} joints (rad)", r.id)).with_origin(format!("metrics/joints/{}", r.id)).into())
+            .map(|r| {
+                TimeSeriesView::new(format!("{} joints (rad)", r.id))
+                    .with_origin(format!("metrics/joints/{}", r.id))
+                    .into()
+            })
             .collect();
         plots.push(Tabs::new(tabs).into());
     }
     Blueprint::new(Horizontal::new([
-        Spatial3DView::new("Operating room").with_origin("world").into(),
+        Spatial3DView::new("Operating room")
+            .with_origin("world")
+            .into(),
         Vertical::new(plots).into(),
     ]))
 }
 
-fn log_shape(rec: &RecordingStream, entity: &str, ps: &PlacedShape, color: [u8; 4]) -> rerun::RecordingStreamResult<()> {
+fn log_shape(
+    rec: &RecordingStream,
+    entity: &str,
+    ps: &PlacedShape,
+    color: [u8; 4],
+) -> rerun::RecordingStreamResult<()> {
     let t = ps.body_from_shape.translation.vector;
     let q = ps.body_from_shape.rotation.quaternion();
     rec.log_static(
@@ -118,17 +136,29 @@ fn log_shape(rec: &RecordingStream, entity: &str, ps: &PlacedShape, color: [u8; 
                 .with_colors([color])
                 .with_fill_mode(rerun::FillMode::Solid),
         ),
-        Shape::Capsule { half_length_m, radius_m } => rec.log_static(
+        Shape::Capsule {
+            half_length_m,
+            radius_m,
+        } => rec.log_static(
             entity,
-            &rerun::Capsules3D::from_lengths_and_radii([2.0 * half_length_m as f32], [radius_m as f32])
-                .with_translations([[0.0, 0.0, -(half_length_m as f32)]])
-                .with_colors([color]),
+            &rerun::Capsules3D::from_lengths_and_radii(
+                [2.0 * half_length_m as f32],
+                [radius_m as f32],
+            )
+            .with_translations([[0.0, 0.0, -(half_length_m as f32)]])
+            .with_colors([color]),
         ),
-        Shape::Cylinder { half_length_m, radius_m } => rec.log_static(
+        Shape::Cylinder {
+            half_length_m,
+            radius_m,
+        } => rec.log_static(
             entity,
-            &rerun::Cylinders3D::from_lengths_and_radii([2.0 * half_length_m as f32], [radius_m as f32])
-                .with_colors([color])
-                .with_fill_mode(rerun::FillMode::Solid),
+            &rerun::Cylinders3D::from_lengths_and_radii(
+                [2.0 * half_length_m as f32],
+                [radius_m as f32],
+            )
+            .with_colors([color])
+            .with_fill_mode(rerun::FillMode::Solid),
         ),
     }
 }
@@ -137,17 +167,25 @@ impl Recorder {
     /// Opens `path` and logs the static parts: view coordinates, blueprint, geometry.
     pub fn create(model: &Model, path: &Path) -> Result<Self, RecordError> {
         let rec = rerun::RecordingStreamBuilder::new("medrob")
-            .recording_id(format!("{}-{:016x}-seed{}", model.name.replace(' ', "_"), model.scene_hash, model.seed))
+            .recording_id(format!(
+                "{}-{:016x}-seed{}",
+                model.name.replace(' ', "_"),
+                model.scene_hash,
+                model.seed
+            ))
             .with_blueprint(blueprint(model))
             .save(path)
             .map_err(|e| err(path, e))?;
         rec.set_log_time_enabled(false);
         let e = |x| err(path, x);
-        rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP()).map_err(e)?;
+        rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())
+            .map_err(e)?;
         if model.floor {
             let floor = PlacedShape {
                 body_from_shape: Isometry3::translation(0.0, 0.0, -0.005),
-                shape: Shape::Box { half_extents_m: [2.5, 2.5, 0.005] },
+                shape: Shape::Box {
+                    half_extents_m: [2.5, 2.5, 0.005],
+                },
             };
             log_shape(&rec, "world/floor", &floor, [90, 90, 95, 255]).map_err(e)?;
         }
@@ -161,9 +199,16 @@ impl Recorder {
             for (li, name) in d.tree.links.iter().enumerate() {
                 let entity = format!("world/robots/{}/{}", r.id, name);
                 for (k, ps) in d.link_shapes[li].iter().enumerate() {
-                    log_shape(&rec, &format!("{entity}/collision_{k}"), ps, ROBOT_COLOR).map_err(e)?;
+                    log_shape(&rec, &format!("{entity}/collision_{k}"), ps, ROBOT_COLOR)
+                        .map_err(e)?;
                 }
-                tracks.push((li, PoseTrack { entity, ..PoseTrack::default() }));
+                tracks.push((
+                    li,
+                    PoseTrack {
+                        entity,
+                        ..PoseTrack::default()
+                    },
+                ));
             }
             links.push(tracks);
             flange_paths.push(Vec::new());
@@ -176,8 +221,14 @@ impl Recorder {
                     .iter()
                     .map(|j| {
                         (
-                            Series { entity: format!("metrics/joints/{}/{j}/q_rad", r.id), values: Vec::new() },
-                            Series { entity: format!("metrics/joints/{}/{j}/q_ref_rad", r.id), values: Vec::new() },
+                            Series {
+                                entity: format!("metrics/joints/{}/{j}/q_rad", r.id),
+                                values: Vec::new(),
+                            },
+                            Series {
+                                entity: format!("metrics/joints/{}/{j}/q_ref_rad", r.id),
+                                values: Vec::new(),
+                            },
                         )
                     })
                     .collect(),
@@ -191,7 +242,10 @@ impl Recorder {
                 BodyKind::Kinematic(_) => KINEMATIC_COLOR,
                 BodyKind::Dynamic { .. } => DYNAMIC_COLOR,
             };
-            let shape = PlacedShape { body_from_shape: Isometry3::identity(), shape: b.shape };
+            let shape = PlacedShape {
+                body_from_shape: Isometry3::identity(),
+                shape: b.shape,
+            };
             log_shape(&rec, &format!("{entity}/shape"), &shape, color).map_err(e)?;
             if matches!(b.kind, BodyKind::Static) {
                 let t = b.world_from_body.translation.vector;
@@ -200,13 +254,18 @@ impl Recorder {
                     entity.as_str(),
                     &rerun::Transform3D::from_translation_rotation(
                         [t.x as f32, t.y as f32, t.z as f32],
-                        rerun::Quaternion::from_xyzw([q.i as f32, q.j as f32, q.k as f32, q.w as f32]),
+                        rerun::Quaternion::from_xyzw([
+                            q.i as f32, q.j as f32, q.k as f32, q.w as f32,
+                        ]),
                     ),
                 )
                 .map_err(e)?;
                 bodies.push(None);
             } else {
-                bodies.push(Some(PoseTrack { entity, ..PoseTrack::default() }));
+                bodies.push(Some(PoseTrack {
+                    entity,
+                    ..PoseTrack::default()
+                }));
             }
         }
         Ok(Self {
@@ -219,7 +278,10 @@ impl Recorder {
             flange_paths,
             tracking,
             joints,
-            contacts: Series { entity: "metrics/contacts_robot_body".into(), values: Vec::new() },
+            contacts: Series {
+                entity: "metrics/contacts_robot_body".into(),
+                values: Vec::new(),
+            },
         })
     }
 
@@ -240,7 +302,9 @@ impl Recorder {
             self.tracking[i].values.push(metrics.tracking_error_now(i));
             let q = &sim.state().servos[i].q;
             let mut q_ref = vec![0.0; q.len()];
-            plans[i].trajectory.eval_into(tick as f64 * model.sim.dt_s(), &mut q_ref, None);
+            plans[i]
+                .trajectory
+                .eval_into(tick as f64 * model.sim.dt_s(), &mut q_ref, None);
             for (j, (qs, rs)) in self.joints[i].iter_mut().enumerate() {
                 qs.values.push(q[j]);
                 rs.values.push(q_ref[j]);
@@ -251,7 +315,9 @@ impl Recorder {
                 t.push(&sim.world().body_pose(i));
             }
         }
-        self.contacts.values.push(metrics.contacts_robot_body() as f64);
+        self.contacts
+            .values
+            .push(metrics.contacts_robot_body() as f64);
     }
 
     fn timelines(&self) -> [TimeColumn; 2] {
@@ -284,7 +350,10 @@ impl Recorder {
         }
         for (tracks, path) in self.links.iter().zip(&self.flange_paths) {
             if let Some((_, first)) = tracks.first() {
-                let robot_entity = first.entity.rsplit_once('/').map_or("world/robots", |(a, _)| a);
+                let robot_entity = first
+                    .entity
+                    .rsplit_once('/')
+                    .map_or("world/robots", |(a, _)| a);
                 self.rec
                     .log_static(
                         format!("{robot_entity}/flange_path"),
@@ -297,10 +366,18 @@ impl Recorder {
             self.rec.set_time_sequence("step", ev.tick as i64);
             self.rec.set_duration_secs("sim_time", ev.t_s);
             self.rec
-                .log("events", &rerun::TextLog::new(format!("{}: {}", ev.kind, ev.message)).with_level(rerun::TextLogLevel::WARN))
+                .log(
+                    "events",
+                    &rerun::TextLog::new(format!("{}: {}", ev.kind, ev.message))
+                        .with_level(rerun::TextLogLevel::WARN),
+                )
                 .map_err(e)?;
         }
-        let summary: Vec<String> = simulated.metrics.iter().map(|(k, v)| format!("{k} = {v}")).collect();
+        let summary: Vec<String> = simulated
+            .metrics
+            .iter()
+            .map(|(k, v)| format!("{k} = {v}"))
+            .collect();
         self.rec
             .log_static("report", &rerun::TextDocument::new(summary.join("\n")))
             .map_err(e)?;
@@ -311,16 +388,24 @@ impl Recorder {
     fn send_track(&self, t: &PoseTrack) -> Result<(), RecordError> {
         let cols = rerun::Transform3D::default()
             .with_many_translation(t.translations.iter().copied())
-            .with_many_quaternion(t.rotations_xyzw.iter().map(|q| rerun::Quaternion::from_xyzw(*q)))
+            .with_many_quaternion(
+                t.rotations_xyzw
+                    .iter()
+                    .map(|q| rerun::Quaternion::from_xyzw(*q)),
+            )
             .columns_of_unit_batches()
             .map_err(|x| err(&self.path, x))?;
-        self.rec.send_columns(t.entity.as_str(), self.timelines(), cols).map_err(|x| err(&self.path, x))
+        self.rec
+            .send_columns(t.entity.as_str(), self.timelines(), cols)
+            .map_err(|x| err(&self.path, x))
     }
 
     fn send_series(&self, s: &Series) -> Result<(), RecordError> {
         let cols = rerun::Scalars::new(s.values.iter().copied())
             .columns_of_unit_batches()
             .map_err(|x| err(&self.path, x))?;
-        self.rec.send_columns(s.entity.as_str(), self.timelines(), cols).map_err(|x| err(&self.path, x))
+        self.rec
+            .send_columns(s.entity.as_str(), self.timelines(), cols)
+            .map_err(|x| err(&self.path, x))
     }
 }

@@ -81,17 +81,33 @@ pub struct Report {
 }
 
 fn check(e: &Expectation, value: Option<f64>) -> bool {
-    value.is_some_and(|v| !v.is_nan() && e.min.is_none_or(|lo| v >= lo) && e.max.is_none_or(|hi| v <= hi))
+    value.is_some_and(|v| {
+        !v.is_nan() && e.min.is_none_or(|lo| v >= lo) && e.max.is_none_or(|hi| v <= hi)
+    })
 }
 
 impl Report {
     /// Assembles the report of a finished run.
-    pub fn new(model: &Model, sim: Simulated, digest: u64, wall_time_s: f64, ticks_run: Tick) -> Self {
+    pub fn new(
+        model: &Model,
+        sim: Simulated,
+        digest: u64,
+        wall_time_s: f64,
+        ticks_run: Tick,
+    ) -> Self {
         let simulated_s = ticks_run as f64 * model.sim.dt_s();
         let performance = Performance {
             wall_time_s,
-            real_time_factor: if wall_time_s > 0.0 { simulated_s / wall_time_s } else { f64::INFINITY },
-            steps_per_second: if wall_time_s > 0.0 { ticks_run as f64 / wall_time_s } else { f64::INFINITY },
+            real_time_factor: if wall_time_s > 0.0 {
+                simulated_s / wall_time_s
+            } else {
+                f64::INFINITY
+            },
+            steps_per_second: if wall_time_s > 0.0 {
+                ticks_run as f64 / wall_time_s
+            } else {
+                f64::INFINITY
+            },
         };
         let lookup = |name: &str| -> Option<f64> {
             match name {
@@ -165,7 +181,11 @@ impl Report {
     /// The stdout summary: provenance, metrics, expectations, verdict.
     pub fn summary(&self) -> String {
         let mut s = String::new();
-        let _ = writeln!(s, "medrob {} — {} ({}), seed {}", self.medrob_version, self.scene.name, self.scene.file, self.seed);
+        let _ = writeln!(
+            s,
+            "medrob {} — {} ({}), seed {}",
+            self.medrob_version, self.scene.name, self.scene.file, self.seed
+        );
         let _ = writeln!(
             s,
             "{} ticks at {} Hz ({:.3} s simulated) in {:.3} s: {:.1}× real time{}",
@@ -174,15 +194,34 @@ impl Report {
             self.ticks_run as f64 / self.physics_hz,
             self.performance.wall_time_s,
             self.performance.real_time_factor,
-            if self.completed { "" } else { "  — STOPPED EARLY" }
+            if self.completed {
+                ""
+            } else {
+                "  — STOPPED EARLY"
+            }
         );
-        let width = self.metrics.keys().map(|k| k.len()).max().unwrap_or(6).max(6);
+        let width = self
+            .metrics
+            .keys()
+            .map(|k| k.len())
+            .max()
+            .unwrap_or(6)
+            .max(6);
         let _ = writeln!(s, "\n{:width$}  value", "metric");
         for (k, v) in &self.metrics {
             let _ = writeln!(s, "{k:width$}  {}", fmt_value(*v));
         }
         if !self.events.is_empty() {
-            let _ = writeln!(s, "\nevents: {}{}", self.events.len(), if self.events_dropped > 0 { format!(" (+{} not kept)", self.events_dropped) } else { String::new() });
+            let _ = writeln!(
+                s,
+                "\nevents: {}{}",
+                self.events.len(),
+                if self.events_dropped > 0 {
+                    format!(" (+{} not kept)", self.events_dropped)
+                } else {
+                    String::new()
+                }
+            );
             for e in self.events.iter().take(10) {
                 let _ = writeln!(s, "  t = {:8.3} s  {}: {}", e.t_s, e.kind, e.message);
             }
@@ -200,7 +239,12 @@ impl Report {
                 (None, Some(hi)) => format!("{} ≤ {hi}", e.metric),
                 (None, None) => e.metric.clone(),
             };
-            let _ = writeln!(s, "  {}  {range}   (value {})", if e.passed { "PASS" } else { "FAIL" }, fmt_value(e.value));
+            let _ = writeln!(
+                s,
+                "  {}  {range}   (value {})",
+                if e.passed { "PASS" } else { "FAIL" },
+                fmt_value(e.value)
+            );
         }
         let met = self.expectations.iter().filter(|e| e.passed).count();
         let _ = writeln!(
@@ -208,7 +252,11 @@ impl Report {
             "\nresult: {} ({met}/{} expectations met{})",
             if self.passed { "PASS" } else { "FAIL" },
             self.expectations.len(),
-            if self.completed { "" } else { ", run did not complete" }
+            if self.completed {
+                ""
+            } else {
+                ", run did not complete"
+            }
         );
         s
     }

@@ -22,10 +22,30 @@ mod tests {
 
     #[test]
     fn same_seed_and_purpose_same_draws_other_purpose_other_draws() {
-        let a: Vec<f64> = (0..4).map({ let mut r = rng_for(7, "x"); move |_| r.random::<f64>() }).collect();
-        let b: Vec<f64> = (0..4).map({ let mut r = rng_for(7, "x"); move |_| r.random::<f64>() }).collect();
-        let c: Vec<f64> = (0..4).map({ let mut r = rng_for(7, "y"); move |_| r.random::<f64>() }).collect();
-        let d: Vec<f64> = (0..4).map({ let mut r = rng_for(8, "x"); move |_| r.random::<f64>() }).collect();
+        let a: Vec<f64> = (0..4)
+            .map({
+                let mut r = rng_for(7, "x");
+                move |_| r.random::<f64>()
+            })
+            .collect();
+        let b: Vec<f64> = (0..4)
+            .map({
+                let mut r = rng_for(7, "x");
+                move |_| r.random::<f64>()
+            })
+            .collect();
+        let c: Vec<f64> = (0..4)
+            .map({
+                let mut r = rng_for(7, "y");
+                move |_| r.random::<f64>()
+            })
+            .collect();
+        let d: Vec<f64> = (0..4)
+            .map({
+                let mut r = rng_for(8, "x");
+                move |_| r.random::<f64>()
+            })
+            .collect();
         assert_eq!(a, b);
         assert_ne!(a, c);
         assert_ne!(a, d);

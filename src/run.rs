@@ -64,7 +64,11 @@ impl<'m> Simulation<'m> {
             let mut poses = Vec::new();
             // The initial joint values were checked against the chain when the scene was
             // compiled, so FK cannot fail here; an empty pose list would only hide links.
-            if r.description.tree.link_poses_into(&r.initial_q, &mut poses).is_ok() {
+            if r.description
+                .tree
+                .link_poses_into(&r.initial_q, &mut poses)
+                .is_ok()
+            {
                 for p in &mut poses {
                     *p = r.world_from_base * *p;
                 }
@@ -119,10 +123,17 @@ impl<'m> Simulation<'m> {
         let t_next = (n + 1) as f64 * dt;
         for (i, b) in model.bodies.iter().enumerate() {
             if let BodyKind::Kinematic(m) = &b.kind {
-                self.world.set_body_next_pose(i, &m.pose_at(&b.world_from_body, t_next));
+                self.world
+                    .set_body_next_pose(i, &m.pose_at(&b.world_from_body, t_next));
             }
         }
-        self.report.controller_ran = control::update(&model.controller, &mut self.state.controller, n, dt, &mut self.commands);
+        self.report.controller_ran = control::update(
+            &model.controller,
+            &mut self.state.controller,
+            n,
+            dt,
+            &mut self.commands,
+        );
         for (i, r) in model.robots.iter().enumerate() {
             let servo = &mut self.state.servos[i];
             if self.commands.fresh[i] {
@@ -209,7 +220,11 @@ pub enum RunError {
 /// Runs `model` to its end (or until the physics produce non-finite numbers), returning
 /// the report. Recording, when asked for, is buffered in memory and written at the end.
 pub fn run(model: &Model, opts: &RunOptions) -> Result<Report, RunError> {
-    let mut recorder = opts.record.as_deref().map(|p| Recorder::create(model, p)).transpose()?;
+    let mut recorder = opts
+        .record
+        .as_deref()
+        .map(|p| Recorder::create(model, p))
+        .transpose()?;
     let started = Instant::now();
     let mut sim = Simulation::new(model);
     let mut metrics = Metrics::new(model);
@@ -252,7 +267,13 @@ pub fn run(model: &Model, opts: &RunOptions) -> Result<Report, RunError> {
         r.finish(&simulated)?;
     }
     let wall_s = started.elapsed().as_secs_f64();
-    Ok(Report::new(model, simulated, sim.digest(), wall_s, sim.state().tick))
+    Ok(Report::new(
+        model,
+        simulated,
+        sim.digest(),
+        wall_s,
+        sim.state().tick,
+    ))
 }
 
 fn progress_bar(wanted: bool, n: u64) -> Option<indicatif::ProgressBar> {
@@ -261,7 +282,9 @@ fn progress_bar(wanted: bool, n: u64) -> Option<indicatif::ProgressBar> {
         return None;
     }
     let bar = indicatif::ProgressBar::new(n);
-    if let Ok(style) = indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} ticks  {elapsed} ~{eta} left") {
+    if let Ok(style) =
+        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} ticks  {elapsed} ~{eta} left")
+    {
         bar.set_style(style);
     }
     Some(bar)

@@ -1,1 +1,9 @@
+//! medrob's integration tests, one binary (crates.md: each test binary links rapier and
+//! rerun, so they are modules of this one).
 
+mod bad_input;
+mod cli;
+mod common;
+mod recording;
+mod scenes;
+mod world;

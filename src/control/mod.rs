@@ -39,14 +39,22 @@ impl ControllerState {
     /// The state at tick 0.
     pub fn initial(model: &ControllerModel) -> Self {
         match &model.mode {
-            ControlMode::JointTrajectory { .. } => ControllerState::JointTrajectory(JointTrajectoryState::default()),
+            ControlMode::JointTrajectory { .. } => {
+                ControllerState::JointTrajectory(JointTrajectoryState::default())
+            }
         }
     }
 }
 
 /// Runs the controller if it is due at `tick` (dt = physics step), writing `out`. Returns
 /// whether it ran.
-pub fn update(model: &ControllerModel, st: &mut ControllerState, tick: Tick, dt_s: f64, out: &mut Commands) -> bool {
+pub fn update(
+    model: &ControllerModel,
+    st: &mut ControllerState,
+    tick: Tick,
+    dt_s: f64,
+    out: &mut Commands,
+) -> bool {
     out.fresh.fill(false);
     match (&model.mode, st) {
         (ControlMode::JointTrajectory { plans }, ControllerState::JointTrajectory(s)) => {

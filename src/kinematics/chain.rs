@@ -155,14 +155,24 @@ mod tests {
         for theta in [0.0, 0.3, FRAC_PI_2, -2.0] {
             let poses = tree.link_poses(&[theta]).unwrap();
             let p = poses[2].translation.vector;
-            assert_relative_eq!(p, Vector3::new(0.5 * theta.cos(), 0.5 * theta.sin(), 0.0), epsilon = 1e-12);
+            assert_relative_eq!(
+                p,
+                Vector3::new(0.5 * theta.cos(), 0.5 * theta.sin(), 0.0),
+                epsilon = 1e-12
+            );
         }
     }
 
     #[test]
     fn wrong_dof_is_a_typed_error() {
         let tree = one_joint(0.5);
-        assert_eq!(tree.link_poses(&[0.0, 1.0]).unwrap_err(), KinError::Dof { got: 2, expected: 1 });
+        assert_eq!(
+            tree.link_poses(&[0.0, 1.0]).unwrap_err(),
+            KinError::Dof {
+                got: 2,
+                expected: 1
+            }
+        );
     }
 
     #[test]
@@ -170,6 +180,10 @@ mod tests {
         let mut tree = one_joint(0.5);
         tree.joints[0].kind = JointKind::Prismatic;
         let poses = tree.link_poses(&[0.2]).unwrap();
-        assert_relative_eq!(poses[2].translation.vector, Vector3::new(0.5, 0.0, 0.2), epsilon = 1e-12);
+        assert_relative_eq!(
+            poses[2].translation.vector,
+            Vector3::new(0.5, 0.0, 0.2),
+            epsilon = 1e-12
+        );
     }
 }

@@ -84,8 +84,10 @@ impl CubicTrajectory {
                 continue;
             }
             for j in 0..dof {
-                let s_prev = (knots[i].q[j] - knots[i - 1].q[j]) / (knots[i].t_s - knots[i - 1].t_s);
-                let s_next = (knots[i + 1].q[j] - knots[i].q[j]) / (knots[i + 1].t_s - knots[i].t_s);
+                let s_prev =
+                    (knots[i].q[j] - knots[i - 1].q[j]) / (knots[i].t_s - knots[i - 1].t_s);
+                let s_next =
+                    (knots[i + 1].q[j] - knots[i].q[j]) / (knots[i + 1].t_s - knots[i].t_s);
                 if s_prev * s_next > 0.0 {
                     let avg = 0.5 * (s_prev + s_next);
                     let cap = 3.0 * s_prev.abs().min(s_next.abs());
@@ -174,12 +176,17 @@ mod tests {
     use approx::assert_relative_eq;
 
     fn knot(t_s: f64, q: &[f64], stop: bool) -> Knot {
-        Knot { t_s, q: q.to_vec(), stop }
+        Knot {
+            t_s,
+            q: q.to_vec(),
+            stop,
+        }
     }
 
     #[test]
     fn tv_k36_cubic_unit_time() {
-        let tr = CubicTrajectory::new(vec![knot(0.0, &[0.2], true), knot(1.0, &[1.4], true)]).unwrap();
+        let tr =
+            CubicTrajectory::new(vec![knot(0.0, &[0.2], true), knot(1.0, &[1.4], true)]).unwrap();
         let (mut q, mut qd) = ([0.0], [0.0]);
         tr.eval_into(0.0, &mut q, Some(&mut qd));
         assert_relative_eq!(q[0], 0.2);
@@ -195,7 +202,8 @@ mod tests {
     #[test]
     fn duration_scales_coefficients_ex_4_8b() {
         // Over T = 2 s the midpoint velocity is 1.5 (b − a) / T.
-        let tr = CubicTrajectory::new(vec![knot(1.0, &[0.0], true), knot(3.0, &[1.0], true)]).unwrap();
+        let tr =
+            CubicTrajectory::new(vec![knot(1.0, &[0.0], true), knot(3.0, &[1.0], true)]).unwrap();
         let (mut q, mut qd) = ([0.0], [0.0]);
         tr.eval_into(2.0, &mut q, Some(&mut qd));
         assert_relative_eq!(q[0], 0.5, epsilon = 1e-12);
@@ -224,16 +232,33 @@ mod tests {
         // Monotone segments: never above the highest waypoint nor below the lowest.
         for k in 0..=4000 {
             tr.eval_into(k as f64 * 1e-3, &mut q, None);
-            assert!(q[0] >= -1e-12 && q[0] <= 2.0 + 1e-12, "q = {} at {}", q[0], k);
+            assert!(
+                q[0] >= -1e-12 && q[0] <= 2.0 + 1e-12,
+                "q = {} at {}",
+                q[0],
+                k
+            );
         }
     }
 
     #[test]
     fn bad_knots_are_typed_errors() {
-        assert_eq!(CubicTrajectory::new(vec![]).unwrap_err(), TrajectoryError::Empty);
-        let e = CubicTrajectory::new(vec![knot(1.0, &[0.0], true), knot(1.0, &[1.0], true)]).unwrap_err();
+        assert_eq!(
+            CubicTrajectory::new(vec![]).unwrap_err(),
+            TrajectoryError::Empty
+        );
+        let e = CubicTrajectory::new(vec![knot(1.0, &[0.0], true), knot(1.0, &[1.0], true)])
+            .unwrap_err();
         assert!(matches!(e, TrajectoryError::NotIncreasing { index: 1, .. }));
-        let e = CubicTrajectory::new(vec![knot(0.0, &[0.0], true), knot(1.0, &[1.0, 2.0], true)]).unwrap_err();
-        assert!(matches!(e, TrajectoryError::Dof { index: 1, got: 2, expected: 1 }));
+        let e = CubicTrajectory::new(vec![knot(0.0, &[0.0], true), knot(1.0, &[1.0, 2.0], true)])
+            .unwrap_err();
+        assert!(matches!(
+            e,
+            TrajectoryError::Dof {
+                index: 1,
+                got: 2,
+                expected: 1
+            }
+        ));
     }
 }

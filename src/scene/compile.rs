@@ -10,17 +10,20 @@ use crate::clock::Schedule;
 use crate::kinematics::{CubicTrajectory, JointKind, Knot};
 use crate::math::{fnv1a64, pose_from_xyz_rpy};
 use crate::model::{
-    BodyKind, BodyModel, BodyMotion, ControlMode, ControllerModel, Expectation, JointPlan, Model, RobotModel,
-    SettleCheck,
+    BodyKind, BodyModel, BodyMotion, ControlMode, ControllerModel, Expectation, JointPlan, Model,
+    RobotModel, SettleCheck,
 };
 use crate::rng::rng_for;
+use crate::scene::Problem;
 use crate::scene::keypath::KeyPath;
 use crate::scene::schema::*;
-use crate::scene::Problem;
 use crate::sim::SimParams;
 use crate::sim::servo::ServoModel;
 use crate::sim::shape::Shape;
 use crate::sim::urdf::RobotDescription;
+
+/// Control rate when the scene gives none (Hz), capped at the physics rate.
+pub const DEFAULT_CONTROL_HZ: f64 = 250.0;
 
 /// Collects problems; each check pushes and carries on, so one run reports them all.
 struct Checker {
@@ -32,7 +35,8 @@ impl Checker {
         if v > 0.0 && v.is_finite() {
             true
         } else {
-            self.problems.push(Problem::at(p, v, "must be a positive number"));
+            self.problems
+                .push(Problem::at(p, v, "must be a positive number"));
             false
         }
     }
@@ -41,7 +45,8 @@ impl Checker {
         if v >= 0.0 && v.is_finite() {
             true
         } else {
-            self.problems.push(Problem::at(p, v, "must be zero or positive"));
+            self.problems
+                .push(Problem::at(p, v, "must be zero or positive"));
             false
         }
     }
@@ -50,20 +55,29 @@ impl Checker {
         if v.iter().all(|x| x.is_finite()) {
             true
         } else {
-            self.problems.push(Problem::at(p, format!("{v:?}"), "must be finite numbers"));
+            self.problems
+                .push(Problem::at(p, format!("{v:?}"), "must be finite numbers"));
             false
         }
     }
 
     fn id(&mut self, p: KeyPath, id: &str, seen: &mut Vec<String>) {
-        if id.is_empty() || !id.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
+        if id.is_empty()
+            || !id
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+        {
             self.problems.push(Problem::at(
                 p,
                 format!("\"{id}\""),
                 "ids must be non-empty and use only letters, digits, `_` and `-` (they name metrics and recording entities)",
             ));
         } else if seen.iter().any(|s| s == id) {
-            self.problems.push(Problem::at(p, format!("\"{id}\""), "this id is already used by another robot or body"));
+            self.problems.push(Problem::at(
+                p,
+                format!("\"{id}\""),
+                "this id is already used by another robot or body",
+            ));
         } else {
             seen.push(id.to_string());
         }
@@ -81,16 +95,32 @@ fn joint_values_from_scene(desc: &RobotDescription, v: &[f64]) -> Vec<f64> {
     desc.tree
         .moving_joints()
         .zip(v)
-        .map(|(j, x)| if j.kind == JointKind::Prismatic { *x } else { x.to_radians() })
+        .map(|(j, x)| {
+            if j.kind == JointKind::Prismatic {
+                *x
+            } else {
+                x.to_radians()
+            }
+        })
         .collect()
 }
 
-fn check_joint_values(c: &mut Checker, p: &KeyPath, desc: &RobotDescription, written: &[f64], robot_id: &str) -> Option<Vec<f64>> {
+fn check_joint_values(
+    c: &mut Checker,
+    p: &KeyPath,
+    desc: &RobotDescription,
+    written: &[f64],
+    robot_id: &str,
+) -> Option<Vec<f64>> {
     if written.len() != desc.dof() {
         c.problems.push(Problem::at(
             p.clone(),
             format!("{written:?}"),
-            format!("robot `{robot_id}` has {} joints, {} values given", desc.dof(), written.len()),
+            format!(
+                "robot `{robot_id}` has {} joints, {} values given",
+                desc.dof(),
+                written.len()
+            ),
         ));
         return None;
     }
@@ -99,7 +129,12 @@ fn check_joint_values(c: &mut Checker, p: &KeyPath, desc: &RobotDescription, wri
     }
     let q = joint_values_from_scene(desc, written);
     let mut ok = true;
-    for (i, ((qi, lim), j)) in q.iter().zip(&desc.limits).zip(desc.tree.moving_joints()).enumerate() {
+    for (i, ((qi, lim), j)) in q
+        .iter()
+        .zip(&desc.limits)
+        .zip(desc.tree.moving_joints())
+        .enumerate()
+    {
         if *qi < lim.lower - 1e-12 || *qi > lim.upper + 1e-12 {
             let (lo, hi, unit) = if j.kind == JointKind::Prismatic {
                 (lim.lower, lim.upper, "m")
@@ -109,7 +144,11 @@ fn check_joint_values(c: &mut Checker, p: &KeyPath, desc: &RobotDescription, wri
             c.problems.push(Problem::at(
                 p.index(i),
                 written[i],
-                format!("outside the limits of joint `{}` in {}: [{lo:.3}, {hi:.3}] {unit}", j.name, desc.file.display()),
+                format!(
+                    "outside the limits of joint `{}` in {}: [{lo:.3}, {hi:.3}] {unit}",
+                    j.name,
+                    desc.file.display()
+                ),
             ));
             ok = false;
         }
@@ -117,13 +156,21 @@ fn check_joint_values(c: &mut Checker, p: &KeyPath, desc: &RobotDescription, wri
     ok.then_some(q)
 }
 
-pub(super) fn compile(file: &SceneFile, scene_path: &Path, base_dir: &Path, effective: &str) -> Result<Model, Vec<Problem>> {
-    let mut c = Checker { problems: Vec::new() };
+pub(super) fn compile(
+    file: &SceneFile,
+    scene_path: &Path,
+    base_dir: &Path,
+    effective: &str,
+) -> Result<Model, Vec<Problem>> {
+    let mut c = Checker {
+        problems: Vec::new(),
+    };
     let root = KeyPath::root();
     let sp = root.key("scene");
     let s = &file.scene;
     if s.name.trim().is_empty() {
-        c.problems.push(Problem::at(sp.key("name"), "\"\"", "must not be empty"));
+        c.problems
+            .push(Problem::at(sp.key("name"), "\"\"", "must not be empty"));
     }
     let hz_ok = c.positive(sp.key("physics_hz"), s.physics_hz);
     let dur_ok = c.positive(sp.key("duration_s"), s.duration_s);
@@ -146,7 +193,11 @@ pub(super) fn compile(file: &SceneFile, scene_path: &Path, base_dir: &Path, effe
         }
     }
     if hz_ok && s.record_hz > s.physics_hz {
-        c.problems.push(Problem::at(sp.key("record_hz"), s.record_hz, format!("exceeds physics_hz = {}", s.physics_hz)));
+        c.problems.push(Problem::at(
+            sp.key("record_hz"),
+            s.record_hz,
+            format!("exceeds physics_hz = {}", s.physics_hz),
+        ));
     }
     let dt = 1.0 / s.physics_hz;
 
@@ -161,7 +212,10 @@ pub(super) fn compile(file: &SceneFile, scene_path: &Path, base_dir: &Path, effe
             c.problems.push(Problem::at(
                 rp.key("urdf"),
                 format!("\"{}\"", r.urdf),
-                format!("file not found: {} (paths are relative to the scene file)", urdf_path.display()),
+                format!(
+                    "file not found: {} (paths are relative to the scene file)",
+                    urdf_path.display()
+                ),
             ));
             None
         } else {
@@ -173,7 +227,11 @@ pub(super) fn compile(file: &SceneFile, scene_path: &Path, base_dir: &Path, effe
                     Some(Arc::new(d))
                 }
                 Err(e) => {
-                    c.problems.push(Problem::at(rp.key("urdf"), format!("\"{}\"", r.urdf), format!("bad URDF: {}", e.message)));
+                    c.problems.push(Problem::at(
+                        rp.key("urdf"),
+                        format!("\"{}\"", r.urdf),
+                        format!("bad URDF: {}", e.message),
+                    ));
                     None
                 }
             }
@@ -236,11 +294,18 @@ pub(super) fn compile(file: &SceneFile, scene_path: &Path, base_dir: &Path, effe
             BodyKindSpec::Dynamic => match b.mass_kg {
                 Some(m) if m > 0.0 && m.is_finite() => Some(BodyKind::Dynamic { mass_kg: m }),
                 Some(m) => {
-                    c.problems.push(Problem::at(bp.key("mass_kg"), m, "must be a positive number"));
+                    c.problems.push(Problem::at(
+                        bp.key("mass_kg"),
+                        m,
+                        "must be a positive number",
+                    ));
                     None
                 }
                 None => {
-                    c.problems.push(Problem::missing(bp.key("mass_kg"), "a dynamic body needs mass_kg"));
+                    c.problems.push(Problem::missing(
+                        bp.key("mass_kg"),
+                        "a dynamic body needs mass_kg",
+                    ));
                     None
                 }
             },
@@ -256,12 +321,21 @@ pub(super) fn compile(file: &SceneFile, scene_path: &Path, base_dir: &Path, effe
             BodyKindSpec::Kinematic => Some(BodyKind::Kinematic(BodyMotion::Still)),
         };
         if b.motion.is_some() && b.kind != BodyKindSpec::Kinematic {
-            c.problems.push(Problem::missing(bp.key("motion"), "only kinematic bodies have a scripted motion"));
+            c.problems.push(Problem::missing(
+                bp.key("motion"),
+                "only kinematic bodies have a scripted motion",
+            ));
         }
         let kind = match (kind, &b.motion) {
-            (Some(BodyKind::Kinematic(_)), Some(m)) => {
-                compile_motion(&mut c, &bp.key("motion"), m, &world_from_body, file.scene.seed, &b.id).map(BodyKind::Kinematic)
-            }
+            (Some(BodyKind::Kinematic(_)), Some(m)) => compile_motion(
+                &mut c,
+                &bp.key("motion"),
+                m,
+                &world_from_body,
+                file.scene.seed,
+                &b.id,
+            )
+            .map(BodyKind::Kinematic),
             (k, _) => k,
         };
         if let (Some(shape), Some(kind)) = (shape, kind) {
@@ -278,14 +352,23 @@ pub(super) fn compile(file: &SceneFile, scene_path: &Path, base_dir: &Path, effe
     // Controller.
     let default_ctrl = ControllerSection {
         mode: ControlModeSpec::JointTrajectory,
-        rate_hz: 250.0,
+        rate_hz: None,
         trajectory: Vec::new(),
     };
     let ctrl = file.controller.as_ref().unwrap_or(&default_ctrl);
     let cp = root.key("controller");
-    let rate_ok = c.positive(cp.key("rate_hz"), ctrl.rate_hz);
-    if rate_ok && hz_ok && ctrl.rate_hz > s.physics_hz {
-        c.problems.push(Problem::at(cp.key("rate_hz"), ctrl.rate_hz, format!("exceeds physics_hz = {}", s.physics_hz)));
+    let rate_hz = ctrl.rate_hz.unwrap_or(if hz_ok {
+        DEFAULT_CONTROL_HZ.min(s.physics_hz)
+    } else {
+        DEFAULT_CONTROL_HZ
+    });
+    let rate_ok = c.positive(cp.key("rate_hz"), rate_hz);
+    if rate_ok && hz_ok && rate_hz > s.physics_hz {
+        c.problems.push(Problem::at(
+            cp.key("rate_hz"),
+            rate_hz,
+            format!("exceeds physics_hz = {}", s.physics_hz),
+        ));
     }
     let mut plans: Vec<Option<JointPlan>> = vec![None; robots.len()];
     for (ti, t) in ctrl.trajectory.iter().enumerate() {
@@ -295,20 +378,37 @@ pub(super) fn compile(file: &SceneFile, scene_path: &Path, base_dir: &Path, effe
             c.problems.push(Problem::at(
                 tp.key("robot"),
                 format!("\"{}\"", t.robot),
-                format!("no robot has this id (robots: {})", if known.is_empty() { "none".into() } else { known.join(", ") }),
+                format!(
+                    "no robot has this id (robots: {})",
+                    if known.is_empty() {
+                        "none".into()
+                    } else {
+                        known.join(", ")
+                    }
+                ),
             ));
             continue;
         };
         if ctrl.trajectory[..ti].iter().any(|o| o.robot == t.robot) {
-            c.problems.push(Problem::at(tp.key("robot"), format!("\"{}\"", t.robot), "this robot already has a trajectory"));
+            c.problems.push(Problem::at(
+                tp.key("robot"),
+                format!("\"{}\"", t.robot),
+                "this robot already has a trajectory",
+            ));
             continue;
         }
-        let Some(slot) = robots.iter().position(|(i, _)| *i == scene_index) else { continue };
+        let Some(slot) = robots.iter().position(|(i, _)| *i == scene_index) else {
+            continue;
+        };
         if let Some(plan) = compile_plan(&mut c, &tp, t, &robots[slot].1, s.duration_s) {
             plans[slot] = Some(plan);
         }
     }
-    let interpolation_ticks = if rate_ok && hz_ok { (s.physics_hz / ctrl.rate_hz).round().max(1.0) as u64 } else { 1 };
+    let interpolation_ticks = if rate_ok && hz_ok {
+        (s.physics_hz / rate_hz).round().max(1.0) as u64
+    } else {
+        1
+    };
     for (_, r) in &mut robots {
         r.servo.interpolation_ticks = interpolation_ticks;
     }
@@ -335,8 +435,11 @@ pub(super) fn compile(file: &SceneFile, scene_path: &Path, base_dir: &Path, effe
         robots,
         bodies,
         controller: ControllerModel {
-            rate_hz: ctrl.rate_hz,
-            schedule: Schedule::new(if rate_ok { ctrl.rate_hz } else { 1.0 }, if hz_ok { s.physics_hz } else { 1.0 }),
+            rate_hz,
+            schedule: Schedule::new(
+                if rate_ok { rate_hz } else { 1.0 },
+                if hz_ok { s.physics_hz } else { 1.0 },
+            ),
             mode: ControlMode::JointTrajectory { plans },
         },
         expectations: Vec::new(),
@@ -356,9 +459,16 @@ pub(super) fn compile(file: &SceneFile, scene_path: &Path, base_dir: &Path, effe
             ));
         }
         match (e.min, e.max) {
-            (None, None) => c.problems.push(Problem::missing(ep.clone(), "an expectation needs min, max or both")),
+            (None, None) => c.problems.push(Problem::missing(
+                ep.clone(),
+                "an expectation needs min, max or both",
+            )),
             (Some(lo), Some(hi)) if lo > hi => {
-                c.problems.push(Problem::at(ep.key("min"), lo, format!("is above max = {hi}")));
+                c.problems.push(Problem::at(
+                    ep.key("min"),
+                    lo,
+                    format!("is above max = {hi}"),
+                ));
             }
             _ => {}
         }
@@ -375,19 +485,29 @@ pub(super) fn compile(file: &SceneFile, scene_path: &Path, base_dir: &Path, effe
         });
     }
 
-    if c.problems.is_empty() { Ok(model) } else { Err(c.problems) }
+    if c.problems.is_empty() {
+        Ok(model)
+    } else {
+        Err(c.problems)
+    }
 }
 
 fn compile_shape(c: &mut Checker, p: &KeyPath, s: &ShapeSpec) -> Option<Shape> {
     let unused = |c: &mut Checker, key: &str, present: bool, kind: &str| {
         if present {
-            c.problems.push(Problem::missing(p.key(key), format!("is not used by a {kind}")));
+            c.problems.push(Problem::missing(
+                p.key(key),
+                format!("is not used by a {kind}"),
+            ));
         }
     };
     let need = |c: &mut Checker, key: &str, v: Option<f64>, kind: &str| -> Option<f64> {
         match v {
             None => {
-                c.problems.push(Problem::missing(p.key(key), format!("a {kind} needs {key}")));
+                c.problems.push(Problem::missing(
+                    p.key(key),
+                    format!("a {kind} needs {key}"),
+                ));
                 None
             }
             Some(x) => c.positive(p.key(key), x).then_some(x),
@@ -398,7 +518,10 @@ fn compile_shape(c: &mut Checker, p: &KeyPath, s: &ShapeSpec) -> Option<Shape> {
             unused(c, "radius_m", s.radius_m.is_some(), "box");
             unused(c, "length_m", s.length_m.is_some(), "box");
             let Some(size) = s.size_m else {
-                c.problems.push(Problem::missing(p.key("size_m"), "a box needs size_m = [x, y, z]"));
+                c.problems.push(Problem::missing(
+                    p.key("size_m"),
+                    "a box needs size_m = [x, y, z]",
+                ));
                 return None;
             };
             if size.iter().all(|v| *v > 0.0 && v.is_finite()) {
@@ -406,7 +529,11 @@ fn compile_shape(c: &mut Checker, p: &KeyPath, s: &ShapeSpec) -> Option<Shape> {
                     half_extents_m: size.map(|v| v / 2.0),
                 })
             } else {
-                c.problems.push(Problem::at(p.key("size_m"), format!("{size:?}"), "sizes must be positive numbers"));
+                c.problems.push(Problem::at(
+                    p.key("size_m"),
+                    format!("{size:?}"),
+                    "sizes must be positive numbers",
+                ));
                 None
             }
         }
@@ -416,7 +543,11 @@ fn compile_shape(c: &mut Checker, p: &KeyPath, s: &ShapeSpec) -> Option<Shape> {
             need(c, "radius_m", s.radius_m, "sphere").map(|r| Shape::Sphere { radius_m: r })
         }
         ShapeKindSpec::Capsule | ShapeKindSpec::Cylinder => {
-            let kind = if s.kind == ShapeKindSpec::Capsule { "capsule" } else { "cylinder" };
+            let kind = if s.kind == ShapeKindSpec::Capsule {
+                "capsule"
+            } else {
+                "cylinder"
+            };
             unused(c, "size_m", s.size_m.is_some(), kind);
             let r = need(c, "radius_m", s.radius_m, kind);
             let l = need(c, "length_m", s.length_m, kind);
@@ -458,41 +589,60 @@ fn compile_motion(
         MotionKindSpec::Sinusoid => {
             for (key, present) in [("points", m.points.is_some())] {
                 if present {
-                    c.problems.push(Problem::missing(p.key(key), "is not used by a sinusoid"));
+                    c.problems
+                        .push(Problem::missing(p.key(key), "is not used by a sinusoid"));
                 }
             }
             let axis = match m.axis {
                 None => {
-                    c.problems.push(Problem::missing(p.key("axis"), "a sinusoid needs axis = [x, y, z]"));
+                    c.problems.push(Problem::missing(
+                        p.key("axis"),
+                        "a sinusoid needs axis = [x, y, z]",
+                    ));
                     None
                 }
                 Some(a) => {
                     let v = Vector3::from(a);
                     let u = Unit::try_new(v, 1e-12).filter(|_| v.iter().all(|x| x.is_finite()));
                     if u.is_none() {
-                        c.problems.push(Problem::at(p.key("axis"), format!("{a:?}"), "must be a non-zero direction"));
+                        c.problems.push(Problem::at(
+                            p.key("axis"),
+                            format!("{a:?}"),
+                            "must be a non-zero direction",
+                        ));
                     }
                     u
                 }
             };
             let amplitude_m = match m.amplitude_m {
                 None => {
-                    c.problems.push(Problem::missing(p.key("amplitude_m"), "a sinusoid needs amplitude_m"));
+                    c.problems.push(Problem::missing(
+                        p.key("amplitude_m"),
+                        "a sinusoid needs amplitude_m",
+                    ));
                     None
                 }
                 Some(a) => c.finite(p.key("amplitude_m"), &[a]).then_some(a),
             };
             let period_s = match m.period_s {
                 None => {
-                    c.problems.push(Problem::missing(p.key("period_s"), "a sinusoid needs period_s"));
+                    c.problems.push(Problem::missing(
+                        p.key("period_s"),
+                        "a sinusoid needs period_s",
+                    ));
                     None
                 }
                 Some(t) => c.positive(p.key("period_s"), t).then_some(t),
             };
             if m.jitter_m != 0.0 {
-                c.problems.push(Problem::at(p.key("jitter_m"), m.jitter_m, "applies to waypoints only"));
+                c.problems.push(Problem::at(
+                    p.key("jitter_m"),
+                    m.jitter_m,
+                    "applies to waypoints only",
+                ));
             }
-            let phase_rad = m.phase_deg.to_radians() - std::f64::consts::TAU * delay_s / period_s.unwrap_or(1.0);
+            let phase_rad = m.phase_deg.to_radians()
+                - std::f64::consts::TAU * delay_s / period_s.unwrap_or(1.0);
             BodyMotion::Sinusoid {
                 axis: axis?,
                 amplitude_m: amplitude_m?,
@@ -507,27 +657,58 @@ fn compile_motion(
                 ("period_s", m.period_s.is_some()),
             ] {
                 if present {
-                    c.problems.push(Problem::missing(p.key(key), "is not used by a waypoint motion"));
+                    c.problems.push(Problem::missing(
+                        p.key(key),
+                        "is not used by a waypoint motion",
+                    ));
                 }
             }
             let Some(points) = &m.points else {
-                c.problems.push(Problem::missing(p.key("points"), "a waypoint motion needs points = [{ t_s, xyz_m }, ..]"));
+                c.problems.push(Problem::missing(
+                    p.key("points"),
+                    "a waypoint motion needs points = [{ t_s, xyz_m }, ..]",
+                ));
                 return None;
             };
             if points.is_empty() {
-                c.problems.push(Problem::at(p.key("points"), "[]", "needs at least one point"));
+                c.problems.push(Problem::at(
+                    p.key("points"),
+                    "[]",
+                    "needs at least one point",
+                ));
             }
             let mut out = Vec::with_capacity(points.len());
-            let jitter = if m.jitter_m > 0.0 && m.jitter_m.is_finite() { m.jitter_m } else { 0.0 };
+            let jitter = if m.jitter_m > 0.0 && m.jitter_m.is_finite() {
+                m.jitter_m
+            } else {
+                0.0
+            };
             for (i, pt) in points.iter().enumerate() {
                 let pp = p.key("points").index(i);
                 if !(pt.t_s >= 0.0 && pt.t_s.is_finite()) {
-                    c.problems.push(Problem::at(pp.key("t_s"), pt.t_s, "must be zero or positive"));
+                    c.problems.push(Problem::at(
+                        pp.key("t_s"),
+                        pt.t_s,
+                        "must be zero or positive",
+                    ));
                 }
                 if i > 0 && !(pt.t_s > points[i - 1].t_s) {
-                    c.problems.push(Problem::at(pp.key("t_s"), pt.t_s, format!("must be after the previous point's t_s = {}", points[i - 1].t_s)));
+                    c.problems.push(Problem::at(
+                        pp.key("t_s"),
+                        pt.t_s,
+                        format!(
+                            "must be after the previous point's t_s = {}",
+                            points[i - 1].t_s
+                        ),
+                    ));
                 }
-                let pose = c.pose(pp.clone(), &PoseSpec { xyz_m: pt.xyz_m, rpy_deg: pt.rpy_deg });
+                let pose = c.pose(
+                    pp.clone(),
+                    &PoseSpec {
+                        xyz_m: pt.xyz_m,
+                        rpy_deg: pt.rpy_deg,
+                    },
+                );
                 let offset = Vector3::new(
                     rng.random_range(-1.0..=1.0),
                     rng.random_range(-1.0..=1.0),
@@ -553,10 +734,20 @@ fn hold_plan(q: &[f64], duration_s: f64) -> JointPlan {
     }
 }
 
-fn compile_plan(c: &mut Checker, tp: &KeyPath, t: &TrajectorySection, robot: &RobotModel, duration_s: f64) -> Option<JointPlan> {
+fn compile_plan(
+    c: &mut Checker,
+    tp: &KeyPath,
+    t: &TrajectorySection,
+    robot: &RobotModel,
+    duration_s: f64,
+) -> Option<JointPlan> {
     let before = c.problems.len();
     if t.waypoints.is_empty() {
-        c.problems.push(Problem::at(tp.key("waypoints"), "[]", "needs at least one waypoint"));
+        c.problems.push(Problem::at(
+            tp.key("waypoints"),
+            "[]",
+            "needs at least one waypoint",
+        ));
         return None;
     }
     let desc = &robot.description;
@@ -573,11 +764,12 @@ fn compile_plan(c: &mut Checker, tp: &KeyPath, t: &TrajectorySection, robot: &Ro
         let q = check_joint_values(c, &wp.key("q_deg"), desc, &w.q_deg, &robot.id);
         c.non_negative(wp.key("hold_s"), w.hold_s);
         if !(w.t_s >= 0.0 && w.t_s.is_finite()) {
-            c.problems.push(Problem::at(wp.key("t_s"), w.t_s, "must be zero or positive"));
+            c.problems.push(Problem::at(
+                wp.key("t_s"),
+                w.t_s,
+                "must be zero or positive",
+            ));
             continue;
-        }
-        if w.t_s > duration_s {
-            c.problems.push(Problem::at(wp.key("t_s"), w.t_s, format!("is after the end of the run (scene.duration_s = {duration_s})")));
         }
         if i > 0 && !(w.t_s > prev_end) {
             c.problems.push(Problem::at(
@@ -588,7 +780,10 @@ fn compile_plan(c: &mut Checker, tp: &KeyPath, t: &TrajectorySection, robot: &Ro
         }
         let Some(q) = q else { continue };
         if w.t_s == 0.0 {
-            if q.iter().zip(&robot.initial_q).any(|(a, b)| (a - b).abs() > 1e-9) {
+            if q.iter()
+                .zip(&robot.initial_q)
+                .any(|(a, b)| (a - b).abs() > 1e-9)
+            {
                 c.problems.push(Problem::at(
                     wp.key("t_s"),
                     0,
@@ -598,13 +793,27 @@ fn compile_plan(c: &mut Checker, tp: &KeyPath, t: &TrajectorySection, robot: &Ro
             knots.clear();
         }
         let last = i + 1 == n;
-        knots.push(Knot { t_s: w.t_s, q: q.clone(), stop: w.hold_s > 0.0 || last });
+        knots.push(Knot {
+            t_s: w.t_s,
+            q: q.clone(),
+            stop: w.hold_s > 0.0 || last,
+        });
         let end = w.t_s + w.hold_s;
         if w.hold_s > 0.0 {
-            knots.push(Knot { t_s: end, q: q.clone(), stop: true });
+            knots.push(Knot {
+                t_s: end,
+                q: q.clone(),
+                stop: true,
+            });
         }
         if w.hold_s > 0.0 || last {
-            let check_t = if last && w.hold_s == 0.0 { duration_s } else { end.min(duration_s) };
+            // A waypoint the run ends before (a shortened run) gets a check past the end,
+            // which the metrics leave unmeasured rather than judge a moving arm.
+            let check_t = if last && w.hold_s == 0.0 {
+                duration_s.max(w.t_s)
+            } else {
+                end
+            };
             checks.push(SettleCheck {
                 label: format!("wp{i}"),
                 t_s: check_t,
@@ -622,7 +831,8 @@ fn compile_plan(c: &mut Checker, tp: &KeyPath, t: &TrajectorySection, robot: &Ro
             settle_checks: checks,
         }),
         Err(e) => {
-            c.problems.push(Problem::missing(tp.key("waypoints"), e.to_string()));
+            c.problems
+                .push(Problem::missing(tp.key("waypoints"), e.to_string()));
             None
         }
     }

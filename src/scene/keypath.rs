@@ -52,14 +52,19 @@ impl KeyPath {
             if !name.is_empty() {
                 if let Ok(i) = name.parse::<usize>() {
                     segs.push(Seg::Index(i));
-                } else if name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
+                } else if name
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+                {
                     segs.push(Seg::Key(name.to_string()));
                 } else {
                     return Err(format!("`{name}` in `{s}` is not a bare key"));
                 }
             }
             while !rest.is_empty() {
-                let close = rest.find(']').ok_or_else(|| format!("`{s}` has an unclosed `[`"))?;
+                let close = rest
+                    .find(']')
+                    .ok_or_else(|| format!("`{s}` has an unclosed `[`"))?;
                 let idx: usize = rest[1..close]
                     .parse()
                     .map_err(|_| format!("`{}` in `{s}` is not an array index", &rest[1..close]))?;
@@ -133,10 +138,17 @@ mod tests {
 
     #[test]
     fn parse_and_display_round_trip() {
-        for s in ["scene.seed", "robot[0].servo.bandwidth_hz", "controller.trajectory[1].waypoints[2].q_deg[3]"] {
+        for s in [
+            "scene.seed",
+            "robot[0].servo.bandwidth_hz",
+            "controller.trajectory[1].waypoints[2].q_deg[3]",
+        ] {
             assert_eq!(KeyPath::parse(s).unwrap().to_string(), s);
         }
-        assert_eq!(KeyPath::parse("robot.0.id").unwrap().to_string(), "robot[0].id");
+        assert_eq!(
+            KeyPath::parse("robot.0.id").unwrap().to_string(),
+            "robot[0].id"
+        );
         assert!(KeyPath::parse("robot[x]").is_err());
         assert!(KeyPath::parse("a..b").is_err());
         assert!(KeyPath::parse("").is_err());

@@ -33,7 +33,8 @@ impl<'a> Node<'a> {
                 *best = key.span().map(|s| s.start).or(*best);
                 Some(Node::Item(it))
             }
-            (Node::Item(Item::Value(Value::InlineTable(t))), Seg::Key(k)) | (Node::Value(Value::InlineTable(t)), Seg::Key(k)) => {
+            (Node::Item(Item::Value(Value::InlineTable(t))), Seg::Key(k))
+            | (Node::Value(Value::InlineTable(t)), Seg::Key(k)) => {
                 let (key, it) = t.get_key_value(k)?;
                 *best = key.span().map(|s| s.start).or(*best);
                 Some(Node::Item(it))
@@ -43,7 +44,8 @@ impl<'a> Node<'a> {
                 *best = t.span().map(|s| s.start).or(*best);
                 Some(Node::Table(t))
             }
-            (Node::Item(Item::Value(Value::Array(a))), Seg::Index(i)) | (Node::Value(Value::Array(a)), Seg::Index(i)) => {
+            (Node::Item(Item::Value(Value::Array(a))), Seg::Index(i))
+            | (Node::Value(Value::Array(a)), Seg::Index(i)) => {
                 let v = a.get(*i)?;
                 *best = v.span().map(|s| s.start).or(*best);
                 Some(Node::Value(v))
@@ -85,11 +87,26 @@ mod tests {
     fn finds_keys_in_tables_arrays_of_tables_and_inline_tables() {
         let text = "[scene]\nname = \"x\"\n\n[[robot]]\nid = \"a\"\n\n[[robot]]\nid = \"b\"\nservo = { bandwidth_hz = 3 }\nq = [1, 2, 3]\n";
         let loc = Locator::new(text);
-        assert_eq!(loc.find(&KeyPath::parse("scene.name").unwrap()), Some((2, 1)));
-        assert_eq!(loc.find(&KeyPath::parse("robot[1].id").unwrap()), Some((8, 1)));
-        assert_eq!(loc.find(&KeyPath::parse("robot[1].servo.bandwidth_hz").unwrap()), Some((9, 11)));
-        assert_eq!(loc.find(&KeyPath::parse("robot[1].q[2]").unwrap()), Some((10, 12)));
+        assert_eq!(
+            loc.find(&KeyPath::parse("scene.name").unwrap()),
+            Some((2, 1))
+        );
+        assert_eq!(
+            loc.find(&KeyPath::parse("robot[1].id").unwrap()),
+            Some((8, 1))
+        );
+        assert_eq!(
+            loc.find(&KeyPath::parse("robot[1].servo.bandwidth_hz").unwrap()),
+            Some((9, 11))
+        );
+        assert_eq!(
+            loc.find(&KeyPath::parse("robot[1].q[2]").unwrap()),
+            Some((10, 12))
+        );
         // A missing key falls back to the deepest part found.
-        assert_eq!(loc.find(&KeyPath::parse("robot[1].servo.nope").unwrap()), Some((9, 1)));
+        assert_eq!(
+            loc.find(&KeyPath::parse("robot[1].servo.nope").unwrap()),
+            Some((9, 1))
+        );
     }
 }

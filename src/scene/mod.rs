@@ -79,11 +79,20 @@ pub enum SceneError {
 impl fmt::Display for SceneError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            SceneError::Read { file, message } => write!(f, "{}: cannot read the scene file: {message}", file.display()),
+            SceneError::Read { file, message } => write!(
+                f,
+                "{}: cannot read the scene file: {message}",
+                file.display()
+            ),
             SceneError::Override(e) => write!(f, "{e}"),
             SceneError::Invalid { file, problems } => {
                 let n = problems.len();
-                write!(f, "{}: {n} problem{} in the scene:", file.display(), if n == 1 { "" } else { "s" })?;
+                write!(
+                    f,
+                    "{}: {n} problem{} in the scene:",
+                    file.display(),
+                    if n == 1 { "" } else { "s" }
+                )?;
                 for p in problems {
                     write!(f, "\n  {}", file.display())?;
                     if let Some((l, c)) = p.line_col {
@@ -137,7 +146,11 @@ pub fn load_str(text: &str, path: &Path, overrides: &[String]) -> Result<Model, 
         let o = Override::parse(flag).map_err(SceneError::Override)?;
         o.apply(&mut doc).map_err(SceneError::Override)?;
     }
-    let effective = if overrides.is_empty() { text.to_string() } else { doc.to_string() };
+    let effective = if overrides.is_empty() {
+        text.to_string()
+    } else {
+        doc.to_string()
+    };
     let locator = Locator::new(&effective);
     let locate = |mut problems: Vec<Problem>| {
         for p in &mut problems {
@@ -145,6 +158,8 @@ pub fn load_str(text: &str, path: &Path, overrides: &[String]) -> Result<Model, 
                 p.line_col = locator.find(&p.key_path);
             }
         }
+        // In file order; problems with no place in the text (defaults) last.
+        problems.sort_by_key(|p| p.line_col.unwrap_or((usize::MAX, usize::MAX)));
         problems
     };
 
@@ -183,7 +198,10 @@ fn parse_typed(text: &str) -> (Option<SceneFile>, Vec<Problem>) {
     let ignored = serde_ignored::Deserializer::new(de, &mut on_unknown);
     let result: Result<SceneFile, _> = serde_path_to_error::deserialize(ignored);
     for k in unknown {
-        problems.push(Problem::missing(k, "unknown key (a typo?); see the scene-file reference in README.md"));
+        problems.push(Problem::missing(
+            k,
+            "unknown key (a typo?); see the scene-file reference in README.md",
+        ));
     }
     match result {
         Ok(f) => (Some(f), problems),

@@ -77,16 +77,28 @@ impl Override {
             | (NodeMut::Value(Value::InlineTable(t)), Seg::Key(k)) => {
                 t.insert(k, value);
             }
-            (NodeMut::Item(Item::Value(Value::Array(a))), Seg::Index(i)) | (NodeMut::Value(Value::Array(a)), Seg::Index(i)) => {
+            (NodeMut::Item(Item::Value(Value::Array(a))), Seg::Index(i))
+            | (NodeMut::Value(Value::Array(a)), Seg::Index(i)) => {
                 if *i >= a.len() {
-                    return Err(err(format!("`{walked}` has {} entries, index {i} is out of range", a.len())));
+                    return Err(err(format!(
+                        "`{walked}` has {} entries, index {i} is out of range",
+                        a.len()
+                    )));
                 }
                 a.replace(*i, value);
             }
             (NodeMut::Item(Item::ArrayOfTables(_)), Seg::Index(_)) => {
-                return Err(err(format!("`{}` is a table; set one of its keys instead", self.path)));
+                return Err(err(format!(
+                    "`{}` is a table; set one of its keys instead",
+                    self.path
+                )));
             }
-            _ => return Err(err(format!("`{walked}` is not a table or array that `{}` can be set in", self.path))),
+            _ => {
+                return Err(err(format!(
+                    "`{walked}` is not a table or array that `{}` can be set in",
+                    self.path
+                )));
+            }
         }
         Ok(())
     }
@@ -101,14 +113,18 @@ enum NodeMut<'a> {
 impl<'a> NodeMut<'a> {
     fn child(self, seg: &Seg) -> Option<NodeMut<'a>> {
         match (self, seg) {
-            (NodeMut::Table(t), Seg::Key(k)) | (NodeMut::Item(Item::Table(t)), Seg::Key(k)) => t.get_mut(k).map(NodeMut::Item),
-            (NodeMut::Item(Item::Value(Value::InlineTable(t))), Seg::Key(k)) | (NodeMut::Value(Value::InlineTable(t)), Seg::Key(k)) => {
+            (NodeMut::Table(t), Seg::Key(k)) | (NodeMut::Item(Item::Table(t)), Seg::Key(k)) => {
+                t.get_mut(k).map(NodeMut::Item)
+            }
+            (NodeMut::Item(Item::Value(Value::InlineTable(t))), Seg::Key(k))
+            | (NodeMut::Value(Value::InlineTable(t)), Seg::Key(k)) => {
                 t.get_mut(k).map(NodeMut::Value)
             }
-            (NodeMut::Item(Item::ArrayOfTables(a)), Seg::Index(i)) => a.get_mut(*i).map(NodeMut::Table),
-            (NodeMut::Item(Item::Value(Value::Array(a))), Seg::Index(i)) | (NodeMut::Value(Value::Array(a)), Seg::Index(i)) => {
-                a.get_mut(*i).map(NodeMut::Value)
+            (NodeMut::Item(Item::ArrayOfTables(a)), Seg::Index(i)) => {
+                a.get_mut(*i).map(NodeMut::Table)
             }
+            (NodeMut::Item(Item::Value(Value::Array(a))), Seg::Index(i))
+            | (NodeMut::Value(Value::Array(a)), Seg::Index(i)) => a.get_mut(*i).map(NodeMut::Value),
             _ => None,
         }
     }
@@ -128,9 +144,22 @@ mod tests {
     fn sets_values_in_tables_arrays_of_tables_inline_tables_and_arrays() {
         let text = "[scene]\nseed = 1\n\n[[robot]]\nid = \"a\"\nservo = { bandwidth_hz = 3 }\nq = [1, 2]\n";
         assert!(apply(text, "scene.seed=7").unwrap().contains("seed = 7"));
-        assert!(apply(text, "robot[0].servo.bandwidth_hz=12.5").unwrap().contains("bandwidth_hz = 12.5"));
-        assert!(apply(text, "robot[0].q[1]=5").unwrap().contains("q = [1,5]") || apply(text, "robot[0].q[1]=5").unwrap().contains("5]"));
-        assert!(apply(text, "scene.name=Hello world").unwrap().contains("name = \"Hello world\""));
+        assert!(
+            apply(text, "robot[0].servo.bandwidth_hz=12.5")
+                .unwrap()
+                .contains("bandwidth_hz = 12.5")
+        );
+        assert!(
+            apply(text, "robot[0].q[1]=5")
+                .unwrap()
+                .contains("q = [1,5]")
+                || apply(text, "robot[0].q[1]=5").unwrap().contains("5]")
+        );
+        assert!(
+            apply(text, "scene.name=Hello world")
+                .unwrap()
+                .contains("name = \"Hello world\"")
+        );
         // Untouched lines keep their place.
         let out = apply(text, "scene.seed=7").unwrap();
         assert_eq!(out.lines().nth(4), Some("id = \"a\""));

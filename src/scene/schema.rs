@@ -243,18 +243,14 @@ pub enum ControlModeSpec {
     JointTrajectory,
 }
 
-fn default_control_hz() -> f64 {
-    250.0
-}
-
 /// `[controller]`.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 pub struct ControllerSection {
     /// The control mode.
     pub mode: ControlModeSpec,
-    /// Control rate (Hz). Default 250.
-    #[serde(default = "default_control_hz")]
-    pub rate_hz: f64,
+    /// Control rate (Hz). Default 250, or physics_hz if that is lower.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rate_hz: Option<f64>,
     /// `[[controller.trajectory]]`: one joint plan per robot (joint_trajectory mode).
     #[serde(default)]
     pub trajectory: Vec<TrajectorySection>,

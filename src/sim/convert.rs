@@ -38,7 +38,11 @@ mod tests {
     fn round_trip_is_f32_exact() {
         let p = pose_from_xyz_rpy([0.3, -1.2, 0.75], [0.1, -0.7, 2.9]);
         let back = from_rapier(&to_rapier(&p));
-        assert_relative_eq!(back.translation.vector, p.translation.vector, epsilon = 1e-6);
+        assert_relative_eq!(
+            back.translation.vector,
+            p.translation.vector,
+            epsilon = 1e-6
+        );
         assert!(back.rotation.angle_to(&p.rotation) < 1e-6);
     }
 }

@@ -153,7 +153,10 @@ impl ServoModel {
     /// Worst-case tracking error (per joint, same unit as q) for a reference of speed at most
     /// `ref_speed[j]` commanded every `control_period_s`: see the type's documentation.
     pub fn tracking_bound(&self, ref_speed: &[f64], control_period_s: f64) -> Vec<f64> {
-        let lag_s = self.latency_ticks as f64 * self.dt_s + control_period_s + self.dt_s + 1.0 / self.omega_rad_s;
+        let lag_s = self.latency_ticks as f64 * self.dt_s
+            + control_period_s
+            + self.dt_s
+            + 1.0 / self.omega_rad_s;
         ref_speed.iter().map(|v| v * lag_s).collect()
     }
 }
@@ -167,8 +170,20 @@ mod tests {
     }
 
     fn servo_with_accel(latency_ticks: Tick, acceleration: f64) -> ServoModel {
-        let lim = JointLimits { lower: -2.0, upper: 2.0, velocity: 1.0, acceleration, effort: 10.0 };
-        ServoModel { limits: vec![lim], omega_rad_s: 2.0 * std::f64::consts::PI * 10.0, latency_ticks, interpolation_ticks: 1, dt_s: 1e-3 }
+        let lim = JointLimits {
+            lower: -2.0,
+            upper: 2.0,
+            velocity: 1.0,
+            acceleration,
+            effort: 10.0,
+        };
+        ServoModel {
+            limits: vec![lim],
+            omega_rad_s: 2.0 * std::f64::consts::PI * 10.0,
+            latency_ticks,
+            interpolation_ticks: 1,
+            dt_s: 1e-3,
+        }
     }
 
     #[test]
@@ -200,7 +215,11 @@ mod tests {
             assert!((st.v[0] - prev_v).abs() <= 10.0 * 1e-3 + 1e-12);
             prev_v = st.v[0];
         }
-        assert!((st.q[0] - 1.5).abs() < 1e-4, "settled error {}", (st.q[0] - 1.5).abs());
+        assert!(
+            (st.q[0] - 1.5).abs() < 1e-4,
+            "settled error {}",
+            (st.q[0] - 1.5).abs()
+        );
         assert!(st.saturated_ticks > 0);
     }
 

@@ -38,8 +38,14 @@ impl Shape {
         match *self {
             Shape::Box { half_extents_m: h } => (h[0] * h[0] + h[1] * h[1] + h[2] * h[2]).sqrt(),
             Shape::Sphere { radius_m } => radius_m,
-            Shape::Capsule { half_length_m, radius_m } => half_length_m + radius_m,
-            Shape::Cylinder { half_length_m, radius_m } => half_length_m.hypot(radius_m),
+            Shape::Capsule {
+                half_length_m,
+                radius_m,
+            } => half_length_m + radius_m,
+            Shape::Cylinder {
+                half_length_m,
+                radius_m,
+            } => half_length_m.hypot(radius_m),
         }
     }
 
@@ -49,8 +55,14 @@ impl Shape {
         match *self {
             Shape::Box { half_extents_m: h } => 8.0 * h[0] * h[1] * h[2],
             Shape::Sphere { radius_m: r } => 4.0 / 3.0 * PI * r * r * r,
-            Shape::Capsule { half_length_m: l, radius_m: r } => PI * r * r * (2.0 * l + 4.0 / 3.0 * r),
-            Shape::Cylinder { half_length_m: l, radius_m: r } => PI * r * r * 2.0 * l,
+            Shape::Capsule {
+                half_length_m: l,
+                radius_m: r,
+            } => PI * r * r * (2.0 * l + 4.0 / 3.0 * r),
+            Shape::Cylinder {
+                half_length_m: l,
+                radius_m: r,
+            } => PI * r * r * 2.0 * l,
         }
     }
 }

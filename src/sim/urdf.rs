@@ -70,11 +70,16 @@ impl RobotDescription {
             file: file.to_path_buf(),
             message,
         };
-        let robot = urdf_rs::read_from_string(text).map_err(|e| err(format!("not a valid URDF: {e}")))?;
+        let robot =
+            urdf_rs::read_from_string(text).map_err(|e| err(format!("not a valid URDF: {e}")))?;
         let accelerations = read_accelerations(text).map_err(|m| err(m))?;
 
-        let link_index: BTreeMap<&str, usize> =
-            robot.links.iter().enumerate().map(|(i, l)| (l.name.as_str(), i)).collect();
+        let link_index: BTreeMap<&str, usize> = robot
+            .links
+            .iter()
+            .enumerate()
+            .map(|(i, l)| (l.name.as_str(), i))
+            .collect();
         if link_index.len() != robot.links.len() {
             return Err(err("two links have the same name".into()));
         }
@@ -84,25 +89,39 @@ impl RobotDescription {
         let mut parent_of: Vec<Option<usize>> = vec![None; robot.links.len()];
         let mut children: Vec<Vec<usize>> = vec![vec![]; robot.links.len()];
         for (ji, j) in robot.joints.iter().enumerate() {
-            let p = *link_index
-                .get(j.parent.link.as_str())
-                .ok_or_else(|| err(format!("joint `{}`: parent link `{}` does not exist", j.name, j.parent.link)))?;
-            let c = *link_index
-                .get(j.child.link.as_str())
-                .ok_or_else(|| err(format!("joint `{}`: child link `{}` does not exist", j.name, j.child.link)))?;
+            let p = *link_index.get(j.parent.link.as_str()).ok_or_else(|| {
+                err(format!(
+                    "joint `{}`: parent link `{}` does not exist",
+                    j.name, j.parent.link
+                ))
+            })?;
+            let c = *link_index.get(j.child.link.as_str()).ok_or_else(|| {
+                err(format!(
+                    "joint `{}`: child link `{}` does not exist",
+                    j.name, j.child.link
+                ))
+            })?;
             if parent_of[c].is_some() {
-                return Err(err(format!("link `{}` is the child of two joints", j.child.link)));
+                return Err(err(format!(
+                    "link `{}` is the child of two joints",
+                    j.child.link
+                )));
             }
             parent_of[c] = Some(ji);
             children[p].push(ji);
         }
-        let roots: Vec<usize> = (0..robot.links.len()).filter(|&i| parent_of[i].is_none()).collect();
+        let roots: Vec<usize> = (0..robot.links.len())
+            .filter(|&i| parent_of[i].is_none())
+            .collect();
         let root = match roots.as_slice() {
             [r] => *r,
             [] => return Err(err("the joints form a cycle: no root link".into())),
             many => {
                 let names: Vec<&str> = many.iter().map(|&i| robot.links[i].name.as_str()).collect();
-                return Err(err(format!("more than one root link: {}", names.join(", "))));
+                return Err(err(format!(
+                    "more than one root link: {}",
+                    names.join(", ")
+                )));
             }
         };
 
@@ -128,7 +147,9 @@ impl RobotDescription {
         for &ji in &order {
             let j = &robot.joints[ji];
             let kind = match j.joint_type {
-                urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => JointKind::Revolute,
+                urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => {
+                    JointKind::Revolute
+                }
                 urdf_rs::JointType::Prismatic => JointKind::Prismatic,
                 urdf_rs::JointType::Fixed => JointKind::Fixed,
                 ref other => {
@@ -139,8 +160,12 @@ impl RobotDescription {
                 }
             };
             let axis_v = Vector3::new(j.axis.xyz[0], j.axis.xyz[1], j.axis.xyz[2]);
-            let axis = Unit::try_new(axis_v, 1e-9)
-                .ok_or_else(|| err(format!("joint `{}`: axis {:?} has zero length", j.name, j.axis.xyz.0)))?;
+            let axis = Unit::try_new(axis_v, 1e-9).ok_or_else(|| {
+                err(format!(
+                    "joint `{}`: axis {:?} has zero length",
+                    j.name, j.axis.xyz.0
+                ))
+            })?;
             let dof = if kind == JointKind::Fixed {
                 None
             } else {
@@ -199,7 +224,12 @@ impl RobotDescription {
         for link in &robot.links {
             let mut shapes = Vec::new();
             for c in &link.collision {
-                let bad = |what: &str, v: f64| err(format!("link `{}`: collision {what} = {v} must be positive", link.name));
+                let bad = |what: &str, v: f64| {
+                    err(format!(
+                        "link `{}`: collision {what} = {v} must be positive",
+                        link.name
+                    ))
+                };
                 let shape = match &c.geometry {
                     urdf_rs::Geometry::Box { size } => {
                         for v in size.0 {
@@ -207,7 +237,9 @@ impl RobotDescription {
                                 return Err(bad("box size", v));
                             }
                         }
-                        Shape::Box { half_extents_m: [size[0] / 2.0, size[1] / 2.0, size[2] / 2.0] }
+                        Shape::Box {
+                            half_extents_m: [size[0] / 2.0, size[1] / 2.0, size[2] / 2.0],
+                        }
                     }
                     urdf_rs::Geometry::Sphere { radius } => {
                         if !(*radius > 0.0) {
@@ -215,7 +247,8 @@ impl RobotDescription {
                         }
                         Shape::Sphere { radius_m: *radius }
                     }
-                    urdf_rs::Geometry::Capsule { radius, length } | urdf_rs::Geometry::Cylinder { radius, length } => {
+                    urdf_rs::Geometry::Capsule { radius, length }
+                    | urdf_rs::Geometry::Cylinder { radius, length } => {
                         if !(*radius > 0.0) {
                             return Err(bad("radius", *radius));
                         }
@@ -223,9 +256,15 @@ impl RobotDescription {
                             return Err(bad("length", *length));
                         }
                         if matches!(c.geometry, urdf_rs::Geometry::Capsule { .. }) {
-                            Shape::Capsule { half_length_m: length / 2.0, radius_m: *radius }
+                            Shape::Capsule {
+                                half_length_m: length / 2.0,
+                                radius_m: *radius,
+                            }
                         } else {
-                            Shape::Cylinder { half_length_m: length / 2.0, radius_m: *radius }
+                            Shape::Cylinder {
+                                half_length_m: length / 2.0,
+                                radius_m: *radius,
+                            }
                         }
                     }
                     urdf_rs::Geometry::Mesh { filename, .. } => {
@@ -244,7 +283,9 @@ impl RobotDescription {
             link_mass_kg.push(link.inertial.mass.value);
         }
 
-        let named_flange = ["flange", "tool0"].iter().find_map(|n| link_index.get(n).copied());
+        let named_flange = ["flange", "tool0"]
+            .iter()
+            .find_map(|n| link_index.get(n).copied());
         let flange = named_flange.unwrap_or_else(|| {
             (0..robot.links.len())
                 .filter(|&l| children[l].is_empty())
@@ -286,13 +327,14 @@ fn read_accelerations(text: &str) -> Result<BTreeMap<String, f64>, String> {
     let doc = roxmltree::Document::parse(text).map_err(|e| format!("not valid XML: {e}"))?;
     let mut out = BTreeMap::new();
     for joint in doc.descendants().filter(|n| n.has_tag_name("joint")) {
-        let Some(name) = joint.attribute("name") else { continue };
+        let Some(name) = joint.attribute("name") else {
+            continue;
+        };
         for limit in joint.children().filter(|n| n.has_tag_name("limit")) {
             if let Some(a) = limit.attribute("acceleration") {
-                let v: f64 = a
-                    .trim()
-                    .parse()
-                    .map_err(|_| format!("joint `{name}`: limit acceleration = \"{a}\" is not a number"))?;
+                let v: f64 = a.trim().parse().map_err(|_| {
+                    format!("joint `{name}`: limit acceleration = \"{a}\" is not a number")
+                })?;
                 out.insert(name.to_string(), v);
             }
         }
@@ -308,13 +350,32 @@ mod tests {
     use rand::{RngExt, SeedableRng};
 
     fn asset(name: &str) -> PathBuf {
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/robots").join(name)
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("assets/robots")
+            .join(name)
     }
 
     /// Standard DH row matrix of the book (eq. 2.29/2.31).
     fn dh(alpha: f64, a: f64, d: f64, theta: f64) -> Matrix4<f64> {
         let (ca, sa, ct, st) = (alpha.cos(), alpha.sin(), theta.cos(), theta.sin());
-        Matrix4::new(ct, -ca * st, sa * st, a * ct, st, ca * ct, -sa * ct, a * st, 0.0, sa, ca, d, 0.0, 0.0, 0.0, 1.0)
+        Matrix4::new(
+            ct,
+            -ca * st,
+            sa * st,
+            a * ct,
+            st,
+            ca * ct,
+            -sa * ct,
+            a * st,
+            0.0,
+            sa,
+            ca,
+            d,
+            0.0,
+            0.0,
+            0.0,
+            1.0,
+        )
     }
 
     fn compare_with_dh(file: &str, rows: &[(f64, f64, f64)], base_z: f64) {
@@ -322,7 +383,11 @@ mod tests {
         assert_eq!(desc.dof(), rows.len());
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
         for _ in 0..200 {
-            let q: Vec<f64> = desc.limits.iter().map(|l| rng.random_range(l.lower..l.upper)).collect();
+            let q: Vec<f64> = desc
+                .limits
+                .iter()
+                .map(|l| rng.random_range(l.lower..l.upper))
+                .collect();
             let mut m = Matrix4::new_translation(&Vector3::new(0.0, 0.0, base_z));
             for (i, &(alpha, a, d)) in rows.iter().enumerate() {
                 m *= dh(alpha.to_radians(), a, d, q[i]);
@@ -337,7 +402,15 @@ mod tests {
     fn lbr7_urdf_matches_table_3_1_dh() {
         compare_with_dh(
             "lbr7.urdf",
-            &[(-90.0, 0.0, 0.34), (90.0, 0.0, 0.0), (-90.0, 0.0, 0.4), (90.0, 0.0, 0.0), (-90.0, 0.0, 0.4), (90.0, 0.0, 0.0), (0.0, 0.0, 0.111)],
+            &[
+                (-90.0, 0.0, 0.34),
+                (90.0, 0.0, 0.0),
+                (-90.0, 0.0, 0.4),
+                (90.0, 0.0, 0.0),
+                (-90.0, 0.0, 0.4),
+                (90.0, 0.0, 0.0),
+                (0.0, 0.0, 0.111),
+            ],
             0.0,
         );
     }
@@ -346,7 +419,14 @@ mod tests {
     fn elbow6_urdf_matches_table_c1_dh() {
         compare_with_dh(
             "elbow6.urdf",
-            &[(-90.0, 0.0, 0.0), (0.0, 0.4, 0.0), (90.0, 0.0, 0.0), (-90.0, 0.0, 0.35), (90.0, 0.0, 0.0), (0.0, 0.0, 0.1)],
+            &[
+                (-90.0, 0.0, 0.0),
+                (0.0, 0.4, 0.0),
+                (90.0, 0.0, 0.0),
+                (-90.0, 0.0, 0.35),
+                (90.0, 0.0, 0.0),
+                (0.0, 0.0, 0.1),
+            ],
             0.45,
         );
     }
@@ -366,7 +446,10 @@ mod tests {
         let e = RobotDescription::from_str("<robot name='r'><link name='a'/><joint name='j' type='revolute'><parent link='a'/><child link='b'/><limit lower='0' upper='1' velocity='1'/></joint></robot>", f).unwrap_err();
         assert!(e.message.contains("child link `b` does not exist"), "{e}");
         let e = RobotDescription::from_str("<robot name='r'><link name='a'/><link name='b'/><joint name='j' type='revolute'><parent link='a'/><child link='b'/><limit lower='1' upper='0' velocity='1'/></joint></robot>", f).unwrap_err();
-        assert!(e.message.contains("lower = 1 is not below upper = 0"), "{e}");
+        assert!(
+            e.message.contains("lower = 1 is not below upper = 0"),
+            "{e}"
+        );
         let e = RobotDescription::from_str("<robot name='r'><link name='a'/><link name='b'/><joint name='j' type='revolute'><parent link='a'/><child link='b'/><limit lower='0' upper='1' velocity='1' acceleration='fast'/></joint></robot>", f).unwrap_err();
         assert!(e.message.contains("acceleration = \"fast\""), "{e}");
         assert!(RobotDescription::from_str("<robot", f).is_err());

@@ -46,7 +46,9 @@ pub enum Entity {
 impl Entity {
     fn encode(self) -> u128 {
         match self {
-            Entity::RobotLink { robot, link } => (1u128 << 64) | ((robot as u128) << 32) | link as u128,
+            Entity::RobotLink { robot, link } => {
+                (1u128 << 64) | ((robot as u128) << 32) | link as u128
+            }
             Entity::Body(i) => (2u128 << 64) | i as u128,
             Entity::Floor => 3u128 << 64,
         }
@@ -56,7 +58,10 @@ impl Entity {
         let lo = (v & 0xffff_ffff) as usize;
         let mid = ((v >> 32) & 0xffff_ffff) as usize;
         match v >> 64 {
-            1 => Some(Entity::RobotLink { robot: mid, link: lo }),
+            1 => Some(Entity::RobotLink {
+                robot: mid,
+                link: lo,
+            }),
             2 => Some(Entity::Body(lo)),
             3 => Some(Entity::Floor),
             _ => None,
@@ -100,13 +105,22 @@ fn robot_group(robot: usize) -> Group {
 
 fn collider_builder(shape: &Shape) -> ColliderBuilder {
     match *shape {
-        Shape::Box { half_extents_m: h } => ColliderBuilder::cuboid(h[0] as f32, h[1] as f32, h[2] as f32),
+        Shape::Box { half_extents_m: h } => {
+            ColliderBuilder::cuboid(h[0] as f32, h[1] as f32, h[2] as f32)
+        }
         Shape::Sphere { radius_m } => ColliderBuilder::ball(radius_m as f32),
-        Shape::Capsule { half_length_m, radius_m } => ColliderBuilder::capsule_z(half_length_m as f32, radius_m as f32),
-        Shape::Cylinder { half_length_m, radius_m } => {
+        Shape::Capsule {
+            half_length_m,
+            radius_m,
+        } => ColliderBuilder::capsule_z(half_length_m as f32, radius_m as f32),
+        Shape::Cylinder {
+            half_length_m,
+            radius_m,
+        } => {
             // rapier's cylinders run along y; URDF's along z.
             let y_to_z = Isometry3::rotation(nalgebra::Vector3::x() * std::f64::consts::FRAC_PI_2);
-            ColliderBuilder::cylinder(half_length_m as f32, radius_m as f32).position(to_rapier(&y_to_z))
+            ColliderBuilder::cylinder(half_length_m as f32, radius_m as f32)
+                .position(to_rapier(&y_to_z))
         }
     }
 }
@@ -135,15 +149,25 @@ impl World {
     pub fn add_floor(&mut self) {
         let h = self.physics.bodies.insert(RigidBodyBuilder::fixed());
         let c = ColliderBuilder::new(SharedShape::halfspace(Vector::Z))
-            .collision_groups(InteractionGroups::new(FLOOR_GROUP, Group::ALL, InteractionTestMode::And))
+            .collision_groups(InteractionGroups::new(
+                FLOOR_GROUP,
+                Group::ALL,
+                InteractionTestMode::And,
+            ))
             .user_data(Entity::Floor.encode());
-        self.physics.colliders.insert_with_parent(c, h, &mut self.physics.bodies);
+        self.physics
+            .colliders
+            .insert_with_parent(c, h, &mut self.physics.bodies);
     }
 
     /// Adds a robot whose links sit at `world_from_links`; returns its index. Each link with
     /// collision shapes becomes a kinematic body; its colliders report contacts with
     /// everything but the robot's own links (and, for the root link, the floor it stands on).
-    pub fn add_robot(&mut self, desc: &RobotDescription, world_from_links: &[Isometry3<f64>]) -> usize {
+    pub fn add_robot(
+        &mut self,
+        desc: &RobotDescription,
+        world_from_links: &[Isometry3<f64>],
+    ) -> usize {
         let index = self.robots.len();
         let own = robot_group(index);
         let mut links = Vec::with_capacity(desc.link_shapes.len());
@@ -153,7 +177,8 @@ impl World {
                 links.push(None);
                 continue;
             }
-            let body = RigidBodyBuilder::kinematic_position_based().pose(to_rapier(&world_from_links[li]));
+            let body =
+                RigidBodyBuilder::kinematic_position_based().pose(to_rapier(&world_from_links[li]));
             let h = self.physics.bodies.insert(body);
             let mut filter = Group::ALL & !own;
             if li == desc.root {
@@ -161,10 +186,23 @@ impl World {
             }
             for ps in shapes {
                 let c = placed_collider(ps)
-                    .collision_groups(InteractionGroups::new(own, filter, InteractionTestMode::And))
+                    .collision_groups(InteractionGroups::new(
+                        own,
+                        filter,
+                        InteractionTestMode::And,
+                    ))
                     .active_collision_types(ActiveCollisionTypes::all())
-                    .user_data(Entity::RobotLink { robot: index, link: li }.encode());
-                let ch = self.physics.colliders.insert_with_parent(c, h, &mut self.physics.bodies);
+                    .user_data(
+                        Entity::RobotLink {
+                            robot: index,
+                            link: li,
+                        }
+                        .encode(),
+                    );
+                let ch = self
+                    .physics
+                    .colliders
+                    .insert_with_parent(c, h, &mut self.physics.bodies);
                 colliders.push((ch, li));
             }
             links.push(Some(h));
@@ -189,15 +227,24 @@ impl World {
             (false, Some(_)) => RigidBodyBuilder::dynamic().can_sleep(false),
             (false, None) => RigidBodyBuilder::fixed(),
         };
-        let h = self.physics.bodies.insert(builder.pose(to_rapier(world_from_body)));
+        let h = self
+            .physics
+            .bodies
+            .insert(builder.pose(to_rapier(world_from_body)));
         let mut c = collider_builder(shape)
             .friction(friction as f32)
-            .collision_groups(InteractionGroups::new(BODY_GROUP, Group::ALL, InteractionTestMode::And))
+            .collision_groups(InteractionGroups::new(
+                BODY_GROUP,
+                Group::ALL,
+                InteractionTestMode::And,
+            ))
             .user_data(Entity::Body(index).encode());
         if let Some(m) = mass_kg {
             c = c.mass(m as f32);
         }
-        self.physics.colliders.insert_with_parent(c, h, &mut self.physics.bodies);
+        self.physics
+            .colliders
+            .insert_with_parent(c, h, &mut self.physics.bodies);
         self.bodies.push(h);
         index
     }
@@ -234,7 +281,10 @@ impl World {
     /// shapes have none).
     pub fn link_pose(&self, robot: usize, link: usize) -> Option<Isometry3<f64>> {
         let h = self.robots.get(robot)?.links.get(link)?.as_ref()?;
-        self.physics.bodies.get(*h).map(|b| from_rapier(b.position()))
+        self.physics
+            .bodies
+            .get(*h)
+            .map(|b| from_rapier(b.position()))
     }
 
     /// Advances the physics by one step.
@@ -254,14 +304,27 @@ impl World {
         out.clear();
         for (robot, rb) in self.robots.iter().enumerate() {
             for &(ch, link) in &rb.colliders {
-                let Some(c1) = self.physics.colliders.get(ch) else { continue };
+                let Some(c1) = self.physics.colliders.get(ch) else {
+                    continue;
+                };
                 for pair in self.physics.narrow_phase.contact_pairs_with(ch) {
-                    let other_h = if pair.collider1 == ch { pair.collider2 } else { pair.collider1 };
-                    let Some(c2) = self.physics.colliders.get(other_h) else { continue };
+                    let other_h = if pair.collider1 == ch {
+                        pair.collider2
+                    } else {
+                        pair.collider1
+                    };
+                    let Some(c2) = self.physics.colliders.get(other_h) else {
+                        continue;
+                    };
                     // rapier recycles manifolds of pairs that barely move relative to each
                     // other (a link pushing a body), so their stored distances can be stale;
                     // the exact distance of the two shapes is cheap for primitives.
-                    let touching = match rapier3d::parry::query::distance(c1.position(), c1.shape(), c2.position(), c2.shape()) {
+                    let touching = match rapier3d::parry::query::distance(
+                        c1.position(),
+                        c1.shape(),
+                        c2.position(),
+                        c2.shape(),
+                    ) {
                         Ok(d) => d.distance <= CONTACT_DISTANCE_M,
                         Err(_) => pair
                             .manifolds()
@@ -271,7 +334,9 @@ impl World {
                     if !touching {
                         continue;
                     }
-                    let Some(other) = Entity::decode(c2.user_data) else { continue };
+                    let Some(other) = Entity::decode(c2.user_data) else {
+                        continue;
+                    };
                     out.push(Contact { robot, link, other });
                 }
             }
@@ -285,7 +350,15 @@ impl World {
         let mut bytes = Vec::with_capacity(self.physics.bodies.len() * 28);
         for (_, b) in self.physics.bodies.iter() {
             let p = b.position();
-            for v in [p.translation.x, p.translation.y, p.translation.z, p.rotation.x, p.rotation.y, p.rotation.z, p.rotation.w] {
+            for v in [
+                p.translation.x,
+                p.translation.y,
+                p.translation.z,
+                p.rotation.x,
+                p.rotation.y,
+                p.rotation.z,
+                p.rotation.w,
+            ] {
                 bytes.extend_from_slice(&v.to_bits().to_le_bytes());
             }
         }

@@ -1,0 +1,169 @@
+//! The command line: exit codes, report file, overrides, list.
+
+use crate::common::*;
+
+#[test]
+fn run_writes_the_report_and_exits_0() {
+    let dir = temp_dir("cli-run");
+    let report = dir.join("arm.json");
+    let out = medrob(&[
+        "run",
+        "scenes/arm_trajectory.toml",
+        "--quiet",
+        "--report",
+        report.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    assert_eq!(json["passed"], true);
+    assert_eq!(json["seed"], 1);
+    assert!(
+        json["metrics"]["lbr.settled_joint_error_max_rad"]
+            .as_f64()
+            .unwrap()
+            < 1e-4
+    );
+    assert_eq!(json["scene"]["hash"].as_str().unwrap().len(), 16);
+    assert!(json["performance"]["real_time_factor"].as_f64().unwrap() > 0.0);
+    assert_eq!(json["expectations"].as_array().unwrap().len(), 4);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn a_failed_expectation_exits_1_and_says_fail() {
+    let out = medrob(&[
+        "run",
+        "scenes/arm_trajectory.toml",
+        "--set",
+        "expect[0].max=1e-20",
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains("FAIL  lbr.settled_joint_error_max_rad ≤ 0.00000000000000000001"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("result: FAIL (3/4 expectations met)"),
+        "{stdout}"
+    );
+}
+
+#[test]
+fn overrides_change_the_run_and_the_scene_hash() {
+    let dir = temp_dir("cli-set");
+    let a = dir.join("a.json");
+    let b = dir.join("b.json");
+    assert_eq!(
+        medrob(&[
+            "run",
+            "scenes/two_arms.toml",
+            "-q",
+            "--report",
+            a.to_str().unwrap()
+        ])
+        .status
+        .code(),
+        Some(0)
+    );
+    assert_eq!(
+        medrob(&[
+            "run",
+            "scenes/two_arms.toml",
+            "-q",
+            "--set",
+            "scene.seed=99",
+            "--report",
+            b.to_str().unwrap()
+        ])
+        .status
+        .code(),
+        Some(0)
+    );
+    let ja: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&a).unwrap()).unwrap();
+    let jb: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&b).unwrap()).unwrap();
+    assert_eq!(jb["seed"], 99);
+    assert_ne!(ja["scene"]["hash"], jb["scene"]["hash"]);
+    assert_ne!(ja["final_state_digest"], jb["final_state_digest"]);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn bad_flags_exit_2_and_name_the_flag() {
+    let out = medrob(&[
+        "run",
+        "scenes/arm_trajectory.toml",
+        "--set",
+        "robot[5].id=x",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--set robot[5].id=x") && err.contains("`robot[5]` does not exist"),
+        "{err}"
+    );
+
+    let out = medrob(&["run", "scenes/arm_trajectory.toml", "--set", "scene.seed"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("expected key.path=value"));
+
+    let out = medrob(&["run", "scenes/no_such_scene.toml"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&out.stderr)
+            .contains("no_such_scene.toml: cannot read the scene file")
+    );
+
+    let out = medrob(&[
+        "run",
+        "scenes/arm_trajectory.toml",
+        "--record",
+        "/no/such/dir/x.rrd",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/no/such/dir does not exist"));
+
+    let out = medrob(&["run", "scenes/arm_trajectory.toml", "--bogus"]);
+    assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
+fn validate_and_list() {
+    let out = medrob(&[
+        "validate",
+        "scenes/two_arms.toml",
+        "--print-resolved",
+        "--set",
+        "scene.seed=3",
+    ]);
+    assert_eq!(out.status.code(), Some(0));
+    let s = String::from_utf8_lossy(&out.stdout);
+    assert!(s.starts_with("ok: scenes/two_arms.toml"), "{s}");
+    assert!(s.contains("seed = 3"), "{s}");
+    assert!(s.contains("robot elbow: "), "{s}");
+
+    let out = medrob(&["list"]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    let s = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        s.contains("scenes/arm_trajectory.toml") && s.contains("scenes/two_arms.toml"),
+        "{s}"
+    );
+    assert!(
+        s.contains("lbr7.urdf") && s.contains("7 joints") && s.contains("6 joints"),
+        "{s}"
+    );
+}

@@ -1,0 +1,123 @@
+//! A recording is read back and holds what a person opening it needs.
+
+use std::collections::BTreeMap;
+
+use medrob::run::{RunOptions, run};
+
+use crate::common::*;
+
+#[test]
+fn arm_trajectory_recording_has_the_entity_tree_and_one_row_per_record_tick() {
+    let dir = temp_dir("recording");
+    let rrd = dir.join("arm.rrd");
+    let model = load(
+        "arm_trajectory.toml",
+        &[
+            "scene.duration_s=4.0",
+            "controller.trajectory[0].waypoints=[{ t_s = 2.0, q_deg = [0, 45, 0, 60, 0, -45, 0], hold_s = 0.5 }]",
+        ],
+    );
+    let report = run(
+        &model,
+        &RunOptions {
+            record: Some(rrd.clone()),
+            progress: false,
+        },
+    )
+    .expect("run");
+    assert!(report.passed, "{}", report.summary());
+
+    let mut file = std::fs::File::open(&rrd).expect("rrd written");
+    let stores = rerun::ChunkStore::from_rrd_reader(&rerun::ChunkStoreConfig::DEFAULT, &mut file)
+        .expect("rrd decodes");
+    let (_, store) = stores
+        .iter()
+        .find(|(id, _)| id.kind() == rerun::StoreKind::Recording)
+        .expect("a recording store");
+    assert!(
+        stores
+            .keys()
+            .any(|id| id.kind() == rerun::StoreKind::Blueprint),
+        "default blueprint missing"
+    );
+
+    let entities: Vec<String> = store
+        .all_entities_sorted()
+        .iter()
+        .map(|e| e.to_string())
+        .collect();
+    for expected in [
+        "/world",
+        "/world/floor",
+        "/world/robots/lbr/base",
+        "/world/robots/lbr/link_3",
+        "/world/robots/lbr/link_3/collision_0",
+        "/world/robots/lbr/flange",
+        "/world/robots/lbr/flange_path",
+        "/world/bodies/table",
+        "/world/bodies/table/shape",
+        "/metrics/tracking_error_rad/lbr",
+        "/metrics/contacts_robot_body",
+        "/metrics/joints/lbr/joint_4/q_rad",
+        "/metrics/joints/lbr/joint_4/q_ref_rad",
+    ] {
+        assert!(
+            entities.iter().any(|e| e == expected),
+            "{expected} missing from {entities:?}"
+        );
+    }
+
+    // Rows on the time lines per entity: 4 s at 50 Hz from t = 0 to t = 4 s inclusive.
+    let mut temporal_rows: BTreeMap<String, usize> = BTreeMap::new();
+    let mut timelines = std::collections::BTreeSet::new();
+    for chunk in store.iter_physical_chunks() {
+        if chunk.is_static() {
+            continue;
+        }
+        for t in chunk.timelines().keys() {
+            timelines.insert(t.to_string());
+        }
+        *temporal_rows
+            .entry(chunk.entity_path().to_string())
+            .or_default() += chunk.num_rows();
+    }
+    assert!(
+        timelines.contains("sim_time") && timelines.contains("step"),
+        "{timelines:?}"
+    );
+    let expected_rows = (model.duration_s * model.record_hz) as usize + 1;
+    for e in [
+        "/world/robots/lbr/link_3",
+        "/world/robots/lbr/flange",
+        "/metrics/tracking_error_rad/lbr",
+    ] {
+        assert_eq!(
+            temporal_rows.get(e).copied(),
+            Some(expected_rows),
+            "{e}: {temporal_rows:?}"
+        );
+    }
+    // The static table is logged once, not per tick.
+    assert_eq!(temporal_rows.get("/world/bodies/table"), None);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn recording_off_writes_nothing_and_does_not_change_the_result() {
+    let dir = temp_dir("recording-off");
+    let rrd = dir.join("two.rrd");
+    let model = load("two_arms.toml", &["scene.duration_s=2.0"]);
+    let with = run(
+        &model,
+        &RunOptions {
+            record: Some(rrd.clone()),
+            progress: false,
+        },
+    )
+    .unwrap();
+    let without = run(&model, &RunOptions::default()).unwrap();
+    assert_eq!(with.deterministic_part(), without.deterministic_part());
+    assert!(rrd.is_file());
+    assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1);
+    let _ = std::fs::remove_dir_all(dir);
+}

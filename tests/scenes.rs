@@ -1,0 +1,142 @@
+//! Scenario tests: the shipped scenes run headless and meet their expectations, their
+//! metrics are physically sensible, and runs are deterministic from the seed.
+
+use crate::common::*;
+
+#[test]
+fn every_shipped_scene_validates() {
+    let mut n = 0;
+    for entry in std::fs::read_dir(root().join("scenes")).unwrap() {
+        let p = entry.unwrap().path();
+        if p.extension().is_some_and(|e| e == "toml") {
+            medrob::scene::load(&p, &[]).unwrap_or_else(|e| panic!("{e}"));
+            n += 1;
+        }
+    }
+    assert!(n >= 2, "expected the shipped scenes, found {n}");
+}
+
+#[test]
+fn arm_trajectory_meets_its_expectations() {
+    let model = load("arm_trajectory.toml", &[]);
+    let r = run_model(&model);
+    assert!(r.passed, "{}", r.summary());
+    assert_eq!(r.expectations.len(), 4);
+    // The checks behind the expectations, with their physical meaning:
+    assert!(metric(&r, "lbr.settled_joint_error_max_rad") < 1e-4);
+    for wp in 0..5 {
+        assert!(metric(&r, &format!("lbr.settled_joint_error_wp{wp}_rad")) < 1e-4);
+    }
+    let bound = metric(&r, "lbr.tracking_error_bound_rad");
+    let max = metric(&r, "lbr.tracking_error_max_rad");
+    assert!(
+        max <= bound && max > 0.3 * bound,
+        "max {max} bound {bound}: the bound should be tight, not vacuous"
+    );
+    assert!(metric(&r, "lbr.tracking_error_rms_rad") < max);
+    assert_eq!(metric(&r, "contacts_robot_body"), 0.0);
+    assert_eq!(metric(&r, "lbr.saturated_ticks"), 0.0);
+    // Five waypoints a few tens of centimetres apart: metres of flange path, not millimetres.
+    let path = metric(&r, "lbr.flange_path_length_m");
+    assert!(path > 1.0 && path < 10.0, "path {path}");
+    assert_eq!(r.ticks_run, 10_000);
+}
+
+#[test]
+fn arm_trajectory_touches_the_table_when_it_is_moved_into_the_path() {
+    // The same plan with the table 30 cm closer to the arm: now the expectation of no
+    // contact must fail, so the zero above is a measurement, not a default.
+    let model = load(
+        "arm_trajectory.toml",
+        &["body[0].pose.xyz_m=[0.55, -0.45, 0.35]"],
+    );
+    let r = run_model(&model);
+    assert!(metric(&r, "contacts_robot_body") >= 1.0, "{}", r.summary());
+    assert!(metric(&r, "table.robot_contacts") >= 1.0);
+    assert!(!r.passed);
+    assert_eq!(r.exit_code(), 1);
+    assert!(
+        r.events
+            .iter()
+            .any(|e| e.kind == "contact_started" && e.message.contains("`table`"))
+    );
+}
+
+#[test]
+fn a_slow_servo_misses_the_settling_expectation() {
+    // At 0.5 Hz bandwidth the 0.5 s holds are too short to settle to 1e-4 rad.
+    let model = load("arm_trajectory.toml", &["robot[0].servo.bandwidth_hz=0.5"]);
+    let r = run_model(&model);
+    assert!(metric(&r, "lbr.settled_joint_error_max_rad") > 1e-4);
+    assert!(!r.passed);
+}
+
+#[test]
+fn two_arms_meets_its_expectations_and_the_physics_acts() {
+    let model = load("two_arms.toml", &[]);
+    let r = run_model(&model);
+    assert!(r.passed, "{}", r.summary());
+    assert!(metric(&r, "box.robot_contacts") >= 1.0);
+    assert!(metric(&r, "elbow.contacts_robot_body") >= 1.0);
+    // The arm pushes the loose instrument along the table (it starts at rest).
+    assert!(metric(&r, "instrument.robot_contacts") >= 1.0);
+    let moved = metric(&r, "instrument.displacement_m");
+    assert!(moved > 0.03 && moved < 0.5, "instrument moved {moved} m");
+    assert_eq!(metric(&r, "contacts_robot_robot"), 0.0);
+    assert!(metric(&r, "contact_time_robot_body_s") > 0.1);
+}
+
+#[test]
+fn two_arms_without_the_box_has_no_box_contact() {
+    // Move the box's path far away: the contact expectation must then fail.
+    let model = load(
+        "two_arms.toml",
+        &[
+            "body[2].motion.points[1].xyz_m=[0.75, -2.5, 0.55]",
+            "body[2].motion.points[0].xyz_m=[0.75, -2.6, 0.55]",
+        ],
+    );
+    let r = run_model(&model);
+    assert_eq!(metric(&r, "box.robot_contacts"), 0.0);
+    assert!(!r.passed);
+}
+
+#[test]
+fn same_seed_same_report_and_digest() {
+    for scene in ["arm_trajectory.toml", "two_arms.toml"] {
+        let model = load(scene, &[]);
+        let a = run_model(&model);
+        let b = run_model(&load(scene, &[]));
+        assert_eq!(a.deterministic_part(), b.deterministic_part(), "{scene}");
+        assert_eq!(a.final_state_digest, b.final_state_digest);
+    }
+}
+
+#[test]
+fn another_seed_gives_other_metrics_in_two_arms() {
+    let a = run_model(&load("two_arms.toml", &[]));
+    let b = run_model(&load("two_arms.toml", &["scene.seed=8"]));
+    assert_ne!(a.final_state_digest, b.final_state_digest);
+    assert_ne!(
+        metric(&a, "box.displacement_m"),
+        metric(&b, "box.displacement_m")
+    );
+    // Still the same physics: the box is hit for either seed.
+    assert!(b.passed, "{}", b.summary());
+}
+
+#[test]
+fn a_clone_of_the_state_is_equal_and_the_step_is_the_same_for_cli_and_tests() {
+    use medrob::run::Simulation;
+    let model = load("two_arms.toml", &[]);
+    let mut a = Simulation::new(&model);
+    let mut b = Simulation::new(&model);
+    for _ in 0..500 {
+        a.step();
+        b.step();
+    }
+    assert_eq!(a.state(), b.state());
+    assert_eq!(a.digest(), b.digest());
+    b.step();
+    assert_ne!(a.digest(), b.digest());
+}
