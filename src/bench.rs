@@ -18,7 +18,7 @@ pub struct CoreBench {
     pub physics_hz: f64,
     /// Simulated time per run (s).
     pub duration_s: f64,
-    /// Runs per variant (the median is reported).
+    /// Runs per variant (the fastest is reported).
     pub repeats: usize,
     /// Physics steps per wall-clock second, recording off.
     pub steps_per_second_recording_off: f64,
@@ -30,9 +30,9 @@ pub struct CoreBench {
     pub rtf_recording_on: f64,
     /// Share of the recording-on run time spent on recording: `1 − t_off / t_on`.
     pub recording_cost_ratio: f64,
-    /// Median wall time per run, recording off (s).
+    /// Fastest wall time per run, recording off (s).
     pub wall_s_recording_off: f64,
-    /// Median wall time per run, recording on (s).
+    /// Fastest wall time per run, recording on (s).
     pub wall_s_recording_on: f64,
 }
 
@@ -57,9 +57,9 @@ pub fn default_core_scene() -> PathBuf {
     }
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
+/// The fastest of the runs: on a shared machine the slow ones measure the neighbours.
+fn fastest(v: Vec<f64>) -> f64 {
+    v.into_iter().fold(f64::INFINITY, f64::min)
 }
 
 /// Runs `scene` `repeats` times with recording off and on, alternating, after one warm-up.
@@ -84,7 +84,7 @@ pub fn core(scene_path: &Path, repeats: usize) -> Result<CoreBench, BenchError> 
         );
     }
     let _ = std::fs::remove_file(&rrd);
-    let (t_off, t_on) = (median(off), median(on));
+    let (t_off, t_on) = (fastest(off), fastest(on));
     let ticks = model.n_ticks as f64;
     Ok(CoreBench {
         scene: scene_path.display().to_string(),

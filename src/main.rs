@@ -74,7 +74,7 @@ enum BenchCommand {
         /// Scene to run (default: scenes/arm_trajectory.toml).
         #[arg(long)]
         scene: Option<PathBuf>,
-        /// Runs per variant; the median is reported.
+        /// Runs per variant; the fastest is reported.
         #[arg(long, default_value_t = 5)]
         repeats: usize,
     },

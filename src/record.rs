@@ -39,6 +39,11 @@ struct PoseTrack {
 }
 
 impl PoseTrack {
+    fn clear(&mut self) {
+        self.translations.clear();
+        self.rotations_xyzw.clear();
+    }
+
     fn push(&mut self, p: &Isometry3<f64>) {
         let t = p.translation.vector;
         let q = p.rotation.quaternion();
@@ -53,6 +58,11 @@ struct Series {
     values: Vec<f64>,
 }
 
+/// Samples buffered before they are handed to rerun: rerun encodes and writes on its own
+/// threads, so handing over a few seconds at a time lets that work overlap the simulation
+/// (on a 2-core machine) instead of piling up at the end.
+const SAMPLES_PER_CHUNK: usize = 250;
+
 /// Buffers a run's samples and writes them to an `.rrd` file.
 pub struct Recorder {
     rec: RecordingStream,
@@ -65,6 +75,7 @@ pub struct Recorder {
     tracking: Vec<Series>,
     joints: Vec<Vec<(Series, Series)>>,
     contacts: Series,
+    q_ref: Vec<f64>,
 }
 
 const ROBOT_COLOR: [u8; 4] = [230, 140, 40, 255];
@@ -282,11 +293,13 @@ impl Recorder {
                 entity: "metrics/contacts_robot_body".into(),
                 values: Vec::new(),
             },
+            q_ref: Vec::new(),
         })
     }
 
-    /// Buffers one sample of the simulation (called at the record rate).
-    pub fn observe(&mut self, sim: &Simulation<'_>, metrics: &Metrics) {
+    /// Buffers one sample of the simulation (called at the record rate), handing full
+    /// buffers to rerun.
+    pub fn observe(&mut self, sim: &Simulation<'_>, metrics: &Metrics) -> Result<(), RecordError> {
         let model = sim.model();
         let tick = sim.state().tick;
         self.steps.push(tick as i64);
@@ -301,13 +314,13 @@ impl Recorder {
             self.flange_paths[i].push([f.x as f32, f.y as f32, f.z as f32]);
             self.tracking[i].values.push(metrics.tracking_error_now(i));
             let q = &sim.state().servos[i].q;
-            let mut q_ref = vec![0.0; q.len()];
+            self.q_ref.resize(q.len(), 0.0);
             plans[i]
                 .trajectory
-                .eval_into(tick as f64 * model.sim.dt_s(), &mut q_ref, None);
+                .eval_into(tick as f64 * model.sim.dt_s(), &mut self.q_ref, None);
             for (j, (qs, rs)) in self.joints[i].iter_mut().enumerate() {
                 qs.values.push(q[j]);
-                rs.values.push(q_ref[j]);
+                rs.values.push(self.q_ref[j]);
             }
         }
         for (i, track) in self.bodies.iter_mut().enumerate() {
@@ -318,6 +331,50 @@ impl Recorder {
         self.contacts
             .values
             .push(metrics.contacts_robot_body() as f64);
+        if self.steps.len() >= SAMPLES_PER_CHUNK {
+            self.send_buffered()?;
+        }
+        Ok(())
+    }
+
+    /// Hands every buffered sample to rerun as columns and empties the buffers.
+    fn send_buffered(&mut self) -> Result<(), RecordError> {
+        if self.steps.is_empty() {
+            return Ok(());
+        }
+        for (_, t) in self.links.iter().flatten() {
+            self.send_track(t)?;
+        }
+        for t in self.bodies.iter().flatten() {
+            self.send_track(t)?;
+        }
+        for s in self.tracking.iter().chain(std::iter::once(&self.contacts)) {
+            self.send_series(s)?;
+        }
+        for (q, r) in self.joints.iter().flatten() {
+            self.send_series(q)?;
+            self.send_series(r)?;
+        }
+        self.steps.clear();
+        self.times_s.clear();
+        for (_, t) in self.links.iter_mut().flatten() {
+            t.clear();
+        }
+        for t in self.bodies.iter_mut().flatten() {
+            t.clear();
+        }
+        for s in self
+            .tracking
+            .iter_mut()
+            .chain(std::iter::once(&mut self.contacts))
+        {
+            s.values.clear();
+        }
+        for (q, r) in self.joints.iter_mut().flatten() {
+            q.values.clear();
+            r.values.clear();
+        }
+        Ok(())
     }
 
     fn timelines(&self) -> [TimeColumn; 2] {
@@ -329,25 +386,9 @@ impl Recorder {
 
     /// Sends the buffered samples, the flange paths, the events and the final metrics, and
     /// flushes the file.
-    pub fn finish(self, simulated: &Simulated) -> Result<(), RecordError> {
+    pub fn finish(mut self, simulated: &Simulated) -> Result<(), RecordError> {
+        self.send_buffered()?;
         let e = |x: rerun::RecordingStreamError| err(&self.path, x);
-        for tracks in &self.links {
-            for (_, t) in tracks {
-                self.send_track(t)?;
-            }
-        }
-        for t in self.bodies.iter().flatten() {
-            self.send_track(t)?;
-        }
-        for s in self.tracking.iter().chain(std::iter::once(&self.contacts)) {
-            self.send_series(s)?;
-        }
-        for js in &self.joints {
-            for (q, r) in js {
-                self.send_series(q)?;
-                self.send_series(r)?;
-            }
-        }
         for (tracks, path) in self.links.iter().zip(&self.flange_paths) {
             if let Some((_, first)) = tracks.first() {
                 let robot_entity = first

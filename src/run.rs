@@ -220,12 +220,12 @@ pub enum RunError {
 /// Runs `model` to its end (or until the physics produce non-finite numbers), returning
 /// the report. Recording, when asked for, is buffered in memory and written at the end.
 pub fn run(model: &Model, opts: &RunOptions) -> Result<Report, RunError> {
+    let started = Instant::now();
     let mut recorder = opts
         .record
         .as_deref()
         .map(|p| Recorder::create(model, p))
         .transpose()?;
-    let started = Instant::now();
     let mut sim = Simulation::new(model);
     let mut metrics = Metrics::new(model);
     metrics.observe(&sim);
@@ -233,7 +233,7 @@ pub fn run(model: &Model, opts: &RunOptions) -> Result<Report, RunError> {
     let mut record_cursor = ScheduleCursor::default();
     if let Some(r) = recorder.as_mut() {
         if record_cursor.due(&record_schedule, 0) {
-            r.observe(&sim, &metrics);
+            r.observe(&sim, &metrics)?;
         }
     }
     let bar = progress_bar(opts.progress, model.n_ticks);
@@ -247,7 +247,7 @@ pub fn run(model: &Model, opts: &RunOptions) -> Result<Report, RunError> {
         let tick = sim.state().tick;
         if let Some(r) = recorder.as_mut() {
             if record_cursor.due(&record_schedule, tick) || !completed {
-                r.observe(&sim, &metrics);
+                r.observe(&sim, &metrics)?;
             }
         }
         if let Some(b) = &bar {
