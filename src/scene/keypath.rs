@@ -137,20 +137,18 @@ mod tests {
     use super::*;
 
     #[test]
-    fn parse_and_display_round_trip() {
+    fn parse_and_display_round_trip() -> Result<(), String> {
         for s in [
             "scene.seed",
             "robot[0].servo.bandwidth_hz",
             "controller.trajectory[1].waypoints[2].q_deg[3]",
         ] {
-            assert_eq!(KeyPath::parse(s).unwrap().to_string(), s);
+            assert_eq!(KeyPath::parse(s)?.to_string(), s);
         }
-        assert_eq!(
-            KeyPath::parse("robot.0.id").unwrap().to_string(),
-            "robot[0].id"
-        );
+        assert_eq!(KeyPath::parse("robot.0.id")?.to_string(), "robot[0].id");
         assert!(KeyPath::parse("robot[x]").is_err());
         assert!(KeyPath::parse("a..b").is_err());
         assert!(KeyPath::parse("").is_err());
+        Ok(())
     }
 }

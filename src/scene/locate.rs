@@ -84,29 +84,18 @@ mod tests {
     use super::*;
 
     #[test]
-    fn finds_keys_in_tables_arrays_of_tables_and_inline_tables() {
+    fn finds_keys_in_tables_arrays_of_tables_and_inline_tables() -> Result<(), String> {
         let text = "[scene]\nname = \"x\"\n\n[[robot]]\nid = \"a\"\n\n[[robot]]\nid = \"b\"\nservo = { bandwidth_hz = 3 }\nq = [1, 2, 3]\n";
         let loc = Locator::new(text);
-        assert_eq!(
-            loc.find(&KeyPath::parse("scene.name").unwrap()),
-            Some((2, 1))
-        );
-        assert_eq!(
-            loc.find(&KeyPath::parse("robot[1].id").unwrap()),
-            Some((8, 1))
-        );
-        assert_eq!(
-            loc.find(&KeyPath::parse("robot[1].servo.bandwidth_hz").unwrap()),
-            Some((9, 11))
-        );
-        assert_eq!(
-            loc.find(&KeyPath::parse("robot[1].q[2]").unwrap()),
-            Some((10, 12))
-        );
+        let at = |p: &str| -> Result<Option<(usize, usize)>, String> {
+            Ok(loc.find(&KeyPath::parse(p)?))
+        };
+        assert_eq!(at("scene.name")?, Some((2, 1)));
+        assert_eq!(at("robot[1].id")?, Some((8, 1)));
+        assert_eq!(at("robot[1].servo.bandwidth_hz")?, Some((9, 11)));
+        assert_eq!(at("robot[1].q[2]")?, Some((10, 12)));
         // A missing key falls back to the deepest part found.
-        assert_eq!(
-            loc.find(&KeyPath::parse("robot[1].servo.nope").unwrap()),
-            Some((9, 1))
-        );
+        assert_eq!(at("robot[1].servo.nope")?, Some((9, 1)));
+        Ok(())
     }
 }

@@ -134,45 +134,45 @@ impl<'a> NodeMut<'a> {
 mod tests {
     use super::*;
 
-    fn apply(text: &str, flag: &str) -> Result<String, OverrideError> {
-        let mut doc: DocumentMut = text.parse().unwrap();
+    type TestResult = Result<(), Box<dyn std::error::Error>>;
+
+    fn apply(text: &str, flag: &str) -> Result<String, Box<dyn std::error::Error>> {
+        let mut doc: DocumentMut = text.parse()?;
         Override::parse(flag)?.apply(&mut doc)?;
         Ok(doc.to_string())
     }
 
     #[test]
-    fn sets_values_in_tables_arrays_of_tables_inline_tables_and_arrays() {
+    fn sets_values_in_tables_arrays_of_tables_inline_tables_and_arrays() -> TestResult {
         let text = "[scene]\nseed = 1\n\n[[robot]]\nid = \"a\"\nservo = { bandwidth_hz = 3 }\nq = [1, 2]\n";
-        assert!(apply(text, "scene.seed=7").unwrap().contains("seed = 7"));
-        assert!(
-            apply(text, "robot[0].servo.bandwidth_hz=12.5")
-                .unwrap()
-                .contains("bandwidth_hz = 12.5")
-        );
-        assert!(
-            apply(text, "robot[0].q[1]=5")
-                .unwrap()
-                .contains("q = [1,5]")
-                || apply(text, "robot[0].q[1]=5").unwrap().contains("5]")
-        );
-        assert!(
-            apply(text, "scene.name=Hello world")
-                .unwrap()
-                .contains("name = \"Hello world\"")
-        );
+        assert!(apply(text, "scene.seed=7")?.contains("seed = 7"));
+        assert!(apply(text, "robot[0].servo.bandwidth_hz=12.5")?.contains("bandwidth_hz = 12.5"));
+        let q: toml::Table = toml::from_str(&apply(text, "robot[0].q[1]=5")?)?;
+        assert_eq!(q["robot"][0]["q"].as_array().map(|a| a.len()), Some(2));
+        assert_eq!(q["robot"][0]["q"][1].as_integer(), Some(5));
+        assert!(apply(text, "scene.name=Hello world")?.contains("name = \"Hello world\""));
         // Untouched lines keep their place.
-        let out = apply(text, "scene.seed=7").unwrap();
+        let out = apply(text, "scene.seed=7")?;
         assert_eq!(out.lines().nth(4), Some("id = \"a\""));
+        Ok(())
     }
 
     #[test]
-    fn missing_parents_and_bad_indices_name_the_flag() {
+    fn missing_parents_and_bad_indices_name_the_flag() -> TestResult {
         let text = "[scene]\nseed = 1\n\n[[robot]]\nid = \"a\"\nq = [1, 2]\n";
-        let e = apply(text, "robot[3].id=x").unwrap_err();
+        let mut doc: DocumentMut = text.parse()?;
+        let e = Override::parse("robot[3].id=x")?
+            .apply(&mut doc)
+            .err()
+            .ok_or("accepted robot[3]")?;
         assert_eq!(e.flag, "robot[3].id=x");
         assert!(e.message.contains("`robot[3]` does not exist"), "{e}");
-        let e = apply(text, "robot[0].q[9]=1").unwrap_err();
+        let e = Override::parse("robot[0].q[9]=1")?
+            .apply(&mut doc)
+            .err()
+            .ok_or("accepted q[9]")?;
         assert!(e.message.contains("out of range"), "{e}");
         assert!(Override::parse("scene.seed").is_err());
+        Ok(())
     }
 }
