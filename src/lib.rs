@@ -10,6 +10,10 @@
 //! nalgebra only; [`sim`] owns rapier and the single f64 → f32 conversion; [`record`] owns rerun.
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
+// `!(x > 0.0)` is how the validation rejects NaN together with the bad values.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+// Joint loops index several per-joint arrays at once.
+#![allow(clippy::needless_range_loop)]
 
 pub mod bench;
 pub mod clock;

@@ -110,7 +110,7 @@ fn describe(model: &Model) -> String {
     }
     for b in &model.bodies {
         s.push_str(
-            &format!("\n  body {}: {:?}", b.id, b.kind)
+            format!("\n  body {}: {:?}", b.id, b.kind)
                 .replace("Kinematic(", "kinematic (")
                 .as_str(),
         );
@@ -173,10 +173,10 @@ fn main() -> ExitCode {
             if !quiet {
                 print!("{}", result.summary());
             }
-            if let Some(path) = report {
-                if let Err(e) = std::fs::write(&path, result.to_json()) {
-                    return bad_input(format!("{}: cannot write the report: {e}", path.display()));
-                }
+            if let Some(path) = report
+                && let Err(e) = std::fs::write(&path, result.to_json())
+            {
+                return bad_input(format!("{}: cannot write the report: {e}", path.display()));
             }
             ExitCode::from(result.exit_code())
         }

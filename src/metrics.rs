@@ -41,10 +41,11 @@ pub struct Simulated {
 pub const MAX_EVENTS: usize = 1000;
 
 #[derive(Clone, Debug, PartialEq, Eq, PartialOrd, Ord)]
+/// A robot and what it touches.
 enum PairKey {
-    RobotBody(usize, usize),
-    RobotFloor(usize),
-    RobotRobot(usize, usize),
+    Body(usize, usize),
+    Floor(usize),
+    Robots(usize, usize),
 }
 
 struct RobotMetrics {
@@ -177,10 +178,10 @@ impl Metrics {
         self.pairs_now.clear();
         for c in sim.contacts() {
             self.pairs_now.push(match c.other {
-                Entity::Body(b) => PairKey::RobotBody(c.robot, b),
-                Entity::Floor => PairKey::RobotFloor(c.robot),
+                Entity::Body(b) => PairKey::Body(c.robot, b),
+                Entity::Floor => PairKey::Floor(c.robot),
                 Entity::RobotLink { robot, .. } => {
-                    PairKey::RobotRobot(c.robot.min(robot), c.robot.max(robot))
+                    PairKey::Robots(c.robot.min(robot), c.robot.max(robot))
                 }
             });
         }
@@ -189,7 +190,7 @@ impl Metrics {
         if self
             .pairs_now
             .iter()
-            .any(|p| !matches!(p, PairKey::RobotRobot(..)))
+            .any(|p| !matches!(p, PairKey::Robots(..)))
         {
             self.contact_ticks_robot_body += 1;
         }
@@ -201,7 +202,7 @@ impl Metrics {
             .collect();
         for p in started {
             let (msg, robots): (String, Vec<usize>) = match p {
-                PairKey::RobotBody(r, b) => {
+                PairKey::Body(r, b) => {
                     self.contacts_robot_body += 1;
                     self.body_contacts[b] += 1;
                     (
@@ -212,14 +213,14 @@ impl Metrics {
                         vec![r],
                     )
                 }
-                PairKey::RobotFloor(r) => {
+                PairKey::Floor(r) => {
                     self.contacts_robot_body += 1;
                     (
                         format!("robot `{}` touches the floor", model.robots[r].id),
                         vec![r],
                     )
                 }
-                PairKey::RobotRobot(a, b) => {
+                PairKey::Robots(a, b) => {
                     self.contacts_robot_robot += 1;
                     (
                         format!(

@@ -231,10 +231,10 @@ pub fn run(model: &Model, opts: &RunOptions) -> Result<Report, RunError> {
     metrics.observe(&sim);
     let record_schedule = Schedule::new(model.record_hz, model.sim.physics_hz);
     let mut record_cursor = ScheduleCursor::default();
-    if let Some(r) = recorder.as_mut() {
-        if record_cursor.due(&record_schedule, 0) {
-            r.observe(&sim, &metrics)?;
-        }
+    if let Some(r) = recorder.as_mut()
+        && record_cursor.due(&record_schedule, 0)
+    {
+        r.observe(&sim, &metrics)?;
     }
     let bar = progress_bar(opts.progress, model.n_ticks);
     let mut completed = true;
@@ -245,15 +245,15 @@ pub fn run(model: &Model, opts: &RunOptions) -> Result<Report, RunError> {
             completed = false;
         }
         let tick = sim.state().tick;
-        if let Some(r) = recorder.as_mut() {
-            if record_cursor.due(&record_schedule, tick) || !completed {
-                r.observe(&sim, &metrics)?;
-            }
+        if let Some(r) = recorder.as_mut()
+            && (record_cursor.due(&record_schedule, tick) || !completed)
+        {
+            r.observe(&sim, &metrics)?;
         }
-        if let Some(b) = &bar {
-            if tick % 1000 == 0 {
-                b.set_position(tick);
-            }
+        if let Some(b) = &bar
+            && tick.is_multiple_of(1000)
+        {
+            b.set_position(tick);
         }
         if !completed {
             break;

@@ -51,3 +51,77 @@ fn simulated_link_poses_match_forward_kinematics_for_both_arms() {
         );
     }
 }
+
+#[test]
+fn a_sinusoid_pusher_moves_as_scripted_and_pushes_a_dynamic_box() {
+    use medrob::run::{RunOptions, run};
+    // A kinematic slab oscillating along x at 0.25 Hz, amplitude 0.3 m, next to a 1 kg box
+    // resting on the floor 0.25 m away: the slab's first swing pushes the box.
+    let scene = r#"
+[scene]
+name = "sinusoid pusher"
+duration_s = 2.0
+seed = 3
+
+[[body]]
+id = "pusher"
+kind = "kinematic"
+shape = { kind = "box", size_m = [0.1, 0.4, 0.2] }
+pose = { xyz_m = [0.0, 0.0, 0.1] }
+motion = { kind = "sinusoid", axis = [1, 0, 0], amplitude_m = 0.3, period_s = 4.0 }
+
+[[body]]
+id = "crate"
+kind = "dynamic"
+mass_kg = 1.0
+shape = { kind = "box", size_m = [0.1, 0.1, 0.1] }
+pose = { xyz_m = [0.3, 0.0, 0.05] }
+"#;
+    let model = medrob::scene::load_str(scene, &root().join("tests/inline.toml"), &[]).unwrap();
+    let report = run(&model, &RunOptions::default()).unwrap();
+    let m = |k: &str| report.metrics[k].unwrap();
+    // After half a period the slab is back where it started: 0.3 · sin(π) ≈ 0.
+    assert!(
+        m("pusher.displacement_m") < 1e-3,
+        "{}",
+        m("pusher.displacement_m")
+    );
+    // The crate (near face at x = 0.25 m) was in the way of the slab's swing to x = 0.3 m
+    // (front face at 0.35 m): the slab slows to rest at its peak, so the crate ends about
+    // 0.1 m further on.
+    let moved = m("crate.displacement_m");
+    assert!((moved - 0.1).abs() < 0.02, "crate moved {moved} m");
+}
+
+#[test]
+fn a_dynamic_body_falls_under_gravity_and_rests_on_the_floor() {
+    use medrob::run::{RunOptions, run};
+    let scene = r#"
+[scene]
+name = "drop"
+duration_s = 1.0
+
+[[body]]
+id = "ball"
+kind = "dynamic"
+mass_kg = 0.5
+shape = { kind = "sphere", radius_m = 0.05 }
+pose = { xyz_m = [0.0, 0.0, 0.5] }
+"#;
+    let model = medrob::scene::load_str(scene, &root().join("tests/inline.toml"), &[]).unwrap();
+    let report = run(&model, &RunOptions::default()).unwrap();
+    // From z = 0.5 to resting on the floor at z = 0.05: 0.45 m down (within rapier's
+    // allowed penetration of a few mm).
+    let fell = report.metrics["ball.displacement_m"].unwrap();
+    assert!((fell - 0.45).abs() < 0.01, "fell {fell} m");
+    // Without the floor it keeps falling: ½ g t² = 4.9 m in 1 s.
+    let model = medrob::scene::load_str(
+        scene,
+        &root().join("tests/inline.toml"),
+        &["scene.floor=false".into()],
+    )
+    .unwrap();
+    let report = run(&model, &RunOptions::default()).unwrap();
+    let fell = report.metrics["ball.displacement_m"].unwrap();
+    assert!((fell - 4.905).abs() < 0.05, "fell {fell} m");
+}

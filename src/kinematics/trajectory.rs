@@ -136,9 +136,7 @@ impl CubicTrajectory {
     /// last the trajectory holds still. `q` and `qd` must have [`Self::dof`] entries.
     pub fn eval_into(&self, t_s: f64, q: &mut [f64], mut qd: Option<&mut [f64]>) {
         let n = self.times.len();
-        let seg = if t_s <= self.times[0] || n == 1 {
-            None
-        } else if t_s >= self.times[n - 1] {
+        let seg = if t_s <= self.times[0] || n == 1 || t_s >= self.times[n - 1] {
             None
         } else {
             // Last knot with time ≤ t.

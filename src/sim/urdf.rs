@@ -72,7 +72,7 @@ impl RobotDescription {
         };
         let robot =
             urdf_rs::read_from_string(text).map_err(|e| err(format!("not a valid URDF: {e}")))?;
-        let accelerations = read_accelerations(text).map_err(|m| err(m))?;
+        let accelerations = read_accelerations(text).map_err(&err)?;
 
         let link_index: BTreeMap<&str, usize> = robot
             .links

@@ -253,10 +253,10 @@ impl World {
     /// infers their velocity, so they push dynamic bodies).
     pub fn set_robot_next_poses(&mut self, robot: usize, world_from_links: &[Isometry3<f64>]) {
         for (li, h) in self.robots[robot].links.iter().enumerate() {
-            if let Some(h) = h {
-                if let Some(b) = self.physics.bodies.get_mut(*h) {
-                    b.set_next_kinematic_position(to_rapier(&world_from_links[li]));
-                }
+            if let Some(h) = h
+                && let Some(b) = self.physics.bodies.get_mut(*h)
+            {
+                b.set_next_kinematic_position(to_rapier(&world_from_links[li]));
             }
         }
     }
