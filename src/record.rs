@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::Isometry3;
 use rerun::blueprint::{
-    Blueprint, ContainerLike, Horizontal, Spatial3DView, Tabs, TimeSeriesView, Vertical,
+    Blueprint, ContainerLike, Horizontal, Spatial3DView, Tabs, TimePanel, TimeSeriesView, Vertical,
 };
 use rerun::{RecordingStream, TimeColumn};
 
@@ -117,6 +117,7 @@ fn blueprint(model: &Model) -> Blueprint {
             .into(),
         Vertical::new(plots).into(),
     ]))
+    .with_time_panel(TimePanel::new().with_timeline("sim_time"))
 }
 
 fn log_shape(
@@ -157,7 +158,8 @@ fn log_shape(
                 [radius_m as f32],
             )
             .with_translations([[0.0, 0.0, -(half_length_m as f32)]])
-            .with_colors([color]),
+            .with_colors([color])
+            .with_fill_mode(rerun::FillMode::Solid),
         ),
         Shape::Cylinder {
             half_length_m,
@@ -178,6 +180,7 @@ impl Recorder {
     /// Opens `path` and logs the static parts: view coordinates, blueprint, geometry.
     pub fn create(model: &Model, path: &Path) -> Result<Self, RecordError> {
         let rec = rerun::RecordingStreamBuilder::new("medrob")
+            .recording_name(format!("{} (seed {})", model.name, model.seed))
             .recording_id(format!(
                 "{}-{:016x}-seed{}",
                 model.name.replace(' ', "_"),

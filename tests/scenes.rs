@@ -140,3 +140,21 @@ fn a_clone_of_the_state_is_equal_and_the_step_is_the_same_for_cli_and_tests() {
     b.step();
     assert_ne!(a.digest(), b.digest());
 }
+
+#[test]
+fn the_report_carries_exactly_the_metrics_validation_knows() {
+    // Expectations are validated against `Model::metric_names`; the run must produce the same
+    // set, or a valid expectation could never be met.
+    for scene in ["arm_trajectory.toml", "two_arms.toml"] {
+        let model = load(scene, &[]);
+        let report = run_model(&model);
+        let mut known: Vec<String> = model
+            .metric_names()
+            .into_iter()
+            .filter(|m| !medrob::model::Model::is_performance_metric(m))
+            .collect();
+        known.sort();
+        let produced: Vec<String> = report.metrics.keys().cloned().collect();
+        assert_eq!(known, produced, "{scene}");
+    }
+}
