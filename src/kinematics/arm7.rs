@@ -1,0 +1,640 @@
+//! The seven-joint DLR/KUKA-type arm (§3.3, Tables 3.1/3.3, App. D): forward kinematics and
+//! closed-form inverse kinematics with the redundancy parameter Δ, following spec
+//! kinematics.md §4.5 — with the book's θ2 sign corrected (K-A01), the wrist-singular
+//! fallback corrected (K-A02), the second θ3 branch added (K-A03) and infeasible Δ reported
+//! (K-A04).
+
+use nalgebra::{Isometry3, Vector3};
+
+use crate::kinematics::dh::{DhChain, DhRow, dh_transform};
+use crate::kinematics::ik::{Config, IkError, SINGULAR_EPS, cos_from_sin, unit_range, wrap_all};
+
+/// The seven-joint arm: d1 (base to shoulder), d3 (upper arm), d5 (forearm), d7 (wrist to
+/// flange); all a_i = 0.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Lbr7 {
+    /// Base to shoulder.
+    pub d1: f64,
+    /// Shoulder to elbow.
+    pub d3: f64,
+    /// Elbow to wrist.
+    pub d5: f64,
+    /// Wrist to flange.
+    pub d7: f64,
+}
+
+/// Flags of one seven-joint solution: the six-joint flags plus the θ3 branch `b3` (sign of
+/// cos θ3; the book generates only +1).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct Config7 {
+    /// Shoulder, elbow (k = shoulder·elbow = sign sin θ4) and hand (sign sin θ6).
+    pub flags: Config,
+    /// Sign of cos θ3.
+    pub b3: i8,
+}
+
+/// Preferred values for joints a singular target leaves free.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Prefs7 {
+    /// θ3 when the elbow is stretched (sin θ4 = 0, spec K-A34).
+    pub theta3: f64,
+    /// θ5 when the wrist is singular (sin θ6 = 0).
+    pub theta5: f64,
+}
+
+impl Lbr7 {
+    /// The lengths of Table 3.3 in metres (d1 = 0.340, d3 = d5 = 0.400, d7 = 0.111).
+    pub const TABLE_3_3_M: Lbr7 = Lbr7 {
+        d1: 0.340,
+        d3: 0.400,
+        d5: 0.400,
+        d7: 0.111,
+    };
+
+    /// Table 3.1 (= D.1) as a DH chain.
+    pub fn chain(&self) -> DhChain {
+        DhChain::new(vec![
+            DhRow::revolute_deg(-90.0, 0.0, self.d1, 0.0),
+            DhRow::revolute_deg(90.0, 0.0, 0.0, 0.0),
+            DhRow::revolute_deg(-90.0, 0.0, self.d3, 0.0),
+            DhRow::revolute_deg(90.0, 0.0, 0.0, 0.0),
+            DhRow::revolute_deg(-90.0, 0.0, self.d5, 0.0),
+            DhRow::revolute_deg(90.0, 0.0, 0.0, 0.0),
+            DhRow::revolute_deg(0.0, 0.0, self.d7, 0.0),
+        ])
+    }
+
+    /// Flange pose: the product of the seven DH rows.
+    pub fn fk(&self, q: &[f64; 7]) -> Isometry3<f64> {
+        let alphas = [-1.0, 1.0, -1.0, 1.0, -1.0, 1.0, 0.0];
+        let ds = [self.d1, 0.0, self.d3, 0.0, self.d5, 0.0, self.d7];
+        let mut m = Isometry3::identity();
+        for i in 0..7 {
+            m *= dh_transform(alphas[i] * std::f64::consts::FRAC_PI_2, 0.0, ds[i], q[i]);
+        }
+        m
+    }
+
+    /// The Δ that reproduces a joint vector (spec §4.5): `Δ = θ1 − atan2(q_y, q_x)` of the
+    /// wrist centre, with the flags shoulder = +1, elbow = sign sin θ4, hand = sign sin θ6,
+    /// b3 = sign cos θ3.
+    pub fn delta_of(&self, q: &[f64; 7]) -> (f64, Config7) {
+        let t = self.fk(q);
+        let a = t.rotation * Vector3::z();
+        let w = t.translation.vector - self.d7 * a;
+        let sgn = |v: f64| if v >= 0.0 { 1 } else { -1 };
+        (
+            crate::math::wrap_angle(q[0] - w.y.atan2(w.x)),
+            Config7 {
+                flags: Config {
+                    shoulder: 1,
+                    elbow: sgn(q[3].sin()),
+                    hand: sgn(q[5].sin()),
+                },
+                b3: sgn(q[2].cos()),
+            },
+        )
+    }
+
+    /// Closed-form IK of the flange pose `t` for redundancy parameter `delta` (offset of
+    /// joint 1 from the wrist-centre azimuth, Fig. 3.16) and flags `cfg`.
+    pub fn ik(
+        &self,
+        t: &Isometry3<f64>,
+        delta: f64,
+        cfg: Config7,
+        prefs: Prefs7,
+    ) -> Result<[f64; 7], IkError> {
+        let (d1, d3, d5) = (self.d1, self.d3, self.d5);
+        let sh = f64::from(cfg.flags.shoulder);
+        let k = f64::from(cfg.flags.shoulder * cfg.flags.elbow);
+        let rot = t.rotation.to_rotation_matrix();
+        let a = rot.matrix().column(2).into_owned();
+        let q = t.translation.vector - self.d7 * a;
+        let th1 = if q.x.hypot(q.y) < 1e-12 * (d1 + d3 + d5) {
+            delta
+        } else {
+            (sh * q.y).atan2(sh * q.x) + delta
+        };
+        let (s1, c1) = th1.sin_cos();
+        let qp = Vector3::new(c1 * q.x + s1 * q.y, d1 - q.z, -s1 * q.x + c1 * q.y);
+        let c4 = unit_range(
+            "c4",
+            (qp.norm_squared() - d3 * d3 - d5 * d5) / (2.0 * d3 * d5),
+        )?;
+        let th4 = (k * cos_from_sin(c4)).atan2(c4);
+        let s4 = th4.sin();
+        let (th3, c3) = if s4.abs() > SINGULAR_EPS {
+            let s3 = qp.z / (s4 * d5);
+            if !s3.is_finite() || s3.abs() > 1.0 + 1e-12 {
+                return Err(IkError::InfeasibleDelta { s3 });
+            }
+            let s3 = s3.clamp(-1.0, 1.0);
+            let c3 = f64::from(cfg.b3) * cos_from_sin(s3);
+            (s3.atan2(c3), c3)
+        } else {
+            (prefs.theta3, prefs.theta3.cos())
+        };
+        // Corrected θ2 (K-A01): q′_x = r cos(θ2 − γ), q′_y = r sin(θ2 − γ), γ = atan2(v, u).
+        let (u, v) = (c3 * s4 * d5, c4 * d5 + d3);
+        let th2 = qp.y.atan2(qp.x) + v.atan2(u);
+        let m04 = dh_transform(-std::f64::consts::FRAC_PI_2, 0.0, d1, th1)
+            * dh_transform(std::f64::consts::FRAC_PI_2, 0.0, 0.0, th2)
+            * dh_transform(-std::f64::consts::FRAC_PI_2, 0.0, d3, th3)
+            * dh_transform(std::f64::consts::FRAC_PI_2, 0.0, 0.0, th4);
+        let m = (m04.rotation.inverse() * t.rotation)
+            .to_rotation_matrix()
+            .into_inner();
+        let h = f64::from(cfg.flags.hand);
+        let m33 = m[(2, 2)];
+        // |s6| from m13 = c5 s6, m23 = s5 s6 (exact near the wrist singularity).
+        let th6 = (h * m[(0, 2)].hypot(m[(1, 2)])).atan2(m33);
+        let (th5, th7) = if th6.sin().abs() > SINGULAR_EPS {
+            (
+                (h * m[(1, 2)]).atan2(h * m[(0, 2)]),
+                (h * m[(2, 1)]).atan2(-h * m[(2, 0)]),
+            )
+        } else if m33 > 0.0 {
+            // K-A02: θ5 + θ7 = atan2(m21, m11), not θ5 = θ7 = 0.
+            (prefs.theta5, m[(1, 0)].atan2(m[(0, 0)]) - prefs.theta5)
+        } else {
+            (prefs.theta5, prefs.theta5 - (-m[(1, 0)]).atan2(-m[(0, 0)]))
+        };
+        Ok(wrap_all([th1, th2, th3, th4, th5, th6, th7]))
+    }
+
+    /// Every solution for one Δ: shoulder × elbow × hand × b3 (up to 16; spec §4.5 notes that
+    /// shoulder = −1 at Δ equals shoulder = +1 at Δ + π).
+    pub fn ik_all(
+        &self,
+        t: &Isometry3<f64>,
+        delta: f64,
+        prefs: Prefs7,
+    ) -> Vec<(Config7, [f64; 7])> {
+        let mut out = Vec::with_capacity(16);
+        for flags in Config::all() {
+            for b3 in [1, -1] {
+                let c = Config7 { flags, b3 };
+                if let Ok(q) = self.ik(t, delta, c, prefs) {
+                    out.push((c, q));
+                }
+            }
+        }
+        out
+    }
+
+    /// The intervals of Δ ∈ [−π, π] for which flags `cfg` give a solution within `limits`
+    /// (Remark 3.5: the null-space can be fragmented). Δ is sampled every `step` rad and each
+    /// interval edge refined by bisection to 1e-9 rad (spec §4.5 API [A]).
+    pub fn feasible_delta_intervals(
+        &self,
+        t: &Isometry3<f64>,
+        cfg: Config7,
+        limits: &[(f64, f64); 7],
+        step: f64,
+    ) -> Vec<(f64, f64)> {
+        use std::f64::consts::PI;
+        let ok = |d: f64| {
+            self.ik(t, d, cfg, Prefs7::default())
+                .map(|q| {
+                    q.iter()
+                        .zip(limits)
+                        .all(|(v, (lo, hi))| *v >= *lo && *v <= *hi)
+                })
+                .unwrap_or(false)
+        };
+        let refine = |mut good: f64, mut bad: f64| {
+            for _ in 0..60 {
+                let mid = 0.5 * (good + bad);
+                if ok(mid) {
+                    good = mid
+                } else {
+                    bad = mid
+                }
+                if (good - bad).abs() < 1e-9 {
+                    break;
+                }
+            }
+            good
+        };
+        let n = ((2.0 * PI) / step).ceil().max(1.0) as usize;
+        let samples: Vec<(f64, bool)> = (0..=n)
+            .map(|i| {
+                let d = -PI + 2.0 * PI * i as f64 / n as f64;
+                (d, ok(d))
+            })
+            .collect();
+        let mut out = Vec::new();
+        let mut start: Option<f64> = None;
+        for w in 0..samples.len() {
+            let (d, good) = samples[w];
+            match (start, good) {
+                (None, true) => {
+                    start = Some(if w == 0 {
+                        d
+                    } else {
+                        refine(d, samples[w - 1].0)
+                    })
+                }
+                (Some(s), false) => {
+                    out.push((s, refine(samples[w - 1].0, d)));
+                    start = None;
+                }
+                _ => {}
+            }
+        }
+        if let Some(s) = start {
+            out.push((s, PI));
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kinematics::arm6::tests::assert_angles_eq;
+    use crate::math::wrap_angle;
+    use approx::assert_relative_eq;
+    use nalgebra::Matrix3;
+    use rand::{RngExt, SeedableRng};
+    use std::f64::consts::PI;
+
+    fn robot() -> Lbr7 {
+        Lbr7 {
+            d1: 340.0,
+            d3: 400.0,
+            d5: 400.0,
+            d7: 111.0,
+        }
+    }
+
+    fn q7() -> [f64; 7] {
+        [0.3, -0.5, 0.4, 0.9, 0.2, 0.7, 0.1]
+    }
+
+    fn close(a: &Isometry3<f64>, b: &Isometry3<f64>, tol: f64) -> bool {
+        (a.translation.vector - b.translation.vector).norm() < tol
+            && a.rotation.angle_to(&b.rotation) < 1e-9
+    }
+
+    fn c7(shoulder: i8, elbow: i8, hand: i8) -> Config7 {
+        Config7 {
+            flags: Config {
+                shoulder,
+                elbow,
+                hand,
+            },
+            b3: 1,
+        }
+    }
+
+    #[test]
+    fn tv_k17_seven_joint_generic_pose_at_the_reproducing_delta_and_at_zero() {
+        let r = robot();
+        let t = r.fk(&q7());
+        assert_relative_eq!(
+            t.rotation.to_rotation_matrix().into_inner(),
+            Matrix3::new(
+                0.260490847,
+                -0.769017982,
+                0.583742976,
+                0.299967065,
+                0.639158518,
+                0.708163928,
+                -0.91769509,
+                -0.009366554,
+                0.39717501
+            ),
+            epsilon = 5e-9
+        );
+        assert_relative_eq!(
+            t.translation.vector,
+            Vector3::new(-26.394478581, 178.119064148, 1091.685728103),
+            epsilon = 5e-9
+        );
+        let a = t.rotation * Vector3::z();
+        assert_relative_eq!(
+            t.translation.vector - 111.0 * a,
+            Vector3::new(-91.18994896, 99.51286816, 1047.599301954),
+            epsilon = 5e-8
+        );
+        let (delta, cfg) = r.delta_of(&q7());
+        assert_relative_eq!(delta, -2.012578769110393, epsilon = 1e-12);
+        assert_eq!(cfg, c7(1, 1, 1));
+
+        let at_delta: [(Config7, [f64; 7]); 8] = [
+            (c7(1, 1, 1), [0.3, -0.5, 0.4, 0.9, 0.2, 0.7, 0.1]),
+            (
+                c7(1, 1, -1),
+                [0.3, -0.5, 0.4, 0.9, -2.941592654, -0.7, -3.041592654],
+            ),
+            (
+                c7(1, -1, 1),
+                [
+                    0.3,
+                    0.337248053,
+                    -0.4,
+                    -0.9,
+                    0.775001155,
+                    1.453403248,
+                    0.536008884,
+                ],
+            ),
+            (
+                c7(1, -1, -1),
+                [
+                    0.3,
+                    0.337248053,
+                    -0.4,
+                    -0.9,
+                    -2.366591498,
+                    -1.453403248,
+                    -2.605583769,
+                ],
+            ),
+            (
+                c7(-1, 1, 1),
+                [-2.841592654, 0.5, 0.4, -0.9, -2.941592654, 0.7, 0.1],
+            ),
+            (
+                c7(-1, 1, -1),
+                [-2.841592654, 0.5, 0.4, -0.9, 0.2, -0.7, -3.041592654],
+            ),
+            (
+                c7(-1, -1, 1),
+                [
+                    -2.841592654,
+                    -0.337248053,
+                    -0.4,
+                    0.9,
+                    -2.366591498,
+                    1.453403248,
+                    0.536008884,
+                ],
+            ),
+            (
+                c7(-1, -1, -1),
+                [
+                    -2.841592654,
+                    -0.337248053,
+                    -0.4,
+                    0.9,
+                    0.775001155,
+                    -1.453403248,
+                    -2.605583769,
+                ],
+            ),
+        ];
+        for (cfg, want) in at_delta {
+            let q = r.ik(&t, delta, cfg, Prefs7::default()).unwrap();
+            assert_angles_eq(&q, &want, 5e-9);
+            assert!(close(&r.fk(&q), &t, 1e-9));
+        }
+        let at_zero: [(Config7, [f64; 6]); 8] = [
+            (
+                c7(1, 1, 1),
+                [
+                    2.312578769,
+                    -0.26151285,
+                    0.9,
+                    -1.717342958,
+                    1.164670429,
+                    0.687469471,
+                ],
+            ),
+            (
+                c7(1, 1, -1),
+                [
+                    2.312578769,
+                    -0.26151285,
+                    0.9,
+                    1.424249696,
+                    -1.164670429,
+                    -2.454123183,
+                ],
+            ),
+            (
+                c7(1, -1, 1),
+                [
+                    2.312578769,
+                    0.63848715,
+                    -0.9,
+                    -1.326991089,
+                    1.21253295,
+                    -0.287115577,
+                ],
+            ),
+            (
+                c7(1, -1, -1),
+                [
+                    2.312578769,
+                    0.63848715,
+                    -0.9,
+                    1.814601565,
+                    -1.21253295,
+                    2.854477076,
+                ],
+            ),
+            (
+                c7(-1, 1, 1),
+                [
+                    -0.829013884,
+                    0.26151285,
+                    -0.9,
+                    1.424249696,
+                    1.164670429,
+                    0.687469471,
+                ],
+            ),
+            (
+                c7(-1, 1, -1),
+                [
+                    -0.829013884,
+                    0.26151285,
+                    -0.9,
+                    -1.717342958,
+                    -1.164670429,
+                    -2.454123183,
+                ],
+            ),
+            (
+                c7(-1, -1, 1),
+                [
+                    -0.829013884,
+                    -0.63848715,
+                    0.9,
+                    1.814601565,
+                    1.21253295,
+                    -0.287115577,
+                ],
+            ),
+            (
+                c7(-1, -1, -1),
+                [
+                    -0.829013884,
+                    -0.63848715,
+                    0.9,
+                    -1.326991089,
+                    -1.21253295,
+                    2.854477076,
+                ],
+            ),
+        ];
+        for (cfg, w) in at_zero {
+            let q = r.ik(&t, 0.0, cfg, Prefs7::default()).unwrap();
+            assert_angles_eq(&q, &[w[0], w[1], 0.0, w[2], w[3], w[4], w[5]], 5e-9);
+            assert!(close(&r.fk(&q), &t, 1e-9));
+        }
+    }
+
+    #[test]
+    fn tv_k17_the_books_theta2_sign_misses_by_a_metre() {
+        // Spec K-A01: eq. 3.120 as printed, θ2 = atan2(k q′_y, k q′_x) − atan2(k v, u_book)
+        // with u_book = c3 |S4| d5, puts the flange 1042–1253 mm away for this T.
+        let r = robot();
+        let t = r.fk(&q7());
+        let (d1, d3, d5) = (r.d1, r.d3, r.d5);
+        let mut worst: f64 = 0.0;
+        let mut best = f64::INFINITY;
+        for delta in [-2.012578769110393, 0.0] {
+            for (cfg, q) in r
+                .ik_all(&t, delta, Prefs7::default())
+                .into_iter()
+                .filter(|(c, _)| c.b3 == 1)
+            {
+                let k = f64::from(cfg.flags.shoulder * cfg.flags.elbow);
+                let w = t.translation.vector - r.d7 * (t.rotation * Vector3::z());
+                let (s1, c1) = q[0].sin_cos();
+                let qp = Vector3::new(c1 * w.x + s1 * w.y, d1 - w.z, -s1 * w.x + c1 * w.y);
+                let (s4, c4) = q[3].sin_cos();
+                let (u_book, v) = (q[2].cos() * s4.abs() * d5, c4 * d5 + d3);
+                let mut book = q;
+                book[1] = (k * qp.y).atan2(k * qp.x) - (k * v).atan2(u_book);
+                // Re-solve the wrist for the book's θ2, as the book's algorithm would.
+                let m04 = r
+                    .chain()
+                    .frames(&[book[0], book[1], book[2], book[3], 0.0, 0.0, 0.0])
+                    .unwrap()[4];
+                let m = (m04.rotation.inverse() * t.rotation)
+                    .to_rotation_matrix()
+                    .into_inner();
+                let h = f64::from(cfg.flags.hand);
+                book[5] = (h * m[(0, 2)].hypot(m[(1, 2)])).atan2(m[(2, 2)]);
+                book[4] = (h * m[(1, 2)]).atan2(h * m[(0, 2)]);
+                book[6] = (h * m[(2, 1)]).atan2(-h * m[(2, 0)]);
+                let err = (r.fk(&book).translation.vector - t.translation.vector).norm();
+                worst = worst.max(err);
+                best = best.min(err);
+            }
+        }
+        assert!(
+            best > 1000.0 && worst < 1300.0,
+            "book errors {best}..{worst} mm"
+        );
+    }
+
+    #[test]
+    fn tv_k18_null_pose() {
+        assert_relative_eq!(
+            robot().fk(&[0.0; 7]).translation.vector,
+            Vector3::new(0.0, 0.0, 1251.0),
+            epsilon = 1e-12
+        );
+    }
+
+    #[test]
+    fn tv_k19_wrist_singular_pose() {
+        let r = robot();
+        let q = [0.3, -0.5, 0.0, 0.9, 0.25, 0.0, 0.35];
+        let t = r.fk(&q);
+        let (delta, cfg) = r.delta_of(&q);
+        let s = r.ik(&t, delta, cfg, Prefs7::default()).unwrap();
+        assert_angles_eq(&s, &[0.3, -0.5, 0.0, 0.9, 0.0, 0.0, 0.6], 1e-9);
+        let fk = r.fk(&s).to_homogeneous();
+        assert!((fk - t.to_homogeneous()).abs().max() < 1e-12);
+        // The book's fallback θ5 = θ7 = 0 misses by 0.49 in the largest matrix entry.
+        let mut book = s;
+        book[6] = 0.0;
+        assert_relative_eq!(
+            (r.fk(&book).to_homogeneous() - t.to_homogeneous())
+                .abs()
+                .max(),
+            0.49188,
+            epsilon = 1e-4
+        );
+    }
+
+    #[test]
+    fn pt_k04_seven_joint_round_trips_and_self_motion() {
+        let r = robot();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let mut solved = 0;
+        for _ in 0..1000 {
+            let q: [f64; 7] = std::array::from_fn(|_| rng.random_range(-PI..PI));
+            let t = r.fk(&q);
+            let (d, cfg) = r.delta_of(&q);
+            let back = r.ik(&t, d, cfg, Prefs7::default()).unwrap();
+            assert_angles_eq(&back, &q, 1e-7);
+            let delta = rng.random_range(-PI..PI);
+            for (c, s) in r.ik_all(&t, delta, Prefs7::default()) {
+                assert!(close(&r.fk(&s), &t, 1e-9 * 1251.0), "{c:?}");
+                solved += 1;
+            }
+            if let Ok(s) = r.ik(&t, 0.0, c7(1, 1, 1), Prefs7::default()) {
+                assert!(s[2].abs() < 1e-9);
+            }
+        }
+        assert!(solved > 4000, "{solved}");
+    }
+
+    #[test]
+    fn elbow_self_motion_keeps_the_flange_and_traces_a_circle() {
+        let r = robot();
+        let t = r.fk(&q7());
+        let cfg = r.delta_of(&q7()).1;
+        let s = Vector3::new(0.0, 0.0, 340.0);
+        let w = t.translation.vector - 111.0 * (t.rotation * Vector3::z());
+        let axis = (w - s).normalize();
+        let mut radius = None;
+        for i in 0..36 {
+            let d = -PI + i as f64 * PI / 18.0;
+            let q = r.ik(&t, d, cfg, Prefs7::default()).unwrap();
+            assert!(close(&r.fk(&q), &t, 1e-9));
+            let frames = r.chain().frames(&q).unwrap();
+            let e = frames[3].translation.vector - s;
+            let rho = (e - axis * e.dot(&axis)).norm();
+            let r0 = *radius.get_or_insert(rho);
+            assert_relative_eq!(rho, r0, epsilon = 1e-9);
+        }
+    }
+
+    #[test]
+    fn feasible_delta_intervals_cover_the_generic_pose_and_shrink_with_limits() {
+        let r = robot();
+        let t = r.fk(&q7());
+        let cfg = r.delta_of(&q7()).1;
+        let wide = [(-PI, PI); 7];
+        let all = r.feasible_delta_intervals(&t, cfg, &wide, 1f64.to_radians());
+        assert_eq!(all.len(), 1);
+        assert!(all[0].0 <= -PI + 1e-9 && all[0].1 >= PI - 1e-9);
+        let lim = 170f64.to_radians();
+        let p = 120f64.to_radians();
+        let limits = [
+            (-lim, lim),
+            (-p, p),
+            (-lim, lim),
+            (-p, p),
+            (-lim, lim),
+            (-p, p),
+            (-lim, lim),
+        ];
+        let ints = r.feasible_delta_intervals(&t, cfg, &limits, 1f64.to_radians());
+        let total: f64 = ints.iter().map(|(a, b)| b - a).sum();
+        assert!(total > 0.1 && total < 2.0 * PI, "{ints:?}");
+        // The reproducing Δ is inside one of them.
+        let d = r.delta_of(&q7()).0;
+        assert!(ints.iter().any(|(a, b)| d >= *a && d <= *b));
+        let _ = wrap_angle(0.0);
+    }
+}

@@ -1,0 +1,95 @@
+//! Shared inverse-kinematics types (spec kinematics.md §4.0 "common IK contract").
+
+/// Why an inverse-kinematics query has no (regular) answer. Never NaN: every formula that
+/// could produce one checks its domain first.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum IkError {
+    /// The target is outside the workspace; `excess` says by how much a cosine or sine left
+    /// [−1, 1] (0 < excess), or a distance was exceeded.
+    #[error("target out of reach ({what}: {value:.6} outside [-1, 1])")]
+    Unreachable {
+        /// Which quantity left its range (e.g. "s3", "c4").
+        what: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// The seven-joint redundancy parameter Δ gives no solution for this target (|S3| > 1,
+    /// spec K-A04).
+    #[error("no solution for this redundancy parameter (sin θ3 = {s3:.6})")]
+    InfeasibleDelta {
+        /// The value of sin θ3 that left [−1, 1].
+        s3: f64,
+    },
+    /// A singular configuration where the requested quantity is undefined (and no preferred
+    /// value applies).
+    #[error("degenerate target: {0}")]
+    Degenerate(&'static str),
+    /// Solutions exist but none respects the joint limits.
+    #[error("every solution violates the joint limits")]
+    OutsideLimits,
+    /// A numerical root search found no root in its range.
+    #[error("no solution in the search range ({0})")]
+    NoRoot(&'static str),
+}
+
+/// The configuration flags of the book's six- and seven-joint robots (§3.2), each ±1.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct Config {
+    /// +1: joint 1 points at the wrist centre.
+    pub shoulder: i8,
+    /// +1: the elbow lies above the shoulder–wrist line (six-joint); k = shoulder·elbow is the
+    /// sign of sin θ4 (seven-joint).
+    pub elbow: i8,
+    /// +1: sin θ5 > 0 (six-joint) / sin θ6 > 0 (seven-joint).
+    pub hand: i8,
+}
+
+impl Config {
+    /// All eight flag combinations, (+,+,+) first, in the order of spec TV-K12.
+    pub fn all() -> [Config; 8] {
+        let mut out = [Config {
+            shoulder: 1,
+            elbow: 1,
+            hand: 1,
+        }; 8];
+        let mut i = 0;
+        for shoulder in [1, -1] {
+            for elbow in [1, -1] {
+                for hand in [1, -1] {
+                    out[i] = Config {
+                        shoulder,
+                        elbow,
+                        hand,
+                    };
+                    i += 1;
+                }
+            }
+        }
+        out
+    }
+}
+
+/// Threshold below which a sine counts as zero (singular wrist, stretched elbow).
+pub const SINGULAR_EPS: f64 = 1e-10;
+
+/// `sqrt(1 − x²)` for |x| ≤ 1 (clamped for round-off).
+pub(crate) fn cos_from_sin(x: f64) -> f64 {
+    (1.0 - x * x).max(0.0).sqrt()
+}
+
+/// Checks |x| ≤ 1 up to round-off and clamps it.
+pub(crate) fn unit_range(what: &'static str, x: f64) -> Result<f64, IkError> {
+    if !x.is_finite() || x.abs() > 1.0 + 1e-12 {
+        Err(IkError::Unreachable { what, value: x })
+    } else {
+        Ok(x.clamp(-1.0, 1.0))
+    }
+}
+
+/// Wraps every angle of a joint vector to (−π, π].
+pub(crate) fn wrap_all<const N: usize>(mut q: [f64; N]) -> [f64; N] {
+    for v in &mut q {
+        *v = crate::math::wrap_angle(*v);
+    }
+    q
+}
