@@ -13,8 +13,10 @@ mod chain;
 pub mod dexterity;
 pub mod dh;
 pub mod ik;
+#[cfg(test)]
+mod jacobian_tests;
 mod trajectory;
 
 pub use chain::{JointKind, JointTree, KinError, TreeJoint};
 pub use ik::{Config, IkError};
-pub use trajectory::{CubicTrajectory, Knot, TrajectoryError};
+pub use trajectory::{CubicTrajectory, Knot, TrajectoryError, cubic_coefficients};

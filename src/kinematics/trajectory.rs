@@ -1,3 +1,15 @@
+/// Coefficients `[c0, c1, c2, c3]` of the cubic from a to b in time `tf` with end velocities
+/// u and v (Ex. 4.8c, spec §5.9): `c0 = a, c1 = u, c2 = (3(b−a) − (2u+v)T)/T²,
+/// c3 = (−2(b−a) + (u+v)T)/T³`. With u = v = 0 and T = 1 this is B.26.
+pub fn cubic_coefficients(a: f64, b: f64, u: f64, v: f64, tf: f64) -> [f64; 4] {
+    [
+        a,
+        u,
+        (3.0 * (b - a) - (2.0 * u + v) * tf) / (tf * tf),
+        (-2.0 * (b - a) + (u + v) * tf) / (tf * tf * tf),
+    ]
+}
+
 /// A timed joint-space waypoint of a [`CubicTrajectory`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct Knot {
@@ -154,10 +166,13 @@ impl CubicTrajectory {
                 let big_t = self.times[i + 1] - self.times[i];
                 let tau = t_s - self.times[i];
                 for j in 0..q.len() {
-                    let (a, b) = (self.q[i][j], self.q[i + 1][j]);
-                    let (u, v) = (self.v[i][j], self.v[i + 1][j]);
-                    let c2 = (3.0 * (b - a) - (2.0 * u + v) * big_t) / (big_t * big_t);
-                    let c3 = (-2.0 * (b - a) + (u + v) * big_t) / (big_t * big_t * big_t);
+                    let [a, u, c2, c3] = cubic_coefficients(
+                        self.q[i][j],
+                        self.q[i + 1][j],
+                        self.v[i][j],
+                        self.v[i + 1][j],
+                        big_t,
+                    );
                     q[j] = a + tau * (u + tau * (c2 + tau * c3));
                     if let Some(qd) = qd.as_deref_mut() {
                         qd[j] = u + tau * (2.0 * c2 + 3.0 * tau * c3);
