@@ -3,7 +3,7 @@
 
 use nalgebra::{DMatrix, Isometry3, Matrix3, Matrix4, Translation3, UnitQuaternion, Vector3};
 
-use crate::kinematics::KinError;
+use crate::kinematics::{IkError, KinError};
 use crate::math::rotation::skew;
 
 /// What a DH row moves.
@@ -212,6 +212,75 @@ impl DhChain {
             col += 1;
         }
         Ok(j)
+    }
+
+    /// Incremental (Jacobian) IK (§4.2, Remark 4.2; spec §4.10 [X]): from `q0`, follow `steps`
+    /// interpolated poses (linear in position, slerp in rotation) to `goal`, solving
+    /// `J dq = (dp; ω)` by damped least squares at each, then refine by Newton steps until
+    /// the position error is below `tol_len` and the angle below 1e-12 rad.
+    pub fn ik_incremental(
+        &self,
+        q0: &[f64],
+        goal: &Isometry3<f64>,
+        steps: usize,
+        tol_len: f64,
+    ) -> Result<Vec<f64>, IkError> {
+        let start = self
+            .fk(q0)
+            .map_err(|_| IkError::Degenerate("joint vector has the wrong length"))?;
+        let mut q = q0.to_vec();
+        let step_to = |q: &mut Vec<f64>, target: &Isometry3<f64>| -> Result<(f64, f64), IkError> {
+            let now = self
+                .fk(q)
+                .map_err(|_| IkError::Degenerate("joint vector has the wrong length"))?;
+            let dp = target.translation.vector - now.translation.vector;
+            let w = (target.rotation * now.rotation.inverse()).scaled_axis();
+            let j = self
+                .jacobian(q)
+                .map_err(|_| IkError::Degenerate("joint vector has the wrong length"))?;
+            let mut e = nalgebra::DVector::zeros(6);
+            e.fixed_rows_mut::<3>(0).copy_from(&dp);
+            e.fixed_rows_mut::<3>(3).copy_from(&w);
+            let jjt = &j * j.transpose() + DMatrix::identity(6, 6) * 1e-12;
+            let dq = j.transpose()
+                * jjt
+                    .lu()
+                    .solve(&e)
+                    .ok_or(IkError::Degenerate("singular Jacobian"))?;
+            for (qi, d) in q.iter_mut().zip(dq.iter()) {
+                *qi += d;
+            }
+            Ok((dp.norm(), w.norm()))
+        };
+        let steps = steps.max(1);
+        for k in 1..=steps {
+            let f = k as f64 / steps as f64;
+            let target = start.lerp_slerp(goal, f);
+            step_to(&mut q, &target)?;
+        }
+        let mut last = (f64::INFINITY, f64::INFINITY);
+        for it in 0..100 {
+            let now = self
+                .fk(&q)
+                .map_err(|_| IkError::Degenerate("joint vector has the wrong length"))?;
+            let (pe, ae) = (
+                (goal.translation.vector - now.translation.vector).norm(),
+                goal.rotation.angle_to(&now.rotation),
+            );
+            if pe < tol_len && ae < 1e-12 {
+                return Ok(q);
+            }
+            last = (pe, ae);
+            if it == 99 {
+                break;
+            }
+            step_to(&mut q, goal)?;
+        }
+        Err(IkError::NotConverged {
+            iterations: 100,
+            position_error: last.0,
+            angle_error_rad: last.1,
+        })
     }
 
     /// The book's component-wise Jacobian (eq. 4.9–4.10, spec §5.2): 12×n partial derivatives

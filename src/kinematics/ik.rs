@@ -30,6 +30,49 @@ pub enum IkError {
     /// A numerical root search found no root in its range.
     #[error("no solution in the search range ({0})")]
     NoRoot(&'static str),
+    /// An iterative solver stopped short of the target (style.md §5.2: say how close).
+    #[error(
+        "not converged after {iterations} iterations (position error {position_error:.3e}, angle error {angle_error_rad:.3e} rad)"
+    )]
+    NotConverged {
+        /// Iterations done.
+        iterations: usize,
+        /// Remaining position error (length unit of the chain).
+        position_error: f64,
+        /// Remaining orientation error (rad).
+        angle_error_rad: f64,
+    },
+}
+
+/// Whether every joint lies within its `(lower, upper)` limits.
+pub fn within_limits(q: &[f64], limits: &[(f64, f64)]) -> bool {
+    q.iter()
+        .zip(limits)
+        .all(|(v, (lo, hi))| *v >= *lo && *v <= *hi)
+}
+
+/// Of several solutions, the one within `limits` nearest to `current` (largest joint
+/// difference, angles compared modulo 2π), or `OutsideLimits` (spec PT-K20).
+pub fn nearest_within_limits<'a, const N: usize>(
+    solutions: impl IntoIterator<Item = &'a [f64; N]>,
+    current: &[f64; N],
+    limits: &[(f64, f64)],
+) -> Result<[f64; N], IkError> {
+    let mut best: Option<([f64; N], f64)> = None;
+    for s in solutions {
+        if !within_limits(s, limits) {
+            continue;
+        }
+        let d = s
+            .iter()
+            .zip(current)
+            .map(|(a, b)| crate::math::wrap_angle(a - b).abs())
+            .fold(0.0, f64::max);
+        if best.is_none_or(|(_, bd)| d < bd) {
+            best = Some((*s, d));
+        }
+    }
+    best.map(|(s, _)| s).ok_or(IkError::OutsideLimits)
 }
 
 /// The configuration flags of the book's six- and seven-joint robots (§3.2), each ±1.

@@ -719,3 +719,62 @@ fn pt_k17_cubic_boundary_conditions() {
         assert!((dp(tf) - v).abs() < tol * 10.0, "{} vs {v}", dp(tf));
     }
 }
+
+#[test]
+fn pt_k14_incremental_ik_converges_to_the_nearest_analytic_solution() {
+    use crate::kinematics::arm6::Prefs6;
+    let robot = e6();
+    let c = robot.chain();
+    let mut r = rng(14);
+    for _ in 0..100 {
+        let q0: [f64; 6] = std::array::from_fn(|_| r.random_range(-2.5..2.5));
+        if q0[4].sin().abs() < 0.2 || q0[2].cos().abs() < 0.2 {
+            continue;
+        }
+        // A small move: the goal is the FK of a nearby configuration.
+        let q1: [f64; 6] = std::array::from_fn(|i| q0[i] + r.random_range(-0.1..0.1));
+        let goal = robot.fk(&q1);
+        let q = c.ik_incremental(&q0, &goal, 100, 1e-9).unwrap();
+        let reached = c.fk(&q).unwrap();
+        assert!((reached.translation.vector - goal.translation.vector).norm() < 1e-9);
+        assert!(reached.rotation.angle_to(&goal.rotation) < 1e-12);
+        let sols = robot.ik_all(&goal, Prefs6::default());
+        let qa: [f64; 6] = std::array::from_fn(|i| q[i]);
+        let nearest = crate::kinematics::ik::nearest_within_limits(
+            sols.iter().map(|(_, s)| s),
+            &qa,
+            &[(-10.0, 10.0); 6],
+        )
+        .unwrap();
+        for (a, b) in nearest.iter().zip(&qa) {
+            assert!(crate::math::wrap_angle(a - b).abs() < 1e-7);
+        }
+    }
+}
+
+#[test]
+fn pt_k20_limits_are_respected_or_reported() {
+    use crate::kinematics::arm6::Prefs6;
+    use crate::kinematics::ik::{IkError, nearest_within_limits, within_limits};
+    let robot = e6();
+    let mut r = rng(20);
+    let limits = [
+        (-2.9, 2.9),
+        (-2.0, 2.0),
+        (-2.6, 2.6),
+        (-3.1, 3.1),
+        (-2.1, 2.1),
+        (-3.1, 3.1),
+    ];
+    for _ in 0..1000 {
+        let q: [f64; 6] = std::array::from_fn(|_| r.random_range(-PI..PI));
+        let sols = robot.ik_all(&robot.fk(&q), Prefs6::default());
+        match nearest_within_limits(sols.iter().map(|(_, s)| s), &q, &limits) {
+            Ok(s) => assert!(within_limits(&s, &limits)),
+            Err(e) => {
+                assert_eq!(e, IkError::OutsideLimits);
+                assert!(sols.iter().all(|(_, s)| !within_limits(s, &limits)));
+            }
+        }
+    }
+}

@@ -8,6 +8,7 @@
 pub mod arc;
 pub mod arm6;
 pub mod arm7;
+pub mod arm8;
 pub mod carm;
 mod chain;
 pub mod dexterity;
