@@ -8,6 +8,8 @@
      Masses and limits are those of a 6 kg-payload industrial arm of this size;
      `acceleration` (rad/s^2) on <limit> is a medrob extension read by the servo model (other URDF readers ignore it). -->
 <robot name="elbow6">
+  <!-- medrob: the closed-form model of this arm (book Table C.1), checked against the joint tree on load. -->
+  <medrob_kinematics model="elbow6" a2="0.400" d4="0.350" d6="0.100" base_xyz="0 0 0.45"/>
   <link name="base">
     <inertial>
       <origin xyz="0.0000 0.0000 0.1650" rpy="0 0 0"/>

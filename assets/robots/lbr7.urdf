@@ -7,6 +7,8 @@
      Masses and velocity limits are those of a 7 kg-payload lightweight arm of this size;
      `acceleration` (rad/s^2) on <limit> is a medrob extension read by the servo model (other URDF readers ignore it). -->
 <robot name="lbr7">
+  <!-- medrob: the closed-form model of this arm (book Table 3.1/3.3), checked against the joint tree on load. -->
+  <medrob_kinematics model="lbr7" d1="0.340" d3="0.400" d5="0.400" d7="0.111"/>
   <link name="base">
     <inertial>
       <origin xyz="0.0000 0.0000 0.0500" rpy="0 0 0"/>

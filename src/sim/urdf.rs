@@ -37,6 +37,50 @@ pub struct RobotDescription {
     pub link_shapes: Vec<Vec<PlacedShape>>,
     /// Mass of each link (kg), from `<inertial>`.
     pub link_mass_kg: Vec<f64>,
+    /// The closed-form model the URDF declares (`<medrob_kinematics>`), verified against the
+    /// joint tree when the file is loaded.
+    pub analytic: Option<AnalyticModel>,
+}
+
+/// Which of the book's closed-form models a URDF follows.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum AnalyticKind {
+    /// The six-joint elbow manipulator (Table C.1).
+    Elbow6(crate::kinematics::arm6::Elbow6),
+    /// The seven-joint DLR/KUKA arm (Table 3.1).
+    Lbr7(crate::kinematics::arm7::Lbr7),
+    /// The C-arm (Table 3.2); its flange link is the beam frame O5 (z = beam axis).
+    CArm(crate::kinematics::carm::CArm),
+}
+
+/// A closed-form model and where its DH base frame sits in the URDF root frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AnalyticModel {
+    /// The model.
+    pub kind: AnalyticKind,
+    /// `urdf_root_from_dh_base` (the book's base frame of the six-joint arm is at the shoulder).
+    pub root_from_dh_base: Isometry3<f64>,
+}
+
+impl AnalyticModel {
+    /// `root_from_flange` by the closed-form model (None if `q` has the wrong length).
+    pub fn flange_pose(&self, q: &[f64]) -> Option<Isometry3<f64>> {
+        let local = match self.kind {
+            AnalyticKind::Elbow6(r) => r.fk(&<[f64; 6]>::try_from(q).ok()?),
+            AnalyticKind::Lbr7(r) => r.fk(&<[f64; 7]>::try_from(q).ok()?),
+            AnalyticKind::CArm(c) => c.chain().fk(q).ok()?,
+        };
+        Some(self.root_from_dh_base * local)
+    }
+
+    /// Number of joints of the model.
+    pub fn dof(&self) -> usize {
+        match self.kind {
+            AnalyticKind::Elbow6(_) => 6,
+            AnalyticKind::Lbr7(_) => 7,
+            AnalyticKind::CArm(_) => 5,
+        }
+    }
 }
 
 /// A URDF that cannot be used, with the file and the element at fault.
@@ -73,6 +117,7 @@ impl RobotDescription {
         let robot =
             urdf_rs::read_from_string(text).map_err(|e| err(format!("not a valid URDF: {e}")))?;
         let accelerations = read_accelerations(text).map_err(&err)?;
+        let analytic = read_analytic(text).map_err(&err)?;
 
         let link_index: BTreeMap<&str, usize> = robot
             .links
@@ -283,7 +328,8 @@ impl RobotDescription {
             link_mass_kg.push(link.inertial.mass.value);
         }
 
-        let named_flange = ["flange", "tool0"]
+        // `beam` is the C-arm's O5 frame (its "flange").
+        let named_flange = ["flange", "tool0", "beam"]
             .iter()
             .find_map(|n| link_index.get(n).copied());
         let flange = named_flange.unwrap_or_else(|| {
@@ -294,7 +340,7 @@ impl RobotDescription {
         });
 
         let dof = joint_names.len();
-        Ok(Self {
+        let desc = Self {
             name: robot.name.clone(),
             file: file.to_path_buf(),
             tree: JointTree {
@@ -308,7 +354,43 @@ impl RobotDescription {
             limits,
             link_shapes,
             link_mass_kg,
-        })
+            analytic,
+        };
+        desc.check_analytic().map_err(err)?;
+        Ok(desc)
+    }
+
+    /// The declared closed-form model must reproduce the joint tree's flange pose (1e-9 m,
+    /// 1e-9 rad) at the zero configuration and at 20 seeded random configurations within the
+    /// limits; otherwise controllers using it would steer the wrong robot.
+    fn check_analytic(&self) -> Result<(), String> {
+        let Some(model) = &self.analytic else { return Ok(()) };
+        if model.dof() != self.dof() {
+            return Err(format!("<medrob_kinematics> declares {} joints, the joint tree has {}", model.dof(), self.dof()));
+        }
+        let mut rng = crate::rng::rng_for(0, "urdf/analytic-check");
+        use rand::RngExt;
+        for k in 0..21 {
+            let q: Vec<f64> = self
+                .limits
+                .iter()
+                .map(|l| {
+                    let (lo, hi) = (l.lower.max(-std::f64::consts::PI), l.upper.min(std::f64::consts::PI));
+                    if k == 0 { 0.0f64.clamp(lo, hi) } else { rng.random_range(lo..=hi) }
+                })
+                .collect();
+            let (Ok(tree), Some(closed)) = (self.flange_pose(&q), model.flange_pose(&q)) else {
+                return Err("cannot evaluate <medrob_kinematics>".into());
+            };
+            let dp = (tree.translation.vector - closed.translation.vector).norm();
+            let da = tree.rotation.angle_to(&closed.rotation);
+            if dp > 1e-9 || da > 1e-9 {
+                return Err(format!(
+                    "<medrob_kinematics> does not match the joint tree: flange differs by {dp:.3e} m, {da:.3e} rad at q = {q:?}"
+                ));
+            }
+        }
+        Ok(())
     }
 
     /// Number of moving joints.
@@ -320,6 +402,71 @@ impl RobotDescription {
     pub fn flange_pose(&self, q: &[f64]) -> Result<Isometry3<f64>, crate::kinematics::KinError> {
         Ok(self.tree.link_poses(q)?[self.flange])
     }
+}
+
+/// The `<medrob_kinematics model=… …/>` element, if any.
+fn read_analytic(text: &str) -> Result<Option<AnalyticModel>, String> {
+    use crate::kinematics::{arm6::Elbow6, arm7::Lbr7, carm::CArm};
+    let doc = roxmltree::Document::parse(text).map_err(|e| format!("not valid XML: {e}"))?;
+    let Some(node) = doc.descendants().find(|n| n.has_tag_name("medrob_kinematics")) else { return Ok(None) };
+    let num = |key: &str| -> Result<f64, String> {
+        let v = node.attribute(key).ok_or_else(|| format!("<medrob_kinematics> needs {key}"))?;
+        v.trim().parse().map_err(|_| format!("<medrob_kinematics> {key} = \"{v}\" is not a number"))
+    };
+    let triple = |key: &str| -> Result<[f64; 3], String> {
+        let Some(v) = node.attribute(key) else { return Ok([0.0; 3]) };
+        let parts: Vec<f64> = v.split_whitespace().map(|x| x.parse::<f64>()).collect::<Result<_, _>>().map_err(|_| format!("<medrob_kinematics> {key} = \"{v}\" is not three numbers"))?;
+        <[f64; 3]>::try_from(parts).map_err(|_| format!("<medrob_kinematics> {key} = \"{v}\" is not three numbers"))
+    };
+    let kind = match node.attribute("model") {
+        Some("elbow6") => AnalyticKind::Elbow6(Elbow6 { a2: num("a2")?, d4: num("d4")?, d6: num("d6")? }),
+        Some("lbr7") => AnalyticKind::Lbr7(Lbr7 { d1: num("d1")?, d3: num("d3")?, d5: num("d5")?, d7: num("d7")? }),
+        Some("carm") => AnalyticKind::CArm(CArm { a4: num("a4")?, a5: num("a5")? }),
+        other => return Err(format!("<medrob_kinematics> model = {other:?}: expected \"elbow6\", \"lbr7\" or \"carm\"")),
+    };
+    Ok(Some(AnalyticModel { kind, root_from_dh_base: pose_from_xyz_rpy(triple("base_xyz")?, triple("base_rpy")?) }))
+}
+
+/// A kinematic-only URDF of a DH chain, by the mapping of spec kinematics.md §2: joint i+1's
+/// origin is `K_i = R(z, θ_i) T(0, 0, d_i) T(a_i, 0, 0) R(x, α_i)` (the row without its joint
+/// motion), joint 1's origin is the chain's base and a fixed `flange` joint carries
+/// `K_n · tool`. Joint limits are wide (±π, ±10 length units).
+pub fn urdf_from_dh(name: &str, chain: &crate::kinematics::dh::DhChain) -> String {
+    use crate::kinematics::dh::DhJoint;
+    use crate::math::rotation::Ypr;
+    let origin = |p: &Isometry3<f64>| {
+        let t = p.translation.vector;
+        let (ypr, _) = Ypr::from_matrix(p.rotation.to_rotation_matrix().matrix(), 1.0, 0.0);
+        format!(
+            "<origin xyz=\"{:.17} {:.17} {:.17}\" rpy=\"{:.17} {:.17} {:.17}\"/>",
+            t.x, t.y, t.z, ypr.alpha_x, ypr.beta_y, ypr.gamma_z
+        )
+    };
+    let mut s = format!("<?xml version=\"1.0\"?>\n<robot name=\"{name}\">\n  <link name=\"link_0\"/>\n");
+    let mut prev = chain.base;
+    for (i, row) in chain.rows.iter().enumerate() {
+        let (kind, limit) = match row.joint {
+            DhJoint::Revolute => ("revolute", "<limit lower=\"-3.14159265\" upper=\"3.14159265\" effort=\"1\" velocity=\"1\"/>"),
+            DhJoint::Prismatic => ("prismatic", "<limit lower=\"-10\" upper=\"10\" effort=\"1\" velocity=\"1\"/>"),
+            DhJoint::Fixed => ("fixed", ""),
+        };
+        s.push_str(&format!(
+            "  <link name=\"link_{}\"/>\n  <joint name=\"joint_{}\" type=\"{kind}\"><parent link=\"link_{i}\"/><child link=\"link_{}\"/>{}<axis xyz=\"0 0 1\"/>{limit}</joint>\n",
+            i + 1,
+            i + 1,
+            i + 1,
+            origin(&prev)
+        ));
+        // K_i: the row at zero joint value; for a revolute row that keeps θ_offset, for a
+        // prismatic row d_offset.
+        prev = row.transform(0.0);
+    }
+    s.push_str(&format!(
+        "  <link name=\"flange\"/>\n  <joint name=\"flange_joint\" type=\"fixed\"><parent link=\"link_{}\"/><child link=\"flange\"/>{}</joint>\n</robot>\n",
+        chain.rows.len(),
+        origin(&(prev * chain.tool))
+    ));
+    s
 }
 
 /// `acceleration` attributes of `<joint><limit>` elements, by joint name.
@@ -429,6 +576,43 @@ mod tests {
             ],
             0.45,
         );
+    }
+
+    #[test]
+    fn pt_k19_dh_to_urdf_to_fk_equals_dh_fk_on_every_device() {
+        use crate::kinematics::{arc::CenterOfArc, arm6::Elbow6, arm7::Lbr7, carm::CArm};
+        let mut tooled = Elbow6 { a2: 0.4, d4: 0.35, d6: 0.1 }.chain();
+        tooled.base = pose_from_xyz_rpy([0.1, -0.2, 0.45], [0.1, 0.2, -0.3]);
+        tooled.tool = pose_from_xyz_rpy([0.0, 0.02, 0.15], [0.0, 0.3, 0.0]);
+        let chains = [
+            ("elbow6", tooled),
+            ("lbr7", Lbr7::TABLE_3_3_M.chain()),
+            ("carm", CArm { a4: 0.2, a5: 0.15 }.chain()),
+            ("arc", CenterOfArc { r_arc: 0.16 }.chain()),
+        ];
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(19);
+        for (name, chain) in chains {
+            let desc = RobotDescription::from_str(&urdf_from_dh(name, &chain), Path::new("generated.urdf")).unwrap();
+            assert_eq!(desc.dof(), chain.dof());
+            for _ in 0..200 {
+                let q: Vec<f64> = (0..chain.dof()).map(|_| rng.random_range(-3.0..3.0)).collect();
+                let a = desc.flange_pose(&q).unwrap().to_homogeneous();
+                let b = chain.fk(&q).unwrap().to_homogeneous();
+                assert_relative_eq!(a, b, epsilon = 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn declared_kinematics_are_checked_against_the_joint_tree() {
+        let text = std::fs::read_to_string(asset("lbr7.urdf")).unwrap();
+        let d = RobotDescription::from_str(&text, Path::new("lbr7.urdf")).unwrap();
+        assert!(matches!(d.analytic.map(|a| a.kind), Some(AnalyticKind::Lbr7(_))));
+        let wrong = text.replace("d5=\"0.400\"", "d5=\"0.410\"");
+        let e = RobotDescription::from_str(&wrong, Path::new("lbr7.urdf")).unwrap_err();
+        assert!(e.message.contains("does not match the joint tree"), "{e}");
+        let bad = text.replace("model=\"lbr7\"", "model=\"kuka\"");
+        assert!(RobotDescription::from_str(&bad, Path::new("lbr7.urdf")).unwrap_err().message.contains("expected"));
     }
 
     #[test]
