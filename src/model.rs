@@ -60,6 +60,16 @@ pub struct RobotModel {
     pub initial_q: Vec<f64>,
     /// Servo model of its drives.
     pub servo: ServoModel,
+    /// `flange_from_tool`.
+    pub flange_from_tool: Isometry3<f64>,
+}
+
+impl RobotModel {
+    /// `world_from_tool` at joint values `q` by the URDF joint tree (ground truth for
+    /// metrics and the recorder; the controllers use the closed-form model).
+    pub fn world_from_tool(&self, q: &[f64]) -> Option<Isometry3<f64>> {
+        Some(self.world_from_base * self.description.flange_pose(q).ok()? * self.flange_from_tool)
+    }
 }
 
 /// How a body moves.
@@ -156,18 +166,82 @@ pub struct ControllerModel {
     pub rate_hz: f64,
     /// When it runs.
     pub schedule: Schedule,
-    /// What it does.
-    pub mode: ControlMode,
+    /// What each robot does, in robot order.
+    pub tasks: Vec<RobotTask>,
 }
 
-/// Control modes (more come with later issues).
+/// A robot's task in the run.
 #[derive(Clone, Debug)]
-pub enum ControlMode {
-    /// Each robot follows a joint plan; robots without a plan hold their initial pose.
-    JointTrajectory {
-        /// One plan per robot, in robot order.
-        plans: Vec<JointPlan>,
-    },
+pub enum RobotTask {
+    /// Follow a joint plan (`joint_trajectory`; robots without a task hold still).
+    Joint(JointPlan),
+    /// Follow a tool path by closed-form IK (`cartesian_path`).
+    Cartesian(CartesianPlan),
+    /// Aim a C-arm's beam at targets (`carm_aim`).
+    Aim(AimPlan),
+}
+
+impl RobotTask {
+    /// The joint plan, for joint tasks.
+    pub fn joint_plan(&self) -> Option<&JointPlan> {
+        match self {
+            RobotTask::Joint(p) => Some(p),
+            _ => None,
+        }
+    }
+}
+
+/// A timed tool path: poses `world_from_tool` that the tool reaches at rest (cubic time
+/// scaling `s = 3τ² − 2τ³` between consecutive poses, straight lines and slerp between them).
+#[derive(Clone, Debug, PartialEq)]
+pub struct CartesianPlan {
+    /// (time s, world_from_tool), strictly increasing times; the first is the initial pose at 0.
+    pub poses: Vec<(f64, Isometry3<f64>)>,
+}
+
+impl CartesianPlan {
+    /// The planned tool pose at `t_s`.
+    pub fn pose_at(&self, t_s: f64) -> Isometry3<f64> {
+        let Some(first) = self.poses.first() else {
+            return Isometry3::identity();
+        };
+        if t_s <= first.0 {
+            return first.1;
+        }
+        let i = self.poses.partition_point(|p| p.0 <= t_s);
+        if i >= self.poses.len() {
+            return self.poses[self.poses.len() - 1].1;
+        }
+        let (t0, p0) = self.poses[i - 1];
+        let (t1, p1) = self.poses[i];
+        let tau = (t_s - t0) / (t1 - t0);
+        p0.lerp_slerp(&p1, tau * tau * (3.0 - 2.0 * tau))
+    }
+
+    /// Time of the last pose (s).
+    pub fn end_s(&self) -> f64 {
+        self.poses.last().map_or(0.0, |p| p.0)
+    }
+}
+
+/// C-arm beam targets.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AimPlan {
+    /// Targets in time order.
+    pub targets: Vec<Aim>,
+}
+
+/// Place the beam centre on `point` with the beam along `direction` by `t_s`, and hold.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Aim {
+    /// Arrival time (s).
+    pub t_s: f64,
+    /// Target point (world, m).
+    pub point: nalgebra::Point3<f64>,
+    /// Beam direction, source → detector (world, unit).
+    pub direction: Unit<Vector3<f64>>,
+    /// Hold time (s); the beam is measured at its end.
+    pub hold_s: f64,
 }
 
 /// A robot's joint-space plan and the points where it must have settled.
@@ -213,22 +287,54 @@ impl Model {
             "real_time_factor".to_string(),
             "steps_per_second".to_string(),
         ];
-        let ControlMode::JointTrajectory { plans } = &self.controller.mode;
-        for (r, plan) in self.robots.iter().zip(plans) {
+        for (r, task) in self.robots.iter().zip(&self.controller.tasks) {
+            let mut per = |m: &str| names.push(format!("{}.{m}", r.id));
             for m in [
-                "tracking_error_rms_rad",
-                "tracking_error_max_rad",
-                "tracking_error_bound_rad",
-                "tracking_error_bound_ratio",
-                "settled_joint_error_max_rad",
                 "flange_path_length_m",
                 "saturated_ticks",
                 "contacts_robot_body",
             ] {
-                names.push(format!("{}.{m}", r.id));
+                per(m);
             }
-            for c in &plan.settle_checks {
-                names.push(format!("{}.settled_joint_error_{}_rad", r.id, c.label));
+            match task {
+                RobotTask::Joint(plan) => {
+                    for m in [
+                        "tracking_error_rms_rad",
+                        "tracking_error_max_rad",
+                        "tracking_error_bound_rad",
+                        "tracking_error_bound_ratio",
+                        "settled_joint_error_max_rad",
+                    ] {
+                        per(m);
+                    }
+                    for c in &plan.settle_checks {
+                        per(&format!("settled_joint_error_{}_rad", c.label));
+                    }
+                }
+                RobotTask::Cartesian(_) => {
+                    for m in [
+                        "tool_position_error_max_mm",
+                        "tool_position_error_rms_mm",
+                        "tool_orientation_error_max_deg",
+                        "dexterity_min",
+                        "dexterity_mean",
+                        "ik_failures",
+                    ] {
+                        per(m);
+                    }
+                }
+                RobotTask::Aim(plan) => {
+                    for m in [
+                        "beam_axis_distance_max_mm",
+                        "beam_direction_error_max_deg",
+                        "ik_failures",
+                    ] {
+                        per(m);
+                    }
+                    for k in 0..plan.targets.len() {
+                        per(&format!("beam_axis_distance_aim{k}_mm"));
+                    }
+                }
             }
         }
         for b in &self.bodies {

@@ -17,7 +17,7 @@ use rerun::blueprint::{
 use rerun::{RecordingStream, TimeColumn};
 
 use crate::metrics::{Metrics, Simulated};
-use crate::model::{BodyKind, Model};
+use crate::model::{BodyKind, Model, RobotTask};
 use crate::run::Simulation;
 use crate::sim::shape::{PlacedShape, Shape};
 
@@ -58,6 +58,9 @@ struct Series {
     values: Vec<f64>,
 }
 
+/// Half the drawn beam length (m): source and detector of the shipped C-arm are 0.5 m from O5.
+const BEAM_HALF_LENGTH_M: f64 = 0.5;
+
 /// Samples buffered before they are handed to rerun: rerun encodes and writes on its own
 /// threads, so handing over a few seconds at a time lets that work overlap the simulation
 /// (on a 2-core machine) instead of piling up at the end.
@@ -72,10 +75,15 @@ pub struct Recorder {
     links: Vec<Vec<(usize, PoseTrack)>>,
     bodies: Vec<Option<PoseTrack>>,
     flange_paths: Vec<Vec<[f32; 3]>>,
+    /// Per robot: the task's error series (joint tracking, tool position or beam distance).
     tracking: Vec<Series>,
     joints: Vec<Vec<(Series, Series)>>,
     contacts: Series,
     q_ref: Vec<f64>,
+    /// Per robot: the tool path (Cartesian tasks).
+    tool_paths: Vec<Vec<[f32; 3]>>,
+    /// Per robot: buffered beam axes (source, detector) with their sample index (aim tasks).
+    beams: Vec<Vec<(usize, [f32; 3], [f32; 3])>>,
 }
 
 const ROBOT_COLOR: [u8; 4] = [230, 140, 40, 255];
@@ -226,10 +234,21 @@ impl Recorder {
             }
             links.push(tracks);
             flange_paths.push(Vec::new());
+            let task = &model.controller.tasks[links.len() - 1];
+            let series = match task {
+                RobotTask::Joint(_) => "tracking_error_rad",
+                RobotTask::Cartesian(_) => "tool_position_error_mm",
+                RobotTask::Aim(_) => "beam_axis_distance_mm",
+            };
             tracking.push(Series {
-                entity: format!("metrics/tracking_error_rad/{}", r.id),
+                entity: format!("metrics/{series}/{}", r.id),
                 values: Vec::new(),
             });
+            let reference = if matches!(task, RobotTask::Joint(_)) {
+                "q_ref_rad"
+            } else {
+                "q_cmd_rad"
+            };
             joints.push(
                 d.joint_names
                     .iter()
@@ -240,13 +259,55 @@ impl Recorder {
                                 values: Vec::new(),
                             },
                             Series {
-                                entity: format!("metrics/joints/{}/{j}/q_ref_rad", r.id),
+                                entity: format!("metrics/joints/{}/{j}/{reference}", r.id),
                                 values: Vec::new(),
                             },
                         )
                     })
                     .collect(),
             );
+        }
+        for (r, task) in model.robots.iter().zip(&model.controller.tasks) {
+            match task {
+                RobotTask::Cartesian(plan) => {
+                    let n = 400;
+                    let end = plan.end_s();
+                    let pts: Vec<[f32; 3]> = (0..=n)
+                        .map(|k| {
+                            let p = plan.pose_at(end * k as f64 / n as f64).translation.vector;
+                            [p.x as f32, p.y as f32, p.z as f32]
+                        })
+                        .collect();
+                    rec.log_static(
+                        format!("world/robots/{}/tool_reference", r.id),
+                        &rerun::LineStrips3D::new([pts]).with_colors([[255, 255, 255, 160]]),
+                    )
+                    .map_err(e)?;
+                }
+                RobotTask::Aim(plan) => {
+                    let pts: Vec<[f32; 3]> = plan
+                        .targets
+                        .iter()
+                        .map(|a| [a.point.x as f32, a.point.y as f32, a.point.z as f32])
+                        .collect();
+                    let dirs: Vec<[f32; 3]> = plan
+                        .targets
+                        .iter()
+                        .map(|a| (a.direction.into_inner() * 0.15).map(|v| v as f32).into())
+                        .collect();
+                    let labels: Vec<String> =
+                        (0..plan.targets.len()).map(|k| format!("aim{k}")).collect();
+                    rec.log_static(
+                        format!("world/targets/{}", r.id),
+                        &rerun::Arrows3D::from_vectors(dirs)
+                            .with_origins(pts)
+                            .with_labels(labels)
+                            .with_colors([[255, 60, 200, 255]]),
+                    )
+                    .map_err(e)?;
+                }
+                RobotTask::Joint(_) => {}
+            }
         }
         let mut bodies = Vec::new();
         for b in &model.bodies {
@@ -297,6 +358,8 @@ impl Recorder {
                 values: Vec::new(),
             },
             q_ref: Vec::new(),
+            tool_paths: vec![Vec::new(); model.robots.len()],
+            beams: vec![Vec::new(); model.robots.len()],
         })
     }
 
@@ -307,20 +370,43 @@ impl Recorder {
         let tick = sim.state().tick;
         self.steps.push(tick as i64);
         self.times_s.push(tick as f64 * model.sim.dt_s());
-        let crate::model::ControlMode::JointTrajectory { plans } = &model.controller.mode;
-        for (i, r) in model.robots.iter().enumerate() {
+        let sample = self.steps.len() - 1;
+        for (i, (r, task)) in model.robots.iter().zip(&model.controller.tasks).enumerate() {
             let poses = sim.link_poses(i);
             for (li, track) in &mut self.links[i] {
                 track.push(&poses[*li]);
             }
-            let f = poses[r.description.flange].translation.vector;
+            let flange = poses[r.description.flange];
+            let f = flange.translation.vector;
             self.flange_paths[i].push([f.x as f32, f.y as f32, f.z as f32]);
-            self.tracking[i].values.push(metrics.tracking_error_now(i));
             let q = &sim.state().servos[i].q;
-            self.q_ref.resize(q.len(), 0.0);
-            plans[i]
-                .trajectory
-                .eval_into(tick as f64 * model.sim.dt_s(), &mut self.q_ref, None);
+            let error = match task {
+                RobotTask::Joint(plan) => {
+                    self.q_ref.resize(q.len(), 0.0);
+                    plan.trajectory.eval_into(
+                        tick as f64 * model.sim.dt_s(),
+                        &mut self.q_ref,
+                        None,
+                    );
+                    metrics.tracking_error_now(i)
+                }
+                RobotTask::Cartesian(_) => {
+                    self.q_ref.clone_from(&sim.state().servos[i].ramp_to);
+                    let t = (flange * r.flange_from_tool).translation.vector;
+                    self.tool_paths[i].push([t.x as f32, t.y as f32, t.z as f32]);
+                    metrics.tool_error_now_mm(i)
+                }
+                RobotTask::Aim(_) => {
+                    self.q_ref.clone_from(&sim.state().servos[i].ramp_to);
+                    let at = |z: f64| {
+                        let p = flange * nalgebra::Point3::new(0.0, 0.0, z);
+                        [p.x as f32, p.y as f32, p.z as f32]
+                    };
+                    self.beams[i].push((sample, at(-BEAM_HALF_LENGTH_M), at(BEAM_HALF_LENGTH_M)));
+                    metrics.beam_distance_now_mm(i)
+                }
+            };
+            self.tracking[i].values.push(error);
             for (j, (qs, rs)) in self.joints[i].iter_mut().enumerate() {
                 qs.values.push(q[j]);
                 rs.values.push(self.q_ref[j]);
@@ -357,6 +443,29 @@ impl Recorder {
         for (q, r) in self.joints.iter().flatten() {
             self.send_series(q)?;
             self.send_series(r)?;
+        }
+        for (i, beams) in self.beams.iter().enumerate() {
+            let robot_entity = self.links[i]
+                .first()
+                .and_then(|(_, t)| t.entity.rsplit_once('/'))
+                .map(|(a, _)| a.to_string());
+            let Some(robot_entity) = robot_entity else {
+                continue;
+            };
+            for (k, src, det) in beams {
+                self.rec.set_time_sequence("step", self.steps[*k]);
+                self.rec.set_duration_secs("sim_time", self.times_s[*k]);
+                self.rec
+                    .log(
+                        format!("{robot_entity}/beam_axis"),
+                        &rerun::LineStrips3D::new([[*src, *det]])
+                            .with_colors([[120, 220, 255, 255]]),
+                    )
+                    .map_err(|x| err(&self.path, x))?;
+            }
+        }
+        for b in &mut self.beams {
+            b.clear();
         }
         self.steps.clear();
         self.times_s.clear();
@@ -405,6 +514,24 @@ impl Recorder {
                     )
                     .map_err(e)?;
             }
+        }
+        for (i, path) in self.tool_paths.iter().enumerate() {
+            if path.is_empty() {
+                continue;
+            }
+            let Some((_, first)) = self.links[i].first() else {
+                continue;
+            };
+            let robot_entity = first
+                .entity
+                .rsplit_once('/')
+                .map_or("world/robots", |(a, _)| a);
+            self.rec
+                .log_static(
+                    format!("{robot_entity}/tool_path"),
+                    &rerun::LineStrips3D::new([path.clone()]).with_colors([[80, 255, 120, 255]]),
+                )
+                .map_err(e)?;
         }
         for ev in &simulated.events {
             self.rec.set_time_sequence("step", ev.tick as i64);

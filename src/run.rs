@@ -7,7 +7,7 @@ use std::time::Instant;
 use nalgebra::Isometry3;
 
 use crate::clock::{Schedule, ScheduleCursor, Tick};
-use crate::control::{self, Commands, ControllerState};
+use crate::control::{self, Commands, ControllerState, Inbox};
 use crate::math::fnv1a64;
 use crate::metrics::Metrics;
 use crate::model::{BodyKind, Model};
@@ -36,6 +36,8 @@ pub struct StepReport {
     pub saturated: Vec<bool>,
     /// rapier quarantined a body with non-finite numbers.
     pub non_finite: bool,
+    /// Controller events of this step: (robot, kind, message).
+    pub events: Vec<(usize, &'static str, String)>,
 }
 
 /// A world, its state and the per-step scratch buffers.
@@ -46,6 +48,7 @@ pub struct Simulation<'m> {
     /// `world_from_link` of every link of every robot, after the last step (f64 ground truth).
     link_poses: Vec<Vec<Isometry3<f64>>>,
     commands: Commands,
+    encoders: Vec<Vec<f64>>,
     contacts: Vec<Contact>,
     report: StepReport,
 }
@@ -90,6 +93,7 @@ impl<'m> Simulation<'m> {
             world.add_body(&b.shape, &start, kinematic, mass, b.friction);
         }
         let commands = Commands::for_robots(model.robots.iter().map(|r| r.description.dof()));
+        let encoders = servos.iter().map(|s| s.q.clone()).collect();
         Self {
             model,
             world,
@@ -100,6 +104,7 @@ impl<'m> Simulation<'m> {
             },
             link_poses,
             commands,
+            encoders,
             contacts: Vec::new(),
             report: StepReport {
                 saturated: vec![false; model.robots.len()],
@@ -127,13 +132,23 @@ impl<'m> Simulation<'m> {
                     .set_body_next_pose(i, &m.pose_at(&b.world_from_body, t_next));
             }
         }
+        // The encoders read the drives' joint positions (noise-free for now).
+        for (enc, servo) in self.encoders.iter_mut().zip(&self.state.servos) {
+            enc.copy_from_slice(&servo.q);
+        }
         self.report.controller_ran = control::update(
             &model.controller,
+            &model.robots,
             &mut self.state.controller,
+            &Inbox {
+                encoders: &self.encoders,
+            },
             n,
             dt,
             &mut self.commands,
         );
+        self.report.events.clear();
+        self.report.events.append(&mut self.commands.events);
         for (i, r) in model.robots.iter().enumerate() {
             let servo = &mut self.state.servos[i];
             if self.commands.fresh[i] {

@@ -10,8 +10,8 @@ use crate::clock::Schedule;
 use crate::kinematics::{CubicTrajectory, JointKind, Knot};
 use crate::math::{fnv1a64, pose_from_xyz_rpy};
 use crate::model::{
-    BodyKind, BodyModel, BodyMotion, ControlMode, ControllerModel, Expectation, JointPlan, Model,
-    RobotModel, SettleCheck,
+    Aim, AimPlan, BodyKind, BodyModel, BodyMotion, CartesianPlan, ControllerModel, Expectation,
+    JointPlan, Model, RobotModel, RobotTask, SettleCheck,
 };
 use crate::rng::rng_for;
 use crate::scene::Problem;
@@ -237,6 +237,7 @@ pub(super) fn compile(
             }
         };
         let world_from_base = c.pose(rp.key("base"), &r.base);
+        let flange_from_tool = c.pose(rp.key("tool"), &r.tool);
         let bw_ok = c.positive(rp.key("servo").key("bandwidth_hz"), r.servo.bandwidth_hz);
         c.non_negative(rp.key("servo").key("latency_ms"), r.servo.latency_ms);
         if bw_ok && hz_ok && r.servo.bandwidth_hz * std::f64::consts::TAU * dt >= 1.0 {
@@ -279,6 +280,7 @@ pub(super) fn compile(
                     dt_s: dt,
                 },
                 description: desc,
+                flange_from_tool,
             },
         ));
     }
@@ -354,6 +356,8 @@ pub(super) fn compile(
         mode: ControlModeSpec::JointTrajectory,
         rate_hz: None,
         trajectory: Vec::new(),
+        path: Vec::new(),
+        aim: Vec::new(),
     };
     let ctrl = file.controller.as_ref().unwrap_or(&default_ctrl);
     let cp = root.key("controller");
@@ -370,14 +374,68 @@ pub(super) fn compile(
             format!("exceeds physics_hz = {}", s.physics_hz),
         ));
     }
-    let mut plans: Vec<Option<JointPlan>> = vec![None; robots.len()];
-    for (ti, t) in ctrl.trajectory.iter().enumerate() {
-        let tp = cp.key("trajectory").index(ti);
-        let Some(scene_index) = file.robot.iter().position(|r| r.id == t.robot) else {
+    let mut tasks: Vec<Option<RobotTask>> = vec![None; robots.len()];
+    // Which tables the mode allows besides its own: joint plans for the other robots.
+    let (allow_path, allow_aim) = match ctrl.mode {
+        ControlModeSpec::JointTrajectory => (false, false),
+        ControlModeSpec::CartesianPath => (true, false),
+        ControlModeSpec::CarmAim => (false, true),
+    };
+    let mode_name = match ctrl.mode {
+        ControlModeSpec::JointTrajectory => "joint_trajectory",
+        ControlModeSpec::CartesianPath => "cartesian_path",
+        ControlModeSpec::CarmAim => "carm_aim",
+    };
+    for (table, allowed, n) in [
+        ("path", allow_path, ctrl.path.len()),
+        ("aim", allow_aim, ctrl.aim.len()),
+    ] {
+        if !allowed && n > 0 {
+            c.problems.push(Problem::missing(
+                cp.key(table),
+                format!("[[controller.{table}]] is not used by mode = \"{mode_name}\""),
+            ));
+        }
+    }
+    if ctrl.mode == ControlModeSpec::CartesianPath && ctrl.path.is_empty() {
+        c.problems.push(Problem::missing(
+            cp.key("path"),
+            "mode = \"cartesian_path\" needs at least one [[controller.path]]",
+        ));
+    }
+    if ctrl.mode == ControlModeSpec::CarmAim && ctrl.aim.is_empty() {
+        c.problems.push(Problem::missing(
+            cp.key("aim"),
+            "mode = \"carm_aim\" needs at least one [[controller.aim]]",
+        ));
+    }
+    let entries: Vec<(KeyPath, &str, usize)> = ctrl
+        .trajectory
+        .iter()
+        .enumerate()
+        .map(|(i, t)| (cp.key("trajectory").index(i), t.robot.as_str(), i))
+        .chain(
+            ctrl.path
+                .iter()
+                .enumerate()
+                .filter(|_| allow_path)
+                .map(|(i, t)| (cp.key("path").index(i), t.robot.as_str(), i)),
+        )
+        .chain(
+            ctrl.aim
+                .iter()
+                .enumerate()
+                .filter(|_| allow_aim)
+                .map(|(i, t)| (cp.key("aim").index(i), t.robot.as_str(), i)),
+        )
+        .collect();
+    let mut claimed: Vec<&str> = Vec::new();
+    for (tp, robot_id, index) in entries {
+        let Some(scene_index) = file.robot.iter().position(|r| r.id == robot_id) else {
             let known: Vec<&str> = file.robot.iter().map(|r| r.id.as_str()).collect();
             c.problems.push(Problem::at(
                 tp.key("robot"),
-                format!("\"{}\"", t.robot),
+                format!("\"{robot_id}\""),
                 format!(
                     "no robot has this id (robots: {})",
                     if known.is_empty() {
@@ -389,20 +447,30 @@ pub(super) fn compile(
             ));
             continue;
         };
-        if ctrl.trajectory[..ti].iter().any(|o| o.robot == t.robot) {
+        if claimed.contains(&robot_id) {
             c.problems.push(Problem::at(
                 tp.key("robot"),
-                format!("\"{}\"", t.robot),
-                "this robot already has a trajectory",
+                format!("\"{robot_id}\""),
+                "this robot already has a task in [controller]",
             ));
             continue;
         }
+        claimed.push(robot_id);
         let Some(slot) = robots.iter().position(|(i, _)| *i == scene_index) else {
             continue;
         };
-        if let Some(plan) = compile_plan(&mut c, &tp, t, &robots[slot].1, s.duration_s) {
-            plans[slot] = Some(plan);
-        }
+        let robot = &robots[slot].1;
+        let task = match tp.0.get(1) {
+            Some(crate::scene::keypath::Seg::Key(k)) if k == "path" => {
+                compile_path(&mut c, &tp, &ctrl.path[index], robot).map(RobotTask::Cartesian)
+            }
+            Some(crate::scene::keypath::Seg::Key(k)) if k == "aim" => {
+                compile_aim(&mut c, &tp, &ctrl.aim[index], robot).map(RobotTask::Aim)
+            }
+            _ => compile_plan(&mut c, &tp, &ctrl.trajectory[index], robot, s.duration_s)
+                .map(RobotTask::Joint),
+        };
+        tasks[slot] = task;
     }
     let interpolation_ticks = if rate_ok && hz_ok {
         (s.physics_hz / rate_hz).round().max(1.0) as u64
@@ -412,10 +480,12 @@ pub(super) fn compile(
     for (_, r) in &mut robots {
         r.servo.interpolation_ticks = interpolation_ticks;
     }
-    let plans: Vec<JointPlan> = plans
+    let tasks: Vec<RobotTask> = tasks
         .into_iter()
         .zip(&robots)
-        .map(|(p, (_, r))| p.unwrap_or_else(|| hold_plan(&r.initial_q, s.duration_s)))
+        .map(|(t, (_, r))| {
+            t.unwrap_or_else(|| RobotTask::Joint(hold_plan(&r.initial_q, s.duration_s)))
+        })
         .collect();
 
     let robots: Vec<RobotModel> = robots.into_iter().map(|(_, r)| r).collect();
@@ -440,7 +510,7 @@ pub(super) fn compile(
                 if rate_ok { rate_hz } else { 1.0 },
                 if hz_ok { s.physics_hz } else { 1.0 },
             ),
-            mode: ControlMode::JointTrajectory { plans },
+            tasks,
         },
         expectations: Vec::new(),
         effective_toml: effective.to_string(),
@@ -836,4 +906,126 @@ fn compile_plan(
             None
         }
     }
+}
+
+fn needs_model(c: &mut Checker, tp: &KeyPath, robot: &RobotModel, want_carm: bool) -> bool {
+    use crate::sim::urdf::AnalyticKind;
+    let kind = robot.description.analytic.map(|a| a.kind);
+    let ok = match kind {
+        Some(AnalyticKind::CArm(_)) => want_carm,
+        Some(_) => !want_carm,
+        None => false,
+    };
+    if !ok {
+        let what = if want_carm {
+            "a C-arm (<medrob_kinematics model=\"carm\"> in its URDF)"
+        } else {
+            "an arm with a closed-form model (<medrob_kinematics model=\"elbow6\" or \"lbr7\"> in its URDF)"
+        };
+        c.problems.push(Problem::at(
+            tp.key("robot"),
+            format!("\"{}\"", robot.id),
+            format!(
+                "this task needs {what}; {} has none",
+                robot.description.file.display()
+            ),
+        ));
+    }
+    ok
+}
+
+fn compile_path(
+    c: &mut Checker,
+    tp: &KeyPath,
+    p: &PathSection,
+    robot: &RobotModel,
+) -> Option<CartesianPlan> {
+    if !needs_model(c, tp, robot, false) {
+        return None;
+    }
+    let before = c.problems.len();
+    if p.waypoints.is_empty() {
+        c.problems.push(Problem::at(
+            tp.key("waypoints"),
+            "[]",
+            "needs at least one waypoint",
+        ));
+        return None;
+    }
+    let start = robot.world_from_tool(&robot.initial_q)?;
+    let mut poses = vec![(0.0, start)];
+    let mut prev_end = 0.0;
+    for (i, w) in p.waypoints.iter().enumerate() {
+        let wp = tp.key("waypoints").index(i);
+        c.non_negative(wp.key("hold_s"), w.hold_s);
+        if !(w.t_s > prev_end) || !w.t_s.is_finite() {
+            c.problems.push(Problem::at(wp.key("t_s"), w.t_s, format!("must be after the previous waypoint ends (t = {prev_end} s; the path starts at the initial tool pose at t = 0)")));
+            continue;
+        }
+        let pose = c.pose(
+            wp.clone(),
+            &PoseSpec {
+                xyz_m: w.xyz_m,
+                rpy_deg: w.rpy_deg,
+            },
+        );
+        poses.push((w.t_s, pose));
+        if w.hold_s > 0.0 {
+            poses.push((w.t_s + w.hold_s, pose));
+        }
+        prev_end = w.t_s + w.hold_s;
+    }
+    (c.problems.len() == before).then_some(CartesianPlan { poses })
+}
+
+fn compile_aim(
+    c: &mut Checker,
+    tp: &KeyPath,
+    a: &AimSection,
+    robot: &RobotModel,
+) -> Option<AimPlan> {
+    if !needs_model(c, tp, robot, true) {
+        return None;
+    }
+    let before = c.problems.len();
+    if a.targets.is_empty() {
+        c.problems.push(Problem::at(
+            tp.key("targets"),
+            "[]",
+            "needs at least one target",
+        ));
+        return None;
+    }
+    let mut out = Vec::new();
+    let mut prev_end = 0.0;
+    for (i, t) in a.targets.iter().enumerate() {
+        let ap = tp.key("targets").index(i);
+        c.non_negative(ap.key("hold_s"), t.hold_s);
+        c.finite(ap.key("point_m"), &t.point_m);
+        if !(t.t_s > prev_end) || !t.t_s.is_finite() {
+            c.problems.push(Problem::at(
+                ap.key("t_s"),
+                t.t_s,
+                format!("must be after the previous target's hold ends (t = {prev_end} s)"),
+            ));
+        }
+        let d = Vector3::from(t.direction);
+        let Some(direction) = Unit::try_new(d, 1e-12).filter(|_| d.iter().all(|x| x.is_finite()))
+        else {
+            c.problems.push(Problem::at(
+                ap.key("direction"),
+                format!("{:?}", t.direction),
+                "must be a non-zero direction",
+            ));
+            continue;
+        };
+        out.push(Aim {
+            t_s: t.t_s,
+            point: nalgebra::Point3::from(t.point_m),
+            direction,
+            hold_s: t.hold_s,
+        });
+        prev_end = t.t_s + t.hold_s;
+    }
+    (c.problems.len() == before).then_some(AimPlan { targets: out })
 }

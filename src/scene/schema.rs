@@ -87,6 +87,9 @@ pub struct RobotSection {
     /// Servo model of the joint drives.
     #[serde(default)]
     pub servo: ServoSection,
+    /// `flange_from_tool`: the tool frame on the flange (Cartesian control). Default identity.
+    #[serde(default)]
+    pub tool: PoseSpec,
 }
 
 fn default_bandwidth() -> f64 {
@@ -241,6 +244,10 @@ pub struct MotionPoint {
 pub enum ControlModeSpec {
     /// Timed joint waypoints per robot, cubic interpolation (book Ex. 4.8).
     JointTrajectory,
+    /// Timed tool poses for one robot, closed-form IK at every control tick.
+    CartesianPath,
+    /// Beam targets (point + viewing direction) for a C-arm.
+    CarmAim,
 }
 
 /// `[controller]`.
@@ -251,9 +258,66 @@ pub struct ControllerSection {
     /// Control rate (Hz). Default 250, or physics_hz if that is lower.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rate_hz: Option<f64>,
-    /// `[[controller.trajectory]]`: one joint plan per robot (joint_trajectory mode).
+    /// `[[controller.trajectory]]`: one joint plan per robot.
     #[serde(default)]
     pub trajectory: Vec<TrajectorySection>,
+    /// `[[controller.path]]`: a tool path per robot (cartesian_path mode).
+    #[serde(default)]
+    pub path: Vec<PathSection>,
+    /// `[[controller.aim]]`: beam targets per C-arm (carm_aim mode).
+    #[serde(default)]
+    pub aim: Vec<AimSection>,
+}
+
+/// One robot's tool path.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+pub struct PathSection {
+    /// Robot id.
+    pub robot: String,
+    /// Timed tool poses in the world; the path starts at the tool pose of the initial
+    /// configuration.
+    pub waypoints: Vec<PoseWaypoint>,
+}
+
+/// A timed tool pose.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+pub struct PoseWaypoint {
+    /// Arrival time (s).
+    pub t_s: f64,
+    /// Tool position in the world (m).
+    pub xyz_m: [f64; 3],
+    /// Tool orientation in the world (deg, roll-pitch-yaw).
+    pub rpy_deg: [f64; 3],
+    /// Time to stay (s). Default 0.
+    #[serde(default)]
+    pub hold_s: f64,
+}
+
+/// One C-arm's beam targets.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+pub struct AimSection {
+    /// C-arm id.
+    pub robot: String,
+    /// Timed targets.
+    pub targets: Vec<AimTarget>,
+}
+
+/// Aim the beam through `point_m` along `direction` (source → detector) by `t_s`.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+pub struct AimTarget {
+    /// Arrival time (s).
+    pub t_s: f64,
+    /// The target point in the world (m); the beam centre O5 is placed on it.
+    pub point_m: [f64; 3],
+    /// Beam direction in the world (normalised).
+    pub direction: [f64; 3],
+    /// Time to stay (s); the beam-axis distance is measured at its end. Default 0.5.
+    #[serde(default = "default_aim_hold")]
+    pub hold_s: f64,
+}
+
+fn default_aim_hold() -> f64 {
+    0.5
 }
 
 /// One robot's joint plan.

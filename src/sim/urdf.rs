@@ -364,9 +364,15 @@ impl RobotDescription {
     /// 1e-9 rad) at the zero configuration and at 20 seeded random configurations within the
     /// limits; otherwise controllers using it would steer the wrong robot.
     fn check_analytic(&self) -> Result<(), String> {
-        let Some(model) = &self.analytic else { return Ok(()) };
+        let Some(model) = &self.analytic else {
+            return Ok(());
+        };
         if model.dof() != self.dof() {
-            return Err(format!("<medrob_kinematics> declares {} joints, the joint tree has {}", model.dof(), self.dof()));
+            return Err(format!(
+                "<medrob_kinematics> declares {} joints, the joint tree has {}",
+                model.dof(),
+                self.dof()
+            ));
         }
         let mut rng = crate::rng::rng_for(0, "urdf/analytic-check");
         use rand::RngExt;
@@ -375,8 +381,15 @@ impl RobotDescription {
                 .limits
                 .iter()
                 .map(|l| {
-                    let (lo, hi) = (l.lower.max(-std::f64::consts::PI), l.upper.min(std::f64::consts::PI));
-                    if k == 0 { 0.0f64.clamp(lo, hi) } else { rng.random_range(lo..=hi) }
+                    let (lo, hi) = (
+                        l.lower.max(-std::f64::consts::PI),
+                        l.upper.min(std::f64::consts::PI),
+                    );
+                    if k == 0 {
+                        0.0f64.clamp(lo, hi)
+                    } else {
+                        rng.random_range(lo..=hi)
+                    }
                 })
                 .collect();
             let (Ok(tree), Some(closed)) = (self.flange_pose(&q), model.flange_pose(&q)) else {
@@ -408,23 +421,58 @@ impl RobotDescription {
 fn read_analytic(text: &str) -> Result<Option<AnalyticModel>, String> {
     use crate::kinematics::{arm6::Elbow6, arm7::Lbr7, carm::CArm};
     let doc = roxmltree::Document::parse(text).map_err(|e| format!("not valid XML: {e}"))?;
-    let Some(node) = doc.descendants().find(|n| n.has_tag_name("medrob_kinematics")) else { return Ok(None) };
+    let Some(node) = doc
+        .descendants()
+        .find(|n| n.has_tag_name("medrob_kinematics"))
+    else {
+        return Ok(None);
+    };
     let num = |key: &str| -> Result<f64, String> {
-        let v = node.attribute(key).ok_or_else(|| format!("<medrob_kinematics> needs {key}"))?;
-        v.trim().parse().map_err(|_| format!("<medrob_kinematics> {key} = \"{v}\" is not a number"))
+        let v = node
+            .attribute(key)
+            .ok_or_else(|| format!("<medrob_kinematics> needs {key}"))?;
+        v.trim()
+            .parse()
+            .map_err(|_| format!("<medrob_kinematics> {key} = \"{v}\" is not a number"))
     };
     let triple = |key: &str| -> Result<[f64; 3], String> {
-        let Some(v) = node.attribute(key) else { return Ok([0.0; 3]) };
-        let parts: Vec<f64> = v.split_whitespace().map(|x| x.parse::<f64>()).collect::<Result<_, _>>().map_err(|_| format!("<medrob_kinematics> {key} = \"{v}\" is not three numbers"))?;
-        <[f64; 3]>::try_from(parts).map_err(|_| format!("<medrob_kinematics> {key} = \"{v}\" is not three numbers"))
+        let Some(v) = node.attribute(key) else {
+            return Ok([0.0; 3]);
+        };
+        let parts: Vec<f64> = v
+            .split_whitespace()
+            .map(|x| x.parse::<f64>())
+            .collect::<Result<_, _>>()
+            .map_err(|_| format!("<medrob_kinematics> {key} = \"{v}\" is not three numbers"))?;
+        <[f64; 3]>::try_from(parts)
+            .map_err(|_| format!("<medrob_kinematics> {key} = \"{v}\" is not three numbers"))
     };
     let kind = match node.attribute("model") {
-        Some("elbow6") => AnalyticKind::Elbow6(Elbow6 { a2: num("a2")?, d4: num("d4")?, d6: num("d6")? }),
-        Some("lbr7") => AnalyticKind::Lbr7(Lbr7 { d1: num("d1")?, d3: num("d3")?, d5: num("d5")?, d7: num("d7")? }),
-        Some("carm") => AnalyticKind::CArm(CArm { a4: num("a4")?, a5: num("a5")? }),
-        other => return Err(format!("<medrob_kinematics> model = {other:?}: expected \"elbow6\", \"lbr7\" or \"carm\"")),
+        Some("elbow6") => AnalyticKind::Elbow6(Elbow6 {
+            a2: num("a2")?,
+            d4: num("d4")?,
+            d6: num("d6")?,
+        }),
+        Some("lbr7") => AnalyticKind::Lbr7(Lbr7 {
+            d1: num("d1")?,
+            d3: num("d3")?,
+            d5: num("d5")?,
+            d7: num("d7")?,
+        }),
+        Some("carm") => AnalyticKind::CArm(CArm {
+            a4: num("a4")?,
+            a5: num("a5")?,
+        }),
+        other => {
+            return Err(format!(
+                "<medrob_kinematics> model = {other:?}: expected \"elbow6\", \"lbr7\" or \"carm\""
+            ));
+        }
     };
-    Ok(Some(AnalyticModel { kind, root_from_dh_base: pose_from_xyz_rpy(triple("base_xyz")?, triple("base_rpy")?) }))
+    Ok(Some(AnalyticModel {
+        kind,
+        root_from_dh_base: pose_from_xyz_rpy(triple("base_xyz")?, triple("base_rpy")?),
+    }))
 }
 
 /// A kinematic-only URDF of a DH chain, by the mapping of spec kinematics.md §2: joint i+1's
@@ -442,12 +490,19 @@ pub fn urdf_from_dh(name: &str, chain: &crate::kinematics::dh::DhChain) -> Strin
             t.x, t.y, t.z, ypr.alpha_x, ypr.beta_y, ypr.gamma_z
         )
     };
-    let mut s = format!("<?xml version=\"1.0\"?>\n<robot name=\"{name}\">\n  <link name=\"link_0\"/>\n");
+    let mut s =
+        format!("<?xml version=\"1.0\"?>\n<robot name=\"{name}\">\n  <link name=\"link_0\"/>\n");
     let mut prev = chain.base;
     for (i, row) in chain.rows.iter().enumerate() {
         let (kind, limit) = match row.joint {
-            DhJoint::Revolute => ("revolute", "<limit lower=\"-3.14159265\" upper=\"3.14159265\" effort=\"1\" velocity=\"1\"/>"),
-            DhJoint::Prismatic => ("prismatic", "<limit lower=\"-10\" upper=\"10\" effort=\"1\" velocity=\"1\"/>"),
+            DhJoint::Revolute => (
+                "revolute",
+                "<limit lower=\"-3.14159265\" upper=\"3.14159265\" effort=\"1\" velocity=\"1\"/>",
+            ),
+            DhJoint::Prismatic => (
+                "prismatic",
+                "<limit lower=\"-10\" upper=\"10\" effort=\"1\" velocity=\"1\"/>",
+            ),
             DhJoint::Fixed => ("fixed", ""),
         };
         s.push_str(&format!(
@@ -581,7 +636,12 @@ mod tests {
     #[test]
     fn pt_k19_dh_to_urdf_to_fk_equals_dh_fk_on_every_device() {
         use crate::kinematics::{arc::CenterOfArc, arm6::Elbow6, arm7::Lbr7, carm::CArm};
-        let mut tooled = Elbow6 { a2: 0.4, d4: 0.35, d6: 0.1 }.chain();
+        let mut tooled = Elbow6 {
+            a2: 0.4,
+            d4: 0.35,
+            d6: 0.1,
+        }
+        .chain();
         tooled.base = pose_from_xyz_rpy([0.1, -0.2, 0.45], [0.1, 0.2, -0.3]);
         tooled.tool = pose_from_xyz_rpy([0.0, 0.02, 0.15], [0.0, 0.3, 0.0]);
         let chains = [
@@ -592,10 +652,16 @@ mod tests {
         ];
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(19);
         for (name, chain) in chains {
-            let desc = RobotDescription::from_str(&urdf_from_dh(name, &chain), Path::new("generated.urdf")).unwrap();
+            let desc = RobotDescription::from_str(
+                &urdf_from_dh(name, &chain),
+                Path::new("generated.urdf"),
+            )
+            .unwrap();
             assert_eq!(desc.dof(), chain.dof());
             for _ in 0..200 {
-                let q: Vec<f64> = (0..chain.dof()).map(|_| rng.random_range(-3.0..3.0)).collect();
+                let q: Vec<f64> = (0..chain.dof())
+                    .map(|_| rng.random_range(-3.0..3.0))
+                    .collect();
                 let a = desc.flange_pose(&q).unwrap().to_homogeneous();
                 let b = chain.fk(&q).unwrap().to_homogeneous();
                 assert_relative_eq!(a, b, epsilon = 1e-12);
@@ -607,12 +673,20 @@ mod tests {
     fn declared_kinematics_are_checked_against_the_joint_tree() {
         let text = std::fs::read_to_string(asset("lbr7.urdf")).unwrap();
         let d = RobotDescription::from_str(&text, Path::new("lbr7.urdf")).unwrap();
-        assert!(matches!(d.analytic.map(|a| a.kind), Some(AnalyticKind::Lbr7(_))));
+        assert!(matches!(
+            d.analytic.map(|a| a.kind),
+            Some(AnalyticKind::Lbr7(_))
+        ));
         let wrong = text.replace("d5=\"0.400\"", "d5=\"0.410\"");
         let e = RobotDescription::from_str(&wrong, Path::new("lbr7.urdf")).unwrap_err();
         assert!(e.message.contains("does not match the joint tree"), "{e}");
         let bad = text.replace("model=\"lbr7\"", "model=\"kuka\"");
-        assert!(RobotDescription::from_str(&bad, Path::new("lbr7.urdf")).unwrap_err().message.contains("expected"));
+        assert!(
+            RobotDescription::from_str(&bad, Path::new("lbr7.urdf"))
+                .unwrap_err()
+                .message
+                .contains("expected")
+        );
     }
 
     #[test]

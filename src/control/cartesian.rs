@@ -1,0 +1,104 @@
+//! `mode = "cartesian_path"`: the tool follows timed poses (straight lines, slerp, cubic time
+//! scaling), solved by closed-form IK at every control tick (book ch. 3; spec kinematics.md
+//! §4.4–4.5). The branch nearest the current configuration is kept; for the seven-joint arm
+//! the redundancy parameter Δ is chosen once for the path as the one that keeps the joints
+//! furthest from their limits along it, and approached smoothly from the Δ of the initial
+//! configuration during the first segment.
+//!
+//! Inputs: joint encoders. Output: joint set-points. State: the Δ schedule, the stop flag.
+//! An unreachable pose stops the robot (no further set-points) and is reported once.
+
+use crate::kinematics::arm7::Config7;
+use crate::model::{CartesianPlan, RobotModel};
+use crate::sim::urdf::AnalyticKind;
+
+use super::solve::{dh_base_from_world, limit_margin, limits, tool_ik};
+
+/// State of a tool path.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct CartesianState {
+    /// (Δ at the start, chosen Δ, time by which it is reached, flags), once planned.
+    pub delta_plan: Option<(f64, f64, f64, Option<Config7>)>,
+    /// The robot has stopped after an IK failure.
+    pub stopped: bool,
+}
+
+/// Samples of Δ and of the path used to choose Δ.
+const DELTA_SAMPLES: usize = 72;
+const PATH_SAMPLES: usize = 60;
+
+fn plan_delta(
+    plan: &CartesianPlan,
+    robot: &RobotModel,
+    q: &[f64],
+) -> (f64, f64, f64, Option<Config7>) {
+    let end_first = plan.poses.get(1).map_or(0.0, |p| p.0);
+    let Some(AnalyticKind::Lbr7(r)) = robot.description.analytic.map(|a| a.kind) else {
+        return (0.0, 0.0, end_first, None);
+    };
+    let Ok(q7) = <[f64; 7]>::try_from(q) else {
+        return (0.0, 0.0, end_first, None);
+    };
+    let (d0, flags) = r.delta_of(&q7);
+    let _ = dh_base_from_world(robot);
+    let lim = limits(robot);
+    let mut best = (d0, f64::NEG_INFINITY);
+    for k in 0..DELTA_SAMPLES {
+        let d =
+            -std::f64::consts::PI + 2.0 * std::f64::consts::PI * k as f64 / DELTA_SAMPLES as f64;
+        let mut worst = f64::INFINITY;
+        let mut qq = q.to_vec();
+        for s in 0..=PATH_SAMPLES {
+            let t = plan.end_s() * s as f64 / PATH_SAMPLES as f64;
+            match tool_ik(robot, &plan.pose_at(t), &qq, d, Some(flags)) {
+                Ok(sol) => {
+                    worst = worst.min(limit_margin(&sol, &lim));
+                    qq = sol;
+                }
+                Err(_) => {
+                    worst = f64::NEG_INFINITY;
+                    break;
+                }
+            }
+        }
+        if worst > best.1 {
+            best = (d, worst);
+        }
+    }
+    (d0, best.0, end_first.max(1e-3), Some(flags))
+}
+
+/// One control update at time `t_s` with encoder reading `q`: writes the set-point and
+/// returns Ok(true), Ok(false) once stopped, or the failure message (the robot stops).
+pub fn update(
+    plan: &CartesianPlan,
+    robot: &RobotModel,
+    st: &mut CartesianState,
+    q: &[f64],
+    t_s: f64,
+    out: &mut [f64],
+) -> Result<bool, String> {
+    if st.stopped {
+        return Ok(false);
+    }
+    let (d0, d1, t_reach, flags) = *st
+        .delta_plan
+        .get_or_insert_with(|| plan_delta(plan, robot, q));
+    let f = (t_s / t_reach).clamp(0.0, 1.0);
+    let delta = d0 + crate::math::wrap_angle(d1 - d0) * f * f * (3.0 - 2.0 * f);
+    let target = plan.pose_at(t_s);
+    match tool_ik(robot, &target, q, delta, flags) {
+        Ok(sol) => {
+            out.copy_from_slice(&sol);
+            Ok(true)
+        }
+        Err(e) => {
+            st.stopped = true;
+            let p = target.translation.vector;
+            Err(format!(
+                "robot `{}` stops: tool pose at t = {t_s:.3} s, ({:.4}, {:.4}, {:.4}) m, has no IK solution: {e}",
+                robot.id, p.x, p.y, p.z
+            ))
+        }
+    }
+}

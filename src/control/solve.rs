@@ -1,0 +1,113 @@
+//! Closed-form IK of a robot in the room: world targets are taken into the model's DH base
+//! frame, solved with the model the URDF declares, and the solution nearest the current
+//! configuration within the joint limits is returned.
+
+use nalgebra::Isometry3;
+
+use crate::kinematics::arm6::Prefs6;
+use crate::kinematics::arm7::{Config7, Prefs7};
+use crate::kinematics::ik::{IkError, within_limits};
+use crate::model::RobotModel;
+use crate::sim::urdf::AnalyticKind;
+
+/// `dh_base_from_world` of a robot (None if its URDF declares no closed-form model).
+pub fn dh_base_from_world(robot: &RobotModel) -> Option<Isometry3<f64>> {
+    let a = robot.description.analytic?;
+    Some((robot.world_from_base * a.root_from_dh_base).inverse())
+}
+
+/// Joint limits as (lower, upper) pairs.
+pub fn limits(robot: &RobotModel) -> Vec<(f64, f64)> {
+    robot
+        .servo
+        .limits
+        .iter()
+        .map(|l| (l.lower, l.upper))
+        .collect()
+}
+
+fn distance(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| crate::math::wrap_angle(x - y).abs())
+        .fold(0.0, f64::max)
+}
+
+/// Joints placing the tool at `world_from_tool`: every branch of the closed-form IK (for the
+/// seven-joint arm at redundancy `delta` with the flags `flags7`, or all flags if None),
+/// the one within limits nearest `current`.
+pub fn tool_ik(
+    robot: &RobotModel,
+    world_from_tool: &Isometry3<f64>,
+    current: &[f64],
+    delta: f64,
+    flags7: Option<Config7>,
+) -> Result<Vec<f64>, IkError> {
+    let Some(a) = robot.description.analytic else {
+        return Err(IkError::Degenerate(
+            "the robot's URDF declares no closed-form model",
+        ));
+    };
+    let Some(base_from_world) = dh_base_from_world(robot) else {
+        return Err(IkError::Degenerate("no closed-form model"));
+    };
+    let target = base_from_world * world_from_tool * robot.flange_from_tool.inverse();
+    let lim = limits(robot);
+    let candidates: Vec<Vec<f64>> = match a.kind {
+        AnalyticKind::Elbow6(r) => {
+            let prefs = Prefs6 {
+                theta1: current[0],
+                theta4: current[3],
+            };
+            r.ik_all(&target, prefs)
+                .into_iter()
+                .map(|(_, q)| q.to_vec())
+                .collect()
+        }
+        AnalyticKind::Lbr7(r) => {
+            let prefs = Prefs7 {
+                theta3: current[2],
+                theta5: current[4],
+            };
+            match flags7 {
+                Some(c) => r.ik(&target, delta, c, prefs).map(|q| vec![q.to_vec()])?,
+                None => r
+                    .ik_all(&target, delta, prefs)
+                    .into_iter()
+                    .map(|(_, q)| q.to_vec())
+                    .collect(),
+            }
+        }
+        AnalyticKind::CArm(_) => {
+            return Err(IkError::Degenerate(
+                "a C-arm is aimed, not given tool poses",
+            ));
+        }
+    };
+    if candidates.is_empty() {
+        return Err(IkError::Unreachable {
+            what: "pose",
+            value: f64::NAN,
+        });
+    }
+    candidates
+        .into_iter()
+        .filter(|q| within_limits(q, &lim))
+        .min_by(|x, y| distance(x, current).total_cmp(&distance(y, current)))
+        .ok_or(IkError::OutsideLimits)
+}
+
+/// Smallest normalised distance of any joint from its limits (1 at mid-range, 0 at a limit).
+pub fn limit_margin(q: &[f64], limits: &[(f64, f64)]) -> f64 {
+    q.iter()
+        .zip(limits)
+        .map(|(v, (lo, hi))| {
+            let half = 0.5 * (hi - lo);
+            if half.is_finite() && half > 0.0 {
+                1.0 - (v - 0.5 * (lo + hi)).abs() / half
+            } else {
+                1.0
+            }
+        })
+        .fold(1.0, f64::min)
+}
