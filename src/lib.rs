@@ -18,6 +18,7 @@
 pub mod bench;
 pub mod clock;
 pub mod control;
+pub mod kin_tool;
 pub mod kinematics;
 pub mod math;
 pub mod metrics;

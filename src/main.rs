@@ -60,10 +60,47 @@ enum Command {
         #[arg(long, default_value = "assets/robots")]
         robots: PathBuf,
     },
+    /// Forward and inverse kinematics of a robot, as JSON.
+    Kin {
+        #[command(subcommand)]
+        which: KinCommand,
+    },
     /// Benchmarks (JSON on stdout).
     Bench {
         #[command(subcommand)]
         which: BenchCommand,
+    },
+}
+
+#[derive(Subcommand)]
+enum KinCommand {
+    /// Flange pose (and beam, for the C-arm) for joint values.
+    Fk {
+        /// lbr7, elbow6, carm, or a URDF file that declares its closed-form model.
+        #[arg(long)]
+        robot: String,
+        /// Joint values, deg (m for prismatic joints), e.g. "0 30 0 -60 0 45 0".
+        #[arg(long, allow_hyphen_values = true)]
+        q: String,
+    },
+    /// Every closed-form IK solution.
+    Ik {
+        /// lbr7, elbow6, carm, or a URDF file that declares its closed-form model.
+        #[arg(long)]
+        robot: String,
+        /// Flange pose in the robot's root frame: "x y z roll pitch yaw" (m, deg). Arms only.
+        #[arg(long, allow_hyphen_values = true)]
+        pose: Option<String>,
+        /// Redundancy parameter Δ of the seven-joint arm (book §3.3: offset of joint 1 from
+        /// the wrist-centre azimuth), deg.
+        #[arg(long = "elbow-deg", default_value_t = 0.0, allow_hyphen_values = true)]
+        elbow_deg: f64,
+        /// C-arm: beam target point "x y z" (m, root frame).
+        #[arg(long, allow_hyphen_values = true)]
+        target: Option<String>,
+        /// C-arm: beam direction "x y z" (root frame).
+        #[arg(long, allow_hyphen_values = true)]
+        direction: Option<String>,
     },
 }
 
@@ -195,6 +232,21 @@ fn main() -> ExitCode {
             Err(e) => bad_input(e),
         },
         Command::List { scenes, robots } => list(&scenes, &robots),
+        Command::Kin { which } => {
+            let result = match which {
+                KinCommand::Fk { robot, q } => medrob::kin_tool::fk(&robot, &q),
+                KinCommand::Ik { robot, pose, elbow_deg, target, direction } => {
+                    medrob::kin_tool::ik(&robot, pose.as_deref(), elbow_deg, target.as_deref(), direction.as_deref())
+                }
+            };
+            match result {
+                Ok(v) => {
+                    println!("{}", serde_json::to_string_pretty(&v).unwrap_or_default());
+                    ExitCode::SUCCESS
+                }
+                Err(e) => bad_input(e),
+            }
+        }
         Command::Bench { which } => match which {
             BenchCommand::Core { scene, repeats } => {
                 let scene = scene.unwrap_or_else(medrob::bench::default_core_scene);

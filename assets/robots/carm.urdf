@@ -56,17 +56,18 @@
   </link>
   <link name="link_3">
     <inertial>
-      <origin xyz="0 0 -0.2" rpy="0 0 0"/>
+      <origin xyz="0 0 -0.7" rpy="0 0 0"/>
       <mass value="15"/>
       <inertia ixx="0.3" ixy="0" ixz="0" iyy="0.3" iyz="0" izz="0.3"/>
     </inertial>
+    <!-- The physical arm ends at the back of the C, 0.45 m behind O3. -->
     <collision>
-      <origin xyz="0.000000 0.000000 -0.250000" rpy="0.000000000 0.000000000 0.000000000"/>
-      <geometry><capsule radius="0.05" length="0.400000"/></geometry>
+      <origin xyz="0 0 -0.75" rpy="0 0 0"/>
+      <geometry><capsule radius="0.05" length="0.5"/></geometry>
     </collision>
     <visual>
-      <origin xyz="0.000000 0.000000 -0.250000" rpy="0.000000000 0.000000000 0.000000000"/>
-      <geometry><capsule radius="0.05" length="0.400000"/></geometry>
+      <origin xyz="0 0 -0.75" rpy="0 0 0"/>
+      <geometry><capsule radius="0.05" length="0.5"/></geometry>
     </visual>
   </link>
   <link name="link_4">
@@ -75,14 +76,6 @@
       <mass value="10"/>
       <inertia ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="0.1"/>
     </inertial>
-    <collision>
-      <origin xyz="0.075000 0.000000 0.000000" rpy="0.000000000 0.000000000 0.000000000"/>
-      <geometry><box size="0.25 0.14 0.14"/></geometry>
-    </collision>
-    <visual>
-      <origin xyz="0.075000 0.000000 0.000000" rpy="0.000000000 0.000000000 0.000000000"/>
-      <geometry><box size="0.25 0.14 0.14"/></geometry>
-    </visual>
   </link>
   <link name="link_5">
     <inertial>
