@@ -16,6 +16,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod bench;
+pub mod bench_kin;
 pub mod clock;
 pub mod control;
 pub mod kin_tool;

@@ -115,6 +115,12 @@ enum BenchCommand {
         #[arg(long, default_value_t = 5)]
         repeats: usize,
     },
+    /// Closed-form IK against FK and against rapier's numerical multibody IK.
+    Kinematics {
+        /// Random poses per robot.
+        #[arg(long, default_value_t = 2000)]
+        poses: usize,
+    },
 }
 
 fn bad_input(msg: impl std::fmt::Display) -> ExitCode {
@@ -235,9 +241,19 @@ fn main() -> ExitCode {
         Command::Kin { which } => {
             let result = match which {
                 KinCommand::Fk { robot, q } => medrob::kin_tool::fk(&robot, &q),
-                KinCommand::Ik { robot, pose, elbow_deg, target, direction } => {
-                    medrob::kin_tool::ik(&robot, pose.as_deref(), elbow_deg, target.as_deref(), direction.as_deref())
-                }
+                KinCommand::Ik {
+                    robot,
+                    pose,
+                    elbow_deg,
+                    target,
+                    direction,
+                } => medrob::kin_tool::ik(
+                    &robot,
+                    pose.as_deref(),
+                    elbow_deg,
+                    target.as_deref(),
+                    direction.as_deref(),
+                ),
             };
             match result {
                 Ok(v) => {
@@ -258,6 +274,13 @@ fn main() -> ExitCode {
                     Err(e) => bad_input(e),
                 }
             }
+            BenchCommand::Kinematics { poses } => match medrob::bench_kin::kinematics(poses) {
+                Ok(b) => {
+                    println!("{}", serde_json::to_string_pretty(&b).unwrap_or_default());
+                    ExitCode::SUCCESS
+                }
+                Err(e) => bad_input(e),
+            },
         },
     }
 }

@@ -99,14 +99,46 @@ fn err(path: &Path, e: impl std::fmt::Display) -> RecordError {
 }
 
 fn blueprint(model: &Model) -> Blueprint {
-    let mut plots: Vec<ContainerLike> = vec![
-        TimeSeriesView::new("Joint tracking error (rad)")
-            .with_origin("metrics/tracking_error_rad")
-            .into(),
+    // One error panel per kind of task in the scene.
+    let mut plots: Vec<ContainerLike> = Vec::new();
+    for (title, origin, present) in [
+        (
+            "Joint tracking error (rad)",
+            "metrics/tracking_error_rad",
+            model
+                .controller
+                .tasks
+                .iter()
+                .any(|t| matches!(t, RobotTask::Joint(_))),
+        ),
+        (
+            "Tool position error (mm)",
+            "metrics/tool_position_error_mm",
+            model
+                .controller
+                .tasks
+                .iter()
+                .any(|t| matches!(t, RobotTask::Cartesian(_))),
+        ),
+        (
+            "Beam axis to target (mm)",
+            "metrics/beam_axis_distance_mm",
+            model
+                .controller
+                .tasks
+                .iter()
+                .any(|t| matches!(t, RobotTask::Aim(_))),
+        ),
+    ] {
+        if present {
+            plots.push(TimeSeriesView::new(title).with_origin(origin).into());
+        }
+    }
+    plots.push(
         TimeSeriesView::new("Robot–body contacts")
             .with_origin("metrics/contacts_robot_body")
             .into(),
-    ];
+    );
     if !model.robots.is_empty() {
         let tabs: Vec<ContainerLike> = model
             .robots

@@ -154,9 +154,10 @@ impl Elbow6 {
         let x = self.a2 * c2 + self.d4 * s23;
         let w = Vector3::new(c1 * x, s1 * x, -self.a2 * s2 + self.d4 * c23);
         let p = w + self.d6 * r.column(2).into_owned();
+        let [w, i, j, k] = crate::math::rotation::Quat::from_matrix(&r).0;
         Isometry3::from_parts(
             Translation3::from(p),
-            UnitQuaternion::from_matrix_eps(&r, 1e-15, 32, UnitQuaternion::identity()),
+            UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(w, i, j, k)),
         )
     }
 
@@ -175,57 +176,127 @@ impl Elbow6 {
     /// (§3.2, eq. 3.18–3.74; spec §4.4). At the wrist singularity s5 = 0 only θ4 + θ6 is
     /// determined (Remark 3.3): θ4 = `prefs.theta4`.
     pub fn ik(&self, t: &Isometry3<f64>, cfg: Config, prefs: Prefs6) -> Result<[f64; 6], IkError> {
-        let r = t.rotation.to_rotation_matrix();
-        let m = r.matrix();
-        let (n, o, a) = (m.column(0), m.column(1), m.column(2));
-        let q = t.translation.vector - self.d6 * a.into_owned();
-        let [th1, th2, th3] =
-            arm_point(self.a2, self.d4, &q, cfg.shoulder, cfg.elbow, prefs.theta1)?;
-        let [th4, th5, th6] = wrist(
-            th1,
-            th2 + th3,
-            &n.into_owned(),
-            &o.into_owned(),
-            &a.into_owned(),
-            cfg.hand,
-            prefs.theta4,
-        );
-        Ok(wrap_all([th1, th2, th3, th4, th5, th6]))
+        let tgt = Target::new(t, self.d6);
+        let [up, down] = self.branch(&tgt, cfg.shoulder, cfg.elbow, prefs)?;
+        Ok(if cfg.hand >= 0 { up } else { down })
     }
 
     /// All eight branches (fewer where the target is out of reach for some), in the order
-    /// of [`Config::all`].
+    /// of [`Config::all`]. The arm solution of each (shoulder, elbow) pair is shared by its
+    /// two hands, which differ by the wrist flip (θ4 + π, −θ5, θ6 + π).
     pub fn ik_all(&self, t: &Isometry3<f64>, prefs: Prefs6) -> Vec<(Config, [f64; 6])> {
-        Config::all()
-            .into_iter()
-            .filter_map(|c| self.ik(t, c, prefs).ok().map(|q| (c, q)))
-            .collect()
+        let tgt = Target::new(t, self.d6);
+        let mut out = Vec::with_capacity(8);
+        for shoulder in [1, -1] {
+            for elbow in [1, -1] {
+                if let Ok([up, down]) = self.branch(&tgt, shoulder, elbow, prefs) {
+                    out.push((
+                        Config {
+                            shoulder,
+                            elbow,
+                            hand: 1,
+                        },
+                        up,
+                    ));
+                    out.push((
+                        Config {
+                            shoulder,
+                            elbow,
+                            hand: -1,
+                        },
+                        down,
+                    ));
+                }
+            }
+        }
+        out
+    }
+
+    /// Both hand solutions of one (shoulder, elbow) arm branch.
+    fn branch(
+        &self,
+        tgt: &Target,
+        shoulder: i8,
+        elbow: i8,
+        prefs: Prefs6,
+    ) -> Result<[[f64; 6]; 2], IkError> {
+        let (a2, d4) = (self.a2, self.d4);
+        let sh = f64::from(shoulder);
+        let q = &tgt.wrist;
+        let nq2 = q.norm_squared();
+        if nq2.sqrt() < 1e-12 * (a2 + d4) {
+            return Err(IkError::Degenerate("target at the shoulder: θ2 undefined"));
+        }
+        let rho = q.x.hypot(q.y);
+        let (th1, s1, c1) = if rho < 1e-12 * (a2 + d4) {
+            let (s, c) = prefs.theta1.sin_cos();
+            (prefs.theta1, s, c)
+        } else {
+            let (c, s) = (sh * q.x / rho, sh * q.y / rho);
+            (s.atan2(c), s, c)
+        };
+        let s3 = unit_range("s3", (nq2 - a2 * a2 - d4 * d4) / (2.0 * a2 * d4))?;
+        let c3 = -sh * f64::from(elbow) * cos_from_sin(s3);
+        let th3 = s3.atan2(c3);
+        // θ2 = atan2(X, Z) − atan2(u, v) (eq. 3.43) as one atan2 of the rotated vector.
+        let x = c1 * q.x + s1 * q.y;
+        let (u, v) = (a2 + d4 * s3, d4 * c3);
+        let (yy, xx) = (x * v - q.z * u, q.z * v + x * u);
+        let th2 = yy.atan2(xx);
+        let r = yy.hypot(xx);
+        let (s2, c2) = if r > 0.0 {
+            (yy / r, xx / r)
+        } else {
+            th2.sin_cos()
+        };
+        let (s23, c23) = (s2 * c3 + c2 * s3, c2 * c3 - s2 * s3);
+        let [th4, th5, th6] = wrist(s1, c1, s23, c23, tgt, prefs.theta4);
+        let up = wrap_all([th1, th2, th3, th4, th5, th6]);
+        let down = if th5 == 0.0 || th5 == std::f64::consts::PI {
+            up
+        } else {
+            let pi = std::f64::consts::PI;
+            wrap_all([th1, th2, th3, th4 + pi, -th5, th6 + pi])
+        };
+        Ok([up, down])
     }
 }
 
-/// Wrist angles of a ZYZ wrist from `M = (⁰M₃)⁻¹ T`, written out with the closed-form entries
-/// of eq. 3.55–3.56 (m32 with `o_z`, spec K-A07). `theta23 = θ2 + θ3`.
-fn wrist(
-    th1: f64,
-    theta23: f64,
-    n: &Vector3<f64>,
-    o: &Vector3<f64>,
-    a: &Vector3<f64>,
-    hand: i8,
-    theta4_pref: f64,
-) -> [f64; 3] {
-    let h = f64::from(hand);
-    let (s1, c1) = th1.sin_cos();
-    let (s23, c23) = theta23.sin_cos();
+/// The target split into the columns of its rotation and the wrist centre `q = p − d6·a`.
+struct Target {
+    n: Vector3<f64>,
+    o: Vector3<f64>,
+    a: Vector3<f64>,
+    wrist: Vector3<f64>,
+}
+
+impl Target {
+    fn new(t: &Isometry3<f64>, d6: f64) -> Self {
+        let r = t.rotation.to_rotation_matrix();
+        let m = r.matrix();
+        let a = m.column(2).into_owned();
+        Self {
+            n: m.column(0).into_owned(),
+            o: m.column(1).into_owned(),
+            a,
+            wrist: t.translation.vector - d6 * a,
+        }
+    }
+}
+
+/// Wrist angles (hand = +1) of a ZYZ wrist from `M = (⁰M₃)⁻¹ T`, written out with the
+/// closed-form entries of eq. 3.55–3.56 (m32 with `o_z`, spec K-A07).
+fn wrist(s1: f64, c1: f64, s23: f64, c23: f64, t: &Target, theta4_pref: f64) -> [f64; 3] {
+    let (n, o, a) = (&t.n, &t.o, &t.a);
     let m13 = c1 * c23 * a.x + s1 * c23 * a.y - s23 * a.z;
     let m23 = -s1 * a.x + c1 * a.y;
     let m33 = c1 * s23 * a.x + s1 * s23 * a.y + c23 * a.z;
     // |s5| from m13 = c4 s5, m23 = s4 s5: exact near s5 = 0, where √(1 − m33²) loses half the digits.
-    let th5 = (h * m13.hypot(m23)).atan2(m33);
-    if th5.sin().abs() > SINGULAR_EPS {
+    let hyp = m13.hypot(m23);
+    if hyp > SINGULAR_EPS {
         let m31 = c1 * s23 * n.x + s1 * s23 * n.y + c23 * n.z;
         let m32 = c1 * s23 * o.x + s1 * s23 * o.y + c23 * o.z;
-        [(h * m23).atan2(h * m13), th5, (h * m32).atan2(-h * m31)]
+        [m23.atan2(m13), hyp.atan2(m33), m32.atan2(-m31)]
     } else {
         let m11 = c1 * c23 * n.x + s1 * c23 * n.y - s23 * n.z;
         let m21 = -s1 * n.x + c1 * n.y;

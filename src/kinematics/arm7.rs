@@ -4,7 +4,7 @@
 //! fallback corrected (K-A02), the second θ3 branch added (K-A03) and infeasible Δ reported
 //! (K-A04).
 
-use nalgebra::{Isometry3, Vector3};
+use nalgebra::{Isometry3, Matrix3, Vector3};
 
 use crate::kinematics::dh::{DhChain, DhRow, dh_transform};
 use crate::kinematics::ik::{Config, IkError, SINGULAR_EPS, cos_from_sin, unit_range, wrap_all};
@@ -105,82 +105,185 @@ impl Lbr7 {
         cfg: Config7,
         prefs: Prefs7,
     ) -> Result<[f64; 7], IkError> {
-        let (d1, d3, d5) = (self.d1, self.d3, self.d5);
-        let sh = f64::from(cfg.flags.shoulder);
-        let k = f64::from(cfg.flags.shoulder * cfg.flags.elbow);
-        let rot = t.rotation.to_rotation_matrix();
-        let a = rot.matrix().column(2).into_owned();
-        let q = t.translation.vector - self.d7 * a;
-        let th1 = if q.x.hypot(q.y) < 1e-12 * (d1 + d3 + d5) {
-            delta
-        } else {
-            (sh * q.y).atan2(sh * q.x) + delta
-        };
-        let (s1, c1) = th1.sin_cos();
-        let qp = Vector3::new(c1 * q.x + s1 * q.y, d1 - q.z, -s1 * q.x + c1 * q.y);
-        let c4 = unit_range(
-            "c4",
-            (qp.norm_squared() - d3 * d3 - d5 * d5) / (2.0 * d3 * d5),
+        let tgt = Target7::new(t, self.d7);
+        let (sd, cd) = delta.sin_cos();
+        let [up, down] = self.branch(
+            &tgt,
+            delta,
+            sd,
+            cd,
+            cfg.flags.shoulder,
+            cfg.flags.elbow,
+            cfg.b3,
+            prefs,
         )?;
-        let th4 = (k * cos_from_sin(c4)).atan2(c4);
-        let s4 = th4.sin();
-        let (th3, c3) = if s4.abs() > SINGULAR_EPS {
-            let s3 = qp.z / (s4 * d5);
-            if !s3.is_finite() || s3.abs() > 1.0 + 1e-12 {
-                return Err(IkError::InfeasibleDelta { s3 });
-            }
-            let s3 = s3.clamp(-1.0, 1.0);
-            let c3 = f64::from(cfg.b3) * cos_from_sin(s3);
-            (s3.atan2(c3), c3)
-        } else {
-            (prefs.theta3, prefs.theta3.cos())
-        };
-        // Corrected θ2 (K-A01): q′_x = r cos(θ2 − γ), q′_y = r sin(θ2 − γ), γ = atan2(v, u).
-        let (u, v) = (c3 * s4 * d5, c4 * d5 + d3);
-        let th2 = qp.y.atan2(qp.x) + v.atan2(u);
-        let m04 = dh_transform(-std::f64::consts::FRAC_PI_2, 0.0, d1, th1)
-            * dh_transform(std::f64::consts::FRAC_PI_2, 0.0, 0.0, th2)
-            * dh_transform(-std::f64::consts::FRAC_PI_2, 0.0, d3, th3)
-            * dh_transform(std::f64::consts::FRAC_PI_2, 0.0, 0.0, th4);
-        let m = (m04.rotation.inverse() * t.rotation)
-            .to_rotation_matrix()
-            .into_inner();
-        let h = f64::from(cfg.flags.hand);
-        let m33 = m[(2, 2)];
-        // |s6| from m13 = c5 s6, m23 = s5 s6 (exact near the wrist singularity).
-        let th6 = (h * m[(0, 2)].hypot(m[(1, 2)])).atan2(m33);
-        let (th5, th7) = if th6.sin().abs() > SINGULAR_EPS {
-            (
-                (h * m[(1, 2)]).atan2(h * m[(0, 2)]),
-                (h * m[(2, 1)]).atan2(-h * m[(2, 0)]),
-            )
-        } else if m33 > 0.0 {
-            // K-A02: θ5 + θ7 = atan2(m21, m11), not θ5 = θ7 = 0.
-            (prefs.theta5, m[(1, 0)].atan2(m[(0, 0)]) - prefs.theta5)
-        } else {
-            (prefs.theta5, prefs.theta5 - (-m[(1, 0)]).atan2(-m[(0, 0)]))
-        };
-        Ok(wrap_all([th1, th2, th3, th4, th5, th6, th7]))
+        Ok(if cfg.flags.hand >= 0 { up } else { down })
     }
 
-    /// Every solution for one Δ: shoulder × elbow × hand × b3 (up to 16; spec §4.5 notes that
-    /// shoulder = −1 at Δ equals shoulder = +1 at Δ + π).
+    /// Every solution for one Δ: shoulder × elbow × b3 × hand (up to 16; spec §4.5 notes that
+    /// shoulder = −1 at Δ equals shoulder = +1 at Δ + π). Each arm branch is solved once and
+    /// gives both hands by the wrist flip (θ5 + π, −θ6, θ7 + π).
     pub fn ik_all(
         &self,
         t: &Isometry3<f64>,
         delta: f64,
         prefs: Prefs7,
     ) -> Vec<(Config7, [f64; 7])> {
+        let tgt = Target7::new(t, self.d7);
+        let (sd, cd) = delta.sin_cos();
         let mut out = Vec::with_capacity(16);
-        for flags in Config::all() {
-            for b3 in [1, -1] {
-                let c = Config7 { flags, b3 };
-                if let Ok(q) = self.ik(t, delta, c, prefs) {
-                    out.push((c, q));
+        for shoulder in [1, -1] {
+            let Ok(part) = self.shoulder_part(&tgt, delta, sd, cd, shoulder) else {
+                continue;
+            };
+            for elbow in [1, -1] {
+                let s4 = f64::from(shoulder * elbow) * cos_from_sin(part.4);
+                let th4 = s4.atan2(part.4);
+                for b3 in [1, -1] {
+                    if let Ok([up, down]) = self.finish(&tgt, part, s4, th4, b3, prefs) {
+                        out.push((
+                            Config7 {
+                                flags: Config {
+                                    shoulder,
+                                    elbow,
+                                    hand: 1,
+                                },
+                                b3,
+                            },
+                            up,
+                        ));
+                        out.push((
+                            Config7 {
+                                flags: Config {
+                                    shoulder,
+                                    elbow,
+                                    hand: -1,
+                                },
+                                b3,
+                            },
+                            down,
+                        ));
+                    }
                 }
             }
         }
         out
+    }
+
+    /// Steps 2–3 of spec §4.5 for one shoulder flag: θ1 (with sin, cos), q′ = (⁰M₁)⁻¹ q and
+    /// cos θ4 (unreachable if |c4| > 1).
+    fn shoulder_part(
+        &self,
+        tgt: &Target7,
+        delta: f64,
+        sd: f64,
+        cd: f64,
+        shoulder: i8,
+    ) -> Result<(f64, f64, f64, Vector3<f64>, f64), IkError> {
+        let (d1, d3, d5) = (self.d1, self.d3, self.d5);
+        let sh = f64::from(shoulder);
+        let q = &tgt.wrist;
+        let rho = q.x.hypot(q.y);
+        // θ1 = atan2(sh q_y, sh q_x) + Δ, with its sine and cosine by the addition formula.
+        let on_axis = rho < 1e-12 * (d1 + d3 + d5);
+        let (sa, ca) = if on_axis {
+            (0.0, 1.0)
+        } else {
+            (sh * q.y / rho, sh * q.x / rho)
+        };
+        let (s1, c1) = (sa * cd + ca * sd, ca * cd - sa * sd);
+        let th1 = if on_axis { delta } else { sa.atan2(ca) + delta };
+        let qp = Vector3::new(c1 * q.x + s1 * q.y, d1 - q.z, -s1 * q.x + c1 * q.y);
+        let c4 = unit_range(
+            "c4",
+            (qp.norm_squared() - d3 * d3 - d5 * d5) / (2.0 * d3 * d5),
+        )?;
+        Ok((th1, s1, c1, qp, c4))
+    }
+
+    /// Both hand solutions of one (shoulder, elbow, b3) arm branch (spec §4.5 steps 2–8).
+    #[allow(clippy::too_many_arguments)]
+    fn branch(
+        &self,
+        tgt: &Target7,
+        delta: f64,
+        sd: f64,
+        cd: f64,
+        shoulder: i8,
+        elbow: i8,
+        b3: i8,
+        prefs: Prefs7,
+    ) -> Result<[[f64; 7]; 2], IkError> {
+        let part = self.shoulder_part(tgt, delta, sd, cd, shoulder)?;
+        let k = f64::from(shoulder * elbow);
+        let s4 = k * cos_from_sin(part.4);
+        self.finish(tgt, part, s4, s4.atan2(part.4), b3, prefs)
+    }
+
+    /// Steps 6–8 of spec §4.5: θ3 for the branch b3, the corrected θ2, and the wrist.
+    fn finish(
+        &self,
+        tgt: &Target7,
+        part: (f64, f64, f64, Vector3<f64>, f64),
+        s4: f64,
+        th4: f64,
+        b3: i8,
+        prefs: Prefs7,
+    ) -> Result<[[f64; 7]; 2], IkError> {
+        let (d3, d5) = (self.d3, self.d5);
+        let (th1, s1, c1, qp, c4) = part;
+        let (th3, s3, c3) = if s4.abs() > SINGULAR_EPS {
+            let s3 = qp.z / (s4 * d5);
+            if !s3.is_finite() || s3.abs() > 1.0 + 1e-12 {
+                return Err(IkError::InfeasibleDelta { s3 });
+            }
+            let s3 = s3.clamp(-1.0, 1.0);
+            let c3 = f64::from(b3) * cos_from_sin(s3);
+            (s3.atan2(c3), s3, c3)
+        } else {
+            let (s, c) = prefs.theta3.sin_cos();
+            (prefs.theta3, s, c)
+        };
+        // Corrected θ2 (K-A01): θ2 = atan2(q′_y, q′_x) + atan2(v, u), as one atan2.
+        let (u, v) = (c3 * s4 * d5, c4 * d5 + d3);
+        let (yy, xx) = (qp.y * u + qp.x * v, qp.x * u - qp.y * v);
+        let th2 = yy.atan2(xx);
+        let r = yy.hypot(xx);
+        let (s2, c2) = if r > 0.0 {
+            (yy / r, xx / r)
+        } else {
+            th2.sin_cos()
+        };
+        // R04 = Π R(z, θi) R(x, ±90°), then M = R04ᵀ R.
+        let a_minus = |s: f64, c: f64| Matrix3::new(c, 0.0, -s, s, 0.0, c, 0.0, -1.0, 0.0);
+        let a_plus = |s: f64, c: f64| Matrix3::new(c, 0.0, s, s, 0.0, -c, 0.0, 1.0, 0.0);
+        let r04 = a_minus(s1, c1) * a_plus(s2, c2) * a_minus(s3, c3) * a_plus(s4, c4);
+        let m = r04.transpose() * tgt.rotation;
+        let hyp = m[(0, 2)].hypot(m[(1, 2)]);
+        let (th5, th6, th7) = if hyp > SINGULAR_EPS {
+            (
+                m[(1, 2)].atan2(m[(0, 2)]),
+                hyp.atan2(m[(2, 2)]),
+                m[(2, 1)].atan2(-m[(2, 0)]),
+            )
+        } else if m[(2, 2)] > 0.0 {
+            // K-A02: θ5 + θ7 = atan2(m21, m11), not θ5 = θ7 = 0.
+            (prefs.theta5, 0.0, m[(1, 0)].atan2(m[(0, 0)]) - prefs.theta5)
+        } else {
+            (
+                prefs.theta5,
+                std::f64::consts::PI,
+                prefs.theta5 - (-m[(1, 0)]).atan2(-m[(0, 0)]),
+            )
+        };
+        let up = wrap_all([th1, th2, th3, th4, th5, th6, th7]);
+        let down = if hyp > SINGULAR_EPS {
+            let pi = std::f64::consts::PI;
+            wrap_all([th1, th2, th3, th4, th5 + pi, -th6, th7 + pi])
+        } else {
+            up
+        };
+        Ok([up, down])
     }
 
     /// The intervals of Δ ∈ [−π, π] for which flags `cfg` give a solution within `limits`
@@ -250,13 +353,29 @@ impl Lbr7 {
     }
 }
 
+/// The target's rotation and wrist centre `q = p − d7·a`.
+struct Target7 {
+    rotation: Matrix3<f64>,
+    wrist: Vector3<f64>,
+}
+
+impl Target7 {
+    fn new(t: &Isometry3<f64>, d7: f64) -> Self {
+        let rotation = t.rotation.to_rotation_matrix().into_inner();
+        let a = rotation.column(2).into_owned();
+        Self {
+            rotation,
+            wrist: t.translation.vector - d7 * a,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::kinematics::arm6::tests::assert_angles_eq;
     use crate::math::wrap_angle;
     use approx::assert_relative_eq;
-    use nalgebra::Matrix3;
     use rand::{RngExt, SeedableRng};
     use std::f64::consts::PI;
 

@@ -1,0 +1,244 @@
+//! `medrob bench kinematics`: per-pose cost of the closed-form IK of the six- and seven-joint
+//! arms as ratios to one forward-kinematics call of the same robot, and against rapier's
+//! numerical multibody IK (`Multibody::inverse_kinematics`, damped least squares) reaching
+//! the same poses to the same tolerance. Ratios within one run only (shared/design.md §7).
+
+use std::hint::black_box;
+use std::path::Path;
+use std::time::Instant;
+
+use rand::RngExt;
+use rapier3d::prelude::*;
+use rapier3d_urdf::{UrdfLoaderOptions, UrdfMultibodyOptions, UrdfRobot};
+use serde::Serialize;
+
+use crate::kinematics::arm6::{Elbow6, Prefs6};
+use crate::kinematics::arm7::{Lbr7, Prefs7};
+use crate::rng::rng_for;
+use crate::sim::convert::to_rapier;
+use crate::sim::urdf::RobotDescription;
+
+/// The JSON of `medrob bench kinematics`.
+#[derive(Clone, Debug, Serialize)]
+pub struct KinematicsBench {
+    /// Poses per measurement.
+    pub poses: usize,
+    /// Closed-form FK of the six-joint arm (ns per call).
+    pub elbow6_fk_ns: f64,
+    /// Closed-form IK of the six-joint arm, all 8 branches (ns per pose).
+    pub elbow6_ik_ns: f64,
+    /// `elbow6_ik_ns / elbow6_fk_ns` (target ≤ 4).
+    pub elbow6_ik_over_fk_ratio: f64,
+    /// Closed-form FK of the seven-joint arm (ns per call).
+    pub lbr7_fk_ns: f64,
+    /// Closed-form IK of the seven-joint arm for one Δ, all 16 branches (ns per pose).
+    pub lbr7_ik_ns: f64,
+    /// Closed-form IK of the seven-joint arm for one Δ, one branch (ns per pose).
+    pub lbr7_ik_one_branch_ns: f64,
+    /// `lbr7_ik_ns / lbr7_fk_ns` (target ≤ 6).
+    pub lbr7_ik_over_fk_ratio: f64,
+    /// rapier's numerical IK on the six-joint arm's URDF multibody (ns per pose, converged poses).
+    pub elbow6_numeric_ns: f64,
+    /// Share of poses the numerical IK reached within tolerance.
+    pub elbow6_numeric_converged: f64,
+    /// `elbow6_numeric_ns / elbow6_ik_ns` (all branches; target ≥ 100).
+    pub elbow6_numeric_over_closed_form_ratio: f64,
+    /// rapier's numerical IK on the seven-joint arm (ns per pose, converged poses).
+    pub lbr7_numeric_ns: f64,
+    /// Share of poses the numerical IK reached within tolerance.
+    pub lbr7_numeric_converged: f64,
+    /// `lbr7_numeric_ns / lbr7_ik_ns` (all branches; target ≥ 100).
+    pub lbr7_numeric_over_closed_form_ratio: f64,
+    /// The tolerance both solvers must reach: position (m) and angle (rad).
+    pub tolerance: [f64; 2],
+}
+
+/// A bench that cannot run (assets missing).
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct KinBenchError(String);
+
+fn time_per<F: FnMut(usize)>(n: usize, min_total_s: f64, mut f: F) -> f64 {
+    let mut reps = 1;
+    loop {
+        let t0 = Instant::now();
+        for _ in 0..reps {
+            for i in 0..n {
+                f(i);
+            }
+        }
+        let dt = t0.elapsed().as_secs_f64();
+        if dt >= min_total_s || reps > 1 << 20 {
+            return dt * 1e9 / (reps * n) as f64;
+        }
+        reps *= 2;
+    }
+}
+
+/// Numerical IK with rapier on the URDF's multibody: returns (ns per converged pose, share converged).
+fn numeric(
+    urdf: &Path,
+    desc: &RobotDescription,
+    targets: &[Vec<f64>],
+    tol: [f64; 2],
+) -> Result<(f64, f64), KinBenchError> {
+    let options = UrdfLoaderOptions {
+        make_roots_fixed: true,
+        ..UrdfLoaderOptions::default()
+    };
+    let (robot, _) = UrdfRobot::from_file(urdf, options, None)
+        .map_err(|e| KinBenchError(format!("{}: {e}", urdf.display())))?;
+    let mut bodies = RigidBodySet::new();
+    let mut colliders = ColliderSet::new();
+    let mut joints = MultibodyJointSet::new();
+    let handles = robot.insert_using_multibody_joints(
+        &mut bodies,
+        &mut colliders,
+        &mut joints,
+        UrdfMultibodyOptions::DISABLE_SELF_CONTACTS,
+    );
+    let flange_body = handles
+        .links
+        .get(desc.flange)
+        .map(|l| l.body)
+        .ok_or_else(|| KinBenchError("flange link missing".into()))?;
+    let link = *joints
+        .rigid_body_link(flange_body)
+        .ok_or_else(|| KinBenchError("flange not in a multibody".into()))?;
+    let mb = joints
+        .get_multibody(link.multibody)
+        .ok_or_else(|| KinBenchError("no multibody".into()))?;
+    let ik = InverseKinematicsOption {
+        damping: 1e-2,
+        max_iters: 500,
+        constrained_axes: JointAxesMask::all(),
+        epsilon_linear: tol[0] as f32,
+        epsilon_angular: tol[1] as f32,
+    };
+    let mut disp = DVector::zeros(mb.ndofs());
+    let (mut converged, mut total_s) = (0usize, 0.0);
+    for q in targets {
+        let goal = to_rapier(
+            &desc
+                .flange_pose(q)
+                .map_err(|e| KinBenchError(e.to_string()))?,
+        );
+        disp.fill(0.0);
+        let t0 = Instant::now();
+        // The multibody's root carries a free 6-dof joint even when its body is fixed: keep
+        // it still, so only the arm's joints move.
+        mb.inverse_kinematics(
+            &bodies,
+            link.id,
+            &ik,
+            &goal,
+            |l| l.joint.ndofs() == 1,
+            &mut disp,
+        );
+        total_s += t0.elapsed().as_secs_f64();
+        // The multibody starts at zero joint values, so the displacement is the solution;
+        // check it with the f64 joint tree.
+        let root = mb.ndofs() - desc.dof();
+        let sol: Vec<f64> = disp.iter().skip(root).map(|v| f64::from(*v)).collect();
+        if let (Ok(reached), Ok(want)) = (desc.flange_pose(&sol), desc.flange_pose(q)) {
+            if (reached.translation.vector - want.translation.vector).norm() <= 2.0 * tol[0]
+                && reached.rotation.angle_to(&want.rotation) <= 2.0 * tol[1]
+            {
+                converged += 1;
+            }
+        }
+    }
+    Ok((
+        total_s * 1e9 / targets.len() as f64,
+        converged as f64 / targets.len() as f64,
+    ))
+}
+
+fn random_q(desc: &RobotDescription, rng: &mut rand_chacha::ChaCha8Rng) -> Vec<f64> {
+    desc.limits
+        .iter()
+        .map(|l| rng.random_range(l.lower.max(-3.0)..l.upper.min(3.0)))
+        .collect()
+}
+
+/// Runs the kinematics benchmark on `poses` random reachable poses of each arm.
+pub fn kinematics(poses: usize) -> Result<KinematicsBench, KinBenchError> {
+    let assets = |f: &str| {
+        let local = Path::new("assets/robots").join(f);
+        if local.is_file() {
+            local
+        } else {
+            Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("assets/robots")
+                .join(f)
+        }
+    };
+    let e6_file = assets("elbow6.urdf");
+    let l7_file = assets("lbr7.urdf");
+    let e6_desc =
+        RobotDescription::from_file(&e6_file).map_err(|e| KinBenchError(e.to_string()))?;
+    let l7_desc =
+        RobotDescription::from_file(&l7_file).map_err(|e| KinBenchError(e.to_string()))?;
+    let e6 = Elbow6 {
+        a2: 0.4,
+        d4: 0.35,
+        d6: 0.1,
+    };
+    let l7 = Lbr7::TABLE_3_3_M;
+    let mut rng = rng_for(1, "bench/kinematics");
+    let poses = poses.max(10);
+    let qs6: Vec<[f64; 6]> = (0..poses)
+        .map(|_| <[f64; 6]>::try_from(random_q(&e6_desc, &mut rng)).unwrap_or([0.0; 6]))
+        .collect();
+    let qs7: Vec<[f64; 7]> = (0..poses)
+        .map(|_| <[f64; 7]>::try_from(random_q(&l7_desc, &mut rng)).unwrap_or([0.0; 7]))
+        .collect();
+    let t6: Vec<_> = qs6.iter().map(|q| e6.fk(q)).collect();
+    let t7: Vec<_> = qs7.iter().map(|q| l7.fk(q)).collect();
+    let d7: Vec<_> = qs7.iter().map(|q| l7.delta_of(q)).collect();
+
+    let min_s = 0.2;
+    // Warm up (CPU clock, caches) before the first measurement.
+    time_per(poses, min_s, |i| {
+        black_box(l7.fk(black_box(&qs7[i])));
+    });
+    let elbow6_fk_ns = time_per(poses, min_s, |i| {
+        black_box(e6.fk(black_box(&qs6[i])));
+    });
+    let elbow6_ik_ns = time_per(poses, min_s, |i| {
+        black_box(e6.ik_all(black_box(&t6[i]), Prefs6::default()));
+    });
+    let lbr7_fk_ns = time_per(poses, min_s, |i| {
+        black_box(l7.fk(black_box(&qs7[i])));
+    });
+    let lbr7_ik_ns = time_per(poses, min_s, |i| {
+        black_box(l7.ik_all(black_box(&t7[i]), d7[i].0, Prefs7::default()));
+    });
+    let lbr7_ik_one_branch_ns = time_per(poses, min_s, |i| {
+        let _ = black_box(l7.ik(black_box(&t7[i]), d7[i].0, d7[i].1, Prefs7::default()));
+    });
+
+    let tol = [1e-5, 1e-5];
+    let n_numeric = poses.min(300);
+    let v6: Vec<Vec<f64>> = qs6.iter().take(n_numeric).map(|q| q.to_vec()).collect();
+    let v7: Vec<Vec<f64>> = qs7.iter().take(n_numeric).map(|q| q.to_vec()).collect();
+    let (elbow6_numeric_ns, elbow6_numeric_converged) = numeric(&e6_file, &e6_desc, &v6, tol)?;
+    let (lbr7_numeric_ns, lbr7_numeric_converged) = numeric(&l7_file, &l7_desc, &v7, tol)?;
+    Ok(KinematicsBench {
+        poses,
+        elbow6_fk_ns,
+        elbow6_ik_ns,
+        elbow6_ik_over_fk_ratio: elbow6_ik_ns / elbow6_fk_ns,
+        lbr7_fk_ns,
+        lbr7_ik_ns,
+        lbr7_ik_one_branch_ns,
+        lbr7_ik_over_fk_ratio: lbr7_ik_ns / lbr7_fk_ns,
+        elbow6_numeric_ns,
+        elbow6_numeric_converged,
+        elbow6_numeric_over_closed_form_ratio: elbow6_numeric_ns / elbow6_ik_ns,
+        lbr7_numeric_ns,
+        lbr7_numeric_converged,
+        lbr7_numeric_over_closed_form_ratio: lbr7_numeric_ns / lbr7_ik_ns,
+        tolerance: tol,
+    })
+}
