@@ -345,7 +345,7 @@ fn list(scenes: &Path, robots: &Path) -> ExitCode {
         }
         Err(e) => return bad_input(e),
     }
-    println!("controller modes: joint_trajectory");
+    println!("controller modes: joint_trajectory, cartesian_path, carm_aim");
     println!("body kinds: static, kinematic (motion: sinusoid, waypoints), dynamic");
     if any_bad {
         ExitCode::from(2)

@@ -167,3 +167,79 @@ fn validate_and_list() {
         "{s}"
     );
 }
+
+#[test]
+fn kin_fk_and_ik_answer_in_json() {
+    let out = medrob(&[
+        "kin",
+        "ik",
+        "--robot",
+        "lbr7",
+        "--pose",
+        "0.45 0.10 0.60 0 180 0",
+        "--elbow-deg",
+        "30",
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let sols = j["solutions"].as_array().unwrap();
+    assert!(sols.len() >= 8, "{}", sols.len());
+    for s in sols {
+        assert!(s["fk_position_error_m"].as_f64().unwrap() < 1e-9);
+        assert!(s["fk_angle_error_deg"].as_f64().unwrap() < 1e-7);
+        assert_eq!(s["q"].as_array().unwrap().len(), 7);
+    }
+    let q: Vec<String> = sols[0]["q"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.to_string())
+        .collect();
+    let out = medrob(&["kin", "fk", "--robot", "lbr7", "--q", &q.join(" ")]);
+    let f: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let xyz: Vec<f64> = f["flange"]["xyz_m"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    for (a, b) in xyz.iter().zip([0.45, 0.10, 0.60]) {
+        assert!((a - b).abs() < 1e-9, "{xyz:?}");
+    }
+    let out = medrob(&[
+        "kin",
+        "ik",
+        "--robot",
+        "carm",
+        "--target",
+        "0 0.8 1.0",
+        "--direction",
+        "0 0 1",
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let c: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(c["solutions"][0]["fk_position_error_m"].as_f64().unwrap() < 1e-9);
+    let out = medrob(&["kin", "ik", "--robot", "elbow6", "--pose", "5 0 0 0 0 0"]);
+    assert_eq!(out.status.code(), Some(0));
+    let e: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(e["solutions"].as_array().unwrap().is_empty());
+    for bad in [
+        vec!["kin", "fk", "--robot", "lbr7", "--q", "1 2"],
+        vec!["kin", "ik", "--robot", "nothing", "--pose", "0 0 0 0 0 0"],
+        vec!["kin", "ik", "--robot", "lbr7"],
+    ] {
+        let out = medrob(&bad);
+        assert_eq!(out.status.code(), Some(2), "{bad:?}");
+        assert!(String::from_utf8_lossy(&out.stderr).starts_with("error: "));
+    }
+}

@@ -158,3 +158,84 @@ fn the_report_carries_exactly_the_metrics_validation_knows() {
         assert_eq!(known, produced, "{scene}");
     }
 }
+
+#[test]
+fn arm_cartesian_draws_the_square_within_half_a_millimetre() {
+    let model = load("arm_cartesian.toml", &[]);
+    let r = run_model(&model);
+    assert!(r.passed, "{}", r.summary());
+    let err = metric(&r, "lbr.tool_position_error_max_mm");
+    // The servo lag makes the error real but small: not zero, below the expectation.
+    assert!(err > 0.05 && err < 0.5, "{err}");
+    assert!(metric(&r, "lbr.tool_position_error_rms_mm") < err);
+    assert!(metric(&r, "lbr.tool_orientation_error_max_deg") < 0.1);
+    assert_eq!(metric(&r, "lbr.ik_failures"), 0.0);
+    assert!(metric(&r, "lbr.dexterity_min") > 0.0);
+    // The flange travels the 0.4 m perimeter.
+    let path = metric(&r, "lbr.flange_path_length_m");
+    assert!((path - 0.4).abs() < 0.01, "{path}");
+    // A slower servo misses the 0.5 mm expectation: the metric measures tracking.
+    let slow = run_model(&load(
+        "arm_cartesian.toml",
+        &["robot[0].servo.bandwidth_hz=2.0"],
+    ));
+    assert!(metric(&slow, "lbr.tool_position_error_max_mm") > 0.5);
+}
+
+#[test]
+fn an_unreachable_tool_pose_stops_the_robot_and_is_reported() {
+    let model = load(
+        "arm_cartesian.toml",
+        &["controller.path[0].waypoints[2].xyz_m=[1.6, 0.05, 0.5]"],
+    );
+    let r = run_model(&model);
+    assert_eq!(metric(&r, "run_completed"), 1.0);
+    assert_eq!(metric(&r, "lbr.ik_failures"), 1.0, "{}", r.summary());
+    assert!(!r.passed);
+    let ev = r
+        .events
+        .iter()
+        .find(|e| e.kind == "ik_failure")
+        .expect("an ik_failure event");
+    assert!(
+        ev.message.contains("robot `lbr` stops") && ev.message.contains("no IK solution"),
+        "{}",
+        ev.message
+    );
+    // It failed on the way to the far corner, after the first edge (t > 8.5 s).
+    assert!(ev.t_s > 8.5 && ev.t_s < 15.0, "{}", ev.t_s);
+}
+
+#[test]
+fn carm_positioning_puts_the_beam_through_every_target() {
+    let model = load("carm_positioning.toml", &[]);
+    let r = run_model(&model);
+    assert!(r.passed, "{}", r.summary());
+    for k in 0..3 {
+        assert!(metric(&r, &format!("carm.beam_axis_distance_aim{k}_mm")) < 0.1);
+    }
+    assert!(metric(&r, "carm.beam_direction_error_max_deg") < 0.01);
+    assert_eq!(metric(&r, "contacts_robot_body"), 0.0);
+    // Too little time to settle at the second target: the measured distance shows it.
+    let hurried = run_model(&load(
+        "carm_positioning.toml",
+        &["robot[0].servo.bandwidth_hz=0.3"],
+    ));
+    assert!(metric(&hurried, "carm.beam_axis_distance_max_mm") > 0.1);
+}
+
+#[test]
+fn an_unreachable_beam_target_is_reported_not_a_panic() {
+    let model = load(
+        "carm_positioning.toml",
+        &["controller.aim[0].targets[1].point_m=[0.0, 2.5, 1.0]"],
+    );
+    let r = run_model(&model);
+    assert_eq!(metric(&r, "carm.ik_failures"), 1.0);
+    assert!(
+        r.events
+            .iter()
+            .any(|e| e.kind == "ik_failure" && e.message.contains("target 1"))
+    );
+    assert!(metric(&r, "carm.beam_axis_distance_max_mm").is_nan() || !r.passed);
+}

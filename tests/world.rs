@@ -125,3 +125,55 @@ pose = { xyz_m = [0.0, 0.0, 0.5] }
     let fell = report.metrics["ball.displacement_m"].unwrap();
     assert!((fell - 4.905).abs() < 0.05, "fell {fell} m");
 }
+
+#[test]
+fn urdf_arms_in_the_rapier_world_agree_with_their_dh_models() {
+    // Issue 3 item 4: drive the arms in the rapier world to random joint values and compare
+    // the simulated flange (last link body × its fixed flange joint) with DH forward
+    // kinematics (≤ 1e-5 m, ≤ 1e-4 rad).
+    use medrob::kinematics::JointKind;
+    for file in ["lbr7.urdf", "elbow6.urdf", "carm.urdf"] {
+        let desc = RobotDescription::from_file(&root().join("assets/robots").join(file)).unwrap();
+        let model = desc.analytic.expect("declared model");
+        let base = pose_from_xyz_rpy([0.3, 0.2, 0.0], [0.0, 0.0, -0.4]);
+        let mut world = World::new(SimParams {
+            physics_hz: 1000.0,
+            gravity_z_mps2: -9.81,
+        });
+        let place = |q: &[f64]| -> Vec<nalgebra::Isometry3<f64>> {
+            desc.tree
+                .link_poses(q)
+                .unwrap()
+                .into_iter()
+                .map(|p| base * p)
+                .collect()
+        };
+        let r = world.add_robot(&desc, &place(&vec![0.0; desc.dof()]));
+        // The flange hangs on the last link with geometry by fixed joints.
+        let mut link = desc.flange;
+        let mut link_from_flange = nalgebra::Isometry3::identity();
+        while desc.link_shapes[link].is_empty() {
+            let j = desc.tree.joints.iter().find(|j| j.child == link).unwrap();
+            assert_eq!(j.kind, JointKind::Fixed);
+            link_from_flange = j.parent_from_joint * link_from_flange;
+            link = j.parent;
+        }
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        for _ in 0..100 {
+            let q: Vec<f64> = desc
+                .limits
+                .iter()
+                .map(|l| rng.random_range(l.lower.max(-3.0)..l.upper.min(3.0)))
+                .collect();
+            world.set_robot_next_poses(r, &place(&q));
+            world.step();
+            let sim = world.link_pose(r, link).unwrap() * link_from_flange;
+            let dh = base * model.flange_pose(&q).unwrap();
+            assert!(
+                (sim.translation.vector - dh.translation.vector).norm() <= 1e-5,
+                "{file}"
+            );
+            assert!(sim.rotation.angle_to(&dh.rotation) <= 1e-4, "{file}");
+        }
+    }
+}
