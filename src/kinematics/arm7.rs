@@ -374,6 +374,7 @@ impl Target7 {
 mod tests {
     use super::*;
     use crate::kinematics::arm6::tests::assert_angles_eq;
+    use crate::kinematics::ik::IkError;
     use crate::math::wrap_angle;
     use approx::assert_relative_eq;
     use rand::{RngExt, SeedableRng};
@@ -705,6 +706,27 @@ mod tests {
             }
         }
         assert!(solved > 4000, "{solved}");
+    }
+
+    #[test]
+    fn pt_out_of_reach_poses_are_typed_errors() {
+        let r = robot();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(41);
+        for _ in 0..1000 {
+            let q: [f64; 7] = std::array::from_fn(|_| rng.random_range(-PI..PI));
+            let mut t = r.fk(&q);
+            // Push the flange out beyond the arm's reach (d3 + d5 + d7 = 911 from the shoulder).
+            let dir = (t.translation.vector - Vector3::new(0.0, 0.0, 340.0)).normalize();
+            t.translation.vector =
+                Vector3::new(0.0, 0.0, 340.0) + dir * rng.random_range(1000.0..5000.0);
+            for (c, _) in [(c7(1, 1, 1), 0), (c7(-1, -1, -1), 1)] {
+                match r.ik(&t, rng.random_range(-PI..PI), c, Prefs7::default()) {
+                    Err(IkError::Unreachable { what: "c4", value }) => assert!(value.abs() > 1.0),
+                    other => panic!("{other:?}"),
+                }
+            }
+            assert!(r.ik_all(&t, 0.3, Prefs7::default()).is_empty());
+        }
     }
 
     #[test]

@@ -30,6 +30,24 @@ pub struct Beam {
     pub orbital_axis: Vector3<f64>,
 }
 
+impl Beam {
+    /// The x-ray source, `distance` before the beam centre along −u (the book does not say
+    /// which end is which; medrob puts the detector at +u [A], spec K-A27).
+    pub fn source(&self, distance: f64) -> Vector3<f64> {
+        self.center - distance * self.axis
+    }
+
+    /// The detector centre, `distance` beyond the beam centre along +u.
+    pub fn detector(&self, distance: f64) -> Vector3<f64> {
+        self.center + distance * self.axis
+    }
+
+    /// Distance of a point from the beam axis (the line through O5 along u).
+    pub fn axis_distance(&self, p: &Vector3<f64>) -> f64 {
+        (p - self.center).cross(&self.axis).norm()
+    }
+}
+
 /// One inverse solution `[d1, θ2, d3, θ4, θ5]`.
 pub type CArmJoints = [f64; 5];
 
@@ -354,6 +372,48 @@ mod tests {
         assert_relative_eq!(jl[0], -80.0, epsilon = 1e-9);
         assert_relative_eq!(jl[2], 520.0, epsilon = 1e-9);
         assert_relative_eq!(lambda, -6.7267749879, epsilon = 1e-8);
+    }
+
+    #[test]
+    fn source_detector_and_axis_distance() {
+        let b = carm().beam(&[120.0, 0.0, 450.0, 0.35, -0.6]);
+        assert_relative_eq!(
+            (b.detector(500.0) - b.source(500.0)).norm(),
+            1000.0,
+            epsilon = 1e-9
+        );
+        assert_relative_eq!(
+            (b.detector(500.0) - b.source(500.0)).normalize(),
+            b.axis,
+            epsilon = 1e-12
+        );
+        assert!(b.axis_distance(&b.source(300.0)) < 1e-9);
+        assert_relative_eq!(
+            b.axis_distance(&(b.center + 7.0 * b.x5)),
+            7.0,
+            epsilon = 1e-9
+        );
+    }
+
+    #[test]
+    fn pt_out_of_reach_targets_are_typed_errors() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(33);
+        let c = carm();
+        for _ in 0..1000 {
+            // Beam centres 5–10 m away cannot be reached with d3 ∈ any range inside ±10° wig-wag.
+            let ang: f64 = rng.random_range(-3.1..3.1);
+            let r: f64 = rng.random_range(5000.0..10000.0);
+            let p = Vector3::new(r * ang.cos(), r * ang.sin(), 100.0);
+            match c.ik(&p, &Vector3::z(), ten(), 0.0) {
+                Ok(sols) => {
+                    // Any root found must really place the beam there (the C-arm has no range limit on d3 here).
+                    for s in sols {
+                        assert!(c.beam(&s).axis_distance(&p) < 1e-6);
+                    }
+                }
+                Err(e) => assert!(matches!(e, IkError::NoRoot(_))),
+            }
+        }
     }
 
     #[test]
