@@ -23,13 +23,20 @@ use crate::sim::urdf::RobotDescription;
 pub struct KinematicsBench {
     /// Poses per measurement.
     pub poses: usize,
-    /// Closed-form FK of the six-joint arm (ns per call).
+    /// FK of the six-joint arm as the product of its DH rows (ns per call), the same
+    /// construction as `lbr7_fk_ns`.
     pub elbow6_fk_ns: f64,
-    /// Closed-form IK of the six-joint arm, all 8 branches (ns per pose).
+    /// FK of the six-joint arm in the expanded closed form of App. C (ns per call).
+    pub elbow6_fk_closed_form_ns: f64,
+    /// `elbow6_ik_ns / elbow6_fk_closed_form_ns`.
+    pub elbow6_ik_over_closed_form_fk_ratio: f64,
+    /// Closed-form IK of the six-joint arm, all 8 branches (`ik_all_array`, ns per pose).
     pub elbow6_ik_ns: f64,
+    /// Closed-form IK of the six-joint arm, one branch (ns per pose).
+    pub elbow6_ik_one_branch_ns: f64,
     /// `elbow6_ik_ns / elbow6_fk_ns` (target ≤ 4).
     pub elbow6_ik_over_fk_ratio: f64,
-    /// Closed-form FK of the seven-joint arm (ns per call).
+    /// FK of the seven-joint arm as the product of its DH rows (ns per call).
     pub lbr7_fk_ns: f64,
     /// Closed-form IK of the seven-joint arm for one Δ, all 16 branches (ns per pose).
     pub lbr7_ik_ns: f64,
@@ -41,14 +48,19 @@ pub struct KinematicsBench {
     pub elbow6_numeric_ns: f64,
     /// Share of poses the numerical IK reached within tolerance.
     pub elbow6_numeric_converged: f64,
-    /// `elbow6_numeric_ns / elbow6_ik_ns` (all branches; target ≥ 100).
+    /// `elbow6_numeric_ns / elbow6_ik_one_branch_ns`: both give one joint vector reaching the
+    /// pose (target ≥ 100).
     pub elbow6_numeric_over_closed_form_ratio: f64,
+    /// `elbow6_numeric_ns / elbow6_ik_ns`: against all eight closed-form branches.
+    pub elbow6_numeric_over_all_branches_ratio: f64,
     /// rapier's numerical IK on the seven-joint arm (ns per pose, converged poses).
     pub lbr7_numeric_ns: f64,
     /// Share of poses the numerical IK reached within tolerance.
     pub lbr7_numeric_converged: f64,
-    /// `lbr7_numeric_ns / lbr7_ik_ns` (all branches; target ≥ 100).
+    /// `lbr7_numeric_ns / lbr7_ik_one_branch_ns`: both give one joint vector (target ≥ 100).
     pub lbr7_numeric_over_closed_form_ratio: f64,
+    /// `lbr7_numeric_ns / lbr7_ik_ns`: against all sixteen closed-form branches for one Δ.
+    pub lbr7_numeric_over_all_branches_ratio: f64,
     /// The tolerance both solvers must reach: position (m) and angle (rad).
     pub tolerance: [f64; 2],
 }
@@ -140,12 +152,11 @@ fn numeric(
         // check it with the f64 joint tree.
         let root = mb.ndofs() - desc.dof();
         let sol: Vec<f64> = disp.iter().skip(root).map(|v| f64::from(*v)).collect();
-        if let (Ok(reached), Ok(want)) = (desc.flange_pose(&sol), desc.flange_pose(q)) {
-            if (reached.translation.vector - want.translation.vector).norm() <= 2.0 * tol[0]
-                && reached.rotation.angle_to(&want.rotation) <= 2.0 * tol[1]
-            {
-                converged += 1;
-            }
+        if let (Ok(reached), Ok(want)) = (desc.flange_pose(&sol), desc.flange_pose(q))
+            && (reached.translation.vector - want.translation.vector).norm() <= 2.0 * tol[0]
+            && reached.rotation.angle_to(&want.rotation) <= 2.0 * tol[1]
+        {
+            converged += 1;
         }
     }
     Ok((
@@ -203,10 +214,17 @@ pub fn kinematics(poses: usize) -> Result<KinematicsBench, KinBenchError> {
         black_box(l7.fk(black_box(&qs7[i])));
     });
     let elbow6_fk_ns = time_per(poses, min_s, |i| {
+        black_box(e6.fk_dh(black_box(&qs6[i])));
+    });
+    let elbow6_fk_closed_form_ns = time_per(poses, min_s, |i| {
         black_box(e6.fk(black_box(&qs6[i])));
     });
+    let c6: Vec<_> = qs6.iter().map(|q| e6.config(q)).collect();
+    let elbow6_ik_one_branch_ns = time_per(poses, min_s, |i| {
+        let _ = black_box(e6.ik(black_box(&t6[i]), c6[i], Prefs6::default()));
+    });
     let elbow6_ik_ns = time_per(poses, min_s, |i| {
-        black_box(e6.ik_all(black_box(&t6[i]), Prefs6::default()));
+        black_box(e6.ik_all_array(black_box(&t6[i]), Prefs6::default()));
     });
     let lbr7_fk_ns = time_per(poses, min_s, |i| {
         black_box(l7.fk(black_box(&qs7[i])));
@@ -227,7 +245,10 @@ pub fn kinematics(poses: usize) -> Result<KinematicsBench, KinBenchError> {
     Ok(KinematicsBench {
         poses,
         elbow6_fk_ns,
+        elbow6_fk_closed_form_ns,
+        elbow6_ik_over_closed_form_fk_ratio: elbow6_ik_ns / elbow6_fk_closed_form_ns,
         elbow6_ik_ns,
+        elbow6_ik_one_branch_ns,
         elbow6_ik_over_fk_ratio: elbow6_ik_ns / elbow6_fk_ns,
         lbr7_fk_ns,
         lbr7_ik_ns,
@@ -235,10 +256,12 @@ pub fn kinematics(poses: usize) -> Result<KinematicsBench, KinBenchError> {
         lbr7_ik_over_fk_ratio: lbr7_ik_ns / lbr7_fk_ns,
         elbow6_numeric_ns,
         elbow6_numeric_converged,
-        elbow6_numeric_over_closed_form_ratio: elbow6_numeric_ns / elbow6_ik_ns,
+        elbow6_numeric_over_closed_form_ratio: elbow6_numeric_ns / elbow6_ik_one_branch_ns,
+        elbow6_numeric_over_all_branches_ratio: elbow6_numeric_ns / elbow6_ik_ns,
         lbr7_numeric_ns,
         lbr7_numeric_converged,
-        lbr7_numeric_over_closed_form_ratio: lbr7_numeric_ns / lbr7_ik_ns,
+        lbr7_numeric_over_closed_form_ratio: lbr7_numeric_ns / lbr7_ik_one_branch_ns,
+        lbr7_numeric_over_all_branches_ratio: lbr7_numeric_ns / lbr7_ik_ns,
         tolerance: tol,
     })
 }

@@ -235,7 +235,7 @@ impl Metrics {
                     m.tool_max_deg = m.tool_max_deg.max(e_deg);
                     m.tool_sum_sq_mm2 += e_mm * e_mm;
                     m.tool_samples += 1;
-                    if tick % DEXTERITY_EVERY == 0 {
+                    if tick.is_multiple_of(DEXTERITY_EVERY) {
                         let chain = match r.description.analytic.map(|a| a.kind) {
                             Some(AnalyticKind::Elbow6(e)) => Some(e.chain()),
                             Some(AnalyticKind::Lbr7(l)) => Some(l.chain()),

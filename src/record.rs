@@ -53,6 +53,9 @@ impl PoseTrack {
     }
 }
 
+/// A buffered beam axis: (sample index, source, detector).
+type BeamSample = (usize, [f32; 3], [f32; 3]);
+
 struct Series {
     entity: String,
     values: Vec<f64>,
@@ -83,7 +86,7 @@ pub struct Recorder {
     /// Per robot: the tool path (Cartesian tasks).
     tool_paths: Vec<Vec<[f32; 3]>>,
     /// Per robot: buffered beam axes (source, detector) with their sample index (aim tasks).
-    beams: Vec<Vec<(usize, [f32; 3], [f32; 3])>>,
+    beams: Vec<Vec<BeamSample>>,
 }
 
 const ROBOT_COLOR: [u8; 4] = [230, 140, 40, 255];

@@ -120,6 +120,26 @@ impl Elbow6 {
         ])
     }
 
+    /// Flange pose as the product of the six DH rows of Table C.1 (the same construction as
+    /// [`crate::kinematics::arm7::Lbr7::fk`]).
+    pub fn fk_dh(&self, q: &[f64; 6]) -> Isometry3<f64> {
+        use crate::kinematics::dh::dh_transform;
+        use std::f64::consts::FRAC_PI_2;
+        let rows = [
+            (-FRAC_PI_2, 0.0, 0.0),
+            (0.0, self.a2, 0.0),
+            (FRAC_PI_2, 0.0, 0.0),
+            (-FRAC_PI_2, 0.0, self.d4),
+            (FRAC_PI_2, 0.0, 0.0),
+            (0.0, 0.0, self.d6),
+        ];
+        let mut m = Isometry3::identity();
+        for (i, (alpha, a, d)) in rows.iter().enumerate() {
+            m *= dh_transform(*alpha, *a, *d, q[i]);
+        }
+        m
+    }
+
     /// Flange pose in closed form (spec §3.4: R06 = R03·R(z,θ4)R(y,θ5)R(z,θ6), p6 = w + d6·a).
     pub fn fk(&self, q: &[f64; 6]) -> Isometry3<f64> {
         let (s1, c1) = q[0].sin_cos();
@@ -185,28 +205,25 @@ impl Elbow6 {
     /// of [`Config::all`]. The arm solution of each (shoulder, elbow) pair is shared by its
     /// two hands, which differ by the wrist flip (θ4 + π, −θ5, θ6 + π).
     pub fn ik_all(&self, t: &Isometry3<f64>, prefs: Prefs6) -> Vec<(Config, [f64; 6])> {
+        Config::all()
+            .into_iter()
+            .zip(self.ik_all_array(t, prefs))
+            .filter_map(|(c, q)| q.map(|q| (c, q)))
+            .collect()
+    }
+
+    /// As [`Self::ik_all`] without allocating: slot i holds the solution of `Config::all()[i]`.
+    pub fn ik_all_array(&self, t: &Isometry3<f64>, prefs: Prefs6) -> [Option<[f64; 6]>; 8] {
         let tgt = Target::new(t, self.d6);
-        let mut out = Vec::with_capacity(8);
+        let mut out = [None; 8];
+        let mut i = 0;
         for shoulder in [1, -1] {
             for elbow in [1, -1] {
                 if let Ok([up, down]) = self.branch(&tgt, shoulder, elbow, prefs) {
-                    out.push((
-                        Config {
-                            shoulder,
-                            elbow,
-                            hand: 1,
-                        },
-                        up,
-                    ));
-                    out.push((
-                        Config {
-                            shoulder,
-                            elbow,
-                            hand: -1,
-                        },
-                        down,
-                    ));
+                    out[i] = Some(up);
+                    out[i + 1] = Some(down);
                 }
+                i += 2;
             }
         }
         out
@@ -227,7 +244,7 @@ impl Elbow6 {
         if nq2.sqrt() < 1e-12 * (a2 + d4) {
             return Err(IkError::Degenerate("target at the shoulder: θ2 undefined"));
         }
-        let rho = q.x.hypot(q.y);
+        let rho = (q.x * q.x + q.y * q.y).sqrt();
         let (th1, s1, c1) = if rho < 1e-12 * (a2 + d4) {
             let (s, c) = prefs.theta1.sin_cos();
             (prefs.theta1, s, c)
@@ -243,7 +260,7 @@ impl Elbow6 {
         let (u, v) = (a2 + d4 * s3, d4 * c3);
         let (yy, xx) = (x * v - q.z * u, q.z * v + x * u);
         let th2 = yy.atan2(xx);
-        let r = yy.hypot(xx);
+        let r = (yy * yy + xx * xx).sqrt();
         let (s2, c2) = if r > 0.0 {
             (yy / r, xx / r)
         } else {
@@ -292,7 +309,7 @@ fn wrist(s1: f64, c1: f64, s23: f64, c23: f64, t: &Target, theta4_pref: f64) -> 
     let m23 = -s1 * a.x + c1 * a.y;
     let m33 = c1 * s23 * a.x + s1 * s23 * a.y + c23 * a.z;
     // |s5| from m13 = c4 s5, m23 = s4 s5: exact near s5 = 0, where √(1 − m33²) loses half the digits.
-    let hyp = m13.hypot(m23);
+    let hyp = (m13 * m13 + m23 * m23).sqrt();
     if hyp > SINGULAR_EPS {
         let m31 = c1 * s23 * n.x + s1 * s23 * n.y + c23 * n.z;
         let m32 = c1 * s23 * o.x + s1 * s23 * o.y + c23 * o.z;
@@ -433,8 +450,9 @@ pub(crate) mod tests {
             Vector3::new(350.913019569, 121.947103529, 622.427034066),
             epsilon = 5e-9
         );
-        // The chain and the closed form agree.
+        // The chain, the DH product and the closed form agree.
         assert!(pose_close(&r.chain().fk(&q6()).unwrap(), &t, 1e-9));
+        assert!(pose_close(&r.fk_dh(&q6()), &t, 1e-9));
         let expected: [[f64; 6]; 8] = [
             [
                 0.3,

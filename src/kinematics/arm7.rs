@@ -183,7 +183,7 @@ impl Lbr7 {
         let (d1, d3, d5) = (self.d1, self.d3, self.d5);
         let sh = f64::from(shoulder);
         let q = &tgt.wrist;
-        let rho = q.x.hypot(q.y);
+        let rho = (q.x * q.x + q.y * q.y).sqrt();
         // θ1 = atan2(sh q_y, sh q_x) + Δ, with its sine and cosine by the addition formula.
         let on_axis = rho < 1e-12 * (d1 + d3 + d5);
         let (sa, ca) = if on_axis {
@@ -248,7 +248,7 @@ impl Lbr7 {
         let (u, v) = (c3 * s4 * d5, c4 * d5 + d3);
         let (yy, xx) = (qp.y * u + qp.x * v, qp.x * u - qp.y * v);
         let th2 = yy.atan2(xx);
-        let r = yy.hypot(xx);
+        let r = (yy * yy + xx * xx).sqrt();
         let (s2, c2) = if r > 0.0 {
             (yy / r, xx / r)
         } else {
@@ -259,7 +259,7 @@ impl Lbr7 {
         let a_plus = |s: f64, c: f64| Matrix3::new(c, 0.0, s, s, 0.0, -c, 0.0, 1.0, 0.0);
         let r04 = a_minus(s1, c1) * a_plus(s2, c2) * a_minus(s3, c3) * a_plus(s4, c4);
         let m = r04.transpose() * tgt.rotation;
-        let hyp = m[(0, 2)].hypot(m[(1, 2)]);
+        let hyp = (m[(0, 2)] * m[(0, 2)] + m[(1, 2)] * m[(1, 2)]).sqrt();
         let (th5, th6, th7) = if hyp > SINGULAR_EPS {
             (
                 m[(1, 2)].atan2(m[(0, 2)]),

@@ -86,10 +86,10 @@ impl EightJoint {
         for i in 0..=steps(lo1, hi1) {
             for k in 0..=steps(lo2, hi2) {
                 let (t1, t2) = (lo1 + i as f64 * grid_step, lo2 + k as f64 * grid_step);
-                if let Some((q, m)) = attempt(t1, t2) {
-                    if best.is_none_or(|(_, bm)| m > bm) {
-                        best = Some((q, m));
-                    }
+                if let Some((q, m)) = attempt(t1, t2)
+                    && best.is_none_or(|(_, bm)| m > bm)
+                {
+                    best = Some((q, m));
                 }
             }
         }

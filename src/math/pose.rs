@@ -21,7 +21,18 @@ pub fn pose_from_xyz_rpy(xyz: [f64; 3], rpy: [f64; 3]) -> Isometry3<f64> {
 
 /// Wraps an angle to (−π, π] (spec kinematics.md §0, atan2 convention).
 pub fn wrap_angle(a: f64) -> f64 {
-    let two_pi = std::f64::consts::TAU;
+    use std::f64::consts::{PI, TAU};
+    // Fast path: IK outputs are atan2 sums, within a turn of the range.
+    if a > -PI && a <= PI {
+        return a;
+    }
+    if a > -3.0 * PI && a <= 3.0 * PI {
+        let w = if a > PI { a - TAU } else { a + TAU };
+        if w > -PI && w <= PI {
+            return w;
+        }
+    }
+    let two_pi = TAU;
     let mut w = a.rem_euclid(two_pi);
     if w > std::f64::consts::PI {
         w -= two_pi;
