@@ -174,18 +174,8 @@ fn random_q(desc: &RobotDescription, rng: &mut rand_chacha::ChaCha8Rng) -> Vec<f
 
 /// Runs the kinematics benchmark on `poses` random reachable poses of each arm.
 pub fn kinematics(poses: usize) -> Result<KinematicsBench, KinBenchError> {
-    let assets = |f: &str| {
-        let local = Path::new("assets/robots").join(f);
-        if local.is_file() {
-            local
-        } else {
-            Path::new(env!("CARGO_MANIFEST_DIR"))
-                .join("assets/robots")
-                .join(f)
-        }
-    };
-    let e6_file = assets("elbow6.urdf");
-    let l7_file = assets("lbr7.urdf");
+    let e6_file = crate::kin_tool::robot_file("elbow6");
+    let l7_file = crate::kin_tool::robot_file("lbr7");
     let e6_desc =
         RobotDescription::from_file(&e6_file).map_err(|e| KinBenchError(e.to_string()))?;
     let l7_desc =

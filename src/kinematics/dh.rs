@@ -152,21 +152,28 @@ impl DhChain {
         }
     }
 
-    /// Frames `base · ⁰M_i` for i = 0..rows (index 0 is the base frame itself), without the tool.
-    pub fn frames(&self, q: &[f64]) -> Result<Vec<Isometry3<f64>>, KinError> {
-        self.check(q)?;
-        let mut out = Vec::with_capacity(self.rows.len() + 1);
-        let mut m = self.base;
-        out.push(m);
+    /// Each row's transform `^{i−1}M_i` at its joint value (fixed rows take none).
+    fn row_transforms<'a>(&'a self, q: &'a [f64]) -> impl Iterator<Item = Isometry3<f64>> + 'a {
         let mut k = 0;
-        for row in &self.rows {
+        self.rows.iter().map(move |row| {
             let qi = if row.joint == DhJoint::Fixed {
                 0.0
             } else {
                 k += 1;
                 q[k - 1]
             };
-            m *= row.transform(qi);
+            row.transform(qi)
+        })
+    }
+
+    /// Frames `base · ⁰M_i` for i = 0..rows (index 0 is the base frame itself), without the tool.
+    pub fn frames(&self, q: &[f64]) -> Result<Vec<Isometry3<f64>>, KinError> {
+        self.check(q)?;
+        let mut out = Vec::with_capacity(self.rows.len() + 1);
+        out.push(self.base);
+        let mut m = self.base;
+        for t in self.row_transforms(q) {
+            m *= t;
             out.push(m);
         }
         Ok(out)
@@ -175,18 +182,7 @@ impl DhChain {
     /// The tool pose `base · ⁰M_n · tool`.
     pub fn fk(&self, q: &[f64]) -> Result<Isometry3<f64>, KinError> {
         self.check(q)?;
-        let mut m = self.base;
-        let mut k = 0;
-        for row in &self.rows {
-            let qi = if row.joint == DhJoint::Fixed {
-                0.0
-            } else {
-                k += 1;
-                q[k - 1]
-            };
-            m *= row.transform(qi);
-        }
-        Ok(m * self.tool)
+        Ok(self.row_transforms(q).fold(self.base, |m, t| m * t) * self.tool)
     }
 
     /// Geometric Jacobian (Theorem 4.1, eq. 4.57–4.58), 6×n, rows `[v; ω]` in the base

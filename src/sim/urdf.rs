@@ -557,29 +557,6 @@ mod tests {
             .join(name)
     }
 
-    /// Standard DH row matrix of the book (eq. 2.29/2.31).
-    fn dh(alpha: f64, a: f64, d: f64, theta: f64) -> Matrix4<f64> {
-        let (ca, sa, ct, st) = (alpha.cos(), alpha.sin(), theta.cos(), theta.sin());
-        Matrix4::new(
-            ct,
-            -ca * st,
-            sa * st,
-            a * ct,
-            st,
-            ca * ct,
-            -sa * ct,
-            a * st,
-            0.0,
-            sa,
-            ca,
-            d,
-            0.0,
-            0.0,
-            0.0,
-            1.0,
-        )
-    }
-
     fn compare_with_dh(file: &str, rows: &[(f64, f64, f64)], base_z: f64) {
         let desc = RobotDescription::from_file(&asset(file)).unwrap();
         assert_eq!(desc.dof(), rows.len());
@@ -592,7 +569,7 @@ mod tests {
                 .collect();
             let mut m = Matrix4::new_translation(&Vector3::new(0.0, 0.0, base_z));
             for (i, &(alpha, a, d)) in rows.iter().enumerate() {
-                m *= dh(alpha.to_radians(), a, d, q[i]);
+                m *= crate::kinematics::dh::dh_matrix(alpha.to_radians(), a, d, q[i]);
             }
             let f = desc.flange_pose(&q).unwrap().to_homogeneous();
             assert_relative_eq!(f, m, epsilon = 1e-12);
