@@ -71,6 +71,8 @@ struct RobotMetrics {
     dexterity_min: f64,
     dexterity_sum: f64,
     dexterity_samples: u64,
+    /// The DH chain of the robot's closed-form model, for the dexterity along a path.
+    dh_chain: Option<crate::kinematics::dh::DhChain>,
     // Aim tasks: beam-axis distance (mm) and direction error (deg) at the end of each hold.
     aim_ticks: Vec<Tick>,
     aim_distance_mm: Vec<f64>,
@@ -149,6 +151,11 @@ impl Metrics {
                     dexterity_min: f64::INFINITY,
                     dexterity_sum: 0.0,
                     dexterity_samples: 0,
+                    dh_chain: match (task, r.description.analytic.map(|a| a.kind)) {
+                        (RobotTask::Cartesian(_), Some(AnalyticKind::Elbow6(e))) => Some(e.chain()),
+                        (RobotTask::Cartesian(_), Some(AnalyticKind::Lbr7(l))) => Some(l.chain()),
+                        _ => None,
+                    },
                     aim_distance_mm: vec![f64::NAN; aim_ticks.len()],
                     aim_direction_deg: vec![f64::NAN; aim_ticks.len()],
                     aim_ticks,
@@ -236,12 +243,7 @@ impl Metrics {
                     m.tool_sum_sq_mm2 += e_mm * e_mm;
                     m.tool_samples += 1;
                     if tick.is_multiple_of(DEXTERITY_EVERY) {
-                        let chain = match r.description.analytic.map(|a| a.kind) {
-                            Some(AnalyticKind::Elbow6(e)) => Some(e.chain()),
-                            Some(AnalyticKind::Lbr7(l)) => Some(l.chain()),
-                            _ => None,
-                        };
-                        if let Some(j) = chain.and_then(|c| c.jacobian(q).ok()) {
+                        if let Some(j) = m.dh_chain.as_ref().and_then(|c| c.jacobian(q).ok()) {
                             let d = crate::kinematics::dexterity::dexterity(&j);
                             m.dexterity_min = m.dexterity_min.min(d);
                             m.dexterity_sum += d;

@@ -12,7 +12,7 @@ use crate::kinematics::arm7::Config7;
 use crate::model::{CartesianPlan, RobotModel};
 use crate::sim::urdf::AnalyticKind;
 
-use super::solve::{dh_base_from_world, limit_margin, limits, tool_ik};
+use super::solve::{limit_margin, limits, tool_ik};
 
 /// State of a tool path.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -40,7 +40,6 @@ fn plan_delta(
         return (0.0, 0.0, end_first, None);
     };
     let (d0, flags) = r.delta_of(&q7);
-    let _ = dh_base_from_world(robot);
     let lim = limits(robot);
     let mut best = (d0, f64::NEG_INFINITY);
     for k in 0..DELTA_SAMPLES {
@@ -48,18 +47,15 @@ fn plan_delta(
             -std::f64::consts::PI + 2.0 * std::f64::consts::PI * k as f64 / DELTA_SAMPLES as f64;
         let mut worst = f64::INFINITY;
         let mut qq = q.to_vec();
+        let mut sol = q.to_vec();
         for s in 0..=PATH_SAMPLES {
             let t = plan.end_s() * s as f64 / PATH_SAMPLES as f64;
-            match tool_ik(robot, &plan.pose_at(t), &qq, d, Some(flags)) {
-                Ok(sol) => {
-                    worst = worst.min(limit_margin(&sol, &lim));
-                    qq = sol;
-                }
-                Err(_) => {
-                    worst = f64::NEG_INFINITY;
-                    break;
-                }
+            if tool_ik(robot, &plan.pose_at(t), &qq, d, Some(flags), &mut sol).is_err() {
+                worst = f64::NEG_INFINITY;
+                break;
             }
+            worst = worst.min(limit_margin(&sol, &lim));
+            qq.copy_from_slice(&sol);
         }
         if worst > best.1 {
             best = (d, worst);
@@ -87,11 +83,8 @@ pub fn update(
     let f = (t_s / t_reach).clamp(0.0, 1.0);
     let delta = d0 + crate::math::wrap_angle(d1 - d0) * f * f * (3.0 - 2.0 * f);
     let target = plan.pose_at(t_s);
-    match tool_ik(robot, &target, q, delta, flags) {
-        Ok(sol) => {
-            out.copy_from_slice(&sol);
-            Ok(true)
-        }
+    match tool_ik(robot, &target, q, delta, flags, out) {
+        Ok(()) => Ok(true),
         Err(e) => {
             st.stopped = true;
             let p = target.translation.vector;

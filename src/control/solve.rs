@@ -6,7 +6,7 @@ use nalgebra::Isometry3;
 
 use crate::kinematics::arm6::Prefs6;
 use crate::kinematics::arm7::{Config7, Prefs7};
-use crate::kinematics::ik::{IkError, within_limits};
+use crate::kinematics::ik::IkError;
 use crate::model::RobotModel;
 use crate::sim::urdf::AnalyticKind;
 
@@ -33,36 +33,52 @@ fn distance(a: &[f64], b: &[f64]) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// Joints placing the tool at `world_from_tool`: every branch of the closed-form IK (for the
-/// seven-joint arm at redundancy `delta` with the flags `flags7`, or all flags if None),
-/// the one within limits nearest `current`.
+/// Joints placing the tool at `world_from_tool`, written to `out`: every branch of the
+/// closed-form IK (for the seven-joint arm at redundancy `delta` with the flags `flags7`, or
+/// all flags if None), the one within limits nearest `current`. Allocation-free: it runs at
+/// every control tick.
 pub fn tool_ik(
     robot: &RobotModel,
     world_from_tool: &Isometry3<f64>,
     current: &[f64],
     delta: f64,
     flags7: Option<Config7>,
-) -> Result<Vec<f64>, IkError> {
+    out: &mut [f64],
+) -> Result<(), IkError> {
     let Some(a) = robot.description.analytic else {
         return Err(IkError::Degenerate(
             "the robot's URDF declares no closed-form model",
         ));
     };
-    let Some(base_from_world) = dh_base_from_world(robot) else {
-        return Err(IkError::Degenerate("no closed-form model"));
+    let target = (robot.world_from_base * a.root_from_dh_base).inverse()
+        * world_from_tool
+        * robot.flange_from_tool.inverse();
+    let within = |q: &[f64]| {
+        q.iter()
+            .zip(&robot.servo.limits)
+            .all(|(v, l)| *v >= l.lower && *v <= l.upper)
     };
-    let target = base_from_world * world_from_tool * robot.flange_from_tool.inverse();
-    let lim = limits(robot);
-    let candidates: Vec<Vec<f64>> = match a.kind {
+    let mut best: Option<f64> = None;
+    let mut any = false;
+    let mut consider = |q: &[f64]| {
+        any = true;
+        if within(q) {
+            let d = distance(q, current);
+            if best.is_none_or(|b| d < b) {
+                best = Some(d);
+                out.copy_from_slice(q);
+            }
+        }
+    };
+    match a.kind {
         AnalyticKind::Elbow6(r) => {
             let prefs = Prefs6 {
                 theta1: current[0],
                 theta4: current[3],
             };
-            r.ik_all(&target, prefs)
-                .into_iter()
-                .map(|(_, q)| q.to_vec())
-                .collect()
+            for q in r.ik_all_array(&target, prefs).iter().flatten() {
+                consider(q);
+            }
         }
         AnalyticKind::Lbr7(r) => {
             let prefs = Prefs7 {
@@ -70,12 +86,12 @@ pub fn tool_ik(
                 theta5: current[4],
             };
             match flags7 {
-                Some(c) => r.ik(&target, delta, c, prefs).map(|q| vec![q.to_vec()])?,
-                None => r
-                    .ik_all(&target, delta, prefs)
-                    .into_iter()
-                    .map(|(_, q)| q.to_vec())
-                    .collect(),
+                Some(c) => consider(&r.ik(&target, delta, c, prefs)?),
+                None => {
+                    for (_, q) in r.ik_all(&target, delta, prefs) {
+                        consider(&q);
+                    }
+                }
             }
         }
         AnalyticKind::CArm(_) => {
@@ -83,18 +99,15 @@ pub fn tool_ik(
                 "a C-arm is aimed, not given tool poses",
             ));
         }
-    };
-    if candidates.is_empty() {
-        return Err(IkError::Unreachable {
+    }
+    match (any, best) {
+        (_, Some(_)) => Ok(()),
+        (false, None) => Err(IkError::Unreachable {
             what: "pose",
             value: f64::NAN,
-        });
+        }),
+        (true, None) => Err(IkError::OutsideLimits),
     }
-    candidates
-        .into_iter()
-        .filter(|q| within_limits(q, &lim))
-        .min_by(|x, y| distance(x, current).total_cmp(&distance(y, current)))
-        .ok_or(IkError::OutsideLimits)
 }
 
 /// Smallest normalised distance of any joint from its limits (1 at mid-range, 0 at a limit).
