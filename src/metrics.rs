@@ -242,13 +242,13 @@ impl Metrics {
                     m.tool_max_deg = m.tool_max_deg.max(e_deg);
                     m.tool_sum_sq_mm2 += e_mm * e_mm;
                     m.tool_samples += 1;
-                    if tick.is_multiple_of(DEXTERITY_EVERY) {
-                        if let Some(j) = m.dh_chain.as_ref().and_then(|c| c.jacobian(q).ok()) {
-                            let d = crate::kinematics::dexterity::dexterity(&j);
-                            m.dexterity_min = m.dexterity_min.min(d);
-                            m.dexterity_sum += d;
-                            m.dexterity_samples += 1;
-                        }
+                    if tick.is_multiple_of(DEXTERITY_EVERY)
+                        && let Some(j) = m.dh_chain.as_ref().and_then(|c| c.jacobian(q).ok())
+                    {
+                        let d = crate::kinematics::dexterity::dexterity(&j);
+                        m.dexterity_min = m.dexterity_min.min(d);
+                        m.dexterity_sum += d;
+                        m.dexterity_samples += 1;
                     }
                 }
                 RobotTask::Aim(plan) => {
