@@ -121,3 +121,49 @@ fn recording_off_writes_nothing_and_does_not_change_the_result() {
     assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1);
     let _ = std::fs::remove_dir_all(dir);
 }
+
+#[test]
+fn carm_recording_shows_the_beam_axis_and_the_targets() {
+    let dir = temp_dir("recording-carm");
+    let rrd = dir.join("carm.rrd");
+    let model = load("carm_positioning.toml", &["scene.duration_s=5.0"]);
+    run(
+        &model,
+        &RunOptions {
+            record: Some(rrd.clone()),
+            progress: false,
+        },
+    )
+    .expect("run");
+    let mut file = std::fs::File::open(&rrd).unwrap();
+    let stores =
+        rerun::ChunkStore::from_rrd_reader(&rerun::ChunkStoreConfig::DEFAULT, &mut file).unwrap();
+    let (_, store) = stores
+        .iter()
+        .find(|(id, _)| id.kind() == rerun::StoreKind::Recording)
+        .unwrap();
+    let entities: Vec<String> = store
+        .all_entities_sorted()
+        .iter()
+        .map(|e| e.to_string())
+        .collect();
+    for expected in [
+        "/world/robots/carm/beam_axis",
+        "/world/targets/carm",
+        "/world/robots/carm/link_5/collision_0",
+        "/metrics/beam_axis_distance_mm/carm",
+        "/metrics/joints/carm/orbital/q_cmd_rad",
+    ] {
+        assert!(
+            entities.iter().any(|e| e == expected),
+            "{expected} missing from {entities:?}"
+        );
+    }
+    let beam_rows: usize = store
+        .iter_physical_chunks()
+        .filter(|c| !c.is_static() && c.entity_path().to_string() == "/world/robots/carm/beam_axis")
+        .map(|c| c.num_rows())
+        .sum();
+    assert_eq!(beam_rows, 5 * 50 + 1);
+    let _ = std::fs::remove_dir_all(dir);
+}

@@ -103,7 +103,12 @@ fn two_arms_without_the_box_has_no_box_contact() {
 
 #[test]
 fn same_seed_same_report_and_digest() {
-    for scene in ["arm_trajectory.toml", "two_arms.toml"] {
+    for scene in [
+        "arm_trajectory.toml",
+        "two_arms.toml",
+        "arm_cartesian.toml",
+        "carm_positioning.toml",
+    ] {
         let model = load(scene, &[]);
         let a = run_model(&model);
         let b = run_model(&load(scene, &[]));
@@ -145,7 +150,12 @@ fn a_clone_of_the_state_is_equal_and_the_step_is_the_same_for_cli_and_tests() {
 fn the_report_carries_exactly_the_metrics_validation_knows() {
     // Expectations are validated against `Model::metric_names`; the run must produce the same
     // set, or a valid expectation could never be met.
-    for scene in ["arm_trajectory.toml", "two_arms.toml"] {
+    for scene in [
+        "arm_trajectory.toml",
+        "two_arms.toml",
+        "arm_cartesian.toml",
+        "carm_positioning.toml",
+    ] {
         let model = load(scene, &[]);
         let report = run_model(&model);
         let mut known: Vec<String> = model

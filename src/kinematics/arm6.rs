@@ -628,6 +628,11 @@ pub(crate) mod tests {
             // Hand flip identity: (θ4+π, −θ5, θ6+π) gives the same pose.
             let flip = [q[0], q[1], q[2], q[3] + PI, -q[4], q[5] + PI];
             assert!(pose_close(&r.fk(&flip), &t, 1e-9));
+            // Shoulder flip: (θ1+π, π−θ2, −π−θ3) puts the wrist centre at the same point.
+            let w =
+                |q: &[f64; 6]| r.fk(q).translation.vector - D6 * (r.fk(q).rotation * Vector3::z());
+            let sflip = [q[0] + PI, PI - q[1], -PI - q[2], q[3], q[4], q[5]];
+            assert!((w(&sflip) - w(&q)).norm() < 1e-9);
         }
     }
 

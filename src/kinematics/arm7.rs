@@ -232,7 +232,15 @@ impl Lbr7 {
     ) -> Result<[[f64; 7]; 2], IkError> {
         let (d3, d5) = (self.d3, self.d5);
         let (th1, s1, c1, qp, c4) = part;
-        let (th3, s3, c3) = if s4.abs() > SINGULAR_EPS {
+        // Stretched elbow (K-A34) when |c4| = 1 up to round-off: √(1 − c4²) would turn the
+        // round-off of c4 into a spurious sin θ4 of 1e-8.
+        let stretched = 1.0 - c4.abs() < 1e-13 || s4.abs() <= SINGULAR_EPS;
+        let (s4, th4) = if stretched {
+            (0.0, if c4 > 0.0 { 0.0 } else { std::f64::consts::PI })
+        } else {
+            (s4, th4)
+        };
+        let (th3, s3, c3) = if !stretched {
             let s3 = qp.z / (s4 * d5);
             if !s3.is_finite() || s3.abs() > 1.0 + 1e-12 {
                 return Err(IkError::InfeasibleDelta { s3 });
@@ -652,6 +660,28 @@ mod tests {
             best > 1000.0 && worst < 1300.0,
             "book errors {best}..{worst} mm"
         );
+    }
+
+    #[test]
+    fn pt_k05_stretched_elbow_honours_the_preferred_theta3() {
+        let r = robot();
+        // θ4 = 0: the elbow is stretched and θ3 is free (K-A34).
+        let q = [0.4, 0.6, 0.3, 0.0, -0.5, 0.8, 0.2];
+        let t = r.fk(&q);
+        let (delta, cfg) = r.delta_of(&q);
+        let s = r
+            .ik(
+                &t,
+                delta,
+                cfg,
+                Prefs7 {
+                    theta3: 0.3,
+                    theta5: 0.0,
+                },
+            )
+            .unwrap();
+        assert!((s[2] - 0.3).abs() < 1e-12);
+        assert!(close(&r.fk(&s), &t, 1e-9));
     }
 
     #[test]
