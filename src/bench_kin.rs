@@ -38,7 +38,7 @@ pub struct KinematicsBench {
     pub elbow6_ik_over_fk_ratio: f64,
     /// FK of the seven-joint arm as the product of its DH rows (ns per call).
     pub lbr7_fk_ns: f64,
-    /// Closed-form IK of the seven-joint arm for one Δ, all 16 branches (ns per pose).
+    /// Closed-form IK of the seven-joint arm for one Δ, all 16 branches (`ik_all_array`, ns per pose).
     pub lbr7_ik_ns: f64,
     /// Closed-form IK of the seven-joint arm for one Δ, one branch (ns per pose).
     pub lbr7_ik_one_branch_ns: f64,
@@ -64,6 +64,9 @@ pub struct KinematicsBench {
     /// The tolerance both solvers must reach: position (m) and angle (rad).
     pub tolerance: [f64; 2],
 }
+
+/// Measuring rounds of the closed-form timings (the fastest round counts).
+const ROUNDS: usize = 7;
 
 /// A bench that cannot run (assets missing).
 #[derive(Debug, thiserror::Error)]
@@ -198,33 +201,48 @@ pub fn kinematics(poses: usize) -> Result<KinematicsBench, KinBenchError> {
     let t7: Vec<_> = qs7.iter().map(|q| l7.fk(q)).collect();
     let d7: Vec<_> = qs7.iter().map(|q| l7.delta_of(q)).collect();
 
-    let min_s = 0.2;
-    // Warm up (CPU clock, caches) before the first measurement.
-    time_per(poses, min_s, |i| {
-        black_box(l7.fk(black_box(&qs7[i])));
-    });
-    let elbow6_fk_ns = time_per(poses, min_s, |i| {
-        black_box(e6.fk_dh(black_box(&qs6[i])));
-    });
-    let elbow6_fk_closed_form_ns = time_per(poses, min_s, |i| {
-        black_box(e6.fk(black_box(&qs6[i])));
-    });
+    // Seven quantities, measured in turn over several rounds; each keeps its fastest round, so
+    // a slow spell of the (shared) machine does not land on one side of a ratio.
     let c6: Vec<_> = qs6.iter().map(|q| e6.config(q)).collect();
-    let elbow6_ik_one_branch_ns = time_per(poses, min_s, |i| {
-        let _ = black_box(e6.ik(black_box(&t6[i]), c6[i], Prefs6::default()));
-    });
-    let elbow6_ik_ns = time_per(poses, min_s, |i| {
-        black_box(e6.ik_all_array(black_box(&t6[i]), Prefs6::default()));
-    });
-    let lbr7_fk_ns = time_per(poses, min_s, |i| {
-        black_box(l7.fk(black_box(&qs7[i])));
-    });
-    let lbr7_ik_ns = time_per(poses, min_s, |i| {
-        black_box(l7.ik_all(black_box(&t7[i]), d7[i].0, Prefs7::default()));
-    });
-    let lbr7_ik_one_branch_ns = time_per(poses, min_s, |i| {
-        let _ = black_box(l7.ik(black_box(&t7[i]), d7[i].0, d7[i].1, Prefs7::default()));
-    });
+    let mut best = [f64::INFINITY; 7];
+    let min_s = 0.05;
+    for _round in 0..ROUNDS {
+        let m = [
+            time_per(poses, min_s, |i| {
+                black_box(e6.fk_dh(black_box(&qs6[i])));
+            }),
+            time_per(poses, min_s, |i| {
+                black_box(e6.fk(black_box(&qs6[i])));
+            }),
+            time_per(poses, min_s, |i| {
+                let _ = black_box(e6.ik(black_box(&t6[i]), c6[i], Prefs6::default()));
+            }),
+            time_per(poses, min_s, |i| {
+                black_box(e6.ik_all_array(black_box(&t6[i]), Prefs6::default()));
+            }),
+            time_per(poses, min_s, |i| {
+                black_box(l7.fk(black_box(&qs7[i])));
+            }),
+            time_per(poses, min_s, |i| {
+                black_box(l7.ik_all_array(black_box(&t7[i]), d7[i].0, Prefs7::default()));
+            }),
+            time_per(poses, min_s, |i| {
+                let _ = black_box(l7.ik(black_box(&t7[i]), d7[i].0, d7[i].1, Prefs7::default()));
+            }),
+        ];
+        for (b, v) in best.iter_mut().zip(m) {
+            *b = b.min(v);
+        }
+    }
+    let [
+        elbow6_fk_ns,
+        elbow6_fk_closed_form_ns,
+        elbow6_ik_one_branch_ns,
+        elbow6_ik_ns,
+        lbr7_fk_ns,
+        lbr7_ik_ns,
+        lbr7_ik_one_branch_ns,
+    ] = best;
 
     let tol = [1e-5, 1e-5];
     let n_numeric = poses.min(300);

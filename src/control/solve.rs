@@ -88,8 +88,8 @@ pub fn tool_ik(
             match flags7 {
                 Some(c) => consider(&r.ik(&target, delta, c, prefs)?),
                 None => {
-                    for (_, q) in r.ik_all(&target, delta, prefs) {
-                        consider(&q);
+                    for q in r.ik_all_array(&target, delta, prefs).iter().flatten() {
+                        consider(q);
                     }
                 }
             }

@@ -129,40 +129,67 @@ impl Lbr7 {
         delta: f64,
         prefs: Prefs7,
     ) -> Vec<(Config7, [f64; 7])> {
+        Self::configs()
+            .into_iter()
+            .zip(self.ik_all_array(t, delta, prefs))
+            .filter_map(|(c, q)| q.map(|q| (c, q)))
+            .collect()
+    }
+
+    /// The 16 flag combinations in the order of [`Self::ik_all_array`]: shoulder, elbow, b3,
+    /// hand (outermost first).
+    pub fn configs() -> [Config7; 16] {
+        let mut out = [Config7 {
+            flags: Config {
+                shoulder: 1,
+                elbow: 1,
+                hand: 1,
+            },
+            b3: 1,
+        }; 16];
+        let mut i = 0;
+        for shoulder in [1, -1] {
+            for elbow in [1, -1] {
+                for b3 in [1, -1] {
+                    for hand in [1, -1] {
+                        out[i] = Config7 {
+                            flags: Config {
+                                shoulder,
+                                elbow,
+                                hand,
+                            },
+                            b3,
+                        };
+                        i += 1;
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// As [`Self::ik_all`] without allocating: slot i holds the solution of `Self::configs()[i]`.
+    pub fn ik_all_array(
+        &self,
+        t: &Isometry3<f64>,
+        delta: f64,
+        prefs: Prefs7,
+    ) -> [Option<[f64; 7]>; 16] {
         let tgt = Target7::new(t, self.d7);
         let (sd, cd) = delta.sin_cos();
-        let mut out = Vec::with_capacity(16);
-        for shoulder in [1, -1] {
+        let mut out = [None; 16];
+        for (si, shoulder) in [1i8, -1].into_iter().enumerate() {
             let Ok(part) = self.shoulder_part(&tgt, delta, sd, cd, shoulder) else {
                 continue;
             };
-            for elbow in [1, -1] {
+            for (ei, elbow) in [1i8, -1].into_iter().enumerate() {
                 let s4 = f64::from(shoulder * elbow) * cos_from_sin(part.4);
                 let th4 = s4.atan2(part.4);
-                for b3 in [1, -1] {
+                for (bi, b3) in [1i8, -1].into_iter().enumerate() {
                     if let Ok([up, down]) = self.finish(&tgt, part, s4, th4, b3, prefs) {
-                        out.push((
-                            Config7 {
-                                flags: Config {
-                                    shoulder,
-                                    elbow,
-                                    hand: 1,
-                                },
-                                b3,
-                            },
-                            up,
-                        ));
-                        out.push((
-                            Config7 {
-                                flags: Config {
-                                    shoulder,
-                                    elbow,
-                                    hand: -1,
-                                },
-                                b3,
-                            },
-                            down,
-                        ));
+                        let i = 8 * si + 4 * ei + 2 * bi;
+                        out[i] = Some(up);
+                        out[i + 1] = Some(down);
                     }
                 }
             }
