@@ -131,6 +131,11 @@ fn bad_flags_exit_2_and_name_the_flag() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("/no/such/dir does not exist"));
 
+    let out = medrob(&["run", "scenes/arm_trajectory.toml", "--report", "scenes"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("scenes: is a folder"));
+    assert!(out.stdout.is_empty(), "the run must not start");
+
     let out = medrob(&["run", "scenes/arm_trajectory.toml", "--bogus"]);
     assert_eq!(out.status.code(), Some(2));
 }
