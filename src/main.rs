@@ -174,6 +174,9 @@ fn check_output_path(p: &Path) -> Result<(), String> {
             parent.display()
         ));
     }
+    if p.is_dir() {
+        return Err(format!("{}: is a folder; give a file name", p.display()));
+    }
     Ok(())
 }
 
