@@ -778,3 +778,50 @@ fn pt_k20_limits_are_respected_or_reported() {
         }
     }
 }
+
+#[test]
+fn pt_k16_dexterity_ordering_wider_ranges_beat_an_extra_joint() {
+    // Book Example 3.2, spec §6.3 set-up at reduced sampling (fast): a slice y = 0 of points,
+    // 40 directions, Δ every 15° for the seven-joint arm. (a) six-joint version (Δ = 0, θ3 = 0)
+    // with P joints ±120°; (b) seven joints, ±120°; (c) six-joint version with P joints ±150°.
+    use crate::kinematics::dexterity::{fibonacci_directions, reachable_fraction_lbr7};
+    let robot = l7();
+    let dirs = fibonacci_directions(40);
+    let r = 170f64.to_radians();
+    let lim = |p: f64| {
+        [
+            (-r, r),
+            (-p, p),
+            (-r, r),
+            (-p, p),
+            (-r, r),
+            (-p, p),
+            (-r, r),
+        ]
+    };
+    let locked = |p: f64| {
+        let mut l = lim(p);
+        l[2] = (-1e-9, 1e-9);
+        l
+    };
+    let deltas: Vec<f64> = (0..24).map(|k| -PI + k as f64 * PI / 12.0).collect();
+    let mut f = [0.0; 3];
+    let mut n = 0;
+    for xi in 0..7 {
+        for zi in 0..11 {
+            let p = Vector3::new(100.0 + 200.0 * xi as f64, 0.0, -600.0 + 250.0 * zi as f64);
+            f[0] +=
+                reachable_fraction_lbr7(&robot, &p, &dirs, &[0.0], &locked(120f64.to_radians()));
+            f[1] += reachable_fraction_lbr7(&robot, &p, &dirs, &deltas, &lim(120f64.to_radians()));
+            f[2] +=
+                reachable_fraction_lbr7(&robot, &p, &dirs, &[0.0], &locked(150f64.to_radians()));
+            n += 1;
+        }
+    }
+    let mean = f.map(|v| v / n as f64);
+    assert!(
+        mean[0] < mean[1] && mean[1] < mean[2],
+        "mean reachable fractions (a, b, c) = {mean:?}"
+    );
+    assert!(mean[0] > 0.05, "{mean:?}");
+}
