@@ -37,6 +37,78 @@ pub fn is_singular(j: &DMatrix<f64>, tol: f64) -> bool {
     max == 0.0 || min < tol * max
 }
 
+/// `n` nearly uniform unit directions on the sphere (Fibonacci lattice).
+pub fn fibonacci_directions(n: usize) -> Vec<nalgebra::Vector3<f64>> {
+    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    (0..n)
+        .map(|i| {
+            let z = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
+            let r = (1.0 - z * z).max(0.0).sqrt();
+            let phi = golden * i as f64;
+            nalgebra::Vector3::new(r * phi.cos(), r * phi.sin(), z)
+        })
+        .collect()
+}
+
+/// A pose at `p` whose z axis (the tool approach) is `approach`; the roll about it is
+/// arbitrary (spec §6.3: the last roll joint supplies it).
+pub fn pose_with_approach(
+    p: &nalgebra::Vector3<f64>,
+    approach: &nalgebra::Vector3<f64>,
+) -> nalgebra::Isometry3<f64> {
+    let z = approach.normalize();
+    let helper = if z.x.abs() < 0.9 {
+        nalgebra::Vector3::x()
+    } else {
+        nalgebra::Vector3::y()
+    };
+    let x = helper.cross(&z).normalize();
+    let y = z.cross(&x);
+    let r = nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_columns(&[x, y, z]));
+    nalgebra::Isometry3::from_parts(
+        nalgebra::Translation3::from(*p),
+        nalgebra::UnitQuaternion::from_rotation_matrix(&r),
+    )
+}
+
+/// The solid-angle dexterity of the seven-joint arm at point `p` (book §3.8, Example 3.2;
+/// spec §6.3): the share of `directions` along which the flange can point at `p` with some
+/// branch (elbow, hand, b3 = +1; plus shoulder) and some Δ of `deltas`, within `limits`
+/// (joint 7, the roll, is not checked). Δ = [0] with joint 3 locked at 0 is the book's
+/// "six-joint version".
+pub fn reachable_fraction_lbr7(
+    robot: &crate::kinematics::arm7::Lbr7,
+    p: &nalgebra::Vector3<f64>,
+    directions: &[nalgebra::Vector3<f64>],
+    deltas: &[f64],
+    limits: &[(f64, f64); 7],
+) -> f64 {
+    use crate::kinematics::arm7::{Lbr7, Prefs7};
+    let configs = Lbr7::configs();
+    let reached = directions
+        .iter()
+        .filter(|d| {
+            let t = pose_with_approach(p, d);
+            deltas.iter().any(|&delta| {
+                robot
+                    .ik_all_array(&t, delta, Prefs7::default())
+                    .iter()
+                    .zip(&configs)
+                    .any(|(q, c)| {
+                        c.b3 == 1
+                            && q.is_some_and(|q| {
+                                q.iter()
+                                    .zip(limits)
+                                    .take(6)
+                                    .all(|(v, (lo, hi))| *v >= *lo && *v <= *hi)
+                            })
+                    })
+            })
+        })
+        .count();
+    reached as f64 / directions.len().max(1) as f64
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -128,76 +200,4 @@ mod tests {
             assert_relative_eq!(one[(i, 0)], *w, epsilon = 1e-15);
         }
     }
-}
-
-/// `n` nearly uniform unit directions on the sphere (Fibonacci lattice).
-pub fn fibonacci_directions(n: usize) -> Vec<nalgebra::Vector3<f64>> {
-    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
-    (0..n)
-        .map(|i| {
-            let z = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
-            let r = (1.0 - z * z).max(0.0).sqrt();
-            let phi = golden * i as f64;
-            nalgebra::Vector3::new(r * phi.cos(), r * phi.sin(), z)
-        })
-        .collect()
-}
-
-/// A pose at `p` whose z axis (the tool approach) is `approach`; the roll about it is
-/// arbitrary (spec §6.3: the last roll joint supplies it).
-pub fn pose_with_approach(
-    p: &nalgebra::Vector3<f64>,
-    approach: &nalgebra::Vector3<f64>,
-) -> nalgebra::Isometry3<f64> {
-    let z = approach.normalize();
-    let helper = if z.x.abs() < 0.9 {
-        nalgebra::Vector3::x()
-    } else {
-        nalgebra::Vector3::y()
-    };
-    let x = helper.cross(&z).normalize();
-    let y = z.cross(&x);
-    let r = nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_columns(&[x, y, z]));
-    nalgebra::Isometry3::from_parts(
-        nalgebra::Translation3::from(*p),
-        nalgebra::UnitQuaternion::from_rotation_matrix(&r),
-    )
-}
-
-/// The solid-angle dexterity of the seven-joint arm at point `p` (book §3.8, Example 3.2;
-/// spec §6.3): the share of `directions` along which the flange can point at `p` with some
-/// branch (elbow, hand, b3 = +1; plus shoulder) and some Δ of `deltas`, within `limits`
-/// (joint 7, the roll, is not checked). Δ = [0] with joint 3 locked at 0 is the book's
-/// "six-joint version".
-pub fn reachable_fraction_lbr7(
-    robot: &crate::kinematics::arm7::Lbr7,
-    p: &nalgebra::Vector3<f64>,
-    directions: &[nalgebra::Vector3<f64>],
-    deltas: &[f64],
-    limits: &[(f64, f64); 7],
-) -> f64 {
-    use crate::kinematics::arm7::{Lbr7, Prefs7};
-    let configs = Lbr7::configs();
-    let reached = directions
-        .iter()
-        .filter(|d| {
-            let t = pose_with_approach(p, d);
-            deltas.iter().any(|&delta| {
-                robot
-                    .ik_all_array(&t, delta, Prefs7::default())
-                    .iter()
-                    .zip(&configs)
-                    .any(|(q, c)| {
-                        c.b3 == 1
-                            && q.is_some_and(|q| {
-                                q.iter()
-                                    .zip(limits)
-                                    .take(6)
-                                    .all(|(v, (lo, hi))| *v >= *lo && *v <= *hi)
-                            })
-                    })
-            })
-        })
-        .count();
-    reached as f64 / directions.len().max(1) as f64
 }
