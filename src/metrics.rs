@@ -368,11 +368,6 @@ impl Metrics {
         self.contacts_robot_body
     }
 
-    /// Events so far.
-    pub fn events(&self) -> &[Event] {
-        &self.events
-    }
-
     /// The final metrics.
     pub fn finish(self, sim: &Simulation<'_>, completed: bool) -> Simulated {
         let model = sim.model();
