@@ -7,7 +7,6 @@ use std::path::{Path, PathBuf};
 use nalgebra::{Isometry3, Vector3};
 use serde_json::{Value, json};
 
-use crate::kinematics::JointKind;
 use crate::kinematics::arm6::Prefs6;
 use crate::kinematics::arm7::Prefs7;
 use crate::kinematics::ik::within_limits;
@@ -78,38 +77,10 @@ fn pose_json(p: &Isometry3<f64>) -> Value {
     })
 }
 
-fn to_scene_units(desc: &RobotDescription, q: &[f64]) -> Vec<f64> {
-    desc.tree
-        .moving_joints()
-        .zip(q)
-        .map(|(j, v)| {
-            if j.kind == JointKind::Prismatic {
-                *v
-            } else {
-                v.to_degrees()
-            }
-        })
-        .collect()
-}
-
-fn from_scene_units(desc: &RobotDescription, q: &[f64]) -> Vec<f64> {
-    desc.tree
-        .moving_joints()
-        .zip(q)
-        .map(|(j, v)| {
-            if j.kind == JointKind::Prismatic {
-                *v
-            } else {
-                v.to_radians()
-            }
-        })
-        .collect()
-}
-
 /// `kin fk`: the flange pose for joint values in scene units (deg, m for prismatic).
 pub fn fk(robot: &str, q_text: &str) -> Result<Value, KinToolError> {
     let desc = load(robot)?;
-    let q = from_scene_units(&desc, &parse_numbers("--q", q_text, desc.dof())?);
+    let q = desc.q_from_scene_units(&parse_numbers("--q", q_text, desc.dof())?);
     let pose = desc
         .flange_pose(&q)
         .map_err(|e| KinToolError(e.to_string()))?;
@@ -118,7 +89,7 @@ pub fn fk(robot: &str, q_text: &str) -> Result<Value, KinToolError> {
         "robot": desc.name,
         "file": desc.file.display().to_string(),
         "joints": desc.joint_names,
-        "q": to_scene_units(&desc, &q),
+        "q": desc.q_to_scene_units(&q),
         "within_limits": within_limits(&q, &lim),
         "flange": pose_json(&pose),
     });
@@ -237,7 +208,7 @@ pub fn ik(
             });
             json!({
                 "flags": flags,
-                "q": to_scene_units(&desc, &q),
+                "q": desc.q_to_scene_units(&q),
                 "within_limits": within_limits(&q, &lim),
                 "fk_position_error_m": err.map(|e| e.0),
                 "fk_angle_error_deg": err.map(|e| e.1.to_degrees()),

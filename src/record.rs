@@ -87,6 +87,8 @@ pub struct Recorder {
     tool_paths: Vec<Vec<[f32; 3]>>,
     /// Per robot: buffered beam axes (source, detector) with their sample index (aim tasks).
     beams: Vec<Vec<BeamSample>>,
+    /// `world/robots/<id>` per robot.
+    robot_entities: Vec<String>,
 }
 
 const ROBOT_COLOR: [u8; 4] = [230, 140, 40, 255];
@@ -250,7 +252,7 @@ impl Recorder {
         let mut flange_paths = Vec::new();
         let mut tracking = Vec::new();
         let mut joints = Vec::new();
-        for r in &model.robots {
+        for (r, task) in model.robots.iter().zip(&model.controller.tasks) {
             let d = &r.description;
             let mut tracks = Vec::new();
             for (li, name) in d.tree.links.iter().enumerate() {
@@ -269,7 +271,6 @@ impl Recorder {
             }
             links.push(tracks);
             flange_paths.push(Vec::new());
-            let task = &model.controller.tasks[links.len() - 1];
             let series = match task {
                 RobotTask::Joint(_) => "tracking_error_rad",
                 RobotTask::Cartesian(_) => "tool_position_error_mm",
@@ -395,6 +396,11 @@ impl Recorder {
             q_ref: Vec::new(),
             tool_paths: vec![Vec::new(); model.robots.len()],
             beams: vec![Vec::new(); model.robots.len()],
+            robot_entities: model
+                .robots
+                .iter()
+                .map(|r| format!("world/robots/{}", r.id))
+                .collect(),
         })
     }
 
@@ -479,14 +485,7 @@ impl Recorder {
             self.send_series(q)?;
             self.send_series(r)?;
         }
-        for (i, beams) in self.beams.iter().enumerate() {
-            let robot_entity = self.links[i]
-                .first()
-                .and_then(|(_, t)| t.entity.rsplit_once('/'))
-                .map(|(a, _)| a.to_string());
-            let Some(robot_entity) = robot_entity else {
-                continue;
-            };
+        for (beams, robot_entity) in self.beams.iter().zip(&self.robot_entities) {
             for (k, src, det) in beams {
                 self.rec.set_time_sequence("step", self.steps[*k]);
                 self.rec.set_duration_secs("sim_time", self.times_s[*k]);
@@ -536,31 +535,18 @@ impl Recorder {
     pub fn finish(mut self, simulated: &Simulated) -> Result<(), RecordError> {
         self.send_buffered()?;
         let e = |x: rerun::RecordingStreamError| err(&self.path, x);
-        for (tracks, path) in self.links.iter().zip(&self.flange_paths) {
-            if let Some((_, first)) = tracks.first() {
-                let robot_entity = first
-                    .entity
-                    .rsplit_once('/')
-                    .map_or("world/robots", |(a, _)| a);
-                self.rec
-                    .log_static(
-                        format!("{robot_entity}/flange_path"),
-                        &rerun::LineStrips3D::new([path.clone()]).with_colors([[255, 220, 0, 255]]),
-                    )
-                    .map_err(e)?;
-            }
+        for (path, robot_entity) in self.flange_paths.iter().zip(&self.robot_entities) {
+            self.rec
+                .log_static(
+                    format!("{robot_entity}/flange_path"),
+                    &rerun::LineStrips3D::new([path.clone()]).with_colors([[255, 220, 0, 255]]),
+                )
+                .map_err(e)?;
         }
-        for (i, path) in self.tool_paths.iter().enumerate() {
+        for (path, robot_entity) in self.tool_paths.iter().zip(&self.robot_entities) {
             if path.is_empty() {
                 continue;
             }
-            let Some((_, first)) = self.links[i].first() else {
-                continue;
-            };
-            let robot_entity = first
-                .entity
-                .rsplit_once('/')
-                .map_or("world/robots", |(a, _)| a);
             self.rec
                 .log_static(
                     format!("{robot_entity}/tool_path"),

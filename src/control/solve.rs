@@ -6,7 +6,7 @@ use nalgebra::Isometry3;
 
 use crate::kinematics::arm6::Prefs6;
 use crate::kinematics::arm7::{Config7, Prefs7};
-use crate::kinematics::ik::IkError;
+use crate::kinematics::ik::{IkError, joint_margin};
 use crate::model::RobotModel;
 use crate::sim::urdf::AnalyticKind;
 
@@ -114,13 +114,6 @@ pub fn tool_ik(
 pub fn limit_margin(q: &[f64], limits: &[(f64, f64)]) -> f64 {
     q.iter()
         .zip(limits)
-        .map(|(v, (lo, hi))| {
-            let half = 0.5 * (hi - lo);
-            if half.is_finite() && half > 0.0 {
-                1.0 - (v - 0.5 * (lo + hi)).abs() / half
-            } else {
-                1.0
-            }
-        })
+        .map(|(v, (lo, hi))| joint_margin(*v, *lo, *hi))
         .fold(1.0, f64::min)
 }

@@ -7,7 +7,7 @@ use nalgebra::Isometry3;
 
 use crate::kinematics::arm6::{Elbow6, Prefs6};
 use crate::kinematics::dh::dh_transform;
-use crate::kinematics::ik::{Config, IkError, within_limits};
+use crate::kinematics::ik::{Config, IkError, joint_margin, within_limits};
 
 /// R1 (rows (−90, 0, 0, θ1) and (0, a2_r1, 0, θ2)), the flange transform F (which must include
 /// the height of R2's first link, as R2's base frame is at its shoulder), and R2.
@@ -65,14 +65,7 @@ impl EightJoint {
             let margin: f64 = q
                 .iter()
                 .zip(limits)
-                .map(|(v, (lo, hi))| {
-                    let half = 0.5 * (hi - lo);
-                    if half.is_finite() && half > 0.0 {
-                        1.0 - (v - 0.5 * (lo + hi)).abs() / half
-                    } else {
-                        1.0
-                    }
-                })
+                .map(|(v, (lo, hi))| joint_margin(*v, *lo, *hi))
                 .sum();
             Some((q, margin))
         };

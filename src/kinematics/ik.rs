@@ -44,6 +44,17 @@ pub enum IkError {
     },
 }
 
+/// Normalised distance of joint value `v` from its limits `(lo, hi)`: 1 at mid-range, 0 at a
+/// limit (1 for an unlimited joint).
+pub fn joint_margin(v: f64, lo: f64, hi: f64) -> f64 {
+    let half = 0.5 * (hi - lo);
+    if half.is_finite() && half > 0.0 {
+        1.0 - (v - 0.5 * (lo + hi)).abs() / half
+    } else {
+        1.0
+    }
+}
+
 /// Whether every joint lies within its `(lower, upper)` limits.
 pub fn within_limits(q: &[f64], limits: &[(f64, f64)]) -> bool {
     q.iter()

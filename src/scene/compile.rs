@@ -90,21 +90,6 @@ impl Checker {
     }
 }
 
-/// Joint values as written (deg for revolute, m for prismatic) → rad / m.
-fn joint_values_from_scene(desc: &RobotDescription, v: &[f64]) -> Vec<f64> {
-    desc.tree
-        .moving_joints()
-        .zip(v)
-        .map(|(j, x)| {
-            if j.kind == JointKind::Prismatic {
-                *x
-            } else {
-                x.to_radians()
-            }
-        })
-        .collect()
-}
-
 fn check_joint_values(
     c: &mut Checker,
     p: &KeyPath,
@@ -127,7 +112,7 @@ fn check_joint_values(
     if !c.finite(p.clone(), written) {
         return None;
     }
-    let q = joint_values_from_scene(desc, written);
+    let q = desc.q_from_scene_units(written);
     let mut ok = true;
     for (i, ((qi, lim), j)) in q
         .iter()

@@ -406,6 +406,31 @@ impl RobotDescription {
         Ok(())
     }
 
+    /// Joint values as scene files and `medrob kin` write them (deg for revolute joints, m for
+    /// prismatic) → rad / m.
+    pub fn q_from_scene_units(&self, written: &[f64]) -> Vec<f64> {
+        self.convert_revolute(written, f64::to_radians)
+    }
+
+    /// rad / m → deg for revolute joints, m for prismatic (the inverse of [`Self::q_from_scene_units`]).
+    pub fn q_to_scene_units(&self, q: &[f64]) -> Vec<f64> {
+        self.convert_revolute(q, f64::to_degrees)
+    }
+
+    fn convert_revolute(&self, v: &[f64], f: fn(f64) -> f64) -> Vec<f64> {
+        self.tree
+            .moving_joints()
+            .zip(v)
+            .map(|(j, x)| {
+                if j.kind == JointKind::Prismatic {
+                    *x
+                } else {
+                    f(*x)
+                }
+            })
+            .collect()
+    }
+
     /// Number of moving joints.
     pub fn dof(&self) -> usize {
         self.tree.dof
