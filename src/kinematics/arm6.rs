@@ -66,25 +66,70 @@ fn arm_point(
     elbow: i8,
     theta1_pref: f64,
 ) -> Result<[f64; 3], IkError> {
-    let sh = f64::from(shoulder);
-    let el = f64::from(elbow);
-    let nq2 = q.norm_squared();
-    if nq2.sqrt() < 1e-12 * (a2 + d4) {
-        return Err(IkError::Degenerate("target at the shoulder: θ2 undefined"));
+    let arm = ArmAngles::solve(a2, d4, q, shoulder, elbow, theta1_pref)?;
+    Ok(wrap_all([arm.th1, arm.th2, arm.th3]))
+}
+
+/// θ1, θ2, θ3 of the arm sub-problem (spec §4.3) with the sines and cosines the wrist needs.
+struct ArmAngles {
+    th1: f64,
+    th2: f64,
+    th3: f64,
+    s1: f64,
+    c1: f64,
+    /// sin(θ2 + θ3), cos(θ2 + θ3).
+    s23: f64,
+    c23: f64,
+}
+
+impl ArmAngles {
+    /// Places the point `q` (wrist centre or tool centre) with flags shoulder, elbow; θ1 =
+    /// `theta1_pref` when q lies on the base axis.
+    fn solve(
+        a2: f64,
+        d4: f64,
+        q: &Vector3<f64>,
+        shoulder: i8,
+        elbow: i8,
+        theta1_pref: f64,
+    ) -> Result<Self, IkError> {
+        let sh = f64::from(shoulder);
+        let nq2 = q.norm_squared();
+        if nq2.sqrt() < 1e-12 * (a2 + d4) {
+            return Err(IkError::Degenerate("target at the shoulder: θ2 undefined"));
+        }
+        let rho = (q.x * q.x + q.y * q.y).sqrt();
+        let (th1, s1, c1) = if rho < 1e-12 * (a2 + d4) {
+            let (s, c) = theta1_pref.sin_cos();
+            (theta1_pref, s, c)
+        } else {
+            let (c, s) = (sh * q.x / rho, sh * q.y / rho);
+            (s.atan2(c), s, c)
+        };
+        let s3 = unit_range("s3", (nq2 - a2 * a2 - d4 * d4) / (2.0 * a2 * d4))?;
+        let c3 = -sh * f64::from(elbow) * cos_from_sin(s3);
+        let th3 = s3.atan2(c3);
+        // θ2 = atan2(X, Z) − atan2(u, v) (eq. 3.43) as one atan2 of the rotated vector.
+        let x = c1 * q.x + s1 * q.y;
+        let (u, v) = (a2 + d4 * s3, d4 * c3);
+        let (yy, xx) = (x * v - q.z * u, q.z * v + x * u);
+        let th2 = yy.atan2(xx);
+        let r = (yy * yy + xx * xx).sqrt();
+        let (s2, c2) = if r > 0.0 {
+            (yy / r, xx / r)
+        } else {
+            th2.sin_cos()
+        };
+        Ok(Self {
+            th1,
+            th2,
+            th3,
+            s1,
+            c1,
+            s23: s2 * c3 + c2 * s3,
+            c23: c2 * c3 - s2 * s3,
+        })
     }
-    let th1 = if q.x.hypot(q.y) < 1e-12 * (a2 + d4) {
-        theta1_pref
-    } else {
-        (sh * q.y).atan2(sh * q.x)
-    };
-    let s3 = unit_range("s3", (nq2 - a2 * a2 - d4 * d4) / (2.0 * a2 * d4))?;
-    let c3 = -sh * el * cos_from_sin(s3);
-    let th3 = s3.atan2(c3);
-    let (s1, c1) = th1.sin_cos();
-    let x = c1 * q.x + s1 * q.y;
-    let (u, v) = (a2 + d4 * s3, d4 * c3);
-    let th2 = x.atan2(q.z) - u.atan2(v);
-    Ok(wrap_all([th1, th2, th3]))
 }
 
 /// The six-joint elbow manipulator with spherical wrist (Table C.1): a2, d4, d6.
@@ -237,36 +282,15 @@ impl Elbow6 {
         elbow: i8,
         prefs: Prefs6,
     ) -> Result<[[f64; 6]; 2], IkError> {
-        let (a2, d4) = (self.a2, self.d4);
-        let sh = f64::from(shoulder);
-        let q = &tgt.wrist;
-        let nq2 = q.norm_squared();
-        if nq2.sqrt() < 1e-12 * (a2 + d4) {
-            return Err(IkError::Degenerate("target at the shoulder: θ2 undefined"));
-        }
-        let rho = (q.x * q.x + q.y * q.y).sqrt();
-        let (th1, s1, c1) = if rho < 1e-12 * (a2 + d4) {
-            let (s, c) = prefs.theta1.sin_cos();
-            (prefs.theta1, s, c)
-        } else {
-            let (c, s) = (sh * q.x / rho, sh * q.y / rho);
-            (s.atan2(c), s, c)
-        };
-        let s3 = unit_range("s3", (nq2 - a2 * a2 - d4 * d4) / (2.0 * a2 * d4))?;
-        let c3 = -sh * f64::from(elbow) * cos_from_sin(s3);
-        let th3 = s3.atan2(c3);
-        // θ2 = atan2(X, Z) − atan2(u, v) (eq. 3.43) as one atan2 of the rotated vector.
-        let x = c1 * q.x + s1 * q.y;
-        let (u, v) = (a2 + d4 * s3, d4 * c3);
-        let (yy, xx) = (x * v - q.z * u, q.z * v + x * u);
-        let th2 = yy.atan2(xx);
-        let r = (yy * yy + xx * xx).sqrt();
-        let (s2, c2) = if r > 0.0 {
-            (yy / r, xx / r)
-        } else {
-            th2.sin_cos()
-        };
-        let (s23, c23) = (s2 * c3 + c2 * s3, c2 * c3 - s2 * s3);
+        let ArmAngles {
+            th1,
+            th2,
+            th3,
+            s1,
+            c1,
+            s23,
+            c23,
+        } = ArmAngles::solve(self.a2, self.d4, &tgt.wrist, shoulder, elbow, prefs.theta1)?;
         let [th4, th5, th6] = wrist(s1, c1, s23, c23, tgt, prefs.theta4);
         let up = wrap_all([th1, th2, th3, th4, th5, th6]);
         let down = if th5 == 0.0 || th5 == std::f64::consts::PI {
