@@ -4,6 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
+
 use serde::Serialize;
 
 use crate::run::{RunError, RunOptions, run};
@@ -47,14 +48,9 @@ pub enum BenchError {
     Run(#[from] RunError),
 }
 
-/// The shipped scene the core benchmark uses by default.
+/// The shipped scene the core benchmark uses by default (carried in the binary).
 pub fn default_core_scene() -> PathBuf {
-    let local = Path::new("scenes/arm_trajectory.toml");
-    if local.is_file() {
-        local.to_path_buf()
-    } else {
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/arm_trajectory.toml")
-    }
+    PathBuf::from(format!("{}arm_trajectory", crate::assets::PREFIX))
 }
 
 /// The fastest of the runs: on a shared machine the slow ones measure the neighbours.
@@ -77,6 +73,7 @@ pub fn core(scene_path: &Path, repeats: usize) -> Result<CoreBench, BenchError> 
                 &RunOptions {
                     record: Some(rrd.clone()),
                     progress: false,
+                    stop: None,
                 },
             )?
             .performance

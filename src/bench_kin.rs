@@ -92,7 +92,7 @@ fn time_per<F: FnMut(usize)>(n: usize, min_total_s: f64, mut f: F) -> f64 {
 
 /// Numerical IK with rapier on the URDF's multibody: returns (ns per converged pose, share converged).
 fn numeric(
-    urdf: &Path,
+    urdf: &crate::assets::Shipped,
     desc: &RobotDescription,
     targets: &[Vec<f64>],
     tol: [f64; 2],
@@ -101,8 +101,8 @@ fn numeric(
         make_roots_fixed: true,
         ..UrdfLoaderOptions::default()
     };
-    let (robot, _) = UrdfRobot::from_file(urdf, options, None)
-        .map_err(|e| KinBenchError(format!("{}: {e}", urdf.display())))?;
+    let (robot, _) = UrdfRobot::from_str(urdf.text, options, Path::new("."))
+        .map_err(|e| KinBenchError(format!("{}: {e}", urdf.path)))?;
     let mut bodies = RigidBodySet::new();
     let mut colliders = ColliderSet::new();
     let mut joints = MultibodyJointSet::new();
@@ -177,12 +177,15 @@ fn random_q(desc: &RobotDescription, rng: &mut rand_chacha::ChaCha8Rng) -> Vec<f
 
 /// Runs the kinematics benchmark on `poses` random reachable poses of each arm.
 pub fn kinematics(poses: usize) -> Result<KinematicsBench, KinBenchError> {
-    let e6_file = crate::kin_tool::robot_file("elbow6");
-    let l7_file = crate::kin_tool::robot_file("lbr7");
-    let e6_desc =
-        RobotDescription::from_file(&e6_file).map_err(|e| KinBenchError(e.to_string()))?;
-    let l7_desc =
-        RobotDescription::from_file(&l7_file).map_err(|e| KinBenchError(e.to_string()))?;
+    let shipped = |name: &str| {
+        crate::assets::robot(name).ok_or_else(|| KinBenchError(format!("no shipped robot {name}")))
+    };
+    let (e6_file, l7_file) = (shipped("elbow6")?, shipped("lbr7")?);
+    let load = |s: &'static crate::assets::Shipped| {
+        RobotDescription::from_source(&crate::assets::Source::Shipped(s))
+            .map_err(|e| KinBenchError(e.to_string()))
+    };
+    let (e6_desc, l7_desc) = (load(e6_file)?, load(l7_file)?);
     let e6 = Elbow6 {
         a2: 0.4,
         d4: 0.35,
@@ -248,8 +251,8 @@ pub fn kinematics(poses: usize) -> Result<KinematicsBench, KinBenchError> {
     let n_numeric = poses.min(300);
     let v6: Vec<Vec<f64>> = qs6.iter().take(n_numeric).map(|q| q.to_vec()).collect();
     let v7: Vec<Vec<f64>> = qs7.iter().take(n_numeric).map(|q| q.to_vec()).collect();
-    let (elbow6_numeric_ns, elbow6_numeric_converged) = numeric(&e6_file, &e6_desc, &v6, tol)?;
-    let (lbr7_numeric_ns, lbr7_numeric_converged) = numeric(&l7_file, &l7_desc, &v7, tol)?;
+    let (elbow6_numeric_ns, elbow6_numeric_converged) = numeric(e6_file, &e6_desc, &v6, tol)?;
+    let (lbr7_numeric_ns, lbr7_numeric_converged) = numeric(l7_file, &l7_desc, &v7, tol)?;
     Ok(KinematicsBench {
         poses,
         elbow6_fk_ns,

@@ -15,8 +15,10 @@
 // Joint loops index several per-joint arrays at once.
 #![allow(clippy::needless_range_loop)]
 
+pub mod assets;
 pub mod bench;
 pub mod bench_kin;
+pub mod bounds;
 pub mod clock;
 pub mod control;
 pub mod kin_tool;
@@ -30,6 +32,7 @@ pub mod rng;
 pub mod run;
 pub mod scene;
 pub mod sim;
+pub mod text;
 
 /// The medrob version written into every report.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");

@@ -1,8 +1,11 @@
 //! The `medrob` command line. Exit codes: 0 all expectations met, 1 an expectation failed
 //! (or the run stopped early), 2 bad input (scene, flags, assets).
 
+use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
 
 use clap::{Parser, Subcommand};
 
@@ -25,7 +28,7 @@ struct Cli {
 enum Command {
     /// Run a scene: print a summary, check its expectations (exit 0/1), optionally record.
     Run {
-        /// The scene file (TOML).
+        /// The scene file (TOML), or `shipped:NAME` for a shipped scene (`medrob list`).
         scene: PathBuf,
         /// Write a rerun recording (.rrd) here.
         #[arg(long, value_name = "FILE")]
@@ -42,7 +45,7 @@ enum Command {
     },
     /// Check a scene without running it.
     Validate {
-        /// The scene file (TOML).
+        /// The scene file (TOML), or `shipped:NAME` for a shipped scene.
         scene: PathBuf,
         /// Override a scene value (repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
@@ -51,14 +54,15 @@ enum Command {
         #[arg(long)]
         print_resolved: bool,
     },
-    /// List the shipped scenes and robot models.
+    /// List the shipped scenes and robot models (carried in the binary), or the scenes and
+    /// URDFs of folders.
     List {
-        /// Folder of scenes.
-        #[arg(long, default_value = "scenes")]
-        scenes: PathBuf,
-        /// Folder of robot models.
-        #[arg(long, default_value = "assets/robots")]
-        robots: PathBuf,
+        /// A folder of scenes to list instead of the shipped ones.
+        #[arg(long)]
+        scenes: Option<PathBuf>,
+        /// A folder of robot models to list instead of the shipped ones.
+        #[arg(long)]
+        robots: Option<PathBuf>,
     },
     /// Forward and inverse kinematics of a robot, as JSON.
     Kin {
@@ -92,9 +96,9 @@ enum KinCommand {
         #[arg(long, allow_hyphen_values = true)]
         pose: Option<String>,
         /// Redundancy parameter Δ of the seven-joint arm (book §3.3: offset of joint 1 from
-        /// the wrist-centre azimuth), deg.
-        #[arg(long = "elbow-deg", default_value_t = 0.0, allow_hyphen_values = true)]
-        elbow_deg: f64,
+        /// the wrist-centre azimuth), deg; default 0. Seven-joint arms only.
+        #[arg(long = "elbow-deg", allow_hyphen_values = true)]
+        elbow_deg: Option<f64>,
         /// C-arm: beam target point "x y z" (m, root frame).
         #[arg(long, allow_hyphen_values = true)]
         target: Option<String>,
@@ -111,28 +115,56 @@ enum BenchCommand {
         /// Scene to run (default: scenes/arm_trajectory.toml).
         #[arg(long)]
         scene: Option<PathBuf>,
-        /// Runs per variant; the fastest is reported.
-        #[arg(long, default_value_t = 5)]
-        repeats: usize,
+        /// Runs per variant; the fastest is reported (1–1000).
+        #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u16).range(1..=1000))]
+        repeats: u16,
     },
     /// Closed-form IK against FK and against rapier's numerical multibody IK.
     Kinematics {
-        /// Random poses per robot.
-        #[arg(long, default_value_t = 2000)]
-        poses: usize,
+        /// Random poses per robot (10–1000000).
+        #[arg(long, default_value_t = 2000, value_parser = clap::value_parser!(u32).range(10..=1_000_000))]
+        poses: u32,
     },
 }
 
 fn bad_input(msg: impl std::fmt::Display) -> ExitCode {
-    eprintln!("error: {msg}");
+    say_err(&format!("error: {msg}"));
     ExitCode::from(2)
+}
+
+/// Writes to stdout. A closed pipe (`medrob … | head -1`) is not an error: the reader has
+/// what it wanted, so the rest is dropped quietly (println! would panic).
+fn say(text: &str) {
+    let mut out = std::io::stdout().lock();
+    let _ = out.write_all(text.as_bytes()).and_then(|_| out.flush());
+}
+
+/// Writes a line to stderr, with every line escaped for the terminal; never panics.
+fn say_err(text: &str) {
+    let _ = writeln!(std::io::stderr().lock(), "{}", medrob::text::escape_lines(text));
+}
+
+fn json_text(v: &impl serde::Serialize) -> String {
+    serde_json::to_string_pretty(v).unwrap_or_default() + "\n"
+}
+
+/// SIGINT and SIGTERM set the flag the run loop polls, so an interrupted run still writes
+/// its report and a recording that opens; a second SIGINT ends the process at once.
+fn stop_on_signals() -> Arc<AtomicBool> {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [SIGINT, SIGTERM] {
+        let _ = signal_hook::flag::register_conditional_shutdown(sig, 1, Arc::clone(&stop));
+        let _ = signal_hook::flag::register(sig, Arc::clone(&stop));
+    }
+    stop
 }
 
 fn describe(model: &Model) -> String {
     let mut s = format!(
         "{}: \"{}\", {} ticks at {} Hz ({} s), seed {}, controller {} Hz (every {:.2} ticks), record {} Hz",
         model.file.display(),
-        model.name,
+        medrob::text::escape(&model.name),
         model.n_ticks,
         model.sim.physics_hz,
         model.duration_s,
@@ -159,7 +191,25 @@ fn describe(model: &Model) -> String {
         );
     }
     s.push_str(&format!("\n  {} expectation(s)", model.expectations.len()));
+    let w = model.work();
+    s.push_str(&format!(
+        "\n  work: {} physics steps; with --record, {} samples at {} Hz, about {}",
+        w.ticks,
+        w.record_samples,
+        model.record_hz,
+        human_bytes(w.record_bytes)
+    ));
     s
+}
+
+fn human_bytes(b: f64) -> String {
+    if b >= 1e9 {
+        format!("{:.1} GB", b / 1e9)
+    } else if b >= 1e6 {
+        format!("{:.1} MB", b / 1e6)
+    } else {
+        format!("{:.0} kB", (b / 1e3).ceil())
+    }
 }
 
 fn check_output_path(p: &Path) -> Result<(), String> {
@@ -176,6 +226,19 @@ fn check_output_path(p: &Path) -> Result<(), String> {
     }
     if p.is_dir() {
         return Err(format!("{}: is a folder; give a file name", p.display()));
+    }
+    #[cfg(unix)]
+    if let Ok(m) = std::fs::metadata(p) {
+        use std::os::unix::fs::FileTypeExt;
+        let t = m.file_type();
+        // A FIFO would block the end of the run until someone reads it; /dev/null and
+        // /dev/stdout (character devices) are fine.
+        if t.is_fifo() || t.is_socket() || t.is_block_device() {
+            return Err(format!(
+                "{}: is a FIFO, socket or block device; give a file name",
+                p.display()
+            ));
+        }
     }
     Ok(())
 }
@@ -211,13 +274,14 @@ fn main() -> ExitCode {
                 &RunOptions {
                     record,
                     progress: !quiet,
+                    stop: Some(stop_on_signals()),
                 },
             ) {
                 Ok(r) => r,
                 Err(e) => return bad_input(e),
             };
             if !quiet {
-                print!("{}", result.summary());
+                say(&result.summary());
             }
             if let Some(path) = report
                 && let Err(e) = std::fs::write(&path, result.to_json())
@@ -232,15 +296,15 @@ fn main() -> ExitCode {
             print_resolved,
         } => match scene::load(&scene, &set) {
             Ok(model) => {
-                println!("ok: {}", describe(&model));
+                say(&format!("ok: {}\n", describe(&model)));
                 if print_resolved {
-                    println!("\n{}", model.effective_toml);
+                    say(&format!("\n{}\n", model.effective_toml));
                 }
                 ExitCode::SUCCESS
             }
             Err(e) => bad_input(e),
         },
-        Command::List { scenes, robots } => list(&scenes, &robots),
+        Command::List { scenes, robots } => list(scenes.as_deref(), robots.as_deref()),
         Command::Kin { which } => {
             let result = match which {
                 KinCommand::Fk { robot, q } => medrob::kin_tool::fk(&robot, &q),
@@ -250,18 +314,21 @@ fn main() -> ExitCode {
                     elbow_deg,
                     target,
                     direction,
-                } => medrob::kin_tool::ik(
-                    &robot,
-                    pose.as_deref(),
+                } => medrob::kin_tool::ik(&medrob::kin_tool::IkRequest {
+                    robot: &robot,
+                    pose: pose.as_deref(),
                     elbow_deg,
-                    target.as_deref(),
-                    direction.as_deref(),
-                ),
+                    target: target.as_deref(),
+                    direction: direction.as_deref(),
+                }),
             };
             match result {
-                Ok(v) => {
-                    println!("{}", serde_json::to_string_pretty(&v).unwrap_or_default());
-                    ExitCode::SUCCESS
+                Ok(a) => {
+                    say(&json_text(&a.json));
+                    if let Some(m) = &a.message {
+                        say_err(m);
+                    }
+                    ExitCode::from(a.exit_code)
                 }
                 Err(e) => bad_input(e),
             }
@@ -269,21 +336,23 @@ fn main() -> ExitCode {
         Command::Bench { which } => match which {
             BenchCommand::Core { scene, repeats } => {
                 let scene = scene.unwrap_or_else(medrob::bench::default_core_scene);
-                match medrob::bench::core(&scene, repeats) {
+                match medrob::bench::core(&scene, usize::from(repeats)) {
                     Ok(b) => {
-                        println!("{}", serde_json::to_string_pretty(&b).unwrap_or_default());
+                        say(&json_text(&b));
                         ExitCode::SUCCESS
                     }
                     Err(e) => bad_input(e),
                 }
             }
-            BenchCommand::Kinematics { poses } => match medrob::bench_kin::kinematics(poses) {
-                Ok(b) => {
-                    println!("{}", serde_json::to_string_pretty(&b).unwrap_or_default());
-                    ExitCode::SUCCESS
+            BenchCommand::Kinematics { poses } => {
+                match medrob::bench_kin::kinematics(poses as usize) {
+                    Ok(b) => {
+                        say(&json_text(&b));
+                        ExitCode::SUCCESS
+                    }
+                    Err(e) => bad_input(e),
                 }
-                Err(e) => bad_input(e),
-            },
+            }
         },
     }
 }
@@ -298,58 +367,83 @@ fn sorted_files(dir: &Path, ext: &str) -> Result<Vec<PathBuf>, String> {
     Ok(v)
 }
 
-fn list(scenes: &Path, robots: &Path) -> ExitCode {
-    let scene_files = match sorted_files(scenes, "toml") {
-        Ok(v) => v,
-        Err(e) => return bad_input(e),
+fn list(scenes: Option<&Path>, robots: Option<&Path>) -> ExitCode {
+    use medrob::assets::{self, PREFIX, Source};
+    let scene_list: Vec<PathBuf> = match scenes {
+        Some(dir) => match sorted_files(dir, "toml") {
+            Ok(v) => v,
+            Err(e) => return bad_input(e),
+        },
+        None => assets::SCENES
+            .iter()
+            .map(|s| PathBuf::from(format!("{PREFIX}{}", s.name)))
+            .collect(),
     };
-    println!("scenes ({}):", scenes.display());
+    let robot_list: Vec<Source> = match robots {
+        Some(dir) => match sorted_files(dir, "urdf") {
+            Ok(v) => v.into_iter().map(Source::File).collect(),
+            Err(e) => return bad_input(e),
+        },
+        None => assets::ROBOTS.iter().map(Source::Shipped).collect(),
+    };
+    let mut text = format!(
+        "scenes ({}):\n",
+        scenes.map_or("shipped; run one with `medrob run shipped:NAME`".into(), |d| d
+            .display()
+            .to_string())
+    );
     let mut any_bad = false;
-    for f in scene_files {
+    for f in scene_list {
         match scene::load(&f, &[]) {
             Ok(m) => {
                 let robots: Vec<&str> = m.robots.iter().map(|r| r.id.as_str()).collect();
-                println!(
-                    "  {:32} {:>6} s  robots: {:16} {} expectation(s)  \"{}\"",
+                text.push_str(&format!(
+                    "  {:32} {:>6} s  robots: {:16} {} expectation(s)  \"{}\"\n",
                     f.display(),
                     m.duration_s,
                     robots.join(", "),
                     m.expectations.len(),
-                    m.name
-                );
+                    medrob::text::escape(&m.name)
+                ));
             }
             Err(e) => {
                 any_bad = true;
-                println!(
-                    "  {:32} INVALID: {}",
+                text.push_str(&format!(
+                    "  {:32} INVALID: {}\n",
                     f.display(),
                     e.to_string().lines().next().unwrap_or("")
-                );
+                ));
             }
         }
     }
-    println!("robots ({}):", robots.display());
-    match sorted_files(robots, "urdf") {
-        Ok(files) => {
-            for f in files {
-                match medrob::sim::urdf::RobotDescription::from_file(&f) {
-                    Ok(d) => println!(
-                        "  {:32} {} joints: {}",
-                        f.display(),
-                        d.dof(),
-                        d.joint_names.join(", ")
-                    ),
-                    Err(e) => {
-                        any_bad = true;
-                        println!("  {:32} INVALID: {}", f.display(), e.message);
-                    }
-                }
+    text.push_str(&format!(
+        "robots ({}):\n",
+        robots.map_or("shipped; use `--robot NAME` or `urdf = \"shipped:NAME\"`".into(), |d| d
+            .display()
+            .to_string())
+    ));
+    for source in robot_list {
+        let name = match &source {
+            Source::Shipped(s) => s.name.to_string(),
+            Source::File(p) => p.display().to_string(),
+        };
+        match medrob::sim::urdf::RobotDescription::from_source(&source) {
+            Ok(d) => text.push_str(&format!(
+                "  {:32} {} joints: {}  ({})\n",
+                name,
+                d.dof(),
+                d.joint_names.join(", "),
+                source.display_path().display()
+            )),
+            Err(e) => {
+                any_bad = true;
+                text.push_str(&format!("  {:32} INVALID: {}\n", name, e.message));
             }
         }
-        Err(e) => return bad_input(e),
     }
-    println!("controller modes: joint_trajectory, cartesian_path, carm_aim");
-    println!("body kinds: static, kinematic (motion: sinusoid, waypoints), dynamic");
+    text.push_str("controller modes: joint_trajectory, cartesian_path, carm_aim\n");
+    text.push_str("body kinds: static, kinematic (motion: sinusoid, waypoints), dynamic\n");
+    say(&medrob::text::escape_lines(&text));
     if any_bad {
         ExitCode::from(2)
     } else {

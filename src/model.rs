@@ -276,7 +276,32 @@ pub struct Expectation {
     pub max: Option<f64>,
 }
 
+/// The work a scene asks for, stated by `medrob validate` before anything runs.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Work {
+    /// Physics steps.
+    pub ticks: Tick,
+    /// Recording samples, when recorded.
+    pub record_samples: u64,
+    /// Estimated size of the recording (bytes): poses, time series and paths per sample.
+    pub record_bytes: f64,
+}
+
 impl Model {
+    /// What a run of this scene costs: ticks, and the size of its recording.
+    pub fn work(&self) -> Work {
+        let samples = Schedule::new(self.record_hz, self.sim.physics_hz).count_through(self.n_ticks);
+        let links: usize = self.robots.iter().map(|r| r.description.tree.links.len()).sum();
+        let scalars: usize = self.robots.iter().map(|r| 2 + 2 * r.description.dof()).sum::<usize>() + 1;
+        // Per sample: a pose ≈ 48 B, a scalar ≈ 16 B, a path point ≈ 24 B (two paths a robot).
+        let per_sample = 48 * (links + self.bodies.len()) + 16 * scalars + 48 * self.robots.len();
+        Work {
+            ticks: self.n_ticks,
+            record_samples: samples,
+            record_bytes: samples as f64 * per_sample as f64 + 4096.0,
+        }
+    }
+
     /// Names of every metric this scene's report will carry, in report order.
     pub fn metric_names(&self) -> Vec<String> {
         let mut names = vec![

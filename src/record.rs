@@ -232,6 +232,9 @@ impl Recorder {
                 model.scene_hash,
                 model.seed
             ))
+            // An explicit recording id turns the properties chunk off, and with it the name
+            // the viewer lists (it showed "<unknown>").
+            .send_properties(true)
             .with_blueprint(blueprint(model))
             .save(path)
             .map_err(|e| err(path, e))?;

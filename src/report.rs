@@ -64,6 +64,8 @@ pub struct Report {
     pub ticks_run: Tick,
     /// Whether the run reached its end.
     pub completed: bool,
+    /// Why it did not: `interrupted` (SIGINT/SIGTERM) or `non-finite physics`; null when it did.
+    pub stop_reason: Option<String>,
     /// Every metric (NaN is written as null).
     pub metrics: BTreeMap<String, Option<f64>>,
     /// Every expectation.
@@ -143,6 +145,7 @@ impl Report {
             duration_s: model.duration_s,
             ticks_run,
             completed: sim.completed,
+            stop_reason: None,
             metrics: sim
                 .metrics
                 .into_iter()
@@ -184,7 +187,10 @@ impl Report {
         let _ = writeln!(
             s,
             "medrob {} — {} ({}), seed {}",
-            self.medrob_version, self.scene.name, self.scene.file, self.seed
+            self.medrob_version,
+            crate::text::escape(&self.scene.name),
+            crate::text::escape(&self.scene.file),
+            self.seed
         );
         let _ = writeln!(
             s,
@@ -195,9 +201,12 @@ impl Report {
             self.performance.wall_time_s,
             self.performance.real_time_factor,
             if self.completed {
-                ""
+                String::new()
             } else {
-                "  — STOPPED EARLY"
+                format!(
+                    "  — STOPPED EARLY ({})",
+                    self.stop_reason.as_deref().unwrap_or("stopped")
+                )
             }
         );
         let width = self

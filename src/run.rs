@@ -2,6 +2,8 @@
 //! (style.md §2.2), and the loop around it.
 
 use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use nalgebra::Isometry3;
@@ -222,6 +224,9 @@ pub struct RunOptions {
     pub record: Option<PathBuf>,
     /// Show a progress bar (only honoured on a terminal).
     pub progress: bool,
+    /// Set by a signal handler (or another thread) to stop the run early; the report and the
+    /// recording of the ticks so far are still written.
+    pub stop: Option<Arc<AtomicBool>>,
 }
 
 /// A run that could not be carried out (as opposed to one whose expectations failed).
@@ -253,11 +258,18 @@ pub fn run(model: &Model, opts: &RunOptions) -> Result<Report, RunError> {
     }
     let bar = progress_bar(opts.progress, model.n_ticks);
     let mut completed = true;
+    let mut stop_reason = None;
     while sim.state().tick < model.n_ticks {
+        if opts.stop.as_ref().is_some_and(|s| s.load(Ordering::Relaxed)) {
+            completed = false;
+            stop_reason = Some("interrupted");
+            break;
+        }
         sim.step();
         metrics.observe(&sim);
         if sim.last_report().non_finite {
             completed = false;
+            stop_reason = Some("non-finite physics");
         }
         let tick = sim.state().tick;
         if let Some(r) = recorder.as_mut()
@@ -282,13 +294,9 @@ pub fn run(model: &Model, opts: &RunOptions) -> Result<Report, RunError> {
         r.finish(&simulated)?;
     }
     let wall_s = started.elapsed().as_secs_f64();
-    Ok(Report::new(
-        model,
-        simulated,
-        sim.digest(),
-        wall_s,
-        sim.state().tick,
-    ))
+    let mut report = Report::new(model, simulated, sim.digest(), wall_s, sim.state().tick);
+    report.stop_reason = stop_reason.map(str::to_string);
+    Ok(report)
 }
 
 fn progress_bar(wanted: bool, n: u64) -> Option<indicatif::ProgressBar> {

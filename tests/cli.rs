@@ -164,13 +164,17 @@ fn validate_and_list() {
     );
     let s = String::from_utf8_lossy(&out.stdout);
     assert!(
-        s.contains("scenes/arm_trajectory.toml") && s.contains("scenes/two_arms.toml"),
+        s.contains("shipped:arm_trajectory") && s.contains("shipped:two_arms"),
         "{s}"
     );
     assert!(
-        s.contains("lbr7.urdf") && s.contains("7 joints") && s.contains("6 joints"),
+        s.contains("lbr7") && s.contains("7 joints") && s.contains("6 joints"),
         "{s}"
     );
+    let out = medrob(&["list", "--scenes", "scenes", "--robots", "assets/robots"]);
+    assert_eq!(out.status.code(), Some(0));
+    let s = String::from_utf8_lossy(&out.stdout);
+    assert!(s.contains("scenes/two_arms.toml") && s.contains("assets/robots/lbr7.urdf"), "{s}");
 }
 
 #[test]
@@ -234,10 +238,12 @@ fn kin_fk_and_ik_answer_in_json() {
     );
     let c: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert!(c["solutions"][0]["fk_position_error_m"].as_f64().unwrap() < 1e-9);
+    // An unreachable pose is an answer, not bad input: JSON, status, exit 1.
     let out = medrob(&["kin", "ik", "--robot", "elbow6", "--pose", "5 0 0 0 0 0"]);
-    assert_eq!(out.status.code(), Some(0));
+    assert_eq!(out.status.code(), Some(1));
     let e: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert!(e["solutions"].as_array().unwrap().is_empty());
+    assert_eq!(e["status"], "unreachable");
     for bad in [
         vec!["kin", "fk", "--robot", "lbr7", "--q", "1 2"],
         vec!["kin", "ik", "--robot", "nothing", "--pose", "0 0 0 0 0 0"],

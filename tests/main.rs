@@ -4,6 +4,7 @@
 mod bad_input;
 mod cli;
 mod common;
+mod hardening;
 mod recording;
 mod scenes;
 mod world;

@@ -22,6 +22,7 @@ fn arm_trajectory_recording_has_the_entity_tree_and_one_row_per_record_tick() {
         &RunOptions {
             record: Some(rrd.clone()),
             progress: false,
+            stop: None,
         },
     )
     .expect("run");
@@ -112,6 +113,7 @@ fn recording_off_writes_nothing_and_does_not_change_the_result() {
         &RunOptions {
             record: Some(rrd.clone()),
             progress: false,
+            stop: None,
         },
     )
     .unwrap();
@@ -132,6 +134,7 @@ fn carm_recording_shows_the_beam_axis_and_the_targets() {
         &RunOptions {
             record: Some(rrd.clone()),
             progress: false,
+            stop: None,
         },
     )
     .expect("run");

@@ -94,11 +94,14 @@ impl ArmAngles {
         theta1_pref: f64,
     ) -> Result<Self, IkError> {
         let sh = f64::from(shoulder);
+        if !q.iter().all(|x| x.is_finite()) {
+            return Err(IkError::Degenerate("non-finite target"));
+        }
         let nq2 = q.norm_squared();
         if nq2.sqrt() < 1e-12 * (a2 + d4) {
             return Err(IkError::Degenerate("target at the shoulder: θ2 undefined"));
         }
-        let rho = (q.x * q.x + q.y * q.y).sqrt();
+        let rho = q.x.hypot(q.y);
         let (th1, s1, c1) = if rho < 1e-12 * (a2 + d4) {
             let (s, c) = theta1_pref.sin_cos();
             (theta1_pref, s, c)
@@ -333,14 +336,22 @@ fn wrist(s1: f64, c1: f64, s23: f64, c23: f64, t: &Target, theta4_pref: f64) -> 
     let m23 = -s1 * a.x + c1 * a.y;
     let m33 = c1 * s23 * a.x + s1 * s23 * a.y + c23 * a.z;
     // |s5| from m13 = c4 s5, m23 = s4 s5: exact near s5 = 0, where √(1 − m33²) loses half the digits.
-    let hyp = (m13 * m13 + m23 * m23).sqrt();
+    let hyp = m13.hypot(m23);
+    let m11 = c1 * c23 * n.x + s1 * c23 * n.y - s23 * n.z;
+    let m21 = -s1 * n.x + c1 * n.y;
     if hyp > SINGULAR_EPS {
-        let m31 = c1 * s23 * n.x + s1 * s23 * n.y + c23 * n.z;
-        let m32 = c1 * s23 * o.x + s1 * s23 * o.y + c23 * o.z;
-        [m23.atan2(m13), hyp.atan2(m33), m32.atan2(-m31)]
+        // θ6 from the second row of R(z,θ4)ᵀ M = R(y,θ5) R(z,θ6), (s6, c6, 0): exact near
+        // s5 = 0, where the book's atan2(m32, −m31) divides two round-off-sized numbers.
+        let th4 = m23.atan2(m13);
+        let (s4, c4) = th4.sin_cos();
+        let m12 = c1 * c23 * o.x + s1 * c23 * o.y - s23 * o.z;
+        let m22 = -s1 * o.x + c1 * o.y;
+        [
+            th4,
+            hyp.atan2(m33),
+            (c4 * m21 - s4 * m11).atan2(c4 * m22 - s4 * m12),
+        ]
     } else {
-        let m11 = c1 * c23 * n.x + s1 * c23 * n.y - s23 * n.z;
-        let m21 = -s1 * n.x + c1 * n.y;
         if m33 > 0.0 {
             // θ4 + θ6 = atan2(m21, m11).
             [theta4_pref, 0.0, m21.atan2(m11) - theta4_pref]
@@ -678,6 +689,30 @@ pub(crate) mod tests {
                 )
                 .unwrap();
             assert!(pose_close(&r.fk(&s), &t, 1e-9), "θ5 = {th5}: {s:?}");
+        }
+    }
+
+    /// Issue 6 sibling: near the wrist singularity (|θ5| from 1e-12 to 1e-3) θ6 came from
+    /// the ratio of two round-off-sized entries; every pose must still be reproduced.
+    #[test]
+    fn pt_near_singular_wrist_is_reproduced() {
+        let r = robot();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(65);
+        for i in 0..2000 {
+            let mut q: [f64; 6] = std::array::from_fn(|_| rng.random_range(-2.0..2.0));
+            let tiny = 10f64.powf(rng.random_range(-12.0..-3.0));
+            q[4] = if i % 2 == 0 { tiny } else { -tiny };
+            let t = r.fk(&q);
+            let sols = r.ik_all(&t, Prefs6::default());
+            assert!(!sols.is_empty(), "{q:?}");
+            for (_, s) in sols {
+                let f = r.fk(&s);
+                assert!(
+                    (f.translation.vector - t.translation.vector).norm() < 1e-8
+                        && f.rotation.angle_to(&t.rotation) < 1e-9,
+                    "{q:?} -> {s:?}"
+                );
+            }
         }
     }
 }

@@ -210,7 +210,11 @@ impl Lbr7 {
         let (d1, d3, d5) = (self.d1, self.d3, self.d5);
         let sh = f64::from(shoulder);
         let q = &tgt.wrist;
-        let rho = (q.x * q.x + q.y * q.y).sqrt();
+        if !q.iter().all(|x| x.is_finite()) || !delta.is_finite() {
+            return Err(IkError::Degenerate("non-finite target or redundancy parameter"));
+        }
+        // hypot: (q_x² + q_y²) overflows for a target 1e155 away and gave θ1 from 0/∞.
+        let rho = q.x.hypot(q.y);
         // θ1 = atan2(sh q_y, sh q_x) + Δ, with its sine and cosine by the addition formula.
         let on_axis = rho < 1e-12 * (d1 + d3 + d5);
         let (sa, ca) = if on_axis {
@@ -294,12 +298,16 @@ impl Lbr7 {
         let a_plus = |s: f64, c: f64| Matrix3::new(c, 0.0, s, s, 0.0, -c, 0.0, 1.0, 0.0);
         let r04 = a_minus(s1, c1) * a_plus(s2, c2) * a_minus(s3, c3) * a_plus(s4, c4);
         let m = r04.transpose() * tgt.rotation;
-        let hyp = (m[(0, 2)] * m[(0, 2)] + m[(1, 2)] * m[(1, 2)]).sqrt();
+        let hyp = m[(0, 2)].hypot(m[(1, 2)]);
         let (th5, th6, th7) = if hyp > SINGULAR_EPS {
+            // θ7 from the second row of R(z,θ5)ᵀ M = R(y,θ6) R(z,θ7), (s7, c7, 0): exact near
+            // s6 = 0, where atan2(m32, −m31) divides two round-off-sized numbers.
+            let th5 = m[(1, 2)].atan2(m[(0, 2)]);
+            let (s5, c5) = th5.sin_cos();
             (
-                m[(1, 2)].atan2(m[(0, 2)]),
+                th5,
                 hyp.atan2(m[(2, 2)]),
-                m[(2, 1)].atan2(-m[(2, 0)]),
+                (c5 * m[(1, 0)] - s5 * m[(0, 0)]).atan2(c5 * m[(1, 1)] - s5 * m[(0, 1)]),
             )
         } else if m[(2, 2)] > 0.0 {
             // K-A02: θ5 + θ7 = atan2(m21, m11), not θ5 = θ7 = 0.
@@ -834,5 +842,26 @@ mod tests {
         let d = r.delta_of(&q7()).0;
         assert!(ints.iter().any(|(a, b)| d >= *a && d <= *b));
         let _ = wrap_angle(0.0);
+    }
+
+    /// Issue 6 sibling: near the wrist singularity (|θ6| from 1e-12 to 1e-3) θ7 came from
+    /// the ratio of two round-off-sized entries; every pose must still be reproduced.
+    #[test]
+    fn pt_near_singular_wrist_is_reproduced() {
+        let r = robot();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(66);
+        for i in 0..2000 {
+            let mut q: [f64; 7] = std::array::from_fn(|_| rng.random_range(-2.0..2.0));
+            let tiny = 10f64.powf(rng.random_range(-12.0..-3.0));
+            q[5] = if i % 2 == 0 { tiny } else { -tiny };
+            q[3] = rng.random_range(0.3..2.5);
+            let t = r.fk(&q);
+            let (delta, _) = r.delta_of(&q);
+            let sols = r.ik_all(&t, delta, Prefs7::default());
+            assert!(!sols.is_empty(), "{q:?}");
+            for (_, s) in sols {
+                assert!(close(&r.fk(&s), &t, 1e-8), "{q:?} -> {s:?}");
+            }
+        }
     }
 }

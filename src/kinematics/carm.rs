@@ -126,6 +126,11 @@ impl CArm {
         theta4_pref: f64,
     ) -> (CArmJoints, f64) {
         let (t4, t5, _) = self.orientation(theta2, u, branch, theta4_pref);
+        self.complete(p, theta2, t4, t5)
+    }
+
+    /// d1 and d3 for given θ2, θ4, θ5 (eq. 3.134–3.141, signed d3), and the residual O3·w.
+    fn complete(&self, p: &Vector3<f64>, theta2: f64, t4: f64, t5: f64) -> (CArmJoints, f64) {
         let (s2, c2) = theta2.sin_cos();
         let (s4, c4) = t4.sin_cos();
         let (s5, c5) = t5.sin_cos();
@@ -139,10 +144,21 @@ impl CArm {
         ([d1, theta2, d3, t4, t5], o3.dot(&w))
     }
 
-    /// Inverse kinematics: joints placing the beam centre O5 at `p` with axis `u` (unit),
-    /// θ2 searched in `theta2_range` (rad; typically ±10°, the wig-wag range) as a root of
-    /// f(θ2) = O3·w: scan at 0.5°, refine by bisection (spec §4.7). Returns every root of
-    /// both orientation branches, nearest to `theta2_near` first.
+    /// Inverse kinematics: every joint solution placing the beam centre O5 at `p` with axis
+    /// along `u`, θ2 in `theta2_range` (rad; the wig-wag limits, or up to the full circle),
+    /// both orientation branches, nearest to `theta2_near` first (spec §4.7, K-A26, K-A37).
+    ///
+    /// θ2 is a root of `f(θ2) = O3·w`. With s4 = (u·w)/c5 this is
+    /// `f = p·w + (u·w)(a5 (u·v) − a4)/c5`, and where the beam is almost parallel to the
+    /// horizontal arm (|θ5| near 90°) c5 is small and f swings from one sign to the other
+    /// within 1e-4 rad or less: a grid steps over such pairs of roots. So the search runs on
+    /// `F = (c5 f)² = (p·w)²(u_z² + (u·w)²) − (u·w)²(a5 (u·v) − a4)²`, whose zeros are those
+    /// of both branches: a trigonometric polynomial of degree 4 with exact derivative bounds.
+    /// Intervals are discarded only where a second-order bound proves F ≠ 0 (so no root is
+    /// lost), the rest are refined to 1e-10 rad and each root polished by bisection on F or F′.
+    /// Every candidate is kept only if the forward kinematics reproduce the beam (1e-8
+    /// relative). The problem is solved in units of the target's scale, so huge or tiny
+    /// lengths neither overflow nor lose precision.
     pub fn ik(
         &self,
         p: &Vector3<f64>,
@@ -150,74 +166,155 @@ impl CArm {
         theta2_range: (f64, f64),
         theta2_near: f64,
     ) -> Result<Vec<CArmJoints>, IkError> {
-        let n = u.norm();
-        if !(n > 0.0) {
+        let finite = p.iter().chain(u.iter()).all(|x| x.is_finite())
+            && self.a4.is_finite()
+            && self.a5.is_finite()
+            && theta2_range.0.is_finite()
+            && theta2_range.1.is_finite();
+        if !finite {
+            return Err(IkError::Degenerate("non-finite target, direction or range"));
+        }
+        let Some(u) = crate::math::unit_direction(u) else {
             return Err(IkError::Degenerate("zero beam direction"));
+        };
+        let (lo, hi) = theta2_range;
+        if !(lo <= hi) {
+            return Err(IkError::NoRoot("empty θ2 range"));
         }
-        let u = u / n;
-        if self.a4 == 0.0 && self.a5 == 0.0 {
-            // Isocentric closed form [X].
-            let t2 = (-p.x).atan2(p.y);
-            if t2 < theta2_range.0 || t2 > theta2_range.1 {
-                return Err(IkError::NoRoot("θ2 outside its range"));
-            }
-            let mut out = Vec::new();
-            for branch in [1, -1] {
-                let (j, _) = self.given_theta2(p, &u, t2, branch, 0.0);
-                out.push(j);
-            }
-            return Ok(out);
+        // Lengths in units of L: the equations are homogeneous in (p, a4, a5).
+        let len = p.amax().max(self.a4.abs()).max(self.a5.abs());
+        if len == 0.0 {
+            return Err(IkError::Degenerate("beam centre on the column axis of an isocentric C-arm"));
         }
-        let step = 0.5f64.to_radians();
-        let mut roots = Vec::new();
-        for branch in [1i8, -1] {
-            let f = |t: f64| self.given_theta2(p, &u, t, branch, 0.0).1;
-            let mut a = theta2_range.0;
-            let mut fa = f(a);
-            while a < theta2_range.1 {
-                let b = (a + step).min(theta2_range.1);
-                let fb = f(b);
-                if fa == 0.0 {
-                    roots.push((a, branch));
-                } else if fa * fb < 0.0 {
-                    let (mut lo, mut hi, mut flo) = (a, b, fa);
-                    for _ in 0..200 {
-                        let mid = 0.5 * (lo + hi);
-                        let fm = f(mid);
-                        if fm == 0.0 || (hi - lo) < 1e-15 {
-                            lo = mid;
-                            hi = mid;
-                            break;
-                        }
-                        if (fm < 0.0) == (flo < 0.0) {
-                            lo = mid;
-                            flo = fm;
-                        } else {
-                            hi = mid;
-                        }
-                    }
-                    roots.push((0.5 * (lo + hi), branch));
+        let scaled = CArm {
+            a4: self.a4 / len,
+            a5: self.a5 / len,
+        };
+        let ps = p / len;
+        let poly = scaled.theta2_polynomial(&ps, &u);
+        let roots = if poly.scale() <= 1e-13 {
+            // F ≡ 0: every θ2 works (target on the column axis, beam along it).
+            vec![theta2_near.clamp(lo, hi)]
+        } else {
+            let mut r = poly.roots_in(lo, hi).ok_or(IkError::NoRoot("θ2 search did not converge"))?;
+            // The exact lateral view (u ∥ v at θ2 = atan2(−u_x, u_y)) is a double root of F.
+            for t in [(-u.x).atan2(u.y), u.x.atan2(-u.y)] {
+                if u.z.abs() < 1e-12 && (lo..=hi).contains(&t) {
+                    r.push(t);
                 }
-                a = b;
-                fa = fb;
             }
-            if fa == 0.0 {
-                roots.push((theta2_range.1, branch));
+            r
+        };
+        let mut sols: Vec<(CArmJoints, f64)> = Vec::new();
+        for t2 in roots {
+            for j in scaled.candidates(&ps, &u, t2) {
+                let beam = scaled.beam(&j);
+                let err = (beam.center - ps).norm().max(beam.axis.angle(&u));
+                if err > 1e-8 {
+                    continue;
+                }
+                let same = |a: &CArmJoints| {
+                    a.iter().zip(&j).enumerate().all(|(k, (x, y))| {
+                        let d = if k == 0 || k == 2 { x - y } else { crate::math::wrap_angle(x - y) };
+                        d.abs() < 1e-7
+                    })
+                };
+                match sols.iter_mut().find(|(a, _)| same(a)) {
+                    Some(s) if s.1 > err => *s = (j, err),
+                    Some(_) => {}
+                    None => sols.push((j, err)),
+                }
             }
         }
-        if roots.is_empty() {
+        if sols.is_empty() {
             return Err(IkError::NoRoot("no θ2 in range places the beam centre"));
         }
-        roots.sort_by(|x, y| {
-            (x.0 - theta2_near)
+        sols.sort_by(|(x, _), (y, _)| {
+            (x[1] - theta2_near)
                 .abs()
-                .total_cmp(&(y.0 - theta2_near).abs())
-                .then(y.1.cmp(&x.1))
+                .total_cmp(&(y[1] - theta2_near).abs())
+                .then(y[4].cos().total_cmp(&x[4].cos()))
         });
-        Ok(roots
+        Ok(sols
             .into_iter()
-            .map(|(t, b)| self.given_theta2(p, &u, t, b, 0.0).0)
+            .map(|(mut j, _)| {
+                j[0] *= len;
+                j[2] *= len;
+                j
+            })
             .collect())
+    }
+
+    /// `F(θ2) = (p·w)²(u_z² + (u·w)²) − (u·w)²(a5 (u·v) − a4)²` as a trigonometric polynomial
+    /// (coefficients from 16 samples, exact for degree 4 up to round-off). `u` is unit.
+    fn theta2_polynomial(&self, p: &Vector3<f64>, u: &Vector3<f64>) -> TrigPoly4 {
+        const N: usize = 16;
+        let f = |t: f64| {
+            let (s2, c2) = t.sin_cos();
+            let pw = p.x * c2 + p.y * s2;
+            let uw = u.x * c2 + u.y * s2;
+            let uv = -u.x * s2 + u.y * c2;
+            let k = self.a5 * uv - self.a4;
+            pw * pw * (u.z * u.z + uw * uw) - uw * uw * k * k
+        };
+        let samples: Vec<(f64, f64)> = (0..N)
+            .map(|i| {
+                let t = std::f64::consts::TAU * i as f64 / N as f64;
+                (t, f(t))
+            })
+            .collect();
+        let mut a = [0.0; 5];
+        let mut b = [0.0; 5];
+        for (k, (ak, bk)) in a.iter_mut().zip(b.iter_mut()).enumerate() {
+            for &(t, v) in &samples {
+                let (s, c) = (k as f64 * t).sin_cos();
+                *ak += v * c;
+                *bk += v * s;
+            }
+            let norm = if k == 0 { N as f64 } else { N as f64 / 2.0 };
+            *ak /= norm;
+            *bk /= norm;
+        }
+        TrigPoly4 { a, b }
+    }
+
+    /// The joint solutions at a root θ2 of F: both orientation branches where θ4 follows from
+    /// u, and where u ∥ v (θ5 = ±90°, θ4 free in the orientation) the θ4 values that satisfy
+    /// the position constraint `p·w + s4 (a5 s5 − a4) = 0`. Candidates are checked by the caller.
+    fn candidates(&self, p: &Vector3<f64>, u: &Vector3<f64>, theta2: f64) -> Vec<CArmJoints> {
+        let (s2, c2) = theta2.sin_cos();
+        let w = Vector3::new(c2, s2, 0.0);
+        let v = Vector3::new(-s2, c2, 0.0);
+        let (uw, uv) = (u.dot(&w), u.dot(&v));
+        let perp = u.z.hypot(uw);
+        let mut out = Vec::with_capacity(4);
+        if perp > 1e-9 {
+            for branch in [1i8, -1] {
+                out.push(self.given_theta2(p, u, theta2, branch, 0.0).0);
+            }
+        }
+        if perp < 1e-6 {
+            let t5 = uv.atan2(perp);
+            let k = self.a4 - self.a5 * t5.sin();
+            let s4 = p.dot(&w) / k;
+            if k != 0.0 && s4.abs() <= 1.0 + 1e-12 {
+                let t4 = s4.clamp(-1.0, 1.0).asin();
+                for t4 in [t4, crate::math::wrap_angle(std::f64::consts::PI - t4)] {
+                    for (t4, t5) in [
+                        (t4, t5),
+                        (
+                            crate::math::wrap_angle(t4 + std::f64::consts::PI),
+                            crate::math::wrap_angle(std::f64::consts::PI - t5),
+                        ),
+                    ] {
+                        out.push(self.complete(p, theta2, t4, t5).0);
+                    }
+                }
+            } else if k == 0.0 {
+                out.push(self.complete(p, theta2, 0.0, t5).0);
+            }
+        }
+        out
     }
 
     /// Four-axis line targeting (Example 3.1, eq. 3.142): with θ2 fixed, (d1, d3, θ4, θ5) and
@@ -269,6 +366,109 @@ impl CArm {
     /// `sin α (a4 − a5 sin t)`, which d1 and d3 cannot remove when θ2 = 0 (spec K-A24).
     pub fn isocenter_drift(&self, t: f64, alpha: f64) -> f64 {
         alpha.sin() * (self.a4 - self.a5 * t.sin())
+    }
+}
+
+/// `F(θ) = a0 + Σ_{k=1..4} (a_k cos kθ + b_k sin kθ)`, the C-arm's θ2 equation.
+#[derive(Clone, Copy, Debug)]
+struct TrigPoly4 {
+    a: [f64; 5],
+    b: [f64; 5],
+}
+
+impl TrigPoly4 {
+    /// F, F′ at θ.
+    fn eval(&self, t: f64) -> (f64, f64) {
+        let (s1, c1) = t.sin_cos();
+        let (mut s, mut c) = (0.0, 1.0);
+        let (mut f, mut d) = (self.a[0], 0.0);
+        for k in 1..5 {
+            // sin/cos of kθ by the angle-sum recurrence.
+            (s, c) = (s * c1 + c * s1, c * c1 - s * s1);
+            let kf = k as f64;
+            f += self.a[k] * c + self.b[k] * s;
+            d += kf * (self.b[k] * c - self.a[k] * s);
+        }
+        (f, d)
+    }
+
+    /// Σ |a_k| + |b_k|: the size of F, for round-off thresholds.
+    fn scale(&self) -> f64 {
+        self.a.iter().chain(&self.b).map(|x| x.abs()).sum()
+    }
+
+    /// Every root in [lo, hi] (None if the search exceeds its budget, which a non-zero
+    /// polynomial of degree 4 does not).
+    fn roots_in(&self, lo: f64, hi: f64) -> Option<Vec<f64>> {
+        let m2: f64 = (1..5)
+            .map(|k| (k * k) as f64 * self.a[k].hypot(self.b[k]))
+            .sum();
+        let tol = 64.0 * f64::EPSILON * self.scale();
+        let mut stack = vec![(lo, hi)];
+        let mut leaves: Vec<(f64, f64)> = Vec::new();
+        let mut budget = 1_000_000usize;
+        while let Some((a, b)) = stack.pop() {
+            budget = budget.checked_sub(1)?;
+            let w = b - a;
+            let m = 0.5 * (a + b);
+            let (f, d) = self.eval(m);
+            // Taylor at m: |F(x)| ≥ |F(m)| − |F′(m)| w/2 − max|F″| w²/8 on the interval.
+            if f.abs() > d.abs() * 0.5 * w + m2 * w * w / 8.0 + tol {
+                continue;
+            }
+            if w <= 1e-10 {
+                leaves.push((a, b));
+            } else {
+                stack.push((m, b));
+                stack.push((a, m));
+            }
+        }
+        leaves.sort_by(|x, y| x.0.total_cmp(&y.0));
+        let mut clusters: Vec<(f64, f64)> = Vec::new();
+        for (a, b) in leaves {
+            match clusters.last_mut() {
+                Some(last) if a <= last.1 + 1e-12 => last.1 = last.1.max(b),
+                _ => clusters.push((a, b)),
+            }
+        }
+        Some(
+            clusters
+                .into_iter()
+                .map(|(a, b)| self.polish(a, b))
+                .collect(),
+        )
+    }
+
+    /// The root in a small interval: bisection on F where it changes sign, else on F′ (a
+    /// double root or two roots closer than the interval), else the end with the smaller |F|.
+    fn polish(&self, a: f64, b: f64) -> f64 {
+        let bisect = |g: &dyn Fn(f64) -> f64| {
+            let (mut lo, mut hi) = (a, b);
+            let glo = g(lo);
+            for _ in 0..80 {
+                let mid = 0.5 * (lo + hi);
+                if mid <= lo || mid >= hi {
+                    break;
+                }
+                if (g(mid) < 0.0) == (glo < 0.0) {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            0.5 * (lo + hi)
+        };
+        let f = |t: f64| self.eval(t).0;
+        let d = |t: f64| self.eval(t).1;
+        if f(a) * f(b) < 0.0 {
+            bisect(&f)
+        } else if d(a) * d(b) < 0.0 {
+            bisect(&d)
+        } else if f(a).abs() <= f(b).abs() {
+            a
+        } else {
+            b
+        }
     }
 }
 
@@ -538,5 +738,137 @@ mod tests {
         for (x, y) in s.iter().zip(q) {
             assert_relative_eq!(*x, y, epsilon = 1e-9);
         }
+    }
+
+    /// assets/robots/carm.urdf: a4, a5 and the joint limits.
+    const SHIPPED: CArm = CArm { a4: 0.15, a5: 0.1 };
+    const SHIPPED_LIMITS: [(f64, f64); 5] = [
+        (0.55, 1.25),
+        (-0.174532925, 0.174532925),
+        (0.4, 1.0),
+        (-std::f64::consts::PI, std::f64::consts::PI),
+        (-1.745329252, 1.745329252),
+    ];
+
+    fn in_limits(q: &CArmJoints) -> bool {
+        q.iter()
+            .zip(SHIPPED_LIMITS)
+            .all(|(x, (lo, hi))| *x >= lo - 1e-9 && *x <= hi + 1e-9)
+    }
+
+    fn reproduces(c: &CArm, q: &CArmJoints, p: &Vector3<f64>, u: &Vector3<f64>) -> bool {
+        let b = c.beam(q);
+        (b.center - p).norm() < 1e-8 && b.axis.angle(u) < 1e-8
+    }
+
+    /// Issue 6: two roots of O3·w 1e-4 rad apart (θ5 = −90.03°) were stepped over by the
+    /// 0.5° scan, and the target was called unreachable.
+    #[test]
+    fn carm_ik_finds_close_theta2_roots_near_theta5_90() {
+        let cases = [
+            (
+                Vector3::new(0.3560029529343408, 0.5981444624461421, 0.9632999690571632),
+                Vector3::new(-0.17335778343029457, -0.9848589097842169, 8.211442562605923e-05),
+            ),
+            (
+                Vector3::new(0.24125796737807306, 0.7246576800077501, 0.576053520205865),
+                Vector3::new(-0.0940281907882527, -0.9949584852401125, 0.03487566466447152),
+            ),
+        ];
+        for (p, u) in cases {
+            let u = u.normalize();
+            let sols = SHIPPED.ik(&p, &u, SHIPPED_LIMITS[1], 0.0).unwrap();
+            let inside: Vec<_> = sols.iter().filter(|q| in_limits(q)).collect();
+            assert!(inside.len() >= 2, "{sols:?}");
+            for q in &sols {
+                assert!(reproduces(&SHIPPED, q, &p, &u), "{q:?}");
+            }
+        }
+    }
+
+    /// Completeness: over 1200 random in-limit configurations (a third with |θ5| within 1° of
+    /// 90°) the solutions contain the configuration, every solution reproduces the beam, and
+    /// every sign change of c5·f on a dense reference scan (8.7e-6 rad, both branches, by
+    /// the given-θ2 construction rather than the polynomial) has a solution there.
+    #[test]
+    fn pt_carm_ik_is_complete_against_a_dense_scan() {
+        let c = SHIPPED;
+        let range = SHIPPED_LIMITS[1];
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(61);
+        let n_grid = 40_000;
+        let grid: Vec<f64> = (0..=n_grid)
+            .map(|k| range.0 + (range.1 - range.0) * k as f64 / n_grid as f64)
+            .collect();
+        let mut near_90 = 0;
+        for i in 0..1200 {
+            let mut q: CArmJoints = [0.0; 5];
+            for (x, (lo, hi)) in q.iter_mut().zip(SHIPPED_LIMITS) {
+                *x = rng.random_range(lo..hi);
+            }
+            if i % 3 == 0 {
+                let off: f64 = rng.random_range(-1.0f64..1.0).to_radians();
+                let sign = if rng.random_range(0.0..1.0) < 0.5 { 1.0 } else { -1.0 };
+                q[4] = sign * (std::f64::consts::FRAC_PI_2 + off);
+                near_90 += 1;
+            }
+            let b = c.beam(&q);
+            let sols = c.ik(&b.center, &b.axis, range, q[1]).unwrap();
+            for s in &sols {
+                assert!(reproduces(&c, s, &b.center, &b.axis), "{s:?} for {q:?}");
+            }
+            let same = |s: &CArmJoints| {
+                s.iter().zip(&q).enumerate().all(|(k, (x, y))| {
+                    let d = if k == 0 || k == 2 { x - y } else { crate::math::wrap_angle(x - y) };
+                    d.abs() < 1e-6
+                })
+            };
+            assert!(sols.iter().any(same), "{q:?} not among {sols:?}");
+            for branch in [1i8, -1] {
+                let g = |t: f64| {
+                    let (j, f) = c.given_theta2(&b.center, &b.axis, t, branch, 0.0);
+                    j[4].cos() * f
+                };
+                let mut prev = g(grid[0]);
+                for k in 1..grid.len() {
+                    let cur = g(grid[k]);
+                    if prev * cur < 0.0 {
+                        let (t0, t1) = (grid[k - 1] - 1e-9, grid[k] + 1e-9);
+                        assert!(
+                            sols.iter().any(|s| s[1] >= t0
+                                && s[1] <= t1
+                                && (s[4].cos() * branch as f64 >= -1e-9)),
+                            "root of branch {branch} in [{t0}, {t1}] missing for {q:?}: {sols:?}"
+                        );
+                    }
+                    prev = cur;
+                }
+            }
+        }
+        assert!(near_90 >= 400);
+    }
+
+    #[test]
+    fn carm_ik_lateral_view_and_bad_inputs() {
+        let c = SHIPPED;
+        // Exactly lateral (u ∥ v at θ2 = 0): θ4 follows from the position constraint.
+        let q = [0.9, 0.0, 0.7, 0.3, std::f64::consts::FRAC_PI_2];
+        let b = c.beam(&q);
+        let sols = c.ik(&b.center, &Vector3::y(), SHIPPED_LIMITS[1], 0.0).unwrap();
+        assert!(sols.iter().all(|s| reproduces(&c, s, &b.center, &Vector3::y())));
+        assert!(sols.iter().any(|s| (s[0] - 0.9).abs() < 1e-9 && (s[2] - 0.7).abs() < 1e-9));
+        // Scale-free: the same target in micrometres or at 1e150 m solves without overflow.
+        for k in [1e-6, 1e150] {
+            let big = CArm { a4: c.a4 * k, a5: c.a5 * k };
+            let qk = [q[0] * k, 0.05, q[2] * k, 0.3, 0.4];
+            let bk = big.beam(&qk);
+            let s = big.ik(&bk.center, &bk.axis, SHIPPED_LIMITS[1], 0.0).unwrap();
+            assert!(s.iter().any(|s| ((s[0] - qk[0]) / k).abs() < 1e-9));
+        }
+        let nan = Vector3::new(f64::NAN, 0.0, 1.0);
+        assert!(c.ik(&nan, &Vector3::z(), SHIPPED_LIMITS[1], 0.0).is_err());
+        assert!(c.ik(&b.center, &nan, SHIPPED_LIMITS[1], 0.0).is_err());
+        assert!(c.ik(&b.center, &Vector3::zeros(), SHIPPED_LIMITS[1], 0.0).is_err());
+        let far = Vector3::new(1e155, 0.1, 0.6);
+        assert!(c.ik(&far, &Vector3::z(), SHIPPED_LIMITS[1], 0.0).is_err());
     }
 }

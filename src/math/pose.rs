@@ -40,6 +40,16 @@ pub fn wrap_angle(a: f64) -> f64 {
     w
 }
 
+/// `v / ‖v‖`, computed after scaling by the largest component so that neither huge
+/// (1e200) nor tiny (1e-200) vectors overflow or underflow; None for a zero or non-finite v.
+pub fn unit_direction(v: &Vector3<f64>) -> Option<Vector3<f64>> {
+    let m = v.amax();
+    if !(m > 0.0 && m.is_finite()) || v.iter().any(|x| !x.is_finite()) {
+        return None;
+    }
+    Some((v / m).normalize())
+}
+
 /// 64-bit FNV-1a hash: a stable hash for seeds, digests and scene hashes (std's
 /// `DefaultHasher` promises no stability across releases; style.md §6 "Determinism").
 pub fn fnv1a64(bytes: &[u8]) -> u64 {

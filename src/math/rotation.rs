@@ -50,35 +50,39 @@ impl Ypr {
         rot_z(self.gamma_z) * rot_y(self.beta_y) * rot_x(self.alpha_x)
     }
 
-    /// Extracts the angles from R (B.5–B.11). `beta_branch = +1` gives β ∈ [−π/2, π/2] (the
-    /// default), −1 the alternative. At gimbal lock (|cβ| < 1e-12) α is set to `alpha_pref`
-    /// and γ solved from the determined sum/difference.
+    /// Extracts the angles from R (B.5–B.11 in a robust form [X]). `beta_branch = +1` gives
+    /// β ∈ [−π/2, π/2] (the default), −1 the alternative.
+    ///
+    /// The book's route (β from n_z, then α and γ from ratios over cβ) breaks down near
+    /// β = ±90°: cβ = √(1 − n_z²) is 1e-8 from round-off alone and the ratios are noise. Here
+    /// cβ = ±‖(n_x, n_y)‖, γ = atan2(n_y, n_x) and α comes from `R(z,γ)ᵀ R = R(y,β) R(x,α)`,
+    /// whose second row is (0, cα, −sα): every angle is exact to round-off and the angles
+    /// reproduce R at and near gimbal lock. At gimbal lock (‖(n_x, n_y)‖ < 1e-12) α is set to
+    /// `alpha_pref` and γ solved from the determined sum/difference.
     pub fn from_matrix(r: &Matrix3<f64>, beta_branch: f64, alpha_pref: f64) -> (Self, Extraction) {
-        let nz = r[(2, 0)];
-        let cb = beta_branch.signum() * (1.0 - nz * nz).max(0.0).sqrt();
+        let k = if beta_branch < 0.0 { -1.0 } else { 1.0 };
+        let (nx, ny, nz) = (r[(0, 0)], r[(1, 0)], r[(2, 0)]);
+        let cb = k * nx.hypot(ny);
         let beta = (-nz).atan2(cb);
         if cb.abs() < 1e-12 {
-            // β = ±π/2: only α ∓ γ is fixed (B.10–B.11).
-            let (ox, oy) = (r[(0, 1)], r[(1, 1)]);
+            // β = ±π/2: only α ∓ γ is fixed (B.10–B.11). With α given, R R(x,α)ᵀ = R(z,γ) R(y,β),
+            // whose second column is (−sγ, cγ, 0).
             let alpha = alpha_pref;
-            let gamma = if nz < 0.0 {
-                // β = +π/2: α − γ = atan2(o_x, o_y).
-                alpha - ox.atan2(oy)
-            } else {
-                // β = −π/2: α + γ = atan2(−o_x, o_y).
-                (-ox).atan2(oy) - alpha
-            };
+            let (sa, ca) = alpha.sin_cos();
+            let m01 = r[(0, 1)] * ca - r[(0, 2)] * sa;
+            let m11 = r[(1, 1)] * ca - r[(1, 2)] * sa;
             return (
                 Self {
                     alpha_x: wrap(alpha),
                     beta_y: beta,
-                    gamma_z: wrap(gamma),
+                    gamma_z: (-m01).atan2(m11),
                 },
                 Extraction::Degenerate,
             );
         }
-        let gamma = (r[(1, 0)] / cb).atan2(r[(0, 0)] / cb);
-        let alpha = (r[(2, 1)] / cb).atan2(r[(2, 2)] / cb);
+        let gamma = (k * ny).atan2(k * nx);
+        let (sg, cg) = gamma.sin_cos();
+        let alpha = (sg * r[(0, 2)] - cg * r[(1, 2)]).atan2(cg * r[(1, 1)] - sg * r[(0, 1)]);
         (
             Self {
                 alpha_x: alpha,
@@ -132,8 +136,11 @@ impl EulerZyz {
                 Extraction::Degenerate,
             );
         }
+        // γ from `R(z,α)ᵀ R = R(y,β) R(z,γ)`, whose second row is (sγ, cγ, 0): exact to
+        // round-off near β = 0 or π, where the ratios of the book's formula are noise.
         let alpha = (k * ay).atan2(k * ax);
-        let gamma = (k * r[(2, 1)]).atan2(-k * r[(2, 0)]);
+        let (sa, ca) = alpha.sin_cos();
+        let gamma = (ca * r[(1, 0)] - sa * r[(0, 0)]).atan2(ca * r[(1, 1)] - sa * r[(0, 1)]);
         (Self { alpha, beta, gamma }, Extraction::Regular)
     }
 }
@@ -656,5 +663,44 @@ mod tests {
         let b = Quat::from_axis_angle(&Vector3::z(), 1.0);
         assert_relative_eq!(a.slerp(&b, 0.5).matrix(), rot_z(0.5), epsilon = 1e-12);
         assert_relative_eq!(a.slerp(&b, 1.0).matrix(), rot_z(1.0), epsilon = 1e-12);
+    }
+
+    /// Issue 6: near β = ±90° the book's extraction returned angles up to 125° off. Every
+    /// extraction (YPR and ZYZ, both branches) must reproduce R at, and up to 1e-3 rad from,
+    /// gimbal lock, including the 1e-8 band where √(1 − n_z²) is only round-off.
+    #[test]
+    fn euler_extraction_reproduces_r_at_and_near_gimbal_lock() {
+        let mut r = rng();
+        for i in 0..4000 {
+            let off = match i % 4 {
+                0 => 0.0,
+                1 => 10f64.powf(r.random_range(-16.0..-3.0)),
+                2 => -(10f64.powf(r.random_range(-16.0..-3.0))),
+                _ => r.random_range(-1e-7..1e-7),
+            };
+            let sign = if i % 8 < 4 { 1.0 } else { -1.0 };
+            let (a, g) = (r.random_range(-PI..PI), r.random_range(-PI..PI));
+            let m = Ypr {
+                alpha_x: a,
+                beta_y: sign * FRAC_PI_2 + off,
+                gamma_z: g,
+            }
+            .matrix();
+            for branch in [1.0, -1.0] {
+                let (e, _) = Ypr::from_matrix(&m, branch, 0.0);
+                assert_relative_eq!(e.matrix(), m, epsilon = 1e-11);
+            }
+            // ZYZ: gimbal lock at β = 0 and π.
+            let z = EulerZyz {
+                alpha: a,
+                beta: if sign > 0.0 { off.abs() } else { PI - off.abs() },
+                gamma: g,
+            }
+            .matrix();
+            for branch in [1.0, -1.0] {
+                let (e, _) = EulerZyz::from_matrix(&z, branch, 0.0);
+                assert_relative_eq!(e.matrix(), z, epsilon = 1e-11);
+            }
+        }
     }
 }

@@ -14,8 +14,11 @@ use crate::model::{
     JointPlan, Model, RobotModel, RobotTask, SettleCheck,
 };
 use crate::rng::rng_for;
+use crate::assets::{Base, Source};
+use crate::bounds::{self, fmt_num, fmt_nums};
 use crate::scene::Problem;
 use crate::scene::keypath::KeyPath;
+use crate::scene::parse::Parsed;
 use crate::scene::schema::*;
 use crate::sim::SimParams;
 use crate::sim::servo::ServoModel;
@@ -36,19 +39,47 @@ impl Checker {
             true
         } else {
             self.problems
-                .push(Problem::at(p, v, "must be a positive number"));
+                .push(Problem::num(p, v, "must be a positive number"));
+            false
+        }
+    }
+
+    /// 0 < v ≤ max.
+    fn positive_max(&mut self, p: KeyPath, v: f64, max: f64, unit: &str) -> bool {
+        if v > 0.0 && v <= max {
+            true
+        } else {
+            self.problems.push(Problem::num(
+                p,
+                v,
+                format!("must be a positive number up to {} {unit}", fmt_num(max)),
+            ));
             false
         }
     }
 
     fn non_negative(&mut self, p: KeyPath, v: f64) -> bool {
-        if v >= 0.0 && v.is_finite() {
+        self.non_negative_max(p, v, f64::MAX, "")
+    }
+
+    /// 0 ≤ v ≤ max.
+    fn non_negative_max(&mut self, p: KeyPath, v: f64, max: f64, unit: &str) -> bool {
+        if v >= 0.0 && v <= max {
             true
         } else {
-            self.problems
-                .push(Problem::at(p, v, "must be zero or positive"));
+            let m = if max < f64::MAX {
+                format!("must be zero or positive, up to {} {unit}", fmt_num(max))
+            } else {
+                "must be zero or positive".to_string()
+            };
+            self.problems.push(Problem::num(p, v, m));
             false
         }
+    }
+
+    /// A time of a plan or motion: 0 ≤ t ≤ MAX_TIME_S.
+    fn time(&mut self, p: KeyPath, v: f64) -> bool {
+        self.non_negative_max(p, v, bounds::MAX_TIME_S, "s")
     }
 
     fn finite(&mut self, p: KeyPath, v: &[f64]) -> bool {
@@ -56,7 +87,25 @@ impl Checker {
             true
         } else {
             self.problems
-                .push(Problem::at(p, format!("{v:?}"), "must be finite numbers"));
+                .push(Problem::at(p, fmt_nums(v), "must be finite numbers"));
+            false
+        }
+    }
+
+    /// Every element finite with |x| ≤ max (positions, lengths, angles).
+    fn within(&mut self, p: KeyPath, v: &[f64], max: f64, unit: &str) -> bool {
+        if bounds::all_within(v, max) {
+            true
+        } else {
+            let shown = if v.len() == 1 { fmt_num(v[0]) } else { fmt_nums(v) };
+            self.problems.push(Problem::at(
+                p,
+                shown,
+                format!(
+                    "must be finite and within ±{} {unit} (the physical range medrob simulates)",
+                    fmt_num(max)
+                ),
+            ));
             false
         }
     }
@@ -84,8 +133,8 @@ impl Checker {
     }
 
     fn pose(&mut self, p: KeyPath, pose: &PoseSpec) -> Isometry3<f64> {
-        self.finite(p.key("xyz_m"), &pose.xyz_m);
-        self.finite(p.key("rpy_deg"), &pose.rpy_deg);
+        self.within(p.key("xyz_m"), &pose.xyz_m, bounds::MAX_LENGTH_M, "m");
+        self.within(p.key("rpy_deg"), &pose.rpy_deg, bounds::MAX_ANGLE_DEG, "deg");
         pose_from_xyz_rpy(pose.xyz_m, pose.rpy_deg.map(f64::to_radians))
     }
 }
@@ -100,7 +149,7 @@ fn check_joint_values(
     if written.len() != desc.dof() {
         c.problems.push(Problem::at(
             p.clone(),
-            format!("{written:?}"),
+            fmt_nums(written),
             format!(
                 "robot `{robot_id}` has {} joints, {} values given",
                 desc.dof(),
@@ -109,7 +158,7 @@ fn check_joint_values(
         ));
         return None;
     }
-    if !c.finite(p.clone(), written) {
+    if !c.within(p.clone(), written, bounds::MAX_ANGLE_DEG, "deg (m for prismatic joints)") {
         return None;
     }
     let q = desc.q_from_scene_units(written);
@@ -126,7 +175,7 @@ fn check_joint_values(
             } else {
                 (lim.lower.to_degrees(), lim.upper.to_degrees(), "deg")
             };
-            c.problems.push(Problem::at(
+            c.problems.push(Problem::num(
                 p.index(i),
                 written[i],
                 format!(
@@ -142,9 +191,9 @@ fn check_joint_values(
 }
 
 pub(super) fn compile(
-    file: &SceneFile,
+    file: &Parsed,
     scene_path: &Path,
-    base_dir: &Path,
+    base: &Base,
     effective: &str,
 ) -> Result<Model, Vec<Problem>> {
     let mut c = Checker {
@@ -153,24 +202,54 @@ pub(super) fn compile(
     let root = KeyPath::root();
     let sp = root.key("scene");
     let s = &file.scene;
+    // Ids of robots and bodies that were rejected, and robots whose task was: expectations
+    // and controller entries that refer to them are not reported again.
+    let mut rejected: Vec<String> = file.rejected_ids.clone();
     if s.name.trim().is_empty() {
         c.problems
             .push(Problem::at(sp.key("name"), "\"\"", "must not be empty"));
     }
-    let hz_ok = c.positive(sp.key("physics_hz"), s.physics_hz);
-    let dur_ok = c.positive(sp.key("duration_s"), s.duration_s);
+    let hz_ok = c.positive_max(sp.key("physics_hz"), s.physics_hz, bounds::MAX_PHYSICS_HZ, "Hz");
+    let dur_ok = c.positive_max(sp.key("duration_s"), s.duration_s, bounds::MAX_TIME_S, "s");
     c.positive(sp.key("record_hz"), s.record_hz);
-    c.finite(sp.key("gravity_z_mps2"), &[s.gravity_z_mps2]);
+    c.within(
+        sp.key("gravity_z_mps2"),
+        &[s.gravity_z_mps2],
+        bounds::MAX_GRAVITY_MPS2,
+        "m/s²",
+    );
     let mut n_ticks = 0;
     if hz_ok && dur_ok {
         let steps = s.duration_s * s.physics_hz;
-        if (steps - steps.round()).abs() > 1e-6 * steps.max(1.0) {
-            c.problems.push(Problem::at(
+        if steps < 0.5 {
+            c.problems.push(Problem::num(
                 sp.key("duration_s"),
                 s.duration_s,
                 format!(
-                    "is not a whole number of physics steps (duration_s × physics_hz = {steps}); use a multiple of {} s",
-                    1.0 / s.physics_hz
+                    "is shorter than one physics step ({} s at physics_hz = {})",
+                    fmt_num(1.0 / s.physics_hz),
+                    fmt_num(s.physics_hz)
+                ),
+            ));
+        } else if steps > bounds::MAX_TICKS as f64 {
+            c.problems.push(Problem::num(
+                sp.key("duration_s"),
+                s.duration_s,
+                format!(
+                    "asks for {} physics steps at physics_hz = {}; a run may take at most {} (hours of computing)",
+                    fmt_num(steps.round()),
+                    fmt_num(s.physics_hz),
+                    fmt_num(bounds::MAX_TICKS as f64)
+                ),
+            ));
+        } else if (steps - steps.round()).abs() > 1e-6 * steps.max(1.0) {
+            c.problems.push(Problem::num(
+                sp.key("duration_s"),
+                s.duration_s,
+                format!(
+                    "is not a whole number of physics steps (duration_s × physics_hz = {}); use a multiple of {} s",
+                    fmt_num(steps),
+                    fmt_num(1.0 / s.physics_hz)
                 ),
             ));
         } else {
@@ -178,10 +257,10 @@ pub(super) fn compile(
         }
     }
     if hz_ok && s.record_hz > s.physics_hz {
-        c.problems.push(Problem::at(
+        c.problems.push(Problem::num(
             sp.key("record_hz"),
             s.record_hz,
-            format!("exceeds physics_hz = {}", s.physics_hz),
+            format!("exceeds physics_hz = {}", fmt_num(s.physics_hz)),
         ));
     }
     let dt = 1.0 / s.physics_hz;
@@ -189,25 +268,31 @@ pub(super) fn compile(
     let mut hash_input = effective.as_bytes().to_vec();
     let mut ids = Vec::new();
     let mut robots = Vec::new();
-    for (i, r) in file.robot.iter().enumerate() {
+    for (i, r) in &file.robot {
+        let i = *i;
         let rp = root.key("robot").index(i);
         c.id(rp.key("id"), &r.id, &mut ids);
-        let urdf_path = base_dir.join(&r.urdf);
-        let desc = if !urdf_path.is_file() {
-            c.problems.push(Problem::at(
-                rp.key("urdf"),
-                format!("\"{}\"", r.urdf),
-                format!(
-                    "file not found: {} (paths are relative to the scene file)",
-                    urdf_path.display()
-                ),
-            ));
-            None
-        } else {
-            match RobotDescription::from_file(&urdf_path) {
+        let desc = match base.resolve_robot(&r.urdf) {
+            Err(m) => {
+                c.problems
+                    .push(Problem::at(rp.key("urdf"), format!("\"{}\"", r.urdf), m));
+                None
+            }
+            Ok(Source::File(p)) if !p.exists() => {
+                c.problems.push(Problem::at(
+                    rp.key("urdf"),
+                    format!("\"{}\"", r.urdf),
+                    format!(
+                        "file not found: {} (paths are relative to the scene file; shipped robots are `shipped:lbr7`, `shipped:elbow6`, `shipped:carm`)",
+                        p.display()
+                    ),
+                ));
+                None
+            }
+            Ok(source) => match RobotDescription::from_source(&source) {
                 Ok(d) => {
-                    if let Ok(bytes) = std::fs::read(&urdf_path) {
-                        hash_input.extend_from_slice(&bytes);
+                    if let Ok(text) = source.read(crate::assets::MAX_URDF_BYTES) {
+                        hash_input.extend_from_slice(text.as_bytes());
                     }
                     Some(Arc::new(d))
                 }
@@ -219,24 +304,38 @@ pub(super) fn compile(
                     ));
                     None
                 }
-            }
+            },
         };
         let world_from_base = c.pose(rp.key("base"), &r.base);
         let flange_from_tool = c.pose(rp.key("tool"), &r.tool);
         let bw_ok = c.positive(rp.key("servo").key("bandwidth_hz"), r.servo.bandwidth_hz);
-        c.non_negative(rp.key("servo").key("latency_ms"), r.servo.latency_ms);
+        let lat_ok = c.non_negative(rp.key("servo").key("latency_ms"), r.servo.latency_ms);
+        if lat_ok && dur_ok && r.servo.latency_ms * 1e-3 >= s.duration_s {
+            // A latency of 1e20 ms saturated to u64::MAX ticks and then acted as none.
+            c.problems.push(Problem::num(
+                rp.key("servo").key("latency_ms"),
+                r.servo.latency_ms,
+                format!(
+                    "is not shorter than the run (duration_s = {}): no command would ever reach the arm",
+                    fmt_num(s.duration_s)
+                ),
+            ));
+        }
         if bw_ok && hz_ok && r.servo.bandwidth_hz * std::f64::consts::TAU * dt >= 1.0 {
-            c.problems.push(Problem::at(
+            c.problems.push(Problem::num(
                 rp.key("servo").key("bandwidth_hz"),
                 r.servo.bandwidth_hz,
                 format!(
                     "is too high for physics_hz = {}: the discrete lag needs bandwidth_hz < physics_hz / 2π = {:.1}",
-                    s.physics_hz,
+                    fmt_num(s.physics_hz),
                     s.physics_hz / std::f64::consts::TAU
                 ),
             ));
         }
-        let Some(desc) = desc else { continue };
+        let Some(desc) = desc else {
+            rejected.push(r.id.clone());
+            continue;
+        };
         let initial_q = match &r.initial_q_deg {
             Some(v) => check_joint_values(&mut c, &rp.key("initial_q_deg"), &desc, v, &r.id),
             None => {
@@ -244,7 +343,10 @@ pub(super) fn compile(
                 check_joint_values(&mut c, &rp.key("initial_q_deg"), &desc, &zero, &r.id)
             }
         };
-        let Some(initial_q) = initial_q else { continue };
+        let Some(initial_q) = initial_q else {
+            rejected.push(r.id.clone());
+            continue;
+        };
         let latency_ticks = if r.servo.latency_ms > 0.0 && hz_ok {
             (r.servo.latency_ms * 1e-3 * s.physics_hz - 1e-9).ceil() as u64
         } else {
@@ -271,20 +373,26 @@ pub(super) fn compile(
     }
 
     let mut bodies = Vec::new();
-    for (i, b) in file.body.iter().enumerate() {
-        let bp = root.key("body").index(i);
+    for (i, b) in &file.body {
+        let bp = root.key("body").index(*i);
         c.id(bp.key("id"), &b.id, &mut ids);
         let world_from_body = c.pose(bp.key("pose"), &b.pose);
-        c.non_negative(bp.key("friction"), b.friction);
+        c.non_negative_max(bp.key("friction"), b.friction, bounds::MAX_FRICTION, "");
         let shape = compile_shape(&mut c, &bp.key("shape"), &b.shape);
         let kind = match b.kind {
             BodyKindSpec::Dynamic => match b.mass_kg {
-                Some(m) if m > 0.0 && m.is_finite() => Some(BodyKind::Dynamic { mass_kg: m }),
+                Some(m) if (bounds::MASS_RANGE_KG.0..=bounds::MASS_RANGE_KG.1).contains(&m) => {
+                    Some(BodyKind::Dynamic { mass_kg: m })
+                }
                 Some(m) => {
-                    c.problems.push(Problem::at(
+                    c.problems.push(Problem::num(
                         bp.key("mass_kg"),
                         m,
-                        "must be a positive number",
+                        format!(
+                            "must be a mass between {} and {} kg",
+                            fmt_num(bounds::MASS_RANGE_KG.0),
+                            fmt_num(bounds::MASS_RANGE_KG.1)
+                        ),
                     ));
                     None
                 }
@@ -297,7 +405,7 @@ pub(super) fn compile(
                 }
             },
             _ if b.mass_kg.is_some() => {
-                c.problems.push(Problem::at(
+                c.problems.push(Problem::num(
                     bp.key("mass_kg"),
                     b.mass_kg.unwrap_or_default(),
                     "only dynamic bodies have a mass (set kind = \"dynamic\" or remove mass_kg)",
@@ -325,6 +433,9 @@ pub(super) fn compile(
             .map(BodyKind::Kinematic),
             (k, _) => k,
         };
+        if shape.is_none() || kind.is_none() {
+            rejected.push(b.id.clone());
+        }
         if let (Some(shape), Some(kind)) = (shape, kind) {
             bodies.push(BodyModel {
                 id: b.id.clone(),
@@ -351,13 +462,27 @@ pub(super) fn compile(
     } else {
         DEFAULT_CONTROL_HZ
     });
-    let rate_ok = c.positive(cp.key("rate_hz"), rate_hz);
+    let mut rate_ok = c.positive(cp.key("rate_hz"), rate_hz);
     if rate_ok && hz_ok && rate_hz > s.physics_hz {
-        c.problems.push(Problem::at(
+        c.problems.push(Problem::num(
             cp.key("rate_hz"),
             rate_hz,
-            format!("exceeds physics_hz = {}", s.physics_hz),
+            format!("exceeds physics_hz = {}", fmt_num(s.physics_hz)),
         ));
+    }
+    if rate_ok && dur_ok && rate_hz * s.duration_s < 1.0 {
+        // The control period is also the servo's interpolation period: longer than the
+        // run, every set-point would be spread over more ticks than there are.
+        c.problems.push(Problem::num(
+            cp.key("rate_hz"),
+            rate_hz,
+            format!(
+                "gives a control period longer than the run (duration_s = {}); use at least {} Hz",
+                fmt_num(s.duration_s),
+                fmt_num(1.0 / s.duration_s)
+            ),
+        ));
+        rate_ok = false;
     }
     let mut tasks: Vec<Option<RobotTask>> = vec![None; robots.len()];
     // Which tables the mode allows besides its own: joint plans for the other robots.
@@ -416,8 +541,17 @@ pub(super) fn compile(
         .collect();
     let mut claimed: Vec<&str> = Vec::new();
     for (tp, robot_id, index) in entries {
-        let Some(scene_index) = file.robot.iter().position(|r| r.id == robot_id) else {
-            let known: Vec<&str> = file.robot.iter().map(|r| r.id.as_str()).collect();
+        let Some(scene_index) = file
+            .robot
+            .iter()
+            .find(|(_, r)| r.id == robot_id)
+            .map(|(i, _)| *i)
+        else {
+            if rejected.iter().any(|r| r == robot_id) {
+                // That robot was rejected already; its task is not checked.
+                continue;
+            }
+            let known: Vec<&str> = file.robot.iter().map(|(_, r)| r.id.as_str()).collect();
             c.problems.push(Problem::at(
                 tp.key("robot"),
                 format!("\"{robot_id}\""),
@@ -442,6 +576,7 @@ pub(super) fn compile(
         }
         claimed.push(robot_id);
         let Some(slot) = robots.iter().position(|(i, _)| *i == scene_index) else {
+            rejected.push(robot_id.to_string());
             continue;
         };
         let robot = &robots[slot].1;
@@ -455,7 +590,13 @@ pub(super) fn compile(
             _ => compile_plan(&mut c, &tp, &ctrl.trajectory[index], robot, s.duration_s)
                 .map(RobotTask::Joint),
         };
+        if task.is_none() {
+            rejected.push(robot_id.to_string());
+        }
         tasks[slot] = task;
+    }
+    if file.controller_rejected {
+        rejected.extend(robots.iter().map(|(_, r)| r.id.clone()));
     }
     let interpolation_ticks = if rate_ok && hz_ok {
         (s.physics_hz / rate_hz).round().max(1.0) as u64
@@ -504,13 +645,21 @@ pub(super) fn compile(
     // Expectations are checked against the metrics this model will produce, so a typo in
     // a metric name fails validation instead of failing the run.
     let names = model.metric_names();
-    for (i, e) in file.expect.iter().enumerate() {
-        let ep = root.key("expect").index(i);
-        if !names.iter().any(|n| n == &e.metric) {
+    for (i, e) in &file.expect {
+        let ep = root.key("expect").index(*i);
+        let of_rejected = e
+            .metric
+            .split_once('.')
+            .is_some_and(|(id, _)| rejected.iter().any(|r| r == id));
+        if !of_rejected && !names.iter().any(|n| n == &e.metric) {
+            let message = match crate::text::closest(&e.metric, names.iter().map(String::as_str)) {
+                Some(near) => format!("unknown metric; did you mean `{near}`?"),
+                None => format!("unknown metric; this scene reports: {}", names.join(", ")),
+            };
             c.problems.push(Problem::at(
                 ep.key("metric"),
                 format!("\"{}\"", e.metric),
-                format!("unknown metric; this scene reports: {}", names.join(", ")),
+                message,
             ));
         }
         match (e.min, e.max) {
@@ -519,10 +668,10 @@ pub(super) fn compile(
                 "an expectation needs min, max or both",
             )),
             (Some(lo), Some(hi)) if lo > hi => {
-                c.problems.push(Problem::at(
+                c.problems.push(Problem::num(
                     ep.key("min"),
                     lo,
-                    format!("is above max = {hi}"),
+                    format!("is above max = {}", fmt_num(hi)),
                 ));
             }
             _ => {}
@@ -565,7 +714,19 @@ fn compile_shape(c: &mut Checker, p: &KeyPath, s: &ShapeSpec) -> Option<Shape> {
                 ));
                 None
             }
-            Some(x) => c.positive(p.key(key), x).then_some(x),
+            Some(x) if bounds::is_size(x) => Some(x),
+            Some(x) => {
+                c.problems.push(Problem::num(
+                    p.key(key),
+                    x,
+                    format!(
+                        "must be between {} and {} m",
+                        fmt_num(bounds::MIN_SIZE_M),
+                        fmt_num(bounds::MAX_LENGTH_M)
+                    ),
+                ));
+                None
+            }
         }
     };
     match s.kind {
@@ -579,15 +740,19 @@ fn compile_shape(c: &mut Checker, p: &KeyPath, s: &ShapeSpec) -> Option<Shape> {
                 ));
                 return None;
             };
-            if size.iter().all(|v| *v > 0.0 && v.is_finite()) {
+            if size.iter().all(|v| bounds::is_size(*v)) {
                 Some(Shape::Box {
                     half_extents_m: size.map(|v| v / 2.0),
                 })
             } else {
                 c.problems.push(Problem::at(
                     p.key("size_m"),
-                    format!("{size:?}"),
-                    "sizes must be positive numbers",
+                    fmt_nums(&size),
+                    format!(
+                        "sizes must be between {} and {} m",
+                        fmt_num(bounds::MIN_SIZE_M),
+                        fmt_num(bounds::MAX_LENGTH_M)
+                    ),
                 ));
                 None
             }
@@ -631,11 +796,11 @@ fn compile_motion(
     body_id: &str,
 ) -> Option<BodyMotion> {
     let before = c.problems.len();
-    c.non_negative(p.key("jitter_start_s"), m.jitter_start_s);
-    c.non_negative(p.key("jitter_m"), m.jitter_m);
-    c.finite(p.key("phase_deg"), &[m.phase_deg]);
+    let delay_ok = c.time(p.key("jitter_start_s"), m.jitter_start_s);
+    c.non_negative_max(p.key("jitter_m"), m.jitter_m, bounds::MAX_LENGTH_M, "m");
+    c.within(p.key("phase_deg"), &[m.phase_deg], bounds::MAX_ANGLE_DEG, "deg");
     let mut rng = rng_for(seed, &format!("bodies/{body_id}/motion"));
-    let delay_s = if m.jitter_start_s > 0.0 && m.jitter_start_s.is_finite() {
+    let delay_s = if delay_ok && m.jitter_start_s > 0.0 {
         rng.random_range(0.0..=m.jitter_start_s)
     } else {
         0.0
@@ -657,13 +822,12 @@ fn compile_motion(
                     None
                 }
                 Some(a) => {
-                    let v = Vector3::from(a);
-                    let u = Unit::try_new(v, 1e-12).filter(|_| v.iter().all(|x| x.is_finite()));
+                    let u = crate::math::unit_direction(&Vector3::from(a)).map(Unit::new_unchecked);
                     if u.is_none() {
                         c.problems.push(Problem::at(
                             p.key("axis"),
-                            format!("{a:?}"),
-                            "must be a non-zero direction",
+                            fmt_nums(&a),
+                            "must be a non-zero direction of finite numbers",
                         ));
                     }
                     u
@@ -677,7 +841,9 @@ fn compile_motion(
                     ));
                     None
                 }
-                Some(a) => c.finite(p.key("amplitude_m"), &[a]).then_some(a),
+                Some(a) => c
+                    .within(p.key("amplitude_m"), &[a], bounds::MAX_LENGTH_M, "m")
+                    .then_some(a),
             };
             let period_s = match m.period_s {
                 None => {
@@ -687,10 +853,12 @@ fn compile_motion(
                     ));
                     None
                 }
-                Some(t) => c.positive(p.key("period_s"), t).then_some(t),
+                Some(t) => c
+                    .positive_max(p.key("period_s"), t, bounds::MAX_TIME_S, "s")
+                    .then_some(t),
             };
             if m.jitter_m != 0.0 {
-                c.problems.push(Problem::at(
+                c.problems.push(Problem::num(
                     p.key("jitter_m"),
                     m.jitter_m,
                     "applies to waypoints only",
@@ -733,27 +901,21 @@ fn compile_motion(
                 ));
             }
             let mut out = Vec::with_capacity(points.len());
-            let jitter = if m.jitter_m > 0.0 && m.jitter_m.is_finite() {
+            let jitter = if m.jitter_m > 0.0 && m.jitter_m <= bounds::MAX_LENGTH_M {
                 m.jitter_m
             } else {
                 0.0
             };
             for (i, pt) in points.iter().enumerate() {
                 let pp = p.key("points").index(i);
-                if !(pt.t_s >= 0.0 && pt.t_s.is_finite()) {
-                    c.problems.push(Problem::at(
-                        pp.key("t_s"),
-                        pt.t_s,
-                        "must be zero or positive",
-                    ));
-                }
-                if i > 0 && !(pt.t_s > points[i - 1].t_s) {
-                    c.problems.push(Problem::at(
+                let t_ok = c.time(pp.key("t_s"), pt.t_s);
+                if t_ok && i > 0 && !(pt.t_s > points[i - 1].t_s) {
+                    c.problems.push(Problem::num(
                         pp.key("t_s"),
                         pt.t_s,
                         format!(
                             "must be after the previous point's t_s = {}",
-                            points[i - 1].t_s
+                            fmt_num(points[i - 1].t_s)
                         ),
                     ));
                 }
@@ -817,20 +979,18 @@ fn compile_plan(
     for (i, w) in t.waypoints.iter().enumerate() {
         let wp = tp.key("waypoints").index(i);
         let q = check_joint_values(c, &wp.key("q_deg"), desc, &w.q_deg, &robot.id);
-        c.non_negative(wp.key("hold_s"), w.hold_s);
-        if !(w.t_s >= 0.0 && w.t_s.is_finite()) {
-            c.problems.push(Problem::at(
-                wp.key("t_s"),
-                w.t_s,
-                "must be zero or positive",
-            ));
+        c.time(wp.key("hold_s"), w.hold_s);
+        if !c.time(wp.key("t_s"), w.t_s) {
             continue;
         }
         if i > 0 && !(w.t_s > prev_end) {
-            c.problems.push(Problem::at(
+            c.problems.push(Problem::num(
                 wp.key("t_s"),
                 w.t_s,
-                format!("must be after the previous waypoint ends (t_s + hold_s = {prev_end})"),
+                format!(
+                    "must be after the previous waypoint ends (t_s + hold_s = {})",
+                    fmt_num(prev_end)
+                ),
             ));
         }
         let Some(q) = q else { continue };
@@ -942,9 +1102,12 @@ fn compile_path(
     let mut prev_end = 0.0;
     for (i, w) in p.waypoints.iter().enumerate() {
         let wp = tp.key("waypoints").index(i);
-        c.non_negative(wp.key("hold_s"), w.hold_s);
-        if !(w.t_s > prev_end) || !w.t_s.is_finite() {
-            c.problems.push(Problem::at(wp.key("t_s"), w.t_s, format!("must be after the previous waypoint ends (t = {prev_end} s; the path starts at the initial tool pose at t = 0)")));
+        c.time(wp.key("hold_s"), w.hold_s);
+        if !c.time(wp.key("t_s"), w.t_s) {
+            continue;
+        }
+        if !(w.t_s > prev_end) {
+            c.problems.push(Problem::num(wp.key("t_s"), w.t_s, format!("must be after the previous waypoint ends (t = {} s; the path starts at the initial tool pose at t = 0)", fmt_num(prev_end))));
             continue;
         }
         let pose = c.pose(
@@ -985,22 +1148,25 @@ fn compile_aim(
     let mut prev_end = 0.0;
     for (i, t) in a.targets.iter().enumerate() {
         let ap = tp.key("targets").index(i);
-        c.non_negative(ap.key("hold_s"), t.hold_s);
-        c.finite(ap.key("point_m"), &t.point_m);
-        if !(t.t_s > prev_end) || !t.t_s.is_finite() {
-            c.problems.push(Problem::at(
+        c.time(ap.key("hold_s"), t.hold_s);
+        c.within(ap.key("point_m"), &t.point_m, bounds::MAX_LENGTH_M, "m");
+        if c.time(ap.key("t_s"), t.t_s) && !(t.t_s > prev_end) {
+            c.problems.push(Problem::num(
                 ap.key("t_s"),
                 t.t_s,
-                format!("must be after the previous target's hold ends (t = {prev_end} s)"),
+                format!(
+                    "must be after the previous target's hold ends (t = {} s)",
+                    fmt_num(prev_end)
+                ),
             ));
         }
-        let d = Vector3::from(t.direction);
-        let Some(direction) = Unit::try_new(d, 1e-12).filter(|_| d.iter().all(|x| x.is_finite()))
+        let Some(direction) =
+            crate::math::unit_direction(&Vector3::from(t.direction)).map(Unit::new_unchecked)
         else {
             c.problems.push(Problem::at(
                 ap.key("direction"),
-                format!("{:?}", t.direction),
-                "must be a non-zero direction",
+                fmt_nums(&t.direction),
+                "must be a non-zero direction of finite numbers",
             ));
             continue;
         };

@@ -35,6 +35,11 @@ impl KeyPath {
         Self(v)
     }
 
+    /// Whether `prefix` is this path or one of its ancestors.
+    pub fn starts_with(&self, prefix: &KeyPath) -> bool {
+        self.0.starts_with(&prefix.0)
+    }
+
     /// Parses `a.b[2].c` (also accepting `a.b.2.c`). Keys are bare TOML keys.
     pub fn parse(s: &str) -> Result<Self, String> {
         let mut segs = Vec::new();

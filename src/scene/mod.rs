@@ -5,6 +5,7 @@
 
 mod compile;
 pub mod keypath;
+mod parse;
 pub mod locate;
 pub mod overrides;
 pub mod schema;
@@ -14,11 +15,12 @@ use std::path::{Path, PathBuf};
 
 use toml_edit::DocumentMut;
 
+use crate::assets::{self, MAX_SCENE_BYTES, Source};
 use crate::model::Model;
+use crate::text::escape;
 pub use keypath::KeyPath;
 use locate::{Locator, line_col};
 pub use overrides::{Override, OverrideError};
-use schema::SceneFile;
 
 /// One thing wrong with a scene.
 #[derive(Clone, Debug, PartialEq)]
@@ -29,8 +31,11 @@ pub struct Problem {
     pub value: Option<String>,
     /// What is wrong and what is expected.
     pub message: String,
-    /// 1-based line and column, when the text has the key.
+    /// 1-based line and column in the user's file, when the file has the key.
     pub line_col: Option<(usize, usize)>,
+    /// The `--set` flag that wrote the value at fault, when one did (positions refer to the
+    /// file as the user wrote it, so a flag's value has none).
+    pub set_flag: Option<String>,
 }
 
 impl Problem {
@@ -41,7 +46,13 @@ impl Problem {
             value: Some(value.to_string()),
             message: message.into(),
             line_col: None,
+            set_flag: None,
         }
+    }
+
+    /// A problem at `key_path` with a number shown compactly (1e-300, not 300 digits).
+    pub fn num(key_path: KeyPath, value: f64, message: impl Into<String>) -> Self {
+        Self::at(key_path, crate::bounds::fmt_num(value), message)
     }
 
     /// A problem at `key_path` with no single value to show.
@@ -51,6 +62,7 @@ impl Problem {
             value: None,
             message: message.into(),
             line_col: None,
+            set_flag: None,
         }
     }
 }
@@ -78,31 +90,37 @@ pub enum SceneError {
 
 impl fmt::Display for SceneError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        // Every part that comes from the user is escaped: an id with a carriage return or a
+        // bidi override cannot rewrite the line it is quoted in.
+        let e = |s: &str| escape(s).into_owned();
         match self {
             SceneError::Read { file, message } => write!(
                 f,
-                "{}: cannot read the scene file: {message}",
-                file.display()
+                "{}: cannot read the scene file: {}",
+                e(&file.display().to_string()),
+                e(message)
             ),
-            SceneError::Override(e) => write!(f, "{e}"),
+            SceneError::Override(o) => write!(f, "{}", e(&o.to_string())),
             SceneError::Invalid { file, problems } => {
                 let n = problems.len();
+                let file = e(&file.display().to_string());
                 write!(
                     f,
-                    "{}: {n} problem{} in the scene:",
-                    file.display(),
+                    "{file}: {n} problem{} in the scene:",
                     if n == 1 { "" } else { "s" }
                 )?;
                 for p in problems {
-                    write!(f, "\n  {}", file.display())?;
-                    if let Some((l, c)) = p.line_col {
+                    write!(f, "\n  {file}")?;
+                    if let Some(flag) = &p.set_flag {
+                        write!(f, " (--set {})", e(flag))?;
+                    } else if let Some((l, c)) = p.line_col {
                         write!(f, ":{l}:{c}")?;
                     }
-                    write!(f, ": {}", p.key_path)?;
+                    write!(f, ": {}", e(&p.key_path.to_string()))?;
                     if let Some(v) = &p.value {
-                        write!(f, " = {v}")?;
+                        write!(f, " = {}", e(v))?;
                     }
-                    write!(f, ": {}", p.message)?;
+                    write!(f, ": {}", e(&p.message))?;
                 }
                 Ok(())
             }
@@ -113,18 +131,48 @@ impl fmt::Display for SceneError {
 impl std::error::Error for SceneError {}
 
 /// Reads, overrides, validates and compiles the scene at `path`. `overrides` are `--set`
-/// flags (`key.path=value`), applied in order.
+/// flags (`key.path=value`), applied in order. `shipped:NAME` names a scene carried in the
+/// binary (`medrob list` shows them); anything else is a file, read only if it is a regular
+/// file of at most 4 MiB.
 pub fn load(path: &Path, overrides: &[String]) -> Result<Model, SceneError> {
-    let text = std::fs::read_to_string(path).map_err(|e| SceneError::Read {
-        file: path.to_path_buf(),
-        message: e.to_string(),
+    let source = scene_source(path)?;
+    let file = source.display_path();
+    let text = source.read(MAX_SCENE_BYTES).map_err(|message| SceneError::Read {
+        file: file.clone(),
+        message,
     })?;
-    load_str(&text, path, overrides)
+    load_text(&text, &file, &source.base(), overrides)
+}
+
+/// The scene a command line names: `shipped:NAME` or a file.
+pub fn scene_source(path: &Path) -> Result<Source, SceneError> {
+    let written = path.to_string_lossy();
+    match assets::shipped_name(&written) {
+        Some(name) => assets::scene(name)
+            .map(Source::Shipped)
+            .ok_or_else(|| SceneError::Read {
+                file: path.to_path_buf(),
+                message: format!(
+                    "no shipped scene `{name}` (shipped: {})",
+                    assets::names(assets::SCENES).join(", ")
+                ),
+            }),
+        None => Ok(Source::File(path.to_path_buf())),
+    }
 }
 
 /// As [`load`], with the text given; `path` names the file in messages and anchors relative
 /// asset paths (tests use it for inline scenes, as MuJoCo's `LoadModelFromString`).
 pub fn load_str(text: &str, path: &Path, overrides: &[String]) -> Result<Model, SceneError> {
+    load_text(text, path, &Source::File(path.to_path_buf()).base(), overrides)
+}
+
+fn load_text(
+    text: &str,
+    path: &Path,
+    base: &assets::Base,
+    overrides: &[String],
+) -> Result<Model, SceneError> {
     let invalid = |problems: Vec<Problem>| SceneError::Invalid {
         file: path.to_path_buf(),
         problems,
@@ -135,86 +183,53 @@ pub fn load_str(text: &str, path: &Path, overrides: &[String]) -> Result<Model, 
             let e: toml_edit::TomlError = e;
             let lc = e.span().map(|s| line_col(text, s.start));
             return Err(invalid(vec![Problem {
-                key_path: KeyPath::root(),
-                value: None,
-                message: format!("not valid TOML: {}", e.message().trim()),
                 line_col: lc,
+                ..Problem::missing(
+                    KeyPath::root(),
+                    format!("not valid TOML: {}", e.message().trim()),
+                )
             }]));
         }
     };
+    let mut applied = Vec::new();
     for flag in overrides {
         let o = Override::parse(flag).map_err(SceneError::Override)?;
         o.apply(&mut doc).map_err(SceneError::Override)?;
+        applied.push(o);
     }
     let effective = if overrides.is_empty() {
         text.to_string()
     } else {
         doc.to_string()
     };
-    let locator = Locator::new(&effective);
+    // Positions are looked up in the file as written, so a --set that adds a line does not
+    // shift them; a problem in a value a --set wrote names the flag instead.
+    let locator = Locator::new(text);
     let locate = |mut problems: Vec<Problem>| {
         for p in &mut problems {
-            if p.line_col.is_none() {
+            if let Some(o) = applied.iter().rev().find(|o| p.key_path.starts_with(&o.path)) {
+                p.set_flag = Some(o.flag.clone());
+                p.line_col = None;
+            } else if p.line_col.is_none() {
                 p.line_col = locator.find(&p.key_path);
             }
         }
-        // In file order; problems with no place in the text (defaults) last.
+        // In file order; problems from --set flags and defaults last.
         problems.sort_by_key(|p| p.line_col.unwrap_or((usize::MAX, usize::MAX)));
         problems
     };
 
-    let (file, mut problems) = parse_typed(&effective);
-    let Some(file) = file else {
+    let (parsed, mut problems) = parse::parse(&effective);
+    let Some(parsed) = parsed else {
         return Err(invalid(locate(problems)));
     };
-    let base_dir = path.parent().unwrap_or(Path::new("."));
-    match compile::compile(&file, path, base_dir, &effective) {
-        Ok(model) if problems.is_empty() => Ok(model),
+    let clean = problems.is_empty();
+    match compile::compile(&parsed, path, base, &effective) {
+        Ok(model) if clean => Ok(model),
         Ok(_) => Err(invalid(locate(problems))),
         Err(more) => {
             problems.extend(more);
             Err(invalid(locate(problems)))
-        }
-    }
-}
-
-/// Deserialises the effective text, collecting every unknown key and the first type error.
-fn parse_typed(text: &str) -> (Option<SceneFile>, Vec<Problem>) {
-    let mut problems = Vec::new();
-    let de = match toml::Deserializer::parse(text) {
-        Ok(d) => d,
-        Err(e) => {
-            problems.push(Problem {
-                key_path: KeyPath::root(),
-                value: None,
-                message: format!("not valid TOML: {}", e.message().trim()),
-                line_col: e.span().map(|s| line_col(text, s.start)),
-            });
-            return (None, problems);
-        }
-    };
-    let mut unknown = Vec::new();
-    let mut on_unknown = |p: serde_ignored::Path<'_>| unknown.push(KeyPath::from_ignored(&p));
-    let ignored = serde_ignored::Deserializer::new(de, &mut on_unknown);
-    let result: Result<SceneFile, _> = serde_path_to_error::deserialize(ignored);
-    for k in unknown {
-        problems.push(Problem::missing(
-            k,
-            "unknown key (a typo?); see the scene-file reference in README.md",
-        ));
-    }
-    match result {
-        Ok(f) => (Some(f), problems),
-        Err(e) => {
-            let key_path = KeyPath::from_serde_path(e.path());
-            let inner = e.inner();
-            problems.push(Problem {
-                key_path,
-                value: None,
-                message: inner.message().trim().to_string(),
-                line_col: inner.span().map(|s| line_col(text, s.start)),
-            });
-            (None, problems)
         }
     }
 }

@@ -2,7 +2,100 @@
 //! Units are in the key names where they are not SI. Unknown keys are collected by the
 //! loader (serde_ignored) and rejected, so a typo is an error, not a silent default.
 
+use std::fmt;
+
+use serde::de::{self, Deserializer, IgnoredAny, SeqAccess, Visitor};
 use serde::{Deserialize, Serialize};
+
+/// Reads `[x, y, z]`: exactly three numbers. serde's `[f64; 3]` takes the first three and
+/// accepted `[0.1, 0.1, 0.1, nan, "junk", {a = 1}]`; here any other length, or anything but
+/// numbers, is an error naming the key.
+fn vec3<'de, D: Deserializer<'de>>(d: D) -> Result<[f64; 3], D::Error> {
+    d.deserialize_seq(Vec3Visitor)
+}
+
+fn opt_vec3<'de, D: Deserializer<'de>>(d: D) -> Result<Option<[f64; 3]>, D::Error> {
+    vec3(d).map(Some)
+}
+
+struct Vec3Visitor;
+
+impl<'de> Visitor<'de> for Vec3Visitor {
+    type Value = [f64; 3];
+
+    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        f.write_str("an array of 3 numbers [x, y, z]")
+    }
+
+    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<[f64; 3], A::Error> {
+        let mut out = [0.0; 3];
+        let (mut n, mut other) = (0usize, None);
+        while let Some(e) = seq.next_element::<Element>()? {
+            match e {
+                Element::Number(x) if n < 3 => out[n] = x,
+                Element::Number(_) => {}
+                Element::Other(what) => {
+                    other.get_or_insert((n, what));
+                }
+            }
+            n += 1;
+        }
+        if n != 3 {
+            return Err(de::Error::custom(format!(
+                "expected 3 numbers [x, y, z], found {n} element{}",
+                if n == 1 { "" } else { "s" }
+            )));
+        }
+        if let Some((i, what)) = other {
+            return Err(de::Error::custom(format!(
+                "expected 3 numbers [x, y, z]; element {i} is {what}"
+            )));
+        }
+        Ok(out)
+    }
+}
+
+/// One element of a `[x, y, z]` array: a number, or what else it is.
+enum Element {
+    Number(f64),
+    Other(&'static str),
+}
+
+impl<'de> Deserialize<'de> for Element {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = Element;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("a number")
+            }
+            fn visit_f64<E>(self, x: f64) -> Result<Element, E> {
+                Ok(Element::Number(x))
+            }
+            fn visit_i64<E>(self, x: i64) -> Result<Element, E> {
+                Ok(Element::Number(x as f64))
+            }
+            fn visit_u64<E>(self, x: u64) -> Result<Element, E> {
+                Ok(Element::Number(x as f64))
+            }
+            fn visit_bool<E>(self, _: bool) -> Result<Element, E> {
+                Ok(Element::Other("a boolean"))
+            }
+            fn visit_str<E>(self, _: &str) -> Result<Element, E> {
+                Ok(Element::Other("a string"))
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut s: A) -> Result<Element, A::Error> {
+                while s.next_element::<IgnoredAny>()?.is_some() {}
+                Ok(Element::Other("an array"))
+            }
+            fn visit_map<A: de::MapAccess<'de>>(self, mut m: A) -> Result<Element, A::Error> {
+                while m.next_entry::<IgnoredAny, IgnoredAny>()?.is_some() {}
+                Ok(Element::Other("a table"))
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
 
 /// A whole scene file.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -64,10 +157,10 @@ pub struct SceneSection {
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq, Default)]
 pub struct PoseSpec {
     /// Position (m). Default origin.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "vec3")]
     pub xyz_m: [f64; 3],
     /// Roll, pitch, yaw (deg). Default zero.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "vec3")]
     pub rpy_deg: [f64; 3],
 }
 
@@ -151,7 +244,7 @@ pub struct ShapeSpec {
     /// Which primitive.
     pub kind: ShapeKindSpec,
     /// Full box size (m), for boxes.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default, deserialize_with = "opt_vec3", skip_serializing_if = "Option::is_none")]
     pub size_m: Option<[f64; 3]>,
     /// Radius (m), for spheres, capsules, cylinders.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -204,7 +297,7 @@ pub struct MotionSpec {
     /// sinusoid or waypoints.
     pub kind: MotionKindSpec,
     /// Sinusoid direction (world, normalised). Sinusoid only.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default, deserialize_with = "opt_vec3", skip_serializing_if = "Option::is_none")]
     pub axis: Option<[f64; 3]>,
     /// Sinusoid amplitude (m).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -232,9 +325,10 @@ pub struct MotionPoint {
     /// Time (s) from the start of the run (before jitter).
     pub t_s: f64,
     /// Position (m).
+    #[serde(deserialize_with = "vec3")]
     pub xyz_m: [f64; 3],
     /// Orientation (deg). Default zero.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "vec3")]
     pub rpy_deg: [f64; 3],
 }
 
@@ -285,8 +379,10 @@ pub struct PoseWaypoint {
     /// Arrival time (s).
     pub t_s: f64,
     /// Tool position in the world (m).
+    #[serde(deserialize_with = "vec3")]
     pub xyz_m: [f64; 3],
     /// Tool orientation in the world (deg, roll-pitch-yaw).
+    #[serde(deserialize_with = "vec3")]
     pub rpy_deg: [f64; 3],
     /// Time to stay (s). Default 0.
     #[serde(default)]
@@ -308,8 +404,10 @@ pub struct AimTarget {
     /// Arrival time (s).
     pub t_s: f64,
     /// The target point in the world (m); the beam centre O5 is placed on it.
+    #[serde(deserialize_with = "vec3")]
     pub point_m: [f64; 3],
     /// Beam direction in the world (normalised).
+    #[serde(deserialize_with = "vec3")]
     pub direction: [f64; 3],
     /// Time to stay (s); the beam-axis distance is measured at its end. Default 0.5.
     #[serde(default = "default_aim_hold")]

@@ -11,6 +11,8 @@ use std::path::{Path, PathBuf};
 use nalgebra::{Isometry3, Unit, Vector3};
 use rapier3d_urdf::urdf_rs;
 
+use crate::assets::{MAX_URDF_BYTES, Source};
+use crate::bounds;
 use crate::kinematics::{JointKind, JointTree, TreeJoint};
 use crate::math::pose_from_xyz_rpy;
 use crate::sim::servo::JointLimits;
@@ -93,19 +95,29 @@ pub struct UrdfError {
     pub message: String,
 }
 
+/// Deepest element nesting read from a URDF (robot/link/collision/geometry/box is 5).
+pub const MAX_XML_DEPTH: usize = 64;
+
 /// Acceleration limit assumed when `<limit>` has no `acceleration` attribute: full speed in
 /// 0.2 s, i.e. `5 × velocity` per second [A].
 pub const DEFAULT_ACCELERATION_PER_VELOCITY: f64 = 5.0;
 
 impl RobotDescription {
-    /// Reads and checks a URDF file.
+    /// Reads and checks a URDF file (a regular file of at most 16 MiB).
     pub fn from_file(path: &Path) -> Result<Self, UrdfError> {
-        let err = |message: String| UrdfError {
-            file: path.to_path_buf(),
-            message,
-        };
-        let text = std::fs::read_to_string(path).map_err(|e| err(format!("cannot read: {e}")))?;
-        Self::from_str(&text, path)
+        Self::from_source(&Source::File(path.to_path_buf()))
+    }
+
+    /// Reads and checks a URDF from disk or from the shipped files.
+    pub fn from_source(source: &Source) -> Result<Self, UrdfError> {
+        let file = source.display_path();
+        let text = source
+            .read(MAX_URDF_BYTES)
+            .map_err(|e| UrdfError {
+                file: file.clone(),
+                message: format!("cannot read: {e}"),
+            })?;
+        Self::from_str(&text, &file)
     }
 
     /// Parses URDF text; `file` is used in messages and as the description's origin.
@@ -114,10 +126,20 @@ impl RobotDescription {
             file: file.to_path_buf(),
             message,
         };
+        // The XML is read first by roxmltree, which parses without recursion: urdf-rs
+        // recurses per element and overflowed the stack on 30,000 nested elements.
+        let doc = roxmltree::Document::parse(text).map_err(|e| err(format!("not valid XML: {e}")))?;
+        let depth = max_element_depth(doc.root_element());
+        if depth > MAX_XML_DEPTH {
+            return Err(err(format!(
+                "elements are nested {depth} deep; a URDF needs at most a handful of levels and medrob reads at most {MAX_XML_DEPTH}"
+            )));
+        }
+        let accelerations = read_accelerations(&doc).map_err(&err)?;
+        let analytic = read_analytic(&doc).map_err(&err)?;
         let robot =
             urdf_rs::read_from_string(text).map_err(|e| err(format!("not a valid URDF: {e}")))?;
-        let accelerations = read_accelerations(text).map_err(&err)?;
-        let analytic = read_analytic(text).map_err(&err)?;
+        check_numbers(&robot).map_err(&err)?;
 
         let link_index: BTreeMap<&str, usize> = robot
             .links
@@ -227,14 +249,14 @@ impl RobotDescription {
                     )));
                 }
                 let velocity = j.limit.velocity;
-                if !(velocity > 0.0 && velocity.is_finite()) {
+                if !(velocity > 0.0 && velocity <= bounds::MAX_JOINT_RATE) {
                     return Err(err(format!(
                         "joint `{}`: limit velocity = {velocity} must be a positive number",
                         j.name
                     )));
                 }
                 let acceleration = match accelerations.get(j.name.as_str()) {
-                    Some(&a) if a > 0.0 && a.is_finite() => a,
+                    Some(&a) if a > 0.0 && a <= bounds::MAX_JOINT_RATE => a,
                     Some(&a) => {
                         return Err(err(format!(
                             "joint `{}`: limit acceleration = {a} must be a positive number",
@@ -271,14 +293,17 @@ impl RobotDescription {
             for c in &link.collision {
                 let bad = |what: &str, v: f64| {
                     err(format!(
-                        "link `{}`: collision {what} = {v} must be positive",
-                        link.name
+                        "link `{}`: collision {what} = {} must be between {} and {} m",
+                        link.name,
+                        bounds::fmt_num(v),
+                        bounds::MIN_SIZE_M,
+                        bounds::MAX_LENGTH_M
                     ))
                 };
                 let shape = match &c.geometry {
                     urdf_rs::Geometry::Box { size } => {
                         for v in size.0 {
-                            if !(v > 0.0) {
+                            if !bounds::is_size(v) {
                                 return Err(bad("box size", v));
                             }
                         }
@@ -287,17 +312,17 @@ impl RobotDescription {
                         }
                     }
                     urdf_rs::Geometry::Sphere { radius } => {
-                        if !(*radius > 0.0) {
+                        if !bounds::is_size(*radius) {
                             return Err(bad("sphere radius", *radius));
                         }
                         Shape::Sphere { radius_m: *radius }
                     }
                     urdf_rs::Geometry::Capsule { radius, length }
                     | urdf_rs::Geometry::Cylinder { radius, length } => {
-                        if !(*radius > 0.0) {
+                        if !bounds::is_size(*radius) {
                             return Err(bad("radius", *radius));
                         }
-                        if !(*length >= 0.0) {
+                        if !(*length >= 0.0 && *length <= bounds::MAX_LENGTH_M) {
                             return Err(bad("length", *length));
                         }
                         if matches!(c.geometry, urdf_rs::Geometry::Capsule { .. }) {
@@ -443,9 +468,8 @@ impl RobotDescription {
 }
 
 /// The `<medrob_kinematics model=… …/>` element, if any.
-fn read_analytic(text: &str) -> Result<Option<AnalyticModel>, String> {
+fn read_analytic(doc: &roxmltree::Document) -> Result<Option<AnalyticModel>, String> {
     use crate::kinematics::{arm6::Elbow6, arm7::Lbr7, carm::CArm};
-    let doc = roxmltree::Document::parse(text).map_err(|e| format!("not valid XML: {e}"))?;
     let Some(node) = doc
         .descendants()
         .find(|n| n.has_tag_name("medrob_kinematics"))
@@ -456,9 +480,13 @@ fn read_analytic(text: &str) -> Result<Option<AnalyticModel>, String> {
         let v = node
             .attribute(key)
             .ok_or_else(|| format!("<medrob_kinematics> needs {key}"))?;
-        v.trim()
-            .parse()
-            .map_err(|_| format!("<medrob_kinematics> {key} = \"{v}\" is not a number"))
+        match v.trim().parse::<f64>() {
+            Ok(x) if bounds::within(x, bounds::MAX_LENGTH_M) => Ok(x),
+            _ => Err(format!(
+                "<medrob_kinematics> {key} = \"{v}\" is not a number within ±{} m",
+                bounds::MAX_LENGTH_M
+            )),
+        }
     };
     let triple = |key: &str| -> Result<[f64; 3], String> {
         let Some(v) = node.attribute(key) else {
@@ -468,7 +496,9 @@ fn read_analytic(text: &str) -> Result<Option<AnalyticModel>, String> {
             .split_whitespace()
             .map(|x| x.parse::<f64>())
             .collect::<Result<_, _>>()
-            .map_err(|_| format!("<medrob_kinematics> {key} = \"{v}\" is not three numbers"))?;
+            .ok()
+            .filter(|p: &Vec<f64>| bounds::all_within(p, bounds::MAX_LENGTH_M))
+            .ok_or_else(|| format!("<medrob_kinematics> {key} = \"{v}\" is not three finite numbers"))?;
         <[f64; 3]>::try_from(parts)
             .map_err(|_| format!("<medrob_kinematics> {key} = \"{v}\" is not three numbers"))
     };
@@ -550,8 +580,7 @@ pub fn urdf_from_dh(name: &str, chain: &crate::kinematics::dh::DhChain) -> Strin
 }
 
 /// `acceleration` attributes of `<joint><limit>` elements, by joint name.
-fn read_accelerations(text: &str) -> Result<BTreeMap<String, f64>, String> {
-    let doc = roxmltree::Document::parse(text).map_err(|e| format!("not valid XML: {e}"))?;
+fn read_accelerations(doc: &roxmltree::Document) -> Result<BTreeMap<String, f64>, String> {
     let mut out = BTreeMap::new();
     for joint in doc.descendants().filter(|n| n.has_tag_name("joint")) {
         let Some(name) = joint.attribute("name") else {
@@ -567,6 +596,89 @@ fn read_accelerations(text: &str) -> Result<BTreeMap<String, f64>, String> {
         }
     }
     Ok(out)
+}
+
+/// Deepest nesting of elements below `root` (1 for a lone element), without recursion.
+fn max_element_depth(root: roxmltree::Node) -> usize {
+    let mut stack = vec![(root, 1usize)];
+    let mut max = 0;
+    while let Some((n, d)) = stack.pop() {
+        max = max.max(d);
+        stack.extend(n.children().filter(|c| c.is_element()).map(|c| (c, d + 1)));
+    }
+    max
+}
+
+/// Every number of the URDF that medrob uses must be finite and physical (urdf-rs reads
+/// `nan` and `inf` as numbers): origins and sizes within ±1 km, masses ≥ 0, limits finite.
+fn check_numbers(robot: &urdf_rs::Robot) -> Result<(), String> {
+    use bounds::{MAX_JOINT_RATE, MAX_LENGTH_M, all_within, fmt_nums, within};
+    let pose = |what: &str, p: &urdf_rs::Pose| -> Result<(), String> {
+        if !all_within(&p.xyz.0, MAX_LENGTH_M) {
+            return Err(format!(
+                "{what} origin xyz = {} must be finite and within ±{MAX_LENGTH_M} m",
+                fmt_nums(&p.xyz.0)
+            ));
+        }
+        if !all_within(&p.rpy.0, 1e4) {
+            return Err(format!(
+                "{what} origin rpy = {} must be finite angles (rad)",
+                fmt_nums(&p.rpy.0)
+            ));
+        }
+        Ok(())
+    };
+    for j in &robot.joints {
+        let what = format!("joint `{}`:", j.name);
+        pose(&what, &j.origin)?;
+        if !all_within(&j.axis.xyz.0, 1e6) {
+            return Err(format!("{what} axis = {} must be finite", fmt_nums(&j.axis.xyz.0)));
+        }
+        let l = &j.limit;
+        for (key, v, max) in [
+            ("lower", l.lower, MAX_LENGTH_M * 10.0),
+            ("upper", l.upper, MAX_LENGTH_M * 10.0),
+            ("velocity", l.velocity, MAX_JOINT_RATE),
+            ("effort", l.effort, f64::MAX),
+        ] {
+            if !within(v, max) {
+                return Err(format!(
+                    "{what} limit {key} = {} must be a finite number{}",
+                    bounds::fmt_num(v),
+                    if max < f64::MAX { format!(" within ±{max}") } else { String::new() }
+                ));
+            }
+        }
+    }
+    for link in &robot.links {
+        let what = format!("link `{}`:", link.name);
+        let m = link.inertial.mass.value;
+        if !(m >= 0.0 && m <= bounds::MASS_RANGE_KG.1) {
+            return Err(format!(
+                "{what} inertial mass = {} must be between 0 and {} kg",
+                bounds::fmt_num(m),
+                bounds::MASS_RANGE_KG.1
+            ));
+        }
+        pose(&format!("{what} inertial"), &link.inertial.origin)?;
+        for c in &link.collision {
+            pose(&format!("{what} collision"), &c.origin)?;
+            let sizes: Vec<f64> = match &c.geometry {
+                urdf_rs::Geometry::Box { size } => size.0.to_vec(),
+                urdf_rs::Geometry::Sphere { radius } => vec![*radius],
+                urdf_rs::Geometry::Capsule { radius, length }
+                | urdf_rs::Geometry::Cylinder { radius, length } => vec![*radius, *length],
+                urdf_rs::Geometry::Mesh { .. } => vec![],
+            };
+            if !all_within(&sizes, MAX_LENGTH_M) {
+                return Err(format!(
+                    "{what} collision size {} must be finite and at most {MAX_LENGTH_M} m",
+                    fmt_nums(&sizes)
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]

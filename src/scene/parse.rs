@@ -1,0 +1,360 @@
+//! The typed reading of a scene: each `[scene]`, `[[robot]]`, `[[body]]`, `[controller]` and
+//! `[[expect]]` entry is deserialised on its own, so a wrong type in one entry rejects that
+//! entry and the others are still checked (serde stops at the first error of a document).
+//! Unknown keys get a "did you mean", a wrong enum value the list of allowed ones.
+
+use serde::de::DeserializeOwned;
+
+use crate::scene::Problem;
+use crate::scene::keypath::{KeyPath, Seg};
+use crate::scene::schema::*;
+use crate::text::closest;
+
+/// The entries of a scene that deserialised, each with its index in the file.
+#[derive(Clone, Debug)]
+pub(super) struct Parsed {
+    pub scene: SceneSection,
+    pub robot: Vec<(usize, RobotSection)>,
+    pub body: Vec<(usize, BodySection)>,
+    pub controller: Option<ControllerSection>,
+    /// The `[controller]` table was there but did not deserialise.
+    pub controller_rejected: bool,
+    pub expect: Vec<(usize, ExpectSection)>,
+    /// Ids (as far as they could be read) of robots and bodies that did not deserialise:
+    /// references to them are not reported again.
+    pub rejected_ids: Vec<String>,
+}
+
+/// Deserialises every entry of `text` (valid TOML), collecting the problems.
+pub(super) fn parse(text: &str) -> (Option<Parsed>, Vec<Problem>) {
+    let mut problems = Vec::new();
+    let table: toml::Table = match toml::from_str(text) {
+        Ok(t) => t,
+        Err(e) => {
+            problems.push(Problem::missing(
+                KeyPath::root(),
+                format!("not valid TOML: {}", e.message().trim()),
+            ));
+            return (None, problems);
+        }
+    };
+    let root = KeyPath::root();
+    let top = fields_of::<SceneFile>();
+    for key in table.keys() {
+        if !top.contains(&key.as_str()) {
+            problems.push(unknown_key(root.key(key), top));
+        }
+    }
+    let mut rejected_ids = Vec::new();
+    let scene = match table.get("scene") {
+        Some(v) => typed::<SceneSection>(v, &root.key("scene"), &mut problems),
+        None => {
+            problems.push(Problem::missing(
+                root.key("scene"),
+                "the [scene] table is missing (name, duration_s, …)",
+            ));
+            None
+        }
+    };
+    let list = |key: &str, problems: &mut Vec<Problem>| -> Vec<(usize, toml::Value)> {
+        match table.get(key) {
+            None => Vec::new(),
+            Some(toml::Value::Array(a)) => a.iter().cloned().enumerate().collect(),
+            Some(other) => {
+                problems.push(Problem::at(
+                    root.key(key),
+                    shown(other),
+                    format!("must be a list of tables, written [[{key}]]"),
+                ));
+                Vec::new()
+            }
+        }
+    };
+    let robot_values = list("robot", &mut problems);
+    let body_values = list("body", &mut problems);
+    let expect_values = list("expect", &mut problems);
+    let robot = entries(robot_values, &root.key("robot"), &mut problems, &mut rejected_ids);
+    let body = entries(body_values, &root.key("body"), &mut problems, &mut rejected_ids);
+    let expect = entries(expect_values, &root.key("expect"), &mut problems, &mut Vec::new());
+    let (controller, controller_rejected) = match table.get("controller") {
+        None => (None, false),
+        Some(v) => match typed::<ControllerSection>(v, &root.key("controller"), &mut problems) {
+            Some(c) => (Some(c), false),
+            None => (None, true),
+        },
+    };
+    let parsed = scene.map(|scene| Parsed {
+        scene,
+        robot,
+        body,
+        controller,
+        controller_rejected,
+        expect,
+        rejected_ids,
+    });
+    hint_missing_fields(&mut problems);
+    (parsed, problems)
+}
+
+/// Deserialises the entries of a `[[table]]` list at `at`; the ids of those that fail go to
+/// `rejected`.
+fn entries<T: DeserializeOwned>(
+    values: Vec<(usize, toml::Value)>,
+    at: &KeyPath,
+    problems: &mut Vec<Problem>,
+    rejected: &mut Vec<String>,
+) -> Vec<(usize, T)> {
+    let mut out = Vec::new();
+    for (i, v) in values {
+        match typed(&v, &at.index(i), problems) {
+            Some(x) => out.push((i, x)),
+            None => {
+                if let Some(id) = v.get("id").and_then(|x| x.as_str()) {
+                    rejected.push(id.to_string());
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Deserialises one entry; its unknown keys and its type error (if any) become problems.
+fn typed<T: DeserializeOwned>(
+    value: &toml::Value,
+    at: &KeyPath,
+    problems: &mut Vec<Problem>,
+) -> Option<T> {
+    let mut unknown = Vec::new();
+    let result: Result<T, _> = {
+        let mut on_unknown = |p: serde_ignored::Path<'_>| unknown.push(KeyPath::from_ignored(&p));
+        let de = serde_ignored::Deserializer::new(value.clone(), &mut on_unknown);
+        serde_path_to_error::deserialize(de)
+    };
+    for rel in unknown {
+        let path = join(at, &rel);
+        let known = known_keys(&path);
+        problems.push(unknown_key(path, known));
+    }
+    match result {
+        Ok(t) => Some(t),
+        Err(e) => {
+            let rel = KeyPath::from_serde_path(e.path());
+            let mut message = e.inner().message().trim().to_string();
+            let found = get_at(value, &rel).map(shown);
+            if !message.contains("expected one of")
+                && let Some(variants) = probe_variants::<T>(value, &rel)
+            {
+                message = format!("must be one of {variants}");
+            } else if let Some(v) = message.strip_prefix("unknown variant ") {
+                // "unknown variant `x`, expected one of `a`, `b`": the value is shown already.
+                message = match v.split_once(", expected ") {
+                    Some((_, rest)) => format!("must be {rest}"),
+                    None => message.clone(),
+                };
+            }
+            let path = join(at, &rel);
+            problems.push(match found {
+                Some(v) if !message.starts_with("missing field") => Problem::at(path, v, message),
+                _ => Problem::missing(path, message),
+            });
+            None
+        }
+    }
+}
+
+/// For a wrong value of an enum-typed key (`kind = 5`), the allowed values: the same entry
+/// with that value replaced by an impossible string makes serde list them.
+fn probe_variants<T: DeserializeOwned>(value: &toml::Value, rel: &KeyPath) -> Option<String> {
+    let mut probe = value.clone();
+    *get_at_mut(&mut probe, rel)? = toml::Value::String("\u{0}".into());
+    let e = serde_path_to_error::deserialize::<_, T>(probe).err()?;
+    if KeyPath::from_serde_path(e.path()) != *rel {
+        return None;
+    }
+    let m = e.inner().message().to_string();
+    m.split_once("expected one of ").map(|(_, v)| v.trim().to_string())
+}
+
+fn join(a: &KeyPath, b: &KeyPath) -> KeyPath {
+    KeyPath(a.0.iter().chain(&b.0).cloned().collect())
+}
+
+fn get_at<'a>(v: &'a toml::Value, path: &KeyPath) -> Option<&'a toml::Value> {
+    path.0.iter().try_fold(v, |v, seg| match seg {
+        Seg::Key(k) => v.get(k.as_str()),
+        Seg::Index(i) => v.get(*i),
+    })
+}
+
+fn get_at_mut<'a>(v: &'a mut toml::Value, path: &KeyPath) -> Option<&'a mut toml::Value> {
+    path.0.iter().try_fold(v, |v, seg| match seg {
+        Seg::Key(k) => v.get_mut(k.as_str()),
+        Seg::Index(i) => v.get_mut(*i),
+    })
+}
+
+/// A value as messages show it: its TOML text, shortened.
+fn shown(v: &toml::Value) -> String {
+    let s = match v {
+        toml::Value::Float(f) => crate::bounds::fmt_num(*f),
+        other => other.to_string(),
+    };
+    if s.chars().count() > 60 {
+        format!("{}…", s.chars().take(57).collect::<String>())
+    } else {
+        s
+    }
+}
+
+fn unknown_key(path: KeyPath, known: &[&'static str]) -> Problem {
+    let hint = match path.0.last() {
+        Some(Seg::Key(k)) => closest(k, known.iter().copied()),
+        _ => None,
+    };
+    let message = match hint {
+        Some(h) => format!("unknown key; did you mean `{h}`?"),
+        None if known.is_empty() => {
+            "unknown key (a typo?); see the scene-file reference in README.md".to_string()
+        }
+        None => format!("unknown key; expected one of: {}", known.join(", ")),
+    };
+    Problem::missing(path, message)
+}
+
+/// "missing field `kind`" next to an unknown `kiand` in the same table says so.
+fn hint_missing_fields(problems: &mut [Problem]) {
+    let unknown: Vec<(KeyPath, String)> = problems
+        .iter()
+        .filter(|p| p.message.starts_with("unknown key"))
+        .filter_map(|p| match p.key_path.0.split_last() {
+            Some((Seg::Key(k), parent)) => Some((KeyPath(parent.to_vec()), k.clone())),
+            _ => None,
+        })
+        .collect();
+    for p in problems.iter_mut() {
+        let Some(field) = p
+            .message
+            .strip_prefix("missing field `")
+            .and_then(|r| r.split('`').next())
+            .map(str::to_string)
+        else {
+            continue;
+        };
+        if let Some((_, typo)) = unknown
+            .iter()
+            .find(|(parent, k)| *parent == p.key_path && closest(k, [field.as_str()]).is_some())
+        {
+            p.message = format!("missing field `{field}` (is `{typo}` a typo of it?)");
+        }
+    }
+}
+
+/// The keys a table at `path` may have (for "did you mean").
+fn known_keys(path: &KeyPath) -> &'static [&'static str] {
+    let keys: Vec<&str> = path
+        .0
+        .iter()
+        .filter_map(|s| match s {
+            Seg::Key(k) => Some(k.as_str()),
+            Seg::Index(_) => None,
+        })
+        .collect();
+    let parent = &keys[..keys.len().saturating_sub(1)];
+    match parent {
+        [] => fields_of::<SceneFile>(),
+        ["scene"] => fields_of::<SceneSection>(),
+        ["robot"] => fields_of::<RobotSection>(),
+        ["robot" | "body", "base" | "tool" | "pose"] => fields_of::<PoseSpec>(),
+        ["robot", "servo"] => fields_of::<ServoSection>(),
+        ["body"] => fields_of::<BodySection>(),
+        ["body", "shape"] => fields_of::<ShapeSpec>(),
+        ["body", "motion"] => fields_of::<MotionSpec>(),
+        ["body", "motion", "points"] => fields_of::<MotionPoint>(),
+        ["controller"] => fields_of::<ControllerSection>(),
+        ["controller", "trajectory"] => fields_of::<TrajectorySection>(),
+        ["controller", "trajectory", "waypoints"] => fields_of::<WaypointSpec>(),
+        ["controller", "path"] => fields_of::<PathSection>(),
+        ["controller", "path", "waypoints"] => fields_of::<PoseWaypoint>(),
+        ["controller", "aim"] => fields_of::<AimSection>(),
+        ["controller", "aim", "targets"] => fields_of::<AimTarget>(),
+        ["expect"] => fields_of::<ExpectSection>(),
+        _ => &[],
+    }
+}
+
+/// The field names of a `#[derive(Deserialize)]` struct, read from the derive itself (it
+/// hands them to `deserialize_struct`), so the hints never drift from the schema.
+fn fields_of<T: DeserializeOwned>() -> &'static [&'static str] {
+    use serde::de::{Error as _, Visitor};
+    struct Introspect<'a>(&'a mut &'static [&'static str]);
+    impl<'de> serde::Deserializer<'de> for Introspect<'_> {
+        type Error = serde::de::value::Error;
+        fn deserialize_any<V: Visitor<'de>>(self, _: V) -> Result<V::Value, Self::Error> {
+            Err(Self::Error::custom("not a struct"))
+        }
+        fn deserialize_struct<V: Visitor<'de>>(
+            self,
+            _: &'static str,
+            fields: &'static [&'static str],
+            _: V,
+        ) -> Result<V::Value, Self::Error> {
+            *self.0 = fields;
+            Err(Self::Error::custom("fields read"))
+        }
+        serde::forward_to_deserialize_any! {
+            bool i8 i16 i32 i64 i128 u8 u16 u32 u64 u128 f32 f64 char str string bytes
+            byte_buf option unit unit_struct newtype_struct seq tuple tuple_struct map enum
+            identifier ignored_any
+        }
+    }
+    let mut fields: &'static [&'static str] = &[];
+    let _ = T::deserialize(Introspect(&mut fields));
+    fields
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn problems(text: &str) -> Vec<String> {
+        parse(text)
+            .1
+            .iter()
+            .map(|p| format!("{} = {:?}: {}", p.key_path, p.value, p.message))
+            .collect()
+    }
+
+    #[test]
+    fn every_entry_is_checked_and_hints_are_given() {
+        let p = problems(
+            "[scene]\nname = \"x\"\nduration_s = 1\n\n[[body]]\nid = \"a\"\nkind = 5\nshape = { kind = \"box\", size_m = [1, 1, 1] }\n\n[[body]]\nid = \"b\"\nkiand = \"static\"\nshape = { kind = \"box\", size_m = [1, 1, 1], raduis_m = 1 }\n",
+        );
+        let all = p.join("\n");
+        assert!(
+            all.contains("body[0].kind = Some(\"5\"): must be one of `static`, `kinematic`, `dynamic`"),
+            "{all}"
+        );
+        assert!(all.contains("body[1].kiand = None: unknown key; did you mean `kind`?"), "{all}");
+        assert!(all.contains("body[1].shape.raduis_m = None: unknown key; did you mean `radius_m`?"), "{all}");
+        assert!(all.contains("missing field `kind` (is `kiand` a typo of it?)"), "{all}");
+        assert!(fields_of::<ShapeSpec>().contains(&"size_m"));
+    }
+
+    #[test]
+    fn fixed_length_arrays_take_exactly_three_numbers() {
+        let base = "[scene]\nname = \"x\"\nduration_s = 1\n\n[[body]]\nid = \"a\"\nkind = \"static\"\n";
+        for bad in [
+            "[0.1, 0.1, 0.1, nan, \"junk\", {a=1}]",
+            "[0.1, 0.1]",
+            "[0.1, 0.1, \"x\"]",
+            "5",
+        ] {
+            let text = format!("{base}shape = {{ kind = \"box\", size_m = {bad} }}\n");
+            let p = problems(&text).join("\n");
+            assert!(p.contains("body[0].shape.size_m"), "{bad}: {p}");
+            assert!(p.contains("3 numbers"), "{bad}: {p}");
+        }
+        let ok = format!("{base}shape = {{ kind = \"box\", size_m = [1, 0.5, 2] }}\n");
+        assert!(problems(&ok).is_empty(), "{:?}", problems(&ok));
+    }
+}
