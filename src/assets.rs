@@ -198,7 +198,8 @@ pub fn read_text_file(path: &Path, max_bytes: u64) -> Result<String, String> {
     if !meta.is_file() {
         return Err("is not a regular file (a device, FIFO or socket); give a file".into());
     }
-    let too_big = || format!("is larger than {max_bytes} bytes, the most medrob reads for this kind of file");
+    let too_big =
+        || format!("is larger than {max_bytes} bytes, the most medrob reads for this kind of file");
     if meta.len() > max_bytes {
         return Err(too_big());
     }
@@ -250,7 +251,11 @@ mod tests {
 
     #[test]
     fn only_regular_files_are_read() {
-        assert!(read_text_file(Path::new("/"), 10).unwrap_err().contains("folder"));
+        assert!(
+            read_text_file(Path::new("/"), 10)
+                .unwrap_err()
+                .contains("folder")
+        );
         if Path::new("/dev/zero").exists() {
             assert!(
                 read_text_file(Path::new("/dev/zero"), 10)

@@ -4,7 +4,6 @@
 
 use std::path::{Path, PathBuf};
 
-
 use serde::Serialize;
 
 use crate::run::{RunError, RunOptions, run};

@@ -206,8 +206,18 @@ pub fn ik(req: &IkRequest) -> Result<KinAnswer, KinToolError> {
             "only the seven-joint arm has a redundancy parameter",
         )?;
     } else {
-        reject_flag("--pose", req.pose.is_some(), req.robot, "a C-arm takes --target and --direction")?;
-        reject_flag("--elbow-deg", req.elbow_deg.is_some(), req.robot, "only the seven-joint arm has a redundancy parameter")?;
+        reject_flag(
+            "--pose",
+            req.pose.is_some(),
+            req.robot,
+            "a C-arm takes --target and --direction",
+        )?;
+        reject_flag(
+            "--elbow-deg",
+            req.elbow_deg.is_some(),
+            req.robot,
+            "only the seven-joint arm has a redundancy parameter",
+        )?;
     }
     let delta_deg = req.elbow_deg.unwrap_or(0.0);
     if !delta_deg.is_finite() {
@@ -288,7 +298,10 @@ pub fn ik(req: &IkRequest) -> Result<KinAnswer, KinToolError> {
         let (dp, da) = match model.kind {
             AnalyticKind::CArm(_) => (
                 (f.translation.vector - goal.translation.vector).norm(),
-                (f.rotation * Vector3::z()).angle(&(goal.rotation * Vector3::z())),
+                crate::math::angle_between(
+                    &(f.rotation * Vector3::z()),
+                    &(goal.rotation * Vector3::z()),
+                ),
             ),
             _ => (
                 (f.translation.vector - goal.translation.vector).norm(),
@@ -375,7 +388,10 @@ mod tests {
     }
 
     fn text(v: &[f64]) -> String {
-        v.iter().map(|x| format!("{x:?}")).collect::<Vec<_>>().join(" ")
+        v.iter()
+            .map(|x| format!("{x:?}"))
+            .collect::<Vec<_>>()
+            .join(" ")
     }
 
     /// Issue 6: at pitch ±90° `kin fk` printed angles up to 125° from the flange's. Here
@@ -399,7 +415,9 @@ mod tests {
                     .iter()
                     .map(|(lo, hi)| rng.random_range(lo.max(-3.0)..hi.min(3.0)))
                     .collect();
-                let Ok(pose0) = desc.flange_pose(&q0) else { continue };
+                let Ok(pose0) = desc.flange_pose(&q0) else {
+                    continue;
+                };
                 let off = match checked % 3 {
                     0 => 0.0,
                     1 => 10f64.powf(rng.random_range(-12.0..-3.0)),
@@ -412,10 +430,8 @@ mod tests {
                     gamma_z: rng.random_range(-3.1..3.1),
                 }
                 .matrix();
-                let goal = Isometry3::from_parts(
-                    pose0.translation,
-                    UnitQuaternion::from_matrix(&rot),
-                );
+                let goal =
+                    Isometry3::from_parts(pose0.translation, UnitQuaternion::from_matrix(&rot));
                 let local = model.root_from_dh_base.inverse() * goal;
                 let delta = rng.random_range(-1.0..1.0);
                 let candidates: Vec<Vec<f64>> = match model.kind {
@@ -440,7 +456,11 @@ mod tests {
                 pose.extend(nums(&f["flange"]["rpy_deg"]));
                 let printed = pose_from_xyz_rpy(
                     [pose[0], pose[1], pose[2]],
-                    [pose[3].to_radians(), pose[4].to_radians(), pose[5].to_radians()],
+                    [
+                        pose[3].to_radians(),
+                        pose[4].to_radians(),
+                        pose[5].to_radians(),
+                    ],
                 );
                 let flange = desc.flange_pose(&q).unwrap();
                 assert!(
@@ -464,23 +484,31 @@ mod tests {
                 })
                 .unwrap();
                 assert_eq!(answer.exit_code, 0, "{}", answer.json);
-                let found = answer.json["solutions"].as_array().unwrap().iter().any(|s| {
-                    let sq = desc.q_from_scene_units(&nums(&s["q"]));
-                    let back = desc.flange_pose(&sq).unwrap();
-                    let same_q = sq
-                        .iter()
-                        .zip(&q)
-                        .all(|(a, b)| crate::math::wrap_angle(a - b).abs() < 1e-6);
-                    // At gimbal lock of the wrist only a sum of two joints is fixed.
-                    same_q
-                        || ((back.translation.vector - flange.translation.vector).norm() < 1e-9
-                            && back.rotation.angle_to(&flange.rotation) < 1e-9
-                            && sq[..3]
-                                .iter()
-                                .zip(&q[..3])
-                                .all(|(a, b)| crate::math::wrap_angle(a - b).abs() < 1e-6))
-                });
-                assert!(found, "{robot}: {q:?} not among {}", answer.json["solutions"]);
+                let found = answer.json["solutions"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .any(|s| {
+                        let sq = desc.q_from_scene_units(&nums(&s["q"]));
+                        let back = desc.flange_pose(&sq).unwrap();
+                        let same_q = sq
+                            .iter()
+                            .zip(&q)
+                            .all(|(a, b)| crate::math::wrap_angle(a - b).abs() < 1e-6);
+                        // At gimbal lock of the wrist only a sum of two joints is fixed.
+                        same_q
+                            || ((back.translation.vector - flange.translation.vector).norm() < 1e-9
+                                && back.rotation.angle_to(&flange.rotation) < 1e-9
+                                && sq[..3]
+                                    .iter()
+                                    .zip(&q[..3])
+                                    .all(|(a, b)| crate::math::wrap_angle(a - b).abs() < 1e-6))
+                    });
+                assert!(
+                    found,
+                    "{robot}: {q:?} not among {}",
+                    answer.json["solutions"]
+                );
                 checked += 1;
             }
         }
@@ -493,6 +521,9 @@ mod tests {
         let e = parse_numbers("--q", "1 2", 6).unwrap_err();
         assert!(e.0.contains("expected 6 numbers, got 2"), "{e}");
         let e = parse_numbers("--q", "1 x\r", 2).unwrap_err();
-        assert!(e.0.contains("`x` is not a number") && !e.0.contains('\r'), "{e}");
+        assert!(
+            e.0.contains("`x` is not a number") && !e.0.contains('\r'),
+            "{e}"
+        );
     }
 }

@@ -141,7 +141,11 @@ fn say(text: &str) {
 
 /// Writes a line to stderr, with every line escaped for the terminal; never panics.
 fn say_err(text: &str) {
-    let _ = writeln!(std::io::stderr().lock(), "{}", medrob::text::escape_lines(text));
+    let _ = writeln!(
+        std::io::stderr().lock(),
+        "{}",
+        medrob::text::escape_lines(text)
+    );
 }
 
 fn json_text(v: &impl serde::Serialize) -> String {
@@ -388,9 +392,10 @@ fn list(scenes: Option<&Path>, robots: Option<&Path>) -> ExitCode {
     };
     let mut text = format!(
         "scenes ({}):\n",
-        scenes.map_or("shipped; run one with `medrob run shipped:NAME`".into(), |d| d
-            .display()
-            .to_string())
+        scenes.map_or(
+            "shipped; run one with `medrob run shipped:NAME`".into(),
+            |d| d.display().to_string()
+        )
     );
     let mut any_bad = false;
     for f in scene_list {
@@ -418,9 +423,10 @@ fn list(scenes: Option<&Path>, robots: Option<&Path>) -> ExitCode {
     }
     text.push_str(&format!(
         "robots ({}):\n",
-        robots.map_or("shipped; use `--robot NAME` or `urdf = \"shipped:NAME\"`".into(), |d| d
-            .display()
-            .to_string())
+        robots.map_or(
+            "shipped; use `--robot NAME` or `urdf = \"shipped:NAME\"`".into(),
+            |d| d.display().to_string()
+        )
     ));
     for source in robot_list {
         let name = match &source {

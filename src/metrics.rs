@@ -262,7 +262,7 @@ impl Metrics {
                         if m.aim_ticks[k] == tick {
                             m.aim_distance_mm[k] = (a.point.coords - o5).cross(&u).norm() * 1e3;
                             m.aim_direction_deg[k] =
-                                u.dot(&a.direction).clamp(-1.0, 1.0).acos().to_degrees();
+                                crate::math::angle_between(&u, &a.direction).to_degrees();
                         }
                     }
                 }

@@ -290,9 +290,19 @@ pub struct Work {
 impl Model {
     /// What a run of this scene costs: ticks, and the size of its recording.
     pub fn work(&self) -> Work {
-        let samples = Schedule::new(self.record_hz, self.sim.physics_hz).count_through(self.n_ticks);
-        let links: usize = self.robots.iter().map(|r| r.description.tree.links.len()).sum();
-        let scalars: usize = self.robots.iter().map(|r| 2 + 2 * r.description.dof()).sum::<usize>() + 1;
+        let samples =
+            Schedule::new(self.record_hz, self.sim.physics_hz).count_through(self.n_ticks);
+        let links: usize = self
+            .robots
+            .iter()
+            .map(|r| r.description.tree.links.len())
+            .sum();
+        let scalars: usize = self
+            .robots
+            .iter()
+            .map(|r| 2 + 2 * r.description.dof())
+            .sum::<usize>()
+            + 1;
         // Per sample: a pose ≈ 48 B, a scalar ≈ 16 B, a path point ≈ 24 B (two paths a robot).
         let per_sample = 48 * (links + self.bodies.len()) + 16 * scalars + 48 * self.robots.len();
         Work {

@@ -260,7 +260,11 @@ pub fn run(model: &Model, opts: &RunOptions) -> Result<Report, RunError> {
     let mut completed = true;
     let mut stop_reason = None;
     while sim.state().tick < model.n_ticks {
-        if opts.stop.as_ref().is_some_and(|s| s.load(Ordering::Relaxed)) {
+        if opts
+            .stop
+            .as_ref()
+            .is_some_and(|s| s.load(Ordering::Relaxed))
+        {
             completed = false;
             stop_reason = Some("interrupted");
             break;

@@ -90,7 +90,10 @@ mod tests {
     #[test]
     fn did_you_mean() {
         assert_eq!(closest("kiand", ["kind", "id", "shape"]), Some("kind"));
-        assert_eq!(closest("raduis_m", ["radius_m", "size_m"]), Some("radius_m"));
+        assert_eq!(
+            closest("raduis_m", ["radius_m", "size_m"]),
+            Some("radius_m")
+        );
         assert_eq!(closest("zzzz", ["kind", "id"]), None);
         assert_eq!(edit_distance("ab", "ba"), 1);
     }

@@ -31,6 +31,10 @@ fn every_bad_scene_exits_2_with_its_message_and_runs_nothing() {
             let out = medrob(&args);
             let stderr = String::from_utf8_lossy(&out.stderr);
             assert_eq!(out.status.code(), Some(2), "{name} {args:?}: {stderr}");
+            assert!(
+                !stderr.chars().any(|c| c.is_control() && c != '\n'),
+                "{name}: a control character reached the terminal: {stderr:?}"
+            );
             for line in expected.lines().filter(|l| !l.trim().is_empty()) {
                 assert!(
                     stderr.contains(line.trim()),
@@ -69,7 +73,8 @@ fn inline_scenes_report_typed_problems() {
         Err(SceneError::Invalid { problems, .. }) => {
             assert_eq!(problems.len(), 1);
             assert_eq!(problems[0].key_path.to_string(), "scene.seed");
-            assert_eq!(problems[0].line_col, Some((4, 8)));
+            assert_eq!(problems[0].line_col, Some((4, 1)));
+            assert_eq!(problems[0].value.as_deref(), Some("-4"));
         }
         other => panic!("expected an invalid scene, got {other:?}"),
     }

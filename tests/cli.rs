@@ -174,7 +174,10 @@ fn validate_and_list() {
     let out = medrob(&["list", "--scenes", "scenes", "--robots", "assets/robots"]);
     assert_eq!(out.status.code(), Some(0));
     let s = String::from_utf8_lossy(&out.stdout);
-    assert!(s.contains("scenes/two_arms.toml") && s.contains("assets/robots/lbr7.urdf"), "{s}");
+    assert!(
+        s.contains("scenes/two_arms.toml") && s.contains("assets/robots/lbr7.urdf"),
+        "{s}"
+    );
 }
 
 #[test]

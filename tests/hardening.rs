@@ -65,20 +65,52 @@ fn shipped_robots_and_scenes_load_from_what_the_binary_carries() {
     let out = medrob_in(&dir, &bin, &["list"]);
     assert_eq!(out.status.code(), Some(0), "{}", text(&out.stdout));
     let s = text(&out.stdout);
-    for name in ["arm_trajectory", "arm_cartesian", "carm_positioning", "two_arms"] {
+    for name in [
+        "arm_trajectory",
+        "arm_cartesian",
+        "carm_positioning",
+        "two_arms",
+    ] {
         assert!(s.contains(&format!("shipped:{name}")), "{s}");
     }
-    assert!(s.contains("7 joints") && s.contains("5 joints") && !s.contains("INVALID"), "{s}");
+    assert!(
+        s.contains("7 joints") && s.contains("5 joints") && !s.contains("INVALID"),
+        "{s}"
+    );
 
-    let out = medrob_in(&dir, &bin, &["kin", "fk", "--robot", "lbr7", "--q", "0 30 0 -60 0 45 0"]);
+    let out = medrob_in(
+        &dir,
+        &bin,
+        &["kin", "fk", "--robot", "lbr7", "--q", "0 30 0 -60 0 45 0"],
+    );
     assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
     let j = json(&out);
     assert_eq!(j["robot"], "lbr7");
     assert_eq!(j["file"], "shipped:assets/robots/lbr7.urdf");
-    let out = medrob_in(&dir, &bin, &["kin", "fk", "--robot", "./assets/robots/lbr7.urdf", "--q", "0"]);
-    assert_eq!(out.status.code(), Some(2), "an explicit path reads the file");
+    let out = medrob_in(
+        &dir,
+        &bin,
+        &[
+            "kin",
+            "fk",
+            "--robot",
+            "./assets/robots/lbr7.urdf",
+            "--q",
+            "0",
+        ],
+    );
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "an explicit path reads the file"
+    );
 
-    for name in ["arm_trajectory", "arm_cartesian", "carm_positioning", "two_arms"] {
+    for name in [
+        "arm_trajectory",
+        "arm_cartesian",
+        "carm_positioning",
+        "two_arms",
+    ] {
         let out = medrob_in(&dir, &bin, &["validate", &format!("shipped:{name}")]);
         assert_eq!(out.status.code(), Some(0), "{name}: {}", text(&out.stderr));
     }
@@ -86,7 +118,13 @@ fn shipped_robots_and_scenes_load_from_what_the_binary_carries() {
     let out = medrob_in(
         &dir,
         &bin,
-        &["run", "shipped:arm_cartesian", "-q", "--report", report.to_str().unwrap()],
+        &[
+            "run",
+            "shipped:arm_cartesian",
+            "-q",
+            "--report",
+            report.to_str().unwrap(),
+        ],
     );
     assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
     let r: serde_json::Value =
@@ -94,7 +132,12 @@ fn shipped_robots_and_scenes_load_from_what_the_binary_carries() {
     assert_eq!(r["scene"]["file"], "shipped:scenes/arm_cartesian.toml");
     let out = medrob_in(&dir, &bin, &["bench", "core", "--repeats", "1"]);
     assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
-    assert!(json(&out)["steps_per_second_recording_off"].as_f64().unwrap() > 0.0);
+    assert!(
+        json(&out)["steps_per_second_recording_off"]
+            .as_f64()
+            .unwrap()
+            > 0.0
+    );
     // A user's scene next to the binary names a shipped robot.
     std::fs::write(
         dir.join("mine.toml"),
@@ -131,10 +174,21 @@ fn kin_rpy_describes_the_flange_at_gimbal_lock() {
             w[0], w[1], w[2], w[3],
         ));
         let off = from_rpy.angle_to(&from_q);
-        assert!(off < 1e-9, "{robot} {q}: rpy is {:.3}° off", off.to_degrees());
+        assert!(
+            off < 1e-9,
+            "{robot} {q}: rpy is {:.3}° off",
+            off.to_degrees()
+        );
     }
     // The printed pose, fed back, solves the same pose.
-    let j = json(&medrob(&["kin", "fk", "--robot", "elbow6", "--q", "-125 0 0 0 -90 0"]));
+    let j = json(&medrob(&[
+        "kin",
+        "fk",
+        "--robot",
+        "elbow6",
+        "--q",
+        "-125 0 0 0 -90 0",
+    ]));
     let nums = |k: &str| -> Vec<String> {
         j["flange"][k]
             .as_array()
@@ -171,42 +225,181 @@ fn kin_cli_contract_one_rule_for_every_robot() {
     assert_eq!(j["status"], "solved");
     assert!(j["solutions_within_limits"].as_u64().unwrap() >= 2, "{j}");
     // A C-arm target reachable only outside the wig-wag limits: an answer, exit 1.
-    let out = medrob(&["kin", "ik", "--robot", "carm", "--target", "0.6 0.6 1.0", "--direction", "0 0 1"]);
+    let out = medrob(&[
+        "kin",
+        "ik",
+        "--robot",
+        "carm",
+        "--target",
+        "0.6 0.6 1.0",
+        "--direction",
+        "0 0 1",
+    ]);
     assert_eq!(out.status.code(), Some(1), "{}", text(&out.stderr));
     let j = json(&out);
     assert_eq!(j["status"], "outside_limits", "{j}");
     assert!(text(&out.stderr).contains("none of its"));
-    // Unreachable, for an arm and for the C-arm alike: JSON answer, exit 1.
+    // The C-arm's prismatic joints have no reach of their own: 40 m away is outside the
+    // limits, not unreachable.
+    let out = medrob(&[
+        "kin",
+        "ik",
+        "--robot",
+        "carm",
+        "--target",
+        "40 0 1",
+        "--direction",
+        "0 0 1",
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    assert_eq!(json(&out)["status"], "outside_limits");
+    // Unreachable arm poses: JSON answer, exit 1.
     for args in [
-        vec!["kin", "ik", "--robot", "lbr7", "--pose", "1e155 0.1 0.6 0 180 0"],
-        vec!["kin", "ik", "--robot", "elbow6", "--pose", "1e155 0.1 0.6 0 180 0"],
-        vec!["kin", "ik", "--robot", "carm", "--target", "40 0 1", "--direction", "0 0 1"],
+        vec![
+            "kin",
+            "ik",
+            "--robot",
+            "lbr7",
+            "--pose",
+            "1e155 0.1 0.6 0 180 0",
+        ],
+        vec![
+            "kin",
+            "ik",
+            "--robot",
+            "elbow6",
+            "--pose",
+            "1e155 0.1 0.6 0 180 0",
+        ],
+        vec!["kin", "ik", "--robot", "lbr7", "--pose", "2 0 0.6 0 180 0"],
     ] {
         let out = medrob(&args);
-        assert_eq!(out.status.code(), Some(1), "{args:?}: {}", text(&out.stderr));
+        assert_eq!(
+            out.status.code(),
+            Some(1),
+            "{args:?}: {}",
+            text(&out.stderr)
+        );
         let j = json(&out);
         assert_eq!(j["status"], "unreachable", "{args:?}");
-        assert!(j["solutions"].as_array().unwrap().is_empty(), "{args:?}: {j}");
+        assert!(
+            j["solutions"].as_array().unwrap().is_empty(),
+            "{args:?}: {j}"
+        );
     }
     // Bad input: exit 2 and a message naming the flag.
     for (args, says) in [
-        (vec!["kin", "ik", "--robot", "lbr7", "--pose", "0.4 0 0.6 0 180 0", "--elbow-deg", "NaN"], "--elbow-deg"),
-        (vec!["kin", "ik", "--robot", "lbr7", "--pose", "0.4 0 0.6 0 180 0", "--elbow-deg", "inf"], "--elbow-deg"),
-        (vec!["kin", "fk", "--robot", "elbow6", "--q", "NaN 0 0 0 0 0"], "NaN is not a finite number"),
-        (vec!["kin", "ik", "--robot", "elbow6", "--pose", "0.4 0 0.6 0 180 0", "--elbow-deg", "30"], "--elbow-deg does not apply"),
-        (vec!["kin", "ik", "--robot", "lbr7", "--pose", "0.4 0 0.6 0 180 0", "--target", "0 0 0"], "--target does not apply"),
-        (vec!["kin", "ik", "--robot", "carm", "--pose", "0 0 0 0 0 0"], "--pose does not apply"),
-        (vec!["kin", "ik", "--robot", "carm", "--target", "0 0.8 1", "--direction", "0 0 0"], "non-zero direction"),
-        (vec!["kin", "ik", "--robot", "shipped:kuka", "--pose", "0 0 0 0 0 0"], "no such shipped robot"),
+        (
+            vec![
+                "kin",
+                "ik",
+                "--robot",
+                "lbr7",
+                "--pose",
+                "0.4 0 0.6 0 180 0",
+                "--elbow-deg",
+                "NaN",
+            ],
+            "--elbow-deg",
+        ),
+        (
+            vec![
+                "kin",
+                "ik",
+                "--robot",
+                "lbr7",
+                "--pose",
+                "0.4 0 0.6 0 180 0",
+                "--elbow-deg",
+                "inf",
+            ],
+            "--elbow-deg",
+        ),
+        (
+            vec!["kin", "fk", "--robot", "elbow6", "--q", "NaN 0 0 0 0 0"],
+            "NaN is not a finite number",
+        ),
+        (
+            vec![
+                "kin",
+                "ik",
+                "--robot",
+                "elbow6",
+                "--pose",
+                "0.4 0 0.6 0 180 0",
+                "--elbow-deg",
+                "30",
+            ],
+            "--elbow-deg does not apply",
+        ),
+        (
+            vec![
+                "kin",
+                "ik",
+                "--robot",
+                "lbr7",
+                "--pose",
+                "0.4 0 0.6 0 180 0",
+                "--target",
+                "0 0 0",
+            ],
+            "--target does not apply",
+        ),
+        (
+            vec!["kin", "ik", "--robot", "carm", "--pose", "0 0 0 0 0 0"],
+            "--pose does not apply",
+        ),
+        (
+            vec![
+                "kin",
+                "ik",
+                "--robot",
+                "carm",
+                "--target",
+                "0 0.8 1",
+                "--direction",
+                "0 0 0",
+            ],
+            "non-zero direction",
+        ),
+        (
+            vec![
+                "kin",
+                "ik",
+                "--robot",
+                "shipped:kuka",
+                "--pose",
+                "0 0 0 0 0 0",
+            ],
+            "no such shipped robot",
+        ),
     ] {
         let out = medrob(&args);
         assert_eq!(out.status.code(), Some(2), "{args:?}");
-        assert!(text(&out.stderr).contains(says), "{args:?}: {}", text(&out.stderr));
+        assert!(
+            text(&out.stderr).contains(says),
+            "{args:?}: {}",
+            text(&out.stderr)
+        );
         assert!(out.stdout.is_empty(), "{args:?}");
     }
-    let out = medrob(&["kin", "ik", "--robot", "lbr7", "--pose", "0.45 0.10 0.60 0 180 0"]);
+    let out = medrob(&[
+        "kin",
+        "ik",
+        "--robot",
+        "lbr7",
+        "--pose",
+        "0.45 0.10 0.60 0 180 0",
+    ]);
     assert_eq!(json(&out)["delta_deg"], 0.0);
-    let out = medrob(&["kin", "ik", "--robot", "elbow6", "--pose", "0.45 0.10 0.60 0 180 0"]);
+    let out = medrob(&[
+        "kin",
+        "ik",
+        "--robot",
+        "elbow6",
+        "--pose",
+        "0.45 0.10 0.60 0 180 0",
+    ]);
     assert!(json(&out).get("delta_deg").is_none());
 }
 
@@ -215,17 +408,36 @@ fn urdf_numbers_must_be_finite_and_xml_shallow() {
     let dir = temp_dir("urdf-numbers");
     let lbr7 = std::fs::read_to_string(root().join("assets/robots/lbr7.urdf")).unwrap();
     let first_origin = lbr7.find("<origin xyz=\"").unwrap() + "<origin xyz=\"".len();
+    let first_space = first_origin + lbr7[first_origin..].find(' ').unwrap();
     let mut nan = lbr7.clone();
-    nan.replace_range(first_origin..first_origin + 1, "nan ");
+    nan.replace_range(first_origin..first_space, "nan");
     let f = dir.join("nan.urdf");
     std::fs::write(&f, &nan).unwrap();
     for args in [
-        vec!["kin", "fk", "--robot", f.to_str().unwrap(), "--q", "0 0 0 0 0 0 0"],
-        vec!["kin", "ik", "--robot", f.to_str().unwrap(), "--pose", "0.4 0 0.6 0 180 0"],
+        vec![
+            "kin",
+            "fk",
+            "--robot",
+            f.to_str().unwrap(),
+            "--q",
+            "0 0 0 0 0 0 0",
+        ],
+        vec![
+            "kin",
+            "ik",
+            "--robot",
+            f.to_str().unwrap(),
+            "--pose",
+            "0.4 0 0.6 0 180 0",
+        ],
     ] {
         let out = medrob(&args);
         assert_eq!(out.status.code(), Some(2), "{}", text(&out.stdout));
-        assert!(text(&out.stderr).contains("must be finite"), "{}", text(&out.stderr));
+        assert!(
+            text(&out.stderr).contains("must be finite"),
+            "{}",
+            text(&out.stderr)
+        );
     }
     // 30,000 nested elements aborted the URDF reader with a stack overflow.
     let depth = 30_000;
@@ -238,7 +450,11 @@ fn urdf_numbers_must_be_finite_and_xml_shallow() {
     std::fs::write(&f, deep).unwrap();
     let out = medrob(&["kin", "fk", "--robot", f.to_str().unwrap(), "--q", ""]);
     assert_eq!(out.status.code(), Some(2));
-    assert!(text(&out.stderr).contains("nested 30002 deep"), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("nested 30001 deep"),
+        "{}",
+        text(&out.stderr)
+    );
     let scene = dir.join("deep.toml");
     std::fs::write(
         &scene,
@@ -247,7 +463,11 @@ fn urdf_numbers_must_be_finite_and_xml_shallow() {
     .unwrap();
     let out = medrob(&["validate", scene.to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(2));
-    assert!(text(&out.stderr).contains("nested"), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("nested"),
+        "{}",
+        text(&out.stderr)
+    );
     let _ = std::fs::remove_dir_all(dir);
 }
 
@@ -255,10 +475,18 @@ fn urdf_numbers_must_be_finite_and_xml_shallow() {
 fn scene_paths_must_be_regular_files() {
     let out = medrob(&["validate", "/dev/zero"]);
     assert_eq!(out.status.code(), Some(2));
-    assert!(text(&out.stderr).contains("not a regular file"), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("not a regular file"),
+        "{}",
+        text(&out.stderr)
+    );
     let out = medrob(&["validate", "scenes"]);
     assert_eq!(out.status.code(), Some(2));
-    assert!(text(&out.stderr).contains("is a folder"), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("is a folder"),
+        "{}",
+        text(&out.stderr)
+    );
     let dir = temp_dir("fifo");
     let fifo = dir.join("scene.toml");
     let made = Command::new("mkfifo").arg(&fifo).status();
@@ -273,7 +501,12 @@ fn scene_paths_must_be_regular_files() {
         assert_eq!(out.status.code(), Some(2));
         assert!(text(&out.stderr).contains("not a regular file"));
         // Nor is a FIFO an output file: the run would block at its end.
-        let out = medrob(&["run", "scenes/two_arms.toml", "--report", fifo.to_str().unwrap()]);
+        let out = medrob(&[
+            "run",
+            "scenes/two_arms.toml",
+            "--report",
+            fifo.to_str().unwrap(),
+        ]);
         assert_eq!(out.status.code(), Some(2));
         assert!(out.stdout.is_empty());
     }
@@ -281,7 +514,11 @@ fn scene_paths_must_be_regular_files() {
     std::fs::write(&big, format!("# {}\n", "x".repeat(5 << 20))).unwrap();
     let out = medrob(&["validate", big.to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(2));
-    assert!(text(&out.stderr).contains("larger than"), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("larger than"),
+        "{}",
+        text(&out.stderr)
+    );
     let _ = std::fs::remove_dir_all(dir);
 }
 
@@ -291,7 +528,12 @@ fn a_closed_stdout_ends_the_output_quietly() {
         vec!["validate", "scenes/two_arms.toml", "--print-resolved"],
         vec!["list"],
         vec!["kin", "fk", "--robot", "lbr7", "--q", "0 0 0 0 0 0 0"],
-        vec!["run", "scenes/two_arms.toml", "--set", "scene.duration_s=0.2"],
+        vec![
+            "run",
+            "scenes/two_arms.toml",
+            "--set",
+            "scene.duration_s=0.2",
+        ],
     ] {
         let mut child = Command::new(env!("CARGO_BIN_EXE_medrob"))
             .args(&args)
@@ -304,7 +546,10 @@ fn a_closed_stdout_ends_the_output_quietly() {
         drop(child.stdout.take());
         let out = wait_bounded(child, Duration::from_secs(120), "closed stdout");
         let err = text(&out.stderr);
-        assert!(!err.contains("panicked") && !err.contains("Broken pipe"), "{args:?}: {err}");
+        assert!(
+            !err.contains("panicked") && !err.contains("Broken pipe"),
+            "{args:?}: {err}"
+        );
         assert_ne!(out.status.code(), Some(101), "{args:?}");
     }
 }
@@ -323,7 +568,10 @@ fn set_flags_do_not_shift_line_numbers() {
     ]);
     assert_eq!(out.status.code(), Some(2));
     let err = text(&out.stderr);
-    assert!(err.contains("servo_out_of_range.toml:9:11: robot[0].servo.bandwidth_hz"), "{err}");
+    assert!(
+        err.contains("servo_out_of_range.toml:9:11: robot[0].servo.bandwidth_hz"),
+        "{err}"
+    );
     // A problem in a value a flag wrote names the flag.
     let out = medrob(&[
         "validate",
@@ -343,7 +591,10 @@ fn set_flags_do_not_shift_line_numbers() {
 fn validate_states_the_work() {
     let out = medrob(&["validate", "scenes/arm_trajectory.toml"]);
     let s = text(&out.stdout);
-    assert!(s.contains("work: 10000 physics steps; with --record, 501 samples at 50 Hz"), "{s}");
+    assert!(
+        s.contains("work: 10000 physics steps; with --record, 501 samples at 50 Hz"),
+        "{s}"
+    );
 }
 
 #[test]
@@ -380,7 +631,11 @@ fn an_interrupted_run_writes_its_report_and_a_recording_that_opens() {
     assert!(killed.success());
     let out = wait_bounded(child, Duration::from_secs(120), "interrupted run");
     assert_eq!(out.status.code(), Some(1), "{}", text(&out.stderr));
-    assert!(text(&out.stdout).contains("STOPPED EARLY (interrupted)"), "{}", text(&out.stdout));
+    assert!(
+        text(&out.stdout).contains("STOPPED EARLY (interrupted)"),
+        "{}",
+        text(&out.stdout)
+    );
     let r: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&report).expect("report written")).unwrap();
     assert_eq!(r["completed"], false);
@@ -418,7 +673,13 @@ fn numeric_paths(item: &toml_edit::Item, at: String, out: &mut Vec<String>) {
             _ => {}
         }
     }
-    let join = |k: &str| if at.is_empty() { k.to_string() } else { format!("{at}.{k}") };
+    let join = |k: &str| {
+        if at.is_empty() {
+            k.to_string()
+        } else {
+            format!("{at}.{k}")
+        }
+    };
     match item {
         Item::Table(t) => {
             for (k, x) in t.iter() {
@@ -443,8 +704,20 @@ fn numeric_paths(item: &toml_edit::Item, at: String, out: &mut Vec<String>) {
 #[test]
 fn fuzz_every_numeric_value_of_the_shipped_scenes_with_extremes() {
     const EXTREMES: [&str; 14] = [
-        "nan", "inf", "-inf", "0", "-0.0", "-1", "1e308", "-1e308", "1e-308", "5e-324", "1e39",
-        "9223372036854775807", "1e20", "0.5",
+        "nan",
+        "inf",
+        "-inf",
+        "0",
+        "-0.0",
+        "-1",
+        "1e308",
+        "-1e308",
+        "1e-308",
+        "5e-324",
+        "1e39",
+        "9223372036854775807",
+        "1e20",
+        "0.5",
     ];
     let mut total = 0;
     let mut sampled = 0;
@@ -455,8 +728,8 @@ fn fuzz_every_numeric_value_of_the_shipped_scenes_with_extremes() {
         .collect();
     shipped.sort();
     for scene in &shipped {
-        let text = std::fs::read_to_string(scene).unwrap();
-        let doc: toml_edit::DocumentMut = text.parse().unwrap();
+        let source = std::fs::read_to_string(scene).unwrap();
+        let doc: toml_edit::DocumentMut = source.parse().unwrap();
         let mut paths = Vec::new();
         numeric_paths(doc.as_item(), String::new(), &mut paths);
         assert!(paths.len() > 5, "{}", scene.display());
@@ -491,5 +764,8 @@ fn fuzz_every_numeric_value_of_the_shipped_scenes_with_extremes() {
             }
         }
     }
-    assert!(total > 1000 && sampled > 20, "{total} mutations, {sampled} through the binary");
+    assert!(
+        total > 1000 && sampled > 20,
+        "{total} mutations, {sampled} through the binary"
+    );
 }

@@ -708,7 +708,8 @@ pub(crate) mod tests {
             for (_, s) in sols {
                 let f = r.fk(&s);
                 assert!(
-                    (f.translation.vector - t.translation.vector).norm() < 1e-8
+                    // Below |θ5| = 1e-10 the wrist counts as singular: the flange moves by d6·θ5.
+                    (f.translation.vector - t.translation.vector).norm() < 1e-7
                         && f.rotation.angle_to(&t.rotation) < 1e-9,
                     "{q:?} -> {s:?}"
                 );

@@ -211,7 +211,9 @@ impl Lbr7 {
         let sh = f64::from(shoulder);
         let q = &tgt.wrist;
         if !q.iter().all(|x| x.is_finite()) || !delta.is_finite() {
-            return Err(IkError::Degenerate("non-finite target or redundancy parameter"));
+            return Err(IkError::Degenerate(
+                "non-finite target or redundancy parameter",
+            ));
         }
         // hypot: (q_x² + q_y²) overflows for a target 1e155 away and gave θ1 from 0/∞.
         let rho = q.x.hypot(q.y);
@@ -860,7 +862,8 @@ mod tests {
             let sols = r.ik_all(&t, delta, Prefs7::default());
             assert!(!sols.is_empty(), "{q:?}");
             for (_, s) in sols {
-                assert!(close(&r.fk(&s), &t, 1e-8), "{q:?} -> {s:?}");
+                // Below |θ6| = 1e-10 the wrist counts as singular: the flange moves by d7·θ6.
+                assert!(close(&r.fk(&s), &t, 1e-7), "{q:?} -> {s:?}");
             }
         }
     }

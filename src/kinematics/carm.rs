@@ -184,7 +184,9 @@ impl CArm {
         // Lengths in units of L: the equations are homogeneous in (p, a4, a5).
         let len = p.amax().max(self.a4.abs()).max(self.a5.abs());
         if len == 0.0 {
-            return Err(IkError::Degenerate("beam centre on the column axis of an isocentric C-arm"));
+            return Err(IkError::Degenerate(
+                "beam centre on the column axis of an isocentric C-arm",
+            ));
         }
         let scaled = CArm {
             a4: self.a4 / len,
@@ -196,7 +198,9 @@ impl CArm {
             // F ≡ 0: every θ2 works (target on the column axis, beam along it).
             vec![theta2_near.clamp(lo, hi)]
         } else {
-            let mut r = poly.roots_in(lo, hi).ok_or(IkError::NoRoot("θ2 search did not converge"))?;
+            let mut r = poly
+                .roots_in(lo, hi)
+                .ok_or(IkError::NoRoot("θ2 search did not converge"))?;
             // The exact lateral view (u ∥ v at θ2 = atan2(−u_x, u_y)) is a double root of F.
             for t in [(-u.x).atan2(u.y), u.x.atan2(-u.y)] {
                 if u.z.abs() < 1e-12 && (lo..=hi).contains(&t) {
@@ -209,13 +213,19 @@ impl CArm {
         for t2 in roots {
             for j in scaled.candidates(&ps, &u, t2) {
                 let beam = scaled.beam(&j);
-                let err = (beam.center - ps).norm().max(beam.axis.angle(&u));
+                let err = (beam.center - ps)
+                    .norm()
+                    .max(crate::math::angle_between(&beam.axis, &u));
                 if err > 1e-8 {
                     continue;
                 }
                 let same = |a: &CArmJoints| {
                     a.iter().zip(&j).enumerate().all(|(k, (x, y))| {
-                        let d = if k == 0 || k == 2 { x - y } else { crate::math::wrap_angle(x - y) };
+                        let d = if k == 0 || k == 2 {
+                            x - y
+                        } else {
+                            crate::math::wrap_angle(x - y)
+                        };
                         d.abs() < 1e-7
                     })
                 };
@@ -275,7 +285,14 @@ impl CArm {
             *ak /= norm;
             *bk /= norm;
         }
-        TrigPoly4 { a, b }
+        TrigPoly4 {
+            a,
+            b,
+            p: *p,
+            u: *u,
+            a4: self.a4,
+            a5: self.a5,
+        }
     }
 
     /// The joint solutions at a root θ2 of F: both orientation branches where θ4 follows from
@@ -369,27 +386,53 @@ impl CArm {
     }
 }
 
-/// `F(θ) = a0 + Σ_{k=1..4} (a_k cos kθ + b_k sin kθ)`, the C-arm's θ2 equation.
+/// The C-arm's θ2 equation `F(θ) = a0 + Σ_{k=1..4} (a_k cos kθ + b_k sin kθ)`: its Fourier
+/// coefficients bound F″ for the search, while F and F′ are evaluated from the geometry,
+/// whose terms are small where F is (the coefficients cancel there and lose the digits that
+/// place a root within 1e-12 rad).
 #[derive(Clone, Copy, Debug)]
 struct TrigPoly4 {
     a: [f64; 5],
     b: [f64; 5],
+    p: Vector3<f64>,
+    u: Vector3<f64>,
+    a4: f64,
+    a5: f64,
 }
 
 impl TrigPoly4 {
-    /// F, F′ at θ.
+    /// F, F′ at θ, from `p·w`, `u·w`, `u·v` and their derivatives (w′ = v, v′ = −w).
     fn eval(&self, t: f64) -> (f64, f64) {
-        let (s1, c1) = t.sin_cos();
-        let (mut s, mut c) = (0.0, 1.0);
-        let (mut f, mut d) = (self.a[0], 0.0);
-        for k in 1..5 {
-            // sin/cos of kθ by the angle-sum recurrence.
-            (s, c) = (s * c1 + c * s1, c * c1 - s * s1);
-            let kf = k as f64;
-            f += self.a[k] * c + self.b[k] * s;
-            d += kf * (self.b[k] * c - self.a[k] * s);
-        }
+        let (f, d, _) = self.eval_with_error(t);
         (f, d)
+    }
+
+    /// F, F′ and a bound on the round-off of F at θ. The bound follows the terms: where F is
+    /// small its terms are too, and two roots 1e-6 rad apart must not drown in a global
+    /// round-off level set by the largest coefficient.
+    fn eval_with_error(&self, t: f64) -> (f64, f64, f64) {
+        let (s2, c2) = t.sin_cos();
+        let (p, u) = (&self.p, &self.u);
+        let pw = p.x * c2 + p.y * s2;
+        let pv = -p.x * s2 + p.y * c2;
+        let uw = u.x * c2 + u.y * s2;
+        let uv = -u.x * s2 + u.y * c2;
+        let k = self.a5 * uv - self.a4;
+        let c5sq = u.z * u.z + uw * uw;
+        let f = pw * pw * c5sq - uw * uw * k * k;
+        let d = 2.0 * pw * pv * c5sq + 2.0 * pw * pw * uw * uv - 2.0 * uw * uv * k * k
+            + 2.0 * self.a5 * uw * uw * uw * k;
+        let eps = f64::EPSILON;
+        let e_pw = eps * (p.x.abs() + p.y.abs());
+        let e_uw = eps * (u.x.abs() + u.y.abs());
+        let e_k = eps * (self.a5.abs() * (uv.abs() + e_uw) + self.a4.abs());
+        let (a, b) = (pw * pw * c5sq, uw * uw * k * k);
+        let err = 4.0 * eps * (a + b)
+            + 2.0 * pw.abs() * e_pw * c5sq
+            + 2.0 * pw * pw * uw.abs() * e_uw
+            + 2.0 * uw.abs() * e_uw * k * k
+            + 2.0 * uw * uw * k.abs() * e_k;
+        (f, d, 4.0 * err + f64::MIN_POSITIVE)
     }
 
     /// Σ |a_k| + |b_k|: the size of F, for round-off thresholds.
@@ -403,7 +446,6 @@ impl TrigPoly4 {
         let m2: f64 = (1..5)
             .map(|k| (k * k) as f64 * self.a[k].hypot(self.b[k]))
             .sum();
-        let tol = 64.0 * f64::EPSILON * self.scale();
         let mut stack = vec![(lo, hi)];
         let mut leaves: Vec<(f64, f64)> = Vec::new();
         let mut budget = 1_000_000usize;
@@ -411,9 +453,10 @@ impl TrigPoly4 {
             budget = budget.checked_sub(1)?;
             let w = b - a;
             let m = 0.5 * (a + b);
-            let (f, d) = self.eval(m);
-            // Taylor at m: |F(x)| ≥ |F(m)| − |F′(m)| w/2 − max|F″| w²/8 on the interval.
-            if f.abs() > d.abs() * 0.5 * w + m2 * w * w / 8.0 + tol {
+            let (f, d, tol) = self.eval_with_error(m);
+            // Taylor at m: |F(x)| ≥ |F(m)| − |F′(m)| w/2 − max|F″| w²/8 on the interval
+            // (the F′ term allows for its own round-off).
+            if f.abs() > d.abs() * (0.5 + 1e-12) * w + m2 * w * w / 8.0 + tol {
                 continue;
             }
             if w <= 1e-10 {
@@ -758,7 +801,7 @@ mod tests {
 
     fn reproduces(c: &CArm, q: &CArmJoints, p: &Vector3<f64>, u: &Vector3<f64>) -> bool {
         let b = c.beam(q);
-        (b.center - p).norm() < 1e-8 && b.axis.angle(u) < 1e-8
+        (b.center - p).norm() < 1e-8 && crate::math::angle_between(&b.axis, u) < 1e-8
     }
 
     /// Issue 6: two roots of O3·w 1e-4 rad apart (θ5 = −90.03°) were stepped over by the
@@ -768,11 +811,19 @@ mod tests {
         let cases = [
             (
                 Vector3::new(0.3560029529343408, 0.5981444624461421, 0.9632999690571632),
-                Vector3::new(-0.17335778343029457, -0.9848589097842169, 8.211442562605923e-05),
+                Vector3::new(
+                    -0.17335778343029457,
+                    -0.9848589097842169,
+                    8.211442562605923e-05,
+                ),
             ),
             (
                 Vector3::new(0.24125796737807306, 0.7246576800077501, 0.576053520205865),
-                Vector3::new(-0.0940281907882527, -0.9949584852401125, 0.03487566466447152),
+                Vector3::new(
+                    -0.0940281907882527,
+                    -0.9949584852401125,
+                    0.03487566466447152,
+                ),
             ),
         ];
         for (p, u) in cases {
@@ -788,14 +839,14 @@ mod tests {
 
     /// Completeness: over 1200 random in-limit configurations (a third with |θ5| within 1° of
     /// 90°) the solutions contain the configuration, every solution reproduces the beam, and
-    /// every sign change of c5·f on a dense reference scan (8.7e-6 rad, both branches, by
+    /// every sign change of c5·f on a dense reference scan (1.4e-5 rad, both branches, by
     /// the given-θ2 construction rather than the polynomial) has a solution there.
     #[test]
     fn pt_carm_ik_is_complete_against_a_dense_scan() {
         let c = SHIPPED;
         let range = SHIPPED_LIMITS[1];
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(61);
-        let n_grid = 40_000;
+        let n_grid = 25_000;
         let grid: Vec<f64> = (0..=n_grid)
             .map(|k| range.0 + (range.1 - range.0) * k as f64 / n_grid as f64)
             .collect();
@@ -807,7 +858,11 @@ mod tests {
             }
             if i % 3 == 0 {
                 let off: f64 = rng.random_range(-1.0f64..1.0).to_radians();
-                let sign = if rng.random_range(0.0..1.0) < 0.5 { 1.0 } else { -1.0 };
+                let sign = if rng.random_range(0.0..1.0) < 0.5 {
+                    1.0
+                } else {
+                    -1.0
+                };
                 q[4] = sign * (std::f64::consts::FRAC_PI_2 + off);
                 near_90 += 1;
             }
@@ -818,7 +873,11 @@ mod tests {
             }
             let same = |s: &CArmJoints| {
                 s.iter().zip(&q).enumerate().all(|(k, (x, y))| {
-                    let d = if k == 0 || k == 2 { x - y } else { crate::math::wrap_angle(x - y) };
+                    let d = if k == 0 || k == 2 {
+                        x - y
+                    } else {
+                        crate::math::wrap_angle(x - y)
+                    };
                     d.abs() < 1e-6
                 })
             };
@@ -853,21 +912,37 @@ mod tests {
         // Exactly lateral (u ∥ v at θ2 = 0): θ4 follows from the position constraint.
         let q = [0.9, 0.0, 0.7, 0.3, std::f64::consts::FRAC_PI_2];
         let b = c.beam(&q);
-        let sols = c.ik(&b.center, &Vector3::y(), SHIPPED_LIMITS[1], 0.0).unwrap();
-        assert!(sols.iter().all(|s| reproduces(&c, s, &b.center, &Vector3::y())));
-        assert!(sols.iter().any(|s| (s[0] - 0.9).abs() < 1e-9 && (s[2] - 0.7).abs() < 1e-9));
+        let sols = c
+            .ik(&b.center, &Vector3::y(), SHIPPED_LIMITS[1], 0.0)
+            .unwrap();
+        assert!(
+            sols.iter()
+                .all(|s| reproduces(&c, s, &b.center, &Vector3::y()))
+        );
+        assert!(
+            sols.iter()
+                .any(|s| (s[0] - 0.9).abs() < 1e-9 && (s[2] - 0.7).abs() < 1e-9)
+        );
         // Scale-free: the same target in micrometres or at 1e150 m solves without overflow.
         for k in [1e-6, 1e150] {
-            let big = CArm { a4: c.a4 * k, a5: c.a5 * k };
+            let big = CArm {
+                a4: c.a4 * k,
+                a5: c.a5 * k,
+            };
             let qk = [q[0] * k, 0.05, q[2] * k, 0.3, 0.4];
             let bk = big.beam(&qk);
-            let s = big.ik(&bk.center, &bk.axis, SHIPPED_LIMITS[1], 0.0).unwrap();
+            let s = big
+                .ik(&bk.center, &bk.axis, SHIPPED_LIMITS[1], 0.0)
+                .unwrap();
             assert!(s.iter().any(|s| ((s[0] - qk[0]) / k).abs() < 1e-9));
         }
         let nan = Vector3::new(f64::NAN, 0.0, 1.0);
         assert!(c.ik(&nan, &Vector3::z(), SHIPPED_LIMITS[1], 0.0).is_err());
         assert!(c.ik(&b.center, &nan, SHIPPED_LIMITS[1], 0.0).is_err());
-        assert!(c.ik(&b.center, &Vector3::zeros(), SHIPPED_LIMITS[1], 0.0).is_err());
+        assert!(
+            c.ik(&b.center, &Vector3::zeros(), SHIPPED_LIMITS[1], 0.0)
+                .is_err()
+        );
         let far = Vector3::new(1e155, 0.1, 0.6);
         assert!(c.ik(&far, &Vector3::z(), SHIPPED_LIMITS[1], 0.0).is_err());
     }

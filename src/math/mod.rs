@@ -4,4 +4,6 @@
 mod pose;
 pub mod rotation;
 
-pub use pose::{fnv1a64, pose_from_xyz_rpy, rotation_from_rpy, unit_direction, wrap_angle};
+pub use pose::{
+    angle_between, fnv1a64, pose_from_xyz_rpy, rotation_from_rpy, unit_direction, wrap_angle,
+};

@@ -40,6 +40,13 @@ pub fn wrap_angle(a: f64) -> f64 {
     w
 }
 
+/// The angle between two vectors (rad, in [0, π]) as `atan2(‖a × b‖, a·b)`: exact to
+/// round-off at every angle, where nalgebra's `angle` (arccos of the cosine) cannot resolve
+/// less than 1.5e-8 rad and answers 0 for a zero vector.
+pub fn angle_between(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
+    a.cross(b).norm().atan2(a.dot(b))
+}
+
 /// `v / ‖v‖`, computed after scaling by the largest component so that neither huge
 /// (1e200) nor tiny (1e-200) vectors overflow or underflow; None for a zero or non-finite v.
 pub fn unit_direction(v: &Vector3<f64>) -> Option<Vector3<f64>> {

@@ -693,7 +693,11 @@ mod tests {
             // ZYZ: gimbal lock at β = 0 and π.
             let z = EulerZyz {
                 alpha: a,
-                beta: if sign > 0.0 { off.abs() } else { PI - off.abs() },
+                beta: if sign > 0.0 {
+                    off.abs()
+                } else {
+                    PI - off.abs()
+                },
                 gamma: g,
             }
             .matrix();

@@ -6,6 +6,8 @@ use std::sync::Arc;
 use nalgebra::{Isometry3, Translation3, Unit, Vector3};
 use rand::RngExt;
 
+use crate::assets::{Base, Source};
+use crate::bounds::{self, fmt_num, fmt_nums};
 use crate::clock::Schedule;
 use crate::kinematics::{CubicTrajectory, JointKind, Knot};
 use crate::math::{fnv1a64, pose_from_xyz_rpy};
@@ -14,8 +16,6 @@ use crate::model::{
     JointPlan, Model, RobotModel, RobotTask, SettleCheck,
 };
 use crate::rng::rng_for;
-use crate::assets::{Base, Source};
-use crate::bounds::{self, fmt_num, fmt_nums};
 use crate::scene::Problem;
 use crate::scene::keypath::KeyPath;
 use crate::scene::parse::Parsed;
@@ -97,7 +97,11 @@ impl Checker {
         if bounds::all_within(v, max) {
             true
         } else {
-            let shown = if v.len() == 1 { fmt_num(v[0]) } else { fmt_nums(v) };
+            let shown = if v.len() == 1 {
+                fmt_num(v[0])
+            } else {
+                fmt_nums(v)
+            };
             self.problems.push(Problem::at(
                 p,
                 shown,
@@ -134,7 +138,12 @@ impl Checker {
 
     fn pose(&mut self, p: KeyPath, pose: &PoseSpec) -> Isometry3<f64> {
         self.within(p.key("xyz_m"), &pose.xyz_m, bounds::MAX_LENGTH_M, "m");
-        self.within(p.key("rpy_deg"), &pose.rpy_deg, bounds::MAX_ANGLE_DEG, "deg");
+        self.within(
+            p.key("rpy_deg"),
+            &pose.rpy_deg,
+            bounds::MAX_ANGLE_DEG,
+            "deg",
+        );
         pose_from_xyz_rpy(pose.xyz_m, pose.rpy_deg.map(f64::to_radians))
     }
 }
@@ -158,7 +167,12 @@ fn check_joint_values(
         ));
         return None;
     }
-    if !c.within(p.clone(), written, bounds::MAX_ANGLE_DEG, "deg (m for prismatic joints)") {
+    if !c.within(
+        p.clone(),
+        written,
+        bounds::MAX_ANGLE_DEG,
+        "deg (m for prismatic joints)",
+    ) {
         return None;
     }
     let q = desc.q_from_scene_units(written);
@@ -209,7 +223,12 @@ pub(super) fn compile(
         c.problems
             .push(Problem::at(sp.key("name"), "\"\"", "must not be empty"));
     }
-    let hz_ok = c.positive_max(sp.key("physics_hz"), s.physics_hz, bounds::MAX_PHYSICS_HZ, "Hz");
+    let hz_ok = c.positive_max(
+        sp.key("physics_hz"),
+        s.physics_hz,
+        bounds::MAX_PHYSICS_HZ,
+        "Hz",
+    );
     let dur_ok = c.positive_max(sp.key("duration_s"), s.duration_s, bounds::MAX_TIME_S, "s");
     c.positive(sp.key("record_hz"), s.record_hz);
     c.within(
@@ -219,6 +238,7 @@ pub(super) fn compile(
         "m/s²",
     );
     let mut n_ticks = 0;
+    let mut ticks_ok = false;
     if hz_ok && dur_ok {
         let steps = s.duration_s * s.physics_hz;
         if steps < 0.5 {
@@ -254,6 +274,7 @@ pub(super) fn compile(
             ));
         } else {
             n_ticks = steps.round() as u64;
+            ticks_ok = true;
         }
     }
     if hz_ok && s.record_hz > s.physics_hz {
@@ -310,7 +331,7 @@ pub(super) fn compile(
         let flange_from_tool = c.pose(rp.key("tool"), &r.tool);
         let bw_ok = c.positive(rp.key("servo").key("bandwidth_hz"), r.servo.bandwidth_hz);
         let lat_ok = c.non_negative(rp.key("servo").key("latency_ms"), r.servo.latency_ms);
-        if lat_ok && dur_ok && r.servo.latency_ms * 1e-3 >= s.duration_s {
+        if lat_ok && ticks_ok && r.servo.latency_ms * 1e-3 >= s.duration_s {
             // A latency of 1e20 ms saturated to u64::MAX ticks and then acted as none.
             c.problems.push(Problem::num(
                 rp.key("servo").key("latency_ms"),
@@ -470,7 +491,7 @@ pub(super) fn compile(
             format!("exceeds physics_hz = {}", fmt_num(s.physics_hz)),
         ));
     }
-    if rate_ok && dur_ok && rate_hz * s.duration_s < 1.0 {
+    if rate_ok && ticks_ok && rate_hz * s.duration_s < 1.0 {
         // The control period is also the servo's interpolation period: longer than the
         // run, every set-point would be spread over more ticks than there are.
         c.problems.push(Problem::num(
@@ -798,7 +819,12 @@ fn compile_motion(
     let before = c.problems.len();
     let delay_ok = c.time(p.key("jitter_start_s"), m.jitter_start_s);
     c.non_negative_max(p.key("jitter_m"), m.jitter_m, bounds::MAX_LENGTH_M, "m");
-    c.within(p.key("phase_deg"), &[m.phase_deg], bounds::MAX_ANGLE_DEG, "deg");
+    c.within(
+        p.key("phase_deg"),
+        &[m.phase_deg],
+        bounds::MAX_ANGLE_DEG,
+        "deg",
+    );
     let mut rng = rng_for(seed, &format!("bodies/{body_id}/motion"));
     let delay_s = if delay_ok && m.jitter_start_s > 0.0 {
         rng.random_range(0.0..=m.jitter_start_s)

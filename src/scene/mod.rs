@@ -5,9 +5,9 @@
 
 mod compile;
 pub mod keypath;
-mod parse;
 pub mod locate;
 pub mod overrides;
+mod parse;
 pub mod schema;
 
 use std::fmt;
@@ -137,10 +137,12 @@ impl std::error::Error for SceneError {}
 pub fn load(path: &Path, overrides: &[String]) -> Result<Model, SceneError> {
     let source = scene_source(path)?;
     let file = source.display_path();
-    let text = source.read(MAX_SCENE_BYTES).map_err(|message| SceneError::Read {
-        file: file.clone(),
-        message,
-    })?;
+    let text = source
+        .read(MAX_SCENE_BYTES)
+        .map_err(|message| SceneError::Read {
+            file: file.clone(),
+            message,
+        })?;
     load_text(&text, &file, &source.base(), overrides)
 }
 
@@ -164,7 +166,12 @@ pub fn scene_source(path: &Path) -> Result<Source, SceneError> {
 /// As [`load`], with the text given; `path` names the file in messages and anchors relative
 /// asset paths (tests use it for inline scenes, as MuJoCo's `LoadModelFromString`).
 pub fn load_str(text: &str, path: &Path, overrides: &[String]) -> Result<Model, SceneError> {
-    load_text(text, path, &Source::File(path.to_path_buf()).base(), overrides)
+    load_text(
+        text,
+        path,
+        &Source::File(path.to_path_buf()).base(),
+        overrides,
+    )
 }
 
 fn load_text(
@@ -207,7 +214,11 @@ fn load_text(
     let locator = Locator::new(text);
     let locate = |mut problems: Vec<Problem>| {
         for p in &mut problems {
-            if let Some(o) = applied.iter().rev().find(|o| p.key_path.starts_with(&o.path)) {
+            if let Some(o) = applied
+                .iter()
+                .rev()
+                .find(|o| p.key_path.starts_with(&o.path))
+            {
                 p.set_flag = Some(o.flag.clone());
                 p.line_col = None;
             } else if p.line_col.is_none() {

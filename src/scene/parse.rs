@@ -73,9 +73,24 @@ pub(super) fn parse(text: &str) -> (Option<Parsed>, Vec<Problem>) {
     let robot_values = list("robot", &mut problems);
     let body_values = list("body", &mut problems);
     let expect_values = list("expect", &mut problems);
-    let robot = entries(robot_values, &root.key("robot"), &mut problems, &mut rejected_ids);
-    let body = entries(body_values, &root.key("body"), &mut problems, &mut rejected_ids);
-    let expect = entries(expect_values, &root.key("expect"), &mut problems, &mut Vec::new());
+    let robot = entries(
+        robot_values,
+        &root.key("robot"),
+        &mut problems,
+        &mut rejected_ids,
+    );
+    let body = entries(
+        body_values,
+        &root.key("body"),
+        &mut problems,
+        &mut rejected_ids,
+    );
+    let expect = entries(
+        expect_values,
+        &root.key("expect"),
+        &mut problems,
+        &mut Vec::new(),
+    );
     let (controller, controller_rejected) = match table.get("controller") {
         None => (None, false),
         Some(v) => match typed::<ControllerSection>(v, &root.key("controller"), &mut problems) {
@@ -130,7 +145,18 @@ fn typed<T: DeserializeOwned>(
         let de = serde_ignored::Deserializer::new(value.clone(), &mut on_unknown);
         serde_path_to_error::deserialize(de)
     };
+    // Keys inside a value that is wrong as a whole (`size_m = [.., { a = 1 }]`) are noise.
+    let wrong = result
+        .as_ref()
+        .err()
+        .map(|e| KeyPath::from_serde_path(e.path()));
     for rel in unknown {
+        if wrong
+            .as_ref()
+            .is_some_and(|w| !w.0.is_empty() && rel.starts_with(w))
+        {
+            continue;
+        }
         let path = join(at, &rel);
         let known = known_keys(&path);
         problems.push(unknown_key(path, known));
@@ -139,7 +165,7 @@ fn typed<T: DeserializeOwned>(
         Ok(t) => Some(t),
         Err(e) => {
             let rel = KeyPath::from_serde_path(e.path());
-            let mut message = e.inner().message().trim().to_string();
+            let mut message = plain_types(e.inner().message().trim());
             let found = get_at(value, &rel).map(shown);
             if !message.contains("expected one of")
                 && let Some(variants) = probe_variants::<T>(value, &rel)
@@ -162,6 +188,30 @@ fn typed<T: DeserializeOwned>(
     }
 }
 
+/// serde's type names as a scene author knows them ("expected f64" → "expected a number").
+fn plain_types(m: &str) -> String {
+    let mut out = m.to_string();
+    for (from, to) in [
+        ("expected f64", "expected a number"),
+        ("expected f32", "expected a number"),
+        ("expected u64", "expected a whole number ≥ 0"),
+        ("expected usize", "expected a whole number ≥ 0"),
+        ("expected u32", "expected a whole number ≥ 0"),
+        ("expected i64", "expected a whole number"),
+        ("expected a sequence", "expected an array"),
+        ("expected a map", "expected a table"),
+    ] {
+        if let Some(rest) = out.strip_suffix(from) {
+            out = format!("{rest}{to}");
+        }
+    }
+    if let Some(i) = out.find("expected struct ") {
+        out.truncate(i);
+        out.push_str("expected a table");
+    }
+    out
+}
+
 /// For a wrong value of an enum-typed key (`kind = 5`), the allowed values: the same entry
 /// with that value replaced by an impossible string makes serde list them.
 fn probe_variants<T: DeserializeOwned>(value: &toml::Value, rel: &KeyPath) -> Option<String> {
@@ -172,7 +222,8 @@ fn probe_variants<T: DeserializeOwned>(value: &toml::Value, rel: &KeyPath) -> Op
         return None;
     }
     let m = e.inner().message().to_string();
-    m.split_once("expected one of ").map(|(_, v)| v.trim().to_string())
+    m.split_once("expected one of ")
+        .map(|(_, v)| v.trim().to_string())
 }
 
 fn join(a: &KeyPath, b: &KeyPath) -> KeyPath {
@@ -331,18 +382,30 @@ mod tests {
         );
         let all = p.join("\n");
         assert!(
-            all.contains("body[0].kind = Some(\"5\"): must be one of `static`, `kinematic`, `dynamic`"),
+            all.contains(
+                "body[0].kind = Some(\"5\"): must be one of `static`, `kinematic`, `dynamic`"
+            ),
             "{all}"
         );
-        assert!(all.contains("body[1].kiand = None: unknown key; did you mean `kind`?"), "{all}");
-        assert!(all.contains("body[1].shape.raduis_m = None: unknown key; did you mean `radius_m`?"), "{all}");
-        assert!(all.contains("missing field `kind` (is `kiand` a typo of it?)"), "{all}");
+        assert!(
+            all.contains("body[1].kiand = None: unknown key; did you mean `kind`?"),
+            "{all}"
+        );
+        assert!(
+            all.contains("body[1].shape.raduis_m = None: unknown key; did you mean `radius_m`?"),
+            "{all}"
+        );
+        assert!(
+            all.contains("missing field `kind` (is `kiand` a typo of it?)"),
+            "{all}"
+        );
         assert!(fields_of::<ShapeSpec>().contains(&"size_m"));
     }
 
     #[test]
     fn fixed_length_arrays_take_exactly_three_numbers() {
-        let base = "[scene]\nname = \"x\"\nduration_s = 1\n\n[[body]]\nid = \"a\"\nkind = \"static\"\n";
+        let base =
+            "[scene]\nname = \"x\"\nduration_s = 1\n\n[[body]]\nid = \"a\"\nkind = \"static\"\n";
         for bad in [
             "[0.1, 0.1, 0.1, nan, \"junk\", {a=1}]",
             "[0.1, 0.1]",

@@ -244,7 +244,11 @@ pub struct ShapeSpec {
     /// Which primitive.
     pub kind: ShapeKindSpec,
     /// Full box size (m), for boxes.
-    #[serde(default, deserialize_with = "opt_vec3", skip_serializing_if = "Option::is_none")]
+    #[serde(
+        default,
+        deserialize_with = "opt_vec3",
+        skip_serializing_if = "Option::is_none"
+    )]
     pub size_m: Option<[f64; 3]>,
     /// Radius (m), for spheres, capsules, cylinders.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -297,7 +301,11 @@ pub struct MotionSpec {
     /// sinusoid or waypoints.
     pub kind: MotionKindSpec,
     /// Sinusoid direction (world, normalised). Sinusoid only.
-    #[serde(default, deserialize_with = "opt_vec3", skip_serializing_if = "Option::is_none")]
+    #[serde(
+        default,
+        deserialize_with = "opt_vec3",
+        skip_serializing_if = "Option::is_none"
+    )]
     pub axis: Option<[f64; 3]>,
     /// Sinusoid amplitude (m).
     #[serde(default, skip_serializing_if = "Option::is_none")]

@@ -111,12 +111,10 @@ impl RobotDescription {
     /// Reads and checks a URDF from disk or from the shipped files.
     pub fn from_source(source: &Source) -> Result<Self, UrdfError> {
         let file = source.display_path();
-        let text = source
-            .read(MAX_URDF_BYTES)
-            .map_err(|e| UrdfError {
-                file: file.clone(),
-                message: format!("cannot read: {e}"),
-            })?;
+        let text = source.read(MAX_URDF_BYTES).map_err(|e| UrdfError {
+            file: file.clone(),
+            message: format!("cannot read: {e}"),
+        })?;
         Self::from_str(&text, &file)
     }
 
@@ -128,7 +126,8 @@ impl RobotDescription {
         };
         // The XML is read first by roxmltree, which parses without recursion: urdf-rs
         // recurses per element and overflowed the stack on 30,000 nested elements.
-        let doc = roxmltree::Document::parse(text).map_err(|e| err(format!("not valid XML: {e}")))?;
+        let doc =
+            roxmltree::Document::parse(text).map_err(|e| err(format!("not valid XML: {e}")))?;
         let depth = max_element_depth(doc.root_element());
         if depth > MAX_XML_DEPTH {
             return Err(err(format!(
@@ -498,7 +497,9 @@ fn read_analytic(doc: &roxmltree::Document) -> Result<Option<AnalyticModel>, Str
             .collect::<Result<_, _>>()
             .ok()
             .filter(|p: &Vec<f64>| bounds::all_within(p, bounds::MAX_LENGTH_M))
-            .ok_or_else(|| format!("<medrob_kinematics> {key} = \"{v}\" is not three finite numbers"))?;
+            .ok_or_else(|| {
+                format!("<medrob_kinematics> {key} = \"{v}\" is not three finite numbers")
+            })?;
         <[f64; 3]>::try_from(parts)
             .map_err(|_| format!("<medrob_kinematics> {key} = \"{v}\" is not three numbers"))
     };
@@ -632,7 +633,10 @@ fn check_numbers(robot: &urdf_rs::Robot) -> Result<(), String> {
         let what = format!("joint `{}`:", j.name);
         pose(&what, &j.origin)?;
         if !all_within(&j.axis.xyz.0, 1e6) {
-            return Err(format!("{what} axis = {} must be finite", fmt_nums(&j.axis.xyz.0)));
+            return Err(format!(
+                "{what} axis = {} must be finite",
+                fmt_nums(&j.axis.xyz.0)
+            ));
         }
         let l = &j.limit;
         for (key, v, max) in [
@@ -645,7 +649,11 @@ fn check_numbers(robot: &urdf_rs::Robot) -> Result<(), String> {
                 return Err(format!(
                     "{what} limit {key} = {} must be a finite number{}",
                     bounds::fmt_num(v),
-                    if max < f64::MAX { format!(" within ±{max}") } else { String::new() }
+                    if max < f64::MAX {
+                        format!(" within ±{max}")
+                    } else {
+                        String::new()
+                    }
                 ));
             }
         }
