@@ -741,7 +741,7 @@ fn fuzz_every_numeric_value_of_the_shipped_scenes_with_extremes() {
                 });
                 match result {
                     Err(_) => panic!("{} --set {flag}: panicked", scene.display()),
-                    Ok(Ok(ticks)) => assert!(ticks >= 1 && ticks <= medrob::bounds::MAX_TICKS),
+                    Ok(Ok(ticks)) => assert!((1..=medrob::bounds::MAX_TICKS).contains(&ticks)),
                     Ok(Err(_)) => {}
                 }
                 total += 1;

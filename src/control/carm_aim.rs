@@ -11,9 +11,9 @@ use nalgebra::Vector3;
 
 use crate::kinematics::CubicTrajectory;
 use crate::kinematics::Knot;
+use crate::kinematics::closed_form::AnalyticKind;
 use crate::kinematics::ik::within_limits;
 use crate::model::{AimPlan, RobotModel};
-use crate::sim::urdf::AnalyticKind;
 
 use super::solve::{dh_base_from_world, limits};
 

@@ -9,8 +9,8 @@
 //! An unreachable pose stops the robot (no further set-points) and is reported once.
 
 use crate::kinematics::arm7::Config7;
+use crate::kinematics::closed_form::AnalyticKind;
 use crate::model::{CartesianPlan, RobotModel};
-use crate::sim::urdf::AnalyticKind;
 
 use super::solve::{limit_margin, limits, tool_ik};
 

@@ -6,9 +6,9 @@ use nalgebra::Isometry3;
 
 use crate::kinematics::arm6::Prefs6;
 use crate::kinematics::arm7::{Config7, Prefs7};
+use crate::kinematics::closed_form::AnalyticKind;
 use crate::kinematics::ik::{IkError, joint_margin};
 use crate::model::RobotModel;
-use crate::sim::urdf::AnalyticKind;
 
 /// `dh_base_from_world` of a robot (None if its URDF declares no closed-form model).
 pub fn dh_base_from_world(robot: &RobotModel) -> Option<Isometry3<f64>> {

@@ -11,6 +11,7 @@ pub mod arm7;
 pub mod arm8;
 pub mod carm;
 mod chain;
+pub mod closed_form;
 pub mod dexterity;
 pub mod dh;
 pub mod ik;

@@ -13,6 +13,7 @@ use rapier3d_urdf::urdf_rs;
 
 use crate::assets::{MAX_URDF_BYTES, Source};
 use crate::bounds;
+pub use crate::kinematics::closed_form::{AnalyticKind, AnalyticModel};
 use crate::kinematics::{JointKind, JointTree, TreeJoint};
 use crate::math::pose_from_xyz_rpy;
 use crate::sim::servo::JointLimits;
@@ -42,47 +43,6 @@ pub struct RobotDescription {
     /// The closed-form model the URDF declares (`<medrob_kinematics>`), verified against the
     /// joint tree when the file is loaded.
     pub analytic: Option<AnalyticModel>,
-}
-
-/// Which of the book's closed-form models a URDF follows.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum AnalyticKind {
-    /// The six-joint elbow manipulator (Table C.1).
-    Elbow6(crate::kinematics::arm6::Elbow6),
-    /// The seven-joint DLR/KUKA arm (Table 3.1).
-    Lbr7(crate::kinematics::arm7::Lbr7),
-    /// The C-arm (Table 3.2); its flange link is the beam frame O5 (z = beam axis).
-    CArm(crate::kinematics::carm::CArm),
-}
-
-/// A closed-form model and where its DH base frame sits in the URDF root frame.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct AnalyticModel {
-    /// The model.
-    pub kind: AnalyticKind,
-    /// `urdf_root_from_dh_base` (the book's base frame of the six-joint arm is at the shoulder).
-    pub root_from_dh_base: Isometry3<f64>,
-}
-
-impl AnalyticModel {
-    /// `root_from_flange` by the closed-form model (None if `q` has the wrong length).
-    pub fn flange_pose(&self, q: &[f64]) -> Option<Isometry3<f64>> {
-        let local = match self.kind {
-            AnalyticKind::Elbow6(r) => r.fk(&<[f64; 6]>::try_from(q).ok()?),
-            AnalyticKind::Lbr7(r) => r.fk(&<[f64; 7]>::try_from(q).ok()?),
-            AnalyticKind::CArm(c) => c.chain().fk(q).ok()?,
-        };
-        Some(self.root_from_dh_base * local)
-    }
-
-    /// Number of joints of the model.
-    pub fn dof(&self) -> usize {
-        match self.kind {
-            AnalyticKind::Elbow6(_) => 6,
-            AnalyticKind::Lbr7(_) => 7,
-            AnalyticKind::CArm(_) => 5,
-        }
-    }
 }
 
 /// A URDF that cannot be used, with the file and the element at fault.
@@ -696,14 +656,13 @@ mod tests {
     use nalgebra::{Matrix4, Vector4};
     use rand::{RngExt, SeedableRng};
 
-    fn asset(name: &str) -> PathBuf {
-        Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("assets/robots")
-            .join(name)
+    fn shipped(name: &str) -> RobotDescription {
+        let s = crate::assets::robot(name).unwrap();
+        RobotDescription::from_source(&Source::Shipped(s)).unwrap()
     }
 
     fn compare_with_dh(file: &str, rows: &[(f64, f64, f64)], base_z: f64) {
-        let desc = RobotDescription::from_file(&asset(file)).unwrap();
+        let desc = shipped(file);
         assert_eq!(desc.dof(), rows.len());
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
         for _ in 0..200 {
@@ -793,8 +752,8 @@ mod tests {
 
     #[test]
     fn declared_kinematics_are_checked_against_the_joint_tree() {
-        let text = std::fs::read_to_string(asset("lbr7.urdf")).unwrap();
-        let d = RobotDescription::from_str(&text, Path::new("lbr7.urdf")).unwrap();
+        let text = crate::assets::robot("lbr7").unwrap().text;
+        let d = RobotDescription::from_str(text, Path::new("lbr7.urdf")).unwrap();
         assert!(matches!(
             d.analytic.map(|a| a.kind),
             Some(AnalyticKind::Lbr7(_))
@@ -813,7 +772,7 @@ mod tests {
 
     #[test]
     fn limits_and_accelerations_are_read() {
-        let d = RobotDescription::from_file(&asset("lbr7.urdf")).unwrap();
+        let d = shipped("lbr7");
         assert_relative_eq!(d.limits[1].upper, 120f64.to_radians(), epsilon = 1e-6);
         assert_relative_eq!(d.limits[0].acceleration, 5.0);
         assert_eq!(d.tree.links[d.flange], "flange");

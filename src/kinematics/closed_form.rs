@@ -1,0 +1,46 @@
+//! The book's closed-form models a robot description can declare (`<medrob_kinematics>` in
+//! a URDF): which model, and where its DH base frame sits in the robot's root frame. Plain
+//! kinematics data, so controllers and tools can use it without the simulation.
+
+use nalgebra::Isometry3;
+
+/// Which of the book's closed-form models a URDF follows.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum AnalyticKind {
+    /// The six-joint elbow manipulator (Table C.1).
+    Elbow6(crate::kinematics::arm6::Elbow6),
+    /// The seven-joint DLR/KUKA arm (Table 3.1).
+    Lbr7(crate::kinematics::arm7::Lbr7),
+    /// The C-arm (Table 3.2); its flange link is the beam frame O5 (z = beam axis).
+    CArm(crate::kinematics::carm::CArm),
+}
+
+/// A closed-form model and where its DH base frame sits in the URDF root frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AnalyticModel {
+    /// The model.
+    pub kind: AnalyticKind,
+    /// `urdf_root_from_dh_base` (the book's base frame of the six-joint arm is at the shoulder).
+    pub root_from_dh_base: Isometry3<f64>,
+}
+
+impl AnalyticModel {
+    /// `root_from_flange` by the closed-form model (None if `q` has the wrong length).
+    pub fn flange_pose(&self, q: &[f64]) -> Option<Isometry3<f64>> {
+        let local = match self.kind {
+            AnalyticKind::Elbow6(r) => r.fk(&<[f64; 6]>::try_from(q).ok()?),
+            AnalyticKind::Lbr7(r) => r.fk(&<[f64; 7]>::try_from(q).ok()?),
+            AnalyticKind::CArm(c) => c.chain().fk(q).ok()?,
+        };
+        Some(self.root_from_dh_base * local)
+    }
+
+    /// Number of joints of the model.
+    pub fn dof(&self) -> usize {
+        match self.kind {
+            AnalyticKind::Elbow6(_) => 6,
+            AnalyticKind::Lbr7(_) => 7,
+            AnalyticKind::CArm(_) => 5,
+        }
+    }
+}
