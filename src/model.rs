@@ -303,12 +303,13 @@ impl Model {
             .map(|r| 2 + 2 * r.description.dof())
             .sum::<usize>()
             + 1;
-        // Per sample: a pose ≈ 48 B, a scalar ≈ 16 B, a path point ≈ 24 B (two paths a robot).
-        let per_sample = 48 * (links + self.bodies.len()) + 16 * scalars + 48 * self.robots.len();
+        // Per sample (measured on the shipped scenes, within 20 %): a pose ≈ 64 B, a scalar
+        // ≈ 24 B, a path point ≈ 24 B (two paths a robot); geometry and blueprint ≈ 100 kB.
+        let per_sample = 64 * (links + self.bodies.len()) + 24 * scalars + 48 * self.robots.len();
         Work {
             ticks: self.n_ticks,
             record_samples: samples,
-            record_bytes: samples as f64 * per_sample as f64 + 4096.0,
+            record_bytes: samples as f64 * per_sample as f64 + 100e3,
         }
     }
 

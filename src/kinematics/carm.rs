@@ -51,6 +51,21 @@ impl Beam {
 /// One inverse solution `[d1, θ2, d3, θ4, θ5]`.
 pub type CArmJoints = [f64; 5];
 
+/// The largest joint difference of two C-arm solutions (lengths as they are, angles modulo 2π).
+pub fn joint_distance(a: &CArmJoints, b: &CArmJoints) -> f64 {
+    a.iter()
+        .zip(b)
+        .enumerate()
+        .map(|(k, (x, y))| {
+            if k == 0 || k == 2 {
+                (x - y).abs()
+            } else {
+                crate::math::wrap_angle(x - y).abs()
+            }
+        })
+        .fold(0.0, f64::max)
+}
+
 impl CArm {
     /// Table 3.2 as a DH chain: P R P R R, with θ3 = −90° constant and θ5 offset by +90°.
     pub fn chain(&self) -> DhChain {
@@ -219,17 +234,7 @@ impl CArm {
                 if err > 1e-8 {
                     continue;
                 }
-                let same = |a: &CArmJoints| {
-                    a.iter().zip(&j).enumerate().all(|(k, (x, y))| {
-                        let d = if k == 0 || k == 2 {
-                            x - y
-                        } else {
-                            crate::math::wrap_angle(x - y)
-                        };
-                        d.abs() < 1e-7
-                    })
-                };
-                match sols.iter_mut().find(|(a, _)| same(a)) {
+                match sols.iter_mut().find(|(a, _)| joint_distance(a, &j) < 1e-7) {
                     Some(s) if s.1 > err => *s = (j, err),
                     Some(_) => {}
                     None => sols.push((j, err)),
@@ -871,17 +876,10 @@ mod tests {
             for s in &sols {
                 assert!(reproduces(&c, s, &b.center, &b.axis), "{s:?} for {q:?}");
             }
-            let same = |s: &CArmJoints| {
-                s.iter().zip(&q).enumerate().all(|(k, (x, y))| {
-                    let d = if k == 0 || k == 2 {
-                        x - y
-                    } else {
-                        crate::math::wrap_angle(x - y)
-                    };
-                    d.abs() < 1e-6
-                })
-            };
-            assert!(sols.iter().any(same), "{q:?} not among {sols:?}");
+            assert!(
+                sols.iter().any(|s| joint_distance(s, &q) < 1e-6),
+                "{q:?} not among {sols:?}"
+            );
             for branch in [1i8, -1] {
                 let g = |t: f64| {
                     let (j, f) = c.given_theta2(&b.center, &b.axis, t, branch, 0.0);
