@@ -95,8 +95,17 @@ pub fn parse_numbers(flag: &str, text: &str, n: usize) -> Result<Vec<f64>, KinTo
             v.len()
         )));
     }
+    if let Some(x) = v.iter().find(|x| x.abs() > MAX_KIN_VALUE) {
+        return Err(KinToolError(format!(
+            "{flag} \"{shown}\": {x:e} is outside ±{MAX_KIN_VALUE:e}, the range in which forward kinematics stays finite"
+        )));
+    }
     Ok(v)
 }
+
+/// Largest magnitude of a number `kin` accepts (m or deg). Beyond it the products of forward
+/// kinematics overflow f64; any robot's reach is some 200 orders of magnitude smaller.
+pub const MAX_KIN_VALUE: f64 = 1e200;
 
 /// The roll-pitch-yaw angles (deg) of a rotation as `kin` prints them: the robust
 /// extraction of [`Ypr::from_matrix`], roll = 0 at gimbal lock.
@@ -295,16 +304,17 @@ pub fn ik(req: &IkRequest) -> Result<KinAnswer, KinToolError> {
             discarded += 1;
             continue;
         };
+        // Largest component, not the norm: squares of a target 1e200 m away overflow.
         let (dp, da) = match model.kind {
             AnalyticKind::CArm(_) => (
-                (f.translation.vector - goal.translation.vector).norm(),
+                (f.translation.vector - goal.translation.vector).amax(),
                 crate::math::angle_between(
                     &(f.rotation * Vector3::z()),
                     &(goal.rotation * Vector3::z()),
                 ),
             ),
             _ => (
-                (f.translation.vector - goal.translation.vector).norm(),
+                (f.translation.vector - goal.translation.vector).amax(),
                 f.rotation.angle_to(&goal.rotation),
             ),
         };

@@ -392,6 +392,53 @@ fn kin_cli_contract_one_rule_for_every_robot() {
         "0.45 0.10 0.60 0 180 0",
     ]);
     assert_eq!(json(&out)["delta_deg"], 0.0);
+    // A huge Δ is wrapped, not absorbed: the same solutions as Δ mod 360°.
+    let at = |d: &str| {
+        let out = medrob(&[
+            "kin",
+            "ik",
+            "--robot",
+            "lbr7",
+            "--pose",
+            "0.45 0.10 0.60 0 180 0",
+            "--elbow-deg",
+            d,
+        ]);
+        assert_eq!(out.status.code(), Some(0), "{d}: {}", text(&out.stdout));
+        let j = json(&out);
+        assert!(j.get("discarded_inaccurate").is_none(), "{d}: {j}");
+        j["solutions"].as_array().unwrap().len()
+    };
+    assert_eq!(at("1e300"), at(&(1e300f64 % 360.0).to_string()));
+    // Beyond ±1e200 forward kinematics would overflow: bad input, for the C-arm too.
+    let out = medrob(&[
+        "kin",
+        "ik",
+        "--robot",
+        "carm",
+        "--target",
+        "1e308 1e308 1",
+        "--direction",
+        "1 0 1",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        text(&out.stderr).contains("outside ±1e200"),
+        "{}",
+        text(&out.stderr)
+    );
+    let out = medrob(&[
+        "kin",
+        "ik",
+        "--robot",
+        "carm",
+        "--target",
+        "1e150 3e149 1",
+        "--direction",
+        "1 0 1",
+    ]);
+    assert_eq!(out.status.code(), Some(1), "{}", text(&out.stdout));
+    assert!(json(&out).get("discarded_inaccurate").is_none());
     let out = medrob(&[
         "kin",
         "ik",

@@ -106,6 +106,9 @@ impl Lbr7 {
         prefs: Prefs7,
     ) -> Result<[f64; 7], IkError> {
         let tgt = Target7::new(t, self.d7);
+        // Δ enters θ1 both through its sine and cosine and added to an angle: wrapped first,
+        // a huge Δ (1e300°) cannot lose the small angle it is added to.
+        let delta = crate::math::wrap_angle(delta);
         let (sd, cd) = delta.sin_cos();
         let [up, down] = self.branch(
             &tgt,
@@ -176,6 +179,9 @@ impl Lbr7 {
         prefs: Prefs7,
     ) -> [Option<[f64; 7]>; 16] {
         let tgt = Target7::new(t, self.d7);
+        // Δ enters θ1 both through its sine and cosine and added to an angle: wrapped first,
+        // a huge Δ (1e300°) cannot lose the small angle it is added to.
+        let delta = crate::math::wrap_angle(delta);
         let (sd, cd) = delta.sin_cos();
         let mut out = [None; 16];
         for (si, shoulder) in [1i8, -1].into_iter().enumerate() {
