@@ -168,7 +168,7 @@ fn describe(model: &Model) -> String {
     let mut s = format!(
         "{}: \"{}\", {} ticks at {} Hz ({} s), seed {}, controller {} Hz (every {:.2} ticks), record {} Hz",
         model.file.display(),
-        medrob::text::escape(&model.name),
+        model.name,
         model.n_ticks,
         model.sim.physics_hz,
         model.duration_s,
@@ -300,7 +300,10 @@ fn main() -> ExitCode {
             print_resolved,
         } => match scene::load(&scene, &set) {
             Ok(model) => {
-                say(&format!("ok: {}\n", describe(&model)));
+                say(&medrob::text::escape_lines(&format!(
+                    "ok: {}\n",
+                    describe(&model)
+                )));
                 if print_resolved {
                     say(&format!("\n{}\n", model.effective_toml));
                 }

@@ -557,6 +557,29 @@ fn scene_paths_must_be_regular_files() {
         assert_eq!(out.status.code(), Some(2));
         assert!(out.stdout.is_empty());
     }
+    // Deeply nested TOML is refused by the parser's recursion limit, not a stack overflow.
+    let deep = dir.join("deep.toml");
+    std::fs::write(
+        &deep,
+        format!(
+            "[scene]\nname = \"x\"\nduration_s = 1\nseed = {}{}\n",
+            "[".repeat(100_000),
+            "]".repeat(100_000)
+        ),
+    )
+    .unwrap();
+    let out = medrob(&["validate", deep.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        text(&out.stderr).contains("not valid TOML"),
+        "{}",
+        text(&out.stderr)
+    );
+    let empty = dir.join("empty.toml");
+    std::fs::write(&empty, "").unwrap();
+    let out = medrob(&["validate", empty.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(text(&out.stderr).contains("[scene] table is missing"));
     let big = dir.join("big.toml");
     std::fs::write(&big, format!("# {}\n", "x".repeat(5 << 20))).unwrap();
     let out = medrob(&["validate", big.to_str().unwrap()]);
