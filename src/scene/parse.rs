@@ -133,58 +133,179 @@ fn entries<T: DeserializeOwned>(
     out
 }
 
-/// Deserialises one entry; its unknown keys and its type error (if any) become problems.
+/// Deserialises one entry; its unknown keys and its type errors become problems. After a
+/// type error the entry is rejected, but deserialisation goes on with a placeholder of the
+/// right type in place of the bad (or missing) value, so every type error of the entry is
+/// reported at once; what the placeholders themselves would cause is not.
 fn typed<T: DeserializeOwned>(
     value: &toml::Value,
     at: &KeyPath,
     problems: &mut Vec<Problem>,
 ) -> Option<T> {
+    let mut value = value.clone();
+    let mut placed: Vec<KeyPath> = Vec::new();
+    let mut unknown_seen: Vec<KeyPath> = Vec::new();
+    let mut failed = false;
+    for _ in 0..32 {
+        let (result, unknown) = attempt::<T>(&value);
+        // Keys inside a value that is wrong as a whole (`size_m = [.., { a = 1 }]`) are noise.
+        let wrong = result
+            .as_ref()
+            .err()
+            .map(|e| KeyPath::from_serde_path(e.path()));
+        for rel in unknown {
+            let noise = wrong
+                .as_ref()
+                .is_some_and(|w| !w.0.is_empty() && rel.starts_with(w))
+                || placed.iter().any(|p| rel.starts_with(p));
+            if noise || unknown_seen.contains(&rel) {
+                continue;
+            }
+            unknown_seen.push(rel.clone());
+            let path = join(at, &rel);
+            let known = known_keys(&path);
+            problems.push(unknown_key(path, known));
+        }
+        let e = match result {
+            Ok(t) => return (!failed).then_some(t),
+            Err(e) => e,
+        };
+        failed = true;
+        let rel = KeyPath::from_serde_path(e.path());
+        let raw = e.inner().message().trim().to_string();
+        let missing = raw
+            .strip_prefix("missing field `")
+            .and_then(|r| r.split('`').next())
+            .map(str::to_string);
+        let target = match &missing {
+            Some(k) => rel.key(k),
+            None => rel.clone(),
+        };
+        if !placed.iter().any(|p| target.starts_with(p)) {
+            problems.push(type_problem::<T>(&value, at, &rel, &raw));
+        }
+        if !place_holder::<T>(&mut value, &target) {
+            return None;
+        }
+        placed.push(target);
+    }
+    None
+}
+
+/// One attempt at the whole entry, with the unknown keys it met.
+fn attempt<T: DeserializeOwned>(
+    value: &toml::Value,
+) -> (
+    Result<T, serde_path_to_error::Error<toml::de::Error>>,
+    Vec<KeyPath>,
+) {
     let mut unknown = Vec::new();
-    let result: Result<T, _> = {
+    let result = {
         let mut on_unknown = |p: serde_ignored::Path<'_>| unknown.push(KeyPath::from_ignored(&p));
         let de = serde_ignored::Deserializer::new(value.clone(), &mut on_unknown);
         serde_path_to_error::deserialize(de)
     };
-    // Keys inside a value that is wrong as a whole (`size_m = [.., { a = 1 }]`) are noise.
-    let wrong = result
-        .as_ref()
-        .err()
-        .map(|e| KeyPath::from_serde_path(e.path()));
-    for rel in unknown {
-        if wrong
-            .as_ref()
-            .is_some_and(|w| !w.0.is_empty() && rel.starts_with(w))
-        {
-            continue;
-        }
-        let path = join(at, &rel);
-        let known = known_keys(&path);
-        problems.push(unknown_key(path, known));
+    (result, unknown)
+}
+
+/// The problem for a type error at `rel` with serde's message `raw`: the value as written,
+/// and the allowed values of an enum.
+fn type_problem<T: DeserializeOwned>(
+    value: &toml::Value,
+    at: &KeyPath,
+    rel: &KeyPath,
+    raw: &str,
+) -> Problem {
+    let mut message = plain_types(raw);
+    let found = get_at(value, rel).map(shown);
+    if !message.contains("expected one of")
+        && let Some(variants) = probe_variants::<T>(value, rel)
+    {
+        message = format!("must be one of {variants}");
+    } else if let Some(v) = message.strip_prefix("unknown variant ") {
+        // "unknown variant `x`, expected one of `a`, `b`": the value is shown already.
+        message = match v.split_once(", expected ") {
+            Some((_, rest)) => format!("must be {rest}"),
+            None => message.clone(),
+        };
     }
-    match result {
-        Ok(t) => Some(t),
-        Err(e) => {
-            let rel = KeyPath::from_serde_path(e.path());
-            let mut message = plain_types(e.inner().message().trim());
-            let found = get_at(value, &rel).map(shown);
-            if !message.contains("expected one of")
-                && let Some(variants) = probe_variants::<T>(value, &rel)
-            {
-                message = format!("must be one of {variants}");
-            } else if let Some(v) = message.strip_prefix("unknown variant ") {
-                // "unknown variant `x`, expected one of `a`, `b`": the value is shown already.
-                message = match v.split_once(", expected ") {
-                    Some((_, rest)) => format!("must be {rest}"),
-                    None => message.clone(),
-                };
-            }
-            let path = join(at, &rel);
-            problems.push(match found {
-                Some(v) if !message.starts_with("missing field") => Problem::at(path, v, message),
-                _ => Problem::missing(path, message),
-            });
-            None
+    let path = join(at, rel);
+    match found {
+        Some(v) if !message.starts_with("missing field") => Problem::at(path, v, message),
+        _ => Problem::missing(path, message),
+    }
+}
+
+/// Puts a value of the type the entry wants at `target` (an enum's first variant, a number,
+/// a string, `[x, y, z]`, a table…): the first candidate that moves the error elsewhere.
+fn place_holder<T: DeserializeOwned>(value: &mut toml::Value, target: &KeyPath) -> bool {
+    use toml::Value as V;
+    let Some((last, parent)) = target.0.split_last() else {
+        return false;
+    };
+    let variant = {
+        let mut probe = value.clone();
+        set_at(&mut probe, parent, last, V::String("\u{0}".into()))
+            .then(|| serde_path_to_error::deserialize::<_, T>(probe).err())
+            .flatten()
+            .and_then(|e| {
+                let m = e.inner().message().to_string();
+                let first = m
+                    .split_once("expected one of `")?
+                    .1
+                    .split('`')
+                    .next()?
+                    .to_string();
+                Some(first)
+            })
+    };
+    let mut candidates: Vec<V> = variant.into_iter().map(V::String).collect();
+    candidates.extend([
+        V::Float(1.0),
+        V::Integer(1),
+        V::String("x".into()),
+        V::Array(vec![V::Float(1.0); 3]),
+        V::Array(Vec::new()),
+        V::Boolean(false),
+        V::Table(toml::Table::new()),
+    ]);
+    for c in candidates {
+        let mut trial = value.clone();
+        if !set_at(&mut trial, parent, last, c) {
+            return false;
         }
+        let moved = match serde_path_to_error::deserialize::<_, T>(trial.clone()) {
+            Ok(_) => true,
+            Err(e) => {
+                let p = KeyPath::from_serde_path(e.path());
+                let m = e.inner().message();
+                !(p == *target
+                    || (m.starts_with("missing field")
+                        && target.0.split_last().map(|x| x.1) == Some(&p.0[..])))
+            }
+        };
+        if moved {
+            *value = trial;
+            return true;
+        }
+    }
+    false
+}
+
+fn set_at(value: &mut toml::Value, parent: &[Seg], last: &Seg, new: toml::Value) -> bool {
+    let Some(node) = get_at_mut(value, &KeyPath(parent.to_vec())) else {
+        return false;
+    };
+    match (node, last) {
+        (toml::Value::Table(t), Seg::Key(k)) => {
+            t.insert(k.clone(), new);
+            true
+        }
+        (toml::Value::Array(a), Seg::Index(i)) if *i < a.len() => {
+            a[*i] = new;
+            true
+        }
+        _ => false,
     }
 }
 
@@ -400,6 +521,28 @@ mod tests {
             "{all}"
         );
         assert!(fields_of::<ShapeSpec>().contains(&"size_m"));
+    }
+
+    #[test]
+    fn every_type_error_of_an_entry_is_reported() {
+        let p = problems(
+            "[scene]\nname = \"x\"\nduration_s = 1\n\n[[body]]\nid = 7\nkind = 5\nshape = { kind = \"box\", size_m = [1, 1] }\nfriction = \"high\"\n",
+        );
+        let all = p.join("\n");
+        for want in [
+            "body[0].id = Some(\"7\"): invalid type: integer `7`, expected a string",
+            "body[0].kind = Some(\"5\"): must be one of",
+            "body[0].shape.size_m = Some(\"[1, 1]\"): expected 3 numbers",
+            "body[0].friction = Some(\"\\\"high\\\"\"): invalid type: string \"high\", expected a number",
+        ] {
+            assert!(all.contains(want), "{want}\nin\n{all}");
+        }
+        assert_eq!(p.len(), 4, "{all}");
+        // A missing table is one problem, not one per key the placeholder lacks.
+        let p = problems(
+            "[scene]\nname = \"x\"\nduration_s = 1\n\n[[body]]\nid = \"a\"\nkind = \"static\"\n",
+        );
+        assert_eq!(p.len(), 1, "{p:?}");
     }
 
     #[test]
