@@ -279,7 +279,8 @@ fn place_holder<T: DeserializeOwned>(value: &mut toml::Value, target: &KeyPath) 
             Err(e) => {
                 let p = KeyPath::from_serde_path(e.path());
                 let m = e.inner().message();
-                !(p == *target
+                // Still at (or inside) the placeholder: the wrong type for it.
+                !(p.starts_with(target)
                     || (m.starts_with("missing field")
                         && target.0.split_last().map(|x| x.1) == Some(&p.0[..])))
             }
