@@ -1,7 +1,8 @@
 //! `medrob bench kinematics`: per-pose cost of the closed-form IK of the six- and seven-joint
 //! arms as ratios to one forward-kinematics call of the same robot, and against rapier's
 //! numerical multibody IK (`Multibody::inverse_kinematics`, damped least squares) reaching
-//! the same poses to the same tolerance. Ratios within one run only (shared/design.md §7).
+//! the same poses to the same tolerance; the C-arm's root-search IK against its FK. Ratios
+//! within one run only (shared/design.md §7).
 
 use std::hint::black_box;
 use std::path::Path;
@@ -61,6 +62,14 @@ pub struct KinematicsBench {
     pub lbr7_numeric_over_closed_form_ratio: f64,
     /// `lbr7_numeric_ns / lbr7_ik_ns`: against all sixteen closed-form branches for one Δ.
     pub lbr7_numeric_over_all_branches_ratio: f64,
+    /// C-arm FK of the beam in closed form (eq. 3.126, ns per call).
+    pub carm_fk_ns: f64,
+    /// C-arm IK within the wig-wag limits, every θ2 root of both branches (ns per target).
+    pub carm_ik_ns: f64,
+    /// C-arm IK over the full circle of θ2, as `medrob kin ik` solves it (ns per target).
+    pub carm_ik_full_circle_ns: f64,
+    /// `carm_ik_ns / carm_fk_ns`.
+    pub carm_ik_over_fk_ratio: f64,
     /// The tolerance both solvers must reach: position (m) and angle (rad).
     pub tolerance: [f64; 2],
 }
@@ -247,6 +256,43 @@ pub fn kinematics(poses: usize) -> Result<KinematicsBench, KinBenchError> {
         lbr7_ik_one_branch_ns,
     ] = best;
 
+    // The C-arm: its IK is a root search (spec §4.7), so it is timed against its closed-form FK.
+    let carm_file = shipped("carm")?;
+    let carm_desc = load(carm_file)?;
+    let Some(crate::kinematics::closed_form::AnalyticKind::CArm(carm)) =
+        carm_desc.analytic.map(|a| a.kind)
+    else {
+        return Err(KinBenchError(
+            "the shipped C-arm declares no C-arm model".into(),
+        ));
+    };
+    let wigwag = (carm_desc.limits[1].lower, carm_desc.limits[1].upper);
+    let qc: Vec<[f64; 5]> = (0..poses)
+        .map(|_| <[f64; 5]>::try_from(random_q(&carm_desc, &mut rng)).unwrap_or([0.0; 5]))
+        .collect();
+    let beams: Vec<_> = qc.iter().map(|q| carm.beam(q)).collect();
+    let mut cbest = [f64::INFINITY; 3];
+    for _round in 0..3 {
+        let m = [
+            time_per(poses, min_s, |i| {
+                black_box(carm.beam(black_box(&qc[i])));
+            }),
+            time_per(poses, min_s, |i| {
+                let b = &beams[i];
+                let _ = black_box(carm.ik(&b.center, &b.axis, wigwag, 0.0));
+            }),
+            time_per(poses, min_s, |i| {
+                let b = &beams[i];
+                let full = (-std::f64::consts::PI, std::f64::consts::PI);
+                let _ = black_box(carm.ik(&b.center, &b.axis, full, 0.0));
+            }),
+        ];
+        for (b, v) in cbest.iter_mut().zip(m) {
+            *b = b.min(v);
+        }
+    }
+    let [carm_fk_ns, carm_ik_ns, carm_ik_full_circle_ns] = cbest;
+
     let tol = [1e-5, 1e-5];
     let n_numeric = poses.min(300);
     let v6: Vec<Vec<f64>> = qs6.iter().take(n_numeric).map(|q| q.to_vec()).collect();
@@ -273,6 +319,10 @@ pub fn kinematics(poses: usize) -> Result<KinematicsBench, KinBenchError> {
         lbr7_numeric_converged,
         lbr7_numeric_over_closed_form_ratio: lbr7_numeric_ns / lbr7_ik_one_branch_ns,
         lbr7_numeric_over_all_branches_ratio: lbr7_numeric_ns / lbr7_ik_ns,
+        carm_fk_ns,
+        carm_ik_ns,
+        carm_ik_full_circle_ns,
+        carm_ik_over_fk_ratio: carm_ik_ns / carm_fk_ns,
         tolerance: tol,
     })
 }

@@ -138,6 +138,11 @@ fn shipped_robots_and_scenes_load_from_what_the_binary_carries() {
             .unwrap()
             > 0.0
     );
+    let out = medrob_in(&dir, &bin, &["bench", "kinematics", "--poses", "10"]);
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let j = json(&out);
+    assert!(j["carm_ik_ns"].as_f64().unwrap() > 0.0);
+    assert!(j["lbr7_numeric_converged"].as_f64().unwrap() > 0.5);
     // A user's scene next to the binary names a shipped robot.
     std::fs::write(
         dir.join("mine.toml"),
