@@ -5,6 +5,7 @@ mod bad_input;
 mod cli;
 mod common;
 mod hardening;
+mod layers;
 mod recording;
 mod scenes;
 mod world;

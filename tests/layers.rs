@@ -1,0 +1,99 @@
+//! The layers of shared/design.md §2, checked on the source: the algorithm modules use
+//! nalgebra (and small numeric crates) only, and controllers never reach into the world.
+
+use std::path::{Path, PathBuf};
+
+use crate::common::root;
+
+fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for e in rd.flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            rust_files(&p, out);
+        } else if p.extension().is_some_and(|x| x == "rs") {
+            out.push(p);
+        }
+    }
+}
+
+/// Lines of the files of `modules` (folders or `name.rs` under src/) that name one of
+/// `forbidden`, comments left out.
+fn offending(modules: &[&str], forbidden: &[&str]) -> Vec<String> {
+    let src = root().join("src");
+    let mut files = Vec::new();
+    for m in modules {
+        rust_files(&src.join(m), &mut files);
+        let single = src.join(format!("{m}.rs"));
+        if single.is_file() {
+            files.push(single);
+        }
+    }
+    let mut hits = Vec::new();
+    for f in files {
+        let text = std::fs::read_to_string(&f).unwrap_or_default();
+        for (i, line) in text.lines().enumerate() {
+            let code = line.split("//").next().unwrap_or("");
+            for word in forbidden {
+                if code.contains(word) {
+                    hits.push(format!("{}:{}: {}", f.display(), i + 1, line.trim()));
+                }
+            }
+        }
+    }
+    hits
+}
+
+#[test]
+fn algorithm_modules_import_neither_the_simulation_nor_rapier_nor_rerun() {
+    let algorithms = [
+        "math",
+        "kinematics",
+        "imaging",
+        "registration",
+        "motion",
+        "planning",
+    ];
+    let forbidden = [
+        "rapier3d",
+        "rerun",
+        "crate::sim",
+        "crate::record",
+        "crate::run",
+        "crate::scene",
+        "crate::control",
+        "crate::metrics",
+        "crate::report",
+        "crate::model",
+        "crate::engine",
+        "crate::sensors",
+    ];
+    let hits = offending(&algorithms, &forbidden);
+    assert!(
+        hits.is_empty(),
+        "algorithm modules reach up a layer:\n{}",
+        hits.join("\n")
+    );
+}
+
+#[test]
+fn controllers_read_only_their_inbox() {
+    let hits = offending(
+        &["control"],
+        &[
+            "rapier3d",
+            "rerun",
+            "crate::sim",
+            "crate::run",
+            "WorldView",
+            "crate::record",
+        ],
+    );
+    assert!(
+        hits.is_empty(),
+        "a controller reads the simulation:\n{}",
+        hits.join("\n")
+    );
+}
