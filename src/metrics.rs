@@ -49,6 +49,7 @@ enum PairKey {
     Robots(usize, usize),
 }
 
+#[derive(Clone, Debug)]
 struct RobotMetrics {
     sum_sq: f64,
     samples: u64,
@@ -84,7 +85,8 @@ struct RobotMetrics {
 /// Ticks between dexterity evaluations along a Cartesian path.
 const DEXTERITY_EVERY: Tick = 10;
 
-/// Running reductions of a run.
+/// Running reductions of a run (cloned with the simulation to branch a run).
+#[derive(Clone, Debug)]
 pub struct Metrics {
     robots: Vec<RobotMetrics>,
     body_contacts: Vec<u64>,

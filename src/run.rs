@@ -42,7 +42,9 @@ pub struct StepReport {
     pub events: Vec<(usize, &'static str, String)>,
 }
 
-/// A world, its state and the per-step scratch buffers.
+/// A world, its state and the per-step scratch buffers. A clone taken mid-run is a branch
+/// point: stepped on, it reaches the same final state as the original (physics included).
+#[derive(Clone)]
 pub struct Simulation<'m> {
     model: &'m Model,
     world: World,

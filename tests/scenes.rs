@@ -146,6 +146,44 @@ fn a_clone_of_the_state_is_equal_and_the_step_is_the_same_for_cli_and_tests() {
     assert_ne!(a.digest(), b.digest());
 }
 
+/// A running simulation, physics included, cloned mid-run (here after the elbow arm has met
+/// the box and while the seven-joint arm pushes the loose instrument) and resumed, reaches
+/// the same final digest and metrics as the original: a researcher can branch a run.
+#[test]
+fn a_clone_taken_mid_run_resumes_to_the_same_end() {
+    use medrob::metrics::Metrics;
+    use medrob::run::Simulation;
+    let model = load("two_arms.toml", &[]);
+    let mut a = Simulation::new(&model);
+    let mut ma = Metrics::new(&model);
+    ma.observe(&a);
+    let half = model.n_ticks * 3 / 4;
+    for _ in 0..half {
+        a.step();
+        ma.observe(&a);
+    }
+    let (mut b, mut mb) = (a.clone(), ma.clone());
+    assert_eq!(a.digest(), b.digest());
+    for _ in half..model.n_ticks {
+        a.step();
+        ma.observe(&a);
+        b.step();
+        mb.observe(&b);
+    }
+    assert_eq!(a.digest(), b.digest());
+    let (ra, rb) = (ma.finish(&a, true), mb.finish(&b, true));
+    assert_eq!(ra, rb);
+    // The branch really is independent: a different future changes it alone.
+    let mut c = a.clone();
+    c.step();
+    assert_ne!(c.digest(), a.digest());
+    assert!(
+        ra.metrics["instrument.displacement_m"] > 0.03,
+        "{:?}",
+        ra.metrics
+    );
+}
+
 #[test]
 fn the_report_carries_exactly_the_metrics_validation_knows() {
     // Expectations are validated against `Model::metric_names`; the run must produce the same

@@ -80,16 +80,58 @@ pub struct Contact {
     pub other: Entity,
 }
 
+#[derive(Clone)]
 struct RobotBodies {
     links: Vec<Option<RigidBodyHandle>>,
     colliders: Vec<(ColliderHandle, usize)>,
 }
 
 /// The rapier world and the map from medrob entities to rapier handles.
+#[derive(Clone)]
 pub struct World {
-    physics: PhysicsWorld,
+    physics: Physics,
     robots: Vec<RobotBodies>,
     bodies: Vec<RigidBodyHandle>,
+}
+
+/// rapier's world, cloneable: every set and structure that carries state (bodies, colliders,
+/// joints, islands, broad and narrow phase with their contact manifolds, CCD) is cloned,
+/// and the pipelines, which rapier documents as workspaces outside a snapshot, start fresh.
+/// A clone stepped on reaches the same state as the original, bit for bit.
+struct Physics(PhysicsWorld);
+
+impl Clone for Physics {
+    fn clone(&self) -> Self {
+        let w = &self.0;
+        Physics(PhysicsWorld {
+            gravity: w.gravity,
+            integration_parameters: w.integration_parameters,
+            physics_pipeline: PhysicsPipeline::new(),
+            collision_pipeline: CollisionPipeline::new(),
+            islands: w.islands.clone(),
+            broad_phase: w.broad_phase.clone(),
+            narrow_phase: w.narrow_phase.clone(),
+            bodies: w.bodies.clone(),
+            colliders: w.colliders.clone(),
+            impulse_joints: w.impulse_joints.clone(),
+            multibody_joints: w.multibody_joints.clone(),
+            soft_bodies: w.soft_bodies.clone(),
+            ccd_solver: w.ccd_solver.clone(),
+        })
+    }
+}
+
+impl std::ops::Deref for Physics {
+    type Target = PhysicsWorld;
+    fn deref(&self) -> &PhysicsWorld {
+        &self.0
+    }
+}
+
+impl std::ops::DerefMut for Physics {
+    fn deref_mut(&mut self) -> &mut PhysicsWorld {
+        &mut self.0
+    }
 }
 
 /// Interaction groups: the floor, scene bodies, then one group per robot so that a robot's
@@ -135,7 +177,7 @@ fn placed_collider(ps: &PlacedShape) -> ColliderBuilder {
 impl World {
     /// An empty world: Z up, gravity along −z, fixed step 1 / physics_hz.
     pub fn new(params: SimParams) -> Self {
-        let mut physics = PhysicsWorld::new();
+        let mut physics = Physics(PhysicsWorld::new());
         physics.gravity = Vector::new(0.0, 0.0, params.gravity_z_mps2 as f32);
         physics.integration_parameters.dt = params.dt_s() as f32;
         Self {
@@ -143,6 +185,12 @@ impl World {
             robots: Vec::new(),
             bodies: Vec::new(),
         }
+    }
+
+    /// Inserts collider `c` on body `h`.
+    fn attach(&mut self, c: impl Into<Collider>, h: RigidBodyHandle) -> ColliderHandle {
+        let p = &mut self.physics.0;
+        p.colliders.insert_with_parent(c, h, &mut p.bodies)
     }
 
     /// Adds the floor: a static half-space z ≤ 0.
@@ -155,9 +203,7 @@ impl World {
                 InteractionTestMode::And,
             ))
             .user_data(Entity::Floor.encode());
-        self.physics
-            .colliders
-            .insert_with_parent(c, h, &mut self.physics.bodies);
+        self.attach(c, h);
     }
 
     /// Adds a robot whose links sit at `world_from_links`; returns its index. Each link with
@@ -199,10 +245,7 @@ impl World {
                         }
                         .encode(),
                     );
-                let ch = self
-                    .physics
-                    .colliders
-                    .insert_with_parent(c, h, &mut self.physics.bodies);
+                let ch = self.attach(c, h);
                 colliders.push((ch, li));
             }
             links.push(Some(h));
@@ -242,9 +285,7 @@ impl World {
         if let Some(m) = mass_kg {
             c = c.mass(m as f32);
         }
-        self.physics
-            .colliders
-            .insert_with_parent(c, h, &mut self.physics.bodies);
+        self.attach(c, h);
         self.bodies.push(h);
         index
     }
