@@ -160,11 +160,19 @@ impl<'m> Simulation<'m> {
             }
             self.report.saturated[i] = r.servo.step(servo, n);
             let poses = &mut self.link_poses[i];
-            if r.description.tree.link_poses_into(&servo.q, poses).is_ok() {
-                for p in poses.iter_mut() {
-                    *p = r.world_from_base * *p;
+            match r.description.tree.link_poses_into(&servo.q, poses) {
+                Ok(()) => {
+                    for p in poses.iter_mut() {
+                        *p = r.world_from_base * *p;
+                    }
+                    self.world.set_robot_next_poses(i, poses);
                 }
-                self.world.set_robot_next_poses(i, poses);
+                // The links keep their last poses; the run says why instead of going on silently.
+                Err(e) => self.report.events.push((
+                    i,
+                    "fk_failure",
+                    format!("robot `{}`: links not posed: {e}", r.id),
+                )),
             }
         }
         self.world.step();

@@ -250,6 +250,12 @@ fn an_unreachable_tool_pose_stops_the_robot_and_is_reported() {
         "{}",
         ev.message
     );
+    // The reason carries its data (which cosine left [−1, 1]), not "pose: NaN".
+    assert!(
+        ev.message.contains("out of reach (c4: ") && !ev.message.contains("NaN"),
+        "{}",
+        ev.message
+    );
     // It failed on the way to the far corner, after the first edge (t > 8.5 s).
     assert!(ev.t_s > 8.5 && ev.t_s < 15.0, "{}", ev.t_s);
 }

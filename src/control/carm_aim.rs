@@ -57,7 +57,7 @@ pub fn update(
             )
         })?;
         let arrive = aim.t_s.max(t_s + 1e-3);
-        st.segment = CubicTrajectory::new(vec![
+        let segment = CubicTrajectory::new(vec![
             Knot {
                 t_s,
                 q: q.to_vec(),
@@ -68,8 +68,15 @@ pub fn update(
                 q: sol,
                 stop: true,
             },
-        ])
-        .ok();
+        ]);
+        // A move that cannot be planned stops the C-arm and says so, as an unreachable target does.
+        st.segment = Some(segment.map_err(|e| {
+            st.stopped = true;
+            format!(
+                "C-arm `{}` stops: the move to target {} cannot be planned: {e}",
+                robot.id, st.target
+            )
+        })?);
     }
     match &st.segment {
         Some(seg) => {

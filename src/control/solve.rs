@@ -102,10 +102,25 @@ pub fn tool_ik(
     }
     match (any, best) {
         (_, Some(_)) => Ok(()),
-        (false, None) => Err(IkError::Unreachable {
-            what: "pose",
-            value: f64::NAN,
-        }),
+        // No branch exists: one branch solved alone gives the real reason, with its data
+        // (which cosine left [−1, 1] and by how much, or the infeasible Δ).
+        (false, None) => Err(match a.kind {
+            AnalyticKind::Elbow6(r) => r
+                .ik(
+                    &target,
+                    crate::kinematics::Config::all()[0],
+                    Prefs6::default(),
+                )
+                .err(),
+            AnalyticKind::Lbr7(r) => {
+                let cfg = flags7.unwrap_or(crate::kinematics::arm7::Lbr7::configs()[0]);
+                r.ik(&target, delta, cfg, Prefs7::default()).err()
+            }
+            AnalyticKind::CArm(_) => None,
+        }
+        .unwrap_or(IkError::Degenerate(
+            "no closed-form branch reaches the pose",
+        ))),
         (true, None) => Err(IkError::OutsideLimits),
     }
 }
