@@ -73,9 +73,103 @@ impl ScheduleCursor {
     }
 }
 
+/// A value stamped with the tick it was measured (or sent) at and the tick it becomes
+/// available at (style.md §6: a sample of tick t reaches its reader at t + latency).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Stamped<T> {
+    /// When it was measured or sent.
+    pub measured_at: Tick,
+    /// When it may be read: `measured_at + latency`.
+    pub available_at: Tick,
+    /// The value.
+    pub value: T,
+}
+
+/// Values in flight, delivered in the order they were sent once `available_at ≤ now`
+/// (latency 0: in the same tick). Nothing is ever dropped, however long the latency. Buffers
+/// of delivered values can be handed back with [`Self::recycle`] and taken again with
+/// [`Self::spare`], so a steady stream of `Vec`s allocates nothing per tick.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LatencyQueue<T> {
+    in_flight: std::collections::VecDeque<Stamped<T>>,
+    spare: Vec<T>,
+}
+
+impl<T> Default for LatencyQueue<T> {
+    fn default() -> Self {
+        Self {
+            in_flight: std::collections::VecDeque::new(),
+            spare: Vec::new(),
+        }
+    }
+}
+
+impl<T> LatencyQueue<T> {
+    /// Sends `value`, measured at `measured_at`, to arrive `latency` ticks later.
+    pub fn push(&mut self, measured_at: Tick, latency: Tick, value: T) {
+        self.in_flight.push_back(Stamped {
+            measured_at,
+            available_at: measured_at.saturating_add(latency),
+            value,
+        });
+    }
+
+    /// The oldest value available at `now`, if any.
+    pub fn pop_due(&mut self, now: Tick) -> Option<Stamped<T>> {
+        if self.in_flight.front()?.available_at <= now {
+            self.in_flight.pop_front()
+        } else {
+            None
+        }
+    }
+
+    /// Values in flight.
+    pub fn len(&self) -> usize {
+        self.in_flight.len()
+    }
+
+    /// Whether nothing is in flight.
+    pub fn is_empty(&self) -> bool {
+        self.in_flight.is_empty()
+    }
+
+    /// A buffer handed back earlier, to be filled and pushed again.
+    pub fn spare(&mut self) -> Option<T> {
+        self.spare.pop()
+    }
+
+    /// Hands back the buffer of a delivered value for reuse (at most a few are kept).
+    pub fn recycle(&mut self, value: T) {
+        if self.spare.len() < 4 {
+            self.spare.push(value);
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// MuJoCo's `SensorDelay` pattern (style.md §8): values 10, 20, 30, … sent at ticks
+    /// 0, 1, 2, … are read back `latency` ticks later, each exactly once, in order.
+    #[test]
+    fn latency_queue_reads_the_value_sent_latency_ticks_before() {
+        for latency in [0u64, 1, 2, 7] {
+            let mut q = LatencyQueue::default();
+            let mut read = Vec::new();
+            for n in 0..20u64 {
+                q.push(n, latency, 10 * (n + 1));
+                while let Some(s) = q.pop_due(n) {
+                    assert_eq!(s.available_at, s.measured_at + latency);
+                    read.push((n, s.value));
+                }
+            }
+            let want: Vec<(u64, u64)> =
+                (latency..20).map(|n| (n, 10 * (n - latency + 1))).collect();
+            assert_eq!(read, want, "latency {latency}");
+            assert_eq!(q.len() as u64, latency);
+        }
+    }
 
     fn due_ticks(rate: f64, hz: f64, through: Tick) -> Vec<Tick> {
         let s = Schedule::new(rate, hz);

@@ -184,6 +184,18 @@ fn a_clone_taken_mid_run_resumes_to_the_same_end() {
     );
 }
 
+/// Regression (cause: the servo's command queue dropped set-points once more than 8 were in
+/// flight, so from about 36 ms of latency at 250 Hz the arm never moved): at 100 ms the arm
+/// still follows its trajectory, within the servo bound, and settles.
+#[test]
+fn a_long_servo_latency_still_delivers_every_setpoint() {
+    let model = load("arm_trajectory.toml", &["robot[0].servo.latency_ms=100"]);
+    let r = run_model(&model);
+    assert!(r.passed, "{}", r.summary());
+    assert!(metric(&r, "lbr.flange_path_length_m") > 2.9);
+    assert!(metric(&r, "lbr.tracking_error_bound_ratio") <= 1.0);
+}
+
 #[test]
 fn the_report_carries_exactly_the_metrics_validation_knows() {
     // Expectations are validated against `Model::metric_names`; the run must produce the same

@@ -1,7 +1,6 @@
 //! The servo model of a position-controlled joint drive.
 
-use crate::clock::Tick;
-use std::collections::VecDeque;
+use crate::clock::{LatencyQueue, Tick};
 
 /// Limits of one joint, as the device enforces them (rapier ignores URDF velocity and effort
 /// limits, so the device model does: style.md §6 "Device").
@@ -65,8 +64,8 @@ pub struct ServoState {
     pub ramp_to: Vec<f64>,
     /// Ticks of the interpolation done.
     pub ramp_done: Tick,
-    /// Set-points sent but not yet in force: (tick it takes effect, set-point).
-    pub pending: VecDeque<(Tick, Vec<f64>)>,
+    /// Set-points sent but not yet in force.
+    pub pending: LatencyQueue<Vec<f64>>,
     /// Ticks in which any limit (position, speed, acceleration) clipped the motion.
     pub saturated_ticks: u64,
 }
@@ -81,35 +80,32 @@ impl ServoModel {
             ramp_from: q0.to_vec(),
             ramp_to: q0.to_vec(),
             ramp_done: self.interpolation_ticks,
-            pending: VecDeque::new(),
+            pending: LatencyQueue::default(),
             saturated_ticks: 0,
         }
     }
 
     /// Queues a set-point sent at tick `now`.
     pub fn command(&self, st: &mut ServoState, now: Tick, setpoint: &[f64]) {
-        let mut buf = match st.pending.len() {
-            // Reuse the oldest buffer when the queue is long enough to cycle.
-            n if n > 8 => st.pending.pop_front().map(|(_, b)| b).unwrap_or_default(),
-            _ => Vec::with_capacity(setpoint.len()),
-        };
+        // Until issue 6 this reused the oldest *pending* buffer once more than 8 were in
+        // flight, dropping set-points: with a latency of 40 ms at 250 Hz the arm never moved.
+        let mut buf = st
+            .pending
+            .spare()
+            .unwrap_or_else(|| Vec::with_capacity(setpoint.len()));
         buf.clear();
         buf.extend_from_slice(setpoint);
-        st.pending.push_back((now + self.latency_ticks, buf));
+        st.pending.push(now, self.latency_ticks, buf);
     }
 
     /// Advances the drive from tick `now` to `now + 1`. Returns true if a limit clipped the
     /// motion in this tick.
     pub fn step(&self, st: &mut ServoState, now: Tick) -> bool {
-        while let Some((at, _)) = st.pending.front() {
-            if *at > now {
-                break;
-            }
-            if let Some((_, sp)) = st.pending.pop_front() {
-                st.ramp_from.copy_from_slice(&st.active);
-                st.ramp_to = sp;
-                st.ramp_done = 0;
-            }
+        while let Some(sp) = st.pending.pop_due(now) {
+            st.ramp_from.copy_from_slice(&st.active);
+            let old = std::mem::replace(&mut st.ramp_to, sp.value);
+            st.pending.recycle(old);
+            st.ramp_done = 0;
         }
         let steps = self.interpolation_ticks.max(1);
         if st.ramp_done < steps {
@@ -201,6 +197,30 @@ mod tests {
             }
             assert_eq!(first_move, Some(5 + lat));
         }
+    }
+
+    /// Regression (cause: the queue reused its oldest pending buffer past 8 in flight):
+    /// with 100 set-points in flight every one still takes effect, in order.
+    #[test]
+    fn long_latency_delivers_every_setpoint() {
+        let mut m = servo(400);
+        m.interpolation_ticks = 4;
+        let mut st = m.initial_state(&[0.0]);
+        let mut applied = Vec::new();
+        for n in 0..1200u64 {
+            if n % 4 == 0 && n < 800 {
+                m.command(&mut st, n, &[n as f64 * 1e-3]);
+            }
+            m.step(&mut st, n);
+            if st.ramp_done == 1 {
+                applied.push((n, st.ramp_to[0]));
+            }
+        }
+        let want: Vec<(u64, f64)> = (0..200u64)
+            .map(|k| (4 * k + 400, 4.0 * k as f64 * 1e-3))
+            .collect();
+        assert_eq!(applied, want);
+        assert!(st.pending.is_empty());
     }
 
     #[test]
