@@ -34,6 +34,18 @@ pub struct CoreBench {
     pub wall_s_recording_off: f64,
     /// Fastest wall time per run, recording on (s).
     pub wall_s_recording_on: f64,
+    /// Where a step's time goes, recording on: per phase, µs per step and share of the loop
+    /// (fastest of the profiled runs; the timers add about 0.2 µs a step).
+    pub phases_recording_on: std::collections::BTreeMap<String, PhaseShare>,
+}
+
+/// One phase of the loop in [`CoreBench::phases_recording_on`].
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct PhaseShare {
+    /// Microseconds per physics step.
+    pub us_per_step: f64,
+    /// Fraction of the loop's measured time.
+    pub share: f64,
 }
 
 /// A benchmark that could not run.
@@ -73,12 +85,58 @@ pub fn core(scene_path: &Path, repeats: usize) -> Result<CoreBench, BenchError> 
                     record: Some(rrd.clone()),
                     progress: false,
                     stop: None,
+                    profile: false,
                 },
             )?
             .performance
             .wall_time_s,
         );
     }
+    // Phases: profiled runs with recording on, each phase its fastest over the runs.
+    let mut best: Option<crate::run::PhaseTimes> = None;
+    for _ in 0..repeats.min(5) {
+        let r = run(
+            &model,
+            &RunOptions {
+                record: Some(rrd.clone()),
+                progress: false,
+                stop: None,
+                profile: true,
+            },
+        )?;
+        if let Some(p) = r.performance.phases {
+            best = Some(match best {
+                None => p,
+                Some(b) => crate::run::PhaseTimes {
+                    steps: b.steps.max(p.steps),
+                    motion_ns: b.motion_ns.min(p.motion_ns),
+                    control_ns: b.control_ns.min(p.control_ns),
+                    servo_fk_ns: b.servo_fk_ns.min(p.servo_fk_ns),
+                    physics_ns: b.physics_ns.min(p.physics_ns),
+                    contacts_ns: b.contacts_ns.min(p.contacts_ns),
+                    metrics_ns: b.metrics_ns.min(p.metrics_ns),
+                    recording_ns: b.recording_ns.min(p.recording_ns),
+                },
+            });
+        }
+    }
+    let phases_recording_on = best
+        .map(|p| {
+            let total: u64 = p.phases().iter().map(|(_, ns)| ns).sum();
+            p.phases()
+                .iter()
+                .map(|(name, ns)| {
+                    (
+                        name.to_string(),
+                        PhaseShare {
+                            us_per_step: *ns as f64 * 1e-3 / p.steps.max(1) as f64,
+                            share: *ns as f64 / total.max(1) as f64,
+                        },
+                    )
+                })
+                .collect()
+        })
+        .unwrap_or_default();
     let _ = std::fs::remove_file(&rrd);
     let (t_off, t_on) = (fastest(off), fastest(on));
     let ticks = model.n_ticks as f64;
@@ -94,5 +152,6 @@ pub fn core(scene_path: &Path, repeats: usize) -> Result<CoreBench, BenchError> 
         recording_cost_ratio: (1.0 - t_off / t_on).max(0.0),
         wall_s_recording_off: t_off,
         wall_s_recording_on: t_on,
+        phases_recording_on,
     })
 }

@@ -279,6 +279,7 @@ fn main() -> ExitCode {
                     record,
                     progress: !quiet,
                     stop: Some(stop_on_signals()),
+                    profile: false,
                 },
             ) {
                 Ok(r) => r,

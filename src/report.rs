@@ -45,6 +45,9 @@ pub struct Performance {
     pub real_time_factor: f64,
     /// Physics steps per wall-clock second.
     pub steps_per_second: f64,
+    /// Wall time per phase of the loop, when the run was profiled (`medrob bench core`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub phases: Option<crate::run::PhaseTimes>,
 }
 
 /// Everything a run reports.
@@ -99,6 +102,7 @@ impl Report {
     ) -> Self {
         let simulated_s = ticks_run as f64 * model.sim.dt_s();
         let performance = Performance {
+            phases: None,
             wall_time_s,
             real_time_factor: if wall_time_s > 0.0 {
                 simulated_s / wall_time_s
@@ -177,6 +181,7 @@ impl Report {
             wall_time_s: 0.0,
             real_time_factor: 0.0,
             steps_per_second: 0.0,
+            phases: None,
         };
         r
     }

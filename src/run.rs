@@ -42,6 +42,56 @@ pub struct StepReport {
     pub events: Vec<(usize, &'static str, String)>,
 }
 
+/// Wall time (ns) spent in each phase of the loop over `steps` steps, measured only when
+/// profiling is on (`medrob bench core`): it never feeds back into the simulation.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct PhaseTimes {
+    /// Steps measured.
+    pub steps: u64,
+    /// Scripted (kinematic) bodies posed for the next tick.
+    pub motion_ns: u64,
+    /// Encoders read and the controller run.
+    pub control_ns: u64,
+    /// Servo models integrated and the links posed by forward kinematics.
+    pub servo_fk_ns: u64,
+    /// rapier's step.
+    pub physics_ns: u64,
+    /// Touching pairs collected (exact distances).
+    pub contacts_ns: u64,
+    /// Metrics observing the step.
+    pub metrics_ns: u64,
+    /// The recorder observing the step (when recording).
+    pub recording_ns: u64,
+}
+
+impl PhaseTimes {
+    /// Phase names and their total times, in loop order.
+    pub fn phases(&self) -> [(&'static str, u64); 7] {
+        [
+            ("motion", self.motion_ns),
+            ("control", self.control_ns),
+            ("servo_fk", self.servo_fk_ns),
+            ("physics", self.physics_ns),
+            ("contacts", self.contacts_ns),
+            ("metrics", self.metrics_ns),
+            ("recording", self.recording_ns),
+        ]
+    }
+}
+
+/// Adds the time since `*since` to the phase `field` picks and restarts the clock.
+fn lap(
+    profile: &mut Option<PhaseTimes>,
+    since: &mut Option<Instant>,
+    field: fn(&mut PhaseTimes) -> &mut u64,
+) {
+    if let (Some(p), Some(t)) = (profile.as_mut(), since.as_mut()) {
+        let now = Instant::now();
+        *field(p) += now.duration_since(*t).as_nanos() as u64;
+        *t = now;
+    }
+}
+
 /// A world, its state and the per-step scratch buffers. A clone taken mid-run is a branch
 /// point: stepped on, it reaches the same final state as the original (physics included).
 #[derive(Clone)]
@@ -55,6 +105,7 @@ pub struct Simulation<'m> {
     encoders: Vec<Vec<f64>>,
     contacts: Vec<Contact>,
     report: StepReport,
+    profile: Option<PhaseTimes>,
 }
 
 impl<'m> Simulation<'m> {
@@ -114,6 +165,7 @@ impl<'m> Simulation<'m> {
                 saturated: vec![false; model.robots.len()],
                 ..StepReport::default()
             },
+            profile: None,
         }
     }
 
@@ -130,12 +182,14 @@ impl<'m> Simulation<'m> {
         let n = self.state.tick;
         let dt = model.sim.dt_s();
         let t_next = (n + 1) as f64 * dt;
+        let mut clock = self.profile.is_some().then(Instant::now);
         for (i, b) in model.bodies.iter().enumerate() {
             if let BodyKind::Kinematic(m) = &b.kind {
                 self.world
                     .set_body_next_pose(i, &m.pose_at(&b.world_from_body, t_next));
             }
         }
+        lap(&mut self.profile, &mut clock, |p| &mut p.motion_ns);
         // The encoders read the drives' joint positions (noise-free for now).
         for (enc, servo) in self.encoders.iter_mut().zip(&self.state.servos) {
             enc.copy_from_slice(&servo.q);
@@ -153,6 +207,7 @@ impl<'m> Simulation<'m> {
         );
         self.report.events.clear();
         self.report.events.append(&mut self.commands.events);
+        lap(&mut self.profile, &mut clock, |p| &mut p.control_ns);
         for (i, r) in model.robots.iter().enumerate() {
             let servo = &mut self.state.servos[i];
             if self.commands.fresh[i] {
@@ -175,11 +230,27 @@ impl<'m> Simulation<'m> {
                 )),
             }
         }
+        lap(&mut self.profile, &mut clock, |p| &mut p.servo_fk_ns);
         self.world.step();
+        lap(&mut self.profile, &mut clock, |p| &mut p.physics_ns);
         self.state.tick = n + 1;
         self.world.contacts_into(&mut self.contacts);
         self.report.non_finite = self.world.has_non_finite();
+        lap(&mut self.profile, &mut clock, |p| &mut p.contacts_ns);
+        if let Some(p) = self.profile.as_mut() {
+            p.steps += 1;
+        }
         &self.report
+    }
+
+    /// Turns on the measurement of wall time per phase (see [`PhaseTimes`]).
+    pub fn profile_phases(&mut self) {
+        self.profile.get_or_insert_with(PhaseTimes::default);
+    }
+
+    /// The phase times measured so far, if profiling is on.
+    pub fn phase_times(&self) -> Option<PhaseTimes> {
+        self.profile
     }
 
     /// The model being run.
@@ -237,6 +308,8 @@ pub struct RunOptions {
     /// Set by a signal handler (or another thread) to stop the run early; the report and the
     /// recording of the ticks so far are still written.
     pub stop: Option<Arc<AtomicBool>>,
+    /// Measure the wall time of each phase of the loop into the report's `performance.phases`.
+    pub profile: bool,
 }
 
 /// A run that could not be carried out (as opposed to one whose expectations failed).
@@ -257,6 +330,11 @@ pub fn run(model: &Model, opts: &RunOptions) -> Result<Report, RunError> {
         .map(|p| Recorder::create(model, p))
         .transpose()?;
     let mut sim = Simulation::new(model);
+    if opts.profile {
+        sim.profile_phases();
+    }
+    let (mut metrics_ns, mut recording_ns) = (0u64, 0u64);
+    let timed = |on: bool| on.then(Instant::now);
     let mut metrics = Metrics::new(model);
     metrics.observe(&sim);
     let record_schedule = Schedule::new(model.record_hz, model.sim.physics_hz);
@@ -280,7 +358,11 @@ pub fn run(model: &Model, opts: &RunOptions) -> Result<Report, RunError> {
             break;
         }
         sim.step();
+        let t0 = timed(opts.profile);
         metrics.observe(&sim);
+        if let Some(t) = t0 {
+            metrics_ns += t.elapsed().as_nanos() as u64;
+        }
         if sim.last_report().non_finite {
             completed = false;
             stop_reason = Some("non-finite physics");
@@ -289,7 +371,11 @@ pub fn run(model: &Model, opts: &RunOptions) -> Result<Report, RunError> {
         if let Some(r) = recorder.as_mut()
             && (record_cursor.due(&record_schedule, tick) || !completed)
         {
+            let t0 = timed(opts.profile);
             r.observe(&sim, &metrics)?;
+            if let Some(t) = t0 {
+                recording_ns += t.elapsed().as_nanos() as u64;
+            }
         }
         if let Some(b) = &bar
             && tick.is_multiple_of(1000)
@@ -310,6 +396,11 @@ pub fn run(model: &Model, opts: &RunOptions) -> Result<Report, RunError> {
     let wall_s = started.elapsed().as_secs_f64();
     let mut report = Report::new(model, simulated, sim.digest(), wall_s, sim.state().tick);
     report.stop_reason = stop_reason.map(str::to_string);
+    report.performance.phases = sim.phase_times().map(|p| PhaseTimes {
+        metrics_ns,
+        recording_ns,
+        ..p
+    });
     Ok(report)
 }
 

@@ -23,6 +23,7 @@ fn arm_trajectory_recording_has_the_entity_tree_and_one_row_per_record_tick() {
             record: Some(rrd.clone()),
             progress: false,
             stop: None,
+            profile: false,
         },
     )
     .expect("run");
@@ -114,6 +115,7 @@ fn recording_off_writes_nothing_and_does_not_change_the_result() {
             record: Some(rrd.clone()),
             progress: false,
             stop: None,
+            profile: false,
         },
     )
     .unwrap();
@@ -135,6 +137,7 @@ fn carm_recording_shows_the_beam_axis_and_the_targets() {
             record: Some(rrd.clone()),
             progress: false,
             stop: None,
+            profile: false,
         },
     )
     .expect("run");

@@ -196,6 +196,27 @@ fn a_long_servo_latency_still_delivers_every_setpoint() {
     assert!(metric(&r, "lbr.tracking_error_bound_ratio") <= 1.0);
 }
 
+/// Profiling (bench core's phase breakdown) measures every step and changes nothing else.
+#[test]
+fn a_profiled_run_times_every_phase_and_reports_the_same() {
+    use medrob::run::{RunOptions, run};
+    let model = load("two_arms.toml", &["scene.duration_s=1.0"]);
+    let plain = run_model(&model);
+    let profiled = run(
+        &model,
+        &RunOptions {
+            profile: true,
+            ..RunOptions::default()
+        },
+    )
+    .expect("run");
+    let p = profiled.performance.phases.expect("phase times");
+    assert_eq!(p.steps, model.n_ticks);
+    assert!(p.physics_ns > 0 && p.servo_fk_ns > 0 && p.metrics_ns > 0);
+    assert_eq!(p.recording_ns, 0, "nothing was recorded");
+    assert_eq!(profiled.deterministic_part(), plain.deterministic_part());
+}
+
 #[test]
 fn the_report_carries_exactly_the_metrics_validation_knows() {
     // Expectations are validated against `Model::metric_names`; the run must produce the same
