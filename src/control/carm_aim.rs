@@ -12,7 +12,7 @@ use nalgebra::Vector3;
 use crate::kinematics::CubicTrajectory;
 use crate::kinematics::Knot;
 use crate::kinematics::closed_form::AnalyticKind;
-use crate::kinematics::ik::within_limits;
+use crate::kinematics::ik::NearestWithinLimits;
 use crate::model::{AimPlan, RobotModel};
 
 use super::solve::{dh_base_from_world, limits};
@@ -109,17 +109,18 @@ pub fn solve(
     let sols = carm
         .ik(&p.coords, &u, range, current[1])
         .map_err(|e| e.to_string())?;
-    sols.into_iter()
-        .map(|s| s.to_vec())
-        .filter(|s| within_limits(s, &lim))
-        .min_by(|a, b| {
-            let d = |x: &Vec<f64>| {
-                x.iter()
-                    .zip(current)
-                    .map(|(p, c)| crate::math::wrap_angle(p - c).abs())
-                    .fold(0.0, f64::max)
-            };
-            d(a).total_cmp(&d(b))
-        })
-        .ok_or_else(|| "every solution violates the joint limits".to_string())
+    let prismatic: Vec<bool> = robot
+        .description
+        .tree
+        .moving_joints()
+        .map(|j| j.kind == crate::kinematics::JointKind::Prismatic)
+        .collect();
+    let mut pick = NearestWithinLimits::with_limits(current, &lim, &prismatic);
+    let mut best = None;
+    for s in &sols {
+        if pick.offer(s) {
+            best = Some(s.to_vec());
+        }
+    }
+    best.ok_or_else(|| "every solution violates the joint limits".to_string())
 }

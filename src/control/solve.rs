@@ -7,7 +7,7 @@ use nalgebra::Isometry3;
 use crate::kinematics::arm6::Prefs6;
 use crate::kinematics::arm7::{Config7, Prefs7};
 use crate::kinematics::closed_form::AnalyticKind;
-use crate::kinematics::ik::{IkError, joint_margin};
+use crate::kinematics::ik::{IkError, NearestWithinLimits, joint_margin};
 use crate::model::RobotModel;
 
 /// `dh_base_from_world` of a robot (None if its URDF declares no closed-form model).
@@ -24,13 +24,6 @@ pub fn limits(robot: &RobotModel) -> Vec<(f64, f64)> {
         .iter()
         .map(|l| (l.lower, l.upper))
         .collect()
-}
-
-fn distance(a: &[f64], b: &[f64]) -> f64 {
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| crate::math::wrap_angle(x - y).abs())
-        .fold(0.0, f64::max)
 }
 
 /// Joints placing the tool at `world_from_tool`, written to `out`: every branch of the
@@ -58,16 +51,11 @@ pub fn tool_ik(
             .zip(&robot.servo.limits)
             .all(|(v, l)| *v >= l.lower && *v <= l.upper)
     };
-    let mut best: Option<f64> = None;
-    let mut any = false;
+    // The arms' joints are all revolute.
+    let mut pick = NearestWithinLimits::new(current, within, &[]);
     let mut consider = |q: &[f64]| {
-        any = true;
-        if within(q) {
-            let d = distance(q, current);
-            if best.is_none_or(|b| d < b) {
-                best = Some(d);
-                out.copy_from_slice(q);
-            }
+        if pick.offer(q) {
+            out.copy_from_slice(q);
         }
     };
     match a.kind {
@@ -100,11 +88,11 @@ pub fn tool_ik(
             ));
         }
     }
-    match (any, best) {
-        (_, Some(_)) => Ok(()),
+    match pick.outcome() {
+        Some(r) => r,
         // No branch exists: one branch solved alone gives the real reason, with its data
         // (which cosine left [−1, 1] and by how much, or the infeasible Δ).
-        (false, None) => Err(match a.kind {
+        None => Err(match a.kind {
             AnalyticKind::Elbow6(r) => r
                 .ik(
                     &target,
@@ -121,7 +109,6 @@ pub fn tool_ik(
         .unwrap_or(IkError::Degenerate(
             "no closed-form branch reaches the pose",
         ))),
-        (true, None) => Err(IkError::OutsideLimits),
     }
 }
 

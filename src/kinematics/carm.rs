@@ -51,19 +51,12 @@ impl Beam {
 /// One inverse solution `[d1, θ2, d3, θ4, θ5]`.
 pub type CArmJoints = [f64; 5];
 
+/// The joints of the C-arm that are prismatic (d1, d3).
+pub const PRISMATIC: [bool; 5] = [true, false, true, false, false];
+
 /// The largest joint difference of two C-arm solutions (lengths as they are, angles modulo 2π).
 pub fn joint_distance(a: &CArmJoints, b: &CArmJoints) -> f64 {
-    a.iter()
-        .zip(b)
-        .enumerate()
-        .map(|(k, (x, y))| {
-            if k == 0 || k == 2 {
-                (x - y).abs()
-            } else {
-                crate::math::wrap_angle(x - y).abs()
-            }
-        })
-        .fold(0.0, f64::max)
+    crate::kinematics::ik::joint_distance(a, b, &PRISMATIC)
 }
 
 impl CArm {

@@ -62,28 +62,102 @@ pub fn within_limits(q: &[f64], limits: &[(f64, f64)]) -> bool {
         .all(|(v, (lo, hi))| *v >= *lo && *v <= *hi)
 }
 
-/// Of several solutions, the one within `limits` nearest to `current` (largest joint
-/// difference, angles compared modulo 2π), or `OutsideLimits` (spec PT-K20).
+/// The largest joint difference of two joint vectors: revolute joints modulo 2π, the joints
+/// flagged in `prismatic` as plain lengths (a joint without a flag counts as revolute).
+pub fn joint_distance(a: &[f64], b: &[f64], prismatic: &[bool]) -> f64 {
+    a.iter()
+        .zip(b)
+        .enumerate()
+        .map(|(i, (x, y))| {
+            if prismatic.get(i).copied().unwrap_or(false) {
+                (x - y).abs()
+            } else {
+                crate::math::wrap_angle(x - y).abs()
+            }
+        })
+        .fold(0.0, f64::max)
+}
+
+/// The one rule for choosing among IK solutions (spec PT-K20): of the candidates offered in
+/// turn, the one within the limits (`within`) nearest `current` by [`joint_distance`].
+/// Allocation-free, for the control tick: [`Self::offer`] says when a candidate is the new
+/// best, for the caller to keep it.
+#[derive(Clone, Debug)]
+pub struct NearestWithinLimits<'a, F: Fn(&[f64]) -> bool> {
+    current: &'a [f64],
+    within: F,
+    prismatic: &'a [bool],
+    best: Option<f64>,
+    offered: bool,
+}
+
+impl<'a> NearestWithinLimits<'a, fn(&[f64]) -> bool> {
+    /// With `(lower, upper)` limits per joint.
+    pub fn with_limits(
+        current: &'a [f64],
+        limits: &'a [(f64, f64)],
+        prismatic: &'a [bool],
+    ) -> NearestWithinLimits<'a, impl Fn(&[f64]) -> bool + 'a> {
+        NearestWithinLimits::new(
+            current,
+            move |q: &[f64]| within_limits(q, limits),
+            prismatic,
+        )
+    }
+}
+
+impl<'a, F: Fn(&[f64]) -> bool> NearestWithinLimits<'a, F> {
+    /// No candidate yet; `within` tells whether a candidate respects the limits.
+    pub fn new(current: &'a [f64], within: F, prismatic: &'a [bool]) -> Self {
+        Self {
+            current,
+            within,
+            prismatic,
+            best: None,
+            offered: false,
+        }
+    }
+
+    /// Considers `q`; true when it is within limits and nearer than every earlier one.
+    pub fn offer(&mut self, q: &[f64]) -> bool {
+        self.offered = true;
+        if !(self.within)(q) {
+            return false;
+        }
+        let d = joint_distance(q, self.current, self.prismatic);
+        let better = self.best.is_none_or(|b| d < b);
+        if better {
+            self.best = Some(d);
+        }
+        better
+    }
+
+    /// Whether a candidate within limits was offered; `OutsideLimits` when candidates came
+    /// but none within limits, None when none came at all.
+    pub fn outcome(&self) -> Option<Result<(), IkError>> {
+        match (self.best, self.offered) {
+            (Some(_), _) => Some(Ok(())),
+            (None, true) => Some(Err(IkError::OutsideLimits)),
+            (None, false) => None,
+        }
+    }
+}
+
+/// Of several solutions of an all-revolute arm, the one within `limits` nearest to
+/// `current`, or `OutsideLimits` (spec PT-K20), by [`NearestWithinLimits`].
 pub fn nearest_within_limits<'a, const N: usize>(
     solutions: impl IntoIterator<Item = &'a [f64; N]>,
     current: &[f64; N],
     limits: &[(f64, f64)],
 ) -> Result<[f64; N], IkError> {
-    let mut best: Option<([f64; N], f64)> = None;
+    let mut pick = NearestWithinLimits::with_limits(current, limits, &[]);
+    let mut best = None;
     for s in solutions {
-        if !within_limits(s, limits) {
-            continue;
-        }
-        let d = s
-            .iter()
-            .zip(current)
-            .map(|(a, b)| crate::math::wrap_angle(a - b).abs())
-            .fold(0.0, f64::max);
-        if best.is_none_or(|(_, bd)| d < bd) {
-            best = Some((*s, d));
+        if pick.offer(s) {
+            best = Some(*s);
         }
     }
-    best.map(|(s, _)| s).ok_or(IkError::OutsideLimits)
+    best.ok_or(IkError::OutsideLimits)
 }
 
 /// The configuration flags of the book's six- and seven-joint robots (§3.2), each ±1.
