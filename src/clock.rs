@@ -4,6 +4,17 @@
 /// A simulation time in ticks of the physics step.
 pub type Tick = u64;
 
+/// The one rule from time to ticks: a time of `seconds` on a clock of `physics_hz` falls due
+/// at tick `ceil(seconds · physics_hz)`, with a 1e-9 tick tolerance so that a time that is a
+/// whole number of steps (0.004 s at 1 kHz, whose product lands a hair above 4) is that tick.
+/// Used for latencies, control periods, measurement times and the length of the run; the
+/// same rule places the samples of a [`Schedule`]. Negative or NaN times give 0, huge ones
+/// saturate (validation bounds them first).
+pub fn ticks_at(seconds: f64, physics_hz: f64) -> Tick {
+    let t = (seconds * physics_hz - 1e-9).ceil();
+    if t > 0.0 { t as Tick } else { 0 }
+}
+
 /// When a periodic component (controller, recorder, later sensors) runs.
 ///
 /// Rule (style.md §2.4, after MuJoCo's `interval`): sample k is due at tick
@@ -24,12 +35,9 @@ impl Schedule {
         }
     }
 
-    /// The tick at which sample `k` is due.
+    /// The tick at which sample `k` is due ([`ticks_at`] of k periods).
     pub fn tick_of(&self, k: u64) -> Tick {
-        // The small tolerance keeps k·p exact for rates that divide the clock, where the
-        // product of two decimal floats can land a hair above an integer.
-        let t = (k as f64 * self.period_ticks - 1e-9).ceil();
-        if t <= 0.0 { 0 } else { t as Tick }
+        ticks_at(k as f64, self.period_ticks)
     }
 
     /// Period in ticks (may be fractional).
@@ -149,6 +157,23 @@ impl<T> LatencyQueue<T> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn one_rule_from_seconds_to_ticks() {
+        for (s, hz, want) in [
+            (0.004, 1000.0, 4),
+            (0.002, 1000.0, 2),
+            (0.0021, 1000.0, 3),
+            (1.0 / 300.0, 1000.0, 4),
+            (0.0, 1000.0, 0),
+            (-1.0, 1000.0, 0),
+            (10.0, 1000.0, 10_000),
+            (0.1, 30.0, 3),
+        ] {
+            assert_eq!(ticks_at(s, hz), want, "{s} s at {hz} Hz");
+        }
+        assert_eq!(ticks_at(f64::NAN, 1000.0), 0);
+    }
 
     /// MuJoCo's `SensorDelay` pattern (style.md §8): values 10, 20, 30, … sent at ticks
     /// 0, 1, 2, … are read back `latency` ticks later, each exactly once, in order.

@@ -111,7 +111,7 @@ impl Metrics {
     /// Empty reductions for `model`.
     pub fn new(model: &Model) -> Self {
         let hz = model.sim.physics_hz;
-        let tick_of = |t_s: f64| (t_s * hz - 1e-9).ceil().max(0.0) as Tick;
+        let tick_of = |t_s: f64| crate::clock::ticks_at(t_s, hz);
         let robots = model
             .robots
             .iter()

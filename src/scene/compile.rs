@@ -273,6 +273,7 @@ pub(super) fn compile(
                 ),
             ));
         } else {
+            // Checked above to be a whole number of steps, so this is that number exactly.
             n_ticks = steps.round() as u64;
             ticks_ok = true;
         }
@@ -369,7 +370,7 @@ pub(super) fn compile(
             continue;
         };
         let latency_ticks = if r.servo.latency_ms > 0.0 && hz_ok {
-            (r.servo.latency_ms * 1e-3 * s.physics_hz - 1e-9).ceil() as u64
+            crate::clock::ticks_at(r.servo.latency_ms * 1e-3, s.physics_hz)
         } else {
             0
         };
@@ -620,7 +621,7 @@ pub(super) fn compile(
         rejected.extend(robots.iter().map(|(_, r)| r.id.clone()));
     }
     let interpolation_ticks = if rate_ok && hz_ok {
-        (s.physics_hz / rate_hz).round().max(1.0) as u64
+        crate::clock::ticks_at(1.0 / rate_hz, s.physics_hz).max(1)
     } else {
         1
     };
