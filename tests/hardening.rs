@@ -39,6 +39,24 @@ fn text(b: &[u8]) -> String {
     String::from_utf8_lossy(b).into_owned()
 }
 
+/// `medrob kin ik --robot ROBOT FLAGS…` from the repository root.
+fn kin_ik(robot: &str, flags: &[&str]) -> Output {
+    let mut args = vec!["kin", "ik", "--robot", robot];
+    args.extend_from_slice(flags);
+    medrob(&args)
+}
+
+/// `medrob ARGS` is bad input: exit 2, saying `says` on stderr.
+fn rejected(args: &[&str], says: &str) {
+    let out = medrob(args);
+    assert_eq!(out.status.code(), Some(2), "{args:?}");
+    assert!(
+        text(&out.stderr).contains(says),
+        "{args:?}: {}",
+        text(&out.stderr)
+    );
+}
+
 fn json(out: &Output) -> serde_json::Value {
     serde_json::from_slice(&out.stdout)
         .unwrap_or_else(|e| panic!("{e}: {}\n{}", text(&out.stdout), text(&out.stderr)))
@@ -215,47 +233,28 @@ fn kin_rpy_describes_the_flange_at_gimbal_lock() {
 #[test]
 fn kin_cli_contract_one_rule_for_every_robot() {
     // Two in-limit C-arm solutions 1e-4 rad apart in θ2 (θ5 = −90.03°).
-    let out = medrob(&[
-        "kin",
-        "ik",
-        "--robot",
+    let out = kin_ik(
         "carm",
-        "--target",
-        "0.3560029529343408 0.5981444624461421 0.9632999690571632",
-        "--direction",
-        "-0.17335778343029457 -0.9848589097842169 8.211442562605923e-05",
-    ]);
+        &[
+            "--target",
+            "0.3560029529343408 0.5981444624461421 0.9632999690571632",
+            "--direction",
+            "-0.17335778343029457 -0.9848589097842169 8.211442562605923e-05",
+        ],
+    );
     assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
     let j = json(&out);
     assert_eq!(j["status"], "solved");
     assert!(j["solutions_within_limits"].as_u64().unwrap() >= 2, "{j}");
     // A C-arm target reachable only outside the wig-wag limits: an answer, exit 1.
-    let out = medrob(&[
-        "kin",
-        "ik",
-        "--robot",
-        "carm",
-        "--target",
-        "0.6 0.6 1.0",
-        "--direction",
-        "0 0 1",
-    ]);
+    let out = kin_ik("carm", &["--target", "0.6 0.6 1.0", "--direction", "0 0 1"]);
     assert_eq!(out.status.code(), Some(1), "{}", text(&out.stderr));
     let j = json(&out);
     assert_eq!(j["status"], "outside_limits", "{j}");
     assert!(text(&out.stderr).contains("none of its"));
     // The C-arm's prismatic joints have no reach of their own: 40 m away is outside the
     // limits, not unreachable.
-    let out = medrob(&[
-        "kin",
-        "ik",
-        "--robot",
-        "carm",
-        "--target",
-        "40 0 1",
-        "--direction",
-        "0 0 1",
-    ]);
+    let out = kin_ik("carm", &["--target", "40 0 1", "--direction", "0 0 1"]);
     assert_eq!(out.status.code(), Some(1));
     assert_eq!(json(&out)["status"], "outside_limits");
     // Unreachable arm poses: JSON answer, exit 1.
@@ -388,14 +387,7 @@ fn kin_cli_contract_one_rule_for_every_robot() {
         );
         assert!(out.stdout.is_empty(), "{args:?}");
     }
-    let out = medrob(&[
-        "kin",
-        "ik",
-        "--robot",
-        "lbr7",
-        "--pose",
-        "0.45 0.10 0.60 0 180 0",
-    ]);
+    let out = kin_ik("lbr7", &["--pose", "0.45 0.10 0.60 0 180 0"]);
     assert_eq!(json(&out)["delta_deg"], 0.0);
     // A huge Δ is wrapped, not absorbed: the same solutions as Δ mod 360°.
     let at = |d: &str| {
@@ -416,42 +408,23 @@ fn kin_cli_contract_one_rule_for_every_robot() {
     };
     assert_eq!(at("1e300"), at(&(1e300f64 % 360.0).to_string()));
     // Beyond ±1e200 forward kinematics would overflow: bad input, for the C-arm too.
-    let out = medrob(&[
-        "kin",
-        "ik",
-        "--robot",
+    let out = kin_ik(
         "carm",
-        "--target",
-        "1e308 1e308 1",
-        "--direction",
-        "1 0 1",
-    ]);
+        &["--target", "1e308 1e308 1", "--direction", "1 0 1"],
+    );
     assert_eq!(out.status.code(), Some(2));
     assert!(
         text(&out.stderr).contains("outside ±1e200"),
         "{}",
         text(&out.stderr)
     );
-    let out = medrob(&[
-        "kin",
-        "ik",
-        "--robot",
+    let out = kin_ik(
         "carm",
-        "--target",
-        "1e150 3e149 1",
-        "--direction",
-        "1 0 1",
-    ]);
+        &["--target", "1e150 3e149 1", "--direction", "1 0 1"],
+    );
     assert_eq!(out.status.code(), Some(1), "{}", text(&out.stdout));
     assert!(json(&out).get("discarded_inaccurate").is_none());
-    let out = medrob(&[
-        "kin",
-        "ik",
-        "--robot",
-        "elbow6",
-        "--pose",
-        "0.45 0.10 0.60 0 180 0",
-    ]);
+    let out = kin_ik("elbow6", &["--pose", "0.45 0.10 0.60 0 180 0"]);
     assert!(json(&out).get("delta_deg").is_none());
 }
 
@@ -500,12 +473,9 @@ fn urdf_numbers_must_be_finite_and_xml_shallow() {
     );
     let f = dir.join("deep.urdf");
     std::fs::write(&f, deep).unwrap();
-    let out = medrob(&["kin", "fk", "--robot", f.to_str().unwrap(), "--q", ""]);
-    assert_eq!(out.status.code(), Some(2));
-    assert!(
-        text(&out.stderr).contains("nested 30001 deep"),
-        "{}",
-        text(&out.stderr)
+    rejected(
+        &["kin", "fk", "--robot", f.to_str().unwrap(), "--q", ""],
+        "nested 30001 deep",
     );
     let scene = dir.join("deep.toml");
     std::fs::write(
@@ -513,32 +483,14 @@ fn urdf_numbers_must_be_finite_and_xml_shallow() {
         "[scene]\nname = \"deep\"\nduration_s = 1.0\n\n[[robot]]\nid = \"deep\"\nurdf = \"deep.urdf\"\n",
     )
     .unwrap();
-    let out = medrob(&["validate", scene.to_str().unwrap()]);
-    assert_eq!(out.status.code(), Some(2));
-    assert!(
-        text(&out.stderr).contains("nested"),
-        "{}",
-        text(&out.stderr)
-    );
+    rejected(&["validate", scene.to_str().unwrap()], "nested");
     let _ = std::fs::remove_dir_all(dir);
 }
 
 #[test]
 fn scene_paths_must_be_regular_files() {
-    let out = medrob(&["validate", "/dev/zero"]);
-    assert_eq!(out.status.code(), Some(2));
-    assert!(
-        text(&out.stderr).contains("not a regular file"),
-        "{}",
-        text(&out.stderr)
-    );
-    let out = medrob(&["validate", "scenes"]);
-    assert_eq!(out.status.code(), Some(2));
-    assert!(
-        text(&out.stderr).contains("is a folder"),
-        "{}",
-        text(&out.stderr)
-    );
+    rejected(&["validate", "/dev/zero"], "not a regular file");
+    rejected(&["validate", "scenes"], "is a folder");
     let dir = temp_dir("fifo");
     let fifo = dir.join("scene.toml");
     let made = Command::new("mkfifo").arg(&fifo).status();
@@ -573,27 +525,16 @@ fn scene_paths_must_be_regular_files() {
         ),
     )
     .unwrap();
-    let out = medrob(&["validate", deep.to_str().unwrap()]);
-    assert_eq!(out.status.code(), Some(2));
-    assert!(
-        text(&out.stderr).contains("not valid TOML"),
-        "{}",
-        text(&out.stderr)
-    );
+    rejected(&["validate", deep.to_str().unwrap()], "not valid TOML");
     let empty = dir.join("empty.toml");
     std::fs::write(&empty, "").unwrap();
-    let out = medrob(&["validate", empty.to_str().unwrap()]);
-    assert_eq!(out.status.code(), Some(2));
-    assert!(text(&out.stderr).contains("[scene] table is missing"));
+    rejected(
+        &["validate", empty.to_str().unwrap()],
+        "[scene] table is missing",
+    );
     let big = dir.join("big.toml");
     std::fs::write(&big, format!("# {}\n", "x".repeat(5 << 20))).unwrap();
-    let out = medrob(&["validate", big.to_str().unwrap()]);
-    assert_eq!(out.status.code(), Some(2));
-    assert!(
-        text(&out.stderr).contains("larger than"),
-        "{}",
-        text(&out.stderr)
-    );
+    rejected(&["validate", big.to_str().unwrap()], "larger than");
     let _ = std::fs::remove_dir_all(dir);
 }
 

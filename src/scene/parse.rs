@@ -243,22 +243,9 @@ fn place_holder<T: DeserializeOwned>(value: &mut toml::Value, target: &KeyPath) 
     let Some((last, parent)) = target.0.split_last() else {
         return false;
     };
-    let variant = {
-        let mut probe = value.clone();
-        set_at(&mut probe, parent, last, V::String("\u{0}".into()))
-            .then(|| serde_path_to_error::deserialize::<_, T>(probe).err())
-            .flatten()
-            .and_then(|e| {
-                let m = e.inner().message().to_string();
-                let first = m
-                    .split_once("expected one of `")?
-                    .1
-                    .split('`')
-                    .next()?
-                    .to_string();
-                Some(first)
-            })
-    };
+    // An enum's first allowed value, from the same probe the messages use.
+    let variant =
+        probe_enum::<T>(value, parent, last).and_then(|v| Some(v.split('`').nth(1)?.to_string()));
     let mut candidates: Vec<V> = variant.into_iter().map(V::String).collect();
     candidates.extend([
         V::Float(1.0),
@@ -337,10 +324,29 @@ fn plain_types(m: &str) -> String {
 /// For a wrong value of an enum-typed key (`kind = 5`), the allowed values: the same entry
 /// with that value replaced by an impossible string makes serde list them.
 fn probe_variants<T: DeserializeOwned>(value: &toml::Value, rel: &KeyPath) -> Option<String> {
+    let (last, parent) = rel.0.split_last()?;
+    probe_enum::<T>(value, parent, last)
+}
+
+/// serde's list of allowed values (`` `a`, `b` ``) for the key `parent.last` of an entry,
+/// read by setting it to an impossible string; None when the key is not an enum.
+fn probe_enum<T: DeserializeOwned>(
+    value: &toml::Value,
+    parent: &[Seg],
+    last: &Seg,
+) -> Option<String> {
     let mut probe = value.clone();
-    *get_at_mut(&mut probe, rel)? = toml::Value::String("\u{0}".into());
+    if !set_at(
+        &mut probe,
+        parent,
+        last,
+        toml::Value::String("\u{0}".into()),
+    ) {
+        return None;
+    }
     let e = serde_path_to_error::deserialize::<_, T>(probe).err()?;
-    if KeyPath::from_serde_path(e.path()) != *rel {
+    let at = KeyPath(parent.iter().cloned().chain([last.clone()]).collect());
+    if KeyPath::from_serde_path(e.path()) != at {
         return None;
     }
     let m = e.inner().message().to_string();
