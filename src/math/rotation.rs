@@ -298,6 +298,17 @@ impl Quat {
         Quat(q.0.map(|v| sign * v / n))
     }
 
+    /// The same rotation with the canonical sign of spec registration §10.2 [A]: w > 0, or,
+    /// when w = 0, the first non-zero component positive.
+    pub fn canonical(&self) -> Quat {
+        let first = self.0.iter().copied().find(|v| *v != 0.0).unwrap_or(1.0);
+        if first < 0.0 {
+            Quat(self.0.map(|v| -v))
+        } else {
+            *self
+        }
+    }
+
     /// Spherical linear interpolation between unit quaternions [X] (not from the book),
     /// along the shorter arc; `t ∈ [0, 1]`.
     pub fn slerp(&self, b: &Quat, t: f64) -> Quat {

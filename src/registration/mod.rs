@@ -1,0 +1,10 @@
+//! Registration and tracking geometry (spec registration.md §3 and §10): closed-form rigid
+//! registration of corresponding point sets (Kabsch/Arun SVD and Horn's quaternion), and
+//! the tracker models: line-camera planes, stereo pinhole cameras, midpoint triangulation,
+//! the working volume, the facing test and camera-frame noise. nalgebra only; lengths in
+//! the caller's unit (the spec's test vectors run in mm).
+
+pub mod rigid;
+pub mod tracking;
+
+pub use rigid::{RegistrationError, RigidRegistration, horn, kabsch};
