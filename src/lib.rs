@@ -1,13 +1,16 @@
 //! medrob: a physics-simulated surgical robotics testbed.
 //!
-//! A scene file (TOML) is parsed and validated into an immutable [`model::Model`], a run
-//! ([`run`]) advances the simulated operating room ([`sim`]) on a fixed tick clock while the
-//! controllers ([`control`]) command the devices, metrics and expectations are collected
-//! into a [`report::Report`], and optionally everything is recorded to a rerun `.rrd` file
-//! ([`record`]).
+//! A scene file (TOML) is parsed and validated into an immutable [`model::Model`]. The
+//! engine ([`engine`]) advances the simulated operating room ([`sim`]) one tick at a time:
+//! sensors ([`sensors`]) sample it into latency queues, control tasks ([`control`]) read
+//! their inbox and command the devices. The driver ([`run`]) loops over the engine and feeds
+//! the outputs ([`output`]): probes reduce the run to metrics and expectations in a report,
+//! and the recorder writes a rerun `.rrd` file.
 //!
-//! Layers (shared/design.md §2): the algorithm modules [`math`] and [`kinematics`] depend on
-//! nalgebra only; [`sim`] owns rapier and the single f64 → f32 conversion; [`record`] owns rerun.
+//! Layers (shared/design.md §2): the algorithm modules [`math`], [`kinematics`], [`motion`]
+//! and [`registration`] depend on nalgebra (and the seeded streams) only; [`sim`] owns rapier
+//! and the single f64 → f32 conversion; [`output::record`] owns rerun. [`ids`] and
+//! [`events`] are plain data every layer may use.
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 // `!(x > 0.0)` is how the validation rejects NaN together with the bad values.
@@ -16,23 +19,23 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod assets;
-pub mod bench;
-pub mod bench_kin;
 pub mod bounds;
+pub mod cli;
 pub mod clock;
 pub mod control;
-pub mod kin_tool;
+pub mod engine;
+pub mod events;
+pub mod ids;
 pub mod kinematics;
 pub mod math;
-pub mod metrics;
 pub mod model;
 pub mod motion;
-pub mod record;
+pub mod output;
 pub mod registration;
-pub mod report;
 pub mod rng;
 pub mod run;
 pub mod scene;
+pub mod sensors;
 pub mod sim;
 pub mod text;
 

@@ -9,6 +9,7 @@ use std::sync::atomic::AtomicBool;
 
 use clap::{Parser, Subcommand};
 
+use medrob::clock::Schedule;
 use medrob::model::Model;
 use medrob::run::{RunOptions, run};
 use medrob::scene;
@@ -166,15 +167,15 @@ fn stop_on_signals() -> Arc<AtomicBool> {
 
 fn describe(model: &Model) -> String {
     let mut s = format!(
-        "{}: \"{}\", {} ticks at {} Hz ({} s), seed {}, controller {} Hz (every {:.2} ticks), record {} Hz",
+        "{}: \"{}\", {} ticks at {} Hz ({} s), seed {}, control {} Hz (every {:.2} ticks), record {} Hz",
         model.file.display(),
         model.name,
         model.n_ticks,
         model.sim.physics_hz,
         model.duration_s,
         model.seed,
-        model.controller.rate_hz,
-        model.controller.schedule.period_ticks(),
+        model.control_rate_hz,
+        Schedule::new(model.control_rate_hz, model.sim.physics_hz).period_ticks(),
         model.record_hz
     );
     for r in &model.robots {
@@ -315,14 +316,14 @@ fn main() -> ExitCode {
         Command::List { scenes, robots } => list(scenes.as_deref(), robots.as_deref()),
         Command::Kin { which } => {
             let result = match which {
-                KinCommand::Fk { robot, q } => medrob::kin_tool::fk(&robot, &q),
+                KinCommand::Fk { robot, q } => medrob::cli::kin::fk(&robot, &q),
                 KinCommand::Ik {
                     robot,
                     pose,
                     elbow_deg,
                     target,
                     direction,
-                } => medrob::kin_tool::ik(&medrob::kin_tool::IkRequest {
+                } => medrob::cli::kin::ik(&medrob::cli::kin::IkRequest {
                     robot: &robot,
                     pose: pose.as_deref(),
                     elbow_deg,
@@ -343,8 +344,8 @@ fn main() -> ExitCode {
         }
         Command::Bench { which } => match which {
             BenchCommand::Core { scene, repeats } => {
-                let scene = scene.unwrap_or_else(medrob::bench::default_core_scene);
-                match medrob::bench::core(&scene, usize::from(repeats)) {
+                let scene = scene.unwrap_or_else(medrob::cli::bench::default_core_scene);
+                match medrob::cli::bench::core(&scene, usize::from(repeats)) {
                     Ok(b) => {
                         say(&json_text(&b));
                         ExitCode::SUCCESS
@@ -353,7 +354,7 @@ fn main() -> ExitCode {
                 }
             }
             BenchCommand::Kinematics { poses } => {
-                match medrob::bench_kin::kinematics(poses as usize) {
+                match medrob::cli::bench_kin::kinematics(poses as usize) {
                     Ok(b) => {
                         say(&json_text(&b));
                         ExitCode::SUCCESS

@@ -1,6 +1,6 @@
 //! The compiled, immutable model of a run (style.md §2.1): ids resolved to indices, all
 //! units SI, rates as schedules, random scene elements drawn from the seed. Built once by
-//! [`crate::scene::load`]; everything that changes per step lives in [`crate::run`].
+//! [`crate::scene::load`]; everything that changes per step lives in [`crate::engine`].
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -8,7 +8,10 @@ use std::sync::Arc;
 use nalgebra::{Isometry3, Translation3, Unit, Vector3};
 
 use crate::clock::{Schedule, Tick};
+use crate::events::Names;
+use crate::ids::{BodyId, RobotId, TaskId};
 use crate::kinematics::CubicTrajectory;
+use crate::sensors::SensorModel;
 use crate::sim::SimParams;
 use crate::sim::servo::ServoModel;
 use crate::sim::shape::Shape;
@@ -39,8 +42,12 @@ pub struct Model {
     pub robots: Vec<RobotModel>,
     /// Bodies in scene order.
     pub bodies: Vec<BodyModel>,
-    /// The controller.
-    pub controller: ControllerModel,
+    /// Control tasks, each naming its device.
+    pub tasks: Vec<TaskModel>,
+    /// Control rate of the tasks (Hz), as the scene gave it.
+    pub control_rate_hz: f64,
+    /// Sensors: the encoders of every robot (sensor i reads robot i), then the others.
+    pub sensors: Vec<SensorModel>,
     /// Pass/fail conditions.
     pub expectations: Vec<Expectation>,
     /// The effective scene text (after `--set`).
@@ -159,20 +166,32 @@ pub struct BodyModel {
     pub friction: f64,
 }
 
-/// The control stack of the run.
-#[derive(Clone, Debug)]
-pub struct ControllerModel {
-    /// Control rate (Hz).
-    pub rate_hz: f64,
-    /// When it runs.
-    pub schedule: Schedule,
-    /// What each robot does, in robot order.
-    pub tasks: Vec<RobotTask>,
+impl BodyModel {
+    /// `world_from_body` at tick 0 (a scripted body's pose at t = 0).
+    pub fn start_pose(&self) -> Isometry3<f64> {
+        match &self.kind {
+            BodyKind::Kinematic(m) => m.pose_at(&self.world_from_body, 0.0),
+            _ => self.world_from_body,
+        }
+    }
 }
 
-/// A robot's task in the run.
+/// A control task: what it does and the device it commands.
 #[derive(Clone, Debug)]
-pub enum RobotTask {
+pub struct TaskModel {
+    /// Scene id (`<robot>.<kind>` for tasks written per robot).
+    pub id: String,
+    /// The device commanded.
+    pub device: RobotId,
+    /// When it runs.
+    pub schedule: Schedule,
+    /// What it does.
+    pub kind: TaskKind,
+}
+
+/// The kinds of control task.
+#[derive(Clone, Debug)]
+pub enum TaskKind {
     /// Follow a joint plan (`joint_trajectory`; robots without a task hold still).
     Joint(JointPlan),
     /// Follow a tool path by closed-form IK (`cartesian_path`).
@@ -181,11 +200,11 @@ pub enum RobotTask {
     Aim(AimPlan),
 }
 
-impl RobotTask {
+impl TaskKind {
     /// The joint plan, for joint tasks.
     pub fn joint_plan(&self) -> Option<&JointPlan> {
         match self {
-            RobotTask::Joint(p) => Some(p),
+            TaskKind::Joint(p) => Some(p),
             _ => None,
         }
     }
@@ -312,78 +331,23 @@ impl Model {
             record_bytes: samples as f64 * per_sample as f64 + 100e3,
         }
     }
+}
 
-    /// Names of every metric this scene's report will carry, in report order.
-    pub fn metric_names(&self) -> Vec<String> {
-        let mut names = vec![
-            "run_completed".to_string(),
-            "contacts_robot_body".to_string(),
-            "contacts_robot_robot".to_string(),
-            "contact_time_robot_body_s".to_string(),
-            "real_time_factor".to_string(),
-            "steps_per_second".to_string(),
-        ];
-        for (r, task) in self.robots.iter().zip(&self.controller.tasks) {
-            let mut per = |m: &str| names.push(format!("{}.{m}", r.id));
-            for m in [
-                "flange_path_length_m",
-                "saturated_ticks",
-                "contacts_robot_body",
-            ] {
-                per(m);
-            }
-            match task {
-                RobotTask::Joint(plan) => {
-                    for m in [
-                        "tracking_error_rms_rad",
-                        "tracking_error_max_rad",
-                        "tracking_error_bound_rad",
-                        "tracking_error_bound_ratio",
-                        "settled_joint_error_max_rad",
-                    ] {
-                        per(m);
-                    }
-                    for c in &plan.settle_checks {
-                        per(&format!("settled_joint_error_{}_rad", c.label));
-                    }
-                }
-                RobotTask::Cartesian(_) => {
-                    for m in [
-                        "tool_position_error_max_mm",
-                        "tool_position_error_rms_mm",
-                        "tool_orientation_error_max_deg",
-                        "dexterity_min",
-                        "dexterity_mean",
-                        "ik_failures",
-                    ] {
-                        per(m);
-                    }
-                }
-                RobotTask::Aim(plan) => {
-                    for m in [
-                        "beam_axis_distance_max_mm",
-                        "beam_direction_error_max_deg",
-                        "ik_failures",
-                    ] {
-                        per(m);
-                    }
-                    for k in 0..plan.targets.len() {
-                        per(&format!("beam_axis_distance_aim{k}_mm"));
-                    }
-                }
-            }
-        }
-        for b in &self.bodies {
-            names.push(format!("{}.robot_contacts", b.id));
-            if !matches!(b.kind, BodyKind::Static) {
-                names.push(format!("{}.displacement_m", b.id));
-            }
-        }
-        names
+impl Model {
+    /// The task commanding `robot`, if any.
+    pub fn task_of(&self, robot: RobotId) -> Option<&TaskModel> {
+        self.tasks.iter().find(|t| t.device == robot)
     }
+}
 
-    /// Metrics that depend on the machine (wall clock), left out of determinism checks.
-    pub fn is_performance_metric(name: &str) -> bool {
-        matches!(name, "real_time_factor" | "steps_per_second")
+impl Names for Model {
+    fn robot(&self, id: RobotId) -> &str {
+        self.robots.get(id.index()).map_or("?", |r| r.id.as_str())
+    }
+    fn body(&self, id: BodyId) -> &str {
+        self.bodies.get(id.index()).map_or("?", |b| b.id.as_str())
+    }
+    fn task(&self, id: TaskId) -> &str {
+        self.tasks.get(id.index()).map_or("?", |t| t.id.as_str())
     }
 }

@@ -2,7 +2,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use medrob::model::Model;
-use medrob::report::Report;
+use medrob::output::report::Report;
 use medrob::run::{RunOptions, run};
 
 /// The repository root.

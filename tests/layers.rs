@@ -64,11 +64,12 @@ fn algorithm_modules_import_neither_the_simulation_nor_rapier_nor_rerun() {
         "crate::run",
         "crate::scene",
         "crate::control",
-        "crate::metrics",
-        "crate::report",
+        "crate::output",
         "crate::model",
         "crate::engine",
         "crate::sensors",
+        "crate::events",
+        "crate::ids",
     ];
     let hits = offending(&algorithms, &forbidden);
     assert!(
@@ -87,8 +88,9 @@ fn controllers_read_only_their_inbox() {
             "rerun",
             "crate::sim",
             "crate::run",
+            "crate::engine",
             "WorldView",
-            "crate::record",
+            "crate::output",
         ],
     );
     assert!(

@@ -132,7 +132,7 @@ fn another_seed_gives_other_metrics_in_two_arms() {
 
 #[test]
 fn a_clone_of_the_state_is_equal_and_the_step_is_the_same_for_cli_and_tests() {
-    use medrob::run::Simulation;
+    use medrob::engine::Simulation;
     let model = load("two_arms.toml", &[]);
     let mut a = Simulation::new(&model);
     let mut b = Simulation::new(&model);
@@ -151,27 +151,28 @@ fn a_clone_of_the_state_is_equal_and_the_step_is_the_same_for_cli_and_tests() {
 /// the same final digest and metrics as the original: a researcher can branch a run.
 #[test]
 fn a_clone_taken_mid_run_resumes_to_the_same_end() {
-    use medrob::metrics::Metrics;
-    use medrob::run::Simulation;
+    use medrob::engine::Simulation;
+    use medrob::output::probes::Probes;
     let model = load("two_arms.toml", &[]);
     let mut a = Simulation::new(&model);
-    let mut ma = Metrics::new(&model);
-    ma.observe(&a);
+    let mut ma = Probes::for_model(&model);
+    ma.observe(&a.view());
     let half = model.n_ticks * 3 / 4;
     for _ in 0..half {
         a.step();
-        ma.observe(&a);
+        ma.observe(&a.view());
     }
     let (mut b, mut mb) = (a.clone(), ma.clone());
     assert_eq!(a.digest(), b.digest());
+    assert_eq!(a.state(), b.state());
     for _ in half..model.n_ticks {
         a.step();
-        ma.observe(&a);
+        ma.observe(&a.view());
         b.step();
-        mb.observe(&b);
+        mb.observe(&b.view());
     }
     assert_eq!(a.digest(), b.digest());
-    let (ra, rb) = (ma.finish(&a, true), mb.finish(&b, true));
+    let (ra, rb) = (ma.finish(&a.view(), true), mb.finish(&b.view(), true));
     assert_eq!(ra, rb);
     // The branch really is independent: a different future changes it alone.
     let mut c = a.clone();
@@ -212,14 +213,14 @@ fn a_profiled_run_times_every_phase_and_reports_the_same() {
     .expect("run");
     let p = profiled.performance.phases.expect("phase times");
     assert_eq!(p.steps, model.n_ticks);
-    assert!(p.physics_ns > 0 && p.servo_fk_ns > 0 && p.metrics_ns > 0);
+    assert!(p.physics_ns > 0 && p.servo_fk_ns > 0 && p.probes_ns > 0 && p.sensors_ns > 0);
     assert_eq!(p.recording_ns, 0, "nothing was recorded");
     assert_eq!(profiled.deterministic_part(), plain.deterministic_part());
 }
 
 #[test]
 fn the_report_carries_exactly_the_metrics_validation_knows() {
-    // Expectations are validated against `Model::metric_names`; the run must produce the same
+    // Expectations are validated against the probes' names; the run must produce the same
     // set, or a valid expectation could never be met.
     for scene in [
         "arm_trajectory.toml",
@@ -229,10 +230,9 @@ fn the_report_carries_exactly_the_metrics_validation_knows() {
     ] {
         let model = load(scene, &[]);
         let report = run_model(&model);
-        let mut known: Vec<String> = model
-            .metric_names()
+        let mut known: Vec<String> = medrob::output::probes::metric_names(&model)
             .into_iter()
-            .filter(|m| !medrob::model::Model::is_performance_metric(m))
+            .filter(|m| !medrob::output::probes::is_performance_metric(m))
             .collect();
         known.sort();
         let produced: Vec<String> = report.metrics.keys().cloned().collect();

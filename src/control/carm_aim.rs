@@ -9,13 +9,15 @@
 
 use nalgebra::Vector3;
 
-use crate::kinematics::CubicTrajectory;
-use crate::kinematics::Knot;
+use crate::events::{IkTarget, RunEvent};
+use crate::ids::{RobotId, TaskId};
 use crate::kinematics::closed_form::AnalyticKind;
 use crate::kinematics::ik::NearestWithinLimits;
+use crate::kinematics::{CubicTrajectory, IkError, Knot};
 use crate::model::{AimPlan, RobotModel};
 
 use super::solve::{dh_base_from_world, limits};
+use super::{Command, ControlTask, Inbox, TaskTime};
 
 /// State of a C-arm aim.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -28,62 +30,86 @@ pub struct AimState {
     pub stopped: bool,
 }
 
-/// One control update (see [`crate::control::cartesian::update`] for the contract).
-pub fn update(
-    plan: &AimPlan,
-    robot: &RobotModel,
-    st: &mut AimState,
-    q: &[f64],
-    t_s: f64,
-    out: &mut [f64],
-) -> Result<bool, String> {
-    if st.stopped || plan.targets.is_empty() {
-        return Ok(false);
-    }
-    // Move on once the current target's hold is over.
-    while st.target + 1 < plan.targets.len()
-        && t_s >= plan.targets[st.target].t_s + plan.targets[st.target].hold_s
-    {
-        st.target += 1;
-        st.segment = None;
-    }
-    if st.segment.is_none() {
-        let aim = &plan.targets[st.target];
-        let sol = solve(robot, &aim.point.coords, &aim.direction.into_inner(), q).map_err(|e| {
-            st.stopped = true;
-            format!(
-                "C-arm `{}` stops: target {} at ({:.4}, {:.4}, {:.4}) m is not reachable: {e}",
-                robot.id, st.target, aim.point.x, aim.point.y, aim.point.z
-            )
-        })?;
-        let arrive = aim.t_s.max(t_s + 1e-3);
-        let segment = CubicTrajectory::new(vec![
-            Knot {
-                t_s,
-                q: q.to_vec(),
-                stop: true,
-            },
-            Knot {
-                t_s: arrive,
-                q: sol,
-                stop: true,
-            },
-        ]);
-        // A move that cannot be planned stops the C-arm and says so, as an unreachable target does.
-        st.segment = Some(segment.map_err(|e| {
-            st.stopped = true;
-            format!(
-                "C-arm `{}` stops: the move to target {} cannot be planned: {e}",
-                robot.id, st.target
-            )
-        })?);
-    }
-    match &st.segment {
-        Some(seg) => {
-            seg.eval_into(t_s, out, None);
-            Ok(true)
+impl ControlTask for AimPlan {
+    type State = AimState;
+
+    /// One update: solves the current target once (IK from the encoder reading, nearest
+    /// solution within limits), then follows the joint cubic to it and holds. A target that
+    /// cannot be solved or planned stops the C-arm with an event.
+    fn update(
+        &self,
+        task: TaskId,
+        (robot_id, robot): (RobotId, &RobotModel),
+        st: &mut AimState,
+        inbox: &Inbox<'_>,
+        now: TaskTime,
+        out: &mut Command,
+    ) {
+        let Some(q) = inbox.encoders(robot_id) else {
+            return;
+        };
+        if st.stopped || self.targets.is_empty() {
+            return;
         }
-        None => Ok(false),
+        let t_s = now.t_s;
+        // Move on once the current target's hold is over.
+        while st.target + 1 < self.targets.len()
+            && t_s >= self.targets[st.target].t_s + self.targets[st.target].hold_s
+        {
+            st.target += 1;
+            st.segment = None;
+        }
+        if st.segment.is_none() {
+            let aim = &self.targets[st.target];
+            let sol = match solve(robot, &aim.point.coords, &aim.direction.into_inner(), q) {
+                Ok(s) => s,
+                Err(error) => {
+                    st.stopped = true;
+                    out.events.push(RunEvent::IkFailed {
+                        task,
+                        robot: robot_id,
+                        target: IkTarget::Aim {
+                            index: st.target,
+                            point_m: [aim.point.x, aim.point.y, aim.point.z],
+                        },
+                        error,
+                    });
+                    return;
+                }
+            };
+            let arrive = aim.t_s.max(t_s + 1e-3);
+            let segment = CubicTrajectory::new(vec![
+                Knot {
+                    t_s,
+                    q: q.to_vec(),
+                    stop: true,
+                },
+                Knot {
+                    t_s: arrive,
+                    q: sol,
+                    stop: true,
+                },
+            ]);
+            // A move that cannot be planned stops the C-arm and says so, as an unreachable
+            // target does.
+            match segment {
+                Ok(s) => st.segment = Some(s),
+                Err(error) => {
+                    st.stopped = true;
+                    out.events.push(RunEvent::PlanFailed {
+                        task,
+                        robot: robot_id,
+                        aim: st.target,
+                        error,
+                    });
+                    return;
+                }
+            }
+        }
+        if let Some(seg) = &st.segment {
+            seg.eval_into(t_s, &mut out.joint, None);
+            out.fresh = true;
+        }
     }
 }
 
@@ -94,11 +120,14 @@ pub fn solve(
     point: &Vector3<f64>,
     direction: &Vector3<f64>,
     current: &[f64],
-) -> Result<Vec<f64>, String> {
+) -> Result<Vec<f64>, IkError> {
     let Some(AnalyticKind::CArm(carm)) = robot.description.analytic.map(|a| a.kind) else {
-        return Err("the robot's URDF declares no C-arm model".into());
+        return Err(IkError::Degenerate(
+            "the robot's URDF declares no C-arm model",
+        ));
     };
-    let base_from_world = dh_base_from_world(robot).ok_or("no closed-form model")?;
+    let base_from_world =
+        dh_base_from_world(robot).ok_or(IkError::Degenerate("no closed-form model"))?;
     let p = base_from_world * nalgebra::Point3::from(*point);
     let u = base_from_world.rotation * direction;
     let lim = limits(robot);
@@ -106,9 +135,7 @@ pub fn solve(
         lim[1].0.max(-std::f64::consts::PI),
         lim[1].1.min(std::f64::consts::PI),
     );
-    let sols = carm
-        .ik(&p.coords, &u, range, current[1])
-        .map_err(|e| e.to_string())?;
+    let sols = carm.ik(&p.coords, &u, range, current[1])?;
     let prismatic: Vec<bool> = robot
         .description
         .tree
@@ -122,5 +149,5 @@ pub fn solve(
             best = Some(s.to_vec());
         }
     }
-    best.ok_or_else(|| "every solution violates the joint limits".to_string())
+    best.ok_or(IkError::OutsideLimits)
 }

@@ -8,11 +8,14 @@
 //! Inputs: joint encoders. Output: joint set-points. State: the Δ schedule, the stop flag.
 //! An unreachable pose stops the robot (no further set-points) and is reported once.
 
+use crate::events::{IkTarget, RunEvent};
+use crate::ids::{RobotId, TaskId};
 use crate::kinematics::arm7::Config7;
 use crate::kinematics::closed_form::AnalyticKind;
 use crate::model::{CartesianPlan, RobotModel};
 
 use super::solve::{limit_margin, limits, tool_ik};
+use super::{Command, ControlTask, Inbox, TaskTime};
 
 /// State of a tool path.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -64,34 +67,47 @@ fn plan_delta(
     (d0, best.0, end_first.max(1e-3), Some(flags))
 }
 
-/// One control update at time `t_s` with encoder reading `q`: writes the set-point and
-/// returns Ok(true), Ok(false) once stopped, or the failure message (the robot stops).
-pub fn update(
-    plan: &CartesianPlan,
-    robot: &RobotModel,
-    st: &mut CartesianState,
-    q: &[f64],
-    t_s: f64,
-    out: &mut [f64],
-) -> Result<bool, String> {
-    if st.stopped {
-        return Ok(false);
-    }
-    let (d0, d1, t_reach, flags) = *st
-        .delta_plan
-        .get_or_insert_with(|| plan_delta(plan, robot, q));
-    let f = (t_s / t_reach).clamp(0.0, 1.0);
-    let delta = d0 + crate::math::wrap_angle(d1 - d0) * f * f * (3.0 - 2.0 * f);
-    let target = plan.pose_at(t_s);
-    match tool_ik(robot, &target, q, delta, flags, out) {
-        Ok(()) => Ok(true),
-        Err(e) => {
-            st.stopped = true;
-            let p = target.translation.vector;
-            Err(format!(
-                "robot `{}` stops: tool pose at t = {t_s:.3} s, ({:.4}, {:.4}, {:.4}) m, has no IK solution: {e}",
-                robot.id, p.x, p.y, p.z
-            ))
+impl ControlTask for CartesianPlan {
+    type State = CartesianState;
+
+    /// One update: the tool pose of the path at `now`, solved from the encoder reading. An
+    /// unreachable pose stops the device (no further set-points) with one `IkFailed` event.
+    fn update(
+        &self,
+        task: TaskId,
+        (robot_id, robot): (RobotId, &RobotModel),
+        st: &mut CartesianState,
+        inbox: &Inbox<'_>,
+        now: TaskTime,
+        out: &mut Command,
+    ) {
+        let Some(q) = inbox.encoders(robot_id) else {
+            return;
+        };
+        if st.stopped {
+            return;
+        }
+        let (d0, d1, t_reach, flags) = *st
+            .delta_plan
+            .get_or_insert_with(|| plan_delta(self, robot, q));
+        let f = (now.t_s / t_reach).clamp(0.0, 1.0);
+        let delta = d0 + crate::math::wrap_angle(d1 - d0) * f * f * (3.0 - 2.0 * f);
+        let target = self.pose_at(now.t_s);
+        match tool_ik(robot, &target, q, delta, flags, &mut out.joint) {
+            Ok(()) => out.fresh = true,
+            Err(error) => {
+                st.stopped = true;
+                let p = target.translation.vector;
+                out.events.push(RunEvent::IkFailed {
+                    task,
+                    robot: robot_id,
+                    target: IkTarget::ToolPose {
+                        t_s: now.t_s,
+                        position_m: [p.x, p.y, p.z],
+                    },
+                    error,
+                });
+            }
         }
     }
 }

@@ -1,126 +1,137 @@
-//! Controllers: they read only what sensors deliver (here the joint encoders of each
-//! device) and write set-points for the devices. They never read the simulation's ground
-//! truth (shared/design.md §2). One update per due control tick, for every robot's task:
-//! a joint plan (`joint_trajectory`), a tool path by closed-form IK (`cartesian_path`,
-//! [`cartesian`]) or beam targets of a C-arm (`carm_aim`, [`carm_aim`]).
+//! Control tasks (style.md §6 "Controller"; design.md §2.1): each task names the device it
+//! commands and reads only its [`Inbox`], the readings the sensors delivered; it never reads
+//! the simulation's ground truth. The kinds are a joint plan (`joint_trajectory`, [`joint`]),
+//! a tool path by closed-form IK (`cartesian_path`, [`cartesian`]) and beam targets of a
+//! C-arm (`carm_aim`, [`carm_aim`]). Each kind implements [`ControlTask`]; what they share
+//! (schedule, the command buffer, events) is handled here, once.
 
 pub mod carm_aim;
 pub mod cartesian;
+pub mod joint;
 pub mod solve;
 
-use crate::clock::{ScheduleCursor, Tick};
-use crate::model::{ControllerModel, RobotModel, RobotTask};
+use crate::clock::{ScheduleCursor, Stamped, Tick};
+use crate::events::RunEvent;
+use crate::ids::{RobotId, TaskId};
+use crate::model::{RobotModel, TaskKind, TaskModel};
+use crate::sensors::Reading;
 
-/// Set-points produced by one controller update, one slot per robot (buffers reused
-/// across ticks).
+/// What a task writes in one update: a joint set-point for its device (when `fresh`) and
+/// the events of the update. Buffers are reused across ticks.
 #[derive(Clone, Debug, Default, PartialEq)]
-pub struct Commands {
-    /// Joint set-point per robot (rad / m); meaningful where `fresh` is set.
-    pub joint: Vec<Vec<f64>>,
-    /// Which robots received a new set-point in this update.
-    pub fresh: Vec<bool>,
-    /// Events of this update: (robot, kind, message), e.g. an unreachable target.
-    pub events: Vec<(usize, &'static str, String)>,
+pub struct Command {
+    /// Joint set-point (rad / m); meaningful where `fresh` is set.
+    pub joint: Vec<f64>,
+    /// Whether this update produced a new set-point.
+    pub fresh: bool,
+    /// Events of this update, e.g. an unreachable target.
+    pub events: Vec<RunEvent>,
 }
 
-impl Commands {
-    /// Buffers for robots with these joint counts.
-    pub fn for_robots(dofs: impl Iterator<Item = usize>) -> Self {
-        let joint: Vec<Vec<f64>> = dofs.map(|n| vec![0.0; n]).collect();
-        let fresh = vec![false; joint.len()];
-        Self {
-            joint,
-            fresh,
-            events: Vec::new(),
+/// What a task reads: the latest delivered reading of each sensor, by sensor index, and
+/// the map from devices to their encoders. Built by the engine; a test can fill one by hand.
+pub struct Inbox<'a> {
+    /// Latest delivered sample of each sensor (None before the first one arrives).
+    pub latest: &'a [Option<Stamped<Reading>>],
+    /// The encoder sensor of each robot, by robot index.
+    pub encoder_of: &'a [usize],
+}
+
+impl Inbox<'_> {
+    /// The latest joint reading of `robot`'s encoders (rad / m).
+    pub fn encoders(&self, robot: RobotId) -> Option<&[f64]> {
+        let s = *self.encoder_of.get(robot.index())?;
+        match self.latest.get(s)?.as_ref()?.value {
+            Reading::Joints(ref q) => Some(q),
         }
     }
 }
 
-/// What controllers read: the joint encoders of every device (rad / m), in robot order.
-pub struct Inbox<'a> {
-    /// Encoder reading per robot.
-    pub encoders: &'a [Vec<f64>],
+/// When a task runs: the tick and the time (s) of the update.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TaskTime {
+    /// The tick.
+    pub tick: Tick,
+    /// Its time (s).
+    pub t_s: f64,
 }
 
-/// The per-robot state of a task.
+/// The contract of every control task kind: parameters in `&self` (the model), memory in
+/// `State`, inputs only from the inbox.
+pub trait ControlTask {
+    /// What the task remembers between updates.
+    type State;
+    /// One update, due at `now`: writes `out.joint` and sets `out.fresh` for a new
+    /// set-point; failures become events in `out.events` (the device then holds).
+    fn update(
+        &self,
+        id: TaskId,
+        device: (RobotId, &RobotModel),
+        st: &mut Self::State,
+        inbox: &Inbox<'_>,
+        now: TaskTime,
+        out: &mut Command,
+    );
+}
+
+/// The state of one task, by kind.
 #[derive(Clone, Debug, PartialEq)]
 pub enum TaskState {
-    /// Joint plans need no state.
-    Joint,
-    /// State of a tool path.
+    /// A joint plan.
+    Joint(joint::JointState),
+    /// A tool path.
     Cartesian(cartesian::CartesianState),
-    /// State of a C-arm aim.
+    /// A C-arm aim.
     Aim(carm_aim::AimState),
 }
 
-/// The changing state of the controller (style.md §3.1: parameters in the model, memory here).
+/// The changing state of one task: its schedule cursor and its memory.
 #[derive(Clone, Debug, PartialEq)]
-pub struct ControllerState {
+pub struct TaskSlot {
     cursor: ScheduleCursor,
-    /// One per robot.
-    pub tasks: Vec<TaskState>,
+    /// The kind's memory.
+    pub state: TaskState,
 }
 
-impl ControllerState {
+impl TaskSlot {
     /// The state at tick 0.
-    pub fn initial(model: &ControllerModel) -> Self {
+    pub fn initial(task: &TaskModel) -> Self {
         Self {
             cursor: ScheduleCursor::default(),
-            tasks: model
-                .tasks
-                .iter()
-                .map(|t| match t {
-                    RobotTask::Joint(_) => TaskState::Joint,
-                    RobotTask::Cartesian(_) => {
-                        TaskState::Cartesian(cartesian::CartesianState::default())
-                    }
-                    RobotTask::Aim(_) => TaskState::Aim(carm_aim::AimState::default()),
-                })
-                .collect(),
+            state: match &task.kind {
+                TaskKind::Joint(_) => TaskState::Joint(joint::JointState),
+                TaskKind::Cartesian(_) => TaskState::Cartesian(Default::default()),
+                TaskKind::Aim(_) => TaskState::Aim(Default::default()),
+            },
         }
     }
 }
 
-/// Runs the controller if it is due at `tick` (dt = physics step), writing `out`. Returns
-/// whether it ran. The set-points computed at tick n are sent at tick n.
+/// Runs task `id` if it is due at `now`, writing `out`. Returns whether it ran. The
+/// set-point computed at tick n is sent at tick n.
 pub fn update(
-    model: &ControllerModel,
+    id: TaskId,
+    task: &TaskModel,
     robots: &[RobotModel],
-    st: &mut ControllerState,
+    slot: &mut TaskSlot,
     inbox: &Inbox<'_>,
-    tick: Tick,
-    dt_s: f64,
-    out: &mut Commands,
+    now: TaskTime,
+    out: &mut Command,
 ) -> bool {
-    out.fresh.fill(false);
+    out.fresh = false;
     out.events.clear();
-    if !st.cursor.due(&model.schedule, tick) {
+    if !slot.cursor.due(&task.schedule, now.tick) {
         return false;
     }
-    let t_s = tick as f64 * dt_s;
-    for (i, (task, state)) in model.tasks.iter().zip(st.tasks.iter_mut()).enumerate() {
-        let q = &inbox.encoders[i];
-        match (task, state) {
-            (RobotTask::Joint(plan), _) => {
-                plan.trajectory.eval_into(t_s, &mut out.joint[i], None);
-                out.fresh[i] = true;
-            }
-            (RobotTask::Cartesian(plan), TaskState::Cartesian(s)) => {
-                match cartesian::update(plan, &robots[i], s, q, t_s, &mut out.joint[i]) {
-                    Ok(true) => out.fresh[i] = true,
-                    Ok(false) => {}
-                    Err(msg) => out.events.push((i, "ik_failure", msg)),
-                }
-            }
-            (RobotTask::Aim(plan), TaskState::Aim(s)) => {
-                match carm_aim::update(plan, &robots[i], s, q, t_s, &mut out.joint[i]) {
-                    Ok(true) => out.fresh[i] = true,
-                    Ok(false) => {}
-                    Err(msg) => out.events.push((i, "ik_failure", msg)),
-                }
-            }
-            _ => {}
+    let device = (task.device, &robots[task.device.index()]);
+    match (&task.kind, &mut slot.state) {
+        (TaskKind::Joint(p), TaskState::Joint(s)) => p.update(id, device, s, inbox, now, out),
+        (TaskKind::Cartesian(p), TaskState::Cartesian(s)) => {
+            p.update(id, device, s, inbox, now, out)
         }
+        (TaskKind::Aim(p), TaskState::Aim(s)) => p.update(id, device, s, inbox, now, out),
+        // The slot was built from this task: the kinds always match.
+        _ => {}
     }
     true
 }

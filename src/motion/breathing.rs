@@ -386,12 +386,12 @@ mod tests {
     fn g_draws_u_v_w_in_order_and_covers_d_plus_10() {
         let b = r1(3);
         let mut rng = rng_for(3, "breathing");
-        let mut e = 0.0;
+        let mut e = 0.0f64;
         for c in b.cycles() {
             let u = 2.0 * rng.random::<f64>() - 1.0;
             let v = 2.0 * rng.random::<f64>() - 1.0;
             let w = rng.random::<f64>();
-            assert_eq!(c.start_s.to_bits(), (e as f64).to_bits());
+            assert_eq!(c.start_s.to_bits(), e.to_bits());
             assert_eq!(c.period_s, 4.0 * (1.0 + 0.15 * u));
             assert_eq!(c.amplitude, 10.0 * (1.0 + 0.15 * v));
             assert_eq!(c.pause_s, 1.0 * w);

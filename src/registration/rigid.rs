@@ -49,12 +49,11 @@ pub enum RegistrationError {
     Degenerate,
 }
 
-/// Centroids, centred cross-covariance `H = Σ (b_i − b̄)(a_i − ā)ᵀ` and the degeneracy
-/// test shared by both solvers.
-fn prepare(
-    fixed: &[Point3<f64>],
-    floating: &[Point3<f64>],
-) -> Result<(Vector3<f64>, Vector3<f64>, Matrix3<f64>), RegistrationError> {
+/// Centroids ā, b̄ and the centred cross-covariance `H = Σ (b_i − b̄)(a_i − ā)ᵀ`.
+type Centred = (Vector3<f64>, Vector3<f64>, Matrix3<f64>);
+
+/// [`Centred`] with the input checks and the degeneracy test shared by both solvers.
+fn prepare(fixed: &[Point3<f64>], floating: &[Point3<f64>]) -> Result<Centred, RegistrationError> {
     if fixed.len() != floating.len() {
         return Err(RegistrationError::Mismatch {
             fixed: fixed.len(),

@@ -9,17 +9,20 @@ use rand::RngExt;
 use crate::assets::{Base, Source};
 use crate::bounds::{self, fmt_num, fmt_nums};
 use crate::clock::Schedule;
+use crate::ids::RobotId;
 use crate::kinematics::{CubicTrajectory, JointKind, Knot};
 use crate::math::{fnv1a64, pose_from_xyz_rpy};
 use crate::model::{
-    Aim, AimPlan, BodyKind, BodyModel, BodyMotion, CartesianPlan, ControllerModel, Expectation,
-    JointPlan, Model, RobotModel, RobotTask, SettleCheck,
+    Aim, AimPlan, BodyKind, BodyModel, BodyMotion, CartesianPlan, Expectation, JointPlan, Model,
+    RobotModel, SettleCheck, TaskKind, TaskModel,
 };
 use crate::rng::rng_for;
 use crate::scene::Problem;
 use crate::scene::keypath::KeyPath;
 use crate::scene::parse::Parsed;
 use crate::scene::schema::*;
+use crate::sensors::encoders::Encoders;
+use crate::sensors::{SensorKind, SensorModel};
 use crate::sim::SimParams;
 use crate::sim::servo::ServoModel;
 use crate::sim::shape::Shape;
@@ -506,7 +509,7 @@ pub(super) fn compile(
         ));
         rate_ok = false;
     }
-    let mut tasks: Vec<Option<RobotTask>> = vec![None; robots.len()];
+    let mut tasks: Vec<Option<TaskKind>> = vec![None; robots.len()];
     // Which tables the mode allows besides its own: joint plans for the other robots.
     let (allow_path, allow_aim) = match ctrl.mode {
         ControlModeSpec::JointTrajectory => (false, false),
@@ -604,13 +607,13 @@ pub(super) fn compile(
         let robot = &robots[slot].1;
         let task = match tp.0.get(1) {
             Some(crate::scene::keypath::Seg::Key(k)) if k == "path" => {
-                compile_path(&mut c, &tp, &ctrl.path[index], robot).map(RobotTask::Cartesian)
+                compile_path(&mut c, &tp, &ctrl.path[index], robot).map(TaskKind::Cartesian)
             }
             Some(crate::scene::keypath::Seg::Key(k)) if k == "aim" => {
-                compile_aim(&mut c, &tp, &ctrl.aim[index], robot).map(RobotTask::Aim)
+                compile_aim(&mut c, &tp, &ctrl.aim[index], robot).map(TaskKind::Aim)
             }
             _ => compile_plan(&mut c, &tp, &ctrl.trajectory[index], robot, s.duration_s)
-                .map(RobotTask::Joint),
+                .map(TaskKind::Joint),
         };
         if task.is_none() {
             rejected.push(robot_id.to_string());
@@ -628,11 +631,44 @@ pub(super) fn compile(
     for (_, r) in &mut robots {
         r.servo.interpolation_ticks = interpolation_ticks;
     }
-    let tasks: Vec<RobotTask> = tasks
+    let schedule = Schedule::new(
+        if rate_ok { rate_hz } else { 1.0 },
+        if hz_ok { s.physics_hz } else { 1.0 },
+    );
+    // Every robot gets a task: its own, or holding still at its initial joints.
+    let tasks: Vec<TaskModel> = tasks
         .into_iter()
         .zip(&robots)
-        .map(|(t, (_, r))| {
-            t.unwrap_or_else(|| RobotTask::Joint(hold_plan(&r.initial_q, s.duration_s)))
+        .enumerate()
+        .map(|(i, (t, (_, r)))| {
+            let kind = t.unwrap_or_else(|| TaskKind::Joint(hold_plan(&r.initial_q, s.duration_s)));
+            let name = match kind {
+                TaskKind::Joint(_) => "joint_trajectory",
+                TaskKind::Cartesian(_) => "cartesian_path",
+                TaskKind::Aim(_) => "carm_aim",
+            };
+            TaskModel {
+                id: format!("{}.{name}", r.id),
+                device: RobotId::from_index(i),
+                schedule,
+                kind,
+            }
+        })
+        .collect();
+    // Each device's joint encoders: read every tick, delivered in the same tick.
+    let sensors: Vec<SensorModel> = robots
+        .iter()
+        .enumerate()
+        .map(|(i, (_, r))| SensorModel {
+            id: format!("{}.encoders", r.id),
+            schedule: Schedule::new(
+                if hz_ok { s.physics_hz } else { 1.0 },
+                if hz_ok { s.physics_hz } else { 1.0 },
+            ),
+            latency_ticks: 0,
+            kind: SensorKind::Encoders(Encoders {
+                robot: RobotId::from_index(i),
+            }),
         })
         .collect();
 
@@ -652,21 +688,16 @@ pub(super) fn compile(
         floor: s.floor,
         robots,
         bodies,
-        controller: ControllerModel {
-            rate_hz,
-            schedule: Schedule::new(
-                if rate_ok { rate_hz } else { 1.0 },
-                if hz_ok { s.physics_hz } else { 1.0 },
-            ),
-            tasks,
-        },
+        tasks,
+        control_rate_hz: rate_hz,
+        sensors,
         expectations: Vec::new(),
         effective_toml: effective.to_string(),
     };
 
     // Expectations are checked against the metrics this model will produce, so a typo in
     // a metric name fails validation instead of failing the run.
-    let names = model.metric_names();
+    let names = crate::output::probes::metric_names(&model);
     for (i, e) in &file.expect {
         let ep = root.key("expect").index(*i);
         let of_rejected = e

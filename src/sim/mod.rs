@@ -8,4 +8,4 @@ pub mod shape;
 pub mod urdf;
 mod world;
 
-pub use world::{CONTACT_DISTANCE_M, Contact, Entity, SimParams, World};
+pub use world::{CONTACT_DISTANCE_M, Contact, Entity, RayHit, SimParams, World};

@@ -1,6 +1,7 @@
 use nalgebra::Isometry3;
 use rapier3d::prelude::*;
 
+use crate::ids::{BodyId, RobotId};
 use crate::math::fnv1a64;
 use crate::sim::convert::{from_rapier, to_rapier};
 use crate::sim::shape::{PlacedShape, Shape};
@@ -32,13 +33,13 @@ impl SimParams {
 pub enum Entity {
     /// Link `link` of robot `robot` (indices in scene order and in the robot's link list).
     RobotLink {
-        /// Robot index.
-        robot: usize,
+        /// The robot.
+        robot: RobotId,
         /// Link index.
         link: usize,
     },
-    /// Scene body `index`.
-    Body(usize),
+    /// A scene body.
+    Body(BodyId),
     /// The floor plane.
     Floor,
 }
@@ -47,24 +48,62 @@ impl Entity {
     fn encode(self) -> u128 {
         match self {
             Entity::RobotLink { robot, link } => {
-                (1u128 << 64) | ((robot as u128) << 32) | link as u128
+                (1u128 << 64) | (u128::from(robot.0) << 32) | link as u128
             }
-            Entity::Body(i) => (2u128 << 64) | i as u128,
+            Entity::Body(i) => (2u128 << 64) | u128::from(i.0),
             Entity::Floor => 3u128 << 64,
         }
     }
 
     fn decode(v: u128) -> Option<Self> {
-        let lo = (v & 0xffff_ffff) as usize;
-        let mid = ((v >> 32) & 0xffff_ffff) as usize;
+        let lo = (v & 0xffff_ffff) as u32;
+        let mid = ((v >> 32) & 0xffff_ffff) as u32;
         match v >> 64 {
             1 => Some(Entity::RobotLink {
-                robot: mid,
-                link: lo,
+                robot: RobotId(mid),
+                link: lo as usize,
             }),
-            2 => Some(Entity::Body(lo)),
+            2 => Some(Entity::Body(BodyId(lo))),
             3 => Some(Entity::Floor),
             _ => None,
+        }
+    }
+}
+
+/// Whether a collider's entity is `want`; a robot-link pattern with `link == usize::MAX`
+/// stands for every link of that robot.
+fn entity_matches(got: Option<Entity>, want: Entity) -> bool {
+    match (got, want) {
+        (
+            Some(Entity::RobotLink { robot, link }),
+            Entity::RobotLink {
+                robot: r,
+                link: usize::MAX,
+            },
+        ) => robot == r && link != usize::MAX,
+        (Some(g), w) => g == w,
+        (None, _) => false,
+    }
+}
+
+/// The first hit of a segment cast through the world.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RayHit {
+    /// What was hit.
+    pub entity: Entity,
+    /// Where (world, m).
+    pub point: nalgebra::Point3<f64>,
+    /// Fraction of the segment before the hit, in [0, 1].
+    pub fraction: f64,
+}
+
+impl Entity {
+    /// Every link of `robot`, as a pattern for [`World::cast_segment`] and
+    /// [`World::distance`].
+    pub fn whole_robot(robot: RobotId) -> Self {
+        Entity::RobotLink {
+            robot,
+            link: usize::MAX,
         }
     }
 }
@@ -72,8 +111,8 @@ impl Entity {
 /// A touching pair found after a step: a robot link and what it touches.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 pub struct Contact {
-    /// The robot link.
-    pub robot: usize,
+    /// The robot.
+    pub robot: RobotId,
     /// Its link index.
     pub link: usize,
     /// What it touches (another robot's link, a body or the floor).
@@ -240,7 +279,7 @@ impl World {
                     .active_collision_types(ActiveCollisionTypes::all())
                     .user_data(
                         Entity::RobotLink {
-                            robot: index,
+                            robot: RobotId::from_index(index),
                             link: li,
                         }
                         .encode(),
@@ -281,7 +320,7 @@ impl World {
                 Group::ALL,
                 InteractionTestMode::And,
             ))
-            .user_data(Entity::Body(index).encode());
+            .user_data(Entity::Body(BodyId::from_index(index)).encode());
         if let Some(m) = mass_kg {
             c = c.mass(m as f32);
         }
@@ -378,12 +417,76 @@ impl World {
                     let Some(other) = Entity::decode(c2.user_data) else {
                         continue;
                     };
-                    out.push(Contact { robot, link, other });
+                    out.push(Contact {
+                        robot: RobotId::from_index(robot),
+                        link,
+                        other,
+                    });
                 }
             }
         }
         out.sort();
         out.dedup();
+    }
+
+    /// The first collider hit along the segment `from → to` (world, m), skipping the
+    /// colliders of `exclude` (e.g. the body a marker sits on): what it belongs to, where,
+    /// and the fraction of the segment travelled. None when the segment is clear.
+    pub fn cast_segment(
+        &self,
+        from: &nalgebra::Point3<f64>,
+        to: &nalgebra::Point3<f64>,
+        exclude: Option<Entity>,
+    ) -> Option<RayHit> {
+        let d = to - from;
+        let length = d.norm();
+        if !(length > 0.0) || !length.is_finite() {
+            return None;
+        }
+        let dir = d / length;
+        let ray = Ray::new(
+            Vector::new(from.x as f32, from.y as f32, from.z as f32),
+            Vector::new(dir.x as f32, dir.y as f32, dir.z as f32),
+        );
+        let skip = |_: ColliderHandle, c: &Collider| {
+            exclude.is_none_or(|e| !entity_matches(Entity::decode(c.user_data), e))
+        };
+        let filter = QueryFilter::default().exclude_sensors().predicate(&skip);
+        let (h, toi) = self.physics.cast_ray(&ray, length as f32, true, filter)?;
+        let entity = Entity::decode(self.physics.colliders.get(h)?.user_data)?;
+        let travelled = f64::from(toi);
+        Some(RayHit {
+            entity,
+            point: from + dir * travelled,
+            fraction: travelled / length,
+        })
+    }
+
+    /// The exact distance (m) between the shapes of two entities (0 when they touch or
+    /// overlap; the nearest pair of colliders for multi-collider robots). None when either
+    /// has no collider.
+    pub fn distance(&self, a: Entity, b: Entity) -> Option<f64> {
+        let mut best: Option<f64> = None;
+        let colliders = |e: Entity| {
+            self.physics
+                .colliders
+                .iter()
+                .filter(move |(_, c)| entity_matches(Entity::decode(c.user_data), e))
+        };
+        for (_, ca) in colliders(a) {
+            for (_, cb) in colliders(b) {
+                if let Ok(d) = rapier3d::parry::query::distance(
+                    ca.position(),
+                    ca.shape(),
+                    cb.position(),
+                    cb.shape(),
+                ) {
+                    let d = f64::from(d.distance);
+                    best = Some(best.map_or(d, |b| b.min(d)));
+                }
+            }
+        }
+        best
     }
 
     /// A stable 64-bit digest of every body pose (bitwise), for determinism checks.

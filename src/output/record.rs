@@ -16,9 +16,10 @@ use rerun::blueprint::{
 };
 use rerun::{RecordingStream, TimeColumn};
 
-use crate::metrics::{Metrics, Simulated};
-use crate::model::{BodyKind, Model, RobotTask};
-use crate::run::Simulation;
+use crate::engine::WorldView;
+use crate::ids::{BodyId, RobotId};
+use crate::model::{BodyKind, Model, TaskKind};
+use crate::output::probes::{Probes, Simulated};
 use crate::sim::shape::{PlacedShape, Shape};
 
 /// The recording could not be created or written.
@@ -78,11 +79,10 @@ pub struct Recorder {
     links: Vec<Vec<(usize, PoseTrack)>>,
     bodies: Vec<Option<PoseTrack>>,
     flange_paths: Vec<Vec<[f32; 3]>>,
-    /// Per robot: the task's error series (joint tracking, tool position or beam distance).
-    tracking: Vec<Series>,
-    joints: Vec<Vec<(Series, Series)>>,
-    contacts: Series,
-    q_ref: Vec<f64>,
+    /// The probes' scalar series, in the probes' order.
+    series: Vec<Series>,
+    /// Scratch for one sample of every series.
+    values: Vec<f64>,
     /// Per robot: the tool path (Cartesian tasks).
     tool_paths: Vec<Vec<[f32; 3]>>,
     /// Per robot: buffered beam axes (source, detector) with their sample index (aim tasks).
@@ -103,47 +103,13 @@ fn err(path: &Path, e: impl std::fmt::Display) -> RecordError {
     }
 }
 
-fn blueprint(model: &Model) -> Blueprint {
-    // One error panel per kind of task in the scene.
-    let mut plots: Vec<ContainerLike> = Vec::new();
-    for (title, origin, present) in [
-        (
-            "Joint tracking error (rad)",
-            "metrics/tracking_error_rad",
-            model
-                .controller
-                .tasks
-                .iter()
-                .any(|t| matches!(t, RobotTask::Joint(_))),
-        ),
-        (
-            "Tool position error (mm)",
-            "metrics/tool_position_error_mm",
-            model
-                .controller
-                .tasks
-                .iter()
-                .any(|t| matches!(t, RobotTask::Cartesian(_))),
-        ),
-        (
-            "Beam axis to target (mm)",
-            "metrics/beam_axis_distance_mm",
-            model
-                .controller
-                .tasks
-                .iter()
-                .any(|t| matches!(t, RobotTask::Aim(_))),
-        ),
-    ] {
-        if present {
-            plots.push(TimeSeriesView::new(title).with_origin(origin).into());
-        }
-    }
-    plots.push(
-        TimeSeriesView::new("Robot–body contacts")
-            .with_origin("metrics/contacts_robot_body")
-            .into(),
-    );
+fn blueprint(model: &Model, probes: &Probes) -> Blueprint {
+    // One panel per kind of probe series in the scene (task errors, contacts).
+    let mut plots: Vec<ContainerLike> = probes
+        .panels()
+        .into_iter()
+        .map(|(title, origin)| TimeSeriesView::new(title).with_origin(origin).into())
+        .collect();
     if !model.robots.is_empty() {
         let tabs: Vec<ContainerLike> = model
             .robots
@@ -223,7 +189,7 @@ fn log_shape(
 
 impl Recorder {
     /// Opens `path` and logs the static parts: view coordinates, blueprint, geometry.
-    pub fn create(model: &Model, path: &Path) -> Result<Self, RecordError> {
+    pub fn create(model: &Model, probes: &Probes, path: &Path) -> Result<Self, RecordError> {
         let rec = rerun::RecordingStreamBuilder::new("medrob")
             .recording_name(format!("{} (seed {})", model.name, model.seed))
             .recording_id(format!(
@@ -235,7 +201,7 @@ impl Recorder {
             // An explicit recording id turns the properties chunk off, and with it the name
             // the viewer lists (it showed "<unknown>").
             .send_properties(true)
-            .with_blueprint(blueprint(model))
+            .with_blueprint(blueprint(model, probes))
             .save(path)
             .map_err(|e| err(path, e))?;
         rec.set_log_time_enabled(false);
@@ -253,9 +219,7 @@ impl Recorder {
         }
         let mut links = Vec::new();
         let mut flange_paths = Vec::new();
-        let mut tracking = Vec::new();
-        let mut joints = Vec::new();
-        for (r, task) in model.robots.iter().zip(&model.controller.tasks) {
+        for r in &model.robots {
             let d = &r.description;
             let mut tracks = Vec::new();
             for (li, name) in d.tree.links.iter().enumerate() {
@@ -274,41 +238,19 @@ impl Recorder {
             }
             links.push(tracks);
             flange_paths.push(Vec::new());
-            let series = match task {
-                RobotTask::Joint(_) => "tracking_error_rad",
-                RobotTask::Cartesian(_) => "tool_position_error_mm",
-                RobotTask::Aim(_) => "beam_axis_distance_mm",
-            };
-            tracking.push(Series {
-                entity: format!("metrics/{series}/{}", r.id),
-                values: Vec::new(),
-            });
-            let reference = if matches!(task, RobotTask::Joint(_)) {
-                "q_ref_rad"
-            } else {
-                "q_cmd_rad"
-            };
-            joints.push(
-                d.joint_names
-                    .iter()
-                    .map(|j| {
-                        (
-                            Series {
-                                entity: format!("metrics/joints/{}/{j}/q_rad", r.id),
-                                values: Vec::new(),
-                            },
-                            Series {
-                                entity: format!("metrics/joints/{}/{j}/{reference}", r.id),
-                                values: Vec::new(),
-                            },
-                        )
-                    })
-                    .collect(),
-            );
         }
-        for (r, task) in model.robots.iter().zip(&model.controller.tasks) {
-            match task {
-                RobotTask::Cartesian(plan) => {
+        let series = probes
+            .series(model)
+            .into_iter()
+            .map(|entity| Series {
+                entity,
+                values: Vec::new(),
+            })
+            .collect();
+        for task in &model.tasks {
+            let r = &model.robots[task.device.index()];
+            match &task.kind {
+                TaskKind::Cartesian(plan) => {
                     let n = 400;
                     let end = plan.end_s();
                     let pts: Vec<[f32; 3]> = (0..=n)
@@ -323,7 +265,7 @@ impl Recorder {
                     )
                     .map_err(e)?;
                 }
-                RobotTask::Aim(plan) => {
+                TaskKind::Aim(plan) => {
                     let pts: Vec<[f32; 3]> = plan
                         .targets
                         .iter()
@@ -345,7 +287,7 @@ impl Recorder {
                     )
                     .map_err(e)?;
                 }
-                RobotTask::Joint(_) => {}
+                TaskKind::Joint(_) => {}
             }
         }
         let mut bodies = Vec::new();
@@ -390,13 +332,8 @@ impl Recorder {
             links,
             bodies,
             flange_paths,
-            tracking,
-            joints,
-            contacts: Series {
-                entity: "metrics/contacts_robot_body".into(),
-                values: Vec::new(),
-            },
-            q_ref: Vec::new(),
+            series,
+            values: Vec::new(),
             tool_paths: vec![Vec::new(); model.robots.len()],
             beams: vec![Vec::new(); model.robots.len()],
             robot_entities: model
@@ -407,63 +344,50 @@ impl Recorder {
         })
     }
 
-    /// Buffers one sample of the simulation (called at the record rate), handing full
-    /// buffers to rerun.
-    pub fn observe(&mut self, sim: &Simulation<'_>, metrics: &Metrics) -> Result<(), RecordError> {
-        let model = sim.model();
-        let tick = sim.state().tick;
-        self.steps.push(tick as i64);
-        self.times_s.push(tick as f64 * model.sim.dt_s());
+    /// Buffers one sample of the room and of the probes' series (called at the record
+    /// rate), handing full buffers to rerun.
+    pub fn observe(&mut self, view: &WorldView<'_>, probes: &Probes) -> Result<(), RecordError> {
+        let model = view.model();
+        self.steps.push(view.tick() as i64);
+        self.times_s.push(view.t_s());
         let sample = self.steps.len() - 1;
-        for (i, (r, task)) in model.robots.iter().zip(&model.controller.tasks).enumerate() {
-            let poses = sim.link_poses(i);
+        for (i, r) in model.robots.iter().enumerate() {
+            let robot = RobotId::from_index(i);
+            let poses = view.link_poses(robot);
             for (li, track) in &mut self.links[i] {
                 track.push(&poses[*li]);
             }
             let flange = poses[r.description.flange];
             let f = flange.translation.vector;
             self.flange_paths[i].push([f.x as f32, f.y as f32, f.z as f32]);
-            let q = &sim.state().servos[i].q;
-            let error = match task {
-                RobotTask::Joint(plan) => {
-                    self.q_ref.resize(q.len(), 0.0);
-                    plan.trajectory.eval_into(
-                        tick as f64 * model.sim.dt_s(),
-                        &mut self.q_ref,
-                        None,
-                    );
-                    metrics.tracking_error_now(i)
-                }
-                RobotTask::Cartesian(_) => {
-                    self.q_ref.clone_from(&sim.state().servos[i].ramp_to);
-                    let t = (flange * r.flange_from_tool).translation.vector;
+        }
+        for task in &model.tasks {
+            let i = task.device.index();
+            let flange = view.world_from_flange(task.device);
+            match task.kind {
+                TaskKind::Cartesian(_) => {
+                    let t = view.world_from_tool(task.device).translation.vector;
                     self.tool_paths[i].push([t.x as f32, t.y as f32, t.z as f32]);
-                    metrics.tool_error_now_mm(i)
                 }
-                RobotTask::Aim(_) => {
-                    self.q_ref.clone_from(&sim.state().servos[i].ramp_to);
+                TaskKind::Aim(_) => {
                     let at = |z: f64| {
                         let p = flange * nalgebra::Point3::new(0.0, 0.0, z);
                         [p.x as f32, p.y as f32, p.z as f32]
                     };
                     self.beams[i].push((sample, at(-BEAM_HALF_LENGTH_M), at(BEAM_HALF_LENGTH_M)));
-                    metrics.beam_distance_now_mm(i)
                 }
-            };
-            self.tracking[i].values.push(error);
-            for (j, (qs, rs)) in self.joints[i].iter_mut().enumerate() {
-                qs.values.push(q[j]);
-                rs.values.push(self.q_ref[j]);
+                TaskKind::Joint(_) => {}
             }
         }
         for (i, track) in self.bodies.iter_mut().enumerate() {
             if let Some(t) = track {
-                t.push(&sim.world().body_pose(i));
+                t.push(&view.body_pose(BodyId::from_index(i)));
             }
         }
-        self.contacts
-            .values
-            .push(metrics.contacts_robot_body() as f64);
+        probes.sample_into(view, &mut self.values);
+        for (s, v) in self.series.iter_mut().zip(&self.values) {
+            s.values.push(*v);
+        }
         if self.steps.len() >= SAMPLES_PER_CHUNK {
             self.send_buffered()?;
         }
@@ -481,12 +405,8 @@ impl Recorder {
         for t in self.bodies.iter().flatten() {
             self.send_track(t)?;
         }
-        for s in self.tracking.iter().chain(std::iter::once(&self.contacts)) {
+        for s in &self.series {
             self.send_series(s)?;
-        }
-        for (q, r) in self.joints.iter().flatten() {
-            self.send_series(q)?;
-            self.send_series(r)?;
         }
         for (beams, robot_entity) in self.beams.iter().zip(&self.robot_entities) {
             for (k, src, det) in beams {
@@ -512,16 +432,8 @@ impl Recorder {
         for t in self.bodies.iter_mut().flatten() {
             t.clear();
         }
-        for s in self
-            .tracking
-            .iter_mut()
-            .chain(std::iter::once(&mut self.contacts))
-        {
+        for s in &mut self.series {
             s.values.clear();
-        }
-        for (q, r) in self.joints.iter_mut().flatten() {
-            q.values.clear();
-            r.values.clear();
         }
         Ok(())
     }

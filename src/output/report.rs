@@ -7,8 +7,8 @@ use std::fmt::Write as _;
 use serde::Serialize;
 
 use crate::clock::Tick;
-use crate::metrics::{Event, Simulated};
 use crate::model::{Expectation, Model};
+use crate::output::probes::{Event, Simulated};
 
 /// The scene a report belongs to.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -47,7 +47,7 @@ pub struct Performance {
     pub steps_per_second: f64,
     /// Wall time per phase of the loop, when the run was profiled (`medrob bench core`).
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub phases: Option<crate::run::PhaseTimes>,
+    pub phases: Option<crate::engine::PhaseTimes>,
 }
 
 /// Everything a run reports.

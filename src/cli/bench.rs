@@ -93,7 +93,7 @@ pub fn core(scene_path: &Path, repeats: usize) -> Result<CoreBench, BenchError> 
         );
     }
     // Phases: profiled runs with recording on, each phase its fastest over the runs.
-    let mut best: Option<crate::run::PhaseTimes> = None;
+    let mut best: Option<crate::engine::PhaseTimes> = None;
     for _ in 0..repeats.min(5) {
         let r = run(
             &model,
@@ -107,14 +107,15 @@ pub fn core(scene_path: &Path, repeats: usize) -> Result<CoreBench, BenchError> 
         if let Some(p) = r.performance.phases {
             best = Some(match best {
                 None => p,
-                Some(b) => crate::run::PhaseTimes {
+                Some(b) => crate::engine::PhaseTimes {
                     steps: b.steps.max(p.steps),
                     motion_ns: b.motion_ns.min(p.motion_ns),
+                    sensors_ns: b.sensors_ns.min(p.sensors_ns),
                     control_ns: b.control_ns.min(p.control_ns),
                     servo_fk_ns: b.servo_fk_ns.min(p.servo_fk_ns),
                     physics_ns: b.physics_ns.min(p.physics_ns),
                     contacts_ns: b.contacts_ns.min(p.contacts_ns),
-                    metrics_ns: b.metrics_ns.min(p.metrics_ns),
+                    probes_ns: b.probes_ns.min(p.probes_ns),
                     recording_ns: b.recording_ns.min(p.recording_ns),
                 },
             });

@@ -1,0 +1,418 @@
+//! The engine: one step function shared by the CLI, the tests and the benchmarks
+//! (style.md §2.2), the state it advances, and the read-only [`WorldView`] of the room. The
+//! scenario driver ([`crate::run`]) loops over it and feeds the outputs; the engine knows
+//! nothing of probes, reports or recordings.
+
+mod view;
+
+use std::time::Instant;
+
+use nalgebra::Isometry3;
+
+use crate::clock::{Stamped, Tick};
+use crate::control::{self, Command, Inbox, TaskSlot};
+use crate::events::{RunEvent, Touched};
+use crate::ids::{RobotId, TaskId};
+use crate::math::fnv1a64;
+use crate::model::{BodyKind, Model};
+use crate::sensors::{self, Reading, SensorState};
+use crate::sim::servo::ServoState;
+use crate::sim::{Contact, Entity, World};
+
+pub use view::WorldView;
+
+/// Everything of a run that changes per step, apart from the rapier world (style.md §6:
+/// plain data, `Clone + PartialEq`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct State {
+    /// Ticks done.
+    pub tick: Tick,
+    /// One drive state per robot.
+    pub servos: Vec<ServoState>,
+    /// One state per sensor.
+    pub sensors: Vec<SensorState>,
+    /// The latest delivered reading of each sensor (the controllers' inbox).
+    pub inbox: Vec<Option<Stamped<Reading>>>,
+    /// One state per task.
+    pub tasks: Vec<TaskSlot>,
+    /// The touching pairs after the last step (sorted), for contact started/ended events.
+    pub touching: Vec<(RobotId, Touched)>,
+}
+
+/// What one step produced, for the outputs.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct StepReport {
+    /// Whether any task ran in this step.
+    pub controller_ran: bool,
+    /// Robots whose drives hit a limit in this step.
+    pub saturated: Vec<bool>,
+    /// rapier quarantined a body with non-finite numbers.
+    pub non_finite: bool,
+    /// Events of this step, in the order they happened.
+    pub events: Vec<RunEvent>,
+}
+
+/// Wall time (ns) spent in each phase of the loop over `steps` steps, measured only when
+/// profiling is on (`medrob bench core`): it never feeds back into the simulation.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct PhaseTimes {
+    /// Steps measured.
+    pub steps: u64,
+    /// Motion sources: scripted (kinematic) bodies posed for the next tick.
+    pub motion_ns: u64,
+    /// Sensors sampled and their samples delivered.
+    pub sensors_ns: u64,
+    /// Control tasks run.
+    pub control_ns: u64,
+    /// Servo models integrated and the links posed by forward kinematics.
+    pub servo_fk_ns: u64,
+    /// rapier's step.
+    pub physics_ns: u64,
+    /// Touching pairs collected (exact distances) and contact events.
+    pub contacts_ns: u64,
+    /// Probes observing the step (measured by the driver).
+    pub probes_ns: u64,
+    /// The recorder observing the step, when recording (measured by the driver).
+    pub recording_ns: u64,
+}
+
+impl PhaseTimes {
+    /// Phase names and their total times, in loop order.
+    pub fn phases(&self) -> [(&'static str, u64); 8] {
+        [
+            ("motion", self.motion_ns),
+            ("sensors", self.sensors_ns),
+            ("control", self.control_ns),
+            ("servo_fk", self.servo_fk_ns),
+            ("physics", self.physics_ns),
+            ("contacts", self.contacts_ns),
+            ("probes", self.probes_ns),
+            ("recording", self.recording_ns),
+        ]
+    }
+}
+
+/// Adds the time since `*since` to the phase `field` picks and restarts the clock.
+fn lap(
+    profile: &mut Option<PhaseTimes>,
+    since: &mut Option<Instant>,
+    field: fn(&mut PhaseTimes) -> &mut u64,
+) {
+    if let (Some(p), Some(t)) = (profile.as_mut(), since.as_mut()) {
+        let now = Instant::now();
+        *field(p) += now.duration_since(*t).as_nanos() as u64;
+        *t = now;
+    }
+}
+
+/// A world, its state and the per-step scratch buffers. A clone taken mid-run is a branch
+/// point: stepped on, it reaches the same final state as the original (physics included).
+#[derive(Clone)]
+pub struct Simulation<'m> {
+    model: &'m Model,
+    world: World,
+    state: State,
+    /// `world_from_link` of every link of every robot, after the last step (f64 ground truth).
+    link_poses: Vec<Vec<Isometry3<f64>>>,
+    /// One command buffer per task.
+    commands: Vec<Command>,
+    /// The encoder sensor of each robot.
+    encoder_of: Vec<usize>,
+    contacts: Vec<Contact>,
+    touching_now: Vec<(RobotId, Touched)>,
+    report: StepReport,
+    profile: Option<PhaseTimes>,
+}
+
+fn touched(e: Entity) -> Touched {
+    match e {
+        Entity::Body(b) => Touched::Body(b),
+        Entity::Floor => Touched::Floor,
+        Entity::RobotLink { robot, .. } => Touched::Robot(robot),
+    }
+}
+
+impl<'m> Simulation<'m> {
+    /// Builds the world of `model` at tick 0: robots at their initial joint values, bodies
+    /// at their initial poses.
+    pub fn new(model: &'m Model) -> Self {
+        let mut world = World::new(model.sim);
+        if model.floor {
+            world.add_floor();
+        }
+        let mut link_poses = Vec::with_capacity(model.robots.len());
+        let mut servos = Vec::with_capacity(model.robots.len());
+        for r in &model.robots {
+            let mut poses = Vec::new();
+            // The initial joint values were checked against the chain when the scene was
+            // compiled, so FK cannot fail here; an empty pose list would only hide links.
+            if r.description
+                .tree
+                .link_poses_into(&r.initial_q, &mut poses)
+                .is_ok()
+            {
+                for p in &mut poses {
+                    *p = r.world_from_base * *p;
+                }
+            }
+            world.add_robot(&r.description, &poses);
+            link_poses.push(poses);
+            servos.push(r.servo.initial_state(&r.initial_q));
+        }
+        for b in &model.bodies {
+            let (kinematic, mass) = match &b.kind {
+                BodyKind::Static => (false, None),
+                BodyKind::Dynamic { mass_kg } => (false, Some(*mass_kg)),
+                BodyKind::Kinematic(_) => (true, None),
+            };
+            world.add_body(&b.shape, &b.start_pose(), kinematic, mass, b.friction);
+        }
+        let commands = model
+            .tasks
+            .iter()
+            .map(|t| Command {
+                joint: vec![0.0; model.robots[t.device.index()].description.dof()],
+                ..Command::default()
+            })
+            .collect();
+        let encoder_of = (0..model.robots.len())
+            .map(|i| {
+                model
+                    .sensors
+                    .iter()
+                    .position(|s| {
+                        matches!(&s.kind, sensors::SensorKind::Encoders(e) if e.robot.index() == i)
+                    })
+                    .unwrap_or(usize::MAX)
+            })
+            .collect();
+        Self {
+            model,
+            world,
+            state: State {
+                tick: 0,
+                servos,
+                sensors: model
+                    .sensors
+                    .iter()
+                    .map(|s| SensorState::initial(s, model.seed))
+                    .collect(),
+                inbox: vec![None; model.sensors.len()],
+                tasks: model.tasks.iter().map(TaskSlot::initial).collect(),
+                touching: Vec::new(),
+            },
+            link_poses,
+            commands,
+            encoder_of,
+            contacts: Vec::new(),
+            touching_now: Vec::new(),
+            report: StepReport {
+                saturated: vec![false; model.robots.len()],
+                ..StepReport::default()
+            },
+            profile: None,
+        }
+    }
+
+    /// The room at the current tick, read-only (for sensors, probes and the recorder).
+    pub fn view(&self) -> WorldView<'_> {
+        WorldView {
+            model: self.model,
+            tick: self.state.tick,
+            world: &self.world,
+            link_poses: &self.link_poses,
+            servos: &self.state.servos,
+            contacts: &self.contacts,
+            events: &self.report.events,
+        }
+    }
+
+    /// Advances from tick n to n + 1, in this order (style.md §6 "One tick"):
+    /// 1. motion sources set the kinematic targets for t[n+1] (scripted bodies);
+    /// 2. due sensors sample the view at n into their latency queues;
+    /// 3. samples with `available_at ≤ n` reach the inbox (latency 0: the same tick);
+    /// 4. due tasks run on their inbox, and their set-points enter the servo latency queues;
+    /// 5. each robot's servo integrates q[n] → q[n+1] and its links are posed by forward
+    ///    kinematics at q[n+1] (kinematic bodies);
+    /// 6. rapier steps (contacts, dynamic bodies pushed by the links);
+    /// 7. the touching pairs are collected and their changes become events; probes and the
+    ///    recorder (in the driver) only read.
+    pub fn step(&mut self) -> &StepReport {
+        let model = self.model;
+        let n = self.state.tick;
+        let dt = model.sim.dt_s();
+        let t_next = (n + 1) as f64 * dt;
+        let mut clock = self.profile.is_some().then(Instant::now);
+        self.report.events.clear();
+        for (i, b) in model.bodies.iter().enumerate() {
+            if let BodyKind::Kinematic(m) = &b.kind {
+                self.world
+                    .set_body_next_pose(i, &m.pose_at(&b.world_from_body, t_next));
+            }
+        }
+        lap(&mut self.profile, &mut clock, |p| &mut p.motion_ns);
+        {
+            let view = WorldView {
+                model,
+                tick: n,
+                world: &self.world,
+                link_poses: &self.link_poses,
+                servos: &self.state.servos,
+                contacts: &self.contacts,
+                events: &[],
+            };
+            for (sm, st) in model.sensors.iter().zip(self.state.sensors.iter_mut()) {
+                sensors::sample_if_due(sm, st, &view, n);
+            }
+        }
+        for (st, latest) in self
+            .state
+            .sensors
+            .iter_mut()
+            .zip(self.state.inbox.iter_mut())
+        {
+            sensors::deliver(st, n, latest);
+        }
+        lap(&mut self.profile, &mut clock, |p| &mut p.sensors_ns);
+        let inbox = Inbox {
+            latest: &self.state.inbox,
+            encoder_of: &self.encoder_of,
+        };
+        self.report.controller_ran = false;
+        for (k, ((task, slot), cmd)) in model
+            .tasks
+            .iter()
+            .zip(self.state.tasks.iter_mut())
+            .zip(self.commands.iter_mut())
+            .enumerate()
+        {
+            let ran = control::update(
+                TaskId::from_index(k),
+                task,
+                &model.robots,
+                slot,
+                &inbox,
+                control::TaskTime {
+                    tick: n,
+                    t_s: n as f64 * dt,
+                },
+                cmd,
+            );
+            self.report.controller_ran |= ran;
+            self.report.events.append(&mut cmd.events);
+        }
+        lap(&mut self.profile, &mut clock, |p| &mut p.control_ns);
+        for (task, cmd) in model.tasks.iter().zip(&self.commands) {
+            if cmd.fresh {
+                let i = task.device.index();
+                model.robots[i]
+                    .servo
+                    .command(&mut self.state.servos[i], n, &cmd.joint);
+            }
+        }
+        for (i, r) in model.robots.iter().enumerate() {
+            let servo = &mut self.state.servos[i];
+            self.report.saturated[i] = r.servo.step(servo, n);
+            let poses = &mut self.link_poses[i];
+            match r.description.tree.link_poses_into(&servo.q, poses) {
+                Ok(()) => {
+                    for p in poses.iter_mut() {
+                        *p = r.world_from_base * *p;
+                    }
+                    self.world.set_robot_next_poses(i, poses);
+                }
+                // The links keep their last poses; the run says why instead of going on silently.
+                Err(error) => self.report.events.push(RunEvent::FkFailed {
+                    robot: RobotId::from_index(i),
+                    error,
+                }),
+            }
+        }
+        lap(&mut self.profile, &mut clock, |p| &mut p.servo_fk_ns);
+        self.world.step();
+        lap(&mut self.profile, &mut clock, |p| &mut p.physics_ns);
+        self.state.tick = n + 1;
+        self.world.contacts_into(&mut self.contacts);
+        self.contact_events();
+        self.report.non_finite = self.world.has_non_finite();
+        if self.report.non_finite {
+            self.report.events.push(RunEvent::NonFinite);
+        }
+        lap(&mut self.profile, &mut clock, |p| &mut p.contacts_ns);
+        if let Some(p) = self.profile.as_mut() {
+            p.steps += 1;
+        }
+        &self.report
+    }
+
+    /// Turns the touching pairs into contact started/ended events, one per pair and episode
+    /// (a robot touching another robot is one pair, reported for the lower id).
+    fn contact_events(&mut self) {
+        let now = &mut self.touching_now;
+        now.clear();
+        for c in &self.contacts {
+            let other = touched(c.other);
+            now.push(match other {
+                Touched::Robot(r) if r < c.robot => (r, Touched::Robot(c.robot)),
+                _ => (c.robot, other),
+            });
+        }
+        now.sort();
+        now.dedup();
+        let prev = &self.state.touching;
+        for &(robot, other) in now.iter() {
+            if prev.binary_search(&(robot, other)).is_err() {
+                self.report
+                    .events
+                    .push(RunEvent::ContactStarted { robot, other });
+            }
+        }
+        for &(robot, other) in prev {
+            if now.binary_search(&(robot, other)).is_err() {
+                self.report
+                    .events
+                    .push(RunEvent::ContactEnded { robot, other });
+            }
+        }
+        std::mem::swap(&mut self.state.touching, &mut self.touching_now);
+    }
+
+    /// Turns on the measurement of wall time per phase (see [`PhaseTimes`]).
+    pub fn profile_phases(&mut self) {
+        self.profile.get_or_insert_with(PhaseTimes::default);
+    }
+
+    /// The phase times measured so far, if profiling is on.
+    pub fn phase_times(&self) -> Option<PhaseTimes> {
+        self.profile
+    }
+
+    /// The model being run.
+    pub fn model(&self) -> &'m Model {
+        self.model
+    }
+
+    /// The run state.
+    pub fn state(&self) -> &State {
+        &self.state
+    }
+
+    /// The last step's report.
+    pub fn last_report(&self) -> &StepReport {
+        &self.report
+    }
+
+    /// A stable digest of the state: tick, every joint position and velocity (bitwise), and
+    /// every rapier body pose.
+    pub fn digest(&self) -> u64 {
+        let mut bytes = Vec::new();
+        bytes.extend_from_slice(&self.state.tick.to_le_bytes());
+        for s in &self.state.servos {
+            for v in s.q.iter().chain(&s.v) {
+                bytes.extend_from_slice(&v.to_bits().to_le_bytes());
+            }
+        }
+        bytes.extend_from_slice(&self.world.digest().to_le_bytes());
+        fnv1a64(&bytes)
+    }
+}

@@ -1,0 +1,175 @@
+//! What happened in a run, typed (replacing `(robot, &str, String)` tuples): each event
+//! carries the ids and the data of its cause, and is turned into words only at the report
+//! and the recording, where [`RunEvent::describe`] names the parts.
+
+use crate::ids::{BodyId, RobotId, TaskId};
+use crate::kinematics::{IkError, KinError, TrajectoryError};
+
+/// What a robot link touched or stopped touching.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Touched {
+    /// A scene body.
+    Body(BodyId),
+    /// The floor.
+    Floor,
+    /// A link of another robot.
+    Robot(RobotId),
+}
+
+/// What an inverse-kinematics request asked for.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum IkTarget {
+    /// The tool pose of a path at time `t_s`, at `position_m` (world).
+    ToolPose {
+        /// Path time (s).
+        t_s: f64,
+        /// Tool position (world, m).
+        position_m: [f64; 3],
+    },
+    /// Beam target `index` of a C-arm, at `point_m` (world).
+    Aim {
+        /// Index of the target in the task.
+        index: usize,
+        /// Target point (world, m).
+        point_m: [f64; 3],
+    },
+}
+
+/// One event of a run.
+#[derive(Clone, Debug, PartialEq)]
+pub enum RunEvent {
+    /// A robot started touching something (one per pair and episode).
+    ContactStarted {
+        /// The robot.
+        robot: RobotId,
+        /// What it touches.
+        other: Touched,
+    },
+    /// A robot stopped touching something.
+    ContactEnded {
+        /// The robot.
+        robot: RobotId,
+        /// What it touched.
+        other: Touched,
+    },
+    /// A task's inverse kinematics found no configuration; the device keeps its last
+    /// set-point.
+    IkFailed {
+        /// The task.
+        task: TaskId,
+        /// Its device.
+        robot: RobotId,
+        /// What was asked.
+        target: IkTarget,
+        /// Why, with the data of the failing quantity.
+        error: IkError,
+    },
+    /// A task could not plan its motion to a solved configuration; the device holds.
+    PlanFailed {
+        /// The task.
+        task: TaskId,
+        /// Its device.
+        robot: RobotId,
+        /// The target it was moving to.
+        aim: usize,
+        /// Why.
+        error: TrajectoryError,
+    },
+    /// Forward kinematics failed, so the robot's links were not posed this step.
+    FkFailed {
+        /// The robot.
+        robot: RobotId,
+        /// Why.
+        error: KinError,
+    },
+    /// rapier quarantined a body with non-finite numbers: the run stops.
+    NonFinite,
+}
+
+/// Ids to names, for [`RunEvent::describe`].
+pub trait Names {
+    /// The scene id of a robot.
+    fn robot(&self, id: RobotId) -> &str;
+    /// The scene id of a body.
+    fn body(&self, id: BodyId) -> &str;
+    /// The scene id of a task.
+    fn task(&self, id: TaskId) -> &str;
+}
+
+impl RunEvent {
+    /// The event's kind as the report writes it (`contact_started`, `ik_failure`, …).
+    pub fn kind(&self) -> &'static str {
+        match self {
+            RunEvent::ContactStarted { .. } => "contact_started",
+            RunEvent::ContactEnded { .. } => "contact_ended",
+            RunEvent::IkFailed { .. } => "ik_failure",
+            RunEvent::PlanFailed { .. } => "plan_failure",
+            RunEvent::FkFailed { .. } => "fk_failure",
+            RunEvent::NonFinite => "non_finite",
+        }
+    }
+
+    /// Whether the event is a warning (shown as such in the recording's log).
+    pub fn is_warning(&self) -> bool {
+        !matches!(self, RunEvent::ContactEnded { .. })
+    }
+
+    /// What happened, in words that name the parts.
+    pub fn describe(&self, n: &dyn Names) -> String {
+        let touched = |t: &Touched| match t {
+            Touched::Body(b) => format!("body `{}`", n.body(*b)),
+            Touched::Floor => "the floor".to_string(),
+            Touched::Robot(r) => format!("robot `{}`", n.robot(*r)),
+        };
+        match self {
+            RunEvent::ContactStarted { robot, other } => {
+                format!("robot `{}` touches {}", n.robot(*robot), touched(other))
+            }
+            RunEvent::ContactEnded { robot, other } => {
+                format!(
+                    "robot `{}` no longer touches {}",
+                    n.robot(*robot),
+                    touched(other)
+                )
+            }
+            RunEvent::IkFailed {
+                task,
+                robot,
+                target,
+                error,
+            } => {
+                let what = match target {
+                    IkTarget::ToolPose { t_s, position_m: p } => format!(
+                        "tool pose at t = {t_s:.3} s, ({:.4}, {:.4}, {:.4}) m, has no IK solution",
+                        p[0], p[1], p[2]
+                    ),
+                    IkTarget::Aim { index, point_m: p } => format!(
+                        "target {index} at ({:.4}, {:.4}, {:.4}) m is not reachable",
+                        p[0], p[1], p[2]
+                    ),
+                };
+                format!(
+                    "task `{}`: robot `{}` stops: {what}: {error}",
+                    n.task(*task),
+                    n.robot(*robot)
+                )
+            }
+            RunEvent::PlanFailed {
+                task,
+                robot,
+                aim,
+                error,
+            } => format!(
+                "task `{}`: robot `{}` stops: the move to target {aim} cannot be planned: {error}",
+                n.task(*task),
+                n.robot(*robot)
+            ),
+            RunEvent::FkFailed { robot, error } => {
+                format!("robot `{}`: links not posed: {error}", n.robot(*robot))
+            }
+            RunEvent::NonFinite => {
+                "rapier quarantined a body with non-finite numbers; the run stops".to_string()
+            }
+        }
+    }
+}

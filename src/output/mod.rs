@@ -1,0 +1,6 @@
+//! The outputs of a run: probes (the metrics), the rerun recording and the report. They
+//! only read the room, through [`crate::engine::WorldView`].
+
+pub mod probes;
+pub mod record;
+pub mod report;

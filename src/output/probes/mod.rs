@@ -1,0 +1,267 @@
+//! Probes (design.md §2.1): each concern of the report owns one probe. A probe declares its
+//! metric names, observes every step through the read-only [`WorldView`], finishes into the
+//! report and logs its own time series to the recorder. The list of names validation checks
+//! expectations against is the probes' own ([`metric_names`]), so a new metric is one probe
+//! edit.
+//!
+//! Kinds: the run itself ([`run_probe`]), contacts ([`contacts`]), each robot's path and drive
+//! ([`robot`]), the moved bodies ([`bodies`]), and one per task kind: joint tracking
+//! ([`joint_tracking`]), the tool path ([`tool_path`]) and the beam ([`beam`]).
+
+pub mod beam;
+pub mod bodies;
+pub mod contacts;
+pub mod joint_tracking;
+pub mod robot;
+pub mod run_probe;
+pub mod tool_path;
+
+use std::collections::BTreeMap;
+
+use serde::Serialize;
+
+use crate::clock::Tick;
+use crate::engine::WorldView;
+use crate::ids::{RobotId, TaskId};
+use crate::model::{Model, TaskKind};
+
+/// Metric values by name (NaN where a metric could not be measured).
+pub type MetricMap = BTreeMap<String, f64>;
+
+/// The contract of a probe.
+pub trait Probe {
+    /// Appends the names of the metrics it reports, in report order.
+    fn names(&self, model: &Model, out: &mut Vec<String>);
+    /// Reads the room after a step (and once at tick 0).
+    fn observe(&mut self, view: &WorldView<'_>);
+    /// Writes its metrics.
+    fn finish(&self, view: &WorldView<'_>, completed: bool, out: &mut MetricMap);
+    /// Appends the entity paths of the scalar series it logs (default: none).
+    fn series(&self, _model: &Model, _out: &mut Vec<String>) {}
+    /// Appends one value per series, in [`Probe::series`] order, for the current tick.
+    fn sample(&self, _view: &WorldView<'_>, _out: &mut Vec<f64>) {}
+    /// A plot panel for its series: (title, entity origin).
+    fn panel(&self) -> Option<(&'static str, &'static str)> {
+        None
+    }
+}
+
+/// The kinds of probe.
+#[derive(Clone, Debug)]
+pub enum ProbeKind {
+    /// Whether the run completed.
+    Run(run_probe::RunProbe),
+    /// Contact episodes and contact time.
+    Contacts(contacts::ContactsProbe),
+    /// One robot's flange path, saturation and contacts.
+    Robot(robot::RobotProbe),
+    /// Displacement of non-static bodies.
+    Bodies(bodies::BodiesProbe),
+    /// A joint task's tracking and settling.
+    JointTracking(joint_tracking::JointTrackingProbe),
+    /// A Cartesian task's tool error and dexterity.
+    ToolPath(tool_path::ToolPathProbe),
+    /// A C-arm task's beam axis against its targets.
+    Beam(beam::BeamProbe),
+}
+
+impl ProbeKind {
+    fn probe(&self) -> &dyn Probe {
+        match self {
+            ProbeKind::Run(p) => p,
+            ProbeKind::Contacts(p) => p,
+            ProbeKind::Robot(p) => p,
+            ProbeKind::Bodies(p) => p,
+            ProbeKind::JointTracking(p) => p,
+            ProbeKind::ToolPath(p) => p,
+            ProbeKind::Beam(p) => p,
+        }
+    }
+
+    fn probe_mut(&mut self) -> &mut dyn Probe {
+        match self {
+            ProbeKind::Run(p) => p,
+            ProbeKind::Contacts(p) => p,
+            ProbeKind::Robot(p) => p,
+            ProbeKind::Bodies(p) => p,
+            ProbeKind::JointTracking(p) => p,
+            ProbeKind::ToolPath(p) => p,
+            ProbeKind::Beam(p) => p,
+        }
+    }
+}
+
+/// Something that happened in a run, with its time, in words (the report's form of a
+/// [`crate::events::RunEvent`]).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Event {
+    /// Tick at which it was seen.
+    pub tick: Tick,
+    /// Simulated time (s).
+    pub t_s: f64,
+    /// Kind, e.g. `contact_started`, `non_finite`.
+    pub kind: String,
+    /// What happened, naming the entities.
+    pub message: String,
+}
+
+/// The metrics and events of a finished run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Simulated {
+    /// Metric values by name (NaN where a metric could not be measured).
+    pub metrics: MetricMap,
+    /// Events, at most [`MAX_EVENTS`].
+    pub events: Vec<Event>,
+    /// Events beyond [`MAX_EVENTS`], counted but not kept.
+    pub events_dropped: u64,
+    /// Whether the run reached its end.
+    pub completed: bool,
+}
+
+/// How many events a report keeps.
+pub const MAX_EVENTS: usize = 1000;
+
+/// Metrics the driver adds from the wall clock (left out of determinism checks).
+pub const PERFORMANCE_METRICS: [&str; 2] = ["real_time_factor", "steps_per_second"];
+
+/// Every probe of a run, and its event log (cloned with the simulation to branch a run).
+#[derive(Clone, Debug)]
+pub struct Probes {
+    list: Vec<ProbeKind>,
+    events: Vec<Event>,
+    events_dropped: u64,
+}
+
+impl Probes {
+    /// The probes `model` needs: the run, one per robot, one per task, contacts, bodies.
+    pub fn for_model(model: &Model) -> Self {
+        let mut list = vec![ProbeKind::Run(run_probe::RunProbe)];
+        for i in 0..model.robots.len() {
+            list.push(ProbeKind::Robot(robot::RobotProbe::new(
+                RobotId::from_index(i),
+            )));
+        }
+        for (k, t) in model.tasks.iter().enumerate() {
+            let id = TaskId::from_index(k);
+            list.push(match &t.kind {
+                TaskKind::Joint(p) => {
+                    ProbeKind::JointTracking(joint_tracking::JointTrackingProbe::new(model, id, p))
+                }
+                TaskKind::Cartesian(_) => {
+                    ProbeKind::ToolPath(tool_path::ToolPathProbe::new(model, id))
+                }
+                TaskKind::Aim(p) => ProbeKind::Beam(beam::BeamProbe::new(model, id, p)),
+            });
+        }
+        list.push(ProbeKind::Contacts(contacts::ContactsProbe::new(model)));
+        list.push(ProbeKind::Bodies(bodies::BodiesProbe));
+        Self {
+            list,
+            events: Vec::new(),
+            events_dropped: 0,
+        }
+    }
+
+    /// Every metric name of the report, in report order (the probes', then performance).
+    pub fn names(&self, model: &Model) -> Vec<String> {
+        let mut names = Vec::new();
+        for p in &self.list {
+            p.probe().names(model, &mut names);
+        }
+        names.extend(PERFORMANCE_METRICS.iter().map(|s| s.to_string()));
+        names
+    }
+
+    /// Every probe reads the room after a step; the step's events enter the log.
+    pub fn observe(&mut self, view: &WorldView<'_>) {
+        for p in &mut self.list {
+            p.probe_mut().observe(view);
+        }
+        let model = view.model();
+        for e in view.events() {
+            if self.events.len() < MAX_EVENTS {
+                self.events.push(Event {
+                    tick: view.tick(),
+                    t_s: view.t_s(),
+                    kind: e.kind().to_string(),
+                    message: e.describe(model),
+                });
+            } else {
+                self.events_dropped += 1;
+            }
+        }
+    }
+
+    /// The series every probe logs, as entity paths, in [`Self::sample_into`] order.
+    pub fn series(&self, model: &Model) -> Vec<String> {
+        let mut out = Vec::new();
+        for p in &self.list {
+            p.probe().series(model, &mut out);
+        }
+        out
+    }
+
+    /// The current value of every series.
+    pub fn sample_into(&self, view: &WorldView<'_>, out: &mut Vec<f64>) {
+        out.clear();
+        for p in &self.list {
+            p.probe().sample(view, out);
+        }
+    }
+
+    /// The plot panels of the probes, without repeats, in probe order.
+    pub fn panels(&self) -> Vec<(&'static str, &'static str)> {
+        let mut out: Vec<(&'static str, &'static str)> = Vec::new();
+        for p in &self.list {
+            if let Some(panel) = p.probe().panel()
+                && !out.contains(&panel)
+            {
+                out.push(panel);
+            }
+        }
+        out
+    }
+
+    /// The final metrics and the event log.
+    pub fn finish(self, view: &WorldView<'_>, completed: bool) -> Simulated {
+        let mut metrics = MetricMap::new();
+        for p in &self.list {
+            p.probe().finish(view, completed, &mut metrics);
+        }
+        Simulated {
+            metrics,
+            events: self.events,
+            events_dropped: self.events_dropped,
+            completed,
+        }
+    }
+}
+
+/// Names of every metric a run of `model` reports: what validation checks expectations
+/// against.
+pub fn metric_names(model: &Model) -> Vec<String> {
+    Probes::for_model(model).names(model)
+}
+
+/// Whether a metric depends on the machine (wall clock), so determinism checks skip it.
+pub fn is_performance_metric(name: &str) -> bool {
+    PERFORMANCE_METRICS.contains(&name)
+}
+
+/// The largest value, NaN if any is NaN (a check that could not be measured).
+fn nan_max(v: &[f64]) -> f64 {
+    if v.iter().any(|x| x.is_nan()) {
+        f64::NAN
+    } else {
+        v.iter().copied().fold(0.0, f64::max)
+    }
+}
+
+/// `sqrt(sum / n)`, 0 without samples.
+fn rms(sum_sq: f64, n: u64) -> f64 {
+    if n > 0 {
+        (sum_sq / n as f64).sqrt()
+    } else {
+        0.0
+    }
+}
