@@ -46,9 +46,22 @@ pub const ROBOTS: &[Shipped] = &[
 pub const SCENES: &[Shipped] = &[
     shipped!("arm_cartesian", "scenes/arm_cartesian.toml"),
     shipped!("arm_trajectory", "scenes/arm_trajectory.toml"),
+    shipped!("breathing_phantom", "scenes/breathing_phantom.toml"),
     shipped!("carm_positioning", "scenes/carm_positioning.toml"),
     shipped!("two_arms", "scenes/two_arms.toml"),
 ];
+
+/// The shipped phantom anatomies.
+pub const PHANTOMS: &[Shipped] = &[shipped!("chest", "assets/phantoms/chest.toml")];
+
+/// The shipped breathing traces.
+pub const TRACES: &[Shipped] = &[shipped!(
+    "r1_seed7",
+    "assets/traces/r1_seed7.csv"
+)];
+
+/// Largest anatomy or trace file read (bytes).
+pub const MAX_DATA_BYTES: u64 = 64 << 20;
 
 /// Largest scene file read (bytes).
 pub const MAX_SCENE_BYTES: u64 = 4 << 20;
@@ -144,11 +157,23 @@ impl Base {
     /// Resolves a robot path written in a scene: `shipped:NAME`, or a path relative to
     /// this base. Inside a shipped scene only shipped files can be named.
     pub fn resolve_robot(&self, written: &str) -> Result<Source, String> {
+        self.resolve(written, ROBOTS, "robot")
+    }
+
+    /// Resolves a file of a shipped `list` (robots, phantoms, traces) written in a scene:
+    /// `shipped:NAME`, or a path relative to this base. Inside a shipped scene only shipped
+    /// files can be named.
+    pub fn resolve(
+        &self,
+        written: &str,
+        list: &'static [Shipped],
+        what: &str,
+    ) -> Result<Source, String> {
         if let Some(name) = shipped_name(written) {
-            return robot(name).map(Source::Shipped).ok_or_else(|| {
+            return find(list, name).map(Source::Shipped).ok_or_else(|| {
                 format!(
-                    "no shipped robot `{name}` (shipped: {})",
-                    names(ROBOTS).join(", ")
+                    "no shipped {what} `{name}` (shipped: {})",
+                    names(list).join(", ")
                 )
             });
         }
@@ -157,8 +182,7 @@ impl Base {
             Base::Shipped(d) => {
                 let path = normalize(&d.join(written));
                 let key = path.to_string_lossy().replace('\\', "/");
-                ROBOTS
-                    .iter()
+                list.iter()
                     .find(|s| s.path == key)
                     .map(Source::Shipped)
                     .ok_or_else(|| format!("{PREFIX}{key} is not a shipped file"))

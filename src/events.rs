@@ -2,7 +2,7 @@
 //! carries the ids and the data of its cause, and is turned into words only at the report
 //! and the recording, where [`RunEvent::describe`] names the parts.
 
-use crate::ids::{BodyId, RobotId, TaskId};
+use crate::ids::{BodyId, RobotId, SensorId, TaskId};
 use crate::kinematics::{IkError, KinError, TrajectoryError};
 
 /// What a robot link touched or stopped touching.
@@ -82,6 +82,48 @@ pub enum RunEvent {
         /// Why.
         error: KinError,
     },
+    /// A tracker stopped seeing a marker (occluded, out of the volume, or turned away).
+    MarkerOccluded {
+        /// The tracker.
+        sensor: SensorId,
+        /// Index among the tracker's watched markers.
+        marker: usize,
+    },
+    /// A tracker sees a marker again.
+    MarkerVisible {
+        /// The tracker.
+        sensor: SensorId,
+        /// Index among the tracker's watched markers.
+        marker: usize,
+    },
+    /// A tracker lost a tool (fewer than 3 markers seen).
+    ToolLost {
+        /// The tracker.
+        sensor: SensorId,
+        /// Index among the tracker's tools.
+        tool: usize,
+    },
+    /// A tracker located a tool again.
+    ToolFound {
+        /// The tracker.
+        sensor: SensorId,
+        /// Index among the tracker's tools.
+        tool: usize,
+    },
+    /// A sensor's dropout burst started: its next `samples` samples are lost.
+    SampleDropped {
+        /// The sensor.
+        sensor: SensorId,
+        /// Length of the burst (samples).
+        samples: u64,
+    },
+    /// An x-ray acquisition (one exposure of both pairs).
+    XrayTaken {
+        /// The imager.
+        sensor: SensorId,
+        /// Fiducials localised.
+        fiducials_seen: usize,
+    },
     /// rapier quarantined a body with non-finite numbers: the run stops.
     NonFinite,
 }
@@ -94,6 +136,12 @@ pub trait Names {
     fn body(&self, id: BodyId) -> &str;
     /// The scene id of a task.
     fn task(&self, id: TaskId) -> &str;
+    /// The scene id of a sensor.
+    fn sensor(&self, id: SensorId) -> &str;
+    /// The id of watched marker `k` of a tracker.
+    fn marker(&self, sensor: SensorId, k: usize) -> &str;
+    /// The id of tool `k` of a tracker.
+    fn tool(&self, sensor: SensorId, k: usize) -> &str;
 }
 
 impl RunEvent {
@@ -105,13 +153,25 @@ impl RunEvent {
             RunEvent::IkFailed { .. } => "ik_failure",
             RunEvent::PlanFailed { .. } => "plan_failure",
             RunEvent::FkFailed { .. } => "fk_failure",
+            RunEvent::MarkerOccluded { .. } => "marker_occluded",
+            RunEvent::MarkerVisible { .. } => "marker_visible",
+            RunEvent::ToolLost { .. } => "tool_lost",
+            RunEvent::ToolFound { .. } => "tool_found",
+            RunEvent::SampleDropped { .. } => "sample_dropped",
+            RunEvent::XrayTaken { .. } => "xray_taken",
             RunEvent::NonFinite => "non_finite",
         }
     }
 
     /// Whether the event is a warning (shown as such in the recording's log).
     pub fn is_warning(&self) -> bool {
-        !matches!(self, RunEvent::ContactEnded { .. })
+        !matches!(
+            self,
+            RunEvent::ContactEnded { .. }
+                | RunEvent::MarkerVisible { .. }
+                | RunEvent::ToolFound { .. }
+                | RunEvent::XrayTaken { .. }
+        )
     }
 
     /// What happened, in words that name the parts.
@@ -167,6 +227,37 @@ impl RunEvent {
             RunEvent::FkFailed { robot, error } => {
                 format!("robot `{}`: links not posed: {error}", n.robot(*robot))
             }
+            RunEvent::MarkerOccluded { sensor, marker } => format!(
+                "tracker `{}` lost sight of marker `{}`",
+                n.sensor(*sensor),
+                n.marker(*sensor, *marker)
+            ),
+            RunEvent::MarkerVisible { sensor, marker } => format!(
+                "tracker `{}` sees marker `{}` again",
+                n.sensor(*sensor),
+                n.marker(*sensor, *marker)
+            ),
+            RunEvent::ToolLost { sensor, tool } => format!(
+                "tracker `{}` lost tool `{}` (fewer than 3 markers seen)",
+                n.sensor(*sensor),
+                n.tool(*sensor, *tool)
+            ),
+            RunEvent::ToolFound { sensor, tool } => format!(
+                "tracker `{}` located tool `{}` again",
+                n.sensor(*sensor),
+                n.tool(*sensor, *tool)
+            ),
+            RunEvent::SampleDropped { sensor, samples } => format!(
+                "sensor `{}` drops its next {samples} samples",
+                n.sensor(*sensor)
+            ),
+            RunEvent::XrayTaken {
+                sensor,
+                fiducials_seen,
+            } => format!(
+                "imager `{}` exposed: {fiducials_seen} fiducials localised",
+                n.sensor(*sensor)
+            ),
             RunEvent::NonFinite => {
                 "rapier quarantined a body with non-finite numbers; the run stops".to_string()
             }

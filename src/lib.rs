@@ -37,6 +37,7 @@ pub mod run;
 pub mod scene;
 pub mod sensors;
 pub mod sim;
+pub mod sources;
 pub mod text;
 
 /// The medrob version written into every report.

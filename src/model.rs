@@ -9,9 +9,9 @@ use nalgebra::{Isometry3, Translation3, Unit, Vector3};
 
 use crate::clock::{Schedule, Tick};
 use crate::events::Names;
-use crate::ids::{BodyId, RobotId, TaskId};
+use crate::ids::{BodyId, RobotId, SensorId, TaskId};
 use crate::kinematics::CubicTrajectory;
-use crate::sensors::SensorModel;
+use crate::sensors::{SensorKind, SensorModel};
 use crate::sim::SimParams;
 use crate::sim::servo::ServoModel;
 use crate::sim::shape::Shape;
@@ -48,6 +48,12 @@ pub struct Model {
     pub control_rate_hz: f64,
     /// Sensors: the encoders of every robot (sensor i reads robot i), then the others.
     pub sensors: Vec<SensorModel>,
+    /// Motion sources, run first in every step.
+    pub sources: Vec<crate::sources::SourceKind>,
+    /// The phantom patient, if the scene has one.
+    pub patient: Option<crate::sources::patient::PatientModel>,
+    /// Tracked tools (marker sets).
+    pub tools: Vec<ToolModel>,
     /// Pass/fail conditions.
     pub expectations: Vec<Expectation>,
     /// The effective scene text (after `--set`).
@@ -91,6 +97,12 @@ pub enum BodyKind {
     },
     /// Moved by a script.
     Kinematic(BodyMotion),
+    /// A structure of the phantom patient (kinematic, posed by the patient source);
+    /// `world_from_body` is its pose at t = 0.
+    Patient {
+        /// Index into the patient's structures.
+        structure: usize,
+    },
 }
 
 /// A scripted motion of a kinematic body.
@@ -350,4 +362,52 @@ impl Names for Model {
     fn task(&self, id: TaskId) -> &str {
         self.tasks.get(id.index()).map_or("?", |t| t.id.as_str())
     }
+    fn sensor(&self, id: SensorId) -> &str {
+        self.sensors.get(id.index()).map_or("?", |s| s.id.as_str())
+    }
+    fn marker(&self, sensor: SensorId, k: usize) -> &str {
+        let structure = match self.sensors.get(sensor.index()).map(|s| &s.kind) {
+            Some(SensorKind::Optical(o)) => o.markers.get(k).copied(),
+            _ => None,
+        };
+        match (structure, &self.patient) {
+            (Some(i), Some(p)) => p.structures.get(i).map_or("?", |s| s.id.as_str()),
+            _ => "?",
+        }
+    }
+    fn tool(&self, sensor: SensorId, k: usize) -> &str {
+        match self.sensors.get(sensor.index()).map(|s| &s.kind) {
+            Some(SensorKind::Optical(o)) => o
+                .tools
+                .get(k)
+                .and_then(|t| self.tools.get(t.index()))
+                .map_or("?", |t| t.id.as_str()),
+            _ => "?",
+        }
+    }
+}
+
+/// What carries a tool.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Carrier {
+    /// A robot's flange.
+    Flange(RobotId),
+    /// A scene body.
+    Body(BodyId),
+}
+
+/// A tracked tool: markers in its own frame, carried by a flange or a body
+/// (spec registration §10.2 "Tool pose").
+#[derive(Clone, Debug, PartialEq)]
+pub struct ToolModel {
+    /// Scene id.
+    pub id: String,
+    /// What carries it.
+    pub carrier: Carrier,
+    /// The tool frame in the carrier's frame.
+    pub carrier_from_tool: Isometry3<f64>,
+    /// Marker centres in the tool frame (m).
+    pub markers_in_tool: Vec<nalgebra::Point3<f64>>,
+    /// The tip in the tool frame (m).
+    pub tip_in_tool: nalgebra::Point3<f64>,
 }

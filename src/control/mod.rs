@@ -12,7 +12,7 @@ pub mod solve;
 
 use crate::clock::{ScheduleCursor, Stamped, Tick};
 use crate::events::RunEvent;
-use crate::ids::{RobotId, TaskId};
+use crate::ids::{RobotId, SensorId, TaskId};
 use crate::model::{RobotModel, TaskKind, TaskModel};
 use crate::sensors::Reading;
 
@@ -35,6 +35,8 @@ pub struct Inbox<'a> {
     pub latest: &'a [Option<Stamped<Reading>>],
     /// The encoder sensor of each robot, by robot index.
     pub encoder_of: &'a [usize],
+    /// Per sensor, per tool: when the tool was last measured in a delivered reading.
+    pub tool_seen_at: &'a [Vec<Option<Tick>>],
 }
 
 impl Inbox<'_> {
@@ -43,7 +45,20 @@ impl Inbox<'_> {
         let s = *self.encoder_of.get(robot.index())?;
         match self.latest.get(s)?.as_ref()?.value {
             Reading::Joints(ref q) => Some(q),
+            _ => None,
         }
+    }
+
+    /// The latest delivered reading of a sensor, with its stamps.
+    pub fn reading(&self, sensor: SensorId) -> Option<&Stamped<Reading>> {
+        self.latest.get(sensor.index())?.as_ref()
+    }
+
+    /// How old (ticks) the last delivered measurement of tool `tool` of tracker `sensor` is
+    /// at `now`: the staleness a controller watches. None if it was never measured.
+    pub fn tool_age(&self, sensor: SensorId, tool: usize, now: Tick) -> Option<Tick> {
+        let seen = (*self.tool_seen_at.get(sensor.index())?.get(tool)?)?;
+        Some(now.saturating_sub(seen))
     }
 }
 

@@ -12,10 +12,11 @@ use nalgebra::Isometry3;
 use crate::clock::{Stamped, Tick};
 use crate::control::{self, Command, Inbox, TaskSlot};
 use crate::events::{RunEvent, Touched};
-use crate::ids::{RobotId, TaskId};
+use crate::ids::{RobotId, SensorId, TaskId};
 use crate::math::fnv1a64;
 use crate::model::{BodyKind, Model};
 use crate::sensors::{self, Reading, SensorState};
+use crate::sources::MotionSource;
 use crate::sim::servo::ServoState;
 use crate::sim::{Contact, Entity, World};
 
@@ -33,6 +34,8 @@ pub struct State {
     pub sensors: Vec<SensorState>,
     /// The latest delivered reading of each sensor (the controllers' inbox).
     pub inbox: Vec<Option<Stamped<Reading>>>,
+    /// Per sensor, per tool: when the tool was last measured in a delivered reading.
+    pub tool_seen_at: Vec<Vec<Option<Tick>>>,
     /// One state per task.
     pub tasks: Vec<TaskSlot>,
     /// The touching pairs after the last step (sorted), for contact started/ended events.
@@ -163,7 +166,7 @@ impl<'m> Simulation<'m> {
             let (kinematic, mass) = match &b.kind {
                 BodyKind::Static => (false, None),
                 BodyKind::Dynamic { mass_kg } => (false, Some(*mass_kg)),
-                BodyKind::Kinematic(_) => (true, None),
+                BodyKind::Kinematic(_) | BodyKind::Patient { .. } => (true, None),
             };
             world.add_body(&b.shape, &b.start_pose(), kinematic, mass, b.friction);
         }
@@ -198,6 +201,7 @@ impl<'m> Simulation<'m> {
                     .map(|s| SensorState::initial(s, model.seed))
                     .collect(),
                 inbox: vec![None; model.sensors.len()],
+                tool_seen_at: vec![Vec::new(); model.sensors.len()],
                 tasks: model.tasks.iter().map(TaskSlot::initial).collect(),
                 touching: Vec::new(),
             },
@@ -224,6 +228,8 @@ impl<'m> Simulation<'m> {
             servos: &self.state.servos,
             contacts: &self.contacts,
             events: &self.report.events,
+            inbox: &self.state.inbox,
+            tool_seen_at: &self.state.tool_seen_at,
         }
     }
 
@@ -244,11 +250,11 @@ impl<'m> Simulation<'m> {
         let t_next = (n + 1) as f64 * dt;
         let mut clock = self.profile.is_some().then(Instant::now);
         self.report.events.clear();
-        for (i, b) in model.bodies.iter().enumerate() {
-            if let BodyKind::Kinematic(m) = &b.kind {
-                self.world
-                    .set_body_next_pose(i, &m.pose_at(&b.world_from_body, t_next));
-            }
+        for source in &model.sources {
+            let world = &mut self.world;
+            source.advance(model, t_next, &mut |b, pose| {
+                world.set_body_next_pose(b.index(), pose)
+            });
         }
         lap(&mut self.profile, &mut clock, |p| &mut p.motion_ns);
         {
@@ -260,23 +266,39 @@ impl<'m> Simulation<'m> {
                 servos: &self.state.servos,
                 contacts: &self.contacts,
                 events: &[],
+                inbox: &self.state.inbox,
+                tool_seen_at: &self.state.tool_seen_at,
             };
-            for (sm, st) in model.sensors.iter().zip(self.state.sensors.iter_mut()) {
-                sensors::sample_if_due(sm, st, &view, n);
+            for (k, (sm, st)) in model
+                .sensors
+                .iter()
+                .zip(self.state.sensors.iter_mut())
+                .enumerate()
+            {
+                sensors::sample_if_due(
+                    SensorId::from_index(k),
+                    sm,
+                    st,
+                    &view,
+                    n,
+                    &mut self.report.events,
+                );
             }
         }
-        for (st, latest) in self
+        for ((st, latest), seen) in self
             .state
             .sensors
             .iter_mut()
             .zip(self.state.inbox.iter_mut())
+            .zip(self.state.tool_seen_at.iter_mut())
         {
-            sensors::deliver(st, n, latest);
+            sensors::deliver(st, n, latest, seen);
         }
         lap(&mut self.profile, &mut clock, |p| &mut p.sensors_ns);
         let inbox = Inbox {
             latest: &self.state.inbox,
             encoder_of: &self.encoder_of,
+            tool_seen_at: &self.state.tool_seen_at,
         };
         self.report.controller_ran = false;
         for (k, ((task, slot), cmd)) in model

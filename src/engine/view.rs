@@ -3,7 +3,8 @@
 
 use nalgebra::Isometry3;
 
-use crate::clock::Tick;
+use crate::clock::{Stamped, Tick};
+use crate::sensors::Reading;
 use crate::events::RunEvent;
 use crate::ids::{BodyId, RobotId};
 use crate::model::Model;
@@ -20,6 +21,8 @@ pub struct WorldView<'a> {
     pub(super) servos: &'a [ServoState],
     pub(super) contacts: &'a [Contact],
     pub(super) events: &'a [RunEvent],
+    pub(super) inbox: &'a [Option<Stamped<Reading>>],
+    pub(super) tool_seen_at: &'a [Vec<Option<Tick>>],
 }
 
 impl<'a> WorldView<'a> {
@@ -83,6 +86,16 @@ impl<'a> WorldView<'a> {
     /// The events of the step that led to this tick.
     pub fn events(&self) -> &'a [RunEvent] {
         self.events
+    }
+
+    /// The latest reading sensor `s` delivered (what the controllers see).
+    pub fn delivered(&self, s: crate::ids::SensorId) -> Option<&'a Stamped<Reading>> {
+        self.inbox.get(s.index())?.as_ref()
+    }
+
+    /// When tool `k` of tracker `s` was last measured in a delivered reading.
+    pub fn tool_seen_at(&self, s: crate::ids::SensorId, k: usize) -> Option<Tick> {
+        *self.tool_seen_at.get(s.index())?.get(k)?
     }
 
     /// The rapier world, for the queries of `sim` (ray casts, distances).

@@ -63,9 +63,14 @@ impl StructureMotion {
     }
 
     /// The displacement in the patient frame at time t: `k · a ⊙ u(t − τ_axis)` plus the
-    /// heartbeat `c ⊙ ½ sin(2π f t)`, where `u` is the breathing driver normalised to a
-    /// nominal excursion of 1 and `f` the heart rate (Hz).
-    pub fn displacement(&self, u: impl Fn(f64) -> f64, heart_hz: f64, t: f64) -> Vector3<f64> {
+    /// heartbeat `c ⊙ ½ sin(2π f t)`, where `u(axis, t)` is the breathing driver of an axis
+    /// (0 LR, 1 AP, 2 SI) normalised to a nominal excursion of 1 and `f` the heart rate (Hz).
+    pub fn displacement(
+        &self,
+        u: impl Fn(usize, f64) -> f64,
+        heart_hz: f64,
+        t: f64,
+    ) -> Vector3<f64> {
         let k = self.spine_factor;
         let beat = if heart_hz > 0.0 {
             0.5 * (std::f64::consts::TAU * heart_hz * t).sin()
@@ -76,9 +81,9 @@ impl StructureMotion {
         let l = &self.lag_s;
         let c = &self.cardiac;
         AxisTriple {
-            lr: k * a.lr * u(t - l.lr) + c.lr * beat,
-            ap: k * a.ap * u(t - l.ap) + c.ap * beat,
-            si: k * a.si * u(t - l.si) + c.si * beat,
+            lr: k * a.lr * u(0, t - l.lr) + c.lr * beat,
+            ap: k * a.ap * u(1, t - l.ap) + c.ap * beat,
+            si: k * a.si * u(2, t - l.si) + c.si * beat,
         }
         .in_patient_frame()
     }
@@ -104,7 +109,7 @@ mod tests {
 
     #[test]
     fn each_axis_follows_the_driver_with_its_own_lag_and_amplitude() {
-        let u = |t: f64| if t >= 1.0 { 1.0 } else { 0.0 };
+        let u = |_: usize, t: f64| if t >= 1.0 { 1.0 } else { 0.0 };
         let m = tumour();
         // At t = 1.15 only LR (lag 0.1) has seen the step; at 1.25 AP too; at 1.45 SI too.
         assert_eq!(m.displacement(u, 0.0, 1.15), Vector3::new(1.0, 0.0, 0.0));
@@ -118,11 +123,11 @@ mod tests {
         let mut m = tumour();
         m.spine_factor = 0.3;
         m.cardiac = AxisTriple::new([0.0, 0.0, 1.0]);
-        let d = m.displacement(|_| 1.0, 1.0, 0.25);
+        let d = m.displacement(|_, _| 1.0, 1.0, 0.25);
         assert!((d.y - 3.0 - 0.5).abs() < 1e-12, "{d}");
         assert!((d.x - 0.3).abs() < 1e-12);
         assert_eq!(
-            StructureMotion::fixed().displacement(|_| 1.0, 1.0, 0.3),
+            StructureMotion::fixed().displacement(|_, _| 1.0, 1.0, 0.3),
             Vector3::zeros()
         );
     }

@@ -95,6 +95,7 @@ const ROBOT_COLOR: [u8; 4] = [230, 140, 40, 255];
 const STATIC_COLOR: [u8; 4] = [150, 150, 160, 255];
 const KINEMATIC_COLOR: [u8; 4] = [200, 60, 60, 255];
 const DYNAMIC_COLOR: [u8; 4] = [60, 120, 210, 255];
+const PATIENT_COLOR: [u8; 4] = [235, 190, 170, 140];
 
 fn err(path: &Path, e: impl std::fmt::Display) -> RecordError {
     RecordError {
@@ -296,6 +297,7 @@ impl Recorder {
             let color = match b.kind {
                 BodyKind::Static => STATIC_COLOR,
                 BodyKind::Kinematic(_) => KINEMATIC_COLOR,
+                BodyKind::Patient { .. } => PATIENT_COLOR,
                 BodyKind::Dynamic { .. } => DYNAMIC_COLOR,
             };
             let shape = PlacedShape {

@@ -32,12 +32,12 @@ use crate::sim::urdf::RobotDescription;
 pub const DEFAULT_CONTROL_HZ: f64 = 250.0;
 
 /// Collects problems; each check pushes and carries on, so one run reports them all.
-struct Checker {
-    problems: Vec<Problem>,
+pub(super) struct Checker {
+    pub(super) problems: Vec<Problem>,
 }
 
 impl Checker {
-    fn positive(&mut self, p: KeyPath, v: f64) -> bool {
+    pub(super) fn positive(&mut self, p: KeyPath, v: f64) -> bool {
         if v > 0.0 && v.is_finite() {
             true
         } else {
@@ -48,7 +48,7 @@ impl Checker {
     }
 
     /// 0 < v ≤ max.
-    fn positive_max(&mut self, p: KeyPath, v: f64, max: f64, unit: &str) -> bool {
+    pub(super) fn positive_max(&mut self, p: KeyPath, v: f64, max: f64, unit: &str) -> bool {
         if v > 0.0 && v <= max {
             true
         } else {
@@ -61,12 +61,12 @@ impl Checker {
         }
     }
 
-    fn non_negative(&mut self, p: KeyPath, v: f64) -> bool {
+    pub(super) fn non_negative(&mut self, p: KeyPath, v: f64) -> bool {
         self.non_negative_max(p, v, f64::MAX, "")
     }
 
     /// 0 ≤ v ≤ max.
-    fn non_negative_max(&mut self, p: KeyPath, v: f64, max: f64, unit: &str) -> bool {
+    pub(super) fn non_negative_max(&mut self, p: KeyPath, v: f64, max: f64, unit: &str) -> bool {
         if v >= 0.0 && v <= max {
             true
         } else {
@@ -81,11 +81,11 @@ impl Checker {
     }
 
     /// A time of a plan or motion: 0 ≤ t ≤ MAX_TIME_S.
-    fn time(&mut self, p: KeyPath, v: f64) -> bool {
+    pub(super) fn time(&mut self, p: KeyPath, v: f64) -> bool {
         self.non_negative_max(p, v, bounds::MAX_TIME_S, "s")
     }
 
-    fn finite(&mut self, p: KeyPath, v: &[f64]) -> bool {
+    pub(super) fn finite(&mut self, p: KeyPath, v: &[f64]) -> bool {
         if v.iter().all(|x| x.is_finite()) {
             true
         } else {
@@ -96,7 +96,7 @@ impl Checker {
     }
 
     /// Every element finite with |x| ≤ max (positions, lengths, angles).
-    fn within(&mut self, p: KeyPath, v: &[f64], max: f64, unit: &str) -> bool {
+    pub(super) fn within(&mut self, p: KeyPath, v: &[f64], max: f64, unit: &str) -> bool {
         if bounds::all_within(v, max) {
             true
         } else {
@@ -117,7 +117,7 @@ impl Checker {
         }
     }
 
-    fn id(&mut self, p: KeyPath, id: &str, seen: &mut Vec<String>) {
+    pub(super) fn id(&mut self, p: KeyPath, id: &str, seen: &mut Vec<String>) {
         if id.is_empty()
             || !id
                 .chars()
@@ -139,7 +139,7 @@ impl Checker {
         }
     }
 
-    fn pose(&mut self, p: KeyPath, pose: &PoseSpec) -> Isometry3<f64> {
+    pub(super) fn pose(&mut self, p: KeyPath, pose: &PoseSpec) -> Isometry3<f64> {
         self.within(p.key("xyz_m"), &pose.xyz_m, bounds::MAX_LENGTH_M, "m");
         self.within(
             p.key("rpy_deg"),
@@ -472,6 +472,20 @@ pub(super) fn compile(
         }
     }
 
+    let patient = super::compile_room::compile_patient(
+        &mut c,
+        file,
+        base,
+        s.seed,
+        s.duration_s,
+        &mut bodies,
+        &mut ids,
+        &mut hash_input,
+    );
+    if file.patient_rejected || (file.patient.is_some() && patient.is_none()) {
+        rejected.push("patient".into());
+    }
+
     // Controller.
     let default_ctrl = ControllerSection {
         mode: ControlModeSpec::JointTrajectory,
@@ -666,6 +680,7 @@ pub(super) fn compile(
                 if hz_ok { s.physics_hz } else { 1.0 },
             ),
             latency_ticks: 0,
+            dropout: None,
             kind: SensorKind::Encoders(Encoders {
                 robot: RobotId::from_index(i),
             }),
@@ -673,6 +688,37 @@ pub(super) fn compile(
         .collect();
 
     let robots: Vec<RobotModel> = robots.into_iter().map(|(_, r)| r).collect();
+    let tools = super::compile_room::compile_tools(
+        &mut c,
+        file,
+        &robots,
+        &bodies,
+        &mut ids,
+        &mut rejected,
+    );
+    let mut sensors = sensors;
+    sensors.extend(super::compile_room::compile_trackers(
+        &mut c,
+        file,
+        s.physics_hz,
+        patient.as_ref(),
+        &tools,
+        &mut ids,
+        &mut rejected,
+    ));
+    sensors.extend(super::compile_room::compile_imagers(
+        &mut c,
+        file,
+        s.physics_hz,
+        s.duration_s,
+        patient.as_ref(),
+        &mut ids,
+        &mut rejected,
+    ));
+    let mut sources = vec![crate::sources::SourceKind::Scripted];
+    if patient.is_some() {
+        sources.push(crate::sources::SourceKind::Patient);
+    }
     let mut model = Model {
         name: s.name.clone(),
         file: scene_path.to_path_buf(),
@@ -691,6 +737,9 @@ pub(super) fn compile(
         tasks,
         control_rate_hz: rate_hz,
         sensors,
+        sources,
+        patient,
+        tools,
         expectations: Vec::new(),
         effective_toml: effective.to_string(),
     };
@@ -749,7 +798,7 @@ pub(super) fn compile(
     }
 }
 
-fn compile_shape(c: &mut Checker, p: &KeyPath, s: &ShapeSpec) -> Option<Shape> {
+pub(super) fn compile_shape(c: &mut Checker, p: &KeyPath, s: &ShapeSpec) -> Option<Shape> {
     let unused = |c: &mut Checker, key: &str, present: bool, kind: &str| {
         if present {
             c.problems.push(Problem::missing(

@@ -4,6 +4,7 @@
 //! and the line/column where the text has it (shared/design.md §4 "Errors"); nothing runs.
 
 mod compile;
+mod compile_room;
 pub mod keypath;
 pub mod locate;
 pub mod overrides;

@@ -20,6 +20,12 @@ pub(super) struct Parsed {
     /// The `[controller]` table was there but did not deserialise.
     pub controller_rejected: bool,
     pub expect: Vec<(usize, ExpectSection)>,
+    pub patient: Option<PatientSection>,
+    /// The `[patient]` table was there but did not deserialise.
+    pub patient_rejected: bool,
+    pub tool: Vec<(usize, ToolSection)>,
+    pub tracker: Vec<(usize, TrackerSection)>,
+    pub imager: Vec<(usize, ImagerSection)>,
     /// Ids (as far as they could be read) of robots and bodies that did not deserialise:
     /// references to them are not reported again.
     pub rejected_ids: Vec<String>,
@@ -73,6 +79,29 @@ pub(super) fn parse(text: &str) -> (Option<Parsed>, Vec<Problem>) {
     let robot_values = list("robot", &mut problems);
     let body_values = list("body", &mut problems);
     let expect_values = list("expect", &mut problems);
+    let tool_values = list("tool", &mut problems);
+    let tracker_values = list("tracker", &mut problems);
+    let imager_values = list("imager", &mut problems);
+    let tool = entries(tool_values, &root.key("tool"), &mut problems, &mut rejected_ids);
+    let tracker = entries(
+        tracker_values,
+        &root.key("tracker"),
+        &mut problems,
+        &mut rejected_ids,
+    );
+    let imager = entries(
+        imager_values,
+        &root.key("imager"),
+        &mut problems,
+        &mut rejected_ids,
+    );
+    let (patient, patient_rejected) = match table.get("patient") {
+        None => (None, false),
+        Some(v) => match typed::<PatientSection>(v, &root.key("patient"), &mut problems) {
+            Some(p) => (Some(p), false),
+            None => (None, true),
+        },
+    };
     let robot = entries(
         robot_values,
         &root.key("robot"),
@@ -105,6 +134,11 @@ pub(super) fn parse(text: &str) -> (Option<Parsed>, Vec<Problem>) {
         controller,
         controller_rejected,
         expect,
+        patient,
+        patient_rejected,
+        tool,
+        tracker,
+        imager,
         rejected_ids,
     });
     hint_missing_fields(&mut problems);
@@ -457,6 +491,14 @@ fn known_keys(path: &KeyPath) -> &'static [&'static str] {
         ["controller", "aim"] => fields_of::<AimSection>(),
         ["controller", "aim", "targets"] => fields_of::<AimTarget>(),
         ["expect"] => fields_of::<ExpectSection>(),
+        ["patient"] => fields_of::<PatientSection>(),
+        ["patient", "pose"] | ["tool" | "tracker", "pose"] => fields_of::<PoseSpec>(),
+        ["patient", "breathing"] => fields_of::<BreathingSection>(),
+        ["patient", "shift"] => fields_of::<ShiftSection>(),
+        ["patient", "random_shifts"] => fields_of::<RandomShiftsSection>(),
+        ["tool"] => fields_of::<ToolSection>(),
+        ["tracker"] => fields_of::<TrackerSection>(),
+        ["imager"] => fields_of::<ImagerSection>(),
         _ => &[],
     }
 }

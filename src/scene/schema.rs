@@ -111,6 +111,18 @@ pub struct SceneFile {
     /// `[controller]`: the control mode and its plan.
     #[serde(default)]
     pub controller: Option<ControllerSection>,
+    /// `[patient]`: the phantom patient, its breathing and shifts.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub patient: Option<PatientSection>,
+    /// `[[tool]]`: tracked marker sets on robots or bodies.
+    #[serde(default)]
+    pub tool: Vec<ToolSection>,
+    /// `[[tracker]]`: optical tracking cameras.
+    #[serde(default)]
+    pub tracker: Vec<TrackerSection>,
+    /// `[[imager]]`: stereo x-ray imagers.
+    #[serde(default)]
+    pub imager: Vec<ImagerSection>,
     /// `[[expect]]`: pass/fail conditions on metrics.
     #[serde(default)]
     pub expect: Vec<ExpectSection>,
@@ -460,3 +472,258 @@ pub struct ExpectSection {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max: Option<f64>,
 }
+
+/// `[patient]`: the phantom patient (spec motion.md §2.2 "3-D phantom").
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+pub struct PatientSection {
+    /// Anatomy file (`assets/phantoms/…`, or `shipped:chest`).
+    pub anatomy: String,
+    /// `world_from_patient`: the patient frame (x = LR, y = SI, z = AP) in the room.
+    #[serde(default)]
+    pub pose: PoseSpec,
+    /// Heart rate (Hz); 0 turns the heartbeat off. Default 1.2 (72 per minute).
+    #[serde(default = "default_heart_hz")]
+    pub heart_rate_hz: f64,
+    /// The breathing signal.
+    pub breathing: BreathingSection,
+    /// `[[patient.shift]]`: scripted rigid shifts of the whole patient.
+    #[serde(default)]
+    pub shift: Vec<ShiftSection>,
+    /// Seeded "patient moves" events.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub random_shifts: Option<RandomShiftsSection>,
+}
+
+fn default_heart_hz() -> f64 {
+    1.2
+}
+
+/// `[patient.breathing]`: a preset of generator G, or a recorded trace.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+pub struct BreathingSection {
+    /// `R0` (sine), `R1` (realistic) or `H1` (hysteresis pair); default R1 without a trace.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub preset: Option<crate::motion::Preset>,
+    /// A CSV trace (time, 1–3 axes in mm) instead of the generator; when given it replaces
+    /// the preset.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trace: Option<String>,
+    /// After the trace's end: `loop` (default) or `hold`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trace_end: Option<crate::motion::TraceEnd>,
+    /// The trace excursion (mm) that counts as one nominal breath; default the range of
+    /// the trace's first axis.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trace_nominal_mm: Option<f64>,
+}
+
+/// `[[patient.shift]]`: the whole patient moves by `xyz_mm` (patient frame: LR, SI, AP)
+/// from `t_s` over `duration_s`.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+pub struct ShiftSection {
+    /// Start (s).
+    pub t_s: f64,
+    /// Offset (mm) in the patient frame (x = LR, y = SI, z = AP).
+    #[serde(deserialize_with = "vec3")]
+    pub xyz_mm: [f64; 3],
+    /// Ramp time (s). Default 0.2.
+    #[serde(default = "default_shift_duration")]
+    pub duration_s: f64,
+}
+
+fn default_shift_duration() -> f64 {
+    0.2
+}
+
+/// `[patient.random_shifts]`: shifts drawn from the seed (Poisson times, uniform offsets).
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+pub struct RandomShiftsSection {
+    /// Mean shifts per minute.
+    pub per_minute: f64,
+    /// Largest offset per axis (mm).
+    pub max_mm: f64,
+}
+
+/// `[[tool]]`: a marker set in its own frame, carried by a robot's flange or a body.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+pub struct ToolSection {
+    /// Tool id.
+    pub id: String,
+    /// The robot whose flange carries it (or `body`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub robot: Option<String>,
+    /// The body that carries it (or `robot`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub body: Option<String>,
+    /// The tool frame in the carrier's frame (flange or body).
+    #[serde(default)]
+    pub pose: PoseSpec,
+    /// Marker centres in the tool frame (mm); at least 3.
+    pub markers_mm: Vec<Xyz>,
+    /// The tip in the tool frame (mm). Default the origin.
+    #[serde(default, deserialize_with = "vec3")]
+    pub tip_mm: [f64; 3],
+}
+
+/// Tracker kinds.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum TrackerKindSpec {
+    /// An infrared stereo camera (spec registration §10.2).
+    Optical,
+}
+
+/// `[[tracker]]`: an optical tracking camera (spec registration §10.2; defaults [A]).
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+pub struct TrackerSection {
+    /// Tracker id.
+    pub id: String,
+    /// Kind: `optical`.
+    pub kind: TrackerKindSpec,
+    /// `world_from_camera`: the base frame, z along the boresight, x along the baseline.
+    pub pose: PoseSpec,
+    /// Sample rate (Hz), 20–4000. Default 60.
+    #[serde(default = "default_tracker_hz")]
+    pub rate_hz: f64,
+    /// Latency (ms): the sample at t reports the room at t − latency. Default 5.
+    #[serde(default = "default_tracker_latency")]
+    pub latency_ms: f64,
+    /// Stereo baseline (m). Default 0.5.
+    #[serde(default = "default_baseline")]
+    pub baseline_m: f64,
+    /// Depth at which the toed-in axes meet (m). Default 1.5.
+    #[serde(default = "default_convergence")]
+    pub convergence_m: f64,
+    /// Working volume: nearest depth (m). Default 0.95.
+    #[serde(default = "default_near")]
+    pub near_m: f64,
+    /// Working volume: farthest depth (m). Default 2.4.
+    #[serde(default = "default_far")]
+    pub far_m: f64,
+    /// Working volume: half-angle about the boresight (deg). Default 25.
+    #[serde(default = "default_half_angle")]
+    pub half_angle_deg: f64,
+    /// Lateral noise σ (mm) in the camera frame. Default 0.04.
+    #[serde(default = "default_noise_lateral")]
+    pub noise_lateral_mm: f64,
+    /// Depth noise σ (mm) in the camera frame. Default 0.08 (3-D RMS ≈ 0.1 mm).
+    #[serde(default = "default_noise_depth")]
+    pub noise_depth_mm: f64,
+    /// Flat markers are seen up to this angle between their normal and the camera (deg).
+    /// Default 70.
+    #[serde(default = "default_facing")]
+    pub facing_max_deg: f64,
+    /// Probability that a dropout burst starts at a sample. Default 0.
+    #[serde(default)]
+    pub dropout_probability: f64,
+    /// Mean dropout burst length (samples). Default 5.
+    #[serde(default = "default_burst")]
+    pub dropout_mean_samples: f64,
+    /// Patient skin markers it watches (ids of the anatomy); default all of them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub markers: Option<Vec<String>>,
+    /// Tools it tracks; default all of them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tools: Option<Vec<String>>,
+}
+
+fn default_tracker_hz() -> f64 {
+    60.0
+}
+fn default_tracker_latency() -> f64 {
+    5.0
+}
+fn default_baseline() -> f64 {
+    0.5
+}
+fn default_convergence() -> f64 {
+    1.5
+}
+fn default_near() -> f64 {
+    0.95
+}
+fn default_far() -> f64 {
+    2.4
+}
+fn default_half_angle() -> f64 {
+    25.0
+}
+fn default_noise_lateral() -> f64 {
+    0.04
+}
+fn default_noise_depth() -> f64 {
+    0.08
+}
+fn default_facing() -> f64 {
+    70.0
+}
+fn default_burst() -> f64 {
+    5.0
+}
+
+/// Imager kinds.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum ImagerKindSpec {
+    /// Two fixed x-ray source/detector pairs (robotic radiosurgery rooms).
+    StereoXray,
+}
+
+/// `[[imager]]`: a stereo x-ray imager localising the patient's fiducials.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+pub struct ImagerSection {
+    /// Imager id.
+    pub id: String,
+    /// Kind: `stereo_xray`.
+    pub kind: ImagerKindSpec,
+    /// The point both beams cross (m); the default pairs are placed about it.
+    #[serde(deserialize_with = "vec3")]
+    pub isocenter_m: [f64; 3],
+    /// Period between acquisitions (s). Default 5.
+    #[serde(default = "default_xray_period")]
+    pub period_s: f64,
+    /// Processing delay from exposure to fiducial positions (ms). Default 200.
+    #[serde(default = "default_xray_latency")]
+    pub latency_ms: f64,
+    /// Source–isocentre distance (m). Default 2.2.
+    #[serde(default = "default_source_distance")]
+    pub source_distance_m: f64,
+    /// Isocentre–detector distance (m). Default 0.65.
+    #[serde(default = "default_detector_distance")]
+    pub detector_distance_m: f64,
+    /// Angle of each beam from the vertical, in the room's x–z plane (deg). Default 45.
+    #[serde(default = "default_beam_angle")]
+    pub beam_angle_deg: f64,
+    /// Square detector side (m). Default 0.4.
+    #[serde(default = "default_detector_size")]
+    pub detector_size_m: f64,
+    /// Localisation noise σ on each detector (mm). Default 0.15.
+    #[serde(default = "default_xray_noise")]
+    pub noise_mm: f64,
+}
+
+fn default_xray_period() -> f64 {
+    5.0
+}
+fn default_xray_latency() -> f64 {
+    200.0
+}
+fn default_source_distance() -> f64 {
+    2.2
+}
+fn default_detector_distance() -> f64 {
+    0.65
+}
+fn default_beam_angle() -> f64 {
+    45.0
+}
+fn default_detector_size() -> f64 {
+    0.4
+}
+fn default_xray_noise() -> f64 {
+    0.15
+}
+
+/// Three numbers `[x, y, z]` in a list of points.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
+pub struct Xyz(#[serde(deserialize_with = "vec3")] pub [f64; 3]);

@@ -25,7 +25,7 @@ impl Sensor for Encoders {
         let q = view.joints(self.robot);
         let mut buf = match spare {
             Some(Reading::Joints(v)) => v,
-            None => Vec::with_capacity(q.len()),
+            _ => Vec::with_capacity(q.len()),
         };
         buf.clear();
         buf.extend_from_slice(q);

@@ -3,14 +3,20 @@
 //! here: the schedule, the latency queue (the sample of tick n reaches the inbox at
 //! n + latency, through [`LatencyQueue`], the type the servo uses too), and the seeded
 //! noise and dropout streams, drawn once per sample attempt so that changing one never
-//! shifts the other. Kinds: joint encoders of a device ([`encoders`]).
+//! shifts the other. Kinds: joint encoders of a device ([`encoders`]), the optical tracking
+//! camera ([`optical`]) and the stereo x-ray imager ([`xray`]).
 
 pub mod encoders;
+pub mod optical;
+pub mod xray;
 
 use rand_chacha::ChaCha8Rng;
 
 use crate::clock::{LatencyQueue, Schedule, ScheduleCursor, Stamped, Tick};
 use crate::engine::WorldView;
+use crate::events::RunEvent;
+use crate::ids::SensorId;
+use rand::RngExt;
 
 /// One attempt to measure: a reading, or why there is none.
 #[derive(Clone, Debug, PartialEq)]
@@ -28,6 +34,10 @@ pub enum Sample<R> {
 pub enum Reading {
     /// Joint positions of a device (rad / m).
     Joints(Vec<f64>),
+    /// Markers and tools seen by an optical tracker (camera frame).
+    Optical(optical::OpticalFrame),
+    /// Fiducials localised by an x-ray acquisition (world frame).
+    Xray(xray::XrayShot),
 }
 
 /// The random streams of one sensor (style.md §6 "Determinism": one per purpose).
@@ -57,14 +67,30 @@ pub trait Sensor {
 pub enum SensorKind {
     /// The joint encoders of a device.
     Encoders(encoders::Encoders),
+    /// An optical tracking camera.
+    Optical(Box<optical::OpticalTracker>),
+    /// A stereo x-ray imager.
+    Xray(Box<xray::StereoXray>),
 }
 
 impl SensorKind {
     fn as_sensor(&self) -> &dyn Sensor {
         match self {
             SensorKind::Encoders(e) => e,
+            SensorKind::Optical(o) => o.as_ref(),
+            SensorKind::Xray(x) => x.as_ref(),
         }
     }
+}
+
+/// Dropout bursts: a burst starts at a sample with `probability`, and lasts a geometric
+/// number of samples of mean `mean_samples`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Dropout {
+    /// Per-sample probability that a burst starts.
+    pub probability: f64,
+    /// Mean burst length (samples, ≥ 1).
+    pub mean_samples: f64,
 }
 
 /// A sensor's static description (checked when the scene is compiled: rate > 0 and
@@ -77,6 +103,8 @@ pub struct SensorModel {
     pub schedule: Schedule,
     /// Ticks from measurement to delivery.
     pub latency_ticks: Tick,
+    /// Dropout bursts, if any.
+    pub dropout: Option<Dropout>,
     /// What it is.
     pub kind: SensorKind,
 }
@@ -89,6 +117,13 @@ pub struct SensorState {
     pub queue: LatencyQueue<Sample<Reading>>,
     /// The streams.
     pub rngs: SensorRngs,
+    /// Samples left in the current dropout burst.
+    pub burst_left: u64,
+    /// What the last sample saw, one flag per item (markers then tools), for the
+    /// seen/lost events.
+    pub seen: Vec<bool>,
+    /// Samples taken.
+    pub samples: u64,
 }
 
 impl SensorState {
@@ -101,29 +136,138 @@ impl SensorState {
                 noise: crate::rng::rng_for(seed, &format!("sensors/{}/noise", model.id)),
                 dropout: crate::rng::rng_for(seed, &format!("sensors/{}/dropout", model.id)),
             },
+            burst_left: 0,
+            seen: Vec::new(),
+            samples: 0,
         }
     }
 }
 
-/// Step (2) of a tick: samples the sensor if it is due at `n` and queues the sample.
-pub fn sample_if_due(model: &SensorModel, st: &mut SensorState, view: &WorldView<'_>, n: Tick) {
+/// Step (2) of a tick: samples the sensor if it is due at `n`, queues the sample, and
+/// appends the events of the attempt (an x-ray taken, a dropout burst starting, markers and
+/// tools lost or found) to `events`.
+pub fn sample_if_due(
+    id: SensorId,
+    model: &SensorModel,
+    st: &mut SensorState,
+    view: &WorldView<'_>,
+    n: Tick,
+    events: &mut Vec<RunEvent>,
+) {
     if !st.cursor.due(&model.schedule, n) {
         return;
     }
+    st.samples += 1;
+    // One uniform draw per attempt decides a burst start; the length is drawn only then.
+    let dropped = match model.dropout {
+        Some(d) => {
+            let u: f64 = st.rngs.dropout.random();
+            if st.burst_left > 0 {
+                st.burst_left -= 1;
+                true
+            } else if u < d.probability {
+                let g: f64 = st.rngs.dropout.random();
+                let p = 1.0 / d.mean_samples.max(1.0);
+                let len = if p >= 1.0 {
+                    1
+                } else {
+                    ((1.0 - g).ln() / (1.0 - p).ln()).floor() as u64 + 1
+                };
+                st.burst_left = len - 1;
+                events.push(RunEvent::SampleDropped {
+                    sensor: id,
+                    samples: len,
+                });
+                true
+            } else {
+                false
+            }
+        }
+        None => false,
+    };
     let spare = match st.queue.spare() {
         Some(Sample::Ok(r)) => Some(r),
         _ => None,
     };
-    let s = model.kind.as_sensor().sample(view, n, &mut st.rngs, spare);
+    let s = if dropped {
+        Sample::Dropped
+    } else {
+        model.kind.as_sensor().sample(view, n, &mut st.rngs, spare)
+    };
+    if let Sample::Ok(r) = &s {
+        seen_events(id, r, &mut st.seen, events);
+    }
     st.queue.push(n, model.latency_ticks, s);
+}
+
+/// Compares what a reading saw with the last reading and reports the changes.
+fn seen_events(id: SensorId, r: &Reading, last: &mut Vec<bool>, events: &mut Vec<RunEvent>) {
+    let (markers, tools) = match r {
+        Reading::Optical(f) => (
+            f.markers.iter().map(Option::is_some).collect::<Vec<_>>(),
+            f.tools.iter().map(Option::is_some).collect::<Vec<_>>(),
+        ),
+        Reading::Xray(x) => {
+            events.push(RunEvent::XrayTaken {
+                sensor: id,
+                fiducials_seen: x.fiducials.iter().filter(|f| f.is_some()).count(),
+            });
+            return;
+        }
+        Reading::Joints(_) => return,
+    };
+    let now: Vec<bool> = markers.iter().chain(&tools).copied().collect();
+    // Before the first sample everything counts as seen, so what starts hidden is reported.
+    if last.len() != now.len() {
+        *last = vec![true; now.len()];
+    }
+    for (k, (&was, &is)) in last.iter().zip(&now).enumerate() {
+        if was == is {
+            continue;
+        }
+        events.push(if k < markers.len() {
+            if is {
+                RunEvent::MarkerVisible {
+                    sensor: id,
+                    marker: k,
+                }
+            } else {
+                RunEvent::MarkerOccluded {
+                    sensor: id,
+                    marker: k,
+                }
+            }
+        } else {
+            let tool = k - markers.len();
+            if is {
+                RunEvent::ToolFound { sensor: id, tool }
+            } else {
+                RunEvent::ToolLost { sensor: id, tool }
+            }
+        });
+    }
+    *last = now;
 }
 
 /// Step (3) of a tick: moves every sample available at `n` into `latest` (the inbox slot),
 /// handing the replaced reading back to the queue for reuse. Occluded and dropped samples
 /// replace nothing: the inbox keeps the last reading, whose stamp shows its age.
-pub fn deliver(st: &mut SensorState, n: Tick, latest: &mut Option<Stamped<Reading>>) {
+pub fn deliver(
+    st: &mut SensorState,
+    n: Tick,
+    latest: &mut Option<Stamped<Reading>>,
+    tool_seen_at: &mut Vec<Option<Tick>>,
+) {
     while let Some(s) = st.queue.pop_due(n) {
         if let Sample::Ok(r) = s.value {
+            if let Reading::Optical(f) = &r {
+                tool_seen_at.resize(f.tools.len(), None);
+                for (seen, t) in tool_seen_at.iter_mut().zip(&f.tools) {
+                    if t.is_some() {
+                        *seen = Some(s.measured_at);
+                    }
+                }
+            }
             let fresh = Stamped {
                 measured_at: s.measured_at,
                 available_at: s.available_at,

@@ -11,10 +11,13 @@
 pub mod beam;
 pub mod bodies;
 pub mod contacts;
+pub mod imager;
 pub mod joint_tracking;
+pub mod patient;
 pub mod robot;
 pub mod run_probe;
 pub mod tool_path;
+pub mod tracker;
 
 use std::collections::BTreeMap;
 
@@ -22,7 +25,8 @@ use serde::Serialize;
 
 use crate::clock::Tick;
 use crate::engine::WorldView;
-use crate::ids::{RobotId, TaskId};
+use crate::ids::{RobotId, SensorId, TaskId};
+use crate::sensors::SensorKind;
 use crate::model::{Model, TaskKind};
 
 /// Metric values by name (NaN where a metric could not be measured).
@@ -63,6 +67,12 @@ pub enum ProbeKind {
     ToolPath(tool_path::ToolPathProbe),
     /// A C-arm task's beam axis against its targets.
     Beam(beam::BeamProbe),
+    /// The patient's motion against its model.
+    Patient(Box<patient::PatientProbe>),
+    /// An optical tracker's accuracy, visibility and staleness.
+    Tracker(Box<tracker::TrackerProbe>),
+    /// An x-ray imager's exposures and localisation error.
+    Imager(Box<imager::ImagerProbe>),
 }
 
 impl ProbeKind {
@@ -75,6 +85,9 @@ impl ProbeKind {
             ProbeKind::JointTracking(p) => p,
             ProbeKind::ToolPath(p) => p,
             ProbeKind::Beam(p) => p,
+            ProbeKind::Patient(p) => p.as_ref(),
+            ProbeKind::Tracker(p) => p.as_ref(),
+            ProbeKind::Imager(p) => p.as_ref(),
         }
     }
 
@@ -87,6 +100,9 @@ impl ProbeKind {
             ProbeKind::JointTracking(p) => p,
             ProbeKind::ToolPath(p) => p,
             ProbeKind::Beam(p) => p,
+            ProbeKind::Patient(p) => p.as_mut(),
+            ProbeKind::Tracker(p) => p.as_mut(),
+            ProbeKind::Imager(p) => p.as_mut(),
         }
     }
 }
@@ -152,6 +168,21 @@ impl Probes {
                 }
                 TaskKind::Aim(p) => ProbeKind::Beam(beam::BeamProbe::new(model, id, p)),
             });
+        }
+        if let Some(p) = &model.patient {
+            list.push(ProbeKind::Patient(Box::new(patient::PatientProbe::new(p))));
+        }
+        for (k, s) in model.sensors.iter().enumerate() {
+            let id = SensorId::from_index(k);
+            match s.kind {
+                SensorKind::Optical(_) => {
+                    list.push(ProbeKind::Tracker(Box::new(tracker::TrackerProbe::new(model, id))))
+                }
+                SensorKind::Xray(_) => {
+                    list.push(ProbeKind::Imager(Box::new(imager::ImagerProbe::new(id))))
+                }
+                SensorKind::Encoders(_) => {}
+            }
         }
         list.push(ProbeKind::Contacts(contacts::ContactsProbe::new(model)));
         list.push(ProbeKind::Bodies(bodies::BodiesProbe));

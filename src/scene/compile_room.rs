@@ -1,0 +1,707 @@
+//! Compiling the sensed room: `[patient]` (anatomy file, breathing, shifts), `[[tool]]`,
+//! `[[tracker]]` and `[[imager]]`, with the validators of [`super::compile`].
+
+use nalgebra::{Isometry3, Point3, Vector3};
+use rand::RngExt;
+use serde::Deserialize;
+
+use crate::assets::{Base, MAX_DATA_BYTES, PHANTOMS, TRACES};
+use crate::bounds::{self, fmt_num};
+use crate::clock::{Schedule, ticks_at};
+use crate::ids::{BodyId, RobotId, ToolId};
+use crate::math::pose_from_xyz_rpy;
+use crate::model::{BodyKind, BodyModel, Carrier, RobotModel, ToolModel};
+use crate::motion::{AxisTriple, Breathing, Preset, StructureMotion, Trace, TraceEnd};
+use crate::registration::tracking::{CameraNoise, StereoRig, WorkingVolume};
+use crate::rng::rng_for;
+use crate::scene::Problem;
+use crate::scene::keypath::KeyPath;
+use crate::scene::parse::Parsed;
+use crate::scene::schema::{ShapeSpec, ToolSection};
+use crate::sensors::optical::OpticalTracker;
+use crate::sensors::xray::StereoXray;
+use crate::sensors::{Dropout, SensorKind, SensorModel};
+use crate::sources::patient::{Driver, PatientModel, Role, Shift, Structure};
+
+use super::compile::{Checker, compile_shape};
+
+/// An anatomy file (`assets/phantoms/*.toml`).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct AnatomyFile {
+    name: String,
+    #[serde(default)]
+    structure: Vec<StructureSpec>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StructureSpec {
+    id: String,
+    role: Role,
+    #[serde(default)]
+    shape: Option<ShapeSpec>,
+    position_m: [f64; 3],
+    #[serde(default)]
+    rpy_deg: [f64; 3],
+    #[serde(default)]
+    motion: Option<MotionSpec>,
+    #[serde(default)]
+    moves_with: Option<String>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct MotionSpec {
+    amplitude_mm: [f64; 3],
+    #[serde(default)]
+    lag_s: [f64; 3],
+    #[serde(default = "one")]
+    spine_factor: f64,
+    #[serde(default)]
+    cardiac_mm: [f64; 3],
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+/// Largest structure excursion accepted (mm).
+const MAX_EXCURSION_MM: f64 = 200.0;
+/// Largest lag (s).
+const MAX_LAG_S: f64 = 10.0;
+
+/// Reads and checks the anatomy file; its problems are reported at `patient.anatomy`, with
+/// the file and the key inside it.
+fn anatomy(
+    c: &mut Checker,
+    at: &KeyPath,
+    written: &str,
+    base: &Base,
+    hash: &mut Vec<u8>,
+) -> Option<(String, Vec<Structure>)> {
+    let fail = |c: &mut Checker, msg: String| {
+        c.problems
+            .push(Problem::at(at.clone(), format!("\"{written}\""), msg));
+    };
+    let source = match base.resolve(written, PHANTOMS, "phantom") {
+        Ok(s) => s,
+        Err(e) => {
+            fail(c, e);
+            return None;
+        }
+    };
+    let shown = source.display_path().display().to_string();
+    let text = match source.read(MAX_DATA_BYTES) {
+        Ok(t) => t,
+        Err(e) => {
+            fail(c, format!("{shown}: {e}"));
+            return None;
+        }
+    };
+    hash.extend_from_slice(text.as_bytes());
+    let file: AnatomyFile = match toml::from_str(&text) {
+        Ok(f) => f,
+        Err(e) => {
+            let line = e
+                .span()
+                .map(|s| text[..s.start.min(text.len())].lines().count().max(1));
+            fail(
+                c,
+                format!(
+                    "{shown}{}: {}",
+                    line.map(|l| format!(":{l}")).unwrap_or_default(),
+                    e.message().trim()
+                ),
+            );
+            return None;
+        }
+    };
+    if file.structure.is_empty() {
+        fail(c, format!("{shown}: the anatomy has no [[structure]]"));
+        return None;
+    }
+    let mut out: Vec<Structure> = Vec::new();
+    let mut ok = true;
+    for (k, s) in file.structure.iter().enumerate() {
+        let mut bad = |what: &str, value: String, why: &str| {
+            ok = false;
+            fail(
+                c,
+                format!("{shown}: structure[{k}] (`{}`).{what} = {value} {why}", s.id),
+            );
+        };
+        if s.id.is_empty() || !s.id.chars().all(|ch| ch.is_ascii_alphanumeric() || ch == '_') {
+            bad("id", format!("\"{}\"", s.id), "must use letters, digits and `_`");
+        }
+        if out.iter().any(|o| o.id == s.id) {
+            bad("id", format!("\"{}\"", s.id), "is used twice");
+        }
+        if !bounds::all_within(&s.position_m, bounds::MAX_LENGTH_M) {
+            bad("position_m", crate::bounds::fmt_nums(&s.position_m), "must be finite and within ±1000 m");
+        }
+        if !bounds::all_within(&s.rpy_deg, bounds::MAX_ANGLE_DEG) {
+            bad("rpy_deg", crate::bounds::fmt_nums(&s.rpy_deg), "must be finite angles");
+        }
+        let mut motion = StructureMotion::fixed();
+        match (&s.motion, &s.moves_with) {
+            (Some(_), Some(_)) => bad("moves_with", "…".into(), "and motion exclude each other"),
+            (Some(m), None) => {
+                if !bounds::all_within(&m.amplitude_mm, MAX_EXCURSION_MM)
+                    || !bounds::all_within(&m.cardiac_mm, MAX_EXCURSION_MM)
+                {
+                    bad("motion", format!("{:?}", m.amplitude_mm), "amplitudes must be finite, within ±200 mm");
+                }
+                if !m.lag_s.iter().all(|l| (0.0..=MAX_LAG_S).contains(l)) {
+                    bad("motion.lag_s", crate::bounds::fmt_nums(&m.lag_s), "lags must be 0 to 10 s");
+                }
+                if !(0.0..=1.0).contains(&m.spine_factor) {
+                    bad("motion.spine_factor", fmt_num(m.spine_factor), "must be in [0, 1]");
+                }
+                motion = StructureMotion {
+                    amplitude: AxisTriple::new(m.amplitude_mm),
+                    lag_s: AxisTriple::new(m.lag_s),
+                    spine_factor: m.spine_factor,
+                    cardiac: AxisTriple::new(m.cardiac_mm),
+                };
+            }
+            (None, Some(other)) => match out.iter().find(|o| &o.id == other) {
+                Some(o) => motion = o.motion.clone(),
+                None => bad(
+                    "moves_with",
+                    format!("\"{other}\""),
+                    "names no structure listed before it",
+                ),
+            },
+            (None, None) => {}
+        }
+        let shape = match (&s.shape, s.role.is_point()) {
+            (Some(spec), false) => {
+                let mut inner = Checker {
+                    problems: Vec::new(),
+                };
+                let shape = compile_shape(&mut inner, &KeyPath::root().key("shape"), spec);
+                for p in inner.problems {
+                    bad(
+                        &p.key_path.to_string(),
+                        p.value.unwrap_or_default(),
+                        &p.message,
+                    );
+                }
+                shape
+            }
+            (None, false) => {
+                bad("shape", "(none)".into(), "is needed: only fiducials and skin markers are points");
+                None
+            }
+            (Some(_), true) => {
+                bad("shape", "…".into(), "is not used: fiducials and skin markers are points");
+                None
+            }
+            (None, true) => None,
+        };
+        out.push(Structure {
+            id: s.id.clone(),
+            role: s.role,
+            shape,
+            patient_from_rest: pose_from_xyz_rpy(s.position_m, s.rpy_deg.map(f64::to_radians)),
+            motion,
+            body: None,
+        });
+    }
+    ok.then_some((file.name, out))
+}
+
+/// `[patient]` → the patient model; its structures with shapes are appended to `bodies`
+/// (kinematic, posed by the patient source).
+#[allow(clippy::too_many_arguments)]
+pub(super) fn compile_patient(
+    c: &mut Checker,
+    file: &Parsed,
+    base: &Base,
+    seed: u64,
+    duration_s: f64,
+    bodies: &mut Vec<BodyModel>,
+    ids: &mut Vec<String>,
+    hash: &mut Vec<u8>,
+) -> Option<PatientModel> {
+    let p = file.patient.as_ref()?;
+    let pp = KeyPath::root().key("patient");
+    let world_from_patient = c.pose(pp.key("pose"), &p.pose);
+    c.non_negative_max(pp.key("heart_rate_hz"), p.heart_rate_hz, 5.0, "Hz");
+    let bp = pp.key("breathing");
+    let b = &p.breathing;
+    // A trace, when given, replaces the preset (so `--set patient.breathing.trace=…` works
+    // on a scene written with a preset).
+    let driver = match (&b.trace, b.preset) {
+        (Some(written), _) => {
+            let at = bp.key("trace");
+            let source = base.resolve(written, TRACES, "trace");
+            let read = source.and_then(|s| {
+                let shown = s.display_path().display().to_string();
+                s.read(MAX_DATA_BYTES)
+                    .map(|t| (shown.clone(), t))
+                    .map_err(|e| format!("{shown}: {e}"))
+            });
+            match read {
+                Err(e) => {
+                    c.problems
+                        .push(Problem::at(at, format!("\"{written}\""), e));
+                    None
+                }
+                Ok((shown, text)) => {
+                    hash.extend_from_slice(text.as_bytes());
+                    match Trace::parse(&text, b.trace_end.unwrap_or(TraceEnd::Loop)) {
+                        Err(e) => {
+                            c.problems.push(Problem::at(
+                                at,
+                                format!("\"{written}\""),
+                                format!("{shown}:{}: {}", e.line, e.kind),
+                            ));
+                            None
+                        }
+                        Ok(trace) => {
+                            let (lo, hi) = trace.range(0);
+                            let nominal = b.trace_nominal_mm.unwrap_or(hi - lo);
+                            if !(nominal > 0.0 && nominal.is_finite()) {
+                                c.problems.push(Problem::num(
+                                    bp.key("trace_nominal_mm"),
+                                    nominal,
+                                    "must be a positive excursion (mm); a flat trace needs trace_nominal_mm",
+                                ));
+                                None
+                            } else {
+                                Some(Driver::Trace {
+                                    trace,
+                                    nominal_mm: nominal,
+                                })
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        (None, preset) => {
+            if b.trace_end.is_some() || b.trace_nominal_mm.is_some() {
+                c.problems.push(Problem::missing(
+                    bp.key("trace_end"),
+                    "trace_end and trace_nominal_mm apply only with a trace",
+                ));
+            }
+            let preset = preset.unwrap_or(Preset::R1);
+            let mut rng = rng_for(seed, "patient/breathing");
+            match Breathing::preset(preset, duration_s, &mut rng) {
+                Ok(g) => Some(Driver::Generator(g)),
+                Err(e) => {
+                    c.problems
+                        .push(Problem::at(bp.key("preset"), format!("{preset:?}"), e.to_string()));
+                    None
+                }
+            }
+        }
+    };
+    let mut shifts = Vec::new();
+    for (k, s) in p.shift.iter().enumerate() {
+        let sp = pp.key("shift").index(k);
+        let ok = c.time(sp.key("t_s"), s.t_s)
+            & c.non_negative_max(sp.key("duration_s"), s.duration_s, bounds::MAX_TIME_S, "s")
+            & c.within(sp.key("xyz_mm"), &s.xyz_mm, 1e3, "mm");
+        if ok {
+            shifts.push(Shift {
+                t_s: s.t_s,
+                duration_s: s.duration_s,
+                offset_m: Vector3::from(s.xyz_mm) * 1e-3,
+            });
+        }
+    }
+    if let Some(r) = &p.random_shifts {
+        let rp = pp.key("random_shifts");
+        let ok = c.non_negative_max(rp.key("per_minute"), r.per_minute, 60.0, "per minute")
+            & c.non_negative_max(rp.key("max_mm"), r.max_mm, 100.0, "mm");
+        if ok && r.per_minute > 0.0 {
+            // Poisson times (exponential gaps) and uniform offsets, from the seed.
+            let mut rng = rng_for(seed, "patient/random_shifts");
+            let mut t = 0.0;
+            loop {
+                let u: f64 = rng.random();
+                t += -(1.0 - u).ln() * 60.0 / r.per_minute;
+                if !(t < duration_s) {
+                    break;
+                }
+                let d: [f64; 3] = std::array::from_fn(|_| (2.0 * rng.random::<f64>() - 1.0) * r.max_mm);
+                shifts.push(Shift {
+                    t_s: t,
+                    duration_s: 0.2,
+                    offset_m: Vector3::from(d) * 1e-3,
+                });
+            }
+        }
+    }
+    shifts.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
+    let (name, mut structures) = anatomy(c, &pp.key("anatomy"), &p.anatomy, base, hash)?;
+    let driver = driver?;
+    let mut model = PatientModel {
+        anatomy: name,
+        world_from_patient,
+        structures: Vec::new(),
+        driver,
+        heart_hz: p.heart_rate_hz,
+        shifts,
+    };
+    for s in &mut structures {
+        if let Some(shape) = s.shape {
+            let id = format!("patient_{}", s.id);
+            if ids.contains(&id) {
+                c.problems.push(Problem::at(
+                    pp.key("anatomy"),
+                    format!("\"{}\"", p.anatomy),
+                    format!("structure `{}` would be body `{id}`, an id already in use", s.id),
+                ));
+            }
+            ids.push(id.clone());
+            s.body = Some(BodyId::from_index(bodies.len()));
+            bodies.push(BodyModel {
+                id,
+                shape,
+                world_from_body: Isometry3::identity(),
+                kind: BodyKind::Patient {
+                    structure: 0,
+                },
+                friction: 0.5,
+            });
+        }
+    }
+    model.structures = structures;
+    for (i, s) in model.structures.iter().enumerate() {
+        if let Some(b) = s.body {
+            let start = model.world_from_structure(i, 0.0);
+            let body = &mut bodies[b.index()];
+            body.world_from_body = start;
+            body.kind = BodyKind::Patient { structure: i };
+        }
+    }
+    Some(model)
+}
+
+/// `[[tool]]` entries.
+pub(super) fn compile_tools(
+    c: &mut Checker,
+    file: &Parsed,
+    robots: &[RobotModel],
+    bodies: &[BodyModel],
+    ids: &mut Vec<String>,
+    rejected: &mut Vec<String>,
+) -> Vec<ToolModel> {
+    let mut out = Vec::new();
+    for (i, t) in &file.tool {
+        let tp = KeyPath::root().key("tool").index(*i);
+        match tool(c, &tp, t, robots, bodies, ids) {
+            Some(m) => out.push(m),
+            None => rejected.push(t.id.clone()),
+        }
+    }
+    out
+}
+
+fn tool(
+    c: &mut Checker,
+    tp: &KeyPath,
+    t: &ToolSection,
+    robots: &[RobotModel],
+    bodies: &[BodyModel],
+    ids: &mut Vec<String>,
+) -> Option<ToolModel> {
+    c.id(tp.key("id"), &t.id, ids);
+    let carrier = match (&t.robot, &t.body) {
+        (Some(r), None) => match robots.iter().position(|x| &x.id == r) {
+            Some(k) => Some(Carrier::Flange(RobotId::from_index(k))),
+            None => {
+                c.problems
+                    .push(Problem::at(tp.key("robot"), format!("\"{r}\""), "no robot has this id"));
+                None
+            }
+        },
+        (None, Some(b)) => match bodies.iter().position(|x| &x.id == b) {
+            Some(k) => Some(Carrier::Body(BodyId::from_index(k))),
+            None => {
+                c.problems
+                    .push(Problem::at(tp.key("body"), format!("\"{b}\""), "no body has this id"));
+                None
+            }
+        },
+        _ => {
+            c.problems.push(Problem::missing(
+                tp.clone(),
+                "a tool is carried by a robot's flange (robot = \"…\") or a body (body = \"…\"): give one",
+            ));
+            None
+        }
+    };
+    let carrier_from_tool = c.pose(tp.key("pose"), &t.pose);
+    let mut markers = Vec::new();
+    for (k, m) in t.markers_mm.iter().enumerate() {
+        if c.within(tp.key("markers_mm").index(k), &m.0, 1e4, "mm") {
+            markers.push(Point3::from(Vector3::from(m.0) * 1e-3));
+        }
+    }
+    if t.markers_mm.len() < 3 {
+        c.problems.push(Problem::at(
+            tp.key("markers_mm"),
+            t.markers_mm.len(),
+            "a tool needs at least 3 markers (Kabsch needs 3 non-collinear points)",
+        ));
+        return None;
+    }
+    if markers.len() == t.markers_mm.len()
+        && crate::registration::kabsch(&markers, &markers).is_err()
+    {
+        c.problems.push(Problem::missing(
+            tp.key("markers_mm"),
+            "the markers are collinear or coincide: the tool's orientation could not be measured",
+        ));
+        return None;
+    }
+    c.within(tp.key("tip_mm"), &t.tip_mm, 1e4, "mm");
+    Some(ToolModel {
+        id: t.id.clone(),
+        carrier: carrier?,
+        carrier_from_tool,
+        markers_in_tool: markers,
+        tip_in_tool: Point3::from(Vector3::from(t.tip_mm) * 1e-3),
+    })
+}
+
+/// The patient structures of `role` named in `names` (all of them when None).
+fn pick_structures(
+    c: &mut Checker,
+    at: KeyPath,
+    patient: Option<&PatientModel>,
+    patient_written: bool,
+    role: Role,
+    names: Option<&Vec<String>>,
+) -> Vec<usize> {
+    let Some(p) = patient else {
+        if names.is_some_and(|n| !n.is_empty()) && !patient_written {
+            c.problems
+                .push(Problem::missing(at, "the scene has no [patient] whose markers it could watch"));
+        }
+        return Vec::new();
+    };
+    match names {
+        None => p.of_role(role).collect(),
+        Some(list) => list
+            .iter()
+            .enumerate()
+            .filter_map(|(k, n)| match p.find(n).filter(|&i| p.structures[i].role == role) {
+                Some(i) => Some(i),
+                None => {
+                    let known: Vec<&str> =
+                        p.of_role(role).map(|i| p.structures[i].id.as_str()).collect();
+                    c.problems.push(Problem::at(
+                        at.index(k),
+                        format!("\"{n}\""),
+                        format!("is not a marker of the anatomy (markers: {})", known.join(", ")),
+                    ));
+                    None
+                }
+            })
+            .collect(),
+    }
+}
+
+/// `[[tracker]]` entries → optical sensors.
+pub(super) fn compile_trackers(
+    c: &mut Checker,
+    file: &Parsed,
+    physics_hz: f64,
+    patient: Option<&PatientModel>,
+    tools: &[ToolModel],
+    ids: &mut Vec<String>,
+    rejected: &mut Vec<String>,
+) -> Vec<SensorModel> {
+    let mut out = Vec::new();
+    for (i, t) in &file.tracker {
+        let tp = KeyPath::root().key("tracker").index(*i);
+        c.id(tp.key("id"), &t.id, ids);
+        let world_from_camera = c.pose(tp.key("pose"), &t.pose);
+        let mut ok = c.positive_max(tp.key("rate_hz"), t.rate_hz, 4000.0, "Hz");
+        if ok && t.rate_hz > physics_hz {
+            c.problems.push(Problem::num(
+                tp.key("rate_hz"),
+                t.rate_hz,
+                format!("exceeds physics_hz = {}", fmt_num(physics_hz)),
+            ));
+            ok = false;
+        }
+        ok &= c.non_negative_max(tp.key("latency_ms"), t.latency_ms, 1e4, "ms");
+        ok &= c.positive_max(tp.key("baseline_m"), t.baseline_m, 10.0, "m");
+        ok &= c.positive_max(tp.key("convergence_m"), t.convergence_m, 100.0, "m");
+        ok &= c.positive_max(tp.key("near_m"), t.near_m, 100.0, "m");
+        ok &= c.positive_max(tp.key("far_m"), t.far_m, 100.0, "m");
+        if ok && t.far_m <= t.near_m {
+            c.problems.push(Problem::num(
+                tp.key("far_m"),
+                t.far_m,
+                format!("must be beyond near_m = {}", fmt_num(t.near_m)),
+            ));
+            ok = false;
+        }
+        ok &= c.positive_max(tp.key("half_angle_deg"), t.half_angle_deg, 89.0, "deg");
+        ok &= c.non_negative_max(tp.key("noise_lateral_mm"), t.noise_lateral_mm, 100.0, "mm");
+        ok &= c.non_negative_max(tp.key("noise_depth_mm"), t.noise_depth_mm, 100.0, "mm");
+        ok &= c.positive_max(tp.key("facing_max_deg"), t.facing_max_deg, 180.0, "deg");
+        ok &= c.non_negative_max(tp.key("dropout_probability"), t.dropout_probability, 1.0, "");
+        ok &= c.positive_max(tp.key("dropout_mean_samples"), t.dropout_mean_samples, 1e6, "samples");
+        if ok && t.dropout_mean_samples < 1.0 {
+            c.problems.push(Problem::num(
+                tp.key("dropout_mean_samples"),
+                t.dropout_mean_samples,
+                "must be at least 1 sample",
+            ));
+            ok = false;
+        }
+        let markers = pick_structures(
+            c,
+            tp.key("markers"),
+            patient,
+            file.patient.is_some(),
+            Role::SkinMarker,
+            t.markers.as_ref(),
+        );
+        let tool_ids: Vec<ToolId> = match &t.tools {
+            None => (0..tools.len()).map(ToolId::from_index).collect(),
+            Some(list) => list
+                .iter()
+                .enumerate()
+                .filter_map(|(k, n)| match tools.iter().position(|x| &x.id == n) {
+                    Some(j) => Some(ToolId::from_index(j)),
+                    None => {
+                        c.problems.push(Problem::at(
+                            tp.key("tools").index(k),
+                            format!("\"{n}\""),
+                            "no [[tool]] has this id",
+                        ));
+                        None
+                    }
+                })
+                .collect(),
+        };
+        if !ok {
+            rejected.push(t.id.clone());
+            continue;
+        }
+        let rig = StereoRig::new(t.baseline_m, t.convergence_m, 2000.0, [1024.0, 1024.0]);
+        out.push(SensorModel {
+            id: t.id.clone(),
+            schedule: Schedule::new(t.rate_hz, physics_hz),
+            latency_ticks: ticks_at(t.latency_ms * 1e-3, physics_hz),
+            dropout: (t.dropout_probability > 0.0).then_some(Dropout {
+                probability: t.dropout_probability,
+                mean_samples: t.dropout_mean_samples,
+            }),
+            kind: SensorKind::Optical(Box::new(OpticalTracker {
+                world_from_camera,
+                eyes: rig.cameras.map(|cam| cam.centre()),
+                volume: WorkingVolume {
+                    near: t.near_m,
+                    far: t.far_m,
+                    half_angle_rad: t.half_angle_deg.to_radians(),
+                },
+                noise: CameraNoise {
+                    sigma_lateral: t.noise_lateral_mm * 1e-3,
+                    sigma_depth: t.noise_depth_mm * 1e-3,
+                },
+                facing_max_rad: t.facing_max_deg.to_radians(),
+                markers,
+                tools: tool_ids,
+            })),
+        });
+    }
+    out
+}
+
+/// `[[imager]]` entries → x-ray sensors.
+pub(super) fn compile_imagers(
+    c: &mut Checker,
+    file: &Parsed,
+    physics_hz: f64,
+    duration_s: f64,
+    patient: Option<&PatientModel>,
+    ids: &mut Vec<String>,
+    rejected: &mut Vec<String>,
+) -> Vec<SensorModel> {
+    let mut out = Vec::new();
+    for (i, x) in &file.imager {
+        let xp = KeyPath::root().key("imager").index(*i);
+        c.id(xp.key("id"), &x.id, ids);
+        let mut ok = c.within(xp.key("isocenter_m"), &x.isocenter_m, bounds::MAX_LENGTH_M, "m");
+        ok &= c.positive_max(xp.key("period_s"), x.period_s, bounds::MAX_TIME_S, "s");
+        if ok && x.period_s > duration_s {
+            c.problems.push(Problem::num(
+                xp.key("period_s"),
+                x.period_s,
+                format!("is longer than the run (duration_s = {}): no image would be taken after the first", fmt_num(duration_s)),
+            ));
+            ok = false;
+        }
+        if ok && x.period_s * physics_hz < 1.0 {
+            c.problems.push(Problem::num(
+                xp.key("period_s"),
+                x.period_s,
+                format!("is shorter than one physics step (physics_hz = {})", fmt_num(physics_hz)),
+            ));
+            ok = false;
+        }
+        ok &= c.non_negative_max(xp.key("latency_ms"), x.latency_ms, 1e5, "ms");
+        ok &= c.positive_max(xp.key("source_distance_m"), x.source_distance_m, 100.0, "m");
+        ok &= c.positive_max(xp.key("detector_distance_m"), x.detector_distance_m, 100.0, "m");
+        ok &= c.non_negative_max(xp.key("beam_angle_deg"), x.beam_angle_deg, 80.0, "deg");
+        ok &= c.positive_max(xp.key("detector_size_m"), x.detector_size_m, 10.0, "m");
+        ok &= c.non_negative_max(xp.key("noise_mm"), x.noise_mm, 100.0, "mm");
+        if ok && x.beam_angle_deg < 5.0 {
+            c.problems.push(Problem::num(
+                xp.key("beam_angle_deg"),
+                x.beam_angle_deg,
+                "must be at least 5°: two nearly parallel beams cannot triangulate",
+            ));
+            ok = false;
+        }
+        let fiducials = match patient {
+            Some(p) => p.of_role(Role::Fiducial).collect(),
+            // The patient's own problems are reported; what follows from them is not.
+            None if file.patient.is_some() => {
+                rejected.push(x.id.clone());
+                continue;
+            }
+            None => {
+                c.problems.push(Problem::missing(
+                    xp.clone(),
+                    "an imager localises the patient's fiducials: the scene needs a [patient]",
+                ));
+                Vec::new()
+            }
+        };
+        if !ok {
+            rejected.push(x.id.clone());
+            continue;
+        }
+        out.push(SensorModel {
+            id: x.id.clone(),
+            schedule: Schedule::new(1.0 / x.period_s, physics_hz),
+            latency_ticks: ticks_at(x.latency_ms * 1e-3, physics_hz),
+            dropout: None,
+            kind: SensorKind::Xray(Box::new(StereoXray {
+                pairs: StereoXray::pairs_about(
+                    Point3::from(x.isocenter_m),
+                    x.beam_angle_deg.to_radians(),
+                    x.source_distance_m,
+                    x.detector_distance_m,
+                    x.detector_size_m,
+                ),
+                noise_m: x.noise_mm * 1e-3,
+                fiducials,
+            })),
+        });
+    }
+    out
+}

@@ -1,0 +1,205 @@
+//! The optical tracking camera (spec registration.md §10.2; book App. A "Infrared Tracking",
+//! §1.1.2 accuracy "within 0.1 mm"): a stereo pair with a frustum working volume. Each marker
+//! is seen when it is inside the volume, faces the camera (flat skin markers), and both
+//! cameras have a clear line of sight to it (ray casts through the rapier world, so robot
+//! links, instruments and the patient hide markers). Seen markers are reported in the
+//! camera's base frame with camera-frame noise; a tool is located by Kabsch from its seen
+//! markers and reported only with at least 3.
+
+use nalgebra::{Isometry3, Point3, Vector3};
+
+use crate::clock::Tick;
+use crate::engine::WorldView;
+use crate::ids::ToolId;
+use crate::model::Carrier;
+use crate::registration::kabsch;
+use crate::registration::tracking::{CameraNoise, WorkingVolume, faces};
+use crate::sim::Entity;
+
+use super::{Reading, Sample, Sensor, SensorRngs};
+
+/// A tool located in one sample.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ToolPose {
+    /// `camera_from_tool` by Kabsch of the seen markers.
+    pub camera_from_tool: Isometry3<f64>,
+    /// The tip in the camera frame (m).
+    pub tip: Point3<f64>,
+    /// RMS marker fit error (m).
+    pub fit_rms_m: f64,
+    /// Markers used.
+    pub markers_used: usize,
+}
+
+/// One sample of the tracker, in the camera's base frame.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct OpticalFrame {
+    /// Each watched patient marker (m), None when not seen.
+    pub markers: Vec<Option<Point3<f64>>>,
+    /// Each tracked tool, None with fewer than 3 markers seen.
+    pub tools: Vec<Option<ToolPose>>,
+}
+
+/// An optical tracker's static description.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OpticalTracker {
+    /// The camera's base frame in the room (z along the boresight, x along the baseline).
+    pub world_from_camera: Isometry3<f64>,
+    /// The two camera centres in the base frame (m).
+    pub eyes: [Point3<f64>; 2],
+    /// Where it sees (m).
+    pub volume: WorkingVolume,
+    /// Measurement noise (m).
+    pub noise: CameraNoise,
+    /// Flat markers are seen up to this angle from their normal (rad).
+    pub facing_max_rad: f64,
+    /// Watched patient markers: structure indices of the patient.
+    pub markers: Vec<usize>,
+    /// Tracked tools.
+    pub tools: Vec<ToolId>,
+}
+
+/// Sight lines stop this short of the marker centre (m): a marker sits on its carrier's
+/// surface, so the last millimetre would graze it.
+const MARKER_STANDOFF_M: f64 = 1e-3;
+
+impl OpticalTracker {
+    /// Whether the marker at `p` (world), carried by `carrier` and with `normal` (world,
+    /// flat markers) is seen by both cameras; `blocker` receives what hid it.
+    pub fn sees(
+        &self,
+        view: &WorldView<'_>,
+        p: &Point3<f64>,
+        normal: Option<&Vector3<f64>>,
+        carrier: Option<Entity>,
+    ) -> bool {
+        let in_camera = self.world_from_camera.inverse_transform_point(p);
+        if !self.volume.contains(&in_camera) {
+            return false;
+        }
+        for eye in &self.eyes {
+            let eye_w = self.world_from_camera * eye;
+            if let Some(n) = normal
+                && !faces(n, p, &eye_w, self.facing_max_rad)
+            {
+                return false;
+            }
+            let d = p - eye_w;
+            let len = d.norm();
+            if !(len > MARKER_STANDOFF_M) {
+                return false;
+            }
+            let end = eye_w + d * ((len - MARKER_STANDOFF_M) / len);
+            if view.world().cast_segment(&eye_w, &end, carrier).is_some() {
+                return false;
+            }
+        }
+        true
+    }
+
+    /// The sight lines of a marker: one segment per camera, with whether it is clear.
+    pub fn sight_lines(
+        &self,
+        view: &WorldView<'_>,
+        p: &Point3<f64>,
+        carrier: Option<Entity>,
+    ) -> [(Point3<f64>, bool); 2] {
+        self.eyes.map(|eye| {
+            let eye_w = self.world_from_camera * eye;
+            let d = p - eye_w;
+            let len = d.norm();
+            let end = eye_w + d * ((len - MARKER_STANDOFF_M).max(0.0) / len.max(1e-12));
+            (eye_w, view.world().cast_segment(&eye_w, &end, carrier).is_none())
+        })
+    }
+}
+
+/// True positions, normals and carriers of the watched patient markers.
+pub fn patient_markers(
+    t: &OpticalTracker,
+    view: &WorldView<'_>,
+) -> Vec<(Point3<f64>, Option<Vector3<f64>>, Option<Entity>)> {
+    let Some(patient) = &view.model().patient else {
+        return Vec::new();
+    };
+    let skin = patient.skin_body().map(Entity::Body);
+    // Skin markers are flat, facing out of the chest (the patient's AP axis).
+    let normal = patient.world_from_patient.rotation * Vector3::z();
+    t.markers
+        .iter()
+        .map(|&i| (patient.world_point(i, view.t_s()), Some(normal), skin))
+        .collect()
+}
+
+/// `world_from_tool` of a tool and the entity that carries it.
+pub fn tool_pose(view: &WorldView<'_>, tool: ToolId) -> (Isometry3<f64>, Entity) {
+    let t = &view.model().tools[tool.index()];
+    match t.carrier {
+        Carrier::Flange(r) => {
+            let link = view.model().robots[r.index()].description.flange;
+            (
+                view.world_from_flange(r) * t.carrier_from_tool,
+                Entity::RobotLink { robot: r, link },
+            )
+        }
+        Carrier::Body(b) => (view.body_pose(b) * t.carrier_from_tool, Entity::Body(b)),
+    }
+}
+
+impl Sensor for OpticalTracker {
+    fn sample(
+        &self,
+        view: &WorldView<'_>,
+        _n: Tick,
+        rngs: &mut SensorRngs,
+        spare: Option<Reading>,
+    ) -> Sample<Reading> {
+        let mut frame = match spare {
+            Some(Reading::Optical(f)) => f,
+            _ => OpticalFrame::default(),
+        };
+        frame.markers.clear();
+        frame.tools.clear();
+        let camera_from_world = self.world_from_camera.inverse();
+        for (p, normal, carrier) in patient_markers(self, view) {
+            // Three draws per marker whether or not it is seen, so visibility never shifts
+            // the noise stream.
+            let e = self.noise.draw(&mut rngs.noise);
+            let seen = self.sees(view, &p, normal.as_ref(), carrier);
+            frame
+                .markers
+                .push(seen.then(|| camera_from_world * p + e));
+        }
+        let mut measured = Vec::new();
+        let mut model_points = Vec::new();
+        for &tool in &self.tools {
+            let (world_from_tool, carrier) = tool_pose(view, tool);
+            let tm = &view.model().tools[tool.index()];
+            measured.clear();
+            model_points.clear();
+            for m in &tm.markers_in_tool {
+                let p = world_from_tool * m;
+                let e = self.noise.draw(&mut rngs.noise);
+                if self.sees(view, &p, None, Some(carrier)) {
+                    measured.push(camera_from_world * p + e);
+                    model_points.push(*m);
+                }
+            }
+            let pose = if measured.len() >= 3 {
+                kabsch(&measured, &model_points).ok().map(|reg| {
+                    let camera_from_tool = reg.isometry();
+                    ToolPose {
+                        tip: camera_from_tool * tm.tip_in_tool,
+                        camera_from_tool,
+                        fit_rms_m: reg.fre,
+                        markers_used: measured.len(),
+                    }
+                })
+            } else {
+                None
+            };
+            frame.tools.push(pose);
+        }
+        Sample::Ok(Reading::Optical(frame))
+    }
+}

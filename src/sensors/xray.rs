@@ -1,0 +1,173 @@
+//! The stereo x-ray imager of robotic radiosurgery rooms: two fixed source/detector pairs
+//! whose beams cross at the isocentre. Each acquisition projects the patient's implanted
+//! fiducials onto both detectors (x-rays pass through tissue: no line-of-sight test, only
+//! the detector's extent), adds localisation noise on the detector, and triangulates each
+//! fiducial seen by both from the two back-projected rays (midpoint method, spec
+//! registration §10.2). Pixel images and DRRs come later; this delivers positions.
+
+use nalgebra::{Point3, Unit, Vector3};
+use rand_distr::{Distribution, StandardNormal};
+
+use crate::clock::Tick;
+use crate::engine::WorldView;
+use crate::registration::tracking::triangulate_midpoint;
+
+use super::{Reading, Sample, Sensor, SensorRngs};
+
+/// One source/detector pair (world, m).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct XrayPair {
+    /// The focal spot.
+    pub source: Point3<f64>,
+    /// The detector's centre.
+    pub detector_centre: Point3<f64>,
+    /// The detector plane's in-plane axes (unit, orthogonal).
+    pub detector_axes: [Unit<Vector3<f64>>; 2],
+    /// Half the detector's side (m).
+    pub half_size_m: f64,
+}
+
+impl XrayPair {
+    /// Where the ray from the source through `p` meets the detector, as in-plane
+    /// coordinates (m), if it lands on the detector.
+    pub fn project(&self, p: &Point3<f64>) -> Option<[f64; 2]> {
+        let normal = self.detector_axes[0].cross(&self.detector_axes[1]);
+        let d = p - self.source;
+        let denom = normal.dot(&d);
+        if !(denom.abs() > 1e-12) {
+            return None;
+        }
+        let s = normal.dot(&(self.detector_centre - self.source)) / denom;
+        if !(s > 1.0) {
+            // The detector must lie beyond the point, as seen from the source.
+            return None;
+        }
+        let hit = self.source + d * s - self.detector_centre;
+        let uv = [
+            hit.dot(&self.detector_axes[0]),
+            hit.dot(&self.detector_axes[1]),
+        ];
+        (uv[0].abs() <= self.half_size_m && uv[1].abs() <= self.half_size_m).then_some(uv)
+    }
+
+    /// The world point of detector coordinates.
+    pub fn detector_point(&self, uv: [f64; 2]) -> Point3<f64> {
+        self.detector_centre
+            + self.detector_axes[0].into_inner() * uv[0]
+            + self.detector_axes[1].into_inner() * uv[1]
+    }
+}
+
+/// One acquisition: each fiducial's triangulated position (world, m), None when a detector
+/// missed it.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct XrayShot {
+    /// Per fiducial.
+    pub fiducials: Vec<Option<Point3<f64>>>,
+}
+
+/// A stereo x-ray imager's static description.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StereoXray {
+    /// The two pairs.
+    pub pairs: [XrayPair; 2],
+    /// Localisation noise σ on the detector (m).
+    pub noise_m: f64,
+    /// The fiducials: structure indices of the patient.
+    pub fiducials: Vec<usize>,
+}
+
+impl StereoXray {
+    /// Pairs at ±`angle` from the vertical in the room's x–z plane about `isocenter`,
+    /// sources `source_distance` above, detectors `detector_distance` below the isocentre
+    /// along each beam.
+    pub fn pairs_about(
+        isocenter: Point3<f64>,
+        angle_rad: f64,
+        source_distance: f64,
+        detector_distance: f64,
+        detector_size: f64,
+    ) -> [XrayPair; 2] {
+        [-1.0, 1.0].map(|side: f64| {
+            // Beam direction, source → detector: downwards, tilted by ±angle about y.
+            let beam = Vector3::new(side * angle_rad.sin(), 0.0, -angle_rad.cos());
+            let u = Unit::new_normalize(Vector3::y().cross(&beam));
+            let v = Unit::new_normalize(beam.cross(&u));
+            XrayPair {
+                source: isocenter - beam * source_distance,
+                detector_centre: isocenter + beam * detector_distance,
+                detector_axes: [u, v],
+                half_size_m: detector_size / 2.0,
+            }
+        })
+    }
+}
+
+impl Sensor for StereoXray {
+    fn sample(
+        &self,
+        view: &WorldView<'_>,
+        _n: Tick,
+        rngs: &mut SensorRngs,
+        spare: Option<Reading>,
+    ) -> Sample<Reading> {
+        let mut shot = match spare {
+            Some(Reading::Xray(s)) => s,
+            _ => XrayShot::default(),
+        };
+        shot.fiducials.clear();
+        let Some(patient) = &view.model().patient else {
+            return Sample::Ok(Reading::Xray(shot));
+        };
+        for &i in &self.fiducials {
+            let p = patient.world_point(i, view.t_s());
+            let mut rays = [(Point3::origin(), Vector3::zeros()); 2];
+            let mut seen = true;
+            for (k, pair) in self.pairs.iter().enumerate() {
+                // Two draws per fiducial and detector, seen or not.
+                let du: f64 = StandardNormal.sample(&mut rngs.noise);
+                let dv: f64 = StandardNormal.sample(&mut rngs.noise);
+                match pair.project(&p) {
+                    Some(uv) => {
+                        let q = pair
+                            .detector_point([uv[0] + self.noise_m * du, uv[1] + self.noise_m * dv]);
+                        rays[k] = (pair.source, (q - pair.source).normalize());
+                    }
+                    None => seen = false,
+                }
+            }
+            shot.fiducials.push(if seen {
+                triangulate_midpoint(&rays).ok()
+            } else {
+                None
+            });
+        }
+        Sample::Ok(Reading::Xray(shot))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_default_pairs_see_the_isocentre_and_triangulate_it_exactly() {
+        let iso = Point3::new(0.1, 0.0, 0.95);
+        let pairs = StereoXray::pairs_about(iso, 45f64.to_radians(), 2.2, 0.65, 0.4);
+        let p = iso + Vector3::new(0.01, -0.02, 0.015);
+        let rays = pairs.map(|pair| {
+            let uv = pair.project(&p).expect("on the detector");
+            let q = pair.detector_point(uv);
+            (pair.source, (q - pair.source).normalize())
+        });
+        assert!((triangulate_midpoint(&rays).unwrap() - p).norm() < 1e-12);
+        for pair in &pairs {
+            assert!(pair.project(&(iso + Vector3::new(0.0, 0.5, 0.0))).is_none());
+            // The beams are 90° apart.
+            let _ = pair;
+        }
+        let b0 = (pairs[0].detector_centre - pairs[0].source).normalize();
+        let b1 = (pairs[1].detector_centre - pairs[1].source).normalize();
+        assert!((b0.dot(&b1)).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,50 @@
+//! Motion sources (design.md §2.1): what moves the room by script rather than by control or
+//! physics. Each kind poses its kinematic bodies for the next tick through
+//! [`MotionSource::advance`]; the engine calls them first in every step. Kinds: scripted
+//! bodies (sinusoids and waypoints of `[[body]] motion`) and the phantom patient
+//! ([`patient`]).
+
+pub mod patient;
+
+use nalgebra::Isometry3;
+
+use crate::ids::BodyId;
+use crate::model::{BodyKind, Model};
+
+/// The contract of a motion source: the poses of its bodies at time `t_next`.
+pub trait MotionSource {
+    /// Calls `pose(body, world_from_body)` for each body it moves, for time `t_next` (s).
+    fn advance(&self, model: &Model, t_next: f64, pose: &mut dyn FnMut(BodyId, &Isometry3<f64>));
+}
+
+/// The kinds of motion source.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SourceKind {
+    /// Every scripted kinematic `[[body]]`.
+    Scripted,
+    /// The phantom patient (`Model::patient`).
+    Patient,
+}
+
+impl MotionSource for SourceKind {
+    fn advance(&self, model: &Model, t_next: f64, pose: &mut dyn FnMut(BodyId, &Isometry3<f64>)) {
+        match self {
+            SourceKind::Scripted => {
+                for (i, b) in model.bodies.iter().enumerate() {
+                    if let BodyKind::Kinematic(m) = &b.kind {
+                        pose(BodyId::from_index(i), &m.pose_at(&b.world_from_body, t_next));
+                    }
+                }
+            }
+            SourceKind::Patient => {
+                if let Some(p) = &model.patient {
+                    for (i, s) in p.structures.iter().enumerate() {
+                        if let Some(b) = s.body {
+                            pose(b, &p.world_from_structure(i, t_next));
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
