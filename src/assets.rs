@@ -55,10 +55,7 @@ pub const SCENES: &[Shipped] = &[
 pub const PHANTOMS: &[Shipped] = &[shipped!("chest", "assets/phantoms/chest.toml")];
 
 /// The shipped breathing traces.
-pub const TRACES: &[Shipped] = &[shipped!(
-    "r1_seed7",
-    "assets/traces/r1_seed7.csv"
-)];
+pub const TRACES: &[Shipped] = &[shipped!("r1_seed7", "assets/traces/r1_seed7.csv")];
 
 /// Largest anatomy or trace file read (bytes).
 pub const MAX_DATA_BYTES: u64 = 64 << 20;

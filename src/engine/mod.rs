@@ -16,9 +16,9 @@ use crate::ids::{RobotId, SensorId, TaskId};
 use crate::math::fnv1a64;
 use crate::model::{BodyKind, Model};
 use crate::sensors::{self, Reading, SensorState};
-use crate::sources::MotionSource;
 use crate::sim::servo::ServoState;
 use crate::sim::{Contact, Entity, World};
+use crate::sources::MotionSource;
 
 pub use view::WorldView;
 

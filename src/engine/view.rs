@@ -4,10 +4,10 @@
 use nalgebra::Isometry3;
 
 use crate::clock::{Stamped, Tick};
-use crate::sensors::Reading;
 use crate::events::RunEvent;
 use crate::ids::{BodyId, RobotId};
 use crate::model::Model;
+use crate::sensors::Reading;
 use crate::sim::servo::ServoState;
 use crate::sim::{Contact, World};
 

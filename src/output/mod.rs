@@ -3,4 +3,5 @@
 
 pub mod probes;
 pub mod record;
+pub mod record_room;
 pub mod report;

@@ -89,13 +89,33 @@ pub struct Recorder {
     beams: Vec<Vec<BeamSample>>,
     /// `world/robots/<id>` per robot.
     robot_entities: Vec<String>,
+    /// The sensed room (markers, sight lines, x-ray rays), logged per sample.
+    room: crate::output::record_room::RoomLog,
 }
 
 const ROBOT_COLOR: [u8; 4] = [230, 140, 40, 255];
 const STATIC_COLOR: [u8; 4] = [150, 150, 160, 255];
 const KINEMATIC_COLOR: [u8; 4] = [200, 60, 60, 255];
 const DYNAMIC_COLOR: [u8; 4] = [60, 120, 210, 255];
-const PATIENT_COLOR: [u8; 4] = [235, 190, 170, 140];
+
+/// A patient structure's colour by role: translucent skin, white bone, pink lungs, a red
+/// tumour, a grey couch.
+fn patient_color(model: &Model, structure: usize) -> [u8; 4] {
+    use crate::sources::patient::Role;
+    match model
+        .patient
+        .as_ref()
+        .and_then(|p| p.structures.get(structure))
+        .map(|s| s.role)
+    {
+        Some(Role::Skin) => [235, 190, 170, 70],
+        Some(Role::Bone) => [240, 240, 230, 255],
+        Some(Role::Organ) => [240, 140, 160, 150],
+        Some(Role::Target) => [220, 30, 30, 255],
+        Some(Role::Couch) => [110, 110, 120, 255],
+        _ => [235, 190, 170, 140],
+    }
+}
 
 fn err(path: &Path, e: impl std::fmt::Display) -> RecordError {
     RecordError {
@@ -218,6 +238,7 @@ impl Recorder {
             };
             log_shape(&rec, "world/floor", &floor, [90, 90, 95, 255]).map_err(e)?;
         }
+        crate::output::record_room::log_static(&rec, model).map_err(e)?;
         let mut links = Vec::new();
         let mut flange_paths = Vec::new();
         for r in &model.robots {
@@ -297,7 +318,7 @@ impl Recorder {
             let color = match b.kind {
                 BodyKind::Static => STATIC_COLOR,
                 BodyKind::Kinematic(_) => KINEMATIC_COLOR,
-                BodyKind::Patient { .. } => PATIENT_COLOR,
+                BodyKind::Patient { structure } => patient_color(model, structure),
                 BodyKind::Dynamic { .. } => DYNAMIC_COLOR,
             };
             let shape = PlacedShape {
@@ -338,6 +359,7 @@ impl Recorder {
             values: Vec::new(),
             tool_paths: vec![Vec::new(); model.robots.len()],
             beams: vec![Vec::new(); model.robots.len()],
+            room: Default::default(),
             robot_entities: model
                 .robots
                 .iter()
@@ -386,6 +408,11 @@ impl Recorder {
                 t.push(&view.body_pose(BodyId::from_index(i)));
             }
         }
+        self.rec.set_time_sequence("step", view.tick() as i64);
+        self.rec.set_duration_secs("sim_time", view.t_s());
+        self.room
+            .sample(&self.rec, view)
+            .map_err(|x| err(&self.path, x))?;
         probes.sample_into(view, &mut self.values);
         for (s, v) in self.series.iter_mut().zip(&self.values) {
             s.values.push(*v);

@@ -688,14 +688,8 @@ pub(super) fn compile(
         .collect();
 
     let robots: Vec<RobotModel> = robots.into_iter().map(|(_, r)| r).collect();
-    let tools = super::compile_room::compile_tools(
-        &mut c,
-        file,
-        &robots,
-        &bodies,
-        &mut ids,
-        &mut rejected,
-    );
+    let tools =
+        super::compile_room::compile_tools(&mut c, file, &robots, &bodies, &mut ids, &mut rejected);
     let mut sensors = sensors;
     sensors.extend(super::compile_room::compile_trackers(
         &mut c,

@@ -128,20 +128,40 @@ fn anatomy(
             ok = false;
             fail(
                 c,
-                format!("{shown}: structure[{k}] (`{}`).{what} = {value} {why}", s.id),
+                format!(
+                    "{shown}: structure[{k}] (`{}`).{what} = {value} {why}",
+                    s.id
+                ),
             );
         };
-        if s.id.is_empty() || !s.id.chars().all(|ch| ch.is_ascii_alphanumeric() || ch == '_') {
-            bad("id", format!("\"{}\"", s.id), "must use letters, digits and `_`");
+        if s.id.is_empty()
+            || !s
+                .id
+                .chars()
+                .all(|ch| ch.is_ascii_alphanumeric() || ch == '_')
+        {
+            bad(
+                "id",
+                format!("\"{}\"", s.id),
+                "must use letters, digits and `_`",
+            );
         }
         if out.iter().any(|o| o.id == s.id) {
             bad("id", format!("\"{}\"", s.id), "is used twice");
         }
         if !bounds::all_within(&s.position_m, bounds::MAX_LENGTH_M) {
-            bad("position_m", crate::bounds::fmt_nums(&s.position_m), "must be finite and within ±1000 m");
+            bad(
+                "position_m",
+                crate::bounds::fmt_nums(&s.position_m),
+                "must be finite and within ±1000 m",
+            );
         }
         if !bounds::all_within(&s.rpy_deg, bounds::MAX_ANGLE_DEG) {
-            bad("rpy_deg", crate::bounds::fmt_nums(&s.rpy_deg), "must be finite angles");
+            bad(
+                "rpy_deg",
+                crate::bounds::fmt_nums(&s.rpy_deg),
+                "must be finite angles",
+            );
         }
         let mut motion = StructureMotion::fixed();
         match (&s.motion, &s.moves_with) {
@@ -150,13 +170,25 @@ fn anatomy(
                 if !bounds::all_within(&m.amplitude_mm, MAX_EXCURSION_MM)
                     || !bounds::all_within(&m.cardiac_mm, MAX_EXCURSION_MM)
                 {
-                    bad("motion", format!("{:?}", m.amplitude_mm), "amplitudes must be finite, within ±200 mm");
+                    bad(
+                        "motion",
+                        format!("{:?}", m.amplitude_mm),
+                        "amplitudes must be finite, within ±200 mm",
+                    );
                 }
                 if !m.lag_s.iter().all(|l| (0.0..=MAX_LAG_S).contains(l)) {
-                    bad("motion.lag_s", crate::bounds::fmt_nums(&m.lag_s), "lags must be 0 to 10 s");
+                    bad(
+                        "motion.lag_s",
+                        crate::bounds::fmt_nums(&m.lag_s),
+                        "lags must be 0 to 10 s",
+                    );
                 }
                 if !(0.0..=1.0).contains(&m.spine_factor) {
-                    bad("motion.spine_factor", fmt_num(m.spine_factor), "must be in [0, 1]");
+                    bad(
+                        "motion.spine_factor",
+                        fmt_num(m.spine_factor),
+                        "must be in [0, 1]",
+                    );
                 }
                 motion = StructureMotion {
                     amplitude: AxisTriple::new(m.amplitude_mm),
@@ -191,11 +223,19 @@ fn anatomy(
                 shape
             }
             (None, false) => {
-                bad("shape", "(none)".into(), "is needed: only fiducials and skin markers are points");
+                bad(
+                    "shape",
+                    "(none)".into(),
+                    "is needed: only fiducials and skin markers are points",
+                );
                 None
             }
             (Some(_), true) => {
-                bad("shape", "…".into(), "is not used: fiducials and skin markers are points");
+                bad(
+                    "shape",
+                    "…".into(),
+                    "is not used: fiducials and skin markers are points",
+                );
                 None
             }
             (None, true) => None,
@@ -293,8 +333,11 @@ pub(super) fn compile_patient(
             match Breathing::preset(preset, duration_s, &mut rng) {
                 Ok(g) => Some(Driver::Generator(g)),
                 Err(e) => {
-                    c.problems
-                        .push(Problem::at(bp.key("preset"), format!("{preset:?}"), e.to_string()));
+                    c.problems.push(Problem::at(
+                        bp.key("preset"),
+                        format!("{preset:?}"),
+                        e.to_string(),
+                    ));
                     None
                 }
             }
@@ -328,7 +371,8 @@ pub(super) fn compile_patient(
                 if !(t < duration_s) {
                     break;
                 }
-                let d: [f64; 3] = std::array::from_fn(|_| (2.0 * rng.random::<f64>() - 1.0) * r.max_mm);
+                let d: [f64; 3] =
+                    std::array::from_fn(|_| (2.0 * rng.random::<f64>() - 1.0) * r.max_mm);
                 shifts.push(Shift {
                     t_s: t,
                     duration_s: 0.2,
@@ -355,7 +399,10 @@ pub(super) fn compile_patient(
                 c.problems.push(Problem::at(
                     pp.key("anatomy"),
                     format!("\"{}\"", p.anatomy),
-                    format!("structure `{}` would be body `{id}`, an id already in use", s.id),
+                    format!(
+                        "structure `{}` would be body `{id}`, an id already in use",
+                        s.id
+                    ),
                 ));
             }
             ids.push(id.clone());
@@ -364,9 +411,7 @@ pub(super) fn compile_patient(
                 id,
                 shape,
                 world_from_body: Isometry3::identity(),
-                kind: BodyKind::Patient {
-                    structure: 0,
-                },
+                kind: BodyKind::Patient { structure: 0 },
                 friction: 0.5,
             });
         }
@@ -416,16 +461,22 @@ fn tool(
         (Some(r), None) => match robots.iter().position(|x| &x.id == r) {
             Some(k) => Some(Carrier::Flange(RobotId::from_index(k))),
             None => {
-                c.problems
-                    .push(Problem::at(tp.key("robot"), format!("\"{r}\""), "no robot has this id"));
+                c.problems.push(Problem::at(
+                    tp.key("robot"),
+                    format!("\"{r}\""),
+                    "no robot has this id",
+                ));
                 None
             }
         },
         (None, Some(b)) => match bodies.iter().position(|x| &x.id == b) {
             Some(k) => Some(Carrier::Body(BodyId::from_index(k))),
             None => {
-                c.problems
-                    .push(Problem::at(tp.key("body"), format!("\"{b}\""), "no body has this id"));
+                c.problems.push(Problem::at(
+                    tp.key("body"),
+                    format!("\"{b}\""),
+                    "no body has this id",
+                ));
                 None
             }
         },
@@ -482,8 +533,10 @@ fn pick_structures(
 ) -> Vec<usize> {
     let Some(p) = patient else {
         if names.is_some_and(|n| !n.is_empty()) && !patient_written {
-            c.problems
-                .push(Problem::missing(at, "the scene has no [patient] whose markers it could watch"));
+            c.problems.push(Problem::missing(
+                at,
+                "the scene has no [patient] whose markers it could watch",
+            ));
         }
         return Vec::new();
     };
@@ -492,19 +545,26 @@ fn pick_structures(
         Some(list) => list
             .iter()
             .enumerate()
-            .filter_map(|(k, n)| match p.find(n).filter(|&i| p.structures[i].role == role) {
-                Some(i) => Some(i),
-                None => {
-                    let known: Vec<&str> =
-                        p.of_role(role).map(|i| p.structures[i].id.as_str()).collect();
-                    c.problems.push(Problem::at(
-                        at.index(k),
-                        format!("\"{n}\""),
-                        format!("is not a marker of the anatomy (markers: {})", known.join(", ")),
-                    ));
-                    None
-                }
-            })
+            .filter_map(
+                |(k, n)| match p.find(n).filter(|&i| p.structures[i].role == role) {
+                    Some(i) => Some(i),
+                    None => {
+                        let known: Vec<&str> = p
+                            .of_role(role)
+                            .map(|i| p.structures[i].id.as_str())
+                            .collect();
+                        c.problems.push(Problem::at(
+                            at.index(k),
+                            format!("\"{n}\""),
+                            format!(
+                                "is not a marker of the anatomy (markers: {})",
+                                known.join(", ")
+                            ),
+                        ));
+                        None
+                    }
+                },
+            )
             .collect(),
     }
 }
@@ -550,8 +610,18 @@ pub(super) fn compile_trackers(
         ok &= c.non_negative_max(tp.key("noise_lateral_mm"), t.noise_lateral_mm, 100.0, "mm");
         ok &= c.non_negative_max(tp.key("noise_depth_mm"), t.noise_depth_mm, 100.0, "mm");
         ok &= c.positive_max(tp.key("facing_max_deg"), t.facing_max_deg, 180.0, "deg");
-        ok &= c.non_negative_max(tp.key("dropout_probability"), t.dropout_probability, 1.0, "");
-        ok &= c.positive_max(tp.key("dropout_mean_samples"), t.dropout_mean_samples, 1e6, "samples");
+        ok &= c.non_negative_max(
+            tp.key("dropout_probability"),
+            t.dropout_probability,
+            1.0,
+            "",
+        );
+        ok &= c.positive_max(
+            tp.key("dropout_mean_samples"),
+            t.dropout_mean_samples,
+            1e6,
+            "samples",
+        );
         if ok && t.dropout_mean_samples < 1.0 {
             c.problems.push(Problem::num(
                 tp.key("dropout_mean_samples"),
@@ -634,7 +704,12 @@ pub(super) fn compile_imagers(
     for (i, x) in &file.imager {
         let xp = KeyPath::root().key("imager").index(*i);
         c.id(xp.key("id"), &x.id, ids);
-        let mut ok = c.within(xp.key("isocenter_m"), &x.isocenter_m, bounds::MAX_LENGTH_M, "m");
+        let mut ok = c.within(
+            xp.key("isocenter_m"),
+            &x.isocenter_m,
+            bounds::MAX_LENGTH_M,
+            "m",
+        );
         ok &= c.positive_max(xp.key("period_s"), x.period_s, bounds::MAX_TIME_S, "s");
         if ok && x.period_s > duration_s {
             c.problems.push(Problem::num(
@@ -648,13 +723,21 @@ pub(super) fn compile_imagers(
             c.problems.push(Problem::num(
                 xp.key("period_s"),
                 x.period_s,
-                format!("is shorter than one physics step (physics_hz = {})", fmt_num(physics_hz)),
+                format!(
+                    "is shorter than one physics step (physics_hz = {})",
+                    fmt_num(physics_hz)
+                ),
             ));
             ok = false;
         }
         ok &= c.non_negative_max(xp.key("latency_ms"), x.latency_ms, 1e5, "ms");
         ok &= c.positive_max(xp.key("source_distance_m"), x.source_distance_m, 100.0, "m");
-        ok &= c.positive_max(xp.key("detector_distance_m"), x.detector_distance_m, 100.0, "m");
+        ok &= c.positive_max(
+            xp.key("detector_distance_m"),
+            x.detector_distance_m,
+            100.0,
+            "m",
+        );
         ok &= c.non_negative_max(xp.key("beam_angle_deg"), x.beam_angle_deg, 80.0, "deg");
         ok &= c.positive_max(xp.key("detector_size_m"), x.detector_size_m, 10.0, "m");
         ok &= c.non_negative_max(xp.key("noise_mm"), x.noise_mm, 100.0, "mm");

@@ -82,7 +82,12 @@ pub(super) fn parse(text: &str) -> (Option<Parsed>, Vec<Problem>) {
     let tool_values = list("tool", &mut problems);
     let tracker_values = list("tracker", &mut problems);
     let imager_values = list("imager", &mut problems);
-    let tool = entries(tool_values, &root.key("tool"), &mut problems, &mut rejected_ids);
+    let tool = entries(
+        tool_values,
+        &root.key("tool"),
+        &mut problems,
+        &mut rejected_ids,
+    );
     let tracker = entries(
         tracker_values,
         &root.key("tracker"),

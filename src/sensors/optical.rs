@@ -109,7 +109,10 @@ impl OpticalTracker {
             let d = p - eye_w;
             let len = d.norm();
             let end = eye_w + d * ((len - MARKER_STANDOFF_M).max(0.0) / len.max(1e-12));
-            (eye_w, view.world().cast_segment(&eye_w, &end, carrier).is_none())
+            (
+                eye_w,
+                view.world().cast_segment(&eye_w, &end, carrier).is_none(),
+            )
         })
     }
 }
@@ -166,9 +169,7 @@ impl Sensor for OpticalTracker {
             // the noise stream.
             let e = self.noise.draw(&mut rngs.noise);
             let seen = self.sees(view, &p, normal.as_ref(), carrier);
-            frame
-                .markers
-                .push(seen.then(|| camera_from_world * p + e));
+            frame.markers.push(seen.then(|| camera_from_world * p + e));
         }
         let mut measured = Vec::new();
         let mut model_points = Vec::new();

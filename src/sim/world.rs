@@ -131,6 +131,12 @@ pub struct World {
     physics: Physics,
     robots: Vec<RobotBodies>,
     bodies: Vec<RigidBodyHandle>,
+    /// Whether any body is dynamic. Without one, nothing needs integrating: a step moves
+    /// the kinematic bodies to their targets and runs collision detection only.
+    has_dynamic: bool,
+    /// Kinematic targets of the next step, applied by [`World::step`] when nothing is
+    /// dynamic.
+    pending: Vec<(RigidBodyHandle, Pose)>,
 }
 
 /// rapier's world, cloneable: every set and structure that carries state (bodies, colliders,
@@ -223,6 +229,8 @@ impl World {
             physics,
             robots: Vec::new(),
             bodies: Vec::new(),
+            has_dynamic: false,
+            pending: Vec::new(),
         }
     }
 
@@ -326,6 +334,7 @@ impl World {
         }
         self.attach(c, h);
         self.bodies.push(h);
+        self.has_dynamic |= mass_kg.is_some() && !kinematic;
         index
     }
 
@@ -333,18 +342,29 @@ impl World {
     /// infers their velocity, so they push dynamic bodies).
     pub fn set_robot_next_poses(&mut self, robot: usize, world_from_links: &[Isometry3<f64>]) {
         for (li, h) in self.robots[robot].links.iter().enumerate() {
-            if let Some(h) = h
-                && let Some(b) = self.physics.bodies.get_mut(*h)
-            {
-                b.set_next_kinematic_position(to_rapier(&world_from_links[li]));
+            if let Some(h) = h {
+                let pose = to_rapier(&world_from_links[li]);
+                if self.has_dynamic {
+                    if let Some(b) = self.physics.bodies.get_mut(*h) {
+                        b.set_next_kinematic_position(pose);
+                    }
+                } else {
+                    self.pending.push((*h, pose));
+                }
             }
         }
     }
 
     /// Sets where kinematic body `index` will be after the next step.
     pub fn set_body_next_pose(&mut self, index: usize, world_from_body: &Isometry3<f64>) {
-        if let Some(b) = self.physics.bodies.get_mut(self.bodies[index]) {
-            b.set_next_kinematic_position(to_rapier(world_from_body));
+        let h = self.bodies[index];
+        let pose = to_rapier(world_from_body);
+        if self.has_dynamic {
+            if let Some(b) = self.physics.bodies.get_mut(h) {
+                b.set_next_kinematic_position(pose);
+            }
+        } else {
+            self.pending.push((h, pose));
         }
     }
 
@@ -369,7 +389,19 @@ impl World {
 
     /// Advances the physics by one step.
     pub fn step(&mut self) {
-        self.physics.step();
+        if self.has_dynamic {
+            self.physics.step();
+            return;
+        }
+        // Nothing to integrate or push: place the kinematic bodies where they are going and
+        // refresh the broad and narrow phases (rapier's collision pipeline), which is what a
+        // full step does for them, without the solver, islands and CCD.
+        for (h, pose) in self.pending.drain(..) {
+            if let Some(b) = self.physics.bodies.get_mut(h) {
+                b.set_position(pose, false);
+            }
+        }
+        self.physics.detect_collisions(&(), &());
     }
 
     /// True when rapier quarantined a body with non-finite numbers.

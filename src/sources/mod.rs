@@ -32,7 +32,10 @@ impl MotionSource for SourceKind {
             SourceKind::Scripted => {
                 for (i, b) in model.bodies.iter().enumerate() {
                     if let BodyKind::Kinematic(m) = &b.kind {
-                        pose(BodyId::from_index(i), &m.pose_at(&b.world_from_body, t_next));
+                        pose(
+                            BodyId::from_index(i),
+                            &m.pose_at(&b.world_from_body, t_next),
+                        );
                     }
                 }
             }

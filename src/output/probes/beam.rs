@@ -121,7 +121,7 @@ impl Probe for BeamProbe {
         }
     }
 
-    fn panel(&self) -> Option<(&'static str, &'static str)> {
-        Some(("Beam axis to target (mm)", "metrics/beam_axis_distance_mm"))
+    fn panels(&self) -> &'static [(&'static str, &'static str)] {
+        &[("Beam axis to target (mm)", "metrics/beam_axis_distance_mm")]
     }
 }

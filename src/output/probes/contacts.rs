@@ -90,7 +90,7 @@ impl Probe for ContactsProbe {
         out.push(self.robot_body as f64);
     }
 
-    fn panel(&self) -> Option<(&'static str, &'static str)> {
-        Some(("Robot–body contacts", "metrics/contacts_robot_body"))
+    fn panels(&self) -> &'static [(&'static str, &'static str)] {
+        &[("Robot–body contacts", "metrics/contacts_robot_body")]
     }
 }

@@ -56,7 +56,9 @@ impl Probe for ImagerProbe {
         self.exposures += view
             .events()
             .iter()
-            .filter(|e| matches!(e, crate::events::RunEvent::XrayTaken { sensor, .. } if *sensor == id))
+            .filter(
+                |e| matches!(e, crate::events::RunEvent::XrayTaken { sensor, .. } if *sensor == id),
+            )
             .count() as u64;
         let (Some(d), Some(p), SensorKind::Xray(x)) = (
             view.delivered(id),
@@ -95,7 +97,11 @@ impl Probe for ImagerProbe {
         out.insert(format!("{id}.exposures"), self.exposures as f64);
         out.insert(
             format!("{id}.fiducial_error_rms_mm"),
-            if self.n > 0 { rms(self.sum_sq_mm2, self.n) } else { f64::NAN },
+            if self.n > 0 {
+                rms(self.sum_sq_mm2, self.n)
+            } else {
+                f64::NAN
+            },
         );
         out.insert(
             format!("{id}.fiducial_error_max_mm"),
@@ -113,7 +119,7 @@ impl Probe for ImagerProbe {
         out.push(self.last_rms_mm);
     }
 
-    fn panel(&self) -> Option<(&'static str, &'static str)> {
-        Some(("X-ray fiducial error (mm)", "metrics/imaging"))
+    fn panels(&self) -> &'static [(&'static str, &'static str)] {
+        &[("X-ray fiducial error (mm)", "metrics/imaging")]
     }
 }

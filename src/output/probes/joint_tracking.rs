@@ -172,7 +172,7 @@ impl Probe for JointTrackingProbe {
         }
     }
 
-    fn panel(&self) -> Option<(&'static str, &'static str)> {
-        Some(("Joint tracking error (rad)", "metrics/tracking_error_rad"))
+    fn panels(&self) -> &'static [(&'static str, &'static str)] {
+        &[("Joint tracking error (rad)", "metrics/tracking_error_rad")]
     }
 }

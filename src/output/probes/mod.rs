@@ -26,8 +26,8 @@ use serde::Serialize;
 use crate::clock::Tick;
 use crate::engine::WorldView;
 use crate::ids::{RobotId, SensorId, TaskId};
-use crate::sensors::SensorKind;
 use crate::model::{Model, TaskKind};
+use crate::sensors::SensorKind;
 
 /// Metric values by name (NaN where a metric could not be measured).
 pub type MetricMap = BTreeMap<String, f64>;
@@ -44,9 +44,9 @@ pub trait Probe {
     fn series(&self, _model: &Model, _out: &mut Vec<String>) {}
     /// Appends one value per series, in [`Probe::series`] order, for the current tick.
     fn sample(&self, _view: &WorldView<'_>, _out: &mut Vec<f64>) {}
-    /// A plot panel for its series: (title, entity origin).
-    fn panel(&self) -> Option<(&'static str, &'static str)> {
-        None
+    /// Plot panels for its series: (title, entity origin).
+    fn panels(&self) -> &'static [(&'static str, &'static str)] {
+        &[]
     }
 }
 
@@ -175,9 +175,9 @@ impl Probes {
         for (k, s) in model.sensors.iter().enumerate() {
             let id = SensorId::from_index(k);
             match s.kind {
-                SensorKind::Optical(_) => {
-                    list.push(ProbeKind::Tracker(Box::new(tracker::TrackerProbe::new(model, id))))
-                }
+                SensorKind::Optical(_) => list.push(ProbeKind::Tracker(Box::new(
+                    tracker::TrackerProbe::new(model, id),
+                ))),
                 SensorKind::Xray(_) => {
                     list.push(ProbeKind::Imager(Box::new(imager::ImagerProbe::new(id))))
                 }
@@ -244,10 +244,10 @@ impl Probes {
     pub fn panels(&self) -> Vec<(&'static str, &'static str)> {
         let mut out: Vec<(&'static str, &'static str)> = Vec::new();
         for p in &self.list {
-            if let Some(panel) = p.probe().panel()
-                && !out.contains(&panel)
-            {
-                out.push(panel);
+            for panel in p.probe().panels() {
+                if !out.contains(panel) {
+                    out.push(*panel);
+                }
             }
         }
         out

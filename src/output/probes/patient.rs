@@ -65,7 +65,11 @@ impl Probe for PatientProbe {
             return;
         };
         let rest = p.structures[i].patient_from_rest.translation.vector.y;
-        let measured = (self.patient_from_world * view.body_pose(body)).translation.vector.y - rest;
+        let measured = (self.patient_from_world * view.body_pose(body))
+            .translation
+            .vector
+            .y
+            - rest;
         let model = p.patient_from_structure(i, view.t_s()).translation.vector.y - rest;
         widen(&mut self.si_measured, measured * 1e3);
         widen(&mut self.si_model, model * 1e3);
@@ -78,7 +82,11 @@ impl Probe for PatientProbe {
         out.insert("patient.tumour_si_excursion_model_mm".into(), e);
         out.insert(
             "patient.tumour_si_excursion_error_pct".into(),
-            if e > 0.0 { 100.0 * (m - e).abs() / e } else { f64::NAN },
+            if e > 0.0 {
+                100.0 * (m - e).abs() / e
+            } else {
+                f64::NAN
+            },
         );
     }
 
@@ -104,7 +112,7 @@ impl Probe for PatientProbe {
         }));
     }
 
-    fn panel(&self) -> Option<(&'static str, &'static str)> {
-        Some(("Breathing (mm)", "metrics/patient"))
+    fn panels(&self) -> &'static [(&'static str, &'static str)] {
+        &[("Breathing (mm)", "metrics/patient")]
     }
 }

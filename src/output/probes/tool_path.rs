@@ -149,7 +149,7 @@ impl Probe for ToolPathProbe {
         }
     }
 
-    fn panel(&self) -> Option<(&'static str, &'static str)> {
-        Some(("Tool position error (mm)", "metrics/tool_position_error_mm"))
+    fn panels(&self) -> &'static [(&'static str, &'static str)] {
+        &[("Tool position error (mm)", "metrics/tool_position_error_mm")]
     }
 }

@@ -93,7 +93,12 @@ impl TrackerProbe {
 
     fn tool_names(&self, model: &Model) -> Vec<String> {
         self.tracker(model)
-            .map(|o| o.tools.iter().map(|t| model.tools[t.index()].id.clone()).collect())
+            .map(|o| {
+                o.tools
+                    .iter()
+                    .map(|t| model.tools[t.index()].id.clone())
+                    .collect()
+            })
             .unwrap_or_default()
     }
 }
@@ -145,7 +150,10 @@ impl Probe for TrackerProbe {
             let markers = patient_markers(tracker, view)
                 .into_iter()
                 .map(|(p, normal, carrier)| {
-                    (camera_from_world * p, tracker.sees(view, &p, normal.as_ref(), carrier))
+                    (
+                        camera_from_world * p,
+                        tracker.sees(view, &p, normal.as_ref(), carrier),
+                    )
                 })
                 .collect();
             let tips = tracker
@@ -235,9 +243,15 @@ impl Probe for TrackerProbe {
             format!("{id}.marker_error_max_mm"),
             or_nan(self.marker_n, self.marker_max_mm),
         );
-        out.insert(format!("{id}.visibility_mismatches"), self.mismatches as f64);
+        out.insert(
+            format!("{id}.visibility_mismatches"),
+            self.mismatches as f64,
+        );
         out.insert(format!("{id}.occlusions"), self.occlusions as f64);
-        out.insert(format!("{id}.markers_hidden_at_end"), self.hidden_now as f64);
+        out.insert(
+            format!("{id}.markers_hidden_at_end"),
+            self.hidden_now as f64,
+        );
         out.insert(format!("{id}.dropouts"), self.dropouts as f64);
         for (name, s) in self.tool_names(model).iter().zip(&self.tools) {
             out.insert(
@@ -277,7 +291,13 @@ impl Probe for TrackerProbe {
         }
     }
 
-    fn panel(&self) -> Option<(&'static str, &'static str)> {
-        Some(("Tracked marker error (mm) and hidden markers", "metrics/tracking"))
+    fn panels(&self) -> &'static [(&'static str, &'static str)] {
+        &[
+            (
+                "Tracked marker error (mm), hidden markers",
+                "metrics/tracking",
+            ),
+            ("Tool staleness (ms)", "metrics/tool_staleness"),
+        ]
     }
 }
