@@ -8,4 +8,5 @@ mod hardening;
 mod layers;
 mod recording;
 mod scenes;
+mod sensing;
 mod world;

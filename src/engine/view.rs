@@ -98,6 +98,12 @@ impl<'a> WorldView<'a> {
         *self.tool_seen_at.get(s.index())?.get(k)?
     }
 
+    /// The same view with `events` in place of the step's: for feeding a probe scripted
+    /// events in tests.
+    pub fn with_events(self, events: &'a [RunEvent]) -> Self {
+        Self { events, ..self }
+    }
+
     /// The rapier world, for the queries of `sim` (ray casts, distances).
     pub fn world(&self) -> &'a World {
         self.world

@@ -137,7 +137,7 @@ impl RoomLog {
                     let mut targets: Vec<(Point3<f64>, Option<crate::sim::Entity>)> =
                         patient_markers(o, view)
                             .into_iter()
-                            .map(|(p, _, c)| (p, c))
+                            .map(|w| (w.position, w.carrier))
                             .collect();
                     for &tool in &o.tools {
                         let (world_from_tool, carrier) = tool_pose(view, tool);

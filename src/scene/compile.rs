@@ -477,7 +477,7 @@ pub(super) fn compile(
         file,
         base,
         s.seed,
-        s.duration_s,
+        if dur_ok { s.duration_s } else { 0.0 },
         &mut bodies,
         &mut ids,
         &mut hash_input,

@@ -172,7 +172,7 @@ fn anatomy(
                 {
                     bad(
                         "motion",
-                        format!("{:?}", m.amplitude_mm),
+                        crate::bounds::fmt_nums(&m.amplitude_mm),
                         "amplitudes must be finite, within ±200 mm",
                     );
                 }
@@ -596,9 +596,10 @@ pub(super) fn compile_trackers(
         ok &= c.non_negative_max(tp.key("latency_ms"), t.latency_ms, 1e4, "ms");
         ok &= c.positive_max(tp.key("baseline_m"), t.baseline_m, 10.0, "m");
         ok &= c.positive_max(tp.key("convergence_m"), t.convergence_m, 100.0, "m");
-        ok &= c.positive_max(tp.key("near_m"), t.near_m, 100.0, "m");
-        ok &= c.positive_max(tp.key("far_m"), t.far_m, 100.0, "m");
-        if ok && t.far_m <= t.near_m {
+        let depths_ok = c.positive_max(tp.key("near_m"), t.near_m, 100.0, "m")
+            & c.positive_max(tp.key("far_m"), t.far_m, 100.0, "m");
+        ok &= depths_ok;
+        if depths_ok && t.far_m <= t.near_m {
             c.problems.push(Problem::num(
                 tp.key("far_m"),
                 t.far_m,
@@ -738,10 +739,11 @@ pub(super) fn compile_imagers(
             100.0,
             "m",
         );
-        ok &= c.non_negative_max(xp.key("beam_angle_deg"), x.beam_angle_deg, 80.0, "deg");
+        let angle_ok = c.non_negative_max(xp.key("beam_angle_deg"), x.beam_angle_deg, 80.0, "deg");
+        ok &= angle_ok;
         ok &= c.positive_max(xp.key("detector_size_m"), x.detector_size_m, 10.0, "m");
         ok &= c.non_negative_max(xp.key("noise_mm"), x.noise_mm, 100.0, "mm");
-        if ok && x.beam_angle_deg < 5.0 {
+        if angle_ok && x.beam_angle_deg < 5.0 {
             c.problems.push(Problem::num(
                 xp.key("beam_angle_deg"),
                 x.beam_angle_deg,

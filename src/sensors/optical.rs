@@ -117,11 +117,20 @@ impl OpticalTracker {
     }
 }
 
-/// True positions, normals and carriers of the watched patient markers.
-pub fn patient_markers(
-    t: &OpticalTracker,
-    view: &WorldView<'_>,
-) -> Vec<(Point3<f64>, Option<Vector3<f64>>, Option<Entity>)> {
+/// A watched marker at one tick: its true position (world), its normal if it is flat, and
+/// the entity it sits on (which its sight lines ignore).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Watched {
+    /// Position (world, m).
+    pub position: Point3<f64>,
+    /// Normal (world) of a flat marker.
+    pub normal: Option<Vector3<f64>>,
+    /// What carries it.
+    pub carrier: Option<Entity>,
+}
+
+/// The watched patient markers at the view's tick.
+pub fn patient_markers(t: &OpticalTracker, view: &WorldView<'_>) -> Vec<Watched> {
     let Some(patient) = &view.model().patient else {
         return Vec::new();
     };
@@ -130,7 +139,11 @@ pub fn patient_markers(
     let normal = patient.world_from_patient.rotation * Vector3::z();
     t.markers
         .iter()
-        .map(|&i| (patient.world_point(i, view.t_s()), Some(normal), skin))
+        .map(|&i| Watched {
+            position: patient.world_point(i, view.t_s()),
+            normal: Some(normal),
+            carrier: skin,
+        })
         .collect()
 }
 
@@ -164,7 +177,12 @@ impl Sensor for OpticalTracker {
         frame.markers.clear();
         frame.tools.clear();
         let camera_from_world = self.world_from_camera.inverse();
-        for (p, normal, carrier) in patient_markers(self, view) {
+        for Watched {
+            position: p,
+            normal,
+            carrier,
+        } in patient_markers(self, view)
+        {
             // Three draws per marker whether or not it is seen, so visibility never shifts
             // the noise stream.
             let e = self.noise.draw(&mut rngs.noise);

@@ -149,10 +149,10 @@ impl Probe for TrackerProbe {
         if self.cursor.due(&sm.schedule, view.tick()) {
             let markers = patient_markers(tracker, view)
                 .into_iter()
-                .map(|(p, normal, carrier)| {
+                .map(|w| {
                     (
-                        camera_from_world * p,
-                        tracker.sees(view, &p, normal.as_ref(), carrier),
+                        camera_from_world * w.position,
+                        tracker.sees(view, &w.position, w.normal.as_ref(), w.carrier),
                     )
                 })
                 .collect();

@@ -1,0 +1,361 @@
+//! The sensed room: the breathing phantom scene and its expectations (and that each fails
+//! when its cause is removed), the tracker's timing and visibility rules of spec
+//! registration.md TV-TRK-3 in the simulated room, a controller driven by a hand-filled
+//! inbox, and a probe fed scripted events.
+
+use std::path::Path;
+
+use medrob::engine::Simulation;
+use medrob::events::{RunEvent, Touched};
+use medrob::ids::{BodyId, RobotId, SensorId};
+use medrob::output::probes::Probes;
+use medrob::sensors::Reading;
+
+use crate::common::*;
+
+fn failed(r: &medrob::output::report::Report) -> Vec<String> {
+    r.expectations
+        .iter()
+        .filter(|e| !e.passed)
+        .map(|e| e.metric.clone())
+        .collect()
+}
+
+#[test]
+fn breathing_phantom_meets_its_expectations() {
+    let r = run_model(&load("breathing_phantom.toml", &[]));
+    assert!(r.passed, "{}", r.summary());
+    // The physical meaning behind them.
+    assert!(
+        metric(&r, "camera.marker_error_rms_mm") > 0.05,
+        "noise is there"
+    );
+    assert_eq!(metric(&r, "camera.occlusions"), 2.0);
+    assert_eq!(metric(&r, "xray.exposures"), 12.0);
+    assert_eq!(metric(&r, "xray.fiducials_missed"), 0.0);
+    assert_eq!(metric(&r, "camera.probe.samples_lost"), 0.0);
+    // 60 Hz and 5 ms: a tool reading is at most one period plus the latency old.
+    assert!(metric(&r, "camera.probe.staleness_max_ms") <= 1000.0 / 60.0 + 5.0 + 1.0);
+    // R1's tumour moves ~10 mm SI (A0 = 10 mm, ±15 % per cycle); the 2 mm LR shift moves
+    // the whole patient.
+    let si = metric(&r, "patient.tumour_si_excursion_mm");
+    assert!((8.0..14.0).contains(&si), "{si}");
+    assert!((metric(&r, "patient_torso.displacement_m") - 0.002).abs() < 3e-4);
+    let occluded: Vec<&str> = r
+        .events
+        .iter()
+        .filter(|e| e.kind == "marker_occluded")
+        .map(|e| e.message.as_str())
+        .collect();
+    assert!(
+        occluded
+            .iter()
+            .all(|m| m.contains("skin_3") || m.contains("skin_4")),
+        "{occluded:?}"
+    );
+    for e in r.events.iter().filter(|e| e.kind.starts_with("marker_")) {
+        assert!(e.t_s > 20.0 && e.t_s < 25.0, "{e:?}");
+    }
+}
+
+#[test]
+fn each_phantom_expectation_fails_when_its_cause_is_removed() {
+    // No occluding move: the arm stays parked.
+    let parked =
+        "controller.trajectory[0].waypoints[1].q_deg=[-51.7, 95.6, -28.2, 139.6, 98.4, -113.9]";
+    let r = run_model(&load("breathing_phantom.toml", &[parked]));
+    assert_eq!(failed(&r), ["camera.occlusions"], "{}", r.summary());
+    assert_eq!(r.exit_code(), 1);
+    // Ten times the noise of the tracker and of the imager.
+    let r = run_model(&load(
+        "breathing_phantom.toml",
+        &[
+            "tracker[0].noise_lateral_mm=0.4",
+            "tracker[0].noise_depth_mm=0.8",
+            "imager[0].noise_mm=1.5",
+        ],
+    ));
+    assert_eq!(
+        failed(&r),
+        [
+            "camera.marker_error_rms_mm",
+            "camera.probe.tip_error_rms_mm",
+            "xray.fiducial_error_max_mm"
+        ],
+        "{}",
+        r.summary()
+    );
+}
+
+#[test]
+fn the_phantom_breathes_r0_or_a_recorded_trace() {
+    let r0 = run_model(&load(
+        "breathing_phantom.toml",
+        &["patient.breathing.preset=R0"],
+    ));
+    assert!(r0.passed, "{}", r0.summary());
+    // R0: 20 mm peak-to-peak sine driver, tumour SI amplitude 10 mm per nominal excursion
+    // → 10 mm, plus the heartbeat's 0.5 mm.
+    let si = metric(&r0, "patient.tumour_si_excursion_mm");
+    assert!((si - 10.0).abs() < 0.6, "{si}");
+    let trace = run_model(&load(
+        "breathing_phantom.toml",
+        &["patient.breathing.trace=../assets/traces/r1_seed7.csv"],
+    ));
+    assert!(trace.passed, "{}", trace.summary());
+    assert_ne!(
+        metric(&trace, "patient.tumour_si_excursion_mm"),
+        metric(&r0, "patient.tumour_si_excursion_mm")
+    );
+}
+
+#[test]
+fn the_phantom_is_deterministic_and_a_clone_resumes_to_the_same_end() {
+    let model = load(
+        "breathing_phantom.toml",
+        &[
+            "scene.duration_s=24.0",
+            "tracker[0].dropout_probability=0.02",
+        ],
+    );
+    let a = run_model(&model);
+    let b = run_model(&model);
+    assert_eq!(a.deterministic_part(), b.deterministic_part());
+    assert!(metric(&a, "camera.dropouts") > 0.0);
+    let mut sim = Simulation::new(&model);
+    let mut probes = Probes::for_model(&model);
+    probes.observe(&sim.view());
+    let half = 20_500; // during the occlusion, with samples in flight
+    for _ in 0..half {
+        sim.step();
+        probes.observe(&sim.view());
+    }
+    let (mut sim2, mut probes2) = (sim.clone(), probes.clone());
+    assert_eq!(sim.state(), sim2.state());
+    for _ in half..model.n_ticks {
+        sim.step();
+        probes.observe(&sim.view());
+        sim2.step();
+        probes2.observe(&sim2.view());
+    }
+    assert_eq!(sim.digest(), sim2.digest());
+    assert_eq!(sim.state(), sim2.state());
+    // Debug formatting compares NaN metrics (checks after the end) as equal.
+    assert_eq!(
+        format!("{:?}", probes.finish(&sim.view(), true)),
+        format!("{:?}", probes2.finish(&sim2.view(), true))
+    );
+}
+
+/// A camera at the origin looking along +z, a tool on a kinematic carrier 1.5 m away moving
+/// along x at 100 mm/s, and optionally a blocker that slides in front of it.
+fn tv_trk_3_scene(extra: &str, end_x: f64, duration_s: f64) -> medrob::model::Model {
+    let speed = 0.1;
+    let text = format!(
+        r#"
+[scene]
+name = "TV-TRK-3"
+duration_s = {duration_s}
+physics_hz = 1000
+floor = false
+gravity_z_mps2 = 0.0
+
+[[body]]
+id = "carrier"
+kind = "kinematic"
+shape = {{ kind = "box", size_m = [0.02, 0.02, 0.02] }}
+pose = {{ xyz_m = [-0.1, 0.0, 1.5] }}
+motion = {{ kind = "waypoints", points = [
+  {{ t_s = 0.0, xyz_m = [-0.1, 0.0, 1.5] }},
+  {{ t_s = {t_end}, xyz_m = [{end_x}, 0.0, 1.5] }},
+] }}
+
+[[tool]]
+id = "pointer"
+body = "carrier"
+markers_mm = [[0, 0, -30], [0, 50, -30], [40, -20, -30], [-40, -20, -30]]
+
+[[tracker]]
+id = "cam"
+kind = "optical"
+pose = {{ xyz_m = [0.0, 0.0, 0.0] }}
+rate_hz = 100
+latency_ms = 5
+noise_lateral_mm = 0
+noise_depth_mm = 0
+{extra}
+"#,
+        t_end = (end_x + 0.1) / speed,
+    );
+    medrob::scene::load_str(&text, Path::new("tv_trk_3.toml"), &[])
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn events_of(model: &medrob::model::Model) -> Vec<(u64, String)> {
+    let r = run_model(model);
+    r.events.iter().map(|e| (e.tick, e.kind.clone())).collect()
+}
+
+#[test]
+fn tv_trk_3_a_blocker_hides_the_tool_within_one_sample() {
+    // The blocker jumps into the sight lines between t = 0.995 s and 1.0 s: the sample of
+    // tick 1000 (the first after it) reports the tool missing, in the step of tick 1000.
+    let blocker = r#"
+[[body]]
+id = "blocker"
+kind = "kinematic"
+shape = { kind = "box", size_m = [0.3, 0.3, 0.02] }
+pose = { xyz_m = [2.0, 0.0, 0.75] }
+motion = { kind = "waypoints", points = [
+  { t_s = 0.995, xyz_m = [2.0, 0.0, 0.75] },
+  { t_s = 1.0, xyz_m = [0.0, 0.0, 0.75] },
+  { t_s = 1.5, xyz_m = [0.0, 0.0, 0.75] },
+  { t_s = 1.505, xyz_m = [2.0, 0.0, 0.75] },
+] }
+"#;
+    let ev = events_of(&tv_trk_3_scene(blocker, 0.1, 2.0));
+    let lost: Vec<u64> = ev
+        .iter()
+        .filter(|e| e.1 == "tool_lost")
+        .map(|e| e.0)
+        .collect();
+    let found: Vec<u64> = ev
+        .iter()
+        .filter(|e| e.1 == "tool_found")
+        .map(|e| e.0)
+        .collect();
+    assert_eq!(lost, [1001], "{ev:?}");
+    // Gone at 1.505 s: the sample of tick 1510 sees it again.
+    assert_eq!(found, [1511], "{ev:?}");
+    assert!(ev.iter().all(|e| e.1 != "tool_lost" || e.0 == 1001));
+}
+
+#[test]
+fn tv_trk_3_a_tool_leaving_the_working_volume_is_reported_missing() {
+    // ±25° at 1.5 m is ±0.70 m; the markers reach 40 mm beyond the carrier.
+    let ev = events_of(&tv_trk_3_scene("", 1.0, 11.0));
+    let lost: Vec<u64> = ev
+        .iter()
+        .filter(|e| e.1 == "tool_lost")
+        .map(|e| e.0)
+        .collect();
+    assert_eq!(lost.len(), 1, "{ev:?}");
+    let x_at_loss = -0.1 + 0.1 * (lost[0] as f64 / 1000.0);
+    let edge = 1.47 * 25f64.to_radians().tan();
+    // Lost when the second-to-last marker leaves (fewer than 3 seen).
+    assert!(
+        x_at_loss > edge - 0.05 && x_at_loss < edge + 0.05,
+        "{x_at_loss} vs {edge}"
+    );
+}
+
+#[test]
+fn tv_trk_3_a_tool_at_100_mm_per_s_with_5_ms_latency_lags_by_half_a_millimetre() {
+    let model = tv_trk_3_scene("", 0.1, 2.0);
+    let mut sim = Simulation::new(&model);
+    let cam = SensorId::from_index(0);
+    let mut truth_tip = Vec::new();
+    let mut checked = 0;
+    for _ in 0..1500 {
+        let view = sim.view();
+        let (world_from_tool, _) =
+            medrob::sensors::optical::tool_pose(&view, medrob::ids::ToolId(0));
+        truth_tip.push((world_from_tool * model.tools[0].tip_in_tool).x);
+        sim.step();
+        let view = sim.view();
+        if let Some(d) = view.delivered(cam)
+            && d.available_at + 1 == view.tick()
+            && let Reading::Optical(f) = &d.value
+        {
+            let reported = f.tools[0].as_ref().expect("the tool is in sight").tip.x;
+            // What the controller has at the delivery tick against the truth then.
+            let lag_mm = (truth_tip[d.available_at as usize] - reported) * 1e3;
+            assert!((lag_mm - 0.5).abs() < 1e-3, "lag {lag_mm} mm");
+            assert_eq!(d.available_at - d.measured_at, 5);
+            checked += 1;
+        }
+    }
+    assert!(checked > 100, "{checked}");
+}
+
+#[test]
+fn a_controller_reads_only_its_hand_filled_inbox() {
+    use medrob::clock::Stamped;
+    use medrob::control::{Command, ControlTask, Inbox, TaskTime};
+    use medrob::model::TaskKind;
+    let model = load("arm_cartesian.toml", &[]);
+    let task = &model.tasks[0];
+    let TaskKind::Cartesian(plan) = &task.kind else {
+        panic!("arm_cartesian's task is a tool path")
+    };
+    let robot = &model.robots[task.device.index()];
+    let q0 = robot.initial_q.clone();
+    let mut out = Command {
+        joint: vec![0.0; q0.len()],
+        ..Command::default()
+    };
+    // No encoder reading yet: no set-point.
+    let empty = [None];
+    let inbox = Inbox {
+        latest: &empty,
+        encoder_of: &[0],
+        tool_seen_at: &[],
+    };
+    let now = TaskTime { tick: 0, t_s: 0.0 };
+    let id = medrob::ids::TaskId(0);
+    let mut st = Default::default();
+    plan.update(id, (task.device, robot), &mut st, &inbox, now, &mut out);
+    assert!(!out.fresh);
+    // The encoders at the initial joints, at t = 0: the path starts at the initial tool
+    // pose, so the set-point is the initial configuration.
+    let latest = [Some(Stamped {
+        measured_at: 0,
+        available_at: 0,
+        value: Reading::Joints(q0.clone()),
+    })];
+    let inbox = Inbox {
+        latest: &latest,
+        encoder_of: &[0],
+        tool_seen_at: &[],
+    };
+    plan.update(id, (task.device, robot), &mut st, &inbox, now, &mut out);
+    assert!(out.fresh && out.events.is_empty());
+    for (a, b) in out.joint.iter().zip(&q0) {
+        assert!((a - b).abs() < 1e-9, "{:?} vs {q0:?}", out.joint);
+    }
+}
+
+#[test]
+fn a_probe_counts_the_scripted_contact_events_it_is_fed() {
+    let model = load("two_arms.toml", &[]);
+    let sim = Simulation::new(&model);
+    let mut probes = Probes::for_model(&model);
+    let script = [
+        RunEvent::ContactStarted {
+            robot: RobotId(0),
+            other: Touched::Body(BodyId(1)),
+        },
+        RunEvent::ContactStarted {
+            robot: RobotId(1),
+            other: Touched::Floor,
+        },
+        RunEvent::ContactStarted {
+            robot: RobotId(0),
+            other: Touched::Robot(RobotId(1)),
+        },
+        RunEvent::ContactEnded {
+            robot: RobotId(0),
+            other: Touched::Body(BodyId(1)),
+        },
+    ];
+    probes.observe(&sim.view().with_events(&script));
+    let done = probes.finish(&sim.view(), true);
+    let m = &done.metrics;
+    assert_eq!(m["contacts_robot_body"], 2.0);
+    assert_eq!(m["contacts_robot_robot"], 1.0);
+    assert_eq!(m["lbr.contacts_robot_body"], 1.0);
+    assert_eq!(m["elbow.contacts_robot_body"], 1.0);
+    assert_eq!(m[&format!("{}.robot_contacts", model.bodies[1].id)], 1.0);
+    assert_eq!(done.events.len(), 4);
+    assert_eq!(done.events[3].kind, "contact_ended");
+}
