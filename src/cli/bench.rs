@@ -4,6 +4,8 @@
 
 use std::path::{Path, PathBuf};
 
+use std::time::Instant;
+
 use serde::Serialize;
 
 use crate::run::{RunError, RunOptions, run};
@@ -37,6 +39,24 @@ pub struct CoreBench {
     /// Where a step's time goes, recording on: per phase, µs per step and share of the loop
     /// (fastest of the profiled runs; the timers add about 0.2 µs a step).
     pub phases_recording_on: std::collections::BTreeMap<String, PhaseShare>,
+    /// The shipped breathing phantom (patient, tracker, imager), benchmarked alongside the
+    /// scene given, when that is another scene.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub phantom: Option<Box<PhantomBench>>,
+}
+
+/// The phantom scene's figures in [`CoreBench::phantom`].
+#[derive(Clone, Debug, Serialize)]
+pub struct PhantomBench {
+    /// The core figures of the phantom scene.
+    pub core: CoreBench,
+    /// One optical sample of one marker (µs): working volume, facing, two ray casts through
+    /// the room, noise; averaged over every watched marker and tool marker.
+    pub optical_sample_us_per_marker: f64,
+    /// One physics step of the same room (µs), measured in the same process.
+    pub physics_step_us: f64,
+    /// `optical_sample_us_per_marker / physics_step_us`.
+    pub optical_marker_per_physics_step: f64,
 }
 
 /// One phase of the loop in [`CoreBench::phases_recording_on`].
@@ -69,8 +89,86 @@ fn fastest(v: Vec<f64>) -> f64 {
     v.into_iter().fold(f64::INFINITY, f64::min)
 }
 
-/// Runs `scene` `repeats` times with recording off and on, alternating, after one warm-up.
+/// The shipped phantom scene.
+pub fn phantom_scene() -> PathBuf {
+    PathBuf::from(format!("{}breathing_phantom", crate::assets::PREFIX))
+}
+
+/// [`scene_core`] of `scene_path`, and of the phantom scene when it is another one.
 pub fn core(scene_path: &Path, repeats: usize) -> Result<CoreBench, BenchError> {
+    let mut main = scene_core(scene_path, repeats)?;
+    let phantom = phantom_scene();
+    if scene_path != phantom.as_path() {
+        main.phantom = Some(Box::new(phantom_bench(&phantom, repeats.clamp(1, 3))?));
+    }
+    Ok(main)
+}
+
+/// The phantom's core figures, and one optical marker sample against one physics step,
+/// both timed on the room at t = 21 s (the arm in the sight lines), fastest of 5 batches.
+fn phantom_bench(path: &Path, repeats: usize) -> Result<PhantomBench, BenchError> {
+    use crate::engine::Simulation;
+    use crate::sensors::{Sensor, SensorKind, SensorRngs};
+    let core = scene_core(path, repeats)?;
+    let model = scene::load(path, &[])?;
+    let mut sim = Simulation::new(&model);
+    for _ in 0..21_000.min(model.n_ticks) {
+        sim.step();
+    }
+    let Some(tracker) = model.sensors.iter().find_map(|s| match &s.kind {
+        SensorKind::Optical(o) => Some(o),
+        _ => None,
+    }) else {
+        return Ok(PhantomBench {
+            core,
+            optical_sample_us_per_marker: f64::NAN,
+            physics_step_us: f64::NAN,
+            optical_marker_per_physics_step: f64::NAN,
+        });
+    };
+    let markers = tracker.markers.len()
+        + tracker
+            .tools
+            .iter()
+            .map(|t| model.tools[t.index()].markers_in_tool.len())
+            .sum::<usize>();
+    let mut rngs = SensorRngs {
+        noise: crate::rng::rng_for(0, "bench/noise"),
+        dropout: crate::rng::rng_for(0, "bench/dropout"),
+    };
+    let n = 2000;
+    let mut sample_s = f64::INFINITY;
+    let mut step_s = f64::INFINITY;
+    for _ in 0..5 {
+        let view = sim.view();
+        let t = Instant::now();
+        for k in 0..n {
+            std::hint::black_box(tracker.sample(&view, k, &mut rngs, None));
+        }
+        sample_s = sample_s.min(t.elapsed().as_secs_f64() / n as f64);
+        sim.profile_phases();
+        let before = sim.phase_times().unwrap_or_default();
+        for _ in 0..n / 4 {
+            if sim.state().tick >= model.n_ticks {
+                break;
+            }
+            sim.step();
+        }
+        let after = sim.phase_times().unwrap_or_default();
+        let steps = (after.steps - before.steps).max(1);
+        step_s = step_s.min((after.physics_ns - before.physics_ns) as f64 * 1e-9 / steps as f64);
+    }
+    let per_marker_us = sample_s * 1e6 / markers.max(1) as f64;
+    Ok(PhantomBench {
+        core,
+        optical_sample_us_per_marker: per_marker_us,
+        physics_step_us: step_s * 1e6,
+        optical_marker_per_physics_step: per_marker_us / (step_s * 1e6),
+    })
+}
+
+/// Runs `scene` `repeats` times with recording off and on, alternating, after one warm-up.
+pub fn scene_core(scene_path: &Path, repeats: usize) -> Result<CoreBench, BenchError> {
     let model = scene::load(scene_path, &[])?;
     let repeats = repeats.max(1);
     let rrd = std::env::temp_dir().join(format!("medrob-bench-{}.rrd", std::process::id()));
@@ -154,5 +252,6 @@ pub fn core(scene_path: &Path, repeats: usize) -> Result<CoreBench, BenchError> 
         wall_s_recording_off: t_off,
         wall_s_recording_on: t_on,
         phases_recording_on,
+        phantom: None,
     })
 }

@@ -341,10 +341,15 @@ impl Breathing {
         } else {
             0.5 + (phi - r) / (2.0 * (1.0 - r))
         };
-        c.amplitude
-            * (std::f64::consts::PI * psi)
-                .sin()
-                .powf(2.0 * self.params.shape_n)
+        let s = (std::f64::consts::PI * psi).sin();
+        let e = 2.0 * self.params.shape_n;
+        // The presets' whole exponents take the exact and much cheaper integer power.
+        let pulse = if e == e.round() && e.abs() < 64.0 {
+            s.powi(e as i32)
+        } else {
+            s.powf(e)
+        };
+        c.amplitude * pulse
     }
 
     /// Step 3 of G without the noise term: b(t − τ) + drift·t/60 + a_c sin(2π·ratio·t/T0).

@@ -80,10 +80,18 @@ impl StructureMotion {
         let a = &self.amplitude;
         let l = &self.lag_s;
         let c = &self.cardiac;
+        // Axes that do not breathe skip the driver (it is evaluated per axis and lag).
+        let axis = |i: usize, amp: f64, lag: f64| {
+            if amp == 0.0 || k == 0.0 {
+                0.0
+            } else {
+                k * amp * u(i, t - lag)
+            }
+        };
         AxisTriple {
-            lr: k * a.lr * u(0, t - l.lr) + c.lr * beat,
-            ap: k * a.ap * u(1, t - l.ap) + c.ap * beat,
-            si: k * a.si * u(2, t - l.si) + c.si * beat,
+            lr: axis(0, a.lr, l.lr) + c.lr * beat,
+            ap: axis(1, a.ap, l.ap) + c.ap * beat,
+            si: axis(2, a.si, l.si) + c.si * beat,
         }
         .in_patient_frame()
     }

@@ -422,7 +422,12 @@ pub(super) fn compile_patient(
             let start = model.world_from_structure(i, 0.0);
             let body = &mut bodies[b.index()];
             body.world_from_body = start;
-            body.kind = BodyKind::Patient { structure: i };
+            // The couch carries the patient and never moves: a static body.
+            body.kind = if s.role == Role::Couch {
+                BodyKind::Static
+            } else {
+                BodyKind::Patient { structure: i }
+            };
         }
     }
     Some(model)

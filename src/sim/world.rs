@@ -1,4 +1,5 @@
 use nalgebra::Isometry3;
+use rapier3d::parry::bounding_volume::BoundingVolume;
 use rapier3d::prelude::*;
 
 use crate::ids::{BodyId, RobotId};
@@ -431,18 +432,25 @@ impl World {
                     // rapier recycles manifolds of pairs that barely move relative to each
                     // other (a link pushing a body), so their stored distances can be stale;
                     // the exact distance of the two shapes is cheap for primitives.
-                    let touching = match rapier3d::parry::query::distance(
-                        c1.position(),
-                        c1.shape(),
-                        c2.position(),
-                        c2.shape(),
-                    ) {
-                        Ok(d) => d.distance <= CONTACT_DISTANCE_M,
-                        Err(_) => pair
-                            .manifolds()
-                            .iter()
-                            .any(|m| m.points.iter().any(|p| p.dist <= CONTACT_DISTANCE_M)),
-                    };
+                    // Shapes whose boxes are further apart than the contact distance
+                    // cannot touch: the exact query is only for the near ones.
+                    let near = c1
+                        .compute_aabb()
+                        .loosened(CONTACT_DISTANCE_M)
+                        .intersects(&c2.compute_aabb());
+                    let touching = near
+                        && match rapier3d::parry::query::distance(
+                            c1.position(),
+                            c1.shape(),
+                            c2.position(),
+                            c2.shape(),
+                        ) {
+                            Ok(d) => d.distance <= CONTACT_DISTANCE_M,
+                            Err(_) => pair
+                                .manifolds()
+                                .iter()
+                                .any(|m| m.points.iter().any(|p| p.dist <= CONTACT_DISTANCE_M)),
+                        };
                     if !touching {
                         continue;
                     }
