@@ -207,6 +207,10 @@ fn check_joint_values(
     ok.then_some(q)
 }
 
+/// Compiles a parsed scene into the model, one function per section sharing the
+/// validators of [`Checker`]: `[scene]` timing, robots, bodies, the patient, control tasks,
+/// sensors (encoders, trackers, imagers), tools and expectations. Every problem of every
+/// section is collected; what depends on a rejected entry is not reported again.
 pub(super) fn compile(
     file: &Parsed,
     scene_path: &Path,
@@ -216,12 +220,119 @@ pub(super) fn compile(
     let mut c = Checker {
         problems: Vec::new(),
     };
-    let root = KeyPath::root();
-    let sp = root.key("scene");
     let s = &file.scene;
     // Ids of robots and bodies that were rejected, and robots whose task was: expectations
     // and controller entries that refer to them are not reported again.
     let mut rejected: Vec<String> = file.rejected_ids.clone();
+    let timing = scene_timing(&mut c, s);
+    let Timing {
+        hz_ok,
+        dur_ok,
+        n_ticks,
+        ..
+    } = timing;
+
+    let mut hash_input = effective.as_bytes().to_vec();
+    let mut ids = Vec::new();
+    let mut robots = compile_robots(
+        &mut c,
+        file,
+        base,
+        &timing,
+        &mut ids,
+        &mut rejected,
+        &mut hash_input,
+    );
+    let mut bodies = compile_bodies(&mut c, file, &mut ids, &mut rejected);
+    let patient = super::compile_room::compile_patient(
+        &mut c,
+        file,
+        base,
+        s.seed,
+        if dur_ok { s.duration_s } else { 0.0 },
+        &mut bodies,
+        &mut ids,
+        &mut hash_input,
+    );
+    if file.patient_rejected || (file.patient.is_some() && patient.is_none()) {
+        rejected.push("patient".into());
+    }
+
+    let (tasks, rate_hz) = compile_tasks(&mut c, file, &timing, &mut robots, &mut rejected);
+    let sensors = encoder_sensors(&robots, s.physics_hz, hz_ok);
+    let robots: Vec<RobotModel> = robots.into_iter().map(|(_, r)| r).collect();
+    let tools =
+        super::compile_room::compile_tools(&mut c, file, &robots, &bodies, &mut ids, &mut rejected);
+    let mut sensors = sensors;
+    sensors.extend(super::compile_room::compile_trackers(
+        &mut c,
+        file,
+        s.physics_hz,
+        patient.as_ref(),
+        &tools,
+        &mut ids,
+        &mut rejected,
+    ));
+    sensors.extend(super::compile_room::compile_imagers(
+        &mut c,
+        file,
+        s.physics_hz,
+        s.duration_s,
+        patient.as_ref(),
+        &mut ids,
+        &mut rejected,
+    ));
+    let mut sources = vec![crate::sources::SourceKind::Scripted];
+    if patient.is_some() {
+        sources.push(crate::sources::SourceKind::Patient);
+    }
+    let mut model = Model {
+        name: s.name.clone(),
+        file: scene_path.to_path_buf(),
+        scene_hash: fnv1a64(&hash_input),
+        seed: s.seed,
+        sim: SimParams {
+            physics_hz: s.physics_hz,
+            gravity_z_mps2: s.gravity_z_mps2,
+        },
+        duration_s: s.duration_s,
+        n_ticks,
+        record_hz: s.record_hz,
+        floor: s.floor,
+        robots,
+        bodies,
+        tasks,
+        control_rate_hz: rate_hz,
+        sensors,
+        sources,
+        patient,
+        tools,
+        expectations: Vec::new(),
+        effective_toml: effective.to_string(),
+    };
+
+    model.expectations = check_expectations(&mut c, file, &model, &rejected);
+
+    if c.problems.is_empty() {
+        Ok(model)
+    } else {
+        Err(c.problems)
+    }
+}
+
+/// `[scene]`'s timing, checked: physics rate, duration as whole steps, record rate.
+#[derive(Clone, Copy, Debug)]
+struct Timing {
+    hz_ok: bool,
+    dur_ok: bool,
+    ticks_ok: bool,
+    n_ticks: u64,
+    dt: f64,
+}
+
+/// Checks `[scene]` (name, rates, duration, gravity).
+fn scene_timing(c: &mut Checker, s: &SceneSection) -> Timing {
+    let sp = KeyPath::root().key("scene");
     if s.name.trim().is_empty() {
         c.problems
             .push(Problem::at(sp.key("name"), "\"\"", "must not be empty"));
@@ -289,14 +400,40 @@ pub(super) fn compile(
         ));
     }
     let dt = 1.0 / s.physics_hz;
+    Timing {
+        hz_ok,
+        dur_ok,
+        ticks_ok,
+        n_ticks,
+        dt,
+    }
+}
 
-    let mut hash_input = effective.as_bytes().to_vec();
-    let mut ids = Vec::new();
+/// `[[robot]]` entries: URDF, base, initial joints, servo (with their scene index).
+fn compile_robots(
+    c: &mut Checker,
+    file: &Parsed,
+    base: &Base,
+    timing: &Timing,
+    ids: &mut Vec<String>,
+    rejected: &mut Vec<String>,
+    hash_input: &mut Vec<u8>,
+) -> Vec<(usize, RobotModel)> {
+    let root = KeyPath::root();
+    let s = &file.scene;
+    let Timing {
+        hz_ok,
+        dur_ok,
+        ticks_ok,
+        n_ticks,
+        dt,
+    } = *timing;
+    let _ = (&root, s, hz_ok, dur_ok, ticks_ok, n_ticks, dt);
     let mut robots = Vec::new();
     for (i, r) in &file.robot {
         let i = *i;
         let rp = root.key("robot").index(i);
-        c.id(rp.key("id"), &r.id, &mut ids);
+        c.id(rp.key("id"), &r.id, ids);
         let desc = match base.resolve_robot(&r.urdf) {
             Err(m) => {
                 c.problems
@@ -362,10 +499,10 @@ pub(super) fn compile(
             continue;
         };
         let initial_q = match &r.initial_q_deg {
-            Some(v) => check_joint_values(&mut c, &rp.key("initial_q_deg"), &desc, v, &r.id),
+            Some(v) => check_joint_values(c, &rp.key("initial_q_deg"), &desc, v, &r.id),
             None => {
                 let zero = vec![0.0; desc.dof()];
-                check_joint_values(&mut c, &rp.key("initial_q_deg"), &desc, &zero, &r.id)
+                check_joint_values(c, &rp.key("initial_q_deg"), &desc, &zero, &r.id)
             }
         };
         let Some(initial_q) = initial_q else {
@@ -397,13 +534,24 @@ pub(super) fn compile(
         ));
     }
 
+    robots
+}
+
+/// `[[body]]` entries.
+fn compile_bodies(
+    c: &mut Checker,
+    file: &Parsed,
+    ids: &mut Vec<String>,
+    rejected: &mut Vec<String>,
+) -> Vec<BodyModel> {
+    let root = KeyPath::root();
     let mut bodies = Vec::new();
     for (i, b) in &file.body {
         let bp = root.key("body").index(*i);
-        c.id(bp.key("id"), &b.id, &mut ids);
+        c.id(bp.key("id"), &b.id, ids);
         let world_from_body = c.pose(bp.key("pose"), &b.pose);
         c.non_negative_max(bp.key("friction"), b.friction, bounds::MAX_FRICTION, "");
-        let shape = compile_shape(&mut c, &bp.key("shape"), &b.shape);
+        let shape = compile_shape(c, &bp.key("shape"), &b.shape);
         let kind = match b.kind {
             BodyKindSpec::Dynamic => match b.mass_kg {
                 Some(m) if (bounds::MASS_RANGE_KG.0..=bounds::MASS_RANGE_KG.1).contains(&m) => {
@@ -448,7 +596,7 @@ pub(super) fn compile(
         }
         let kind = match (kind, &b.motion) {
             (Some(BodyKind::Kinematic(_)), Some(m)) => compile_motion(
-                &mut c,
+                c,
                 &bp.key("motion"),
                 m,
                 &world_from_body,
@@ -472,20 +620,29 @@ pub(super) fn compile(
         }
     }
 
-    let patient = super::compile_room::compile_patient(
-        &mut c,
-        file,
-        base,
-        s.seed,
-        if dur_ok { s.duration_s } else { 0.0 },
-        &mut bodies,
-        &mut ids,
-        &mut hash_input,
-    );
-    if file.patient_rejected || (file.patient.is_some() && patient.is_none()) {
-        rejected.push("patient".into());
-    }
+    bodies
+}
 
+/// `[controller]`: one task per entry, naming its device, and a hold task for every robot
+/// without one; sets the servos' interpolation to the control period. Returns the tasks and
+/// the control rate.
+fn compile_tasks(
+    c: &mut Checker,
+    file: &Parsed,
+    timing: &Timing,
+    robots: &mut [(usize, RobotModel)],
+    rejected: &mut Vec<String>,
+) -> (Vec<TaskModel>, f64) {
+    let root = KeyPath::root();
+    let s = &file.scene;
+    let Timing {
+        hz_ok,
+        dur_ok,
+        ticks_ok,
+        n_ticks,
+        dt,
+    } = *timing;
+    let _ = (&root, s, hz_ok, dur_ok, ticks_ok, n_ticks, dt);
     // Controller.
     let default_ctrl = ControllerSection {
         mode: ControlModeSpec::JointTrajectory,
@@ -621,12 +778,12 @@ pub(super) fn compile(
         let robot = &robots[slot].1;
         let task = match tp.0.get(1) {
             Some(crate::scene::keypath::Seg::Key(k)) if k == "path" => {
-                compile_path(&mut c, &tp, &ctrl.path[index], robot).map(TaskKind::Cartesian)
+                compile_path(c, &tp, &ctrl.path[index], robot).map(TaskKind::Cartesian)
             }
             Some(crate::scene::keypath::Seg::Key(k)) if k == "aim" => {
-                compile_aim(&mut c, &tp, &ctrl.aim[index], robot).map(TaskKind::Aim)
+                compile_aim(c, &tp, &ctrl.aim[index], robot).map(TaskKind::Aim)
             }
-            _ => compile_plan(&mut c, &tp, &ctrl.trajectory[index], robot, s.duration_s)
+            _ => compile_plan(c, &tp, &ctrl.trajectory[index], robot, s.duration_s)
                 .map(TaskKind::Joint),
         };
         if task.is_none() {
@@ -642,7 +799,7 @@ pub(super) fn compile(
     } else {
         1
     };
-    for (_, r) in &mut robots {
+    for (_, r) in robots.iter_mut() {
         r.servo.interpolation_ticks = interpolation_ticks;
     }
     let schedule = Schedule::new(
@@ -652,7 +809,7 @@ pub(super) fn compile(
     // Every robot gets a task: its own, or holding still at its initial joints.
     let tasks: Vec<TaskModel> = tasks
         .into_iter()
-        .zip(&robots)
+        .zip(robots.iter())
         .enumerate()
         .map(|(i, (t, (_, r)))| {
             let kind = t.unwrap_or_else(|| TaskKind::Joint(hold_plan(&r.initial_q, s.duration_s)));
@@ -669,78 +826,43 @@ pub(super) fn compile(
             }
         })
         .collect();
-    // Each device's joint encoders: read every tick, delivered in the same tick.
-    let sensors: Vec<SensorModel> = robots
+    (tasks, rate_hz)
+}
+
+/// Each device's joint encoders: read every tick, delivered in the same tick.
+fn encoder_sensors(
+    robots: &[(usize, RobotModel)],
+    physics_hz: f64,
+    hz_ok: bool,
+) -> Vec<SensorModel> {
+    let hz = if hz_ok { physics_hz } else { 1.0 };
+    robots
         .iter()
         .enumerate()
         .map(|(i, (_, r))| SensorModel {
             id: format!("{}.encoders", r.id),
-            schedule: Schedule::new(
-                if hz_ok { s.physics_hz } else { 1.0 },
-                if hz_ok { s.physics_hz } else { 1.0 },
-            ),
+            schedule: Schedule::new(hz, hz),
             latency_ticks: 0,
             dropout: None,
             kind: SensorKind::Encoders(Encoders {
                 robot: RobotId::from_index(i),
             }),
         })
-        .collect();
+        .collect()
+}
 
-    let robots: Vec<RobotModel> = robots.into_iter().map(|(_, r)| r).collect();
-    let tools =
-        super::compile_room::compile_tools(&mut c, file, &robots, &bodies, &mut ids, &mut rejected);
-    let mut sensors = sensors;
-    sensors.extend(super::compile_room::compile_trackers(
-        &mut c,
-        file,
-        s.physics_hz,
-        patient.as_ref(),
-        &tools,
-        &mut ids,
-        &mut rejected,
-    ));
-    sensors.extend(super::compile_room::compile_imagers(
-        &mut c,
-        file,
-        s.physics_hz,
-        s.duration_s,
-        patient.as_ref(),
-        &mut ids,
-        &mut rejected,
-    ));
-    let mut sources = vec![crate::sources::SourceKind::Scripted];
-    if patient.is_some() {
-        sources.push(crate::sources::SourceKind::Patient);
-    }
-    let mut model = Model {
-        name: s.name.clone(),
-        file: scene_path.to_path_buf(),
-        scene_hash: fnv1a64(&hash_input),
-        seed: s.seed,
-        sim: SimParams {
-            physics_hz: s.physics_hz,
-            gravity_z_mps2: s.gravity_z_mps2,
-        },
-        duration_s: s.duration_s,
-        n_ticks,
-        record_hz: s.record_hz,
-        floor: s.floor,
-        robots,
-        bodies,
-        tasks,
-        control_rate_hz: rate_hz,
-        sensors,
-        sources,
-        patient,
-        tools,
-        expectations: Vec::new(),
-        effective_toml: effective.to_string(),
-    };
-
+/// `[[expect]]` entries, against the metric names of the probes `model` will run.
+fn check_expectations(
+    c: &mut Checker,
+    file: &Parsed,
+    model: &Model,
+    rejected: &[String],
+) -> Vec<Expectation> {
+    let root = KeyPath::root();
+    let mut out = Vec::new();
     // Expectations are checked against the metrics this model will produce, so a typo in
     // a metric name fails validation instead of failing the run.
-    let names = crate::output::probes::metric_names(&model);
+    let names = crate::output::probes::metric_names(model);
     for (i, e) in &file.expect {
         let ep = root.key("expect").index(*i);
         let of_rejected = e
@@ -778,18 +900,14 @@ pub(super) fn compile(
         if let Some(v) = e.max {
             c.finite(ep.key("max"), &[v]);
         }
-        model.expectations.push(Expectation {
+        out.push(Expectation {
             metric: e.metric.clone(),
             min: e.min,
             max: e.max,
         });
     }
 
-    if c.problems.is_empty() {
-        Ok(model)
-    } else {
-        Err(c.problems)
-    }
+    out
 }
 
 pub(super) fn compile_shape(c: &mut Checker, p: &KeyPath, s: &ShapeSpec) -> Option<Shape> {
