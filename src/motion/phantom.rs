@@ -67,7 +67,7 @@ impl StructureMotion {
     /// (0 LR, 1 AP, 2 SI) normalised to a nominal excursion of 1 and `f` the heart rate (Hz).
     pub fn displacement(
         &self,
-        u: impl Fn(usize, f64) -> f64,
+        mut u: impl FnMut(usize, f64) -> f64,
         heart_hz: f64,
         t: f64,
     ) -> Vector3<f64> {
@@ -81,7 +81,7 @@ impl StructureMotion {
         let l = &self.lag_s;
         let c = &self.cardiac;
         // Axes that do not breathe skip the driver (it is evaluated per axis and lag).
-        let axis = |i: usize, amp: f64, lag: f64| {
+        let mut axis = |i: usize, amp: f64, lag: f64| {
             if amp == 0.0 || k == 0.0 {
                 0.0
             } else {

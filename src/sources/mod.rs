@@ -41,14 +41,7 @@ impl MotionSource for SourceKind {
             }
             SourceKind::Patient => {
                 if let Some(p) = &model.patient {
-                    for (i, s) in p.structures.iter().enumerate() {
-                        // The couch is a static body.
-                        if let Some(b) = s.body
-                            && s.role != patient::Role::Couch
-                        {
-                            pose(b, &p.world_from_structure(i, t_next));
-                        }
-                    }
+                    p.pose_bodies(t_next, pose);
                 }
             }
         }

@@ -166,6 +166,33 @@ impl PatientModel {
         Translation3::from(d_mm * 1e-3 + shift) * s.patient_from_rest
     }
 
+    /// `world_from_structure` of every body structure at t (not the couch), given to
+    /// `pose`. The driver is evaluated once per distinct (axis, lag) of the tick: structures
+    /// share lags, and the driver is the costly part.
+    pub fn pose_bodies(&self, t: f64, pose: &mut dyn FnMut(BodyId, &Isometry3<f64>)) {
+        let mut memo: Vec<(usize, u64, f64)> = Vec::with_capacity(12);
+        let mut u = |axis: usize, tau: f64| {
+            let key = tau.to_bits();
+            if let Some(&(_, _, v)) = memo.iter().find(|(a, k, _)| *a == axis && *k == key) {
+                return v;
+            }
+            let v = self.driver.unit(axis, tau);
+            memo.push((axis, key, v));
+            v
+        };
+        let shift = self.shift_at(t);
+        for s in &self.structures {
+            let Some(b) = s.body else { continue };
+            if s.role == Role::Couch {
+                continue;
+            }
+            let d_mm = s.motion.displacement(&mut u, self.heart_hz, t);
+            let p = self.world_from_patient
+                * (Translation3::from(d_mm * 1e-3 + shift) * s.patient_from_rest);
+            pose(b, &p);
+        }
+    }
+
     /// `world_from_structure` of structure `i` at t.
     pub fn world_from_structure(&self, i: usize, t: f64) -> Isometry3<f64> {
         self.world_from_patient * self.patient_from_structure(i, t)
