@@ -423,12 +423,10 @@ fn compile_robots(
     let s = &file.scene;
     let Timing {
         hz_ok,
-        dur_ok,
         ticks_ok,
-        n_ticks,
         dt,
+        ..
     } = *timing;
-    let _ = (&root, s, hz_ok, dur_ok, ticks_ok, n_ticks, dt);
     let mut robots = Vec::new();
     for (i, r) in &file.robot {
         let i = *i;
@@ -636,14 +634,8 @@ fn compile_tasks(
     let root = KeyPath::root();
     let s = &file.scene;
     let Timing {
-        hz_ok,
-        dur_ok,
-        ticks_ok,
-        n_ticks,
-        dt,
+        hz_ok, ticks_ok, ..
     } = *timing;
-    let _ = (&root, s, hz_ok, dur_ok, ticks_ok, n_ticks, dt);
-    // Controller.
     let default_ctrl = ControllerSection {
         mode: ControlModeSpec::JointTrajectory,
         rate_hz: None,
