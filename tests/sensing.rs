@@ -359,3 +359,54 @@ fn a_probe_counts_the_scripted_contact_events_it_is_fed() {
     assert_eq!(done.events.len(), 4);
     assert_eq!(done.events[3].kind, "contact_ended");
 }
+
+#[test]
+fn an_imager_on_request_exposes_only_when_asked() {
+    let text = r#"
+[scene]
+name = "imager on request"
+duration_s = 3.0
+
+[patient]
+anatomy = "shipped:chest"
+pose = { xyz_m = [0.0, 0.0, 0.75] }
+breathing = { preset = "R0" }
+
+[[imager]]
+id = "xray"
+kind = "stereo_xray"
+isocenter_m = [0.09, 0.04, 0.87]
+on_request = true
+latency_ms = 0
+"#;
+    let model = medrob::scene::load_str(text, Path::new("on_request.toml"), &[])
+        .unwrap_or_else(|e| panic!("{e}"));
+    let xray = SensorId::from_index(0);
+    let mut sim = Simulation::new(&model);
+    let mut exposures = Vec::new();
+    for tick in 0..model.n_ticks {
+        if tick == 1000 || tick == 2500 {
+            sim.request(xray);
+        }
+        let report = sim.step();
+        for e in &report.events {
+            if let RunEvent::XrayTaken { fiducials_seen, .. } = e {
+                assert_eq!(*fiducials_seen, 3);
+                exposures.push(tick);
+            }
+        }
+    }
+    // Exposed in the step after the request, and never otherwise.
+    assert_eq!(exposures, [1000, 2500]);
+    let both = medrob::scene::load_str(
+        &text.replace("on_request = true", "on_request = true\nperiod_s = 2.0"),
+        Path::new("both.toml"),
+        &[],
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        both.contains("give period_s or on_request = true, not both"),
+        "{both}"
+    );
+}

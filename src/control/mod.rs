@@ -26,6 +26,8 @@ pub struct Command {
     pub fresh: bool,
     /// Events of this update, e.g. an unreachable target.
     pub events: Vec<RunEvent>,
+    /// On-request sensors to sample at the next tick (an x-ray image, say).
+    pub acquire: Vec<SensorId>,
 }
 
 /// What a task reads: the latest delivered reading of each sensor, by sensor index, and
@@ -135,6 +137,7 @@ pub fn update(
 ) -> bool {
     out.fresh = false;
     out.events.clear();
+    out.acquire.clear();
     if !slot.cursor.due(&task.schedule, now.tick) {
         return false;
     }

@@ -322,6 +322,11 @@ impl<'m> Simulation<'m> {
             );
             self.report.controller_ran |= ran;
             self.report.events.append(&mut cmd.events);
+            for s in &cmd.acquire {
+                if let Some(st) = self.state.sensors.get_mut(s.index()) {
+                    sensors::request(st);
+                }
+            }
         }
         lap(&mut self.profile, &mut clock, |p| &mut p.control_ns);
         for (task, cmd) in model.tasks.iter().zip(&self.commands) {
@@ -397,6 +402,14 @@ impl<'m> Simulation<'m> {
             }
         }
         std::mem::swap(&mut self.state.touching, &mut self.touching_now);
+    }
+
+    /// Asks an on-request sensor for a sample at the next tick, as a controller's
+    /// `Command::acquire` does.
+    pub fn request(&mut self, sensor: SensorId) {
+        if let Some(st) = self.state.sensors.get_mut(sensor.index()) {
+            sensors::request(st);
+        }
     }
 
     /// Turns on the measurement of wall time per phase (see [`PhaseTimes`]).

@@ -836,6 +836,7 @@ fn encoder_sensors(
             schedule: Schedule::new(hz, hz),
             latency_ticks: 0,
             dropout: None,
+            on_request: false,
             kind: SensorKind::Encoders(Encoders {
                 robot: RobotId::from_index(i),
             }),

@@ -675,6 +675,7 @@ pub(super) fn compile_trackers(
                 probability: t.dropout_probability,
                 mean_samples: t.dropout_mean_samples,
             }),
+            on_request: false,
             kind: SensorKind::Optical(Box::new(OpticalTracker {
                 world_from_camera,
                 eyes: rig.cameras.map(|cam| cam.centre()),
@@ -716,19 +717,29 @@ pub(super) fn compile_imagers(
             bounds::MAX_LENGTH_M,
             "m",
         );
-        ok &= c.positive_max(xp.key("period_s"), x.period_s, bounds::MAX_TIME_S, "s");
-        if ok && x.period_s > duration_s {
+        if x.on_request && x.period_s.is_some() {
+            c.problems.push(Problem::missing(
+                xp.key("period_s"),
+                "an imager on request has no period: give period_s or on_request = true, not both",
+            ));
+            ok = false;
+        }
+        let period_s = x
+            .period_s
+            .unwrap_or(crate::scene::schema::DEFAULT_XRAY_PERIOD_S);
+        ok &= c.positive_max(xp.key("period_s"), period_s, bounds::MAX_TIME_S, "s");
+        if ok && !x.on_request && period_s > duration_s {
             c.problems.push(Problem::num(
                 xp.key("period_s"),
-                x.period_s,
+                period_s,
                 format!("is longer than the run (duration_s = {}): no image would be taken after the first", fmt_num(duration_s)),
             ));
             ok = false;
         }
-        if ok && x.period_s * physics_hz < 1.0 {
+        if ok && period_s * physics_hz < 1.0 {
             c.problems.push(Problem::num(
                 xp.key("period_s"),
-                x.period_s,
+                period_s,
                 format!(
                     "is shorter than one physics step (physics_hz = {})",
                     fmt_num(physics_hz)
@@ -777,7 +788,8 @@ pub(super) fn compile_imagers(
         }
         out.push(SensorModel {
             id: x.id.clone(),
-            schedule: Schedule::new(1.0 / x.period_s, physics_hz),
+            schedule: Schedule::new(1.0 / period_s, physics_hz),
+            on_request: x.on_request,
             latency_ticks: ticks_at(x.latency_ms * 1e-3, physics_hz),
             dropout: None,
             kind: SensorKind::Xray(Box::new(StereoXray {

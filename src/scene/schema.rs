@@ -679,9 +679,12 @@ pub struct ImagerSection {
     /// The point both beams cross (m); the default pairs are placed about it.
     #[serde(deserialize_with = "vec3")]
     pub isocenter_m: [f64; 3],
-    /// Period between acquisitions (s). Default 5.
-    #[serde(default = "default_xray_period")]
-    pub period_s: f64,
+    /// Period between acquisitions (s). Default 5, unless `on_request`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub period_s: Option<f64>,
+    /// Acquire only when a controller asks (then no period). Default false.
+    #[serde(default)]
+    pub on_request: bool,
     /// Processing delay from exposure to fiducial positions (ms). Default 200.
     #[serde(default = "default_xray_latency")]
     pub latency_ms: f64,
@@ -702,9 +705,8 @@ pub struct ImagerSection {
     pub noise_mm: f64,
 }
 
-fn default_xray_period() -> f64 {
-    5.0
-}
+/// The imager's period when the scene gives none and it is not on request (s).
+pub const DEFAULT_XRAY_PERIOD_S: f64 = 5.0;
 fn default_xray_latency() -> f64 {
     200.0
 }

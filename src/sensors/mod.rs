@@ -105,6 +105,8 @@ pub struct SensorModel {
     pub latency_ticks: Tick,
     /// Dropout bursts, if any.
     pub dropout: Option<Dropout>,
+    /// It samples only when a controller asks ([`request`]), not on its schedule.
+    pub on_request: bool,
     /// What it is.
     pub kind: SensorKind,
 }
@@ -124,6 +126,8 @@ pub struct SensorState {
     pub seen: Vec<bool>,
     /// Samples taken.
     pub samples: u64,
+    /// A controller asked for a sample (taken at the next tick).
+    pub requested: bool,
 }
 
 impl SensorState {
@@ -139,6 +143,7 @@ impl SensorState {
             burst_left: 0,
             seen: Vec::new(),
             samples: 0,
+            requested: false,
         }
     }
 }
@@ -154,7 +159,12 @@ pub fn sample_if_due(
     n: Tick,
     events: &mut Vec<RunEvent>,
 ) {
-    if !st.cursor.due(&model.schedule, n) {
+    let due = if model.on_request {
+        std::mem::take(&mut st.requested)
+    } else {
+        st.cursor.due(&model.schedule, n)
+    };
+    if !due {
         return;
     }
     st.samples += 1;
@@ -198,6 +208,13 @@ pub fn sample_if_due(
         seen_events(id, r, &mut st.seen, events);
     }
     st.queue.push(n, model.latency_ticks, s);
+}
+
+/// Asks sensor `st` for a sample at the next tick (on-request sensors such as an imager
+/// acquiring when a controller wants an image; scheduled sensors sample on their schedule
+/// anyway). Requests in one tick are one acquisition.
+pub fn request(st: &mut SensorState) {
+    st.requested = true;
 }
 
 /// Compares what a reading saw with the last reading and reports the changes.
