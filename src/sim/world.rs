@@ -184,8 +184,12 @@ impl std::ops::DerefMut for Physics {
 /// own links (which overlap at every joint) never pair with each other.
 const FLOOR_GROUP: Group = Group::GROUP_1;
 const BODY_GROUP: Group = Group::GROUP_2;
+/// Dynamic scene bodies: they pair with everything. Static and kinematic scene bodies
+/// (`BODY_GROUP`) do not pair with each other: nothing moves between them, and the patient's
+/// organs overlap inside its skin.
+const DYNAMIC_GROUP: Group = Group::GROUP_32;
 /// Robots beyond this many share the last group and do not see each other's contacts.
-pub const MAX_SEPARATE_ROBOTS: usize = 30;
+pub const MAX_SEPARATE_ROBOTS: usize = 29;
 
 fn robot_group(robot: usize) -> Group {
     Group::from_bits_truncate(1 << (2 + robot.min(MAX_SEPARATE_ROBOTS - 1)))
@@ -322,11 +326,16 @@ impl World {
             .physics
             .bodies
             .insert(builder.pose(to_rapier(world_from_body)));
+        let (group, filter) = if mass_kg.is_some() && !kinematic {
+            (DYNAMIC_GROUP, Group::ALL)
+        } else {
+            (BODY_GROUP, Group::ALL & !BODY_GROUP)
+        };
         let mut c = collider_builder(shape)
             .friction(friction as f32)
             .collision_groups(InteractionGroups::new(
-                BODY_GROUP,
-                Group::ALL,
+                group,
+                filter,
                 InteractionTestMode::And,
             ))
             .user_data(Entity::Body(BodyId::from_index(index)).encode());
