@@ -170,14 +170,22 @@ impl PatientModel {
     /// `pose`. The driver is evaluated once per distinct (axis, lag) of the tick: structures
     /// share lags, and the driver is the costly part.
     pub fn pose_bodies(&self, t: f64, pose: &mut dyn FnMut(BodyId, &Isometry3<f64>)) {
-        let mut memo: Vec<(usize, u64, f64)> = Vec::with_capacity(12);
+        // A fixed table: no allocation per tick; beyond 16 distinct lags it evaluates anew.
+        let mut memo = [(usize::MAX, 0u64, 0.0f64); 16];
+        let mut used = 0;
         let mut u = |axis: usize, tau: f64| {
             let key = tau.to_bits();
-            if let Some(&(_, _, v)) = memo.iter().find(|(a, k, _)| *a == axis && *k == key) {
+            if let Some(&(_, _, v)) = memo[..used]
+                .iter()
+                .find(|(a, k, _)| *a == axis && *k == key)
+            {
                 return v;
             }
             let v = self.driver.unit(axis, tau);
-            memo.push((axis, key, v));
+            if used < memo.len() {
+                memo[used] = (axis, key, v);
+                used += 1;
+            }
             v
         };
         let shift = self.shift_at(t);
