@@ -152,21 +152,30 @@ fn blueprint(model: &Model, probes: &Probes) -> Blueprint {
     .with_time_panel(TimePanel::new().with_timeline("sim_time"))
 }
 
-fn log_shape(
+/// Logs a pose that never changes (f64 → rerun's f32 arrays).
+pub(crate) fn log_static_pose(
     rec: &RecordingStream,
     entity: &str,
-    ps: &PlacedShape,
-    color: [u8; 4],
+    p: &Isometry3<f64>,
 ) -> rerun::RecordingStreamResult<()> {
-    let t = ps.body_from_shape.translation.vector;
-    let q = ps.body_from_shape.rotation.quaternion();
+    let t = p.translation.vector;
+    let q = p.rotation.quaternion();
     rec.log_static(
         entity,
         &rerun::Transform3D::from_translation_rotation(
             [t.x as f32, t.y as f32, t.z as f32],
             rerun::Quaternion::from_xyzw([q.i as f32, q.j as f32, q.k as f32, q.w as f32]),
         ),
-    )?;
+    )
+}
+
+fn log_shape(
+    rec: &RecordingStream,
+    entity: &str,
+    ps: &PlacedShape,
+    color: [u8; 4],
+) -> rerun::RecordingStreamResult<()> {
+    log_static_pose(rec, entity, &ps.body_from_shape)?;
     match ps.shape {
         Shape::Box { half_extents_m: h } => rec.log_static(
             entity,
@@ -327,18 +336,7 @@ impl Recorder {
             };
             log_shape(&rec, &format!("{entity}/shape"), &shape, color).map_err(e)?;
             if matches!(b.kind, BodyKind::Static) {
-                let t = b.world_from_body.translation.vector;
-                let q = b.world_from_body.rotation.quaternion();
-                rec.log_static(
-                    entity.as_str(),
-                    &rerun::Transform3D::from_translation_rotation(
-                        [t.x as f32, t.y as f32, t.z as f32],
-                        rerun::Quaternion::from_xyzw([
-                            q.i as f32, q.j as f32, q.k as f32, q.w as f32,
-                        ]),
-                    ),
-                )
-                .map_err(e)?;
+                log_static_pose(&rec, &entity, &b.world_from_body).map_err(e)?;
                 bodies.push(None);
             } else {
                 bodies.push(Some(PoseTrack {

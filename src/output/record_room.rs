@@ -4,7 +4,7 @@
 //! localised. Logged per record sample, under `world/patient`, `world/trackers/<id>` and
 //! `world/imagers/<id>`.
 
-use nalgebra::{Isometry3, Point3};
+use nalgebra::Point3;
 use rerun::RecordingStream;
 
 use crate::clock::Tick;
@@ -23,25 +23,13 @@ fn p32(p: &Point3<f64>) -> [f32; 3] {
 const CLEAR: [u8; 4] = [60, 220, 90, 200];
 const BLOCKED: [u8; 4] = [235, 50, 40, 230];
 
-fn log_pose(rec: &RecordingStream, entity: &str, p: &Isometry3<f64>) -> Result {
-    let t = p.translation.vector;
-    let q = p.rotation.quaternion();
-    rec.log_static(
-        entity,
-        &rerun::Transform3D::from_translation_rotation(
-            [t.x as f32, t.y as f32, t.z as f32],
-            rerun::Quaternion::from_xyzw([q.i as f32, q.j as f32, q.k as f32, q.w as f32]),
-        ),
-    )
-}
-
 /// The static parts: tracker bodies with their working volumes, x-ray sources and detectors.
 pub fn log_static(rec: &RecordingStream, model: &Model) -> Result {
     for s in &model.sensors {
         match &s.kind {
             SensorKind::Optical(o) => {
                 let e = format!("world/trackers/{}", s.id);
-                log_pose(rec, &e, &o.world_from_camera)?;
+                crate::output::record::log_static_pose(rec, &e, &o.world_from_camera)?;
                 let half = (o.eyes[1] - o.eyes[0]).norm() / 2.0 + 0.05;
                 rec.log_static(
                     format!("{e}/body"),
