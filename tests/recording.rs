@@ -173,3 +173,72 @@ fn carm_recording_shows_the_beam_axis_and_the_targets() {
     assert_eq!(beam_rows, 5 * 50 + 1);
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// The sensed room in the recording: patient bodies, markers and fiducials, the tracker with
+/// its working volume and lines of sight (blocked ones during the occlusion), the measured
+/// markers, x-ray rays at each acquisition, and the breathing and tracking series.
+#[test]
+fn breathing_phantom_recording_shows_the_sensed_room() {
+    let dir = temp_dir("recording-phantom");
+    let rrd = dir.join("phantom.rrd");
+    let model = load("breathing_phantom.toml", &["scene.duration_s=22.0"]);
+    run(
+        &model,
+        &RunOptions {
+            record: Some(rrd.clone()),
+            progress: false,
+            stop: None,
+            profile: false,
+        },
+    )
+    .expect("run");
+    let mut file = std::fs::File::open(&rrd).unwrap();
+    let stores =
+        rerun::ChunkStore::from_rrd_reader(&rerun::ChunkStoreConfig::DEFAULT, &mut file).unwrap();
+    let (_, store) = stores
+        .iter()
+        .find(|(id, _)| id.kind() == rerun::StoreKind::Recording)
+        .unwrap();
+    let entities: Vec<String> = store
+        .all_entities_sorted()
+        .iter()
+        .map(|e| e.to_string())
+        .collect();
+    for expected in [
+        "/world/bodies/patient_tumour",
+        "/world/bodies/patient_torso/shape",
+        "/world/patient/skin_markers",
+        "/world/patient/fiducials",
+        "/world/trackers/camera",
+        "/world/trackers/camera/body",
+        "/world/trackers/camera/working_volume",
+        "/world/trackers/camera/lines_of_sight",
+        "/world/trackers/camera/measured",
+        "/world/imagers/xray/sources",
+        "/world/imagers/xray/detectors",
+        "/world/imagers/xray/rays",
+        "/metrics/patient/breathing_signal_mm",
+        "/metrics/patient/tumour_si_mm",
+        "/metrics/tracking/camera/marker_error_mm",
+        "/metrics/tool_staleness/camera/probe_ms",
+        "/metrics/imaging/xray/fiducial_error_mm",
+        "/events",
+    ] {
+        assert!(
+            entities.iter().any(|e| e == expected),
+            "{expected} missing from {entities:?}"
+        );
+    }
+    let rows = |path: &str| -> usize {
+        store
+            .iter_physical_chunks()
+            .filter(|c| !c.is_static() && c.entity_path().to_string() == path)
+            .map(|c| c.num_rows())
+            .sum()
+    };
+    // One acquisition at 0, 5, 10, 15 and 20 s; lines of sight at every record sample.
+    assert_eq!(rows("/world/imagers/xray/rays"), 5);
+    assert_eq!(rows("/world/trackers/camera/lines_of_sight"), 22 * 30 + 1);
+    assert_eq!(rows("/world/bodies/patient_tumour"), 22 * 30 + 1);
+    let _ = std::fs::remove_dir_all(dir);
+}
