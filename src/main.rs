@@ -189,11 +189,18 @@ fn describe(model: &Model) -> String {
         ));
     }
     for b in &model.bodies {
-        s.push_str(
-            format!("\n  body {}: {:?}", b.id, b.kind)
-                .replace("Kinematic(", "kinematic (")
-                .as_str(),
-        );
+        let kind = match &b.kind {
+            medrob::model::BodyKind::Patient { structure } => format!(
+                "kinematic, the patient's `{}`",
+                model
+                    .patient
+                    .as_ref()
+                    .and_then(|p| p.structures.get(*structure))
+                    .map_or("?", |s| s.id.as_str())
+            ),
+            k => format!("{k:?}").replace("Kinematic(", "kinematic ("),
+        };
+        s.push_str(&format!("\n  body {}: {kind}", b.id));
     }
     s.push_str(&format!("\n  {} expectation(s)", model.expectations.len()));
     let w = model.work();

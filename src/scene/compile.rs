@@ -858,10 +858,12 @@ fn check_expectations(
     let names = crate::output::probes::metric_names(model);
     for (i, e) in &file.expect {
         let ep = root.key("expect").index(*i);
+        // A metric names its parts (`camera.probe.tip_error_rms_mm`): any rejected part
+        // makes it a follow-on.
         let of_rejected = e
             .metric
-            .split_once('.')
-            .is_some_and(|(id, _)| rejected.iter().any(|r| r == id));
+            .split('.')
+            .any(|part| rejected.iter().any(|r| r == part));
         if !of_rejected && !names.iter().any(|n| n == &e.metric) {
             let message = match crate::text::closest(&e.metric, names.iter().map(String::as_str)) {
                 Some(near) => format!("unknown metric; did you mean `{near}`?"),

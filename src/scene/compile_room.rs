@@ -322,11 +322,16 @@ pub(super) fn compile_patient(
             }
         }
         (None, preset) => {
-            if b.trace_end.is_some() || b.trace_nominal_mm.is_some() {
-                c.problems.push(Problem::missing(
-                    bp.key("trace_end"),
-                    "trace_end and trace_nominal_mm apply only with a trace",
-                ));
+            for (key, given) in [
+                ("trace_end", b.trace_end.is_some()),
+                ("trace_nominal_mm", b.trace_nominal_mm.is_some()),
+            ] {
+                if given {
+                    c.problems.push(Problem::missing(
+                        bp.key(key),
+                        "applies only with a trace (breathing.trace = \"…\")",
+                    ));
+                }
             }
             let preset = preset.unwrap_or(Preset::R1);
             let mut rng = rng_for(seed, "patient/breathing");
@@ -640,7 +645,7 @@ pub(super) fn compile_trackers(
             c,
             tp.key("markers"),
             patient,
-            file.patient.is_some(),
+            file.patient.is_some() || file.patient_rejected,
             Role::SkinMarker,
             t.markers.as_ref(),
         );
@@ -770,7 +775,7 @@ pub(super) fn compile_imagers(
         let fiducials = match patient {
             Some(p) => p.of_role(Role::Fiducial).collect(),
             // The patient's own problems are reported; what follows from them is not.
-            None if file.patient.is_some() => {
+            None if file.patient.is_some() || file.patient_rejected => {
                 rejected.push(x.id.clone());
                 continue;
             }
