@@ -345,13 +345,6 @@ impl Model {
     }
 }
 
-impl Model {
-    /// The task commanding `robot`, if any.
-    pub fn task_of(&self, robot: RobotId) -> Option<&TaskModel> {
-        self.tasks.iter().find(|t| t.device == robot)
-    }
-}
-
 impl Names for Model {
     fn robot(&self, id: RobotId) -> &str {
         self.robots.get(id.index()).map_or("?", |r| r.id.as_str())

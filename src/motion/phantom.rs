@@ -95,11 +95,6 @@ impl StructureMotion {
         }
         .in_patient_frame()
     }
-
-    /// The largest lag of any axis (s).
-    pub fn max_lag_s(&self) -> f64 {
-        self.lag_s.lr.max(self.lag_s.ap).max(self.lag_s.si)
-    }
 }
 
 #[cfg(test)]
@@ -123,7 +118,6 @@ mod tests {
         assert_eq!(m.displacement(u, 0.0, 1.15), Vector3::new(1.0, 0.0, 0.0));
         assert_eq!(m.displacement(u, 0.0, 1.25), Vector3::new(1.0, 0.0, 2.0));
         assert_eq!(m.displacement(u, 0.0, 1.45), Vector3::new(1.0, 10.0, 2.0));
-        assert_eq!(m.max_lag_s(), 0.4);
     }
 
     #[test]

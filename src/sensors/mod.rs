@@ -124,8 +124,6 @@ pub struct SensorState {
     /// What the last sample saw, one flag per item (markers then tools), for the
     /// seen/lost events.
     pub seen: Vec<bool>,
-    /// Samples taken.
-    pub samples: u64,
     /// A controller asked for a sample (taken at the next tick).
     pub requested: bool,
 }
@@ -142,7 +140,6 @@ impl SensorState {
             },
             burst_left: 0,
             seen: Vec::new(),
-            samples: 0,
             requested: false,
         }
     }
@@ -167,7 +164,6 @@ pub fn sample_if_due(
     if !due {
         return;
     }
-    st.samples += 1;
     // One uniform draw per attempt decides a burst start; the length is drawn only then.
     let dropped = match model.dropout {
         Some(d) => {
