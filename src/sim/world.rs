@@ -443,10 +443,16 @@ impl World {
                     // the exact distance of the two shapes is cheap for primitives.
                     // Shapes whose boxes are further apart than the contact distance
                     // cannot touch: the exact query is only for the near ones.
-                    let near = c1
-                        .compute_aabb()
-                        .loosened(CONTACT_DISTANCE_M)
-                        .intersects(&c2.compute_aabb());
+                    // The floor is the half-space z ≤ 0, whose box is unbounded: there the
+                    // test is the link box's lowest point.
+                    let link_box = c1.compute_aabb();
+                    let near = if matches!(Entity::decode(c2.user_data), Some(Entity::Floor)) {
+                        link_box.mins.z <= CONTACT_DISTANCE_M
+                    } else {
+                        link_box
+                            .loosened(CONTACT_DISTANCE_M)
+                            .intersects(&c2.compute_aabb())
+                    };
                     let touching = near
                         && match rapier3d::parry::query::distance(
                             c1.position(),
