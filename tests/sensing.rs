@@ -410,3 +410,51 @@ latency_ms = 0
         "{both}"
     );
 }
+
+/// The floor is an unbounded half-space: a link lowered onto it is a contact, found from the
+/// link's lowest point, and lifting it ends the contact.
+#[test]
+fn a_link_lowered_onto_the_floor_touches_it() {
+    let text = r#"
+[scene]
+name = "floor contact"
+duration_s = 4.0
+
+[[robot]]
+id = "arm"
+urdf = "shipped:elbow6"
+initial_q_deg = [0, 60, 0, 0, 0, 0]
+
+[controller]
+mode = "joint_trajectory"
+
+[[controller.trajectory]]
+robot = "arm"
+waypoints = [
+  { t_s = 1.5, q_deg = [0, 100, 0, 0, 0, 0], hold_s = 0.5 },
+  { t_s = 3.5, q_deg = [0, 60, 0, 0, 0, 0] },
+]
+"#;
+    let model = medrob::scene::load_str(text, Path::new("floor.toml"), &[])
+        .unwrap_or_else(|e| panic!("{e}"));
+    let r = run_model(&model);
+    let kinds: Vec<(&str, &str)> = r
+        .events
+        .iter()
+        .map(|e| (e.kind.as_str(), e.message.as_str()))
+        .collect();
+    assert_eq!(
+        kinds,
+        [
+            ("contact_started", "robot `arm` touches the floor"),
+            ("contact_ended", "robot `arm` no longer touches the floor")
+        ],
+        "{kinds:?}"
+    );
+    assert_eq!(metric(&r, "contacts_robot_body"), 1.0);
+    let t: Vec<f64> = r.events.iter().map(|e| e.t_s).collect();
+    assert!(
+        t[0] > 0.5 && t[0] < 1.5 && t[1] > 2.0 && t[1] < 3.5,
+        "{t:?}"
+    );
+}
