@@ -213,7 +213,14 @@ motion = { kind = "waypoints", points = [
   { t_s = 1.505, xyz_m = [2.0, 0.0, 0.75] },
 ] }
 "#;
-    let ev = events_of(&tv_trk_3_scene(blocker, 0.1, 2.0));
+    let model = tv_trk_3_scene(blocker, 0.1, 2.0);
+    let r = run_model(&model);
+    // The last sight before the blocker is the sample of tick 990; the first after it, of
+    // tick 1510, arrives 5 ticks later: the tool's reading is then 525 ms old.
+    let stale = metric(&r, "cam.pointer.staleness_max_ms");
+    assert!((stale - 525.0).abs() <= 1.0, "{stale}");
+    assert_eq!(metric(&r, "cam.pointer.samples_lost"), 51.0);
+    let ev = events_of(&model);
     let lost: Vec<u64> = ev
         .iter()
         .filter(|e| e.1 == "tool_lost")
@@ -323,6 +330,17 @@ fn a_controller_reads_only_its_hand_filled_inbox() {
     for (a, b) in out.joint.iter().zip(&q0) {
         assert!((a - b).abs() < 1e-9, "{:?} vs {q0:?}", out.joint);
     }
+    // The staleness a controller watches: ticks since the tool was last measured.
+    let seen = [Vec::new(), vec![Some(100), None]];
+    let inbox = Inbox {
+        latest: &latest,
+        encoder_of: &[0],
+        tool_seen_at: &seen,
+    };
+    assert_eq!(inbox.tool_age(SensorId(1), 0, 130), Some(30));
+    assert_eq!(inbox.tool_age(SensorId(1), 1, 130), None, "never measured");
+    assert_eq!(inbox.tool_age(SensorId(0), 0, 130), None, "not a tracker");
+    assert!(inbox.encoders(RobotId(0)).is_some());
 }
 
 #[test]
