@@ -109,6 +109,28 @@ fn the_phantom_breathes_r0_or_a_recorded_trace() {
     );
 }
 
+/// The spec's primary noise model: markers projected into both 2000 px cameras, pixel noise
+/// chosen for the configured 3-D RMS at the convergence depth, midpoint triangulation.
+#[test]
+fn the_pixel_noise_model_gives_the_configured_accuracy() {
+    let r = run_model(&load(
+        "breathing_phantom.toml",
+        &["tracker[0].noise_model=\"pixel\""],
+    ));
+    assert!(r.passed, "{}", r.summary());
+    let rms = metric(&r, "camera.marker_error_rms_mm");
+    // ≈ 0.098 mm configured at 1.5 m; the markers are about 1.55 m away.
+    assert!((0.08..0.13).contains(&rms), "{rms}");
+    let coarse = run_model(&load(
+        "breathing_phantom.toml",
+        &[
+            "tracker[0].noise_model=\"pixel\"",
+            "tracker[0].pixel_noise_px=2.0",
+        ],
+    ));
+    assert!(metric(&coarse, "camera.marker_error_rms_mm") > 5.0 * rms);
+}
+
 #[test]
 fn the_phantom_is_deterministic_and_a_clone_resumes_to_the_same_end() {
     let model = load(

@@ -18,7 +18,7 @@ use crate::scene::Problem;
 use crate::scene::keypath::KeyPath;
 use crate::scene::parse::Parsed;
 use crate::scene::schema::{ShapeSpec, ToolSection};
-use crate::sensors::optical::OpticalTracker;
+use crate::sensors::optical::{MarkerNoise, OpticalTracker};
 use crate::sensors::xray::StereoXray;
 use crate::sensors::{Dropout, SensorKind, SensorModel};
 use crate::sources::patient::{Driver, PatientModel, Role, Shift, Structure};
@@ -667,11 +667,51 @@ pub(super) fn compile_trackers(
                 })
                 .collect(),
         };
-        if !ok {
+        let camera_ok = c.positive_max(tp.key("focal_px"), t.focal_px, 1e6, "px")
+            & c.positive_max(tp.key("image_px"), t.image_px, 1e6, "px");
+        if let Some(px) = t.pixel_noise_px {
+            ok &= c.non_negative_max(tp.key("pixel_noise_px"), px, 1e3, "px");
+            if t.noise_model != crate::scene::schema::NoiseModelSpec::Pixel {
+                c.problems.push(Problem::missing(
+                    tp.key("pixel_noise_px"),
+                    "applies only with noise_model = \"pixel\"",
+                ));
+                ok = false;
+            }
+        }
+        if !(ok && camera_ok) {
             rejected.push(t.id.clone());
             continue;
         }
-        let rig = StereoRig::new(t.baseline_m, t.convergence_m, 2000.0, [1024.0, 1024.0]);
+        let rig = StereoRig::new(t.baseline_m, t.convergence_m, t.focal_px, [t.image_px; 2]);
+        let camera_noise = CameraNoise {
+            sigma_lateral: t.noise_lateral_mm * 1e-3,
+            sigma_depth: t.noise_depth_mm * 1e-3,
+        };
+        let noise = match t.noise_model {
+            crate::scene::schema::NoiseModelSpec::CameraFrame => {
+                MarkerNoise::CameraFrame(camera_noise)
+            }
+            crate::scene::schema::NoiseModelSpec::Pixel => {
+                let at = Point3::new(0.0, 0.0, t.convergence_m);
+                let sigma_px = match t.pixel_noise_px {
+                    Some(px) => px,
+                    None => {
+                        match rig.pixel_sigma_for_rms(&at, camera_noise.rms()) {
+                            Ok(px) => px,
+                            Err(e) => {
+                                c.problems.push(Problem::missing(
+                                tp.key("convergence_m"),
+                                format!("the cameras cannot triangulate their convergence point: {e}"),
+                            ));
+                                continue;
+                            }
+                        }
+                    }
+                };
+                MarkerNoise::Pixel { rig, sigma_px }
+            }
+        };
         out.push(SensorModel {
             id: t.id.clone(),
             schedule: Schedule::new(t.rate_hz, physics_hz),
@@ -689,10 +729,7 @@ pub(super) fn compile_trackers(
                     far: t.far_m,
                     half_angle_rad: t.half_angle_deg.to_radians(),
                 },
-                noise: CameraNoise {
-                    sigma_lateral: t.noise_lateral_mm * 1e-3,
-                    sigma_depth: t.noise_depth_mm * 1e-3,
-                },
+                noise,
                 facing_max_rad: t.facing_max_deg.to_radians(),
                 markers,
                 tools: tool_ids,

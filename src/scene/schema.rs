@@ -609,6 +609,21 @@ pub struct TrackerSection {
     /// Depth noise σ (mm) in the camera frame. Default 0.08 (3-D RMS ≈ 0.1 mm).
     #[serde(default = "default_noise_depth")]
     pub noise_depth_mm: f64,
+    /// How seen markers are measured: `camera_frame` (3-D noise of noise_lateral_mm and
+    /// noise_depth_mm) or `pixel` (projection into both cameras, pixel noise, midpoint
+    /// triangulation). Default `camera_frame`.
+    #[serde(default)]
+    pub noise_model: NoiseModelSpec,
+    /// Pixel noise σ (px) of the `pixel` model; default the σ that gives the 3-D RMS of
+    /// noise_lateral_mm and noise_depth_mm at the convergence depth.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pixel_noise_px: Option<f64>,
+    /// Focal length of each camera (px). Default 2000.
+    #[serde(default = "default_focal_px")]
+    pub focal_px: f64,
+    /// Square image side of each camera (px). Default 1024.
+    #[serde(default = "default_image_px")]
+    pub image_px: f64,
     /// Flat markers are seen up to this angle between their normal and the camera (deg).
     /// Default 70.
     #[serde(default = "default_facing")]
@@ -625,6 +640,24 @@ pub struct TrackerSection {
     /// Tools it tracks; default all of them.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tools: Option<Vec<String>>,
+}
+
+/// Tracker noise models.
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum NoiseModelSpec {
+    /// 3-D noise in the camera frame.
+    #[default]
+    CameraFrame,
+    /// Pixel noise and triangulation.
+    Pixel,
+}
+
+fn default_focal_px() -> f64 {
+    2000.0
+}
+fn default_image_px() -> f64 {
+    1024.0
 }
 
 fn default_tracker_hz() -> f64 {

@@ -13,8 +13,10 @@ use crate::engine::WorldView;
 use crate::ids::ToolId;
 use crate::model::Carrier;
 use crate::registration::kabsch;
-use crate::registration::tracking::{CameraNoise, WorkingVolume, faces};
+use crate::registration::tracking::{CameraNoise, StereoRig, WorkingVolume, faces};
 use crate::sim::Entity;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
 
 use super::{Reading, Sample, Sensor, SensorRngs};
 
@@ -49,14 +51,53 @@ pub struct OpticalTracker {
     pub eyes: [Point3<f64>; 2],
     /// Where it sees (m).
     pub volume: WorkingVolume,
-    /// Measurement noise (m).
-    pub noise: CameraNoise,
+    /// How a seen marker's position is measured.
+    pub noise: MarkerNoise,
     /// Flat markers are seen up to this angle from their normal (rad).
     pub facing_max_rad: f64,
     /// Watched patient markers: structure indices of the patient.
     pub markers: Vec<usize>,
     /// Tracked tools.
     pub tools: Vec<ToolId>,
+}
+
+/// How the tracker measures a seen marker (spec registration §10.2 gives both).
+#[derive(Clone, Debug, PartialEq)]
+pub enum MarkerNoise {
+    /// 3-D noise diag(σ_lat², σ_lat², σ_depth²) in the camera frame (m).
+    CameraFrame(CameraNoise),
+    /// The marker projected into both cameras of the rig (m, px), 2-D noise of σ_px added
+    /// to each pixel, and the point triangulated by the midpoint method; a marker off
+    /// either image is not seen.
+    Pixel {
+        /// The stereo pair in the camera's base frame.
+        rig: StereoRig,
+        /// Pixel noise σ.
+        sigma_px: f64,
+    },
+}
+
+impl MarkerNoise {
+    /// The measured position (camera frame) of a marker truly at `p`, if the model can
+    /// measure it. Always the same number of draws per marker (3, or 4 for pixels), seen or
+    /// not, so visibility never shifts the stream.
+    pub fn measure(&self, p: &Point3<f64>, rng: &mut ChaCha8Rng) -> Option<Point3<f64>> {
+        match self {
+            MarkerNoise::CameraFrame(n) => Some(p + n.draw(rng)),
+            MarkerNoise::Pixel { rig, sigma_px } => {
+                let mut z = [0.0f64; 4];
+                for v in &mut z {
+                    *v = StandardNormal.sample(rng);
+                }
+                let mut px = rig.project(p)?;
+                px[0][0] += sigma_px * z[0];
+                px[0][1] += sigma_px * z[1];
+                px[1][0] += sigma_px * z[2];
+                px[1][1] += sigma_px * z[3];
+                rig.triangulate(px).ok()
+            }
+        }
+    }
 }
 
 /// Sight lines stop this short of the marker centre (m): a marker sits on its carrier's
@@ -185,9 +226,11 @@ impl Sensor for OpticalTracker {
         {
             // Three draws per marker whether or not it is seen, so visibility never shifts
             // the noise stream.
-            let e = self.noise.draw(&mut rngs.noise);
+            let m = self
+                .noise
+                .measure(&(camera_from_world * p), &mut rngs.noise);
             let seen = self.sees(view, &p, normal.as_ref(), carrier);
-            frame.markers.push(seen.then(|| camera_from_world * p + e));
+            frame.markers.push(m.filter(|_| seen));
         }
         let mut measured = Vec::new();
         let mut model_points = Vec::new();
@@ -198,9 +241,13 @@ impl Sensor for OpticalTracker {
             model_points.clear();
             for m in &tm.markers_in_tool {
                 let p = world_from_tool * m;
-                let e = self.noise.draw(&mut rngs.noise);
-                if self.sees(view, &p, None, Some(carrier)) {
-                    measured.push(camera_from_world * p + e);
+                let measurement = self
+                    .noise
+                    .measure(&(camera_from_world * p), &mut rngs.noise);
+                if let Some(q) = measurement
+                    && self.sees(view, &p, None, Some(carrier))
+                {
+                    measured.push(q);
                     model_points.push(*m);
                 }
             }
