@@ -9,7 +9,6 @@ use std::sync::atomic::AtomicBool;
 
 use clap::{Parser, Subcommand};
 
-use medrob::clock::Schedule;
 use medrob::model::Model;
 use medrob::run::{RunOptions, run};
 use medrob::scene;
@@ -167,17 +166,23 @@ fn stop_on_signals() -> Arc<AtomicBool> {
 
 fn describe(model: &Model) -> String {
     let mut s = format!(
-        "{}: \"{}\", {} ticks at {} Hz ({} s), seed {}, control {} Hz (every {:.2} ticks), record {} Hz",
+        "{}: \"{}\", {} ticks at {} Hz ({} s), seed {}, record {} Hz",
         model.file.display(),
         model.name,
         model.n_ticks,
         model.sim.physics_hz,
         model.duration_s,
         model.seed,
-        model.control_rate_hz,
-        Schedule::new(model.control_rate_hz, model.sim.physics_hz).period_ticks(),
         model.record_hz
     );
+    for t in &model.tasks {
+        s.push_str(&format!(
+            "\n  task {}: {} Hz (every {:.2} ticks)",
+            t.id,
+            t.rate_hz,
+            t.schedule.period_ticks()
+        ));
+    }
     for r in &model.robots {
         s.push_str(&format!(
             "\n  robot {}: {} ({} joints), servo ω = {:.1} rad/s, latency {} ticks",
@@ -459,7 +464,7 @@ fn list(scenes: Option<&Path>, robots: Option<&Path>) -> ExitCode {
             }
         }
     }
-    text.push_str("controller modes: joint_trajectory, cartesian_path, carm_aim\n");
+    text.push_str("task executors: joint_trajectory, cartesian_path, carm_aim\n");
     text.push_str("body kinds: static, kinematic (motion: sinusoid, waypoints), dynamic\n");
     say(&medrob::text::escape_lines(&text));
     if any_bad {

@@ -44,8 +44,6 @@ pub struct Model {
     pub bodies: Vec<BodyModel>,
     /// Control tasks, each naming its device.
     pub tasks: Vec<TaskModel>,
-    /// Control rate of the tasks (Hz), as the scene gave it.
-    pub control_rate_hz: f64,
     /// Sensors: the encoders of every robot (sensor i reads robot i), then the others.
     pub sensors: Vec<SensorModel>,
     /// Motion sources, run first in every step.
@@ -195,6 +193,8 @@ pub struct TaskModel {
     pub id: String,
     /// The device commanded.
     pub device: RobotId,
+    /// Control rate (Hz).
+    pub rate_hz: f64,
     /// When it runs.
     pub schedule: Schedule,
     /// What it does.

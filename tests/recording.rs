@@ -14,7 +14,7 @@ fn arm_trajectory_recording_has_the_entity_tree_and_one_row_per_record_tick() {
         "arm_trajectory.toml",
         &[
             "scene.duration_s=4.0",
-            "controller.trajectory[0].waypoints=[{ t_s = 2.0, q_deg = [0, 45, 0, 60, 0, -45, 0], hold_s = 0.5 }]",
+            "task[0].waypoints=[{ t_s = 2.0, q_deg = [0, 45, 0, 60, 0, -45, 0], hold_s = 0.5 }]",
         ],
     );
     let report = run(

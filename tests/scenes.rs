@@ -267,7 +267,7 @@ fn arm_cartesian_draws_the_square_within_half_a_millimetre() {
 fn an_unreachable_tool_pose_stops_the_robot_and_is_reported() {
     let model = load(
         "arm_cartesian.toml",
-        &["controller.path[0].waypoints[2].xyz_m=[1.6, 0.05, 0.5]"],
+        &["task[0].waypoints[2].xyz_m=[1.6, 0.05, 0.5]"],
     );
     let r = run_model(&model);
     assert_eq!(metric(&r, "run_completed"), 1.0);
@@ -315,7 +315,7 @@ fn carm_positioning_puts_the_beam_through_every_target() {
 fn an_unreachable_beam_target_is_reported_not_a_panic() {
     let model = load(
         "carm_positioning.toml",
-        &["controller.aim[0].targets[1].point_m=[0.0, 2.5, 1.0]"],
+        &["task[0].targets[1].point_m=[0.0, 2.5, 1.0]"],
     );
     let r = run_model(&model);
     assert_eq!(metric(&r, "carm.ik_failures"), 1.0);
@@ -325,4 +325,20 @@ fn an_unreachable_beam_target_is_reported_not_a_panic() {
             .any(|e| e.kind == "ik_failure" && e.message.contains("target 1"))
     );
     assert!(metric(&r, "carm.beam_axis_distance_max_mm").is_nan() || !r.passed);
+}
+
+/// Each task has its own rate (and its device's servo interpolates over that period): the
+/// elbow arm at 100 Hz and the seven-joint arm at 250 Hz still meet two_arms' expectations
+/// and stay within their servo bounds, which use each task's own period.
+#[test]
+fn tasks_run_at_their_own_rates() {
+    let model = load("two_arms.toml", &["task[1].rate_hz=100"]);
+    assert_eq!(model.tasks[1].rate_hz, 100.0);
+    assert_eq!(model.tasks[0].rate_hz, 250.0);
+    assert_eq!(model.robots[1].servo.interpolation_ticks, 10);
+    assert_eq!(model.robots[0].servo.interpolation_ticks, 4);
+    let r = run_model(&model);
+    assert!(r.passed, "{}", r.summary());
+    assert!(metric(&r, "elbow.tracking_error_bound_ratio") <= 1.0);
+    assert!(metric(&r, "lbr.tracking_error_bound_ratio") <= 1.0);
 }

@@ -61,8 +61,7 @@ fn breathing_phantom_meets_its_expectations() {
 #[test]
 fn each_phantom_expectation_fails_when_its_cause_is_removed() {
     // No occluding move: the arm stays parked.
-    let parked =
-        "controller.trajectory[0].waypoints[1].q_deg=[-51.7, 95.6, -28.2, 139.6, 98.4, -113.9]";
+    let parked = "task[0].waypoints[1].q_deg=[-51.7, 95.6, -28.2, 139.6, 98.4, -113.9]";
     let r = run_model(&load("breathing_phantom.toml", &[parked]));
     assert_eq!(failed(&r), ["camera.occlusions"], "{}", r.summary());
     assert_eq!(r.exit_code(), 1);
@@ -465,11 +464,9 @@ id = "arm"
 urdf = "shipped:elbow6"
 initial_q_deg = [0, 60, 0, 0, 0, 0]
 
-[controller]
-mode = "joint_trajectory"
-
-[[controller.trajectory]]
-robot = "arm"
+[[task]]
+device = "arm"
+executor = "joint_trajectory"
 waypoints = [
   { t_s = 1.5, q_deg = [0, 100, 0, 0, 0, 0], hold_s = 0.5 },
   { t_s = 3.5, q_deg = [0, 60, 0, 0, 0, 0] },

@@ -258,7 +258,7 @@ pub(super) fn compile(
         rejected.push("patient".into());
     }
 
-    let (tasks, rate_hz) = compile_tasks(&mut c, file, &timing, &mut robots, &mut rejected);
+    let tasks = compile_tasks(&mut c, file, &timing, &mut robots, &mut rejected);
     let sensors = encoder_sensors(&robots, s.physics_hz, hz_ok);
     let robots: Vec<RobotModel> = robots.into_iter().map(|(_, r)| r).collect();
     let tools =
@@ -302,7 +302,6 @@ pub(super) fn compile(
         robots,
         bodies,
         tasks,
-        control_rate_hz: rate_hz,
         sensors,
         sources,
         patient,
@@ -621,128 +620,70 @@ fn compile_bodies(
     bodies
 }
 
-/// `[controller]`: one task per entry, naming its device, and a hold task for every robot
-/// without one; sets the servos' interpolation to the control period. Returns the tasks and
-/// the control rate.
+/// `[[task]]`: one task per entry, naming its device, and a hold task for every robot
+/// without one; each device's servo interpolates over its task's control period. One
+/// executor per device (the corrector stack of style.md §6 comes with the first correctors).
 fn compile_tasks(
     c: &mut Checker,
     file: &Parsed,
     timing: &Timing,
     robots: &mut [(usize, RobotModel)],
     rejected: &mut Vec<String>,
-) -> (Vec<TaskModel>, f64) {
+) -> Vec<TaskModel> {
     let root = KeyPath::root();
     let s = &file.scene;
     let Timing {
         hz_ok, ticks_ok, ..
     } = *timing;
-    let default_ctrl = ControllerSection {
-        mode: ControlModeSpec::JointTrajectory,
-        rate_hz: None,
-        trajectory: Vec::new(),
-        path: Vec::new(),
-        aim: Vec::new(),
-    };
-    let ctrl = file.controller.as_ref().unwrap_or(&default_ctrl);
-    let cp = root.key("controller");
-    let rate_hz = ctrl.rate_hz.unwrap_or(if hz_ok {
+    let physics_hz = if hz_ok { s.physics_hz } else { 1.0 };
+    let default_rate = if hz_ok {
         DEFAULT_CONTROL_HZ.min(s.physics_hz)
     } else {
         DEFAULT_CONTROL_HZ
-    });
-    let mut rate_ok = c.positive(cp.key("rate_hz"), rate_hz);
-    if rate_ok && hz_ok && rate_hz > s.physics_hz {
-        c.problems.push(Problem::num(
-            cp.key("rate_hz"),
-            rate_hz,
-            format!("exceeds physics_hz = {}", fmt_num(s.physics_hz)),
-        ));
-    }
-    if rate_ok && ticks_ok && rate_hz * s.duration_s < 1.0 {
-        // The control period is also the servo's interpolation period: longer than the
-        // run, every set-point would be spread over more ticks than there are.
-        c.problems.push(Problem::num(
-            cp.key("rate_hz"),
-            rate_hz,
-            format!(
-                "gives a control period longer than the run (duration_s = {}); use at least {} Hz",
-                fmt_num(s.duration_s),
-                fmt_num(1.0 / s.duration_s)
-            ),
-        ));
-        rate_ok = false;
-    }
-    let mut tasks: Vec<Option<TaskKind>> = vec![None; robots.len()];
-    // Which tables the mode allows besides its own: joint plans for the other robots.
-    let (allow_path, allow_aim) = match ctrl.mode {
-        ControlModeSpec::JointTrajectory => (false, false),
-        ControlModeSpec::CartesianPath => (true, false),
-        ControlModeSpec::CarmAim => (false, true),
     };
-    let mode_name = match ctrl.mode {
-        ControlModeSpec::JointTrajectory => "joint_trajectory",
-        ControlModeSpec::CartesianPath => "cartesian_path",
-        ControlModeSpec::CarmAim => "carm_aim",
-    };
-    for (table, allowed, n) in [
-        ("path", allow_path, ctrl.path.len()),
-        ("aim", allow_aim, ctrl.aim.len()),
-    ] {
-        if !allowed && n > 0 {
-            c.problems.push(Problem::missing(
-                cp.key(table),
-                format!("[[controller.{table}]] is not used by mode = \"{mode_name}\""),
-            ));
-        }
-    }
-    if ctrl.mode == ControlModeSpec::CartesianPath && ctrl.path.is_empty() {
-        c.problems.push(Problem::missing(
-            cp.key("path"),
-            "mode = \"cartesian_path\" needs at least one [[controller.path]]",
-        ));
-    }
-    if ctrl.mode == ControlModeSpec::CarmAim && ctrl.aim.is_empty() {
-        c.problems.push(Problem::missing(
-            cp.key("aim"),
-            "mode = \"carm_aim\" needs at least one [[controller.aim]]",
-        ));
-    }
-    let entries: Vec<(KeyPath, &str, usize)> = ctrl
-        .trajectory
-        .iter()
-        .enumerate()
-        .map(|(i, t)| (cp.key("trajectory").index(i), t.robot.as_str(), i))
-        .chain(
-            ctrl.path
-                .iter()
-                .enumerate()
-                .filter(|_| allow_path)
-                .map(|(i, t)| (cp.key("path").index(i), t.robot.as_str(), i)),
-        )
-        .chain(
-            ctrl.aim
-                .iter()
-                .enumerate()
-                .filter(|_| allow_aim)
-                .map(|(i, t)| (cp.key("aim").index(i), t.robot.as_str(), i)),
-        )
-        .collect();
+    let mut slots: Vec<Option<(TaskKind, f64)>> = vec![None; robots.len()];
     let mut claimed: Vec<&str> = Vec::new();
-    for (tp, robot_id, index) in entries {
+    for (i, entry) in &file.task {
+        let tp = root.key("task").index(*i);
+        let device = entry.device();
+        let rate_hz = entry.rate_hz().unwrap_or(default_rate);
+        let mut rate_ok = c.positive(tp.key("rate_hz"), rate_hz);
+        if rate_ok && hz_ok && rate_hz > s.physics_hz {
+            c.problems.push(Problem::num(
+                tp.key("rate_hz"),
+                rate_hz,
+                format!("exceeds physics_hz = {}", fmt_num(s.physics_hz)),
+            ));
+            rate_ok = false;
+        }
+        if rate_ok && ticks_ok && rate_hz * s.duration_s < 1.0 {
+            // The control period is also the servo's interpolation period: longer than the
+            // run, every set-point would be spread over more ticks than there are.
+            c.problems.push(Problem::num(
+                tp.key("rate_hz"),
+                rate_hz,
+                format!(
+                    "gives a control period longer than the run (duration_s = {}); use at least {} Hz",
+                    fmt_num(s.duration_s),
+                    fmt_num(1.0 / s.duration_s)
+                ),
+            ));
+            rate_ok = false;
+        }
         let Some(scene_index) = file
             .robot
             .iter()
-            .find(|(_, r)| r.id == robot_id)
+            .find(|(_, r)| r.id == device)
             .map(|(i, _)| *i)
         else {
-            if rejected.iter().any(|r| r == robot_id) {
+            if rejected.iter().any(|r| r == device) {
                 // That robot was rejected already; its task is not checked.
                 continue;
             }
             let known: Vec<&str> = file.robot.iter().map(|(_, r)| r.id.as_str()).collect();
             c.problems.push(Problem::at(
-                tp.key("robot"),
-                format!("\"{robot_id}\""),
+                tp.key("device"),
+                format!("\"{device}\""),
                 format!(
                     "no robot has this id (robots: {})",
                     if known.is_empty() {
@@ -754,57 +695,49 @@ fn compile_tasks(
             ));
             continue;
         };
-        if claimed.contains(&robot_id) {
+        if claimed.contains(&device) {
             c.problems.push(Problem::at(
-                tp.key("robot"),
-                format!("\"{robot_id}\""),
-                "this robot already has a task in [controller]",
+                tp.key("device"),
+                format!("\"{device}\""),
+                "this robot already has a task: one executor per device",
             ));
             continue;
         }
-        claimed.push(robot_id);
+        claimed.push(device);
         let Some(slot) = robots.iter().position(|(i, _)| *i == scene_index) else {
-            rejected.push(robot_id.to_string());
+            rejected.push(device.to_string());
             continue;
         };
         let robot = &robots[slot].1;
-        let task = match tp.0.get(1) {
-            Some(crate::scene::keypath::Seg::Key(k)) if k == "path" => {
-                compile_path(c, &tp, &ctrl.path[index], robot).map(TaskKind::Cartesian)
+        let task = match entry {
+            TaskSection::Joint(t) => {
+                compile_plan(c, &tp, t, robot, s.duration_s).map(TaskKind::Joint)
             }
-            Some(crate::scene::keypath::Seg::Key(k)) if k == "aim" => {
-                compile_aim(c, &tp, &ctrl.aim[index], robot).map(TaskKind::Aim)
-            }
-            _ => compile_plan(c, &tp, &ctrl.trajectory[index], robot, s.duration_s)
-                .map(TaskKind::Joint),
+            TaskSection::Path(p) => compile_path(c, &tp, p, robot).map(TaskKind::Cartesian),
+            TaskSection::Aim(a) => compile_aim(c, &tp, a, robot).map(TaskKind::Aim),
         };
-        if task.is_none() {
-            rejected.push(robot_id.to_string());
+        match task {
+            Some(t) if rate_ok => slots[slot] = Some((t, rate_hz)),
+            _ => rejected.push(device.to_string()),
         }
-        tasks[slot] = task;
     }
-    if file.controller_rejected {
-        rejected.extend(robots.iter().map(|(_, r)| r.id.clone()));
-    }
-    let interpolation_ticks = if rate_ok && hz_ok {
-        crate::clock::ticks_at(1.0 / rate_hz, s.physics_hz).max(1)
-    } else {
-        1
-    };
-    for (_, r) in robots.iter_mut() {
-        r.servo.interpolation_ticks = interpolation_ticks;
-    }
-    let schedule = Schedule::new(
-        if rate_ok { rate_hz } else { 1.0 },
-        if hz_ok { s.physics_hz } else { 1.0 },
-    );
     // Every robot gets a task: its own, or holding still at its initial joints.
-    let tasks: Vec<TaskModel> = tasks
-        .into_iter()
-        .zip(robots.iter())
+    robots
+        .iter_mut()
+        .zip(slots)
         .enumerate()
-        .map(|(i, (t, (_, r)))| {
-            let kind = t.unwrap_or_else(|| TaskKind::Joint(hold_plan(&r.initial_q, s.duration_s)));
+        .map(|(i, ((_, r), slot))| {
+            let (kind, rate_hz) = slot.unwrap_or_else(|| {
+                (
+                    TaskKind::Joint(hold_plan(&r.initial_q, s.duration_s)),
+                    default_rate,
+                )
+            });
+            r.servo.interpolation_ticks = if hz_ok {
+                crate::clock::ticks_at(1.0 / rate_hz, s.physics_hz).max(1)
+            } else {
+                1
+            };
             let name = match kind {
                 TaskKind::Joint(_) => "joint_trajectory",
                 TaskKind::Cartesian(_) => "cartesian_path",
@@ -813,12 +746,12 @@ fn compile_tasks(
             TaskModel {
                 id: format!("{}.{name}", r.id),
                 device: RobotId::from_index(i),
-                schedule,
+                rate_hz,
+                schedule: Schedule::new(rate_hz, physics_hz),
                 kind,
             }
         })
-        .collect();
-    (tasks, rate_hz)
+        .collect()
 }
 
 /// Each device's joint encoders: read every tick, delivered in the same tick.
@@ -1168,7 +1101,7 @@ fn hold_plan(q: &[f64], duration_s: f64) -> JointPlan {
 fn compile_plan(
     c: &mut Checker,
     tp: &KeyPath,
-    t: &TrajectorySection,
+    t: &JointTaskSection,
     robot: &RobotModel,
     duration_s: f64,
 ) -> Option<JointPlan> {
@@ -1282,7 +1215,7 @@ fn needs_model(c: &mut Checker, tp: &KeyPath, robot: &RobotModel, want_carm: boo
             "an arm with a closed-form model (<medrob_kinematics model=\"elbow6\" or \"lbr7\"> in its URDF)"
         };
         c.problems.push(Problem::at(
-            tp.key("robot"),
+            tp.key("device"),
             format!("\"{}\"", robot.id),
             format!(
                 "this task needs {what}; {} has none",
@@ -1296,7 +1229,7 @@ fn needs_model(c: &mut Checker, tp: &KeyPath, robot: &RobotModel, want_carm: boo
 fn compile_path(
     c: &mut Checker,
     tp: &KeyPath,
-    p: &PathSection,
+    p: &PathTaskSection,
     robot: &RobotModel,
 ) -> Option<CartesianPlan> {
     if !needs_model(c, tp, robot, false) {
@@ -1343,7 +1276,7 @@ fn compile_path(
 fn compile_aim(
     c: &mut Checker,
     tp: &KeyPath,
-    a: &AimSection,
+    a: &AimTaskSection,
     robot: &RobotModel,
 ) -> Option<AimPlan> {
     if !needs_model(c, tp, robot, true) {

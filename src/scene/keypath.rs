@@ -146,7 +146,7 @@ mod tests {
         for s in [
             "scene.seed",
             "robot[0].servo.bandwidth_hz",
-            "controller.trajectory[1].waypoints[2].q_deg[3]",
+            "task[1].waypoints[2].q_deg[3]",
         ] {
             assert_eq!(KeyPath::parse(s)?.to_string(), s);
         }

@@ -1,4 +1,4 @@
-//! The typed reading of a scene: each `[scene]`, `[[robot]]`, `[[body]]`, `[controller]` and
+//! The typed reading of a scene: each `[scene]`, `[[robot]]`, `[[body]]`, `[[task]]` and
 //! `[[expect]]` entry is deserialised on its own, so a wrong type in one entry rejects that
 //! entry and the others are still checked (serde stops at the first error of a document).
 //! Unknown keys get a "did you mean", a wrong enum value the list of allowed ones.
@@ -16,9 +16,7 @@ pub(super) struct Parsed {
     pub scene: SceneSection,
     pub robot: Vec<(usize, RobotSection)>,
     pub body: Vec<(usize, BodySection)>,
-    pub controller: Option<ControllerSection>,
-    /// The `[controller]` table was there but did not deserialise.
-    pub controller_rejected: bool,
+    pub task: Vec<(usize, TaskSection)>,
     pub expect: Vec<(usize, ExpectSection)>,
     pub patient: Option<PatientSection>,
     /// The `[patient]` table was there but did not deserialise.
@@ -125,19 +123,47 @@ pub(super) fn parse(text: &str) -> (Option<Parsed>, Vec<Problem>) {
         &mut problems,
         &mut Vec::new(),
     );
-    let (controller, controller_rejected) = match table.get("controller") {
-        None => (None, false),
-        Some(v) => match typed::<ControllerSection>(v, &root.key("controller"), &mut problems) {
-            Some(c) => (Some(c), false),
-            None => (None, true),
-        },
-    };
+    if table.contains_key("controller") {
+        problems.push(Problem::missing(root.key("controller"), OLD_CONTROLLER));
+    }
+    let mut task = Vec::new();
+    for (i, v) in list("task", &mut problems) {
+        let at = root.key("task").index(i);
+        let parsed = match v.get("executor").map(|e| e.as_str()) {
+            Some(Some("joint_trajectory")) => typed(&v, &at, &mut problems).map(TaskSection::Joint),
+            Some(Some("cartesian_path")) => typed(&v, &at, &mut problems).map(TaskSection::Path),
+            Some(Some("carm_aim")) => typed(&v, &at, &mut problems).map(TaskSection::Aim),
+            Some(other) => {
+                problems.push(Problem::at(
+                    at.key("executor"),
+                    other.map_or_else(|| shown(&v["executor"]), |s| format!("\"{s}\"")),
+                    format!("must be one of {EXECUTORS}"),
+                ));
+                None
+            }
+            None => {
+                problems.push(Problem::missing(
+                    at.key("executor"),
+                    format!("a task needs executor = one of {EXECUTORS}"),
+                ));
+                None
+            }
+        };
+        match parsed {
+            Some(t) => task.push((i, t)),
+            // Its device's metrics are not reported as unknown again.
+            None => {
+                if let Some(d) = v.get("device").and_then(|d| d.as_str()) {
+                    rejected_ids.push(d.to_string());
+                }
+            }
+        }
+    }
     let parsed = scene.map(|scene| Parsed {
         scene,
         robot,
         body,
-        controller,
-        controller_rejected,
+        task,
         expect,
         patient,
         patient_rejected,
@@ -149,6 +175,20 @@ pub(super) fn parse(text: &str) -> (Option<Parsed>, Vec<Problem>) {
     hint_missing_fields(&mut problems);
     (parsed, problems)
 }
+
+/// The executors a `[[task]]` may name.
+const EXECUTORS: &str = "`joint_trajectory`, `cartesian_path`, `carm_aim`";
+
+/// The keys of a `[[task]]` of any executor, and of its waypoints (for "did you mean").
+const TASK_KEYS: &[&str] = &["device", "executor", "rate_hz", "waypoints", "targets"];
+const WAYPOINT_KEYS: &[&str] = &["t_s", "q_deg", "xyz_m", "rpy_deg", "hold_s"];
+
+/// What a scene written for medrob ≤ 0.1 is told about its `[controller]`.
+const OLD_CONTROLLER: &str = "`[controller]` is gone: control tasks are `[[task]]` entries, \
+each naming the device it commands. Write one per robot: `[[task]]` with `device = \"lbr\"` (was \
+`robot` in [[controller.trajectory]]), `executor = \"joint_trajectory\"` (was `mode`; \
+`\"cartesian_path\"` for [[controller.path]], `\"carm_aim\"` for [[controller.aim]]), \
+`rate_hz = 250` (was [controller] rate_hz), and its `waypoints` (or `targets`) as before";
 
 /// Deserialises the entries of a `[[table]]` list at `at`; the ids of those that fail go to
 /// `rejected`.
@@ -430,6 +470,10 @@ fn unknown_key(path: KeyPath, known: &[&'static str]) -> Problem {
         _ => None,
     };
     let message = match hint {
+        // A key of another variant of the table (a pose waypoint's `xyz_m` in a joint plan).
+        Some(h) if path.0.last() == Some(&Seg::Key(h.to_string())) => {
+            "not a key of this entry (it belongs to another executor's table)".to_string()
+        }
         Some(h) => format!("unknown key; did you mean `{h}`?"),
         None if known.is_empty() => {
             "unknown key (a typo?); see the scene-file reference in README.md".to_string()
@@ -488,13 +532,9 @@ fn known_keys(path: &KeyPath) -> &'static [&'static str] {
         ["body", "shape"] => fields_of::<ShapeSpec>(),
         ["body", "motion"] => fields_of::<MotionSpec>(),
         ["body", "motion", "points"] => fields_of::<MotionPoint>(),
-        ["controller"] => fields_of::<ControllerSection>(),
-        ["controller", "trajectory"] => fields_of::<TrajectorySection>(),
-        ["controller", "trajectory", "waypoints"] => fields_of::<WaypointSpec>(),
-        ["controller", "path"] => fields_of::<PathSection>(),
-        ["controller", "path", "waypoints"] => fields_of::<PoseWaypoint>(),
-        ["controller", "aim"] => fields_of::<AimSection>(),
-        ["controller", "aim", "targets"] => fields_of::<AimTarget>(),
+        ["task"] => TASK_KEYS,
+        ["task", "waypoints"] => WAYPOINT_KEYS,
+        ["task", "targets"] => fields_of::<AimTarget>(),
         ["expect"] => fields_of::<ExpectSection>(),
         ["patient"] => fields_of::<PatientSection>(),
         ["patient", "pose"] | ["tool" | "tracker", "pose"] => fields_of::<PoseSpec>(),

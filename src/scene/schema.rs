@@ -108,9 +108,12 @@ pub struct SceneFile {
     /// `[[body]]`: tables, boxes, instruments.
     #[serde(default)]
     pub body: Vec<BodySection>,
-    /// `[controller]`: the control mode and its plan.
+    /// `[[task]]`: control tasks, each naming the device it commands.
     #[serde(default)]
-    pub controller: Option<ControllerSection>,
+    pub task: Vec<toml::Value>,
+    /// The `[controller]` of scenes before medrob 0.2: rejected with what to write instead.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub controller: Option<toml::Value>,
     /// `[patient]`: the phantom patient, its breathing and shifts.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub patient: Option<PatientSection>,
@@ -364,33 +367,80 @@ pub enum ControlModeSpec {
     CarmAim,
 }
 
-/// `[controller]`.
+/// A `[[task]]` entry by its executor: the device it commands, its rate and its plan.
+#[derive(Clone, Debug, PartialEq)]
+pub enum TaskSection {
+    /// `executor = "joint_trajectory"`.
+    Joint(JointTaskSection),
+    /// `executor = "cartesian_path"`.
+    Path(PathTaskSection),
+    /// `executor = "carm_aim"`.
+    Aim(AimTaskSection),
+}
+
+impl TaskSection {
+    /// The device's id.
+    pub fn device(&self) -> &str {
+        match self {
+            TaskSection::Joint(t) => &t.device,
+            TaskSection::Path(t) => &t.device,
+            TaskSection::Aim(t) => &t.device,
+        }
+    }
+
+    /// The task's rate, if given.
+    pub fn rate_hz(&self) -> Option<f64> {
+        match self {
+            TaskSection::Joint(t) => t.rate_hz,
+            TaskSection::Path(t) => t.rate_hz,
+            TaskSection::Aim(t) => t.rate_hz,
+        }
+    }
+}
+
+/// `[[task]] executor = "joint_trajectory"`: timed joint waypoints, cubic interpolation
+/// (book Ex. 4.8).
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
-pub struct ControllerSection {
-    /// The control mode.
-    pub mode: ControlModeSpec,
+pub struct JointTaskSection {
+    /// The robot commanded.
+    pub device: String,
+    /// `joint_trajectory`.
+    pub executor: ControlModeSpec,
     /// Control rate (Hz). Default 250, or physics_hz if that is lower.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rate_hz: Option<f64>,
-    /// `[[controller.trajectory]]`: one joint plan per robot.
-    #[serde(default)]
-    pub trajectory: Vec<TrajectorySection>,
-    /// `[[controller.path]]`: a tool path per robot (cartesian_path mode).
-    #[serde(default)]
-    pub path: Vec<PathSection>,
-    /// `[[controller.aim]]`: beam targets per C-arm (carm_aim mode).
-    #[serde(default)]
-    pub aim: Vec<AimSection>,
+    /// Timed joint waypoints.
+    pub waypoints: Vec<WaypointSpec>,
 }
 
-/// One robot's tool path.
+/// `[[task]] executor = "cartesian_path"`: timed tool poses, closed-form IK at every
+/// control tick.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
-pub struct PathSection {
-    /// Robot id.
-    pub robot: String,
+pub struct PathTaskSection {
+    /// The robot commanded.
+    pub device: String,
+    /// `cartesian_path`.
+    pub executor: ControlModeSpec,
+    /// Control rate (Hz). Default 250, or physics_hz if that is lower.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rate_hz: Option<f64>,
     /// Timed tool poses in the world; the path starts at the tool pose of the initial
     /// configuration.
     pub waypoints: Vec<PoseWaypoint>,
+}
+
+/// `[[task]] executor = "carm_aim"`: beam targets of a C-arm.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+pub struct AimTaskSection {
+    /// The C-arm commanded.
+    pub device: String,
+    /// `carm_aim`.
+    pub executor: ControlModeSpec,
+    /// Control rate (Hz). Default 250, or physics_hz if that is lower.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rate_hz: Option<f64>,
+    /// Timed targets.
+    pub targets: Vec<AimTarget>,
 }
 
 /// A timed tool pose.
@@ -407,15 +457,6 @@ pub struct PoseWaypoint {
     /// Time to stay (s). Default 0.
     #[serde(default)]
     pub hold_s: f64,
-}
-
-/// One C-arm's beam targets.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
-pub struct AimSection {
-    /// C-arm id.
-    pub robot: String,
-    /// Timed targets.
-    pub targets: Vec<AimTarget>,
 }
 
 /// Aim the beam through `point_m` along `direction` (source → detector) by `t_s`.
@@ -436,15 +477,6 @@ pub struct AimTarget {
 
 fn default_aim_hold() -> f64 {
     0.5
-}
-
-/// One robot's joint plan.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
-pub struct TrajectorySection {
-    /// Robot id.
-    pub robot: String,
-    /// Timed joint waypoints.
-    pub waypoints: Vec<WaypointSpec>,
 }
 
 /// A timed joint waypoint.
