@@ -173,7 +173,10 @@ impl PatientModel {
         // A fixed table: no allocation per tick; beyond 16 distinct lags it evaluates anew.
         let mut memo = [(usize::MAX, 0u64, 0.0f64); 16];
         let mut used = 0;
+        // The generator and one-axis traces drive every axis alike: then the lag alone keys.
+        let per_axis = matches!(&self.driver, Driver::Trace { trace, .. } if trace.axes() > 1);
         let mut u = |axis: usize, tau: f64| {
+            let axis = if per_axis { axis } else { 0 };
             let key = tau.to_bits();
             if let Some(&(_, _, v)) = memo[..used]
                 .iter()
