@@ -451,6 +451,9 @@ impl Recorder {
         for b in &mut self.beams {
             b.clear();
         }
+        self.room
+            .flush(&self.rec, &self.timelines())
+            .map_err(|x| err(&self.path, x))?;
         self.steps.clear();
         self.times_s.clear();
         for (_, t) in self.links.iter_mut().flatten() {

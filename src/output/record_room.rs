@@ -23,8 +23,22 @@ fn p32(p: &Point3<f64>) -> [f32; 3] {
 const CLEAR: [u8; 4] = [60, 220, 90, 200];
 const BLOCKED: [u8; 4] = [235, 50, 40, 230];
 
-/// The static parts: tracker bodies with their working volumes, x-ray sources and detectors.
+/// The static parts: tracker bodies with their working volumes, x-ray sources and detectors,
+/// and the sizes and colours of the points sent per sample.
 pub fn log_static(rec: &RecordingStream, model: &Model) -> Result {
+    if model.patient.is_some() {
+        for (name, color, radius) in [
+            ("skin_markers", [240, 240, 255, 255], 0.006),
+            ("fiducials", [255, 215, 0, 255], 0.003),
+        ] {
+            rec.log_static(
+                format!("world/patient/{name}"),
+                &rerun::Points3D::update_fields()
+                    .with_radii([radius])
+                    .with_colors([color]),
+            )?;
+        }
+    }
     for s in &model.sensors {
         match &s.kind {
             SensorKind::Optical(o) => {
@@ -45,6 +59,12 @@ pub fn log_static(rec: &RecordingStream, model: &Model) -> Result {
                 for k in 0..4 {
                     strips.push(vec![[0.0, 0.0, 0.0], c[k + 4]]);
                 }
+                rec.log_static(
+                    format!("{e}/measured"),
+                    &rerun::Points3D::update_fields()
+                        .with_radii([0.004])
+                        .with_colors([[0, 200, 255, 255]]),
+                )?;
                 rec.log_static(
                     format!("{e}/working_volume"),
                     &rerun::LineStrips3D::new(strips).with_colors([[120, 160, 255, 120]]),
@@ -81,37 +101,101 @@ pub fn log_static(rec: &RecordingStream, model: &Model) -> Result {
     Ok(())
 }
 
-/// What the room log remembers between samples.
+/// Points of one entity, one row (of any number of points) per record sample.
+#[derive(Default)]
+struct PointColumn {
+    entity: String,
+    points: Vec<[f32; 3]>,
+    lengths: Vec<usize>,
+}
+
+/// Line strips of one entity with a colour each, one row per record sample.
+#[derive(Default)]
+struct StripColumn {
+    entity: String,
+    strips: Vec<Vec<[f32; 3]>>,
+    colors: Vec<[u8; 4]>,
+    lengths: Vec<usize>,
+}
+
+/// The buffer of `entity` in `list`, created on first use (a handful per scene).
+fn column<'a, T: Default>(
+    list: &'a mut Vec<T>,
+    entity: &str,
+    name: fn(&T) -> &str,
+    set: fn(&mut T, String),
+) -> &'a mut T {
+    match list.iter().position(|c| name(c) == entity) {
+        Some(i) => &mut list[i],
+        None => {
+            let mut c = T::default();
+            set(&mut c, entity.to_string());
+            list.push(c);
+            list.last_mut().expect("just pushed")
+        }
+    }
+}
+
+/// What the room log remembers between samples: the per-sample rows, buffered and sent as
+/// columns with the recorder's chunks (one row per record sample, as the poses are), and
+/// the x-ray acquisitions already drawn.
 #[derive(Default)]
 pub struct RoomLog {
     last_xray: Vec<Option<Tick>>,
+    points: Vec<PointColumn>,
+    strips: Vec<StripColumn>,
 }
 
 impl RoomLog {
+    fn point_column(&mut self, entity: &str) -> &mut PointColumn {
+        column(
+            &mut self.points,
+            entity,
+            |c| c.entity.as_str(),
+            |c, e| c.entity = e,
+        )
+    }
+
+    /// Sends the buffered rows as columns on the recorder's time lines (one entry per
+    /// buffered sample) and empties the buffers.
+    pub fn flush(&mut self, rec: &RecordingStream, timelines: &[rerun::TimeColumn; 2]) -> Result {
+        for c in &mut self.points {
+            if c.lengths.is_empty() {
+                continue;
+            }
+            let cols = rerun::Points3D::update_fields()
+                .with_positions(std::mem::take(&mut c.points))
+                .columns(std::mem::take(&mut c.lengths))?;
+            rec.send_columns(c.entity.as_str(), timelines.clone(), cols)?;
+        }
+        for c in &mut self.strips {
+            if c.lengths.is_empty() {
+                continue;
+            }
+            let lengths = std::mem::take(&mut c.lengths);
+            let cols = rerun::LineStrips3D::update_fields()
+                .with_strips(std::mem::take(&mut c.strips))
+                .with_colors(std::mem::take(&mut c.colors))
+                .columns(lengths)?;
+            rec.send_columns(c.entity.as_str(), timelines.clone(), cols)?;
+        }
+        Ok(())
+    }
+
     /// Logs one record sample (the caller has set the time lines).
     pub fn sample(&mut self, rec: &RecordingStream, view: &WorldView<'_>) -> Result {
         let model = view.model();
         if let Some(p) = &model.patient {
             let t = view.t_s();
-            for (role, name, color, radius) in [
-                (
-                    Role::SkinMarker,
-                    "skin_markers",
-                    [240, 240, 255, 255],
-                    0.006,
-                ),
-                (Role::Fiducial, "fiducials", [255, 215, 0, 255], 0.003),
+            for (role, name) in [
+                (Role::SkinMarker, "skin_markers"),
+                (Role::Fiducial, "fiducials"),
             ] {
-                let pts: Vec<[f32; 3]> =
-                    p.of_role(role).map(|i| p32(&p.world_point(i, t))).collect();
-                if !pts.is_empty() {
-                    rec.log(
-                        format!("world/patient/{name}"),
-                        &rerun::Points3D::new(pts)
-                            .with_radii([radius])
-                            .with_colors([color]),
-                    )?;
-                }
+                let col = self.point_column(&format!("world/patient/{name}"));
+                let before = col.points.len();
+                col.points
+                    .extend(p.of_role(role).map(|i| p32(&p.world_point(i, t))));
+                col.lengths.push(col.points.len() - before);
             }
         }
         self.last_xray.resize(model.sensors.len(), None);
@@ -139,32 +223,34 @@ impl RoomLog {
                             colors.push(if clear { CLEAR } else { BLOCKED });
                         }
                     }
-                    rec.log(
-                        format!("{e}/lines_of_sight"),
-                        &rerun::LineStrips3D::new(lines).with_colors(colors),
-                    )?;
+                    let col = column(
+                        &mut self.strips,
+                        &format!("{e}/lines_of_sight"),
+                        |c| c.entity.as_str(),
+                        |c, e| c.entity = e,
+                    );
+                    col.lengths.push(lines.len());
+                    col.strips.extend(lines);
+                    col.colors.extend(colors);
+                    let col = self.point_column(&format!("{e}/measured"));
+                    let before = col.points.len();
                     if let Some(d) = view.delivered(id)
                         && let Reading::Optical(f) = &d.value
                     {
-                        let mut pts: Vec<[f32; 3]> = f
-                            .markers
-                            .iter()
-                            .flatten()
-                            .map(|m| p32(&(o.world_from_camera * m)))
-                            .collect();
-                        pts.extend(
+                        col.points.extend(
+                            f.markers
+                                .iter()
+                                .flatten()
+                                .map(|m| p32(&(o.world_from_camera * m))),
+                        );
+                        col.points.extend(
                             f.tools
                                 .iter()
                                 .flatten()
                                 .map(|t| p32(&(o.world_from_camera * t.tip))),
                         );
-                        rec.log(
-                            format!("{e}/measured"),
-                            &rerun::Points3D::new(pts)
-                                .with_radii([0.004])
-                                .with_colors([[0, 200, 255, 255]]),
-                        )?;
                     }
+                    col.lengths.push(col.points.len() - before);
                 }
                 SensorKind::Xray(x) => {
                     let Some(d) = view.delivered(id) else {
