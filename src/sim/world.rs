@@ -124,6 +124,8 @@ pub struct Contact {
 struct RobotBodies {
     links: Vec<Option<RigidBodyHandle>>,
     colliders: Vec<(ColliderHandle, usize)>,
+    /// The root link (it stands on the floor, so floor contact is not counted for it).
+    root: usize,
 }
 
 /// The rapier world and the map from medrob entities to rapier handles.
@@ -138,6 +140,8 @@ pub struct World {
     /// Kinematic targets of the next step, applied by [`World::step`] when nothing is
     /// dynamic.
     pending: Vec<(RigidBodyHandle, Pose)>,
+    /// The floor's collider, if the room has one.
+    floor: Option<ColliderHandle>,
 }
 
 /// rapier's world, cloneable: every set and structure that carries state (bodies, colliders,
@@ -236,6 +240,7 @@ impl World {
             bodies: Vec::new(),
             has_dynamic: false,
             pending: Vec::new(),
+            floor: None,
         }
     }
 
@@ -255,12 +260,13 @@ impl World {
                 InteractionTestMode::And,
             ))
             .user_data(Entity::Floor.encode());
-        self.attach(c, h);
+        self.floor = Some(self.attach(c, h));
     }
 
     /// Adds a robot whose links sit at `world_from_links`; returns its index. Each link with
     /// collision shapes becomes a kinematic body; its colliders report contacts with
-    /// everything but the robot's own links (and, for the root link, the floor it stands on).
+    /// everything but the robot's own links; touching the floor (for every link but the root,
+    /// which stands on it) is tested in [`Self::contacts_into`].
     pub fn add_robot(
         &mut self,
         desc: &RobotDescription,
@@ -278,10 +284,9 @@ impl World {
             let body =
                 RigidBodyBuilder::kinematic_position_based().pose(to_rapier(&world_from_links[li]));
             let h = self.physics.bodies.insert(body);
-            let mut filter = Group::ALL & !own;
-            if li == desc.root {
-                filter &= !FLOOR_GROUP;
-            }
+            // Robot links never pair with the floor in rapier (nothing moves between a
+            // kinematic link and a fixed plane); touching it is tested in `contacts_into`.
+            let filter = Group::ALL & !own & !FLOOR_GROUP;
             for ps in shapes {
                 let c = placed_collider(ps)
                     .collision_groups(InteractionGroups::new(
@@ -302,7 +307,11 @@ impl World {
             }
             links.push(Some(h));
         }
-        self.robots.push(RobotBodies { links, colliders });
+        self.robots.push(RobotBodies {
+            links,
+            colliders,
+            root: desc.root,
+        });
         index
     }
 
@@ -443,16 +452,10 @@ impl World {
                     // the exact distance of the two shapes is cheap for primitives.
                     // Shapes whose boxes are further apart than the contact distance
                     // cannot touch: the exact query is only for the near ones.
-                    // The floor is the half-space z ≤ 0, whose box is unbounded: there the
-                    // test is the link box's lowest point.
-                    let link_box = c1.compute_aabb();
-                    let near = if matches!(Entity::decode(c2.user_data), Some(Entity::Floor)) {
-                        link_box.mins.z <= CONTACT_DISTANCE_M
-                    } else {
-                        link_box
-                            .loosened(CONTACT_DISTANCE_M)
-                            .intersects(&c2.compute_aabb())
-                    };
+                    let near = c1
+                        .compute_aabb()
+                        .loosened(CONTACT_DISTANCE_M)
+                        .intersects(&c2.compute_aabb());
                     let touching = near
                         && match rapier3d::parry::query::distance(
                             c1.position(),
@@ -477,6 +480,35 @@ impl World {
                         link,
                         other,
                     });
+                }
+            }
+        }
+        // The floor (z ≤ 0): a link's box must reach it before the exact distance is asked.
+        if let Some(floor) = self.floor.and_then(|h| self.physics.colliders.get(h)) {
+            for (robot, rb) in self.robots.iter().enumerate() {
+                for &(ch, link) in &rb.colliders {
+                    if link == rb.root {
+                        continue;
+                    }
+                    let Some(c1) = self.physics.colliders.get(ch) else {
+                        continue;
+                    };
+                    let near = c1.compute_aabb().mins.z <= CONTACT_DISTANCE_M;
+                    let touching = near
+                        && rapier3d::parry::query::distance(
+                            c1.position(),
+                            c1.shape(),
+                            floor.position(),
+                            floor.shape(),
+                        )
+                        .is_ok_and(|d| d.distance <= CONTACT_DISTANCE_M);
+                    if touching {
+                        out.push(Contact {
+                            robot: RobotId::from_index(robot),
+                            link,
+                            other: Entity::Floor,
+                        });
+                    }
                 }
             }
         }
