@@ -6,6 +6,64 @@ use medrob::run::{RunOptions, run};
 
 use crate::common::*;
 
+/// Runs `model` recording to `rrd`.
+fn record(model: &medrob::model::Model, rrd: &std::path::Path) -> medrob::output::report::Report {
+    run(
+        model,
+        &RunOptions {
+            record: Some(rrd.to_path_buf()),
+            ..RunOptions::default()
+        },
+    )
+    .expect("run")
+}
+
+/// Every store of an `.rrd` file.
+fn stores(rrd: &std::path::Path) -> BTreeMap<rerun::StoreId, rerun::ChunkStore> {
+    let mut file = std::fs::File::open(rrd).expect("rrd written");
+    rerun::ChunkStore::from_rrd_reader(&rerun::ChunkStoreConfig::DEFAULT, &mut file)
+        .expect("rrd decodes")
+        .into_iter()
+        .collect()
+}
+
+/// The recording store of an `.rrd` file.
+fn recording(rrd: &std::path::Path) -> rerun::ChunkStore {
+    stores(rrd)
+        .into_iter()
+        .find(|(id, _)| id.kind() == rerun::StoreKind::Recording)
+        .map(|(_, s)| s)
+        .expect("a recording store")
+}
+
+/// Entity paths of a store.
+fn entities(store: &rerun::ChunkStore) -> Vec<String> {
+    store
+        .all_entities_sorted()
+        .iter()
+        .map(|e| e.to_string())
+        .collect()
+}
+
+/// Rows on the time lines of `path`.
+fn temporal_rows(store: &rerun::ChunkStore, path: &str) -> usize {
+    store
+        .iter_physical_chunks()
+        .filter(|c| !c.is_static() && c.entity_path().to_string() == path)
+        .map(|c| c.num_rows())
+        .sum()
+}
+
+/// Fails naming the first of `expected` that `entities` lacks.
+fn assert_entities(entities: &[String], expected: &[&str]) {
+    for e in expected {
+        assert!(
+            entities.iter().any(|x| x == e),
+            "{e} missing from {entities:?}"
+        );
+    }
+}
+
 #[test]
 fn arm_trajectory_recording_has_the_entity_tree_and_one_row_per_record_tick() {
     let dir = temp_dir("recording");
@@ -17,57 +75,34 @@ fn arm_trajectory_recording_has_the_entity_tree_and_one_row_per_record_tick() {
             "task[0].waypoints=[{ t_s = 2.0, q_deg = [0, 45, 0, 60, 0, -45, 0], hold_s = 0.5 }]",
         ],
     );
-    let report = run(
-        &model,
-        &RunOptions {
-            record: Some(rrd.clone()),
-            progress: false,
-            stop: None,
-            profile: false,
-        },
-    )
-    .expect("run");
+    let report = record(&model, &rrd);
     assert!(report.passed, "{}", report.summary());
 
-    let mut file = std::fs::File::open(&rrd).expect("rrd written");
-    let stores = rerun::ChunkStore::from_rrd_reader(&rerun::ChunkStoreConfig::DEFAULT, &mut file)
-        .expect("rrd decodes");
-    let (_, store) = stores
-        .iter()
-        .find(|(id, _)| id.kind() == rerun::StoreKind::Recording)
-        .expect("a recording store");
+    let all = stores(&rrd);
     assert!(
-        stores
-            .keys()
+        all.keys()
             .any(|id| id.kind() == rerun::StoreKind::Blueprint),
         "default blueprint missing"
     );
-
-    let entities: Vec<String> = store
-        .all_entities_sorted()
-        .iter()
-        .map(|e| e.to_string())
-        .collect();
-    for expected in [
-        "/world",
-        "/world/floor",
-        "/world/robots/lbr/base",
-        "/world/robots/lbr/link_3",
-        "/world/robots/lbr/link_3/collision_0",
-        "/world/robots/lbr/flange",
-        "/world/robots/lbr/flange_path",
-        "/world/bodies/table",
-        "/world/bodies/table/shape",
-        "/metrics/tracking_error_rad/lbr",
-        "/metrics/contacts_robot_body",
-        "/metrics/joints/lbr/joint_4/q_rad",
-        "/metrics/joints/lbr/joint_4/q_ref_rad",
-    ] {
-        assert!(
-            entities.iter().any(|e| e == expected),
-            "{expected} missing from {entities:?}"
-        );
-    }
+    let store = recording(&rrd);
+    assert_entities(
+        &entities(&store),
+        &[
+            "/world",
+            "/world/floor",
+            "/world/robots/lbr/base",
+            "/world/robots/lbr/link_3",
+            "/world/robots/lbr/link_3/collision_0",
+            "/world/robots/lbr/flange",
+            "/world/robots/lbr/flange_path",
+            "/world/bodies/table",
+            "/world/bodies/table/shape",
+            "/metrics/tracking_error_rad/lbr",
+            "/metrics/contacts_robot_body",
+            "/metrics/joints/lbr/joint_4/q_rad",
+            "/metrics/joints/lbr/joint_4/q_ref_rad",
+        ],
+    );
 
     // Rows on the time lines per entity: 4 s at 50 Hz from t = 0 to t = 4 s inclusive.
     let mut temporal_rows: BTreeMap<String, usize> = BTreeMap::new();
@@ -130,47 +165,25 @@ fn recording_off_writes_nothing_and_does_not_change_the_result() {
 fn carm_recording_shows_the_beam_axis_and_the_targets() {
     let dir = temp_dir("recording-carm");
     let rrd = dir.join("carm.rrd");
-    let model = load("carm_positioning.toml", &["scene.duration_s=5.0"]);
-    run(
-        &model,
-        &RunOptions {
-            record: Some(rrd.clone()),
-            progress: false,
-            stop: None,
-            profile: false,
-        },
-    )
-    .expect("run");
-    let mut file = std::fs::File::open(&rrd).unwrap();
-    let stores =
-        rerun::ChunkStore::from_rrd_reader(&rerun::ChunkStoreConfig::DEFAULT, &mut file).unwrap();
-    let (_, store) = stores
-        .iter()
-        .find(|(id, _)| id.kind() == rerun::StoreKind::Recording)
-        .unwrap();
-    let entities: Vec<String> = store
-        .all_entities_sorted()
-        .iter()
-        .map(|e| e.to_string())
-        .collect();
-    for expected in [
-        "/world/robots/carm/beam_axis",
-        "/world/targets/carm",
-        "/world/robots/carm/link_5/collision_0",
-        "/metrics/beam_axis_distance_mm/carm",
-        "/metrics/joints/carm/orbital/q_cmd_rad",
-    ] {
-        assert!(
-            entities.iter().any(|e| e == expected),
-            "{expected} missing from {entities:?}"
-        );
-    }
-    let beam_rows: usize = store
-        .iter_physical_chunks()
-        .filter(|c| !c.is_static() && c.entity_path().to_string() == "/world/robots/carm/beam_axis")
-        .map(|c| c.num_rows())
-        .sum();
-    assert_eq!(beam_rows, 5 * 50 + 1);
+    record(
+        &load("carm_positioning.toml", &["scene.duration_s=5.0"]),
+        &rrd,
+    );
+    let store = recording(&rrd);
+    assert_entities(
+        &entities(&store),
+        &[
+            "/world/robots/carm/beam_axis",
+            "/world/targets/carm",
+            "/world/robots/carm/link_5/collision_0",
+            "/metrics/beam_axis_distance_mm/carm",
+            "/metrics/joints/carm/orbital/q_cmd_rad",
+        ],
+    );
+    assert_eq!(
+        temporal_rows(&store, "/world/robots/carm/beam_axis"),
+        5 * 50 + 1
+    );
     let _ = std::fs::remove_dir_all(dir);
 }
 
@@ -181,64 +194,43 @@ fn carm_recording_shows_the_beam_axis_and_the_targets() {
 fn breathing_phantom_recording_shows_the_sensed_room() {
     let dir = temp_dir("recording-phantom");
     let rrd = dir.join("phantom.rrd");
-    let model = load("breathing_phantom.toml", &["scene.duration_s=22.0"]);
-    run(
-        &model,
-        &RunOptions {
-            record: Some(rrd.clone()),
-            progress: false,
-            stop: None,
-            profile: false,
-        },
-    )
-    .expect("run");
-    let mut file = std::fs::File::open(&rrd).unwrap();
-    let stores =
-        rerun::ChunkStore::from_rrd_reader(&rerun::ChunkStoreConfig::DEFAULT, &mut file).unwrap();
-    let (_, store) = stores
-        .iter()
-        .find(|(id, _)| id.kind() == rerun::StoreKind::Recording)
-        .unwrap();
-    let entities: Vec<String> = store
-        .all_entities_sorted()
-        .iter()
-        .map(|e| e.to_string())
-        .collect();
-    for expected in [
-        "/world/bodies/patient_tumour",
-        "/world/bodies/patient_torso/shape",
-        "/world/patient/skin_markers",
-        "/world/patient/fiducials",
-        "/world/trackers/camera",
-        "/world/trackers/camera/body",
-        "/world/trackers/camera/working_volume",
-        "/world/trackers/camera/lines_of_sight",
-        "/world/trackers/camera/measured",
-        "/world/imagers/xray/sources",
-        "/world/imagers/xray/detectors",
-        "/world/imagers/xray/rays",
-        "/metrics/patient/breathing_signal_mm",
-        "/metrics/patient/tumour_si_mm",
-        "/metrics/tracking/camera/marker_error_mm",
-        "/metrics/tool_staleness/camera/probe_ms",
-        "/metrics/imaging/xray/fiducial_error_mm",
-        "/events",
-    ] {
-        assert!(
-            entities.iter().any(|e| e == expected),
-            "{expected} missing from {entities:?}"
-        );
-    }
-    let rows = |path: &str| -> usize {
-        store
-            .iter_physical_chunks()
-            .filter(|c| !c.is_static() && c.entity_path().to_string() == path)
-            .map(|c| c.num_rows())
-            .sum()
-    };
+    record(
+        &load("breathing_phantom.toml", &["scene.duration_s=22.0"]),
+        &rrd,
+    );
+    let store = recording(&rrd);
+    assert_entities(
+        &entities(&store),
+        &[
+            "/world/bodies/patient_tumour",
+            "/world/bodies/patient_torso/shape",
+            "/world/patient/skin_markers",
+            "/world/patient/fiducials",
+            "/world/trackers/camera",
+            "/world/trackers/camera/body",
+            "/world/trackers/camera/working_volume",
+            "/world/trackers/camera/lines_of_sight",
+            "/world/trackers/camera/measured",
+            "/world/imagers/xray/sources",
+            "/world/imagers/xray/detectors",
+            "/world/imagers/xray/rays",
+            "/metrics/patient/breathing_signal_mm",
+            "/metrics/patient/tumour_si_mm",
+            "/metrics/tracking/camera/marker_error_mm",
+            "/metrics/tool_staleness/camera/probe_ms",
+            "/metrics/imaging/xray/fiducial_error_mm",
+            "/events",
+        ],
+    );
     // One acquisition at 0, 5, 10, 15 and 20 s; lines of sight at every record sample.
-    assert_eq!(rows("/world/imagers/xray/rays"), 5);
-    assert_eq!(rows("/world/trackers/camera/lines_of_sight"), 22 * 30 + 1);
-    assert_eq!(rows("/world/bodies/patient_tumour"), 22 * 30 + 1);
+    assert_eq!(temporal_rows(&store, "/world/imagers/xray/rays"), 5);
+    assert_eq!(
+        temporal_rows(&store, "/world/trackers/camera/lines_of_sight"),
+        22 * 30 + 1
+    );
+    assert_eq!(
+        temporal_rows(&store, "/world/bodies/patient_tumour"),
+        22 * 30 + 1
+    );
     let _ = std::fs::remove_dir_all(dir);
 }

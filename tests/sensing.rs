@@ -495,3 +495,51 @@ waypoints = [
         "{t:?}"
     );
 }
+
+/// The view's queries on the room: a segment cast down onto the table hits its top, the
+/// hit names the table; excluding it, the cast reaches the floor; the exact distance from
+/// the arm (every link) to the table is positive and shrinks when a link is lowered towards
+/// it.
+#[test]
+fn ray_casts_and_distances_name_what_they_meet() {
+    use medrob::sim::Entity;
+    let model = load("arm_trajectory.toml", &[]);
+    let mut sim = Simulation::new(&model);
+    let table = Entity::Body(BodyId(0));
+    let from = nalgebra::Point3::new(0.55, -0.75, 1.5);
+    let to = nalgebra::Point3::new(0.55, -0.75, -0.5);
+    // Before the first step (every collider tested) and after it (rapier's broad phase).
+    let before = sim.view().world().cast_segment(&from, &to, None);
+    sim.step();
+    let world = sim.view().world();
+    for hit in [before, world.cast_segment(&from, &to, None)] {
+        let hit = hit.expect("the table is below");
+        assert_eq!(hit.entity, table);
+        assert!((hit.point.z - 0.7).abs() < 1e-5, "{:?}", hit.point);
+        assert!((hit.fraction - 0.4).abs() < 1e-5);
+    }
+    let past = world
+        .cast_segment(&from, &to, Some(table))
+        .expect("the floor is below the table");
+    assert_eq!(past.entity, Entity::Floor);
+    assert!(past.point.z.abs() < 1e-5);
+    assert!(
+        world
+            .cast_segment(&from, &nalgebra::Point3::new(0.55, -0.75, 1.0), None)
+            .is_none()
+    );
+    let arm = Entity::whole_robot(RobotId(0));
+    let d0 = world.distance(arm, table).expect("both have shapes");
+    assert!(d0 > 0.01 && d0.is_finite(), "{d0}");
+    let lowered = load(
+        "arm_trajectory.toml",
+        &["robot[0].initial_q_deg=[-55, 60, 0, 60, 0, 0, 0]"],
+    );
+    let sim2 = Simulation::new(&lowered);
+    let d1 = sim2
+        .view()
+        .world()
+        .distance(arm, table)
+        .expect("both have shapes");
+    assert!(d1 < d0, "lowered towards the table: {d1} vs {d0}");
+}

@@ -181,9 +181,7 @@ pub fn scene_core(scene_path: &Path, repeats: usize) -> Result<CoreBench, BenchE
                 &model,
                 &RunOptions {
                     record: Some(rrd.clone()),
-                    progress: false,
-                    stop: None,
-                    profile: false,
+                    ..RunOptions::default()
                 },
             )?
             .performance
@@ -197,9 +195,8 @@ pub fn scene_core(scene_path: &Path, repeats: usize) -> Result<CoreBench, BenchE
             &model,
             &RunOptions {
                 record: Some(rrd.clone()),
-                progress: false,
-                stop: None,
                 profile: true,
+                ..RunOptions::default()
             },
         )?;
         if let Some(p) = r.performance.phases {

@@ -142,6 +142,9 @@ pub struct World {
     pending: Vec<(RigidBodyHandle, Pose)>,
     /// The floor's collider, if the room has one.
     floor: Option<ColliderHandle>,
+    /// Whether a step has run: before it rapier's broad phase is empty, and ray casts test
+    /// every collider instead.
+    stepped: bool,
 }
 
 /// rapier's world, cloneable: every set and structure that carries state (bodies, colliders,
@@ -241,6 +244,7 @@ impl World {
             has_dynamic: false,
             pending: Vec::new(),
             floor: None,
+            stepped: false,
         }
     }
 
@@ -408,6 +412,7 @@ impl World {
 
     /// Advances the physics by one step.
     pub fn step(&mut self) {
+        self.stepped = true;
         if self.has_dynamic {
             self.physics.step();
             return;
@@ -538,8 +543,24 @@ impl World {
         let skip = |_: ColliderHandle, c: &Collider| {
             exclude.is_none_or(|e| !entity_matches(Entity::decode(c.user_data), e))
         };
-        let filter = QueryFilter::default().exclude_sensors().predicate(&skip);
-        let (h, toi) = self.physics.cast_ray(&ray, length as f32, true, filter)?;
+        let (h, toi) = if self.stepped {
+            let filter = QueryFilter::default().exclude_sensors().predicate(&skip);
+            self.physics.cast_ray(&ray, length as f32, true, filter)?
+        } else {
+            // Before the first step the broad phase is empty (rapier builds it in its step,
+            // and building it earlier changes how a dynamic world then steps): every collider
+            // is tested.
+            self.physics
+                .colliders
+                .iter()
+                .filter(|(h, c)| skip(*h, c))
+                .filter_map(|(h, c)| {
+                    c.shape()
+                        .cast_ray(c.position(), &ray, length as f32, true)
+                        .map(|t| (h, t))
+                })
+                .min_by(|a, b| a.1.total_cmp(&b.1))?
+        };
         let entity = Entity::decode(self.physics.colliders.get(h)?.user_data)?;
         let travelled = f64::from(toi);
         Some(RayHit {
