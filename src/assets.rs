@@ -48,6 +48,7 @@ pub const SCENES: &[Shipped] = &[
     shipped!("arm_trajectory", "scenes/arm_trajectory.toml"),
     shipped!("breathing_phantom", "scenes/breathing_phantom.toml"),
     shipped!("carm_positioning", "scenes/carm_positioning.toml"),
+    shipped!("image_guided", "scenes/image_guided.toml"),
     shipped!("two_arms", "scenes/two_arms.toml"),
 ];
 

@@ -35,6 +35,18 @@ pub enum IkTarget {
     },
 }
 
+/// Why a corrector left its plan as it was at an acquisition.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum CorrectionSkip {
+    /// Fewer than three fiducials were located in both the reference and the image.
+    TooFewFiducials {
+        /// How many were.
+        located: usize,
+    },
+    /// The located fiducials do not determine a rigid transform (collinear, say).
+    Degenerate,
+}
+
 /// One event of a run.
 #[derive(Clone, Debug, PartialEq)]
 pub enum RunEvent {
@@ -124,6 +136,59 @@ pub enum RunEvent {
         /// Fiducials localised.
         fiducials_seen: usize,
     },
+    /// A corrector registered its plan on its first acquisition.
+    PlanRegistered {
+        /// The task.
+        task: TaskId,
+        /// The imager.
+        sensor: SensorId,
+        /// Fiducials located.
+        fiducials: usize,
+    },
+    /// A corrector moved its plan: the deviation exceeded its threshold.
+    PlanCorrected {
+        /// The task.
+        task: TaskId,
+        /// Centroid deviation corrected (m).
+        translation_m: f64,
+        /// Rotation corrected (rad).
+        rotation_rad: f64,
+    },
+    /// A corrector halted its plan: the deviation exceeded its hard limit, which needs an
+    /// operator.
+    PlanHalted {
+        /// The task.
+        task: TaskId,
+        /// Centroid deviation (m).
+        deviation_m: f64,
+        /// The limit (m).
+        limit_m: f64,
+    },
+    /// A corrector could not use an acquisition.
+    CorrectionSkipped {
+        /// The task.
+        task: TaskId,
+        /// The imager.
+        sensor: SensorId,
+        /// Why.
+        why: CorrectionSkip,
+    },
+    /// A safety check holds the task's device: a tracked tool's measurement is stale.
+    SafetyHold {
+        /// The task.
+        task: TaskId,
+        /// The tracker.
+        sensor: SensorId,
+        /// Index among the tracker's tools.
+        tool: usize,
+        /// Age of the last measurement (s); None if never measured.
+        age_s: Option<f64>,
+    },
+    /// The task's safety checks let its device move again.
+    SafetyReleased {
+        /// The task.
+        task: TaskId,
+    },
     /// rapier quarantined a body with non-finite numbers: the run stops.
     NonFinite,
 }
@@ -159,6 +224,12 @@ impl RunEvent {
             RunEvent::ToolFound { .. } => "tool_found",
             RunEvent::SampleDropped { .. } => "sample_dropped",
             RunEvent::XrayTaken { .. } => "xray_taken",
+            RunEvent::PlanRegistered { .. } => "plan_registered",
+            RunEvent::PlanCorrected { .. } => "plan_corrected",
+            RunEvent::PlanHalted { .. } => "plan_halted",
+            RunEvent::CorrectionSkipped { .. } => "correction_skipped",
+            RunEvent::SafetyHold { .. } => "safety_hold",
+            RunEvent::SafetyReleased { .. } => "safety_released",
             RunEvent::NonFinite => "non_finite",
         }
     }
@@ -171,6 +242,9 @@ impl RunEvent {
                 | RunEvent::MarkerVisible { .. }
                 | RunEvent::ToolFound { .. }
                 | RunEvent::XrayTaken { .. }
+                | RunEvent::PlanRegistered { .. }
+                | RunEvent::PlanCorrected { .. }
+                | RunEvent::SafetyReleased { .. }
         )
     }
 
@@ -258,6 +332,68 @@ impl RunEvent {
                 "imager `{}` exposed: {fiducials_seen} fiducials localised",
                 n.sensor(*sensor)
             ),
+            RunEvent::PlanRegistered {
+                task,
+                sensor,
+                fiducials,
+            } => format!(
+                "task `{}`: plan registered on imager `{}` ({fiducials} fiducials)",
+                n.task(*task),
+                n.sensor(*sensor)
+            ),
+            RunEvent::PlanCorrected {
+                task,
+                translation_m,
+                rotation_rad,
+            } => format!(
+                "task `{}`: plan corrected by {:.3} mm and {:.3}°",
+                n.task(*task),
+                translation_m * 1e3,
+                rotation_rad.to_degrees()
+            ),
+            RunEvent::PlanHalted {
+                task,
+                deviation_m,
+                limit_m,
+            } => format!(
+                "task `{}`: plan halted: the anatomy moved {:.3} mm, beyond the {:.3} mm limit; an operator must re-register",
+                n.task(*task),
+                deviation_m * 1e3,
+                limit_m * 1e3
+            ),
+            RunEvent::CorrectionSkipped { task, sensor, why } => {
+                let why = match why {
+                    CorrectionSkip::TooFewFiducials { located } => {
+                        format!("{located} fiducials located, 3 needed")
+                    }
+                    CorrectionSkip::Degenerate => {
+                        "the fiducials do not determine a rigid motion".to_string()
+                    }
+                };
+                format!(
+                    "task `{}`: acquisition of imager `{}` not used: {why}",
+                    n.task(*task),
+                    n.sensor(*sensor)
+                )
+            }
+            RunEvent::SafetyHold {
+                task,
+                sensor,
+                tool,
+                age_s,
+            } => format!(
+                "task `{}`: device holds: tool `{}` of tracker `{}` is {}",
+                n.task(*task),
+                n.tool(*sensor, *tool),
+                n.sensor(*sensor),
+                age_s.map_or_else(
+                    || "not measured yet".to_string(),
+                    |a| format!("stale ({:.0} ms old)", a * 1e3)
+                )
+            ),
+            RunEvent::SafetyReleased { task } => {
+                format!("task `{}`: device moves again", n.task(*task))
+            }
             RunEvent::NonFinite => {
                 "rapier quarantined a body with non-finite numbers; the run stops".to_string()
             }

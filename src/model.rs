@@ -197,8 +197,12 @@ pub struct TaskModel {
     pub rate_hz: f64,
     /// When it runs.
     pub schedule: Schedule,
-    /// What it does.
+    /// Its executor: what it does.
     pub kind: TaskKind,
+    /// Correctors, run before the executor in this order (style.md §6).
+    pub correctors: Vec<crate::control::stack::CorrectorKind>,
+    /// Safety checks, run after it.
+    pub safety: Vec<crate::control::stack::SafetyKind>,
 }
 
 /// The kinds of control task.

@@ -309,7 +309,7 @@ fn tv_trk_3_a_tool_at_100_mm_per_s_with_5_ms_latency_lags_by_half_a_millimetre()
 #[test]
 fn a_controller_reads_only_its_hand_filled_inbox() {
     use medrob::clock::Stamped;
-    use medrob::control::{Command, ControlTask, Inbox, TaskTime};
+    use medrob::control::{Command, Executor, Inbox, TaskTime};
     use medrob::model::TaskKind;
     let model = load("arm_cartesian.toml", &[]);
     let task = &model.tasks[0];

@@ -17,7 +17,8 @@ use crate::kinematics::{CubicTrajectory, IkError, Knot};
 use crate::model::{AimPlan, RobotModel};
 
 use super::solve::{dh_base_from_world, limits};
-use super::{Command, ControlTask, Inbox, TaskTime};
+use super::stack::PlanCorrection;
+use super::{Command, Executor, Inbox, TaskTime};
 
 /// State of a C-arm aim.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -28,13 +29,15 @@ pub struct AimState {
     pub segment: Option<CubicTrajectory>,
     /// Stopped after a target could not be reached.
     pub stopped: bool,
+    /// The correction revision the segment was solved for.
+    pub revision: u32,
 }
 
-impl ControlTask for AimPlan {
+impl Executor for AimPlan {
     type State = AimState;
 
-    /// One update: solves the current target once (IK from the encoder reading, nearest
-    /// solution within limits), then follows the joint cubic to it and holds. A target that
+    /// One update: solves the current target, moved by the plan correction, once per target
+    /// and correction (IK from the encoder reading, nearest solution within limits), then follows the joint cubic to it and holds. A target that
     /// cannot be solved or planned stops the C-arm with an event.
     fn update(
         &self,
@@ -43,6 +46,7 @@ impl ControlTask for AimPlan {
         st: &mut AimState,
         inbox: &Inbox<'_>,
         now: TaskTime,
+        correction: &PlanCorrection,
         out: &mut Command,
     ) {
         let Some(q) = inbox.encoders(robot_id) else {
@@ -59,9 +63,16 @@ impl ControlTask for AimPlan {
             st.target += 1;
             st.segment = None;
         }
+        // A corrected plan moves the target: solve again from where the C-arm is.
+        if st.revision != correction.revision {
+            st.revision = correction.revision;
+            st.segment = None;
+        }
         if st.segment.is_none() {
             let aim = &self.targets[st.target];
-            let sol = match solve(robot, &aim.point.coords, &aim.direction.into_inner(), q) {
+            let point = correction.world_from_plan * aim.point;
+            let direction = correction.world_from_plan.rotation * aim.direction.into_inner();
+            let sol = match solve(robot, &point.coords, &direction, q) {
                 Ok(s) => s,
                 Err(error) => {
                     st.stopped = true;
@@ -70,7 +81,7 @@ impl ControlTask for AimPlan {
                         robot: robot_id,
                         target: IkTarget::Aim {
                             index: st.target,
-                            point_m: [aim.point.x, aim.point.y, aim.point.z],
+                            point_m: [point.x, point.y, point.z],
                         },
                         error,
                     });

@@ -15,7 +15,8 @@ use crate::kinematics::closed_form::AnalyticKind;
 use crate::model::{CartesianPlan, RobotModel};
 
 use super::solve::{limit_margin, limits, tool_ik};
-use super::{Command, ControlTask, Inbox, TaskTime};
+use super::stack::PlanCorrection;
+use super::{Command, Executor, Inbox, TaskTime};
 
 /// State of a tool path.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -67,10 +68,11 @@ fn plan_delta(
     (d0, best.0, end_first.max(1e-3), Some(flags))
 }
 
-impl ControlTask for CartesianPlan {
+impl Executor for CartesianPlan {
     type State = CartesianState;
 
-    /// One update: the tool pose of the path at `now`, solved from the encoder reading. An
+    /// One update: the tool pose of the path at `now`, moved by the plan correction, solved
+    /// from the encoder reading. An
     /// unreachable pose stops the device (no further set-points) with one `IkFailed` event.
     fn update(
         &self,
@@ -79,6 +81,7 @@ impl ControlTask for CartesianPlan {
         st: &mut CartesianState,
         inbox: &Inbox<'_>,
         now: TaskTime,
+        correction: &PlanCorrection,
         out: &mut Command,
     ) {
         let Some(q) = inbox.encoders(robot_id) else {
@@ -92,7 +95,7 @@ impl ControlTask for CartesianPlan {
             .get_or_insert_with(|| plan_delta(self, robot, q));
         let f = (now.t_s / t_reach).clamp(0.0, 1.0);
         let delta = d0 + crate::math::wrap_angle(d1 - d0) * f * f * (3.0 - 2.0 * f);
-        let target = self.pose_at(now.t_s);
+        let target = correction.world_from_plan * self.pose_at(now.t_s);
         match tool_ik(robot, &target, q, delta, flags, &mut out.joint) {
             Ok(()) => out.fresh = true,
             Err(error) => {

@@ -1,17 +1,19 @@
 //! `mode = "joint_trajectory"`: the device follows a joint-space plan of cubic segments
 //! through timed waypoints (book Ex. 4.8; spec kinematics.md §4.6). Open loop: it reads no
-//! sensor, it sends the plan's value at each control tick.
+//! sensor, it sends the plan's value at each control tick. A joint plan has no pose to
+//! correct, so validation gives it no correctors.
 
 use crate::ids::{RobotId, TaskId};
 use crate::model::{JointPlan, RobotModel};
 
-use super::{Command, ControlTask, Inbox, TaskTime};
+use super::stack::PlanCorrection;
+use super::{Command, Executor, Inbox, TaskTime};
 
 /// A joint plan needs no memory.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct JointState;
 
-impl ControlTask for JointPlan {
+impl Executor for JointPlan {
     type State = JointState;
 
     fn update(
@@ -21,6 +23,7 @@ impl ControlTask for JointPlan {
         _st: &mut JointState,
         _inbox: &Inbox<'_>,
         now: TaskTime,
+        _correction: &PlanCorrection,
         out: &mut Command,
     ) {
         self.trajectory.eval_into(now.t_s, &mut out.joint, None);

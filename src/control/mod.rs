@@ -1,14 +1,22 @@
 //! Control tasks (style.md §6 "Controller"; design.md §2.1): each task names the device it
 //! commands and reads only its [`Inbox`], the readings the sensors delivered; it never reads
-//! the simulation's ground truth. The kinds are a joint plan (`joint_trajectory`, [`joint`]),
-//! a tool path by closed-form IK (`cartesian_path`, [`cartesian`]) and beam targets of a
-//! C-arm (`carm_aim`, [`carm_aim`]). Each kind implements [`ControlTask`]; what they share
-//! (schedule, the command buffer, events) is handled here, once.
+//! the simulation's ground truth. A task is a stack ([`stack`]): correctors, then exactly one
+//! executor, then safety checks.
+//!
+//! Executor kinds: a joint plan (`joint_trajectory`, [`joint`]), a tool path by closed-form
+//! IK (`cartesian_path`, [`cartesian`]) and beam targets of a C-arm (`carm_aim`,
+//! [`carm_aim`]). Each implements [`Executor`]; what they share (schedule, the command
+//! buffer, the stack's order, events) is handled here, once.
 
 pub mod carm_aim;
 pub mod cartesian;
+pub mod hold_when_stale;
+pub mod image_guided;
 pub mod joint;
 pub mod solve;
+pub mod stack;
+
+use stack::{CorrectorState, PlanCorrection, SafetyState, Verdict};
 
 use crate::clock::{ScheduleCursor, Stamped, Tick};
 use crate::events::RunEvent;
@@ -73,13 +81,14 @@ pub struct TaskTime {
     pub t_s: f64,
 }
 
-/// The contract of every control task kind: parameters in `&self` (the model), memory in
-/// `State`, inputs only from the inbox.
-pub trait ControlTask {
-    /// What the task remembers between updates.
+/// The contract of every executor kind: parameters in `&self` (the model), memory in
+/// `State`, inputs only from the inbox and the correctors' [`PlanCorrection`].
+pub trait Executor {
+    /// What the executor remembers between updates.
     type State;
     /// One update, due at `now`: writes `out.joint` and sets `out.fresh` for a new
-    /// set-point; failures become events in `out.events` (the device then holds).
+    /// set-point, for the plan as `correction` maps it; failures become events in
+    /// `out.events` (the device then holds).
     fn update(
         &self,
         id: TaskId,
@@ -87,6 +96,7 @@ pub trait ControlTask {
         st: &mut Self::State,
         inbox: &Inbox<'_>,
         now: TaskTime,
+        correction: &PlanCorrection,
         out: &mut Command,
     );
 }
@@ -102,12 +112,20 @@ pub enum TaskState {
     Aim(carm_aim::AimState),
 }
 
-/// The changing state of one task: its schedule cursor and its memory.
+/// The changing state of one task: its schedule cursor and the memory of each layer.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TaskSlot {
     cursor: ScheduleCursor,
-    /// The kind's memory.
+    /// The executor's memory.
     pub state: TaskState,
+    /// What the correctors believe, held between their updates.
+    pub correction: PlanCorrection,
+    /// Each corrector's memory, in stack order.
+    pub correctors: Vec<CorrectorState>,
+    /// Each safety check's memory, in stack order.
+    pub safety: Vec<SafetyState>,
+    /// Whether the safety checks held the device at the last update.
+    pub held: bool,
 }
 
 impl TaskSlot {
@@ -120,12 +138,17 @@ impl TaskSlot {
                 TaskKind::Cartesian(_) => TaskState::Cartesian(Default::default()),
                 TaskKind::Aim(_) => TaskState::Aim(Default::default()),
             },
+            correction: PlanCorrection::default(),
+            correctors: task.correctors.iter().map(CorrectorState::initial).collect(),
+            safety: task.safety.iter().map(SafetyState::initial).collect(),
+            held: false,
         }
     }
 }
 
-/// Runs task `id` if it is due at `now`, writing `out`. Returns whether it ran. The
-/// set-point computed at tick n is sent at tick n.
+/// Runs task `id` if it is due at `now`, writing `out`: its correctors, its executor (unless
+/// a corrector halted the plan), then its safety checks, which may withdraw the set-point.
+/// Returns whether it ran. The set-point computed at tick n is sent at tick n.
 pub fn update(
     id: TaskId,
     task: &TaskModel,
@@ -141,15 +164,44 @@ pub fn update(
     if !slot.cursor.due(&task.schedule, now.tick) {
         return false;
     }
-    let device = (task.device, &robots[task.device.index()]);
-    match (&task.kind, &mut slot.state) {
-        (TaskKind::Joint(p), TaskState::Joint(s)) => p.update(id, device, s, inbox, now, out),
-        (TaskKind::Cartesian(p), TaskState::Cartesian(s)) => {
-            p.update(id, device, s, inbox, now, out)
+    stack::correct_all(
+        id,
+        &task.correctors,
+        &mut slot.correctors,
+        inbox,
+        now,
+        &mut slot.correction,
+        &mut out.events,
+    );
+    if !slot.correction.halted {
+        let device = (task.device, &robots[task.device.index()]);
+        let c = &slot.correction;
+        match (&task.kind, &mut slot.state) {
+            (TaskKind::Joint(p), TaskState::Joint(s)) => {
+                p.update(id, device, s, inbox, now, c, out)
+            }
+            (TaskKind::Cartesian(p), TaskState::Cartesian(s)) => {
+                p.update(id, device, s, inbox, now, c, out)
+            }
+            (TaskKind::Aim(p), TaskState::Aim(s)) => p.update(id, device, s, inbox, now, c, out),
+            // The slot was built from this task: the kinds always match.
+            _ => {}
         }
-        (TaskKind::Aim(p), TaskState::Aim(s)) => p.update(id, device, s, inbox, now, out),
-        // The slot was built from this task: the kinds always match.
-        _ => {}
+    }
+    let mut events = std::mem::take(&mut out.events);
+    let verdict = stack::check_all(
+        id,
+        &task.safety,
+        &mut slot.safety,
+        inbox,
+        now,
+        out,
+        &mut events,
+    );
+    out.events = events;
+    slot.held = verdict == Verdict::Hold;
+    if slot.held {
+        out.fresh = false;
     }
     true
 }

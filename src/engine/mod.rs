@@ -230,6 +230,7 @@ impl<'m> Simulation<'m> {
             events: &self.report.events,
             inbox: &self.state.inbox,
             tool_seen_at: &self.state.tool_seen_at,
+            tasks: &self.state.tasks,
         }
     }
 
@@ -268,6 +269,7 @@ impl<'m> Simulation<'m> {
                 events: &[],
                 inbox: &self.state.inbox,
                 tool_seen_at: &self.state.tool_seen_at,
+                tasks: &self.state.tasks,
             };
             for (k, (sm, st)) in model
                 .sensors

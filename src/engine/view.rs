@@ -23,6 +23,7 @@ pub struct WorldView<'a> {
     pub(super) events: &'a [RunEvent],
     pub(super) inbox: &'a [Option<Stamped<Reading>>],
     pub(super) tool_seen_at: &'a [Vec<Option<Tick>>],
+    pub(super) tasks: &'a [crate::control::TaskSlot],
 }
 
 impl<'a> WorldView<'a> {
@@ -49,6 +50,16 @@ impl<'a> WorldView<'a> {
     /// `world_from_link` of every link of a robot.
     pub fn link_poses(&self, robot: RobotId) -> &'a [Isometry3<f64>] {
         &self.link_poses[robot.index()]
+    }
+
+    /// What the correctors of a task believe about its plan (identity without correctors).
+    pub fn correction(&self, task: crate::ids::TaskId) -> &'a crate::control::stack::PlanCorrection {
+        &self.tasks[task.index()].correction
+    }
+
+    /// Whether a task's safety checks held its device at its last update.
+    pub fn task_held(&self, task: crate::ids::TaskId) -> bool {
+        self.tasks[task.index()].held
     }
 
     /// `world_from_flange` of a robot.

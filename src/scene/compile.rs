@@ -258,7 +258,7 @@ pub(super) fn compile(
         rejected.push("patient".into());
     }
 
-    let tasks = compile_tasks(&mut c, file, &timing, &mut robots, &mut rejected);
+    let mut tasks = compile_tasks(&mut c, file, &timing, &mut robots, &mut rejected);
     let sensors = encoder_sensors(&robots, s.physics_hz, hz_ok);
     let robots: Vec<RobotModel> = robots.into_iter().map(|(_, r)| r).collect();
     let tools =
@@ -282,6 +282,19 @@ pub(super) fn compile(
         &mut ids,
         &mut rejected,
     ));
+    let robot_ids: Vec<&str> = robots.iter().map(|r| r.id.as_str()).collect();
+    super::compile_stack::compile_stacks(
+        &mut c,
+        file,
+        &mut tasks,
+        &super::compile_stack::StackInputs {
+            sensors: &sensors,
+            tools: &tools,
+            robot_ids: &robot_ids,
+            physics_hz: if hz_ok { s.physics_hz } else { 1.0 },
+            rejected: &rejected,
+        },
+    );
     let mut sources = vec![crate::sources::SourceKind::Scripted];
     if patient.is_some() {
         sources.push(crate::sources::SourceKind::Patient);
@@ -643,7 +656,7 @@ fn compile_tasks(
     };
     let mut slots: Vec<Option<(TaskKind, f64)>> = vec![None; robots.len()];
     let mut claimed: Vec<&str> = Vec::new();
-    for (i, entry) in &file.task {
+    for (i, entry, _) in &file.task {
         let tp = root.key("task").index(*i);
         let device = entry.device();
         let rate_hz = entry.rate_hz().unwrap_or(default_rate);
@@ -749,6 +762,8 @@ fn compile_tasks(
                 rate_hz,
                 schedule: Schedule::new(rate_hz, physics_hz),
                 kind,
+                correctors: Vec::new(),
+                safety: Vec::new(),
             }
         })
         .collect()

@@ -274,6 +274,7 @@ pub(super) fn compile_patient(
     // A trace, when given, replaces the preset (so `--set patient.breathing.trace=…` works
     // on a scene written with a preset).
     let driver = match (&b.trace, b.preset) {
+        _ if b.hold => Some(Driver::Hold),
         (Some(written), _) => {
             let at = bp.key("trace");
             let source = base.resolve(written, TRACES, "trace");

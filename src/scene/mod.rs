@@ -5,6 +5,7 @@
 
 mod compile;
 mod compile_room;
+mod compile_stack;
 pub mod keypath;
 pub mod locate;
 pub mod overrides;

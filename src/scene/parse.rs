@@ -16,7 +16,7 @@ pub(super) struct Parsed {
     pub scene: SceneSection,
     pub robot: Vec<(usize, RobotSection)>,
     pub body: Vec<(usize, BodySection)>,
-    pub task: Vec<(usize, TaskSection)>,
+    pub task: Vec<(usize, TaskSection, StackSection)>,
     pub expect: Vec<(usize, ExpectSection)>,
     pub patient: Option<PatientSection>,
     /// The `[patient]` table was there but did not deserialise.
@@ -127,8 +127,18 @@ pub(super) fn parse(text: &str) -> (Option<Parsed>, Vec<Problem>) {
         problems.push(Problem::missing(root.key("controller"), OLD_CONTROLLER));
     }
     let mut task = Vec::new();
-    for (i, v) in list("task", &mut problems) {
+    for (i, mut v) in list("task", &mut problems) {
         let at = root.key("task").index(i);
+        // The stack's keys are shared by every executor: read apart from the executor's own.
+        let mut stack_table = toml::Table::new();
+        if let Some(t) = v.as_table_mut() {
+            for k in StackSection::KEYS {
+                if let Some(x) = t.remove(k) {
+                    stack_table.insert(k.to_string(), x);
+                }
+            }
+        }
+        let stack = typed::<StackSection>(&toml::Value::Table(stack_table), &at, &mut problems);
         let parsed = match v.get("executor").map(|e| e.as_str()) {
             Some(Some("joint_trajectory")) => typed(&v, &at, &mut problems).map(TaskSection::Joint),
             Some(Some("cartesian_path")) => typed(&v, &at, &mut problems).map(TaskSection::Path),
@@ -149,10 +159,10 @@ pub(super) fn parse(text: &str) -> (Option<Parsed>, Vec<Problem>) {
                 None
             }
         };
-        match parsed {
-            Some(t) => task.push((i, t)),
+        match (parsed, stack) {
+            (Some(t), Some(stack)) => task.push((i, t, stack)),
             // Its device's metrics are not reported as unknown again.
-            None => {
+            _ => {
                 if let Some(d) = v.get("device").and_then(|d| d.as_str()) {
                     rejected_ids.push(d.to_string());
                 }
@@ -180,7 +190,17 @@ pub(super) fn parse(text: &str) -> (Option<Parsed>, Vec<Problem>) {
 const EXECUTORS: &str = "`joint_trajectory`, `cartesian_path`, `carm_aim`";
 
 /// The keys of a `[[task]]` of any executor, and of its waypoints (for "did you mean").
-const TASK_KEYS: &[&str] = &["device", "executor", "rate_hz", "waypoints", "targets"];
+const TASK_KEYS: &[&str] = &[
+    "device",
+    "executor",
+    "rate_hz",
+    "waypoints",
+    "targets",
+    "correctors",
+    "safety",
+    "image_guided",
+    "hold_when_stale",
+];
 const WAYPOINT_KEYS: &[&str] = &["t_s", "q_deg", "xyz_m", "rpy_deg", "hold_s"];
 
 /// What a scene written for medrob ≤ 0.1 is told about its `[controller]`.
@@ -535,6 +555,8 @@ fn known_keys(path: &KeyPath) -> &'static [&'static str] {
         ["task"] => TASK_KEYS,
         ["task", "waypoints"] => WAYPOINT_KEYS,
         ["task", "targets"] => fields_of::<AimTarget>(),
+        ["task", "image_guided"] => fields_of::<ImageGuidedSection>(),
+        ["task", "hold_when_stale"] => fields_of::<HoldWhenStaleSection>(),
         ["expect"] => fields_of::<ExpectSection>(),
         ["patient"] => fields_of::<PatientSection>(),
         ["patient", "pose"] | ["tool" | "tracker", "pose"] => fields_of::<PoseSpec>(),

@@ -398,6 +398,78 @@ impl TaskSection {
     }
 }
 
+/// The stack keys of a `[[task]]` of any executor (style.md §6): its correctors (run before
+/// the executor, in order), its safety checks (run after it), and their parameter tables.
+#[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct StackSection {
+    /// Corrector kinds: `image_guided`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub correctors: Vec<String>,
+    /// Safety kinds: `hold_when_stale`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub safety: Vec<String>,
+    /// `[task.image_guided]`: parameters of that corrector.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub image_guided: Option<ImageGuidedSection>,
+    /// `[task.hold_when_stale]`: parameters of that safety check.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hold_when_stale: Option<HoldWhenStaleSection>,
+}
+
+impl StackSection {
+    /// The keys it takes out of a `[[task]]` table.
+    pub const KEYS: [&'static str; 4] = ["correctors", "safety", "image_guided", "hold_when_stale"];
+}
+
+/// `[task.image_guided]`: control mode 2 (control spec §4.4).
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ImageGuidedSection {
+    /// The x-ray imager read; default the scene's only one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub imager: Option<String>,
+    /// ε_t (mm): a larger deviation of the fiducials' centroid corrects the plan. Default 1.
+    #[serde(default = "default_one")]
+    pub threshold_mm: f64,
+    /// ε_r (deg): a larger rotation corrects the plan. Default 1.
+    #[serde(default = "default_one")]
+    pub threshold_deg: f64,
+    /// ε_stop (mm): a larger deviation halts the plan. Default 5.
+    #[serde(default = "default_stop_mm")]
+    pub stop_mm: f64,
+    /// Estimate and correct the rotation too (6 DoF); false corrects the translation of
+    /// the fiducials' centroid only. Default true.
+    #[serde(default = "default_true")]
+    pub rotation: bool,
+}
+
+fn default_one() -> f64 {
+    1.0
+}
+
+fn default_stop_mm() -> f64 {
+    5.0
+}
+
+/// `[task.hold_when_stale]`: hold the device while a tracked tool's measurement is stale.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct HoldWhenStaleSection {
+    /// The tool watched (a `[[tool]]` id).
+    pub tool: String,
+    /// The optical tracker; default the scene's only one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tracker: Option<String>,
+    /// The oldest measurement (ms) the device may act on. Default 100.
+    #[serde(default = "default_max_age_ms")]
+    pub max_age_ms: f64,
+}
+
+fn default_max_age_ms() -> f64 {
+    100.0
+}
+
 /// `[[task]] executor = "joint_trajectory"`: timed joint waypoints, cubic interpolation
 /// (book Ex. 4.8).
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -547,6 +619,10 @@ pub struct BreathingSection {
     /// the trace's first axis.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub trace_nominal_mm: Option<f64>,
+    /// The patient holds their breath for the whole run: no respiratory motion (the
+    /// heartbeat and the shifts remain). Replaces the preset and the trace. Default false.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub hold: bool,
 }
 
 /// `[[patient.shift]]`: the whole patient moves by `xyz_mm` (patient frame: LR, SI, AP)

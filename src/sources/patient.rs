@@ -67,6 +67,8 @@ pub enum Driver {
         /// Peak-to-peak excursion (mm) of a nominal breath.
         nominal_mm: f64,
     },
+    /// A breath hold: no respiratory motion.
+    Hold,
 }
 
 impl Driver {
@@ -90,6 +92,7 @@ impl Driver {
                 (b.driver(t - p.lag_s) + drift) / a0
             }
             Driver::Trace { trace, nominal_mm } => trace.value(axis, t) / nominal_mm,
+            Driver::Hold => 0.0,
         }
     }
 
@@ -99,6 +102,7 @@ impl Driver {
         match self {
             Driver::Generator(b) => b.clean(t),
             Driver::Trace { trace, .. } => trace.value(0, t),
+            Driver::Hold => 0.0,
         }
     }
 }

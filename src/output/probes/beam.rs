@@ -65,14 +65,19 @@ impl Probe for BeamProbe {
         let o5 = flange.translation.vector;
         let u = flange.rotation * nalgebra::Vector3::z();
         let t_s = view.t_s();
+        // The targets as the task's correctors moved them.
+        let world_from_plan = view.correction(self.task).world_from_plan;
         let current = plan.targets.iter().rposition(|a| a.t_s <= t_s).unwrap_or(0);
         if let Some(a) = plan.targets.get(current) {
-            self.distance_now_mm = (a.point.coords - o5).cross(&u).norm() * 1e3;
+            let p = world_from_plan * a.point;
+            self.distance_now_mm = (p.coords - o5).cross(&u).norm() * 1e3;
         }
         for (k, a) in plan.targets.iter().enumerate() {
             if self.aim_ticks[k] == view.tick() {
-                self.distance_mm[k] = (a.point.coords - o5).cross(&u).norm() * 1e3;
-                self.direction_deg[k] = crate::math::angle_between(&u, &a.direction).to_degrees();
+                let p = world_from_plan * a.point;
+                let d = world_from_plan.rotation * a.direction.into_inner();
+                self.distance_mm[k] = (p.coords - o5).cross(&u).norm() * 1e3;
+                self.direction_deg[k] = crate::math::angle_between(&u, &d).to_degrees();
             }
         }
         for e in view.events() {

@@ -6,7 +6,8 @@
 //!
 //! Kinds: the run itself ([`run_probe`]), contacts ([`contacts`]), each robot's path and drive
 //! ([`robot`]), the moved bodies ([`bodies`]), and one per task kind: joint tracking
-//! ([`joint_tracking`]), the tool path ([`tool_path`]) and the beam ([`beam`]).
+//! ([`joint_tracking`]), the tool path ([`tool_path`]) and the beam ([`beam`]), and one per
+//! task with correctors or safety checks ([`stack`]).
 
 pub mod beam;
 pub mod bodies;
@@ -16,6 +17,7 @@ pub mod joint_tracking;
 pub mod patient;
 pub mod robot;
 pub mod run_probe;
+pub mod stack;
 pub mod tool_path;
 pub mod tracker;
 
@@ -73,6 +75,8 @@ pub enum ProbeKind {
     Tracker(Box<tracker::TrackerProbe>),
     /// An x-ray imager's exposures and localisation error.
     Imager(Box<imager::ImagerProbe>),
+    /// A task's correctors and safety checks, and its true error to plan.
+    Stack(Box<stack::StackProbe>),
 }
 
 impl ProbeKind {
@@ -88,6 +92,7 @@ impl ProbeKind {
             ProbeKind::Patient(p) => p.as_ref(),
             ProbeKind::Tracker(p) => p.as_ref(),
             ProbeKind::Imager(p) => p.as_ref(),
+            ProbeKind::Stack(p) => p.as_ref(),
         }
     }
 
@@ -103,6 +108,7 @@ impl ProbeKind {
             ProbeKind::Patient(p) => p.as_mut(),
             ProbeKind::Tracker(p) => p.as_mut(),
             ProbeKind::Imager(p) => p.as_mut(),
+            ProbeKind::Stack(p) => p.as_mut(),
         }
     }
 }
@@ -168,6 +174,9 @@ impl Probes {
                 }
                 TaskKind::Aim(p) => ProbeKind::Beam(beam::BeamProbe::new(model, id, p)),
             });
+            if let Some(p) = stack::StackProbe::new(model, id) {
+                list.push(ProbeKind::Stack(Box::new(p)));
+            }
         }
         if let Some(p) = &model.patient {
             list.push(ProbeKind::Patient(Box::new(patient::PatientProbe::new(p))));

@@ -82,7 +82,9 @@ impl Probe for ToolPathProbe {
             return;
         };
         let actual = view.world_from_tool(self.robot);
-        let want = plan.pose_at(view.t_s());
+        // Against the plan as corrected: this measures the executor, the stack probe the
+        // correction.
+        let want = view.correction(self.task).world_from_plan * plan.pose_at(view.t_s());
         let e_mm = (actual.translation.vector - want.translation.vector).norm() * 1e3;
         let e_deg = actual.rotation.angle_to(&want.rotation).to_degrees();
         self.error_now_mm = e_mm;
