@@ -309,8 +309,10 @@ fn tv_trk_3_a_tool_at_100_mm_per_s_with_5_ms_latency_lags_by_half_a_millimetre()
 #[test]
 fn a_controller_reads_only_its_hand_filled_inbox() {
     use medrob::clock::Stamped;
+    use medrob::control::stack::PlanCorrection;
     use medrob::control::{Command, Executor, Inbox, TaskTime};
     use medrob::model::TaskKind;
+    let plain = PlanCorrection::default();
     let model = load("arm_cartesian.toml", &[]);
     let task = &model.tasks[0];
     let TaskKind::Cartesian(plan) = &task.kind else {
@@ -332,7 +334,15 @@ fn a_controller_reads_only_its_hand_filled_inbox() {
     let now = TaskTime { tick: 0, t_s: 0.0 };
     let id = medrob::ids::TaskId(0);
     let mut st = Default::default();
-    plan.update(id, (task.device, robot), &mut st, &inbox, now, &mut out);
+    plan.update(
+        id,
+        (task.device, robot),
+        &mut st,
+        &inbox,
+        now,
+        &plain,
+        &mut out,
+    );
     assert!(!out.fresh);
     // The encoders at the initial joints, at t = 0: the path starts at the initial tool
     // pose, so the set-point is the initial configuration.
@@ -346,11 +356,42 @@ fn a_controller_reads_only_its_hand_filled_inbox() {
         encoder_of: &[0],
         tool_seen_at: &[],
     };
-    plan.update(id, (task.device, robot), &mut st, &inbox, now, &mut out);
+    plan.update(
+        id,
+        (task.device, robot),
+        &mut st,
+        &inbox,
+        now,
+        &plain,
+        &mut out,
+    );
     assert!(out.fresh && out.events.is_empty());
     for (a, b) in out.joint.iter().zip(&q0) {
         assert!((a - b).abs() < 1e-9, "{:?} vs {q0:?}", out.joint);
     }
+    // A corrected plan: the executor solves for the planned pose moved by the correction.
+    let shifted = PlanCorrection {
+        world_from_plan: nalgebra::Isometry3::translation(0.002, -0.001, 0.0),
+        revision: 1,
+        halted: false,
+    };
+    plan.update(
+        id,
+        (task.device, robot),
+        &mut st,
+        &inbox,
+        now,
+        &shifted,
+        &mut out,
+    );
+    assert!(out.fresh);
+    let mut want = vec![0.0; q0.len()];
+    let target = shifted.world_from_plan * plan.pose_at(0.0);
+    // At t = 0 the redundancy is the initial configuration's.
+    let (delta, _, _, flags) = st.delta_plan.expect("planned at the first update");
+    medrob::control::solve::tool_ik(robot, &target, &q0, delta, flags, &mut want).unwrap();
+    assert_eq!(out.joint, want);
+    assert!(out.joint.iter().zip(&q0).any(|(a, b)| (a - b).abs() > 1e-6));
     // The staleness a controller watches: ticks since the tool was last measured.
     let seen = [Vec::new(), vec![Some(100), None]];
     let inbox = Inbox {
@@ -542,4 +583,85 @@ fn ray_casts_and_distances_name_what_they_meet() {
         .distance(arm, table)
         .expect("both have shapes");
     assert!(d1 < d0, "lowered towards the table: {d1} vs {d0}");
+}
+
+fn event_times(r: &medrob::output::report::Report, kind: &str) -> Vec<f64> {
+    r.events
+        .iter()
+        .filter(|e| e.kind == kind)
+        .map(|e| e.t_s)
+        .collect()
+}
+
+#[test]
+fn image_guided_corrects_the_shift_at_the_next_image_and_holds_while_the_reference_is_hidden() {
+    let model = load("image_guided.toml", &[]);
+    let r = run_model(&model);
+    assert!(r.passed, "{}", r.summary());
+    // Shift at 12 s, images every 5 s with 0.2 s processing: corrected when the 15 s image
+    // is delivered, and by its 3 mm (within the localisation noise).
+    let corrected = event_times(&r, "plan_corrected");
+    assert_eq!(corrected.len(), 1);
+    assert!((corrected[0] - 15.2).abs() < 0.01, "{corrected:?}");
+    assert_eq!(event_times(&r, "plan_registered").len(), 1);
+    // The uncorrected 3 mm is in the error until then.
+    assert!(metric(&r, "elbow.cartesian_path.target_error_max_mm") > 2.9);
+    // Held before the first tracker sample, and for the hand in front of the reference.
+    let holds = event_times(&r, "safety_hold");
+    let released = event_times(&r, "safety_released");
+    assert_eq!(
+        (holds.len(), released.len()),
+        (2, 2),
+        "{holds:?} {released:?}"
+    );
+    assert!(
+        holds[0] < 0.01 && (30.5..31.5).contains(&holds[1]),
+        "{holds:?}"
+    );
+    assert!((33.0..34.0).contains(&released[1]), "{released:?}");
+    // While held the arm does not move, although its plan advances.
+    let mut sim = Simulation::new(&model);
+    let at = |tick: u64, sim: &mut Simulation| {
+        while sim.view().tick() < tick {
+            sim.step();
+        }
+        sim.view().joints(RobotId(0)).to_vec()
+    };
+    let (a, b) = (at(31_500, &mut sim), at(32_900, &mut sim));
+    assert_eq!(a, b);
+    let c = at(34_000, &mut sim);
+    assert!(
+        a.iter().zip(&c).any(|(x, y)| (x - y).abs() > 1e-4),
+        "moves again"
+    );
+}
+
+#[test]
+fn image_guided_fails_when_its_causes_are_removed() {
+    // A threshold above the shift: never corrected, 3 mm off at the end.
+    let r = run_model(&load(
+        "image_guided.toml",
+        &["task.0.image_guided.threshold_mm=4"],
+    ));
+    assert_eq!(
+        failed(&r),
+        [
+            "elbow.cartesian_path.corrections",
+            "elbow.cartesian_path.target_error_final_mm"
+        ]
+    );
+    assert!((metric(&r, "elbow.cartesian_path.target_error_final_mm") - 3.0).abs() < 0.05);
+    // A shift beyond ε_stop: halted at the first image after it (TV-40 D).
+    let r = run_model(&load(
+        "image_guided.toml",
+        &["patient.shift.0.xyz_mm=[6,0,0]"],
+    ));
+    assert!(failed(&r).contains(&"elbow.cartesian_path.plan_halted".to_string()));
+    assert_eq!(event_times(&r, "plan_halted"), [15.201]);
+    // Stale data tolerated for 5 s: the hand does not hold the arm.
+    let r = run_model(&load(
+        "image_guided.toml",
+        &["task.0.hold_when_stale.max_age_ms=5000"],
+    ));
+    assert_eq!(failed(&r), ["elbow.cartesian_path.safety_holds"]);
 }

@@ -64,3 +64,58 @@ impl Safety for HoldWhenStale {
         if stale { Verdict::Hold } else { Verdict::Pass }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn holds_from_the_first_tick_past_the_age_until_a_fresh_measurement() {
+        let check = HoldWhenStale {
+            tracker: SensorId(1),
+            tool: 0,
+            max_age_ticks: 100,
+            tick_s: 1e-3,
+        };
+        let mut st = HoldState::default();
+        let cmd = Command::default();
+        let mut events = Vec::new();
+        // (tick, last seen) → verdict.
+        let table = [
+            (0, None, Verdict::Hold),
+            (5, Some(5), Verdict::Pass),
+            (105, Some(5), Verdict::Pass),
+            (106, Some(5), Verdict::Hold),
+            (300, Some(5), Verdict::Hold),
+            (301, Some(290), Verdict::Pass),
+        ];
+        for (tick, seen, want) in table {
+            let seen_at = [Vec::new(), vec![seen]];
+            let inbox = Inbox {
+                latest: &[],
+                encoder_of: &[],
+                tool_seen_at: &seen_at,
+            };
+            let now = TaskTime {
+                tick,
+                t_s: tick as f64 * 1e-3,
+            };
+            let v = check.check(TaskId(0), &mut st, &inbox, now, &cmd, &mut events);
+            assert_eq!(v, want, "tick {tick}");
+        }
+        let kinds: Vec<&str> = events.iter().map(RunEvent::kind).collect();
+        assert_eq!(
+            kinds,
+            [
+                "safety_hold",
+                "safety_released",
+                "safety_hold",
+                "safety_released"
+            ]
+        );
+        let RunEvent::SafetyHold { age_s: Some(a), .. } = events[2] else {
+            panic!("{events:?}");
+        };
+        assert!((a - 0.101).abs() < 1e-12);
+    }
+}

@@ -116,9 +116,9 @@ impl Corrector for ImageGuided {
             }
         } else {
             {
-            let d = centroid(&fixed) - centroid_plan;
-            Isometry3::translation(d.x, d.y, d.z)
-        }
+                let d = centroid(&fixed) - centroid_plan;
+                Isometry3::translation(d.x, d.y, d.z)
+            }
         };
         let assumed = correction.world_from_plan * centroid_plan;
         let delta = world_from_plan_measured * correction.world_from_plan.inverse();
@@ -142,5 +142,234 @@ impl Corrector for ImageGuided {
                 rotation_rad: e_r,
             });
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! Control spec TV-40 (noise-free, L_img = 0): drift, step and threshold scenarios, with
+    //! the acquisitions handed to the corrector in a hand-filled inbox.
+    use super::*;
+    use crate::clock::Stamped;
+    use crate::sensors::xray::XrayShot;
+
+    /// Fiducials around (0.1, 0, 0) m, spread as the chest phantom's.
+    fn fiducials(offset_x_m: f64) -> Vec<Option<Point3<f64>>> {
+        [
+            [0.108, 0.006, 0.004],
+            [0.092, -0.004, 0.008],
+            [0.102, -0.010, -0.008],
+        ]
+        .iter()
+        .map(|p| Some(Point3::new(p[0] + offset_x_m, p[1], p[2])))
+        .collect()
+    }
+
+    struct Run {
+        corrector: ImageGuided,
+        st: ImageGuidedState,
+        correction: PlanCorrection,
+        events: Vec<(f64, RunEvent)>,
+    }
+
+    impl Run {
+        fn new(rotation: bool) -> Self {
+            Self {
+                corrector: ImageGuided {
+                    imager: SensorId(0),
+                    threshold_m: 1e-3,
+                    threshold_rad: 1f64.to_radians(),
+                    stop_m: 5e-3,
+                    correct_rotation: rotation,
+                },
+                st: ImageGuidedState::default(),
+                correction: PlanCorrection::default(),
+                events: Vec::new(),
+            }
+        }
+
+        /// An acquisition at `t_s` of the anatomy displaced by `x_m`, read at once.
+        fn image(&mut self, t_s: f64, x_m: f64) {
+            let tick = (t_s * 1000.0).round() as Tick;
+            let latest = [Some(Stamped {
+                measured_at: tick,
+                available_at: tick,
+                value: Reading::Xray(XrayShot {
+                    fiducials: fiducials(x_m),
+                }),
+            })];
+            let inbox = Inbox {
+                latest: &latest,
+                encoder_of: &[],
+                tool_seen_at: &[],
+            };
+            let mut events = Vec::new();
+            // Twice: a task runs many times between acquisitions and uses each once.
+            for _ in 0..2 {
+                self.corrector.correct(
+                    TaskId(0),
+                    &mut self.st,
+                    &inbox,
+                    TaskTime { tick, t_s },
+                    &mut self.correction,
+                    &mut events,
+                );
+            }
+            self.events.extend(events.into_iter().map(|e| (t_s, e)));
+        }
+
+        fn corrected_at(&self) -> Vec<f64> {
+            self.events
+                .iter()
+                .filter(|(_, e)| matches!(e, RunEvent::PlanCorrected { .. }))
+                .map(|(t, _)| *t)
+                .collect()
+        }
+
+        /// The true error to plan when the anatomy is displaced by `x_m`: where the plan
+        /// point at the fiducials' centroid is believed to be against where it is.
+        fn error_m(&self, x_m: f64) -> f64 {
+            let p = Point3::new(0.100_666, -0.002_666, 0.001_333);
+            (self.correction.world_from_plan * p - (p + Vector3::new(x_m, 0.0, 0.0))).norm()
+        }
+    }
+
+    #[test]
+    fn tv_40a_drift_is_corrected_every_20_s_with_at_most_1_2_mm_error() {
+        for rotation in [true, false] {
+            let mut r = Run::new(rotation);
+            let mut worst: f64 = 0.0;
+            for k in 0..=12 {
+                let t = 5.0 * k as f64;
+                let x = 0.06e-3 * t;
+                worst = worst.max(r.error_m(x));
+                r.image(t, x);
+            }
+            assert_eq!(
+                r.corrected_at(),
+                vec![20.0, 40.0, 60.0],
+                "rotation {rotation}"
+            );
+            assert!((worst - 1.2e-3).abs() < 1e-9, "{worst}");
+            assert!(r.error_m(0.06e-3 * 60.0) < 1e-12);
+            assert!(!r.correction.halted);
+        }
+    }
+
+    #[test]
+    fn tv_40b_a_3_mm_step_is_fixed_at_the_first_image_after_it() {
+        let mut r = Run::new(true);
+        let step = |t: f64| if t >= 12.0 { 3e-3 } else { 0.0 };
+        for k in 0..=6 {
+            let t = 5.0 * k as f64;
+            r.image(t, step(t));
+            if t < 12.0 || t >= 15.0 {
+                assert!(r.error_m(step(t)) < 1e-12, "t = {t}");
+            } else {
+                assert!((r.error_m(step(t)) - 3e-3).abs() < 1e-12);
+            }
+        }
+        assert_eq!(r.corrected_at(), vec![15.0]);
+        let RunEvent::PlanCorrected { translation_m, .. } = r.events[1].1 else {
+            panic!("{:?}", r.events);
+        };
+        assert!((translation_m - 3e-3).abs() < 1e-12);
+    }
+
+    #[test]
+    fn tv_40c_a_0_8_mm_step_is_never_corrected() {
+        let mut r = Run::new(true);
+        for k in 0..=12 {
+            let t = 5.0 * k as f64;
+            r.image(t, if t >= 12.0 { 0.8e-3 } else { 0.0 });
+        }
+        assert!(r.corrected_at().is_empty());
+        assert!((r.error_m(0.8e-3) - 0.8e-3).abs() < 1e-12);
+        assert_eq!(r.correction, PlanCorrection::default());
+    }
+
+    #[test]
+    fn tv_40d_a_6_mm_step_halts_the_plan_at_the_first_image_after_it() {
+        let mut r = Run::new(true);
+        for k in 0..=6 {
+            let t = 5.0 * k as f64;
+            r.image(t, if t >= 12.0 { 6e-3 } else { 0.0 });
+        }
+        let halts: Vec<f64> = r
+            .events
+            .iter()
+            .filter(|(_, e)| matches!(e, RunEvent::PlanHalted { .. }))
+            .map(|(t, _)| *t)
+            .collect();
+        assert_eq!(halts, vec![15.0], "{:?}", r.events);
+        assert!(r.correction.halted && r.corrected_at().is_empty());
+    }
+
+    #[test]
+    fn a_rotation_beyond_its_threshold_is_corrected_and_hidden_fiducials_are_reported() {
+        let mut r = Run::new(true);
+        r.image(0.0, 0.0);
+        // Rotate the constellation 2° about its centroid: the centroid does not move.
+        let c = Point3::new(
+            0.100_666_666_666_666_7,
+            -0.002_666_666_666_666_7,
+            0.001_333_333_333_333_3,
+        );
+        let rot = Isometry3::rotation_wrt_point(
+            nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, 2f64.to_radians()),
+            c,
+        );
+        let shot: Vec<_> = fiducials(0.0)
+            .into_iter()
+            .map(|p| p.map(|p| rot * p))
+            .collect();
+        let mut run_with = |t_s: f64, fiducials: Vec<Option<Point3<f64>>>| {
+            let tick = (t_s * 1000.0) as Tick;
+            let latest = [Some(Stamped {
+                measured_at: tick,
+                available_at: tick,
+                value: Reading::Xray(XrayShot { fiducials }),
+            })];
+            let inbox = Inbox {
+                latest: &latest,
+                encoder_of: &[],
+                tool_seen_at: &[],
+            };
+            let mut events = Vec::new();
+            r.corrector.correct(
+                TaskId(0),
+                &mut r.st,
+                &inbox,
+                TaskTime { tick, t_s },
+                &mut r.correction,
+                &mut events,
+            );
+            events
+        };
+        let ev = run_with(5.0, shot.clone());
+        let [
+            RunEvent::PlanCorrected {
+                translation_m,
+                rotation_rad,
+                ..
+            },
+        ] = ev[..]
+        else {
+            panic!("{ev:?}");
+        };
+        assert!(translation_m < 1e-12 && (rotation_rad - 2f64.to_radians()).abs() < 1e-9);
+        let mut two = shot;
+        two[1] = None;
+        let ev = run_with(10.0, two);
+        assert!(
+            matches!(
+                ev[..],
+                [RunEvent::CorrectionSkipped {
+                    why: CorrectionSkip::TooFewFiducials { located: 2 },
+                    ..
+                }]
+            ),
+            "{ev:?}"
+        );
     }
 }

@@ -139,7 +139,11 @@ impl TaskSlot {
                 TaskKind::Aim(_) => TaskState::Aim(Default::default()),
             },
             correction: PlanCorrection::default(),
-            correctors: task.correctors.iter().map(CorrectorState::initial).collect(),
+            correctors: task
+                .correctors
+                .iter()
+                .map(CorrectorState::initial)
+                .collect(),
             safety: task.safety.iter().map(SafetyState::initial).collect(),
             held: false,
         }

@@ -53,7 +53,10 @@ impl<'a> WorldView<'a> {
     }
 
     /// What the correctors of a task believe about its plan (identity without correctors).
-    pub fn correction(&self, task: crate::ids::TaskId) -> &'a crate::control::stack::PlanCorrection {
+    pub fn correction(
+        &self,
+        task: crate::ids::TaskId,
+    ) -> &'a crate::control::stack::PlanCorrection {
         &self.tasks[task.index()].correction
     }
 

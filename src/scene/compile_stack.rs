@@ -83,7 +83,9 @@ fn stack_of(
         if given && !listed.iter().any(|k| k == key) {
             c.problems.push(Problem::missing(
                 tp.key(key),
-                format!("is given but `{key}` is not in {list_key}; add it there, or remove the table"),
+                format!(
+                    "is given but `{key}` is not in {list_key}; add it there, or remove the table"
+                ),
             ));
         }
     }
@@ -159,7 +161,7 @@ fn sensor_of(
     named: Option<&str>,
     inputs: &StackInputs<'_>,
     is_kind: fn(&SensorKind) -> bool,
-    kind: &str,
+    (article, kind): (&str, &str),
 ) -> Option<SensorId> {
     let of_kind: Vec<usize> = (0..inputs.sensors.len())
         .filter(|&s| is_kind(&inputs.sensors[s].kind))
@@ -183,7 +185,10 @@ fn sensor_of(
                     c.problems.push(Problem::at(
                         at,
                         format!("\"{n}\""),
-                        format!("is not {kind} of this scene ({kind}s: {})", names()),
+                        format!(
+                            "is not {article} {kind} of this scene ({kind}s: {})",
+                            names()
+                        ),
                     ));
                 }
                 None
@@ -194,7 +199,7 @@ fn sensor_of(
             [] => {
                 c.problems.push(Problem::missing(
                     at,
-                    format!("the scene has no {kind} to read"),
+                    format!("the scene has no {kind} to read: add {article} [[{kind}]]"),
                 ));
                 None
             }
@@ -221,7 +226,7 @@ fn image_guided(
         g.imager.as_deref(),
         inputs,
         |k| matches!(k, SensorKind::Xray(_)),
-        "an imager",
+        ("an", "imager"),
     );
     let mut ok = c.positive_max(at.key("threshold_mm"), g.threshold_mm, 1e3, "mm")
         & c.positive_max(at.key("threshold_deg"), g.threshold_deg, 180.0, "deg")
@@ -259,7 +264,7 @@ fn hold_when_stale(
         h.tracker.as_deref(),
         inputs,
         |k| matches!(k, SensorKind::Optical(_)),
-        "a tracker",
+        ("a", "tracker"),
     );
     let age_ok = c.positive_max(
         at.key("max_age_ms"),

@@ -106,9 +106,7 @@ impl Probe for StackProbe {
     fn observe(&mut self, view: &WorldView<'_>) {
         for e in view.events() {
             match e {
-                RunEvent::PlanCorrected { task, .. } if *task == self.task => {
-                    self.corrections += 1
-                }
+                RunEvent::PlanCorrected { task, .. } if *task == self.task => self.corrections += 1,
                 RunEvent::PlanHalted { task, .. } if *task == self.task => self.halted = true,
                 RunEvent::SafetyHold { task, .. } if *task == self.task => self.holds += 1,
                 _ => {}
@@ -129,7 +127,11 @@ impl Probe for StackProbe {
             return;
         };
         let t = view.t_s();
-        let now: Vec<Point3<f64>> = self.fiducials.iter().map(|&i| p.world_point(i, t)).collect();
+        let now: Vec<Point3<f64>> = self
+            .fiducials
+            .iter()
+            .map(|&i| p.world_point(i, t))
+            .collect();
         if self.fiducials_at_start.is_empty() {
             self.fiducials_at_start = now.clone();
         }
@@ -151,20 +153,24 @@ impl Probe for StackProbe {
         let t = &model.tasks[self.task.index()];
         if !t.correctors.is_empty() {
             out.insert(format!("{id}.corrections"), self.corrections as f64);
-            out.insert(format!("{id}.plan_halted"), f64::from(u8::from(self.halted)));
+            out.insert(
+                format!("{id}.plan_halted"),
+                f64::from(u8::from(self.halted)),
+            );
         }
         if !t.safety.is_empty() {
             out.insert(format!("{id}.safety_holds"), self.holds as f64);
-            out.insert(
-                format!("{id}.held_s"),
-                self.held_ticks as f64 * view.dt_s(),
-            );
+            out.insert(format!("{id}.held_s"), self.held_ticks as f64 * view.dt_s());
         }
         if self.measures_error() {
             let measured = self.error_n > 0;
             out.insert(
                 format!("{id}.target_error_max_mm"),
-                if measured { self.error_max_mm } else { f64::NAN },
+                if measured {
+                    self.error_max_mm
+                } else {
+                    f64::NAN
+                },
             );
             out.insert(
                 format!("{id}.target_error_rms_mm"),
