@@ -310,7 +310,7 @@ fn tv_trk_3_a_tool_at_100_mm_per_s_with_5_ms_latency_lags_by_half_a_millimetre()
 fn a_controller_reads_only_its_hand_filled_inbox() {
     use medrob::clock::Stamped;
     use medrob::control::stack::PlanCorrection;
-    use medrob::control::{Command, Executor, Inbox, TaskTime};
+    use medrob::control::{Command, ExecInput, Executor, Inbox, TaskTime};
     use medrob::model::TaskKind;
     let plain = PlanCorrection::default();
     let model = load("arm_cartesian.toml", &[]);
@@ -338,9 +338,11 @@ fn a_controller_reads_only_its_hand_filled_inbox() {
         id,
         (task.device, robot),
         &mut st,
-        &inbox,
-        now,
-        &plain,
+        &ExecInput {
+            inbox: &inbox,
+            now,
+            correction: &plain,
+        },
         &mut out,
     );
     assert!(!out.fresh);
@@ -360,9 +362,11 @@ fn a_controller_reads_only_its_hand_filled_inbox() {
         id,
         (task.device, robot),
         &mut st,
-        &inbox,
-        now,
-        &plain,
+        &ExecInput {
+            inbox: &inbox,
+            now,
+            correction: &plain,
+        },
         &mut out,
     );
     assert!(out.fresh && out.events.is_empty());
@@ -379,9 +383,11 @@ fn a_controller_reads_only_its_hand_filled_inbox() {
         id,
         (task.device, robot),
         &mut st,
-        &inbox,
-        now,
-        &shifted,
+        &ExecInput {
+            inbox: &inbox,
+            now,
+            correction: &shifted,
+        },
         &mut out,
     );
     assert!(out.fresh);

@@ -17,8 +17,7 @@ use crate::kinematics::{CubicTrajectory, IkError, Knot};
 use crate::model::{AimPlan, RobotModel};
 
 use super::solve::{dh_base_from_world, limits};
-use super::stack::PlanCorrection;
-use super::{Command, Executor, Inbox, TaskTime};
+use super::{Command, ExecInput, Executor};
 
 /// State of a C-arm aim.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -44,11 +43,14 @@ impl Executor for AimPlan {
         task: TaskId,
         (robot_id, robot): (RobotId, &RobotModel),
         st: &mut AimState,
-        inbox: &Inbox<'_>,
-        now: TaskTime,
-        correction: &PlanCorrection,
+        input: &ExecInput<'_>,
         out: &mut Command,
     ) {
+        let ExecInput {
+            inbox,
+            now,
+            correction,
+        } = *input;
         let Some(q) = inbox.encoders(robot_id) else {
             return;
         };

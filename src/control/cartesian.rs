@@ -15,8 +15,7 @@ use crate::kinematics::closed_form::AnalyticKind;
 use crate::model::{CartesianPlan, RobotModel};
 
 use super::solve::{limit_margin, limits, tool_ik};
-use super::stack::PlanCorrection;
-use super::{Command, Executor, Inbox, TaskTime};
+use super::{Command, ExecInput, Executor};
 
 /// State of a tool path.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -79,11 +78,14 @@ impl Executor for CartesianPlan {
         task: TaskId,
         (robot_id, robot): (RobotId, &RobotModel),
         st: &mut CartesianState,
-        inbox: &Inbox<'_>,
-        now: TaskTime,
-        correction: &PlanCorrection,
+        input: &ExecInput<'_>,
         out: &mut Command,
     ) {
+        let ExecInput {
+            inbox,
+            now,
+            correction,
+        } = *input;
         let Some(q) = inbox.encoders(robot_id) else {
             return;
         };

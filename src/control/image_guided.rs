@@ -263,7 +263,7 @@ mod tests {
         for k in 0..=6 {
             let t = 5.0 * k as f64;
             r.image(t, step(t));
-            if t < 12.0 || t >= 15.0 {
+            if !(12.0..15.0).contains(&t) {
                 assert!(r.error_m(step(t)) < 1e-12, "t = {t}");
             } else {
                 assert!((r.error_m(step(t)) - 3e-3).abs() < 1e-12);

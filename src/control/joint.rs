@@ -6,8 +6,7 @@
 use crate::ids::{RobotId, TaskId};
 use crate::model::{JointPlan, RobotModel};
 
-use super::stack::PlanCorrection;
-use super::{Command, Executor, Inbox, TaskTime};
+use super::{Command, ExecInput, Executor};
 
 /// A joint plan needs no memory.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -21,11 +20,10 @@ impl Executor for JointPlan {
         _id: TaskId,
         _device: (RobotId, &RobotModel),
         _st: &mut JointState,
-        _inbox: &Inbox<'_>,
-        now: TaskTime,
-        _correction: &PlanCorrection,
+        input: &ExecInput<'_>,
         out: &mut Command,
     ) {
+        let now = input.now;
         self.trajectory.eval_into(now.t_s, &mut out.joint, None);
         out.fresh = true;
     }

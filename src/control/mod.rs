@@ -81,22 +81,32 @@ pub struct TaskTime {
     pub t_s: f64,
 }
 
+/// What an executor reads in one update: its inbox, the time, and the correctors' belief
+/// about its plan.
+#[derive(Clone, Copy)]
+pub struct ExecInput<'a> {
+    /// The delivered readings.
+    pub inbox: &'a Inbox<'a>,
+    /// When the update is due.
+    pub now: TaskTime,
+    /// The plan correction to apply to every planned pose or target.
+    pub correction: &'a PlanCorrection,
+}
+
 /// The contract of every executor kind: parameters in `&self` (the model), memory in
 /// `State`, inputs only from the inbox and the correctors' [`PlanCorrection`].
 pub trait Executor {
     /// What the executor remembers between updates.
     type State;
-    /// One update, due at `now`: writes `out.joint` and sets `out.fresh` for a new
-    /// set-point, for the plan as `correction` maps it; failures become events in
+    /// One update, due at `input.now`: writes `out.joint` and sets `out.fresh` for a new
+    /// set-point, for the plan as `input.correction` maps it; failures become events in
     /// `out.events` (the device then holds).
     fn update(
         &self,
         id: TaskId,
         device: (RobotId, &RobotModel),
         st: &mut Self::State,
-        inbox: &Inbox<'_>,
-        now: TaskTime,
-        correction: &PlanCorrection,
+        input: &ExecInput<'_>,
         out: &mut Command,
     );
 }
@@ -179,15 +189,17 @@ pub fn update(
     );
     if !slot.correction.halted {
         let device = (task.device, &robots[task.device.index()]);
-        let c = &slot.correction;
+        let input = ExecInput {
+            inbox,
+            now,
+            correction: &slot.correction,
+        };
         match (&task.kind, &mut slot.state) {
-            (TaskKind::Joint(p), TaskState::Joint(s)) => {
-                p.update(id, device, s, inbox, now, c, out)
-            }
+            (TaskKind::Joint(p), TaskState::Joint(s)) => p.update(id, device, s, &input, out),
             (TaskKind::Cartesian(p), TaskState::Cartesian(s)) => {
-                p.update(id, device, s, inbox, now, c, out)
+                p.update(id, device, s, &input, out)
             }
-            (TaskKind::Aim(p), TaskState::Aim(s)) => p.update(id, device, s, inbox, now, c, out),
+            (TaskKind::Aim(p), TaskState::Aim(s)) => p.update(id, device, s, &input, out),
             // The slot was built from this task: the kinds always match.
             _ => {}
         }
