@@ -232,7 +232,18 @@ impl Recorder {
             // the viewer lists (it showed "<unknown>").
             .send_properties(true)
             .with_blueprint(blueprint(model, probes))
-            .save(path)
+            // Chunks go to the file writer as they come (its thread encodes them on the other
+            // core while the run goes on), and the file has no footer manifest, whose
+            // per-chunk index costs ~8 ms at close and only speeds up random access to large
+            // files (`rerun rrd optimize` adds it): short runs finish without waiting.
+            .batcher_config(rerun::log::ChunkBatcherConfig::LOW_LATENCY)
+            .set_sinks((rerun::sink::FileSink::with_options(
+                path,
+                rerun::sink::FileSinkOptions {
+                    write_footer: false,
+                },
+            )
+            .map_err(|e| err(path, e))?,))
             .map_err(|e| err(path, e))?;
         rec.set_log_time_enabled(false);
         let e = |x| err(path, x);

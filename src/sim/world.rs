@@ -1,5 +1,6 @@
 use nalgebra::Isometry3;
-use rapier3d::parry::bounding_volume::BoundingVolume;
+use rapier3d::parry::bounding_volume::{Aabb, BoundingVolume};
+use rapier3d::parry::query::RayCast;
 use rapier3d::prelude::*;
 
 use crate::ids::{BodyId, RobotId};
@@ -145,6 +146,10 @@ pub struct World {
     /// Whether a step has run: before it rapier's broad phase is empty, and ray casts test
     /// every collider instead.
     stepped: bool,
+    /// Without dynamic bodies rapier's pipeline never runs (see [`World::step`]): each
+    /// collider's world box, by collider index, kept current by the step for the contact
+    /// and ray queries.
+    boxes: Vec<Option<Aabb>>,
 }
 
 /// rapier's world, cloneable: every set and structure that carries state (bodies, colliders,
@@ -245,6 +250,7 @@ impl World {
             pending: Vec::new(),
             floor: None,
             stepped: false,
+            boxes: Vec::new(),
         }
     }
 
@@ -411,21 +417,50 @@ impl World {
     }
 
     /// Advances the physics by one step.
+    ///
+    /// A room without dynamic bodies has nothing to integrate or push: its kinematic bodies
+    /// and their colliders are placed where they are going, as rapier's pipeline would
+    /// place them (`world_from_body · body_from_collider`), and their boxes refreshed. The
+    /// contact and ray queries then ask parry directly ([`Self::contacts_into`],
+    /// [`Self::cast_segment`]), which is what rapier's broad and narrow phases would have
+    /// been run for, at a fraction of the cost.
     pub fn step(&mut self) {
         self.stepped = true;
         if self.has_dynamic {
             self.physics.step();
             return;
         }
-        // Nothing to integrate or push: place the kinematic bodies where they are going and
-        // refresh the broad and narrow phases (rapier's collision pipeline), which is what a
-        // full step does for them, without the solver, islands and CCD.
-        for (h, pose) in self.pending.drain(..) {
-            if let Some(b) = self.physics.bodies.get_mut(h) {
-                b.set_position(pose, false);
+        let p = &mut self.physics.0;
+        if self.boxes.is_empty() {
+            for (h, c) in p.colliders.iter() {
+                let i = h.into_raw_parts().0 as usize;
+                if self.boxes.len() <= i {
+                    self.boxes.resize(i + 1, None);
+                }
+                self.boxes[i] = Some(c.compute_aabb());
             }
         }
-        self.physics.detect_collisions(&(), &());
+        for (h, pose) in self.pending.drain(..) {
+            let Some(b) = p.bodies.get_mut(h) else {
+                continue;
+            };
+            b.set_position(pose, false);
+            for &ch in b.colliders() {
+                if let Some(c) = p.colliders.get_mut(ch)
+                    && let Some(&body_from_collider) = c.position_wrt_parent()
+                {
+                    c.set_position(pose * body_from_collider);
+                    if let Some(slot) = self.boxes.get_mut(ch.into_raw_parts().0 as usize) {
+                        *slot = Some(c.compute_aabb());
+                    }
+                }
+            }
+        }
+    }
+
+    /// The world box of a collider in a world without dynamic bodies, once stepped.
+    fn box_of(&self, h: ColliderHandle) -> Option<&Aabb> {
+        self.boxes.get(h.into_raw_parts().0 as usize)?.as_ref()
     }
 
     /// True when rapier quarantined a body with non-finite numbers.
@@ -443,24 +478,13 @@ impl World {
                 let Some(c1) = self.physics.colliders.get(ch) else {
                     continue;
                 };
-                for pair in self.physics.narrow_phase.contact_pairs_with(ch) {
-                    let other_h = if pair.collider1 == ch {
-                        pair.collider2
-                    } else {
-                        pair.collider1
-                    };
-                    let Some(c2) = self.physics.colliders.get(other_h) else {
-                        continue;
-                    };
-                    // rapier recycles manifolds of pairs that barely move relative to each
-                    // other (a link pushing a body), so their stored distances can be stale;
-                    // the exact distance of the two shapes is cheap for primitives.
-                    // Shapes whose boxes are further apart than the contact distance
-                    // cannot touch: the exact query is only for the near ones.
-                    let near = c1
-                        .compute_aabb()
-                        .loosened(CONTACT_DISTANCE_M)
-                        .intersects(&c2.compute_aabb());
+                // rapier recycles manifolds of pairs that barely move relative to each
+                // other (a link pushing a body), so their stored distances can be stale; the
+                // exact distance of the two shapes is cheap for primitives. Shapes whose
+                // boxes are further apart than the contact distance cannot touch: the exact
+                // query is only for the near ones. `fallback` answers for shape pairs parry
+                // cannot measure.
+                let mut check = |c2: &Collider, near: bool, fallback: &dyn Fn() -> bool| {
                     let touching = near
                         && match rapier3d::parry::query::distance(
                             c1.position(),
@@ -469,22 +493,48 @@ impl World {
                             c2.shape(),
                         ) {
                             Ok(d) => d.distance <= CONTACT_DISTANCE_M,
-                            Err(_) => pair
-                                .manifolds()
-                                .iter()
-                                .any(|m| m.points.iter().any(|p| p.dist <= CONTACT_DISTANCE_M)),
+                            Err(_) => fallback(),
                         };
-                    if !touching {
-                        continue;
+                    if let (true, Some(other)) = (touching, Entity::decode(c2.user_data)) {
+                        out.push(Contact {
+                            robot: RobotId::from_index(robot),
+                            link,
+                            other,
+                        });
                     }
-                    let Some(other) = Entity::decode(c2.user_data) else {
-                        continue;
-                    };
-                    out.push(Contact {
-                        robot: RobotId::from_index(robot),
-                        link,
-                        other,
-                    });
+                };
+                if self.has_dynamic {
+                    for pair in self.physics.narrow_phase.contact_pairs_with(ch) {
+                        let other_h = if pair.collider1 == ch {
+                            pair.collider2
+                        } else {
+                            pair.collider1
+                        };
+                        let Some(c2) = self.physics.colliders.get(other_h) else {
+                            continue;
+                        };
+                        let near = c1
+                            .compute_aabb()
+                            .loosened(CONTACT_DISTANCE_M)
+                            .intersects(&c2.compute_aabb());
+                        check(c2, near, &|| {
+                            pair.manifolds()
+                                .iter()
+                                .any(|m| m.points.iter().any(|p| p.dist <= CONTACT_DISTANCE_M))
+                        });
+                    }
+                } else if let Some(b1) = self.box_of(ch) {
+                    // Every collider the link's groups admit (the floor is tested below).
+                    let b1 = b1.loosened(CONTACT_DISTANCE_M);
+                    for (h2, c2) in self.physics.colliders.iter() {
+                        if Some(h2) == self.floor
+                            || !c1.collision_groups().test(c2.collision_groups())
+                        {
+                            continue;
+                        }
+                        let near = self.box_of(h2).is_some_and(|b2| b1.intersects(b2));
+                        check(c2, near, &|| false);
+                    }
                 }
             }
         }
@@ -543,20 +593,26 @@ impl World {
         let skip = |_: ColliderHandle, c: &Collider| {
             exclude.is_none_or(|e| !entity_matches(Entity::decode(c.user_data), e))
         };
-        let (h, toi) = if self.stepped {
+        let (h, toi) = if self.stepped && self.has_dynamic {
             let filter = QueryFilter::default().exclude_sensors().predicate(&skip);
             self.physics.cast_ray(&ray, length as f32, true, filter)?
         } else {
-            // Before the first step the broad phase is empty (rapier builds it in its step,
-            // and building it earlier changes how a dynamic world then steps): every collider
-            // is tested.
+            // Before the first step rapier's broad phase is empty (it builds it in its step,
+            // and building it earlier changes how a dynamic world then steps), and a world
+            // without dynamic bodies has none: every collider is tested, behind its box
+            // where the step keeps one.
+            let max = length as f32;
             self.physics
                 .colliders
                 .iter()
                 .filter(|(h, c)| skip(*h, c))
+                .filter(|(h, _)| {
+                    self.box_of(*h)
+                        .is_none_or(|b| b.cast_local_ray(&ray, max, true).is_some())
+                })
                 .filter_map(|(h, c)| {
                     c.shape()
-                        .cast_ray(c.position(), &ray, length as f32, true)
+                        .cast_ray(c.position(), &ray, max, true)
                         .map(|t| (h, t))
                 })
                 .min_by(|a, b| a.1.total_cmp(&b.1))?
