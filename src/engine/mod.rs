@@ -287,14 +287,14 @@ impl<'m> Simulation<'m> {
                 );
             }
         }
-        for ((st, latest), seen) in self
-            .state
+        for (((sm, st), latest), seen) in model
             .sensors
-            .iter_mut()
+            .iter()
+            .zip(self.state.sensors.iter_mut())
             .zip(self.state.inbox.iter_mut())
             .zip(self.state.tool_seen_at.iter_mut())
         {
-            sensors::deliver(st, n, latest, seen);
+            sensors::deliver(sm, st, n, latest, seen);
         }
         lap(&mut self.profile, &mut clock, |p| &mut p.sensors_ns);
         let inbox = Inbox {

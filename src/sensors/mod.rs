@@ -3,8 +3,10 @@
 //! here: the schedule, the latency queue (the sample of tick n reaches the inbox at
 //! n + latency, through [`LatencyQueue`], the type the servo uses too), and the seeded
 //! noise and dropout streams, drawn once per sample attempt so that changing one never
-//! shifts the other. Kinds: joint encoders of a device ([`encoders`]), the optical tracking
-//! camera ([`optical`]) and the stereo x-ray imager ([`xray`]).
+//! shifts the other, and the delivery into the inbox. Kinds: joint encoders of a device
+//! ([`encoders`]), the optical tracking camera ([`optical`]) and the stereo x-ray imager
+//! ([`xray`]); what is particular to a kind (its sample, the events it reports, the tools
+//! it measures) is in its own file, behind [`Sensor`].
 
 pub mod encoders;
 pub mod optical;
@@ -49,7 +51,9 @@ pub struct SensorRngs {
     pub dropout: ChaCha8Rng,
 }
 
-/// The contract of a sensor kind: a pure function of the view at tick `n` and the streams.
+/// The contract of a sensor kind: a pure function of the view at tick `n` and the streams,
+/// and what its readings say beyond their values (events, tools measured). Everything else
+/// (schedule, dropout, latency, delivery) is shared and written once in this module.
 pub trait Sensor {
     /// Samples the room at tick `n`, reusing `spare` (a delivered reading handed back) when
     /// it can.
@@ -60,6 +64,28 @@ pub trait Sensor {
         rngs: &mut SensorRngs,
         spare: Option<Reading>,
     ) -> Sample<Reading>;
+
+    /// The events of a sample it took (e.g. markers lost since the last one); `seen` is the
+    /// sensor's memory of what the last sample saw. Default: none.
+    fn report(
+        &self,
+        _id: SensorId,
+        _reading: &Reading,
+        _seen: &mut Vec<bool>,
+        _events: &mut Vec<RunEvent>,
+    ) {
+    }
+
+    /// How many tools its readings cover (for the staleness a controller watches).
+    /// Default: it tracks no tools.
+    fn tool_count(&self, _reading: &Reading) -> usize {
+        0
+    }
+
+    /// Whether a reading measured tool `k`.
+    fn tool_measured(&self, _reading: &Reading, _k: usize) -> bool {
+        false
+    }
 }
 
 /// The kinds of sensor.
@@ -201,7 +227,7 @@ pub fn sample_if_due(
         model.kind.as_sensor().sample(view, n, &mut st.rngs, spare)
     };
     if let Sample::Ok(r) = &s {
-        seen_events(id, r, &mut st.seen, events);
+        model.kind.as_sensor().report(id, r, &mut st.seen, events);
     }
     st.queue.push(n, model.latency_ticks, s);
 }
@@ -213,24 +239,19 @@ pub fn request(st: &mut SensorState) {
     st.requested = true;
 }
 
-/// Compares what a reading saw with the last reading and reports the changes.
-fn seen_events(id: SensorId, r: &Reading, last: &mut Vec<bool>, events: &mut Vec<RunEvent>) {
-    let (markers, tools) = match r {
-        Reading::Optical(f) => (
-            f.markers.iter().map(Option::is_some).collect::<Vec<_>>(),
-            f.tools.iter().map(Option::is_some).collect::<Vec<_>>(),
-        ),
-        Reading::Xray(x) => {
-            events.push(RunEvent::XrayTaken {
-                sensor: id,
-                fiducials_seen: x.fiducials.iter().filter(|f| f.is_some()).count(),
-            });
-            return;
-        }
-        Reading::Joints(_) => return,
-    };
-    let now: Vec<bool> = markers.iter().chain(&tools).copied().collect();
-    // Before the first sample everything counts as seen, so what starts hidden is reported.
+/// The visibility changes between the last sample and this one, as events: `markers` and
+/// `tools` say what this sample saw; `last` is what the previous one saw (markers, then
+/// tools) and is updated. Before the first sample everything counts as seen, so what starts
+/// hidden is reported. For sensors that see markers and tools.
+pub fn report_visibility(
+    id: SensorId,
+    markers: impl ExactSizeIterator<Item = bool>,
+    tools: impl Iterator<Item = bool>,
+    last: &mut Vec<bool>,
+    events: &mut Vec<RunEvent>,
+) {
+    let n_markers = markers.len();
+    let now: Vec<bool> = markers.chain(tools).collect();
     if last.len() != now.len() {
         *last = vec![true; now.len()];
     }
@@ -238,7 +259,7 @@ fn seen_events(id: SensorId, r: &Reading, last: &mut Vec<bool>, events: &mut Vec
         if was == is {
             continue;
         }
-        events.push(if k < markers.len() {
+        events.push(if k < n_markers {
             if is {
                 RunEvent::MarkerVisible {
                     sensor: id,
@@ -251,7 +272,7 @@ fn seen_events(id: SensorId, r: &Reading, last: &mut Vec<bool>, events: &mut Vec
                 }
             }
         } else {
-            let tool = k - markers.len();
+            let tool = k - n_markers;
             if is {
                 RunEvent::ToolFound { sensor: id, tool }
             } else {
@@ -266,6 +287,7 @@ fn seen_events(id: SensorId, r: &Reading, last: &mut Vec<bool>, events: &mut Vec
 /// handing the replaced reading back to the queue for reuse. Occluded and dropped samples
 /// replace nothing: the inbox keeps the last reading, whose stamp shows its age.
 pub fn deliver(
+    model: &SensorModel,
     st: &mut SensorState,
     n: Tick,
     latest: &mut Option<Stamped<Reading>>,
@@ -273,10 +295,12 @@ pub fn deliver(
 ) {
     while let Some(s) = st.queue.pop_due(n) {
         if let Sample::Ok(r) = s.value {
-            if let Reading::Optical(f) = &r {
-                tool_seen_at.resize(f.tools.len(), None);
-                for (seen, t) in tool_seen_at.iter_mut().zip(&f.tools) {
-                    if t.is_some() {
+            let sensor = model.kind.as_sensor();
+            let tools = sensor.tool_count(&r);
+            if tools > 0 {
+                tool_seen_at.resize(tools, None);
+                for (k, seen) in tool_seen_at.iter_mut().enumerate() {
+                    if sensor.tool_measured(&r, k) {
                         *seen = Some(s.measured_at);
                     }
                 }

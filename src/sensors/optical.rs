@@ -204,6 +204,36 @@ pub fn tool_pose(view: &WorldView<'_>, tool: ToolId) -> (Isometry3<f64>, Entity)
 }
 
 impl Sensor for OpticalTracker {
+    /// Markers and tools lost or found since the last sample.
+    fn report(
+        &self,
+        id: crate::ids::SensorId,
+        reading: &Reading,
+        seen: &mut Vec<bool>,
+        events: &mut Vec<crate::events::RunEvent>,
+    ) {
+        if let Reading::Optical(f) = reading {
+            super::report_visibility(
+                id,
+                f.markers.iter().map(Option::is_some),
+                f.tools.iter().map(Option::is_some),
+                seen,
+                events,
+            );
+        }
+    }
+
+    fn tool_count(&self, reading: &Reading) -> usize {
+        match reading {
+            Reading::Optical(f) => f.tools.len(),
+            _ => 0,
+        }
+    }
+
+    fn tool_measured(&self, reading: &Reading, k: usize) -> bool {
+        matches!(reading, Reading::Optical(f) if f.tools.get(k).is_some_and(Option::is_some))
+    }
+
     fn sample(
         &self,
         view: &WorldView<'_>,

@@ -104,6 +104,22 @@ impl StereoXray {
 }
 
 impl Sensor for StereoXray {
+    /// Each acquisition is an exposure (the imaging dose).
+    fn report(
+        &self,
+        id: crate::ids::SensorId,
+        reading: &Reading,
+        _seen: &mut Vec<bool>,
+        events: &mut Vec<crate::events::RunEvent>,
+    ) {
+        if let Reading::Xray(x) = reading {
+            events.push(crate::events::RunEvent::XrayTaken {
+                sensor: id,
+                fiducials_seen: x.fiducials.iter().flatten().count(),
+            });
+        }
+    }
+
     fn sample(
         &self,
         view: &WorldView<'_>,
