@@ -2,9 +2,10 @@
 //! its safety checks held the device, and, for a tool path corrected from x-ray images of
 //! the fiducials, the true error to plan (control spec §4.2: the controller's belief is its
 //! own, the metric uses the truth). The truth is the rigid motion of the true fiducials since
-//! t = 0 (Kabsch), applied to the planned pose.
+//! t = 0 (their common displacement, or Kabsch when they moved apart), applied to the
+//! planned pose.
 
-use nalgebra::Point3;
+use nalgebra::{Isometry3, Point3};
 
 use crate::control::stack::CorrectorKind;
 use crate::engine::WorldView;
@@ -135,10 +136,23 @@ impl Probe for StackProbe {
         if self.fiducials_at_start.is_empty() {
             self.fiducials_at_start = now.clone();
         }
-        let Ok(moved) = kabsch(&now, &self.fiducials_at_start) else {
-            return;
+        // The set moved rigidly since t = 0. When every fiducial moved alike (they move with
+        // one structure, and the patient translates) that is their common displacement;
+        // otherwise the least-squares rigid motion.
+        let d0 = now[0] - self.fiducials_at_start[0];
+        let translated = now
+            .iter()
+            .zip(&self.fiducials_at_start)
+            .all(|(p, q)| ((p - q) - d0).norm() <= 1e-12);
+        let moved = if translated {
+            Isometry3::translation(d0.x, d0.y, d0.z)
+        } else {
+            match kabsch(&now, &self.fiducials_at_start) {
+                Ok(r) => r.isometry(),
+                Err(_) => return,
+            }
         };
-        let want = moved.isometry() * plan.pose_at(t);
+        let want = moved * plan.pose_at(t);
         let tool = view.world_from_tool(self.robot);
         let e = (tool.translation.vector - want.translation.vector).norm() * 1e3;
         self.error_now_mm = e;
