@@ -89,3 +89,35 @@ fn inline_scenes_report_typed_problems() {
     assert_eq!(model.record_hz, 50.0);
     assert!(model.floor);
 }
+
+#[test]
+fn a_bad_stack_parameter_is_the_one_problem_reported() {
+    use medrob::scene::{SceneError, load};
+    // Its task's metrics (corrections, target error, …) are follow-ons, not reported again.
+    for (set, key, value) in [
+        (
+            "task.0.image_guided.threshold_mm=nan",
+            "task[0].image_guided.threshold_mm",
+            "NaN",
+        ),
+        (
+            "task.0.image_guided.imager=\"camera\"",
+            "task[0].image_guided.imager",
+            "\"camera\"",
+        ),
+        (
+            "task.0.hold_when_stale.max_age_ms=-1",
+            "task[0].hold_when_stale.max_age_ms",
+            "-1",
+        ),
+    ] {
+        match load(&root().join("scenes/image_guided.toml"), &[set.to_string()]) {
+            Err(SceneError::Invalid { problems, .. }) => {
+                assert_eq!(problems.len(), 1, "{set}: {problems:?}");
+                assert_eq!(problems[0].key_path.to_string(), key);
+                assert_eq!(problems[0].value.as_deref(), Some(value));
+            }
+            other => panic!("{set}: expected an invalid scene, got {other:?}"),
+        }
+    }
+}

@@ -283,7 +283,7 @@ pub(super) fn compile(
         &mut rejected,
     ));
     let robot_ids: Vec<&str> = robots.iter().map(|r| r.id.as_str()).collect();
-    super::compile_stack::compile_stacks(
+    let stacks_rejected = super::compile_stack::compile_stacks(
         &mut c,
         file,
         &mut tasks,
@@ -295,6 +295,7 @@ pub(super) fn compile(
             rejected: &rejected,
         },
     );
+    rejected.extend(stacks_rejected);
     let mut sources = vec![crate::sources::SourceKind::Scripted];
     if patient.is_some() {
         sources.push(crate::sources::SourceKind::Patient);
@@ -807,11 +808,14 @@ fn check_expectations(
     for (i, e) in &file.expect {
         let ep = root.key("expect").index(*i);
         // A metric names its parts (`camera.probe.tip_error_rms_mm`): any rejected part
-        // makes it a follow-on.
+        // makes it a follow-on, as does a rejected prefix (a task `elbow.cartesian_path`).
         let of_rejected = e
             .metric
             .split('.')
-            .any(|part| rejected.iter().any(|r| r == part));
+            .any(|part| rejected.iter().any(|r| r == part))
+            || rejected
+                .iter()
+                .any(|r| r.contains('.') && e.metric.starts_with(&format!("{r}.")));
         if !of_rejected && !names.iter().any(|n| n == &e.metric) {
             let message = match crate::text::closest(&e.metric, names.iter().map(String::as_str)) {
                 Some(near) => format!("unknown metric; did you mean `{near}`?"),

@@ -31,13 +31,15 @@ pub(super) struct StackInputs<'a> {
     pub rejected: &'a [String],
 }
 
-/// Fills each task's correctors and safety checks from its `[[task]]` entry.
+/// Fills each task's correctors and safety checks from its `[[task]]` entry. Returns the
+/// ids of the tasks whose stack had a problem (their metrics are not reported as unknown).
 pub(super) fn compile_stacks(
     c: &mut Checker,
     file: &Parsed,
     tasks: &mut [TaskModel],
     inputs: &StackInputs<'_>,
-) {
+) -> Vec<String> {
+    let mut rejected = Vec::new();
     for (i, entry, stack) in &file.task {
         let tp = KeyPath::root().key("task").index(*i);
         let device = entry.device();
@@ -50,10 +52,15 @@ pub(super) fn compile_stacks(
         else {
             continue;
         };
+        let before = c.problems.len();
         let (correctors, safety) = stack_of(c, &tp, stack, &task.kind, inputs);
         task.correctors = correctors;
         task.safety = safety;
+        if c.problems.len() > before {
+            rejected.push(task.id.clone());
+        }
     }
+    rejected
 }
 
 fn stack_of(
