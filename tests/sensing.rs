@@ -625,7 +625,10 @@ fn image_guided_corrects_the_shift_at_the_next_image_and_holds_while_the_referen
         "{holds:?}"
     );
     assert!((33.0..34.0).contains(&released[1]), "{released:?}");
-    // While held the arm does not move, although its plan advances.
+    // The plan's clock stands still while the arm is held: it resumes where it stopped,
+    // without a catch-up jump (a plan that ran on would be ~10 mm ahead at the release).
+    assert!(metric(&r, "elbow.tool_position_error_max_mm") < 5.0);
+    // While held the arm does not move.
     let mut sim = Simulation::new(&model);
     let at = |tick: u64, sim: &mut Simulation| {
         while sim.view().tick() < tick {

@@ -136,11 +136,18 @@ pub struct TaskSlot {
     pub safety: Vec<SafetyState>,
     /// Whether the safety checks held the device at the last update.
     pub held: bool,
+    /// Ticks the plan's clock stood still while the device was held: a held plan resumes
+    /// where it stopped instead of jumping to where its clock would be.
+    pub paused_ticks: Tick,
+    /// The tick of the last update.
+    pub last_tick: Tick,
+    /// The physics step (s), for the plan's time.
+    tick_s: f64,
 }
 
 impl TaskSlot {
-    /// The state at tick 0.
-    pub fn initial(task: &TaskModel) -> Self {
+    /// The state at tick 0, on a clock of step `tick_s` (s).
+    pub fn initial(task: &TaskModel, tick_s: f64) -> Self {
         Self {
             cursor: ScheduleCursor::default(),
             state: match &task.kind {
@@ -156,13 +163,33 @@ impl TaskSlot {
                 .collect(),
             safety: task.safety.iter().map(SafetyState::initial).collect(),
             held: false,
+            paused_ticks: 0,
+            last_tick: 0,
+            tick_s,
+        }
+    }
+
+    /// Where the plan's clock is at `tick`: the time, less the time it stood still while
+    /// the device was held (frozen during a hold).
+    pub fn plan_tick(&self, tick: Tick) -> Tick {
+        let at = if self.held { self.last_tick } else { tick };
+        at.saturating_sub(self.paused_ticks)
+    }
+
+    /// [`Self::plan_tick`] as a time (s).
+    pub fn plan_time(&self, tick: Tick) -> TaskTime {
+        let tick = self.plan_tick(tick);
+        TaskTime {
+            tick,
+            t_s: tick as f64 * self.tick_s,
         }
     }
 }
 
 /// Runs task `id` if it is due at `now`, writing `out`: its correctors, its executor (unless
-/// a corrector halted the plan), then its safety checks, which may withdraw the set-point.
-/// Returns whether it ran. The set-point computed at tick n is sent at tick n.
+/// a corrector halted the plan) on the plan's clock, then its safety checks, which may
+/// withdraw the set-point; while they do, the plan's clock stands still. Returns whether it
+/// ran. The set-point computed at tick n is sent at tick n.
 pub fn update(
     id: TaskId,
     task: &TaskModel,
@@ -178,6 +205,12 @@ pub fn update(
     if !slot.cursor.due(&task.schedule, now.tick) {
         return false;
     }
+    if slot.held {
+        slot.paused_ticks += now.tick - slot.last_tick;
+    }
+    slot.last_tick = now.tick;
+    slot.held = false;
+    let plan_now = slot.plan_time(now.tick);
     stack::correct_all(
         id,
         &task.correctors,
@@ -191,7 +224,7 @@ pub fn update(
         let device = (task.device, &robots[task.device.index()]);
         let input = ExecInput {
             inbox,
-            now,
+            now: plan_now,
             correction: &slot.correction,
         };
         match (&task.kind, &mut slot.state) {

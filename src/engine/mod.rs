@@ -202,7 +202,11 @@ impl<'m> Simulation<'m> {
                     .collect(),
                 inbox: vec![None; model.sensors.len()],
                 tool_seen_at: vec![Vec::new(); model.sensors.len()],
-                tasks: model.tasks.iter().map(TaskSlot::initial).collect(),
+                tasks: model
+                    .tasks
+                    .iter()
+                    .map(|t| TaskSlot::initial(t, model.sim.dt_s()))
+                    .collect(),
                 touching: Vec::new(),
             },
             link_poses,

@@ -60,6 +60,12 @@ impl<'a> WorldView<'a> {
         &self.tasks[task.index()].correction
     }
 
+    /// Where a task's plan clock is now: the time, less what it stood still while its device
+    /// was held (the time to compare the device with its plan at).
+    pub fn plan_time(&self, task: crate::ids::TaskId) -> crate::control::TaskTime {
+        self.tasks[task.index()].plan_time(self.tick)
+    }
+
     /// Whether a task's safety checks held its device at its last update.
     pub fn task_held(&self, task: crate::ids::TaskId) -> bool {
         self.tasks[task.index()].held

@@ -64,7 +64,8 @@ impl Probe for BeamProbe {
         let flange = view.world_from_flange(self.robot);
         let o5 = flange.translation.vector;
         let u = flange.rotation * nalgebra::Vector3::z();
-        let t_s = view.t_s();
+        let plan_now = view.plan_time(self.task);
+        let t_s = plan_now.t_s;
         // The targets as the task's correctors moved them.
         let world_from_plan = view.correction(self.task).world_from_plan;
         let current = plan.targets.iter().rposition(|a| a.t_s <= t_s).unwrap_or(0);
@@ -73,7 +74,7 @@ impl Probe for BeamProbe {
             self.distance_now_mm = (p.coords - o5).cross(&u).norm() * 1e3;
         }
         for (k, a) in plan.targets.iter().enumerate() {
-            if self.aim_ticks[k] == view.tick() {
+            if self.aim_ticks[k] == plan_now.tick {
                 let p = world_from_plan * a.point;
                 let d = world_from_plan.rotation * a.direction.into_inner();
                 self.distance_mm[k] = (p.coords - o5).cross(&u).norm() * 1e3;

@@ -80,10 +80,12 @@ impl Probe for JointTrackingProbe {
             return;
         };
         let tick = view.tick();
+        // The reference on the plan's clock (which stands still while the device is held).
+        let plan_now = view.plan_time(self.task);
         let q = view.joints(self.robot);
         std::mem::swap(&mut self.ref_prev, &mut self.ref_now);
         plan.trajectory
-            .eval_into(view.t_s(), &mut self.ref_now, None);
+            .eval_into(plan_now.t_s, &mut self.ref_now, None);
         let mut worst: f64 = 0.0;
         for j in 0..q.len() {
             let e = (self.ref_now[j] - q[j]).abs();
@@ -98,7 +100,7 @@ impl Probe for JointTrackingProbe {
         self.samples += q.len() as u64;
         self.error_now = worst;
         for (k, check) in plan.settle_checks.iter().enumerate() {
-            if self.settle_ticks[k] == tick {
+            if self.settle_ticks[k] == plan_now.tick {
                 self.settled[k] = q
                     .iter()
                     .zip(&check.q)

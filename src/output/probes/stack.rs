@@ -152,7 +152,7 @@ impl Probe for StackProbe {
                 Err(_) => return,
             }
         };
-        let want = moved * plan.pose_at(t);
+        let want = moved * plan.pose_at(view.plan_time(self.task).t_s);
         let tool = view.world_from_tool(self.robot);
         let e = (tool.translation.vector - want.translation.vector).norm() * 1e3;
         self.error_now_mm = e;
