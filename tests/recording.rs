@@ -99,8 +99,9 @@ fn arm_trajectory_recording_has_the_entity_tree_and_one_row_per_record_tick() {
             "/world/bodies/table/shape",
             "/metrics/tracking_error_rad/lbr",
             "/metrics/contacts_robot_body",
-            "/metrics/joints/lbr/joint_4/q_rad",
-            "/metrics/joints/lbr/joint_4/q_ref_rad",
+            // One entity per quantity, a value per joint.
+            "/metrics/joints/lbr/q_rad",
+            "/metrics/joints/lbr/q_ref_rad",
         ],
     );
 
@@ -127,6 +128,7 @@ fn arm_trajectory_recording_has_the_entity_tree_and_one_row_per_record_tick() {
         "/world/robots/lbr/link_3",
         "/world/robots/lbr/flange",
         "/metrics/tracking_error_rad/lbr",
+        "/metrics/joints/lbr/q_rad",
     ] {
         assert_eq!(
             temporal_rows.get(e).copied(),
@@ -177,7 +179,7 @@ fn carm_recording_shows_the_beam_axis_and_the_targets() {
             "/world/targets/carm",
             "/world/robots/carm/link_5/collision_0",
             "/metrics/beam_axis_distance_mm/carm",
-            "/metrics/joints/carm/orbital/q_cmd_rad",
+            "/metrics/joints/carm/q_cmd_rad",
         ],
     );
     assert_eq!(

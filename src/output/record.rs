@@ -59,6 +59,8 @@ type BeamSample = (usize, [f32; 3], [f32; 3]);
 
 struct Series {
     entity: String,
+    /// Values per sample.
+    width: usize,
     values: Vec<f64>,
 }
 
@@ -281,14 +283,21 @@ impl Recorder {
             links.push(tracks);
             flange_paths.push(Vec::new());
         }
-        let series = probes
-            .series(model)
-            .into_iter()
-            .map(|entity| Series {
-                entity,
+        let mut series = Vec::new();
+        for spec in probes.series(model) {
+            if !spec.names.is_empty() {
+                rec.log_static(
+                    spec.entity.as_str(),
+                    &rerun::SeriesLines::new().with_names(spec.names.iter().map(String::as_str)),
+                )
+                .map_err(e)?;
+            }
+            series.push(Series {
+                width: spec.width(),
+                entity: spec.entity,
                 values: Vec::new(),
-            })
-            .collect();
+            });
+        }
         for task in &model.tasks {
             let r = &model.robots[task.device.index()];
             match &task.kind {
@@ -423,8 +432,11 @@ impl Recorder {
             .sample(&self.rec, view)
             .map_err(|x| err(&self.path, x))?;
         probes.sample_into(view, &mut self.values);
-        for (s, v) in self.series.iter_mut().zip(&self.values) {
-            s.values.push(*v);
+        let mut at = 0;
+        for s in &mut self.series {
+            let end = (at + s.width).min(self.values.len());
+            s.values.extend_from_slice(&self.values[at..end]);
+            at = end;
         }
         if self.steps.len() >= SAMPLES_PER_CHUNK {
             self.send_buffered()?;
@@ -550,7 +562,7 @@ impl Recorder {
 
     fn send_series(&self, s: &Series) -> Result<(), RecordError> {
         let cols = rerun::Scalars::new(s.values.iter().copied())
-            .columns_of_unit_batches()
+            .columns(std::iter::repeat_n(s.width, s.values.len() / s.width))
             .map_err(|x| err(&self.path, x))?;
         self.rec
             .send_columns(s.entity.as_str(), self.timelines(), cols)

@@ -6,7 +6,7 @@ use crate::events::{RunEvent, Touched};
 use crate::model::Model;
 use crate::sim::Entity;
 
-use super::{MetricMap, Probe};
+use super::{MetricMap, Probe, SeriesSpec};
 
 /// Counts contact episodes from the engine's contact events.
 #[derive(Clone, Debug)]
@@ -82,7 +82,7 @@ impl Probe for ContactsProbe {
         }
     }
 
-    fn series(&self, _model: &Model, out: &mut Vec<String>) {
+    fn series(&self, _model: &Model, out: &mut Vec<SeriesSpec>) {
         out.push("metrics/contacts_robot_body".into());
     }
 

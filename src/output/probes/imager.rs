@@ -6,7 +6,7 @@ use crate::ids::SensorId;
 use crate::model::Model;
 use crate::sensors::{Reading, SensorKind};
 
-use super::{MetricMap, Probe, rms};
+use super::{MetricMap, Probe, SeriesSpec, rms};
 
 /// Measures one imager.
 #[derive(Clone, Debug)]
@@ -110,9 +110,9 @@ impl Probe for ImagerProbe {
         out.insert(format!("{id}.fiducials_missed"), self.missed as f64);
     }
 
-    fn series(&self, model: &Model, out: &mut Vec<String>) {
+    fn series(&self, model: &Model, out: &mut Vec<SeriesSpec>) {
         let id = &model.sensors[self.sensor.index()].id;
-        out.push(format!("metrics/imaging/{id}/fiducial_error_mm"));
+        out.push(format!("metrics/imaging/{id}/fiducial_error_mm").into());
     }
 
     fn sample(&self, _view: &WorldView<'_>, out: &mut Vec<f64>) {

@@ -7,7 +7,7 @@ use crate::engine::WorldView;
 use crate::ids::{RobotId, TaskId};
 use crate::model::{JointPlan, Model, TaskKind};
 
-use super::{MetricMap, Probe, nan_max, rms};
+use super::{MetricMap, Probe, SeriesSpec, nan_max, rms};
 
 /// Measures one joint task.
 #[derive(Clone, Debug)]
@@ -157,21 +157,27 @@ impl Probe for JointTrackingProbe {
         }
     }
 
-    fn series(&self, model: &Model, out: &mut Vec<String>) {
+    fn series(&self, model: &Model, out: &mut Vec<SeriesSpec>) {
         let r = &model.robots[self.robot.index()];
-        out.push(format!("metrics/tracking_error_rad/{}", r.id));
-        for j in &r.description.joint_names {
-            out.push(format!("metrics/joints/{}/{j}/q_rad", r.id));
-            out.push(format!("metrics/joints/{}/{j}/q_ref_rad", r.id));
+        out.push(format!("metrics/tracking_error_rad/{}", r.id).into());
+        // One entity per quantity, a value per joint.
+        for (leaf, suffix) in [("q_rad", ""), ("q_ref_rad", " reference")] {
+            out.push(SeriesSpec {
+                entity: format!("metrics/joints/{}/{leaf}", r.id),
+                names: r
+                    .description
+                    .joint_names
+                    .iter()
+                    .map(|j| format!("{j}{suffix}"))
+                    .collect(),
+            });
         }
     }
 
     fn sample(&self, view: &WorldView<'_>, out: &mut Vec<f64>) {
         out.push(self.error_now);
-        for (q, r) in view.joints(self.robot).iter().zip(&self.ref_now) {
-            out.push(*q);
-            out.push(*r);
-        }
+        out.extend_from_slice(view.joints(self.robot));
+        out.extend_from_slice(&self.ref_now);
     }
 
     fn panels(&self) -> &'static [(&'static str, &'static str)] {

@@ -34,6 +34,39 @@ use crate::sensors::SensorKind;
 /// Metric values by name (NaN where a metric could not be measured).
 pub type MetricMap = BTreeMap<String, f64>;
 
+/// A time series a probe logs: one entity, with one value per name at each sample (one
+/// unnamed value when `names` is empty). A robot's joints are one entity with a value per
+/// joint: fewer, larger chunks for rerun to write.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SeriesSpec {
+    /// Entity path.
+    pub entity: String,
+    /// Names of its values (the lines of its plot); empty for a single value.
+    pub names: Vec<String>,
+}
+
+impl SeriesSpec {
+    /// Values per sample.
+    pub fn width(&self) -> usize {
+        self.names.len().max(1)
+    }
+}
+
+impl From<String> for SeriesSpec {
+    fn from(entity: String) -> Self {
+        Self {
+            entity,
+            names: Vec::new(),
+        }
+    }
+}
+
+impl From<&str> for SeriesSpec {
+    fn from(entity: &str) -> Self {
+        entity.to_string().into()
+    }
+}
+
 /// The contract of a probe.
 pub trait Probe {
     /// Appends the names of the metrics it reports, in report order.
@@ -42,9 +75,10 @@ pub trait Probe {
     fn observe(&mut self, view: &WorldView<'_>);
     /// Writes its metrics.
     fn finish(&self, view: &WorldView<'_>, completed: bool, out: &mut MetricMap);
-    /// Appends the entity paths of the scalar series it logs (default: none).
-    fn series(&self, _model: &Model, _out: &mut Vec<String>) {}
-    /// Appends one value per series, in [`Probe::series`] order, for the current tick.
+    /// Appends the series it logs (default: none).
+    fn series(&self, _model: &Model, _out: &mut Vec<SeriesSpec>) {}
+    /// Appends each series' values ([`SeriesSpec::width`] each), in [`Probe::series`] order,
+    /// for the current tick.
     fn sample(&self, _view: &WorldView<'_>, _out: &mut Vec<f64>) {}
     /// Plot panels for its series: (title, entity origin).
     fn panels(&self) -> &'static [(&'static str, &'static str)] {
@@ -232,8 +266,8 @@ impl Probes {
         }
     }
 
-    /// The series every probe logs, as entity paths, in [`Self::sample_into`] order.
-    pub fn series(&self, model: &Model) -> Vec<String> {
+    /// The series every probe logs, in [`Self::sample_into`] order.
+    pub fn series(&self, model: &Model) -> Vec<SeriesSpec> {
         let mut out = Vec::new();
         for p in &self.list {
             p.probe().series(model, &mut out);

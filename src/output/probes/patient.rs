@@ -8,7 +8,7 @@ use crate::engine::WorldView;
 use crate::model::Model;
 use crate::sources::patient::{PatientModel, Role};
 
-use super::{MetricMap, Probe};
+use super::{MetricMap, Probe, SeriesSpec};
 
 /// Measures the patient's motion.
 #[derive(Clone, Debug)]
@@ -90,7 +90,7 @@ impl Probe for PatientProbe {
         );
     }
 
-    fn series(&self, _model: &Model, out: &mut Vec<String>) {
+    fn series(&self, _model: &Model, out: &mut Vec<SeriesSpec>) {
         out.push("metrics/patient/breathing_signal_mm".into());
         out.push("metrics/patient/tumour_si_mm".into());
         out.push("metrics/patient/skin_marker_ap_mm".into());

@@ -15,7 +15,7 @@ use crate::model::{Model, TaskKind};
 use crate::registration::rigid::kabsch;
 use crate::sensors::SensorKind;
 
-use super::{MetricMap, Probe, rms};
+use super::{MetricMap, Probe, SeriesSpec, rms};
 
 /// Measures one task with correctors or safety checks.
 #[derive(Clone, Debug)]
@@ -198,12 +198,12 @@ impl Probe for StackProbe {
         }
     }
 
-    fn series(&self, model: &Model, out: &mut Vec<String>) {
+    fn series(&self, model: &Model, out: &mut Vec<SeriesSpec>) {
         let id = self.prefix(model);
-        out.push(format!("metrics/stack/{id}/correction_mm"));
-        out.push(format!("metrics/stack/{id}/held"));
+        out.push(format!("metrics/stack/{id}/correction_mm").into());
+        out.push(format!("metrics/stack/{id}/held").into());
         if self.measures_error() {
-            out.push(format!("metrics/stack/{id}/target_error_mm"));
+            out.push(format!("metrics/stack/{id}/target_error_mm").into());
         }
     }
 

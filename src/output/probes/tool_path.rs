@@ -8,7 +8,7 @@ use crate::kinematics::closed_form::AnalyticKind;
 use crate::kinematics::dh::DhChain;
 use crate::model::{Model, TaskKind};
 
-use super::{MetricMap, Probe, rms};
+use super::{MetricMap, Probe, SeriesSpec, rms};
 
 /// Ticks between dexterity evaluations along a Cartesian path.
 const DEXTERITY_EVERY: u64 = 10;
@@ -134,22 +134,28 @@ impl Probe for ToolPathProbe {
         out.insert(format!("{id}.ik_failures"), self.ik_failures as f64);
     }
 
-    fn series(&self, model: &Model, out: &mut Vec<String>) {
+    fn series(&self, model: &Model, out: &mut Vec<SeriesSpec>) {
         let r = &model.robots[self.robot.index()];
-        out.push(format!("metrics/tool_position_error_mm/{}", r.id));
-        for j in &r.description.joint_names {
-            out.push(format!("metrics/joints/{}/{j}/q_rad", r.id));
-            out.push(format!("metrics/joints/{}/{j}/q_cmd_rad", r.id));
+        out.push(format!("metrics/tool_position_error_mm/{}", r.id).into());
+        // One entity per quantity, a value per joint.
+        for (leaf, suffix) in [("q_rad", ""), ("q_cmd_rad", " commanded")] {
+            out.push(SeriesSpec {
+                entity: format!("metrics/joints/{}/{leaf}", r.id),
+                names: r
+                    .description
+                    .joint_names
+                    .iter()
+                    .map(|j| format!("{j}{suffix}"))
+                    .collect(),
+            });
         }
     }
 
     fn sample(&self, view: &WorldView<'_>, out: &mut Vec<f64>) {
         out.push(self.error_now_mm);
         let drive = view.drive(self.robot);
-        for (q, c) in drive.q.iter().zip(&drive.ramp_to) {
-            out.push(*q);
-            out.push(*c);
-        }
+        out.extend_from_slice(&drive.q);
+        out.extend_from_slice(&drive.ramp_to);
     }
 
     fn panels(&self) -> &'static [(&'static str, &'static str)] {

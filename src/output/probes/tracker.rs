@@ -16,7 +16,7 @@ use crate::model::Model;
 use crate::sensors::optical::{OpticalTracker, patient_markers, tool_pose};
 use crate::sensors::{Reading, SensorKind};
 
-use super::{MetricMap, Probe, rms};
+use super::{MetricMap, Probe, SeriesSpec, rms};
 
 /// The truth at one sampling tick.
 #[derive(Clone, Debug)]
@@ -274,12 +274,12 @@ impl Probe for TrackerProbe {
         }
     }
 
-    fn series(&self, model: &Model, out: &mut Vec<String>) {
+    fn series(&self, model: &Model, out: &mut Vec<SeriesSpec>) {
         let id = &model.sensors[self.sensor.index()].id;
-        out.push(format!("metrics/tracking/{id}/marker_error_mm"));
-        out.push(format!("metrics/tracking/{id}/markers_hidden"));
+        out.push(format!("metrics/tracking/{id}/marker_error_mm").into());
+        out.push(format!("metrics/tracking/{id}/markers_hidden").into());
         for t in self.tool_names(model) {
-            out.push(format!("metrics/tool_staleness/{id}/{t}_ms"));
+            out.push(format!("metrics/tool_staleness/{id}/{t}_ms").into());
         }
     }
 
