@@ -29,6 +29,7 @@ pub struct StackProbe {
     /// Patient structures of the fiducials the task's imager sees, for the true error.
     fiducials: Vec<usize>,
     fiducials_at_start: Vec<Point3<f64>>,
+    fiducials_now: Vec<Point3<f64>>,
     error_now_mm: f64,
     error_max_mm: f64,
     error_sum_sq: f64,
@@ -64,6 +65,7 @@ impl StackProbe {
             held_ticks: 0,
             fiducials,
             fiducials_at_start: Vec::new(),
+            fiducials_now: Vec::new(),
             error_now_mm: f64::NAN,
             error_max_mm: 0.0,
             error_sum_sq: 0.0,
@@ -128,11 +130,10 @@ impl Probe for StackProbe {
             return;
         };
         let t = view.t_s();
-        let now: Vec<Point3<f64>> = self
-            .fiducials
-            .iter()
-            .map(|&i| p.world_point(i, t))
-            .collect();
+        // Reused every tick: no allocation in the loop.
+        let mut now = std::mem::take(&mut self.fiducials_now);
+        now.clear();
+        now.extend(self.fiducials.iter().map(|&i| p.world_point(i, t)));
         if self.fiducials_at_start.is_empty() {
             self.fiducials_at_start = now.clone();
         }
@@ -145,12 +146,15 @@ impl Probe for StackProbe {
             .zip(&self.fiducials_at_start)
             .all(|(p, q)| ((p - q) - d0).norm() <= 1e-12);
         let moved = if translated {
-            Isometry3::translation(d0.x, d0.y, d0.z)
+            Some(Isometry3::translation(d0.x, d0.y, d0.z))
         } else {
-            match kabsch(&now, &self.fiducials_at_start) {
-                Ok(r) => r.isometry(),
-                Err(_) => return,
-            }
+            kabsch(&now, &self.fiducials_at_start)
+                .ok()
+                .map(|r| r.isometry())
+        };
+        self.fiducials_now = now;
+        let Some(moved) = moved else {
+            return;
         };
         let want = moved * plan.pose_at(view.plan_time(self.task).t_s);
         let tool = view.world_from_tool(self.robot);
