@@ -1,11 +1,16 @@
-//! Respiratory and cardiac motion (spec motion.md §2): the synthetic signal generator G with
-//! its presets, recorded traces resampled to a clock, and the 3-D phantom's model of how one
+//! Respiratory and cardiac motion (spec motion.md §2–4): the synthetic signal generator G
+//! with its presets, recorded traces resampled to a clock, the 3-D phantom's model of how one
 //! breathing signal moves every structure (amplitude per axis, lag per axis, damping towards
-//! the spine, heartbeat). nalgebra and the seeded streams only; knows nothing of physics.
+//! the spine, heartbeat), correlation models from a surrogate to the target
+//! ([`correlation`]), predictors over the latency ([`predict`]) and their performance
+//! measures ([`measures`]). nalgebra and the seeded streams only; knows nothing of physics.
 //! Lengths are in the caller's unit (the presets are in mm, as the spec writes them).
 
 pub mod breathing;
+pub mod correlation;
+pub mod measures;
 pub mod phantom;
+pub mod predict;
 pub mod trace;
 
 pub use breathing::{Breathing, Cycle, GeneratorParams, Preset, SignalError};

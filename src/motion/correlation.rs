@@ -1,0 +1,444 @@
+//! Motion correlation, surrogate → target (book §7.1–7.2; spec motion.md §3.2–3.3): the
+//! two-point and piecewise-linear models (M0) and least squares by the normal equations (M1:
+//! linear, polynomial, multivariate affine). Every model maps a feature vector `x` (the
+//! surrogate, e.g. `(s_a, v_a)`) to a 3-D target position; the fits are per output
+//! coordinate. Units are the caller's (the spec works in mm).
+
+use nalgebra::{DMatrix, DVector, Vector3};
+
+/// A training set that does not determine a model.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum FitError {
+    /// Features and targets differ in number.
+    #[error("{features} feature rows but {targets} targets")]
+    Mismatch {
+        /// Feature rows.
+        features: usize,
+        /// Targets.
+        targets: usize,
+    },
+    /// Fewer training pairs than unknowns.
+    #[error("{points} training pairs for {unknowns} unknowns")]
+    TooFewPoints {
+        /// Pairs given.
+        points: usize,
+        /// Unknowns of the model.
+        unknowns: usize,
+    },
+    /// A feature row of the wrong length.
+    #[error("feature row {row} has {got} values, {want} expected")]
+    RowLength {
+        /// Index of the row.
+        row: usize,
+        /// Its length.
+        got: usize,
+        /// The first row's length.
+        want: usize,
+    },
+    /// A NaN or infinite input.
+    #[error("training pair {0} has a value that is not finite")]
+    NonFinite(usize),
+    /// The normal equations are singular (e.g. all features equal).
+    #[error("the normal equations are singular: the features do not vary enough")]
+    Singular,
+}
+
+/// Spec §3.2, M0 two-point model: on the surrogate coordinate `a` of largest range, the
+/// training pairs at its minimum and maximum define a line through 3-D, extrapolated
+/// linearly (no clamping).
+#[derive(Clone, Debug, PartialEq)]
+pub struct TwoPoint {
+    /// The surrogate coordinate used.
+    pub axis: usize,
+    lo: (f64, Vector3<f64>),
+    hi: (f64, Vector3<f64>),
+}
+
+impl TwoPoint {
+    /// Fits from feature rows `x` and targets `p`.
+    pub fn fit(x: &[Vec<f64>], p: &[Vector3<f64>]) -> Result<Self, FitError> {
+        let width = check_rows(x, p, 2)?;
+        let range = |a: usize| {
+            let (lo, hi) = x
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), r| {
+                    (l.min(r[a]), h.max(r[a]))
+                });
+            hi - lo
+        };
+        let axis = (0..width)
+            .max_by(|&a, &b| range(a).total_cmp(&range(b)))
+            .unwrap_or(0);
+        let i_lo = (0..x.len())
+            .min_by(|&i, &j| x[i][axis].total_cmp(&x[j][axis]))
+            .unwrap_or(0);
+        let i_hi = (0..x.len())
+            .max_by(|&i, &j| x[i][axis].total_cmp(&x[j][axis]))
+            .unwrap_or(0);
+        if !(x[i_hi][axis] > x[i_lo][axis]) {
+            return Err(FitError::Singular);
+        }
+        Ok(Self {
+            axis,
+            lo: (x[i_lo][axis], p[i_lo]),
+            hi: (x[i_hi][axis], p[i_hi]),
+        })
+    }
+
+    /// `p̂ = p_lo + λ (p_hi − p_lo)`, `λ = (s_a − s_lo)/(s_hi − s_lo)`.
+    pub fn predict(&self, x: &[f64]) -> Vector3<f64> {
+        let s = x.get(self.axis).copied().unwrap_or(f64::NAN);
+        let l = (s - self.lo.0) / (self.hi.0 - self.lo.0);
+        self.lo.1 + (self.hi.1 - self.lo.1) * l
+    }
+}
+
+/// Spec §3.2, piecewise-linear ("a series of line segments"): training pairs sorted by the
+/// surrogate coordinate of largest range, interpolated linearly between neighbours and
+/// clamped at the ends.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PiecewiseLinear {
+    /// The surrogate coordinate used.
+    pub axis: usize,
+    knots: Vec<(f64, Vector3<f64>)>,
+}
+
+impl PiecewiseLinear {
+    /// Fits from feature rows `x` and targets `p`; pairs with equal surrogate values are
+    /// averaged into one knot.
+    pub fn fit(x: &[Vec<f64>], p: &[Vector3<f64>]) -> Result<Self, FitError> {
+        let axis = TwoPoint::fit(x, p)?.axis;
+        let mut pairs: Vec<(f64, Vector3<f64>)> =
+            x.iter().map(|r| r[axis]).zip(p.iter().copied()).collect();
+        pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut knots: Vec<(f64, Vector3<f64>, usize)> = Vec::new();
+        for (s, q) in pairs {
+            match knots.last_mut() {
+                Some((ls, sum, n)) if *ls == s => {
+                    *sum += q;
+                    *n += 1;
+                }
+                _ => knots.push((s, q, 1)),
+            }
+        }
+        Ok(Self {
+            axis,
+            knots: knots
+                .into_iter()
+                .map(|(s, sum, n)| (s, sum / n as f64))
+                .collect(),
+        })
+    }
+
+    /// The interpolated target at the feature's surrogate coordinate.
+    pub fn predict(&self, x: &[f64]) -> Vector3<f64> {
+        let s = x.get(self.axis).copied().unwrap_or(f64::NAN);
+        let (first, last) = (self.knots[0], self.knots[self.knots.len() - 1]);
+        if !(s > first.0) {
+            return first.1;
+        }
+        if s >= last.0 {
+            return last.1;
+        }
+        let k = self.knots.partition_point(|k| k.0 <= s);
+        let (a, b) = (self.knots[k - 1], self.knots[k]);
+        a.1 + (b.1 - a.1) * ((s - a.0) / (b.0 - a.0))
+    }
+}
+
+/// Spec §3.3, M1 least squares by the normal equations (book eqs. 7.1–7.5): rows
+/// `B_i = (1, x_i)` (affine in every feature) or `(1, t, t², …, t^d)` of one feature (a
+/// polynomial of degree d), weights minimising `Σ (B_i·w − p_i)²` per output coordinate.
+/// Each feature is centred and scaled to unit range before the powers are built (spec
+/// numerics), and `BᵀB w = Bᵀp` is solved by Cholesky with an optional ridge `λ`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LeastSquares {
+    basis: Basis,
+    centre: Vec<f64>,
+    scale: Vec<f64>,
+    /// Weights per output coordinate, in the scaled basis.
+    weights: [DVector<f64>; 3],
+}
+
+/// The rows a [`LeastSquares`] fit is built from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Basis {
+    /// `(1, x_1, …, x_k)`: affine in every feature (degree 1 in one feature: the book's line).
+    Affine,
+    /// `(1, t, …, t^d)` of feature 0.
+    Polynomial(usize),
+}
+
+impl LeastSquares {
+    /// Fits `p ≈ f(x)` with the given basis and ridge `lambda` (0 reproduces the book).
+    pub fn fit(
+        x: &[Vec<f64>],
+        p: &[Vector3<f64>],
+        basis: Basis,
+        lambda: f64,
+    ) -> Result<Self, FitError> {
+        let width = check_rows(x, p, 1)?;
+        let used = match basis {
+            Basis::Affine => width,
+            Basis::Polynomial(_) => 1,
+        };
+        let mut centre = vec![0.0; used];
+        let mut scale = vec![1.0; used];
+        for a in 0..used {
+            let (lo, hi) = x
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), r| {
+                    (l.min(r[a]), h.max(r[a]))
+                });
+            centre[a] = 0.5 * (lo + hi);
+            scale[a] = if hi > lo { 0.5 * (hi - lo) } else { 1.0 };
+        }
+        let mut fit = Self {
+            basis,
+            centre,
+            scale,
+            weights: [DVector::zeros(0), DVector::zeros(0), DVector::zeros(0)],
+        };
+        let unknowns = fit.row(&x[0]).len();
+        if x.len() < unknowns {
+            return Err(FitError::TooFewPoints {
+                points: x.len(),
+                unknowns,
+            });
+        }
+        let b = DMatrix::from_fn(x.len(), unknowns, |i, j| fit.row(&x[i])[j]);
+        let mut btb = b.transpose() * &b;
+        for k in 0..unknowns {
+            btb[(k, k)] += lambda.max(0.0);
+        }
+        let chol = btb.cholesky().ok_or(FitError::Singular)?;
+        for (c, w) in fit.weights.iter_mut().enumerate() {
+            let y = DVector::from_iterator(p.len(), p.iter().map(|q| q[c]));
+            *w = chol.solve(&(b.transpose() * y));
+            if w.iter().any(|v| !v.is_finite()) {
+                return Err(FitError::Singular);
+            }
+        }
+        Ok(fit)
+    }
+
+    fn row(&self, x: &[f64]) -> Vec<f64> {
+        let z = |a: usize| (x.get(a).copied().unwrap_or(f64::NAN) - self.centre[a]) / self.scale[a];
+        match self.basis {
+            Basis::Affine => std::iter::once(1.0)
+                .chain((0..self.centre.len()).map(z))
+                .collect(),
+            Basis::Polynomial(d) => {
+                let t = z(0);
+                std::iter::successors(Some(1.0), |v| Some(v * t))
+                    .take(d + 1)
+                    .collect()
+            }
+        }
+    }
+
+    /// The fitted target at feature `x`.
+    pub fn predict(&self, x: &[f64]) -> Vector3<f64> {
+        let r = DVector::from_vec(self.row(x));
+        Vector3::new(
+            self.weights[0].dot(&r),
+            self.weights[1].dot(&r),
+            self.weights[2].dot(&r),
+        )
+    }
+
+    /// Σ‖f(x_i) − p_i‖² over a set (the SSE of eq. 7.2, summed over the coordinates).
+    pub fn sse(&self, x: &[Vec<f64>], p: &[Vector3<f64>]) -> f64 {
+        x.iter()
+            .zip(p)
+            .map(|(r, q)| (self.predict(r) - q).norm_squared())
+            .sum()
+    }
+}
+
+/// Checks a training set: equal counts, at least `min` pairs, rows of one length, finite.
+/// Returns the row length.
+fn check_rows(x: &[Vec<f64>], p: &[Vector3<f64>], min: usize) -> Result<usize, FitError> {
+    if x.len() != p.len() {
+        return Err(FitError::Mismatch {
+            features: x.len(),
+            targets: p.len(),
+        });
+    }
+    if x.len() < min {
+        return Err(FitError::TooFewPoints {
+            points: x.len(),
+            unknowns: min,
+        });
+    }
+    let width = x[0].len();
+    for (i, (r, q)) in x.iter().zip(p).enumerate() {
+        if r.len() != width || width == 0 {
+            return Err(FitError::RowLength {
+                row: i,
+                got: r.len(),
+                want: width.max(1),
+            });
+        }
+        if r.iter().chain(q.iter()).any(|v| !v.is_finite()) {
+            return Err(FitError::NonFinite(i));
+        }
+    }
+    Ok(width)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// TV-C1's points as 1-D features and targets on the z coordinate.
+    fn tv_c1() -> (Vec<Vec<f64>>, Vec<Vector3<f64>>) {
+        let pts = [
+            (1.0, 9.0),
+            (2.0, 21.0),
+            (3.0, 33.0),
+            (4.0, 39.0),
+            (5.0, 50.0),
+        ];
+        (
+            pts.iter().map(|p| vec![p.0]).collect(),
+            pts.iter().map(|p| Vector3::new(0.0, 0.0, p.1)).collect(),
+        )
+    }
+
+    #[test]
+    fn tv_c1_normal_equations_give_the_line_y_10x_plus_0_4() {
+        let (x, p) = tv_c1();
+        let f = LeastSquares::fit(&x, &p, Basis::Polynomial(1), 0.0).unwrap();
+        let line = |t: f64| 10.0 * t + 0.4;
+        for t in [-3.0, 0.0, 1.0, 2.5, 5.0, 7.0] {
+            assert!((f.predict(&[t]).z - line(t)).abs() < 1e-9, "{t}");
+        }
+        let residuals: Vec<f64> = x
+            .iter()
+            .zip(&p)
+            .map(|(r, q)| q.z - f.predict(r).z)
+            .collect();
+        for (r, want) in residuals.iter().zip([-1.4, 0.6, 2.6, -1.4, -0.4]) {
+            assert!((r - want).abs() < 1e-9, "{residuals:?}");
+        }
+        assert!((f.sse(&x, &p) - 11.2).abs() < 1e-9);
+        // The affine basis in one feature is the same line.
+        let g = LeastSquares::fit(&x, &p, Basis::Affine, 0.0).unwrap();
+        assert!((g.predict(&[3.3]).z - line(3.3)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn tv_c2_the_gradient_of_the_sse_vanishes_at_the_solution() {
+        // ∂/∂b Σ(b + m x − y)² = 2(5b + 15m − 152), ∂/∂m = 2(15b + 55m − 556).
+        let (b, m) = (0.4, 10.0);
+        assert!((5.0 * b + 15.0 * m - 152.0_f64).abs() < 1e-12);
+        assert!((15.0 * b + 55.0 * m - 556.0_f64).abs() < 1e-12);
+        let (x, p) = tv_c1();
+        let f = LeastSquares::fit(&x, &p, Basis::Polynomial(1), 0.0).unwrap();
+        // The fitted line's intercept and slope are those.
+        assert!((f.predict(&[0.0]).z - b).abs() < 1e-9);
+        assert!((f.predict(&[1.0]).z - f.predict(&[0.0]).z - m).abs() < 1e-9);
+    }
+
+    #[test]
+    fn tv_c3_the_two_point_model_uses_the_extremes() {
+        let (x, p) = tv_c1();
+        let f = TwoPoint::fit(&x, &p).unwrap();
+        // Through (1, 9) and (5, 50): m = 10.25, b = −1.25, extrapolated.
+        for t in [0.0, 1.0, 3.0, 6.0] {
+            assert!(
+                (f.predict(&[t]).z - (10.25 * t - 1.25)).abs() < 1e-12,
+                "{t}"
+            );
+        }
+    }
+
+    #[test]
+    fn tv_c5_polynomial_least_squares_of_degrees_2_3_4() {
+        let (x, p) = tv_c1();
+        let cases: [(usize, Vec<f64>, f64); 3] = [
+            (2, vec![-18.0 / 5.0, 94.0 / 7.0, -4.0 / 7.0], 232.0 / 35.0),
+            (
+                3,
+                vec![-53.0 / 5.0, 977.0 / 42.0, -121.0 / 28.0, 5.0 / 12.0],
+                289.0 / 70.0,
+            ),
+            (
+                4,
+                vec![20.0, -413.0 / 12.0, 739.0 / 24.0, -97.0 / 12.0, 17.0 / 24.0],
+                0.0,
+            ),
+        ];
+        for (d, coef, sse) in cases {
+            let f = LeastSquares::fit(&x, &p, Basis::Polynomial(d), 0.0).unwrap();
+            let poly = |t: f64| coef.iter().rev().fold(0.0, |acc, c| acc * t + c);
+            // A degree-d polynomial is fixed by its values at d + 1 points.
+            for t in [0.0, 0.5, 1.5, 2.0, 3.7, 6.0] {
+                assert!(
+                    (f.predict(&[t]).z - poly(t)).abs() < 1e-8,
+                    "degree {d} at {t}"
+                );
+            }
+            assert!((f.sse(&x, &p) - sse).abs() < 1e-9, "degree {d}");
+        }
+    }
+
+    #[test]
+    fn a_multivariate_affine_fit_recovers_an_affine_map_in_3_d() {
+        // p = A x + c exactly, for 2 features.
+        let x: Vec<Vec<f64>> = (0..12)
+            .map(|k| vec![(k as f64 * 0.7).sin() * 5.0, (k as f64 * 1.3).cos() * 2.0])
+            .collect();
+        let f = |r: &[f64]| Vector3::new(1.0 + 2.0 * r[0], -0.5 * r[1], 3.0 + r[0] - r[1]);
+        let p: Vec<Vector3<f64>> = x.iter().map(|r| f(r)).collect();
+        let fit = LeastSquares::fit(&x, &p, Basis::Affine, 0.0).unwrap();
+        for r in [[0.3, -1.0], [4.0, 2.0]] {
+            assert!((fit.predict(&r) - f(&r)).norm() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn piecewise_linear_interpolates_between_neighbours_and_clamps() {
+        let (x, p) = tv_c1();
+        let f = PiecewiseLinear::fit(&x, &p).unwrap();
+        assert!((f.predict(&[2.5]).z - 27.0).abs() < 1e-12);
+        assert!((f.predict(&[4.0]).z - 39.0).abs() < 1e-12);
+        assert_eq!(f.predict(&[-10.0]).z, 9.0);
+        assert_eq!(f.predict(&[10.0]).z, 50.0);
+    }
+
+    #[test]
+    fn bad_training_sets_are_typed_errors() {
+        let (x, p) = tv_c1();
+        assert!(matches!(
+            LeastSquares::fit(&x[..2], &p[..2], Basis::Polynomial(2), 0.0),
+            Err(FitError::TooFewPoints {
+                points: 2,
+                unknowns: 3
+            })
+        ));
+        assert!(matches!(
+            LeastSquares::fit(&x, &p[..4], Basis::Affine, 0.0),
+            Err(FitError::Mismatch { .. })
+        ));
+        let flat = vec![vec![1.0]; 5];
+        assert_eq!(
+            LeastSquares::fit(&flat, &p, Basis::Polynomial(1), 0.0),
+            Err(FitError::Singular)
+        );
+        assert_eq!(TwoPoint::fit(&flat, &p), Err(FitError::Singular));
+        let mut nan = x.clone();
+        nan[3][0] = f64::NAN;
+        assert_eq!(TwoPoint::fit(&nan, &p), Err(FitError::NonFinite(3)));
+        let ragged = vec![vec![1.0], vec![2.0, 3.0]];
+        assert!(matches!(
+            PiecewiseLinear::fit(&ragged, &p[..2]),
+            Err(FitError::RowLength { row: 1, .. })
+        ));
+        assert!(matches!(
+            TwoPoint::fit(&[], &[]),
+            Err(FitError::TooFewPoints { .. })
+        ));
+    }
+}
