@@ -12,6 +12,7 @@ pub mod measures;
 pub mod phantom;
 pub mod predict;
 pub mod trace;
+pub mod wavelet;
 
 pub use breathing::{Breathing, Cycle, GeneratorParams, Preset, SignalError};
 pub use phantom::{AxisTriple, StructureMotion};

@@ -494,4 +494,134 @@ mod tests {
         p.reset();
         assert_eq!(p.observe(0.0, 5.0), None);
     }
+
+    /// The R1 signal of seed `seed`, 300 s at 20 Hz (noise included).
+    fn r1(seed: u64) -> Vec<f64> {
+        use crate::motion::{Breathing, Preset};
+        let mut rng = crate::rng::rng_for(seed, "st/r1");
+        let mut noise = crate::rng::rng_for(seed, "st/r1/noise");
+        let g = Breathing::preset(Preset::R1, 300.0, &mut rng).unwrap();
+        (0..6000)
+            .map(|k| g.sample(k as f64 / 20.0, &mut noise))
+            .collect()
+    }
+
+    /// Relative RMS of a predictor at δ = 2 over t ≥ 60 s, and its jitter (mm/s); `centre`
+    /// subtracts the mean of the first 15 s (the LMS family has no bias term).
+    fn relative(p: &mut dyn Predictor, y: &[f64], centre: bool) -> (f64, f64) {
+        let c0 = if centre {
+            y[..300].iter().sum::<f64>() / 300.0
+        } else {
+            0.0
+        };
+        let out: Vec<Option<f64>> = y
+            .iter()
+            .enumerate()
+            .map(|(n, v)| p.observe(n as f64 / 20.0, v - c0).map(|x| x + c0))
+            .collect();
+        let from = 1200;
+        // Before a method's first output the controller uses y_n (spec §4.1).
+        let pred: Vec<f64> = (from..y.len())
+            .map(|i| out[i - 2].unwrap_or(y[i - 2]))
+            .collect();
+        let delayed = crate::motion::measures::delayed_rms(y, 2, from);
+        (
+            crate::motion::measures::rms(&y[from..], &pred) / delayed,
+            crate::motion::measures::jitter(&pred, 0.05),
+        )
+    }
+
+    #[test]
+    fn st_2_nlms_on_r0_converges_to_the_sinusoid() {
+        let y: Vec<f64> = (0..4000)
+            .map(|k| 10.0 * (std::f64::consts::TAU * k as f64 / 80.0).sin())
+            .collect();
+        let (a, _) = relative(
+            &mut Lms::nlms(3, 2, 0.2, 1e-4, LmsForm::Standard),
+            &y,
+            false,
+        );
+        assert!(a < 1e-4, "{a}");
+        let (b, _) = relative(
+            &mut Lms::nlms(2, 2, 0.5, 1e-4, LmsForm::Standard),
+            &y,
+            false,
+        );
+        assert!(b < 1e-6, "{b}");
+    }
+
+    #[test]
+    fn st_3_wlms_on_a_noise_free_sinusoid() {
+        let y: Vec<f64> = (0..4000)
+            .map(|k| 10.0 * (std::f64::consts::TAU * k as f64 / 80.0).sin())
+            .collect();
+        for j in 1..=3 {
+            let a = vec![2; j + 1];
+            let mut p = crate::motion::wavelet::Wlms::new(j, &a, 100, 2, 1.0, 1e-6);
+            let (r, _) = relative(&mut p, &y, false);
+            assert!(r < 1e-5, "J = {j}: {r}");
+        }
+    }
+
+    #[test]
+    fn st_5_predictor_goals_on_r1() {
+        use crate::motion::wavelet::Wlms;
+        let mut sums = [0.0; 4];
+        for seed in 0..10 {
+            let y = r1(seed);
+            let cases: [(&str, Box<dyn Predictor>, bool, f64); 6] = [
+                ("MULIN 0", Box::new(Mulin::new(0, 2, 2, 1.0)), false, 0.55),
+                (
+                    "MULIN 1 μ 0.5",
+                    Box::new(Mulin::new(1, 2, 2, 0.5)),
+                    false,
+                    0.65,
+                ),
+                (
+                    "nLMS 3",
+                    Box::new(Lms::nlms(3, 2, 0.2, 1e-4, LmsForm::Standard)),
+                    true,
+                    0.85,
+                ),
+                (
+                    "LMS 5",
+                    Box::new(Lms::plain(5, 2, 2e-4, LmsForm::Standard)),
+                    true,
+                    0.75,
+                ),
+                (
+                    "wLMS J 3",
+                    Box::new(Wlms::new(3, &[2; 4], 100, 2, 1.0, 1e-6)),
+                    false,
+                    0.47,
+                ),
+                (
+                    "wLMS J 2",
+                    Box::new(Wlms::new(2, &[2; 3], 100, 2, 1.0, 1e-6)),
+                    false,
+                    0.48,
+                ),
+            ];
+            for (k, (name, mut p, centre, bound)) in cases.into_iter().enumerate() {
+                let (r, _) = relative(p.as_mut(), &y, centre);
+                assert!(
+                    r <= bound,
+                    "seed {seed}, {name}: relative RMS {r} > {bound}"
+                );
+                match k {
+                    0 => sums[0] += r,
+                    3 => sums[1] += r,
+                    4 => sums[2] += r,
+                    _ => {}
+                }
+            }
+            // Noise amplification is reproduced: order 2 without smoothing is worse than
+            // no prediction.
+            let (r2, _) = relative(&mut Mulin::new(2, 2, 2, 1.0), &y, false);
+            assert!(r2 > 1.0, "seed {seed}: MULIN 2 {r2}");
+            sums[3] += r2;
+        }
+        // Table 8.3's ordering: wLMS < MULIN < LMS.
+        assert!(sums[2] < sums[0] && sums[0] < sums[1], "{sums:?}");
+    }
 }
