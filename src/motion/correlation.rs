@@ -256,6 +256,74 @@ impl LeastSquares {
     }
 }
 
+/// Spec §3.4, M2 hysteresis-aware model (book §7.3, Fig. 7.15): feature rows `(s, v)` are
+/// split by breathing direction (`v ≥ 0` inhale, else exhale), a polynomial of degree d in
+/// `s` is fitted to each branch, and the current branch's is used. Near the ends of the
+/// surrogate's training range the branches are blended towards their mean (`λ` ramps over
+/// `β` of the range), and `s` is clamped to the range, so neither branch extrapolates.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TwoBranch {
+    inhale: LeastSquares,
+    exhale: LeastSquares,
+    range: (f64, f64),
+    beta: f64,
+}
+
+impl TwoBranch {
+    /// Fits from rows `(s, v, …)` and targets; `beta` = 0 turns the blending off (the book's
+    /// two lines, with `degree` 1).
+    pub fn fit(
+        x: &[Vec<f64>],
+        p: &[Vector3<f64>],
+        degree: usize,
+        beta: f64,
+    ) -> Result<Self, FitError> {
+        let width = check_rows(x, p, 2)?;
+        if width < 2 {
+            return Err(FitError::RowLength {
+                row: 0,
+                got: width,
+                want: 2,
+            });
+        }
+        let split = |inhale: bool| {
+            let (xs, ps): (Vec<Vec<f64>>, Vec<Vector3<f64>>) = x
+                .iter()
+                .zip(p)
+                .filter(|(r, _)| (r[1] >= 0.0) == inhale)
+                .map(|(r, q)| (vec![r[0]], *q))
+                .unzip();
+            LeastSquares::fit(&xs, &ps, Basis::Polynomial(degree), 0.0)
+        };
+        let (lo, hi) = x
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), r| {
+                (l.min(r[0]), h.max(r[0]))
+            });
+        Ok(Self {
+            inhale: split(true)?,
+            exhale: split(false)?,
+            range: (lo, hi),
+            beta: beta.max(0.0),
+        })
+    }
+
+    /// `p̂ = λ P_branch(s) + (1 − λ) ½ (P_in(s) + P_ex(s))`, `λ = clamp(d_end / (β range))`.
+    pub fn predict(&self, x: &[f64]) -> Vector3<f64> {
+        let (lo, hi) = self.range;
+        let s = x.first().copied().unwrap_or(f64::NAN).clamp(lo, hi);
+        let inhale = x.get(1).is_some_and(|v| *v >= 0.0);
+        let (pin, pex) = (self.inhale.predict(&[s]), self.exhale.predict(&[s]));
+        let branch = if inhale { pin } else { pex };
+        if self.beta == 0.0 || !(hi > lo) {
+            return branch;
+        }
+        let d_end = (s - lo).min(hi - s);
+        let l = (d_end / (self.beta * (hi - lo))).clamp(0.0, 1.0);
+        branch * l + (pin + pex) * (0.5 * (1.0 - l))
+    }
+}
+
 /// Checks a training set: equal counts, at least `min` pairs, rows of one length, finite.
 /// Returns the row length.
 fn check_rows(x: &[Vec<f64>], p: &[Vector3<f64>], min: usize) -> Result<usize, FitError> {
@@ -440,5 +508,88 @@ mod tests {
             TwoPoint::fit(&[], &[]),
             Err(FitError::TooFewPoints { .. })
         ));
+    }
+
+    #[test]
+    fn st_11_least_squares_recovers_exact_models() {
+        // p = 3 + 2s − 0.5s² on 30 points, and an affine 3 × 3 map.
+        let x: Vec<Vec<f64>> = (0..30).map(|k| vec![-3.0 + 0.25 * k as f64]).collect();
+        let quad = |s: f64| 3.0 + 2.0 * s - 0.5 * s * s;
+        let p: Vec<Vector3<f64>> = x
+            .iter()
+            .map(|r| Vector3::new(quad(r[0]), 0.0, 0.0))
+            .collect();
+        let f = LeastSquares::fit(&x, &p, Basis::Polynomial(2), 0.0).unwrap();
+        for s in [0.0, 1.0, -1.0] {
+            assert!((f.predict(&[s]).x - quad(s)).abs() < 1e-9);
+        }
+        let a = nalgebra::Matrix3::new(1.0, 2.0, 0.5, -1.0, 0.3, 2.0, 0.0, 1.5, -0.7);
+        let b = Vector3::new(0.2, -3.0, 1.0);
+        let xs: Vec<Vec<f64>> = (0..30)
+            .map(|k| {
+                let t = k as f64;
+                vec![(0.3 * t).sin(), (0.7 * t).cos(), 0.1 * t]
+            })
+            .collect();
+        let ps: Vec<Vector3<f64>> = xs
+            .iter()
+            .map(|r| a * Vector3::new(r[0], r[1], r[2]) + b)
+            .collect();
+        let g = LeastSquares::fit(&xs, &ps, Basis::Affine, 0.0).unwrap();
+        for r in &xs {
+            assert!((g.predict(r) - (a * Vector3::new(r[0], r[1], r[2]) + b)).norm() < 1e-9);
+        }
+    }
+
+    /// Spec ST-10's data: H1 surrogate and target, the feature `(s, v)` with
+    /// `v = (s(t) − s(t − 0.2))/0.2`.
+    fn h1(seed: u64, times: &[f64]) -> (Vec<Vec<f64>>, Vec<Vector3<f64>>) {
+        use crate::motion::{Breathing, Preset};
+        let mut rng = crate::rng::rng_for(seed, "st/h1");
+        let g = Breathing::preset(Preset::H1, 300.0, &mut rng).unwrap();
+        let mut noise = crate::rng::rng_for(seed, "st/h1/noise");
+        times
+            .iter()
+            .map(|&t| {
+                let (s, p) = g.h1_pair(t, &mut noise);
+                let (s_back, _) = g.h1_pair(t - 0.2, &mut noise);
+                (vec![s, (s - s_back) / 0.2], Vector3::new(0.0, 0.0, p))
+            })
+            .unzip()
+    }
+
+    #[test]
+    fn st_10_hysteresis_models_beat_the_line_on_h1() {
+        use rand::RngExt;
+        for seed in 0..20 {
+            let mut pick = crate::rng::rng_for(seed, "st/h1/times");
+            let train_t: Vec<f64> = (0..40)
+                .map(|_| 10.0 + 120.0 * pick.random::<f64>())
+                .collect();
+            let test_t: Vec<f64> = (0..=800).map(|k| 140.0 + 0.2 * k as f64).collect();
+            let (x, p) = h1(seed, &train_t);
+            let (xt, pt) = h1(seed, &test_t);
+            let rms = |f: &dyn Fn(&[f64]) -> Vector3<f64>| {
+                (xt.iter()
+                    .zip(&pt)
+                    .map(|(r, q)| (f(r) - q).norm_squared())
+                    .sum::<f64>()
+                    / xt.len() as f64)
+                    .sqrt()
+            };
+            let s_only: Vec<Vec<f64>> = x.iter().map(|r| vec![r[0]]).collect();
+            let line = LeastSquares::fit(&s_only, &p, Basis::Polynomial(1), 0.0).unwrap();
+            let r_line = rms(&|r| line.predict(&r[..1]));
+            assert!((2.0..=3.0).contains(&r_line), "seed {seed}: line {r_line}");
+            let two = TwoBranch::fit(&x, &p, 1, 0.0).unwrap();
+            let r_two = rms(&|r| two.predict(r));
+            assert!(
+                r_two <= 0.8 * r_line,
+                "seed {seed}: two lines {r_two} vs {r_line}"
+            );
+            let affine = LeastSquares::fit(&x, &p, Basis::Affine, 0.0).unwrap();
+            let r_aff = rms(&|r| affine.predict(r));
+            assert!(r_aff <= 0.6, "seed {seed}: affine (s, v) {r_aff}");
+        }
     }
 }
