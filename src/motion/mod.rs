@@ -2,8 +2,9 @@
 //! with its presets, recorded traces resampled to a clock, the 3-D phantom's model of how one
 //! breathing signal moves every structure (amplitude per axis, lag per axis, damping towards
 //! the spine, heartbeat), correlation models from a surrogate to the target
-//! ([`correlation`]), predictors over the latency ([`predict`]) and their performance
-//! measures ([`measures`]). nalgebra and the seeded streams only; knows nothing of physics.
+//! ([`correlation`], updated online by [`updater`]), predictors over the latency
+//! ([`predict`], and the wavelet-based [`wavelet`]) and their performance measures
+//! ([`measures`]). nalgebra and the seeded streams only; knows nothing of physics.
 //! Lengths are in the caller's unit (the presets are in mm, as the spec writes them).
 
 pub mod breathing;
@@ -12,6 +13,7 @@ pub mod measures;
 pub mod phantom;
 pub mod predict;
 pub mod trace;
+pub mod updater;
 pub mod wavelet;
 
 pub use breathing::{Breathing, Cycle, GeneratorParams, Preset, SignalError};
