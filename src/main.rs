@@ -69,6 +69,33 @@ enum Command {
         #[command(subcommand)]
         which: KinCommand,
     },
+    /// Run a motion predictor (book ch. 8) on a trace: the predicted series as CSV, the
+    /// measures (RMS, relative RMS, max error, jitter) as JSON.
+    Predict {
+        /// The trace: CSV of time (s) plus 1–3 axes, equidistant samples.
+        #[arg(long, value_name = "FILE")]
+        trace: PathBuf,
+        /// The predictor.
+        #[arg(long, value_enum, default_value = "wlms")]
+        method: medrob::cli::predict::Method,
+        /// The horizon (ms): the latency to predict over (rounded to whole samples).
+        #[arg(long, default_value_t = 100.0)]
+        horizon_ms: f64,
+        /// Evaluate the measures from this time (s after the first sample) on, and after the
+        /// predictor's warm-up; a common start makes methods comparable.
+        #[arg(long, default_value_t = 0.0)]
+        eval_from_s: f64,
+        /// A predictor parameter, e.g. --param order=1 (repeatable): order, step, mu, taps,
+        /// alpha, levels, rows, lambda.
+        #[arg(long = "param", value_name = "KEY=VALUE")]
+        param: Vec<String>,
+        /// Write the predicted series (CSV) here instead of stdout.
+        #[arg(long, value_name = "FILE")]
+        out: Option<PathBuf>,
+        /// Write the measures (JSON) here instead of stderr.
+        #[arg(long, value_name = "FILE")]
+        measures: Option<PathBuf>,
+    },
     /// Benchmarks (JSON on stdout).
     Bench {
         #[command(subcommand)]
@@ -326,6 +353,47 @@ fn main() -> ExitCode {
             Err(e) => bad_input(e),
         },
         Command::List { scenes, robots } => list(scenes.as_deref(), robots.as_deref()),
+        Command::Predict {
+            trace,
+            method,
+            horizon_ms,
+            eval_from_s,
+            param,
+            out,
+            measures,
+        } => {
+            for p in out.iter().chain(measures.iter()) {
+                if let Err(m) = check_output_path(p) {
+                    return bad_input(m);
+                }
+            }
+            let (csv, m) =
+                match medrob::cli::predict::run(&trace, method, horizon_ms, eval_from_s, &param) {
+                    Ok(r) => r,
+                    Err(e) => return bad_input(e),
+                };
+            let json = serde_json::to_string_pretty(&m).unwrap_or_default();
+            let written = match &out {
+                Some(path) => std::fs::write(path, csv)
+                    .map_err(|e| format!("{}: cannot write: {e}", path.display())),
+                None => {
+                    say(&csv);
+                    Ok(())
+                }
+            }
+            .and_then(|()| match &measures {
+                Some(path) => std::fs::write(path, &json)
+                    .map_err(|e| format!("{}: cannot write: {e}", path.display())),
+                None => {
+                    say_err(&json);
+                    Ok(())
+                }
+            });
+            match written {
+                Ok(()) => ExitCode::SUCCESS,
+                Err(e) => bad_input(e),
+            }
+        }
         Command::Kin { which } => {
             let result = match which {
                 KinCommand::Fk { robot, q } => medrob::cli::kin::fk(&robot, &q),

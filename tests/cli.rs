@@ -257,3 +257,61 @@ fn kin_fk_and_ik_answer_in_json() {
         assert!(String::from_utf8_lossy(&out.stderr).starts_with("error: "));
     }
 }
+
+#[test]
+fn predict_runs_a_predictor_on_a_trace_and_rejects_bad_files() {
+    let dir = temp_dir("predict");
+    let csv = dir.join("pred.csv");
+    let json = dir.join("measures.json");
+    let run = |method: &str| {
+        let out = medrob(&[
+            "predict",
+            "--trace",
+            "assets/traces/r1_seed7.csv",
+            "--method",
+            method,
+            "--horizon-ms",
+            "100",
+            "--eval-from-s",
+            "60",
+            "--out",
+            csv.to_str().unwrap(),
+            "--measures",
+            json.to_str().unwrap(),
+        ]);
+        assert_eq!(
+            out.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let m: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        m["relative_rms"].as_f64().unwrap()
+    };
+    // No prediction is the reference; wLMS and MULIN beat it as on R1 (spec ST-5).
+    assert!((run("none") - 1.0).abs() < 1e-12);
+    let wlms = run("wlms");
+    let mulin = run("mulin");
+    assert!(
+        wlms < 0.47 && mulin < 0.55 && wlms < mulin,
+        "{wlms} {mulin}"
+    );
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("t_s,y0,predicted0"));
+    assert_eq!(lines.count(), 2401, "one row per sample");
+    // A bad trace is exit 2 with the file and line.
+    let bad = dir.join("bad.csv");
+    std::fs::write(&bad, "0,1\n0.05,2\n0.1,oops\n").unwrap();
+    let out = medrob(&["predict", "--trace", bad.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("bad.csv:3") && err.contains("oops"), "{err}");
+    let uneven = dir.join("uneven.csv");
+    std::fs::write(&uneven, "0,1\n0.05,2\n0.1,3\n0.3,4\n0.35,5\n").unwrap();
+    let out = medrob(&["predict", "--trace", uneven.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("equidistant"));
+    let _ = std::fs::remove_dir_all(dir);
+}

@@ -1,6 +1,7 @@
 //! The command line's work apart from argument parsing (which is in `main.rs`): the `kin`
-//! tool and the benchmarks.
+//! tool, `predict` and the benchmarks.
 
 pub mod bench;
 pub mod bench_kin;
 pub mod kin;
+pub mod predict;

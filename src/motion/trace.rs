@@ -244,6 +244,16 @@ impl Trace {
         at(k - 1) + w * (at(k) - at(k - 1))
     }
 
+    /// The sample times (s), strictly increasing.
+    pub fn times(&self) -> &[f64] {
+        &self.times_s
+    }
+
+    /// The value of `axis` at sample `i` (as recorded, no interpolation).
+    pub fn sample(&self, i: usize, axis: usize) -> f64 {
+        self.values[i * self.axes + axis.min(self.axes - 1)]
+    }
+
     /// The smallest and largest value of an axis over the samples.
     pub fn range(&self, axis: usize) -> (f64, f64) {
         let a = if axis < self.axes { axis } else { 0 };

@@ -1,0 +1,345 @@
+//! `medrob predict`: runs one predictor of book ch. 8 (spec motion.md §4) on a recorded
+//! trace (CSV: time plus 1–3 axes, equidistant samples) over a fixed horizon, and returns
+//! the predicted series (CSV) and the spec's measures (§4.9, JSON). One predictor per axis;
+//! the LMS family runs on the signal centred by the mean of its first 15 s (spec §4.1).
+
+use std::path::Path;
+
+use serde::Serialize;
+
+use crate::bounds::fmt_num;
+use crate::motion::measures;
+use crate::motion::predict::{Lms, LmsForm, Mulin, Predictor};
+use crate::motion::wavelet::Wlms;
+use crate::motion::{Trace, TraceEnd};
+
+/// The predictors `medrob predict` runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// No prediction: the robot follows with the latency (the reference).
+    None,
+    /// MULIN (§4.2).
+    Mulin,
+    /// LMS (§4.3).
+    Lms,
+    /// Normalised LMS (§4.3).
+    Nlms,
+    /// Wavelet-based LMS (§4.4).
+    Wlms,
+}
+
+/// Predictor parameters (spec §9 defaults), each settable by `--param key=value`.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Params {
+    /// MULIN order k.
+    pub order: usize,
+    /// MULIN look-back s in samples (0: the horizon).
+    pub step: usize,
+    /// Step size (LMS, nLMS) or smoothing (MULIN, wLMS).
+    pub mu: f64,
+    /// LMS/nLMS taps M.
+    pub taps: usize,
+    /// nLMS regulariser α.
+    pub alpha: f64,
+    /// wLMS depth J.
+    pub levels: usize,
+    /// wLMS training rows M.
+    pub rows: usize,
+    /// wLMS ridge λ.
+    pub lambda: f64,
+}
+
+impl Params {
+    /// The spec's defaults for `method`.
+    pub fn defaults(method: Method) -> Self {
+        let mu = match method {
+            Method::Lms => 2e-4,
+            Method::Nlms => 0.2,
+            _ => 1.0,
+        };
+        Self {
+            order: 0,
+            step: 0,
+            mu,
+            taps: if method == Method::Lms { 5 } else { 3 },
+            alpha: 1e-4,
+            levels: 3,
+            rows: 100,
+            lambda: 1e-6,
+        }
+    }
+
+    /// Applies `key=value`.
+    fn set(&mut self, assignment: &str) -> Result<(), String> {
+        let (key, value) = assignment
+            .split_once('=')
+            .ok_or_else(|| format!("--param {assignment}: write key=value"))?;
+        let bad = |what: &str| format!("--param {key}={value}: {what}");
+        let count = |lo: usize, hi: usize| -> Result<usize, String> {
+            value
+                .trim()
+                .parse::<usize>()
+                .ok()
+                .filter(|v| (lo..=hi).contains(v))
+                .ok_or_else(|| bad(&format!("must be a whole number from {lo} to {hi}")))
+        };
+        let real = |lo: f64, hi: f64, open_low: bool| -> Result<f64, String> {
+            value
+                .trim()
+                .parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite() && *v <= hi && (*v > lo || (!open_low && *v == lo)))
+                .ok_or_else(|| {
+                    bad(&format!(
+                        "must be a number in {}{lo}, {hi}]",
+                        if open_low { "(" } else { "[" }
+                    ))
+                })
+        };
+        match key.trim() {
+            "order" => self.order = count(0, 6)?,
+            "step" => self.step = count(0, 1000)?,
+            "mu" => self.mu = real(0.0, 10.0, true)?,
+            "taps" => self.taps = count(1, 1000)?,
+            "alpha" => self.alpha = real(0.0, 1e6, false)?,
+            "levels" => self.levels = count(1, 8)?,
+            "rows" => self.rows = count(1, 5000)?,
+            "lambda" => self.lambda = real(0.0, 1e6, false)?,
+            other => {
+                return Err(format!(
+                    "--param {other}: not a parameter (order, step, mu, taps, alpha, levels, rows, lambda)"
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The measures of a run (spec §4.9), over the samples after the predictor's warm-up.
+#[derive(Clone, Debug, Serialize)]
+pub struct Measures {
+    /// The trace read.
+    pub trace: String,
+    /// The method.
+    pub method: Method,
+    /// Its parameters.
+    pub params: Params,
+    /// Axes predicted.
+    pub axes: usize,
+    /// Sample period of the trace (s).
+    pub dt_s: f64,
+    /// Horizon asked (ms).
+    pub horizon_ms: f64,
+    /// Horizon used, in samples (the nearest whole number, spec A-30).
+    pub horizon_samples: usize,
+    /// First sample index of the evaluation (after the warm-up and `--eval-from-s`).
+    pub evaluated_from: usize,
+    /// Samples evaluated.
+    pub evaluated: usize,
+    /// RMS(y, ŷ) (trace units).
+    pub rms: f64,
+    /// RMS(y, y_δ): following with the latency.
+    pub rms_no_prediction: f64,
+    /// RMS(y, ŷ) / RMS(y, y_δ).
+    pub relative_rms: f64,
+    /// max ‖y − ŷ‖.
+    pub max_error: f64,
+    /// Jitter of ŷ (trace units per second).
+    pub jitter_per_s: f64,
+    /// A warning about the horizon not being a whole number of samples, if any.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub warning: Option<String>,
+}
+
+fn predictor(method: Method, p: &Params, delta: usize) -> Box<dyn Predictor> {
+    let step = if p.step == 0 { delta } else { p.step };
+    match method {
+        Method::None | Method::Mulin => Box::new(Mulin::new(
+            if method == Method::None { 0 } else { p.order },
+            delta,
+            step,
+            p.mu,
+        )),
+        Method::Lms => Box::new(Lms::plain(p.taps, delta, p.mu, LmsForm::Standard)),
+        Method::Nlms => Box::new(Lms::nlms(p.taps, delta, p.mu, p.alpha, LmsForm::Standard)),
+        Method::Wlms => Box::new(Wlms::new(
+            p.levels,
+            &vec![2; p.levels + 1],
+            p.rows,
+            delta,
+            p.mu,
+            p.lambda,
+        )),
+    }
+}
+
+/// Runs `method` on the trace at `path`: returns the CSV (t_s, each axis, each predicted
+/// axis) and the measures. Errors name the file (and line) and are bad input.
+pub fn run(
+    path: &Path,
+    method: Method,
+    horizon_ms: f64,
+    eval_from_s: f64,
+    params: &[String],
+) -> Result<(String, Measures), String> {
+    let shown = path.display().to_string();
+    let mut p = Params::defaults(method);
+    for a in params {
+        p.set(a)?;
+    }
+    if !(eval_from_s >= 0.0 && eval_from_s <= 1e9) {
+        return Err(format!(
+            "--eval-from-s {}: must be zero or a positive number of seconds",
+            fmt_num(eval_from_s)
+        ));
+    }
+    if !(horizon_ms > 0.0 && horizon_ms <= 1e6) {
+        return Err(format!(
+            "--horizon-ms {}: must be a positive number of milliseconds up to 1e6",
+            fmt_num(horizon_ms)
+        ));
+    }
+    let text = crate::assets::read_text_file(path, crate::assets::MAX_DATA_BYTES)
+        .map_err(|e| format!("{shown}: {e}"))?;
+    let trace = Trace::parse(&text, TraceEnd::Hold)
+        .map_err(|e| format!("{shown}:{}: {}", e.line, e.kind))?;
+    let t = trace.times();
+    if t.len() < 3 {
+        return Err(format!(
+            "{shown}: {} samples; a prediction needs at least 3",
+            t.len()
+        ));
+    }
+    // The median step is the trace's period; every step must be within 1 % of it.
+    let mut steps: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+    steps.sort_by(f64::total_cmp);
+    let dt = steps[steps.len() / 2];
+    if let Some(k) = (1..t.len()).find(|&k| ((t[k] - t[k - 1]) - dt).abs() > 0.01 * dt) {
+        return Err(format!(
+            "{shown}: sample {} (time {} s) is {} s after the previous one, but the trace's period is {} s: predictors need equidistant samples (within 1 %)",
+            k + 1,
+            fmt_num(t[k]),
+            format!("{:.6}", t[k] - t[k - 1]),
+            fmt_num(dt)
+        ));
+    }
+    let horizon_s = horizon_ms * 1e-3;
+    let delta = (horizon_s / dt).round() as usize;
+    if delta == 0 {
+        return Err(format!(
+            "--horizon-ms {horizon_ms}: shorter than half of the trace's sample period ({} ms)",
+            dt * 1e3
+        ));
+    }
+    if delta >= t.len() {
+        return Err(format!(
+            "--horizon-ms {horizon_ms}: {delta} samples, as long as the trace ({} samples)",
+            t.len()
+        ));
+    }
+    let warning = ((horizon_s - delta as f64 * dt).abs() > dt / 4.0).then(|| {
+        format!(
+            "the horizon {horizon_ms} ms is not a whole number of samples: {delta} samples ({} ms) used",
+            delta as f64 * dt * 1e3
+        )
+    });
+    let axes = trace.axes();
+    let n = t.len();
+    let centre_lms = matches!(method, Method::Lms | Method::Nlms);
+    let first_15 = t.iter().take_while(|&&s| s - t[0] < 15.0).count().max(1);
+    // predicted[a][i]: the prediction of y_i, made at i − δ.
+    let mut predicted = vec![vec![None; n]; axes];
+    let mut warm = 0;
+    for (a, out) in predicted.iter_mut().enumerate() {
+        let c0 = if centre_lms {
+            (0..first_15).map(|i| trace.sample(i, a)).sum::<f64>() / first_15 as f64
+        } else {
+            0.0
+        };
+        let mut pred = predictor(method, &p, delta);
+        for i in 0..n {
+            let y_hat = if method == Method::None {
+                Some(trace.sample(i, a))
+            } else {
+                pred.observe(t[i], trace.sample(i, a) - c0).map(|v| v + c0)
+            };
+            if i + delta < n {
+                out[i + delta] = y_hat;
+            }
+        }
+        warm = warm.max(out.iter().position(Option::is_some).unwrap_or(n));
+    }
+    if warm >= n {
+        return Err(format!(
+            "{shown}: {n} samples are too few for {method:?} with these parameters to predict anything (it needs a longer warm-up)"
+        ));
+    }
+    // The evaluation starts after the warm-up and not before --eval-from-s (a common start
+    // makes methods comparable, spec A-21).
+    let warm = warm.max(t.partition_point(|&s| s - t[0] < eval_from_s));
+    if warm >= n {
+        return Err(format!(
+            "--eval-from-s {eval_from_s}: the trace ends at {} s",
+            t[n - 1] - t[0]
+        ));
+    }
+    let truth: Vec<[f64; 3]> = (warm..n)
+        .map(|i| std::array::from_fn(|a| if a < axes { trace.sample(i, a) } else { 0.0 }))
+        .collect();
+    let guess: Vec<[f64; 3]> = (warm..n)
+        .map(|i| {
+            std::array::from_fn(|a| {
+                if a < axes {
+                    predicted[a][i].unwrap_or(f64::NAN)
+                } else {
+                    0.0
+                }
+            })
+        })
+        .collect();
+    let all: Vec<[f64; 3]> = (0..n)
+        .map(|i| std::array::from_fn(|a| if a < axes { trace.sample(i, a) } else { 0.0 }))
+        .collect();
+    let rms = measures::rms(&truth, &guess);
+    let rms_no = measures::delayed_rms(&all, delta, warm);
+    let m = Measures {
+        trace: shown,
+        method,
+        params: p,
+        axes,
+        dt_s: dt,
+        horizon_ms,
+        horizon_samples: delta,
+        evaluated_from: warm,
+        evaluated: n - warm,
+        rms,
+        rms_no_prediction: rms_no,
+        relative_rms: rms / rms_no,
+        max_error: measures::max_error(&truth, &guess),
+        jitter_per_s: measures::jitter(&guess, dt),
+        warning,
+    };
+    let mut csv = String::from("t_s");
+    for a in 0..axes {
+        csv.push_str(&format!(",y{a}"));
+    }
+    for a in 0..axes {
+        csv.push_str(&format!(",predicted{a}"));
+    }
+    csv.push('\n');
+    for i in 0..n {
+        csv.push_str(&format!("{}", t[i]));
+        for a in 0..axes {
+            csv.push_str(&format!(",{}", trace.sample(i, a)));
+        }
+        for a in 0..axes {
+            match predicted[a][i] {
+                Some(v) => csv.push_str(&format!(",{v}")),
+                None => csv.push(','),
+            }
+        }
+        csv.push('\n');
+    }
+    Ok((csv, m))
+}
