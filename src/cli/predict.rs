@@ -188,7 +188,7 @@ pub fn run(
     for a in params {
         p.set(a)?;
     }
-    if !(eval_from_s >= 0.0 && eval_from_s <= 1e9) {
+    if !(0.0..=1e9).contains(&eval_from_s) {
         return Err(format!(
             "--eval-from-s {}: must be zero or a positive number of seconds",
             fmt_num(eval_from_s)
@@ -217,10 +217,10 @@ pub fn run(
     let dt = steps[steps.len() / 2];
     if let Some(k) = (1..t.len()).find(|&k| ((t[k] - t[k - 1]) - dt).abs() > 0.01 * dt) {
         return Err(format!(
-            "{shown}: sample {} (time {} s) is {} s after the previous one, but the trace's period is {} s: predictors need equidistant samples (within 1 %)",
+            "{shown}: sample {} (time {} s) is {:.6} s after the previous one, but the trace's period is {} s: predictors need equidistant samples (within 1 %)",
             k + 1,
             fmt_num(t[k]),
-            format!("{:.6}", t[k] - t[k - 1]),
+            t[k] - t[k - 1],
             fmt_num(dt)
         ));
     }
