@@ -9,7 +9,7 @@ use serde::Serialize;
 
 use crate::bounds::fmt_num;
 use crate::motion::measures;
-use crate::motion::predict::{Lms, LmsForm, Mulin, Predictor};
+use crate::motion::predict::{Extrapolate, Lms, LmsForm, Mulin, Predictor};
 use crate::motion::wavelet::Wlms;
 use crate::motion::{Trace, TraceEnd};
 
@@ -19,6 +19,8 @@ use crate::motion::{Trace, TraceEnd};
 pub enum Method {
     /// No prediction: the robot follows with the latency (the reference).
     None,
+    /// Polynomial extrapolation of degree `order` from the last samples (control spec TV-41).
+    Extrapolate,
     /// MULIN (§4.2).
     Mulin,
     /// LMS (§4.3).
@@ -161,6 +163,7 @@ fn predictor(method: Method, p: &Params, delta: usize) -> Box<dyn Predictor> {
             step,
             p.mu,
         )),
+        Method::Extrapolate => Box::new(Extrapolate::new(p.order, delta)),
         Method::Lms => Box::new(Lms::plain(p.taps, delta, p.mu, LmsForm::Standard)),
         Method::Nlms => Box::new(Lms::nlms(p.taps, delta, p.mu, p.alpha, LmsForm::Standard)),
         Method::Wlms => Box::new(Wlms::new(

@@ -115,6 +115,53 @@ impl Predictor for Mulin {
     }
 }
 
+/// Polynomial extrapolation from the last `d + 1` samples (control spec §4.5, TV-41: the
+/// "linear extrapolation from the last 2 samples" and its quadratic sibling): the Lagrange
+/// polynomial through samples n, n−1, …, n−d evaluated δ samples ahead.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Extrapolate {
+    weights: Vec<f64>,
+    history: VecDeque<f64>,
+}
+
+impl Extrapolate {
+    /// Degree `d` (0: hold the last value), horizon δ samples.
+    pub fn new(degree: usize, horizon: usize) -> Self {
+        let x = horizon as f64;
+        // Node j sits at −j; weight L_j(x) = Π_{m≠j} (x + m)/(m − j).
+        let weights = (0..=degree)
+            .map(|j| {
+                (0..=degree)
+                    .filter(|&m| m != j)
+                    .map(|m| (x + m as f64) / (m as f64 - j as f64))
+                    .product()
+            })
+            .collect();
+        Self {
+            weights,
+            history: VecDeque::new(),
+        }
+    }
+}
+
+impl Predictor for Extrapolate {
+    fn observe(&mut self, _t_s: f64, y: f64) -> Option<f64> {
+        self.history.push_front(y);
+        self.history.truncate(self.weights.len());
+        (self.history.len() == self.weights.len()).then(|| {
+            self.weights
+                .iter()
+                .zip(&self.history)
+                .map(|(w, v)| w * v)
+                .sum()
+        })
+    }
+
+    fn reset(&mut self) {
+        self.history.clear();
+    }
+}
+
 /// Which update the LMS family uses (spec §4.3 and A-14).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum LmsForm {
@@ -623,5 +670,42 @@ mod tests {
         }
         // Table 8.3's ordering: wLMS < MULIN < LMS.
         assert!(sums[2] < sums[0] && sums[0] < sums[1], "{sums:?}");
+    }
+
+    #[test]
+    fn tv_41_extrapolation_over_two_cycles_of_a_sinusoid() {
+        // 10 sin(2πt/4) mm sampled every 50 ms, latency 100 ms (δ = 2); whole periods.
+        let y = |n: usize| 10.0 * (std::f64::consts::TAU * n as f64 * 0.05 / 4.0).sin();
+        let errors = |p: &mut dyn Predictor| -> (f64, f64) {
+            let mut e = Vec::new();
+            for n in 0..2000 {
+                if let Some(v) = p.observe(n as f64 * 0.05, y(n))
+                    && n >= 400
+                {
+                    e.push(v - y(n + 2));
+                }
+            }
+            let e = &e[..1600];
+            let rms = (e.iter().map(|v| v * v).sum::<f64>() / e.len() as f64).sqrt();
+            (rms, e.iter().fold(0.0, |m: f64, v| m.max(v.abs())))
+        };
+        // The maxima are the spec's to its 4 digits. Its RMS values (1.1087, 0.1309,
+        // 0.0137) are within 0.2 % of these: over whole periods the no-prediction RMS is
+        // exactly √2·A·sin(πδΔt/T) = 1.109579 (motion spec TV-P18), so the window the
+        // control spec used must have differed slightly.
+        let cases = [
+            (0, 1.1087, 1.5692, 1.109579),
+            (1, 0.1309, 0.1848, 0.130697),
+            (2, 0.0137, 0.0193, 0.013684),
+        ];
+        for (degree, spec_rms, spec_max, whole_periods) in cases {
+            let (rms, max) = errors(&mut Extrapolate::new(degree, 2));
+            assert!((rms - whole_periods).abs() < 1e-6, "degree {degree}: {rms}");
+            assert!(
+                (rms / spec_rms - 1.0).abs() < 2e-3,
+                "degree {degree}: {rms}"
+            );
+            assert!((max - spec_max).abs() < 5e-5, "degree {degree}: {max}");
+        }
     }
 }
