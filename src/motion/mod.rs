@@ -9,6 +9,7 @@
 
 pub mod breathing;
 pub mod correlation;
+pub mod latency;
 pub mod measures;
 pub mod phantom;
 pub mod predict;
