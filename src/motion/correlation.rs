@@ -561,6 +561,7 @@ mod tests {
     #[test]
     fn st_10_hysteresis_models_beat_the_line_on_h1() {
         use rand::RngExt;
+        let (mut svr_sum, mut affine_sum) = (0.0, 0.0);
         for seed in 0..20 {
             let mut pick = crate::rng::rng_for(seed, "st/h1/times");
             let train_t: Vec<f64> = (0..40)
@@ -590,6 +591,36 @@ mod tests {
             let affine = LeastSquares::fit(&x, &p, Basis::Affine, 0.0).unwrap();
             let r_aff = rms(&|r| affine.predict(r));
             assert!(r_aff <= 0.6, "seed {seed}: affine (s, v) {r_aff}");
+            // ε-SVR, RBF γ = 0.1 on standardised (s, v), C = 100, ε = 0.1 mm (spec §3.6.7).
+            let stats: Vec<(f64, f64)> = (0..2)
+                .map(|a| {
+                    let m = x.iter().map(|r| r[a]).sum::<f64>() / x.len() as f64;
+                    let v = x.iter().map(|r| (r[a] - m).powi(2)).sum::<f64>() / x.len() as f64;
+                    (m, v.sqrt())
+                })
+                .collect();
+            let std = |r: &[f64]| -> Vec<f64> {
+                (0..2).map(|a| (r[a] - stats[a].0) / stats[a].1).collect()
+            };
+            let xs: Vec<Vec<f64>> = x.iter().map(|r| std(r)).collect();
+            let zs: Vec<f64> = p.iter().map(|q| q.z).collect();
+            let svr = crate::motion::svr::Svr::fit(
+                &xs,
+                &zs,
+                crate::motion::svr::Kernel::Rbf { gamma: 0.1 },
+                100.0,
+                0.1,
+                1e-3,
+            )
+            .unwrap();
+            let r_svr = rms(&|r| Vector3::new(0.0, 0.0, svr.predict(&std(r))));
+            assert!(
+                r_svr <= 0.5 && r_svr <= 0.25 * r_line,
+                "seed {seed}: SVR {r_svr} (line {r_line})"
+            );
+            svr_sum += r_svr;
+            affine_sum += r_aff;
         }
+        assert!(svr_sum < affine_sum, "{svr_sum} vs {affine_sum}");
     }
 }

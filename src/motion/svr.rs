@@ -1,0 +1,349 @@
+//! ε-support vector regression (book §7.3.3–7.3.4; spec motion.md §3.6): the dual QP of
+//! eq. 7.16 (with the ½ of A-3) solved by SMO in the LIBSVM form (spec §3.6.6), kernels of
+//! eqs. 7.26–7.29 and the Gaussian RBF, and the bias from the free multipliers.
+
+use nalgebra::DMatrix;
+
+/// Kernels (spec §3.6.4).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Kernel {
+    /// `x·y`.
+    Linear,
+    /// `(c0 + x·y)^degree`: `(x·y)²` is `c0 = 0`, degree 2 (eq. 7.27); eq. 7.29 is `c0 = 1`.
+    Polynomial {
+        /// The power.
+        degree: u32,
+        /// The offset.
+        c0: f64,
+    },
+    /// `exp(−γ ‖x − y‖²)`, γ = 1/(2σ²).
+    Rbf {
+        /// γ.
+        gamma: f64,
+    },
+}
+
+impl Kernel {
+    /// K(a, b).
+    pub fn eval(&self, a: &[f64], b: &[f64]) -> f64 {
+        match *self {
+            Kernel::Linear => dot(a, b),
+            Kernel::Polynomial { degree, c0 } => (c0 + dot(a, b)).powi(degree as i32),
+            Kernel::Rbf { gamma } => {
+                let d2: f64 = a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum();
+                (-gamma * d2).exp()
+            }
+        }
+    }
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// Why an SVR could not be trained.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum SvrError {
+    /// No samples, or inputs and outputs differ in number or row length.
+    #[error("{inputs} inputs for {outputs} outputs (rows of equal length, at least one)")]
+    Shape {
+        /// Input rows.
+        inputs: usize,
+        /// Outputs.
+        outputs: usize,
+    },
+    /// A parameter out of range.
+    #[error("{name} = {value}: {why}")]
+    Parameter {
+        /// Which.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+        /// Why not.
+        why: &'static str,
+    },
+    /// A NaN or infinite sample.
+    #[error("sample {0} is not finite")]
+    NonFinite(usize),
+    /// SMO did not reach the tolerance in its iteration budget.
+    #[error("SMO did not converge in {0} iterations")]
+    NotConverged(usize),
+}
+
+/// A trained ε-SVR: `f(x) = Σ_i θ_i K(x_i, x) + d` over its support vectors.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Svr {
+    kernel: Kernel,
+    support: Vec<Vec<f64>>,
+    theta: Vec<f64>,
+    /// The bias d.
+    pub bias: f64,
+}
+
+impl Svr {
+    /// Trains on `(x_i, y_i)` with box `C`, tube half-width `ε`, and SMO tolerance `tol`
+    /// (spec: 1e-3 in production, 1e-10 in tests).
+    pub fn fit(
+        x: &[Vec<f64>],
+        y: &[f64],
+        kernel: Kernel,
+        c: f64,
+        epsilon: f64,
+        tol: f64,
+    ) -> Result<Self, SvrError> {
+        let m = x.len();
+        if m == 0 || y.len() != m || x.iter().any(|r| r.len() != x[0].len()) {
+            return Err(SvrError::Shape {
+                inputs: m,
+                outputs: y.len(),
+            });
+        }
+        for (name, value, ok) in [
+            ("C", c, c > 0.0 && c.is_finite()),
+            ("epsilon", epsilon, epsilon >= 0.0 && epsilon.is_finite()),
+            ("tol", tol, tol > 0.0 && tol.is_finite()),
+        ] {
+            if !ok {
+                return Err(SvrError::Parameter {
+                    name,
+                    value,
+                    why: "must be a finite number (C, tol > 0; ε ≥ 0)",
+                });
+            }
+        }
+        if let Some(i) = (0..m).find(|&i| !y[i].is_finite() || x[i].iter().any(|v| !v.is_finite()))
+        {
+            return Err(SvrError::NonFinite(i));
+        }
+        let k = DMatrix::from_fn(m, m, |i, j| kernel.eval(&x[i], &x[j]));
+        let n = 2 * m;
+        let z = |t: usize| if t < m { 1.0 } else { -1.0 };
+        let q = |s: usize, t: usize| z(s) * z(t) * k[(s % m, t % m)];
+        let mut beta = vec![0.0; n];
+        let mut g: Vec<f64> = (0..n)
+            .map(|t| {
+                if t < m {
+                    epsilon - y[t]
+                } else {
+                    epsilon + y[t - m]
+                }
+            })
+            .collect();
+        let tau = 1e-12;
+        let budget = 10_000 + 1000 * n;
+        let mut converged = false;
+        for _ in 0..budget {
+            let up = |t: usize| (z(t) > 0.0 && beta[t] < c) || (z(t) < 0.0 && beta[t] > 0.0);
+            let low = |t: usize| (z(t) > 0.0 && beta[t] > 0.0) || (z(t) < 0.0 && beta[t] < c);
+            let score = |t: usize| -z(t) * g[t];
+            let i = (0..n)
+                .filter(|&t| up(t))
+                .max_by(|&a, &b| score(a).total_cmp(&score(b)));
+            let j = (0..n)
+                .filter(|&t| low(t))
+                .min_by(|&a, &b| score(a).total_cmp(&score(b)));
+            let (Some(i), Some(j)) = (i, j) else {
+                converged = true;
+                break;
+            };
+            if score(i) - score(j) < tol {
+                converged = true;
+                break;
+            }
+            let (bi, bj) = (beta[i], beta[j]);
+            let (di, dj);
+            if z(i) != z(j) {
+                let curv = (q(i, i) + q(j, j) + 2.0 * q(i, j)).max(tau);
+                let d = (-(g[i] + g[j]) / curv).clamp((-bi).max(-bj), (c - bi).min(c - bj));
+                di = d;
+                dj = d;
+            } else {
+                let curv = (q(i, i) + q(j, j) - 2.0 * q(i, j)).max(tau);
+                let d = ((g[i] - g[j]) / curv).clamp((-bj).max(bi - c), bi.min(c - bj));
+                di = -d;
+                dj = d;
+            }
+            beta[i] = (bi + di).clamp(0.0, c);
+            beta[j] = (bj + dj).clamp(0.0, c);
+            let (di, dj) = (beta[i] - bi, beta[j] - bj);
+            for (t, gt) in g.iter_mut().enumerate() {
+                *gt += q(t, i) * di + q(t, j) * dj;
+            }
+        }
+        if !converged {
+            return Err(SvrError::NotConverged(budget));
+        }
+        // Bias from the free multipliers, else the LIBSVM midpoint.
+        let free: Vec<f64> = (0..n)
+            .filter(|&t| beta[t] > 0.0 && beta[t] < c)
+            .map(|t| z(t) * g[t])
+            .collect();
+        let rho = if free.is_empty() {
+            let at_c = |t: usize| beta[t] >= c;
+            let at_0 = |t: usize| beta[t] <= 0.0;
+            let ub = (0..n)
+                .filter(|&t| (z(t) < 0.0 && at_c(t)) || (z(t) > 0.0 && at_0(t)))
+                .map(|t| z(t) * g[t])
+                .fold(f64::INFINITY, f64::min);
+            let lb = (0..n)
+                .filter(|&t| (z(t) > 0.0 && at_c(t)) || (z(t) < 0.0 && at_0(t)))
+                .map(|t| z(t) * g[t])
+                .fold(f64::NEG_INFINITY, f64::max);
+            0.5 * (ub + lb)
+        } else {
+            free.iter().sum::<f64>() / free.len() as f64
+        };
+        let mut support = Vec::new();
+        let mut theta = Vec::new();
+        for i in 0..m {
+            let th = beta[i] - beta[i + m];
+            if th != 0.0 {
+                support.push(x[i].clone());
+                theta.push(th);
+            }
+        }
+        Ok(Self {
+            kernel,
+            support,
+            theta,
+            bias: -rho,
+        })
+    }
+
+    /// `f(x)` (eq. 7.21).
+    pub fn predict(&self, x: &[f64]) -> f64 {
+        self.support
+            .iter()
+            .zip(&self.theta)
+            .map(|(s, th)| th * self.kernel.eval(s, x))
+            .sum::<f64>()
+            + self.bias
+    }
+
+    /// `w = Σ θ_i x_i` (eq. 7.17; meaningful for the linear kernel).
+    pub fn linear_weights(&self) -> Vec<f64> {
+        let dim = self.support.first().map_or(0, Vec::len);
+        (0..dim)
+            .map(|k| {
+                self.support
+                    .iter()
+                    .zip(&self.theta)
+                    .map(|(s, th)| th * s[k])
+                    .sum()
+            })
+            .collect()
+    }
+
+    /// Support vectors (samples with θ ≠ 0).
+    pub fn support_count(&self) -> usize {
+        self.support.len()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn col(v: &[f64]) -> Vec<Vec<f64>> {
+        v.iter().map(|x| vec![*x]).collect()
+    }
+
+    #[test]
+    fn tv_c10_two_points_linear_kernel() {
+        let (x, y) = (col(&[1.0, 2.0]), [1.0, 2.0]);
+        for (eps, c, w, d) in [(0.1, 10.0, 0.8, 0.3), (0.2, 10.0, 0.6, 0.6)] {
+            let s = Svr::fit(&x, &y, Kernel::Linear, c, eps, 1e-10).unwrap();
+            assert!(
+                (s.linear_weights()[0] - w).abs() < 1e-9,
+                "{eps}: {:?}",
+                s.linear_weights()
+            );
+            assert!((s.bias - d).abs() < 1e-9, "{eps}: {}", s.bias);
+        }
+        // C < 1 − 2ε: w = C (d not unique).
+        let s = Svr::fit(&x, &y, Kernel::Linear, 0.7, 0.1, 1e-10).unwrap();
+        assert!((s.linear_weights()[0] - 0.7).abs() < 1e-9);
+    }
+
+    #[test]
+    fn tv_c11_svr_on_the_tv_c1_points() {
+        let x = col(&[1.0, 2.0, 3.0, 4.0, 5.0]);
+        let y = [9.0, 21.0, 33.0, 39.0, 50.0];
+        for (eps, c, w, d) in [
+            (0.1, 10.0, 29.0 / 3.0, 47.0 / 30.0),
+            (1.0, 10.0, 10.0, 0.0),
+            (2.0, 100.0, 10.0, 1.0),
+            (2.5, 100.0, 9.5, 2.0),
+            (3.0, 100.0, 9.0, 3.0),
+            (1.0, 1.0, 6.0, 14.0),
+            (0.5, 1000.0, 29.0 / 3.0, 7.0 / 6.0),
+        ] {
+            let s = Svr::fit(&x, &y, Kernel::Linear, c, eps, 1e-10).unwrap();
+            // f is unique: compare f, not θ.
+            for t in [0.0, 2.5, 6.0] {
+                let got = s.predict(&[t]);
+                assert!(
+                    (got - (w * t + d)).abs() < 1e-6,
+                    "(ε {eps}, C {c}) at {t}: {got}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn tv_c13_kernel_svr_fits_a_parabola() {
+        let xs = [-2.0, -1.0, 0.0, 1.0, 2.0];
+        let x = col(&xs);
+        let y: Vec<f64> = xs.iter().map(|v| v * v).collect();
+        for kernel in [
+            Kernel::Polynomial { degree: 2, c0: 0.0 },
+            Kernel::Polynomial { degree: 2, c0: 1.0 },
+        ] {
+            let s = Svr::fit(&x, &y, kernel, 100.0, 0.1, 1e-10).unwrap();
+            for (t, want) in [(0.0, 0.1), (1.0, 1.05), (2.0, 3.9), (3.0, 8.65)] {
+                assert!((s.predict(&[t]) - want).abs() < 1e-6, "{kernel:?} at {t}");
+            }
+        }
+        let s = Svr::fit(&x, &y, Kernel::Linear, 100.0, 0.1, 1e-10).unwrap();
+        for t in [-3.0, 0.0, 2.0] {
+            assert!(
+                (s.predict(&[t]) - 1.1).abs() < 1e-6,
+                "linear at {t}: {}",
+                s.predict(&[t])
+            );
+        }
+    }
+
+    #[test]
+    fn tv_c12_the_quadratic_kernel_is_a_feature_space_dot_product() {
+        let (a, b) = ([1.0, 2.0], [3.0, 4.0]);
+        let f = |v: [f64; 2]| [v[0] * v[0], v[0] * v[1], v[1] * v[0], v[1] * v[1]];
+        let fd: f64 = f(a).iter().zip(f(b)).map(|(x, y)| x * y).sum();
+        assert_eq!(fd, 121.0);
+        assert_eq!(
+            Kernel::Polynomial { degree: 2, c0: 0.0 }.eval(&a, &b),
+            121.0
+        );
+        assert_eq!(
+            Kernel::Polynomial { degree: 2, c0: 1.0 }.eval(&a, &b),
+            144.0
+        );
+    }
+
+    #[test]
+    fn bad_svr_inputs_are_typed_errors() {
+        let x = col(&[1.0, 2.0]);
+        assert!(matches!(
+            Svr::fit(&x, &[1.0], Kernel::Linear, 1.0, 0.1, 1e-3),
+            Err(SvrError::Shape { .. })
+        ));
+        assert!(matches!(
+            Svr::fit(&x, &[1.0, 2.0], Kernel::Linear, -1.0, 0.1, 1e-3),
+            Err(SvrError::Parameter { name: "C", .. })
+        ));
+        assert_eq!(
+            Svr::fit(&x, &[1.0, f64::NAN], Kernel::Linear, 1.0, 0.1, 1e-3),
+            Err(SvrError::NonFinite(1))
+        );
+    }
+}
