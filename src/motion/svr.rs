@@ -81,6 +81,16 @@ pub struct Svr {
 }
 
 impl Svr {
+    /// A model that answers 0 (before training).
+    pub fn empty(kernel: Kernel) -> Self {
+        Self {
+            kernel,
+            support: Vec::new(),
+            theta: Vec::new(),
+            bias: 0.0,
+        }
+    }
+
     /// Trains on `(x_i, y_i)` with box `C`, tube half-width `ε`, and SMO tolerance `tol`
     /// (spec: 1e-3 in production, 1e-10 in tests).
     pub fn fit(

@@ -9,6 +9,7 @@ use std::collections::VecDeque;
 use nalgebra::Vector3;
 
 use super::correlation::{Basis, FitError, LeastSquares, PiecewiseLinear, TwoBranch, TwoPoint};
+use super::svr::{Kernel, Svr, SvrError};
 
 /// The correlation model kinds (spec §9 `correlation.model`).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -23,6 +24,85 @@ pub enum ModelKind {
     Affine,
     /// M2 two branches of degree d by breathing direction, blended over β of the range.
     TwoBranch(usize, f64),
+    /// M3 ε-SVR per output coordinate on standardised features (spec §3.6.7: RBF γ,
+    /// C, ε in the target's unit).
+    Svr {
+        /// RBF γ on the standardised features.
+        gamma: f64,
+        /// Box C.
+        c: f64,
+        /// Tube half-width ε.
+        epsilon: f64,
+    },
+}
+
+/// M3: one SVR per output coordinate, on features standardised by the training mean and
+/// standard deviation.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SvrModel {
+    mean: Vec<f64>,
+    std: Vec<f64>,
+    axes: [Svr; 3],
+}
+
+impl SvrModel {
+    fn standardise(&self, x: &[f64]) -> Vec<f64> {
+        x.iter()
+            .zip(self.mean.iter().zip(&self.std))
+            .map(|(v, (m, s))| (v - m) / s)
+            .collect()
+    }
+
+    /// Fits one SVR per coordinate.
+    pub fn fit(
+        x: &[Vec<f64>],
+        p: &[Vector3<f64>],
+        kernel: Kernel,
+        c: f64,
+        epsilon: f64,
+    ) -> Result<Self, FitError> {
+        let width = x.first().map_or(0, Vec::len);
+        if x.len() != p.len() || x.len() < 2 || width == 0 {
+            return Err(FitError::TooFewPoints {
+                points: x.len().min(p.len()),
+                unknowns: 2,
+            });
+        }
+        let n = x.len() as f64;
+        let mean: Vec<f64> = (0..width)
+            .map(|a| x.iter().map(|r| r[a]).sum::<f64>() / n)
+            .collect();
+        let std: Vec<f64> = (0..width)
+            .map(|a| {
+                let v = x.iter().map(|r| (r[a] - mean[a]).powi(2)).sum::<f64>() / n;
+                if v > 0.0 { v.sqrt() } else { 1.0 }
+            })
+            .collect();
+        let mut model = Self {
+            mean,
+            std,
+            axes: std::array::from_fn(|_| Svr::empty(kernel)),
+        };
+        let xs: Vec<Vec<f64>> = x.iter().map(|r| model.standardise(r)).collect();
+        for k in 0..3 {
+            let y: Vec<f64> = p.iter().map(|q| q[k]).collect();
+            model.axes[k] = Svr::fit(&xs, &y, kernel, c, epsilon, 1e-3).map_err(|e| match e {
+                SvrError::NonFinite(i) => FitError::NonFinite(i),
+                _ => FitError::Singular,
+            })?;
+        }
+        Ok(model)
+    }
+
+    /// The target at feature `x`.
+    pub fn predict(&self, x: &[f64]) -> Vector3<f64> {
+        let z = self.standardise(x);
+        Vector3::new(
+            self.axes[0].predict(&z),
+            self.axes[1].predict(&z),
+            self.axes[2].predict(&z),
+        )
+    }
 }
 
 /// A fitted model of any kind.
@@ -36,6 +116,8 @@ pub enum Model {
     LeastSquares(LeastSquares),
     /// M2 two branches.
     TwoBranch(TwoBranch),
+    /// M3 SVR.
+    Svr(Box<SvrModel>),
 }
 
 impl Model {
@@ -49,6 +131,13 @@ impl Model {
             }
             ModelKind::Affine => Model::LeastSquares(LeastSquares::fit(x, p, Basis::Affine, 0.0)?),
             ModelKind::TwoBranch(d, beta) => Model::TwoBranch(TwoBranch::fit(x, p, d, beta)?),
+            ModelKind::Svr { gamma, c, epsilon } => Model::Svr(Box::new(SvrModel::fit(
+                x,
+                p,
+                Kernel::Rbf { gamma },
+                c,
+                epsilon,
+            )?)),
         })
     }
 
@@ -59,6 +148,7 @@ impl Model {
             Model::PiecewiseLinear(m) => m.predict(x),
             Model::LeastSquares(m) => m.predict(x),
             Model::TwoBranch(m) => m.predict(x),
+            Model::Svr(m) => m.predict(x),
         }
     }
 }
@@ -174,5 +264,35 @@ mod tests {
         let up = u.add(vec![1.0], Vector3::new(0.0, 0.0, 3.0));
         assert_eq!(up.refit_error, Some(FitError::Singular));
         assert_eq!(u.predict(&[0.5]).unwrap(), before);
+    }
+
+    #[test]
+    fn an_svr_model_learns_a_loop_from_position_and_velocity() {
+        // Target z = 10 b(t − 0.4) against surrogate 2 b(t): a hysteresis loop in s alone.
+        let b = |t: f64| (std::f64::consts::PI * t / 4.0).sin().powi(2);
+        let row = |t: f64| {
+            let s = 2.0 * b(t);
+            vec![s, (s - 2.0 * b(t - 0.2)) / 0.2]
+        };
+        let mut u = Updater::new(
+            ModelKind::Svr {
+                gamma: 0.1,
+                c: 100.0,
+                epsilon: 0.1,
+            },
+            40,
+            8,
+        );
+        for k in 0..40 {
+            let t = 10.0 + 2.9 * k as f64;
+            u.add(row(t), Vector3::new(0.0, 0.0, 10.0 * b(t - 0.4)));
+        }
+        let mut sq = 0.0;
+        for k in 0..200 {
+            let t = 140.0 + 0.37 * k as f64;
+            sq += (u.predict(&row(t)).unwrap().z - 10.0 * b(t - 0.4)).powi(2);
+        }
+        let rms = (sq / 200.0).sqrt();
+        assert!(rms < 0.5, "{rms}");
     }
 }
