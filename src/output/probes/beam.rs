@@ -113,17 +113,7 @@ impl Probe for BeamProbe {
         let r = &model.robots[self.robot.index()];
         out.push(format!("metrics/beam_axis_distance_mm/{}", r.id).into());
         // One entity per quantity, a value per joint.
-        for (leaf, suffix) in [("q_rad", ""), ("q_cmd_rad", " commanded")] {
-            out.push(SeriesSpec {
-                entity: format!("metrics/joints/{}/{leaf}", r.id),
-                names: r
-                    .description
-                    .joint_names
-                    .iter()
-                    .map(|j| format!("{j}{suffix}"))
-                    .collect(),
-            });
-        }
+        SeriesSpec::joints(r, "q_cmd_rad", "commanded", out);
     }
 
     fn sample(&self, view: &WorldView<'_>, out: &mut Vec<f64>) {

@@ -161,17 +161,7 @@ impl Probe for JointTrackingProbe {
         let r = &model.robots[self.robot.index()];
         out.push(format!("metrics/tracking_error_rad/{}", r.id).into());
         // One entity per quantity, a value per joint.
-        for (leaf, suffix) in [("q_rad", ""), ("q_ref_rad", " reference")] {
-            out.push(SeriesSpec {
-                entity: format!("metrics/joints/{}/{leaf}", r.id),
-                names: r
-                    .description
-                    .joint_names
-                    .iter()
-                    .map(|j| format!("{j}{suffix}"))
-                    .collect(),
-            });
-        }
+        SeriesSpec::joints(r, "q_ref_rad", "reference", out);
     }
 
     fn sample(&self, view: &WorldView<'_>, out: &mut Vec<f64>) {

@@ -52,6 +52,29 @@ impl SeriesSpec {
     }
 }
 
+impl SeriesSpec {
+    /// A robot's joints as two series, `metrics/joints/<robot>/q_rad` and `…/<second>` (the
+    /// reference or the command), a value per joint, the second's names marked by `label`.
+    pub fn joints(
+        robot: &crate::model::RobotModel,
+        second: &str,
+        label: &str,
+        out: &mut Vec<Self>,
+    ) {
+        for (leaf, suffix) in [("q_rad", String::new()), (second, format!(" {label}"))] {
+            out.push(Self {
+                entity: format!("metrics/joints/{}/{leaf}", robot.id),
+                names: robot
+                    .description
+                    .joint_names
+                    .iter()
+                    .map(|j| format!("{j}{suffix}"))
+                    .collect(),
+            });
+        }
+    }
+}
+
 impl From<String> for SeriesSpec {
     fn from(entity: String) -> Self {
         Self {
