@@ -708,4 +708,35 @@ mod tests {
             assert!((max - spec_max).abs() < 5e-5, "degree {degree}: {max}");
         }
     }
+
+    /// G with shape n = 2 and no warp (r = 0.5), no pause, drift, heartbeat or noise,
+    /// 10 mm, at 20 Hz; `jitter` = σ_T = σ_A. The spec's ST-3/ST-4 signal: its observed
+    /// values (3.6e-5, 0.0024) are reproduced with r = 0.5, not with H1's r = 0.4.
+    fn cos4(jitter: f64, seed: u64) -> Vec<f64> {
+        use crate::motion::{Breathing, Preset};
+        let mut params = Preset::H1.params(300.0);
+        params.period_jitter = jitter;
+        params.amplitude_jitter = jitter;
+        params.amplitude = 10.0;
+        params.inhale_fraction = 0.5;
+        let mut rng = crate::rng::rng_for(seed, "st/cos4");
+        let g = Breathing::generate(params, &mut rng).unwrap();
+        (0..6000).map(|k| g.driver(k as f64 / 20.0)).collect()
+    }
+
+    #[test]
+    fn st_3_wlms_on_a_regular_cos4() {
+        let mut p = crate::motion::wavelet::Wlms::new(3, &[2; 4], 100, 2, 1.0, 1e-6);
+        let (r, _) = relative(&mut p, &cos4(0.0, 0), false);
+        assert!(r < 1e-3, "{r}");
+    }
+
+    #[test]
+    fn st_4_wlms_stays_conditioned_on_an_irregular_noise_free_signal() {
+        for seed in 0..5 {
+            let mut p = crate::motion::wavelet::Wlms::new(3, &[2; 4], 50, 2, 1.0, 1e-6);
+            let (r, _) = relative(&mut p, &cos4(0.1, seed), false);
+            assert!(r < 0.01, "seed {seed}: {r}");
+        }
+    }
 }
