@@ -59,11 +59,7 @@ impl TwoPoint {
     pub fn fit(x: &[Vec<f64>], p: &[Vector3<f64>]) -> Result<Self, FitError> {
         let width = check_rows(x, p, 2)?;
         let range = |a: usize| {
-            let (lo, hi) = x
-                .iter()
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), r| {
-                    (l.min(r[a]), h.max(r[a]))
-                });
+            let (lo, hi) = feature_range(x, a);
             hi - lo
         };
         let axis = (0..width)
@@ -185,11 +181,7 @@ impl LeastSquares {
         let mut centre = vec![0.0; used];
         let mut scale = vec![1.0; used];
         for a in 0..used {
-            let (lo, hi) = x
-                .iter()
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), r| {
-                    (l.min(r[a]), h.max(r[a]))
-                });
+            let (lo, hi) = feature_range(x, a);
             centre[a] = 0.5 * (lo + hi);
             scale[a] = if hi > lo { 0.5 * (hi - lo) } else { 1.0 };
         }
@@ -295,11 +287,7 @@ impl TwoBranch {
                 .unzip();
             LeastSquares::fit(&xs, &ps, Basis::Polynomial(degree), 0.0)
         };
-        let (lo, hi) = x
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), r| {
-                (l.min(r[0]), h.max(r[0]))
-            });
+        let (lo, hi) = feature_range(x, 0);
         Ok(Self {
             inhale: split(true)?,
             exhale: split(false)?,
@@ -322,6 +310,14 @@ impl TwoBranch {
         let l = (d_end / (self.beta * (hi - lo))).clamp(0.0, 1.0);
         branch * l + (pin + pex) * (0.5 * (1.0 - l))
     }
+}
+
+/// The smallest and largest value of feature `a` over the rows.
+fn feature_range(x: &[Vec<f64>], a: usize) -> (f64, f64) {
+    x.iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), r| {
+            (l.min(r[a]), h.max(r[a]))
+        })
 }
 
 /// Checks a training set: equal counts, at least `min` pairs, rows of one length, finite.
