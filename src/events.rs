@@ -47,6 +47,74 @@ pub enum CorrectionSkip {
     Degenerate,
 }
 
+/// Why a LINAC's beam is off (control spec §4.5).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum BeamOffReason {
+    /// The correlation model is not trained yet.
+    Training,
+    /// A surrogate marker is missing from the tracker's latest reading (index among its
+    /// watched markers).
+    SurrogateLost {
+        /// The tracker.
+        sensor: SensorId,
+        /// The marker.
+        marker: usize,
+    },
+    /// The tracker's latest reading is (or would be before the next check) too old; None if
+    /// there has been none.
+    SurrogateStale {
+        /// Its age (s).
+        age_s: Option<f64>,
+    },
+    /// The model residual at the last x-ray exceeds ε_model.
+    ModelResidual {
+        /// The residual (m).
+        residual_m: f64,
+    },
+    /// The model has not been checked against an x-ray for too long.
+    ModelOld {
+        /// Time since that x-ray (s); None if never.
+        age_s: Option<f64>,
+    },
+    /// The target is outside the reachable workspace.
+    Unreachable,
+    /// The arm moves between beam nodes.
+    BetweenNodes,
+    /// The predictor is still warming up.
+    PredictorWarmUp,
+    /// The tool is not at the pose asked yet.
+    NotSettled {
+        /// Its distance from it (m).
+        error_m: f64,
+    },
+    /// Another safety check holds the device.
+    DeviceHeld,
+    /// The executor sent no set-point.
+    NoSetpoint,
+    /// A corrector halted the plan.
+    PlanHalted,
+}
+
+impl BeamOffReason {
+    /// The reason as the report names it.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            BeamOffReason::Training => "training",
+            BeamOffReason::SurrogateLost { .. } => "surrogate_lost",
+            BeamOffReason::SurrogateStale { .. } => "surrogate_stale",
+            BeamOffReason::ModelResidual { .. } => "model_residual",
+            BeamOffReason::ModelOld { .. } => "model_old",
+            BeamOffReason::Unreachable => "unreachable",
+            BeamOffReason::BetweenNodes => "between_nodes",
+            BeamOffReason::PredictorWarmUp => "predictor_warm_up",
+            BeamOffReason::NotSettled { .. } => "not_settled",
+            BeamOffReason::DeviceHeld => "device_held",
+            BeamOffReason::NoSetpoint => "no_setpoint",
+            BeamOffReason::PlanHalted => "plan_halted",
+        }
+    }
+}
+
 /// One event of a run.
 #[derive(Clone, Debug, PartialEq)]
 pub enum RunEvent {
@@ -189,6 +257,55 @@ pub enum RunEvent {
         /// The task.
         task: TaskId,
     },
+    /// A motion-compensation corrector took an x-ray pair: the model residual against it
+    /// (None while training), and whether the model was refitted.
+    CorrelationUpdated {
+        /// The task.
+        task: TaskId,
+        /// Pairs in the model's window (or collected for the first fit).
+        pairs: usize,
+        /// `‖f(x_i) − p_i‖` with the model before the pair (m).
+        residual_m: Option<f64>,
+        /// The model was (re)fitted.
+        refitted: bool,
+    },
+    /// A model residual beyond the alarm marked the model outdated: it is retrained from the
+    /// new pairs.
+    CorrelationRestarted {
+        /// The task.
+        task: TaskId,
+        /// The residual (m).
+        residual_m: f64,
+    },
+    /// An x-ray could not be paired: no surrogate sample around its acquisition time.
+    CorrelationSkipped {
+        /// The task.
+        task: TaskId,
+    },
+    /// The beam of a task was switched on.
+    BeamOn {
+        /// The task.
+        task: TaskId,
+    },
+    /// The beam of a task was switched off.
+    BeamOff {
+        /// The task.
+        task: TaskId,
+        /// Why.
+        why: BeamOffReason,
+    },
+    /// A tracking task's target left the reachable workspace: the device holds its pose.
+    TargetUnreachable {
+        /// The task.
+        task: TaskId,
+        /// The tool position asked for (world, m).
+        position_m: [f64; 3],
+    },
+    /// A tracking task's target is reachable again.
+    TargetReachable {
+        /// The task.
+        task: TaskId,
+    },
     /// rapier quarantined a body with non-finite numbers: the run stops.
     NonFinite,
 }
@@ -230,6 +347,13 @@ impl RunEvent {
             RunEvent::CorrectionSkipped { .. } => "correction_skipped",
             RunEvent::SafetyHold { .. } => "safety_hold",
             RunEvent::SafetyReleased { .. } => "safety_released",
+            RunEvent::CorrelationUpdated { .. } => "correlation_updated",
+            RunEvent::CorrelationSkipped { .. } => "correlation_skipped",
+            RunEvent::CorrelationRestarted { .. } => "correlation_restarted",
+            RunEvent::BeamOn { .. } => "beam_on",
+            RunEvent::BeamOff { .. } => "beam_off",
+            RunEvent::TargetUnreachable { .. } => "target_unreachable",
+            RunEvent::TargetReachable { .. } => "target_reachable",
             RunEvent::NonFinite => "non_finite",
         }
     }
@@ -245,6 +369,9 @@ impl RunEvent {
                 | RunEvent::PlanRegistered { .. }
                 | RunEvent::PlanCorrected { .. }
                 | RunEvent::SafetyReleased { .. }
+                | RunEvent::CorrelationUpdated { .. }
+                | RunEvent::BeamOn { .. }
+                | RunEvent::TargetReachable { .. }
         )
     }
 
@@ -393,6 +520,78 @@ impl RunEvent {
             ),
             RunEvent::SafetyReleased { task } => {
                 format!("task `{}`: device moves again", n.task(*task))
+            }
+            RunEvent::CorrelationUpdated {
+                task,
+                pairs,
+                residual_m,
+                refitted,
+            } => format!(
+                "task `{}`: x-ray pair {}: {}{}",
+                n.task(*task),
+                pairs,
+                residual_m.map_or_else(
+                    || "training".to_string(),
+                    |r| format!("model residual {:.3} mm", r * 1e3)
+                ),
+                if *refitted { ", model refitted" } else { "" }
+            ),
+            RunEvent::CorrelationRestarted { task, residual_m } => format!(
+                "task `{}`: correlation model outdated (residual {:.3} mm): retraining from the new x-rays",
+                n.task(*task),
+                residual_m * 1e3
+            ),
+            RunEvent::CorrelationSkipped { task } => format!(
+                "task `{}`: x-ray not paired: no surrogate sample at its acquisition time",
+                n.task(*task)
+            ),
+            RunEvent::BeamOn { task } => format!("task `{}`: beam on", n.task(*task)),
+            RunEvent::BeamOff { task, why } => {
+                let why = match why {
+                    BeamOffReason::Training => "the correlation model is training".to_string(),
+                    BeamOffReason::SurrogateLost { sensor, marker } => format!(
+                        "tracker `{}` does not see surrogate marker `{}`",
+                        n.sensor(*sensor),
+                        n.marker(*sensor, *marker)
+                    ),
+                    BeamOffReason::SurrogateStale { age_s } => age_s.map_or_else(
+                        || "no surrogate reading yet".to_string(),
+                        |a| format!("the surrogate reading is stale ({:.0} ms old)", a * 1e3),
+                    ),
+                    BeamOffReason::ModelResidual { residual_m } => format!(
+                        "the model residual {:.3} mm exceeds its limit",
+                        residual_m * 1e3
+                    ),
+                    BeamOffReason::ModelOld { age_s } => age_s.map_or_else(
+                        || "the model was never checked by an x-ray".to_string(),
+                        |a| format!("the last x-ray check of the model is {a:.1} s old"),
+                    ),
+                    BeamOffReason::Unreachable => "the target is out of reach".to_string(),
+                    BeamOffReason::BetweenNodes => {
+                        "the arm moves to the next beam node".to_string()
+                    }
+                    BeamOffReason::PredictorWarmUp => "the predictor is warming up".to_string(),
+                    BeamOffReason::NotSettled { error_m } => {
+                        format!("the tool is {:.1} mm from the pose asked", error_m * 1e3)
+                    }
+                    BeamOffReason::DeviceHeld => "the device is held".to_string(),
+                    BeamOffReason::NoSetpoint => "no set-point".to_string(),
+                    BeamOffReason::PlanHalted => "the plan is halted".to_string(),
+                };
+                format!("task `{}`: beam off: {why}", n.task(*task))
+            }
+            RunEvent::TargetUnreachable {
+                task,
+                position_m: p,
+            } => format!(
+                "task `{}`: target out of reach: tool pose at ({:.4}, {:.4}, {:.4}) m has no IK solution; holding",
+                n.task(*task),
+                p[0],
+                p[1],
+                p[2]
+            ),
+            RunEvent::TargetReachable { task } => {
+                format!("task `{}`: target in reach again", n.task(*task))
             }
             RunEvent::NonFinite => {
                 "rapier quarantined a body with non-finite numbers; the run stops".to_string()

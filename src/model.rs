@@ -253,6 +253,19 @@ impl CartesianPlan {
         p0.lerp_slerp(&p1, tau * tau * (3.0 - 2.0 * tau))
     }
 
+    /// Whether the tool dwells at `t_s`: the plan holds one pose there (or has ended), as
+    /// opposed to moving between poses.
+    pub fn dwells_at(&self, t_s: f64) -> bool {
+        let i = self.poses.partition_point(|p| p.0 <= t_s);
+        if i == 0 {
+            return self.poses.len() <= 1;
+        }
+        if i >= self.poses.len() {
+            return true;
+        }
+        self.poses[i - 1].1 == self.poses[i].1
+    }
+
     /// Time of the last pose (s).
     pub fn end_s(&self) -> f64 {
         self.poses.last().map_or(0.0, |p| p.0)

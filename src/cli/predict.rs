@@ -9,113 +9,32 @@ use serde::Serialize;
 
 use crate::bounds::fmt_num;
 use crate::motion::measures;
-use crate::motion::predict::{Extrapolate, Lms, LmsForm, Mulin, Predictor};
-use crate::motion::wavelet::Wlms;
+use crate::motion::predict::Predictor;
+use crate::motion::predictors::AnyPredictor;
 use crate::motion::{Trace, TraceEnd};
 
-/// The predictors `medrob predict` runs.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Method {
-    /// No prediction: the robot follows with the latency (the reference).
-    None,
-    /// Polynomial extrapolation of degree `order` from the last samples (control spec TV-41).
-    Extrapolate,
-    /// MULIN (§4.2).
-    Mulin,
-    /// LMS (§4.3).
-    Lms,
-    /// Normalised LMS (§4.3).
-    Nlms,
-    /// Wavelet-based LMS (§4.4).
-    Wlms,
-}
+pub use crate::motion::predictors::{Method, Params};
 
-/// Predictor parameters (spec §9 defaults), each settable by `--param key=value`.
-#[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct Params {
-    /// MULIN order k.
-    pub order: usize,
-    /// MULIN look-back s in samples (0: the horizon).
-    pub step: usize,
-    /// Step size (LMS, nLMS) or smoothing (MULIN, wLMS).
-    pub mu: f64,
-    /// LMS/nLMS taps M.
-    pub taps: usize,
-    /// nLMS regulariser α.
-    pub alpha: f64,
-    /// wLMS depth J.
-    pub levels: usize,
-    /// wLMS training rows M.
-    pub rows: usize,
-    /// wLMS ridge λ.
-    pub lambda: f64,
-}
-
-impl Params {
-    /// The spec's defaults for `method`.
-    pub fn defaults(method: Method) -> Self {
-        let mu = match method {
-            Method::Lms => 2e-4,
-            Method::Nlms => 0.2,
-            _ => 1.0,
-        };
-        Self {
-            order: 0,
-            step: 0,
-            mu,
-            taps: if method == Method::Lms { 5 } else { 3 },
-            alpha: 1e-4,
-            levels: 3,
-            rows: 100,
-            lambda: 1e-6,
+/// Applies `key=value` from `--param`.
+fn set_param(p: &mut Params, assignment: &str) -> Result<(), String> {
+    let (key, value) = assignment
+        .split_once('=')
+        .ok_or_else(|| format!("--param {assignment}: write key=value"))?;
+    let v: f64 = value
+        .trim()
+        .parse()
+        .map_err(|_| format!("--param {key}={value}: not a number"))?;
+    p.set(key.trim(), v).map_err(|e| {
+        if e.starts_with("is not") {
+            format!(
+                "--param {}: not a parameter ({})",
+                key.trim(),
+                crate::motion::predictors::PARAM_NAMES
+            )
+        } else {
+            format!("--param {key}={value}: {e}")
         }
-    }
-
-    /// Applies `key=value`.
-    fn set(&mut self, assignment: &str) -> Result<(), String> {
-        let (key, value) = assignment
-            .split_once('=')
-            .ok_or_else(|| format!("--param {assignment}: write key=value"))?;
-        let bad = |what: &str| format!("--param {key}={value}: {what}");
-        let count = |lo: usize, hi: usize| -> Result<usize, String> {
-            value
-                .trim()
-                .parse::<usize>()
-                .ok()
-                .filter(|v| (lo..=hi).contains(v))
-                .ok_or_else(|| bad(&format!("must be a whole number from {lo} to {hi}")))
-        };
-        let real = |lo: f64, hi: f64, open_low: bool| -> Result<f64, String> {
-            value
-                .trim()
-                .parse::<f64>()
-                .ok()
-                .filter(|v| v.is_finite() && *v <= hi && (*v > lo || (!open_low && *v == lo)))
-                .ok_or_else(|| {
-                    bad(&format!(
-                        "must be a number in {}{lo}, {hi}]",
-                        if open_low { "(" } else { "[" }
-                    ))
-                })
-        };
-        match key.trim() {
-            "order" => self.order = count(0, 6)?,
-            "step" => self.step = count(0, 1000)?,
-            "mu" => self.mu = real(0.0, 10.0, true)?,
-            "taps" => self.taps = count(1, 1000)?,
-            "alpha" => self.alpha = real(0.0, 1e6, false)?,
-            "levels" => self.levels = count(1, 8)?,
-            "rows" => self.rows = count(1, 5000)?,
-            "lambda" => self.lambda = real(0.0, 1e6, false)?,
-            other => {
-                return Err(format!(
-                    "--param {other}: not a parameter (order, step, mu, taps, alpha, levels, rows, lambda)"
-                ));
-            }
-        }
-        Ok(())
-    }
+    })
 }
 
 /// The measures of a run (spec §4.9), over the samples after the predictor's warm-up.
@@ -154,29 +73,6 @@ pub struct Measures {
     pub warning: Option<String>,
 }
 
-fn predictor(method: Method, p: &Params, delta: usize) -> Box<dyn Predictor> {
-    let step = if p.step == 0 { delta } else { p.step };
-    match method {
-        Method::None | Method::Mulin => Box::new(Mulin::new(
-            if method == Method::None { 0 } else { p.order },
-            delta,
-            step,
-            p.mu,
-        )),
-        Method::Extrapolate => Box::new(Extrapolate::new(p.order, delta)),
-        Method::Lms => Box::new(Lms::plain(p.taps, delta, p.mu, LmsForm::Standard)),
-        Method::Nlms => Box::new(Lms::nlms(p.taps, delta, p.mu, p.alpha, LmsForm::Standard)),
-        Method::Wlms => Box::new(Wlms::new(
-            p.levels,
-            &vec![2; p.levels + 1],
-            p.rows,
-            delta,
-            p.mu,
-            p.lambda,
-        )),
-    }
-}
-
 /// Runs `method` on the trace at `path`: returns the CSV (t_s, each axis, each predicted
 /// axis) and the measures. Errors name the file (and line) and are bad input.
 pub fn run(
@@ -189,7 +85,7 @@ pub fn run(
     let shown = path.display().to_string();
     let mut p = Params::defaults(method);
     for a in params {
-        p.set(a)?;
+        set_param(&mut p, a)?;
     }
     if !(0.0..=1e9).contains(&eval_from_s) {
         return Err(format!(
@@ -249,7 +145,7 @@ pub fn run(
     });
     let axes = trace.axes();
     let n = t.len();
-    let centre_lms = matches!(method, Method::Lms | Method::Nlms);
+    let centre_lms = method.needs_centring();
     let first_15 = t.iter().take_while(|&&s| s - t[0] < 15.0).count().max(1);
     // predicted[a][i]: the prediction of y_i, made at i − δ.
     let mut predicted = vec![vec![None; n]; axes];
@@ -260,7 +156,7 @@ pub fn run(
         } else {
             0.0
         };
-        let mut pred = predictor(method, &p, delta);
+        let mut pred = AnyPredictor::new(method, &p, delta);
         for i in 0..n {
             let y_hat = if method == Method::None {
                 Some(trace.sample(i, a))

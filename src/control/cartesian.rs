@@ -24,6 +24,8 @@ pub struct CartesianState {
     pub delta_plan: Option<(f64, f64, f64, Option<Config7>)>,
     /// The robot has stopped after an IK failure.
     pub stopped: bool,
+    /// A live-corrected target is out of reach (the device holds until it is back).
+    pub unreachable: bool,
 }
 
 /// Samples of Δ and of the path used to choose Δ.
@@ -98,8 +100,34 @@ impl Executor for CartesianPlan {
         let f = (now.t_s / t_reach).clamp(0.0, 1.0);
         let delta = d0 + crate::math::wrap_angle(d1 - d0) * f * f * (3.0 - 2.0 * f);
         let target = correction.world_from_plan * self.pose_at(now.t_s);
+        out.moving = !self.dwells_at(now.t_s);
+        out.pose_error = robot.world_from_tool(q).map(|at| {
+            (
+                (at.translation.vector - target.translation.vector).norm(),
+                at.rotation.angle_to(&target.rotation),
+            )
+        });
         match tool_ik(robot, &target, q, delta, flags, &mut out.joint) {
-            Ok(()) => out.fresh = true,
+            Ok(()) => {
+                out.fresh = true;
+                if st.unreachable {
+                    st.unreachable = false;
+                    out.events.push(RunEvent::TargetReachable { task });
+                }
+            }
+            // A target that follows moving anatomy may come back into reach: hold, do not
+            // stop.
+            Err(_) if correction.live => {
+                out.unreachable = true;
+                if !st.unreachable {
+                    st.unreachable = true;
+                    let p = target.translation.vector;
+                    out.events.push(RunEvent::TargetUnreachable {
+                        task,
+                        position_m: [p.x, p.y, p.z],
+                    });
+                }
+            }
             Err(error) => {
                 st.stopped = true;
                 let p = target.translation.vector;

@@ -8,11 +8,13 @@
 //! [`carm_aim`]). Each implements [`Executor`]; what they share (schedule, the command
 //! buffer, the stack's order, events) is handled here, once.
 
+pub mod beam_enable;
 pub mod carm_aim;
 pub mod cartesian;
 pub mod hold_when_stale;
 pub mod image_guided;
 pub mod joint;
+pub mod motion_compensation;
 pub mod solve;
 pub mod stack;
 
@@ -36,6 +38,13 @@ pub struct Command {
     pub events: Vec<RunEvent>,
     /// On-request sensors to sample at the next tick (an x-ray image, say).
     pub acquire: Vec<SensorId>,
+    /// The executor could not reach its (moving) target this update.
+    pub unreachable: bool,
+    /// The plan moves the tool between its poses now (a beam stays off until it dwells).
+    pub moving: bool,
+    /// How far the tool is, by its encoders, from the pose asked (m, rad), for executors
+    /// that serve a pose.
+    pub pose_error: Option<(f64, f64)>,
 }
 
 /// What a task reads: the latest delivered reading of each sensor, by sensor index, and
@@ -136,6 +145,9 @@ pub struct TaskSlot {
     pub safety: Vec<SafetyState>,
     /// Whether the safety checks held the device at the last update.
     pub held: bool,
+    /// The beam of a task with a `beam_enable` check, as decided at the last update (None
+    /// for a task without a beam).
+    pub beam_on: Option<bool>,
     /// Ticks the plan's clock stood still while the device was held: a held plan resumes
     /// where it stopped instead of jumping to where its clock would be.
     pub paused_ticks: Tick,
@@ -163,6 +175,7 @@ impl TaskSlot {
                 .collect(),
             safety: task.safety.iter().map(SafetyState::initial).collect(),
             held: false,
+            beam_on: None,
             paused_ticks: 0,
             last_tick: 0,
             tick_s,
@@ -200,6 +213,9 @@ pub fn update(
     out: &mut Command,
 ) -> bool {
     out.fresh = false;
+    out.unreachable = false;
+    out.moving = false;
+    out.pose_error = None;
     out.events.clear();
     out.acquire.clear();
     if !slot.cursor.due(&task.schedule, now.tick) {
@@ -238,17 +254,19 @@ pub fn update(
         }
     }
     let mut events = std::mem::take(&mut out.events);
-    let verdict = stack::check_all(
+    let decision = stack::check_all(
         id,
         &task.safety,
         &mut slot.safety,
         inbox,
         now,
+        &slot.correction,
         out,
         &mut events,
     );
     out.events = events;
-    slot.held = verdict == Verdict::Hold;
+    slot.held = decision.verdict == Verdict::Hold;
+    slot.beam_on = decision.beam_on;
     if slot.held {
         out.fresh = false;
     }

@@ -3,11 +3,16 @@
 //! the corrected plan into a set-point, and its safety checks run last and can only take
 //! motion away. The order is fixed; the scene lists the correctors and checks of each task.
 //!
-//! Corrector kinds: `image_guided` (mode 2, [`super::image_guided`]). Safety kinds:
-//! `hold_when_stale` ([`super::hold_when_stale`]). Motion compensation (mode 3) is the next
-//! corrector.
+//! Corrector kinds: `image_guided` (mode 2, [`super::image_guided`]) and
+//! `motion_compensation` (mode 3, [`super::motion_compensation`]). Safety kinds:
+//! `hold_when_stale` ([`super::hold_when_stale`]) and `beam_enable`
+//! ([`super::beam_enable`]), which gates a LINAC's beam and must come last.
 
-use nalgebra::Isometry3;
+use nalgebra::{Isometry3, Point3};
+
+use super::beam_enable::{BeamEnable, BeamState};
+use super::motion_compensation::{MotionCompensation, MotionState};
+use crate::clock::Tick;
 
 use crate::events::RunEvent;
 use crate::ids::TaskId;
@@ -28,6 +33,33 @@ pub struct PlanCorrection {
     /// A corrector stopped the plan (a deviation beyond its hard limit, which needs an
     /// operator): the executor no longer runs and the device holds.
     pub halted: bool,
+    /// The correction follows moving anatomy at every tick (mode 3): an unreachable target
+    /// is skipped instead of stopping the device.
+    pub live: bool,
+    /// A motion-compensation corrector's estimate of the moving target.
+    pub tracking: Option<TrackingEstimate>,
+}
+
+/// What a motion-compensation corrector believes about the moving target at its last update
+/// (the controller's own belief: metrics compare it with the truth).
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrackingEstimate {
+    /// The correlation model exists.
+    pub model_ready: bool,
+    /// Every axis' predictor has warmed up (always, without prediction).
+    pub predicting: bool,
+    /// The last x-ray pair's model residual (m), None before the first scored pair.
+    pub residual_m: Option<f64>,
+    /// The acquisition tick of the last x-ray the model was checked against.
+    pub model_at: Option<Tick>,
+    /// The measurement tick of the surrogate reading used.
+    pub surrogate_at: Option<Tick>,
+    /// The target estimated from the surrogate (world, m), at the surrogate's time.
+    pub estimated_m: Option<Point3<f64>>,
+    /// The target predicted over the horizon (world, m).
+    pub predicted_m: Option<Point3<f64>>,
+    /// The horizon of the prediction, from the surrogate's time (s).
+    pub horizon_s: f64,
 }
 
 impl Default for PlanCorrection {
@@ -36,6 +68,8 @@ impl Default for PlanCorrection {
             world_from_plan: Isometry3::identity(),
             revision: 0,
             halted: false,
+            live: false,
+            tracking: None,
         }
     }
 }
@@ -66,6 +100,15 @@ pub enum Verdict {
     Hold,
 }
 
+/// What the safety checks of a task decided.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Decision {
+    /// Whether the set-point goes to the device.
+    pub verdict: Verdict,
+    /// The beam, for a task with a `beam_enable` check: whether it may be on.
+    pub beam_on: Option<bool>,
+}
+
 /// The contract of a safety check: it reads the command but cannot change it, so it can
 /// only take motion away (a [`Verdict::Hold`]).
 pub trait Safety {
@@ -88,6 +131,8 @@ pub trait Safety {
 pub enum CorrectorKind {
     /// Mode 2: re-registers the plan from intermittent x-ray images of the fiducials.
     ImageGuided(ImageGuided),
+    /// Mode 3: follows the breathing target through correlation and prediction.
+    MotionCompensation(Box<MotionCompensation>),
 }
 
 impl CorrectorKind {
@@ -95,6 +140,7 @@ impl CorrectorKind {
     pub fn name(&self) -> &'static str {
         match self {
             CorrectorKind::ImageGuided(_) => "image_guided",
+            CorrectorKind::MotionCompensation(_) => "motion_compensation",
         }
     }
 }
@@ -104,6 +150,8 @@ impl CorrectorKind {
 pub enum CorrectorState {
     /// Of an image-guided corrector.
     ImageGuided(ImageGuidedState),
+    /// Of a motion-compensation corrector.
+    MotionCompensation(Box<MotionState>),
 }
 
 impl CorrectorState {
@@ -111,6 +159,9 @@ impl CorrectorState {
     pub fn initial(kind: &CorrectorKind) -> Self {
         match kind {
             CorrectorKind::ImageGuided(_) => CorrectorState::ImageGuided(Default::default()),
+            CorrectorKind::MotionCompensation(_) => {
+                CorrectorState::MotionCompensation(Default::default())
+            }
         }
     }
 }
@@ -120,6 +171,8 @@ impl CorrectorState {
 pub enum SafetyKind {
     /// Holds the device while a tracked tool's last measurement is too old.
     HoldWhenStale(HoldWhenStale),
+    /// Gates a LINAC's beam on the tracking's health.
+    BeamEnable(BeamEnable),
 }
 
 impl SafetyKind {
@@ -127,6 +180,7 @@ impl SafetyKind {
     pub fn name(&self) -> &'static str {
         match self {
             SafetyKind::HoldWhenStale(_) => "hold_when_stale",
+            SafetyKind::BeamEnable(_) => "beam_enable",
         }
     }
 }
@@ -136,6 +190,8 @@ impl SafetyKind {
 pub enum SafetyState {
     /// Of a staleness hold.
     HoldWhenStale(HoldState),
+    /// Of a beam enable.
+    BeamEnable(BeamState),
 }
 
 impl SafetyState {
@@ -143,6 +199,7 @@ impl SafetyState {
     pub fn initial(kind: &SafetyKind) -> Self {
         match kind {
             SafetyKind::HoldWhenStale(_) => SafetyState::HoldWhenStale(Default::default()),
+            SafetyKind::BeamEnable(_) => SafetyState::BeamEnable(Default::default()),
         }
     }
 }
@@ -162,31 +219,43 @@ pub fn correct_all(
             (CorrectorKind::ImageGuided(c), CorrectorState::ImageGuided(s)) => {
                 c.correct(task, s, inbox, now, correction, events)
             }
+            (CorrectorKind::MotionCompensation(c), CorrectorState::MotionCompensation(s)) => {
+                c.correct(task, s, inbox, now, correction, events)
+            }
+            // States are built from their kinds: they always match.
+            _ => {}
         }
     }
 }
 
-/// Runs every safety check of a task (each one, so each reports its own transitions) and
-/// holds if any says so.
+/// Runs every safety check of a task (each one, so each reports its own transitions): the
+/// device holds if any says so, and a beam enable (last) decides on the beam knowing that.
+#[allow(clippy::too_many_arguments)]
 pub fn check_all(
     task: TaskId,
     kinds: &[SafetyKind],
     states: &mut [SafetyState],
     inbox: &Inbox<'_>,
     now: TaskTime,
+    correction: &PlanCorrection,
     cmd: &Command,
     events: &mut Vec<RunEvent>,
-) -> Verdict {
+) -> Decision {
     let mut verdict = Verdict::Pass;
+    let mut beam_on = None;
     for (kind, st) in kinds.iter().zip(states.iter_mut()) {
-        let v = match (kind, st) {
+        match (kind, st) {
             (SafetyKind::HoldWhenStale(c), SafetyState::HoldWhenStale(s)) => {
-                c.check(task, s, inbox, now, cmd, events)
+                if c.check(task, s, inbox, now, cmd, events) == Verdict::Hold {
+                    verdict = Verdict::Hold;
+                }
             }
-        };
-        if v == Verdict::Hold {
-            verdict = Verdict::Hold;
+            (SafetyKind::BeamEnable(c), SafetyState::BeamEnable(s)) => {
+                let held = verdict == Verdict::Hold;
+                beam_on = Some(c.check(task, s, inbox, now, correction, cmd, held, events));
+            }
+            _ => {}
         }
     }
-    verdict
+    Decision { verdict, beam_on }
 }

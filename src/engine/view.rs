@@ -71,6 +71,11 @@ impl<'a> WorldView<'a> {
         self.tasks[task.index()].held
     }
 
+    /// The beam of a task with a `beam_enable` check as last decided (None without a beam).
+    pub fn beam_on(&self, task: crate::ids::TaskId) -> Option<bool> {
+        self.tasks[task.index()].beam_on
+    }
+
     /// `world_from_flange` of a robot.
     pub fn world_from_flange(&self, robot: RobotId) -> Isometry3<f64> {
         let r = &self.model.robots[robot.index()];

@@ -163,6 +163,9 @@ pub enum Basis {
     Affine,
     /// `(1, t, …, t^d)` of feature 0.
     Polynomial(usize),
+    /// `(1, t, …, t^d, x_1, …, x_k)`: a polynomial of feature 0 plus the other features
+    /// linearly (a surrogate polynomial with a velocity term, for hysteresis).
+    PolynomialPlus(usize),
 }
 
 impl LeastSquares {
@@ -175,7 +178,7 @@ impl LeastSquares {
     ) -> Result<Self, FitError> {
         let width = check_rows(x, p, 1)?;
         let used = match basis {
-            Basis::Affine => width,
+            Basis::Affine | Basis::PolynomialPlus(_) => width,
             Basis::Polynomial(_) => 1,
         };
         let mut centre = vec![0.0; used];
@@ -224,6 +227,13 @@ impl LeastSquares {
                 let t = z(0);
                 std::iter::successors(Some(1.0), |v| Some(v * t))
                     .take(d + 1)
+                    .collect()
+            }
+            Basis::PolynomialPlus(d) => {
+                let t = z(0);
+                std::iter::successors(Some(1.0), |v| Some(v * t))
+                    .take(d + 1)
+                    .chain((1..self.centre.len()).map(z))
                     .collect()
             }
         }

@@ -13,6 +13,7 @@ pub mod latency;
 pub mod measures;
 pub mod phantom;
 pub mod predict;
+pub mod predictors;
 pub mod svr;
 pub mod trace;
 pub mod updater;

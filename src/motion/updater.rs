@@ -22,6 +22,8 @@ pub enum ModelKind {
     Polynomial(usize),
     /// M1 affine in every feature.
     Affine,
+    /// M1 polynomial of degree d in the first feature plus the others linearly.
+    PolynomialPlus(usize),
     /// M2 two branches of degree d by breathing direction, blended over β of the range.
     TwoBranch(usize, f64),
     /// M3 ε-SVR per output coordinate on standardised features (spec §3.6.7: RBF γ,
@@ -130,6 +132,9 @@ impl Model {
                 Model::LeastSquares(LeastSquares::fit(x, p, Basis::Polynomial(d), 0.0)?)
             }
             ModelKind::Affine => Model::LeastSquares(LeastSquares::fit(x, p, Basis::Affine, 0.0)?),
+            ModelKind::PolynomialPlus(d) => {
+                Model::LeastSquares(LeastSquares::fit(x, p, Basis::PolynomialPlus(d), 0.0)?)
+            }
             ModelKind::TwoBranch(d, beta) => Model::TwoBranch(TwoBranch::fit(x, p, d, beta)?),
             ModelKind::Svr { gamma, c, epsilon } => Model::Svr(Box::new(SvrModel::fit(
                 x,
@@ -210,6 +215,28 @@ impl Updater {
     /// The target estimated from feature `x`, once there is a model.
     pub fn predict(&self, x: &[f64]) -> Option<Vector3<f64>> {
         self.model.as_ref().map(|m| m.predict(x))
+    }
+
+    /// Whether there is a model.
+    pub fn has_model(&self) -> bool {
+        self.model.is_some()
+    }
+
+    /// Forgets the model and every pair but the newest: after a residual alarm the old
+    /// pairs describe a patient that is no longer there (spec §3.1 "outdated model"), and
+    /// a window mixing both would fit neither.
+    pub fn restart(&mut self) {
+        while self.pairs.len() > 1 {
+            self.pairs.pop_front();
+        }
+        self.model = None;
+    }
+
+    /// The range of feature `a` over the pairs held.
+    pub fn feature_range(&self, a: usize) -> Option<(f64, f64)> {
+        let mut it = self.pairs.iter().filter_map(|(x, _)| x.get(a).copied());
+        let first = it.next()?;
+        Some(it.fold((first, first), |(lo, hi), v| (lo.min(v), hi.max(v))))
     }
 
     /// Pairs held.

@@ -55,7 +55,12 @@ impl PoseTrack {
 }
 
 /// A buffered beam axis: (sample index, source, detector).
-type BeamSample = (usize, [f32; 3], [f32; 3]);
+/// A beam axis at one sample: (sample index, source, end, colour).
+type BeamSample = (usize, [f32; 3], [f32; 3], [u8; 4]);
+
+/// A LINAC beam's colours: on, and off (dimmed).
+const BEAM_ON_COLOR: [u8; 4] = [255, 70, 40, 255];
+const BEAM_OFF_COLOR: [u8; 4] = [140, 140, 150, 110];
 
 struct Series {
     entity: String,
@@ -66,6 +71,10 @@ struct Series {
 
 /// Half the drawn beam length (m): source and detector of the shipped C-arm are 0.5 m from O5.
 const BEAM_HALF_LENGTH_M: f64 = 0.5;
+
+/// The drawn length of a LINAC beam from its source (m): past the target at the usual
+/// source-axis distances.
+const LINAC_BEAM_LENGTH_M: f64 = 1.2;
 
 /// Samples buffered before they are handed to rerun: rerun encodes and writes on its own
 /// threads, so handing over a few seconds at a time lets that work overlap the simulation
@@ -403,20 +412,35 @@ impl Recorder {
             let f = flange.translation.vector;
             self.flange_paths[i].push([f.x as f32, f.y as f32, f.z as f32]);
         }
-        for task in &model.tasks {
+        for (k, task) in model.tasks.iter().enumerate() {
             let i = task.device.index();
             let flange = view.world_from_flange(task.device);
             match task.kind {
                 TaskKind::Cartesian(_) => {
-                    let t = view.world_from_tool(task.device).translation.vector;
+                    let tool = view.world_from_tool(task.device);
+                    let t = tool.translation.vector;
                     self.tool_paths[i].push([t.x as f32, t.y as f32, t.z as f32]);
+                    // A LINAC's beam: along the tool's z axis, through and past the target.
+                    if let Some(on) = view.beam_on(crate::ids::TaskId::from_index(k)) {
+                        let at = |z: f64| {
+                            let p = tool * nalgebra::Point3::new(0.0, 0.0, z);
+                            [p.x as f32, p.y as f32, p.z as f32]
+                        };
+                        let color = if on { BEAM_ON_COLOR } else { BEAM_OFF_COLOR };
+                        self.beams[i].push((sample, at(0.0), at(LINAC_BEAM_LENGTH_M), color));
+                    }
                 }
                 TaskKind::Aim(_) => {
                     let at = |z: f64| {
                         let p = flange * nalgebra::Point3::new(0.0, 0.0, z);
                         [p.x as f32, p.y as f32, p.z as f32]
                     };
-                    self.beams[i].push((sample, at(-BEAM_HALF_LENGTH_M), at(BEAM_HALF_LENGTH_M)));
+                    self.beams[i].push((
+                        sample,
+                        at(-BEAM_HALF_LENGTH_M),
+                        at(BEAM_HALF_LENGTH_M),
+                        [120, 220, 255, 255],
+                    ));
                 }
                 TaskKind::Joint(_) => {}
             }
@@ -459,14 +483,15 @@ impl Recorder {
             self.send_series(s)?;
         }
         for (beams, robot_entity) in self.beams.iter().zip(&self.robot_entities) {
-            for (k, src, det) in beams {
+            for (k, src, det, color) in beams {
                 self.rec.set_time_sequence("step", self.steps[*k]);
                 self.rec.set_duration_secs("sim_time", self.times_s[*k]);
                 self.rec
                     .log(
                         format!("{robot_entity}/beam_axis"),
                         &rerun::LineStrips3D::new([[*src, *det]])
-                            .with_colors([[120, 220, 255, 255]]),
+                            .with_colors([*color])
+                            .with_radii([0.002]),
                     )
                     .map_err(|x| err(&self.path, x))?;
             }

@@ -291,6 +291,8 @@ pub(super) fn compile(
             sensors: &sensors,
             tools: &tools,
             robot_ids: &robot_ids,
+            robots: &robots,
+            patient: patient.as_ref(),
             physics_hz: if hz_ok { s.physics_hz } else { 1.0 },
             rejected: &rejected,
         },

@@ -4,22 +4,30 @@
 
 use crate::bounds::{self, fmt_num};
 use crate::clock::ticks_at;
+use crate::control::beam_enable::BeamEnable;
 use crate::control::hold_when_stale::HoldWhenStale;
 use crate::control::image_guided::ImageGuided;
+use crate::control::motion_compensation::MotionCompensation;
 use crate::control::stack::{CorrectorKind, SafetyKind};
 use crate::ids::SensorId;
-use crate::model::{TaskKind, TaskModel, ToolModel};
+use crate::model::{RobotModel, TaskKind, TaskModel, ToolModel};
+use crate::motion::predictors::Params;
+use crate::motion::updater::ModelKind;
 use crate::scene::Problem;
 use crate::scene::keypath::KeyPath;
 use crate::scene::parse::Parsed;
-use crate::scene::schema::{HoldWhenStaleSection, ImageGuidedSection, StackSection};
+use crate::scene::schema::{
+    BeamEnableSection, CorrelationModelSpec, HoldWhenStaleSection, ImageGuidedSection,
+    MotionCompensationSection, StackSection,
+};
 use crate::sensors::{SensorKind, SensorModel};
+use crate::sources::patient::PatientModel;
 
 use super::compile::Checker;
 
 /// The corrector and safety kinds a scene may list.
-const CORRECTORS: &str = "`image_guided`";
-const SAFETY: &str = "`hold_when_stale`";
+const CORRECTORS: &str = "`image_guided`, `motion_compensation`";
+const SAFETY: &str = "`hold_when_stale`, `beam_enable`";
 
 /// What the stacks read: the built sensors and tools, the scene's clock, and what was
 /// rejected already.
@@ -27,6 +35,8 @@ pub(super) struct StackInputs<'a> {
     pub sensors: &'a [SensorModel],
     pub tools: &'a [ToolModel],
     pub robot_ids: &'a [&'a str],
+    pub robots: &'a [RobotModel],
+    pub patient: Option<&'a PatientModel>,
     pub physics_hz: f64,
     pub rejected: &'a [String],
 }
@@ -53,7 +63,7 @@ pub(super) fn compile_stacks(
             continue;
         };
         let before = c.problems.len();
-        let (correctors, safety) = stack_of(c, &tp, stack, &task.kind, inputs);
+        let (correctors, safety) = stack_of(c, &tp, stack, task, inputs);
         task.correctors = correctors;
         task.safety = safety;
         if c.problems.len() > before {
@@ -67,9 +77,10 @@ fn stack_of(
     c: &mut Checker,
     tp: &KeyPath,
     stack: &StackSection,
-    executor: &TaskKind,
+    task: &TaskModel,
     inputs: &StackInputs<'_>,
 ) -> (Vec<CorrectorKind>, Vec<SafetyKind>) {
+    let executor = &task.kind;
     let mut correctors = Vec::new();
     let mut safety = Vec::new();
     // A parameter table without its kind in the list would be silently ignored.
@@ -84,6 +95,18 @@ fn stack_of(
             "hold_when_stale",
             "safety",
             stack.hold_when_stale.is_some(),
+            &stack.safety,
+        ),
+        (
+            "motion_compensation",
+            "correctors",
+            stack.motion_compensation.is_some(),
+            &stack.correctors,
+        ),
+        (
+            "beam_enable",
+            "safety",
+            stack.beam_enable.is_some(),
             &stack.safety,
         ),
     ] {
@@ -124,6 +147,29 @@ fn stack_of(
                     correctors.push(CorrectorKind::ImageGuided(g));
                 }
             }
+            "motion_compensation" => {
+                if !matches!(executor, TaskKind::Cartesian(_)) {
+                    c.problems.push(Problem::at(
+                        kp,
+                        format!("\"{name}\""),
+                        "moves the beam poses of a plan: use executor = \"cartesian_path\" with the beam nodes as tool poses",
+                    ));
+                    continue;
+                }
+                match &stack.motion_compensation {
+                    Some(m) => {
+                        if let Some(m) =
+                            motion_compensation(c, &tp.key("motion_compensation"), m, task, inputs)
+                        {
+                            correctors.push(CorrectorKind::MotionCompensation(Box::new(m)));
+                        }
+                    }
+                    None => c.problems.push(Problem::missing(
+                        tp.key("motion_compensation"),
+                        "motion_compensation needs its table: [task.motion_compensation] with target_xyz_m = [x, y, z] (the planned target)",
+                    )),
+                }
+            }
             _ => c.problems.push(Problem::at(
                 kp,
                 format!("\"{name}\""),
@@ -150,6 +196,33 @@ fn stack_of(
                     "hold_when_stale needs its table: [task.hold_when_stale] with tool = \"…\" (the tracked tool to watch)",
                 )),
             },
+            "beam_enable" => {
+                if k + 1 != stack.safety.len() {
+                    c.problems.push(Problem::at(
+                        kp,
+                        format!("\"{name}\""),
+                        "must be the last safety check: it decides on the beam knowing whether the others hold the device",
+                    ));
+                    continue;
+                }
+                let Some(CorrectorKind::MotionCompensation(m)) = correctors
+                    .iter()
+                    .find(|k| matches!(k, CorrectorKind::MotionCompensation(_)))
+                else {
+                    if stack.motion_compensation.is_none() {
+                        c.problems.push(Problem::at(
+                            kp,
+                            format!("\"{name}\""),
+                            "gates the beam on the tracking of a motion_compensation corrector: add \"motion_compensation\" to correctors",
+                        ));
+                    }
+                    continue;
+                };
+                let section = stack.beam_enable.clone().unwrap_or_default();
+                if let Some(b) = beam_enable(c, &tp.key("beam_enable"), &section, m, task, inputs) {
+                    safety.push(SafetyKind::BeamEnable(b));
+                }
+            }
             _ => c.problems.push(Problem::at(
                 kp,
                 format!("\"{name}\""),
@@ -320,5 +393,296 @@ fn hold_when_stale(
         tool: among,
         max_age_ticks: ticks_at(h.max_age_ms * 1e-3, inputs.physics_hz),
         tick_s: 1.0 / inputs.physics_hz,
+    })
+}
+
+fn motion_compensation(
+    c: &mut Checker,
+    at: &KeyPath,
+    m: &MotionCompensationSection,
+    task: &TaskModel,
+    inputs: &StackInputs<'_>,
+) -> Option<MotionCompensation> {
+    let tracker = sensor_of(
+        c,
+        at.key("tracker"),
+        m.tracker.as_deref(),
+        inputs,
+        |k| matches!(k, SensorKind::Optical(_)),
+        ("a", "tracker"),
+    );
+    let imager = sensor_of(
+        c,
+        at.key("imager"),
+        m.imager.as_deref(),
+        inputs,
+        |k| matches!(k, SensorKind::Xray(_)),
+        ("an", "imager"),
+    );
+    let mut ok = c.within(
+        at.key("target_xyz_m"),
+        &m.target_xyz_m,
+        bounds::MAX_LENGTH_M,
+        "m",
+    );
+    let degree_ok = (1..=5).contains(&m.degree);
+    if !degree_ok {
+        c.problems.push(Problem::num(
+            at.key("degree"),
+            m.degree as f64,
+            "must be from 1 to 5",
+        ));
+        ok = false;
+    }
+    let buffer = m.buffer.unwrap_or(if m.model == CorrelationModelSpec::Svr {
+        40
+    } else {
+        15
+    });
+    if !(2..=500).contains(&buffer) {
+        c.problems.push(Problem::num(
+            at.key("buffer"),
+            buffer as f64,
+            "must be from 2 to 500 pairs",
+        ));
+        ok = false;
+    }
+    if !(1..=buffer).contains(&m.min_pairs) {
+        c.problems.push(Problem::num(
+            at.key("min_pairs"),
+            m.min_pairs as f64,
+            format!("must be from 1 to buffer = {buffer}"),
+        ));
+        ok = false;
+    }
+    let model = match m.model {
+        CorrelationModelSpec::TwoPoint => ModelKind::TwoPoint,
+        CorrelationModelSpec::PiecewiseLinear => ModelKind::PiecewiseLinear,
+        CorrelationModelSpec::Poly if m.velocity => ModelKind::PolynomialPlus(m.degree),
+        CorrelationModelSpec::Poly => ModelKind::Polynomial(m.degree),
+        CorrelationModelSpec::Affine => ModelKind::Affine,
+        CorrelationModelSpec::TwoPoly => ModelKind::TwoBranch(m.degree, 0.1),
+        CorrelationModelSpec::Svr => ModelKind::Svr {
+            gamma: m.svr_gamma,
+            c: m.svr_c,
+            epsilon: m.svr_epsilon_mm,
+        },
+    };
+    if m.model == CorrelationModelSpec::TwoPoly && !m.velocity {
+        c.problems.push(Problem::at(
+            at.key("velocity"),
+            "false",
+            "two_poly chooses its branch by the breathing direction: it needs velocity = true",
+        ));
+        ok = false;
+    }
+    if m.model == CorrelationModelSpec::Svr {
+        ok &= c.positive_max(at.key("svr_gamma"), m.svr_gamma, 1e6, "")
+            & c.positive_max(at.key("svr_c"), m.svr_c, 1e9, "")
+            & c.positive_max(at.key("svr_epsilon_mm"), m.svr_epsilon_mm, 1e3, "mm");
+    }
+    let mut params = Params::defaults(m.prediction.method);
+    for (key, value) in m.prediction.given() {
+        if let Some(v) = value
+            && let Err(e) = params.set(key, v)
+        {
+            c.problems
+                .push(Problem::num(at.key("prediction").key(key), v, e));
+            ok = false;
+        }
+    }
+    ok &= c.positive_max(at.key("residual_alarm_mm"), m.residual_alarm_mm, 1e3, "mm");
+    let period_s = 1.0 / task.rate_hz;
+    let robot = &inputs.robots[task.device.index()];
+    let device_lag_s = match m.device_latency_ms {
+        Some(ms) => {
+            ok &= c.non_negative_max(at.key("device_latency_ms"), ms, 1e4, "ms");
+            ms * 1e-3
+        }
+        None => {
+            period_s
+                + robot.servo.latency_ticks as f64 / inputs.physics_hz
+                + 1.0 / robot.servo.omega_rad_s.max(1e-9)
+        }
+    };
+    let (tracker, imager) = (tracker?, imager?);
+    let SensorKind::Optical(o) = &inputs.sensors[tracker.index()].kind else {
+        return None;
+    };
+    let structure_id = |i: usize| {
+        inputs
+            .patient
+            .and_then(|p| p.structures.get(i))
+            .map_or("?", |s| s.id.as_str())
+    };
+    let markers: Vec<usize> = match &m.markers {
+        None => (0..o.markers.len()).collect(),
+        Some(names) => {
+            let mut out = Vec::new();
+            for (k, name) in names.iter().enumerate() {
+                match o.markers.iter().position(|&i| structure_id(i) == name) {
+                    Some(j) => out.push(j),
+                    None => {
+                        let watched: Vec<&str> =
+                            o.markers.iter().map(|&i| structure_id(i)).collect();
+                        c.problems.push(Problem::at(
+                            at.key("markers").index(k),
+                            format!("\"{name}\""),
+                            format!(
+                                "is not a marker tracker `{}` watches (markers: {})",
+                                inputs.sensors[tracker.index()].id,
+                                if watched.is_empty() {
+                                    "none".to_string()
+                                } else {
+                                    watched.join(", ")
+                                }
+                            ),
+                        ));
+                        ok = false;
+                    }
+                }
+            }
+            out
+        }
+    };
+    if markers.is_empty() {
+        c.problems.push(Problem::missing(
+            at.key("markers"),
+            format!(
+                "tracker `{}` watches no patient marker: the surrogate needs at least one (a [patient] with skin markers)",
+                inputs.sensors[tracker.index()].id
+            ),
+        ));
+        ok = false;
+    }
+    let tracker_model = &inputs.sensors[tracker.index()];
+    // A reading is on average half a tracker period old when a control tick reads it, plus
+    // the tracker's latency.
+    let nominal_age_s = (tracker_model.latency_ticks as f64
+        + 0.5 * tracker_model.schedule.period_ticks())
+        / inputs.physics_hz;
+    let TaskKind::Cartesian(plan) = &task.kind else {
+        return None;
+    };
+    let target = nalgebra::Point3::from(m.target_xyz_m);
+    if ok {
+        // Every beam of the plan must pass through the planned target (the tool's z axis).
+        // (The first pose is the initial one, where the arm starts, not a beam.)
+        for (t_s, pose) in plan.poses.iter().skip(1) {
+            let axis = pose.rotation * nalgebra::Vector3::z();
+            let d = target - nalgebra::Point3::from(pose.translation.vector);
+            let miss = (d - axis * d.dot(&axis)).norm();
+            if miss > 1e-3 {
+                c.problems.push(Problem::at(
+                    at.key("target_xyz_m"),
+                    format!("{:?}", m.target_xyz_m),
+                    format!(
+                        "is {:.2} mm off the beam axis (the tool's z axis) of the waypoint at t = {} s: every planned beam must pass through the target",
+                        miss * 1e3,
+                        fmt_num(*t_s)
+                    ),
+                ));
+                ok = false;
+                break;
+            }
+        }
+    }
+    // The fiducials where the plan (the anatomy at rest) has them.
+    let fiducials: Vec<nalgebra::Vector3<f64>> =
+        match (&inputs.sensors[imager.index()].kind, inputs.patient) {
+            (SensorKind::Xray(x), Some(p)) => x
+                .fiducials
+                .iter()
+                .map(|&i| {
+                    (p.world_from_patient * p.structures[i].patient_from_rest)
+                        .translation
+                        .vector
+                })
+                .collect(),
+            _ => Vec::new(),
+        };
+    if fiducials.is_empty() {
+        c.problems.push(Problem::missing(
+            at.key("imager"),
+            format!(
+                "imager `{}` locates no fiducial: the correlation model needs the target from x-ray images (a [patient] whose anatomy has fiducials)",
+                inputs.sensors[imager.index()].id
+            ),
+        ));
+        ok = false;
+    }
+    let centroid = fiducials.iter().sum::<nalgebra::Vector3<f64>>() / fiducials.len().max(1) as f64;
+    ok.then(|| MotionCompensation {
+        tracker,
+        markers,
+        imager,
+        plan_target: target,
+        target_from_fiducials: target.coords - centroid,
+        model,
+        velocity: m.velocity,
+        buffer,
+        min_pairs: m.min_pairs,
+        update: m.update,
+        alarm_mm: m.residual_alarm_mm,
+        method: m.prediction.method,
+        params,
+        period_s,
+        device_lag_s,
+        nominal_age_s,
+        tick_s: 1.0 / inputs.physics_hz,
+    })
+}
+
+fn beam_enable(
+    c: &mut Checker,
+    at: &KeyPath,
+    b: &BeamEnableSection,
+    m: &MotionCompensation,
+    task: &TaskModel,
+    inputs: &StackInputs<'_>,
+) -> Option<BeamEnable> {
+    let ok = c.positive_max(
+        at.key("max_age_ms"),
+        b.max_age_ms,
+        bounds::MAX_TIME_S * 1e3,
+        "ms",
+    ) & c.positive_max(at.key("residual_mm"), b.residual_mm, 1e3, "mm")
+        & c.positive_max(
+            at.key("model_max_age_s"),
+            b.model_max_age_s,
+            bounds::MAX_TIME_S,
+            "s",
+        )
+        & c.positive_max(at.key("max_pose_error_mm"), b.max_pose_error_mm, 1e4, "mm")
+        & c.positive_max(
+            at.key("max_pose_error_deg"),
+            b.max_pose_error_deg,
+            180.0,
+            "deg",
+        );
+    let hz = inputs.physics_hz;
+    let period_ticks = ticks_at(1.0 / task.rate_hz, hz);
+    let max_age_ticks = ticks_at(b.max_age_ms * 1e-3, hz);
+    if ok && period_ticks >= max_age_ticks {
+        c.problems.push(Problem::num(
+            at.key("max_age_ms"),
+            b.max_age_ms,
+            format!(
+                "is not longer than the task's control period ({} ms): the beam could never be on",
+                fmt_num(1e3 / task.rate_hz)
+            ),
+        ));
+        return None;
+    }
+    ok.then(|| BeamEnable {
+        tracker: m.tracker,
+        markers: m.markers.clone(),
+        max_age_ticks,
+        period_ticks,
+        residual_max_m: b.residual_mm * 1e-3,
+        model_max_age_ticks: ticks_at(b.model_max_age_s, hz),
+        max_pose_error_m: b.max_pose_error_mm * 1e-3,
+        max_pose_error_rad: b.max_pose_error_deg.to_radians(),
+        tick_s: 1.0 / hz,
     })
 }

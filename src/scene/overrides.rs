@@ -27,6 +27,37 @@ pub struct OverrideError {
 }
 
 impl Override {
+    /// The path to write: `controller.…` names the parameter table of the scene's one
+    /// controller corrector (`task[i].motion_compensation.…`, control mode 3), so a
+    /// researcher can switch a method off without looking up the task's index.
+    fn resolved(&self, doc: &DocumentMut) -> Result<KeyPath, String> {
+        let Some((Seg::Key(first), rest)) = self.path.0.split_first() else {
+            return Ok(self.path.clone());
+        };
+        if first != "controller" || doc.contains_key("controller") {
+            return Ok(self.path.clone());
+        }
+        let tasks = doc.get("task").and_then(Item::as_array_of_tables);
+        let with: Vec<usize> = tasks
+            .map(|a| {
+                a.iter()
+                    .enumerate()
+                    .filter(|(_, t)| t.contains_key("motion_compensation"))
+                    .map(|(i, _)| i)
+                    .collect()
+            })
+            .unwrap_or_default();
+        match with.as_slice() {
+            [i] => {
+                let mut p = KeyPath::root().key("task").index(*i).key("motion_compensation");
+                p.0.extend(rest.iter().cloned());
+                Ok(p)
+            }
+            [] => Err("`controller.` names the [task.motion_compensation] table, and this scene has none".into()),
+            _ => Err("`controller.` is ambiguous: several tasks have a [task.motion_compensation] table; write task[i].motion_compensation.…".into()),
+        }
+    }
+
     /// Parses `key.path=value`. The value is read as a TOML value (`3`, `2.5`, `true`,
     /// `[1, 2]`, `"text"`); anything that is not one is taken as a string.
     pub fn parse(flag: &str) -> Result<Self, OverrideError> {
@@ -54,7 +85,8 @@ impl Override {
             flag: self.flag.clone(),
             message,
         };
-        let Some((last, parents)) = self.path.0.split_last() else {
+        let path = self.resolved(doc).map_err(err)?;
+        let Some((last, parents)) = path.0.split_last() else {
             return Err(err("the key path is empty".into()));
         };
         let mut node = NodeMut::Table(doc.as_table_mut());
@@ -89,14 +121,12 @@ impl Override {
             }
             (NodeMut::Item(Item::ArrayOfTables(_)), Seg::Index(_)) => {
                 return Err(err(format!(
-                    "`{}` is a table; set one of its keys instead",
-                    self.path
+                    "`{path}` is a table; set one of its keys instead"
                 )));
             }
             _ => {
                 return Err(err(format!(
-                    "`{walked}` is not a table or array that `{}` can be set in",
-                    self.path
+                    "`{walked}` is not a table or array that `{path}` can be set in"
                 )));
             }
         }
@@ -154,6 +184,22 @@ mod tests {
         // Untouched lines keep their place.
         let out = apply(text, "scene.seed=7")?;
         assert_eq!(out.lines().nth(4), Some("id = \"a\""));
+        Ok(())
+    }
+
+    #[test]
+    fn controller_names_the_one_motion_compensation_table() -> TestResult {
+        let text = "[[task]]\ndevice = \"c\"\n\n[[task]]\ndevice = \"a\"\n\n[task.motion_compensation]\nprediction = { method = \"wlms\" }\n";
+        let out = apply(text, "controller.prediction.method=none")?;
+        let t: toml::Table = toml::from_str(&out)?;
+        assert_eq!(
+            t["task"][1]["motion_compensation"]["prediction"]["method"].as_str(),
+            Some("none")
+        );
+        let e = apply("[scene]\nseed = 1\n", "controller.update=false")
+            .err()
+            .ok_or("accepted")?;
+        assert!(e.to_string().contains("has none"), "{e}");
         Ok(())
     }
 

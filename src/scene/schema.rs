@@ -415,11 +415,251 @@ pub struct StackSection {
     /// `[task.hold_when_stale]`: parameters of that safety check.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub hold_when_stale: Option<HoldWhenStaleSection>,
+    /// `[task.motion_compensation]`: parameters of that corrector.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub motion_compensation: Option<MotionCompensationSection>,
+    /// `[task.beam_enable]`: parameters of that safety check.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub beam_enable: Option<BeamEnableSection>,
 }
 
 impl StackSection {
     /// The keys it takes out of a `[[task]]` table.
-    pub const KEYS: [&'static str; 4] = ["correctors", "safety", "image_guided", "hold_when_stale"];
+    pub const KEYS: [&'static str; 6] = [
+        "correctors",
+        "safety",
+        "image_guided",
+        "hold_when_stale",
+        "motion_compensation",
+        "beam_enable",
+    ];
+}
+
+/// Correlation model kinds of `[task.motion_compensation]` (motion spec §3, §9).
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum CorrelationModelSpec {
+    /// M0 two-point.
+    TwoPoint,
+    /// M0 piecewise-linear.
+    PiecewiseLinear,
+    /// M1 polynomial of `degree` in the surrogate (plus the velocity linearly, if used).
+    Poly,
+    /// M1 affine in the features.
+    Affine,
+    /// M2 two polynomials of `degree` by breathing direction, blended at the ends.
+    TwoPoly,
+    /// M3 ε-SVR with an RBF kernel on the standardised features.
+    Svr,
+}
+
+/// `[task.motion_compensation]`: control mode 3 (control spec §4.5; motion spec §3–4, §9).
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MotionCompensationSection {
+    /// The tracker of the chest markers; default the scene's only one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tracker: Option<String>,
+    /// Surrogate markers (anatomy ids); default every marker the tracker watches.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub markers: Option<Vec<String>>,
+    /// The x-ray imager of the fiducials; default the scene's only one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub imager: Option<String>,
+    /// The planned target (world, m): where every beam axis of the plan passes.
+    #[serde(deserialize_with = "vec3")]
+    pub target_xyz_m: [f64; 3],
+    /// Correlation model. Default `poly`.
+    #[serde(default = "default_correlation_model")]
+    pub model: CorrelationModelSpec,
+    /// Polynomial degree of `poly` and `two_poly`. Default 2.
+    #[serde(default = "default_degree")]
+    pub degree: usize,
+    /// Use the surrogate's velocity as a feature (hysteresis). Default true.
+    #[serde(default = "default_true")]
+    pub velocity: bool,
+    /// Training pairs kept. Default 15 (40 for `svr`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub buffer: Option<usize>,
+    /// Pairs before the first model. Default 8.
+    #[serde(default = "default_min_pairs")]
+    pub min_pairs: usize,
+    /// Refit the model at every x-ray. Default true; false freezes the first model.
+    #[serde(default = "default_true")]
+    pub update: bool,
+    /// A model residual above this (mm) marks the model outdated and retrains it from the
+    /// new x-rays. Default 3.
+    #[serde(default = "default_alarm_mm")]
+    pub residual_alarm_mm: f64,
+    /// The latency after the control tick (ms) the prediction covers besides the reading's
+    /// age; default the drive's: one control period of interpolation, its command latency
+    /// and its lag 1/ω.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub device_latency_ms: Option<f64>,
+    /// SVR: RBF γ, C and ε (mm). Defaults 0.1, 100, 0.1.
+    #[serde(default = "default_svr_gamma")]
+    pub svr_gamma: f64,
+    /// SVR box C.
+    #[serde(default = "default_svr_c")]
+    pub svr_c: f64,
+    /// SVR tube ε (mm).
+    #[serde(default = "default_svr_epsilon")]
+    pub svr_epsilon_mm: f64,
+    /// The predictor over the latency.
+    #[serde(default)]
+    pub prediction: PredictionSection,
+}
+
+fn default_correlation_model() -> CorrelationModelSpec {
+    CorrelationModelSpec::Poly
+}
+
+fn default_degree() -> usize {
+    2
+}
+
+fn default_alarm_mm() -> f64 {
+    3.0
+}
+
+fn default_min_pairs() -> usize {
+    8
+}
+
+fn default_svr_gamma() -> f64 {
+    0.1
+}
+
+fn default_svr_c() -> f64 {
+    100.0
+}
+
+fn default_svr_epsilon() -> f64 {
+    0.1
+}
+
+/// `[task.motion_compensation.prediction]`: the predictor (motion spec §4, defaults §9).
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PredictionSection {
+    /// `none`, `extrapolate`, `mulin`, `lms`, `nlms` or `wlms`. Default `wlms`.
+    #[serde(default = "default_prediction_method")]
+    pub method: crate::motion::predictors::Method,
+    /// MULIN order, or the extrapolation's degree.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub order: Option<f64>,
+    /// MULIN look-back (samples; 0 = the horizon).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub step: Option<f64>,
+    /// Step size or smoothing μ.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mu: Option<f64>,
+    /// LMS / nLMS taps.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub taps: Option<f64>,
+    /// nLMS α.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub alpha: Option<f64>,
+    /// wLMS depth J.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub levels: Option<f64>,
+    /// wLMS training rows M.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rows: Option<f64>,
+    /// wLMS ridge λ.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lambda: Option<f64>,
+}
+
+impl Default for PredictionSection {
+    fn default() -> Self {
+        Self {
+            method: default_prediction_method(),
+            order: None,
+            step: None,
+            mu: None,
+            taps: None,
+            alpha: None,
+            levels: None,
+            rows: None,
+            lambda: None,
+        }
+    }
+}
+
+impl PredictionSection {
+    /// The parameters given, by name.
+    pub fn given(&self) -> [(&'static str, Option<f64>); 8] {
+        [
+            ("order", self.order),
+            ("step", self.step),
+            ("mu", self.mu),
+            ("taps", self.taps),
+            ("alpha", self.alpha),
+            ("levels", self.levels),
+            ("rows", self.rows),
+            ("lambda", self.lambda),
+        ]
+    }
+}
+
+fn default_prediction_method() -> crate::motion::predictors::Method {
+    crate::motion::predictors::Method::Wlms
+}
+
+/// `[task.beam_enable]`: when a motion-compensated LINAC's beam may be on (control spec
+/// §4.5). The surrogate watched is the task's `motion_compensation` one.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct BeamEnableSection {
+    /// The oldest surrogate reading the beam may rely on (ms). Default 100.
+    #[serde(default = "default_beam_age_ms")]
+    pub max_age_ms: f64,
+    /// ε_model: the largest model residual at an x-ray (mm). Default 2.
+    #[serde(default = "default_residual_mm")]
+    pub residual_mm: f64,
+    /// The oldest x-ray check of the model (s). Default 15 (three 5-s periods).
+    #[serde(default = "default_model_age_s")]
+    pub model_max_age_s: f64,
+    /// The largest distance of the tool, by its encoders, from the pose asked (mm): the
+    /// arm has arrived. Default 5.
+    #[serde(default = "default_pose_error_mm")]
+    pub max_pose_error_mm: f64,
+    /// The largest angle of the tool from the pose asked (deg). Default 3.
+    #[serde(default = "default_pose_error_deg")]
+    pub max_pose_error_deg: f64,
+}
+
+fn default_pose_error_mm() -> f64 {
+    5.0
+}
+
+fn default_pose_error_deg() -> f64 {
+    3.0
+}
+
+impl Default for BeamEnableSection {
+    fn default() -> Self {
+        Self {
+            max_age_ms: default_beam_age_ms(),
+            residual_mm: default_residual_mm(),
+            model_max_age_s: default_model_age_s(),
+            max_pose_error_mm: default_pose_error_mm(),
+            max_pose_error_deg: default_pose_error_deg(),
+        }
+    }
+}
+
+fn default_beam_age_ms() -> f64 {
+    100.0
+}
+
+fn default_residual_mm() -> f64 {
+    2.0
+}
+
+fn default_model_age_s() -> f64 {
+    15.0
 }
 
 /// `[task.image_guided]`: control mode 2 (control spec §4.4).

@@ -14,6 +14,7 @@ pub mod bodies;
 pub mod contacts;
 pub mod imager;
 pub mod joint_tracking;
+pub mod motion;
 pub mod patient;
 pub mod robot;
 pub mod run_probe;
@@ -134,6 +135,8 @@ pub enum ProbeKind {
     Imager(Box<imager::ImagerProbe>),
     /// A task's correctors and safety checks, and its true error to plan.
     Stack(Box<stack::StackProbe>),
+    /// A motion-compensated beam (mode 3).
+    Motion(Box<motion::MotionProbe>),
 }
 
 impl ProbeKind {
@@ -150,6 +153,7 @@ impl ProbeKind {
             ProbeKind::Tracker(p) => p.as_ref(),
             ProbeKind::Imager(p) => p.as_ref(),
             ProbeKind::Stack(p) => p.as_ref(),
+            ProbeKind::Motion(p) => p.as_ref(),
         }
     }
 
@@ -166,6 +170,7 @@ impl ProbeKind {
             ProbeKind::Tracker(p) => p.as_mut(),
             ProbeKind::Imager(p) => p.as_mut(),
             ProbeKind::Stack(p) => p.as_mut(),
+            ProbeKind::Motion(p) => p.as_mut(),
         }
     }
 }
@@ -233,6 +238,9 @@ impl Probes {
             });
             if let Some(p) = stack::StackProbe::new(model, id) {
                 list.push(ProbeKind::Stack(Box::new(p)));
+            }
+            if let Some(p) = motion::MotionProbe::new(model, id) {
+                list.push(ProbeKind::Motion(Box::new(p)));
             }
         }
         if let Some(p) = &model.patient {

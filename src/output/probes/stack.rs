@@ -47,7 +47,9 @@ impl StackProbe {
         let mut fiducials = Vec::new();
         if matches!(t.kind, TaskKind::Cartesian(_)) && model.patient.is_some() {
             for c in &t.correctors {
-                let CorrectorKind::ImageGuided(g) = c;
+                let CorrectorKind::ImageGuided(g) = c else {
+                    continue;
+                };
                 if let SensorKind::Xray(x) = &model.sensors[g.imager.index()].kind {
                     fiducials = x.fiducials.clone();
                 }

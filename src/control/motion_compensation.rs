@@ -1,0 +1,437 @@
+//! `correctors = ["motion_compensation"]`: control mode 3, predictive motion compensation
+//! (book §10.6 L6368, §7.1 Example 7.1, ch. 8; control spec §4.5; motion spec §1.1). Every
+//! control tick it
+//!
+//! 1. reads the surrogate: the mean of the chest markers the tracker delivered (camera
+//!    frame), reduced to one coordinate `s` along the surrogate's principal direction of
+//!    motion (spec §3.1's "coordinate of largest excursion", for a camera not aligned with
+//!    the patient) and its velocity `v = (s(t) − s(t − 0.2 s)) / 0.2 s`;
+//! 2. estimates the target through the correlation model `p̂ = f(s, v)`;
+//! 3. predicts it over the total latency (the reading's age, the control period the drive
+//!    interpolates over, the drive's latency and lag), one predictor per axis, with the
+//!    fractional rest of the horizon interpolated ([`Horizon`]);
+//! 4. moves the plan by the predicted target's displacement from the planned target, so the
+//!    executor servos the beam axis through the predicted point.
+//!
+//! On each new x-ray acquisition the fiducials' centroid is paired with the surrogate at the
+//! acquisition time (interpolated in the surrogate history, spec §3.1); the pair is scored
+//! against the current model (the model residual, reported as an event) and, unless updates
+//! are off, the model is refitted over its sliding window. The beam decisions belong to the
+//! `beam_enable` safety check, which reads the [`TrackingEstimate`] this corrector leaves.
+//!
+//! Inputs: the tracker's and the imager's readings only. Lengths inside are in mm (the
+//! motion module's unit); the correction is in m.
+
+use std::collections::VecDeque;
+
+use nalgebra::{Isometry3, Matrix3, Point3, SymmetricEigen, Vector3};
+
+use crate::clock::Tick;
+use crate::events::RunEvent;
+use crate::ids::{SensorId, TaskId};
+use crate::motion::predict::Predictor;
+use crate::motion::predictors::{AnyPredictor, Horizon, Method, Params};
+use crate::motion::updater::{ModelKind, Updater};
+use crate::sensors::Reading;
+
+use super::stack::{Corrector, PlanCorrection, TrackingEstimate};
+use super::{Inbox, TaskTime};
+
+/// The surrogate history kept for pairing x-rays with the surrogate (s).
+const HISTORY_S: f64 = 10.0;
+/// The velocity feature's look-back (s), spec §3.1.
+const VELOCITY_BACK_S: f64 = 0.2;
+
+/// Parameters of a motion-compensation corrector.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MotionCompensation {
+    /// The optical tracker that sees the chest markers.
+    pub tracker: SensorId,
+    /// The surrogate markers, as indices among the tracker's watched markers.
+    pub markers: Vec<usize>,
+    /// The x-ray imager that locates the fiducials.
+    pub imager: SensorId,
+    /// The planned target (world, m): where the plan's beam axes meet.
+    pub plan_target: Point3<f64>,
+    /// The target's offset from the fiducials' centroid in the plan (m): an x-ray's
+    /// centroid plus this is the target it shows (translation-only tracking).
+    pub target_from_fiducials: Vector3<f64>,
+    /// The correlation model.
+    pub model: ModelKind,
+    /// Whether the velocity feature is used (hysteresis).
+    pub velocity: bool,
+    /// Training pairs kept (the sliding window).
+    pub buffer: usize,
+    /// Pairs before the first model.
+    pub min_pairs: usize,
+    /// Whether the model is refitted at every x-ray after the first fit (false freezes it:
+    /// the x-rays are still scored).
+    pub update: bool,
+    /// A residual above this (mm) marks the model outdated: with updates on, it is
+    /// retrained from the new pairs (spec §3.1: 3 mm).
+    pub alarm_mm: f64,
+    /// The predictor, its parameters.
+    pub method: Method,
+    /// Its parameters.
+    pub params: Params,
+    /// The control period (s): the predictor's sample period.
+    pub period_s: f64,
+    /// The latency after the control tick (s): the drive interpolates over one control
+    /// period, then its command latency and its lag. The reading's age is added per tick.
+    pub device_lag_s: f64,
+    /// The nominal age of a surrogate reading at a control tick (s), for the whole part of
+    /// the horizon.
+    pub nominal_age_s: f64,
+    /// The physics step (s).
+    pub tick_s: f64,
+}
+
+/// What a motion-compensation corrector remembers.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct MotionState {
+    /// Surrogate samples (measurement tick, marker mean in the camera frame, mm).
+    history: VecDeque<(Tick, Vector3<f64>)>,
+    /// Pairs waiting for the first fit: (surrogate at t, at t − 0.2 s, target mm).
+    pending: Vec<(Vector3<f64>, Vector3<f64>, Vector3<f64>)>,
+    /// The surrogate's reference point and principal direction, fixed at the first fit.
+    axis: Option<(Vector3<f64>, Vector3<f64>)>,
+    /// The model and its window.
+    updater: Option<Updater>,
+    /// The x-ray acquisition last used.
+    last_xray: Option<Tick>,
+    /// When the model last took a pair (the acquisition's tick).
+    model_at: Option<Tick>,
+    /// The last model residual (mm).
+    residual_mm: Option<f64>,
+    /// The surrogate reading last used.
+    last_surrogate: Option<Tick>,
+    /// One predictor per axis, the offset it runs around, and its previous output.
+    predictors: Option<Vec<(AnyPredictor, f64, Option<f64>)>>,
+    /// The prediction of the last tick (mm).
+    predicted_mm: Option<Vector3<f64>>,
+    /// The estimate of the last tick (mm).
+    estimated_mm: Option<Vector3<f64>>,
+}
+
+impl MotionCompensation {
+    fn horizon(&self) -> Horizon {
+        Horizon::new(self.nominal_age_s + self.device_lag_s, self.period_s)
+    }
+
+    /// The surrogate (mm, camera frame) at `tick`, interpolated in the history.
+    fn surrogate_at(st: &MotionState, tick: f64) -> Option<Vector3<f64>> {
+        let h = &st.history;
+        let i = h.partition_point(|(t, _)| (*t as f64) <= tick);
+        if i == 0 || i > h.len() {
+            return None;
+        }
+        if i == h.len() {
+            let (t, s) = h[i - 1];
+            return ((t as f64 - tick).abs() < 0.5).then_some(s);
+        }
+        let (t0, s0) = h[i - 1];
+        let (t1, s1) = h[i];
+        let f = (tick - t0 as f64) / (t1 as f64 - t0 as f64);
+        Some(s0 + (s1 - s0) * f)
+    }
+
+    fn features(
+        &self,
+        axis: &(Vector3<f64>, Vector3<f64>),
+        now: &Vector3<f64>,
+        back: &Vector3<f64>,
+    ) -> Vec<f64> {
+        let s = axis.1.dot(&(now - axis.0));
+        if self.velocity {
+            let s_back = axis.1.dot(&(back - axis.0));
+            vec![s, (s - s_back) / VELOCITY_BACK_S]
+        } else {
+            vec![s]
+        }
+    }
+
+    fn back_ticks(&self) -> f64 {
+        VELOCITY_BACK_S / self.tick_s
+    }
+
+    /// Takes the x-ray acquisition, if a new one was delivered.
+    fn take_xray(
+        &self,
+        task: TaskId,
+        st: &mut MotionState,
+        inbox: &Inbox<'_>,
+        events: &mut Vec<RunEvent>,
+    ) {
+        let Some(stamped) = inbox.reading(self.imager) else {
+            return;
+        };
+        if st.last_xray == Some(stamped.measured_at) {
+            return;
+        }
+        st.last_xray = Some(stamped.measured_at);
+        let Reading::Xray(shot) = &stamped.value else {
+            return;
+        };
+        // The centroid is only comparable between acquisitions that see every fiducial.
+        let located: Vec<Point3<f64>> = shot.fiducials.iter().flatten().copied().collect();
+        if located.is_empty() || located.len() < shot.fiducials.len() {
+            events.push(RunEvent::CorrectionSkipped {
+                task,
+                sensor: self.imager,
+                why: crate::events::CorrectionSkip::TooFewFiducials {
+                    located: located.len(),
+                },
+            });
+            return;
+        }
+        let centroid = (located.iter().map(|p| p.coords).sum::<Vector3<f64>>()
+            / located.len() as f64
+            + self.target_from_fiducials)
+            * 1e3;
+        let at = stamped.measured_at as f64;
+        let (Some(now), Some(back)) = (
+            Self::surrogate_at(st, at),
+            Self::surrogate_at(st, at - self.back_ticks()),
+        ) else {
+            events.push(RunEvent::CorrelationSkipped { task });
+            return;
+        };
+        match (&st.axis, &mut st.updater) {
+            (Some(axis), Some(updater)) => {
+                let x = self.features(axis, &now, &back);
+                let update = if self.update || updater.predict(&x).is_none() {
+                    updater.add(x, centroid)
+                } else {
+                    crate::motion::updater::Update {
+                        residual: updater.predict(&x).map(|p| (p - centroid).norm()),
+                        refit_error: None,
+                    }
+                };
+                st.residual_mm = update.residual;
+                // The model was checked against this acquisition (refitted or not).
+                st.model_at = Some(stamped.measured_at);
+                events.push(RunEvent::CorrelationUpdated {
+                    task,
+                    pairs: updater.len(),
+                    residual_m: update.residual.map(|r| r * 1e-3),
+                    refitted: self.update && update.refit_error.is_none(),
+                });
+                if self.update && update.residual.is_some_and(|r| r > self.alarm_mm) {
+                    updater.restart();
+                    st.residual_mm = None;
+                    // The estimate will jump to the new model's: the predictors start anew
+                    // rather than learn the jump.
+                    st.predictors = None;
+                    st.estimated_mm = None;
+                    st.predicted_mm = None;
+                    events.push(RunEvent::CorrelationRestarted {
+                        task,
+                        residual_m: update.residual.unwrap_or(f64::NAN) * 1e-3,
+                    });
+                }
+            }
+            _ => {
+                st.pending.push((now, back, centroid));
+                if st.pending.len() >= self.min_pairs {
+                    self.first_fit(st);
+                }
+                events.push(RunEvent::CorrelationUpdated {
+                    task,
+                    pairs: st
+                        .pending
+                        .len()
+                        .max(st.updater.as_ref().map_or(0, Updater::len)),
+                    residual_m: None,
+                    refitted: st.updater.is_some(),
+                });
+                if st.updater.is_some() {
+                    st.model_at = Some(stamped.measured_at);
+                }
+            }
+        }
+    }
+
+    /// The surrogate's principal direction over the history, then the model from the
+    /// pending pairs.
+    fn first_fit(&self, st: &mut MotionState) {
+        let n = st.history.len();
+        if n < 3 {
+            return;
+        }
+        let mean = st.history.iter().map(|(_, s)| s).sum::<Vector3<f64>>() / n as f64;
+        let mut cov = Matrix3::zeros();
+        for (_, s) in &st.history {
+            let d = s - mean;
+            cov += d * d.transpose();
+        }
+        let eig = SymmetricEigen::new(cov);
+        let k = eig.eigenvalues.imax();
+        let mut dir: Vector3<f64> = eig.eigenvectors.column(k).into_owned();
+        // A fixed sign: the direction's largest component positive (deterministic).
+        let big = dir.iamax();
+        if dir[big] < 0.0 {
+            dir = -dir;
+        }
+        if !dir.iter().all(|v| v.is_finite()) {
+            return;
+        }
+        let axis = (mean, dir);
+        let mut updater = Updater::new(self.model, self.buffer, self.min_pairs);
+        for (now, back, p) in std::mem::take(&mut st.pending) {
+            let x = self.features(&axis, &now, &back);
+            updater.add(x, p);
+        }
+        if updater
+            .predict(&vec![0.0; if self.velocity { 2 } else { 1 }])
+            .is_none()
+        {
+            // The fit failed (degenerate pairs): keep collecting.
+            return;
+        }
+        st.axis = Some(axis);
+        st.updater = Some(updater);
+    }
+}
+
+/// The features clamped to the training range widened by half of it on each side: a
+/// polynomial fitted over the training range must not extrapolate far beyond it (a deeper
+/// breath than any trained).
+fn clamped(updater: &Updater, mut x: Vec<f64>) -> Vec<f64> {
+    for (a, v) in x.iter_mut().enumerate() {
+        if let Some((lo, hi)) = updater.feature_range(a) {
+            let margin = 0.5 * (hi - lo);
+            *v = v.clamp(lo - margin, hi + margin);
+        }
+    }
+    x
+}
+
+impl Corrector for MotionCompensation {
+    type State = MotionState;
+
+    fn correct(
+        &self,
+        task: TaskId,
+        st: &mut MotionState,
+        inbox: &Inbox<'_>,
+        now: TaskTime,
+        correction: &mut PlanCorrection,
+        events: &mut Vec<RunEvent>,
+    ) {
+        correction.live = true;
+        // 1. The surrogate, when a complete new reading arrived.
+        let mut surrogate_at = None;
+        if let Some(stamped) = inbox.reading(self.tracker)
+            && let Reading::Optical(frame) = &stamped.value
+        {
+            let seen: Option<Vec<Point3<f64>>> = self
+                .markers
+                .iter()
+                .map(|&k| frame.markers.get(k).copied().flatten())
+                .collect();
+            if let Some(seen) = seen
+                && !seen.is_empty()
+            {
+                let mean =
+                    seen.iter().map(|p| p.coords).sum::<Vector3<f64>>() / seen.len() as f64 * 1e3;
+                if st.last_surrogate != Some(stamped.measured_at)
+                    && mean.iter().all(|v| v.is_finite())
+                {
+                    st.last_surrogate = Some(stamped.measured_at);
+                    st.history.push_back((stamped.measured_at, mean));
+                    let keep = (HISTORY_S / self.tick_s) as Tick;
+                    while st
+                        .history
+                        .front()
+                        .is_some_and(|(t, _)| stamped.measured_at.saturating_sub(*t) > keep)
+                    {
+                        st.history.pop_front();
+                    }
+                }
+                surrogate_at = st.last_surrogate;
+            }
+        }
+        // 2. A new x-ray pair.
+        self.take_xray(task, st, inbox, events);
+        // 3. Estimate and predict.
+        let mut estimate = TrackingEstimate {
+            predicting: false,
+            model_ready: st.updater.as_ref().is_some_and(Updater::has_model),
+            residual_m: st.residual_mm.map(|r| r * 1e-3),
+            model_at: st.model_at,
+            surrogate_at,
+            estimated_m: None,
+            predicted_m: None,
+            horizon_s: f64::NAN,
+        };
+        // A surrogate gap longer than a few control periods (a hidden marker): the
+        // predictors would learn a flat line; they start anew when it is back.
+        if st.last_surrogate.is_some_and(|at| {
+            (now.tick.saturating_sub(at) as f64) * self.tick_s > 3.0 * self.period_s
+        }) {
+            st.predictors = None;
+            st.estimated_mm = None;
+            st.predicted_mm = None;
+        }
+        if let (Some(at), Some(axis), Some(updater)) = (st.last_surrogate, &st.axis, &st.updater)
+            && (now.tick.saturating_sub(at) as f64) * self.tick_s <= 3.0 * self.period_s
+        {
+            let s_now = st.history.back().map(|(_, s)| *s);
+            let s_back = Self::surrogate_at(st, at as f64 - self.back_ticks());
+            if let (Some(s_now), Some(s_back)) = (s_now, s_back)
+                && let Some(p) =
+                    updater.predict(&clamped(updater, self.features(axis, &s_now, &s_back)))
+                && p.iter().all(|v| v.is_finite())
+            {
+                let age_s = now.tick.saturating_sub(at) as f64 * self.tick_s;
+                let h = self.horizon();
+                let rest = (age_s + self.device_lag_s) / self.period_s - h.samples as f64;
+                let blend = Horizon { rest, ..h };
+                let predictors = st.predictors.get_or_insert_with(|| {
+                    (0..3)
+                        .map(|a| {
+                            let c0 = if self.method.needs_centring() {
+                                p[a]
+                            } else {
+                                0.0
+                            };
+                            (
+                                AnyPredictor::new(self.method, &self.params, h.samples),
+                                c0,
+                                None,
+                            )
+                        })
+                        .collect()
+                });
+                let mut predicted = p;
+                let mut all = true;
+                for (a, (pred, c0, previous)) in predictors.iter_mut().enumerate() {
+                    let out = pred.observe(now.t_s, p[a] - *c0);
+                    predicted[a] = match out {
+                        Some(v) if v.is_finite() => {
+                            let y = blend.blend(v, *previous) + *c0;
+                            *previous = Some(v);
+                            y
+                        }
+                        // Warming up (or diverged): no prediction, spec §4.1.
+                        _ => {
+                            all = false;
+                            p[a]
+                        }
+                    };
+                }
+                estimate.predicting = all;
+                st.estimated_mm = Some(p);
+                st.predicted_mm = Some(predicted);
+                estimate.horizon_s = age_s + self.device_lag_s;
+            }
+        }
+        estimate.estimated_m = st.estimated_mm.map(|p| Point3::from(p * 1e-3));
+        estimate.predicted_m = st.predicted_mm.map(|p| Point3::from(p * 1e-3));
+        if let Some(q) = estimate.predicted_m {
+            let d = q - self.plan_target;
+            correction.world_from_plan = Isometry3::translation(d.x, d.y, d.z);
+        }
+        correction.tracking = Some(estimate);
+    }
+}

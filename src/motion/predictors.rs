@@ -1,0 +1,260 @@
+//! The predictors of book ch. 8 by name, with the spec's default parameters (motion.md §9),
+//! as one value type a controller can hold in its state and `medrob predict` can build from
+//! flags; and the horizon of a controller, whose latency need not be a whole number of
+//! samples (spec A-30).
+
+use serde::{Deserialize, Serialize};
+
+use super::predict::{Extrapolate, Lms, LmsForm, Mulin, Predictor};
+use super::wavelet::Wlms;
+
+/// The predictors by name.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// No prediction: the robot follows with the latency (the reference).
+    None,
+    /// Polynomial extrapolation of degree `order` from the last samples (control spec TV-41).
+    Extrapolate,
+    /// MULIN (§4.2).
+    Mulin,
+    /// LMS (§4.3).
+    Lms,
+    /// Normalised LMS (§4.3).
+    Nlms,
+    /// Wavelet-based LMS (§4.4).
+    Wlms,
+}
+
+impl Method {
+    /// The names a scene or a flag may give.
+    pub const NAMES: &'static str = "none, extrapolate, mulin, lms, nlms, wlms";
+
+    /// Whether the method needs a signal centred by a reference (the LMS family has no bias
+    /// term, spec §4.1).
+    pub fn needs_centring(self) -> bool {
+        matches!(self, Method::Lms | Method::Nlms)
+    }
+}
+
+/// Predictor parameters (spec §9 defaults), each settable by name.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Params {
+    /// MULIN order k, or the extrapolation's degree.
+    pub order: usize,
+    /// MULIN look-back s in samples (0: the horizon).
+    pub step: usize,
+    /// Step size (LMS, nLMS) or smoothing (MULIN, wLMS).
+    pub mu: f64,
+    /// LMS/nLMS taps M.
+    pub taps: usize,
+    /// nLMS regulariser α.
+    pub alpha: f64,
+    /// wLMS depth J.
+    pub levels: usize,
+    /// wLMS training rows M.
+    pub rows: usize,
+    /// wLMS ridge λ.
+    pub lambda: f64,
+}
+
+/// The parameter names [`Params::set`] takes.
+pub const PARAM_NAMES: &str = "order, step, mu, taps, alpha, levels, rows, lambda";
+
+impl Params {
+    /// The spec's defaults for `method`.
+    pub fn defaults(method: Method) -> Self {
+        let mu = match method {
+            Method::Lms => 2e-4,
+            Method::Nlms => 0.2,
+            _ => 1.0,
+        };
+        Self {
+            order: 0,
+            step: 0,
+            mu,
+            taps: if method == Method::Lms { 5 } else { 3 },
+            alpha: 1e-4,
+            levels: 3,
+            rows: 100,
+            lambda: 1e-6,
+        }
+    }
+
+    /// Sets parameter `key` to `value`; the error says what the value must be.
+    pub fn set(&mut self, key: &str, value: f64) -> Result<(), String> {
+        let count = |lo: usize, hi: usize| -> Result<usize, String> {
+            (value.fract() == 0.0 && value >= lo as f64 && value <= hi as f64)
+                .then_some(value as usize)
+                .ok_or_else(|| format!("must be a whole number from {lo} to {hi}"))
+        };
+        let real = |lo: f64, hi: f64, open_low: bool| -> Result<f64, String> {
+            (value.is_finite() && value <= hi && (value > lo || (!open_low && value == lo)))
+                .then_some(value)
+                .ok_or_else(|| {
+                    format!(
+                        "must be a number in {}{lo}, {hi}]",
+                        if open_low { "(" } else { "[" }
+                    )
+                })
+        };
+        match key {
+            "order" => self.order = count(0, 6)?,
+            "step" => self.step = count(0, 1000)?,
+            "mu" => self.mu = real(0.0, 10.0, true)?,
+            "taps" => self.taps = count(1, 1000)?,
+            "alpha" => self.alpha = real(0.0, 1e6, false)?,
+            "levels" => self.levels = count(1, 8)?,
+            "rows" => self.rows = count(1, 5000)?,
+            "lambda" => self.lambda = real(0.0, 1e6, false)?,
+            _ => return Err(format!("is not a parameter ({PARAM_NAMES})")),
+        }
+        Ok(())
+    }
+}
+
+/// Any predictor of [`Method`], as a value (Clone, comparable), behind the spec's contract.
+#[derive(Clone, Debug, PartialEq)]
+pub enum AnyPredictor {
+    /// Returns the sample itself (no prediction).
+    Identity,
+    /// MULIN.
+    Mulin(Mulin),
+    /// Polynomial extrapolation.
+    Extrapolate(Extrapolate),
+    /// LMS or nLMS.
+    Lms(Lms),
+    /// wLMS.
+    Wlms(Box<Wlms>),
+}
+
+impl AnyPredictor {
+    /// `method` with parameters `p` over a horizon of `delta` samples (≥ 1).
+    pub fn new(method: Method, p: &Params, delta: usize) -> Self {
+        let delta = delta.max(1);
+        let step = if p.step == 0 { delta } else { p.step };
+        match method {
+            Method::None => AnyPredictor::Identity,
+            Method::Mulin => AnyPredictor::Mulin(Mulin::new(p.order, delta, step, p.mu)),
+            Method::Extrapolate => AnyPredictor::Extrapolate(Extrapolate::new(p.order, delta)),
+            Method::Lms => AnyPredictor::Lms(Lms::plain(p.taps, delta, p.mu, LmsForm::Standard)),
+            Method::Nlms => {
+                AnyPredictor::Lms(Lms::nlms(p.taps, delta, p.mu, p.alpha, LmsForm::Standard))
+            }
+            Method::Wlms => AnyPredictor::Wlms(Box::new(Wlms::new(
+                p.levels,
+                &vec![2; p.levels + 1],
+                p.rows,
+                delta,
+                p.mu,
+                p.lambda,
+            ))),
+        }
+    }
+}
+
+impl Predictor for AnyPredictor {
+    fn observe(&mut self, t_s: f64, y: f64) -> Option<f64> {
+        match self {
+            AnyPredictor::Identity => Some(y),
+            AnyPredictor::Mulin(p) => p.observe(t_s, y),
+            AnyPredictor::Extrapolate(p) => p.observe(t_s, y),
+            AnyPredictor::Lms(p) => p.observe(t_s, y),
+            AnyPredictor::Wlms(p) => p.observe(t_s, y),
+        }
+    }
+
+    fn reset(&mut self) {
+        match self {
+            AnyPredictor::Identity => {}
+            AnyPredictor::Mulin(p) => p.reset(),
+            AnyPredictor::Extrapolate(p) => p.reset(),
+            AnyPredictor::Lms(p) => p.reset(),
+            AnyPredictor::Wlms(p) => p.reset(),
+        }
+    }
+}
+
+/// A horizon of `horizon_s` on a stream of period `dt_s`, split as spec A-30 does into the
+/// nearest whole number of samples δ ≥ 1 the predictor runs at, and the rest `r` (in
+/// samples, |r| ≤ ½ once the horizon is at least half a period): the prediction for
+/// `t_n + horizon` interpolates the predictor's consecutive outputs,
+/// `ŷ_{n+δ} + r (ŷ_{n+δ} − ŷ_{n+δ−1})`, so a latency between samples is not rounded away.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Horizon {
+    /// Whole samples δ.
+    pub samples: usize,
+    /// The rest r (samples).
+    pub rest: f64,
+}
+
+impl Horizon {
+    /// Splits `horizon_s` (≥ 0) on period `dt_s` (> 0).
+    pub fn new(horizon_s: f64, dt_s: f64) -> Self {
+        let exact = (horizon_s / dt_s).max(0.0);
+        let samples = (exact.round() as usize).max(1);
+        Self {
+            samples,
+            rest: exact - samples as f64,
+        }
+    }
+
+    /// The prediction for the whole horizon from the predictor's output now and its
+    /// previous one.
+    pub fn blend(&self, now: f64, previous: Option<f64>) -> f64 {
+        match previous {
+            Some(p) if self.rest != 0.0 => now + self.rest * (now - p),
+            _ => now,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_fractional_horizon_is_exact_for_a_ramp() {
+        // Extrapolation of degree 1 is exact on a ramp at any whole horizon; the blend makes
+        // it exact between samples too.
+        for horizon_s in [0.1, 0.115, 0.13, 0.02, 0.07] {
+            let dt = 0.05;
+            let h = Horizon::new(horizon_s, dt);
+            let mut p = AnyPredictor::new(
+                Method::Extrapolate,
+                &Params {
+                    order: 1,
+                    ..Params::defaults(Method::Extrapolate)
+                },
+                h.samples,
+            );
+            let mut previous = None;
+            for n in 0..40 {
+                let t = n as f64 * dt;
+                let y = 3.0 * t - 1.0;
+                if let Some(v) = p.observe(t, y) {
+                    let got = h.blend(v, previous);
+                    if previous.is_some() {
+                        assert!(
+                            (got - (3.0 * (t + horizon_s) - 1.0)).abs() < 1e-12,
+                            "{horizon_s} {n}"
+                        );
+                    }
+                    previous = Some(v);
+                }
+            }
+            assert!(h.rest.abs() <= 0.5 + 1e-12 || horizon_s < dt / 2.0);
+        }
+    }
+
+    #[test]
+    fn parameters_out_of_range_are_refused_with_the_range() {
+        let mut p = Params::defaults(Method::Wlms);
+        assert!(p.set("levels", 0.0).unwrap_err().contains("1 to 8"));
+        assert!(p.set("mu", f64::NAN).is_err());
+        assert!(p.set("rows", 2.5).is_err());
+        assert!(p.set("nope", 1.0).unwrap_err().contains("not a parameter"));
+        p.set("rows", 50.0).unwrap();
+        assert_eq!(p.rows, 50);
+    }
+}
