@@ -82,6 +82,8 @@ pub enum BeamOffReason {
     BetweenNodes,
     /// The predictor is still warming up.
     PredictorWarmUp,
+    /// The surrogate is outside the range the model was trained on.
+    OutOfModelRange,
     /// The tool is not at the pose asked yet.
     NotSettled {
         /// Its distance from it (m).
@@ -107,6 +109,7 @@ impl BeamOffReason {
             BeamOffReason::Unreachable => "unreachable",
             BeamOffReason::BetweenNodes => "between_nodes",
             BeamOffReason::PredictorWarmUp => "predictor_warm_up",
+            BeamOffReason::OutOfModelRange => "out_of_model_range",
             BeamOffReason::NotSettled { .. } => "not_settled",
             BeamOffReason::DeviceHeld => "device_held",
             BeamOffReason::NoSetpoint => "no_setpoint",
@@ -571,6 +574,9 @@ impl RunEvent {
                         "the arm moves to the next beam node".to_string()
                     }
                     BeamOffReason::PredictorWarmUp => "the predictor is warming up".to_string(),
+                    BeamOffReason::OutOfModelRange => {
+                        "the surrogate is outside the model's training range".to_string()
+                    }
                     BeamOffReason::NotSettled { error_m } => {
                         format!("the tool is {:.1} mm from the pose asked", error_m * 1e3)
                     }

@@ -96,6 +96,27 @@ enum Command {
         #[arg(long, value_name = "FILE")]
         measures: Option<PathBuf>,
     },
+    /// Generate a breathing trace from generator G (spec motion §2.2) as CSV on stdout: a
+    /// preset with any of its parameters changed (irregular breathing on demand).
+    Trace {
+        /// R0 (sine), R1 (realistic) or H1 (unit driver).
+        #[arg(long, default_value = "R1")]
+        preset: String,
+        /// Length (s).
+        #[arg(long, default_value_t = 120.0)]
+        duration_s: f64,
+        /// Sample rate (Hz).
+        #[arg(long, default_value_t = 20.0)]
+        rate_hz: f64,
+        /// The seed of the cycle draws and the noise.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// A generator parameter, e.g. --param pause_max_s=2.5 (repeatable): period_s,
+        /// period_jitter, amplitude_mm, amplitude_jitter, shape_n, pause_max_s,
+        /// inhale_fraction, drift_mm_per_min, cardiac_mm, noise_mm.
+        #[arg(long = "param", value_name = "KEY=VALUE")]
+        param: Vec<String>,
+    },
     /// Benchmarks (JSON on stdout).
     Bench {
         #[command(subcommand)]
@@ -353,6 +374,27 @@ fn main() -> ExitCode {
             Err(e) => bad_input(e),
         },
         Command::List { scenes, robots } => list(scenes.as_deref(), robots.as_deref()),
+        Command::Trace {
+            preset,
+            duration_s,
+            rate_hz,
+            seed,
+            param,
+        } => {
+            let preset = match preset.as_str() {
+                "R0" | "r0" => medrob::motion::Preset::R0,
+                "R1" | "r1" => medrob::motion::Preset::R1,
+                "H1" | "h1" => medrob::motion::Preset::H1,
+                other => return bad_input(format!("--preset {other}: one of R0, R1, H1")),
+            };
+            match medrob::cli::trace::run(preset, duration_s, rate_hz, seed, &param) {
+                Ok(csv) => {
+                    say(&csv);
+                    ExitCode::SUCCESS
+                }
+                Err(e) => bad_input(e),
+            }
+        }
         Command::Predict {
             trace,
             method,

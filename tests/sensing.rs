@@ -377,7 +377,7 @@ fn a_controller_reads_only_its_hand_filled_inbox() {
     let shifted = PlanCorrection {
         world_from_plan: nalgebra::Isometry3::translation(0.002, -0.001, 0.0),
         revision: 1,
-        halted: false,
+        ..PlanCorrection::default()
     };
     plan.update(
         id,
@@ -673,4 +673,148 @@ fn image_guided_fails_when_its_causes_are_removed() {
         &["task.0.hold_when_stale.max_age_ms=5000"],
     ));
     assert_eq!(failed(&r), ["elbow.cartesian_path.safety_holds"]);
+}
+
+const LINAC: &str = "linac.cartesian_path";
+
+fn lm(r: &medrob::output::report::Report, m: &str) -> f64 {
+    metric(r, &format!("{LINAC}.{m}"))
+}
+
+#[test]
+fn radiosurgery_scenes_meet_their_expectations_and_the_beam_is_never_on_with_stale_data() {
+    for scene in [
+        "radiosurgery_lung.toml",
+        "radiosurgery_lung_occluded.toml",
+        "radiosurgery_lung_trace.toml",
+    ] {
+        let r = run_model(&load(scene, &[]));
+        assert!(r.passed, "{scene}: {}", r.summary());
+        // Checked over every tick of the run.
+        assert_eq!(lm(&r, "beam_on_stale_ticks"), 0.0, "{scene}");
+        assert_eq!(lm(&r, "xray_exposures"), 24.0, "{scene}");
+        // Training first: the beam stays off until the model exists, then comes on.
+        let on = event_times(&r, "beam_on");
+        assert!(on[0] > 30.0, "{scene}: {on:?}");
+        // The dose proxy is ordered and bounded by the beam-on time.
+        let (d1, d2, d3) = (
+            lm(&r, "dose_within_1mm_s"),
+            lm(&r, "dose_within_2mm_s"),
+            lm(&r, "dose_within_3mm_s"),
+        );
+        assert!(
+            d1 <= d2 && d2 <= d3 && d3 <= lm(&r, "beam_on_s") + 1e-9,
+            "{scene}"
+        );
+    }
+}
+
+#[test]
+fn the_hidden_marker_switches_the_beam_off_and_on_again() {
+    let r = run_model(&load("radiosurgery_lung_occluded.toml", &[]));
+    let hidden = event_times(&r, "marker_occluded");
+    let seen = event_times(&r, "marker_visible");
+    assert_eq!((hidden.len(), seen.len()), (1, 1), "{hidden:?} {seen:?}");
+    let lost = seen[0] - hidden[0];
+    assert!((9.0..13.0).contains(&lost), "hidden for {lost} s");
+    // The beam was off over the whole occlusion and on again after it.
+    let on = event_times(&r, "beam_on");
+    assert!(on.iter().any(|&t| t > seen[0]), "{on:?}");
+    assert!(!on.iter().any(|&t| t > hidden[0] && t < seen[0]), "{on:?}");
+    let reasons: Vec<&str> = r
+        .events
+        .iter()
+        .filter(|e| e.kind == "beam_off")
+        .map(|e| e.message.as_str())
+        .collect();
+    assert!(
+        reasons.iter().any(|m| m.contains("the arm moves")),
+        "{reasons:?}"
+    );
+}
+
+#[test]
+fn the_beam_is_never_on_while_the_surrogate_is_stale_over_20_seeds() {
+    for seed in 0..20 {
+        let s = format!("scene.seed={seed}");
+        let r = run_model(&load("radiosurgery_lung_occluded.toml", &[&s]));
+        assert!(r.completed, "seed {seed}");
+        assert_eq!(lm(&r, "beam_on_stale_ticks"), 0.0, "seed {seed}");
+        assert!(
+            lm(&r, "beam_on_s") > 20.0,
+            "seed {seed}: the beam must also be on"
+        );
+    }
+}
+
+#[test]
+fn each_method_is_needed_prediction_velocity_and_model_updates() {
+    // Without prediction the tracking error and the prediction measure fail.
+    let r = run_model(&load(
+        "radiosurgery_lung.toml",
+        &["controller.prediction.method=none"],
+    ));
+    let f = failed(&r);
+    assert!(
+        f.contains(&format!("{LINAC}.tracking_error_rms_mm")),
+        "{f:?}"
+    );
+    assert!(
+        f.contains(&format!("{LINAC}.prediction_relative_rms")),
+        "{f:?}"
+    );
+    // Without the velocity feature the tumour's lag behind the skin is not modelled.
+    let r = run_model(&load(
+        "radiosurgery_lung.toml",
+        &["controller.velocity=false"],
+    ));
+    assert!(!r.passed);
+    assert!(lm(&r, "tracking_error_rms_mm") > 1.0);
+    // On the drifting irregular trace, a frozen model falls behind.
+    let r = run_model(&load(
+        "radiosurgery_lung_trace.toml",
+        &["controller.update=false"],
+    ));
+    let f = failed(&r);
+    assert!(
+        f.contains(&format!("{LINAC}.tracking_error_rms_mm")),
+        "{f:?}"
+    );
+}
+
+#[test]
+fn prediction_cuts_the_tracking_error_to_a_quarter_on_r0_and_lowers_it_on_r1() {
+    // R0, the pure sinusoid of control spec TV-41, in the room without heartbeat and with
+    // near-noiseless sensors: what is left is the latency prediction removes.
+    let clean = [
+        "patient.breathing.preset=R0",
+        "patient.heart_rate_hz=0",
+        "tracker[0].noise_lateral_mm=0.001",
+        "tracker[0].noise_depth_mm=0.001",
+        "imager[0].noise_mm=0.01",
+    ];
+    let with = |method: &str, extra: &[&str]| {
+        let m = format!("controller.prediction.method={method}");
+        let mut o: Vec<&str> = extra.to_vec();
+        o.push(&m);
+        lm(
+            &run_model(&load("radiosurgery_lung.toml", &o)),
+            "tracking_error_rms_mm",
+        )
+    };
+    let (p, n) = (with("wlms", &clean), with("none", &clean));
+    assert!(p <= 0.25 * n, "R0: {p} vs {n}");
+    let (p, n) = (with("wlms", &[]), with("none", &[]));
+    assert!(p < n, "R1: {p} vs {n}");
+}
+
+#[test]
+fn the_radiosurgery_run_is_deterministic() {
+    let model = load("radiosurgery_lung.toml", &[]);
+    let (a, b) = (
+        run_model(&model),
+        run_model(&load("radiosurgery_lung.toml", &[])),
+    );
+    assert_eq!(a.deterministic_part(), b.deterministic_part());
+    assert_eq!(a.final_state_digest, b.final_state_digest);
 }

@@ -5,3 +5,4 @@ pub mod bench;
 pub mod bench_kin;
 pub mod kin;
 pub mod predict;
+pub mod trace;

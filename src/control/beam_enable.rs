@@ -3,7 +3,9 @@
 //! on only while every condition holds, checked at each control tick:
 //!
 //! - the correlation model exists (training is over), the predictor has warmed up (it
-//!   predicts over the latency), and the model's last residual is within
+//!   predicts over the latency), the surrogate is within the range the model was trained
+//!   on (a deeper breath than any trained is an extrapolation nobody checked), and the
+//!   model's last residual is within
 //!   `ε_model` (spec §4.5 step 5: off until a refit brings it below);
 //! - the last x-ray check of the model is not older than `model_max_age`;
 //! - every surrogate marker is in the tracker's latest reading, and that reading will still
@@ -126,6 +128,9 @@ impl BeamEnable {
             Some((d, a)) if d <= self.max_pose_error_m && a <= self.max_pose_error_rad => {}
             Some((d, _)) => return Some(BeamOffReason::NotSettled { error_m: d }),
             None => return Some(BeamOffReason::NoSetpoint),
+        }
+        if !est.in_range {
+            return Some(BeamOffReason::OutOfModelRange);
         }
         if !est.predicting {
             return Some(BeamOffReason::PredictorWarmUp);

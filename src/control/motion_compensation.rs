@@ -293,17 +293,23 @@ impl MotionCompensation {
     }
 }
 
-/// The features clamped to the training range widened by half of it on each side: a
-/// polynomial fitted over the training range must not extrapolate far beyond it (a deeper
-/// breath than any trained).
-fn clamped(updater: &Updater, mut x: Vec<f64>) -> Vec<f64> {
+/// How far beyond the training range (a fraction of it) the model is trusted.
+const RANGE_MARGIN: f64 = 0.1;
+
+/// The features clamped to the training range widened by [`RANGE_MARGIN`] on each side (a
+/// polynomial fitted over the training range must not extrapolate beyond it: a deeper
+/// breath than any trained), and whether they were inside.
+fn clamped(updater: &Updater, mut x: Vec<f64>) -> (Vec<f64>, bool) {
+    let mut inside = true;
     for (a, v) in x.iter_mut().enumerate() {
         if let Some((lo, hi)) = updater.feature_range(a) {
-            let margin = 0.5 * (hi - lo);
-            *v = v.clamp(lo - margin, hi + margin);
+            let margin = RANGE_MARGIN * (hi - lo);
+            let c = v.clamp(lo - margin, hi + margin);
+            inside &= c == *v;
+            *v = c;
         }
     }
-    x
+    (x, inside)
 }
 
 impl Corrector for MotionCompensation {
@@ -356,6 +362,7 @@ impl Corrector for MotionCompensation {
         // 3. Estimate and predict.
         let mut estimate = TrackingEstimate {
             predicting: false,
+            in_range: false,
             model_ready: st.updater.as_ref().is_some_and(Updater::has_model),
             residual_m: st.residual_mm.map(|r| r * 1e-3),
             model_at: st.model_at,
@@ -378,9 +385,16 @@ impl Corrector for MotionCompensation {
         {
             let s_now = st.history.back().map(|(_, s)| *s);
             let s_back = Self::surrogate_at(st, at as f64 - self.back_ticks());
-            if let (Some(s_now), Some(s_back)) = (s_now, s_back)
-                && let Some(p) =
-                    updater.predict(&clamped(updater, self.features(axis, &s_now, &s_back)))
+            let (x, inside) = match (s_now, s_back) {
+                (Some(a), Some(b)) => {
+                    let (x, inside) = clamped(updater, self.features(axis, &a, &b));
+                    (Some(x), inside)
+                }
+                _ => (None, false),
+            };
+            estimate.in_range = inside;
+            if let Some(x) = x
+                && let Some(p) = updater.predict(&x)
                 && p.iter().all(|v| v.is_finite())
             {
                 let age_s = now.tick.saturating_sub(at) as f64 * self.tick_s;

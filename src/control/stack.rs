@@ -48,6 +48,9 @@ pub struct TrackingEstimate {
     pub model_ready: bool,
     /// Every axis' predictor has warmed up (always, without prediction).
     pub predicting: bool,
+    /// The surrogate features are within the model's training range (with a margin): the
+    /// model was checked there.
+    pub in_range: bool,
     /// The last x-ray pair's model residual (m), None before the first scored pair.
     pub residual_m: Option<f64>,
     /// The acquisition tick of the last x-ray the model was checked against.
