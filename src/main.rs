@@ -167,6 +167,16 @@ enum BenchCommand {
         #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u16).range(1..=1000))]
         repeats: u16,
     },
+    /// Every predictor on the R1 breathing preset at a 115 ms horizon: relative RMS, jitter
+    /// and µs per sample.
+    Prediction {
+        /// Seeds (1–100).
+        #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(1..=100))]
+        seeds: u64,
+        /// Seconds of breathing per seed (60–3600).
+        #[arg(long, default_value_t = 300, value_parser = clap::value_parser!(u64).range(60..=3600))]
+        duration_s: u64,
+    },
     /// Closed-form IK against FK and against rapier's numerical multibody IK.
     Kinematics {
         /// Random poses per robot (10–1000000).
@@ -465,6 +475,15 @@ fn main() -> ExitCode {
             }
         }
         Command::Bench { which } => match which {
+            BenchCommand::Prediction { seeds, duration_s } => {
+                match medrob::cli::bench_prediction::run(seeds, duration_s as f64) {
+                    Ok(b) => {
+                        say(&json_text(&b));
+                        ExitCode::SUCCESS
+                    }
+                    Err(e) => bad_input(e),
+                }
+            }
             BenchCommand::Core { scene, repeats } => {
                 let scene = scene.unwrap_or_else(medrob::cli::bench::default_core_scene);
                 match medrob::cli::bench::core(&scene, usize::from(repeats)) {

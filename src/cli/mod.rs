@@ -3,6 +3,7 @@
 
 pub mod bench;
 pub mod bench_kin;
+pub mod bench_prediction;
 pub mod kin;
 pub mod predict;
 pub mod trace;

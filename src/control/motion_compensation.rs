@@ -423,7 +423,11 @@ impl Corrector for MotionCompensation {
                     let out = pred.observe(now.t_s, p[a] - *c0);
                     predicted[a] = match out {
                         Some(v) if v.is_finite() => {
-                            let y = blend.blend(v, *previous) + *c0;
+                            let y = if pred.predicts() {
+                                blend.blend(v, *previous)
+                            } else {
+                                v
+                            } + *c0;
                             *previous = Some(v);
                             y
                         }

@@ -153,6 +153,14 @@ impl AnyPredictor {
     }
 }
 
+impl AnyPredictor {
+    /// Whether it predicts at all (the identity does not: nothing to interpolate over the
+    /// rest of the horizon either).
+    pub fn predicts(&self) -> bool {
+        !matches!(self, AnyPredictor::Identity)
+    }
+}
+
 impl Predictor for AnyPredictor {
     fn observe(&mut self, t_s: f64, y: f64) -> Option<f64> {
         match self {

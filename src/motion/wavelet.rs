@@ -106,7 +106,14 @@ pub struct Wlms {
     lambda: f64,
     decomposition: ATrous,
     w: Option<DVector<f64>>,
+    /// `(BᵀB, Bᵀt, updates since the last full build)` of the current window, kept by
+    /// adding the entering row and removing the leaving one (O(P²) a step instead of
+    /// O(M P²)); rebuilt in full every [`REBUILD_EVERY`] steps so rounding cannot drift.
+    gram: Option<(DMatrix<f64>, DVector<f64>, u32)>,
 }
+
+/// Steps between full rebuilds of the normal equations.
+const REBUILD_EVERY: u32 = 256;
 
 impl Wlms {
     /// Depth `J`, scale lengths `a` (J + 1 of them; the book's base method is all 2), `M`
@@ -128,7 +135,8 @@ impl Wlms {
             .map(|(j, &aj)| (aj - 1) << (j + 1).min(levels))
             .max()
             .unwrap_or(0);
-        let history = rows + horizon + max_lag + (1 << levels) + 2;
+        // One row more than the window: the row leaving it is still there.
+        let history = rows + horizon + max_lag + (1 << levels) + 3;
         Self {
             levels,
             scale_lengths: a,
@@ -138,7 +146,62 @@ impl Wlms {
             lambda: lambda.max(0.0),
             decomposition: ATrous::new(levels, history),
             w: None,
+            gram: None,
         }
+    }
+
+    /// `(BᵀB, Bᵀt)` over the rows r = 0..M (targets `y_{m+δ} = c_{0, n − r}`), built in full.
+    fn build_gram(&self, p: usize) -> Option<(DMatrix<f64>, DVector<f64>)> {
+        let mut b = DMatrix::zeros(self.rows, p);
+        let mut t = DVector::zeros(self.rows);
+        for r in 0..self.rows {
+            let phi = self.features(self.horizon + r)?;
+            let target = self.decomposition.coarse(0, r);
+            if !target.is_finite() {
+                return None;
+            }
+            b.row_mut(r).copy_from_slice(&phi);
+            t[r] = target;
+        }
+        Some((b.transpose() * &b, b.transpose() * t))
+    }
+
+    /// The window's normal equations after the newest sample: the entering row added and
+    /// the leaving one removed, or built in full.
+    fn update_gram(&mut self, p: usize) -> Option<()> {
+        let incremental = match &self.gram {
+            Some((_, _, n)) if *n < REBUILD_EVERY => {
+                let enter = self.features(self.horizon)?;
+                let leave = self.features(self.horizon + self.rows);
+                let (t_in, t_out) = (
+                    self.decomposition.coarse(0, 0),
+                    self.decomposition.coarse(0, self.rows),
+                );
+                leave
+                    .filter(|_| t_in.is_finite() && t_out.is_finite())
+                    .map(|leave| {
+                        (
+                            DVector::from_vec(enter),
+                            DVector::from_vec(leave),
+                            t_in,
+                            t_out,
+                        )
+                    })
+            }
+            _ => None,
+        };
+        match (incremental, self.gram.as_mut()) {
+            (Some((a, b, t_in, t_out)), Some((btb, btt, n))) => {
+                *btb += &a * a.transpose() - &b * b.transpose();
+                *btt += &a * t_in - &b * t_out;
+                *n += 1;
+            }
+            _ => {
+                let (btb, btt) = self.build_gram(p)?;
+                self.gram = Some((btb, btt, 0));
+            }
+        }
+        Some(())
     }
 
     /// The feature row of the sample `back` before the newest, if every coefficient exists.
@@ -178,24 +241,18 @@ impl Predictor for Wlms {
         self.decomposition.push(y);
         let p = self.scale_lengths.iter().sum::<usize>();
         // Rows m = n − δ − r (r = 0..M), targets y_{m+δ} = c_{0, n − r}.
-        let mut b = DMatrix::zeros(self.rows, p);
-        let mut t = DVector::zeros(self.rows);
-        for r in 0..self.rows {
-            let phi = self.features(self.horizon + r)?;
-            let target = self.decomposition.coarse(0, r);
-            if !target.is_finite() {
-                return None;
-            }
-            b.row_mut(r).copy_from_slice(&phi);
-            t[r] = target;
+        if self.update_gram(p).is_none() {
+            self.gram = None;
+            return None;
         }
-        let mut btb = b.transpose() * &b;
+        let (btb, btt, _) = self.gram.as_ref()?;
+        let mut btb = btb.clone();
         for k in 0..p {
             btb[(k, k)] += self.lambda;
         }
         let fresh = btb
             .cholesky()
-            .map(|c| c.solve(&(b.transpose() * t)))
+            .map(|c| c.solve(btt))
             .filter(|w| w.iter().all(|v| v.is_finite()));
         if let Some(fresh) = fresh {
             self.w = Some(match self.w.take() {
@@ -210,6 +267,7 @@ impl Predictor for Wlms {
     fn reset(&mut self) {
         self.decomposition.clear();
         self.w = None;
+        self.gram = None;
     }
 }
 

@@ -1,0 +1,200 @@
+//! `medrob bench prediction`: every predictor of book ch. 8 on the R1 preset (spec
+//! motion.md §2.2) at a 115 ms horizon: the relative RMS (spec eq. 8.61; mean and worst
+//! over the seeds), the jitter, and the cost per sample in µs. The horizon is not a whole
+//! number of 50-ms samples: each predictor runs at δ = 2 and the rest is interpolated
+//! ([`Horizon`]); the reference ("no prediction") holds the last sample for the same 115 ms.
+//! Spec §5 goals on R1: wLMS ≤ 0.47, MULIN ≤ 0.55, LMS ≤ 0.75; book Table 8.3 ordering
+//! wLMS < MULIN < LMS. The costs are wall-clock figures of this machine, for comparison
+//! between the predictors of one run.
+
+use std::time::Instant;
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use crate::motion::predict::Predictor;
+use crate::motion::predictors::{AnyPredictor, Horizon, Method, Params};
+use crate::motion::{Breathing, Preset};
+
+/// One predictor's figures.
+#[derive(Clone, Debug, Serialize)]
+pub struct PredictorFigures {
+    /// Name and parameters.
+    pub name: String,
+    /// Mean relative RMS over the seeds.
+    pub relative_rms_mean: f64,
+    /// Worst relative RMS over the seeds.
+    pub relative_rms_worst: f64,
+    /// Mean jitter of the predicted curve (mm/s).
+    pub jitter_mm_per_s: f64,
+    /// Wall time per sample (µs), mean over the runs.
+    pub us_per_sample: f64,
+}
+
+/// The benchmark's JSON.
+#[derive(Clone, Debug, Serialize)]
+pub struct PredictionBench {
+    /// The signal.
+    pub preset: &'static str,
+    /// Seconds per seed.
+    pub duration_s: f64,
+    /// Seeds run (0..seeds).
+    pub seeds: u64,
+    /// Horizon (ms).
+    pub horizon_ms: f64,
+    /// Evaluation from this time on (s), after every warm-up.
+    pub eval_from_s: f64,
+    /// The predictors.
+    pub predictors: Vec<PredictorFigures>,
+    /// Book Table 8.3's ordering of the means, wLMS (J = 3) < MULIN (order 0) < LMS.
+    pub table_8_3_ordering_holds: bool,
+}
+
+fn bank() -> Vec<(String, Method, Params)> {
+    let with = |m: Method, f: &dyn Fn(&mut Params)| {
+        let mut p = Params::defaults(m);
+        f(&mut p);
+        p
+    };
+    vec![
+        ("none".into(), Method::None, Params::defaults(Method::None)),
+        (
+            "extrapolate order 1".into(),
+            Method::Extrapolate,
+            with(Method::Extrapolate, &|p| p.order = 1),
+        ),
+        (
+            "mulin order 0".into(),
+            Method::Mulin,
+            Params::defaults(Method::Mulin),
+        ),
+        (
+            "mulin order 1, mu 0.5".into(),
+            Method::Mulin,
+            with(Method::Mulin, &|p| {
+                p.order = 1;
+                p.mu = 0.5
+            }),
+        ),
+        (
+            "lms M 5, mu 2e-4".into(),
+            Method::Lms,
+            Params::defaults(Method::Lms),
+        ),
+        (
+            "nlms M 3, mu 0.2".into(),
+            Method::Nlms,
+            Params::defaults(Method::Nlms),
+        ),
+        (
+            "wlms J 3, M 100".into(),
+            Method::Wlms,
+            Params::defaults(Method::Wlms),
+        ),
+        (
+            "wlms J 2, M 100".into(),
+            Method::Wlms,
+            with(Method::Wlms, &|p| p.levels = 2),
+        ),
+        (
+            "wlms J 3, M 200".into(),
+            Method::Wlms,
+            with(Method::Wlms, &|p| p.rows = 200),
+        ),
+    ]
+}
+
+/// Runs the bench over `seeds` seeds of `duration_s` each.
+pub fn run(seeds: u64, duration_s: f64) -> Result<PredictionBench, String> {
+    let dt = 0.05;
+    let horizon_s = 0.115;
+    let eval_from_s = 60.0_f64.min(duration_s / 2.0);
+    let h = Horizon::new(horizon_s, dt);
+    let n = (duration_s / dt) as usize;
+    let mut signals = Vec::new();
+    for seed in 0..seeds {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let b = Breathing::preset(Preset::R1, duration_s, &mut rng).map_err(|e| e.to_string())?;
+        let mut noise = ChaCha8Rng::seed_from_u64(seed + 1000);
+        // The samples, and the truth at each sample's time plus the horizon.
+        let y: Vec<f64> = (0..n)
+            .map(|k| b.sample(k as f64 * dt, &mut noise))
+            .collect();
+        let ahead: Vec<f64> = (0..n)
+            .map(|k| b.sample(k as f64 * dt + horizon_s, &mut noise))
+            .collect();
+        signals.push((y, ahead));
+    }
+    let first = (eval_from_s / dt) as usize;
+    let mut out = Vec::new();
+    for (name, method, params) in bank() {
+        let mut rels = Vec::new();
+        let mut jitter = 0.0;
+        let mut wall = 0.0;
+        for (y, ahead) in &signals {
+            let c0 = if method.needs_centring() {
+                let k = (15.0 / dt) as usize;
+                y[..k.min(n)].iter().sum::<f64>() / k.min(n).max(1) as f64
+            } else {
+                0.0
+            };
+            let mut p = AnyPredictor::new(method, &params, h.samples);
+            let mut previous = None;
+            let mut guess = vec![f64::NAN; n];
+            let start = Instant::now();
+            for k in 0..n {
+                if let Some(v) = p.observe(k as f64 * dt, y[k] - c0) {
+                    guess[k] = if p.predicts() {
+                        h.blend(v, previous)
+                    } else {
+                        v
+                    } + c0;
+                    previous = Some(v);
+                }
+            }
+            wall += start.elapsed().as_secs_f64() / n as f64;
+            let (mut e_p, mut e_n) = (0.0, 0.0);
+            let mut path = 0.0;
+            for k in first..n {
+                let g = if guess[k].is_finite() { guess[k] } else { y[k] };
+                e_p += (ahead[k] - g).powi(2);
+                e_n += (ahead[k] - y[k]).powi(2);
+                if k > first {
+                    let g0 = if guess[k - 1].is_finite() {
+                        guess[k - 1]
+                    } else {
+                        y[k - 1]
+                    };
+                    path += (g - g0).abs();
+                }
+            }
+            rels.push((e_p / e_n).sqrt());
+            jitter += path / ((n - first - 1) as f64 * dt);
+        }
+        let s = signals.len().max(1) as f64;
+        out.push(PredictorFigures {
+            name,
+            relative_rms_mean: rels.iter().sum::<f64>() / s,
+            relative_rms_worst: rels.iter().copied().fold(0.0, f64::max),
+            jitter_mm_per_s: jitter / s,
+            us_per_sample: wall / s * 1e6,
+        });
+    }
+    let mean = |prefix: &str| {
+        out.iter()
+            .find(|p| p.name.starts_with(prefix))
+            .map_or(f64::NAN, |p| p.relative_rms_mean)
+    };
+    let ordering =
+        mean("wlms J 3, M 100") < mean("mulin order 0") && mean("mulin order 0") < mean("lms");
+    Ok(PredictionBench {
+        preset: "R1",
+        duration_s,
+        seeds,
+        horizon_ms: horizon_s * 1e3,
+        eval_from_s,
+        predictors: out,
+        table_8_3_ordering_holds: ordering,
+    })
+}
