@@ -315,3 +315,88 @@ fn predict_runs_a_predictor_on_a_trace_and_rejects_bad_files() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("equidistant"));
     let _ = std::fs::remove_dir_all(dir);
 }
+
+#[test]
+fn trace_writes_generator_g_and_predict_reads_it() {
+    let dir = temp_dir("trace");
+    let out = medrob(&[
+        "trace",
+        "--preset",
+        "R1",
+        "--duration-s",
+        "90",
+        "--seed",
+        "4",
+        "--param",
+        "pause_max_s=2",
+    ]);
+    assert_eq!(out.status.code(), Some(0));
+    let text = String::from_utf8_lossy(&out.stdout).to_string();
+    assert_eq!(
+        text.lines().filter(|l| !l.starts_with('#')).count(),
+        1 + 1801
+    );
+    // The same seed gives the same trace.
+    let again = medrob(&[
+        "trace",
+        "--preset",
+        "R1",
+        "--duration-s",
+        "90",
+        "--seed",
+        "4",
+        "--param",
+        "pause_max_s=2",
+    ]);
+    assert_eq!(out.stdout, again.stdout);
+    let path = dir.join("t.csv");
+    std::fs::write(&path, &text).unwrap();
+    let p = medrob(&[
+        "predict",
+        "--trace",
+        path.to_str().unwrap(),
+        "--method",
+        "mulin",
+        "--horizon-ms",
+        "100",
+    ]);
+    assert_eq!(
+        p.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&p.stderr)
+    );
+    for bad in [
+        vec!["trace", "--param", "nope=1"],
+        vec!["trace", "--param", "period_s=nan"],
+        vec!["trace", "--preset", "R7"],
+        vec!["trace", "--duration-s", "-3"],
+        vec!["trace", "--param", "period_s=0"],
+    ] {
+        let o = medrob(&bad);
+        assert_eq!(o.status.code(), Some(2), "{bad:?}");
+        assert!(o.stdout.is_empty(), "{bad:?}");
+    }
+}
+
+#[test]
+fn bench_prediction_reports_every_predictor_and_the_book_ordering() {
+    let out = medrob(&["bench", "prediction", "--seeds", "1", "--duration-s", "120"]);
+    assert_eq!(out.status.code(), Some(0));
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let ps = j["predictors"].as_array().unwrap();
+    let rel = |name: &str| {
+        ps.iter()
+            .find(|p| p["name"].as_str().unwrap().starts_with(name))
+            .unwrap()["relative_rms_mean"]
+            .as_f64()
+            .unwrap()
+    };
+    assert!((rel("none") - 1.0).abs() < 1e-12);
+    assert!(rel("wlms J 3, M 100") <= 0.47 && rel("mulin order 0") <= 0.55 && rel("lms") <= 0.75);
+    assert_eq!(j["table_8_3_ordering_holds"], true);
+    assert!(
+        ps.iter()
+            .all(|p| p["us_per_sample"].as_f64().unwrap() > 0.0)
+    );
+}

@@ -233,7 +233,7 @@ pub fn correct_all(
 
 /// Runs every safety check of a task (each one, so each reports its own transitions): the
 /// device holds if any says so, and a beam enable (last) decides on the beam knowing that.
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments, clippy::collapsible_match)]
 pub fn check_all(
     task: TaskId,
     kinds: &[SafetyKind],
@@ -248,6 +248,7 @@ pub fn check_all(
     let mut beam_on = None;
     for (kind, st) in kinds.iter().zip(states.iter_mut()) {
         match (kind, st) {
+            // Not a match guard: the check reports its transitions, so it runs every time.
             (SafetyKind::HoldWhenStale(c), SafetyState::HoldWhenStale(s)) => {
                 if c.check(task, s, inbox, now, cmd, events) == Verdict::Hold {
                     verdict = Verdict::Hold;

@@ -136,23 +136,38 @@ fn err(path: &Path, e: impl std::fmt::Display) -> RecordError {
 }
 
 fn blueprint(model: &Model, probes: &Probes) -> Blueprint {
-    // One panel per kind of probe series in the scene (task errors, contacts).
-    let mut plots: Vec<ContainerLike> = probes
+    // One panel per kind of probe series in the scene (task errors, contacts). A
+    // motion-compensated beam's target and error plots lead, full height; the rest then
+    // share one tab container.
+    let (lead, rest): (Vec<_>, Vec<_>) = probes
         .panels()
         .into_iter()
-        .map(|(title, origin)| TimeSeriesView::new(title).with_origin(origin).into())
+        .partition(|(_, origin)| origin.starts_with("metrics/motion"));
+    let view = |(title, origin): (&str, &str)| -> ContainerLike {
+        TimeSeriesView::new(title).with_origin(origin).into()
+    };
+    let joints: Vec<ContainerLike> = model
+        .robots
+        .iter()
+        .map(|r| {
+            TimeSeriesView::new(format!("{} joints (rad)", r.id))
+                .with_origin(format!("metrics/joints/{}", r.id))
+                .into()
+        })
         .collect();
-    if !model.robots.is_empty() {
-        let tabs: Vec<ContainerLike> = model
-            .robots
-            .iter()
-            .map(|r| {
-                TimeSeriesView::new(format!("{} joints (rad)", r.id))
-                    .with_origin(format!("metrics/joints/{}", r.id))
-                    .into()
-            })
-            .collect();
-        plots.push(Tabs::new(tabs).into());
+    let mut plots: Vec<ContainerLike>;
+    if lead.is_empty() {
+        plots = rest.into_iter().map(view).collect();
+        if !joints.is_empty() {
+            plots.push(Tabs::new(joints).into());
+        }
+    } else {
+        plots = lead.into_iter().map(view).collect();
+        let mut tabs: Vec<ContainerLike> = rest.into_iter().map(view).collect();
+        tabs.extend(joints);
+        if !tabs.is_empty() {
+            plots.push(Tabs::new(tabs).into());
+        }
     }
     Blueprint::new(Horizontal::new([
         Spatial3DView::new("Operating room")

@@ -374,8 +374,10 @@ impl Probe for MotionProbe {
         out.push(si(est.and_then(|e| e.estimated_m)));
         out.push(si(est.and_then(|e| e.predicted_m)));
         out.push(self.surrogate_ap_mm);
-        out.push(self.error_now_mm);
-        out.push(f64::from(u8::from(view.beam_on(self.task) == Some(true))));
+        let on = view.beam_on(self.task) == Some(true);
+        // The error that counts, while the beam is on (the arm's approach would swamp it).
+        out.push(if on { self.error_now_mm } else { f64::NAN });
+        out.push(f64::from(u8::from(on)));
         out.push(self.residual_now_mm);
     }
 
