@@ -102,6 +102,11 @@ fn bank() -> Vec<(String, Method, Params)> {
             Method::Wlms,
             with(Method::Wlms, &|p| p.rows = 200),
         ),
+        (
+            "fast lane (default bank, W 10 s)".into(),
+            Method::FastLane,
+            Params::defaults(Method::FastLane),
+        ),
     ]
 }
 
@@ -139,7 +144,7 @@ pub fn run(seeds: u64, duration_s: f64) -> Result<PredictionBench, String> {
             } else {
                 0.0
             };
-            let mut p = AnyPredictor::new(method, &params, h.samples);
+            let mut p = AnyPredictor::new_at(method, &params, h.samples, dt);
             let mut previous = None;
             let mut guess = vec![f64::NAN; n];
             let start = Instant::now();

@@ -156,7 +156,7 @@ pub fn run(
         } else {
             0.0
         };
-        let mut pred = AnyPredictor::new(method, &p, delta);
+        let mut pred = AnyPredictor::new_at(method, &p, delta, dt);
         for i in 0..n {
             let y_hat = if method == Method::None {
                 Some(trace.sample(i, a))

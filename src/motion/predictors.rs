@@ -5,6 +5,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::fastlane::FastLane;
 use super::predict::{Extrapolate, Lms, LmsForm, Mulin, Predictor};
 use super::wavelet::Wlms;
 
@@ -24,11 +25,15 @@ pub enum Method {
     Nlms,
     /// Wavelet-based LMS (§4.4).
     Wlms,
+    /// The fast-lane selector over the spec's default bank (§4.8; its parameters are the
+    /// bank's defaults).
+    #[value(name = "fast_lane")]
+    FastLane,
 }
 
 impl Method {
     /// The names a scene or a flag may give.
-    pub const NAMES: &'static str = "none, extrapolate, mulin, lms, nlms, wlms";
+    pub const NAMES: &'static str = "none, extrapolate, mulin, lms, nlms, wlms, fast_lane";
 
     /// Whether the method needs a signal centred by a reference (the LMS family has no bias
     /// term, spec §4.1).
@@ -126,11 +131,20 @@ pub enum AnyPredictor {
     Lms(Lms),
     /// wLMS.
     Wlms(Box<Wlms>),
+    /// The fast-lane selector.
+    FastLane(Box<FastLane>),
 }
 
 impl AnyPredictor {
-    /// `method` with parameters `p` over a horizon of `delta` samples (≥ 1).
+    /// `method` with parameters `p` over a horizon of `delta` samples (≥ 1), on a stream of
+    /// the book's 50-ms period.
     pub fn new(method: Method, p: &Params, delta: usize) -> Self {
+        Self::new_at(method, p, delta, 0.05)
+    }
+
+    /// [`Self::new`] on a stream of period `dt_s` (the fast lane's scoring window and
+    /// centring are in seconds).
+    pub fn new_at(method: Method, p: &Params, delta: usize, dt_s: f64) -> Self {
         let delta = delta.max(1);
         let step = if p.step == 0 { delta } else { p.step };
         match method {
@@ -149,6 +163,9 @@ impl AnyPredictor {
                 p.mu,
                 p.lambda,
             ))),
+            Method::FastLane => {
+                AnyPredictor::FastLane(Box::new(FastLane::default_bank(delta, dt_s, 10.0, 0.0)))
+            }
         }
     }
 }
@@ -169,6 +186,7 @@ impl Predictor for AnyPredictor {
             AnyPredictor::Extrapolate(p) => p.observe(t_s, y),
             AnyPredictor::Lms(p) => p.observe(t_s, y),
             AnyPredictor::Wlms(p) => p.observe(t_s, y),
+            AnyPredictor::FastLane(p) => p.observe(t_s, y),
         }
     }
 
@@ -179,6 +197,7 @@ impl Predictor for AnyPredictor {
             AnyPredictor::Extrapolate(p) => p.reset(),
             AnyPredictor::Lms(p) => p.reset(),
             AnyPredictor::Wlms(p) => p.reset(),
+            AnyPredictor::FastLane(p) => p.reset(),
         }
     }
 }
