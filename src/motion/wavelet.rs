@@ -112,6 +112,50 @@ pub struct Wlms {
     gram: Option<(DMatrix<f64>, DVector<f64>, u32)>,
 }
 
+/// The samples of history the à trous decomposition must keep for `rows` training rows of
+/// the feature rows with scale lengths `a` over `horizon` (one row more than the window:
+/// the row leaving it is still there).
+pub fn wavelet_history(levels: usize, a: &[usize], rows: usize, horizon: usize) -> usize {
+    let max_lag = a
+        .iter()
+        .enumerate()
+        .map(|(j, &aj)| (aj.max(1) - 1) << (j + 1).min(levels))
+        .max()
+        .unwrap_or(0);
+    rows + horizon + max_lag + (1 << levels) + 3
+}
+
+/// The wLMS feature row (spec §4.4.2, eq. 8.56) of the sample `back` before the newest:
+/// `a_j` coefficients of each band W_1..W_J at spacing 2^j, then `a_{J+1}` of c_J at
+/// spacing 2^J; None until every coefficient exists.
+pub fn wavelet_features(
+    d: &ATrous,
+    levels: usize,
+    scale_lengths: &[usize],
+    back: usize,
+) -> Option<Vec<f64>> {
+    let mut out = Vec::with_capacity(scale_lengths.iter().sum());
+    for (k, &a) in scale_lengths.iter().enumerate() {
+        let (j, spacing) = if k < levels {
+            (k + 1, 1usize << (k + 1))
+        } else {
+            (levels, 1usize << levels)
+        };
+        for i in 0..a {
+            let v = if k < levels {
+                d.band(j, back + i * spacing)
+            } else {
+                d.coarse(j, back + i * spacing)
+            };
+            if !v.is_finite() {
+                return None;
+            }
+            out.push(v);
+        }
+    }
+    Some(out)
+}
+
 /// Steps between full rebuilds of the normal equations.
 const REBUILD_EVERY: u32 = 256;
 
@@ -129,14 +173,7 @@ impl Wlms {
         let mut a: Vec<usize> = scale_lengths.iter().map(|&v| v.max(1)).collect();
         a.resize(levels + 1, 2);
         let horizon = horizon.max(1);
-        let max_lag = a
-            .iter()
-            .enumerate()
-            .map(|(j, &aj)| (aj - 1) << (j + 1).min(levels))
-            .max()
-            .unwrap_or(0);
-        // One row more than the window: the row leaving it is still there.
-        let history = rows + horizon + max_lag + (1 << levels) + 3;
+        let history = wavelet_history(levels, &a, rows, horizon);
         Self {
             levels,
             scale_lengths: a,
@@ -206,28 +243,7 @@ impl Wlms {
 
     /// The feature row of the sample `back` before the newest, if every coefficient exists.
     fn features(&self, back: usize) -> Option<Vec<f64>> {
-        let d = &self.decomposition;
-        let mut out = Vec::with_capacity(self.scale_lengths.iter().sum());
-        for (k, &a) in self.scale_lengths.iter().enumerate() {
-            // Bands W_1..W_J at spacing 2^j, then c_J at spacing 2^J.
-            let (j, spacing) = if k < self.levels {
-                (k + 1, 1usize << (k + 1))
-            } else {
-                (self.levels, 1usize << self.levels)
-            };
-            for i in 0..a {
-                let v = if k < self.levels {
-                    d.band(j, back + i * spacing)
-                } else {
-                    d.coarse(j, back + i * spacing)
-                };
-                if !v.is_finite() {
-                    return None;
-                }
-                out.push(v);
-            }
-        }
-        Some(out)
+        wavelet_features(&self.decomposition, self.levels, &self.scale_lengths, back)
     }
 
     /// The weights in use (after the last update).
