@@ -319,7 +319,7 @@ fn predict_runs_a_predictor_on_a_trace_and_rejects_bad_files() {
 #[test]
 fn trace_writes_generator_g_and_predict_reads_it() {
     let dir = temp_dir("trace");
-    let out = medrob(&[
+    let args = [
         "trace",
         "--preset",
         "R1",
@@ -329,7 +329,8 @@ fn trace_writes_generator_g_and_predict_reads_it() {
         "4",
         "--param",
         "pause_max_s=2",
-    ]);
+    ];
+    let out = medrob(&args);
     assert_eq!(out.status.code(), Some(0));
     let text = String::from_utf8_lossy(&out.stdout).to_string();
     assert_eq!(
@@ -337,17 +338,7 @@ fn trace_writes_generator_g_and_predict_reads_it() {
         1 + 1801
     );
     // The same seed gives the same trace.
-    let again = medrob(&[
-        "trace",
-        "--preset",
-        "R1",
-        "--duration-s",
-        "90",
-        "--seed",
-        "4",
-        "--param",
-        "pause_max_s=2",
-    ]);
+    let again = medrob(&args);
     assert_eq!(out.stdout, again.stdout);
     let path = dir.join("t.csv");
     std::fs::write(&path, &text).unwrap();

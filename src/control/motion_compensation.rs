@@ -329,33 +329,23 @@ impl Corrector for MotionCompensation {
         let mut surrogate_at = None;
         if let Some(stamped) = inbox.reading(self.tracker)
             && let Reading::Optical(frame) = &stamped.value
+            && let Some(mean) = frame.mean_of(&self.markers)
         {
-            let seen: Option<Vec<Point3<f64>>> = self
-                .markers
-                .iter()
-                .map(|&k| frame.markers.get(k).copied().flatten())
-                .collect();
-            if let Some(seen) = seen
-                && !seen.is_empty()
+            let mean = mean.coords * 1e3;
+            if st.last_surrogate != Some(stamped.measured_at) && mean.iter().all(|v| v.is_finite())
             {
-                let mean =
-                    seen.iter().map(|p| p.coords).sum::<Vector3<f64>>() / seen.len() as f64 * 1e3;
-                if st.last_surrogate != Some(stamped.measured_at)
-                    && mean.iter().all(|v| v.is_finite())
+                st.last_surrogate = Some(stamped.measured_at);
+                st.history.push_back((stamped.measured_at, mean));
+                let keep = (HISTORY_S / self.tick_s) as Tick;
+                while st
+                    .history
+                    .front()
+                    .is_some_and(|(t, _)| stamped.measured_at.saturating_sub(*t) > keep)
                 {
-                    st.last_surrogate = Some(stamped.measured_at);
-                    st.history.push_back((stamped.measured_at, mean));
-                    let keep = (HISTORY_S / self.tick_s) as Tick;
-                    while st
-                        .history
-                        .front()
-                        .is_some_and(|(t, _)| stamped.measured_at.saturating_sub(*t) > keep)
-                    {
-                        st.history.pop_front();
-                    }
+                    st.history.pop_front();
                 }
-                surrogate_at = st.last_surrogate;
             }
+            surrogate_at = st.last_surrogate;
         }
         // 2. A new x-ray pair.
         self.take_xray(task, st, inbox, events);

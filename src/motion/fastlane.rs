@@ -48,7 +48,7 @@ impl FastLane {
             f(&mut p);
             (m, p)
         };
-        let bank = vec![
+        let bank = [
             ("mulin0", with(Method::Mulin, &|_| {})),
             (
                 "mulin1",

@@ -545,14 +545,16 @@ fn motion_compensation(
             out
         }
     };
-    if markers.is_empty() {
-        c.problems.push(Problem::missing(
-            at.key("markers"),
+    if markers.is_empty() && ok {
+        let why = if m.markers.is_some() {
+            "is empty: the surrogate needs at least one of the tracker's markers".to_string()
+        } else {
             format!(
                 "tracker `{}` watches no patient marker: the surrogate needs at least one (a [patient] with skin markers)",
                 inputs.sensors[tracker.index()].id
-            ),
-        ));
+            )
+        };
+        c.problems.push(Problem::missing(at.key("markers"), why));
         ok = false;
     }
     let tracker_model = &inputs.sensors[tracker.index()];

@@ -42,6 +42,22 @@ pub struct OpticalFrame {
     pub tools: Vec<Option<ToolPose>>,
 }
 
+impl OpticalFrame {
+    /// The mean position of watched markers `markers` (indices into `self.markers`), if
+    /// every one of them is in this frame; None for an empty list. A surrogate built from
+    /// an incomplete set would jump when a marker drops out.
+    pub fn mean_of(&self, markers: &[usize]) -> Option<Point3<f64>> {
+        if markers.is_empty() {
+            return None;
+        }
+        let mut sum = Vector3::zeros();
+        for &k in markers {
+            sum += self.markers.get(k).copied().flatten()?.coords;
+        }
+        Some(Point3::from(sum / markers.len() as f64))
+    }
+}
+
 /// An optical tracker's static description.
 #[derive(Clone, Debug, PartialEq)]
 pub struct OpticalTracker {
@@ -297,5 +313,26 @@ impl Sensor for OpticalTracker {
             frame.tools.push(pose);
         }
         Sample::Ok(Reading::Optical(frame))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_surrogate_mean_needs_every_marker() {
+        let f = OpticalFrame {
+            markers: vec![
+                Some(Point3::new(1.0, 0.0, 0.0)),
+                Some(Point3::new(3.0, 2.0, 0.0)),
+                None,
+            ],
+            tools: Vec::new(),
+        };
+        assert_eq!(f.mean_of(&[0, 1]), Some(Point3::new(2.0, 1.0, 0.0)));
+        assert_eq!(f.mean_of(&[0, 2]), None);
+        assert_eq!(f.mean_of(&[0, 7]), None);
+        assert_eq!(f.mean_of(&[]), None);
     }
 }

@@ -216,25 +216,16 @@ impl Probe for MotionProbe {
         // The surrogate as delivered: complete readings only.
         if let Some(r) = view.delivered(self.tracker)
             && let Reading::Optical(f) = &r.value
+            && let Some(mean) = f.mean_of(&self.markers)
         {
-            let seen: Option<Vec<Point3<f64>>> = self
-                .markers
-                .iter()
-                .map(|&k| f.markers.get(k).copied().flatten())
-                .collect();
-            if let Some(seen) = seen.filter(|s| !s.is_empty()) {
-                self.last_complete = Some(
-                    self.last_complete
-                        .map_or(r.measured_at, |t| t.max(r.measured_at)),
-                );
-                if let SensorKind::Optical(o) = &view.model().sensors[self.tracker.index()].kind {
-                    let mean = Point3::from(
-                        seen.iter().map(|p| p.coords).sum::<Vector3<f64>>() / seen.len() as f64,
-                    );
-                    let w = o.world_from_camera * mean;
-                    let r0 = *self.surrogate_ref.get_or_insert(w);
-                    self.surrogate_ap_mm = (w - r0).dot(&self.ap_axis) * 1e3;
-                }
+            self.last_complete = Some(
+                self.last_complete
+                    .map_or(r.measured_at, |t| t.max(r.measured_at)),
+            );
+            if let SensorKind::Optical(o) = &view.model().sensors[self.tracker.index()].kind {
+                let w = o.world_from_camera * mean;
+                let r0 = *self.surrogate_ref.get_or_insert(w);
+                self.surrogate_ap_mm = (w - r0).dot(&self.ap_axis) * 1e3;
             }
         }
         let now = view.tick();
