@@ -12,6 +12,7 @@ pub mod correlation;
 pub mod fastlane;
 pub mod latency;
 pub mod measures;
+pub mod occupancy;
 pub mod phantom;
 pub mod predict;
 pub mod predictors;
