@@ -7,3 +7,18 @@ pub mod bench_prediction;
 pub mod kin;
 pub mod predict;
 pub mod trace;
+
+/// Splits a `--param key=value` flag into its key and finite number; the error names the
+/// flag.
+pub fn param_assignment(assignment: &str) -> Result<(&str, f64), String> {
+    let (key, value) = assignment
+        .split_once('=')
+        .ok_or_else(|| format!("--param {assignment}: write key=value"))?;
+    let v: f64 = value
+        .trim()
+        .parse()
+        .ok()
+        .filter(|v: &f64| v.is_finite())
+        .ok_or_else(|| format!("--param {assignment}: not a finite number"))?;
+    Ok((key.trim(), v))
+}

@@ -17,22 +17,15 @@ pub use crate::motion::predictors::{Method, Params};
 
 /// Applies `key=value` from `--param`.
 fn set_param(p: &mut Params, assignment: &str) -> Result<(), String> {
-    let (key, value) = assignment
-        .split_once('=')
-        .ok_or_else(|| format!("--param {assignment}: write key=value"))?;
-    let v: f64 = value
-        .trim()
-        .parse()
-        .map_err(|_| format!("--param {key}={value}: not a number"))?;
-    p.set(key.trim(), v).map_err(|e| {
+    let (key, v) = super::param_assignment(assignment)?;
+    p.set(key, v).map_err(|e| {
         if e.starts_with("is not") {
             format!(
-                "--param {}: not a parameter ({})",
-                key.trim(),
+                "--param {key}: not a parameter ({})",
                 crate::motion::predictors::PARAM_NAMES
             )
         } else {
-            format!("--param {key}={value}: {e}")
+            format!("--param {assignment}: {e}")
         }
     })
 }

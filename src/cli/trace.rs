@@ -36,16 +36,8 @@ pub fn run(
     let mut g = preset.params(duration_s);
     g.rate_hz = rate_hz;
     for a in params {
-        let (key, value) = a
-            .split_once('=')
-            .ok_or_else(|| format!("--param {a}: write key=value"))?;
-        let v: f64 = value
-            .trim()
-            .parse()
-            .ok()
-            .filter(|v: &f64| v.is_finite())
-            .ok_or_else(|| format!("--param {a}: not a finite number"))?;
-        let slot = match key.trim() {
+        let (key, v) = super::param_assignment(a)?;
+        let slot = match key {
             "period_s" => &mut g.period_s,
             "period_jitter" => &mut g.period_jitter,
             "amplitude_mm" => &mut g.amplitude,
