@@ -4,7 +4,7 @@
 //! number of 50-ms samples: each predictor runs at δ = 2 and the rest is interpolated
 //! ([`Horizon`]); the reference ("no prediction") holds the last sample for the same 115 ms.
 //! Spec §5 goals on R1: wLMS ≤ 0.47, MULIN ≤ 0.55, LMS ≤ 0.75; book Table 8.3 ordering
-//! wLMS < MULIN < LMS. The costs are wall-clock figures of this machine, for comparison
+//! wLMS < MULIN < SVRpred < LMS. The costs are wall-clock figures of this machine, for comparison
 //! between the predictors of one run.
 
 use std::time::Instant;
@@ -14,7 +14,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use crate::motion::predict::Predictor;
-use crate::motion::predictors::{AnyPredictor, Horizon, Method, Params};
+use crate::motion::predictors::{AnyPredictor, Horizon, Method, Params, variants};
 use crate::motion::{Breathing, Preset};
 
 /// One predictor's figures.
@@ -47,67 +47,24 @@ pub struct PredictionBench {
     pub eval_from_s: f64,
     /// The predictors.
     pub predictors: Vec<PredictorFigures>,
-    /// Book Table 8.3's ordering of the means, wLMS (J = 3) < MULIN (order 0) < LMS.
+    /// Book Table 8.3's ordering of the means, wLMS (J = 3) < MULIN (order 0) < SVRpred <
+    /// LMS.
     pub table_8_3_ordering_holds: bool,
+    /// Those four by their mean relative RMS here, best first.
+    pub table_8_3_order_measured: Vec<&'static str>,
 }
 
 fn bank() -> Vec<(String, Method, Params)> {
-    let with = |m: Method, f: &dyn Fn(&mut Params)| {
-        let mut p = Params::defaults(m);
-        f(&mut p);
-        p
-    };
-    vec![
-        ("none".into(), Method::None, Params::defaults(Method::None)),
-        (
-            "extrapolate order 1".into(),
-            Method::Extrapolate,
-            with(Method::Extrapolate, &|p| p.order = 1),
-        ),
-        (
-            "mulin order 0".into(),
-            Method::Mulin,
-            Params::defaults(Method::Mulin),
-        ),
-        (
-            "mulin order 1, mu 0.5".into(),
-            Method::Mulin,
-            with(Method::Mulin, &|p| {
-                p.order = 1;
-                p.mu = 0.5
-            }),
-        ),
-        (
-            "lms M 5, mu 2e-4".into(),
-            Method::Lms,
-            Params::defaults(Method::Lms),
-        ),
-        (
-            "nlms M 3, mu 0.2".into(),
-            Method::Nlms,
-            Params::defaults(Method::Nlms),
-        ),
-        (
-            "wlms J 3, M 100".into(),
-            Method::Wlms,
-            Params::defaults(Method::Wlms),
-        ),
-        (
-            "wlms J 2, M 100".into(),
-            Method::Wlms,
-            with(Method::Wlms, &|p| p.levels = 2),
-        ),
-        (
-            "wlms J 3, M 200".into(),
-            Method::Wlms,
-            with(Method::Wlms, &|p| p.rows = 200),
-        ),
-        (
-            "fast lane (default bank, W 10 s)".into(),
-            Method::FastLane,
-            Params::defaults(Method::FastLane),
-        ),
-    ]
+    let mut bank: Vec<(String, Method, Params)> = variants()
+        .into_iter()
+        .map(|v| (v.label.to_string(), v.method, v.params))
+        .collect();
+    bank.push((
+        "fast lane (default bank, W 10 s)".into(),
+        Method::FastLane,
+        Params::defaults(Method::FastLane),
+    ));
+    bank
 }
 
 /// Runs the bench over `seeds` seeds of `duration_s` each.
@@ -191,8 +148,14 @@ pub fn run(seeds: u64, duration_s: f64) -> Result<PredictionBench, String> {
             .find(|p| p.name.starts_with(prefix))
             .map_or(f64::NAN, |p| p.relative_rms_mean)
     };
-    let ordering =
-        mean("wlms J 3, M 100") < mean("mulin order 0") && mean("mulin order 0") < mean("lms");
+    let mut four = [
+        ("wLMS", mean("wlms J 3, M 100")),
+        ("MULIN", mean("mulin order 0")),
+        ("SVRpred", mean("svrpred")),
+        ("LMS", mean("lms")),
+    ];
+    let ordering = four.windows(2).all(|w| w[0].1 < w[1].1);
+    four.sort_by(|a, b| a.1.total_cmp(&b.1));
     Ok(PredictionBench {
         preset: "R1",
         duration_s,
@@ -201,5 +164,6 @@ pub fn run(seeds: u64, duration_s: f64) -> Result<PredictionBench, String> {
         eval_from_s,
         predictors: out,
         table_8_3_ordering_holds: ordering,
+        table_8_3_order_measured: four.iter().map(|f| f.0).collect(),
     })
 }

@@ -9,7 +9,7 @@
 use std::collections::VecDeque;
 
 use super::predict::Predictor;
-use super::predictors::{AnyPredictor, Method, Params};
+use super::predictors::{AnyPredictor, FAST_LANE_BANK, Variant, variants};
 
 /// One member of the bank.
 #[derive(Clone, Debug, PartialEq)]
@@ -43,25 +43,11 @@ impl FastLane {
     /// μ = 0.2), LMS (M = 5, μ = 2e-4), wLMS J = 2 and J = 3 (M = 100), over `horizon`
     /// samples of period `dt_s`, scored over `window_s`, with hysteresis `h`.
     pub fn default_bank(horizon: usize, dt_s: f64, window_s: f64, h: f64) -> Self {
-        let with = |m: Method, f: &dyn Fn(&mut Params)| {
-            let mut p = Params::defaults(m);
-            f(&mut p);
-            (m, p)
-        };
-        let bank = [
-            ("mulin0", with(Method::Mulin, &|_| {})),
-            (
-                "mulin1",
-                with(Method::Mulin, &|p| {
-                    p.order = 1;
-                    p.mu = 0.5
-                }),
-            ),
-            ("nlms", with(Method::Nlms, &|_| {})),
-            ("lms", with(Method::Lms, &|_| {})),
-            ("wlms2", with(Method::Wlms, &|p| p.levels = 2)),
-            ("wlms3", with(Method::Wlms, &|_| {})),
-        ];
+        let all = variants();
+        let bank: Vec<&Variant> = FAST_LANE_BANK
+            .iter()
+            .filter_map(|k| all.iter().find(|v| v.key == *k))
+            .collect();
         let horizon = horizon.max(1);
         let dt = if dt_s > 0.0 && dt_s.is_finite() {
             dt_s
@@ -71,16 +57,16 @@ impl FastLane {
         Self {
             members: bank
                 .iter()
-                .map(|(_, (m, p))| Member {
-                    predictor: AnyPredictor::new(*m, p, horizon),
-                    centred: m.needs_centring(),
+                .map(|v| Member {
+                    predictor: AnyPredictor::new(v.method, &v.params, horizon),
+                    centred: v.method.needs_centring(),
                     pending: VecDeque::new(),
                     errors: VecDeque::new(),
                     sum: 0.0,
                     last: None,
                 })
                 .collect(),
-            names: bank.iter().map(|(n, _)| n.to_string()).collect(),
+            names: bank.iter().map(|v| v.key.to_string()).collect(),
             horizon,
             window: ((window_s / dt).round() as usize).max(1),
             hysteresis: h.clamp(0.0, 0.99),

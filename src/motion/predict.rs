@@ -316,7 +316,7 @@ impl Predictor for Lms {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     fn run(p: &mut dyn Predictor, y: &[f64]) -> Vec<Option<f64>> {
@@ -543,7 +543,7 @@ mod tests {
     }
 
     /// The R1 signal of seed `seed`, 300 s at 20 Hz (noise included).
-    fn r1(seed: u64) -> Vec<f64> {
+    pub(crate) fn r1(seed: u64) -> Vec<f64> {
         use crate::motion::{Breathing, Preset};
         let mut rng = crate::rng::rng_for(seed, "st/r1");
         let mut noise = crate::rng::rng_for(seed, "st/r1/noise");
@@ -555,7 +555,7 @@ mod tests {
 
     /// Relative RMS of a predictor at δ = 2 over t ≥ 60 s, and its jitter (mm/s); `centre`
     /// subtracts the mean of the first 15 s (the LMS family has no bias term).
-    fn relative(p: &mut dyn Predictor, y: &[f64], centre: bool) -> (f64, f64) {
+    pub(crate) fn relative(p: &mut dyn Predictor, y: &[f64], centre: bool) -> (f64, f64) {
         let c0 = if centre {
             y[..300].iter().sum::<f64>() / 300.0
         } else {

@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use super::fastlane::FastLane;
 use super::predict::{Extrapolate, Lms, LmsForm, Mulin, Predictor};
+use super::svr_predict::{SvrPredictor, SvrSettings};
 use super::wavelet::Wlms;
 
 /// The predictors by name.
@@ -29,11 +30,18 @@ pub enum Method {
     /// bank's defaults).
     #[value(name = "fast_lane")]
     FastLane,
+    /// SVRpred (§4.5): an RBF ε-SVR on a window of past samples, refitted in batch every
+    /// `refit` samples.
+    Svr,
+    /// SVRpred learnt online every sample (§4.6, warm-started SMO on the sliding window).
+    Aosvr,
+    /// wSVR (§4.7): the wLMS feature row into the online SVR.
+    Wsvr,
 }
 
 impl Method {
     /// The names a scene or a flag may give.
-    pub const NAMES: &'static str = "none, extrapolate, mulin, lms, nlms, wlms, fast_lane";
+    pub const NAMES: &'static str = "none, extrapolate, mulin, lms, nlms, wlms, fast_lane, svr, aosvr, wsvr";
 
     /// Whether the method needs a signal centred by a reference (the LMS family has no bias
     /// term, spec §4.1).
@@ -61,10 +69,23 @@ pub struct Params {
     pub rows: usize,
     /// wLMS ridge λ.
     pub lambda: f64,
+    /// SVR input window s (samples).
+    pub window: usize,
+    /// SVR input stride τ (samples).
+    pub stride: usize,
+    /// SVR box C.
+    pub c: f64,
+    /// SVR tube half-width ε (signal units, mm).
+    pub epsilon: f64,
+    /// SVR RBF width σ (signal units, mm).
+    pub sigma: f64,
+    /// SVRpred's batch refit interval (samples).
+    pub refit: usize,
 }
 
 /// The parameter names [`Params::set`] takes.
-pub const PARAM_NAMES: &str = "order, step, mu, taps, alpha, levels, rows, lambda";
+pub const PARAM_NAMES: &str =
+    "order, step, mu, taps, alpha, levels, rows, lambda, window, stride, c, epsilon, sigma, refit";
 
 impl Params {
     /// The spec's defaults for `method`.
@@ -81,8 +102,18 @@ impl Params {
             taps: if method == Method::Lms { 5 } else { 3 },
             alpha: 1e-4,
             levels: 3,
-            rows: 100,
+            rows: if matches!(method, Method::Svr | Method::Aosvr | Method::Wsvr) {
+                200
+            } else {
+                100
+            },
             lambda: 1e-6,
+            window: 5,
+            stride: 1,
+            c: 100.0,
+            epsilon: 0.05,
+            sigma: 10.0,
+            refit: 5,
         }
     }
 
@@ -112,10 +143,100 @@ impl Params {
             "levels" => self.levels = count(1, 8)?,
             "rows" => self.rows = count(1, 5000)?,
             "lambda" => self.lambda = real(0.0, 1e6, false)?,
+            "window" => self.window = count(1, 100)?,
+            "stride" => self.stride = count(1, 100)?,
+            "c" => self.c = real(0.0, 1e9, true)?,
+            "epsilon" => self.epsilon = real(0.0, 1e6, false)?,
+            "sigma" => self.sigma = real(0.0, 1e9, true)?,
+            "refit" => self.refit = count(1, 10_000)?,
             _ => return Err(format!("is not a parameter ({PARAM_NAMES})")),
         }
         Ok(())
     }
+}
+
+/// A named parameter version of a predictor (the book's "versions" of §8.5).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Variant {
+    /// Short key.
+    pub key: &'static str,
+    /// Name and parameters, for reports.
+    pub label: &'static str,
+    /// The method.
+    pub method: Method,
+    /// Its parameters.
+    pub params: Params,
+}
+
+/// The fast lane's default bank (spec §4.8), by [`Variant::key`].
+pub const FAST_LANE_BANK: [&str; 6] = ["mulin0", "mulin1", "nlms", "lms", "wlms2", "wlms3"];
+
+/// Every predictor version the benchmark compares and the fast lane draws from: the spec's
+/// defaults (§9) and the variants ST-5 names.
+pub fn variants() -> Vec<Variant> {
+    let with = |m: Method, f: &dyn Fn(&mut Params)| {
+        let mut p = Params::defaults(m);
+        f(&mut p);
+        p
+    };
+    let v = |key, label, method, params| Variant {
+        key,
+        label,
+        method,
+        params,
+    };
+    vec![
+        v("none", "none", Method::None, with(Method::None, &|_| {})),
+        v(
+            "extrapolate1",
+            "extrapolate order 1",
+            Method::Extrapolate,
+            with(Method::Extrapolate, &|p| p.order = 1),
+        ),
+        v("mulin0", "mulin order 0", Method::Mulin, with(Method::Mulin, &|_| {})),
+        v(
+            "mulin1",
+            "mulin order 1, mu 0.5",
+            Method::Mulin,
+            with(Method::Mulin, &|p| {
+                p.order = 1;
+                p.mu = 0.5
+            }),
+        ),
+        v("lms", "lms M 5, mu 2e-4", Method::Lms, with(Method::Lms, &|_| {})),
+        v("nlms", "nlms M 3, mu 0.2", Method::Nlms, with(Method::Nlms, &|_| {})),
+        v("wlms3", "wlms J 3, M 100", Method::Wlms, with(Method::Wlms, &|_| {})),
+        v(
+            "wlms2",
+            "wlms J 2, M 100",
+            Method::Wlms,
+            with(Method::Wlms, &|p| p.levels = 2),
+        ),
+        v(
+            "wlms3_200",
+            "wlms J 3, M 200",
+            Method::Wlms,
+            with(Method::Wlms, &|p| p.rows = 200),
+        ),
+        v(
+            "svr",
+            "svrpred s 5, L 200, batch every 5",
+            Method::Svr,
+            with(Method::Svr, &|_| {}),
+        ),
+        v(
+            "aosvr",
+            "aosvr s 5, L 200, online",
+            Method::Aosvr,
+            with(Method::Aosvr, &|_| {}),
+        ),
+        v(
+            "wsvr",
+            "wsvr J 3, M 200, online",
+            Method::Wsvr,
+            with(Method::Wsvr, &|_| {}),
+        ),
+    ]
 }
 
 /// Any predictor of [`Method`], as a value (Clone, comparable), behind the spec's contract.
@@ -133,6 +254,8 @@ pub enum AnyPredictor {
     Wlms(Box<Wlms>),
     /// The fast-lane selector.
     FastLane(Box<FastLane>),
+    /// SVRpred, AOSVR or wSVR.
+    Svr(Box<SvrPredictor>),
 }
 
 impl AnyPredictor {
@@ -166,6 +289,20 @@ impl AnyPredictor {
             Method::FastLane => {
                 AnyPredictor::FastLane(Box::new(FastLane::default_bank(delta, dt_s, 10.0, 0.0)))
             }
+            Method::Svr | Method::Aosvr | Method::Wsvr => {
+                let s = SvrSettings {
+                    rows: p.rows,
+                    c: p.c,
+                    epsilon: p.epsilon,
+                    sigma: p.sigma,
+                    tol: 1e-3,
+                };
+                AnyPredictor::Svr(Box::new(match method {
+                    Method::Svr => SvrPredictor::batch(p.window, p.stride, delta, s, p.refit),
+                    Method::Aosvr => SvrPredictor::online(p.window, p.stride, delta, s),
+                    _ => SvrPredictor::wavelet(p.levels, &vec![2; p.levels + 1], delta, s),
+                }))
+            }
         }
     }
 }
@@ -187,6 +324,7 @@ impl Predictor for AnyPredictor {
             AnyPredictor::Lms(p) => p.observe(t_s, y),
             AnyPredictor::Wlms(p) => p.observe(t_s, y),
             AnyPredictor::FastLane(p) => p.observe(t_s, y),
+            AnyPredictor::Svr(p) => p.observe(t_s, y),
         }
     }
 
@@ -198,6 +336,7 @@ impl Predictor for AnyPredictor {
             AnyPredictor::Lms(p) => p.reset(),
             AnyPredictor::Wlms(p) => p.reset(),
             AnyPredictor::FastLane(p) => p.reset(),
+            AnyPredictor::Svr(p) => p.reset(),
         }
     }
 }

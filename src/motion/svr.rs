@@ -4,6 +4,8 @@
 
 use nalgebra::DMatrix;
 
+use super::smo::Dual;
+
 /// Kernels (spec §3.6.4).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Kernel {
@@ -127,10 +129,8 @@ impl Svr {
         }
         let k = DMatrix::from_fn(m, m, |i, j| kernel.eval(&x[i], &x[j]));
         let n = 2 * m;
-        let z = |t: usize| if t < m { 1.0 } else { -1.0 };
-        let q = |s: usize, t: usize| z(s) * z(t) * k[(s % m, t % m)];
-        let mut beta = vec![0.0; n];
-        let mut g: Vec<f64> = (0..n)
+        let z: Vec<f64> = (0..n).map(|t| if t < m { 1.0 } else { -1.0 }).collect();
+        let p: Vec<f64> = (0..n)
             .map(|t| {
                 if t < m {
                     epsilon - y[t]
@@ -139,70 +139,16 @@ impl Svr {
                 }
             })
             .collect();
-        let tau = 1e-12;
-        let budget = 10_000 + 1000 * n;
-        let mut converged = false;
-        for _ in 0..budget {
-            let up = |t: usize| (z(t) > 0.0 && beta[t] < c) || (z(t) < 0.0 && beta[t] > 0.0);
-            let low = |t: usize| (z(t) > 0.0 && beta[t] > 0.0) || (z(t) < 0.0 && beta[t] < c);
-            let score = |t: usize| -z(t) * g[t];
-            let i = (0..n)
-                .filter(|&t| up(t))
-                .max_by(|&a, &b| score(a).total_cmp(&score(b)));
-            let j = (0..n)
-                .filter(|&t| low(t))
-                .min_by(|&a, &b| score(a).total_cmp(&score(b)));
-            let (Some(i), Some(j)) = (i, j) else {
-                converged = true;
-                break;
-            };
-            if score(i) - score(j) < tol {
-                converged = true;
-                break;
-            }
-            let (bi, bj) = (beta[i], beta[j]);
-            let (di, dj);
-            if z(i) != z(j) {
-                let curv = (q(i, i) + q(j, j) + 2.0 * q(i, j)).max(tau);
-                let d = (-(g[i] + g[j]) / curv).clamp((-bi).max(-bj), (c - bi).min(c - bj));
-                di = d;
-                dj = d;
-            } else {
-                let curv = (q(i, i) + q(j, j) - 2.0 * q(i, j)).max(tau);
-                let d = ((g[i] - g[j]) / curv).clamp((-bj).max(bi - c), bi.min(c - bj));
-                di = -d;
-                dj = d;
-            }
-            beta[i] = (bi + di).clamp(0.0, c);
-            beta[j] = (bj + dj).clamp(0.0, c);
-            let (di, dj) = (beta[i] - bi, beta[j] - bj);
-            for (t, gt) in g.iter_mut().enumerate() {
-                *gt += q(t, i) * di + q(t, j) * dj;
-            }
-        }
-        if !converged {
-            return Err(SvrError::NotConverged(budget));
-        }
-        // Bias from the free multipliers, else the LIBSVM midpoint.
-        let free: Vec<f64> = (0..n)
-            .filter(|&t| beta[t] > 0.0 && beta[t] < c)
-            .map(|t| z(t) * g[t])
-            .collect();
-        let rho = if free.is_empty() {
-            let at_c = |t: usize| beta[t] >= c;
-            let at_0 = |t: usize| beta[t] <= 0.0;
-            let ub = (0..n)
-                .filter(|&t| (z(t) < 0.0 && at_c(t)) || (z(t) > 0.0 && at_0(t)))
-                .map(|t| z(t) * g[t])
-                .fold(f64::INFINITY, f64::min);
-            let lb = (0..n)
-                .filter(|&t| (z(t) > 0.0 && at_c(t)) || (z(t) < 0.0 && at_0(t)))
-                .map(|t| z(t) * g[t])
-                .fold(f64::NEG_INFINITY, f64::max);
-            0.5 * (ub + lb)
-        } else {
-            free.iter().sum::<f64>() / free.len() as f64
+        let mut dual = Dual::new(z, p, c);
+        let q = |s: usize, t: usize| {
+            let sign = if (s < m) == (t < m) { 1.0 } else { -1.0 };
+            sign * k[(s % m, t % m)]
         };
+        let budget = 10_000 + 1000 * n;
+        dual.solve(q, tol, budget)
+            .map_err(|e| SvrError::NotConverged(e.0))?;
+        let rho = dual.rho();
+        let beta = &dual.beta;
         let mut support = Vec::new();
         let mut theta = Vec::new();
         for i in 0..m {
