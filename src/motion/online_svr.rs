@@ -1,42 +1,82 @@
-//! Online ε-SVR over a sliding window (book §8.4.1; spec motion.md §4.6): one sample learnt
-//! and the oldest un-learnt per step, the dual kept at its exact KKT optimum between steps.
-//! This is the spec's accepted alternative to the AOSVR bookkeeping of Ma, Theiler &
-//! Perkins: a warm-started SMO, where the entering sample starts at β = 0, the leaving one
-//! is driven to 0 by pair steps, and SMO then closes the gap (checked against the batch
-//! solution by ST-9).
+//! Online ε-SVR over a sliding window (book §8.4.1; spec motion.md §4.6, AOSVR after Ma,
+//! Theiler & Perkins 2003): one sample learnt and the oldest un-learnt per step, the dual
+//! kept at its exact KKT optimum between steps. Each operation moves the new (or leaving)
+//! sample's θ in steps that keep every other sample's KKT conditions, as far as the first
+//! sample changes set (margin S, error E, remaining R); the margin set's bordered kernel
+//! matrix is kept inverted by rank-one updates. A warm-started SMO re-solve (spec §3.6.6)
+//! takes over if the bookkeeping ever loses the optimum (a KKT check after every
+//! operation, O(L²) on the cached kernel matrix).
 
 use std::collections::VecDeque;
 
+use nalgebra::{DMatrix, DVector};
+
 use super::smo::Dual;
 use super::svr::{Kernel, SvrError};
+
+/// Where a sample stands (spec §4.6).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Set {
+    /// Not in the window.
+    Unused,
+    /// Margin support vector: 0 < |θ| < C, h = −ε·sign θ.
+    Margin,
+    /// Error support vector: |θ| = C, beyond the tube.
+    Error,
+    /// θ = 0, inside the tube.
+    Remaining,
+}
+
+/// What ended an incremental step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Event {
+    /// The moving sample reached its margin (learn) or θ = 0 (un-learn).
+    Done,
+    /// The moving sample's θ reached ±C (learn).
+    AtBound,
+    /// A margin vector's θ reached 0 or ±C.
+    LeavesMargin(usize),
+    /// An error or remaining sample reached the margin.
+    EntersMargin(usize),
+}
+
+/// KKT violation (signal units) above which the bookkeeping is replaced by a re-solve, at
+/// least the re-solve's own tolerance.
+const KKT_LIMIT: f64 = 1e-8;
 
 /// An ε-SVR that learns and forgets one sample at a time over a window of `capacity`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct OnlineSvr {
     kernel: Kernel,
     capacity: usize,
+    c: f64,
     epsilon: f64,
     tol: f64,
-    /// Inputs and outputs by slot.
+    /// Inputs, outputs, θ, margins h = f(x) − y and sets, by slot.
     x: Vec<Vec<f64>>,
     y: Vec<f64>,
+    theta: Vec<f64>,
+    h: Vec<f64>,
+    set: Vec<Set>,
     /// Slots in the window, oldest first.
     order: VecDeque<usize>,
     free: Vec<usize>,
     /// The kernel matrix over slots, `capacity × capacity`.
     gram: Vec<f64>,
-    /// Slot s holds α_s at s and α'_s at s + capacity.
-    dual: Dual,
+    /// The margin set in the order of `rinv`'s rows 1.., and the inverse of its bordered
+    /// matrix `[[0, 1ᵀ], [1, K_SS]]`.
+    margin: Vec<usize>,
+    rinv: DMatrix<f64>,
     bias: f64,
-    /// Solves that ran out of budget (the state stays feasible, only less optimal).
-    pub unconverged: usize,
-    /// SMO iterations so far (a cost figure).
-    pub iterations: usize,
+    /// Operations the bookkeeping could not finish exactly, repaired by a re-solve.
+    pub resolves: usize,
+    /// Incremental steps so far (a cost figure).
+    pub steps: usize,
 }
 
 impl OnlineSvr {
-    /// An empty window of `capacity` ≥ 1 samples with box `c`, tube `epsilon` and SMO
-    /// tolerance `tol`.
+    /// An empty window of `capacity` ≥ 1 samples with box `c`, tube `epsilon`, and the SMO
+    /// tolerance `tol` of a repairing re-solve.
     pub fn new(
         kernel: Kernel,
         capacity: usize,
@@ -58,25 +98,25 @@ impl OnlineSvr {
                 });
             }
         }
-        let mut dual = Dual::new(vec![1.0; 2 * capacity], vec![0.0; 2 * capacity], c);
-        for t in capacity..2 * capacity {
-            dual.z[t] = -1.0;
-        }
-        dual.active.fill(false);
         Ok(Self {
             kernel,
             capacity,
+            c,
             epsilon,
             tol,
             x: vec![Vec::new(); capacity],
             y: vec![0.0; capacity],
+            theta: vec![0.0; capacity],
+            h: vec![0.0; capacity],
+            set: vec![Set::Unused; capacity],
             order: VecDeque::with_capacity(capacity),
             free: (0..capacity).rev().collect(),
             gram: vec![0.0; capacity * capacity],
-            dual,
+            margin: Vec::new(),
+            rinv: DMatrix::zeros(0, 0),
             bias: 0.0,
-            unconverged: 0,
-            iterations: 0,
+            resolves: 0,
+            steps: 0,
         })
     }
 
@@ -95,24 +135,12 @@ impl OnlineSvr {
         self.order.len() == self.capacity
     }
 
-    fn q(&self) -> impl Fn(usize, usize) -> f64 + '_ {
-        let l = self.capacity;
-        move |s: usize, t: usize| {
-            let k = self.gram[(s % l) * l + t % l];
-            if (s < l) == (t < l) {
-                k
-            } else {
-                -k
-            }
-        }
-    }
-
-    fn theta(&self, slot: usize) -> f64 {
-        self.dual.beta[slot] - self.dual.beta[slot + self.capacity]
+    fn k(&self, i: usize, j: usize) -> f64 {
+        self.gram[i * self.capacity + j]
     }
 
     /// Learns `(x, y)`, first forgetting the oldest sample when the window is full.
-    /// A non-finite sample is refused and changes nothing.
+    /// A non-finite sample, or one of another length, is refused and changes nothing.
     pub fn learn(&mut self, x: &[f64], y: f64) -> Result<(), SvrError> {
         if !y.is_finite() || x.iter().any(|v| !v.is_finite()) {
             return Err(SvrError::NonFinite(self.order.len()));
@@ -128,117 +156,464 @@ impl OnlineSvr {
         if self.is_full() {
             self.forget_oldest();
         }
-        let Some(s) = self.free.pop() else {
+        let Some(c) = self.free.pop() else {
             return Err(SvrError::Shape {
                 inputs: self.capacity + 1,
                 outputs: self.capacity,
             });
         };
         let l = self.capacity;
-        self.x[s] = x.to_vec();
-        self.y[s] = y;
-        let mut f = 0.0;
+        self.x[c] = x.to_vec();
+        self.y[c] = y;
+        let mut f = self.bias;
         for &t in &self.order {
             let k = self.kernel.eval(&self.x[t], x);
-            self.gram[s * l + t] = k;
-            self.gram[t * l + s] = k;
-            f += self.theta(t) * k;
+            self.gram[c * l + t] = k;
+            self.gram[t * l + c] = k;
+            f += self.theta[t] * k;
         }
-        self.gram[s * l + s] = self.kernel.eval(x, x);
-        self.order.push_back(s);
-        // β_s = β'_s = 0: the gradient is p plus the current model's sum.
-        self.dual.beta[s] = 0.0;
-        self.dual.beta[s + l] = 0.0;
-        self.dual.grad[s] = self.epsilon - y + f;
-        self.dual.grad[s + l] = self.epsilon + y - f;
-        self.dual.active[s] = true;
-        self.dual.active[s + l] = true;
-        self.resolve();
+        self.gram[c * l + c] = self.kernel.eval(x, x);
+        self.order.push_back(c);
+        self.theta[c] = 0.0;
+        self.h[c] = f - y;
+        self.set[c] = Set::Remaining;
+        if self.h[c].abs() > self.epsilon {
+            let q = -self.h[c].signum();
+            if !self.drive(c, q, false) {
+                self.resolve();
+            }
+        }
+        self.check();
         Ok(())
     }
 
     /// Forgets the oldest sample (no-op on an empty window).
     pub fn forget_oldest(&mut self) {
-        let Some(s) = self.order.pop_front() else {
+        let Some(&c) = self.order.front() else {
             return;
         };
-        let l = self.capacity;
-        let mut dual = std::mem::replace(&mut self.dual, Dual::new(Vec::new(), Vec::new(), 1.0));
-        {
-            let q = self.q();
-            dual.drive_to_zero(s, &q);
-            dual.drive_to_zero(s + l, &q);
+        if self.set[c] == Set::Margin {
+            self.remove_margin(c);
         }
-        dual.active[s] = false;
-        dual.active[s + l] = false;
-        self.dual = dual;
-        self.free.push(s);
-        if !self.order.is_empty() {
-            self.resolve();
-        } else {
+        if self.theta[c] != 0.0 {
+            self.set[c] = Set::Error;
+            let q = -self.theta[c].signum();
+            if !self.drive(c, q, true) {
+                self.resolve_without(c);
+            }
+        }
+        self.order.pop_front();
+        self.theta[c] = 0.0;
+        self.set[c] = Set::Unused;
+        self.free.push(c);
+        if self.order.is_empty() {
             self.bias = 0.0;
+            self.margin.clear();
+            self.rinv = DMatrix::zeros(0, 0);
+        } else {
+            self.check();
         }
     }
 
-    fn resolve(&mut self) {
-        let n = 2 * self.order.len();
-        let mut dual = std::mem::replace(&mut self.dual, Dual::new(Vec::new(), Vec::new(), 1.0));
-        match dual.solve(self.q(), self.tol, 10_000 + 200 * n) {
-            Ok(k) => self.iterations += k,
-            Err(e) => {
-                self.iterations += e.0;
-                self.unconverged += 1;
+    /// β = −Rinv·(1; K_{S,c}): the change of (b, θ_S) per unit change of θ_c.
+    fn sensitivities(&self, c: usize) -> DVector<f64> {
+        let mut u = DVector::zeros(self.margin.len() + 1);
+        u[0] = 1.0;
+        for (k, &j) in self.margin.iter().enumerate() {
+            u[k + 1] = self.k(j, c);
+        }
+        -(&self.rinv * u)
+    }
+
+    /// Moves θ_c in direction q (learn: until c reaches its margin or the bound; un-learn:
+    /// until θ_c = 0), keeping the others' KKT conditions. False if it could not finish.
+    fn drive(&mut self, c: usize, q: f64, unlearn: bool) -> bool {
+        let (cap, eps) = (self.c, self.epsilon);
+        let budget = 4 * self.capacity + 50;
+        for _ in 0..budget {
+            self.steps += 1;
+            let empty = self.margin.is_empty();
+            // γ_i: the change of h_i per unit step; with S = ∅ only b moves (γ = 1) and θ_c
+            // stays.
+            let beta = (!empty).then(|| self.sensitivities(c));
+            let gamma: Vec<f64> = (0..self.capacity)
+                .map(|i| {
+                    if self.set[i] == Set::Unused || self.set[i] == Set::Margin {
+                        return 0.0;
+                    }
+                    match &beta {
+                        None => 1.0,
+                        Some(b) => {
+                            let mut g = self.k(i, c) + b[0];
+                            for (k, &j) in self.margin.iter().enumerate() {
+                                g += self.k(i, j) * b[k + 1];
+                            }
+                            g
+                        }
+                    }
+                })
+                .collect();
+            // With S = ∅ the direction of b: towards c's margin when learning; when
+            // un-learning, whichever way reaches a margin first.
+            let directions: &[f64] = if empty && unlearn { &[1.0, -1.0] } else { &[q] };
+            let mut best: Option<(f64, Event)> = None;
+            let mut offer = |delta: f64, event: Event, sign: f64| {
+                if !delta.is_finite() {
+                    return;
+                }
+                // Rounding can put a due event a hair behind: take it now.
+                let delta = if delta * sign < 0.0 { 0.0 } else { delta };
+                if best.is_none_or(|(d, _)| delta.abs() < d.abs()) {
+                    best = Some((delta, event));
+                }
+            };
+            for &dir in directions {
+                if unlearn {
+                    if !empty {
+                        offer(-self.theta[c], Event::Done, dir);
+                    }
+                } else {
+                    let gc = gamma[c];
+                    if gc.abs() > 1e-12 {
+                        let target = if self.h[c] > 0.0 { eps } else { -eps };
+                        offer((target - self.h[c]) / gc, Event::Done, dir);
+                    }
+                    if !empty {
+                        offer(dir * cap - self.theta[c], Event::AtBound, dir);
+                    }
+                }
+                if let Some(b) = &beta {
+                    for (k, &j) in self.margin.iter().enumerate() {
+                        let bj = b[k + 1];
+                        if bj.abs() < 1e-12 {
+                            continue;
+                        }
+                        let th = self.theta[j];
+                        // The sign θ_j may take: its own, or for a vector that has just
+                        // entered at θ = 0, the one its margin allows (h = ∓ε ↔ θ ≷ 0).
+                        let side = if th != 0.0 {
+                            th.signum()
+                        } else {
+                            -self.h[j].signum()
+                        };
+                        let edge = if bj * dir * side > 0.0 {
+                            side * cap
+                        } else {
+                            0.0
+                        };
+                        offer((edge - th) / bj, Event::LeavesMargin(j), dir);
+                    }
+                }
+                for &i in &self.order {
+                    if i == c || self.set[i] == Set::Margin {
+                        continue;
+                    }
+                    let g = gamma[i];
+                    if g.abs() < 1e-12 {
+                        continue;
+                    }
+                    let rising = g * dir > 0.0;
+                    let target = match self.set[i] {
+                        Set::Error if self.theta[i] > 0.0 && rising => -eps,
+                        Set::Error if self.theta[i] < 0.0 && !rising => eps,
+                        Set::Remaining => {
+                            if rising {
+                                eps
+                            } else {
+                                -eps
+                            }
+                        }
+                        _ => continue,
+                    };
+                    offer((target - self.h[i]) / g, Event::EntersMargin(i), dir);
+                }
+            }
+            let Some((delta, event)) = best else {
+                return false;
+            };
+            // Apply the step.
+            match &beta {
+                None => self.bias += delta,
+                Some(b) => {
+                    self.theta[c] += delta;
+                    self.bias += b[0] * delta;
+                    for (k, &j) in self.margin.iter().enumerate() {
+                        self.theta[j] += b[k + 1] * delta;
+                    }
+                }
+            }
+            for &i in &self.order {
+                if self.set[i] != Set::Margin {
+                    self.h[i] += gamma[i] * delta;
+                }
+            }
+            match event {
+                Event::Done => {
+                    if unlearn {
+                        self.theta[c] = 0.0;
+                    } else if empty || self.theta[c] == 0.0 {
+                        self.set[c] = Set::Remaining;
+                    } else {
+                        return self.add_margin(c);
+                    }
+                    return true;
+                }
+                Event::AtBound => {
+                    self.theta[c] = q * cap;
+                    self.set[c] = Set::Error;
+                    return true;
+                }
+                Event::LeavesMargin(j) => {
+                    let th = self.theta[j];
+                    self.remove_margin(j);
+                    if th.abs() >= 0.5 * cap {
+                        self.theta[j] = cap * th.signum();
+                        self.set[j] = Set::Error;
+                    } else {
+                        self.theta[j] = 0.0;
+                        self.set[j] = Set::Remaining;
+                    }
+                }
+                Event::EntersMargin(i) => {
+                    self.h[i] = self.h[i].clamp(-eps, eps);
+                    if !self.add_margin(i) {
+                        return false;
+                    }
+                }
             }
         }
+        false
+    }
+
+    /// Adds slot t to the margin set: Rinv grows by the bordered Schur complement. False
+    /// (and nothing changed) when the complement vanishes: t's kernel row is spanned by the
+    /// margin set's (a repeated input), a degenerate case the bookkeeping leaves to a
+    /// re-solve.
+    fn add_margin(&mut self, t: usize) -> bool {
+        if self.margin.is_empty() {
+            self.set[t] = Set::Margin;
+            self.rinv = DMatrix::from_row_slice(2, 2, &[-self.k(t, t), 1.0, 1.0, 0.0]);
+            self.margin.push(t);
+            return true;
+        }
+        let beta = self.sensitivities(t);
+        let mut g = self.k(t, t) + beta[0];
+        for (k, &j) in self.margin.iter().enumerate() {
+            g += self.k(t, j) * beta[k + 1];
+        }
+        if !(g > 1e-9 * self.k(t, t).abs().max(1e-300)) {
+            return false;
+        }
+        let n = self.rinv.nrows();
+        let mut grown = self.rinv.clone().resize(n + 1, n + 1, 0.0);
+        let mut v = beta.resize_vertically(n + 1, 0.0);
+        v[n] = 1.0;
+        grown += (&v * v.transpose()) / g;
+        self.set[t] = Set::Margin;
+        self.rinv = grown;
+        self.margin.push(t);
+        true
+    }
+
+    /// Removes slot t from the margin set (Rinv shrinks by the inverse's Schur rule).
+    fn remove_margin(&mut self, t: usize) {
+        let Some(pos) = self.margin.iter().position(|&j| j == t) else {
+            return;
+        };
+        self.margin.remove(pos);
+        if self.margin.is_empty() {
+            self.rinv = DMatrix::zeros(0, 0);
+            return;
+        }
+        let k = pos + 1;
+        let r = &self.rinv;
+        let pivot = r[(k, k)];
+        let keep: Vec<usize> = (0..r.nrows()).filter(|&i| i != k).collect();
+        let n = keep.len();
+        let shrunk = DMatrix::from_fn(n, n, |a, b| {
+            let (i, j) = (keep[a], keep[b]);
+            r[(i, j)] - r[(i, k)] * r[(k, j)] / pivot
+        });
+        self.rinv = shrunk;
+    }
+
+    /// After every operation: the margins recomputed from the cached kernel matrix, and a
+    /// re-solve if the KKT conditions fail by more than [`KKT_LIMIT`].
+    fn check(&mut self) {
+        self.refresh_margins();
+        if self.kkt_violation() > KKT_LIMIT.max(self.tol) {
+            self.resolve();
+        }
+    }
+
+    fn refresh_margins(&mut self) {
+        for &i in &self.order {
+            let mut f = self.bias;
+            for &j in &self.order {
+                if self.theta[j] != 0.0 {
+                    f += self.theta[j] * self.k(i, j);
+                }
+            }
+            self.h[i] = f - self.y[i];
+        }
+    }
+
+    fn resolve_without(&mut self, c: usize) {
+        self.theta[c] = 0.0;
+        self.set[c] = Set::Unused;
+        let position = self.order.iter().position(|&s| s == c);
+        if let Some(p) = position {
+            self.order.remove(p);
+        }
+        self.resolve();
+        if position.is_some() {
+            // The caller removes it from the front.
+            self.order.push_front(c);
+            self.set[c] = Set::Remaining;
+        }
+    }
+
+    /// Re-solves the window by SMO from the current θ (warm start), then rebuilds the sets
+    /// and Rinv from the solution.
+    fn resolve(&mut self) {
+        self.resolves += 1;
+        let slots: Vec<usize> = self.order.iter().copied().collect();
+        let m = slots.len();
+        if m == 0 {
+            return;
+        }
+        let mut z = vec![1.0; 2 * m];
+        z[m..].fill(-1.0);
+        let mut p = vec![0.0; 2 * m];
+        for (a, &s) in slots.iter().enumerate() {
+            p[a] = self.epsilon - self.y[s];
+            p[a + m] = self.epsilon + self.y[s];
+        }
+        let mut dual = Dual::new(z, p, self.c);
+        for (a, &s) in slots.iter().enumerate() {
+            dual.beta[a] = self.theta[s].clamp(0.0, self.c);
+            dual.beta[a + m] = (-self.theta[s]).clamp(0.0, self.c);
+        }
+        // Σθ = 0 must hold for a feasible warm start; otherwise start from zero.
+        let imbalance = dual.beta[..m].iter().sum::<f64>() - dual.beta[m..].iter().sum::<f64>();
+        if !(imbalance.abs() <= 1e-9) {
+            dual.beta.fill(0.0);
+        }
+        for a in 0..m {
+            let mut f = 0.0;
+            for b in 0..m {
+                f += (dual.beta[b] - dual.beta[b + m]) * self.k(slots[a], slots[b]);
+            }
+            dual.grad[a] += f;
+            dual.grad[a + m] -= f;
+        }
+        let q = |s: usize, t: usize| {
+            let k = self.k(slots[s % m], slots[t % m]);
+            if (s < m) == (t < m) { k } else { -k }
+        };
+        let _ = dual.solve(q, self.tol, 10_000 + 2000 * m);
         self.bias = -dual.rho();
-        self.dual = dual;
+        self.margin.clear();
+        let snap = 1e-12 * self.c;
+        for (a, &s) in slots.iter().enumerate() {
+            let th = dual.beta[a] - dual.beta[a + m];
+            self.theta[s] = if th.abs() <= snap {
+                0.0
+            } else if th.abs() >= self.c - snap {
+                self.c * th.signum()
+            } else {
+                th
+            };
+            self.set[s] = if self.theta[s] == 0.0 {
+                Set::Remaining
+            } else if self.theta[s].abs() == self.c {
+                Set::Error
+            } else {
+                Set::Margin
+            };
+        }
+        self.refresh_margins();
+        self.margin = slots
+            .iter()
+            .copied()
+            .filter(|&s| self.set[s] == Set::Margin)
+            .collect();
+        self.rebuild_rinv();
+    }
+
+    fn rebuild_rinv(&mut self) {
+        let n = self.margin.len();
+        if n == 0 {
+            self.rinv = DMatrix::zeros(0, 0);
+            return;
+        }
+        let bordered = DMatrix::from_fn(n + 1, n + 1, |a, b| match (a, b) {
+            (0, 0) => 0.0,
+            (0, _) | (_, 0) => 1.0,
+            _ => self.k(self.margin[a - 1], self.margin[b - 1]),
+        });
+        self.rinv = bordered
+            .try_inverse()
+            .unwrap_or_else(|| DMatrix::zeros(n + 1, n + 1));
     }
 
     /// `f(x) = Σ θ_i K(x_i, x) + b` over the window (eq. 7.21).
     pub fn predict(&self, x: &[f64]) -> f64 {
         self.order
             .iter()
-            .map(|&s| {
-                let th = self.theta(s);
-                if th == 0.0 {
-                    0.0
-                } else {
-                    th * self.kernel.eval(&self.x[s], x)
-                }
-            })
+            .filter(|&&s| self.theta[s] != 0.0)
+            .map(|&s| self.theta[s] * self.kernel.eval(&self.x[s], x))
             .sum::<f64>()
             + self.bias
     }
 
+    /// Margin support vectors (0 < |θ| < C): with none, the bias is not unique.
+    pub fn margin_count(&self) -> usize {
+        self.margin.len()
+    }
+
     /// The window's samples, oldest first.
     pub fn samples(&self) -> impl Iterator<Item = (&[f64], f64)> + '_ {
-        self.order.iter().map(|&s| (self.x[s].as_slice(), self.y[s]))
+        self.order
+            .iter()
+            .map(|&s| (self.x[s].as_slice(), self.y[s]))
     }
 
     /// The largest violation of the KKT conditions of spec §3.6.2 over the window (signal
-    /// units): Σθ = 0, and each sample's margin `h = f(x) − y` on the side its multipliers
-    /// say (α free: h = −ε, α = C: h ≤ −ε, α = 0: h ≥ −ε; α' mirrored at +ε). A multiplier
-    /// within 1e-12·C of a bound counts as at the bound (spec §4.6 hygiene).
+    /// units, from the margins h): |Σθ|, θ outside [−C, C], and each sample's margin on the
+    /// side its θ says (θ = 0: |h| ≤ ε; free θ ≷ 0: h = ∓ε; θ = ±C: beyond ∓ε).
     pub fn kkt_violation(&self) -> f64 {
-        let (c, eps, l) = (self.dual.c, self.epsilon, self.capacity);
-        let snap = 1e-12 * c;
-        let mut worst: f64 = self.order.iter().map(|&s| self.theta(s)).sum::<f64>().abs();
+        let (c, eps) = (self.c, self.epsilon);
+        let mut worst: f64 = self.order.iter().map(|&s| self.theta[s]).sum::<f64>().abs();
         for &s in &self.order {
-            let h = self.predict(&self.x[s]) - self.y[s];
-            for (beta, side) in [(self.dual.beta[s], -1.0), (self.dual.beta[s + l], 1.0)] {
-                // Distance of h from its margin, outward positive: (side·h − ε).
-                let out = side * h - eps;
-                let v = if beta <= snap {
-                    out.max(0.0)
-                } else if beta >= c - snap {
-                    (-out).max(0.0)
+            let (th, h) = (self.theta[s], self.h[s]);
+            let v = if th == 0.0 {
+                (h.abs() - eps).max(0.0)
+            } else if th.abs() > c {
+                th.abs() - c
+            } else if th.abs() == c {
+                if th > 0.0 {
+                    (h + eps).max(0.0)
                 } else {
-                    out.abs()
-                };
-                worst = worst.max(v);
-            }
+                    (eps - h).max(0.0)
+                }
+            } else if th > 0.0 {
+                (h + eps).abs()
+            } else {
+                (h - eps).abs()
+            };
+            // NaN must count as a violation, not compare away.
+            worst = if v.is_nan() {
+                f64::INFINITY
+            } else {
+                worst.max(v)
+            };
         }
-        worst
+        if worst.is_nan() || !self.bias.is_finite() {
+            f64::INFINITY
+        } else {
+            worst
+        }
     }
 }
 
@@ -273,7 +648,9 @@ mod tests {
                     "{dim}-D, op {op}: KKT {}",
                     online.kkt_violation()
                 );
-                if op % 10 == 9 || op < 5 {
+                // With no margin vector the bias is not unique (spec §3.6.6): compare f
+                // where it is determined.
+                if (op % 10 == 9 || op < 5) && online.margin_count() > 0 {
                     let (xs, ys): (Vec<Vec<f64>>, Vec<f64>) =
                         online.samples().map(|(x, y)| (x.to_vec(), y)).unzip();
                     let batch = Svr::fit(&xs, &ys, kernel, c, eps, 1e-10).unwrap();
@@ -284,23 +661,26 @@ mod tests {
                 }
             }
             assert_eq!(online.len(), 100);
-            assert_eq!(online.unconverged, 0);
+            assert!(online.margin_count() > 0);
+            assert_eq!(online.resolves, 0, "{dim}-D");
         }
     }
 
+    /// On a breathing signal with the SVRpred defaults (σ = 10 mm, C = 100, ε = 0.05 mm,
+    /// L = 200) the incremental bookkeeping alone keeps the optimum: no re-solve is needed
+    /// and each operation takes a few tens of steps.
     #[test]
-    fn cost_probe() {
+    fn aosvr_needs_no_re_solve_on_breathing_data() {
         let y = crate::motion::predict::tests::r1(0);
-        let mut s = OnlineSvr::new(Kernel::Rbf { gamma: 1.0 / 200.0 }, 200, 100.0, 0.05, 1e-3).unwrap();
-        let mut last = 0;
+        let mut s =
+            OnlineSvr::new(Kernel::Rbf { gamma: 1.0 / 200.0 }, 200, 100.0, 0.05, 1e-3).unwrap();
         for n in 7..1400 {
-            let x = &y[n - 7..n - 2];
-            s.learn(x, y[n]).unwrap();
-            if n % 100 == 0 {
-                eprintln!("{n}: {} iterations/step, unconverged {}", (s.iterations - last) / 100, s.unconverged);
-                last = s.iterations;
-            }
+            s.learn(&y[n - 7..n - 2], y[n]).unwrap();
+            assert!(s.kkt_violation() <= 1e-6, "op {n}: {}", s.kkt_violation());
         }
+        assert_eq!(s.resolves, 0);
+        assert!(s.steps < 100 * 1400, "{} steps", s.steps);
+        assert!(s.margin_count() > 0);
     }
 
     #[test]
@@ -315,12 +695,18 @@ mod tests {
         }
         assert!(s.is_empty());
         assert_eq!(s.predict(&[1.0]), 0.0);
-        assert!(matches!(s.learn(&[f64::NAN], 1.0), Err(SvrError::NonFinite(_))));
+        assert!(matches!(
+            s.learn(&[f64::NAN], 1.0),
+            Err(SvrError::NonFinite(_))
+        ));
         assert!(matches!(
             OnlineSvr::new(Kernel::Linear, 0, 1.0, 0.1, 1e-3),
             Err(SvrError::Parameter { .. })
         ));
         s.learn(&[1.0], 1.0).unwrap();
-        assert!(matches!(s.learn(&[1.0, 2.0], 1.0), Err(SvrError::Shape { .. })));
+        assert!(matches!(
+            s.learn(&[1.0, 2.0], 1.0),
+            Err(SvrError::Shape { .. })
+        ));
     }
 }

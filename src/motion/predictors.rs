@@ -33,7 +33,7 @@ pub enum Method {
     /// SVRpred (§4.5): an RBF ε-SVR on a window of past samples, refitted in batch every
     /// `refit` samples.
     Svr,
-    /// SVRpred learnt online every sample (§4.6, warm-started SMO on the sliding window).
+    /// SVRpred learnt online every sample (§4.6: AOSVR, incremental on the sliding window).
     Aosvr,
     /// wSVR (§4.7): the wLMS feature row into the online SVR.
     Wsvr,
@@ -41,7 +41,8 @@ pub enum Method {
 
 impl Method {
     /// The names a scene or a flag may give.
-    pub const NAMES: &'static str = "none, extrapolate, mulin, lms, nlms, wlms, fast_lane, svr, aosvr, wsvr";
+    pub const NAMES: &'static str =
+        "none, extrapolate, mulin, lms, nlms, wlms, fast_lane, svr, aosvr, wsvr";
 
     /// Whether the method needs a signal centred by a reference (the LMS family has no bias
     /// term, spec §4.1).
@@ -193,7 +194,12 @@ pub fn variants() -> Vec<Variant> {
             Method::Extrapolate,
             with(Method::Extrapolate, &|p| p.order = 1),
         ),
-        v("mulin0", "mulin order 0", Method::Mulin, with(Method::Mulin, &|_| {})),
+        v(
+            "mulin0",
+            "mulin order 0",
+            Method::Mulin,
+            with(Method::Mulin, &|_| {}),
+        ),
         v(
             "mulin1",
             "mulin order 1, mu 0.5",
@@ -203,9 +209,24 @@ pub fn variants() -> Vec<Variant> {
                 p.mu = 0.5
             }),
         ),
-        v("lms", "lms M 5, mu 2e-4", Method::Lms, with(Method::Lms, &|_| {})),
-        v("nlms", "nlms M 3, mu 0.2", Method::Nlms, with(Method::Nlms, &|_| {})),
-        v("wlms3", "wlms J 3, M 100", Method::Wlms, with(Method::Wlms, &|_| {})),
+        v(
+            "lms",
+            "lms M 5, mu 2e-4",
+            Method::Lms,
+            with(Method::Lms, &|_| {}),
+        ),
+        v(
+            "nlms",
+            "nlms M 3, mu 0.2",
+            Method::Nlms,
+            with(Method::Nlms, &|_| {}),
+        ),
+        v(
+            "wlms3",
+            "wlms J 3, M 100",
+            Method::Wlms,
+            with(Method::Wlms, &|_| {}),
+        ),
         v(
             "wlms2",
             "wlms J 2, M 100",

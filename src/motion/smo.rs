@@ -1,8 +1,8 @@
 //! The SMO solver of spec motion.md §3.6.6 (LIBSVM form) for the dual
 //! `min ½βᵀQβ + pᵀβ` s.t. `zᵀβ = 0`, `0 ≤ β_t ≤ C`, `Q_st = z_s z_t K_st`, kept as a state
 //! that can be solved again after variables enter or leave: the batch ε-SVR and the
-//! max-margin separator (book §7.3.2–7.3.3) start it from β = 0, the sliding-window SVR of
-//! the predictors (spec §4.6, the warm-started alternative to AOSVR) keeps it between steps.
+//! max-margin separator (book §7.3.2–7.3.3) start it from β = 0; the online SVR re-solves
+//! from its current multipliers when its incremental bookkeeping needs repair.
 //!
 //! The working pair is the maximal violating `i` with the second-order choice of `j`
 //! (Fan, Chen & Lin 2005, LIBSVM's WSS 2): the same optimum as the spec's first-order pair,
@@ -11,8 +11,8 @@
 /// Curvature floor of a two-variable step (spec §3.6.6: τ = 1e-12).
 const TAU: f64 = 1e-12;
 
-/// The dual's state over `n` variable slots; a slot is either active (a variable of the
-/// problem) or free for a later one.
+/// The dual's state: the multipliers and their gradient, so a solve can start from any
+/// feasible point.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Dual {
     /// The multipliers β.
@@ -21,8 +21,6 @@ pub struct Dual {
     pub grad: Vec<f64>,
     /// The signs z (±1).
     pub z: Vec<f64>,
-    /// Which slots are variables now.
-    pub active: Vec<bool>,
     /// The box C.
     pub c: f64,
 }
@@ -32,14 +30,12 @@ pub struct Dual {
 pub struct NotConverged(pub usize);
 
 impl Dual {
-    /// All slots active, β = 0 (so the gradient is `p`).
+    /// β = 0 (so the gradient is `p`).
     pub fn new(z: Vec<f64>, p: Vec<f64>, c: f64) -> Self {
-        let n = z.len();
         Self {
-            beta: vec![0.0; n],
+            beta: vec![0.0; z.len()],
             grad: p,
             z,
-            active: vec![true; n],
             c,
         }
     }
@@ -57,9 +53,6 @@ impl Dual {
     pub fn gap(&self) -> f64 {
         let (mut hi, mut lo) = (f64::NEG_INFINITY, f64::INFINITY);
         for t in 0..self.beta.len() {
-            if !self.active[t] {
-                continue;
-            }
             let s = -self.z[t] * self.grad[t];
             if self.up(t) {
                 hi = hi.max(s);
@@ -75,8 +68,8 @@ impl Dual {
         }
     }
 
-    /// Iterates SMO steps from the current state until the KKT gap is below `tol`;
-    /// `q(s, t)` is `Q_st` of two active slots. Returns the iterations taken.
+    /// Iterates SMO steps from the current (feasible) state until the KKT gap is below
+    /// `tol`; `q(s, t)` is `Q_st`. Returns the iterations taken.
     pub fn solve(
         &mut self,
         q: impl Fn(usize, usize) -> f64,
@@ -90,9 +83,6 @@ impl Dual {
             let mut gmax = f64::NEG_INFINITY;
             let mut gmin = f64::INFINITY;
             for t in 0..n {
-                if !self.active[t] {
-                    continue;
-                }
                 let s = -self.z[t] * self.grad[t];
                 if self.up(t) && s > gmax {
                     gmax = s;
@@ -114,7 +104,7 @@ impl Dual {
             let mut j = None;
             let mut best = f64::INFINITY;
             for t in 0..n {
-                if !self.active[t] || !self.low(t) {
+                if !self.low(t) {
                     continue;
                 }
                 let b = gmax + self.z[t] * self.grad[t];
@@ -153,61 +143,8 @@ impl Dual {
         self.beta[i] = (bi + di).clamp(0.0, c);
         self.beta[j] = (bj + dj).clamp(0.0, c);
         let (di, dj) = (self.beta[i] - bi, self.beta[j] - bj);
-        self.shift_gradient(i, di, j, dj, q);
-    }
-
-    fn shift_gradient(
-        &mut self,
-        i: usize,
-        di: f64,
-        j: usize,
-        dj: f64,
-        q: &impl Fn(usize, usize) -> f64,
-    ) {
         for t in 0..self.beta.len() {
-            if self.active[t] {
-                self.grad[t] += q(t, i) * di + q(t, j) * dj;
-            }
-        }
-    }
-
-    /// Drives `β_u` to 0 while keeping `zᵀβ = 0`, by pair steps with the partners whose
-    /// first-order cost is lowest (spec §4.6, the un-learning of the warm-started SMO).
-    /// Always possible: while `β_u > 0` some other variable balances it.
-    pub fn drive_to_zero(&mut self, u: usize, q: impl Fn(usize, usize) -> f64) {
-        let n = self.beta.len();
-        let c = self.c;
-        while self.beta[u] > 0.0 {
-            // Lowering β_u by d moves a same-sign partner up by d or an opposite one down.
-            let mut partner = None;
-            let mut best = f64::INFINITY;
-            for t in 0..n {
-                if t == u || !self.active[t] {
-                    continue;
-                }
-                let same = self.z[t] == self.z[u];
-                let room = if same { c - self.beta[t] } else { self.beta[t] };
-                if room <= 0.0 {
-                    continue;
-                }
-                let cost = if same { self.grad[t] } else { -self.grad[t] };
-                if cost < best {
-                    best = cost;
-                    partner = Some((t, same, room));
-                }
-            }
-            let Some((t, same, room)) = partner else {
-                // Only rounding can leave an unbalanced remainder.
-                self.beta[u] = 0.0;
-                break;
-            };
-            let d = self.beta[u].min(room);
-            let bu = self.beta[u];
-            let bt = self.beta[t];
-            self.beta[u] = if d >= bu { 0.0 } else { bu - d };
-            self.beta[t] = if same { (bt + d).min(c) } else { (bt - d).max(0.0) };
-            let (du, dt) = (self.beta[u] - bu, self.beta[t] - bt);
-            self.shift_gradient(u, du, t, dt, &q);
+            self.grad[t] += q(t, i) * di + q(t, j) * dj;
         }
     }
 
@@ -217,9 +154,6 @@ impl Dual {
         let (mut sum, mut count) = (0.0, 0usize);
         let (mut ub, mut lb) = (f64::INFINITY, f64::NEG_INFINITY);
         for t in 0..self.beta.len() {
-            if !self.active[t] {
-                continue;
-            }
             let v = self.z[t] * self.grad[t];
             let (b, z) = (self.beta[t], self.z[t]);
             if b > 0.0 && b < self.c {

@@ -14,7 +14,7 @@ use std::collections::VecDeque;
 use super::online_svr::OnlineSvr;
 use super::predict::Predictor;
 use super::svr::{Kernel, Svr};
-use super::wavelet::{wavelet_features, wavelet_history, ATrous};
+use super::wavelet::{ATrous, wavelet_features, wavelet_history};
 
 /// What the SVR sees of the past.
 #[derive(Clone, Debug, PartialEq)]
@@ -182,8 +182,19 @@ impl SvrPredictor {
     }
 
     /// SVRpred: window inputs, refitted in batch every `refit_every` ≥ 1 samples.
-    pub fn batch(length: usize, stride: usize, horizon: usize, s: SvrSettings, refit_every: usize) -> Self {
-        Self::build(Inputs::Window { length, stride }, horizon, s, refit_every.max(1))
+    pub fn batch(
+        length: usize,
+        stride: usize,
+        horizon: usize,
+        s: SvrSettings,
+        refit_every: usize,
+    ) -> Self {
+        Self::build(
+            Inputs::Window { length, stride },
+            horizon,
+            s,
+            refit_every.max(1),
+        )
     }
 
     /// AOSVR: window inputs, learnt online.
@@ -352,10 +363,22 @@ mod tests {
 
     #[test]
     fn non_finite_samples_are_skipped_and_reset_forgets() {
-        let mut p = SvrPredictor::online(3, 1, 1, SvrSettings { rows: 5, ..SvrSettings::default() });
+        let mut p = SvrPredictor::online(
+            3,
+            1,
+            1,
+            SvrSettings {
+                rows: 5,
+                ..SvrSettings::default()
+            },
+        );
         let mut last = None;
         for k in 0..40 {
-            let y = if k == 20 { f64::NAN } else { (k as f64 * 0.3).sin() };
+            let y = if k == 20 {
+                f64::NAN
+            } else {
+                (k as f64 * 0.3).sin()
+            };
             last = p.observe(k as f64, y).or(last);
             if (20..24).contains(&k) {
                 // A row holding the NaN is neither learnt nor predicted from.
