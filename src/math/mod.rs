@@ -1,6 +1,8 @@
-//! Rigid-body math shared by every layer: the book's rotation parametrisations and poses.
+//! Math shared by every layer: the book's rotation parametrisations and poses, and the
+//! small linear-algebra methods it names ([`linear`]).
 //! nalgebra f64 only (shared/design.md §4).
 
+pub mod linear;
 mod pose;
 pub mod rotation;
 

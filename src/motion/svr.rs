@@ -196,6 +196,89 @@ impl Svr {
     }
 }
 
+/// A maximum-margin separator (book §7.3.2, eq. 7.11 with `≥ 1`, spec A-1; spec §3.5): the
+/// dual of `min ½‖w‖² + C Σξ` s.t. `y_i (w·F(x_i) + d) ≥ 1 − ξ_i`, solved by the same SMO
+/// with `z = y`, `p = −1`; a large C (1e6) is the hard margin.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MaxMargin {
+    kernel: Kernel,
+    support: Vec<Vec<f64>>,
+    /// `β_i y_i` of each support vector.
+    weight: Vec<f64>,
+    /// The offset d.
+    pub offset: f64,
+}
+
+impl MaxMargin {
+    /// Trains on points `x` with labels ±1 (`above[i]` true for +1).
+    pub fn fit(
+        x: &[Vec<f64>],
+        above: &[bool],
+        kernel: Kernel,
+        c: f64,
+        tol: f64,
+    ) -> Result<Self, SvrError> {
+        let m = x.len();
+        if m == 0 || above.len() != m || x.iter().any(|r| r.len() != x[0].len()) {
+            return Err(SvrError::Shape {
+                inputs: m,
+                outputs: above.len(),
+            });
+        }
+        if !(c > 0.0 && c.is_finite() && tol > 0.0 && tol.is_finite()) {
+            return Err(SvrError::Parameter {
+                name: "C",
+                value: c,
+                why: "C and tol must be finite and > 0",
+            });
+        }
+        if let Some(i) = (0..m).find(|&i| x[i].iter().any(|v| !v.is_finite())) {
+            return Err(SvrError::NonFinite(i));
+        }
+        let z: Vec<f64> = above.iter().map(|&a| if a { 1.0 } else { -1.0 }).collect();
+        let k = DMatrix::from_fn(m, m, |i, j| kernel.eval(&x[i], &x[j]));
+        let mut dual = Dual::new(z.clone(), vec![-1.0; m], c);
+        let q = |s: usize, t: usize| z[s] * z[t] * k[(s, t)];
+        dual.solve(q, tol, 10_000 + 1000 * m)
+            .map_err(|e| SvrError::NotConverged(e.0))?;
+        let offset = -dual.rho();
+        let (support, weight) = (0..m)
+            .filter(|&i| dual.beta[i] > 0.0)
+            .map(|i| (x[i].clone(), dual.beta[i] * z[i]))
+            .unzip();
+        Ok(Self {
+            kernel,
+            support,
+            weight,
+            offset,
+        })
+    }
+
+    /// `w·F(x) + d`: positive above the separator.
+    pub fn decision(&self, x: &[f64]) -> f64 {
+        self.support
+            .iter()
+            .zip(&self.weight)
+            .map(|(s, w)| w * self.kernel.eval(s, x))
+            .sum::<f64>()
+            + self.offset
+    }
+
+    /// `w = Σ β_i y_i x_i` (linear kernel).
+    pub fn normal(&self) -> Vec<f64> {
+        let dim = self.support.first().map_or(0, Vec::len);
+        (0..dim)
+            .map(|k| {
+                self.support
+                    .iter()
+                    .zip(&self.weight)
+                    .map(|(s, w)| w * s[k])
+                    .sum()
+            })
+            .collect()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -301,5 +384,118 @@ mod tests {
             Svr::fit(&x, &[1.0, f64::NAN], Kernel::Linear, 1.0, 0.1, 1e-3),
             Err(SvrError::NonFinite(1))
         );
+    }
+
+    /// TV-C6: the minimax line of the TV-C1 points is y = 10x + 1 with max error 2: the
+    /// hard ε-tube (C large) is feasible at ε = 2, where it is that line, and not below.
+    #[test]
+    fn tv_c6_the_minimax_line_and_the_hard_tube() {
+        let xs = [1.0, 2.0, 3.0, 4.0, 5.0];
+        let ys = [9.0, 21.0, 33.0, 39.0, 50.0];
+        let x = col(&xs);
+        let max_err = |s: &Svr| {
+            xs.iter()
+                .zip(&ys)
+                .map(|(a, b)| (s.predict(&[*a]) - b).abs())
+                .fold(0.0, f64::max)
+        };
+        let at_2 = Svr::fit(&x, &ys, Kernel::Linear, 100.0, 2.0, 1e-10).unwrap();
+        assert!((at_2.linear_weights()[0] - 10.0).abs() < 1e-6 && (at_2.bias - 1.0).abs() < 1e-6);
+        assert!((max_err(&at_2) - 2.0).abs() < 1e-6);
+        let below = Svr::fit(&x, &ys, Kernel::Linear, 100.0, 1.9, 1e-10).unwrap();
+        assert!(max_err(&below) > 1.9 + 1e-3, "{}", max_err(&below));
+        // The minimax line itself, as the LP max −t s.t. |y_i − (b + m x_i)| ≤ t.
+        use crate::math::linear::maximise_small_lp;
+        use nalgebra::DVector;
+        let mut a = DMatrix::zeros(10, 3);
+        let mut rhs = DVector::zeros(10);
+        for (i, (&xi, &yi)) in xs.iter().zip(&ys).enumerate() {
+            a.row_mut(2 * i).copy_from_slice(&[1.0, xi, -1.0]);
+            rhs[2 * i] = yi;
+            a.row_mut(2 * i + 1).copy_from_slice(&[-1.0, -xi, -1.0]);
+            rhs[2 * i + 1] = -yi;
+        }
+        let lp = maximise_small_lp(&DVector::from_vec(vec![0.0, 0.0, -1.0]), &a, &rhs).unwrap();
+        assert!(
+            (lp.x[0] - 1.0).abs() < 1e-9 && (lp.x[1] - 10.0).abs() < 1e-9,
+            "{}",
+            lp.x
+        );
+        assert!((lp.x[2] - 2.0).abs() < 1e-9);
+    }
+
+    /// TV-C7 (Ex. 7.2): (2, 2) above, (0, 0) below → w = (0.5, 0.5), d = −1, margin √2.
+    #[test]
+    fn tv_c7_max_margin_of_two_points() {
+        let x = vec![vec![2.0, 2.0], vec![0.0, 0.0]];
+        let s = MaxMargin::fit(&x, &[true, false], Kernel::Linear, 1e6, 1e-12).unwrap();
+        let w = s.normal();
+        assert!(
+            (w[0] - 0.5).abs() < 1e-9 && (w[1] - 0.5).abs() < 1e-9,
+            "{w:?}"
+        );
+        assert!((s.offset + 1.0).abs() < 1e-9);
+        assert!((s.decision(&x[0]) - 1.0).abs() < 1e-9 && (s.decision(&x[1]) + 1.0).abs() < 1e-9);
+        let margin = 1.0 / (w[0] * w[0] + w[1] * w[1]).sqrt();
+        assert!((margin - 2f64.sqrt()).abs() < 1e-9);
+    }
+
+    /// TV-C8 (Fig. 7.8): above (1,3), (2,3), below (1,0), (2,1) → w = (0, 1), d = −2,
+    /// margin 1; x1, x2, x4 on the margin (value 1), x3 at 2.
+    #[test]
+    fn tv_c8_max_margin_of_four_points() {
+        let x = vec![
+            vec![1.0, 3.0],
+            vec![2.0, 3.0],
+            vec![1.0, 0.0],
+            vec![2.0, 1.0],
+        ];
+        let above = [true, true, false, false];
+        let s = MaxMargin::fit(&x, &above, Kernel::Linear, 1e6, 1e-12).unwrap();
+        let w = s.normal();
+        assert!(w[0].abs() < 1e-9 && (w[1] - 1.0).abs() < 1e-9, "{w:?}");
+        assert!((s.offset + 2.0).abs() < 1e-9);
+        let value = |i: usize| if above[i] { 1.0 } else { -1.0 } * s.decision(&x[i]);
+        for (i, want) in [(0, 1.0), (1, 1.0), (2, 2.0), (3, 1.0)] {
+            assert!((value(i) - want).abs() < 1e-9, "x{}: {}", i + 1, value(i));
+        }
+    }
+
+    /// TV-C9: 400 points in [−2, 2]², positive inside the unit circle: no line separates
+    /// them with margin 1 (hard-margin linear fit leaves violations), the quadratic kernel
+    /// (x·y)² = F(x)·F(y) separates all, and the plane x̃1 + x̃4 = 1 in F-space does too.
+    #[test]
+    fn tv_c9_separable_only_after_the_feature_map() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let x: Vec<Vec<f64>> = (0..400)
+            .map(|_| vec![rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0)])
+            .collect();
+        let inside: Vec<bool> = x.iter().map(|p| p[0] * p[0] + p[1] * p[1] < 1.0).collect();
+        let sign = |b: bool| if b { 1.0 } else { -1.0 };
+        // The hard margin is infeasible for a line, so a soft one (C = 10) stands for it.
+        let linear = MaxMargin::fit(&x, &inside, Kernel::Linear, 10.0, 1e-6).unwrap();
+        assert!(
+            (0..400).any(|i| sign(inside[i]) * linear.decision(&x[i]) < 1.0 - 1e-6),
+            "a line cannot separate the disc"
+        );
+        let quad = MaxMargin::fit(
+            &x,
+            &inside,
+            Kernel::Polynomial { degree: 2, c0: 0.0 },
+            1e6,
+            1e-6,
+        )
+        .unwrap();
+        for i in 0..400 {
+            assert!(sign(inside[i]) * quad.decision(&x[i]) > 0.0, "point {i}");
+            let f = [
+                x[i][0] * x[i][0],
+                x[i][0] * x[i][1],
+                x[i][1] * x[i][0],
+                x[i][1] * x[i][1],
+            ];
+            assert_eq!((1.0 - f[0] - f[3]) > 0.0, inside[i]);
+        }
     }
 }
