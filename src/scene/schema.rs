@@ -542,7 +542,8 @@ fn default_svr_epsilon() -> f64 {
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct PredictionSection {
-    /// `none`, `extrapolate`, `mulin`, `lms`, `nlms` or `wlms`. Default `wlms`.
+    /// `none`, `extrapolate`, `mulin`, `lms`, `nlms`, `wlms`, `fast_lane`, `svr`, `aosvr` or
+    /// `wsvr`. Default `wlms`.
     #[serde(default = "default_prediction_method")]
     pub method: crate::motion::predictors::Method,
     /// MULIN order, or the extrapolation's degree.
@@ -569,6 +570,24 @@ pub struct PredictionSection {
     /// wLMS ridge λ.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub lambda: Option<f64>,
+    /// SVR input window s (samples).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub window: Option<f64>,
+    /// SVR input stride τ (samples).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stride: Option<f64>,
+    /// SVR box C.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub c: Option<f64>,
+    /// SVR tube half-width ε (mm).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub epsilon: Option<f64>,
+    /// SVR RBF width σ (mm).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sigma: Option<f64>,
+    /// SVRpred batch refit interval (samples).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub refit: Option<f64>,
 }
 
 impl Default for PredictionSection {
@@ -583,13 +602,19 @@ impl Default for PredictionSection {
             levels: None,
             rows: None,
             lambda: None,
+            window: None,
+            stride: None,
+            c: None,
+            epsilon: None,
+            sigma: None,
+            refit: None,
         }
     }
 }
 
 impl PredictionSection {
     /// The parameters given, by name.
-    pub fn given(&self) -> [(&'static str, Option<f64>); 8] {
+    pub fn given(&self) -> [(&'static str, Option<f64>); 14] {
         [
             ("order", self.order),
             ("step", self.step),
@@ -599,6 +624,12 @@ impl PredictionSection {
             ("levels", self.levels),
             ("rows", self.rows),
             ("lambda", self.lambda),
+            ("window", self.window),
+            ("stride", self.stride),
+            ("c", self.c),
+            ("epsilon", self.epsilon),
+            ("sigma", self.sigma),
+            ("refit", self.refit),
         ]
     }
 }
