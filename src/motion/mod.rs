@@ -9,6 +9,7 @@
 
 pub mod breathing;
 pub mod correlation;
+pub mod double_correlation;
 pub mod fastlane;
 pub mod latency;
 pub mod measures;
