@@ -610,6 +610,122 @@ pub(crate) mod tests {
         }
     }
 
+    /// Relative RMS of `p` at horizon δ on R0 of amplitude `a` (20 Hz) over [100 s, 200 s];
+    /// "converges" means finite and < 1 (spec ST-1).
+    fn r0_relative(p: &mut dyn Predictor, a: f64, delta: usize) -> f64 {
+        let y: Vec<f64> = (0..4000)
+            .map(|k| a * (std::f64::consts::TAU * k as f64 / 80.0).sin())
+            .collect();
+        let out: Vec<Option<f64>> = y
+            .iter()
+            .enumerate()
+            .map(|(n, v)| p.observe(n as f64 / 20.0, *v))
+            .collect();
+        let (mut e, mut e0) = (0.0, 0.0);
+        for i in 2000..4000 {
+            let guess = out[i - delta].unwrap_or(y[i - delta]);
+            e += (y[i] - guess).powi(2);
+            e0 += (y[i] - y[i - delta]).powi(2);
+        }
+        let r = (e / e0).sqrt();
+        if r.is_finite() { r } else { f64::INFINITY }
+    }
+
+    /// ST-1 (Ex. 8.2): at δ = 1 nLMS converges at μ = 1.9 and diverges at 2.1 for every
+    /// amplitude and M; at δ = 2 (M = 2) it converges at 0.95 and diverges at 1.1; the
+    /// largest stable μ of plain LMS scales as 1/A² (ratios per decade of A in
+    /// [0.007, 0.0125]).
+    #[test]
+    fn st_1_convergence_radius_of_lms_and_nlms() {
+        for a in [1.0, 10.0, 100.0] {
+            for m in [2, 3, 5] {
+                let nlms = |mu: f64, delta: usize| {
+                    r0_relative(
+                        &mut Lms::nlms(m, delta, mu, 1e-4, LmsForm::Standard),
+                        a,
+                        delta,
+                    )
+                };
+                assert!(nlms(1.9, 1) < 1.0, "A {a}, M {m}: μ 1.9 {}", nlms(1.9, 1));
+                assert!(nlms(2.1, 1) >= 1.0, "A {a}, M {m}: μ 2.1 {}", nlms(2.1, 1));
+            }
+            let nlms2 =
+                |mu: f64| r0_relative(&mut Lms::nlms(2, 2, mu, 1e-4, LmsForm::Standard), a, 2);
+            assert!(
+                nlms2(0.95) < 1.0 && nlms2(1.1) >= 1.0,
+                "A {a}: δ 2 {} {}",
+                nlms2(0.95),
+                nlms2(1.1)
+            );
+        }
+        let converges = |mu: f64, a: f64, m: usize| {
+            r0_relative(&mut Lms::plain(m, 1, mu, LmsForm::Standard), a, 1) < 1.0
+        };
+        for m in [2, 3, 5] {
+            // Bisection on log μ between a converging and a diverging step.
+            let mu_max = |a: f64| {
+                let (mut lo, mut hi) = (1e-3 / (a * a), 1e2 / (a * a));
+                assert!(converges(lo, a, m) && !converges(hi, a, m));
+                for _ in 0..40 {
+                    let mid = (lo * hi).sqrt();
+                    if converges(mid, a, m) {
+                        lo = mid
+                    } else {
+                        hi = mid
+                    }
+                }
+                lo
+            };
+            let (m1, m10, m100) = (mu_max(1.0), mu_max(10.0), mu_max(100.0));
+            for r in [m10 / m1, m100 / m10] {
+                assert!((0.007..=0.0125).contains(&r), "M {m}: {m1} {m10} {m100}");
+            }
+        }
+    }
+
+    /// ST-15: a robot that is a pure delay of L = 100 ms (δ = 2 at 20 Hz) follows the
+    /// commanded prediction; its residual (target − tool) equals the predictor's error
+    /// within 1 %, and with wLMS on R1 it is ≤ 0.47 × the residual when commanded to the
+    /// current target instead.
+    #[test]
+    fn st_15_closed_loop_with_a_delayed_robot() {
+        use crate::motion::wavelet::Wlms;
+        use std::collections::VecDeque;
+        for seed in 0..3 {
+            let y = r1(seed);
+            let run = |predict: bool| {
+                let mut p = Wlms::new(3, &[2; 4], 100, 2, 1.0, 1e-6);
+                let mut line: VecDeque<f64> = VecDeque::from(vec![y[0]; 2]);
+                let (mut residual, mut predictor_error) = (0.0, 0.0);
+                let mut made: VecDeque<Option<f64>> = VecDeque::from(vec![None; 2]);
+                for (n, &target) in y.iter().enumerate() {
+                    // The tool is where it was commanded L ago.
+                    let tool = line.pop_front().unwrap_or(target);
+                    let predicted = p.observe(n as f64 / 20.0, target);
+                    let due = made.pop_front().flatten();
+                    if n >= 1200 {
+                        residual += (target - tool).powi(2);
+                        predictor_error += (target - due.unwrap_or(tool)).powi(2);
+                    }
+                    made.push_back(predicted);
+                    line.push_back(if predict {
+                        predicted.unwrap_or(target)
+                    } else {
+                        target
+                    });
+                }
+                (residual.sqrt(), predictor_error.sqrt())
+            };
+            let (with, predictor) = run(true);
+            let (without, _) = run(false);
+            assert!(
+                (with / predictor - 1.0).abs() <= 0.01,
+                "seed {seed}: {with} vs {predictor}"
+            );
+            assert!(with <= 0.47 * without, "seed {seed}: {with} vs {without}");
+        }
+    }
+
     #[test]
     fn st_5_predictor_goals_on_r1() {
         use crate::motion::wavelet::Wlms;
