@@ -564,6 +564,70 @@ mod tests {
             .unzip()
     }
 
+    /// ST-12: H1, the target shifted by +3 mm at 150 s, an x-ray every 5 s into a FIFO of 15
+    /// (refit from 8), affine on (s, v): the first x-ray after the shift has a residual
+    /// > 1.5 mm, and once the FIFO holds only post-shift pairs the model's dense RMS per
+    /// 5-s segment is back within ±25 % of its pre-shift average (no segment above 1.5×).
+    #[test]
+    fn st_12_the_model_recovers_from_a_baseline_shift() {
+        use crate::motion::updater::{ModelKind, Updater};
+        for seed in 0..5 {
+            let shifted = |t: f64, p: Vector3<f64>| {
+                if t >= 150.0 {
+                    p + Vector3::new(0.0, 0.0, 3.0)
+                } else {
+                    p
+                }
+            };
+            let mut fifo = Updater::new(ModelKind::Affine, 15, 8);
+            let (mut before, mut after) = (Vec::new(), Vec::new());
+            let mut first_after = None;
+            for k in 1..60 {
+                let t = 5.0 * k as f64;
+                let (x, p) = h1(seed, &[t]);
+                let update = fifo.add(x[0].clone(), shifted(t, p[0]));
+                if t >= 150.0 && first_after.is_none() {
+                    first_after = update.residual;
+                }
+                if !fifo.has_model() {
+                    continue;
+                }
+                // The dense RMS of this model over the next 5 s.
+                let seg: Vec<f64> = (0..50).map(|i| t + 0.1 * i as f64).collect();
+                let (xs, ps) = h1(seed, &seg);
+                let e = xs
+                    .iter()
+                    .zip(&ps)
+                    .zip(&seg)
+                    .map(|((x, p), &ts)| {
+                        (fifo.predict(x).unwrap() - shifted(ts, *p)).norm_squared()
+                    })
+                    .sum::<f64>();
+                let rms = (e / seg.len() as f64).sqrt();
+                if t + 5.0 <= 150.0 {
+                    before.push(rms);
+                } else if t >= 150.0 + 15.0 * 5.0 + 5.0 {
+                    after.push(rms);
+                }
+            }
+            let first_after = first_after.unwrap();
+            assert!(
+                first_after > 1.5,
+                "seed {seed}: first post-shift residual {first_after}"
+            );
+            let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+            let (b, a) = (mean(&before), mean(&after));
+            assert!(
+                !after.is_empty() && (a / b - 1.0).abs() <= 0.25,
+                "seed {seed}: {a} vs {b}"
+            );
+            assert!(
+                after.iter().all(|&r| r <= 1.5 * b),
+                "seed {seed}: {after:?} vs {b}"
+            );
+        }
+    }
+
     #[test]
     fn st_10_hysteresis_models_beat_the_line_on_h1() {
         use rand::RngExt;
