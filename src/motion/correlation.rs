@@ -566,7 +566,7 @@ mod tests {
 
     /// ST-12: H1, the target shifted by +3 mm at 150 s, an x-ray every 5 s into a FIFO of 15
     /// (refit from 8), affine on (s, v): the first x-ray after the shift has a residual
-    /// > 1.5 mm, and once the FIFO holds only post-shift pairs the model's dense RMS per
+    /// above 1.5 mm, and once the FIFO holds only post-shift pairs the model's dense RMS per
     /// 5-s segment is back within ±25 % of its pre-shift average (no segment above 1.5×).
     #[test]
     fn st_12_the_model_recovers_from_a_baseline_shift() {

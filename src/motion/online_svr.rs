@@ -145,13 +145,13 @@ impl OnlineSvr {
         if !y.is_finite() || x.iter().any(|v| !v.is_finite()) {
             return Err(SvrError::NonFinite(self.order.len()));
         }
-        if let Some(&first) = self.order.front() {
-            if self.x[first].len() != x.len() {
-                return Err(SvrError::Shape {
-                    inputs: x.len(),
-                    outputs: self.x[first].len(),
-                });
-            }
+        if let Some(&first) = self.order.front()
+            && self.x[first].len() != x.len()
+        {
+            return Err(SvrError::Shape {
+                inputs: x.len(),
+                outputs: self.x[first].len(),
+            });
         }
         if self.is_full() {
             self.forget_oldest();
