@@ -385,7 +385,21 @@ fn bench_prediction_reports_every_predictor_and_the_book_ordering() {
     };
     assert!((rel("none") - 1.0).abs() < 1e-12);
     assert!(rel("wlms J 3, M 100") <= 0.47 && rel("mulin order 0") <= 0.55 && rel("lms") <= 0.75);
-    assert_eq!(j["table_8_3_ordering_holds"], true);
+    assert!(rel("svrpred") <= 0.5 && rel("aosvr") <= 0.5 && rel("wsvr") <= 0.45);
+    // On synthetic R1 SVRpred beats MULIN (as in the spec's prototype, ST-5 vs ST-7), so the
+    // book's full chain need not hold; the flag must say what the measured order shows.
+    let order: Vec<&str> = j["table_8_3_order_measured"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap())
+        .collect();
+    assert_eq!(order.len(), 4);
+    assert_eq!((order[0], order[3]), ("wLMS", "LMS"), "{order:?}");
+    assert_eq!(
+        j["table_8_3_ordering_holds"],
+        order == ["wLMS", "MULIN", "SVRpred", "LMS"]
+    );
     assert!(
         ps.iter()
             .all(|p| p["us_per_sample"].as_f64().unwrap() > 0.0)

@@ -12,7 +12,7 @@ use std::collections::VecDeque;
 use nalgebra::{DMatrix, DVector};
 
 use super::smo::Dual;
-use super::svr::{Kernel, SvrError};
+use super::svr::{Kernel, SvrError, check_parameters};
 
 /// Where a sample stands (spec §4.6).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -84,20 +84,14 @@ impl OnlineSvr {
         epsilon: f64,
         tol: f64,
     ) -> Result<Self, SvrError> {
-        for (name, value, ok) in [
-            ("capacity", capacity as f64, capacity >= 1),
-            ("C", c, c > 0.0 && c.is_finite()),
-            ("epsilon", epsilon, epsilon >= 0.0 && epsilon.is_finite()),
-            ("tol", tol, tol > 0.0 && tol.is_finite()),
-        ] {
-            if !ok {
-                return Err(SvrError::Parameter {
-                    name,
-                    value,
-                    why: "must be a finite number (capacity ≥ 1, C, tol > 0; ε ≥ 0)",
-                });
-            }
+        if capacity == 0 {
+            return Err(SvrError::Parameter {
+                name: "capacity",
+                value: 0.0,
+                why: "must be at least 1",
+            });
         }
+        check_parameters(c, epsilon, tol)?;
         Ok(Self {
             kernel,
             capacity,

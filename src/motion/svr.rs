@@ -39,6 +39,32 @@ impl Kernel {
     }
 }
 
+/// Checks the box C (> 0), the tube ε (≥ 0) and the SMO tolerance (> 0), all finite.
+pub(crate) fn check_parameters(c: f64, epsilon: f64, tol: f64) -> Result<(), SvrError> {
+    for (name, value, ok) in [
+        ("C", c, c > 0.0 && c.is_finite()),
+        ("epsilon", epsilon, epsilon >= 0.0 && epsilon.is_finite()),
+        ("tol", tol, tol > 0.0 && tol.is_finite()),
+    ] {
+        if !ok {
+            return Err(SvrError::Parameter {
+                name,
+                value,
+                why: "must be a finite number (C, tol > 0; ε ≥ 0)",
+            });
+        }
+    }
+    Ok(())
+}
+
+/// `Σ_i w_i x_i` of the support vectors: the normal of a linear-kernel model (eq. 7.17).
+fn weighted_sum(support: &[Vec<f64>], weights: &[f64]) -> Vec<f64> {
+    let dim = support.first().map_or(0, Vec::len);
+    (0..dim)
+        .map(|k| support.iter().zip(weights).map(|(s, w)| w * s[k]).sum())
+        .collect()
+}
+
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
@@ -110,19 +136,7 @@ impl Svr {
                 outputs: y.len(),
             });
         }
-        for (name, value, ok) in [
-            ("C", c, c > 0.0 && c.is_finite()),
-            ("epsilon", epsilon, epsilon >= 0.0 && epsilon.is_finite()),
-            ("tol", tol, tol > 0.0 && tol.is_finite()),
-        ] {
-            if !ok {
-                return Err(SvrError::Parameter {
-                    name,
-                    value,
-                    why: "must be a finite number (C, tol > 0; ε ≥ 0)",
-                });
-            }
-        }
+        check_parameters(c, epsilon, tol)?;
         if let Some(i) = (0..m).find(|&i| !y[i].is_finite() || x[i].iter().any(|v| !v.is_finite()))
         {
             return Err(SvrError::NonFinite(i));
@@ -178,16 +192,7 @@ impl Svr {
 
     /// `w = Σ θ_i x_i` (eq. 7.17; meaningful for the linear kernel).
     pub fn linear_weights(&self) -> Vec<f64> {
-        let dim = self.support.first().map_or(0, Vec::len);
-        (0..dim)
-            .map(|k| {
-                self.support
-                    .iter()
-                    .zip(&self.theta)
-                    .map(|(s, th)| th * s[k])
-                    .sum()
-            })
-            .collect()
+        weighted_sum(&self.support, &self.theta)
     }
 
     /// Support vectors (samples with θ ≠ 0).
@@ -225,13 +230,7 @@ impl MaxMargin {
                 outputs: above.len(),
             });
         }
-        if !(c > 0.0 && c.is_finite() && tol > 0.0 && tol.is_finite()) {
-            return Err(SvrError::Parameter {
-                name: "C",
-                value: c,
-                why: "C and tol must be finite and > 0",
-            });
-        }
+        check_parameters(c, 0.0, tol)?;
         if let Some(i) = (0..m).find(|&i| x[i].iter().any(|v| !v.is_finite())) {
             return Err(SvrError::NonFinite(i));
         }
@@ -266,16 +265,7 @@ impl MaxMargin {
 
     /// `w = Σ β_i y_i x_i` (linear kernel).
     pub fn normal(&self) -> Vec<f64> {
-        let dim = self.support.first().map_or(0, Vec::len);
-        (0..dim)
-            .map(|k| {
-                self.support
-                    .iter()
-                    .zip(&self.weight)
-                    .map(|(s, w)| w * s[k])
-                    .sum()
-            })
-            .collect()
+        weighted_sum(&self.support, &self.weight)
     }
 }
 
