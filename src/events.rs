@@ -280,6 +280,24 @@ pub enum RunEvent {
         /// The residual (m).
         residual_m: f64,
     },
+    /// The device latency was measured (motion spec §1.3): the delay of the tracked tool
+    /// behind the commanded correction now sets the prediction horizon.
+    LatencyCalibrated {
+        /// The task.
+        task: TaskId,
+        /// The measured delay (ms).
+        delay_ms: f64,
+        /// The latency assumed before (ms).
+        assumed_ms: f64,
+    },
+    /// A latency calibration window gave no estimate (too little motion, or the best shift
+    /// at the edge of the search); another window follows.
+    LatencyCalibrationFailed {
+        /// The task.
+        task: TaskId,
+        /// Why.
+        why: String,
+    },
     /// An x-ray could not be paired: no surrogate sample around its acquisition time.
     CorrelationSkipped {
         /// The task.
@@ -352,6 +370,8 @@ impl RunEvent {
             RunEvent::SafetyReleased { .. } => "safety_released",
             RunEvent::CorrelationUpdated { .. } => "correlation_updated",
             RunEvent::CorrelationSkipped { .. } => "correlation_skipped",
+            RunEvent::LatencyCalibrated { .. } => "latency_calibrated",
+            RunEvent::LatencyCalibrationFailed { .. } => "latency_calibration_failed",
             RunEvent::CorrelationRestarted { .. } => "correlation_restarted",
             RunEvent::BeamOn { .. } => "beam_on",
             RunEvent::BeamOff { .. } => "beam_off",
@@ -543,6 +563,18 @@ impl RunEvent {
                 "task `{}`: correlation model outdated (residual {:.3} mm): retraining from the new x-rays",
                 n.task(*task),
                 residual_m * 1e3
+            ),
+            RunEvent::LatencyCalibrated {
+                task,
+                delay_ms,
+                assumed_ms,
+            } => format!(
+                "task `{}`: device latency measured {delay_ms:.1} ms (assumed {assumed_ms:.1} ms): predicting over it",
+                n.task(*task)
+            ),
+            RunEvent::LatencyCalibrationFailed { task, why } => format!(
+                "task `{}`: latency calibration window gave no estimate: {why}",
+                n.task(*task)
             ),
             RunEvent::CorrelationSkipped { task } => format!(
                 "task `{}`: x-ray not paired: no surrogate sample at its acquisition time",

@@ -687,6 +687,7 @@ fn radiosurgery_scenes_meet_their_expectations_and_the_beam_is_never_on_with_sta
         "radiosurgery_lung.toml",
         "radiosurgery_lung_occluded.toml",
         "radiosurgery_lung_trace.toml",
+        "radiosurgery_lung_calibrated.toml",
     ] {
         let r = run_model(&load(scene, &[]));
         assert!(r.passed, "{scene}: {}", r.summary());
@@ -780,6 +781,46 @@ fn each_method_is_needed_prediction_velocity_and_model_updates() {
         f.contains(&format!("{LINAC}.tracking_error_rms_mm")),
         "{f:?}"
     );
+}
+
+#[test]
+fn the_latency_calibration_measures_the_drive_and_the_horizon_follows() {
+    let r = run_model(&load("radiosurgery_lung_calibrated.toml", &[]));
+    // The drive's latency: one 50-ms control period of interpolation, 30 ms of command
+    // latency and the 1/ω = 20 ms lag of its 8-Hz bandwidth.
+    let measured = lm(&r, "device_latency_measured_ms");
+    assert!((85.0..=120.0).contains(&measured), "{measured}");
+    let at = event_times(&r, "latency_calibrated");
+    assert_eq!(at.len(), 1, "one calibration: {at:?}");
+    // After the first model (30 s) and a 20-s window of corrected motion.
+    assert!(at[0] >= 50.0 && at[0] < 70.0, "{at:?}");
+    // It follows the drive: 50 ms more servo latency, 50 ms more measured.
+    let slower = run_model(&load(
+        "radiosurgery_lung_calibrated.toml",
+        &["robot[0].servo.latency_ms=80"],
+    ));
+    let more = lm(&slower, "device_latency_measured_ms") - measured;
+    assert!((more - 50.0).abs() < 5.0, "{more}");
+    // Without it, the scene's 50-ms guess stands and the tracking is worse.
+    let without = run_model(&load(
+        "radiosurgery_lung_calibrated.toml",
+        &["controller.latency_calibration.window_s=600"],
+    ));
+    assert_eq!(
+        without
+            .metrics
+            .get(&format!("{LINAC}.device_latency_measured_ms"))
+            .copied(),
+        Some(None),
+        "reported, without a value"
+    );
+    assert!(
+        lm(&without, "tracking_error_rms_mm") > lm(&r, "tracking_error_rms_mm") * 1.1,
+        "{} vs {}",
+        lm(&without, "tracking_error_rms_mm"),
+        lm(&r, "tracking_error_rms_mm")
+    );
+    assert!(failed(&without).contains(&format!("{LINAC}.tracking_error_rms_mm")));
 }
 
 #[test]

@@ -84,7 +84,25 @@ pub struct MotionCompensation {
     pub nominal_age_s: f64,
     /// The physics step (s).
     pub tick_s: f64,
+    /// Measure the device latency in the run (spec §1.3) instead of assuming it.
+    pub calibration: Option<LatencyCalibration>,
 }
+
+/// The in-run latency calibration (motion spec §1.3, book Ex. 7.3): a tracked tool on the
+/// beam device. Over a window of corrected motion, the delay of the tool's tracked
+/// displacement behind the commanded one (both reduced to their principal direction) is
+/// the device latency: it replaces the assumed one.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LatencyCalibration {
+    /// The tool, as an index among the tracker's tools.
+    pub tool: usize,
+    /// Seconds of corrected motion compared.
+    pub window_s: f64,
+}
+
+/// The calibration's grid (s) and its largest shift (s).
+const CALIBRATION_DT_S: f64 = 0.005;
+const CALIBRATION_MAX_SHIFT_S: f64 = 0.4;
 
 /// What a motion-compensation corrector remembers.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -111,11 +129,89 @@ pub struct MotionState {
     predicted_mm: Option<Vector3<f64>>,
     /// The estimate of the last tick (mm).
     estimated_mm: Option<Vector3<f64>>,
+    /// Calibration: the commanded displacement per control tick (s, mm) and the tool's
+    /// tracked position (measurement tick, camera frame, mm), until the window is full.
+    commanded: Vec<(f64, Vector3<f64>)>,
+    tool_track: Vec<(Tick, Vector3<f64>)>,
+    /// The measured device latency (s), once calibrated.
+    measured_lag_s: Option<f64>,
 }
 
 impl MotionCompensation {
-    fn horizon(&self) -> Horizon {
-        Horizon::new(self.nominal_age_s + self.device_lag_s, self.period_s)
+    /// The device latency in use: the measured one once calibrated.
+    fn device_lag(&self, st: &MotionState) -> f64 {
+        st.measured_lag_s.unwrap_or(self.device_lag_s)
+    }
+
+    fn horizon(&self, st: &MotionState) -> Horizon {
+        Horizon::new(self.nominal_age_s + self.device_lag(st), self.period_s)
+    }
+
+    /// Collects the calibration's samples and, once the commands span the window, measures
+    /// the delay (spec §1.3) and switches the horizon to it.
+    fn calibrate(
+        &self,
+        task: TaskId,
+        st: &mut MotionState,
+        inbox: &Inbox<'_>,
+        now: TaskTime,
+        commanded: Option<Vector3<f64>>,
+        events: &mut Vec<RunEvent>,
+    ) {
+        let Some(cal) = &self.calibration else {
+            return;
+        };
+        if st.measured_lag_s.is_some() {
+            return;
+        }
+        if let Some(stamped) = inbox.reading(self.tracker)
+            && let Reading::Optical(frame) = &stamped.value
+            && let Some(Some(pose)) = frame.tools.get(cal.tool)
+            && st
+                .tool_track
+                .last()
+                .is_none_or(|(t, _)| *t != stamped.measured_at)
+        {
+            let p = pose.camera_from_tool.translation.vector * 1e3;
+            if p.iter().all(|v| v.is_finite()) {
+                st.tool_track.push((stamped.measured_at, p));
+            }
+        }
+        match commanded {
+            Some(d) => st.commanded.push((now.t_s, d)),
+            // A gap in the corrections breaks the curve: start the window again.
+            None => {
+                st.commanded.clear();
+                st.tool_track.clear();
+                return;
+            }
+        }
+        let span = st.commanded.last().map_or(0.0, |l| l.0) - st.commanded[0].0;
+        if span < cal.window_s {
+            return;
+        }
+        let tick_s = self.tick_s;
+        let track: Vec<(f64, Vector3<f64>)> = st
+            .tool_track
+            .iter()
+            .map(|(t, p)| (*t as f64 * tick_s, *p))
+            .collect();
+        let result = measure_delay(&st.commanded, &track);
+        st.commanded.clear();
+        st.tool_track.clear();
+        match result {
+            Ok(delay_s) => {
+                events.push(RunEvent::LatencyCalibrated {
+                    task,
+                    delay_ms: delay_s * 1e3,
+                    assumed_ms: self.device_lag_s * 1e3,
+                });
+                st.measured_lag_s = Some(delay_s);
+                // The horizon changed: the predictors start anew over it.
+                st.predictors = None;
+            }
+            Err(why) => events.push(RunEvent::LatencyCalibrationFailed { task, why }),
+        }
     }
 
     /// The surrogate (mm, camera frame) at `tick`, interpolated in the history.
@@ -293,6 +389,77 @@ impl MotionCompensation {
     }
 }
 
+/// The delay (s) of the tracked curve behind the commanded one: both reduced to their
+/// principal direction (the commands are in the room, the track in the camera frame; the
+/// sign is chosen so the two correlate positively), resampled on a common grid by linear
+/// interpolation, and compared by the shift estimate of spec §1.3.
+fn measure_delay(
+    commanded: &[(f64, Vector3<f64>)],
+    track: &[(f64, Vector3<f64>)],
+) -> Result<f64, String> {
+    let principal = |v: &[(f64, Vector3<f64>)]| -> Option<Vec<(f64, f64)>> {
+        let n = v.len();
+        if n < 3 {
+            return None;
+        }
+        let mean = v.iter().map(|(_, p)| p).sum::<Vector3<f64>>() / n as f64;
+        let mut cov = Matrix3::zeros();
+        for (_, p) in v {
+            let d = p - mean;
+            cov += d * d.transpose();
+        }
+        let eig = SymmetricEigen::new(cov);
+        let dir: Vector3<f64> = eig.eigenvectors.column(eig.eigenvalues.imax()).into_owned();
+        dir.iter()
+            .all(|x| x.is_finite())
+            .then(|| v.iter().map(|(t, p)| (*t, dir.dot(&(p - mean)))).collect())
+    };
+    let (Some(a), Some(b)) = (principal(commanded), principal(track)) else {
+        return Err("too few samples".into());
+    };
+    let from = a[0].0.max(b[0].0);
+    let to = a[a.len() - 1].0.min(b[b.len() - 1].0);
+    let n = ((to - from) / CALIBRATION_DT_S).floor() as usize;
+    let sample = |v: &[(f64, f64)], t: f64| {
+        let i = v.partition_point(|(s, _)| *s <= t).clamp(1, v.len() - 1);
+        let ((t0, y0), (t1, y1)) = (v[i - 1], v[i]);
+        if t1 > t0 {
+            y0 + (y1 - y0) * (t - t0) / (t1 - t0)
+        } else {
+            y0
+        }
+    };
+    let ga: Vec<f64> = (0..n)
+        .map(|k| sample(&a, from + k as f64 * CALIBRATION_DT_S))
+        .collect();
+    let mut gb: Vec<f64> = (0..n)
+        .map(|k| sample(&b, from + k as f64 * CALIBRATION_DT_S))
+        .collect();
+    let (ma, mb) = (
+        ga.iter().sum::<f64>() / n.max(1) as f64,
+        gb.iter().sum::<f64>() / n.max(1) as f64,
+    );
+    let cross: f64 = ga.iter().zip(&gb).map(|(x, y)| (x - ma) * (y - mb)).sum();
+    if cross < 0.0 {
+        gb.iter_mut().for_each(|y| *y = -*y);
+    }
+    let spread = ga.iter().map(|x| (x - ma).powi(2)).sum::<f64>() / n.max(1) as f64;
+    if !(spread.sqrt() > 0.5) {
+        return Err(format!(
+            "the commanded motion is too small ({:.2} mm RMS, 0.5 mm needed)",
+            spread.sqrt()
+        ));
+    }
+    let max_shift = (CALIBRATION_MAX_SHIFT_S / CALIBRATION_DT_S) as usize;
+    crate::motion::latency::estimate_delay(&ga, &gb, CALIBRATION_DT_S, max_shift)
+        .map_err(|e| e.to_string())
+        .and_then(|d| {
+            (d >= 0.0)
+                .then_some(d)
+                .ok_or_else(|| format!("the tool moved {:.1} ms before the command", -d * 1e3))
+        })
+}
+
 /// How far beyond the training range (a fraction of it) the model is trusted.
 const RANGE_MARGIN: f64 = 0.1;
 
@@ -388,8 +555,9 @@ impl Corrector for MotionCompensation {
                 && p.iter().all(|v| v.is_finite())
             {
                 let age_s = now.tick.saturating_sub(at) as f64 * self.tick_s;
-                let h = self.horizon();
-                let rest = (age_s + self.device_lag_s) / self.period_s - h.samples as f64;
+                let lag_s = self.device_lag(st);
+                let h = self.horizon(st);
+                let rest = (age_s + lag_s) / self.period_s - h.samples as f64;
                 let blend = Horizon { rest, ..h };
                 let predictors = st.predictors.get_or_insert_with(|| {
                     (0..3)
@@ -431,15 +599,16 @@ impl Corrector for MotionCompensation {
                 estimate.predicting = all;
                 st.estimated_mm = Some(p);
                 st.predicted_mm = Some(predicted);
-                estimate.horizon_s = age_s + self.device_lag_s;
+                estimate.horizon_s = age_s + lag_s;
             }
         }
         estimate.estimated_m = st.estimated_mm.map(|p| Point3::from(p * 1e-3));
         estimate.predicted_m = st.predicted_mm.map(|p| Point3::from(p * 1e-3));
-        if let Some(q) = estimate.predicted_m {
-            let d = q - self.plan_target;
+        let commanded = estimate.predicted_m.map(|q| q - self.plan_target);
+        if let Some(d) = commanded {
             correction.world_from_plan = Isometry3::translation(d.x, d.y, d.z);
         }
+        self.calibrate(task, st, inbox, now, commanded.map(|d| d * 1e3), events);
         correction.tracking = Some(estimate);
     }
 }

@@ -7,10 +7,10 @@ use crate::clock::ticks_at;
 use crate::control::beam_enable::BeamEnable;
 use crate::control::hold_when_stale::HoldWhenStale;
 use crate::control::image_guided::ImageGuided;
-use crate::control::motion_compensation::MotionCompensation;
+use crate::control::motion_compensation::{LatencyCalibration, MotionCompensation};
 use crate::control::stack::{CorrectorKind, SafetyKind};
 use crate::ids::SensorId;
-use crate::model::{RobotModel, TaskKind, TaskModel, ToolModel};
+use crate::model::{Carrier, RobotModel, TaskKind, TaskModel, ToolModel};
 use crate::motion::predictors::Params;
 use crate::motion::updater::ModelKind;
 use crate::scene::Problem;
@@ -352,14 +352,34 @@ fn hold_when_stale(
         bounds::MAX_TIME_S * 1e3,
         "ms",
     );
-    let tool = match inputs.tools.iter().position(|t| t.id == h.tool) {
-        Some(k) => Some(k),
+    let tool = tracked_tool(c, &at.key("tool"), &h.tool, tracker, inputs);
+    let (tracker, among) = (tracker?, tool?);
+    age_ok.then(|| HoldWhenStale {
+        tracker,
+        tool: among,
+        max_age_ticks: ticks_at(h.max_age_ms * 1e-3, inputs.physics_hz),
+        tick_s: 1.0 / inputs.physics_hz,
+    })
+}
+
+/// The index of tool `id` among the tools tracker `tracker` watches; a problem at `key`
+/// when no tool has that id or the tracker does not watch it (the id is checked even
+/// without a tracker, so one run reports both mistakes).
+fn tracked_tool(
+    c: &mut Checker,
+    key: &KeyPath,
+    id: &str,
+    tracker: Option<SensorId>,
+    inputs: &StackInputs<'_>,
+) -> Option<usize> {
+    let tool = match inputs.tools.iter().position(|t| t.id == id) {
+        Some(k) => k,
         None => {
-            if !inputs.rejected.iter().any(|r| r == &h.tool) {
+            if !inputs.rejected.iter().any(|r| r == id) {
                 let known: Vec<&str> = inputs.tools.iter().map(|t| t.id.as_str()).collect();
                 c.problems.push(Problem::at(
-                    at.key("tool"),
-                    format!("\"{}\"", h.tool),
+                    key.clone(),
+                    format!("\"{id}\""),
                     format!(
                         "no tool has this id (tools: {})",
                         if known.is_empty() {
@@ -370,30 +390,25 @@ fn hold_when_stale(
                     ),
                 ));
             }
-            None
+            return None;
         }
     };
-    let (tracker, tool) = (tracker?, tool?);
+    let tracker = tracker?;
     let SensorKind::Optical(o) = &inputs.sensors[tracker.index()].kind else {
         return None;
     };
-    let Some(among) = o.tools.iter().position(|t| t.index() == tool) else {
+    let among = o.tools.iter().position(|t| t.index() == tool);
+    if among.is_none() {
         c.problems.push(Problem::at(
-            at.key("tool"),
-            format!("\"{}\"", h.tool),
+            key.clone(),
+            format!("\"{id}\""),
             format!(
                 "is not watched by tracker `{}`: add it to that tracker's tools",
                 inputs.sensors[tracker.index()].id
             ),
         ));
-        return None;
-    };
-    age_ok.then(|| HoldWhenStale {
-        tracker,
-        tool: among,
-        max_age_ticks: ticks_at(h.max_age_ms * 1e-3, inputs.physics_hz),
-        tick_s: 1.0 / inputs.physics_hz,
-    })
+    }
+    among
 }
 
 fn motion_compensation(
@@ -505,6 +520,42 @@ fn motion_compensation(
                 + 1.0 / robot.servo.omega_rad_s.max(1e-9)
         }
     };
+    let calibration_tool = m.latency_calibration.as_ref().and_then(|l| {
+        let key = at.key("latency_calibration");
+        let window_ok = if (5.0..=600.0).contains(&l.window_s) {
+            true
+        } else {
+            c.problems.push(Problem::num(
+                key.key("window_s"),
+                l.window_s,
+                "must be from 5 to 600 s",
+            ));
+            false
+        };
+        let among = tracked_tool(c, &key.key("tool"), &l.tool, tracker, inputs)?;
+        let carried = inputs
+            .tools
+            .iter()
+            .find(|t| t.id == l.tool)
+            .is_some_and(|t| t.carrier == Carrier::Flange(task.device));
+        if !carried {
+            c.problems.push(Problem::at(
+                key.key("tool"),
+                format!("\"{}\"", l.tool),
+                format!(
+                    "is not carried by the task's robot `{}`: the calibration compares the device's commanded and tracked motion",
+                    inputs.robot_ids.get(task.device.index()).copied().unwrap_or("?")
+                ),
+            ));
+        }
+        (window_ok && carried).then_some(LatencyCalibration {
+            tool: among,
+            window_s: l.window_s,
+        })
+    });
+    if m.latency_calibration.is_some() && calibration_tool.is_none() {
+        ok = false;
+    }
     let (tracker, imager) = (tracker?, imager?);
     let SensorKind::Optical(o) = &inputs.sensors[tracker.index()].kind else {
         return None;
@@ -632,6 +683,7 @@ fn motion_compensation(
         device_lag_s,
         nominal_age_s,
         tick_s: 1.0 / inputs.physics_hz,
+        calibration: calibration_tool,
     })
 }
 

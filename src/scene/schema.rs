@@ -508,6 +508,27 @@ pub struct MotionCompensationSection {
     /// The predictor over the latency.
     #[serde(default)]
     pub prediction: PredictionSection,
+    /// Measure the device latency in the run instead of assuming it (motion spec §1.3).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub latency_calibration: Option<LatencyCalibrationSection>,
+}
+
+/// `latency_calibration = { tool, window_s }`: a tracked tool on the beam device. Once the
+/// corrections move the device, the delay between the commanded displacement and the tool's
+/// tracked displacement (spec §1.3's shift estimate) replaces `device_latency_ms`, and the
+/// predictors restart over the new horizon.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct LatencyCalibrationSection {
+    /// The tool (a `[[tool]]` id on the task's robot, watched by the surrogate's tracker).
+    pub tool: String,
+    /// Seconds of corrected motion compared (5–600). Default 20.
+    #[serde(default = "default_calibration_window")]
+    pub window_s: f64,
+}
+
+fn default_calibration_window() -> f64 {
+    20.0
 }
 
 fn default_correlation_model() -> CorrelationModelSpec {

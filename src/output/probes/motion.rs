@@ -65,6 +65,8 @@ pub struct MotionProbe {
     pred_n: u64,
     surrogate_ap_mm: f64,
     surrogate_ref: Option<Point3<f64>>,
+    /// The device latency the controller measured (ms), if it calibrated.
+    latency_measured_ms: f64,
 }
 
 impl MotionProbe {
@@ -124,6 +126,7 @@ impl MotionProbe {
             pred_n: 0,
             surrogate_ap_mm: f64::NAN,
             surrogate_ref: None,
+            latency_measured_ms: f64::NAN,
         })
     }
 
@@ -171,7 +174,7 @@ impl MotionProbe {
     }
 }
 
-const NAMES: [&str; 15] = [
+const NAMES: [&str; 16] = [
     "tracking_error_rms_mm",
     "tracking_error_max_mm",
     "tracking_error_p95_mm",
@@ -187,6 +190,7 @@ const NAMES: [&str; 15] = [
     "dose_within_1mm_s",
     "dose_within_2mm_s",
     "dose_within_3mm_s",
+    "device_latency_measured_ms",
 ];
 
 impl Probe for MotionProbe {
@@ -210,6 +214,9 @@ impl Probe for MotionProbe {
                     self.beam_offs += 1
                 }
                 RunEvent::XrayTaken { sensor, .. } if *sensor == self.imager => self.exposures += 1,
+                RunEvent::LatencyCalibrated { task, delay_ms, .. } if *task == self.task => {
+                    self.latency_measured_ms = *delay_ms
+                }
                 _ => {}
             }
         }
@@ -333,6 +340,7 @@ impl Probe for MotionProbe {
             self.within_ticks[0] as f64 * dt,
             self.within_ticks[1] as f64 * dt,
             self.within_ticks[2] as f64 * dt,
+            self.latency_measured_ms,
         ];
         for (name, v) in NAMES.iter().zip(values) {
             out.insert(format!("{id}.{name}"), v);
