@@ -271,6 +271,10 @@ pub enum RunEvent {
         residual_m: Option<f64>,
         /// The model was (re)fitted.
         refitted: bool,
+        /// The target the x-ray shows (world, m): the pair's `p_i`.
+        target_m: [f64; 3],
+        /// The model's estimate for the pair before the refit, `f(x_i)` (world, m).
+        model_m: Option<[f64; 3]>,
     },
     /// A model residual beyond the alarm marked the model outdated: it is retrained from the
     /// new pairs.
@@ -549,6 +553,7 @@ impl RunEvent {
                 pairs,
                 residual_m,
                 refitted,
+                ..
             } => format!(
                 "task `{}`: x-ray pair {}: {}{}",
                 n.task(*task),

@@ -236,3 +236,28 @@ fn breathing_phantom_recording_shows_the_sensed_room() {
     );
     let _ = std::fs::remove_dir_all(dir);
 }
+
+#[test]
+fn radiosurgery_recording_shows_the_beam_the_target_and_the_fit_at_each_xray() {
+    let dir = temp_dir("recording-radiosurgery");
+    let rrd = dir.join("lung.rrd");
+    record(
+        &load("radiosurgery_lung.toml", &["scene.duration_s=40.0"]),
+        &rrd,
+    );
+    let store = recording(&rrd);
+    let task = "linac.cartesian_path";
+    assert_entities(
+        &entities(&store),
+        &[
+            "/world/robots/linac/beam_axis",
+            &format!("/metrics/motion_target/{task}/target_si_mm"),
+            &format!("/metrics/motion_target/{task}/xray_si_mm"),
+            &format!("/metrics/motion_target/{task}/surrogate_ap_mm"),
+            &format!("/metrics/motion_error/{task}/tracking_error_mm"),
+            &format!("/metrics/motion_error/{task}/beam_on"),
+            &format!("/metrics/motion_error/{task}/residual_mm"),
+        ],
+    );
+    let _ = std::fs::remove_dir_all(dir);
+}

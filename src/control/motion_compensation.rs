@@ -295,6 +295,7 @@ impl MotionCompensation {
         match (&st.axis, &mut st.updater) {
             (Some(axis), Some(updater)) => {
                 let x = self.features(axis, &now, &back);
+                let before = updater.predict(&x);
                 let update = if self.update || updater.predict(&x).is_none() {
                     updater.add(x, centroid)
                 } else {
@@ -311,6 +312,8 @@ impl MotionCompensation {
                     pairs: updater.len(),
                     residual_m: update.residual.map(|r| r * 1e-3),
                     refitted: self.update && update.refit_error.is_none(),
+                    target_m: (centroid * 1e-3).into(),
+                    model_m: before.map(|p| (p * 1e-3).into()),
                 });
                 if self.update && update.residual.is_some_and(|r| r > self.alarm_mm) {
                     updater.restart();
@@ -339,6 +342,8 @@ impl MotionCompensation {
                         .max(st.updater.as_ref().map_or(0, Updater::len)),
                     residual_m: None,
                     refitted: st.updater.is_some(),
+                    target_m: (centroid * 1e-3).into(),
+                    model_m: None,
                 });
                 if st.updater.is_some() {
                     st.model_at = Some(stamped.measured_at);

@@ -309,7 +309,15 @@ impl Recorder {
         }
         let mut series = Vec::new();
         for spec in probes.series(model) {
-            if !spec.names.is_empty() {
+            if spec.points {
+                rec.log_static(
+                    spec.entity.as_str(),
+                    &rerun::SeriesPoints::new()
+                        .with_names(spec.names.iter().map(String::as_str))
+                        .with_marker_sizes(std::iter::repeat_n(4.0f32, spec.width())),
+                )
+                .map_err(e)?;
+            } else if !spec.names.is_empty() {
                 rec.log_static(
                     spec.entity.as_str(),
                     &rerun::SeriesLines::new().with_names(spec.names.iter().map(String::as_str)),

@@ -44,6 +44,8 @@ pub struct SeriesSpec {
     pub entity: String,
     /// Names of its values (the lines of its plot); empty for a single value.
     pub names: Vec<String>,
+    /// Drawn as points (values that exist at instants, NaN between) instead of lines.
+    pub points: bool,
 }
 
 impl SeriesSpec {
@@ -71,6 +73,7 @@ impl SeriesSpec {
                     .iter()
                     .map(|j| format!("{j}{suffix}"))
                     .collect(),
+                points: false,
             });
         }
     }
@@ -81,6 +84,7 @@ impl From<String> for SeriesSpec {
         Self {
             entity,
             names: Vec::new(),
+            points: false,
         }
     }
 }

@@ -67,7 +67,13 @@ pub struct MotionProbe {
     surrogate_ref: Option<Point3<f64>>,
     /// The device latency the controller measured (ms), if it calibrated.
     latency_measured_ms: f64,
+    /// The last x-ray pair: its time, the target it shows and the model's estimate for it
+    /// (SI, mm), drawn as points for a moment after it (the fit at each x-ray).
+    last_pair: Option<(f64, f64, f64)>,
 }
+
+/// How long (s) an x-ray pair's points stay in the series: at least one record period.
+const PAIR_SHOWN_S: f64 = 0.1;
 
 impl MotionProbe {
     /// For task `task`; None unless it has a motion-compensation corrector and a beam enable.
@@ -127,6 +133,7 @@ impl MotionProbe {
             surrogate_ap_mm: f64::NAN,
             surrogate_ref: None,
             latency_measured_ms: f64::NAN,
+            last_pair: None,
         })
     }
 
@@ -204,11 +211,23 @@ impl Probe for MotionProbe {
             match e {
                 RunEvent::CorrelationUpdated {
                     task,
-                    residual_m: Some(r),
+                    residual_m,
+                    target_m,
+                    model_m,
                     ..
                 } if *task == self.task => {
-                    self.residuals_mm.push(r * 1e3);
-                    self.residual_now_mm = r * 1e3;
+                    if let Some(r) = residual_m {
+                        self.residuals_mm.push(r * 1e3);
+                        self.residual_now_mm = r * 1e3;
+                    }
+                    let si = |p: &[f64; 3]| {
+                        (Point3::from(*p) - self.plan_target).dot(&self.si_axis) * 1e3
+                    };
+                    self.last_pair = Some((
+                        view.t_s(),
+                        si(target_m),
+                        model_m.as_ref().map_or(f64::NAN, si),
+                    ));
                 }
                 RunEvent::BeamOff { task, .. } if *task == self.task && self.beam_on_ticks > 0 => {
                     self.beam_offs += 1
@@ -355,6 +374,15 @@ impl Probe for MotionProbe {
                 .iter()
                 .map(|s| s.to_string())
                 .collect(),
+            points: false,
+        });
+        out.push(SeriesSpec {
+            entity: format!("metrics/motion_target/{id}/xray_si_mm"),
+            names: ["x-ray target", "model at the x-ray"]
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
+            points: true,
         });
         out.push(format!("metrics/motion_target/{id}/surrogate_ap_mm").into());
         out.push(format!("metrics/motion_error/{id}/tracking_error_mm").into());
@@ -372,6 +400,13 @@ impl Probe for MotionProbe {
         out.push(si(self.truth_now));
         out.push(si(est.and_then(|e| e.estimated_m)));
         out.push(si(est.and_then(|e| e.predicted_m)));
+        match self.last_pair {
+            Some((t, target, model)) if view.t_s() - t < PAIR_SHOWN_S => {
+                out.push(target);
+                out.push(model);
+            }
+            _ => out.extend([f64::NAN, f64::NAN]),
+        }
         out.push(self.surrogate_ap_mm);
         let on = view.beam_on(self.task) == Some(true);
         // The error that counts, while the beam is on (the arm's approach would swamp it).
@@ -383,7 +418,7 @@ impl Probe for MotionProbe {
     fn panels(&self) -> &'static [(&'static str, &'static str)] {
         &[
             (
-                "Target along SI: true, estimated, predicted; surrogate AP (mm)",
+                "Target along SI: true, estimated, predicted, x-ray pairs with the model's fit; surrogate AP (mm)",
                 "metrics/motion_target",
             ),
             (
