@@ -40,6 +40,9 @@ enum Event {
     EntersMargin(usize),
 }
 
+/// SMO iterations a re-solve may take per operation.
+const RESOLVE_BUDGET: usize = 20_000;
+
 /// KKT violation (signal units) above which the bookkeeping is replaced by a re-solve, at
 /// least the re-solve's own tolerance.
 const KKT_LIMIT: f64 = 1e-8;
@@ -505,7 +508,10 @@ impl OnlineSvr {
             let k = self.k(slots[s % m], slots[t % m]);
             if (s < m) == (t < m) { k } else { -k }
         };
-        let _ = dual.solve(q, self.tol, 10_000 + 2000 * m);
+        // A bounded budget: on an ill-conditioned window (a huge C, a kernel wider than the
+        // data) the repair continues from where it stopped at the next operation, instead of
+        // one operation taking unbounded time.
+        let _ = dual.solve(q, self.tol, RESOLVE_BUDGET);
         self.bias = -dual.rho();
         self.margin.clear();
         let snap = 1e-12 * self.c;

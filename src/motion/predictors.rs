@@ -146,7 +146,9 @@ impl Params {
             "lambda" => self.lambda = real(0.0, 1e6, false)?,
             "window" => self.window = count(1, 100)?,
             "stride" => self.stride = count(1, 100)?,
-            "c" => self.c = real(0.0, 1e9, true)?,
+            // Above 1e4 the dual on a breathing window is so ill-conditioned that neither
+            // solver keeps a real-time budget.
+            "c" => self.c = real(0.0, 1e4, true)?,
             "epsilon" => self.epsilon = real(0.0, 1e6, false)?,
             "sigma" => self.sigma = real(0.0, 1e9, true)?,
             "refit" => self.refit = count(1, 10_000)?,

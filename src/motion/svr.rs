@@ -129,6 +129,25 @@ impl Svr {
         epsilon: f64,
         tol: f64,
     ) -> Result<Self, SvrError> {
+        let budget = 10_000 + 2000 * x.len();
+        match Self::fit_within(x, y, kernel, c, epsilon, tol, budget)? {
+            (model, true) => Ok(model),
+            (_, false) => Err(SvrError::NotConverged(budget)),
+        }
+    }
+
+    /// [`Self::fit`] within `budget` SMO iterations: the model of the (feasible) dual where
+    /// SMO stopped, and whether it reached the tolerance. For a caller with a time budget
+    /// (a predictor refitting every few samples), an approximate model beats none.
+    pub fn fit_within(
+        x: &[Vec<f64>],
+        y: &[f64],
+        kernel: Kernel,
+        c: f64,
+        epsilon: f64,
+        tol: f64,
+        budget: usize,
+    ) -> Result<(Self, bool), SvrError> {
         let m = x.len();
         if m == 0 || y.len() != m || x.iter().any(|r| r.len() != x[0].len()) {
             return Err(SvrError::Shape {
@@ -158,9 +177,7 @@ impl Svr {
             let sign = if (s < m) == (t < m) { 1.0 } else { -1.0 };
             sign * k[(s % m, t % m)]
         };
-        let budget = 10_000 + 1000 * n;
-        dual.solve(q, tol, budget)
-            .map_err(|e| SvrError::NotConverged(e.0))?;
+        let converged = dual.solve(q, tol, budget).is_ok();
         let rho = dual.rho();
         let beta = &dual.beta;
         let mut support = Vec::new();
@@ -172,12 +189,15 @@ impl Svr {
                 theta.push(th);
             }
         }
-        Ok(Self {
-            kernel,
-            support,
-            theta,
-            bias: -rho,
-        })
+        Ok((
+            Self {
+                kernel,
+                support,
+                theta,
+                bias: -rho,
+            },
+            converged,
+        ))
     }
 
     /// `f(x)` (eq. 7.21).

@@ -16,6 +16,9 @@ use super::predict::Predictor;
 use super::svr::{Kernel, Svr};
 use super::wavelet::{ATrous, wavelet_features, wavelet_history};
 
+/// SMO iterations a batch refit may take.
+const BATCH_BUDGET: usize = 30_000;
+
 /// What the SVR sees of the past.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Inputs {
@@ -279,14 +282,17 @@ impl Predictor for SvrPredictor {
                     let kernel = Kernel::Rbf {
                         gamma: 1.0 / (2.0 * self.settings.sigma * self.settings.sigma),
                     };
-                    // A fit that fails keeps the previous model.
-                    if let Ok(m) = Svr::fit(
+                    // Within a bounded budget (an ill-conditioned window, e.g. a huge C, must
+                    // not stall the stream): SMO's feasible point where it stopped is the
+                    // model; a fit that fails outright keeps the previous one.
+                    if let Ok((m, _converged)) = Svr::fit_within(
                         &xs,
                         &ys,
                         kernel,
                         self.settings.c,
                         self.settings.epsilon,
                         self.settings.tol,
+                        BATCH_BUDGET,
                     ) {
                         *model = Some(m);
                     }
