@@ -66,7 +66,7 @@ pub struct Params {
     pub alpha: f64,
     /// wLMS depth J.
     pub levels: usize,
-    /// wLMS training rows M.
+    /// Training rows: wLMS's M, the SVR predictors' L.
     pub rows: usize,
     /// wLMS ridge λ.
     pub lambda: f64,

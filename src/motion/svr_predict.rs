@@ -153,25 +153,27 @@ impl SvrPredictor {
         let kernel = Kernel::Rbf {
             gamma: 1.0 / (2.0 * settings.sigma * settings.sigma),
         };
+        let batch = |every: usize| Training::Batch {
+            every,
+            rows: VecDeque::with_capacity(settings.rows + 1),
+            model: None,
+            since_fit: 0,
+        };
         let training = if batch_every == 0 {
-            // The settings were sanitised above, so construction cannot fail.
-            Training::Online(Box::new(
-                OnlineSvr::new(
-                    kernel,
-                    settings.rows,
-                    settings.c,
-                    settings.epsilon,
-                    settings.tol,
-                )
-                .unwrap_or_else(|_| unreachable!("sanitised SVR settings")),
-            ))
-        } else {
-            Training::Batch {
-                every: batch_every,
-                rows: VecDeque::with_capacity(settings.rows + 1),
-                model: None,
-                since_fit: 0,
+            // The settings were sanitised above, so this succeeds; were it ever to fail, a
+            // refit every sample is the same model without the incremental bookkeeping.
+            match OnlineSvr::new(
+                kernel,
+                settings.rows,
+                settings.c,
+                settings.epsilon,
+                settings.tol,
+            ) {
+                Ok(svr) => Training::Online(Box::new(svr)),
+                Err(_) => batch(1),
             }
+        } else {
+            batch(batch_every)
         };
         Self {
             inputs,
@@ -378,19 +380,27 @@ mod tests {
                 ..SvrSettings::default()
             },
         );
-        let mut last = None;
-        for k in 0..40 {
+        let mut out = Vec::new();
+        for k in 0..60 {
             let y = if k == 20 {
                 f64::NAN
             } else {
                 (k as f64 * 0.3).sin()
             };
-            last = p.observe(k as f64, y).or(last);
-            if (20..24).contains(&k) {
-                // A row holding the NaN is neither learnt nor predicted from.
-                assert_eq!(p.observe(k as f64, f64::NAN), None);
-            }
+            out.push(p.observe(k as f64, y));
         }
+        // The window is full (5 rows) by k = 9; a row holding the NaN (k = 20..22 for a
+        // 3-sample window) is neither predicted from nor learnt, and prediction resumes.
+        assert!(
+            out[10..20].iter().all(|v| v.is_some_and(f64::is_finite)),
+            "{out:?}"
+        );
+        assert!(out[20..23].iter().all(Option::is_none), "{out:?}");
+        assert!(
+            out[30..].iter().all(|v| v.is_some_and(f64::is_finite)),
+            "{out:?}"
+        );
+        let last = out[59];
         assert!(last.is_some_and(f64::is_finite));
         p.reset();
         assert_eq!(p.observe(0.0, 1.0), None);

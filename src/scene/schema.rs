@@ -585,7 +585,7 @@ pub struct PredictionSection {
     /// wLMS depth J.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub levels: Option<f64>,
-    /// wLMS training rows M.
+    /// Training rows: wLMS's M, the SVR predictors' L.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rows: Option<f64>,
     /// wLMS ridge λ.
