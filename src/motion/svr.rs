@@ -57,6 +57,15 @@ pub(crate) fn check_parameters(c: f64, epsilon: f64, tol: f64) -> Result<(), Svr
     Ok(())
 }
 
+/// `Σ_i w_i K(s_i, x)` over the support vectors (eq. 7.21 without the bias).
+fn kernel_expansion(kernel: &Kernel, support: &[Vec<f64>], weights: &[f64], x: &[f64]) -> f64 {
+    support
+        .iter()
+        .zip(weights)
+        .map(|(s, w)| w * kernel.eval(s, x))
+        .sum()
+}
+
 /// `Σ_i w_i x_i` of the support vectors: the normal of a linear-kernel model (eq. 7.17).
 fn weighted_sum(support: &[Vec<f64>], weights: &[f64]) -> Vec<f64> {
     let dim = support.first().map_or(0, Vec::len);
@@ -202,12 +211,7 @@ impl Svr {
 
     /// `f(x)` (eq. 7.21).
     pub fn predict(&self, x: &[f64]) -> f64 {
-        self.support
-            .iter()
-            .zip(&self.theta)
-            .map(|(s, th)| th * self.kernel.eval(s, x))
-            .sum::<f64>()
-            + self.bias
+        kernel_expansion(&self.kernel, &self.support, &self.theta, x) + self.bias
     }
 
     /// `w = Σ θ_i x_i` (eq. 7.17; meaningful for the linear kernel).
@@ -275,12 +279,7 @@ impl MaxMargin {
 
     /// `w·F(x) + d`: positive above the separator.
     pub fn decision(&self, x: &[f64]) -> f64 {
-        self.support
-            .iter()
-            .zip(&self.weight)
-            .map(|(s, w)| w * self.kernel.eval(s, x))
-            .sum::<f64>()
-            + self.offset
+        kernel_expansion(&self.kernel, &self.support, &self.weight, x) + self.offset
     }
 
     /// `w = Σ β_i y_i x_i` (linear kernel).
