@@ -45,6 +45,9 @@ pub enum CorrectionSkip {
     },
     /// The located fiducials do not determine a rigid transform (collinear, say).
     Degenerate,
+    /// A marker-less acquisition matched no phase of the 4D CT (the reference structure or
+    /// every other one off the detectors).
+    NoPhaseMatch,
 }
 
 /// Why a LINAC's beam is off (control spec §4.5).
@@ -206,6 +209,9 @@ pub enum RunEvent {
         sensor: SensorId,
         /// Fiducials localised.
         fiducials_seen: usize,
+        /// The 4D-CT phase a marker-less imager matched (None for fiducial imaging or no
+        /// match).
+        phase: Option<f64>,
     },
     /// A corrector registered its plan on its first acquisition.
     PlanRegistered {
@@ -482,10 +488,17 @@ impl RunEvent {
             RunEvent::XrayTaken {
                 sensor,
                 fiducials_seen,
-            } => format!(
-                "imager `{}` exposed: {fiducials_seen} fiducials localised",
-                n.sensor(*sensor)
-            ),
+                phase,
+            } => match phase {
+                Some(phase) => format!(
+                    "imager `{}` exposed: matched 4D-CT phase {phase:.3}",
+                    n.sensor(*sensor)
+                ),
+                None => format!(
+                    "imager `{}` exposed: {fiducials_seen} fiducials localised",
+                    n.sensor(*sensor)
+                ),
+            },
             RunEvent::PlanRegistered {
                 task,
                 sensor,
@@ -522,6 +535,9 @@ impl RunEvent {
                     }
                     CorrectionSkip::Degenerate => {
                         "the fiducials do not determine a rigid motion".to_string()
+                    }
+                    CorrectionSkip::NoPhaseMatch => {
+                        "the anatomy it saw matches no phase of the 4D CT".to_string()
                     }
                 };
                 format!(

@@ -859,3 +859,122 @@ fn the_radiosurgery_run_is_deterministic() {
     assert_eq!(a.deterministic_part(), b.deterministic_part());
     assert_eq!(a.final_state_digest, b.final_state_digest);
 }
+
+/// The marker-less imager's 4D CT of the chest phantom under regular R0 breathing.
+fn markerless_ct() -> (
+    medrob::sources::patient::PatientModel,
+    medrob::sensors::four_d_ct::FourDct,
+) {
+    let model = load(
+        "radiosurgery_lung_markerless.toml",
+        &["patient.breathing.preset=R0"],
+    );
+    let ct = model
+        .sensors
+        .iter()
+        .find_map(|s| match &s.kind {
+            medrob::sensors::SensorKind::Xray(x) => x.four_d_ct.clone(),
+            _ => None,
+        })
+        .expect("a marker-less imager");
+    (model.patient.expect("a patient"), ct)
+}
+
+#[test]
+fn the_4d_ct_match_recovers_the_phase_and_the_rigid_shift() {
+    let (mut patient, ct) = markerless_ct();
+    let (start, period) = ct.cycle;
+    assert_eq!(ct.phases.len(), 10);
+    // The spine is the reference: it breathes least.
+    assert_eq!(patient.structures[ct.imaged[ct.reference]].id, "spine");
+    let live = |p: &medrob::sources::patient::PatientModel, t: f64| {
+        ct.imaged
+            .iter()
+            .map(|&i| Some(p.world_point(i, t)))
+            .collect::<Vec<_>>()
+    };
+    let circular = |a: f64, b: f64| {
+        let d = (a - b).rem_euclid(1.0);
+        d.min(1.0 - d)
+    };
+    let (mut worst, mut sum, mut sum_nearest) = (0.0f64, 0.0, 0.0);
+    for k in 0..300 {
+        let t = 20.0 + 0.037 * k as f64;
+        let truth = ((t - start) / period).rem_euclid(1.0);
+        let m = ct
+            .match_live(
+                &live(&patient, t),
+                medrob::sensors::four_d_ct::inhaling(&patient, t),
+            )
+            .expect("a match");
+        worst = worst.max(circular(m.phase(), truth));
+        sum += circular(m.phase(), truth);
+        sum_nearest += circular(m.index as f64 / 10.0, truth);
+        // No shift: what remains (µm) is the spine's breathing between two phases, interpolated.
+        assert!(m.shift_m.norm() < 2e-5, "t {t}: {:?}", m.shift_m);
+    }
+    // Refined between the phases: on average well within the nearest phase's error (a
+    // quarter step), and never beyond half a step (near the turning points the lungs lag
+    // the half-cycle the driver is in).
+    let (mean, mean_nearest) = (sum / 300.0, sum_nearest / 300.0);
+    assert!(
+        mean < 0.4 * mean_nearest,
+        "mean phase error {mean} vs nearest {mean_nearest}"
+    );
+    assert!(worst < 0.05, "worst phase error {worst}");
+    // A rigid shift of the patient is measured on the spine and does not move the phase.
+    let offset = nalgebra::Vector3::new(0.004, -0.003, 0.002);
+    patient.shifts.push(medrob::sources::patient::Shift {
+        t_s: 0.0,
+        duration_s: 0.0,
+        offset_m: offset,
+    });
+    let t = start + 20.0 * period + 0.3 * period;
+    let m = ct
+        .match_live(
+            &live(&patient, t),
+            medrob::sensors::four_d_ct::inhaling(&patient, t),
+        )
+        .unwrap();
+    let world_offset = patient.world_from_patient.rotation * offset;
+    assert!((m.shift_m - world_offset).norm() < 2e-5, "{:?}", m.shift_m);
+    assert!(circular(m.phase(), 0.3) < 0.05, "{}", m.phase());
+    // Nothing seen, nothing matched.
+    assert!(ct.match_live(&vec![None; ct.imaged.len()], true).is_none());
+}
+
+#[test]
+fn marker_less_radiosurgery_tracks_by_double_correlation_and_needs_the_direction() {
+    let r = run_model(&load("radiosurgery_lung_markerless.toml", &[]));
+    assert!(r.passed, "{}", r.summary());
+    assert_eq!(lm(&r, "beam_on_stale_ticks"), 0.0);
+    assert_eq!(lm(&r, "xray_exposures"), 60.0);
+    // Every x-ray matched a phase (the event names it) and none located a fiducial.
+    let taken: Vec<&str> = r
+        .events
+        .iter()
+        .filter(|e| e.kind == "xray_taken")
+        .map(|e| e.message.as_str())
+        .collect();
+    assert!(!taken.is_empty());
+    assert!(
+        taken.iter().all(|m| m.contains("matched 4D-CT phase")),
+        "{taken:?}"
+    );
+    // Without the velocity the phase model cannot tell inhale from exhale.
+    let r = run_model(&load(
+        "radiosurgery_lung_markerless.toml",
+        &["controller.velocity=false"],
+    ));
+    assert!(!r.passed);
+    assert!(lm(&r, "tracking_error_rms_mm") > 2.0);
+    assert!(lm(&r, "correlation_residual_rms_mm") > 2.0);
+    // The beam is never on with stale data, over seeds too.
+    for seed in 0..5 {
+        let s = format!("scene.seed={seed}");
+        let r = run_model(&load("radiosurgery_lung_markerless.toml", &[&s]));
+        assert!(r.completed, "seed {seed}");
+        assert_eq!(lm(&r, "beam_on_stale_ticks"), 0.0, "seed {seed}");
+        assert!(lm(&r, "tracking_error_rms_mm") < 2.5, "seed {seed}");
+    }
+}

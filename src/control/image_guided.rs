@@ -196,6 +196,7 @@ mod tests {
                 available_at: tick,
                 value: Reading::Xray(XrayShot {
                     fiducials: fiducials(x_m),
+                    phase: None,
                 }),
             })];
             let inbox = Inbox {
@@ -328,7 +329,10 @@ mod tests {
             let latest = [Some(Stamped {
                 measured_at: tick,
                 available_at: tick,
-                value: Reading::Xray(XrayShot { fiducials }),
+                value: Reading::Xray(XrayShot {
+                    fiducials,
+                    phase: None,
+                }),
             })];
             let inbox = Inbox {
                 latest: &latest,

@@ -14,7 +14,9 @@
 //!    executor servos the beam axis through the predicted point.
 //!
 //! On each new x-ray acquisition the fiducials' centroid is paired with the surrogate at the
-//! acquisition time (interpolated in the surrogate history, spec §3.1); the pair is scored
+//! acquisition time (interpolated in the surrogate history, spec §3.1); with double
+//! correlation (a marker-less imager, book §7.4) the phase and rigid shift the imager
+//! matched in the planning 4D CT take the centroid's place. The pair is scored
 //! against the current model (the model residual, reported as an event) and, unless updates
 //! are off, the model is refitted over its sliding window. The beam decisions belong to the
 //! `beam_enable` safety check, which reads the [`TrackingEstimate`] this corrector leaves.
@@ -29,6 +31,7 @@ use nalgebra::{Isometry3, Matrix3, Point3, SymmetricEigen, Vector3};
 use crate::clock::Tick;
 use crate::events::RunEvent;
 use crate::ids::{SensorId, TaskId};
+use crate::motion::double_correlation::{PhaseSvr, PhaseTargets, PhaseUpdater};
 use crate::motion::predict::Predictor;
 use crate::motion::predictors::{AnyPredictor, Horizon, Method, Params};
 use crate::motion::updater::{ModelKind, Updater};
@@ -57,7 +60,7 @@ pub struct MotionCompensation {
     /// centroid plus this is the target it shows (translation-only tracking).
     pub target_from_fiducials: Vector3<f64>,
     /// The correlation model.
-    pub model: ModelKind,
+    pub model: Correlation,
     /// Whether the velocity feature is used (hysteresis).
     pub velocity: bool,
     /// Training pairs kept (the sliding window).
@@ -88,6 +91,106 @@ pub struct MotionCompensation {
     pub calibration: Option<LatencyCalibration>,
 }
 
+/// How the target is estimated from the surrogate.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Correlation {
+    /// One model from the surrogate features to the fiducials' target (spec §3.2–3.6).
+    Direct(ModelKind),
+    /// Double correlation (spec §3.8): features → the 4D-CT phase the imager matches →
+    /// the target marked in it (these, world mm, phases 0..K) plus the rigid shift.
+    Double(PhaseTargets),
+}
+
+/// The fitted correlation of either kind.
+#[derive(Clone, Debug, PartialEq)]
+enum Correlator {
+    Direct(Updater),
+    Double(PhaseUpdater),
+}
+
+/// What an x-ray shows the correlation (mm, world).
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Shown {
+    /// The target, from the fiducials.
+    Target(Vector3<f64>),
+    /// The 4D-CT phase matched and the rigid shift.
+    Phase { phase: f64, shift: Vector3<f64> },
+}
+
+impl Correlator {
+    fn new(c: &Correlation, capacity: usize, min_pairs: usize) -> Self {
+        match c {
+            Correlation::Direct(kind) => Self::Direct(Updater::new(*kind, capacity, min_pairs)),
+            Correlation::Double(targets) => Self::Double(PhaseUpdater::new(
+                targets.clone(),
+                PhaseSvr::default(),
+                capacity,
+                min_pairs,
+            )),
+        }
+    }
+
+    fn add(&mut self, x: Vec<f64>, shown: Shown) -> crate::motion::updater::Update {
+        match (self, shown) {
+            (Self::Direct(u), Shown::Target(p)) => u.add(x, p),
+            (Self::Double(u), Shown::Phase { phase, shift }) => u.add(x, phase, shift),
+            // The compiler pairs the kinds; a mismatch is a pair without a target.
+            _ => crate::motion::updater::Update {
+                residual: None,
+                refit_error: Some(crate::motion::correlation::FitError::Singular),
+            },
+        }
+    }
+
+    fn predict(&self, x: &[f64]) -> Option<Vector3<f64>> {
+        match self {
+            Self::Direct(u) => u.predict(x),
+            Self::Double(u) => u.predict(x),
+        }
+    }
+
+    fn has_model(&self) -> bool {
+        match self {
+            Self::Direct(u) => u.has_model(),
+            Self::Double(u) => u.has_model(),
+        }
+    }
+
+    fn len(&self) -> usize {
+        match self {
+            Self::Direct(u) => u.len(),
+            Self::Double(u) => u.len(),
+        }
+    }
+
+    fn restart(&mut self) {
+        match self {
+            Self::Direct(u) => u.restart(),
+            Self::Double(u) => u.restart(),
+        }
+    }
+
+    fn feature_range(&self, a: usize) -> Option<(f64, f64)> {
+        match self {
+            Self::Direct(u) => u.feature_range(a),
+            Self::Double(u) => u.feature_range(a),
+        }
+    }
+}
+
+impl Correlation {
+    /// The target (mm) an x-ray shows.
+    fn target_of(&self, shown: &Shown) -> Vector3<f64> {
+        match (self, shown) {
+            (_, Shown::Target(p)) => *p,
+            (Correlation::Double(t), Shown::Phase { phase, shift }) => {
+                t.interpolate(*phase) + shift
+            }
+            (Correlation::Direct(_), Shown::Phase { shift, .. }) => *shift,
+        }
+    }
+}
+
 /// The in-run latency calibration (motion spec §1.3, book Ex. 7.3): a tracked tool on the
 /// beam device. Over a window of corrected motion, the delay of the tool's tracked
 /// displacement behind the commanded one (both reduced to their principal direction) is
@@ -109,12 +212,12 @@ const CALIBRATION_MAX_SHIFT_S: f64 = 0.4;
 pub struct MotionState {
     /// Surrogate samples (measurement tick, marker mean in the camera frame, mm).
     history: VecDeque<(Tick, Vector3<f64>)>,
-    /// Pairs waiting for the first fit: (surrogate at t, at t − 0.2 s, target mm).
-    pending: Vec<(Vector3<f64>, Vector3<f64>, Vector3<f64>)>,
+    /// Pairs waiting for the first fit: (surrogate at t, at t − 0.2 s, what the x-ray showed).
+    pending: Vec<(Vector3<f64>, Vector3<f64>, Shown)>,
     /// The surrogate's reference point and principal direction, fixed at the first fit.
     axis: Option<(Vector3<f64>, Vector3<f64>)>,
     /// The model and its window.
-    updater: Option<Updater>,
+    updater: Option<Correlator>,
     /// The x-ray acquisition last used.
     last_xray: Option<Tick>,
     /// When the model last took a pair (the acquisition's tick).
@@ -268,22 +371,41 @@ impl MotionCompensation {
         let Reading::Xray(shot) = &stamped.value else {
             return;
         };
-        // The centroid is only comparable between acquisitions that see every fiducial.
-        let located: Vec<Point3<f64>> = shot.fiducials.iter().flatten().copied().collect();
-        if located.is_empty() || located.len() < shot.fiducials.len() {
-            events.push(RunEvent::CorrectionSkipped {
-                task,
-                sensor: self.imager,
-                why: crate::events::CorrectionSkip::TooFewFiducials {
-                    located: located.len(),
-                },
-            });
-            return;
-        }
-        let centroid = (located.iter().map(|p| p.coords).sum::<Vector3<f64>>()
-            / located.len() as f64
-            + self.target_from_fiducials)
-            * 1e3;
+        let shown = match (&self.model, &shot.phase) {
+            (Correlation::Double(_), Some(m)) => Shown::Phase {
+                phase: m.phase(),
+                shift: m.shift_m * 1e3,
+            },
+            (Correlation::Double(_), None) => {
+                events.push(RunEvent::CorrectionSkipped {
+                    task,
+                    sensor: self.imager,
+                    why: crate::events::CorrectionSkip::NoPhaseMatch,
+                });
+                return;
+            }
+            (Correlation::Direct(_), _) => {
+                // The centroid is only comparable between acquisitions that see every
+                // fiducial.
+                let located: Vec<Point3<f64>> = shot.fiducials.iter().flatten().copied().collect();
+                if located.is_empty() || located.len() < shot.fiducials.len() {
+                    events.push(RunEvent::CorrectionSkipped {
+                        task,
+                        sensor: self.imager,
+                        why: crate::events::CorrectionSkip::TooFewFiducials {
+                            located: located.len(),
+                        },
+                    });
+                    return;
+                }
+                Shown::Target(
+                    (located.iter().map(|p| p.coords).sum::<Vector3<f64>>() / located.len() as f64
+                        + self.target_from_fiducials)
+                        * 1e3,
+                )
+            }
+        };
+        let centroid = self.model.target_of(&shown);
         let at = stamped.measured_at as f64;
         let (Some(now), Some(back)) = (
             Self::surrogate_at(st, at),
@@ -297,7 +419,7 @@ impl MotionCompensation {
                 let x = self.features(axis, &now, &back);
                 let before = updater.predict(&x);
                 let update = if self.update || updater.predict(&x).is_none() {
-                    updater.add(x, centroid)
+                    updater.add(x, shown)
                 } else {
                     crate::motion::updater::Update {
                         residual: updater.predict(&x).map(|p| (p - centroid).norm()),
@@ -330,7 +452,7 @@ impl MotionCompensation {
                 }
             }
             _ => {
-                st.pending.push((now, back, centroid));
+                st.pending.push((now, back, shown));
                 if st.pending.len() >= self.min_pairs {
                     self.first_fit(st);
                 }
@@ -339,7 +461,7 @@ impl MotionCompensation {
                     pairs: st
                         .pending
                         .len()
-                        .max(st.updater.as_ref().map_or(0, Updater::len)),
+                        .max(st.updater.as_ref().map_or(0, Correlator::len)),
                     residual_m: None,
                     refitted: st.updater.is_some(),
                     target_m: (centroid * 1e-3).into(),
@@ -377,7 +499,7 @@ impl MotionCompensation {
             return;
         }
         let axis = (mean, dir);
-        let mut updater = Updater::new(self.model, self.buffer, self.min_pairs);
+        let mut updater = Correlator::new(&self.model, self.buffer, self.min_pairs);
         for (now, back, p) in std::mem::take(&mut st.pending) {
             let x = self.features(&axis, &now, &back);
             updater.add(x, p);
@@ -471,7 +593,7 @@ const RANGE_MARGIN: f64 = 0.1;
 /// The features clamped to the training range widened by [`RANGE_MARGIN`] on each side (a
 /// polynomial fitted over the training range must not extrapolate beyond it: a deeper
 /// breath than any trained), and whether they were inside.
-fn clamped(updater: &Updater, mut x: Vec<f64>) -> (Vec<f64>, bool) {
+fn clamped(updater: &Correlator, mut x: Vec<f64>) -> (Vec<f64>, bool) {
     let mut inside = true;
     for (a, v) in x.iter_mut().enumerate() {
         if let Some((lo, hi)) = updater.feature_range(a) {
@@ -525,7 +647,7 @@ impl Corrector for MotionCompensation {
         let mut estimate = TrackingEstimate {
             predicting: false,
             in_range: false,
-            model_ready: st.updater.as_ref().is_some_and(Updater::has_model),
+            model_ready: st.updater.as_ref().is_some_and(Correlator::has_model),
             residual_m: st.residual_mm.map(|r| r * 1e-3),
             model_at: st.model_at,
             surrogate_at,

@@ -352,6 +352,20 @@ impl Breathing {
         c.amplitude * pulse
     }
 
+    /// Whether τ falls in an inhalation: the first `inhale_fraction` of a cycle's period
+    /// (the rise of step 2's pulse), not its exhalation or its end-exhale pause; for R0,
+    /// the rising half of the sine. A drifting baseline does not make a pause an inhale.
+    pub fn inhaling(&self, tau: f64) -> bool {
+        if self.sine {
+            return (std::f64::consts::TAU * tau / self.params.period_s).cos() > 0.0;
+        }
+        let k = self.cycles.partition_point(|c| c.start_s <= tau);
+        let Some(c) = k.checked_sub(1).map(|k| &self.cycles[k]) else {
+            return false;
+        };
+        tau - c.start_s < self.params.inhale_fraction * c.period_s
+    }
+
     /// Step 3 of G without the noise term: b(t − τ) + drift·t/60 + a_c sin(2π·ratio·t/T0).
     pub fn clean(&self, t: f64) -> f64 {
         let p = &self.params;

@@ -5,13 +5,16 @@
 //! `p̂ = model2(model1(x))`. The state is the circular phase φ ∈ [0, 1) (spec A-33: a rib
 //! position alone cannot tell inhale from exhale): model 1 is a pair of RBF ε-SVRs from the
 //! standardised surrogate features to `(cos 2πφ, sin 2πφ)`, which avoids the wrap-around;
-//! model 2 interpolates the K phase targets periodically. The rigid shift of the DRR match
-//! is not modelled here (it needs the registration of ch. 5).
+//! model 2 interpolates the K phase targets periodically. The rigid shift the DRR match
+//! reports with the phase is added to the estimate ([`PhaseUpdater`]).
+
+use std::collections::VecDeque;
 
 use nalgebra::Vector3;
 
 use super::correlation::FitError;
 use super::svr::{Kernel, Svr, SvrError};
+use super::updater::Update;
 
 /// Model 2: the targets marked in K equally spaced phases `φ_k = k/K` of a 4D CT.
 #[derive(Clone, Debug, PartialEq)]
@@ -174,6 +177,121 @@ impl DoubleCorrelation {
     }
 }
 
+/// The online form of the chain (the double-correlation counterpart of
+/// [`super::updater::Updater`]): a FIFO of the latest (surrogate features, matched phase,
+/// rigid shift) triples; each new one is scored against the current chain (the residual is
+/// the distance between the estimate and the target the match shows, `model2(φ_k) +
+/// shift`), appended, and model 1 refitted. The estimate adds the mean shift of the window:
+/// after a residual alarm the window restarts, so a patient's step does not linger.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PhaseUpdater {
+    targets: PhaseTargets,
+    svr: PhaseSvr,
+    capacity: usize,
+    min_pairs: usize,
+    pairs: VecDeque<(Vec<f64>, f64, Vector3<f64>)>,
+    model: Option<PhaseModel>,
+}
+
+impl PhaseUpdater {
+    /// A chain to the `targets`, model 1 over the latest `capacity` matches, fitted from
+    /// `min_pairs` on.
+    pub fn new(targets: PhaseTargets, svr: PhaseSvr, capacity: usize, min_pairs: usize) -> Self {
+        let capacity = capacity.max(1);
+        Self {
+            targets,
+            svr,
+            capacity,
+            min_pairs: min_pairs.clamp(1, capacity),
+            pairs: VecDeque::new(),
+            model: None,
+        }
+    }
+
+    /// The target an acquisition matched to `phase` with `shift` shows.
+    pub fn shown(&self, phase: f64, shift: &Vector3<f64>) -> Vector3<f64> {
+        self.targets.interpolate(phase) + shift
+    }
+
+    fn shift(&self) -> Vector3<f64> {
+        if self.pairs.is_empty() {
+            return Vector3::zeros();
+        }
+        self.pairs.iter().map(|(_, _, s)| s).sum::<Vector3<f64>>() / self.pairs.len() as f64
+    }
+
+    /// Scores the match against the current chain, appends it and refits model 1.
+    pub fn add(&mut self, x: Vec<f64>, phase: f64, shift: Vector3<f64>) -> Update {
+        let residual = self
+            .predict(&x)
+            .map(|p| (p - self.shown(phase, &shift)).norm());
+        self.pairs.push_back((x, phase, shift));
+        while self.pairs.len() > self.capacity {
+            self.pairs.pop_front();
+        }
+        let mut refit_error = None;
+        if self.pairs.len() >= self.min_pairs {
+            let xs: Vec<Vec<f64>> = self.pairs.iter().map(|(x, _, _)| x.clone()).collect();
+            let phases: Vec<f64> = self.pairs.iter().map(|(_, p, _)| *p).collect();
+            match PhaseModel::fit(&xs, &phases, self.svr) {
+                Ok(m) => self.model = Some(m),
+                Err(e) => {
+                    refit_error = Some(match e {
+                        SvrError::NonFinite(i) => FitError::NonFinite(i),
+                        _ => FitError::Singular,
+                    })
+                }
+            }
+        }
+        Update {
+            residual,
+            refit_error,
+        }
+    }
+
+    /// The target estimated from features `x`, once there is a model.
+    pub fn predict(&self, x: &[f64]) -> Option<Vector3<f64>> {
+        let m = self.model.as_ref()?;
+        Some(self.targets.interpolate(m.phase(x)) + self.shift())
+    }
+
+    /// The phase model 1 gives features `x`, once there is a model.
+    pub fn phase(&self, x: &[f64]) -> Option<f64> {
+        self.model.as_ref().map(|m| m.phase(x))
+    }
+
+    /// Whether there is a model.
+    pub fn has_model(&self) -> bool {
+        self.model.is_some()
+    }
+
+    /// Forgets the model and every match but the newest (see
+    /// [`super::updater::Updater::restart`]).
+    pub fn restart(&mut self) {
+        while self.pairs.len() > 1 {
+            self.pairs.pop_front();
+        }
+        self.model = None;
+    }
+
+    /// The range of feature `a` over the matches held.
+    pub fn feature_range(&self, a: usize) -> Option<(f64, f64)> {
+        let mut it = self.pairs.iter().filter_map(|(x, _, _)| x.get(a).copied());
+        let first = it.next()?;
+        Some(it.fold((first, first), |(lo, hi), v| (lo.min(v), hi.max(v))))
+    }
+
+    /// Matches held.
+    pub fn len(&self) -> usize {
+        self.pairs.len()
+    }
+
+    /// Whether it holds none.
+    pub fn is_empty(&self) -> bool {
+        self.pairs.is_empty()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -248,5 +366,41 @@ mod tests {
         assert!(PhaseTargets::new(vec![Vector3::x()]).is_err());
         assert!(PhaseTargets::new(vec![Vector3::x(), Vector3::repeat(f64::INFINITY)]).is_err());
         assert!(PhaseModel::fit(&[], &[], PhaseSvr::default()).is_err());
+    }
+
+    #[test]
+    fn the_phase_updater_trains_at_min_pairs_scores_and_adds_the_mean_shift() {
+        // Targets along z: 0, 10, 0 mm at phases 0, 1/3, 2/3 (a triangle over the cycle).
+        let targets = PhaseTargets::new(vec![
+            Vector3::zeros(),
+            Vector3::new(0.0, 0.0, 10.0),
+            Vector3::new(0.0, 0.0, 5.0),
+        ])
+        .unwrap();
+        let mut u = PhaseUpdater::new(targets, PhaseSvr::default(), 30, 12);
+        let shift = Vector3::new(1.0, 0.0, 0.0);
+        let features = |phase: f64| {
+            let a = std::f64::consts::TAU * phase;
+            vec![a.cos(), a.sin()]
+        };
+        for k in 0..12 {
+            let phase = (k as f64 * 0.37).rem_euclid(1.0);
+            assert!(!u.has_model());
+            let up = u.add(features(phase), phase, shift);
+            assert_eq!(up.residual, None);
+            assert!(up.refit_error.is_none());
+        }
+        assert!(u.has_model());
+        assert_eq!(u.len(), 12);
+        // A phase it has seen: the chain returns its target plus the shift.
+        let phase = 0.25;
+        let p = u.predict(&features(phase)).unwrap();
+        let want = u.shown(phase, &shift);
+        assert!((p - want).norm() < 0.6, "{p:?} vs {want:?}");
+        let up = u.add(features(phase), phase, shift);
+        assert!(up.residual.unwrap() < 0.6);
+        u.restart();
+        assert!(!u.has_model());
+        assert_eq!(u.len(), 1);
     }
 }

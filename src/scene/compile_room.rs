@@ -17,7 +17,8 @@ use crate::rng::rng_for;
 use crate::scene::Problem;
 use crate::scene::keypath::KeyPath;
 use crate::scene::parse::Parsed;
-use crate::scene::schema::{ShapeSpec, ToolSection};
+use crate::scene::schema::{FourDctSection, ShapeSpec, ToolSection};
+use crate::sensors::four_d_ct::FourDct;
 use crate::sensors::optical::{MarkerNoise, OpticalTracker};
 use crate::sensors::xray::StereoXray;
 use crate::sensors::{Dropout, SensorKind, SensorModel};
@@ -810,8 +811,9 @@ pub(super) fn compile_imagers(
             ));
             ok = false;
         }
-        let fiducials = match patient {
-            Some(p) => p.of_role(Role::Fiducial).collect(),
+        let fiducials: Vec<usize> = match patient {
+            Some(p) if x.four_d_ct.is_none() => p.of_role(Role::Fiducial).collect(),
+            Some(_) => Vec::new(),
             // The patient's own problems are reported; what follows from them is not.
             None if file.patient.is_some() || file.patient_rejected => {
                 rejected.push(x.id.clone());
@@ -824,6 +826,14 @@ pub(super) fn compile_imagers(
                 ));
                 Vec::new()
             }
+        };
+        let four_d_ct = match (&x.four_d_ct, patient) {
+            (Some(spec), Some(p)) => {
+                let ct = four_d_ct(c, &xp.key("four_d_ct"), spec, p);
+                ok &= ct.is_some();
+                ct
+            }
+            _ => None,
         };
         if !ok {
             rejected.push(x.id.clone());
@@ -845,8 +855,65 @@ pub(super) fn compile_imagers(
                 ),
                 noise_m: x.noise_mm * 1e-3,
                 fiducials,
+                four_d_ct,
             })),
         });
     }
     out
+}
+
+/// An imager's `four_d_ct`: the cycle imaged (by default the generated breathing's second
+/// cycle, its period and pause) in K phases.
+fn four_d_ct(
+    c: &mut Checker,
+    at: &KeyPath,
+    spec: &FourDctSection,
+    patient: &PatientModel,
+) -> Option<FourDct> {
+    let mut ok = true;
+    if !(2..=100).contains(&spec.phases) {
+        c.problems.push(Problem::num(
+            at.key("phases"),
+            spec.phases as f64,
+            "must be from 2 to 100",
+        ));
+        ok = false;
+    }
+    if let Some(v) = spec.start_s {
+        ok &= c.non_negative_max(at.key("start_s"), v, bounds::MAX_TIME_S, "s");
+    }
+    if let Some(v) = spec.period_s {
+        ok &= c.positive_max(at.key("period_s"), v, 60.0, "s");
+    }
+    let generated = match &patient.driver {
+        Driver::Generator(b) => match b.cycles() {
+            [] => Some((0.0, b.params().period_s)),
+            cycles => {
+                let k = cycles.get(1).unwrap_or(&cycles[0]);
+                Some((k.start_s, k.period_s + k.pause_s))
+            }
+        },
+        _ => None,
+    };
+    let (start_s, period_s) = match (spec.start_s, spec.period_s, generated) {
+        (Some(s), Some(p), _) => (s, p),
+        (s, p, Some((gs, gp))) => (s.unwrap_or(gs), p.unwrap_or(gp)),
+        (s, _, None) => {
+            c.problems.push(Problem::missing(
+                at.key(if s.is_none() { "start_s" } else { "period_s" }),
+                "the patient's breathing is a trace or a hold, not generated: give the cycle the 4D CT images (start_s and period_s)",
+            ));
+            return None;
+        }
+    };
+    if !ok {
+        return None;
+    }
+    match FourDct::acquire(patient, start_s, period_s, spec.phases) {
+        Ok(ct) => Some(ct),
+        Err(why) => {
+            c.problems.push(Problem::missing(at.clone(), why));
+            None
+        }
+    }
 }

@@ -7,10 +7,11 @@ use crate::clock::ticks_at;
 use crate::control::beam_enable::BeamEnable;
 use crate::control::hold_when_stale::HoldWhenStale;
 use crate::control::image_guided::ImageGuided;
-use crate::control::motion_compensation::{LatencyCalibration, MotionCompensation};
+use crate::control::motion_compensation::{Correlation, LatencyCalibration, MotionCompensation};
 use crate::control::stack::{CorrectorKind, SafetyKind};
 use crate::ids::SensorId;
 use crate::model::{Carrier, RobotModel, TaskKind, TaskModel, ToolModel};
+use crate::motion::double_correlation::PhaseTargets;
 use crate::motion::predictors::Params;
 use crate::motion::updater::ModelKind;
 use crate::scene::Problem;
@@ -276,6 +277,8 @@ fn sensor_of(
         },
         None => match of_kind.as_slice() {
             [s] => Some(SensorId::from_index(*s)),
+            // A sensor rejected for its own problems is not reported missing again.
+            [] if !inputs.rejected.is_empty() => None,
             [] => {
                 c.problems.push(Problem::missing(
                     at,
@@ -322,8 +325,19 @@ fn image_guided(
         ));
         ok = false;
     }
+    let imager = imager?;
+    if let SensorKind::Xray(x) = &inputs.sensors[imager.index()].kind
+        && x.four_d_ct.is_some()
+    {
+        c.problems.push(Problem::at(
+            at.key("imager"),
+            format!("\"{}\"", inputs.sensors[imager.index()].id),
+            "is marker-less (four_d_ct): image guidance registers the fiducials, and it locates none",
+        ));
+        return None;
+    }
     Some(ImageGuided {
-        imager: imager?,
+        imager,
         threshold_m: g.threshold_mm * 1e-3,
         threshold_rad: g.threshold_deg.to_radians(),
         stop_m: g.stop_mm * 1e-3,
@@ -482,6 +496,8 @@ fn motion_compensation(
             c: m.svr_c,
             epsilon: m.svr_epsilon_mm,
         },
+        // The targets come from the imager's 4D CT, below.
+        CorrelationModelSpec::Double => ModelKind::Affine,
     };
     if m.model == CorrelationModelSpec::TwoPoly && !m.velocity {
         c.problems.push(Problem::at(
@@ -640,38 +656,92 @@ fn motion_compensation(
             }
         }
     }
-    // The fiducials where the plan (the anatomy at rest) has them.
-    let fiducials: Vec<nalgebra::Vector3<f64>> =
-        match (&inputs.sensors[imager.index()].kind, inputs.patient) {
-            (SensorKind::Xray(x), Some(p)) => x
-                .fiducials
-                .iter()
-                .map(|&i| {
-                    (p.world_from_patient * p.structures[i].patient_from_rest)
-                        .translation
-                        .vector
-                })
-                .collect(),
-            _ => Vec::new(),
-        };
-    if fiducials.is_empty() {
-        c.problems.push(Problem::missing(
-            at.key("imager"),
-            format!(
-                "imager `{}` locates no fiducial: the correlation model needs the target from x-ray images (a [patient] whose anatomy has fiducials)",
-                inputs.sensors[imager.index()].id
-            ),
-        ));
-        ok = false;
-    }
-    let centroid = fiducials.iter().sum::<nalgebra::Vector3<f64>>() / fiducials.len().max(1) as f64;
+    let imager_model = &inputs.sensors[imager.index()];
+    let xray = match &imager_model.kind {
+        SensorKind::Xray(x) => Some(x.as_ref()),
+        _ => None,
+    };
+    let four_d_ct = xray.and_then(|x| x.four_d_ct.as_ref());
+    let mut target_from_fiducials = nalgebra::Vector3::zeros();
+    let correlation = match (m.model, four_d_ct) {
+        (CorrelationModelSpec::Double, Some(ct)) => {
+            let marked = ct
+                .marked_targets(target)
+                .into_iter()
+                .map(|p| p * 1e3)
+                .collect();
+            match PhaseTargets::new(marked) {
+                Ok(t) => Some(Correlation::Double(t)),
+                Err(e) => {
+                    c.problems.push(Problem::missing(
+                        at.key("model"),
+                        format!("the 4D CT's marked targets cannot be interpolated: {e}"),
+                    ));
+                    None
+                }
+            }
+        }
+        (CorrelationModelSpec::Double, None) => {
+            c.problems.push(Problem::at(
+                at.key("model"),
+                "\"double\"",
+                format!(
+                    "needs a marker-less imager: imager `{}` has no four_d_ct to match its images with",
+                    imager_model.id
+                ),
+            ));
+            None
+        }
+        (_, Some(_)) => {
+            c.problems.push(Problem::at(
+                at.key("model"),
+                serde_json::to_string(&m.model).unwrap_or_default(),
+                format!(
+                    "needs the target from fiducials, but imager `{}` is marker-less (four_d_ct): use model = \"double\"",
+                    imager_model.id
+                ),
+            ));
+            None
+        }
+        (_, None) => {
+            // The fiducials where the plan (the anatomy at rest) has them.
+            let fiducials: Vec<nalgebra::Vector3<f64>> = match (xray, inputs.patient) {
+                (Some(x), Some(p)) => x
+                    .fiducials
+                    .iter()
+                    .map(|&i| {
+                        (p.world_from_patient * p.structures[i].patient_from_rest)
+                            .translation
+                            .vector
+                    })
+                    .collect(),
+                _ => Vec::new(),
+            };
+            if fiducials.is_empty() {
+                c.problems.push(Problem::missing(
+                    at.key("imager"),
+                    format!(
+                        "imager `{}` locates no fiducial: the correlation model needs the target from x-ray images (a [patient] whose anatomy has fiducials)",
+                        imager_model.id
+                    ),
+                ));
+                None
+            } else {
+                let centroid =
+                    fiducials.iter().sum::<nalgebra::Vector3<f64>>() / fiducials.len() as f64;
+                target_from_fiducials = target.coords - centroid;
+                Some(Correlation::Direct(model))
+            }
+        }
+    };
+    let correlation = correlation?;
     ok.then(|| MotionCompensation {
         tracker,
         markers,
         imager,
         plan_target: target,
-        target_from_fiducials: target.coords - centroid,
-        model,
+        target_from_fiducials,
+        model: correlation,
         velocity: m.velocity,
         buffer,
         min_pairs: m.min_pairs,

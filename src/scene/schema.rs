@@ -451,6 +451,10 @@ pub enum CorrelationModelSpec {
     TwoPoly,
     /// M3 ε-SVR with an RBF kernel on the standardised features.
     Svr,
+    /// Double correlation (book §7.4, spec §3.8): the surrogate → the 4D-CT phase (two RBF
+    /// SVRs to cos/sin of the phase) → the target marked in that phase, plus the rigid
+    /// shift; needs a marker-less imager (`four_d_ct`).
+    Double,
 }
 
 /// `[task.motion_compensation]`: control mode 3 (control spec §4.5; motion spec §3–4, §9).
@@ -1136,6 +1140,31 @@ pub struct ImagerSection {
     /// Localisation noise σ on each detector (mm). Default 0.15.
     #[serde(default = "default_xray_noise")]
     pub noise_mm: f64,
+    /// Marker-less imaging (double correlation, book §7.4): the imager locates the bones
+    /// and matches them with the phases of this planning 4D CT instead of locating
+    /// fiducials.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub four_d_ct: Option<FourDctSection>,
+}
+
+/// `four_d_ct = { … }` of an imager: the planning 4D CT, one breathing cycle in K phases.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct FourDctSection {
+    /// K, the phases. Default 10.
+    #[serde(default = "default_ct_phases")]
+    pub phases: usize,
+    /// When the imaged cycle starts (s of the patient's breathing). Default: the second
+    /// cycle of the generated breathing (needed for a trace).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start_s: Option<f64>,
+    /// How long the imaged cycle lasts (s). Default: that cycle's period and pause.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub period_s: Option<f64>,
+}
+
+fn default_ct_phases() -> usize {
+    10
 }
 
 /// The imager's period when the scene gives none and it is not on request (s).

@@ -9,6 +9,7 @@
 //! it measures) is in its own file, behind [`Sensor`].
 
 pub mod encoders;
+pub mod four_d_ct;
 pub mod optical;
 pub mod xray;
 

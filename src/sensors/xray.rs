@@ -4,6 +4,9 @@
 //! the detector's extent), adds localisation noise on the detector, and triangulates each
 //! fiducial seen by both from the two back-projected rays (midpoint method, spec
 //! registration §10.2). Pixel images and DRRs come later; this delivers positions.
+//! A marker-less imager (one with a planning 4D CT) locates the anatomy instead and matches
+//! them with the CT's phases ([`super::four_d_ct`]): it delivers the respiratory phase and
+//! the patient's rigid shift.
 
 use nalgebra::{Point3, Unit, Vector3};
 use rand_distr::{Distribution, StandardNormal};
@@ -12,6 +15,7 @@ use crate::clock::Tick;
 use crate::engine::WorldView;
 use crate::registration::tracking::triangulate_midpoint;
 
+use super::four_d_ct::{FourDct, PhaseMatch, inhaling};
 use super::{Reading, Sample, Sensor, SensorRngs};
 
 /// One source/detector pair (world, m).
@@ -59,11 +63,13 @@ impl XrayPair {
 }
 
 /// One acquisition: each fiducial's triangulated position (world, m), None when a detector
-/// missed it.
+/// missed it; for a marker-less imager, the 4D-CT phase it matched instead.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct XrayShot {
-    /// Per fiducial.
+    /// Per fiducial (empty for a marker-less imager).
     pub fiducials: Vec<Option<Point3<f64>>>,
+    /// The phase and rigid shift matched (marker-less imagers; None when it found no match).
+    pub phase: Option<PhaseMatch>,
 }
 
 /// A stereo x-ray imager's static description.
@@ -73,8 +79,10 @@ pub struct StereoXray {
     pub pairs: [XrayPair; 2],
     /// Localisation noise σ on the detector (m).
     pub noise_m: f64,
-    /// The fiducials: structure indices of the patient.
+    /// The fiducials: structure indices of the patient (none for a marker-less imager).
     pub fiducials: Vec<usize>,
+    /// The planning 4D CT a marker-less imager matches its images with.
+    pub four_d_ct: Option<FourDct>,
 }
 
 impl StereoXray {
@@ -103,6 +111,33 @@ impl StereoXray {
     }
 }
 
+impl StereoXray {
+    /// Projects `p` on both detectors with localisation noise and triangulates it back;
+    /// None when a detector misses it. Two draws per detector, seen or not, so a miss never
+    /// shifts the noise of what follows.
+    fn locate(&self, p: &Point3<f64>, rngs: &mut SensorRngs) -> Option<Point3<f64>> {
+        let mut rays = [(Point3::origin(), Vector3::zeros()); 2];
+        let mut seen = true;
+        for (k, pair) in self.pairs.iter().enumerate() {
+            let du: f64 = StandardNormal.sample(&mut rngs.noise);
+            let dv: f64 = StandardNormal.sample(&mut rngs.noise);
+            match pair.project(p) {
+                Some(uv) => {
+                    let q =
+                        pair.detector_point([uv[0] + self.noise_m * du, uv[1] + self.noise_m * dv]);
+                    rays[k] = (pair.source, (q - pair.source).normalize());
+                }
+                None => seen = false,
+            }
+        }
+        if seen {
+            triangulate_midpoint(&rays).ok()
+        } else {
+            None
+        }
+    }
+}
+
 impl Sensor for StereoXray {
     /// Each acquisition is an exposure (the imaging dose).
     fn report(
@@ -116,6 +151,7 @@ impl Sensor for StereoXray {
             events.push(crate::events::RunEvent::XrayTaken {
                 sensor: id,
                 fiducials_seen: x.fiducials.iter().flatten().count(),
+                phase: x.phase.map(|m| m.phase()),
             });
         }
     }
@@ -132,31 +168,26 @@ impl Sensor for StereoXray {
             _ => XrayShot::default(),
         };
         shot.fiducials.clear();
+        shot.phase = None;
         let Some(patient) = &view.model().patient else {
             return Sample::Ok(Reading::Xray(shot));
         };
-        for &i in &self.fiducials {
-            let p = patient.world_point(i, view.t_s());
-            let mut rays = [(Point3::origin(), Vector3::zeros()); 2];
-            let mut seen = true;
-            for (k, pair) in self.pairs.iter().enumerate() {
-                // Two draws per fiducial and detector, seen or not.
-                let du: f64 = StandardNormal.sample(&mut rngs.noise);
-                let dv: f64 = StandardNormal.sample(&mut rngs.noise);
-                match pair.project(&p) {
-                    Some(uv) => {
-                        let q = pair
-                            .detector_point([uv[0] + self.noise_m * du, uv[1] + self.noise_m * dv]);
-                        rays[k] = (pair.source, (q - pair.source).normalize());
-                    }
-                    None => seen = false,
+        let t = view.t_s();
+        match &self.four_d_ct {
+            None => {
+                for &i in &self.fiducials {
+                    let p = self.locate(&patient.world_point(i, t), rngs);
+                    shot.fiducials.push(p);
                 }
             }
-            shot.fiducials.push(if seen {
-                triangulate_midpoint(&rays).ok()
-            } else {
-                None
-            });
+            Some(ct) => {
+                let live: Vec<Option<Point3<f64>>> = ct
+                    .imaged
+                    .iter()
+                    .map(|&i| self.locate(&patient.world_point(i, t), rngs))
+                    .collect();
+                shot.phase = ct.match_live(&live, inhaling(patient, t));
+            }
         }
         Sample::Ok(Reading::Xray(shot))
     }

@@ -96,6 +96,16 @@ impl Driver {
         }
     }
 
+    /// Whether the patient breathes in at t: G's inhalation phase (behind its lag), or a
+    /// rising trace.
+    pub fn inhaling(&self, t: f64) -> bool {
+        match self {
+            Driver::Generator(b) => b.inhaling(t - b.params().lag_s),
+            Driver::Trace { trace, .. } => trace.value(0, t + 0.02) > trace.value(0, t - 0.02),
+            Driver::Hold => false,
+        }
+    }
+
     /// The breathing signal as a sensor of it would read it without noise (mm): G's
     /// `clean(t)`, or axis 0 of the trace.
     pub fn signal_mm(&self, t: f64) -> f64 {

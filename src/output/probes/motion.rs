@@ -8,7 +8,8 @@
 //! 3 mm of the true target.
 //!
 //! The true target is the fiducials' true centroid carried to the planned target by the
-//! plan's offset (for the chest phantom: the tumour centre).
+//! plan's offset (for the chest phantom: the tumour centre); with a marker-less imager, the
+//! target structure carried likewise.
 
 use std::collections::VecDeque;
 
@@ -87,10 +88,23 @@ impl MotionProbe {
             SafetyKind::BeamEnable(b) => Some(b),
             _ => None,
         })?;
-        let fiducials = match &model.sensors[m.imager.index()].kind {
+        let mut fiducials = match &model.sensors[m.imager.index()].kind {
             SensorKind::Xray(x) => x.fiducials.clone(),
             _ => Vec::new(),
         };
+        let mut target_offset = m.target_from_fiducials;
+        // A marker-less imager locates no fiducial: the truth is the target structure,
+        // carried to the planned target by its offset at rest.
+        if fiducials.is_empty()
+            && let Some(p) = &model.patient
+            && let Some(i) = p.of_role(crate::sources::patient::Role::Target).next()
+        {
+            let rest = (p.world_from_patient * p.structures[i].patient_from_rest)
+                .translation
+                .vector;
+            fiducials = vec![i];
+            target_offset = m.plan_target.coords - rest;
+        }
         let (si_axis, ap_axis) = model
             .patient
             .as_ref()
@@ -108,7 +122,7 @@ impl MotionProbe {
             markers: m.markers.clone(),
             max_age_ticks: b.max_age_ticks,
             fiducials,
-            target_offset: m.target_from_fiducials,
+            target_offset,
             si_axis,
             ap_axis,
             plan_target: m.plan_target,
