@@ -404,4 +404,15 @@ fn bench_prediction_reports_every_predictor_and_the_book_ordering() {
         ps.iter()
             .all(|p| p["us_per_sample"].as_f64().unwrap() > 0.0)
     );
+    // The spec's goals are each reported with their value, and met.
+    let goals = j["spec_goals"].as_array().unwrap();
+    assert_eq!(goals.len(), 5);
+    for g in goals {
+        assert_eq!(
+            g["met"].as_bool().unwrap(),
+            g["value"].as_f64().unwrap() <= g["limit"].as_f64().unwrap()
+        );
+        assert!(g["met"].as_bool().unwrap(), "{g}");
+    }
+    assert_eq!(j["spec_ranking_holds"], true);
 }

@@ -3,8 +3,10 @@
 //! over the seeds), the jitter, and the cost per sample in µs. The horizon is not a whole
 //! number of 50-ms samples: each predictor runs at δ = 2 and the rest is interpolated
 //! ([`Horizon`]); the reference ("no prediction") holds the last sample for the same 115 ms.
-//! Spec §5 goals on R1: wLMS ≤ 0.47, MULIN ≤ 0.55, LMS ≤ 0.75; book Table 8.3 ordering
-//! wLMS < MULIN < SVRpred < LMS. The costs are wall-clock figures of this machine, for comparison
+//! Spec §5 goals on R1: wLMS ≤ 0.47, MULIN ≤ 0.55, SVRpred ≤ 0.50, LMS ≤ 0.75, wSVR ≤ wLMS,
+//! and the ranking wLMS < MULIN0 < LMS; the book's Table 8.3 ordering over its clinical
+//! database, wLMS < MULIN < SVRpred < LMS, is reported too (the spec's own prototype has
+//! SVRpred ahead of MULIN on R1). The costs are wall-clock figures of this machine, for comparison
 //! between the predictors of one run.
 
 use std::time::Instant;
@@ -47,11 +49,28 @@ pub struct PredictionBench {
     pub eval_from_s: f64,
     /// The predictors.
     pub predictors: Vec<PredictorFigures>,
+    /// The spec §5 goals, each with its measured value.
+    pub spec_goals: Vec<Goal>,
+    /// The spec §5 ranking on R1: wLMS < MULIN (order 0) < LMS.
+    pub spec_ranking_holds: bool,
     /// Book Table 8.3's ordering of the means, wLMS (J = 3) < MULIN (order 0) < SVRpred <
     /// LMS.
     pub table_8_3_ordering_holds: bool,
     /// Those four by their mean relative RMS here, best first.
     pub table_8_3_order_measured: Vec<&'static str>,
+}
+
+/// One goal of spec §5: the mean relative RMS at most `limit`.
+#[derive(Clone, Debug, Serialize)]
+pub struct Goal {
+    /// What is bounded.
+    pub goal: String,
+    /// Measured.
+    pub value: f64,
+    /// The bound.
+    pub limit: f64,
+    /// value ≤ limit.
+    pub met: bool,
 }
 
 fn bank() -> Vec<(String, Method, Params)> {
@@ -155,6 +174,21 @@ pub fn run(seeds: u64, duration_s: f64) -> Result<PredictionBench, String> {
         ("LMS", mean("lms")),
     ];
     let ordering = four.windows(2).all(|w| w[0].1 < w[1].1);
+    let goal = |goal: &str, value: f64, limit: f64| Goal {
+        goal: goal.to_string(),
+        value,
+        limit,
+        met: value <= limit,
+    };
+    let (wlms, mulin, svr, lms) = (four[0].1, four[1].1, four[2].1, four[3].1);
+    let spec_goals = vec![
+        goal("wLMS ≤ 0.47", wlms, 0.47),
+        goal("MULIN order 0 ≤ 0.55", mulin, 0.55),
+        goal("SVRpred ≤ 0.50", svr, 0.50),
+        goal("LMS ≤ 0.75", lms, 0.75),
+        goal("wSVR ≤ wLMS", mean("wsvr"), wlms),
+    ];
+    let spec_ranking_holds = wlms < mulin && mulin < lms;
     four.sort_by(|a, b| a.1.total_cmp(&b.1));
     Ok(PredictionBench {
         preset: "R1",
@@ -163,6 +197,8 @@ pub fn run(seeds: u64, duration_s: f64) -> Result<PredictionBench, String> {
         horizon_ms: horizon_s * 1e3,
         eval_from_s,
         predictors: out,
+        spec_goals,
+        spec_ranking_holds,
         table_8_3_ordering_holds: ordering,
         table_8_3_order_measured: four.iter().map(|f| f.0).collect(),
     })
