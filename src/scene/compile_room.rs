@@ -906,6 +906,23 @@ fn four_d_ct(
             return None;
         }
     };
+    if let Driver::Generator(b) = &patient.driver
+        && let Some(last) = b.cycles().last()
+    {
+        let end = last.start_s + last.period_s + last.pause_s;
+        if ok && start_s + period_s > end {
+            c.problems.push(Problem::num(
+                at.key("start_s"),
+                start_s,
+                format!(
+                    "with period_s = {} lies beyond the generated breathing, which ends at {} s",
+                    fmt_num(period_s),
+                    fmt_num(end)
+                ),
+            ));
+            ok = false;
+        }
+    }
     if !ok {
         return None;
     }

@@ -65,9 +65,12 @@ pub(super) fn compile_stacks(
         };
         let before = c.problems.len();
         let (correctors, safety) = stack_of(c, &tp, stack, task, inputs);
+        let lost = correctors.len() < stack.correctors.len() || safety.len() < stack.safety.len();
         task.correctors = correctors;
         task.safety = safety;
-        if c.problems.len() > before {
+        // A stack with a problem, or one that lost a part to a sensor rejected for its own
+        // problems: its metrics are follow-ons, not reported unknown.
+        if c.problems.len() > before || lost {
             rejected.push(task.id.clone());
         }
     }

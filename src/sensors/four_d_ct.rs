@@ -129,6 +129,11 @@ impl FourDct {
                 .map(|p| (p.imaged_m[j] - first).norm())
                 .fold(0.0f64, f64::max)
         };
+        if (0..imaged.len()).all(|j| excursion(j) < 1e-6) {
+            return Err(format!(
+                "the cycle imaged (from {start_s} s for {period_s} s) shows no breathing: the phases would all look alike"
+            ));
+        }
         let reference = (0..imaged.len())
             .min_by(|&a, &b| excursion(a).total_cmp(&excursion(b)))
             .unwrap_or(0);
