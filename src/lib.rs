@@ -26,6 +26,7 @@ pub mod control;
 pub mod engine;
 pub mod events;
 pub mod ids;
+pub mod imaging;
 pub mod kinematics;
 pub mod math;
 pub mod model;
