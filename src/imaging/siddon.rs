@@ -25,28 +25,16 @@ pub fn line_integral(mu: &Volume<f32>, p1: &Point3<f64>, p2: &Point3<f64>) -> f6
     if length == 0.0 {
         return 0.0;
     }
-    // Index space with the voxel faces on whole numbers: voxel i spans [i, i + 1).
-    let shift = nalgebra::Vector3::repeat(0.5);
-    let q1 = mu.index_of(p1) + shift;
-    let q2 = mu.index_of(p2) + shift;
-    let d = q2 - q1;
-    let dims = mu.dims();
-    let n = [dims[0] as f64, dims[1] as f64, dims[2] as f64];
-    let (mut a_min, mut a_max) = (0.0f64, 1.0f64);
-    for a in 0..3 {
-        if d[a] != 0.0 {
-            let (t0, t1) = ((0.0 - q1[a]) / d[a], (n[a] - q1[a]) / d[a]);
-            a_min = a_min.max(t0.min(t1));
-            a_max = a_max.min(t0.max(t1));
-        } else if !(q1[a] >= 0.0 && q1[a] < n[a]) {
-            // Parallel to this axis's planes and outside their slab (the far face belongs
-            // to no voxel).
-            return 0.0;
-        }
-    }
-    if !(a_max > a_min) {
+    let Some(Clip {
+        q1,
+        d,
+        a_min,
+        a_max,
+    }) = clip(mu, p1, p2)
+    else {
         return 0.0;
-    }
+    };
+    let dims = mu.dims();
     // The voxel of the first segment: the one its start lies in, entered in the direction
     // of travel.
     let mut idx = [0i64; 3];
@@ -103,6 +91,41 @@ pub fn line_integral(mu: &Volume<f32>, p1: &Point3<f64>, p2: &Point3<f64>) -> f6
     sum * length
 }
 
+/// The segment in index space (voxel faces on whole numbers: voxel i spans [i, i + 1)) and
+/// the range of α inside the volume; None when it misses.
+struct Clip {
+    q1: Point3<f64>,
+    d: nalgebra::Vector3<f64>,
+    a_min: f64,
+    a_max: f64,
+}
+
+fn clip(mu: &Volume<f32>, p1: &Point3<f64>, p2: &Point3<f64>) -> Option<Clip> {
+    let shift = nalgebra::Vector3::repeat(0.5);
+    let q1 = mu.index_of(p1) + shift;
+    let d = mu.index_of(p2) + shift - q1;
+    let dims = mu.dims();
+    let (mut a_min, mut a_max) = (0.0f64, 1.0f64);
+    for a in 0..3 {
+        let n = dims[a] as f64;
+        if d[a] != 0.0 {
+            let (t0, t1) = ((0.0 - q1[a]) / d[a], (n - q1[a]) / d[a]);
+            a_min = a_min.max(t0.min(t1));
+            a_max = a_max.min(t0.max(t1));
+        } else if !(q1[a] >= 0.0 && q1[a] < n) {
+            // Parallel to this axis's planes and outside their slab (the far face belongs
+            // to no voxel).
+            return None;
+        }
+    }
+    (a_max > a_min).then_some(Clip {
+        q1,
+        d,
+        a_min,
+        a_max,
+    })
+}
+
 /// The baseline: `L ≈ Σ μ(p1 + (s + ½)h·u) h` at fixed steps of `step_mm` along the segment,
 /// each sample the nearest voxel's value.
 pub fn marched_line_integral(
@@ -115,12 +138,18 @@ pub fn marched_line_integral(
     if !(length.is_finite() && step_mm > 0.0) {
         return f64::NAN;
     }
-    let steps = (length / step_mm).ceil().max(1.0) as usize;
-    let h = length / steps as f64;
+    // Only the part inside the volume is marched (as any marcher would).
+    let Some(c) = clip(mu, p1, p2) else {
+        return 0.0;
+    };
+    let inside = length * (c.a_max - c.a_min);
+    let start = p1 + (p2 - p1) * c.a_min;
+    let steps = (inside / step_mm).ceil().max(1.0) as usize;
+    let h = inside / steps as f64;
     let u = (p2 - p1) / length;
     (0..steps)
         .map(|s| {
-            mu.at_world(&(p1 + u * ((s as f64 + 0.5) * h)))
+            mu.at_world(&(start + u * ((s as f64 + 0.5) * h)))
                 .map_or(0.0, |v| v as f64)
         })
         .sum::<f64>()

@@ -199,7 +199,7 @@ impl<T> Volume<T> {
     /// world_from_index` (the volume moved rigidly in the world).
     pub fn moved(mut self, new_from_old: &Isometry3<f64>) -> Self {
         self.world_from_index = new_from_old.to_homogeneous() * self.world_from_index;
-        self.index_from_world = self.index_from_world * new_from_old.inverse().to_homogeneous();
+        self.index_from_world *= new_from_old.inverse().to_homogeneous();
         self
     }
 }
