@@ -7,5 +7,6 @@
 pub mod attenuation;
 pub mod drr;
 pub mod image;
+pub mod nifti_io;
 pub mod siddon;
 pub mod volume;
