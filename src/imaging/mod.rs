@@ -8,5 +8,6 @@ pub mod attenuation;
 pub mod drr;
 pub mod image;
 pub mod nifti_io;
+pub mod phantom;
 pub mod siddon;
 pub mod volume;
