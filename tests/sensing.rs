@@ -978,3 +978,57 @@ fn marker_less_radiosurgery_tracks_by_double_correlation_and_needs_the_direction
         assert!(lm(&r, "tracking_error_rms_mm") < 2.5, "seed {seed}");
     }
 }
+
+#[test]
+fn the_thorax_ct_matches_the_room_and_breathes_with_it() {
+    use medrob::imaging::attenuation::Tissue;
+    let (patient, ct) = markerless_ct();
+    let (start, period) = ct.cycle;
+    let centroid = |v: &medrob::imaging::volume::Volume<u8>, t: Tissue| {
+        let [nx, ny, _] = v.dims();
+        let (mut sum, mut n) = (nalgebra::Vector3::zeros(), 0.0);
+        for (idx, &l) in v.data().iter().enumerate() {
+            if l == t as u8 {
+                let q = nalgebra::Point3::new(
+                    (idx % nx) as f64,
+                    ((idx / nx) % ny) as f64,
+                    (idx / (nx * ny)) as f64,
+                );
+                sum += v.world_of(&q).coords;
+                n += 1.0;
+            }
+        }
+        sum / n
+    };
+    let tumour = patient
+        .of_role(medrob::sources::patient::Role::Target)
+        .next()
+        .unwrap();
+    let (t0, t1) = (start, start + 0.45 * period);
+    let a = patient.ct_labels(t0, 2.0, 20.0).unwrap();
+    let b = patient.ct_labels(t1, 2.0, 20.0).unwrap();
+    // The tumour in the CT is where the room has it, at both phases (within a voxel).
+    for (v, t) in [(&a, t0), (&b, t1)] {
+        let room = patient.world_point(tumour, t).coords * 1e3;
+        let got = centroid(v, Tissue::Tumour);
+        assert!((got - room).norm() < 1.0, "t {t}: CT {got:?} vs room {room:?}");
+    }
+    // It moved between the phases as the room's tumour did.
+    let moved = centroid(&b, Tissue::Tumour) - centroid(&a, Tissue::Tumour);
+    let room = (patient.world_point(tumour, t1) - patient.world_point(tumour, t0)) * 1e3;
+    assert!(room.norm() > 5.0, "{room:?}");
+    assert!((moved - room).norm() < 1.0, "{moved:?} vs {room:?}");
+    // Every class of the anatomy is in the volume, and air around it.
+    for t in [
+        Tissue::Air,
+        Tissue::SoftTissue,
+        Tissue::Lung,
+        Tissue::Cortical,
+        Tissue::Cancellous,
+        Tissue::Tumour,
+    ] {
+        assert!(a.data().contains(&(t as u8)), "{t:?}");
+    }
+    assert!(patient.ct_labels(t0, 0.0, 20.0).is_err());
+    assert!(patient.ct_labels(t0, f64::NAN, 20.0).is_err());
+}

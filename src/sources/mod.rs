@@ -5,6 +5,7 @@
 //! ([`patient`]).
 
 pub mod patient;
+pub mod patient_ct;
 
 use nalgebra::Isometry3;
 
