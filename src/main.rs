@@ -117,6 +117,66 @@ enum Command {
         #[arg(long = "param", value_name = "KEY=VALUE")]
         param: Vec<String>,
     },
+    /// The DRR a C-arm at joint values q takes of a CT (NIfTI in HU, or a phantom): a PNG,
+    /// and a JSON summary on stdout.
+    Drr {
+        /// The CT: a NIfTI file (.nii, .nii.gz) in Hounsfield units.
+        #[arg(long, value_name = "FILE")]
+        ct: Option<PathBuf>,
+        /// A procedural phantom instead of a file.
+        #[arg(long, value_enum)]
+        phantom: Option<medrob::cli::drr::PhantomKind>,
+        /// The phantom's voxel spacing (mm).
+        #[arg(long, default_value_t = 1.0)]
+        spacing_mm: f64,
+        /// The C-arm: `carm` (shipped) or a URDF file that declares the C-arm model.
+        #[arg(long, default_value = "carm")]
+        carm: String,
+        /// Joint values d1 θ2 d3 θ4 θ5 (m, deg), e.g. "0.8 0 0.6 20 0".
+        #[arg(long, allow_hyphen_values = true)]
+        q: String,
+        /// Where the CT's centre goes: "x y z" (m, the C-arm's root frame); default the
+        /// beam's midpoint O5.
+        #[arg(long, allow_hyphen_values = true)]
+        ct_at: Option<String>,
+        /// Source–detector distance f (mm).
+        #[arg(long, default_value_t = 1000.0)]
+        sid_mm: f64,
+        /// Detector side (pixels).
+        #[arg(long, default_value_t = 256)]
+        size_px: usize,
+        /// Pixel pitch (mm): 256 px at 1.2 mm is a 30-cm detector.
+        #[arg(long, default_value_t = 1.2)]
+        pitch_mm: f64,
+        /// μ of water (per mm).
+        #[arg(long, default_value_t = medrob::imaging::attenuation::MU_WATER_PER_MM)]
+        mu_water: f64,
+        /// The PNG written.
+        #[arg(long, value_name = "FILE")]
+        out: PathBuf,
+    },
+    /// Write a procedural CT phantom (head, femur) as NIfTI: the CT in HU, optionally its
+    /// labels and its MR-like twin.
+    Phantom {
+        /// Which phantom.
+        #[arg(long, value_enum)]
+        kind: medrob::cli::drr::PhantomKind,
+        /// Voxel spacing (mm).
+        #[arg(long, default_value_t = 1.0)]
+        spacing_mm: f64,
+        /// The CT file (.nii or .nii.gz).
+        #[arg(long, value_name = "FILE")]
+        out: PathBuf,
+        /// The label volume (tissue classes 0–9).
+        #[arg(long, value_name = "FILE")]
+        labels_out: Option<PathBuf>,
+        /// The MR-like twin (noise σ 5).
+        #[arg(long, value_name = "FILE")]
+        mr_out: Option<PathBuf>,
+        /// Seed of the MR twin's noise.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
     /// Benchmarks (JSON on stdout).
     Bench {
         #[command(subcommand)]
@@ -443,6 +503,73 @@ fn main() -> ExitCode {
             });
             match written {
                 Ok(()) => ExitCode::SUCCESS,
+                Err(e) => bad_input(e),
+            }
+        }
+        Command::Drr {
+            ct,
+            phantom,
+            spacing_mm,
+            carm,
+            q,
+            ct_at,
+            sid_mm,
+            size_px,
+            pitch_mm,
+            mu_water,
+            out,
+        } => {
+            if let Err(m) = check_output_path(&out) {
+                return bad_input(m);
+            }
+            match medrob::cli::drr::drr(&medrob::cli::drr::DrrRequest {
+                ct: ct.as_deref(),
+                phantom,
+                spacing_mm,
+                carm: &carm,
+                q: &q,
+                ct_at: ct_at.as_deref(),
+                sid_mm,
+                size_px,
+                pitch_mm,
+                mu_water_per_mm: mu_water,
+                out: &out,
+            }) {
+                Ok(j) => {
+                    say(&json_text(&j));
+                    ExitCode::SUCCESS
+                }
+                Err(e) => bad_input(e),
+            }
+        }
+        Command::Phantom {
+            kind,
+            spacing_mm,
+            out,
+            labels_out,
+            mr_out,
+            seed,
+        } => {
+            for p in std::iter::once(&out)
+                .chain(labels_out.iter())
+                .chain(mr_out.iter())
+            {
+                if let Err(m) = check_output_path(p) {
+                    return bad_input(m);
+                }
+            }
+            match medrob::cli::drr::phantom(
+                kind,
+                spacing_mm,
+                &out,
+                labels_out.as_deref(),
+                mr_out.as_deref(),
+                seed,
+            ) {
+                Ok(j) => {
+                    say(&json_text(&j));
+                    ExitCode::SUCCESS
+                }
                 Err(e) => bad_input(e),
             }
         }

@@ -416,3 +416,252 @@ fn bench_prediction_reports_every_predictor_and_the_book_ordering() {
     }
     assert_eq!(j["spec_ranking_holds"], true);
 }
+
+#[test]
+fn drr_renders_a_c_arm_view_of_a_ct_and_rejects_bad_input() {
+    let dir = temp_dir("drr");
+    let png = dir.join("drr.png");
+    let out = medrob(&[
+        "drr",
+        "--ct",
+        "assets/phantoms/femur_ct.nii.gz",
+        "--carm",
+        "carm",
+        "--q",
+        "0.8 0 0.6 20 0",
+        "--out",
+        png.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(j["dims"], serde_json::json!([160, 200, 150]));
+    // The femur attenuates: through bone and soft tissue L reaches a few units.
+    let max = j["attenuation"]["max"].as_f64().unwrap();
+    assert!((3.0..15.0).contains(&max), "{max}");
+    assert_eq!(&std::fs::read(&png).unwrap()[1..4], b"PNG");
+    // The source and the detector are f apart, on the beam axis through the CT's centre.
+    let v = |k: &str| {
+        let a = j[k].as_array().unwrap();
+        nalgebra::Vector3::new(
+            a[0].as_f64().unwrap(),
+            a[1].as_f64().unwrap(),
+            a[2].as_f64().unwrap(),
+        )
+    };
+    assert!(((v("detector_centre_mm") - v("source_mm")).norm() - 1000.0).abs() < 1e-6);
+    let mid = (v("detector_centre_mm") + v("source_mm")) / 2.0;
+    assert!((mid - v("ct_centre_mm")).norm() < 1e-6);
+    // A phantom needs no file.
+    let out = medrob(&[
+        "drr",
+        "--phantom",
+        "head",
+        "--spacing-mm",
+        "3",
+        "--q",
+        "0.8 0 0.6 0 0",
+        "--size-px",
+        "32",
+        "--out",
+        png.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // Bad input: exit 2, the flag or file named.
+    let junk = dir.join("junk.nii");
+    std::fs::write(&junk, b"junk").unwrap();
+    let p = png.to_str().unwrap();
+    for (args, says) in [
+        (vec!["drr", "--q", "0.8 0 0.6 0 0", "--out", p], "--ct"),
+        (
+            vec![
+                "drr",
+                "--phantom",
+                "head",
+                "--ct",
+                "x.nii",
+                "--q",
+                "0.8 0 0.6 0 0",
+                "--out",
+                p,
+            ],
+            "not both",
+        ),
+        (
+            vec!["drr", "--phantom", "head", "--q", "0.8 0 0.6", "--out", p],
+            "--q",
+        ),
+        (
+            vec![
+                "drr",
+                "--phantom",
+                "head",
+                "--carm",
+                "elbow6",
+                "--q",
+                "0 0 0 0 0 0",
+                "--out",
+                p,
+            ],
+            "not a C-arm",
+        ),
+        (
+            vec![
+                "drr",
+                "--ct",
+                junk.to_str().unwrap(),
+                "--q",
+                "0.8 0 0.6 0 0",
+                "--out",
+                p,
+            ],
+            "junk.nii",
+        ),
+        (
+            vec![
+                "drr",
+                "--ct",
+                "nowhere.nii.gz",
+                "--q",
+                "0.8 0 0.6 0 0",
+                "--out",
+                p,
+            ],
+            "nowhere.nii.gz",
+        ),
+        (
+            vec![
+                "drr",
+                "--phantom",
+                "head",
+                "--q",
+                "0.8 0 0.6 0 0",
+                "--size-px",
+                "0",
+                "--out",
+                p,
+            ],
+            "--size-px",
+        ),
+        (
+            vec![
+                "drr",
+                "--phantom",
+                "head",
+                "--q",
+                "0.8 0 0.6 0 0",
+                "--pitch-mm",
+                "nan",
+                "--out",
+                p,
+            ],
+            "--pitch-mm",
+        ),
+        (
+            vec![
+                "drr",
+                "--phantom",
+                "head",
+                "--spacing-mm",
+                "0",
+                "--q",
+                "0.8 0 0.6 0 0",
+                "--out",
+                p,
+            ],
+            "--spacing-mm",
+        ),
+        (
+            vec![
+                "drr",
+                "--phantom",
+                "head",
+                "--q",
+                "0.8 0 0.6 0 0",
+                "--ct-at",
+                "1 2",
+                "--out",
+                p,
+            ],
+            "--ct-at",
+        ),
+        (
+            vec![
+                "drr",
+                "--phantom",
+                "head",
+                "--q",
+                "0.8 0 0.6 0 0",
+                "--out",
+                "/no/such/dir/x.png",
+            ],
+            "does not exist",
+        ),
+    ] {
+        let out = medrob(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(says), "{args:?}: {err}");
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn the_shipped_femur_ct_is_the_phantom_command_s_output() {
+    let dir = temp_dir("phantom");
+    let ct = dir.join("femur.nii.gz");
+    let labels = dir.join("labels.nii");
+    let mr = dir.join("mr.nii.gz");
+    let out = medrob(&[
+        "phantom",
+        "--kind",
+        "femur",
+        "--spacing-mm",
+        "1",
+        "--out",
+        ct.to_str().unwrap(),
+        "--labels-out",
+        labels.to_str().unwrap(),
+        "--mr-out",
+        mr.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let made = medrob::imaging::nifti_io::read_volume(&ct).unwrap();
+    let shipped =
+        medrob::imaging::nifti_io::read_volume(&root().join("assets/phantoms/femur_ct.nii.gz"))
+            .unwrap();
+    assert_eq!(made.dims(), shipped.dims());
+    assert!(
+        made.data() == shipped.data(),
+        "assets/phantoms/femur_ct.nii.gz is stale: regenerate it"
+    );
+    assert_eq!(made.world_from_index(), shipped.world_from_index());
+    let l = medrob::imaging::nifti_io::read_volume(&labels).unwrap();
+    assert!(l.data().iter().all(|v| (0.0..=9.0).contains(v)));
+    assert!(medrob::imaging::nifti_io::read_volume(&mr).is_ok());
+    let out = medrob(&[
+        "phantom",
+        "--kind",
+        "head",
+        "--spacing-mm",
+        "-1",
+        "--out",
+        ct.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let _ = std::fs::remove_dir_all(dir);
+}

@@ -1011,7 +1011,10 @@ fn the_thorax_ct_matches_the_room_and_breathes_with_it() {
     for (v, t) in [(&a, t0), (&b, t1)] {
         let room = patient.world_point(tumour, t).coords * 1e3;
         let got = centroid(v, Tissue::Tumour);
-        assert!((got - room).norm() < 1.0, "t {t}: CT {got:?} vs room {room:?}");
+        assert!(
+            (got - room).norm() < 1.0,
+            "t {t}: CT {got:?} vs room {room:?}"
+        );
     }
     // It moved between the phases as the room's tumour did.
     let moved = centroid(&b, Tissue::Tumour) - centroid(&a, Tissue::Tumour);

@@ -1,9 +1,10 @@
 //! The command line's work apart from argument parsing (which is in `main.rs`): the `kin`
-//! tool, `predict` and the benchmarks.
+//! tool, `predict`, `drr` and `phantom`, and the benchmarks.
 
 pub mod bench;
 pub mod bench_kin;
 pub mod bench_prediction;
+pub mod drr;
 pub mod kin;
 pub mod predict;
 pub mod trace;

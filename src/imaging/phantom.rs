@@ -216,11 +216,14 @@ pub fn head(spacing_mm: f64) -> Result<Volume<u8>, VolumeError> {
     ))
 }
 
-/// The femur phantom's parts (mm): the shaft along z below the origin, the head's centre
-/// at [`FEMUR_HEAD_MM`], the neck between them at 130° to the shaft, all in a thigh of soft
+/// The femur phantom's parts (mm; x to the patient's left, y superior, z anterior, as for a
+/// supine patient): the shaft along −y from the origin, the head's centre at
+/// [`FEMUR_HEAD_MM`], the neck between them at 130° to the shaft, all in a thigh of soft
 /// tissue.
 pub fn femur_parts() -> Vec<Part> {
-    let head = Vector3::from(FEMUR_HEAD_MM);
+    // Built with the shaft along z, then turned so z becomes y.
+    let turn = Isometry3::rotation(Vector3::x() * -std::f64::consts::FRAC_PI_2);
+    let head = turn.inverse_transform_vector(&Vector3::from(FEMUR_HEAD_MM));
     // The neck runs from the top of the shaft (the origin) to the head.
     let neck_pose = Isometry3::face_towards(
         &Point3::from(head * 0.5),
@@ -229,7 +232,7 @@ pub fn femur_parts() -> Vec<Part> {
     );
     let neck_half = head.norm() / 2.0;
     let shaft_pose = Isometry3::translation(0.0, 0.0, -100.0);
-    vec![
+    let parts = vec![
         Part::new(
             Solid::Cylinder {
                 radius: 70.0,
@@ -270,20 +273,28 @@ pub fn femur_parts() -> Vec<Part> {
             neck_pose,
             Tissue::Cancellous,
         ),
-        Part::at(Solid::sphere(24.0), FEMUR_HEAD_MM, Tissue::Cortical),
-        Part::at(Solid::sphere(22.0), FEMUR_HEAD_MM, Tissue::Cancellous),
-    ]
+        Part::at(Solid::sphere(24.0), head.into(), Tissue::Cortical),
+        Part::at(Solid::sphere(22.0), head.into(), Tissue::Cancellous),
+    ];
+    parts
+        .into_iter()
+        .map(|p| Part {
+            pose: turn * p.pose,
+            ..p
+        })
+        .collect()
 }
 
 /// The femur head's centre (mm): 50 mm from the shaft's top along a neck at 130° to the
-/// shaft, in the x–z plane.
-pub const FEMUR_HEAD_MM: [f64; 3] = [38.302222, 0.0, 32.139380];
+/// shaft, in the x–y plane.
+pub const FEMUR_HEAD_MM: [f64; 3] = [38.302222, 32.139380, 0.0];
 
-/// The femur phantom as a label volume at `spacing_mm` (a 160 × 150 × 300 mm box).
+/// The femur phantom as a label volume at `spacing_mm`: a 160 × 200 × 150 mm box over the
+/// proximal femur (the head, the neck and 120 mm of shaft), as a hip CT would hold.
 pub fn femur(spacing_mm: f64) -> Result<Volume<u8>, VolumeError> {
-    let grid = grid_about_origin(Vector3::new(160.0, 150.0, 300.0), spacing_mm)?;
-    // The box's centre is 60 mm below the shaft's top.
-    let grid = grid.moved(&Isometry3::translation(15.0, 0.0, -60.0));
+    let grid = grid_about_origin(Vector3::new(160.0, 200.0, 150.0), spacing_mm)?;
+    // The box's centre is 20 mm below the shaft's top.
+    let grid = grid.moved(&Isometry3::translation(15.0, -20.0, 0.0));
     Ok(voxelise(&femur_parts(), grid))
 }
 
@@ -338,10 +349,12 @@ mod tests {
         assert_eq!(at(hx, hy, hz), Tissue::Cancellous);
         assert_eq!(at(hx, hy, hz + 23.0), Tissue::Cortical);
         assert_eq!(at(hx, hy, hz + 26.0), Tissue::SoftTissue);
-        assert_eq!(at(0.0, 0.0, -100.0), Tissue::Cancellous);
-        assert_eq!(at(12.0, 0.0, -100.0), Tissue::Cortical);
-        assert_eq!(at(16.0, 0.0, -100.0), Tissue::SoftTissue);
-        assert_eq!(at(-62.0, 0.0, -100.0), Tissue::Air);
+        assert_eq!(at(0.0, -100.0, 0.0), Tissue::Cancellous);
+        assert_eq!(at(12.0, -100.0, 0.0), Tissue::Cortical);
+        assert_eq!(at(16.0, -100.0, 0.0), Tissue::SoftTissue);
+        assert_eq!(at(-62.0, -100.0, 0.0), Tissue::Air);
+        // The neck, halfway to the head.
+        assert_eq!(at(hx / 2.0, hy / 2.0, 0.0), Tissue::Cancellous);
     }
 
     #[test]

@@ -77,9 +77,12 @@ impl PatientModel {
                         Tissue::Metal,
                     )),
                     (Role::Bone, Some(shape)) => {
-                        parts.extend(solid(shape, 0.0).map(|s| Part::new(s, pose_mm, Tissue::Cortical)));
                         parts.extend(
-                            solid(shape, CORTEX_MM).map(|s| Part::new(s, pose_mm, Tissue::Cancellous)),
+                            solid(shape, 0.0).map(|s| Part::new(s, pose_mm, Tissue::Cortical)),
+                        );
+                        parts.extend(
+                            solid(shape, CORTEX_MM)
+                                .map(|s| Part::new(s, pose_mm, Tissue::Cancellous)),
                         );
                     }
                     (_, Some(shape)) => {
@@ -99,16 +102,27 @@ impl PatientModel {
 
     /// The patient's CT label volume at t: world-aligned cubic voxels of `spacing_mm` over
     /// the patient's bounding box at rest, widened by `margin_mm` (breathing stays inside).
-    pub fn ct_labels(&self, t: f64, spacing_mm: f64, margin_mm: f64) -> Result<Volume<u8>, VolumeError> {
+    pub fn ct_labels(
+        &self,
+        t: f64,
+        spacing_mm: f64,
+        margin_mm: f64,
+    ) -> Result<Volume<u8>, VolumeError> {
         if !(spacing_mm > 0.0 && spacing_mm.is_finite()) {
-            return Err(VolumeError::Affine(format!("spacing {spacing_mm} mm must be positive")));
+            return Err(VolumeError::Affine(format!(
+                "spacing {spacing_mm} mm must be positive"
+            )));
         }
         let (lo, hi) = self.ct_bounds_mm(margin_mm);
         let n = (hi - lo).map(|e| ((e / spacing_mm).ceil() as usize).max(1));
         let grid = Volume::filled(
             [n.x, n.y, n.z],
             Vector3::repeat(spacing_mm),
-            Isometry3::translation(lo.x + spacing_mm / 2.0, lo.y + spacing_mm / 2.0, lo.z + spacing_mm / 2.0),
+            Isometry3::translation(
+                lo.x + spacing_mm / 2.0,
+                lo.y + spacing_mm / 2.0,
+                lo.z + spacing_mm / 2.0,
+            ),
             Tissue::Air as u8,
         )?;
         Ok(voxelise(&self.ct_parts(t), grid))
@@ -136,7 +150,10 @@ impl PatientModel {
                 }) => half_length_m.hypot(*radius_m),
                 None => 0.0,
             } * 1e3;
-            let c = (self.world_from_patient * s.patient_from_rest).translation.vector * 1e3;
+            let c = (self.world_from_patient * s.patient_from_rest)
+                .translation
+                .vector
+                * 1e3;
             lo = lo.inf(&(c - Vector3::repeat(r)));
             hi = hi.sup(&(c + Vector3::repeat(r)));
         }
