@@ -237,6 +237,12 @@ enum BenchCommand {
         #[arg(long, default_value_t = 300, value_parser = clap::value_parser!(u64).range(60..=3600))]
         duration_s: u64,
     },
+    /// Imaging and registration: DRRs per second (Siddon against a fixed-step marcher).
+    Registration {
+        /// Renders per method; the fastest counts (1–100).
+        #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u16).range(1..=100))]
+        repeats: u16,
+    },
     /// Closed-form IK against FK and against rapier's numerical multibody IK.
     Kinematics {
         /// Random poses per robot (10–1000000).
@@ -614,6 +620,15 @@ fn main() -> ExitCode {
             BenchCommand::Core { scene, repeats } => {
                 let scene = scene.unwrap_or_else(medrob::cli::bench::default_core_scene);
                 match medrob::cli::bench::core(&scene, usize::from(repeats)) {
+                    Ok(b) => {
+                        say(&json_text(&b));
+                        ExitCode::SUCCESS
+                    }
+                    Err(e) => bad_input(e),
+                }
+            }
+            BenchCommand::Registration { repeats } => {
+                match medrob::cli::bench_registration::run(usize::from(repeats)) {
                     Ok(b) => {
                         say(&json_text(&b));
                         ExitCode::SUCCESS

@@ -665,3 +665,27 @@ fn the_shipped_femur_ct_is_the_phantom_command_s_output() {
     assert_eq!(out.status.code(), Some(2));
     let _ = std::fs::remove_dir_all(dir);
 }
+
+#[test]
+fn bench_registration_reports_drr_speed_against_the_marcher() {
+    let out = medrob(&["bench", "registration", "--repeats", "1"]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let d = &j["drr"];
+    assert_eq!(d["volume"], serde_json::json!([256, 256, 256]));
+    for k in [
+        "siddon_images_per_s",
+        "siddon_whole_box_images_per_s",
+        "marched_images_per_s",
+        "siddon_over_marched_speed",
+    ] {
+        assert!(d[k].as_f64().unwrap() > 0.0, "{k}");
+    }
+    // The marcher at half a voxel agrees with the exact sums to a few per cent.
+    assert!(d["marched_max_error_relative"].as_f64().unwrap() < 0.05);
+}

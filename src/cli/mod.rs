@@ -4,6 +4,7 @@
 pub mod bench;
 pub mod bench_kin;
 pub mod bench_prediction;
+pub mod bench_registration;
 pub mod drr;
 pub mod kin;
 pub mod predict;

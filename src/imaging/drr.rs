@@ -2,13 +2,14 @@
 //! §2.3, §2.5). A [`Projection`] is a point source and a flat detector of `size_px` pixels at
 //! `pitch_mm`; each pixel's value is the line integral `L` of the attenuation from the source
 //! to the pixel centre (Siddon), the DRR. A rendered x-ray is `I = I0 exp(−L)`; images are
-//! kept and compared as attenuation `L` (spec §2.3). Rows are rendered in parallel (rayon).
+//! kept and compared as attenuation `L` (spec §2.3). Square tiles of pixels are rendered in
+//! parallel (rayon).
 
 use nalgebra::{Point3, Unit, Vector3};
 use rayon::prelude::*;
 
 use super::image::Image;
-use super::siddon::{line_integral, marched_line_integral};
+use super::siddon::{line_integral_within, marched_line_integral, occupied};
 use super::volume::Volume;
 
 /// A point-source projection onto a flat detector (world mm).
@@ -132,7 +133,61 @@ impl Projection {
 /// The DRR of `mu` (per mm) under `proj`: each pixel the exact line integral from the source
 /// to the pixel centre. Rows in parallel.
 pub fn render(mu: &Volume<f32>, proj: &Projection) -> Result<Image, String> {
-    render_with(proj, |a, b| line_integral(mu, a, b))
+    render_occupied(mu, occupied(mu).as_ref(), proj)
+}
+
+fn render_occupied(
+    mu: &Volume<f32>,
+    occupied: Option<&[std::ops::Range<usize>; 3]>,
+    proj: &Projection,
+) -> Result<Image, String> {
+    let Some(within) = occupied else {
+        proj.check()?;
+        return Ok(Image::zeros(proj.size_px[0], proj.size_px[1]));
+    };
+    render_tiles(proj, |source, targets, out| {
+        for (t, o) in targets.iter().zip(out.iter_mut()) {
+            *o = line_integral_within(mu, within, source, t);
+        }
+    })
+}
+
+/// An attenuation volume prepared for many DRRs: the box of its non-zero voxels is found
+/// once, and every ray walks only that box (the air around a body adds nothing).
+#[derive(Clone, Debug)]
+pub struct DrrVolume {
+    mu: Volume<f32>,
+    occupied: Option<[std::ops::Range<usize>; 3]>,
+}
+
+impl DrrVolume {
+    /// Prepares `mu` (per mm).
+    pub fn new(mu: Volume<f32>) -> Self {
+        let occupied = occupied(&mu);
+        Self { mu, occupied }
+    }
+
+    /// The attenuation volume.
+    pub fn volume(&self) -> &Volume<f32> {
+        &self.mu
+    }
+
+    /// The DRR under `proj` (see [`render`]).
+    pub fn render(&self, proj: &Projection) -> Result<Image, String> {
+        render_occupied(&self.mu, self.occupied.as_ref(), proj)
+    }
+}
+
+/// The DRR with every ray walking the whole volume box (no empty-space skipping), for
+/// comparison.
+pub fn render_whole_box(mu: &Volume<f32>, proj: &Projection) -> Result<Image, String> {
+    let [nx, ny, nz] = mu.dims();
+    let within = [0..nx, 0..ny, 0..nz];
+    render_tiles(proj, |source, targets, out| {
+        for (t, o) in targets.iter().zip(out.iter_mut()) {
+            *o = line_integral_within(mu, &within, source, t);
+        }
+    })
 }
 
 /// The baseline DRR: fixed steps of `step_mm` along each ray, nearest-voxel samples.
@@ -140,25 +195,47 @@ pub fn render_marched(mu: &Volume<f32>, proj: &Projection, step_mm: f64) -> Resu
     if !(step_mm > 0.0 && step_mm.is_finite()) {
         return Err(format!("step {step_mm} mm must be positive"));
     }
-    render_with(proj, |a, b| marched_line_integral(mu, a, b, step_mm))
+    render_tiles(proj, |source, targets, out| {
+        for (t, o) in targets.iter().zip(out.iter_mut()) {
+            *o = marched_line_integral(mu, source, t, step_mm);
+        }
+    })
 }
 
-fn render_with(
+/// The side of the square pixel tiles rendered as one task: neighbouring rays cross
+/// neighbouring voxels, so a tile's rays share the cache lines a single ray brought in.
+const TILE_PX: usize = 8;
+
+fn render_tiles(
     proj: &Projection,
-    integral: impl Fn(&Point3<f64>, &Point3<f64>) -> f64 + Sync,
+    integrals: impl Fn(&Point3<f64>, &[Point3<f64>], &mut [f64]) + Sync,
 ) -> Result<Image, String> {
     proj.check()?;
     let [w, h] = proj.size_px;
-    let mut img = Image::zeros(w, h);
-    img.data
-        .par_chunks_mut(w)
-        .enumerate()
-        .for_each(|(row, line)| {
-            for (col, px) in line.iter_mut().enumerate() {
-                let target = proj.pixel_mm(col as f64, row as f64);
-                *px = integral(&proj.source_mm, &target) as f32;
+    let (tw, th) = (w.div_ceil(TILE_PX), h.div_ceil(TILE_PX));
+    let tiles: Vec<Vec<f64>> = (0..tw * th)
+        .into_par_iter()
+        .map(|t| {
+            let (c0, r0) = ((t % tw) * TILE_PX, (t / tw) * TILE_PX);
+            let mut targets = Vec::with_capacity(TILE_PX * TILE_PX);
+            for row in r0..(r0 + TILE_PX).min(h) {
+                for col in c0..(c0 + TILE_PX).min(w) {
+                    targets.push(proj.pixel_mm(col as f64, row as f64));
+                }
             }
-        });
+            let mut out = vec![0.0; targets.len()];
+            integrals(&proj.source_mm, &targets, &mut out);
+            out
+        })
+        .collect();
+    let mut img = Image::zeros(w, h);
+    for (t, values) in tiles.iter().enumerate() {
+        let (c0, r0) = ((t % tw) * TILE_PX, (t / tw) * TILE_PX);
+        let cols = (c0 + TILE_PX).min(w) - c0;
+        for (k, v) in values.iter().enumerate() {
+            img.data[(r0 + k / cols) * w + c0 + k % cols] = *v as f32;
+        }
+    }
     Ok(img)
 }
 

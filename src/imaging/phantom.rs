@@ -165,9 +165,10 @@ pub fn grid_about_origin(
     extent_mm: Vector3<f64>,
     spacing_mm: f64,
 ) -> Result<Volume<u8>, VolumeError> {
-    if !(spacing_mm > 0.0 && spacing_mm.is_finite())
-        || !extent_mm.iter().all(|e| *e > 0.0 && e.is_finite())
-    {
+    let valid = spacing_mm > 0.0
+        && spacing_mm.is_finite()
+        && extent_mm.iter().all(|e| *e > 0.0 && e.is_finite());
+    if !valid {
         return Err(VolumeError::Affine(format!(
             "spacing {spacing_mm} mm and extent {:?} mm must be positive",
             extent_mm.as_slice()

@@ -17,7 +17,41 @@ use super::volume::Volume;
 
 /// The line integral of `mu` (per mm) from `p1` to `p2` (world mm): Siddon's exact sum.
 /// 0 for a segment that misses the volume; non-finite input gives NaN.
+///
+/// The walk goes slab by slab along the axis the ray runs most along (in index space): a
+/// slab is one voxel thick along that axis, and the ray crosses at most one plane of each
+/// other axis inside it, so the common case is one segment per slab with no choice to make.
 pub fn line_integral(mu: &Volume<f32>, p1: &Point3<f64>, p2: &Point3<f64>) -> f64 {
+    let [nx, ny, nz] = mu.dims();
+    line_integral_within(mu, &[0..nx, 0..ny, 0..nz], p1, p2)
+}
+
+/// The voxel index box (per axis, a range) outside which `mu` is 0; None when it is 0
+/// everywhere. Rays clipped to it skip the empty space around a body.
+pub fn occupied(mu: &Volume<f32>) -> Option<[std::ops::Range<usize>; 3]> {
+    let [nx, ny, _] = mu.dims();
+    let mut lo = [usize::MAX; 3];
+    let mut hi = [0usize; 3];
+    for (n, &v) in mu.data().iter().enumerate() {
+        if v != 0.0 {
+            let idx = [n % nx, (n / nx) % ny, n / (nx * ny)];
+            for a in 0..3 {
+                lo[a] = lo[a].min(idx[a]);
+                hi[a] = hi[a].max(idx[a] + 1);
+            }
+        }
+    }
+    (lo[0] < hi[0]).then(|| [lo[0]..hi[0], lo[1]..hi[1], lo[2]..hi[2]])
+}
+
+/// [`line_integral`] with `mu` known to be 0 outside the index box `within` (see
+/// [`occupied`]): the walk covers only the box. A box beyond the volume is cut to it.
+pub fn line_integral_within(
+    mu: &Volume<f32>,
+    within: &[std::ops::Range<usize>; 3],
+    p1: &Point3<f64>,
+    p2: &Point3<f64>,
+) -> f64 {
     let length = (p2 - p1).norm();
     if !length.is_finite() {
         return f64::NAN;
@@ -30,63 +64,96 @@ pub fn line_integral(mu: &Volume<f32>, p1: &Point3<f64>, p2: &Point3<f64>) -> f6
         d,
         a_min,
         a_max,
-    }) = clip(mu, p1, p2)
+    }) = clip(mu, within, p1, p2)
     else {
         return 0.0;
     };
     let dims = mu.dims();
-    // The voxel of the first segment: the one its start lies in, entered in the direction
-    // of travel.
-    let mut idx = [0i64; 3];
+    let (lo, hi) = bounds(mu, within);
+    let unit = [1i64, dims[0] as i64, dims[0] as i64 * dims[1] as i64];
+    // Per axis: the α of the next plane, the α between planes, the index stride of a
+    // crossing, and the planes left before the volume's face.
     let mut next = [f64::INFINITY; 3];
-    let mut step = [f64::INFINITY; 3];
-    let mut dir = [0i64; 3];
+    let mut step = [0.0f64; 3];
+    let mut stride = [0i64; 3];
+    let mut left = [i64::MAX; 3];
+    let mut lin = 0i64;
     for a in 0..3 {
+        // The voxel of the first segment: the one its start lies in, entered in the
+        // direction of travel.
         let x = q1[a] + a_min * d[a];
         let mut i = x.floor();
         if d[a] < 0.0 && x == i {
             i -= 1.0;
         }
-        let i = (i as i64).clamp(0, dims[a] as i64 - 1);
-        idx[a] = i;
+        let i = (i as i64).clamp(lo[a] as i64, hi[a] as i64 - 1);
+        lin += i * unit[a];
         if d[a] > 0.0 {
-            dir[a] = 1;
+            stride[a] = unit[a];
             step[a] = 1.0 / d[a];
             next[a] = (i as f64 + 1.0 - q1[a]) / d[a];
+            left[a] = hi[a] as i64 - 1 - i;
         } else if d[a] < 0.0 {
-            dir[a] = -1;
+            stride[a] = -unit[a];
             step[a] = -1.0 / d[a];
             next[a] = (i as f64 - q1[a]) / d[a];
+            left[a] = i - lo[a] as i64;
         }
     }
+    // The slab axis s and the two others.
+    let s = if d[0].abs() >= d[1].abs() && d[0].abs() >= d[2].abs() {
+        0
+    } else if d[1].abs() >= d[2].abs() {
+        1
+    } else {
+        2
+    };
+    let (o1, o2) = ((s + 1) % 3, (s + 2) % 3);
     let data = mu.data();
-    let (nx, ny) = (dims[0] as i64, dims[1] as i64);
-    let mut sum = 0.0f64;
+    let value = |lin: i64| data.get(lin as usize).copied().unwrap_or(0.0) as f64;
+    let (mut n1, mut n2, mut ns) = (next[o1], next[o2], next[s]);
+    let (mut left1, mut left2, mut left_s) = (left[o1], left[o2], left[s]);
     let mut alpha = a_min;
-    // At most one crossing per plane, plus the start: the loop is bounded.
-    let max_steps = dims[0] + dims[1] + dims[2] + 3;
-    for _ in 0..max_steps {
-        let a = if next[0] <= next[1] && next[0] <= next[2] {
-            0
-        } else if next[1] <= next[2] {
-            1
-        } else {
-            2
-        };
-        let end = next[a].min(a_max);
-        if end > alpha {
-            let v = data[(idx[0] + nx * (idx[1] + ny * idx[2])) as usize];
-            sum += v as f64 * (end - alpha);
-            alpha = end;
+    let mut sum = 0.0f64;
+    // Each slab or crossing moves one plane on: the walk is bounded.
+    let mut budget = dims[0] + dims[1] + dims[2] + 3;
+    'walk: loop {
+        let end = ns.min(a_max);
+        // The other axes' crossings inside this slab, in order (rare for a ray close to
+        // the slab axis, at most one each).
+        while n1 < end || n2 < end {
+            let (first, cross) = if n1 <= n2 { (1, n1) } else { (2, n2) };
+            sum += value(lin) * (cross - alpha);
+            alpha = cross;
+            budget = budget.saturating_sub(1);
+            if first == 1 {
+                left1 -= 1;
+                if left1 < 0 {
+                    break 'walk;
+                }
+                lin += stride[o1];
+                n1 += step[o1];
+            } else {
+                left2 -= 1;
+                if left2 < 0 {
+                    break 'walk;
+                }
+                lin += stride[o2];
+                n2 += step[o2];
+            }
+            if budget == 0 {
+                break 'walk;
+            }
         }
-        if alpha >= a_max {
+        sum += value(lin) * (end - alpha);
+        alpha = end;
+        left_s -= 1;
+        budget = budget.saturating_sub(1);
+        if ns >= a_max || left_s < 0 || budget == 0 {
             break;
         }
-        idx[a] += dir[a];
-        if idx[a] < 0 || idx[a] >= dims[a] as i64 {
-            break;
-        }
-        next[a] += step[a];
+        lin += stride[s];
+        ns += step[s];
     }
     sum * length
 }
@@ -100,19 +167,35 @@ struct Clip {
     a_max: f64,
 }
 
-fn clip(mu: &Volume<f32>, p1: &Point3<f64>, p2: &Point3<f64>) -> Option<Clip> {
+/// The index box `within` cut to the volume, as (lo, hi) with hi exclusive.
+fn bounds(mu: &Volume<f32>, within: &[std::ops::Range<usize>; 3]) -> ([usize; 3], [usize; 3]) {
+    let dims = mu.dims();
+    let hi = [0, 1, 2].map(|a| within[a].end.min(dims[a]));
+    let lo = [0, 1, 2].map(|a| within[a].start.min(hi[a]));
+    (lo, hi)
+}
+
+fn clip(
+    mu: &Volume<f32>,
+    within: &[std::ops::Range<usize>; 3],
+    p1: &Point3<f64>,
+    p2: &Point3<f64>,
+) -> Option<Clip> {
     let shift = nalgebra::Vector3::repeat(0.5);
     let q1 = mu.index_of(p1) + shift;
     let d = mu.index_of(p2) + shift - q1;
-    let dims = mu.dims();
+    let (lo, hi) = bounds(mu, within);
     let (mut a_min, mut a_max) = (0.0f64, 1.0f64);
     for a in 0..3 {
-        let n = dims[a] as f64;
+        let (l, n) = (lo[a] as f64, hi[a] as f64);
+        if !(n > l) {
+            return None;
+        }
         if d[a] != 0.0 {
-            let (t0, t1) = ((0.0 - q1[a]) / d[a], (n - q1[a]) / d[a]);
+            let (t0, t1) = ((l - q1[a]) / d[a], (n - q1[a]) / d[a]);
             a_min = a_min.max(t0.min(t1));
             a_max = a_max.min(t0.max(t1));
-        } else if !(q1[a] >= 0.0 && q1[a] < n) {
+        } else if !(q1[a] >= l && q1[a] < n) {
             // Parallel to this axis's planes and outside their slab (the far face belongs
             // to no voxel).
             return None;
@@ -139,7 +222,8 @@ pub fn marched_line_integral(
         return f64::NAN;
     }
     // Only the part inside the volume is marched (as any marcher would).
-    let Some(c) = clip(mu, p1, p2) else {
+    let [nx, ny, nz] = mu.dims();
+    let Some(c) = clip(mu, &[0..nx, 0..ny, 0..nz], p1, p2) else {
         return 0.0;
     };
     let inside = length * (c.a_max - c.a_min);
@@ -248,6 +332,36 @@ mod tests {
                 "{exact} vs {fine}"
             );
         }
+        // Clipped to the box of its non-zero voxels, every ray gives the same integral.
+        let mut sparse = v.clone();
+        for (n, x) in sparse.data_mut().iter_mut().enumerate() {
+            let (i, j, k) = (n % 7, (n / 7) % 9, n / 63);
+            if !(2..5).contains(&i) || !(1..7).contains(&j) || k == 0 {
+                *x = 0.0;
+            }
+        }
+        let within = occupied(&sparse).unwrap();
+        assert_eq!(within, [2..5, 1..7, 1..5]);
+        for _ in 0..50 {
+            let r = |rng: &mut rand_chacha::ChaCha8Rng| {
+                centre
+                    + Vector3::new(
+                        rng.random_range(-15.0..15.0),
+                        rng.random_range(-15.0..15.0),
+                        rng.random_range(-15.0..15.0),
+                    )
+            };
+            let (a, b) = (r(&mut rng), r(&mut rng));
+            let full = line_integral(&sparse, &a, &b);
+            let boxed = line_integral_within(&sparse, &within, &a, &b);
+            assert!(
+                (full - boxed).abs() < 1e-9 * (1.0 + full.abs()),
+                "{full} vs {boxed}"
+            );
+        }
+        let mut empty = v.clone();
+        empty.data_mut().iter_mut().for_each(|x| *x = 0.0);
+        assert!(occupied(&empty).is_none());
         // Bad input: NaN, a point at infinity; a zero-length segment.
         let nan = Point3::new(f64::NAN, 0.0, 0.0);
         assert!(line_integral(&v, &nan, &centre).is_nan());

@@ -123,6 +123,47 @@ impl<T: Copy> Volume<T> {
         }
     }
 
+    /// The same volume with its index axes reordered: new axis a is old axis `order[a]`
+    /// (a permutation of 0, 1, 2). The world is unchanged; only the memory order differs,
+    /// so the axis a ray mostly runs along can be made the contiguous one.
+    pub fn permuted(&self, order: [usize; 3]) -> Self {
+        let mut seen = [false; 3];
+        for &o in &order {
+            if o < 3 {
+                seen[o] = true;
+            }
+        }
+        if seen != [true; 3] || order == [0, 1, 2] {
+            return self.clone();
+        }
+        let old = self.dims;
+        let dims = order.map(|o| old[o]);
+        let mut world_from_index = self.world_from_index;
+        for a in 0..3 {
+            world_from_index
+                .column_mut(a)
+                .copy_from(&self.world_from_index.column(order[a]));
+        }
+        let stride_old = [1, old[0], old[0] * old[1]];
+        let s = order.map(|o| stride_old[o]);
+        let mut data = Vec::with_capacity(self.data.len());
+        for k in 0..dims[2] {
+            for j in 0..dims[1] {
+                let base = j * s[1] + k * s[2];
+                data.extend((0..dims[0]).map(|i| self.data[base + i * s[0]]));
+            }
+        }
+        let index_from_world = world_from_index
+            .try_inverse()
+            .unwrap_or(self.index_from_world);
+        Self {
+            dims,
+            world_from_index,
+            index_from_world,
+            data,
+        }
+    }
+
     /// The value at the voxel containing world point `p` (nearest voxel centre); None
     /// outside.
     pub fn at_world(&self, p: &Point3<f64>) -> Option<T> {
@@ -268,5 +309,18 @@ mod tests {
             .is_err()
         );
         assert!(Volume::from_affine([2, 2, 2], Matrix4::identity(), vec![0u8; 7]).is_err());
+        // A permuted copy holds the same value at every world point.
+        let mut w = v.clone();
+        for (n, x) in w.data_mut().iter_mut().enumerate() {
+            *x = n as f32;
+        }
+        for order in [[2, 0, 1], [1, 2, 0], [2, 1, 0], [0, 2, 1]] {
+            let p = w.permuted(order);
+            assert_eq!(p.dims(), order.map(|o| w.dims()[o]));
+            for (i, j, k) in [(0, 0, 0), (3, 4, 5), (1, 2, 3), (3, 0, 5)] {
+                let x = w.world_of(&Point3::new(i as f64, j as f64, k as f64));
+                assert_eq!(p.at_world(&x), w.get(i, j, k), "{order:?} {i} {j} {k}");
+            }
+        }
     }
 }
