@@ -213,6 +213,17 @@ fn normalize(p: &Path) -> PathBuf {
 /// FIFO such as `/dev/zero` would be read until memory runs out, or block), and at most
 /// `max_bytes`. The error says what the path is instead.
 pub fn read_text_file(path: &Path, max_bytes: u64) -> Result<String, String> {
+    let bytes = read_data_file(path, max_bytes)?;
+    String::from_utf8(bytes).map_err(|e| {
+        format!(
+            "is not UTF-8 text (invalid byte at offset {})",
+            e.utf8_error().valid_up_to()
+        )
+    })
+}
+
+/// Reads a file a user named as bytes, with the guards of [`read_text_file`].
+pub fn read_data_file(path: &Path, max_bytes: u64) -> Result<Vec<u8>, String> {
     let meta = std::fs::metadata(path).map_err(|e| e.to_string())?;
     if meta.is_dir() {
         return Err("is a folder, not a file".into());
@@ -233,12 +244,7 @@ pub fn read_text_file(path: &Path, max_bytes: u64) -> Result<String, String> {
     if bytes.len() as u64 > max_bytes {
         return Err(too_big());
     }
-    String::from_utf8(bytes).map_err(|e| {
-        format!(
-            "is not UTF-8 text (invalid byte at offset {})",
-            e.utf8_error().valid_up_to()
-        )
-    })
+    Ok(bytes)
 }
 
 #[cfg(test)]

@@ -4,7 +4,10 @@
 //! the working volume, the facing test and camera-frame noise. nalgebra only; lengths in
 //! the caller's unit (the spec's test vectors run in mm).
 
+pub mod icp;
+pub mod kdtree;
 pub mod landmark;
+pub mod point_io;
 pub mod rigid;
 pub mod tracking;
 
