@@ -177,11 +177,86 @@ enum Command {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+    /// Registration on files: point sets (CSV, PLY) and volumes (NIfTI); JSON on stdout.
+    Register {
+        #[command(subcommand)]
+        which: RegisterCommand,
+    },
     /// Benchmarks (JSON on stdout).
     Bench {
         #[command(subcommand)]
         which: BenchCommand,
     },
+}
+
+#[derive(Subcommand)]
+enum RegisterCommand {
+    /// Landmarks with known correspondence (book §5.2): the transform moving → fixed, the
+    /// FRE and each landmark's residual. Pairs by order, or by a name column in both files.
+    /// Exit 1 when --max-fre is exceeded.
+    Landmark {
+        /// The fixed landmarks (CSV or PLY; 2-D or 3-D).
+        #[arg(long, value_name = "FILE")]
+        fixed: PathBuf,
+        /// The moving landmarks, same count and order (or names).
+        #[arg(long, value_name = "FILE")]
+        moving: PathBuf,
+        /// The solver.
+        #[arg(long, value_enum, default_value = "svd")]
+        method: medrob::cli::register::LandmarkMethod,
+        /// Gauss–Newton solves of the linearised method (1 = the book's one-shot answer).
+        #[arg(long, default_value_t = 100)]
+        iterations: usize,
+        /// Fail (exit 1) when the FRE exceeds this (the points' unit).
+        #[arg(long)]
+        max_fre: Option<f64>,
+    },
+    /// Iterative closest points (book §5.2.1): the moving points onto the fixed surface.
+    Icp {
+        /// The fixed surface (PLY with faces or normals, or CSV/PLY points).
+        #[arg(long, value_name = "FILE")]
+        fixed: PathBuf,
+        /// The moving (digitised) points, CSV or PLY.
+        #[arg(long, value_name = "FILE")]
+        moving: PathBuf,
+        /// The initial transform: "tx ty tz rz ry rx" (deg, R = Rz·Ry·Rx), a row-major 4×4
+        /// matrix, or the JSON of `register landmark`.
+        #[arg(long, allow_hyphen_values = true)]
+        init: Option<String>,
+        /// The residual.
+        #[arg(long, value_enum, default_value = "point-to-plane")]
+        metric: IcpMetric,
+        /// Keep only the closest fraction of the pairs (trimmed ICP), (0, 1].
+        #[arg(long, default_value_t = 1.0)]
+        trim: f64,
+        /// Match each fixed point to its nearest moving point (the book's direction).
+        #[arg(long)]
+        book_direction: bool,
+        /// The most iterations.
+        #[arg(long, default_value_t = 200)]
+        max_iterations: usize,
+        /// Write the registered moving points here (.ply or .csv).
+        #[arg(long, value_name = "FILE")]
+        moved_out: Option<PathBuf>,
+    },
+    /// Write a worked example to try these commands on: a head-like surface (PLY),
+    /// digitised points and named landmarks in an offset frame (CSV), and the truth (JSON).
+    Example {
+        /// The folder written (created if missing).
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// The seed of the samples and the noise.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum IcpMetric {
+    /// ‖R b + t − a‖ (the book).
+    PointToPoint,
+    /// n·(R b + t − a).
+    PointToPlane,
 }
 
 #[derive(Subcommand)]
@@ -607,6 +682,73 @@ fn main() -> ExitCode {
                 Err(e) => bad_input(e),
             }
         }
+        Command::Register { which } => match which {
+            RegisterCommand::Example { out, seed } => {
+                match medrob::cli::register::example(&out, seed) {
+                    Ok(j) => {
+                        say(&json_text(&j));
+                        ExitCode::SUCCESS
+                    }
+                    Err(e) => bad_input(e),
+                }
+            }
+            RegisterCommand::Landmark {
+                fixed,
+                moving,
+                method,
+                iterations,
+                max_fre,
+            } => {
+                match medrob::cli::register::landmark(&fixed, &moving, method, iterations, max_fre)
+                {
+                    Ok((j, ok)) => {
+                        say(&json_text(&j));
+                        if ok {
+                            ExitCode::SUCCESS
+                        } else {
+                            say_err("the FRE exceeds --max-fre");
+                            ExitCode::from(1)
+                        }
+                    }
+                    Err(e) => bad_input(e),
+                }
+            }
+            RegisterCommand::Icp {
+                fixed,
+                moving,
+                init,
+                metric,
+                trim,
+                book_direction,
+                max_iterations,
+                moved_out,
+            } => {
+                if let Some(p) = &moved_out
+                    && let Err(m) = check_output_path(p)
+                {
+                    return bad_input(m);
+                }
+                match medrob::cli::register::run_icp(&medrob::cli::register::IcpRequest {
+                    fixed: &fixed,
+                    moving: &moving,
+                    init: init.as_deref(),
+                    metric: match metric {
+                        IcpMetric::PointToPoint => medrob::registration::icp::Metric::PointToPoint,
+                        IcpMetric::PointToPlane => medrob::registration::icp::Metric::PointToPlane,
+                    },
+                    trim,
+                    book_direction,
+                    max_iterations,
+                    moved_out: moved_out.as_deref(),
+                }) {
+                    Ok(j) => {
+                        say(&json_text(&j));
+                        ExitCode::SUCCESS
+                    }
+                    Err(e) => bad_input(e),
+                }
+            }
+        },
         Command::Bench { which } => match which {
             BenchCommand::Prediction { seeds, duration_s } => {
                 match medrob::cli::bench_prediction::run(seeds, duration_s as f64) {

@@ -689,3 +689,237 @@ fn bench_registration_reports_drr_speed_against_the_marcher() {
     // The marcher at half a voxel agrees with the exact sums to a few per cent.
     assert!(d["marched_max_error_relative"].as_f64().unwrap() < 0.05);
 }
+
+#[test]
+fn register_example_landmark_then_icp_recovers_the_truth_and_bad_files_exit_2() {
+    let dir = temp_dir("register");
+    let d = |f: &str| dir.join(f).to_str().unwrap().to_string();
+    let out = medrob(&["register", "example", "--out", &d(""), "--seed", "3"]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("truth.json")).unwrap()).unwrap();
+    let matrix = |v: &serde_json::Value| -> Vec<Vec<f64>> {
+        v["transform"]["matrix"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| {
+                r.as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|x| x.as_f64().unwrap())
+                    .collect()
+            })
+            .collect()
+    };
+    // The moving-frame target through a transform, compared with the truth: the TRE.
+    let target: Vec<f64> = truth["target_in_moving_frame"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    let apply = |m: &[Vec<f64>]| -> Vec<f64> {
+        (0..3)
+            .map(|i| m[i][0] * target[0] + m[i][1] * target[1] + m[i][2] * target[2] + m[i][3])
+            .collect()
+    };
+    let true_target = apply(&matrix(&truth));
+    let tre = |v: &serde_json::Value| -> f64 {
+        let p = apply(&matrix(v));
+        (0..3)
+            .map(|i| (p[i] - true_target[i]).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    };
+
+    let out = medrob(&[
+        "register",
+        "landmark",
+        "--fixed",
+        &d("landmarks_fixed.csv"),
+        "--moving",
+        &d("landmarks_moving.csv"),
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    std::fs::write(dir.join("lm.json"), &out.stdout).unwrap();
+    let lm: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(lm["points"].as_u64(), Some(4));
+    assert_eq!(lm["residuals"][0]["name"].as_str(), Some("nasion"));
+    let fre = lm["fre"].as_f64().unwrap();
+    assert!(
+        fre > 0.0 && fre < 1.5,
+        "FRE {fre} with 0.3 mm landmark noise"
+    );
+    let tre_landmark = tre(&lm);
+
+    // The landmark answer seeds ICP on the 600 digitised points, which must do better.
+    let out = medrob(&[
+        "register",
+        "icp",
+        "--fixed",
+        &d("head_surface.ply"),
+        "--moving",
+        &d("digitised.csv"),
+        "--init",
+        &d("lm.json"),
+        "--moved-out",
+        &d("moved.ply"),
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let icp: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let tre_icp = tre(&icp);
+    assert!(
+        tre_icp < 0.5,
+        "ICP TRE {tre_icp} mm (landmarks {tre_landmark} mm)"
+    );
+    assert!(icp["plane_rms"].as_f64().unwrap() < 0.45, "{icp}");
+    assert!(
+        std::fs::read_to_string(dir.join("moved.ply"))
+            .unwrap()
+            .starts_with("ply")
+    );
+    // Point-to-point from the same start also converges, but no better than point-to-plane.
+    let out = medrob(&[
+        "register",
+        "icp",
+        "--fixed",
+        &d("head_surface.ply"),
+        "--moving",
+        &d("digitised.csv"),
+        "--init",
+        &d("lm.json"),
+        "--metric",
+        "point-to-point",
+    ]);
+    assert_eq!(out.status.code(), Some(0));
+    let p2p: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(tre(&p2p) < 1.5, "point-to-point TRE {}", tre(&p2p));
+
+    // Swapping two landmarks' names in one file is caught by the FRE gate and the order diagnostic.
+    let swapped = std::fs::read_to_string(dir.join("landmarks_moving.csv"))
+        .unwrap()
+        .replace("tragus_left", "TMP")
+        .replace("tragus_right", "tragus_left")
+        .replace("TMP", "tragus_right");
+    std::fs::write(dir.join("swapped.csv"), swapped).unwrap();
+    let out = medrob(&[
+        "register",
+        "landmark",
+        "--fixed",
+        &d("landmarks_fixed.csv"),
+        "--moving",
+        &d("swapped.csv"),
+        "--max-fre",
+        "2",
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    let bad: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(bad["better_order"].is_object(), "{bad}");
+
+    // Bad files: exit 2 naming the file and the line.
+    std::fs::write(dir.join("bad.csv"), "x,y,z\n1,2,3\n4,five,6\n7,8,9\n").unwrap();
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (
+            vec![
+                "register".into(),
+                "landmark".into(),
+                "--fixed".into(),
+                d("bad.csv"),
+                "--moving".into(),
+                d("landmarks_moving.csv"),
+            ],
+            "bad.csv:3",
+        ),
+        (
+            vec![
+                "register".into(),
+                "icp".into(),
+                "--fixed".into(),
+                d("head_surface.ply"),
+                "--moving".into(),
+                d("bad.csv"),
+            ],
+            "bad.csv:3",
+        ),
+        (
+            vec![
+                "register".into(),
+                "icp".into(),
+                "--fixed".into(),
+                d("missing.ply"),
+                "--moving".into(),
+                d("digitised.csv"),
+            ],
+            "missing.ply",
+        ),
+        (
+            vec![
+                "register".into(),
+                "icp".into(),
+                "--fixed".into(),
+                d("head_surface.ply"),
+                "--moving".into(),
+                d("digitised.csv"),
+                "--init".into(),
+                "1 2 nan 0 0 0".into(),
+            ],
+            "--init",
+        ),
+        (
+            vec![
+                "register".into(),
+                "icp".into(),
+                "--fixed".into(),
+                d("head_surface.ply"),
+                "--moving".into(),
+                d("digitised.csv"),
+                "--trim".into(),
+                "0".into(),
+            ],
+            "trim",
+        ),
+        (
+            vec![
+                "register".into(),
+                "landmark".into(),
+                "--fixed".into(),
+                d("landmarks_fixed.csv"),
+                "--moving".into(),
+                d("digitised.csv"),
+            ],
+            "landmark",
+        ),
+    ];
+    for (args, needle) in cases {
+        let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+        let out = medrob(&refs);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(
+            err.starts_with("error: ") && err.contains(needle),
+            "{args:?}: {err}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}

@@ -1,5 +1,5 @@
 //! The command line's work apart from argument parsing (which is in `main.rs`): the `kin`
-//! tool, `predict`, `drr` and `phantom`, and the benchmarks.
+//! tool, `predict`, `drr`, `phantom` and `register`, and the benchmarks.
 
 pub mod bench;
 pub mod bench_kin;
@@ -8,6 +8,7 @@ pub mod bench_registration;
 pub mod drr;
 pub mod kin;
 pub mod predict;
+pub mod register;
 pub mod trace;
 
 /// Splits a `--param key=value` flag into its key and finite number; the error names the

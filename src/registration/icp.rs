@@ -16,7 +16,9 @@
 
 use kiddo::SquaredEuclidean;
 use kiddo::immutable::float::kdtree::ImmutableKdTree;
-use nalgebra::{Isometry3, Matrix3, Matrix6, Point3, Rotation3, Translation3, UnitQuaternion, Vector3, Vector6};
+use nalgebra::{
+    Isometry3, Matrix3, Matrix6, Point3, Rotation3, Translation3, UnitQuaternion, Vector3, Vector6,
+};
 use rayon::prelude::*;
 
 use super::rigid::{RegistrationError, kabsch};
@@ -170,7 +172,10 @@ fn check_set(name: &'static str, s: &[Point3<f64>]) -> Result<(), IcpError> {
     if s.len() > (1 << 31) {
         return Err(IcpError::TooMany(name, s.len()));
     }
-    if let Some(i) = s.iter().position(|p| !p.coords.iter().all(|v| v.is_finite())) {
+    if let Some(i) = s
+        .iter()
+        .position(|p| !p.coords.iter().all(|v| v.is_finite()))
+    {
         return Err(IcpError::NonFinite(name, i));
     }
     Ok(())
@@ -213,7 +218,11 @@ impl Index<'_> {
 /// Unit normals of `points` by PCA of each point's `k` nearest neighbours (the eigenvector
 /// of the smallest eigenvalue of their covariance); where `given` has a non-zero normal it
 /// is kept.
-pub fn pca_normals(points: &[Point3<f64>], k: usize, given: Option<&[Vector3<f64>]>) -> Vec<Vector3<f64>> {
+pub fn pca_normals(
+    points: &[Point3<f64>],
+    k: usize,
+    given: Option<&[Vector3<f64>]>,
+) -> Vec<Vector3<f64>> {
     let tree = tree_of(points);
     let k = k.clamp(3, points.len().max(3));
     (0..points.len())
@@ -223,8 +232,14 @@ pub fn pca_normals(points: &[Point3<f64>], k: usize, given: Option<&[Vector3<f64
                 return n;
             }
             let p = points[i];
-            let near = tree.nearest_n::<SquaredEuclidean>(&[p.x, p.y, p.z], std::num::NonZero::new(k).unwrap_or(std::num::NonZero::<usize>::MIN));
-            let mean = near.iter().map(|n| points[n.item as usize].coords).sum::<Vector3<f64>>()
+            let near = tree.nearest_n::<SquaredEuclidean>(
+                &[p.x, p.y, p.z],
+                std::num::NonZero::new(k).unwrap_or(std::num::NonZero::<usize>::MIN),
+            );
+            let mean = near
+                .iter()
+                .map(|n| points[n.item as usize].coords)
+                .sum::<Vector3<f64>>()
                 / near.len() as f64;
             let mut cov = Matrix3::zeros();
             for n in &near {
@@ -239,7 +254,11 @@ pub fn pca_normals(points: &[Point3<f64>], k: usize, given: Option<&[Vector3<f64
                 }
             }
             let n = eig.eigenvectors.column(small).into_owned();
-            if n.norm() > 0.5 { n.normalize() } else { Vector3::z() }
+            if n.norm() > 0.5 {
+                n.normalize()
+            } else {
+                Vector3::z()
+            }
         })
         .collect()
 }
@@ -403,10 +422,11 @@ pub fn icp(
         points: floating,
         tree: (use_tree && opts.direction == Direction::FixedToFloating).then(|| tree_of(floating)),
     };
-    let residual = |pairs: &[(usize, usize, f64)], r: &Rotation3<f64>, t: &Vector3<f64>| match opts.metric {
-        Metric::PointToPoint => rms_of(pairs),
-        Metric::PointToPlane => plane_rms(fixed, &normals, floating, pairs, r, t),
-    };
+    let residual =
+        |pairs: &[(usize, usize, f64)], r: &Rotation3<f64>, t: &Vector3<f64>| match opts.metric {
+            Metric::PointToPoint => rms_of(pairs),
+            Metric::PointToPlane => plane_rms(fixed, &normals, floating, pairs, r, t),
+        };
     let mut pairs = matching(&fixed_index, &floating_index, &r, &t, opts);
     let mut last = residual(&pairs, &r, &t);
     let mut history = Vec::new();
@@ -445,7 +465,8 @@ pub fn icp(
         }
         last = now;
     }
-    let plane = (opts.metric == Metric::PointToPlane).then(|| plane_rms(fixed, &normals, floating, &pairs, &r, &t));
+    let plane = (opts.metric == Metric::PointToPlane)
+        .then(|| plane_rms(fixed, &normals, floating, &pairs, &r, &t));
     Ok(IcpResult {
         rotation: r,
         translation: t,
@@ -494,8 +515,8 @@ pub fn head_like_surface(n: usize, rng: &mut impl rand::Rng) -> Vec<Point3<f64>>
 mod tests {
     use super::*;
     use crate::registration::landmark::rotation_error;
-    use rand::{RngExt, SeedableRng};
     use rand::seq::SliceRandom;
+    use rand::{RngExt, SeedableRng};
     use rand_distr::{Distribution, Normal};
 
     type Rng = rand_chacha::ChaCha8Rng;
@@ -509,7 +530,13 @@ mod tests {
     }
 
     /// B: `n` other samples of the surface with noise σ, placed so that a = R b + t.
-    fn floating_set(rng: &mut Rng, n: usize, sigma: f64, r: &Rotation3<f64>, t: &Vector3<f64>) -> Vec<Point3<f64>> {
+    fn floating_set(
+        rng: &mut Rng,
+        n: usize,
+        sigma: f64,
+        r: &Rotation3<f64>,
+        t: &Vector3<f64>,
+    ) -> Vec<Point3<f64>> {
         let noise = Normal::new(0.0, sigma).unwrap();
         head_like_surface(n, rng)
             .into_iter()
@@ -530,13 +557,19 @@ mod tests {
         )
     }
 
-    fn rms_at_truth(fixed: &[Point3<f64>], floating: &[Point3<f64>], r: &Rotation3<f64>, t: &Vector3<f64>) -> f64 {
+    fn rms_at_truth(
+        fixed: &[Point3<f64>],
+        floating: &[Point3<f64>],
+        r: &Rotation3<f64>,
+        t: &Vector3<f64>,
+    ) -> f64 {
         let tree = tree_of(fixed);
         let s: f64 = floating
             .iter()
             .map(|b| {
                 let q = r * b + t;
-                tree.nearest_one::<SquaredEuclidean>(&[q.x, q.y, q.z]).distance
+                tree.nearest_one::<SquaredEuclidean>(&[q.x, q.y, q.z])
+                    .distance
             })
             .sum();
         (s / floating.len() as f64).sqrt()
@@ -563,10 +596,23 @@ mod tests {
             let (rot, tr, tre) = errors(&p2p, &r, &t);
             let truth = rms_at_truth(&fixed, &floating, &r, &t);
             assert!(p2p.rms <= 1.1 * truth, "g {g}: rms {} vs {truth}", p2p.rms);
-            assert!(rot < 3.0 && tr < 1.0 && tre < 3.0, "g {g}: p2p {rot}° {tr} mm TRE {tre}");
-            let p2l = icp(&fixed, None, &floating, &Isometry3::identity(), &IcpOptions::default()).unwrap();
+            assert!(
+                rot < 3.0 && tr < 1.0 && tre < 3.0,
+                "g {g}: p2p {rot}° {tr} mm TRE {tre}"
+            );
+            let p2l = icp(
+                &fixed,
+                None,
+                &floating,
+                &Isometry3::identity(),
+                &IcpOptions::default(),
+            )
+            .unwrap();
             let (rot, tr, tre) = errors(&p2l, &r, &t);
-            assert!(rot < 0.5 && tr < 0.2 && tre < 0.5, "g {g}: p2plane {rot}° {tr} mm TRE {tre}");
+            assert!(
+                rot < 0.5 && tr < 0.2 && tre < 0.5,
+                "g {g}: p2plane {rot}° {tr} mm TRE {tre}"
+            );
         }
     }
 
@@ -576,7 +622,10 @@ mod tests {
         for (n, g) in [(500, 1.0), (2000, 3.0)] {
             let a = head_like_surface(n, &mut rng);
             let (r, t) = offset(g);
-            let b: Vec<Point3<f64>> = a.iter().map(|p| Point3::from(r.inverse() * (p.coords - t))).collect();
+            let b: Vec<Point3<f64>> = a
+                .iter()
+                .map(|p| Point3::from(r.inverse() * (p.coords - t)))
+                .collect();
             let res = icp(
                 &a,
                 None,
@@ -601,10 +650,24 @@ mod tests {
         let fixed = head_like_surface(20_000, &mut rng);
         let (r, t) = offset(6.0);
         let floating = floating_set(&mut rng, 600, 0.3, &r, &t);
-        let base = icp(&fixed, None, &floating, &Isometry3::identity(), &IcpOptions::default()).unwrap();
+        let base = icp(
+            &fixed,
+            None,
+            &floating,
+            &Isometry3::identity(),
+            &IcpOptions::default(),
+        )
+        .unwrap();
         let mut shuffled = floating.clone();
         shuffled.shuffle(&mut rng);
-        let again = icp(&fixed, None, &shuffled, &Isometry3::identity(), &IcpOptions::default()).unwrap();
+        let again = icp(
+            &fixed,
+            None,
+            &shuffled,
+            &Isometry3::identity(),
+            &IcpOptions::default(),
+        )
+        .unwrap();
         assert!((base.rotation.matrix() - again.rotation.matrix()).amax() < 1e-9);
         assert!((base.translation - again.translation).norm() < 1e-9);
         // 5 % outliers 20 mm off the surface, along the radius.
@@ -625,7 +688,10 @@ mod tests {
         )
         .unwrap();
         let (rot, tr, tre) = errors(&trimmed, &r, &t);
-        assert!(rot < 0.5 && tr < 0.2 && tre < 0.5, "trimmed: {rot}° {tr} mm TRE {tre}");
+        assert!(
+            rot < 0.5 && tr < 0.2 && tre < 0.5,
+            "trimmed: {rot}° {tr} mm TRE {tre}"
+        );
         // The book's direction and brute force find the same answer on a small problem.
         let small: Vec<Point3<f64>> = fixed.iter().step_by(10).copied().collect();
         let opts = IcpOptions {
@@ -665,23 +731,60 @@ mod tests {
         let a = head_like_surface(100, &mut rng);
         let o = IcpOptions::default();
         let id = Isometry3::identity();
-        assert!(matches!(icp(&a[..2], None, &a, &id, &o), Err(IcpError::TooFew("fixed", 2))));
+        assert!(matches!(
+            icp(&a[..2], None, &a, &id, &o),
+            Err(IcpError::TooFew("fixed", 2))
+        ));
         let mut bad = a.clone();
         bad[7].x = f64::NAN;
-        assert!(matches!(icp(&a, None, &bad, &id, &o), Err(IcpError::NonFinite("floating", 7))));
-        assert!(icp(&a, None, &a, &id, &IcpOptions { trim: 0.0, ..o.clone() }).is_err());
+        assert!(matches!(
+            icp(&a, None, &bad, &id, &o),
+            Err(IcpError::NonFinite("floating", 7))
+        ));
+        assert!(
+            icp(
+                &a,
+                None,
+                &a,
+                &id,
+                &IcpOptions {
+                    trim: 0.0,
+                    ..o.clone()
+                }
+            )
+            .is_err()
+        );
         assert!(icp(&a, Some(&[Vector3::z()]), &a, &id, &o).is_err());
         // A plane leaves in-plane motion free: the minimum-norm step keeps it finite.
         let plane: Vec<Point3<f64>> = (0..400)
-            .map(|_| Point3::new(rng.random::<f64>() * 100.0, rng.random::<f64>() * 100.0, 0.0))
+            .map(|_| {
+                Point3::new(
+                    rng.random::<f64>() * 100.0,
+                    rng.random::<f64>() * 100.0,
+                    0.0,
+                )
+            })
             .collect();
-        let lifted: Vec<Point3<f64>> = plane.iter().map(|p| p + Vector3::new(0.0, 0.0, 2.0)).collect();
+        let lifted: Vec<Point3<f64>> = plane
+            .iter()
+            .map(|p| p + Vector3::new(0.0, 0.0, 2.0))
+            .collect();
         let res = icp(&plane, None, &lifted, &id, &o).unwrap();
-        assert!((res.translation.z + 2.0).abs() < 1e-9, "{}", res.translation);
+        assert!(
+            (res.translation.z + 2.0).abs() < 1e-9,
+            "{}",
+            res.translation
+        );
         assert!(res.rotation.matrix().iter().all(|v| v.is_finite()));
         // Every point on one spot: point-to-point pairs are degenerate, reported as such.
         let spot = vec![Point3::new(1.0, 1.0, 1.0); 10];
-        let p2p = IcpOptions { metric: Metric::PointToPoint, ..o };
-        assert!(matches!(icp(&spot, None, &spot, &id, &p2p), Err(IcpError::Degenerate(1, _))));
+        let p2p = IcpOptions {
+            metric: Metric::PointToPoint,
+            ..o
+        };
+        assert!(matches!(
+            icp(&spot, None, &spot, &id, &p2p),
+            Err(IcpError::Degenerate(1, _))
+        ));
     }
 }

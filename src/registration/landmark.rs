@@ -420,18 +420,17 @@ mod tests {
     #[test]
     fn tv_pr_3_properties_of_the_solvers() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(33);
-        let cube =
-            |rng: &mut rand_chacha::ChaCha8Rng, n: usize, half: f64| -> Vec<Point3<f64>> {
-                (0..n)
-                    .map(|_| {
-                        Point3::new(
-                            rng.random_range(-half..half),
-                            rng.random_range(-half..half),
-                            rng.random_range(-half..half),
-                        )
-                    })
-                    .collect()
-            };
+        let cube = |rng: &mut rand_chacha::ChaCha8Rng, n: usize, half: f64| -> Vec<Point3<f64>> {
+            (0..n)
+                .map(|_| {
+                    Point3::new(
+                        rng.random_range(-half..half),
+                        rng.random_range(-half..half),
+                        rng.random_range(-half..half),
+                    )
+                })
+                .collect()
+        };
         for n in 3..=50 {
             let b = cube(&mut rng, n, 100.0);
             let axis = nalgebra::Unit::new_normalize(Vector3::new(

@@ -119,7 +119,12 @@ impl Columns {
         let normal = match (find(&["nx"]), find(&["ny"]), find(&["nz"])) {
             (Some(a), Some(b), Some(c)) => Some([a, b, c]),
             (None, None, None) => None,
-            _ => return Err(at(line, "the header names some of nx, ny, nz but not all three")),
+            _ => {
+                return Err(at(
+                    line,
+                    "the header names some of nx, ny, nz but not all three",
+                ));
+            }
         };
         if normal.is_some() && z.is_none() {
             return Err(at(line, "normals nx, ny, nz need a z column"));
@@ -196,7 +201,11 @@ pub fn parse_csv(text: &str) -> Result<PointSet, PointFileError> {
         if row.len() != cols.count {
             return Err(at(
                 line,
-                format!("{} fields where the file's rows have {}", row.len(), cols.count),
+                format!(
+                    "{} fields where the file's rows have {}",
+                    row.len(),
+                    cols.count
+                ),
             ));
         }
         if points.len() >= MAX_POINTS {
@@ -204,9 +213,9 @@ pub fn parse_csv(text: &str) -> Result<PointSet, PointFileError> {
         }
         let num = |i: usize| -> Result<f64, PointFileError> {
             let f = row[i];
-            let v: f64 = f.parse().map_err(|_| {
-                at(line, format!("column {}: `{f}` is not a number", i + 1))
-            })?;
+            let v: f64 = f
+                .parse()
+                .map_err(|_| at(line, format!("column {}: `{f}` is not a number", i + 1)))?;
             check_coordinate(v).map_err(|w| at(line, format!("column {}: {w}", i + 1)))
         };
         let z = match cols.z {
@@ -543,14 +552,17 @@ pub fn parse_ply(bytes: &[u8]) -> Result<PointSet, PointFileError> {
                             return Err(body.fail(format!("list length {n} is not a count")));
                         }
                         let n = n as usize;
-                        let each = if format == Format::Ascii { 2 } else { it.size() };
+                        let each = if format == Format::Ascii {
+                            2
+                        } else {
+                            it.size()
+                        };
                         if n > body.remaining() / each + 1 {
                             return Err(body.fail(format!(
                                 "a list of {n} entries is longer than the rest of the file"
                             )));
                         }
-                        let keep = is_face
-                            && (name == "vertex_indices" || name == "vertex_index");
+                        let keep = is_face && (name == "vertex_indices" || name == "vertex_index");
                         for _ in 0..n {
                             let v = body.scalar(*it)?;
                             if keep {
@@ -570,7 +582,8 @@ pub fn parse_ply(bytes: &[u8]) -> Result<PointSet, PointFileError> {
                 let get = |i: Option<usize>| i.map(|i| values[i]).unwrap_or(0.0);
                 let mut coords = [get(xi), get(yi), get(zi)];
                 for c in &mut coords {
-                    *c = check_coordinate(*c).map_err(|w| body.fail(format!("vertex {}: {w}", points.len())))?;
+                    *c = check_coordinate(*c)
+                        .map_err(|w| body.fail(format!("vertex {}: {w}", points.len())))?;
                 }
                 points.push(Point3::from(coords));
                 if has_normals {
@@ -604,7 +617,11 @@ pub fn parse_ply(bytes: &[u8]) -> Result<PointSet, PointFileError> {
         }
         for n in &mut normals {
             let len = n.norm();
-            *n = if len > 1e-300 { *n / len } else { Vector3::zeros() };
+            *n = if len > 1e-300 {
+                *n / len
+            } else {
+                Vector3::zeros()
+            };
         }
         has_normals = true;
     }
@@ -622,13 +639,20 @@ mod tests {
 
     #[test]
     fn csv_rows_headers_names_and_normals() {
-        let s = parse_csv("# digitised\n1,2,3\n4, 5, 6\n\n7 8 9\n".replace(" 8 9", ",8,9").as_str())
-            .unwrap();
+        let s = parse_csv(
+            "# digitised\n1,2,3\n4, 5, 6\n\n7 8 9\n"
+                .replace(" 8 9", ",8,9")
+                .as_str(),
+        )
+        .unwrap();
         assert_eq!(s.points.len(), 3);
         assert_eq!(s.dim, 3);
         assert_eq!(s.points[1], Point3::new(4.0, 5.0, 6.0));
         let s = parse_csv("name;x;y;z\nnasion;0;90;0\ntragus_l;-75;0;0\n").unwrap();
-        assert_eq!(s.labels.as_deref(), Some(&["nasion".to_string(), "tragus_l".to_string()][..]));
+        assert_eq!(
+            s.labels.as_deref(),
+            Some(&["nasion".to_string(), "tragus_l".to_string()][..])
+        );
         let s = parse_csv("0 0\n10 0\n").unwrap();
         assert_eq!(s.dim, 2);
         let s = parse_csv("1,2,3,0,0,2\n").unwrap();
@@ -662,9 +686,26 @@ mod tests {
             if big { "binary_big_endian" } else { "binary_little_endian" }
         )
         .into_bytes();
-        let f = |v: f32| if big { v.to_be_bytes() } else { v.to_le_bytes() };
-        let i = |v: i32| if big { v.to_be_bytes() } else { v.to_le_bytes() };
-        for p in [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]] {
+        let f = |v: f32| {
+            if big {
+                v.to_be_bytes()
+            } else {
+                v.to_le_bytes()
+            }
+        };
+        let i = |v: i32| {
+            if big {
+                v.to_be_bytes()
+            } else {
+                v.to_le_bytes()
+            }
+        };
+        for p in [
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [1.0, 1.0, 0.0],
+            [0.0, 1.0, 0.0],
+        ] {
             for c in p {
                 b.extend_from_slice(&f(c));
             }

@@ -1,0 +1,595 @@
+//! `medrob register …`: the registration module on a researcher's files (spec
+//! registration.md §3–§4). Point sets are CSV or PLY ([`crate::registration::point_io`]);
+//! the answers are JSON: the transform that maps the moving (floating) set onto the fixed
+//! one, `fixed ≈ R · moving + t`, as a 4 × 4 matrix, a quaternion and zyz Euler angles,
+//! with the residuals. Bad files and flags are errors naming the file, line or flag.
+
+use std::path::Path;
+use std::time::Instant;
+
+use nalgebra::{
+    Isometry3, Matrix3, Matrix4, Point3, Rotation3, Translation3, UnitQuaternion, Vector3,
+};
+use serde_json::{Value, json};
+
+use crate::registration::icp::{Direction, IcpOptions, Matcher, Metric, icp};
+use crate::registration::landmark::{closed_form_2d, linearised_2d, linearised_3d};
+use crate::registration::point_io::{PointSet, parse, write_csv, write_ply};
+use crate::registration::{horn, kabsch};
+
+/// Point files may be this large.
+const MAX_POINT_FILE_BYTES: u64 = 1 << 30;
+
+/// Reads a point file, the error naming it (and the line).
+pub fn read_points(flag: &str, path: &Path) -> Result<PointSet, String> {
+    let shown = path.display();
+    let bytes = crate::assets::read_data_file(path, MAX_POINT_FILE_BYTES)
+        .map_err(|e| format!("{flag} {shown}: {e}"))?;
+    parse(&bytes).map_err(|e| match e.line {
+        Some(l) => format!("{flag} {shown}:{l}: {}", e.what),
+        None => format!("{flag} {shown}: {}", e.what),
+    })
+}
+
+/// The landmark solvers.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum LandmarkMethod {
+    /// The closed form (SVD with the reflection guard; Arun/Kabsch).
+    Svd,
+    /// Horn's unit quaternion (3-D only; equal to svd).
+    Horn,
+    /// The book's linearised least squares (§5.2), iterated `--iterations` times (1 = the
+    /// book's one-shot answer).
+    Linearised,
+}
+
+/// The transform `fixed ≈ R · moving + t` in the forms a user may want.
+fn transform_json(r: &Rotation3<f64>, t: &Vector3<f64>) -> Value {
+    let mut m = Matrix4::identity();
+    m.fixed_view_mut::<3, 3>(0, 0).copy_from(r.matrix());
+    m.fixed_view_mut::<3, 1>(0, 3).copy_from(t);
+    let rows: Vec<Vec<f64>> = (0..4)
+        .map(|i| (0..4).map(|j| m[(i, j)]).collect())
+        .collect();
+    let q = UnitQuaternion::from_rotation_matrix(r);
+    let (axis_angle, angle) = q
+        .axis_angle()
+        .map(|(a, ang)| (vec![a.x, a.y, a.z], ang.to_degrees()))
+        .unwrap_or((vec![0.0, 0.0, 1.0], 0.0));
+    json!({
+        "matrix": rows,
+        "translation": [t.x, t.y, t.z],
+        "quaternion_wxyz": [q.w, q.i, q.j, q.k],
+        "rotation_axis": axis_angle,
+        "rotation_angle_deg": angle,
+        "euler_zyz_deg": euler_zyz_deg(r.matrix()),
+    })
+}
+
+/// z, y′, z″ Euler angles (book ch. 2 convention; spec §13.18), degrees.
+fn euler_zyz_deg(m: &Matrix3<f64>) -> [f64; 3] {
+    let beta = m[(2, 2)].clamp(-1.0, 1.0).acos();
+    let (alpha, gamma) = if beta.sin().abs() > 1e-12 {
+        (m[(1, 2)].atan2(m[(0, 2)]), m[(2, 1)].atan2(-m[(2, 0)]))
+    } else if m[(2, 2)] > 0.0 {
+        (m[(1, 0)].atan2(m[(0, 0)]), 0.0)
+    } else {
+        ((-m[(1, 0)]).atan2(-m[(0, 0)]), 0.0)
+    };
+    [alpha.to_degrees(), beta.to_degrees(), gamma.to_degrees()]
+}
+
+/// Pairs the two landmark sets: by name when both name their points, by order otherwise.
+fn pair_landmarks(
+    fixed: &PointSet,
+    moving: &PointSet,
+) -> Result<(Vec<Point3<f64>>, Vec<Point3<f64>>, Vec<String>), String> {
+    if fixed.dim != moving.dim {
+        return Err(format!(
+            "the fixed set is {}-D and the moving set {}-D",
+            fixed.dim, moving.dim
+        ));
+    }
+    match (&fixed.labels, &moving.labels) {
+        (Some(fl), Some(ml)) => {
+            let mut a = Vec::new();
+            let mut b = Vec::new();
+            let mut names = Vec::new();
+            for (i, name) in fl.iter().enumerate() {
+                let Some(j) = ml.iter().position(|m| m == name) else {
+                    return Err(format!(
+                        "--moving has no landmark named `{name}` (the fixed set's point {})",
+                        i + 1
+                    ));
+                };
+                a.push(fixed.points[i]);
+                b.push(moving.points[j]);
+                names.push(name.clone());
+            }
+            if let Some(extra) = ml.iter().find(|m| !fl.contains(m)) {
+                return Err(format!("--fixed has no landmark named `{extra}`"));
+            }
+            Ok((a, b, names))
+        }
+        _ => {
+            if fixed.points.len() != moving.points.len() {
+                return Err(format!(
+                    "{} fixed points but {} moving points: landmarks pair by order (or by a name column in both files)",
+                    fixed.points.len(),
+                    moving.points.len()
+                ));
+            }
+            let names = (1..=fixed.points.len()).map(|i| format!("#{i}")).collect();
+            Ok((fixed.points.clone(), moving.points.clone(), names))
+        }
+    }
+}
+
+fn solve(
+    a: &[Point3<f64>],
+    b: &[Point3<f64>],
+    dim: usize,
+    method: LandmarkMethod,
+    iterations: usize,
+) -> Result<(Rotation3<f64>, Vector3<f64>, usize), String> {
+    let to2 = |s: &[Point3<f64>]| -> Vec<nalgebra::Point2<f64>> {
+        s.iter().map(|p| nalgebra::Point2::new(p.x, p.y)).collect()
+    };
+    let lift = |theta: f64, t: nalgebra::Vector2<f64>| {
+        (
+            Rotation3::from_axis_angle(&Vector3::z_axis(), theta),
+            Vector3::new(t.x, t.y, 0.0),
+        )
+    };
+    if dim == 2 {
+        let r = match method {
+            LandmarkMethod::Svd => closed_form_2d(&to2(a), &to2(b)),
+            LandmarkMethod::Horn => {
+                return Err(
+                    "--method horn is 3-D only; use svd or linearised for 2-D points".into(),
+                );
+            }
+            LandmarkMethod::Linearised => linearised_2d(&to2(a), &to2(b), iterations),
+        }
+        .map_err(|e| e.to_string())?;
+        let (rot, t) = lift(r.theta, r.translation);
+        return Ok((rot, t, r.iterations));
+    }
+    match method {
+        LandmarkMethod::Svd => kabsch(a, b).map(|r| (r.rotation, r.translation, 1)),
+        LandmarkMethod::Horn => horn(a, b).map(|r| (r.rotation, r.translation, 1)),
+        LandmarkMethod::Linearised => {
+            linearised_3d(a, b, iterations).map(|(r, n)| (r.rotation, r.translation, n))
+        }
+    }
+    .map_err(|e| e.to_string())
+}
+
+fn rms(v: &[f64]) -> f64 {
+    (v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt()
+}
+
+/// `medrob register landmark`: the transform, the FRE and the per-landmark residuals; with
+/// `max_fre`, whether the FRE is within it, and for up to 6 landmarks the order that fits
+/// best when it fits much better than the given one (a swapped landmark is otherwise a
+/// silent failure; spec §13.28).
+pub fn landmark(
+    fixed_path: &Path,
+    moving_path: &Path,
+    method: LandmarkMethod,
+    iterations: usize,
+    max_fre: Option<f64>,
+) -> Result<(Value, bool), String> {
+    if iterations == 0 || iterations > crate::registration::landmark::MAX_ITERATIONS {
+        return Err(format!(
+            "--iterations {iterations}: must be 1..={}",
+            crate::registration::landmark::MAX_ITERATIONS
+        ));
+    }
+    if let Some(m) = max_fre
+        && !(m.is_finite() && m > 0.0)
+    {
+        return Err(format!("--max-fre {m}: must be a positive number"));
+    }
+    let fixed = read_points("--fixed", fixed_path)?;
+    let moving = read_points("--moving", moving_path)?;
+    let (a, b, names) = pair_landmarks(&fixed, &moving)?;
+    let start = Instant::now();
+    let (r, t, done) = solve(&a, &b, fixed.dim, method, iterations)?;
+    let micros = start.elapsed().as_secs_f64() * 1e6;
+    let residuals: Vec<f64> = a
+        .iter()
+        .zip(&b)
+        .map(|(p, q)| (r * q.coords + t - p.coords).norm())
+        .collect();
+    let fre = rms(&residuals);
+    let per_point: Vec<Value> = names
+        .iter()
+        .zip(&residuals)
+        .zip(a.iter().zip(&b))
+        .map(|((n, e), (p, q))| {
+            let moved = r * q.coords + t;
+            json!({"name": n, "residual": e, "fixed": [p.x, p.y, p.z], "moved": [moved.x, moved.y, moved.z]})
+        })
+        .collect();
+    let mut out = json!({
+        "method": format!("{method:?}").to_lowercase(),
+        "dim": fixed.dim,
+        "points": a.len(),
+        "iterations": done,
+        "transform": transform_json(&r, &t),
+        "fre": fre,
+        "residuals": per_point,
+        "solve_us": micros,
+    });
+    let mut ok = true;
+    if let Some(m) = max_fre {
+        ok = fre <= m;
+        out["max_fre"] = json!(m);
+        out["fre_within_max"] = json!(ok);
+    }
+    // Book Example 5.1 relies on touching the landmarks in the same order; a swap is a
+    // silent failure (spec §13 item 28), so every pairing of n ≤ 6 is tried as a diagnostic.
+    if a.len() <= 6
+        && let Some((order, best)) = best_order(&a, &b, fixed.dim)
+        && best < 0.5 * fre
+        && fre - best > 1e-9
+    {
+        let named = fixed.labels.is_some();
+        out["better_order"] = json!({
+            "moving_order": order.iter().map(|i| i + 1).collect::<Vec<_>>(),
+            "pairs": order.iter().enumerate().map(|(i, &j)| json!([names[i], names[j]])).collect::<Vec<_>>(),
+            "fre": best,
+            "warning": if named {
+                "the landmarks fit much better with other names paired (fixed name, moving name): check the names in both files"
+            } else {
+                "the landmarks fit much better in another order: check that both files list them in the same order"
+            },
+        });
+    }
+    Ok((out, ok))
+}
+
+/// The order of the moving landmarks with the least FRE (all n! orders, n ≤ 6).
+fn best_order(a: &[Point3<f64>], b: &[Point3<f64>], dim: usize) -> Option<(Vec<usize>, f64)> {
+    let n = a.len();
+    let mut perm: Vec<usize> = (0..n).collect();
+    let mut best: Option<(Vec<usize>, f64)> = None;
+    // Heap's algorithm over every order.
+    let mut c = vec![0usize; n];
+    let mut try_it = |p: &[usize]| {
+        let bp: Vec<Point3<f64>> = p.iter().map(|&i| b[i]).collect();
+        if let Ok((r, t, _)) = solve(a, &bp, dim, LandmarkMethod::Svd, 1) {
+            let e: Vec<f64> = a
+                .iter()
+                .zip(&bp)
+                .map(|(x, y)| (r * y.coords + t - x.coords).norm())
+                .collect();
+            let f = rms(&e);
+            if best.as_ref().is_none_or(|(_, bf)| f < *bf) {
+                best = Some((p.to_vec(), f));
+            }
+        }
+    };
+    try_it(&perm);
+    let mut i = 0;
+    while i < n {
+        if c[i] < i {
+            if i % 2 == 0 {
+                perm.swap(0, i);
+            } else {
+                perm.swap(c[i], i);
+            }
+            try_it(&perm);
+            c[i] += 1;
+            i = 0;
+        } else {
+            c[i] = 0;
+            i += 1;
+        }
+    }
+    best
+}
+
+/// Parses `--init`: "tx ty tz rz ry rx" (translation in the sets' unit, R = Rz·Ry·Rx in
+/// degrees), 16 numbers (a row-major 4 × 4 matrix), or a JSON file with a `transform`
+/// (the output of `register landmark` or `register icp`).
+pub fn parse_init(text: &str) -> Result<Isometry3<f64>, String> {
+    let path = Path::new(text.trim());
+    if path.is_file() {
+        let body = crate::assets::read_text_file(path, 1 << 20)
+            .map_err(|e| format!("--init {}: {e}", path.display()))?;
+        let v: Value = serde_json::from_str(&body)
+            .map_err(|e| format!("--init {}: not JSON: {e}", path.display()))?;
+        let m = v
+            .pointer("/transform/matrix")
+            .and_then(Value::as_array)
+            .ok_or_else(|| {
+                format!(
+                    "--init {}: no transform.matrix (the output of medrob register)",
+                    path.display()
+                )
+            })?;
+        let nums: Vec<f64> = m
+            .iter()
+            .filter_map(Value::as_array)
+            .flatten()
+            .filter_map(Value::as_f64)
+            .collect();
+        return matrix_init(&nums).map_err(|e| format!("--init {}: {e}", path.display()));
+    }
+    let nums: Vec<f64> = text
+        .split(|c: char| c.is_whitespace() || c == ',')
+        .filter(|s| !s.is_empty())
+        .map(|w| {
+            w.parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite() && v.abs() <= 1e9)
+                .ok_or_else(|| {
+                    format!(
+                        "--init \"{}\": `{}` is not a finite number (nor is the text a file)",
+                        crate::text::escape(text),
+                        crate::text::escape(w)
+                    )
+                })
+        })
+        .collect::<Result<_, _>>()?;
+    match nums.len() {
+        6 => {
+            let r = Rotation3::from_axis_angle(&Vector3::z_axis(), nums[3].to_radians())
+                * Rotation3::from_axis_angle(&Vector3::y_axis(), nums[4].to_radians())
+                * Rotation3::from_axis_angle(&Vector3::x_axis(), nums[5].to_radians());
+            Ok(Isometry3::from_parts(
+                Translation3::new(nums[0], nums[1], nums[2]),
+                UnitQuaternion::from_rotation_matrix(&r),
+            ))
+        }
+        16 => matrix_init(&nums).map_err(|e| format!("--init: {e}")),
+        n => Err(format!(
+            "--init \"{}\": {n} numbers; give \"tx ty tz rz ry rx\" (deg), 16 numbers of a 4×4 matrix, or a JSON file from medrob register",
+            crate::text::escape(text)
+        )),
+    }
+}
+
+fn matrix_init(n: &[f64]) -> Result<Isometry3<f64>, String> {
+    if n.len() != 16 || !n.iter().all(|v| v.is_finite()) {
+        return Err("a 4×4 matrix needs 16 finite numbers".into());
+    }
+    let m = Matrix3::new(n[0], n[1], n[2], n[4], n[5], n[6], n[8], n[9], n[10]);
+    let t = Vector3::new(n[3], n[7], n[11]);
+    if (m.transpose() * m - Matrix3::identity()).amax() > 1e-6 || m.determinant() < 0.0 {
+        return Err(
+            "the 3×3 part is not a rotation (orthonormal with determinant +1, to 1e-6)".into(),
+        );
+    }
+    if n[12].abs() > 1e-9 || n[13].abs() > 1e-9 || n[14].abs() > 1e-9 || (n[15] - 1.0).abs() > 1e-9
+    {
+        return Err("the last row is not 0 0 0 1".into());
+    }
+    let r = Rotation3::from_matrix(&m);
+    Ok(Isometry3::from_parts(
+        Translation3::from(t),
+        UnitQuaternion::from_rotation_matrix(&r),
+    ))
+}
+
+/// An `icp` request.
+#[derive(Clone, Debug)]
+pub struct IcpRequest<'a> {
+    /// `--fixed` (the surface: PLY or CSV, with normals if it has them).
+    pub fixed: &'a Path,
+    /// `--moving` (the digitised points).
+    pub moving: &'a Path,
+    /// `--init`.
+    pub init: Option<&'a str>,
+    /// `--metric`.
+    pub metric: Metric,
+    /// `--trim`.
+    pub trim: f64,
+    /// `--book-direction`: for each fixed point, the nearest moving one.
+    pub book_direction: bool,
+    /// `--max-iterations`.
+    pub max_iterations: usize,
+    /// `--moved-out`: the moving set after registration (.ply or .csv).
+    pub moved_out: Option<&'a Path>,
+}
+
+/// `medrob register icp`.
+pub fn run_icp(req: &IcpRequest<'_>) -> Result<Value, String> {
+    let init = match req.init {
+        Some(s) => parse_init(s)?,
+        None => Isometry3::identity(),
+    };
+    let fixed = read_points("--fixed", req.fixed)?;
+    let moving = read_points("--moving", req.moving)?;
+    let opts = IcpOptions {
+        metric: req.metric,
+        direction: if req.book_direction {
+            Direction::FixedToFloating
+        } else {
+            Direction::FloatingToFixed
+        },
+        trim: req.trim,
+        max_iterations: req.max_iterations,
+        matcher: Matcher::KdTree,
+        ..IcpOptions::default()
+    };
+    let start = Instant::now();
+    let res = icp(
+        &fixed.points,
+        fixed.normals.as_deref(),
+        &moving.points,
+        &init,
+        &opts,
+    )
+    .map_err(|e| format!("icp: {e}"))?;
+    let secs = start.elapsed().as_secs_f64();
+    if let Some(out) = req.moved_out {
+        let moved: Vec<Point3<f64>> = moving
+            .points
+            .iter()
+            .map(|p| res.rotation * p + res.translation)
+            .collect();
+        let text = if out
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("ply"))
+        {
+            write_ply(&moved, None)
+        } else {
+            write_csv(&moved)
+        };
+        std::fs::write(out, text)
+            .map_err(|e| format!("--moved-out {}: cannot write: {e}", out.display()))?;
+    }
+    Ok(json!({
+        "metric": req.metric,
+        "direction": opts.direction,
+        "fixed_points": fixed.points.len(),
+        "moving_points": moving.points.len(),
+        "fixed_normals": if fixed.normals.is_some() { "from the file" } else if req.metric == Metric::PointToPlane { "PCA of 12 neighbours" } else { "unused" },
+        "transform": transform_json(&res.rotation, &res.translation),
+        "rms": res.rms,
+        "plane_rms": res.plane_rms,
+        "iterations": res.iterations,
+        "stop": res.stop,
+        "pairs": res.pairs,
+        "rms_history": res.history,
+        "seconds": secs,
+    }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn init_forms_agree_and_bad_ones_are_named() {
+        let a = parse_init("1 2 3 30 -10 5").unwrap();
+        let m = a.to_homogeneous();
+        let text: Vec<String> = (0..4)
+            .flat_map(|i| (0..4).map(move |j| (i, j)))
+            .map(|(i, j)| m[(i, j)].to_string())
+            .collect();
+        let b = parse_init(&text.join(" ")).unwrap();
+        assert!((a.to_homogeneous() - b.to_homogeneous()).amax() < 1e-12);
+        for bad in [
+            "1 2 3",
+            "1 2 3 nan 0 0",
+            "2 0 0 0 0 2 0 0 0 0 2 0 0 0 0 1",
+            "x",
+        ] {
+            assert!(parse_init(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn euler_zyz_round_trips() {
+        for (a, b, g) in [(30.0, 40.0, -20.0), (-170.0, 10.0, 100.0), (0.0, 0.0, 0.0)] {
+            let r = Rotation3::from_axis_angle(&Vector3::z_axis(), f64::to_radians(a))
+                * Rotation3::from_axis_angle(&Vector3::y_axis(), f64::to_radians(b))
+                * Rotation3::from_axis_angle(&Vector3::z_axis(), f64::to_radians(g));
+            let e = euler_zyz_deg(r.matrix());
+            let back = Rotation3::from_axis_angle(&Vector3::z_axis(), e[0].to_radians())
+                * Rotation3::from_axis_angle(&Vector3::y_axis(), e[1].to_radians())
+                * Rotation3::from_axis_angle(&Vector3::z_axis(), e[2].to_radians());
+            assert!(
+                (back.matrix() - r.matrix()).amax() < 1e-12,
+                "{a} {b} {g}: {e:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_swapped_landmark_is_found() {
+        let b = [
+            Point3::new(0.0, 90.0, 0.0),
+            Point3::new(-75.0, 0.0, 0.0),
+            Point3::new(75.0, 0.0, 0.0),
+            Point3::new(0.0, 0.0, 100.0),
+        ];
+        let r = Rotation3::from_axis_angle(&Vector3::z_axis(), 0.2);
+        let a: Vec<Point3<f64>> = b
+            .iter()
+            .map(|p| r * p + Vector3::new(5.0, 1.0, 2.0))
+            .collect();
+        let mut swapped = b.to_vec();
+        swapped.swap(1, 2);
+        let (order, fre) = best_order(&a, &swapped, 3).unwrap();
+        assert_eq!(order, vec![0, 2, 1, 3]);
+        assert!(fre < 1e-9);
+    }
+}
+
+/// `medrob register example`: a worked registration problem as files, to try the commands
+/// on (and to compare other tools against): the TV-ICP-1 head-like surface (20 000 points,
+/// PLY), 600 other points of it digitised with σ = 0.3 mm noise in a frame offset by 6°
+/// and 5 mm (CSV), four named landmarks in both frames with σ = 0.3 mm noise (CSV), and the
+/// true transform (JSON). Deterministic in `seed`.
+pub fn example(dir: &Path, seed: u64) -> Result<Value, String> {
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+    if !dir.is_dir() {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| format!("--out {}: cannot create: {e}", dir.display()))?;
+    }
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let g = 6.0_f64;
+    let r = Rotation3::from_axis_angle(&Vector3::z_axis(), g.to_radians())
+        * Rotation3::from_axis_angle(&Vector3::y_axis(), (-0.6 * g).to_radians())
+        * Rotation3::from_axis_angle(&Vector3::x_axis(), (0.5 * g).to_radians());
+    let t = Vector3::new(4.0, -3.0, 5.0) * (g / 7.07);
+    let surface = crate::registration::icp::head_like_surface(20_000, &mut rng);
+    let noise = Normal::new(0.0, 0.3).map_err(|e| e.to_string())?;
+    let jitter = |rng: &mut rand_chacha::ChaCha8Rng| {
+        Vector3::new(noise.sample(rng), noise.sample(rng), noise.sample(rng))
+    };
+    let to_moving = |p: Vector3<f64>| Point3::from(r.inverse() * (p - t));
+    let digitised: Vec<Point3<f64>> = crate::registration::icp::head_like_surface(600, &mut rng)
+        .into_iter()
+        .map(|p| {
+            let j = jitter(&mut rng);
+            to_moving(p.coords + j)
+        })
+        .collect();
+    // Nasion, tragi and vertex on the surface's scale (spec TV-PR-2's layout).
+    let names = ["nasion", "tragus_left", "tragus_right", "vertex"];
+    let fixed_lm = [
+        Point3::new(0.0, 118.0, 12.0),
+        Point3::new(-79.0, 0.0, 10.0),
+        Point3::new(79.0, 0.0, 10.0),
+        Point3::new(0.0, 0.0, 90.0),
+    ];
+    let mut fixed_csv = String::from("name,x,y,z\n");
+    let mut moving_csv = String::from("name,x,y,z\n");
+    for (n, p) in names.iter().zip(&fixed_lm) {
+        let a = p.coords + jitter(&mut rng);
+        let b = to_moving(p.coords + jitter(&mut rng));
+        fixed_csv.push_str(&format!("{n},{},{},{}\n", a.x, a.y, a.z));
+        moving_csv.push_str(&format!("{n},{},{},{}\n", b.x, b.y, b.z));
+    }
+    let files = [
+        ("head_surface.ply", write_ply(&surface, None)),
+        ("digitised.csv", write_csv(&digitised)),
+        ("landmarks_fixed.csv", fixed_csv),
+        ("landmarks_moving.csv", moving_csv),
+        (
+            "truth.json",
+            serde_json::to_string_pretty(&json!({
+                "what": "fixed ≈ R · moving + t for every file of this example",
+                "seed": seed,
+                "transform": transform_json(&r, &t),
+                "target_in_moving_frame": [0.0, 20.0, 40.0],
+            }))
+            .unwrap_or_default()
+                + "\n",
+        ),
+    ];
+    let mut written = Vec::new();
+    for (name, text) in files {
+        let p = dir.join(name);
+        std::fs::write(&p, text).map_err(|e| format!("{}: cannot write: {e}", p.display()))?;
+        written.push(p.display().to_string());
+    }
+    Ok(json!({"written": written, "seed": seed}))
+}
