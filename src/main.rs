@@ -239,6 +239,34 @@ enum RegisterCommand {
         #[arg(long, value_name = "FILE")]
         moved_out: Option<PathBuf>,
     },
+    /// Hand-eye calibration A X = Y B (book §5.6): from flange poses (robot_from_flange) and
+    /// the tracker's marker poses (camera_from_marker), X = flange_from_marker and
+    /// Y = robot_from_camera. Rows pair by order; a tracker file of points (x y z) gives the
+    /// position-only calibration (Y and X's translation).
+    Handeye {
+        /// Flange poses, one per row: `x y z qw qx qy qz`, or a row-major 3 × 4 / 4 × 4 matrix.
+        #[arg(long, value_name = "FILE")]
+        robot: PathBuf,
+        /// Tracker poses (same forms) or points `x y z`, one per robot row.
+        #[arg(long, value_name = "FILE")]
+        tracker: PathBuf,
+        /// The linear system: the spec's direct A X − Y B = 0, or the book's A X B⁻¹ = Y.
+        #[arg(long, value_enum, default_value = "direct")]
+        form: HandEyeForm,
+        /// Solve by the book's ART (Kaczmarz) with this many sweeps, instead of least squares.
+        #[arg(long)]
+        art_sweeps: Option<usize>,
+        /// How the linear rotations are made rotations.
+        #[arg(long, value_enum, default_value = "svd")]
+        orthonormalise: Orthonormalise,
+        /// The rotation rows' weight as a length in the files' unit (default: 1/1000 of the
+        /// RMS translation).
+        #[arg(long, allow_hyphen_values = true)]
+        rotation_weight: Option<f64>,
+        /// Fail (exit 1) when the RMS position residual exceeds this (the files' unit).
+        #[arg(long, allow_hyphen_values = true)]
+        max_rms: Option<f64>,
+    },
     /// Write a worked example to try these commands on: a head-like surface (PLY),
     /// digitised points and named landmarks in an offset frame (CSV), and the truth (JSON).
     Example {
@@ -249,6 +277,24 @@ enum RegisterCommand {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum HandEyeForm {
+    /// A_i X − Y B_i = 0 (spec §8.4).
+    Direct,
+    /// A_i X B_i⁻¹ = Y (book eq. 5.38).
+    Book,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum Orthonormalise {
+    /// The nearest rotation (SVD polar projection).
+    Svd,
+    /// Gram–Schmidt on the columns (the book's baseline).
+    GramSchmidt,
+    /// The median over the 12 Euler conventions (book Ex. 5.11).
+    EulerMedian,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -688,6 +734,69 @@ fn main() -> ExitCode {
                     Ok(j) => {
                         say(&json_text(&j));
                         ExitCode::SUCCESS
+                    }
+                    Err(e) => bad_input(e),
+                }
+            }
+            RegisterCommand::Handeye {
+                robot,
+                tracker,
+                form,
+                art_sweeps,
+                orthonormalise,
+                rotation_weight,
+                max_rms,
+            } => {
+                use medrob::registration::handeye as he;
+                if let Some(w) = rotation_weight
+                    && !(w.is_finite() && w > 0.0)
+                {
+                    return bad_input(format!("--rotation-weight {w}: must be a positive length"));
+                }
+                if let Some(m) = max_rms
+                    && !(m.is_finite() && m > 0.0)
+                {
+                    return bad_input(format!("--max-rms {m}: must be a positive length"));
+                }
+                if let Some(s) = art_sweeps
+                    && !(1..=1_000_000).contains(&s)
+                {
+                    return bad_input(format!("--art-sweeps {s}: must be 1..=1000000"));
+                }
+                let options = he::HandEyeOptions {
+                    formulation: match form {
+                        HandEyeForm::Direct => he::Formulation::Direct,
+                        HandEyeForm::Book => he::Formulation::Book,
+                    },
+                    solver: match art_sweeps {
+                        Some(sweeps) => he::Solver::Art { sweeps, seed: 1 },
+                        None => he::Solver::LeastSquares,
+                    },
+                    orthonormalisation: match orthonormalise {
+                        Orthonormalise::Svd => he::Orthonormalisation::Svd,
+                        Orthonormalise::GramSchmidt => he::Orthonormalisation::GramSchmidt,
+                        Orthonormalise::EulerMedian => he::Orthonormalisation::EulerMedian,
+                    },
+                    rotation_weight,
+                };
+                match medrob::cli::register::run_hand_eye(&medrob::cli::register::HandEyeRequest {
+                    robot: &robot,
+                    tracker: &tracker,
+                    options,
+                }) {
+                    Ok(mut j) => {
+                        let rms = j["rms_position"].as_f64().unwrap_or(f64::INFINITY);
+                        let ok = max_rms.is_none_or(|m| rms <= m);
+                        if let Some(m) = max_rms {
+                            j["max_rms"] = serde_json::json!(m);
+                        }
+                        say(&json_text(&j));
+                        if ok {
+                            ExitCode::SUCCESS
+                        } else {
+                            say_err("the RMS position residual exceeds --max-rms");
+                            ExitCode::from(1)
+                        }
                     }
                     Err(e) => bad_input(e),
                 }

@@ -923,3 +923,186 @@ fn register_example_landmark_then_icp_recovers_the_truth_and_bad_files_exit_2() 
     }
     let _ = std::fs::remove_dir_all(dir);
 }
+
+#[test]
+fn register_handeye_calibrates_the_example_and_refuses_bad_pose_sets() {
+    let dir = temp_dir("handeye");
+    let d = |f: &str| dir.join(f).to_str().unwrap().to_string();
+    let out = medrob(&["register", "example", "--out", &d(""), "--seed", "5"]);
+    assert_eq!(out.status.code(), Some(0));
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("truth.json")).unwrap()).unwrap();
+    let translation = |v: &serde_json::Value| -> Vec<f64> {
+        v["translation"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect()
+    };
+    let dist = |a: &[f64], b: &[f64]| (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt();
+    let run = |args: &[&str]| {
+        let mut all = vec!["register", "handeye"];
+        all.extend_from_slice(args);
+        medrob(&all)
+    };
+    let robot = d("handeye_robot.csv");
+    let tracker = d("handeye_tracker.csv");
+    let out = run(&["--robot", &robot, "--tracker", &tracker, "--max-rms", "1"]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let he: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(he["rank"].as_u64(), Some(24));
+    // Spec TV-HE-2 bounds (0.1 mm, 0.1° tracker noise): t_X < 0.4 mm, t_Y < 2.5 mm.
+    let tx = dist(
+        &translation(&he["flange_from_marker"]),
+        &translation(&truth["handeye"]["flange_from_marker"]),
+    );
+    let ty = dist(
+        &translation(&he["robot_from_camera"]),
+        &translation(&truth["handeye"]["robot_from_camera"]),
+    );
+    assert!(tx < 0.4 && ty < 2.5, "t_X {tx} mm, t_Y {ty} mm");
+    assert_eq!(he["residuals"].as_array().unwrap().len(), 20);
+    // The book's form and ART run too.
+    for extra in [
+        &["--form", "book"][..],
+        &["--art-sweeps", "3000"][..],
+        &["--orthonormalise", "euler-median"][..],
+    ] {
+        let mut args = vec!["--robot", robot.as_str(), "--tracker", tracker.as_str()];
+        args.extend_from_slice(extra);
+        let out = run(&args);
+        assert_eq!(
+            out.status.code(),
+            Some(0),
+            "{extra:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    // Position-only: the tracker's translations alone.
+    let points: String = std::fs::read_to_string(dir.join("handeye_tracker.csv"))
+        .unwrap()
+        .lines()
+        .map(|l| l.split(',').take(3).collect::<Vec<_>>().join(",") + "\n")
+        .collect();
+    std::fs::write(dir.join("points.csv"), points).unwrap();
+    let out = run(&["--robot", &robot, "--tracker", &d("points.csv")]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let po: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(po["kind"].as_str(), Some("position_only"));
+    assert_eq!(po["rank"].as_u64(), Some(15));
+    let tx = dist(
+        &translation(&po["flange_from_marker"]),
+        &translation(&truth["handeye"]["flange_from_marker"]),
+    );
+    assert!(tx < 0.6, "position-only t_X {tx} mm");
+    // A tight --max-rms fails with exit 1.
+    let out = run(&[
+        "--robot",
+        &robot,
+        "--tracker",
+        &tracker,
+        "--max-rms",
+        "0.001",
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+
+    // Bad input: exit 2 naming the file and line, or the reason.
+    let text = std::fs::read_to_string(dir.join("handeye_tracker.csv")).unwrap();
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    lines[3] = "1,2,3,0.5,0.5,0.5,0.1".into();
+    std::fs::write(dir.join("badq.csv"), lines.join("\n")).unwrap();
+    lines[3] = "1,2,3,x,0,0,0".into();
+    std::fs::write(dir.join("badnum.csv"), lines.join("\n")).unwrap();
+    std::fs::write(
+        dir.join("two.csv"),
+        text.lines().take(3).collect::<Vec<_>>().join("\n"),
+    )
+    .unwrap();
+    let robot_two: String = std::fs::read_to_string(&robot)
+        .unwrap()
+        .lines()
+        .take(3)
+        .collect::<Vec<_>>()
+        .join("\n");
+    std::fs::write(dir.join("robot_two.csv"), robot_two).unwrap();
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (
+            vec![
+                "--robot".into(),
+                robot.clone(),
+                "--tracker".into(),
+                d("badq.csv"),
+            ],
+            "badq.csv:4",
+        ),
+        (
+            vec![
+                "--robot".into(),
+                robot.clone(),
+                "--tracker".into(),
+                d("badnum.csv"),
+            ],
+            "badnum.csv:4",
+        ),
+        (
+            vec![
+                "--robot".into(),
+                robot.clone(),
+                "--tracker".into(),
+                d("two.csv"),
+            ],
+            "pair row by row",
+        ),
+        (
+            vec![
+                "--robot".into(),
+                d("robot_two.csv"),
+                "--tracker".into(),
+                d("two.csv"),
+            ],
+            "under-determined",
+        ),
+        (
+            vec![
+                "--robot".into(),
+                robot.clone(),
+                "--tracker".into(),
+                d("nothing.csv"),
+            ],
+            "nothing.csv",
+        ),
+        (
+            vec![
+                "--robot".into(),
+                robot.clone(),
+                "--tracker".into(),
+                tracker.clone(),
+                "--rotation-weight".into(),
+                "-1".into(),
+            ],
+            "--rotation-weight",
+        ),
+    ];
+    for (args, needle) in cases {
+        let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+        let out = run(&refs);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(
+            err.starts_with("error: ") && err.contains(needle),
+            "{args:?}: {err}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}

@@ -459,6 +459,296 @@ pub fn run_icp(req: &IcpRequest<'_>) -> Result<Value, String> {
     }))
 }
 
+/// One row of a pose file: a full pose, or a position only.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum PoseRow {
+    /// A rigid pose.
+    Pose(Isometry3<f64>),
+    /// A tracked point (a single LED, a lead ball).
+    Point(Vector3<f64>),
+}
+
+/// Pose files may be this large.
+const MAX_POSE_FILE_BYTES: u64 = 64 << 20;
+
+/// A rotation read from a file is accepted this far from orthonormal, then projected.
+const ROTATION_TOLERANCE: f64 = 1e-3;
+
+/// Parses a pose file: one pose per row, `x y z qw qx qy qz` (7 numbers), a row-major 3 × 4
+/// or 4 × 4 matrix (12 or 16), or `x y z` (a position only). Fields split at commas,
+/// semicolons, tabs or spaces; `#` starts a comment; a first row that is not numbers is a
+/// header. Quaternions within 1e-3 of unit length and matrices within 1e-3 of a rotation
+/// are normalised; others are errors.
+pub fn parse_pose_file(text: &str) -> Result<Vec<PoseRow>, (usize, String)> {
+    let mut rows = Vec::new();
+    let mut seen_data = false;
+    for (k, raw) in text.lines().enumerate() {
+        let line_no = k + 1;
+        let line = raw.split('#').next().unwrap_or("").trim();
+        if line.is_empty() {
+            continue;
+        }
+        let fields: Vec<&str> = line
+            .split(|c: char| c == ',' || c == ';' || c == '\t' || c == ' ')
+            .filter(|f| !f.is_empty())
+            .collect();
+        let parsed: Vec<Option<f64>> = fields.iter().map(|f| f.parse::<f64>().ok()).collect();
+        if !seen_data && parsed.iter().all(Option::is_none) {
+            continue; // a header
+        }
+        seen_data = true;
+        let mut v = Vec::with_capacity(fields.len());
+        for (c, (f, x)) in fields.iter().zip(&parsed).enumerate() {
+            match x {
+                Some(x) if x.is_finite() && x.abs() < 1e12 => v.push(*x),
+                Some(_) => {
+                    return Err((
+                        line_no,
+                        format!("column {}: `{f}` is not a finite number below 1e12", c + 1),
+                    ));
+                }
+                None => return Err((line_no, format!("column {}: `{f}` is not a number", c + 1))),
+            }
+        }
+        let row = match v.len() {
+            3 => PoseRow::Point(Vector3::new(v[0], v[1], v[2])),
+            7 => {
+                let q = nalgebra::Quaternion::new(v[3], v[4], v[5], v[6]);
+                if (q.norm() - 1.0).abs() > ROTATION_TOLERANCE {
+                    return Err((
+                        line_no,
+                        format!(
+                            "the quaternion (qw qx qy qz) = ({} {} {} {}) has norm {:.6}, not 1",
+                            v[3],
+                            v[4],
+                            v[5],
+                            v[6],
+                            q.norm()
+                        ),
+                    ));
+                }
+                PoseRow::Pose(Isometry3::from_parts(
+                    Translation3::new(v[0], v[1], v[2]),
+                    UnitQuaternion::from_quaternion(q),
+                ))
+            }
+            12 | 16 => {
+                if v.len() == 16
+                    && (v[12].abs() + v[13].abs() + v[14].abs() + (v[15] - 1.0).abs()) > 1e-9
+                {
+                    return Err((line_no, "the last matrix row must be 0 0 0 1".into()));
+                }
+                let r = Matrix3::new(v[0], v[1], v[2], v[4], v[5], v[6], v[8], v[9], v[10]);
+                let off = (r.transpose() * r - Matrix3::identity()).amax();
+                if off > ROTATION_TOLERANCE || r.determinant() <= 0.0 {
+                    return Err((
+                        line_no,
+                        format!(
+                            "the 3 × 3 part is not a rotation (‖RᵀR − I‖max = {off:.2e}, det = {:.4})",
+                            r.determinant()
+                        ),
+                    ));
+                }
+                let r = crate::registration::handeye::nearest_rotation(&r);
+                PoseRow::Pose(Isometry3::from_parts(
+                    Translation3::new(v[3], v[7], v[11]),
+                    UnitQuaternion::from_matrix(&r),
+                ))
+            }
+            n => {
+                return Err((
+                    line_no,
+                    format!(
+                        "{n} numbers; a row is `x y z qw qx qy qz` (7), a row-major 3 × 4 or 4 × 4 matrix (12, 16), or `x y z` (3)"
+                    ),
+                ));
+            }
+        };
+        rows.push(row);
+    }
+    if rows.is_empty() {
+        return Err((0, "no poses".into()));
+    }
+    Ok(rows)
+}
+
+fn read_pose_file(flag: &str, path: &Path) -> Result<Vec<PoseRow>, String> {
+    let shown = path.display();
+    let text = crate::assets::read_text_file(path, MAX_POSE_FILE_BYTES)
+        .map_err(|e| format!("{flag} {shown}: {e}"))?;
+    parse_pose_file(&text).map_err(|(line, what)| {
+        if line == 0 {
+            format!("{flag} {shown}: {what}")
+        } else {
+            format!("{flag} {shown}:{line}: {what}")
+        }
+    })
+}
+
+/// What `register handeye` is asked.
+pub struct HandEyeRequest<'a> {
+    /// Flange poses (robot_from_flange), one per row.
+    pub robot: &'a Path,
+    /// Tracker poses (camera_from_marker) or points, one per row, in the robot file's order.
+    pub tracker: &'a Path,
+    /// Options of the solve.
+    pub options: crate::registration::handeye::HandEyeOptions,
+}
+
+/// `medrob register handeye`: X = flange_from_marker and Y = robot_from_camera from
+/// `A_i X = Y B_i` (book §5.6, spec §8), with the per-pose residuals.
+pub fn run_hand_eye(req: &HandEyeRequest<'_>) -> Result<Value, String> {
+    use crate::registration::handeye::{hand_eye, hand_eye_position_only};
+    let robot = read_pose_file("--robot", req.robot)?;
+    let tracker = read_pose_file("--tracker", req.tracker)?;
+    let mut a = Vec::with_capacity(robot.len());
+    for (i, r) in robot.iter().enumerate() {
+        match r {
+            PoseRow::Pose(p) => a.push(*p),
+            PoseRow::Point(_) => {
+                return Err(format!(
+                    "--robot {}: pose {}: the flange poses must be full poses (7, 12 or 16 numbers), not points",
+                    req.robot.display(),
+                    i + 1
+                ));
+            }
+        }
+    }
+    if robot.len() != tracker.len() {
+        return Err(format!(
+            "--robot has {} poses but --tracker has {}: they pair row by row",
+            robot.len(),
+            tracker.len()
+        ));
+    }
+    let points = tracker.iter().all(|r| matches!(r, PoseRow::Point(_)));
+    let poses = tracker.iter().all(|r| matches!(r, PoseRow::Pose(_)));
+    if !points && !poses {
+        return Err(format!(
+            "--tracker {}: mixes full poses and points; give one kind",
+            req.tracker.display()
+        ));
+    }
+    let start = Instant::now();
+    let he = if points {
+        let p: Vec<Vector3<f64>> = tracker
+            .iter()
+            .map(|r| {
+                if let PoseRow::Point(v) = r {
+                    *v
+                } else {
+                    Vector3::zeros()
+                }
+            })
+            .collect();
+        hand_eye_position_only(&a, &p, req.options.orthonormalisation)
+    } else {
+        let b: Vec<Isometry3<f64>> = tracker
+            .iter()
+            .map(|r| {
+                if let PoseRow::Pose(p) = r {
+                    *p
+                } else {
+                    Isometry3::identity()
+                }
+            })
+            .collect();
+        hand_eye(&a, &b, &req.options)
+    }
+    .map_err(|e| format!("handeye: {e}"))?;
+    let micros = start.elapsed().as_secs_f64() * 1e6;
+    let iso_json = |p: &Isometry3<f64>| {
+        transform_json(&p.rotation.to_rotation_matrix(), &p.translation.vector)
+    };
+    let mut x = iso_json(&he.flange_from_marker);
+    if points {
+        x = json!({"translation": x["translation"], "rotation": "not observable from positions only (spec §8.5)"});
+    }
+    Ok(json!({
+        "kind": if points { "position_only" } else { "full_pose" },
+        "formulation": if points { "position_only".to_string() } else { format!("{:?}", req.options.formulation).to_lowercase() },
+        "poses": a.len(),
+        "flange_from_marker": x,
+        "robot_from_camera": iso_json(&he.robot_from_camera),
+        "rank": he.rank,
+        "unknowns": he.unknowns,
+        "singular_ratio": he.singular_ratio,
+        "art_sweeps": he.sweeps,
+        "rms_position": he.rms_position(),
+        "rms_angle_deg": he.rms_angle().to_degrees(),
+        "residuals": he.residuals.iter().enumerate().map(|(i, r)| json!({"pose": i + 1, "position": r.position, "angle_deg": r.angle.to_degrees()})).collect::<Vec<_>>(),
+        "what": "robot_from_flange · flange_from_marker ≈ robot_from_camera · camera_from_marker; residual = marker origin by the robot vs by the tracker",
+        "solve_us": micros,
+    }))
+}
+
+fn pose_row_text(p: &Isometry3<f64>) -> String {
+    let t = p.translation.vector;
+    let q = p.rotation;
+    format!("{},{},{},{},{},{},{}\n", t.x, t.y, t.z, q.w, q.i, q.j, q.k)
+}
+
+/// The hand-eye part of `register example`: 20 flange poses and noisy tracker poses
+/// (spec TV-HE-2: 0.1 mm, 0.1°), with the truth.
+fn hand_eye_example(dir: &Path, seed: u64) -> Result<Value, String> {
+    use rand::RngExt;
+    use rand_distr::{Distribution, StandardNormal};
+    let mut rng = crate::rng::rng_for(seed, "register/example/handeye");
+    let rot = |g: f64, b: f64, a: f64| {
+        UnitQuaternion::from_euler_angles(a.to_radians(), b.to_radians(), g.to_radians())
+    };
+    let x = Isometry3::from_parts(Translation3::new(20.0, -10.0, 50.0), rot(30.0, -20.0, 10.0));
+    let y = Isometry3::from_parts(
+        Translation3::new(1500.0, 200.0, 300.0),
+        rot(180.0, 0.0, 0.0),
+    );
+    let (mut robot, mut tracker) = (
+        String::from("x,y,z,qw,qx,qy,qz\n"),
+        String::from("x,y,z,qw,qx,qy,qz\n"),
+    );
+    for _ in 0..20 {
+        let a = Isometry3::from_parts(
+            Translation3::new(
+                rng.random_range(300.0..550.0),
+                rng.random_range(-200.0..200.0),
+                rng.random_range(350.0..650.0),
+            ),
+            rot(
+                rng.random_range(-40.0..40.0),
+                rng.random_range(-40.0..40.0),
+                rng.random_range(-40.0..40.0),
+            ),
+        );
+        let b = y.inverse() * a * x;
+        let mut n = |s: f64| {
+            Vector3::from_fn(|_, _| {
+                let z: f64 = StandardNormal.sample(&mut rng);
+                s * z
+            })
+        };
+        let dt = n(0.1);
+        let w = n(0.1f64.to_radians());
+        let noisy = Isometry3::from_parts(
+            Translation3::from(b.translation.vector + dt),
+            UnitQuaternion::from_scaled_axis(w) * b.rotation,
+        );
+        robot.push_str(&pose_row_text(&a));
+        tracker.push_str(&pose_row_text(&noisy));
+    }
+    for (name, text) in [
+        ("handeye_robot.csv", &robot),
+        ("handeye_tracker.csv", &tracker),
+    ] {
+        std::fs::write(dir.join(name), text)
+            .map_err(|e| format!("--out {}: cannot write {name}: {e}", dir.display()))?;
+    }
+    Ok(json!({
+        "flange_from_marker": transform_json(&x.rotation.to_rotation_matrix(), &x.translation.vector),
+        "robot_from_camera": transform_json(&y.rotation.to_rotation_matrix(), &y.translation.vector),
+        "tracker_noise": "0.1 mm per axis, 0.1° per axis (spec TV-HE-2)",
+    }))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -568,6 +858,7 @@ pub fn example(dir: &Path, seed: u64) -> Result<Value, String> {
         fixed_csv.push_str(&format!("{n},{},{},{}\n", a.x, a.y, a.z));
         moving_csv.push_str(&format!("{n},{},{},{}\n", b.x, b.y, b.z));
     }
+    let hand_eye_truth = hand_eye_example(dir, seed)?;
     let files = [
         ("head_surface.ply", write_ply(&surface, None)),
         ("digitised.csv", write_csv(&digitised)),
@@ -580,12 +871,16 @@ pub fn example(dir: &Path, seed: u64) -> Result<Value, String> {
                 "seed": seed,
                 "transform": transform_json(&r, &t),
                 "target_in_moving_frame": [0.0, 20.0, 40.0],
+                "handeye": hand_eye_truth,
             }))
             .unwrap_or_default()
                 + "\n",
         ),
     ];
-    let mut written = Vec::new();
+    let mut written: Vec<String> = ["handeye_robot.csv", "handeye_tracker.csv"]
+        .iter()
+        .map(|n| dir.join(n).display().to_string())
+        .collect();
     for (name, text) in files {
         let p = dir.join(name);
         std::fs::write(&p, text).map_err(|e| format!("{}: cannot write: {e}", p.display()))?;
