@@ -8,6 +8,7 @@ pub mod handeye;
 pub mod icp;
 pub mod kdtree;
 pub mod landmark;
+pub mod mutual_information;
 pub mod point_io;
 pub mod rigid;
 pub mod tracking;
