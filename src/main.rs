@@ -267,6 +267,44 @@ enum RegisterCommand {
         #[arg(long, allow_hyphen_values = true)]
         max_rms: Option<f64>,
     },
+    /// Rigid registration of two volumes by mutual information (book §5.4): the moving
+    /// volume (e.g. an MR) onto the fixed one (e.g. a CT), both NIfTI.
+    Mi {
+        /// The fixed volume (.nii, .nii.gz).
+        #[arg(long, value_name = "FILE")]
+        fixed: PathBuf,
+        /// The moving volume (.nii, .nii.gz).
+        #[arg(long, value_name = "FILE")]
+        moving: PathBuf,
+        /// The start: "tx ty tz rz ry rx" (mm, deg), a 4 × 4 matrix, or a JSON answer; else
+        /// the volumes' centres aligned.
+        #[arg(long, allow_hyphen_values = true)]
+        init: Option<String>,
+        /// How the fixed volume is read at a moving voxel.
+        #[arg(long, value_enum, default_value = "trilinear")]
+        interpolation: MiInterpolation,
+        /// What is maximised.
+        #[arg(long, value_enum, default_value = "mi")]
+        criterion: MiCriterion,
+        /// Gray-level bins of the fixed volume (default 64 in 3-D, 32 in 2-D).
+        #[arg(long)]
+        bins: Option<usize>,
+        /// Bins of the moving volume (default: as the fixed).
+        #[arg(long)]
+        bins_moving: Option<usize>,
+        /// The fixed volume's gray window "low high" (default: its range).
+        #[arg(long, allow_hyphen_values = true)]
+        fixed_window: Option<String>,
+        /// The moving volume's gray window "low high".
+        #[arg(long, allow_hyphen_values = true)]
+        moving_window: Option<String>,
+        /// Pyramid levels (1 = full resolution only).
+        #[arg(long, default_value_t = 3)]
+        levels: usize,
+        /// Write the moving volume resampled on the fixed grid (NIfTI) here.
+        #[arg(long, value_name = "FILE")]
+        moved_out: Option<PathBuf>,
+    },
     /// Write a worked example to try these commands on: a head-like surface (PLY),
     /// digitised points and named landmarks in an offset frame (CSV), and the truth (JSON).
     Example {
@@ -277,6 +315,43 @@ enum RegisterCommand {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum MiInterpolation {
+    /// Nearest neighbour.
+    Nearest,
+    /// The level of the trilinearly interpolated value (TI).
+    Trilinear,
+    /// Trilinear partial volume (PV).
+    PartialVolume,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum MiCriterion {
+    /// Mutual information (eq. 5.11).
+    Mi,
+    /// Normalised mutual information (H(A) + H(B)) / H(A, B).
+    Nmi,
+    /// χ² (eq. 5.42).
+    ChiSquare,
+}
+
+fn parse_window(flag: &str, text: &str) -> Result<(f64, f64), String> {
+    let v: Vec<f64> = text
+        .split(|c: char| c == ',' || c.is_whitespace())
+        .filter(|s| !s.is_empty())
+        .map(|s| {
+            s.parse::<f64>()
+                .map_err(|_| format!("{flag} \"{text}\": `{s}` is not a number"))
+        })
+        .collect::<Result<_, _>>()?;
+    match v[..] {
+        [lo, hi] if lo.is_finite() && hi.is_finite() && lo < hi => Ok((lo, hi)),
+        _ => Err(format!(
+            "{flag} \"{text}\": give two finite numbers, low < high"
+        )),
+    }
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -731,6 +806,77 @@ fn main() -> ExitCode {
         Command::Register { which } => match which {
             RegisterCommand::Example { out, seed } => {
                 match medrob::cli::register::example(&out, seed) {
+                    Ok(j) => {
+                        say(&json_text(&j));
+                        ExitCode::SUCCESS
+                    }
+                    Err(e) => bad_input(e),
+                }
+            }
+            RegisterCommand::Mi {
+                fixed,
+                moving,
+                init,
+                interpolation,
+                criterion,
+                bins,
+                bins_moving,
+                fixed_window,
+                moving_window,
+                levels,
+                moved_out,
+            } => {
+                use medrob::registration::mutual_information as mi;
+                for (flag, b) in [("--bins", bins), ("--bins-moving", bins_moving)] {
+                    if let Some(b) = b
+                        && !(2..=4096).contains(&b)
+                    {
+                        return bad_input(format!("{flag} {b}: must be 2..=4096"));
+                    }
+                }
+                if !(1..=6).contains(&levels) {
+                    return bad_input(format!("--levels {levels}: must be 1..=6"));
+                }
+                if let Some(p) = &moved_out
+                    && let Err(m) = check_output_path(p)
+                {
+                    return bad_input(m);
+                }
+                let window = |flag: &str, w: &Option<String>| {
+                    w.as_deref().map(|t| parse_window(flag, t)).transpose()
+                };
+                let (window_fixed, window_floating) = match (
+                    window("--fixed-window", &fixed_window),
+                    window("--moving-window", &moving_window),
+                ) {
+                    (Ok(a), Ok(b)) => (a, b),
+                    (Err(e), _) | (_, Err(e)) => return bad_input(e),
+                };
+                let options = mi::MiOptions {
+                    interpolation: match interpolation {
+                        MiInterpolation::Nearest => mi::Interpolation::Nearest,
+                        MiInterpolation::Trilinear => mi::Interpolation::Trilinear,
+                        MiInterpolation::PartialVolume => mi::Interpolation::PartialVolume,
+                    },
+                    criterion: match criterion {
+                        MiCriterion::Mi => mi::Criterion::MutualInformation,
+                        MiCriterion::Nmi => mi::Criterion::NormalisedMutualInformation,
+                        MiCriterion::ChiSquare => mi::Criterion::ChiSquare,
+                    },
+                    bins_fixed: bins,
+                    bins_floating: bins_moving,
+                    window_fixed,
+                    window_floating,
+                    levels,
+                    ..Default::default()
+                };
+                match medrob::cli::register::run_mi(&medrob::cli::register::MiRequest {
+                    fixed: &fixed,
+                    moving: &moving,
+                    init: init.as_deref(),
+                    options,
+                    moved_out: moved_out.as_deref(),
+                }) {
                     Ok(j) => {
                         say(&json_text(&j));
                         ExitCode::SUCCESS

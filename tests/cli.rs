@@ -1106,3 +1106,171 @@ fn register_handeye_calibrates_the_example_and_refuses_bad_pose_sets() {
     }
     let _ = std::fs::remove_dir_all(dir);
 }
+
+#[test]
+fn register_mi_aligns_the_example_mr_onto_its_ct_and_rejects_bad_volumes() {
+    let dir = temp_dir("register_mi");
+    let d = |f: &str| dir.join(f).to_str().unwrap().to_string();
+    let out = medrob(&["register", "example", "--out", &d(""), "--seed", "2"]);
+    assert_eq!(out.status.code(), Some(0));
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("truth.json")).unwrap()).unwrap();
+    let matrix = |v: &serde_json::Value| -> Vec<Vec<f64>> {
+        v["matrix"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| {
+                r.as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|x| x.as_f64().unwrap())
+                    .collect()
+            })
+            .collect()
+    };
+    let out = medrob(&[
+        "register",
+        "mi",
+        "--fixed",
+        &d("ct.nii.gz"),
+        "--moving",
+        &d("mr.nii.gz"),
+        "--moved-out",
+        &d("mr_on_ct.nii.gz"),
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    // The worst displacement over a 100 mm cube about the centre (the TRE of the volume).
+    let (a, b) = (matrix(&r["transform"]), matrix(&truth["mi"]["transform"]));
+    let mut worst = 0.0f64;
+    for c in 0..8 {
+        let p = [
+            50.0 * if c & 1 == 1 { 1.0 } else { -1.0 },
+            50.0 * if c & 2 == 2 { 1.0 } else { -1.0 },
+            50.0 * if c & 4 == 4 { 1.0 } else { -1.0 },
+        ];
+        let e: f64 = (0..3)
+            .map(|i| {
+                let pa = a[i][0] * p[0] + a[i][1] * p[1] + a[i][2] * p[2] + a[i][3];
+                let pb = b[i][0] * p[0] + b[i][1] * p[1] + b[i][2] * p[2] + b[i][3];
+                (pa - pb).powi(2)
+            })
+            .sum::<f64>()
+            .sqrt();
+        worst = worst.max(e);
+    }
+    assert!(worst < 1.0, "TRE over the 100 mm cube {worst} mm: {r}");
+    assert!(r["mi_bits"].as_f64().unwrap() > r["mi_start_bits"].as_f64().unwrap() + 0.3);
+    assert!(
+        std::fs::metadata(dir.join("mr_on_ct.nii.gz"))
+            .unwrap()
+            .len()
+            > 1000
+    );
+    // The resampled MR on the CT grid registers to the identity.
+    let out = medrob(&[
+        "register",
+        "mi",
+        "--fixed",
+        &d("ct.nii.gz"),
+        "--moving",
+        &d("mr_on_ct.nii.gz"),
+        "--levels",
+        "1",
+        "--init",
+        "0 0 0 0 0 0",
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let again: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(
+        again["transform"]["rotation_angle_deg"].as_f64().unwrap() < 0.5,
+        "{again}"
+    );
+
+    std::fs::write(dir.join("junk.nii"), b"not a nifti file at all").unwrap();
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (
+            vec![
+                "--fixed".into(),
+                d("junk.nii"),
+                "--moving".into(),
+                d("mr.nii.gz"),
+            ],
+            "junk.nii",
+        ),
+        (
+            vec![
+                "--fixed".into(),
+                d("ct.nii.gz"),
+                "--moving".into(),
+                d("none.nii.gz"),
+            ],
+            "none.nii.gz",
+        ),
+        (
+            vec![
+                "--fixed".into(),
+                d("ct.nii.gz"),
+                "--moving".into(),
+                d("mr.nii.gz"),
+                "--fixed-window".into(),
+                "100 -5".into(),
+            ],
+            "--fixed-window",
+        ),
+        (
+            vec![
+                "--fixed".into(),
+                d("ct.nii.gz"),
+                "--moving".into(),
+                d("mr.nii.gz"),
+                "--bins".into(),
+                "1".into(),
+            ],
+            "--bins",
+        ),
+        (
+            vec![
+                "--fixed".into(),
+                d("ct.nii.gz"),
+                "--moving".into(),
+                d("mr.nii.gz"),
+                "--init".into(),
+                "5000 0 0 0 0 0".into(),
+            ],
+            "overlap",
+        ),
+        (
+            vec![
+                "--fixed".into(),
+                d("ct.nii.gz"),
+                "--moving".into(),
+                d("landmarks_fixed.csv"),
+            ],
+            "landmarks_fixed.csv",
+        ),
+    ];
+    for (args, needle) in cases {
+        let mut all: Vec<&str> = vec!["register", "mi"];
+        all.extend(args.iter().map(String::as_str));
+        let out = medrob(&all);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(
+            err.starts_with("error: ") && err.contains(needle),
+            "{args:?}: {err}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}

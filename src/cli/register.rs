@@ -749,6 +749,110 @@ fn hand_eye_example(dir: &Path, seed: u64) -> Result<Value, String> {
     }))
 }
 
+/// What `register mi` is asked.
+pub struct MiRequest<'a> {
+    /// The fixed volume (NIfTI), e.g. the CT.
+    pub fixed: &'a Path,
+    /// The moving (floating) volume (NIfTI), e.g. the MR.
+    pub moving: &'a Path,
+    /// The start transform (`--init`), else centres aligned.
+    pub init: Option<&'a str>,
+    /// The search's options.
+    pub options: crate::registration::mutual_information::MiOptions,
+    /// Write the moving volume resampled on the fixed grid here (NIfTI).
+    pub moved_out: Option<&'a Path>,
+}
+
+fn read_volume_checked(
+    flag: &str,
+    path: &Path,
+) -> Result<crate::imaging::volume::Volume<f32>, String> {
+    let v = crate::imaging::nifti_io::read_volume(path).map_err(|e| format!("{flag} {e}"))?;
+    let bad = v.data().iter().filter(|x| !x.is_finite()).count();
+    if bad > 0 {
+        return Err(format!(
+            "{flag} {}: {bad} voxels are not finite numbers (NaN or infinite); replace them (e.g. by the background value) first",
+            path.display()
+        ));
+    }
+    Ok(v)
+}
+
+/// `medrob register mi`: rigid registration of two volumes by mutual information (book
+/// §5.4, spec §6): the transform `fixed ≈ T · moving` in world mm, the MI before and after,
+/// the joint histogram's gray-level correspondence (Fig. 5.11).
+pub fn run_mi(req: &MiRequest<'_>) -> Result<Value, String> {
+    use crate::registration::mutual_information::{register, resample_onto};
+    let fixed = read_volume_checked("--fixed", req.fixed)?;
+    let moving = read_volume_checked("--moving", req.moving)?;
+    let init = req.init.map(parse_init).transpose()?;
+    let start = Instant::now();
+    let r =
+        register(&fixed, &moving, init.as_ref(), &req.options).map_err(|e| format!("mi: {e}"))?;
+    let secs = start.elapsed().as_secs_f64();
+    if let Some(out) = req.moved_out {
+        let moved = resample_onto(&fixed, &moving, &r.fixed_from_floating, 0.0)
+            .map_err(|e| format!("--moved-out: {e}"))?;
+        crate::imaging::nifti_io::write_volume(out, &moved)
+            .map_err(|e| format!("--moved-out {e}"))?;
+    }
+    let centre = |b: &crate::registration::mutual_information::Binning, k: usize| {
+        b.min + (k as f64 + 0.5) * b.width
+    };
+    let table: Vec<Value> = r
+        .histogram
+        .correspondence()
+        .iter()
+        .enumerate()
+        .filter_map(|(a, b)| {
+            b.map(|b| json!([centre(&r.binning_fixed, a), centre(&r.binning_floating, b)]))
+        })
+        .collect();
+    let [alpha, beta, gamma, tx, ty, tz] = r.params.values;
+    Ok(json!({
+        "transform": transform_json(&r.fixed_from_floating.rotation.to_rotation_matrix(), &r.fixed_from_floating.translation.vector),
+        "parameters": {
+            "alpha_x_deg": alpha, "beta_y_deg": beta, "gamma_z_deg": gamma,
+            "t_mm": [tx, ty, tz],
+            "centre_mm": [r.params.centre.x, r.params.centre.y, r.params.centre.z],
+            "what": "T(x) = Rz(γ) Ry(β) Rx(α) (x − centre) + centre + t, moving world → fixed world (spec §6.6)",
+        },
+        "interpolation": format!("{:?}", req.options.interpolation).to_lowercase(),
+        "criterion": format!("{:?}", req.options.criterion).to_lowercase(),
+        "mi_start_bits": r.mi_start,
+        "mi_bits": r.mi,
+        "chi_square": r.chi_square,
+        "samples": r.samples,
+        "evaluations": r.evaluations,
+        "bins": [r.binning_fixed.bins, r.binning_floating.bins],
+        "windows": [[r.binning_fixed.min, r.binning_fixed.min + r.binning_fixed.width * r.binning_fixed.bins as f64], [r.binning_floating.min, r.binning_floating.min + r.binning_floating.width * r.binning_floating.bins as f64]],
+        "gray_correspondence": table,
+        "fixed_dims": fixed.dims(),
+        "moving_dims": moving.dims(),
+        "seconds": secs,
+    }))
+}
+
+/// The MI part of `register example`: the head phantom's CT and its MR twin, 64³ at 2 mm,
+/// the MR moved by a known transform (spec TV-MI-REG-2).
+fn mi_example(dir: &Path, seed: u64) -> Result<Value, String> {
+    use crate::registration::mutual_information::{PoseParams, head_ct_mr_pair};
+    let truth = PoseParams {
+        values: [7.0, -5.0, 4.0, 6.0, -4.0, 8.0],
+        centre: Point3::origin(),
+    }
+    .isometry();
+    let (ct, mr) = head_ct_mr_pair(64, 2.0, &truth, seed).map_err(|e| e.to_string())?;
+    for (name, v) in [("ct.nii.gz", &ct), ("mr.nii.gz", &mr)] {
+        crate::imaging::nifti_io::write_volume(&dir.join(name), v)
+            .map_err(|e| format!("--out {e}"))?;
+    }
+    Ok(transform_json(
+        &truth.rotation.to_rotation_matrix(),
+        &truth.translation.vector,
+    ))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -859,6 +963,7 @@ pub fn example(dir: &Path, seed: u64) -> Result<Value, String> {
         moving_csv.push_str(&format!("{n},{},{},{}\n", b.x, b.y, b.z));
     }
     let hand_eye_truth = hand_eye_example(dir, seed)?;
+    let mi_truth = mi_example(dir, seed)?;
     let files = [
         ("head_surface.ply", write_ply(&surface, None)),
         ("digitised.csv", write_csv(&digitised)),
@@ -872,15 +977,21 @@ pub fn example(dir: &Path, seed: u64) -> Result<Value, String> {
                 "transform": transform_json(&r, &t),
                 "target_in_moving_frame": [0.0, 20.0, 40.0],
                 "handeye": hand_eye_truth,
+                "mi": {"transform": mi_truth, "what": "ct ≈ T · mr (world mm)"},
             }))
             .unwrap_or_default()
                 + "\n",
         ),
     ];
-    let mut written: Vec<String> = ["handeye_robot.csv", "handeye_tracker.csv"]
-        .iter()
-        .map(|n| dir.join(n).display().to_string())
-        .collect();
+    let mut written: Vec<String> = [
+        "handeye_robot.csv",
+        "handeye_tracker.csv",
+        "ct.nii.gz",
+        "mr.nii.gz",
+    ]
+    .iter()
+    .map(|n| dir.join(n).display().to_string())
+    .collect();
     for (name, text) in files {
         let p = dir.join(name);
         std::fs::write(&p, text).map_err(|e| format!("{}: cannot write: {e}", p.display()))?;

@@ -381,8 +381,9 @@ pub struct MiOptions {
     /// What is maximised (MI by default).
     pub criterion: Criterion,
     /// The interpolation. Trilinear (TI) by default: on the head pair of TV-MI-REG-2, PV —
-    /// the book's preference — put the optimum 1° from the truth (0.96°, 0.18 mm; TI 0.26°,
-    /// 0.016 mm), the partial-volume artefact of Pluim et al. (2000).
+    /// the book's preference — put the optimum 1.5° from the truth (TI 0.39°, 0.055 mm;
+    /// PV 1.53°, 0.17 mm; NN 0.32°, 0.06 mm, with jitter), a partial-volume bias also
+    /// reported by Pluim et al. (2000).
     pub interpolation: Interpolation,
     /// Bins of the fixed image (None: 64 in 3-D, 32 in 2-D).
     pub bins_fixed: Option<usize>,
@@ -402,6 +403,12 @@ pub struct MiOptions {
     pub final_step_deg: f64,
     /// Pyramid levels (1 = full resolution only; each level halves the resolution).
     pub levels: usize,
+    /// Sample each floating voxel at a fixed pseudo-random offset within it (on by
+    /// default). Without it, poses that put the floating voxel centres on the fixed grid
+    /// (the identity of two images on one grid) change how much the interpolation smooths
+    /// the noise, which pulls TI away from such poses and PV towards them (Pluim et al.,
+    /// 2000): measured, a 1° error from the identity on a resampled pair.
+    pub jitter: bool,
     /// The most MI evaluations over all levels.
     pub max_evaluations: usize,
 }
@@ -420,6 +427,7 @@ impl Default for MiOptions {
             final_step_mm: 1e-3,
             final_step_deg: 1e-3,
             levels: 3,
+            jitter: true,
             max_evaluations: 5000,
         }
     }
@@ -530,19 +538,58 @@ fn value_range(v: &Volume<f32>) -> Option<(f64, f64)> {
     (lo < hi).then_some((lo as f64, hi as f64))
 }
 
+/// A fixed pseudo-random offset in [−½, ½)³ (floating voxels) for voxel `index`
+/// (splitmix64 of the index): the same at every pose, so the objective stays a
+/// deterministic function of the pose.
+fn jitter_of(index: usize) -> [f64; 3] {
+    let mut z = (index as u64).wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    let unit = |bits: u64| (bits & 0x1F_FFFF) as f64 / (1u64 << 21) as f64 - 0.5;
+    [unit(z), unit(z >> 21), unit(z >> 42)]
+}
+
+/// The (bi/tri)linear value of a prepared image at index point (x, y, z), clamped to it.
+fn sample_linear(img: &Prepared, x: f64, y: f64, z: f64) -> f64 {
+    let [nx, ny, nz] = img.dims;
+    let cell = |x: f64, n: usize| -> (usize, f64) {
+        if n == 1 {
+            return (0, 0.0);
+        }
+        let x = x.clamp(0.0, (n - 1) as f64);
+        let i0 = (x.floor() as usize).min(n - 2);
+        (i0, x - i0 as f64)
+    };
+    let ((x0, u), (y0, v), (z0, w)) = (cell(x, nx), cell(y, ny), cell(z, nz));
+    let (sx, sy, sz) = (
+        usize::from(nx > 1),
+        if ny > 1 { nx } else { 0 },
+        if nz > 1 { nx * ny } else { 0 },
+    );
+    let base = x0 + nx * (y0 + ny * z0);
+    let at = |o: usize| img.raw[base + o] as f64;
+    let c00 = at(0) * (1.0 - u) + at(sx) * u;
+    let c10 = at(sy) * (1.0 - u) + at(sy + sx) * u;
+    let c01 = at(sz) * (1.0 - u) + at(sz + sx) * u;
+    let c11 = at(sz + sy) * (1.0 - u) + at(sz + sy + sx) * u;
+    (c00 * (1.0 - v) + c10 * v) * (1.0 - w) + (c01 * (1.0 - v) + c11 * v) * w
+}
+
 /// The joint histogram of the fixed image (rows) and the floating image (columns) with the
 /// floating image placed by `fixed_from_floating` (spec §6.3).
 fn joint_histogram(
     fixed: &Prepared,
     floating: &Prepared,
     binning_fixed: &Binning,
-    levels_floating: usize,
+    binning_floating: &Binning,
     fixed_from_floating: &Isometry3<f64>,
     interpolation: Interpolation,
     dim: usize,
+    jitter: bool,
 ) -> JointHistogram {
     let la = binning_fixed.bins;
-    let lb = levels_floating;
+    let lb = binning_floating.bins;
     // Floating index → fixed index, one affine map.
     let m =
         fixed.index_from_world * fixed_from_floating.to_homogeneous() * floating.world_from_index;
@@ -565,7 +612,7 @@ fn joint_histogram(
                     if i > 0 {
                         q += di;
                     }
-                    let b = floating.levels[row + i] as usize;
+                    let mut b = floating.levels[row + i] as usize;
                     // A position at the last index is kept by moving to the cell below with f = 1.
                     let cell = |x: f64, n: usize| -> Option<(usize, f64)> {
                         if !(x >= 0.0 && x <= (n - 1) as f64) {
@@ -577,7 +624,19 @@ fn joint_histogram(
                         let i0 = (x.floor() as usize).min(n - 2);
                         Some((i0, x - i0 as f64))
                     };
-                    let (x, y, z) = (q[0], q[1], q[2]);
+                    let (x, y, z) = if jitter {
+                        // The floating image is read at the jittered point too, so the pair
+                        // stays in correspondence.
+                        let [ex, ey, ez] = jitter_of(row + i);
+                        let ez = if dim == 3 { ez } else { 0.0 };
+                        let g =
+                            sample_linear(floating, i as f64 + ex, j as f64 + ey, k as f64 + ez);
+                        b = binning_floating.bin(g);
+                        let p = q + di * ex + dj * ey + dk * ez;
+                        (p[0], p[1], p[2])
+                    } else {
+                        (q[0], q[1], q[2])
+                    };
                     match interpolation {
                         Interpolation::Nearest => {
                             let r = |x: f64, n: usize| {
@@ -706,16 +765,18 @@ pub fn mutual_information_at(
     binning_fixed: &Binning,
     binning_floating: &Binning,
     interpolation: Interpolation,
+    jitter: bool,
 ) -> JointHistogram {
     let dim = dimension(fixed).max(dimension(floating));
     joint_histogram(
         &Prepared::new(fixed, binning_fixed),
         &Prepared::new(floating, binning_floating),
         binning_fixed,
-        binning_floating.bins,
+        binning_floating,
         fixed_from_floating,
         interpolation,
         dim,
+        jitter,
     )
 }
 
@@ -825,10 +886,11 @@ pub fn register(
             &full.0,
             &full.1,
             &bf,
-            bm.bins,
+            &bm,
             &p.isometry(),
             opts.interpolation,
             dim,
+            opts.jitter,
         )
     };
     let start_hist = hist_full(&start);
@@ -844,10 +906,11 @@ pub fn register(
                 pf,
                 &pm,
                 &bf,
-                bm.bins,
+                &bm,
                 &p.isometry(),
                 opts.interpolation,
                 dim,
+                opts.jitter,
             )
             .criterion(opts.criterion)
         };
@@ -1228,7 +1291,7 @@ mod tests {
         let floating = plane(&[13.0], 1, 1);
         let t = Isometry3::translation(0.7, 0.2, 0.0);
         let unit = Binning::with_width(0.0, 1.0, 256).unwrap();
-        let h = |i| mutual_information_at(&fixed, &floating, &t, &unit, &unit, i);
+        let h = |i| mutual_information_at(&fixed, &floating, &t, &unit, &unit, i, false);
         let nn = h(Interpolation::Nearest);
         assert_eq!(nn.get(98, 13), 1.0);
         assert_eq!(nn.total(), 1.0);
@@ -1282,6 +1345,7 @@ mod tests {
             &unit,
             &unit,
             Interpolation::Trilinear,
+            false,
         );
         // Floating voxel (0,0,1) lands at (0.25, 0.5, 0.75): 142.5 rounds to 143 (half away from 0).
         assert_eq!(h.get(143, 5), 1.0);
@@ -1376,6 +1440,8 @@ mod tests {
             window_fixed: Some((-1050.0, 1300.0)),
             window_floating: Some((-20.0, 280.0)),
             levels: 1,
+            // The spec's method exactly: samples at the voxel centres.
+            jitter: false,
             ..Default::default()
         }
     }
@@ -1407,7 +1473,7 @@ mod tests {
                         values: [0.0, 0.0, 4.0, x, -2.1, 0.0],
                         centre: Point3::new(47.5, 47.5, 0.0),
                     };
-                    mutual_information_at(&ct, &mr, &p.isometry(), &bf, &bm, interp)
+                    mutual_information_at(&ct, &mr, &p.isometry(), &bf, &bm, interp, false)
                 })
                 .collect();
             let mi: Vec<f64> = hs.iter().map(JointHistogram::mutual_information).collect();
@@ -1505,6 +1571,7 @@ mod tests {
             &ti.binning_fixed,
             &ti.binning_floating,
             Interpolation::Trilinear,
+            true,
         )
         .mutual_information();
         assert!(ti.mi >= at_truth - 1e-3, "{} vs truth {at_truth}", ti.mi);
@@ -1554,6 +1621,7 @@ mod tests {
             &Binning::over(0.0, 4.0, 4).unwrap(),
             &Binning::over(0.0, 4.0, 4).unwrap(),
             Interpolation::Trilinear,
+            true,
         );
         assert!(h.mutual_information().is_finite());
         let bad = MiOptions {
