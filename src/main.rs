@@ -438,6 +438,9 @@ enum BenchCommand {
         /// Renders per method; the fastest counts (1–100).
         #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u16).range(1..=100))]
         repeats: u16,
+        /// Small sizes (ICP 2k/20k points, MI 64³): the code paths, not the figures.
+        #[arg(long)]
+        quick: bool,
     },
     /// Closed-form IK against FK and against rapier's numerical multibody IK.
     Kinematics {
@@ -1024,8 +1027,8 @@ fn main() -> ExitCode {
                     Err(e) => bad_input(e),
                 }
             }
-            BenchCommand::Registration { repeats } => {
-                match medrob::cli::bench_registration::run(usize::from(repeats)) {
+            BenchCommand::Registration { repeats, quick } => {
+                match medrob::cli::bench_registration::run(usize::from(repeats), quick) {
                     Ok(b) => {
                         say(&json_text(&b));
                         ExitCode::SUCCESS

@@ -667,8 +667,8 @@ fn the_shipped_femur_ct_is_the_phantom_command_s_output() {
 }
 
 #[test]
-fn bench_registration_reports_drr_speed_against_the_marcher() {
-    let out = medrob(&["bench", "registration", "--repeats", "1"]);
+fn bench_registration_reports_drr_icp_mi_and_landmark_figures() {
+    let out = medrob(&["bench", "registration", "--repeats", "1", "--quick"]);
     assert_eq!(
         out.status.code(),
         Some(0),
@@ -688,6 +688,24 @@ fn bench_registration_reports_drr_speed_against_the_marcher() {
     }
     // The marcher at half a voxel agrees with the exact sums to a few per cent.
     assert!(d["marched_max_error_relative"].as_f64().unwrap() < 0.05);
+    // ICP: the k-d tree beats brute force and both sizes land within 0.5° and 0.3 mm.
+    let icp = j["icp"].as_array().unwrap();
+    assert_eq!(icp.len(), 2);
+    for r in icp {
+        assert!(r["brute_over_kdtree"].as_f64().unwrap() > 1.0, "{r}");
+        assert!(
+            r["rotation_error_deg"].as_f64().unwrap() < 0.5
+                && r["translation_error_mm"].as_f64().unwrap() < 0.3,
+            "{r}"
+        );
+    }
+    assert_eq!(icp[1]["brute_force_scaled"], serde_json::json!(true));
+    let mi = &j["mi"];
+    assert!(mi["tre_mm"].as_f64().unwrap() < 1.5, "{mi}");
+    assert!(mi["mi"].as_f64().unwrap() > mi["mi_start"].as_f64().unwrap());
+    for l in j["landmark"].as_array().unwrap() {
+        assert!(l["svd_us"].as_f64().unwrap() > 0.0 && l["linearised_us"].as_f64().unwrap() > 0.0);
+    }
 }
 
 #[test]

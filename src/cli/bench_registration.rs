@@ -8,6 +8,16 @@
 //!   ratio, Siddon without its empty-space skipping, and how far the marcher's image is
 //!   from the exact one.
 //!
+//! - **ICP.** A head-like surface of 10k and 100k points and as many noisy digitised
+//!   points (σ 0.3 mm) 6° and 5 mm away, point-to-plane with the kiddo k-d tree, against
+//!   brute-force matching: in full at 10k, and at 100k from one brute-force matching pass
+//!   of 1000 points scaled to the k-d tree run's passes. Rotation and translation errors.
+//! - **MI.** The head CT/MR pair of TV-MI-REG-2 on 128³ voxels of 1.5 mm, the MR moved by
+//!   (7°, −5°, 4°, 6, −4, 8 mm): the registration's time, its TRE over a 100 mm cube, and
+//!   the time in units of one full-resolution MI evaluation (the baseline).
+//! - **Landmarks.** Four and 100 landmarks: the SVD closed form per call, against Horn's
+//!   quaternion and the book's linearised method (iterated).
+//!
 //! The costs are wall-clock figures of this machine; compare the ratios.
 
 use std::time::Instant;
@@ -46,17 +56,262 @@ pub struct DrrBench {
     pub aim_images_per_s: f64,
 }
 
+/// One ICP size.
+#[derive(Clone, Debug, Serialize)]
+pub struct IcpBench {
+    /// Points in each set.
+    pub points: usize,
+    /// Seconds of the k-d tree run (normals included), and its iterations.
+    pub kdtree_s: f64,
+    /// See `kdtree_s`.
+    pub iterations: usize,
+    /// Seconds of the brute-force run (measured at 10k, scaled at 100k).
+    pub brute_force_s: f64,
+    /// Whether `brute_force_s` is scaled from a subset.
+    pub brute_force_scaled: bool,
+    /// `brute_force_s / kdtree_s`.
+    pub brute_over_kdtree: f64,
+    /// The answer's rotation error (deg) and translation error (mm).
+    pub rotation_error_deg: f64,
+    /// See `rotation_error_deg`.
+    pub translation_error_mm: f64,
+    /// The final point-to-plane RMS (mm).
+    pub plane_rms_mm: f64,
+}
+
+/// MI registration on 128³.
+#[derive(Clone, Debug, Serialize)]
+pub struct MiBench {
+    /// Volume dimensions.
+    pub volume: [usize; 3],
+    /// Voxel spacing (mm).
+    pub spacing_mm: f64,
+    /// The interpolation and criterion.
+    pub method: String,
+    /// Seconds of the registration.
+    pub seconds: f64,
+    /// MI evaluations made (all levels).
+    pub evaluations: usize,
+    /// Seconds of one full-resolution MI evaluation.
+    pub full_evaluation_s: f64,
+    /// `seconds / full_evaluation_s`.
+    pub seconds_in_full_evaluations: f64,
+    /// The worst displacement error over the corners of a 100 mm cube (mm).
+    pub tre_mm: f64,
+    /// Rotation (deg) and translation (mm) errors.
+    pub rotation_error_deg: f64,
+    /// See `rotation_error_deg`.
+    pub translation_error_mm: f64,
+    /// MI at the start and at the answer (bits).
+    pub mi_start: f64,
+    /// See `mi_start`.
+    pub mi: f64,
+}
+
+/// Landmark registration per call.
+#[derive(Clone, Debug, Serialize)]
+pub struct LandmarkBench {
+    /// Landmarks.
+    pub points: usize,
+    /// µs per SVD call.
+    pub svd_us: f64,
+    /// µs per Horn call.
+    pub horn_us: f64,
+    /// µs per iterated linearised call, and its solves.
+    pub linearised_us: f64,
+    /// `horn_us / svd_us`.
+    pub horn_over_svd: f64,
+    /// `linearised_us / svd_us`.
+    pub linearised_over_svd: f64,
+}
+
 /// The benchmark's JSON.
 #[derive(Clone, Debug, Serialize)]
 pub struct RegistrationBench {
     /// DRR rendering.
     pub drr: DrrBench,
-    /// What is not measured yet.
-    pub not_yet: Vec<&'static str>,
+    /// ICP at 10k and 100k points.
+    pub icp: Vec<IcpBench>,
+    /// MI on 128³.
+    pub mi: MiBench,
+    /// Landmarks at 4 and 100 points.
+    pub landmark: Vec<LandmarkBench>,
 }
 
-/// Runs the bench with `repeats` renders per method (the fastest counts).
-pub fn run(repeats: usize) -> Result<RegistrationBench, String> {
+fn icp_bench(n: usize) -> Result<IcpBench, String> {
+    use crate::registration::icp::{IcpOptions, Matcher, head_like_surface, icp};
+    use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+    use rand_distr::{Distribution, Normal};
+    let mut rng = crate::rng::rng_for(n as u64, "bench/registration/icp");
+    let fixed = head_like_surface(n, &mut rng);
+    let truth = Isometry3::from_parts(
+        Translation3::new(3.0, -2.0, 3.5),
+        UnitQuaternion::from_euler_angles(
+            3.0f64.to_radians(),
+            -3.6f64.to_radians(),
+            6.0f64.to_radians(),
+        ),
+    );
+    let noise = Normal::new(0.0, 0.3).map_err(|e| e.to_string())?;
+    let floating: Vec<Point3<f64>> = head_like_surface(n, &mut rng)
+        .into_iter()
+        .map(|p| {
+            let j = Vector3::new(
+                noise.sample(&mut rng),
+                noise.sample(&mut rng),
+                noise.sample(&mut rng),
+            );
+            truth.inverse() * (p + j)
+        })
+        .collect();
+    let opts = IcpOptions::default();
+    let t = Instant::now();
+    let r =
+        icp(&fixed, None, &floating, &Isometry3::identity(), &opts).map_err(|e| e.to_string())?;
+    let kdtree_s = t.elapsed().as_secs_f64();
+    let (brute_force_s, scaled) = if n <= 10_000 {
+        let t = Instant::now();
+        icp(
+            &fixed,
+            None,
+            &floating,
+            &Isometry3::identity(),
+            &IcpOptions {
+                matcher: Matcher::BruteForce,
+                ..opts
+            },
+        )
+        .map_err(|e| e.to_string())?;
+        (t.elapsed().as_secs_f64(), false)
+    } else {
+        // One brute-force matching pass of 1000 points, scaled to n points and the passes made.
+        let sample = &floating[..1000.min(floating.len())];
+        let t = Instant::now();
+        let mut sink = 0.0;
+        for p in sample {
+            sink += fixed
+                .iter()
+                .map(|q| (p - q).norm_squared())
+                .fold(f64::INFINITY, f64::min);
+        }
+        let per_point = t.elapsed().as_secs_f64() / sample.len() as f64;
+        std::hint::black_box(sink);
+        (per_point * n as f64 * (r.iterations + 1) as f64, true)
+    };
+    let rotation_error_deg = r
+        .rotation
+        .angle_to(&truth.rotation.to_rotation_matrix())
+        .to_degrees();
+    Ok(IcpBench {
+        points: n,
+        kdtree_s,
+        iterations: r.iterations,
+        brute_force_s,
+        brute_force_scaled: scaled,
+        brute_over_kdtree: brute_force_s / kdtree_s,
+        rotation_error_deg,
+        translation_error_mm: (r.translation - truth.translation.vector).norm(),
+        plane_rms_mm: r.plane_rms.unwrap_or(r.rms),
+    })
+}
+
+fn mi_bench(quick: bool) -> Result<MiBench, String> {
+    use crate::registration::mutual_information::{
+        MiOptions, PoseParams, binnings, head_ct_mr_pair, mutual_information_at, register,
+    };
+    let truth = PoseParams {
+        values: [7.0, -5.0, 4.0, 6.0, -4.0, 8.0],
+        centre: Point3::origin(),
+    }
+    .isometry();
+    let (n, spacing) = if quick { (64, 3.0) } else { (128, 1.5) };
+    let (ct, mr) = head_ct_mr_pair(n, spacing, &truth, 3).map_err(|e| e.to_string())?;
+    let opts = MiOptions::default();
+    let (bf, bm) = binnings(&ct, &mr, &opts).map_err(|e| e.to_string())?;
+    let t = Instant::now();
+    let h = mutual_information_at(&ct, &mr, &truth, &bf, &bm, opts.interpolation, opts.jitter);
+    std::hint::black_box(h.mutual_information());
+    let full_evaluation_s = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let r = register(&ct, &mr, None, &opts).map_err(|e| e.to_string())?;
+    let seconds = t.elapsed().as_secs_f64();
+    let tre = (0..8)
+        .map(|c| {
+            let s = |bit: usize| if c & bit != 0 { 50.0 } else { -50.0 };
+            let p = Point3::new(s(1), s(2), s(4));
+            (r.fixed_from_floating * p - truth * p).norm()
+        })
+        .fold(0.0, f64::max);
+    Ok(MiBench {
+        volume: [n; 3],
+        spacing_mm: spacing,
+        method: format!(
+            "{:?}, {:?}, {} levels, jitter {}",
+            opts.interpolation, opts.criterion, opts.levels, opts.jitter
+        ),
+        seconds,
+        evaluations: r.evaluations,
+        full_evaluation_s,
+        seconds_in_full_evaluations: seconds / full_evaluation_s,
+        tre_mm: tre,
+        rotation_error_deg: r
+            .fixed_from_floating
+            .rotation
+            .angle_to(&truth.rotation)
+            .to_degrees(),
+        translation_error_mm: (r.fixed_from_floating.translation.vector - truth.translation.vector)
+            .norm(),
+        mi_start: r.mi_start,
+        mi: r.mi,
+    })
+}
+
+fn landmark_bench(n: usize, repeats: usize) -> Result<LandmarkBench, String> {
+    use crate::registration::landmark::linearised_3d;
+    use crate::registration::{horn, kabsch};
+    use rand::RngExt;
+    let mut rng = crate::rng::rng_for(n as u64, "bench/registration/landmark");
+    let a: Vec<Point3<f64>> = (0..n)
+        .map(|_| {
+            Point3::new(
+                rng.random_range(-80.0..80.0),
+                rng.random_range(-80.0..80.0),
+                rng.random_range(-80.0..80.0),
+            )
+        })
+        .collect();
+    let r = nalgebra::Rotation3::from_euler_angles(0.1, -0.2, 0.15);
+    let b: Vec<Point3<f64>> = a
+        .iter()
+        .map(|p| r * p + Vector3::new(1.0, 2.0, 3.0))
+        .collect();
+    let calls = (200_000 / n).max(100) * repeats.max(1);
+    let time = |f: &dyn Fn() -> bool| {
+        let t = Instant::now();
+        let mut ok = 0usize;
+        for _ in 0..calls {
+            ok += usize::from(std::hint::black_box(f()));
+        }
+        std::hint::black_box(ok);
+        t.elapsed().as_secs_f64() * 1e6 / calls as f64
+    };
+    let svd_us = time(&|| kabsch(&a, &b).is_ok());
+    let horn_us = time(&|| horn(&a, &b).is_ok());
+    let linearised_us = time(&|| linearised_3d(&a, &b, 100).is_ok());
+    Ok(LandmarkBench {
+        points: n,
+        svd_us,
+        horn_us,
+        linearised_us,
+        horn_over_svd: horn_us / svd_us,
+        linearised_over_svd: linearised_us / svd_us,
+    })
+}
+
+/// Runs the bench with `repeats` renders per method (the fastest counts). `quick` shrinks
+/// ICP to 2k and 20k points (brute force scaled at 20k) and MI to 64³ of 3 mm: the same
+/// code paths for a test, not the figures to quote.
+pub fn run(repeats: usize, quick: bool) -> Result<RegistrationBench, String> {
     let n = 256;
     let spacing = 0.9;
     let labels = voxelise(
@@ -110,10 +365,12 @@ pub fn run(repeats: usize) -> Result<RegistrationBench, String> {
             marched_max_error_relative: if hi > 0.0 { (err / hi) as f64 } else { 0.0 },
             aim_images_per_s: 20.0,
         },
-        not_yet: vec![
-            "ICP at 10k and 100k points against brute-force matching",
-            "MI rigid registration on a 128³ volume",
-            "landmark registration per call",
-        ],
+        icp: if quick {
+            vec![icp_bench(2_000)?, icp_bench(20_000)?]
+        } else {
+            vec![icp_bench(10_000)?, icp_bench(100_000)?]
+        },
+        mi: mi_bench(quick)?,
+        landmark: vec![landmark_bench(4, repeats)?, landmark_bench(100, repeats)?],
     })
 }
