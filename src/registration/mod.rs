@@ -9,6 +9,7 @@ pub mod icp;
 pub mod kdtree;
 pub mod landmark;
 pub mod mutual_information;
+pub mod nlocalizer;
 pub mod point_io;
 pub mod rigid;
 pub mod tracking;
