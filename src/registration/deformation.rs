@@ -300,20 +300,34 @@ impl<const D: usize> ThinPlateSpline<D> {
                 l[(i, j)] = kernel.u(distance(&points[i], &points[j]));
             }
             l[(i, i)] += smoothing;
-            if with_affine {
-                l[(i, n)] = 1.0;
-                l[(n, i)] = 1.0;
-                for k in 0..D {
-                    l[(i, n + 1 + k)] = points[i][k];
-                    l[(n + 1 + k, i)] = points[i][k];
+        }
+        // The affine columns (and rows) are scaled to the kernel block's size, a diagonal
+        // similarity that leaves the solution unchanged (a_c = y_c · d_c) but keeps the
+        // system well conditioned in any length unit: kernel entries grow like r² ln r while
+        // the affine block holds ones and coordinates.
+        let kmax = l.amax();
+        let kmax = if kmax > 0.0 { kmax } else { 1.0 };
+        let mut d = vec![1.0; extra];
+        if with_affine {
+            for (c, dc) in d.iter_mut().enumerate() {
+                let col_max = if c == 0 {
+                    1.0
+                } else {
+                    points.iter().map(|p| p[c - 1].abs()).fold(0.0, f64::max)
+                };
+                *dc = if col_max > 0.0 { kmax / col_max } else { 1.0 };
+            }
+            for i in 0..n {
+                for c in 0..=D {
+                    let v = if c == 0 { 1.0 } else { points[i][c - 1] } * d[c];
+                    l[(i, n + c)] = v;
+                    l[(n + c, i)] = v;
                 }
             }
         }
         let svd = l.clone().svd(false, false);
         let smax = svd.singular_values.max();
-        // A rank test at round-off: TPS matrices mix kernel entries of order r² ln r with the
-        // affine block's ones, so their condition grows with the coordinates' scale.
-        let tol = 10.0 * size as f64 * f64::EPSILON * smax;
+        let tol = 1e-12 * smax;
         let rank = svd.singular_values.iter().filter(|s| **s > tol).count();
         if rank < size || !(smax > 0.0) {
             return Err(DeformError::Singular {
@@ -342,7 +356,13 @@ impl<const D: usize> ThinPlateSpline<D> {
             kernel,
             points: points.to_vec(),
             weights: sol.rows(0, n).into_owned(),
-            affine: with_affine.then(|| sol.rows(n, D + 1).into_owned()),
+            affine: with_affine.then(|| {
+                let mut a = sol.rows(n, D + 1).into_owned();
+                for (c, dc) in d.iter().enumerate() {
+                    a.row_mut(c).scale_mut(*dc);
+                }
+                a
+            }),
         })
     }
 

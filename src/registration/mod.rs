@@ -4,6 +4,7 @@
 //! the working volume, the facing test and camera-frame noise. nalgebra only; lengths in
 //! the caller's unit (the spec's test vectors run in mm).
 
+pub mod carm_calibration;
 pub mod contour;
 pub mod deformation;
 pub mod handeye;

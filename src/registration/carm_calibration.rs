@@ -1,0 +1,226 @@
+//! C-arm calibration (book Ex. 5.9 and Example 5.7; spec registration.md §2.6–§2.7): the
+//! focal length (source–detector distance) from the images of known sphere centres, and
+//! the image-intensifier distortion model with its calibration disk, corrected by the
+//! deformation methods of [`super::deformation`].
+
+use nalgebra::{Vector2, Vector3};
+
+/// The focal length f from sphere centres `p` in the detector frame S0 (z toward the source,
+/// spec §2.5) and their image positions `uv_mm` relative to the principal point (mm): the
+/// least-squares solution of `f (ũ − X) = ũ Z`, `f (ṽ − Y) = ṽ Z` (spec §2.6 step 3). None
+/// without a usable point.
+pub fn focal_length(p: &[Vector3<f64>], uv_mm: &[Vector2<f64>]) -> Option<f64> {
+    if p.len() != uv_mm.len() || p.is_empty() {
+        return None;
+    }
+    let (mut num, mut den) = (0.0, 0.0);
+    for (q, m) in p.iter().zip(uv_mm) {
+        let (du, dv) = (m.x - q.x, m.y - q.y);
+        num += du * m.x * q.z + dv * m.y * q.z;
+        den += du * du + dv * dv;
+    }
+    let f = num / den;
+    (den > 0.0 && f.is_finite()).then_some(f)
+}
+
+/// The projection of a point of S0 onto the detector (mm): `f/(f − Z) · (X, Y)` (spec §2.5).
+pub fn project(f: f64, p: &Vector3<f64>) -> Vector2<f64> {
+    p.xy() * (f / (f - p.z))
+}
+
+/// The simulator's image-intensifier distortion (spec §2.7 [A]): pincushion `k1 x r²` plus
+/// an S-distortion rotation `s (−y, x) r / r_max` whose amount follows the C-arm's orbital
+/// angle, `s = s_max sin θ5`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Distortion {
+    /// The pincushion coefficient (mm⁻²).
+    pub k1: f64,
+    /// The S-distortion amount at this pose.
+    pub s: f64,
+    /// The radius that normalises the S term (mm).
+    pub r_max: f64,
+}
+
+impl Distortion {
+    /// The distortion at C-arm orbital angle θ5 (rad): k1 = 2e-7 mm⁻², s = 0.01 sin θ5.
+    pub fn at_orbital_angle(theta5: f64) -> Self {
+        Self {
+            k1: 2e-7,
+            s: 0.01 * theta5.sin(),
+            r_max: 141.42,
+        }
+    }
+
+    /// Where the undistorted detector point x appears (mm).
+    pub fn apply(&self, x: &Vector2<f64>) -> Vector2<f64> {
+        let r = x.norm();
+        x + x * (self.k1 * r * r) + Vector2::new(-x.y, x.x) * (self.s * r / self.r_max)
+    }
+}
+
+/// The calibration disk of spec §2.7: 11 × 11 crosses at 20 mm pitch about the centre.
+pub fn calibration_grid() -> Vec<Vector2<f64>> {
+    (0..121)
+        .map(|k| {
+            Vector2::new(
+                -100.0 + 20.0 * (k % 11) as f64,
+                -100.0 + 20.0 * (k / 11) as f64,
+            )
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math::rotation::{rot_x, rot_z};
+    use crate::registration::deformation::{
+        BilinearGrid, Kernel, Poly3LeastSquares, ThinPlateSpline,
+    };
+    use nalgebra::DMatrix;
+    use rand_distr::{Distribution, Normal};
+
+    #[test]
+    fn tv_carm_1_the_focal_length_of_ex_5_9() {
+        let (f, pitch, c0) = (980.0, 0.2, Vector2::new(512.0, 512.0));
+        let r = rot_z(25f64.to_radians()) * rot_x(15f64.to_radians());
+        let o = Vector3::new(12.0, -18.0, 350.0);
+        let spheres: Vec<Vector3<f64>> = [
+            Vector3::zeros(),
+            Vector3::x() * 50.0,
+            Vector3::y() * 50.0,
+            Vector3::z() * 50.0,
+        ]
+        .iter()
+        .map(|s| o + r * s)
+        .collect();
+        let want_p = [
+            Vector3::new(12.0, -18.0, 350.0),
+            Vector3::new(57.315389, 3.130913, 350.0),
+            Vector3::new(-8.410895, 25.771305, 362.940952),
+            Vector3::new(17.469083, -29.728486, 398.296291),
+        ];
+        let want_px = [
+            (605.333333, 372.0),
+            (957.786362, 536.351546),
+            (445.209984, 716.647180),
+            (659.151383, 261.581139),
+        ];
+        let mut pixels = Vec::new();
+        for ((p, w), px) in spheres.iter().zip(&want_p).zip(&want_px) {
+            assert!((p - w).norm() < 1e-5, "{p} vs {w}");
+            let uv = c0 + project(f, p) / pitch;
+            assert!((uv - Vector2::new(px.0, px.1)).norm() < 1e-5, "{uv}");
+            pixels.push(uv);
+        }
+        let to_mm = |px: &[Vector2<f64>]| px.iter().map(|u| (u - c0) * pitch).collect::<Vec<_>>();
+        let est = focal_length(&spheres, &to_mm(&pixels)).unwrap();
+        assert!((est - 980.0).abs() < 1e-6, "{est}");
+        let noisy: Vec<Vector2<f64>> = pixels
+            .iter()
+            .zip([(0.3, -0.2), (-0.4, 0.1), (0.2, 0.5), (-0.1, -0.3)])
+            .map(|(p, d)| p + Vector2::new(d.0, d.1))
+            .collect();
+        let est = focal_length(&spheres, &to_mm(&noisy)).unwrap();
+        assert!((est - 979.836565).abs() < 1e-5, "{est}");
+        assert!(focal_length(&[], &[]).is_none());
+        assert!(focal_length(&[Vector3::zeros()], &[Vector2::zeros()]).is_none());
+    }
+
+    /// The detected (distorted, noisy) crosses at an orbital angle; noise σ 0.1 px of 0.2 mm.
+    fn detected(theta5: f64, seed: u64) -> (Vec<Vector2<f64>>, Vec<Vector2<f64>>, Distortion) {
+        let d = Distortion::at_orbital_angle(theta5);
+        let mut rng = crate::rng::rng_for(seed, "tv_dist_1");
+        let noise = Normal::new(0.0, 0.02).unwrap();
+        let grid = calibration_grid();
+        let seen = grid
+            .iter()
+            .map(|g| d.apply(g) + Vector2::new(noise.sample(&mut rng), noise.sample(&mut rng)))
+            .collect();
+        (grid, seen, d)
+    }
+
+    /// The backward maps (model → distorted) of the three methods.
+    fn fits(
+        grid: &[Vector2<f64>],
+        seen: &[Vector2<f64>],
+    ) -> Vec<(&'static str, Box<dyn Fn(&Vector2<f64>) -> Vector2<f64>>)> {
+        let shift = |c: usize| BilinearGrid {
+            origin: Vector2::new(-100.0, -100.0),
+            spacing: Vector2::new(20.0, 20.0),
+            nodes: [11, 11],
+            values: grid.iter().zip(seen).map(|(g, s)| s[c] - g[c]).collect(),
+        };
+        let (bx, by) = (shift(0), shift(1));
+        let poly = Poly3LeastSquares::fit(grid, seen).unwrap();
+        let pts: Vec<[f64; 2]> = grid.iter().map(|g| [g.x, g.y]).collect();
+        let tps = ThinPlateSpline::fit(
+            &pts,
+            &DMatrix::from_fn(grid.len(), 2, |i, c| seen[i][c]),
+            Kernel::R2LnR,
+            true,
+            0.0,
+        )
+        .unwrap();
+        vec![
+            (
+                "bilinear",
+                Box::new(move |x: &Vector2<f64>| x + Vector2::new(bx.at(x), by.at(x))),
+            ),
+            ("cubic", Box::new(move |x: &Vector2<f64>| poly.apply(x))),
+            (
+                "tps",
+                Box::new(move |x: &Vector2<f64>| {
+                    let f = tps.eval(&[x.x, x.y]);
+                    Vector2::new(f[0], f[1])
+                }),
+            ),
+        ]
+    }
+
+    #[test]
+    fn tv_dist_1_distortion_correction_by_each_method_and_its_pose_dependence() {
+        let (grid, seen, d1) = detected(30f64.to_radians(), 1);
+        let held_out: Vec<Vector2<f64>> = (0..100)
+            .map(|k| {
+                Vector2::new(
+                    -90.0 + 20.0 * (k % 10) as f64,
+                    -90.0 + 20.0 * (k / 10) as f64,
+                )
+            })
+            .collect();
+        let (_, seen2, d2) = detected(-20f64.to_radians(), 2);
+        for (name, f) in fits(&grid, &seen) {
+            // RMS over the crosses: their detection noise (σ 0.02 mm) alone reaches 0.06 mm at
+            // the worst of 121.
+            let at_grid = (grid
+                .iter()
+                .zip(&seen)
+                .map(|(g, s)| (f(g) - s).norm_squared())
+                .sum::<f64>()
+                / grid.len() as f64)
+                .sqrt();
+            let held = held_out
+                .iter()
+                .map(|x| (f(x) - d1.apply(x)).norm())
+                .fold(0.0, f64::max);
+            let other_pose = held_out
+                .iter()
+                .map(|x| (f(x) - d2.apply(x)).norm())
+                .fold(0.0, f64::max);
+            eprintln!(
+                "TV-DIST-1 {name}: grid residual {at_grid:.2e} mm, held-out {held:.4} mm, applied at the other angle {other_pose:.3} mm"
+            );
+            match name {
+                "tps" => assert!(at_grid < 1e-9 && held < 0.1),
+                "cubic" => assert!(at_grid < 0.05 && held < 0.1),
+                _ => assert!(held < 0.3),
+            }
+            assert!(
+                other_pose > 2.0 * held,
+                "{name}: the correction is pose-dependent"
+            );
+        }
+        let _ = seen2;
+    }
+}
