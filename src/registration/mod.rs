@@ -7,6 +7,7 @@
 pub mod carm_calibration;
 pub mod contour;
 pub mod deformation;
+pub mod drr_registration;
 pub mod handeye;
 pub mod icp;
 pub mod kdtree;
