@@ -31,6 +31,9 @@ pub fn read_points(flag: &str, path: &Path) -> Result<PointSet, String> {
     })
 }
 
+/// Fixed and moving landmarks paired, with their names.
+type PairedLandmarks = (Vec<Point3<f64>>, Vec<Point3<f64>>, Vec<String>);
+
 /// The landmark solvers.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum LandmarkMethod {
@@ -80,10 +83,7 @@ fn euler_zyz_deg(m: &Matrix3<f64>) -> [f64; 3] {
 }
 
 /// Pairs the two landmark sets: by name when both name their points, by order otherwise.
-fn pair_landmarks(
-    fixed: &PointSet,
-    moving: &PointSet,
-) -> Result<(Vec<Point3<f64>>, Vec<Point3<f64>>, Vec<String>), String> {
+fn pair_landmarks(fixed: &PointSet, moving: &PointSet) -> Result<PairedLandmarks, String> {
     if fixed.dim != moving.dim {
         return Err(format!(
             "the fixed set is {}-D and the moving set {}-D",
@@ -489,7 +489,7 @@ pub fn parse_pose_file(text: &str) -> Result<Vec<PoseRow>, (usize, String)> {
             continue;
         }
         let fields: Vec<&str> = line
-            .split(|c: char| c == ',' || c == ';' || c == '\t' || c == ' ')
+            .split([',', ';', '\t', ' '])
             .filter(|f| !f.is_empty())
             .collect();
         let parsed: Vec<Option<f64>> = fields.iter().map(|f| f.parse::<f64>().ok()).collect();
@@ -853,68 +853,6 @@ fn mi_example(dir: &Path, seed: u64) -> Result<Value, String> {
     ))
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn init_forms_agree_and_bad_ones_are_named() {
-        let a = parse_init("1 2 3 30 -10 5").unwrap();
-        let m = a.to_homogeneous();
-        let text: Vec<String> = (0..4)
-            .flat_map(|i| (0..4).map(move |j| (i, j)))
-            .map(|(i, j)| m[(i, j)].to_string())
-            .collect();
-        let b = parse_init(&text.join(" ")).unwrap();
-        assert!((a.to_homogeneous() - b.to_homogeneous()).amax() < 1e-12);
-        for bad in [
-            "1 2 3",
-            "1 2 3 nan 0 0",
-            "2 0 0 0 0 2 0 0 0 0 2 0 0 0 0 1",
-            "x",
-        ] {
-            assert!(parse_init(bad).is_err(), "{bad}");
-        }
-    }
-
-    #[test]
-    fn euler_zyz_round_trips() {
-        for (a, b, g) in [(30.0, 40.0, -20.0), (-170.0, 10.0, 100.0), (0.0, 0.0, 0.0)] {
-            let r = Rotation3::from_axis_angle(&Vector3::z_axis(), f64::to_radians(a))
-                * Rotation3::from_axis_angle(&Vector3::y_axis(), f64::to_radians(b))
-                * Rotation3::from_axis_angle(&Vector3::z_axis(), f64::to_radians(g));
-            let e = euler_zyz_deg(r.matrix());
-            let back = Rotation3::from_axis_angle(&Vector3::z_axis(), e[0].to_radians())
-                * Rotation3::from_axis_angle(&Vector3::y_axis(), e[1].to_radians())
-                * Rotation3::from_axis_angle(&Vector3::z_axis(), e[2].to_radians());
-            assert!(
-                (back.matrix() - r.matrix()).amax() < 1e-12,
-                "{a} {b} {g}: {e:?}"
-            );
-        }
-    }
-
-    #[test]
-    fn a_swapped_landmark_is_found() {
-        let b = [
-            Point3::new(0.0, 90.0, 0.0),
-            Point3::new(-75.0, 0.0, 0.0),
-            Point3::new(75.0, 0.0, 0.0),
-            Point3::new(0.0, 0.0, 100.0),
-        ];
-        let r = Rotation3::from_axis_angle(&Vector3::z_axis(), 0.2);
-        let a: Vec<Point3<f64>> = b
-            .iter()
-            .map(|p| r * p + Vector3::new(5.0, 1.0, 2.0))
-            .collect();
-        let mut swapped = b.to_vec();
-        swapped.swap(1, 2);
-        let (order, fre) = best_order(&a, &swapped, 3).unwrap();
-        assert_eq!(order, vec![0, 2, 1, 3]);
-        assert!(fre < 1e-9);
-    }
-}
-
 /// `medrob register example`: a worked registration problem as files, to try the commands
 /// on (and to compare other tools against): the TV-ICP-1 head-like surface (20 000 points,
 /// PLY), 600 other points of it digitised with σ = 0.3 mm noise in a frame offset by 6°
@@ -998,4 +936,66 @@ pub fn example(dir: &Path, seed: u64) -> Result<Value, String> {
         written.push(p.display().to_string());
     }
     Ok(json!({"written": written, "seed": seed}))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn init_forms_agree_and_bad_ones_are_named() {
+        let a = parse_init("1 2 3 30 -10 5").unwrap();
+        let m = a.to_homogeneous();
+        let text: Vec<String> = (0..4)
+            .flat_map(|i| (0..4).map(move |j| (i, j)))
+            .map(|(i, j)| m[(i, j)].to_string())
+            .collect();
+        let b = parse_init(&text.join(" ")).unwrap();
+        assert!((a.to_homogeneous() - b.to_homogeneous()).amax() < 1e-12);
+        for bad in [
+            "1 2 3",
+            "1 2 3 nan 0 0",
+            "2 0 0 0 0 2 0 0 0 0 2 0 0 0 0 1",
+            "x",
+        ] {
+            assert!(parse_init(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn euler_zyz_round_trips() {
+        for (a, b, g) in [(30.0, 40.0, -20.0), (-170.0, 10.0, 100.0), (0.0, 0.0, 0.0)] {
+            let r = Rotation3::from_axis_angle(&Vector3::z_axis(), f64::to_radians(a))
+                * Rotation3::from_axis_angle(&Vector3::y_axis(), f64::to_radians(b))
+                * Rotation3::from_axis_angle(&Vector3::z_axis(), f64::to_radians(g));
+            let e = euler_zyz_deg(r.matrix());
+            let back = Rotation3::from_axis_angle(&Vector3::z_axis(), e[0].to_radians())
+                * Rotation3::from_axis_angle(&Vector3::y_axis(), e[1].to_radians())
+                * Rotation3::from_axis_angle(&Vector3::z_axis(), e[2].to_radians());
+            assert!(
+                (back.matrix() - r.matrix()).amax() < 1e-12,
+                "{a} {b} {g}: {e:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_swapped_landmark_is_found() {
+        let b = [
+            Point3::new(0.0, 90.0, 0.0),
+            Point3::new(-75.0, 0.0, 0.0),
+            Point3::new(75.0, 0.0, 0.0),
+            Point3::new(0.0, 0.0, 100.0),
+        ];
+        let r = Rotation3::from_axis_angle(&Vector3::z_axis(), 0.2);
+        let a: Vec<Point3<f64>> = b
+            .iter()
+            .map(|p| r * p + Vector3::new(5.0, 1.0, 2.0))
+            .collect();
+        let mut swapped = b.to_vec();
+        swapped.swap(1, 2);
+        let (order, fre) = best_order(&a, &swapped, 3).unwrap();
+        assert_eq!(order, vec![0, 2, 1, 3]);
+        assert!(fre < 1e-9);
+    }
 }

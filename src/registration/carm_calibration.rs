@@ -140,11 +140,10 @@ mod tests {
         (grid, seen, d)
     }
 
+    type Map = Box<dyn Fn(&Vector2<f64>) -> Vector2<f64>>;
+
     /// The backward maps (model → distorted) of the three methods.
-    fn fits(
-        grid: &[Vector2<f64>],
-        seen: &[Vector2<f64>],
-    ) -> Vec<(&'static str, Box<dyn Fn(&Vector2<f64>) -> Vector2<f64>>)> {
+    fn fits(grid: &[Vector2<f64>], seen: &[Vector2<f64>]) -> Vec<(&'static str, Map)> {
         let shift = |c: usize| BilinearGrid {
             origin: Vector2::new(-100.0, -100.0),
             spacing: Vector2::new(20.0, 20.0),

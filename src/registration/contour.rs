@@ -241,12 +241,13 @@ pub fn fit_circle(points: &[Vector3<f64>]) -> Option<(Vector3<f64>, f64)> {
     Some((c, r))
 }
 
+/// A sphere: centre and radius (mm).
+pub type Sphere = (Vector3<f64>, f64);
+
 /// The femur head from two (or more) views (book Fig. 5.2, spec §5.4 "two cones"): each
 /// view's source and outlined contour points (world mm, on the detector). Returns the
 /// closed-form start (X₀, R₀) and the refined (X, R).
-pub fn sphere_from_cones(
-    views: &[(Vector3<f64>, Vec<Vector3<f64>>)],
-) -> Option<((Vector3<f64>, f64), (Vector3<f64>, f64))> {
+pub fn sphere_from_cones(views: &[(Vector3<f64>, Vec<Vector3<f64>>)]) -> Option<(Sphere, Sphere)> {
     if views.len() < 2 {
         return None;
     }
@@ -460,14 +461,20 @@ pub struct Contour3Result {
     pub iterations: usize,
 }
 
+/// The residual vectors and, per ray, its tangent point.
+type TangentResiduals = (Vec<Vector3<f64>>, Vec<(Vector3<f64>, Ray)>);
+
+/// World segments of the occluding contour seen from one source.
+type SourceContour = (Vector3<f64>, Vec<[Vector3<f64>; 2]>);
+
 fn tangent_residuals(
     mesh: &Mesh,
     edge_faces: &[(usize, usize, usize, usize)],
     pose: &nalgebra::Isometry3<f64>,
     rays: &[Ray],
-) -> (Vec<Vector3<f64>>, Vec<(Vector3<f64>, Ray)>) {
+) -> TangentResiduals {
     // The occluding contour per source, then each ray's tangent point on it.
-    let mut by_source: Vec<(Vector3<f64>, Vec<[Vector3<f64>; 2]>)> = Vec::new();
+    let mut by_source: Vec<SourceContour> = Vec::new();
     let mut res = Vec::with_capacity(rays.len());
     let mut pts = Vec::with_capacity(rays.len());
     for ray in rays {

@@ -22,6 +22,13 @@ const SHIFT_TOL: f64 = 1e-9;
 /// The iterations the iterated solve is allowed.
 pub const MAX_ITERATIONS: usize = 100;
 
+/// The normal equations of one linearised step, their right-hand side and their solution
+/// (2-D: θ, t_x, t_y).
+pub type NormalEquations2 = (Matrix3<f64>, Vector3<f64>, Vector3<f64>);
+
+/// The same in 3-D (ω, t).
+pub type NormalEquations3 = (Matrix6<f64>, Vector6<f64>, Vector6<f64>);
+
 /// A 2-D rigid registration `a ≈ R(θ) b + t`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Registration2 {
@@ -64,7 +71,7 @@ fn check<const D: usize>(
 pub fn linearised_step_2d(
     fixed: &[Point2<f64>],
     floating: &[Point2<f64>],
-) -> Result<(nalgebra::Matrix3<f64>, Vector3<f64>, Vector3<f64>), RegistrationError> {
+) -> Result<NormalEquations2, RegistrationError> {
     let n = fixed.len() as f64;
     let mut m = Matrix3::zeros();
     let mut rhs = Vector3::zeros();
@@ -179,7 +186,7 @@ pub fn closed_form_2d(
 pub fn linearised_step_3d(
     fixed: &[Point3<f64>],
     floating: &[Point3<f64>],
-) -> Result<(Matrix6<f64>, Vector6<f64>, Vector6<f64>), RegistrationError> {
+) -> Result<NormalEquations3, RegistrationError> {
     let mut m = Matrix6::zeros();
     let mut rhs = Vector6::zeros();
     for (a, b) in fixed.iter().zip(floating) {
@@ -312,12 +319,14 @@ mod tests {
         assert!((cf.theta - deg(5.0)).abs() < 1e-12 && (cf.translation - t).amax() < 1e-12);
     }
 
-    fn tv_pr_2_sets() -> (
+    type Sets = (
         Vec<Point3<f64>>,
         Vec<Point3<f64>>,
         Rotation3<f64>,
         Vector3<f64>,
-    ) {
+    );
+
+    fn tv_pr_2_sets() -> Sets {
         let b = vec![
             Point3::new(0.0, 90.0, 0.0),
             Point3::new(-75.0, 0.0, 0.0),

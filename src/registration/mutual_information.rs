@@ -194,8 +194,8 @@ impl JointHistogram {
     pub fn spread_to(&self, levels_a: usize, levels_b: usize) -> Option<Self> {
         if self.levels_a == 0
             || self.levels_b == 0
-            || levels_a % self.levels_a != 0
-            || levels_b % self.levels_b != 0
+            || !levels_a.is_multiple_of(self.levels_a)
+            || !levels_b.is_multiple_of(self.levels_b)
         {
             return None;
         }
@@ -578,6 +578,7 @@ fn sample_linear(img: &Prepared, x: f64, y: f64, z: f64) -> f64 {
 
 /// The joint histogram of the fixed image (rows) and the floating image (columns) with the
 /// floating image placed by `fixed_from_floating` (spec §6.3).
+#[allow(clippy::too_many_arguments)] // the inner loop's inputs, named, not a struct to unpack per call
 fn joint_histogram(
     fixed: &Prepared,
     floating: &Prepared,

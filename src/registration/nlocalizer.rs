@@ -213,7 +213,7 @@ pub struct Dot {
 /// components of at least `min_pixels`, each reduced to its centroid weighted by the
 /// intensity above the threshold. `image` is row-major, `width` pixels per row.
 pub fn find_dots(image: &[f32], width: usize, threshold: f32, min_pixels: usize) -> Vec<Dot> {
-    if width == 0 || image.len() % width != 0 {
+    if width == 0 || !image.len().is_multiple_of(width) {
         return Vec::new();
     }
     let height = image.len() / width;
