@@ -1264,6 +1264,17 @@ fn register_mi_aligns_the_example_mr_onto_its_ct_and_rejects_bad_volumes() {
                 d("ct.nii.gz"),
                 "--moving".into(),
                 d("mr.nii.gz"),
+                "--bins".into(),
+                "4096".into(),
+            ],
+            "cells",
+        ),
+        (
+            vec![
+                "--fixed".into(),
+                d("ct.nii.gz"),
+                "--moving".into(),
+                d("mr.nii.gz"),
                 "--init".into(),
                 "5000 0 0 0 0 0".into(),
             ],

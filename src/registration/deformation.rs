@@ -41,9 +41,12 @@ pub struct BilinearGrid {
 }
 
 impl BilinearGrid {
-    /// The interpolated value at p.
+    /// The interpolated value at p (NaN if the grid's values do not fill its nodes).
     pub fn at(&self, p: &Vector2<f64>) -> f64 {
         let [nx, ny] = self.nodes;
+        if nx == 0 || ny == 0 || self.values.len() != nx * ny {
+            return f64::NAN;
+        }
         let cell = |x: f64, n: usize| {
             let x = if x.is_finite() {
                 x.clamp(0.0, (n - 1) as f64)

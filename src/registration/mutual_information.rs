@@ -264,7 +264,7 @@ impl Binning {
         if x.is_nan() || x < 0.0 {
             0
         } else {
-            (x as usize).min(self.bins - 1)
+            (x as usize).min(self.bins.saturating_sub(1))
         }
     }
 
@@ -374,6 +374,9 @@ impl JointHistogram {
         }
     }
 }
+
+/// The most cells of a joint histogram in a registration.
+pub const MAX_HISTOGRAM_CELLS: usize = 1 << 20;
 
 /// Options of [`register`].
 #[derive(Clone, Debug, PartialEq)]
@@ -803,10 +806,18 @@ pub fn binnings(
             MiError::Options(format!("the {which} window [{lo}, {hi}] with {bins} bins: the window must be finite with low < high, and 1..=4096 bins"))
         })
     };
-    Ok((
+    let (bf, bm) = (
         make(fixed, opts.window_fixed, bins_fixed, "fixed")?,
         make(floating, opts.window_floating, bins_floating, "floating")?,
-    ))
+    );
+    // Each thread keeps a joint histogram of f64s: a million cells is 8 MB each.
+    if bf.bins * bm.bins > MAX_HISTOGRAM_CELLS {
+        return Err(MiError::Options(format!(
+            "{} × {} bins: the joint histogram may hold at most {MAX_HISTOGRAM_CELLS} cells",
+            bf.bins, bm.bins
+        )));
+    }
+    Ok((bf, bm))
 }
 
 /// Rigid registration of `floating` onto `fixed` by maximising mutual information (book

@@ -71,7 +71,7 @@ fn check_coordinate(v: f64) -> Result<f64, String> {
         Ok(v)
     } else {
         Err(format!(
-            "coordinate {v} is not a finite number within ±{MAX_COORDINATE:e}"
+            "coordinate {v:e} is not a finite number within ±{MAX_COORDINATE:e}"
         ))
     }
 }
