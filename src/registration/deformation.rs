@@ -471,30 +471,21 @@ impl Gray {
 /// The book's normalised correlation (eq. 5.28) of template T at window top-left (x, y) of
 /// A: `Σ T·A / (‖T‖ ‖A_window‖)` (not mean-subtracted: the cosine); 0 if a norm is 0.
 pub fn ncc(a: &Gray, t: &Gray, x: i64, y: i64) -> f64 {
-    let (mut ta, mut tt, mut aa) = (0.0, 0.0, 0.0);
-    for j in 0..t.height {
-        for i in 0..t.width {
-            let tv = t.data[i + t.width * j] as f64;
-            let av = a.get(x + i as i64, y + j as i64);
-            ta += tv * av;
-            tt += tv * tv;
-            aa += av * av;
-        }
-    }
-    if tt > 0.0 && aa > 0.0 {
-        ta / (tt.sqrt() * aa.sqrt())
-    } else {
-        0.0
-    }
+    correlation(t, |i, j| a.get(x + i as i64, y + j as i64))
 }
 
 /// Eq. 5.28 at a fractional top-left (x, y), A sampled bilinearly.
 fn ncc_at(a: &Gray, t: &Gray, x: f64, y: f64) -> f64 {
+    correlation(t, |i, j| a.sample(x + i as f64, y + j as f64))
+}
+
+/// Eq. 5.28 of template T against the window values `window(i, j)`.
+fn correlation(t: &Gray, window: impl Fn(usize, usize) -> f64) -> f64 {
     let (mut ta, mut tt, mut aa) = (0.0, 0.0, 0.0);
     for j in 0..t.height {
         for i in 0..t.width {
             let tv = t.data[i + t.width * j] as f64;
-            let av = a.sample(x + i as f64, y + j as f64);
+            let av = window(i, j);
             ta += tv * av;
             tt += tv * tv;
             aa += av * av;
