@@ -1035,3 +1035,127 @@ fn the_thorax_ct_matches_the_room_and_breathes_with_it() {
     assert!(patient.ct_labels(t0, 0.0, 20.0).is_err());
     assert!(patient.ct_labels(t0, f64::NAN, 20.0).is_err());
 }
+
+/// Spec registration TV-HE-5, in the room: the elbow arm carries a marker set at an offset
+/// unknown to the calibration, a camera stands on the floor; 24 flange poses are visited and
+/// held, the tracker's marker poses (noise 0.1 mm, occluded poses dropped) and the flange
+/// poses give X and Y (book §5.6), and points the camera sees are put into robot coordinates
+/// through Y (the navigation use of §8.1), against the truth.
+#[test]
+fn tv_he_5_hand_eye_calibration_in_the_room() {
+    use medrob::registration::handeye::{HandEyeOptions, hand_eye};
+    use rand::RngExt;
+    let mut rng = medrob::rng::rng_for(5, "tv_he_5");
+    let nominal = [-51.7, 95.6, -28.2, 139.6, 98.4, -113.9];
+    let waypoints: Vec<String> = (0..24)
+        .map(|i| {
+            let q: Vec<String> = nominal
+                .iter()
+                .map(|q| format!("{:.2}", q + rng.random_range(-12.0..12.0)))
+                .collect();
+            format!(
+                "{{ t_s = {}, q_deg = [{}], hold_s = 0.6 }}",
+                1.0 + 1.5 * i as f64,
+                q.join(", ")
+            )
+        })
+        .collect();
+    let text = format!(
+        r#"
+[scene]
+name = "TV-HE-5"
+duration_s = 38.0
+physics_hz = 1000
+seed = 5
+
+[[robot]]
+id = "elbow"
+urdf = "assets/robots/elbow6.urdf"
+base = {{ xyz_m = [0.5, -0.35, 0.9], rpy_deg = [0, 0, 180] }}
+initial_q_deg = [-51.7, 95.6, -28.2, 139.6, 98.4, -113.9]
+
+[[tool]]
+id = "marker"
+robot = "elbow"
+pose = {{ xyz_m = [0.012, -0.021, 0.035], rpy_deg = [8, -5, 20] }}
+markers_mm = [[0, 0, 0], [0, 80, 0], [-50, -45, 0], [60, -40, 0]]
+
+[[tracker]]
+id = "camera"
+kind = "optical"
+pose = {{ xyz_m = [0.0, -1.1, 1.95], rpy_deg = [-131, 0, 0] }}
+rate_hz = 60
+latency_ms = 5
+noise_lateral_mm = 0.1
+noise_depth_mm = 0.1
+
+[[task]]
+device = "elbow"
+executor = "joint_trajectory"
+rate_hz = 250
+waypoints = [{}]
+"#,
+        waypoints.join(",\n  ")
+    );
+    let model = medrob::scene::load_str(&text, &root().join("tv_he_5.toml"), &[])
+        .unwrap_or_else(|e| panic!("{e}"));
+    let mut sim = Simulation::new(&model);
+    let robot = RobotId::from_index(0);
+    let cam = SensorId::from_index(1);
+    let base = model.robots[0].world_from_base;
+    let (mut a, mut b) = (Vec::new(), Vec::new());
+    // Sample at the middle of each hold: t = 1 + 1.5 i + 0.3 s.
+    let sample_ticks: Vec<u64> = (0..24)
+        .map(|i| ((1.3 + 1.5 * i as f64) * 1000.0).round() as u64)
+        .collect();
+    for _ in 0..model.n_ticks {
+        sim.step();
+        let view = sim.view();
+        if sample_ticks.contains(&view.tick())
+            && let Some(d) = view.delivered(cam)
+            && let Reading::Optical(f) = &d.value
+            && let Some(Some(tool)) = f.tools.first()
+        {
+            a.push(base.inverse() * view.world_from_flange(robot));
+            b.push(tool.camera_from_tool);
+        }
+    }
+    assert!(a.len() >= 12, "only {} poses seen", a.len());
+    let he = hand_eye(&a, &b, &HandEyeOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+    let world_from_camera = match &model.sensors[1].kind {
+        medrob::sensors::SensorKind::Optical(t) => t.world_from_camera,
+        _ => panic!("sensor 1 is the camera"),
+    };
+    let robot_from_camera = base.inverse() * world_from_camera;
+    let flange_from_marker = model.tools[0].carrier_from_tool;
+    let dx = (he.flange_from_marker.translation.vector - flange_from_marker.translation.vector)
+        .norm()
+        * 1e3;
+    let dy_angle = he
+        .robot_from_camera
+        .rotation
+        .angle_to(&robot_from_camera.rotation)
+        .to_degrees();
+    // Ten targets the tracked pointer shows, 0.2 m around the isocentre region.
+    let mut sq = 0.0;
+    for _ in 0..10 {
+        let p_world = nalgebra::Point3::new(
+            rng.random_range(-0.1..0.3),
+            rng.random_range(-0.2..0.2),
+            rng.random_range(0.8..1.1),
+        );
+        let p_cam = world_from_camera.inverse() * p_world;
+        let p_robot = he.robot_from_camera * p_cam;
+        sq += ((base * p_robot) - p_world).norm_squared();
+    }
+    let rms_mm = (sq / 10.0).sqrt() * 1e3;
+    eprintln!(
+        "TV-HE-5: {} poses, t_X error {dx:.3} mm, ∠R_Y {dy_angle:.4}°, RMS marker residual {:.3} mm, target RMS {rms_mm:.3} mm",
+        a.len(),
+        he.rms_position() * 1e3
+    );
+    assert!(
+        rms_mm < 1.0 && dx < 1.0,
+        "target RMS {rms_mm} mm, t_X {dx} mm"
+    );
+}
