@@ -929,16 +929,7 @@ fn register_example_landmark_then_icp_recovers_the_truth_and_bad_files_exit_2() 
             "landmark",
         ),
     ];
-    for (args, needle) in cases {
-        let refs: Vec<&str> = args.iter().map(String::as_str).collect();
-        let out = medrob(&refs);
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
-        assert!(
-            err.starts_with("error: ") && err.contains(needle),
-            "{args:?}: {err}"
-        );
-    }
+    assert_bad_inputs(&[], &cases);
     let _ = std::fs::remove_dir_all(dir);
 }
 
@@ -1112,16 +1103,7 @@ fn register_handeye_calibrates_the_example_and_refuses_bad_pose_sets() {
             "--rotation-weight",
         ),
     ];
-    for (args, needle) in cases {
-        let refs: Vec<&str> = args.iter().map(String::as_str).collect();
-        let out = run(&refs);
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
-        assert!(
-            err.starts_with("error: ") && err.contains(needle),
-            "{args:?}: {err}"
-        );
-    }
+    assert_bad_inputs(&["register", "handeye"], &cases);
     let _ = std::fs::remove_dir_all(dir);
 }
 
@@ -1290,8 +1272,15 @@ fn register_mi_aligns_the_example_mr_onto_its_ct_and_rejects_bad_volumes() {
             "landmarks_fixed.csv",
         ),
     ];
+    assert_bad_inputs(&["register", "mi"], &cases);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// Each case (the arguments after `prefix`, a text the error must contain) exits 2 with an
+/// `error: ` line naming it.
+fn assert_bad_inputs(prefix: &[&str], cases: &[(Vec<String>, &str)]) {
     for (args, needle) in cases {
-        let mut all: Vec<&str> = vec!["register", "mi"];
+        let mut all: Vec<&str> = prefix.to_vec();
         all.extend(args.iter().map(String::as_str));
         let out = medrob(&all);
         let err = String::from_utf8_lossy(&out.stderr);
@@ -1301,5 +1290,4 @@ fn register_mi_aligns_the_example_mr_onto_its_ct_and_rejects_bad_volumes() {
             "{args:?}: {err}"
         );
     }
-    let _ = std::fs::remove_dir_all(dir);
 }
