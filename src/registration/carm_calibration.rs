@@ -70,6 +70,46 @@ pub fn calibration_grid() -> Vec<Vector2<f64>> {
         .collect()
 }
 
+/// Distortion corrections calibrated at several C-arm poses (orbital angle θ5) and
+/// interpolated between them (spec §7.4 step 4 [A]): the book stresses that the distortion
+/// changes when the C-arm moves, so one calibration does not serve every pose.
+pub struct PoseCorrections<F> {
+    /// (θ5 in rad, the correction: distorted → model or model → distorted), sorted by θ5.
+    entries: Vec<(f64, F)>,
+}
+
+impl<F: Fn(&Vector2<f64>) -> Vector2<f64>> PoseCorrections<F> {
+    /// A table from corrections at their angles (rad); None if empty or an angle is not
+    /// finite.
+    pub fn new(mut entries: Vec<(f64, F)>) -> Option<Self> {
+        if entries.is_empty() || entries.iter().any(|(a, _)| !a.is_finite()) {
+            return None;
+        }
+        entries.sort_by(|a, b| a.0.total_cmp(&b.0));
+        Some(Self { entries })
+    }
+
+    /// The correction at θ5: the two calibrations around it applied and their results
+    /// interpolated linearly in θ5 (the nearest one outside the calibrated range).
+    pub fn apply(&self, theta5: f64, x: &Vector2<f64>) -> Vector2<f64> {
+        let e = &self.entries;
+        let k = e.partition_point(|(a, _)| *a <= theta5);
+        if k == 0 {
+            return (e[0].1)(x);
+        }
+        if k == e.len() {
+            return (e[k - 1].1)(x);
+        }
+        let ((a0, f0), (a1, f1)) = (&e[k - 1], &e[k]);
+        let w = if a1 > a0 {
+            (theta5 - a0) / (a1 - a0)
+        } else {
+            0.0
+        };
+        f0(x) * (1.0 - w) + f1(x) * w
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -221,5 +261,55 @@ mod tests {
             );
         }
         let _ = seen2;
+    }
+
+    #[test]
+    fn corrections_interpolated_between_calibrated_poses_beat_the_nearest_one() {
+        let angles = [-30.0f64, 0.0, 30.0, 60.0];
+        let table = PoseCorrections::new(
+            angles
+                .iter()
+                .enumerate()
+                .map(|(k, deg)| {
+                    let (grid, seen, _) = detected(deg.to_radians(), 10 + k as u64);
+                    let poly = Poly3LeastSquares::fit(&grid, &seen).unwrap();
+                    (deg.to_radians(), move |x: &Vector2<f64>| poly.apply(x))
+                })
+                .collect(),
+        )
+        .unwrap();
+        let between = Distortion::at_orbital_angle(15f64.to_radians());
+        let nearest = Distortion::at_orbital_angle(0.0);
+        let probe: Vec<Vector2<f64>> = (0..100)
+            .map(|k| {
+                Vector2::new(
+                    -90.0 + 20.0 * (k % 10) as f64,
+                    -90.0 + 20.0 * (k / 10) as f64,
+                )
+            })
+            .collect();
+        let worst = |f: &dyn Fn(&Vector2<f64>) -> Vector2<f64>| {
+            probe
+                .iter()
+                .map(|x| (f(x) - between.apply(x)).norm())
+                .fold(0.0, f64::max)
+        };
+        let interpolated = worst(&|x| table.apply(15f64.to_radians(), x));
+        let one_pose = worst(&|x| nearest.apply(x));
+        eprintln!(
+            "distortion at 15°: interpolated table {interpolated:.3} mm, the 0° calibration {one_pose:.3} mm"
+        );
+        assert!(
+            interpolated < 0.1 && one_pose > 3.0 * interpolated,
+            "{interpolated} vs {one_pose}"
+        );
+        // Outside the table: the nearest calibration.
+        assert!(
+            (table.apply(2.0, &Vector2::new(50.0, 0.0))
+                - table.apply(60f64.to_radians(), &Vector2::new(50.0, 0.0)))
+            .norm()
+                < 1e-12
+        );
+        assert!(PoseCorrections::<fn(&Vector2<f64>) -> Vector2<f64>>::new(vec![]).is_none());
     }
 }
