@@ -297,7 +297,7 @@ mod tests {
         let interpolated = worst(&|x| table.apply(15f64.to_radians(), x));
         let one_pose = worst(&|x| nearest.apply(x));
         eprintln!(
-            "distortion at 15°: interpolated table {interpolated:.3} mm, the 0° calibration {one_pose:.3} mm"
+            "distortion at 15°: interpolated table {interpolated:.3} mm, even an exact 0° correction {one_pose:.3} mm"
         );
         assert!(
             interpolated < 0.1 && one_pose > 3.0 * interpolated,
