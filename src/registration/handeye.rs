@@ -105,6 +105,8 @@ pub enum HandEyeError {
         /// Tracker poses (or points) given.
         tracker: usize,
     },
+    /// An option out of range.
+    Options(String),
     /// A pose with a non-finite entry, or a rotation that is not one.
     BadPose {
         /// The pose (0-based).
@@ -139,6 +141,7 @@ impl fmt::Display for HandEyeError {
                 f,
                 "{robot} robot poses but {tracker} tracker poses: they pair by order, one per robot pose"
             ),
+            Self::Options(what) => write!(f, "{what}"),
             Self::BadPose { index, what } => write!(f, "pose {}: {what}", index + 1),
             Self::UnderDetermined {
                 rank,
@@ -464,10 +467,9 @@ pub fn hand_eye(
     let weight = match (opts.rotation_weight, opts.solver) {
         (Some(w), _) if w.is_finite() && w > 0.0 => w / scale,
         (Some(w), _) => {
-            return Err(HandEyeError::BadPose {
-                index: 0,
-                what: format!("rotation weight {w}: must be a positive length"),
-            });
+            return Err(HandEyeError::Options(format!(
+                "rotation weight {w}: must be a positive length"
+            )));
         }
         (None, Solver::LeastSquares) => 1e-3,
         (None, Solver::Art { .. }) => 1.0,
