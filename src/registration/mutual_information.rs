@@ -669,22 +669,31 @@ fn joint_histogram(
                                 }
                             };
                             let base = x0 + stride_y * y0 + stride_z * z0;
-                            let corners = if dim == 2 || fz == 1 { 4 } else { 8 };
+                            // A dimension of one voxel has no upper neighbour (its weight is 0).
+                            let sx = usize::from(fx > 1);
+                            let sy = if fy > 1 { stride_y } else { 0 };
+                            let sz = if dim == 3 && fz > 1 { stride_z } else { 0 };
+                            let (u1, v1, w1) = (1.0 - u, 1.0 - v, 1.0 - w);
+                            let corners = [
+                                (base, u1 * v1 * w1),
+                                (base + sx, u * v1 * w1),
+                                (base + sy, u1 * v * w1),
+                                (base + sx + sy, u * v * w1),
+                                (base + sz, u1 * v1 * w),
+                                (base + sx + sz, u * v1 * w),
+                                (base + sy + sz, u1 * v * w),
+                                (base + sx + sy + sz, u * v * w),
+                            ];
+                            let used = if sz == 0 { 4 } else { 8 };
                             let mut acc = 0.0f64;
-                            for c in 0..corners {
-                                let (ox, oy, oz) = (c & 1, c >> 1 & 1, c >> 2 & 1);
-                                let wt = (if ox == 1 { u } else { 1.0 - u })
-                                    * (if oy == 1 { v } else { 1.0 - v })
-                                    * (if oz == 1 { w } else { 1.0 - w });
-                                let idx = base
-                                    + ox.min(fx - 1 - x0)
-                                    + stride_y * oy.min(fy - 1 - y0)
-                                    + stride_z * oz.min(fz - 1 - z0);
-                                if interpolation == Interpolation::PartialVolume {
+                            if interpolation == Interpolation::PartialVolume {
+                                for &(idx, wt) in &corners[..used] {
                                     if wt > 0.0 {
                                         h[fixed.levels[idx] as usize * lb + b] += wt;
                                     }
-                                } else {
+                                }
+                            } else {
+                                for &(idx, wt) in &corners[..used] {
                                     acc += wt * fixed.raw[idx] as f64;
                                 }
                             }
