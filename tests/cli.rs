@@ -721,20 +721,7 @@ fn register_example_landmark_then_icp_recovers_the_truth_and_bad_files_exit_2() 
     );
     let truth: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("truth.json")).unwrap()).unwrap();
-    let matrix = |v: &serde_json::Value| -> Vec<Vec<f64>> {
-        v["transform"]["matrix"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|r| {
-                r.as_array()
-                    .unwrap()
-                    .iter()
-                    .map(|x| x.as_f64().unwrap())
-                    .collect()
-            })
-            .collect()
-    };
+    let matrix = |v: &serde_json::Value| json_matrix(&v["transform"]);
     // The moving-frame target through a transform, compared with the truth: the TRE.
     let target: Vec<f64> = truth["target_in_moving_frame"]
         .as_array()
@@ -1115,20 +1102,7 @@ fn register_mi_aligns_the_example_mr_onto_its_ct_and_rejects_bad_volumes() {
     assert_eq!(out.status.code(), Some(0));
     let truth: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("truth.json")).unwrap()).unwrap();
-    let matrix = |v: &serde_json::Value| -> Vec<Vec<f64>> {
-        v["matrix"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|r| {
-                r.as_array()
-                    .unwrap()
-                    .iter()
-                    .map(|x| x.as_f64().unwrap())
-                    .collect()
-            })
-            .collect()
-    };
+    let matrix = json_matrix;
     let out = medrob(&[
         "register",
         "mi",
@@ -1290,4 +1264,20 @@ fn assert_bad_inputs(prefix: &[&str], cases: &[(Vec<String>, &str)]) {
             "{args:?}: {err}"
         );
     }
+}
+
+/// The 4 × 4 `matrix` of a transform in a `register` answer, as rows.
+fn json_matrix(v: &serde_json::Value) -> Vec<Vec<f64>> {
+    v["matrix"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| {
+            r.as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect()
+        })
+        .collect()
 }
