@@ -277,6 +277,8 @@ impl CartesianPlan {
 pub struct AimPlan {
     /// Targets in time order.
     pub targets: Vec<Aim>,
+    /// The C-arm's imager, asked for one image at the end of each target's hold.
+    pub imager: Option<crate::ids::SensorId>,
 }
 
 /// Place the beam centre on `point` with the beam along `direction` by `t_s`, and hold.

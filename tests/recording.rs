@@ -261,3 +261,40 @@ fn radiosurgery_recording_shows_the_beam_the_target_and_the_fit_at_each_xray() {
     );
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// The x-ray images in the recording (issue 9): the C-arm's view is a pinhole at the source
+/// (its frustum the beam to the detector), posed per image, with each image on it.
+#[test]
+fn carm_xray_recording_has_each_image_on_its_beams_pinhole() {
+    let dir = temp_dir("recording-xray");
+    let rrd = dir.join("xray.rrd");
+    let report = record(&load("carm_xray.toml", &[]), &rrd);
+    assert!(report.passed, "{}", report.summary());
+    let store = recording(&rrd);
+    let view = "/world/imagers/fluoro/view0";
+    let image = format!("{view}/image");
+    assert_entities(&entities(&store), &[view, &image]);
+    // Per image: the pose of the source, then the pinhole and the image.
+    assert_eq!(temporal_rows(&store, view), 3);
+    let components: Vec<String> = store
+        .iter_physical_chunks()
+        .filter(|c| c.entity_path().to_string() == image)
+        .flat_map(|c| {
+            c.component_descriptors()
+                .map(|d| d.to_string())
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    for want in [
+        "Image:buffer",
+        "Pinhole:image_from_camera",
+        "Pinhole:image_plane_distance",
+    ] {
+        assert!(
+            components.iter().any(|c| c.contains(want)),
+            "{want} missing from {components:?}"
+        );
+    }
+    assert_eq!(temporal_rows(&store, &image), 6);
+    let _ = std::fs::remove_dir_all(dir);
+}

@@ -1159,3 +1159,230 @@ waypoints = [{}]
         "target RMS {rms_mm} mm, t_X {dx} mm"
     );
 }
+
+/// Issue 9, x-ray images in the room: the C-arm images the breathing patient from three
+/// directions; in each image every fiducial's spot is where the room's fiducial projects at
+/// the exposure; at a tenth of the dose the spots blur beyond the expectation.
+#[test]
+fn carm_xray_images_the_patient_where_the_room_has_it() {
+    let r = run_model(&load("carm_xray.toml", &[]));
+    assert!(r.passed, "{}", r.summary());
+    assert_eq!(metric(&r, "fluoro.images"), 3.0);
+    assert_eq!(metric(&r, "fluoro.exposures"), 3.0);
+    assert_eq!(metric(&r, "fluoro.fiducial_spots"), 9.0);
+    assert!(metric(&r, "fluoro.fiducial_spot_error_rms_px") < 0.3);
+    // The exposures are at the ends of the holds (5, 10, 15 s).
+    let taken = event_times(&r, "xray_taken");
+    assert_eq!(taken.len(), 3, "{taken:?}");
+    for (t, want) in taken.iter().zip([5.0, 10.0, 15.0]) {
+        assert!((t - want).abs() < 0.01, "{taken:?}");
+    }
+    let low_dose = run_model(&load(
+        "carm_xray.toml",
+        &["imager.0.image.photons_per_px=1e4"],
+    ));
+    assert_eq!(failed(&low_dose), ["fluoro.fiducial_spot_error_max_px"]);
+    assert!(metric(&low_dose, "fluoro.fiducial_spot_error_max_px") > 0.5);
+}
+
+/// Fluoroscopy while the patient breathes: a C-arm imaging every 0.2 s through a long hold
+/// sees the fiducials wherever breathing has carried them (the tumour travels ~10 mm, ~25
+/// px on this detector), each within half a pixel; images of any other instant would not.
+#[test]
+fn fluoroscopy_follows_the_breathing_fiducials() {
+    let r = run_model(&load(
+        "carm_xray.toml",
+        &[
+            "imager.0.on_request=false",
+            "imager.0.period_s=0.2",
+            "imager.0.image.photons_per_px=0",
+            "task.0.targets=[{t_s = 3.0, point_m = [-0.04, 0.09, 0.87], direction = [0, 0, 1], hold_s = 12.0}]",
+        ],
+    ));
+    let images = metric(&r, "fluoro.images");
+    assert!(images >= 75.0, "{images}");
+    // Every spot of every image from the hold on (the 16 images before show the C-arm
+    // arriving, the fiducials off the detector), all where the room has them.
+    assert!(metric(&r, "fluoro.fiducial_spots") >= 3.0 * (images - 16.0));
+    assert!(metric(&r, "fluoro.fiducial_spot_error_max_px") < 0.5);
+    assert!(metric(&r, "patient_tumour.displacement_m") > 0.005);
+}
+
+/// The projection a C-arm imager uses is the C's: the beam frame of the robot at its joints
+/// (source at O5 − (f/2)u, detector at O5 + (f/2)u, columns along x5), and a point on the beam
+/// axis lands on the principal point whatever the pose.
+#[test]
+fn the_carm_imager_projects_along_the_robots_beam() {
+    use medrob::sensors::SensorKind;
+    let model = load("carm_xray.toml", &[]);
+    let SensorKind::CArm(imager) = &model
+        .sensors
+        .iter()
+        .find(|s| s.id == "fluoro")
+        .unwrap()
+        .kind
+    else {
+        panic!("fluoro is a C-arm imager");
+    };
+    let robot = &model.robots[imager.robot.index()];
+    for q in [
+        [0.75, 0.0, 0.6, 0.0, 0.0],
+        [0.62, 0.1, 0.8, 0.5, -0.4],
+        [1.0, -0.15, 0.5, -1.2, 1.1],
+    ] {
+        let beam = robot.world_from_base * robot.description.flange_pose(&q).unwrap();
+        let proj = imager.projection(&beam);
+        let o5 = beam.translation.vector * 1e3;
+        let u = beam.rotation * nalgebra::Vector3::z();
+        assert!((proj.source_mm.coords - (o5 - u * 500.0)).norm() < 1e-9);
+        assert!((proj.detector_centre_mm.coords - (o5 + u * 500.0)).norm() < 1e-9);
+        assert!((proj.focal_mm() - 1000.0).abs() < 1e-9);
+        let on_axis = nalgebra::Point3::from(o5 + u * 123.0);
+        let [c, r] = proj.project(&on_axis).unwrap();
+        assert!(
+            (c - 192.0).abs() < 1e-9 && (r - 192.0).abs() < 1e-9,
+            "{c} {r}"
+        );
+    }
+}
+
+/// A stereo imager with `image` takes both views' images at each acquisition; its
+/// fiducial positions are unchanged by them (the images' noise is drawn after).
+#[test]
+fn a_stereo_imager_images_both_views_without_changing_its_fiducials() {
+    let plain = run_model(&load("image_guided.toml", &[]));
+    let imaged = run_model(&load(
+        "image_guided.toml",
+        &["imager.0.image={size_px = 512, photons_per_px = 1e6}"],
+    ));
+    assert!(imaged.passed, "{}", imaged.summary());
+    let exposures = metric(&imaged, "xray.exposures");
+    assert!(exposures >= 7.0);
+    assert_eq!(metric(&imaged, "xray.images"), 2.0 * exposures);
+    assert!(metric(&imaged, "xray.fiducial_spots") >= exposures * 4.0);
+    assert!(metric(&imaged, "xray.fiducial_spot_error_max_px") < 0.5);
+    for m in ["xray.fiducial_error_rms_mm", "xray.fiducial_error_max_mm"] {
+        assert_eq!(metric(&plain, m), metric(&imaged, m), "{m}");
+    }
+    // Without `image` there are no image metrics.
+    assert!(!plain.metrics.contains_key("xray.images"));
+}
+
+/// Imager keys that are wrong for the kind, out of range, or name the wrong robot: one
+/// problem each, naming the key and the value, and nothing runs.
+#[test]
+fn bad_imager_keys_are_one_problem_each() {
+    use medrob::scene::{SceneError, load as load_scene};
+    for (set, key, value) in [
+        (
+            "imager.0.robot=\"nope\"",
+            "imager[0].robot",
+            Some("\"nope\""),
+        ),
+        (
+            "imager.0.isocenter_m=[0, 0, 1]",
+            "imager[0].isocenter_m",
+            None,
+        ),
+        ("imager.0.noise_mm=0.1", "imager[0].noise_mm", None),
+        (
+            "imager.0.image.size_px=0",
+            "imager[0].image.size_px",
+            Some("0"),
+        ),
+        (
+            "imager.0.image.size_px=4096",
+            "imager[0].image.size_px",
+            Some("4096"),
+        ),
+        (
+            "imager.0.image.photons_per_px=nan",
+            "imager[0].image.photons_per_px",
+            Some("NaN"),
+        ),
+        (
+            "imager.0.image.photons_per_px=-5",
+            "imager[0].image.photons_per_px",
+            Some("-5"),
+        ),
+        (
+            "imager.0.image.blur_px=inf",
+            "imager[0].image.blur_px",
+            Some("inf"),
+        ),
+        (
+            "imager.0.image.mu_water_per_mm=0",
+            "imager[0].image.mu_water_per_mm",
+            Some("0"),
+        ),
+        ("imager.0.sid_m=-1", "imager[0].sid_m", Some("-1")),
+        ("imager.0.sid_m=1e300", "imager[0].sid_m", Some("1e300")),
+        (
+            "imager.0.detector_size_m=0",
+            "imager[0].detector_size_m",
+            Some("0"),
+        ),
+        ("task.0.imager=\"nope\"", "task[0].imager", Some("\"nope\"")),
+    ] {
+        match load_scene(&scene_path("carm_xray.toml"), &[set.to_string()]) {
+            Err(SceneError::Invalid { problems, .. }) => {
+                assert_eq!(problems.len(), 1, "{set}: {problems:?}");
+                assert_eq!(problems[0].key_path.to_string(), key, "{set}");
+                if let Some(v) = value {
+                    assert_eq!(problems[0].value.as_deref(), Some(v), "{set}");
+                }
+            }
+            other => panic!("{set}: expected an invalid scene, got {other:?}"),
+        }
+    }
+    // A C-arm imager on an arm that is not a C-arm, and a stereo imager without its isocentre.
+    let scene = r#"
+[scene]
+name = "bad imagers"
+duration_s = 10.0
+physics_hz = 1000
+seed = 1
+
+[patient]
+anatomy = "../assets/phantoms/chest.toml"
+pose = { xyz_m = [0.0, 0.0, 0.75] }
+breathing = { preset = "R1" }
+
+[[robot]]
+id = "elbow"
+urdf = "../assets/robots/elbow6.urdf"
+base = { xyz_m = [0.5, -0.35, 0.9] }
+
+[[imager]]
+id = "on_arm"
+kind = "c_arm"
+robot = "elbow"
+
+[[imager]]
+id = "stereo"
+kind = "stereo_xray"
+"#;
+    let dir = temp_dir("bad-imagers");
+    std::fs::create_dir_all(dir.join("scenes")).unwrap();
+    let path = dir.join("scenes/bad.toml");
+    std::fs::write(&path, scene).unwrap();
+    std::fs::create_dir_all(dir.join("assets")).unwrap();
+    let _ = std::os::unix::fs::symlink(root().join("assets/phantoms"), dir.join("assets/phantoms"));
+    let _ = std::os::unix::fs::symlink(root().join("assets/robots"), dir.join("assets/robots"));
+    match load_scene(&path, &[]) {
+        Err(SceneError::Invalid { problems, .. }) => {
+            let at = |key: &str| problems.iter().find(|p| p.key_path.to_string() == key);
+            let robot = at("imager[0].robot").unwrap_or_else(|| panic!("{problems:?}"));
+            assert_eq!(robot.value.as_deref(), Some("\"elbow\""));
+            assert!(
+                robot.message.contains("is not a C-arm"),
+                "{}",
+                robot.message
+            );
+            assert!(at("imager[1].isocenter_m").is_some(), "{problems:?}");
+            assert_eq!(problems.len(), 2, "{problems:?}");
+        }
+        other => panic!("expected an invalid scene, got {other:?}"),
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}

@@ -135,6 +135,7 @@ fn phantom_bench(path: &Path, repeats: usize) -> Result<PhantomBench, BenchError
     let mut rngs = SensorRngs {
         noise: crate::rng::rng_for(0, "bench/noise"),
         dropout: crate::rng::rng_for(0, "bench/dropout"),
+        image: crate::rng::rng_for(0, "bench/image"),
     };
     let n = 2000;
     let mut sample_s = f64::INFINITY;

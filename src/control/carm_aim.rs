@@ -5,7 +5,11 @@
 //! the current joints, and drives there along a joint-space cubic (Ex. 4.8) that arrives at
 //! the target time; it then holds until the target's hold ends.
 //!
-//! Inputs: joint encoders. Output: joint set-points. State: the current target and segment.
+//! With an imager (a `c_arm` imager on this C-arm) it asks for one image at the end of
+//! each target's hold, where the beam is measured.
+//!
+//! Inputs: joint encoders. Output: joint set-points and image requests. State: the current
+//! target and segment, the images asked for.
 
 use nalgebra::Vector3;
 
@@ -30,6 +34,8 @@ pub struct AimState {
     pub stopped: bool,
     /// The correction revision the segment was solved for.
     pub revision: u32,
+    /// How many targets' images were asked for.
+    pub imaged: usize,
 }
 
 impl Executor for AimPlan {
@@ -58,6 +64,19 @@ impl Executor for AimPlan {
             return;
         }
         let t_s = now.t_s;
+        // An image at the end of each hold (the C-arm is there, settled): asked once, at
+        // the first update after it.
+        if let Some(imager) = self.imager {
+            while st.imaged < self.targets.len()
+                && st.imaged <= st.target
+                && t_s >= self.targets[st.imaged].t_s + self.targets[st.imaged].hold_s
+            {
+                if !out.acquire.contains(&imager) {
+                    out.acquire.push(imager);
+                }
+                st.imaged += 1;
+            }
+        }
         // Move on once the current target's hold is over.
         while st.target + 1 < self.targets.len()
             && t_s >= self.targets[st.target].t_s + self.targets[st.target].hold_s

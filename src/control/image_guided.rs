@@ -196,7 +196,7 @@ mod tests {
                 available_at: tick,
                 value: Reading::Xray(XrayShot {
                     fiducials: fiducials(x_m),
-                    phase: None,
+                    ..Default::default()
                 }),
             })];
             let inbox = Inbox {
@@ -331,7 +331,7 @@ mod tests {
                 available_at: tick,
                 value: Reading::Xray(XrayShot {
                     fiducials,
-                    phase: None,
+                    ..Default::default()
                 }),
             })];
             let inbox = Inbox {

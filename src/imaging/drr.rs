@@ -206,7 +206,7 @@ pub fn render_marched(mu: &Volume<f32>, proj: &Projection, step_mm: f64) -> Resu
 /// neighbouring voxels, so a tile's rays share the cache lines a single ray brought in.
 const TILE_PX: usize = 8;
 
-fn render_tiles(
+pub(crate) fn render_tiles(
     proj: &Projection,
     integrals: impl Fn(&Point3<f64>, &[Point3<f64>], &mut [f64]) + Sync,
 ) -> Result<Image, String> {

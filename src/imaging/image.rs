@@ -60,6 +60,64 @@ impl Image {
         it.fold((first, first), |(lo, hi), v| (lo.min(v), hi.max(v)))
     }
 
+    /// The centroid (col, row) of a bright spot near `around` (a fiducial in an attenuation
+    /// image): the pixels within `radius_px` weighted by how far they rise above the plane
+    /// fitted (least squares) to the ring from `radius_px` to 1.5 `radius_px` (the local
+    /// background) by more than twice the ring's residual spread (its noise). None when the
+    /// disc leaves the image or nothing rises above the ring.
+    pub fn spot_centroid(&self, around: [f64; 2], radius_px: f64) -> Option<[f64; 2]> {
+        if !(radius_px >= 1.0 && radius_px <= 1e4) || !around.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        let outer = 1.5 * radius_px;
+        let (lo_c, hi_c) = (around[0] - outer, around[0] + outer);
+        let (lo_r, hi_r) = (around[1] - outer, around[1] + outer);
+        if lo_c < 0.0 || lo_r < 0.0 || hi_c >= self.width as f64 || hi_r >= self.height as f64 {
+            return None;
+        }
+        let mut ring = Vec::new();
+        let mut disc = Vec::new();
+        for row in lo_r.floor() as usize..=hi_r.ceil() as usize {
+            for col in lo_c.floor() as usize..=hi_c.ceil() as usize {
+                let d = (col as f64 - around[0]).hypot(row as f64 - around[1]);
+                let v = self.at(col.min(self.width - 1), row.min(self.height - 1));
+                if !v.is_finite() {
+                    continue;
+                }
+                if d <= radius_px {
+                    disc.push((col as f64, row as f64, v));
+                } else if d <= outer {
+                    ring.push((col as f64, row as f64, v as f64));
+                }
+            }
+        }
+        // The plane a + b·(col − c0) + c·(row − r0) through the ring.
+        let mut ata = nalgebra::Matrix3::<f64>::zeros();
+        let mut atb = nalgebra::Vector3::<f64>::zeros();
+        for &(c, r, v) in &ring {
+            let x = nalgebra::Vector3::new(1.0, c - around[0], r - around[1]);
+            ata += x * x.transpose();
+            atb += x * v;
+        }
+        let plane = ata.lu().solve(&atb)?;
+        let background =
+            |c: f64, r: f64| plane[0] + plane[1] * (c - around[0]) + plane[2] * (r - around[1]);
+        let spread = (ring
+            .iter()
+            .map(|&(c, r, v)| (v - background(c, r)).powi(2))
+            .sum::<f64>()
+            / ring.len() as f64)
+            .sqrt();
+        let (mut sw, mut sc, mut sr) = (0.0, 0.0, 0.0);
+        for (c, r, v) in disc {
+            let w = (v as f64 - background(c, r) - 2.0 * spread).max(0.0);
+            sw += w;
+            sc += w * c;
+            sr += w * r;
+        }
+        (sw > 0.0).then(|| [sc / sw, sr / sw])
+    }
+
     /// 8-bit grey levels: `window` (low, high) maps to 0–255 (default the image's range),
     /// NaN to 0.
     pub fn to_grey(&self, window: Option<(f32, f32)>) -> Vec<u8> {
@@ -119,5 +177,31 @@ mod tests {
         assert_eq!(&bytes[1..4], b"PNG");
         assert!(img.write_png(&dir.join("no/such/dir.png"), None).is_err());
         let _ = std::fs::remove_dir_all(dir);
+    }
+
+    /// A spot on a sloping background is found at its centre, whatever the guess within
+    /// the disc; off the image or on a flat field there is none.
+    #[test]
+    fn a_spot_is_found_at_its_centre_over_a_sloping_background() {
+        let mut img = Image::zeros(60, 50);
+        let centre = [31.3, 22.6];
+        for row in 0..50 {
+            for col in 0..60 {
+                let d2 = (col as f64 - centre[0]).powi(2) + (row as f64 - centre[1]).powi(2);
+                img.data[row * 60 + col] =
+                    (2.0 + 0.01 * col as f64 + 0.3 * (-d2 / (2.0 * 1.5f64.powi(2))).exp()) as f32;
+            }
+        }
+        for guess in [[31.0, 23.0], [29.5, 21.0], [33.0, 24.0]] {
+            let [c, r] = img.spot_centroid(guess, 6.0).unwrap();
+            assert!(
+                (c - centre[0]).abs() < 0.05 && (r - centre[1]).abs() < 0.05,
+                "{c} {r}"
+            );
+        }
+        assert_eq!(img.spot_centroid([2.0, 2.0], 6.0), None);
+        assert_eq!(img.spot_centroid([f64::NAN, 2.0], 6.0), None);
+        assert_eq!(img.spot_centroid([30.0, 25.0], 0.5), None);
+        assert_eq!(Image::zeros(60, 50).spot_centroid([30.0, 25.0], 6.0), None);
     }
 }

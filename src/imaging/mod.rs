@@ -4,8 +4,10 @@
 //! label volumes, and NIfTI / PNG files. An algorithm module: nalgebra, with rayon for the
 //! DRR rows and the `nifti` and `png` crates for files; never the simulation.
 
+pub mod analytic;
 pub mod attenuation;
 pub mod drr;
+pub mod exposure;
 pub mod image;
 pub mod nifti_io;
 pub mod phantom;

@@ -169,13 +169,32 @@ fn blueprint(model: &Model, probes: &Probes) -> Blueprint {
             plots.push(Tabs::new(tabs).into());
         }
     }
-    Blueprint::new(Horizontal::new([
-        Spatial3DView::new("Operating room")
-            .with_origin("world")
-            .into(),
-        Vertical::new(plots).into(),
-    ]))
-    .with_time_panel(TimePanel::new().with_timeline("sim_time"))
+    let room: ContainerLike = Spatial3DView::new("Operating room")
+        .with_origin("world")
+        .into();
+    // The x-ray images under the room, a 2-D view each.
+    let images: Vec<ContainerLike> = crate::output::record_room::image_views(model)
+        .into_iter()
+        .map(|(title, origin)| {
+            rerun::blueprint::Spatial2DView::new(title)
+                .with_origin(origin)
+                .into()
+        })
+        .collect();
+    let room = if images.is_empty() {
+        room
+    } else {
+        Vertical::new([room, Horizontal::new(images).into()])
+            .with_row_shares([1.0, 1.0])
+            .into()
+    };
+    Blueprint::new(Horizontal::new([room, Vertical::new(plots).into()]))
+        // A finished run opens at its end (every image and plot complete); play replays it.
+        .with_time_panel(
+            TimePanel::new()
+                .with_timeline("sim_time")
+                .with_play_state(rerun::blueprint::components::PlayState::Following),
+        )
 }
 
 /// Logs a pose that never changes (f64 → rerun's f32 arrays).

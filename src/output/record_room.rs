@@ -1,16 +1,21 @@
 //! The sensed room in the recording: the patient's markers and fiducials, each tracker's
 //! body, working volume and lines of sight (green clear, red blocked), the markers it
-//! measured, and each x-ray acquisition's rays from both sources to the fiducials it
-//! localised. Logged per record sample, under `world/patient`, `world/trackers/<id>` and
-//! `world/imagers/<id>`.
+//! measured, each x-ray acquisition's rays from both sources to the fiducials it
+//! localised, and the pixel images of imagers that take them: each view a pinhole at its
+//! source whose frustum is the beam reaching the detector, with the image on it, shown in
+//! the 3-D room and in a 2-D view of its own. Logged per record sample, under
+//! `world/patient`, `world/trackers/<id>` and `world/imagers/<id>` (views at
+//! `world/imagers/<id>/view<k>/image`).
 
 use nalgebra::Point3;
 use rerun::RecordingStream;
 
 use crate::clock::Tick;
 use crate::engine::WorldView;
+use crate::imaging::drr::Projection;
 use crate::model::Model;
 use crate::sensors::optical::{patient_markers, tool_pose};
+use crate::sensors::xray_image::XrayImage;
 use crate::sensors::{Reading, SensorKind};
 use crate::sources::patient::Role;
 
@@ -21,6 +26,88 @@ fn p32(p: &Point3<f64>) -> [f32; 3] {
 }
 
 const CLEAR: [u8; 4] = [60, 220, 90, 200];
+const BEAM: [u8; 4] = [255, 200, 60, 255];
+
+/// The views of an imager that takes pixel images, by entity (the 2-D views of the
+/// blueprint): two for a stereo imager with `image`, one for a C-arm, none otherwise.
+pub fn image_views(model: &Model) -> Vec<(String, String)> {
+    let mut out = Vec::new();
+    for s in &model.sensors {
+        let views = match &s.kind {
+            SensorKind::Xray(x) if x.image.is_some() => 2,
+            SensorKind::CArm(_) => 1,
+            _ => 0,
+        };
+        for k in 0..views {
+            out.push((
+                if views > 1 {
+                    format!("{} view {}", s.id, k + 1)
+                } else {
+                    s.id.clone()
+                },
+                view_entity(&s.id, k),
+            ));
+        }
+    }
+    out
+}
+
+fn view_entity(id: &str, k: usize) -> String {
+    format!("world/imagers/{id}/view{k}/image")
+}
+
+/// The pinhole of a view and its pose, the source looking along the beam (rerun's camera
+/// frame: x along the detector's columns, y along its rows, z from the source to the
+/// detector). The image plane is drawn at the detector.
+fn pinhole(proj: &Projection) -> (rerun::Transform3D, rerun::Pinhole) {
+    let [cu, cv] = proj.axes;
+    let forward = cu.cross(&cv);
+    let m = nalgebra::Matrix3::from_columns(&[cu.into_inner(), cv.into_inner(), forward]);
+    let q = nalgebra::UnitQuaternion::from_matrix(&m);
+    let s = proj.source_mm.coords * 1e-3;
+    let focal = proj.focal_mm();
+    let [w, h] = proj.size_px;
+    let pose = rerun::Transform3D::from_translation_rotation(
+        [s.x as f32, s.y as f32, s.z as f32],
+        rerun::Quaternion::from_xyzw([q.i as f32, q.j as f32, q.k as f32, q.w as f32]),
+    );
+    // Pixel centres are at integer coordinates here, at half-integers in rerun.
+    let camera = rerun::Pinhole::from_focal_length_and_resolution(
+        [
+            (focal / proj.pitch_mm[0]) as f32,
+            (focal / proj.pitch_mm[1]) as f32,
+        ],
+        [w as f32, h as f32],
+    )
+    .with_principal_point([
+        (proj.principal_px[0] + 0.5) as f32,
+        (proj.principal_px[1] + 0.5) as f32,
+    ])
+    .with_image_plane_distance((focal * 1e-3) as f32)
+    .with_color(BEAM);
+    (pose, camera)
+}
+
+/// One view's image, bone and metal bright, windowed over its own range of attenuation.
+fn log_view(rec: &RecordingStream, entity: &str, view: &XrayImage, fixed: bool) -> Result {
+    let (pose, camera) = pinhole(&view.projection);
+    let parent = entity.trim_end_matches("/image");
+    if !fixed {
+        rec.log(parent, &pose)?;
+        rec.log(entity, &camera)?;
+    }
+    let img = &view.attenuation;
+    let (_, hi) = img.range();
+    let grey = img.to_grey(Some((0.0, hi.max(1e-6))));
+    rec.log(
+        entity,
+        &rerun::Image::from_elements(
+            &grey,
+            [img.width as u32, img.height as u32],
+            rerun::ColorModel::L,
+        ),
+    )
+}
 const BLOCKED: [u8; 4] = [235, 50, 40, 230];
 
 /// The static parts: tracker bodies with their working volumes, x-ray sources and detectors,
@@ -92,10 +179,18 @@ pub fn log_static(rec: &RecordingStream, model: &Model) -> Result {
                     .collect();
                 rec.log_static(
                     format!("{e}/detectors"),
-                    &rerun::LineStrips3D::new(detectors).with_colors([[255, 200, 60, 255]]),
+                    &rerun::LineStrips3D::new(detectors).with_colors([BEAM]),
                 )?;
+                if let Some(spec) = &x.image {
+                    for (k, pair) in x.pairs.iter().enumerate() {
+                        let (pose, camera) = pinhole(&pair.projection(spec.size_px));
+                        let entity = view_entity(&s.id, k);
+                        rec.log_static(entity.trim_end_matches("/image"), &pose)?;
+                        rec.log_static(entity, &camera)?;
+                    }
+                }
             }
-            SensorKind::Encoders(_) => {}
+            SensorKind::CArm(_) | SensorKind::Encoders(_) => {}
         }
     }
     Ok(())
@@ -273,6 +368,24 @@ impl RoomLog {
                         format!("world/imagers/{}/rays", s.id),
                         &rerun::LineStrips3D::new(rays).with_colors([[255, 230, 120, 160]]),
                     )?;
+                    for (v, image) in shot.images.iter().enumerate() {
+                        log_view(rec, &view_entity(&s.id, v), image, true)?;
+                    }
+                }
+                SensorKind::CArm(_) => {
+                    let Some(d) = view.delivered(id) else {
+                        continue;
+                    };
+                    if self.last_xray[k] == Some(d.measured_at) {
+                        continue;
+                    }
+                    self.last_xray[k] = Some(d.measured_at);
+                    let Reading::Xray(shot) = &d.value else {
+                        continue;
+                    };
+                    for (v, image) in shot.images.iter().enumerate() {
+                        log_view(rec, &view_entity(&s.id, v), image, false)?;
+                    }
                 }
                 SensorKind::Encoders(_) => {}
             }

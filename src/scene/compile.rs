@@ -279,6 +279,7 @@ pub(super) fn compile(
         s.physics_hz,
         s.duration_s,
         patient.as_ref(),
+        &robots,
         &mut ids,
         &mut rejected,
     ));
@@ -1346,5 +1347,8 @@ fn compile_aim(
         });
         prev_end = t.t_s + t.hold_s;
     }
-    (c.problems.len() == before).then_some(AimPlan { targets: out })
+    (c.problems.len() == before).then_some(AimPlan {
+        targets: out,
+        imager: None,
+    })
 }

@@ -64,6 +64,14 @@ pub(super) fn compile_stacks(
             continue;
         };
         let before = c.problems.len();
+        if let crate::scene::schema::TaskSection::Aim(a) = entry
+            && let Some(name) = &a.imager
+        {
+            let imager = aim_imager(c, &tp.key("imager"), name, task, inputs);
+            if let TaskKind::Aim(plan) = &mut task.kind {
+                plan.imager = imager;
+            }
+        }
         let (correctors, safety) = stack_of(c, &tp, stack, task, inputs);
         let lost = correctors.len() < stack.correctors.len() || safety.len() < stack.safety.len();
         task.correctors = correctors;
@@ -75,6 +83,39 @@ pub(super) fn compile_stacks(
         }
     }
     rejected
+}
+
+/// The `imager` of a `carm_aim` task: a `c_arm` imager riding on the task's C-arm.
+fn aim_imager(
+    c: &mut Checker,
+    at: &KeyPath,
+    name: &str,
+    task: &TaskModel,
+    inputs: &StackInputs<'_>,
+) -> Option<SensorId> {
+    let imager = sensor_of(
+        c,
+        at.clone(),
+        Some(name),
+        inputs,
+        |k| matches!(k, SensorKind::CArm(_)),
+        ("a", "C-arm imager"),
+    )?;
+    if let SensorKind::CArm(x) = &inputs.sensors[imager.index()].kind
+        && x.robot != task.device
+    {
+        c.problems.push(Problem::at(
+            at.clone(),
+            format!("\"{name}\""),
+            format!(
+                "rides on {}, not on this task's C-arm {}",
+                inputs.robot_ids.get(x.robot.index()).unwrap_or(&"?"),
+                inputs.robot_ids.get(task.device.index()).unwrap_or(&"?")
+            ),
+        ));
+        return None;
+    }
+    Some(imager)
 }
 
 fn stack_of(

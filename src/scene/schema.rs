@@ -809,6 +809,10 @@ pub struct AimTaskSection {
     pub rate_hz: Option<f64>,
     /// Timed targets.
     pub targets: Vec<AimTarget>,
+    /// A `c_arm` imager on this C-arm: one image is acquired at the end of each target's
+    /// hold.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub imager: Option<String>,
 }
 
 /// A timed tool pose.
@@ -1104,47 +1108,107 @@ fn default_burst() -> f64 {
 pub enum ImagerKindSpec {
     /// Two fixed x-ray source/detector pairs (robotic radiosurgery rooms).
     StereoXray,
+    /// The x-ray source and detector of a C-arm robot, posed by its joints.
+    CArm,
 }
 
-/// `[[imager]]`: a stereo x-ray imager localising the patient's fiducials.
+/// `[[imager]]`: an x-ray imager. A `stereo_xray` localises the patient's fiducials from two
+/// fixed views (and takes their pixel images when `image` is given); a `c_arm` takes pixel
+/// images along a C-arm robot's beam.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 pub struct ImagerSection {
     /// Imager id.
     pub id: String,
-    /// Kind: `stereo_xray`.
+    /// Kind: `stereo_xray` or `c_arm`.
     pub kind: ImagerKindSpec,
-    /// The point both beams cross (m); the default pairs are placed about it.
-    #[serde(deserialize_with = "vec3")]
-    pub isocenter_m: [f64; 3],
+    /// The C-arm robot whose beam it images along (`c_arm` only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub robot: Option<String>,
+    /// The point both beams cross (m); the default pairs are placed about it (`stereo_xray`
+    /// only, required).
+    #[serde(
+        default,
+        deserialize_with = "opt_vec3",
+        skip_serializing_if = "Option::is_none"
+    )]
+    pub isocenter_m: Option<[f64; 3]>,
     /// Period between acquisitions (s). Default 5, unless `on_request`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub period_s: Option<f64>,
     /// Acquire only when a controller asks (then no period). Default false.
     #[serde(default)]
     pub on_request: bool,
-    /// Processing delay from exposure to fiducial positions (ms). Default 200.
+    /// Processing delay from exposure to delivery (ms). Default 200.
     #[serde(default = "default_xray_latency")]
     pub latency_ms: f64,
-    /// Source–isocentre distance (m). Default 2.2.
-    #[serde(default = "default_source_distance")]
-    pub source_distance_m: f64,
-    /// Isocentre–detector distance (m). Default 0.65.
-    #[serde(default = "default_detector_distance")]
-    pub detector_distance_m: f64,
-    /// Angle of each beam from the vertical, in the room's x–z plane (deg). Default 45.
-    #[serde(default = "default_beam_angle")]
-    pub beam_angle_deg: f64,
-    /// Square detector side (m). Default 0.4.
-    #[serde(default = "default_detector_size")]
-    pub detector_size_m: f64,
-    /// Localisation noise σ on each detector (mm). Default 0.15.
-    #[serde(default = "default_xray_noise")]
-    pub noise_mm: f64,
+    /// Source–isocentre distance (m). Default 2.2 (`stereo_xray`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub source_distance_m: Option<f64>,
+    /// Isocentre–detector distance (m). Default 0.65 (`stereo_xray`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub detector_distance_m: Option<f64>,
+    /// Source–detector distance (m), centred on the beam's midpoint O5. Default 1.0, the
+    /// shipped C-arm's (`c_arm`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sid_m: Option<f64>,
+    /// Angle of each beam from the vertical, in the room's x–z plane (deg). Default 45
+    /// (`stereo_xray`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub beam_angle_deg: Option<f64>,
+    /// Square detector side (m). Default 0.4 (`stereo_xray`), 0.3 (`c_arm`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub detector_size_m: Option<f64>,
+    /// Localisation noise σ on each detector (mm). Default 0.15 (`stereo_xray`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise_mm: Option<f64>,
     /// Marker-less imaging (double correlation, book §7.4): the imager locates the bones
     /// and matches them with the phases of this planning 4D CT instead of locating
-    /// fiducials.
+    /// fiducials (`stereo_xray`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub four_d_ct: Option<FourDctSection>,
+    /// Pixel images of each acquisition. Default none for a `stereo_xray`, the defaults of
+    /// [`ImageSection`] for a `c_arm`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub image: Option<ImageSection>,
+}
+
+/// `image = { … }` of an imager: the pixel images of the patient each acquisition takes
+/// (exact line integrals through the patient's CT phantom at the exposure, spec
+/// registration.md §2.3).
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ImageSection {
+    /// Pixels along each side of the square detector. Default 256.
+    #[serde(default = "default_xray_image_px")]
+    pub size_px: usize,
+    /// Photons per pixel of the unattenuated beam, I0, for Poisson noise; 0 is noise-free.
+    /// Default 0.
+    #[serde(default)]
+    pub photons_per_px: f64,
+    /// Detector blur σ (px); 0 is none. Default 0.
+    #[serde(default)]
+    pub blur_px: f64,
+    /// μ of water (per mm) of the HU → attenuation map. Default 0.02.
+    #[serde(default = "default_mu_water")]
+    pub mu_water_per_mm: f64,
+}
+
+impl Default for ImageSection {
+    fn default() -> Self {
+        Self {
+            size_px: default_xray_image_px(),
+            photons_per_px: 0.0,
+            blur_px: 0.0,
+            mu_water_per_mm: default_mu_water(),
+        }
+    }
+}
+
+fn default_xray_image_px() -> usize {
+    256
+}
+fn default_mu_water() -> f64 {
+    crate::imaging::attenuation::MU_WATER_PER_MM
 }
 
 /// `four_d_ct = { … }` of an imager: the planning 4D CT, one breathing cycle in K phases.
@@ -1172,21 +1236,20 @@ pub const DEFAULT_XRAY_PERIOD_S: f64 = 5.0;
 fn default_xray_latency() -> f64 {
     200.0
 }
-fn default_source_distance() -> f64 {
-    2.2
-}
-fn default_detector_distance() -> f64 {
-    0.65
-}
-fn default_beam_angle() -> f64 {
-    45.0
-}
-fn default_detector_size() -> f64 {
-    0.4
-}
-fn default_xray_noise() -> f64 {
-    0.15
-}
+/// A stereo imager's source–isocentre distance when the scene gives none (m).
+pub const DEFAULT_SOURCE_DISTANCE_M: f64 = 2.2;
+/// A stereo imager's isocentre–detector distance when the scene gives none (m).
+pub const DEFAULT_DETECTOR_DISTANCE_M: f64 = 0.65;
+/// A stereo imager's beam angle from the vertical when the scene gives none (deg).
+pub const DEFAULT_BEAM_ANGLE_DEG: f64 = 45.0;
+/// A stereo imager's detector side when the scene gives none (m).
+pub const DEFAULT_STEREO_DETECTOR_M: f64 = 0.4;
+/// A C-arm imager's detector side when the scene gives none (m).
+pub const DEFAULT_CARM_DETECTOR_M: f64 = 0.3;
+/// A C-arm imager's source–detector distance when the scene gives none (m).
+pub const DEFAULT_CARM_SID_M: f64 = 1.0;
+/// A stereo imager's localisation noise when the scene gives none (mm).
+pub const DEFAULT_XRAY_NOISE_MM: f64 = 0.15;
 
 /// Three numbers `[x, y, z]` in a list of points.
 #[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]

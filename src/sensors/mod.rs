@@ -4,14 +4,16 @@
 //! n + latency, through [`LatencyQueue`], the type the servo uses too), and the seeded
 //! noise and dropout streams, drawn once per sample attempt so that changing one never
 //! shifts the other, and the delivery into the inbox. Kinds: joint encoders of a device
-//! ([`encoders`]), the optical tracking camera ([`optical`]) and the stereo x-ray imager
-//! ([`xray`]); what is particular to a kind (its sample, the events it reports, the tools
+//! ([`encoders`]), the optical tracking camera ([`optical`]), the stereo x-ray imager
+//! ([`xray`]) and the C-arm's imager ([`carm`]), both with pixel images ([`xray_image`]); what is particular to a kind (its sample, the events it reports, the tools
 //! it measures) is in its own file, behind [`Sensor`].
 
+pub mod carm;
 pub mod encoders;
 pub mod four_d_ct;
 pub mod optical;
 pub mod xray;
+pub mod xray_image;
 
 use rand_chacha::ChaCha8Rng;
 
@@ -39,7 +41,7 @@ pub enum Reading {
     Joints(Vec<f64>),
     /// Markers and tools seen by an optical tracker (camera frame).
     Optical(optical::OpticalFrame),
-    /// Fiducials localised by an x-ray acquisition (world frame).
+    /// An x-ray acquisition: fiducials localised (world frame), and its pixel images.
     Xray(xray::XrayShot),
 }
 
@@ -50,6 +52,9 @@ pub struct SensorRngs {
     pub noise: ChaCha8Rng,
     /// Dropout decisions.
     pub dropout: ChaCha8Rng,
+    /// Image noise (photon counts), so that taking images never shifts the measurement
+    /// noise of later samples.
+    pub image: ChaCha8Rng,
 }
 
 /// The contract of a sensor kind: a pure function of the view at tick `n` and the streams,
@@ -98,6 +103,8 @@ pub enum SensorKind {
     Optical(Box<optical::OpticalTracker>),
     /// A stereo x-ray imager.
     Xray(Box<xray::StereoXray>),
+    /// A C-arm's x-ray imager.
+    CArm(Box<carm::CArmImager>),
 }
 
 impl SensorKind {
@@ -106,6 +113,7 @@ impl SensorKind {
             SensorKind::Encoders(e) => e,
             SensorKind::Optical(o) => o.as_ref(),
             SensorKind::Xray(x) => x.as_ref(),
+            SensorKind::CArm(x) => x.as_ref(),
         }
     }
 }
@@ -164,6 +172,7 @@ impl SensorState {
             rngs: SensorRngs {
                 noise: crate::rng::rng_for(seed, &format!("sensors/{}/noise", model.id)),
                 dropout: crate::rng::rng_for(seed, &format!("sensors/{}/dropout", model.id)),
+                image: crate::rng::rng_for(seed, &format!("sensors/{}/image", model.id)),
             },
             burst_left: 0,
             seen: Vec::new(),

@@ -3,7 +3,8 @@
 //! fiducials onto both detectors (x-rays pass through tissue: no line-of-sight test, only
 //! the detector's extent), adds localisation noise on the detector, and triangulates each
 //! fiducial seen by both from the two back-projected rays (midpoint method, spec
-//! registration §10.2). Pixel images and DRRs come later; this delivers positions.
+//! registration §10.2). With an image spec it also takes both views' pixel images of the
+//! patient ([`super::xray_image`]); the positions do not come from them.
 //! A marker-less imager (one with a planning 4D CT) locates the anatomy instead and matches
 //! them with the CT's phases ([`super::four_d_ct`]): it delivers the respiratory phase and
 //! the patient's rigid shift.
@@ -15,7 +16,10 @@ use crate::clock::Tick;
 use crate::engine::WorldView;
 use crate::registration::tracking::triangulate_midpoint;
 
+use crate::imaging::drr::Projection;
+
 use super::four_d_ct::{FourDct, PhaseMatch, inhaling};
+use super::xray_image::{ImageSpec, XrayImage, image_patient};
 use super::{Reading, Sample, Sensor, SensorRngs};
 
 /// One source/detector pair (world, m).
@@ -54,6 +58,22 @@ impl XrayPair {
         (uv[0].abs() <= self.half_size_m && uv[1].abs() <= self.half_size_m).then_some(uv)
     }
 
+    /// The pair as a projection (world mm) onto `size_px` × `size_px` pixels spanning the
+    /// detector, columns along its first axis.
+    pub fn projection(&self, size_px: usize) -> Projection {
+        let mm = |p: &Point3<f64>| Point3::from(p.coords * 1e3);
+        let n = size_px.max(1);
+        let pitch = 2.0 * self.half_size_m * 1e3 / n as f64;
+        Projection {
+            source_mm: mm(&self.source),
+            detector_centre_mm: mm(&self.detector_centre),
+            axes: self.detector_axes,
+            pitch_mm: [pitch; 2],
+            size_px: [n, n],
+            principal_px: [n as f64 / 2.0, n as f64 / 2.0],
+        }
+    }
+
     /// The world point of detector coordinates.
     pub fn detector_point(&self, uv: [f64; 2]) -> Point3<f64> {
         self.detector_centre
@@ -70,6 +90,8 @@ pub struct XrayShot {
     pub fiducials: Vec<Option<Point3<f64>>>,
     /// The phase and rigid shift matched (marker-less imagers; None when it found no match).
     pub phase: Option<PhaseMatch>,
+    /// The pixel images of its views, for imagers that take them.
+    pub images: Vec<XrayImage>,
 }
 
 /// A stereo x-ray imager's static description.
@@ -83,6 +105,8 @@ pub struct StereoXray {
     pub fiducials: Vec<usize>,
     /// The planning 4D CT a marker-less imager matches its images with.
     pub four_d_ct: Option<FourDct>,
+    /// Pixel images of both views, when it takes them.
+    pub image: Option<ImageSpec>,
 }
 
 impl StereoXray {
@@ -169,6 +193,7 @@ impl Sensor for StereoXray {
         };
         shot.fiducials.clear();
         shot.phase = None;
+        shot.images.clear();
         let Some(patient) = &view.model().patient else {
             return Sample::Ok(Reading::Xray(shot));
         };
@@ -188,6 +213,12 @@ impl Sensor for StereoXray {
                     .collect();
                 shot.phase = ct.match_live(&live, inhaling(patient, t));
             }
+        }
+        // The images' noise has a stream of its own: adding images never shifts the
+        // positions.
+        if let Some(spec) = &self.image {
+            let views = self.pairs.map(|p| p.projection(spec.size_px));
+            image_patient(patient, t, views, spec, &mut rngs.image, &mut shot.images);
         }
         Sample::Ok(Reading::Xray(shot))
     }

@@ -17,7 +17,7 @@ use super::patient::{PatientModel, Role};
 /// The cortical shell of a bone (mm).
 const CORTEX_MM: f64 = 2.0;
 /// The radius of a fiducial in the CT (mm).
-const FIDUCIAL_MM: f64 = 1.0;
+pub const FIDUCIAL_MM: f64 = 1.0;
 
 fn solid(shape: &Shape, shrink_mm: f64) -> Option<Solid> {
     let mm = |m: f64| m * 1e3 - shrink_mm;

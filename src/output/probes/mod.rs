@@ -256,9 +256,9 @@ impl Probes {
                 SensorKind::Optical(_) => list.push(ProbeKind::Tracker(Box::new(
                     tracker::TrackerProbe::new(model, id),
                 ))),
-                SensorKind::Xray(_) => {
-                    list.push(ProbeKind::Imager(Box::new(imager::ImagerProbe::new(id))))
-                }
+                SensorKind::Xray(_) | SensorKind::CArm(_) => list.push(ProbeKind::Imager(
+                    Box::new(imager::ImagerProbe::new(model, id)),
+                )),
                 SensorKind::Encoders(_) => {}
             }
         }
