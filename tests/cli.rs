@@ -683,9 +683,16 @@ fn bench_registration_reports_drr_icp_mi_and_landmark_figures() {
         "siddon_whole_box_images_per_s",
         "marched_images_per_s",
         "siddon_over_marched_speed",
+        "solids_images_per_s",
+        "solids_over_siddon_speed",
     ] {
         assert!(d[k].as_f64().unwrap() > 0.0, "{k}");
     }
+    // The 0.9 mm voxel DRR is within a few per cent of the exact image of the solids.
+    assert!(
+        d["siddon_vs_solids_mean_error_relative"].as_f64().unwrap() < 0.03,
+        "{d}"
+    );
     // The marcher at half a voxel agrees with the exact sums to a few per cent.
     assert!(d["marched_max_error_relative"].as_f64().unwrap() < 0.05);
     // ICP: the k-d tree beats brute force and both sizes land within 0.5° and 0.3 mm.

@@ -1335,6 +1335,26 @@ fn bad_imager_keys_are_one_problem_each() {
             other => panic!("{set}: expected an invalid scene, got {other:?}"),
         }
     }
+    // A 2048² fluoroscopy at 1 kHz would render 6.7e10 pixels: refused before anything runs.
+    match load_scene(
+        &scene_path("carm_xray.toml"),
+        &[
+            "imager.0.on_request=false".into(),
+            "imager.0.period_s=0.001".into(),
+            "imager.0.image.size_px=2048".into(),
+        ],
+    ) {
+        Err(SceneError::Invalid { problems, .. }) => {
+            assert_eq!(problems.len(), 1, "{problems:?}");
+            assert_eq!(problems[0].key_path.to_string(), "imager[0].period_s");
+            assert!(
+                problems[0].message.contains("at most 1000000000"),
+                "{}",
+                problems[0].message
+            );
+        }
+        other => panic!("expected an invalid scene, got {other:?}"),
+    }
     // A C-arm imager on an arm that is not a C-arm, and a stereo imager without its isocentre.
     let scene = r#"
 [scene]

@@ -8,6 +8,10 @@
 //!   ratio, Siddon without its empty-space skipping, and how far the marcher's image is
 //!   from the exact one.
 //!
+//!   The same phantom imaged from its solids (the room imagers' exact line integrals,
+//!   [`crate::imaging::analytic`]): images per second, the ratio to Siddon, and the
+//!   voxel DRR's mean difference from it.
+//!
 //! - **ICP.** A head-like surface of 10k and 100k points and as many noisy digitised
 //!   points (σ 0.3 mm) 6° and 5 mm away, point-to-plane with the kiddo k-d tree, against
 //!   brute-force matching: in full at 10k, and at 100k from one brute-force matching pass
@@ -54,6 +58,14 @@ pub struct DrrBench {
     pub marched_max_error_relative: f64,
     /// Aim: ≥ 20 Siddon images per second on this 2-core machine.
     pub aim_images_per_s: f64,
+    /// The room's x-ray of the same phantom from its solids (no voxels, the imagers' way):
+    /// images per second.
+    pub solids_images_per_s: f64,
+    /// `solids_images_per_s / siddon_images_per_s`.
+    pub solids_over_siddon_speed: f64,
+    /// Mean |Siddon − solids| over the image, relative to the solids image's mean: the
+    /// voxelisation's share.
+    pub siddon_vs_solids_mean_error_relative: f64,
 }
 
 /// One ICP size.
@@ -344,6 +356,18 @@ pub fn run(repeats: usize, quick: bool) -> Result<RegistrationBench, String> {
     let (t_siddon, exact) = best(&|| prepared.render(&proj))?;
     let (t_whole, _) = best(&|| render_whole_box(&mu, &proj))?;
     let (t_marched, marched) = best(&|| render_marched(&mu, &proj, step))?;
+    let solids = crate::imaging::analytic::PartsPhantom::new(&head_parts(), MU_WATER_PER_MM);
+    let (t_solids, solid_img) = best(&|| solids.render(&proj))?;
+    let mean = |img: &crate::imaging::image::Image| {
+        img.data.iter().map(|&v| v as f64).sum::<f64>() / img.data.len().max(1) as f64
+    };
+    let solids_diff = exact
+        .data
+        .iter()
+        .zip(&solid_img.data)
+        .map(|(a, b)| (a - b).abs() as f64)
+        .sum::<f64>()
+        / exact.data.len().max(1) as f64;
     let (_, hi) = exact.range();
     let err = exact
         .data
@@ -364,6 +388,9 @@ pub fn run(repeats: usize, quick: bool) -> Result<RegistrationBench, String> {
             siddon_over_marched_speed: t_marched / t_siddon,
             marched_max_error_relative: if hi > 0.0 { (err / hi) as f64 } else { 0.0 },
             aim_images_per_s: 20.0,
+            solids_images_per_s: 1.0 / t_solids,
+            solids_over_siddon_speed: t_siddon / t_solids,
+            siddon_vs_solids_mean_error_relative: solids_diff / mean(&solid_img).max(1e-12),
         },
         icp: if quick {
             vec![icp_bench(2_000)?, icp_bench(20_000)?]

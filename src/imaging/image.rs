@@ -66,7 +66,7 @@ impl Image {
     /// background) by more than twice the ring's residual spread (its noise). None when the
     /// disc leaves the image or nothing rises above the ring.
     pub fn spot_centroid(&self, around: [f64; 2], radius_px: f64) -> Option<[f64; 2]> {
-        if !(radius_px >= 1.0 && radius_px <= 1e4) || !around.iter().all(|v| v.is_finite()) {
+        if !((1.0..=1e4).contains(&radius_px) && around.iter().all(|v| v.is_finite())) {
             return None;
         }
         let outer = 1.5 * radius_px;

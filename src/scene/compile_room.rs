@@ -743,6 +743,9 @@ pub(super) fn compile_trackers(
 
 /// The largest detector side an imager may image at (px).
 const MAX_IMAGE_PX: usize = 2048;
+/// The most pixels a periodic imager may render in a run (each a ray through the patient,
+/// and a byte in the recording): about ten minutes of this machine, a gigabyte of images.
+const MAX_IMAGE_RAYS: f64 = 1e9;
 
 /// `[[imager]]` entries → x-ray sensors: stereo imagers localising fiducials (and imaging
 /// when asked), C-arm imagers imaging along a C-arm robot's beam.
@@ -825,6 +828,31 @@ pub(super) fn compile_imagers(
             (None, ImagerKindSpec::StereoXray) => None,
         };
         ok &= x.image.is_none() || image.is_some();
+        if let Some(spec) = &image
+            && ok
+            && !x.on_request
+        {
+            let views = if x.kind == ImagerKindSpec::StereoXray {
+                2.0
+            } else {
+                1.0
+            };
+            let rays =
+                ((duration_s / period_s).floor() + 1.0) * views * (spec.size_px as f64).powi(2);
+            if rays > MAX_IMAGE_RAYS {
+                c.problems.push(Problem::num(
+                    xp.key("period_s"),
+                    period_s,
+                    format!(
+                        "images {} pixels over the run at image.size_px = {}: at most {} (lengthen the period, shrink the image, or image on request)",
+                        fmt_num(rays),
+                        spec.size_px,
+                        fmt_num(MAX_IMAGE_RAYS)
+                    ),
+                ));
+                ok = false;
+            }
+        }
         let default_detector = match x.kind {
             ImagerKindSpec::StereoXray => sch::DEFAULT_STEREO_DETECTOR_M,
             ImagerKindSpec::CArm => sch::DEFAULT_CARM_DETECTOR_M,
