@@ -440,6 +440,26 @@ fn drr_renders_a_c_arm_view_of_a_ct_and_rejects_bad_input() {
     );
     let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(j["dims"], serde_json::json!([160, 200, 150]));
+    // The command names the C-arm by its file: `carm.urdf` is the shipped one.
+    let by_file = medrob(&[
+        "drr",
+        "--ct",
+        "assets/phantoms/femur_ct.nii.gz",
+        "--carm",
+        "carm.urdf",
+        "--q",
+        "0.8 0 0.6 20 0",
+        "--out",
+        png.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        by_file.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&by_file.stderr)
+    );
+    let k: serde_json::Value = serde_json::from_slice(&by_file.stdout).unwrap();
+    assert_eq!(k["attenuation"], j["attenuation"]);
     // The femur attenuates: through bone and soft tissue L reaches a few units.
     let max = j["attenuation"]["max"].as_f64().unwrap();
     assert!((3.0..15.0).contains(&max), "{max}");

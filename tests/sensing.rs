@@ -1177,6 +1177,10 @@ fn carm_xray_images_the_patient_where_the_room_has_it() {
     for (t, want) in taken.iter().zip([5.0, 10.0, 15.0]) {
         assert!((t - want).abs() < 0.01, "{taken:?}");
     }
+    // Same seed, same images: the same report.
+    let again = run_model(&load("carm_xray.toml", &[]));
+    assert_eq!(again.metrics, r.metrics);
+    assert_eq!(again.final_state_digest, r.final_state_digest);
     let low_dose = run_model(&load(
         "carm_xray.toml",
         &["imager.0.image.photons_per_px=1e4"],

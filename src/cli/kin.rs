@@ -39,7 +39,8 @@ pub struct KinAnswer {
 
 /// Resolves `--robot`: the shipped names (`lbr7`, `elbow6`, `carm`, or `shipped:NAME`) to
 /// the robots carried in the binary, anything else to a URDF file on disk. A file in the
-/// current folder never stands in for a shipped robot.
+/// current folder never stands in for a shipped robot; `NAME.urdf`, when there is no such
+/// file, is the shipped robot of that file (`assets/robots/NAME.urdf`).
 pub fn robot_source(name: &str) -> Result<Source, KinToolError> {
     let shipped = assets::shipped_name(name).unwrap_or(name);
     if let Some(s) = assets::robot(shipped).filter(|s| s.name == shipped) {
@@ -52,6 +53,13 @@ pub fn robot_source(name: &str) -> Result<Source, KinToolError> {
         )));
     }
     let path = PathBuf::from(name);
+    // `carm.urdf` with no such file here is the shipped `assets/robots/carm.urdf`.
+    if !path.exists()
+        && let Some(stem) = name.strip_suffix(".urdf")
+        && let Some(s) = assets::robot(stem).filter(|s| s.name == stem)
+    {
+        return Ok(Source::Shipped(s));
+    }
     if !path.exists() {
         return Err(KinToolError(format!(
             "--robot {name}: no such robot (lbr7, elbow6, carm, or a URDF file)"
