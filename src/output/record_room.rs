@@ -347,7 +347,8 @@ impl RoomLog {
                     }
                     col.lengths.push(col.points.len() - before);
                 }
-                SensorKind::Xray(x) => {
+                SensorKind::Xray(_) | SensorKind::CArm(_) => {
+                    // Each acquisition is drawn once, when it is delivered.
                     let Some(d) = view.delivered(id) else {
                         continue;
                     };
@@ -358,33 +359,25 @@ impl RoomLog {
                     let Reading::Xray(shot) = &d.value else {
                         continue;
                     };
-                    let mut rays = Vec::new();
-                    for f in shot.fiducials.iter().flatten() {
-                        for pair in &x.pairs {
-                            rays.push(vec![p32(&pair.source), p32(f)]);
+                    let fixed_views = match &s.kind {
+                        SensorKind::Xray(x) => {
+                            let mut rays = Vec::new();
+                            for f in shot.fiducials.iter().flatten() {
+                                for pair in &x.pairs {
+                                    rays.push(vec![p32(&pair.source), p32(f)]);
+                                }
+                            }
+                            rec.log(
+                                format!("world/imagers/{}/rays", s.id),
+                                &rerun::LineStrips3D::new(rays).with_colors([[255, 230, 120, 160]]),
+                            )?;
+                            true
                         }
-                    }
-                    rec.log(
-                        format!("world/imagers/{}/rays", s.id),
-                        &rerun::LineStrips3D::new(rays).with_colors([[255, 230, 120, 160]]),
-                    )?;
-                    for (v, image) in shot.images.iter().enumerate() {
-                        log_view(rec, &view_entity(&s.id, v), image, true)?;
-                    }
-                }
-                SensorKind::CArm(_) => {
-                    let Some(d) = view.delivered(id) else {
-                        continue;
-                    };
-                    if self.last_xray[k] == Some(d.measured_at) {
-                        continue;
-                    }
-                    self.last_xray[k] = Some(d.measured_at);
-                    let Reading::Xray(shot) = &d.value else {
-                        continue;
+                        // A C-arm's views move with it.
+                        _ => false,
                     };
                     for (v, image) in shot.images.iter().enumerate() {
-                        log_view(rec, &view_entity(&s.id, v), image, false)?;
+                        log_view(rec, &view_entity(&s.id, v), image, fixed_views)?;
                     }
                 }
                 SensorKind::Encoders(_) => {}

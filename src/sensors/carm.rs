@@ -52,13 +52,7 @@ impl Sensor for CArmImager {
         rngs: &mut SensorRngs,
         spare: Option<Reading>,
     ) -> Sample<Reading> {
-        let mut shot = match spare {
-            Some(Reading::Xray(s)) => s,
-            _ => XrayShot::default(),
-        };
-        shot.fiducials.clear();
-        shot.phase = None;
-        shot.images.clear();
+        let mut shot = XrayShot::emptied(spare);
         if let Some(patient) = &view.model().patient {
             let projection = self.projection(&view.world_from_flange(self.robot));
             image_patient(

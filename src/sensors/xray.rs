@@ -94,6 +94,21 @@ pub struct XrayShot {
     pub images: Vec<XrayImage>,
 }
 
+impl XrayShot {
+    /// An empty shot, reusing the buffers of `spare` (a delivered reading handed back) when
+    /// it is one.
+    pub fn emptied(spare: Option<Reading>) -> Self {
+        let mut shot = match spare {
+            Some(Reading::Xray(s)) => s,
+            _ => Self::default(),
+        };
+        shot.fiducials.clear();
+        shot.phase = None;
+        shot.images.clear();
+        shot
+    }
+}
+
 /// A stereo x-ray imager's static description.
 #[derive(Clone, Debug, PartialEq)]
 pub struct StereoXray {
@@ -187,13 +202,7 @@ impl Sensor for StereoXray {
         rngs: &mut SensorRngs,
         spare: Option<Reading>,
     ) -> Sample<Reading> {
-        let mut shot = match spare {
-            Some(Reading::Xray(s)) => s,
-            _ => XrayShot::default(),
-        };
-        shot.fiducials.clear();
-        shot.phase = None;
-        shot.images.clear();
+        let mut shot = XrayShot::emptied(spare);
         let Some(patient) = &view.model().patient else {
             return Sample::Ok(Reading::Xray(shot));
         };
