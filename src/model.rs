@@ -359,8 +359,38 @@ impl Model {
         Work {
             ticks: self.n_ticks,
             record_samples: samples,
-            record_bytes: samples as f64 * per_sample as f64 + 100e3,
+            record_bytes: samples as f64 * per_sample as f64 + 100e3 + self.image_bytes(samples),
         }
+    }
+
+    /// The x-ray images a recording holds, a byte a pixel (at most one acquisition per record
+    /// sample): periodic imagers by their schedule, on-request ones one per target of the aim
+    /// tasks asking them. An upper bound: the file compresses noisy images to about 65 %,
+    /// noise-free ones to about 30 % (measured on carm_xray's fluoroscopy).
+    fn image_bytes(&self, samples: u64) -> f64 {
+        let mut bytes = 0.0;
+        for (k, s) in self.sensors.iter().enumerate() {
+            let (views, px) = match &s.kind {
+                SensorKind::Xray(x) => (2.0, x.image.map_or(0, |i| i.size_px)),
+                SensorKind::CArm(x) => (1.0, x.image.size_px),
+                _ => continue,
+            };
+            let shots = if s.on_request {
+                self.tasks
+                    .iter()
+                    .filter_map(|t| match &t.kind {
+                        TaskKind::Aim(a) if a.imager.map(|i| i.index()) == Some(k) => {
+                            Some(a.targets.len() as u64)
+                        }
+                        _ => None,
+                    })
+                    .sum()
+            } else {
+                s.schedule.count_through(self.n_ticks)
+            };
+            bytes += shots.min(samples) as f64 * views * (px as f64).powi(2);
+        }
+        bytes
     }
 }
 
