@@ -474,11 +474,6 @@ pub fn ncc(a: &Gray, t: &Gray, x: i64, y: i64) -> f64 {
     correlation(t, |i, j| a.get(x + i as i64, y + j as i64))
 }
 
-/// Eq. 5.28 at a fractional top-left (x, y), A sampled bilinearly.
-fn ncc_at(a: &Gray, t: &Gray, x: f64, y: f64) -> f64 {
-    correlation(t, |i, j| a.sample(x + i as f64, y + j as f64))
-}
-
 /// Eq. 5.28 of template T against the window values `window(i, j)`.
 fn correlation(t: &Gray, window: impl Fn(usize, usize) -> f64) -> f64 {
     let (mut ta, mut tt, mut aa) = (0.0, 0.0, 0.0);
@@ -495,6 +490,96 @@ fn correlation(t: &Gray, window: impl Fn(usize, usize) -> f64) -> f64 {
         ta / (tt.sqrt() * aa.sqrt())
     } else {
         0.0
+    }
+}
+
+/// The intensity range binned by [`WindowCriterion::MutualInformation`]: both images'.
+#[derive(Clone, Copy, Debug)]
+struct Binning {
+    lo: f64,
+    per_bin: f64,
+    bins: usize,
+}
+
+impl Binning {
+    fn new(images: [&Gray; 2], bins: usize) -> Self {
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for img in images {
+            for &v in img.data.iter().filter(|v| v.is_finite()) {
+                lo = lo.min(v as f64);
+                hi = hi.max(v as f64);
+            }
+        }
+        let bins = bins.clamp(2, 64);
+        let span = if hi > lo { hi - lo } else { 1.0 };
+        Self {
+            lo: if lo.is_finite() { lo } else { 0.0 },
+            per_bin: span / (bins - 1) as f64,
+            bins,
+        }
+    }
+
+    /// The two bins a value falls between and the weight of the upper one.
+    fn split(&self, v: f64) -> (usize, usize, f64) {
+        let x = if v.is_finite() {
+            ((v - self.lo) / self.per_bin).clamp(0.0, (self.bins - 1) as f64)
+        } else {
+            0.0
+        };
+        let k = (x.floor() as usize).min(self.bins - 2);
+        (k, k + 1, x - k as f64)
+    }
+}
+
+/// Normalised MI of template T against the window values `window(i, j)`.
+fn window_mi(t: &Gray, window: impl Fn(usize, usize) -> f64, b: &Binning) -> f64 {
+    let n = b.bins;
+    let mut joint = vec![0.0; n * n];
+    for j in 0..t.height {
+        for i in 0..t.width {
+            let (t0, t1, wt) = b.split(t.data[i + t.width * j] as f64);
+            let (a0, a1, wa) = b.split(window(i, j));
+            joint[t0 * n + a0] += (1.0 - wt) * (1.0 - wa);
+            joint[t0 * n + a1] += (1.0 - wt) * wa;
+            joint[t1 * n + a0] += wt * (1.0 - wa);
+            joint[t1 * n + a1] += wt * wa;
+        }
+    }
+    let total: f64 = joint.iter().sum();
+    if !(total > 0.0) {
+        return 0.0;
+    }
+    let entropy = |p: &mut dyn Iterator<Item = f64>| -> f64 {
+        p.filter(|&x| x > 0.0)
+            .map(|x| {
+                let q = x / total;
+                -q * q.log2()
+            })
+            .sum()
+    };
+    let ht = entropy(&mut (0..n).map(|r| joint[r * n..(r + 1) * n].iter().sum::<f64>()));
+    let ha = entropy(&mut (0..n).map(|c| (0..n).map(|r| joint[r * n + c]).sum::<f64>()));
+    let hj = entropy(&mut joint.iter().copied());
+    if ht + ha > 0.0 {
+        (2.0 * (ht + ha - hj) / (ht + ha)).clamp(0.0, 1.0)
+    } else {
+        0.0
+    }
+}
+
+/// The template's similarity with A's window at top-left (x, y) (fractional: bilinear).
+fn similarity(a: &Gray, t: &Gray, x: f64, y: f64, how: &Option<Binning>) -> f64 {
+    let integral = x.fract() == 0.0 && y.fract() == 0.0;
+    let at = |i: usize, j: usize| {
+        if integral {
+            a.get(x as i64 + i as i64, y as i64 + j as i64)
+        } else {
+            a.sample(x + i as f64, y + j as f64)
+        }
+    };
+    match how {
+        None => correlation(t, at),
+        Some(b) => window_mi(t, at, b),
     }
 }
 
@@ -592,6 +677,25 @@ pub struct ElasticOptions {
     pub min_score: f64,
     /// Windows with a structure-tensor ratio below this are not templates ([`cornerness`]).
     pub min_cornerness: f64,
+    /// How a template is compared with a window of A.
+    pub criterion: WindowCriterion,
+}
+
+/// The similarity of a template and a window (spec §7.5 step 3).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum WindowCriterion {
+    /// The book's eq. 5.28 (the cosine, not mean-subtracted).
+    Correlation,
+    /// Mutual information per window (the book's extension, §5.4 on windows), normalised
+    /// to `2 I(T; A) / (H(T) + H(A))` ∈ [0, 1]. Intensities are binned over the two images'
+    /// common range into `bins` bins, each value shared linearly between its two nearest
+    /// bins (a smooth histogram, so the sub-pixel search has a slope to climb); that sharing
+    /// keeps a noisy two-class window at its match near 0.5, so `min_score` wants about 0.35
+    /// here rather than correlation's 0.8. For images whose intensities differ by modality.
+    MutualInformation {
+        /// Histogram bins per image (2 to 64).
+        bins: usize,
+    },
 }
 
 impl Default for ElasticOptions {
@@ -603,13 +707,14 @@ impl Default for ElasticOptions {
             noise_sd: 3.0,
             min_score: 0.8,
             min_cornerness: 0.2,
+            criterion: WindowCriterion::Correlation,
         }
     }
 }
 
 /// The landmark pairs of elastic registration (book §5.5.4, spec §7.5 steps 2–4): bimodal
-/// templates of B, each matched in A by eq. 5.28 over ±`search` px with a parabola per
-/// axis for the sub-pixel peak.
+/// templates of B, each matched in A by eq. 5.28 (or MI per window, `opts.criterion`) over
+/// ±`search` px with a parabola per axis for the sub-pixel peak.
 pub fn elastic_landmarks(
     fixed: &Gray,
     floating: &Gray,
@@ -617,6 +722,10 @@ pub fn elastic_landmarks(
 ) -> Vec<TemplateMatch> {
     let t = opts.template.max(3) | 1;
     let half = (t / 2) as i64;
+    let binning = match opts.criterion {
+        WindowCriterion::Correlation => None,
+        WindowCriterion::MutualInformation { bins } => Some(Binning::new([fixed, floating], bins)),
+    };
     let mut chosen: Vec<Vector2<f64>> = Vec::new();
     let mut out = Vec::new();
     let margin = t + opts.search as usize;
@@ -646,7 +755,7 @@ pub fn elastic_landmarks(
             let (mut best, mut at) = (f64::NEG_INFINITY, (0, 0));
             for dv in -opts.search..=opts.search {
                 for du in -opts.search..=opts.search {
-                    let s = ncc(fixed, &tmpl, x0 + du, y0 + dv);
+                    let s = similarity(fixed, &tmpl, (x0 + du) as f64, (y0 + dv) as f64, &binning);
                     scores[((dv + opts.search) * side + du + opts.search) as usize] = s;
                     if s > best {
                         best = s;
@@ -677,13 +786,13 @@ pub fn elastic_landmarks(
             // The parabola per axis (spec §7.5 [A]) is the start; the peak is then refined on
             // a 0.05 px lattice of bilinearly sampled windows within ±0.5 px of it.
             let (mut fu, mut fv) = (at.0 as f64 + su, at.1 as f64 + sv);
-            let mut top = ncc_at(fixed, &tmpl, x0 as f64 + fu, y0 as f64 + fv);
+            let mut top = similarity(fixed, &tmpl, x0 as f64 + fu, y0 as f64 + fv, &binning);
             for step in [0.2, 0.05] {
                 let (cu, cv) = (fu, fv);
                 for a in -3..=3 {
                     for b in -3..=3 {
                         let (u, w) = (cu + a as f64 * step, cv + b as f64 * step);
-                        let s = ncc_at(fixed, &tmpl, x0 as f64 + u, y0 as f64 + w);
+                        let s = similarity(fixed, &tmpl, x0 as f64 + u, y0 as f64 + w, &binning);
                         if s > top {
                             top = s;
                             fu = u;
@@ -1050,8 +1159,16 @@ mod tests {
         assert_eq!(ncc(&a, &zero, 0, 0), 0.0);
     }
 
-    #[test]
-    fn tv_elastic_1_templates_matches_and_the_tps_warp() {
+    /// TV-ELASTIC-1's smooth field and global shift (px).
+    fn elastic_field(x: Vector2<f64>) -> Vector2<f64> {
+        3.0 * (-(x - v(64.0, 64.0)).norm_squared() / (2.0 * 25.0 * 25.0)).exp() * v(1.0, 0.5)
+            + v(2.0, -1.0)
+    }
+
+    /// TV-ELASTIC-1's pair: A, 128² of random anti-aliased discs (50/200, radius 4–8 px)
+    /// with noise σ 3, and B, A's scene warped by [`elastic_field`], its intensities mapped
+    /// by `b_of` (identity for one modality), then the noise.
+    fn elastic_pair(b_of: fn(f64) -> f64) -> (Gray, Gray) {
         let mut rng = crate::rng::rng_for(1, "tv_elastic_1");
         let discs: Vec<(Vector2<f64>, f64)> = (0..45)
             .map(|_| {
@@ -1061,7 +1178,6 @@ mod tests {
                 )
             })
             .collect();
-        // The anti-aliased disc image at a continuous point.
         let scene = |p: Vector2<f64>| -> f64 {
             let mut s = 0.0;
             for a in 0..4 {
@@ -1076,24 +1192,71 @@ mod tests {
             }
             s / 16.0
         };
-        let shift = v(2.0, -1.0);
-        let field = |x: Vector2<f64>| {
-            3.0 * (-(x - v(64.0, 64.0)).norm_squared() / (2.0 * 25.0 * 25.0)).exp() * v(1.0, 0.5)
-                + shift
-        };
         let noise = Normal::new(0.0, 3.0).unwrap();
-        let mut img = |f: &dyn Fn(Vector2<f64>) -> Vector2<f64>| Gray {
+        let mut img = |f: &dyn Fn(Vector2<f64>) -> f64| Gray {
             width: 128,
             height: 128,
             data: (0..128 * 128)
                 .map(|i| {
                     let x = v((i % 128) as f64, (i / 128) as f64);
-                    (scene(f(x)) + noise.sample(&mut rng)) as f32
+                    (f(x) + noise.sample(&mut rng)) as f32
                 })
                 .collect(),
         };
-        let a = img(&|x| x);
-        let b = img(&|x| x + field(x));
+        let a = img(&|x| scene(x));
+        let b = img(&|x| b_of(scene(x + elastic_field(x))));
+        (a, b)
+    }
+
+    /// MI per window (spec §7.5 step 3's option) matches where correlation cannot: B's
+    /// contrast inverted (discs dark on bright, as bone is between CT and MR), the same
+    /// field is recovered; eq. 5.28 on the same pair finds too few or wrong matches.
+    #[test]
+    fn elastic_matching_by_mutual_information_crosses_modalities() {
+        let (a, b) = elastic_pair(|g| 250.0 - g);
+        let mi = ElasticOptions {
+            criterion: WindowCriterion::MutualInformation { bins: 8 },
+            min_score: 0.35,
+            ..ElasticOptions::default()
+        };
+        let matches = elastic_landmarks(&a, &b, &mi);
+        assert!(matches.len() >= 20, "{} templates", matches.len());
+        let errors: Vec<f64> = matches
+            .iter()
+            .map(|m| ((m.in_fixed - m.in_floating) - elastic_field(m.in_floating)).norm())
+            .collect();
+        let rms = (errors.iter().map(|e| e * e).sum::<f64>() / errors.len() as f64).sqrt();
+        let worst = errors.iter().cloned().fold(0.0, f64::max);
+        eprintln!(
+            "MI per window: {} templates, displacement error RMS {rms:.3} px, max {worst:.3} px",
+            matches.len()
+        );
+        assert!(worst < 0.5 && rms < 0.3, "RMS {rms}, max {worst}");
+        // Correlation on the inverted pair: fewer matches, and the ones it keeps are off.
+        let ncc_matches = elastic_landmarks(&a, &b, &ElasticOptions::default());
+        let ncc_ok = ncc_matches
+            .iter()
+            .filter(|m| ((m.in_fixed - m.in_floating) - elastic_field(m.in_floating)).norm() < 1.0)
+            .count();
+        assert!(
+            ncc_ok < matches.len() / 2,
+            "{ncc_ok} of {}",
+            ncc_matches.len()
+        );
+        // The same modality: MI agrees with correlation's field too.
+        let (a1, b1) = elastic_pair(|g| g);
+        let same = elastic_landmarks(&a1, &b1, &mi);
+        assert!(same.len() >= 20);
+        for m in &same {
+            let e = ((m.in_fixed - m.in_floating) - elastic_field(m.in_floating)).norm();
+            assert!(e < 1.0, "{e}");
+        }
+    }
+
+    #[test]
+    fn tv_elastic_1_templates_matches_and_the_tps_warp() {
+        let (a, b) = elastic_pair(|v| v);
+        let field = elastic_field;
         let matches = elastic_landmarks(&a, &b, &ElasticOptions::default());
         assert!(matches.len() >= 20, "{} templates", matches.len());
         let errors: Vec<f64> = matches
