@@ -210,6 +210,9 @@ enum RegisterCommand {
         /// Fail (exit 1) when the FRE exceeds this (the points' unit).
         #[arg(long)]
         max_fre: Option<f64>,
+        /// Write the landmarks, moved and not, and their residuals as a rerun recording.
+        #[arg(long, value_name = "FILE.rrd")]
+        record: Option<PathBuf>,
     },
     /// Iterative closest points (book §5.2.1): the moving points onto the fixed surface.
     Icp {
@@ -238,6 +241,10 @@ enum RegisterCommand {
         /// Write the registered moving points here (.ply or .csv).
         #[arg(long, value_name = "FILE")]
         moved_out: Option<PathBuf>,
+        /// Write the surfaces before and after, and the RMS per iteration, as a rerun
+        /// recording.
+        #[arg(long, value_name = "FILE.rrd")]
+        record: Option<PathBuf>,
     },
     /// Hand-eye calibration A X = Y B (book §5.6): from flange poses (robot_from_flange) and
     /// the tracker's marker poses (camera_from_marker), X = flange_from_marker and
@@ -956,9 +963,21 @@ fn main() -> ExitCode {
                 method,
                 iterations,
                 max_fre,
+                record,
             } => {
-                match medrob::cli::register::landmark(&fixed, &moving, method, iterations, max_fre)
+                if let Some(p) = &record
+                    && let Err(m) = check_output_path(p)
                 {
+                    return bad_input(m);
+                }
+                match medrob::cli::register::landmark(
+                    &fixed,
+                    &moving,
+                    method,
+                    iterations,
+                    max_fre,
+                    record.as_deref(),
+                ) {
                     Ok((j, ok)) => {
                         say(&json_text(&j));
                         if ok {
@@ -980,11 +999,12 @@ fn main() -> ExitCode {
                 book_direction,
                 max_iterations,
                 moved_out,
+                record,
             } => {
-                if let Some(p) = &moved_out
-                    && let Err(m) = check_output_path(p)
-                {
-                    return bad_input(m);
+                for p in moved_out.iter().chain(&record) {
+                    if let Err(m) = check_output_path(p) {
+                        return bad_input(m);
+                    }
                 }
                 match medrob::cli::register::run_icp(&medrob::cli::register::IcpRequest {
                     fixed: &fixed,
@@ -998,6 +1018,7 @@ fn main() -> ExitCode {
                     book_direction,
                     max_iterations,
                     moved_out: moved_out.as_deref(),
+                    record: record.as_deref(),
                 }) {
                     Ok(j) => {
                         say(&json_text(&j));

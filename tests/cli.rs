@@ -1308,3 +1308,94 @@ fn json_matrix(v: &serde_json::Value) -> Vec<Vec<f64>> {
         })
         .collect()
 }
+
+/// `register landmark|icp --record`: the registration as a recording (fixed, given and
+/// registered points; landmark residuals; ICP's residual per iteration), and a bad
+/// destination is exit 2 before anything is computed.
+#[test]
+fn register_record_writes_the_registration_for_the_viewer() {
+    let dir = temp_dir("register-record");
+    let d = |f: &str| dir.join(f).to_str().unwrap().to_string();
+    assert_eq!(
+        medrob(&["register", "example", "--out", &d(""), "--seed", "5"])
+            .status
+            .code(),
+        Some(0)
+    );
+    let entities = |rrd: &str| -> Vec<String> {
+        let mut f = std::fs::File::open(rrd).unwrap();
+        let stores =
+            rerun::ChunkStore::from_rrd_reader(&rerun::ChunkStoreConfig::DEFAULT, &mut f).unwrap();
+        let (_, store) = stores
+            .into_iter()
+            .find(|(id, _)| id.kind() == rerun::StoreKind::Recording)
+            .unwrap();
+        store
+            .all_entities_sorted()
+            .iter()
+            .map(|e| e.to_string())
+            .collect()
+    };
+    let lm = medrob(&[
+        "register",
+        "landmark",
+        "--fixed",
+        &d("landmarks_fixed.csv"),
+        "--moving",
+        &d("landmarks_moving.csv"),
+        "--record",
+        &d("lm.rrd"),
+    ]);
+    assert_eq!(
+        lm.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&lm.stderr)
+    );
+    std::fs::write(d("lm.json"), &lm.stdout).unwrap();
+    let e = entities(&d("lm.rrd"));
+    for want in [
+        "/registration/fixed",
+        "/registration/moving_given",
+        "/registration/moving_registered",
+        "/registration/residuals",
+    ] {
+        assert!(e.iter().any(|x| x == want), "{want} missing from {e:?}");
+    }
+    let icp = medrob(&[
+        "register",
+        "icp",
+        "--fixed",
+        &d("head_surface.ply"),
+        "--moving",
+        &d("digitised.csv"),
+        "--init",
+        &d("lm.json"),
+        "--record",
+        &d("icp.rrd"),
+    ]);
+    assert_eq!(
+        icp.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&icp.stderr)
+    );
+    let e = entities(&d("icp.rrd"));
+    assert!(e.iter().any(|x| x == "/metrics/residual_rms"), "{e:?}");
+    assert!(!e.iter().any(|x| x == "/registration/residuals"), "{e:?}");
+    for bad in [d(""), d("no/such/dir/x.rrd")] {
+        let out = medrob(&[
+            "register",
+            "icp",
+            "--fixed",
+            &d("head_surface.ply"),
+            "--moving",
+            &d("digitised.csv"),
+            "--record",
+            &bad,
+        ]);
+        assert_eq!(out.status.code(), Some(2), "{bad}");
+        assert!(out.stdout.is_empty());
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}

@@ -9,6 +9,7 @@ pub mod drr;
 pub mod kin;
 pub mod predict;
 pub mod register;
+pub mod register_record;
 pub mod trace;
 
 /// Splits a `--param key=value` flag into its key and finite number; the error names the

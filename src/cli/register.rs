@@ -179,6 +179,7 @@ pub fn landmark(
     method: LandmarkMethod,
     iterations: usize,
     max_fre: Option<f64>,
+    record: Option<&Path>,
 ) -> Result<(Value, bool), String> {
     if iterations == 0 || iterations > crate::registration::landmark::MAX_ITERATIONS {
         return Err(format!(
@@ -203,6 +204,24 @@ pub fn landmark(
         .map(|(p, q)| (r * q.coords + t - p.coords).norm())
         .collect();
     let fre = rms(&residuals);
+    if let Some(path) = record {
+        let after: Vec<Point3<f64>> = b.iter().map(|q| Point3::from(r * q.coords + t)).collect();
+        super::register_record::write(
+            path,
+            &super::register_record::RegistrationView {
+                title: format!(
+                    "register landmark {} ← {}",
+                    fixed_path.display(),
+                    moving_path.display()
+                ),
+                fixed: &a,
+                before: &b,
+                after: &after,
+                names: Some(&names),
+                rms_history: &[],
+            },
+        )?;
+    }
     let per_point: Vec<Value> = names
         .iter()
         .zip(&residuals)
@@ -393,6 +412,8 @@ pub struct IcpRequest<'a> {
     pub max_iterations: usize,
     /// `--moved-out`: the moving set after registration (.ply or .csv).
     pub moved_out: Option<&'a Path>,
+    /// `--record`: the registration as a rerun recording.
+    pub record: Option<&'a Path>,
 }
 
 /// `medrob register icp`.
@@ -425,12 +446,29 @@ pub fn run_icp(req: &IcpRequest<'_>) -> Result<Value, String> {
     )
     .map_err(|e| format!("icp: {e}"))?;
     let secs = start.elapsed().as_secs_f64();
+    let moved: Vec<Point3<f64>> = moving
+        .points
+        .iter()
+        .map(|p| res.rotation * p + res.translation)
+        .collect();
+    if let Some(path) = req.record {
+        super::register_record::write(
+            path,
+            &super::register_record::RegistrationView {
+                title: format!(
+                    "register icp {} ← {}",
+                    req.fixed.display(),
+                    req.moving.display()
+                ),
+                fixed: &fixed.points,
+                before: &moving.points,
+                after: &moved,
+                names: None,
+                rms_history: &res.history,
+            },
+        )?;
+    }
     if let Some(out) = req.moved_out {
-        let moved: Vec<Point3<f64>> = moving
-            .points
-            .iter()
-            .map(|p| res.rotation * p + res.translation)
-            .collect();
         let text = if out
             .extension()
             .is_some_and(|e| e.eq_ignore_ascii_case("ply"))
