@@ -137,16 +137,11 @@ impl PartsPhantom {
     /// of the segment between the parts' chord ends, each piece of the last part painted
     /// over it (air, μ = 0, where there is none).
     pub fn line_integral(&self, p1: &Point3<f64>, p2: &Point3<f64>) -> f64 {
-        let mut hits: Vec<(usize, f64, f64)> = Vec::with_capacity(self.parts.len());
-        self.line_integral_with(p1, p2, &mut hits)
+        self.line_integral_with(p1, p2, &mut Scratch::default())
     }
 
-    fn line_integral_with(
-        &self,
-        p1: &Point3<f64>,
-        p2: &Point3<f64>,
-        hits: &mut Vec<(usize, f64, f64)>,
-    ) -> f64 {
+    fn line_integral_with(&self, p1: &Point3<f64>, p2: &Point3<f64>, scratch: &mut Scratch) -> f64 {
+        let Scratch { hits, cuts } = scratch;
         let d = p2 - p1;
         let length = d.norm();
         if !(length > 0.0 && length.is_finite()) {
@@ -178,7 +173,8 @@ impl PartsPhantom {
             }
             _ => {}
         }
-        let mut cuts: Vec<f64> = hits.iter().flat_map(|&(_, a, b)| [a, b]).collect();
+        cuts.clear();
+        cuts.extend(hits.iter().flat_map(|&(_, a, b)| [a, b]));
         cuts.sort_by(f64::total_cmp);
         let mut sum = 0.0;
         for w in cuts.windows(2) {
@@ -198,12 +194,20 @@ impl PartsPhantom {
     /// source to its centre (the attenuation image L; `I = I0 exp(−L)`).
     pub fn render(&self, proj: &Projection) -> Result<Image, String> {
         render_tiles(proj, |source, targets, out| {
-            let mut hits = Vec::with_capacity(self.parts.len());
+            let mut scratch = Scratch::default();
             for (t, o) in targets.iter().zip(out.iter_mut()) {
-                *o = self.line_integral_with(source, t, &mut hits);
+                *o = self.line_integral_with(source, t, &mut scratch);
             }
         })
     }
+}
+
+/// A ray's buffers, kept across the rays of a tile: the parts it cuts (index, entry, exit)
+/// and their chord ends in order.
+#[derive(Default)]
+struct Scratch {
+    hits: Vec<(usize, f64, f64)>,
+    cuts: Vec<f64>,
 }
 
 /// The radius of a sphere about the solid's centre holding it.
