@@ -311,6 +311,10 @@ enum RegisterCommand {
         /// Write the moving volume resampled on the fixed grid (NIfTI) here.
         #[arg(long, value_name = "FILE")]
         moved_out: Option<PathBuf>,
+        /// Write the three middle slices of the fixed volume and of the moving one before
+        /// and after, as a rerun recording.
+        #[arg(long, value_name = "FILE.rrd")]
+        record: Option<PathBuf>,
     },
     /// Write a worked example to try these commands on: a head-like surface (PLY),
     /// digitised points and named landmarks in an offset frame (CSV), and the truth (JSON).
@@ -835,6 +839,7 @@ fn main() -> ExitCode {
                 moving_window,
                 levels,
                 moved_out,
+                record,
             } => {
                 use medrob::registration::mutual_information as mi;
                 for (flag, b) in [("--bins", bins), ("--bins-moving", bins_moving)] {
@@ -847,10 +852,10 @@ fn main() -> ExitCode {
                 if !(1..=6).contains(&levels) {
                     return bad_input(format!("--levels {levels}: must be 1..=6"));
                 }
-                if let Some(p) = &moved_out
-                    && let Err(m) = check_output_path(p)
-                {
-                    return bad_input(m);
+                for p in moved_out.iter().chain(&record) {
+                    if let Err(m) = check_output_path(p) {
+                        return bad_input(m);
+                    }
                 }
                 let window = |flag: &str, w: &Option<String>| {
                     w.as_deref().map(|t| parse_window(flag, t)).transpose()
@@ -886,6 +891,7 @@ fn main() -> ExitCode {
                     init: init.as_deref(),
                     options,
                     moved_out: moved_out.as_deref(),
+                    record: record.as_deref(),
                 }) {
                     Ok(j) => {
                         say(&json_text(&j));

@@ -1309,9 +1309,9 @@ fn json_matrix(v: &serde_json::Value) -> Vec<Vec<f64>> {
         .collect()
 }
 
-/// `register landmark|icp --record`: the registration as a recording (fixed, given and
-/// registered points; landmark residuals; ICP's residual per iteration), and a bad
-/// destination is exit 2 before anything is computed.
+/// `register landmark|icp|mi --record`: the registration as a recording (fixed, given and
+/// registered points; landmark residuals; ICP's residual per iteration; MI's middle slices
+/// before and after), and a bad destination is exit 2 before anything is computed.
 #[test]
 fn register_record_writes_the_registration_for_the_viewer() {
     let dir = temp_dir("register-record");
@@ -1383,6 +1383,31 @@ fn register_record_writes_the_registration_for_the_viewer() {
     let e = entities(&d("icp.rrd"));
     assert!(e.iter().any(|x| x == "/metrics/residual_rms"), "{e:?}");
     assert!(!e.iter().any(|x| x == "/registration/residuals"), "{e:?}");
+    let mi = medrob(&[
+        "register",
+        "mi",
+        "--fixed",
+        &d("ct.nii.gz"),
+        "--moving",
+        &d("mr.nii.gz"),
+        "--levels",
+        "1",
+        "--record",
+        &d("mi.rrd"),
+    ]);
+    assert_eq!(
+        mi.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&mi.stderr)
+    );
+    let e = entities(&d("mi.rrd"));
+    for plane in ["sagittal", "coronal", "axial"] {
+        for set in ["fixed", "moving_before", "moving_after"] {
+            let want = format!("/slices/{plane}/{set}");
+            assert!(e.contains(&want), "{want} missing from {e:?}");
+        }
+    }
     for bad in [d(""), d("no/such/dir/x.rrd")] {
         let out = medrob(&[
             "register",

@@ -799,6 +799,8 @@ pub struct MiRequest<'a> {
     pub options: crate::registration::mutual_information::MiOptions,
     /// Write the moving volume resampled on the fixed grid here (NIfTI).
     pub moved_out: Option<&'a Path>,
+    /// `--record`: the middle slices before and after, as a rerun recording.
+    pub record: Option<&'a Path>,
 }
 
 fn read_volume_checked(
@@ -828,11 +830,30 @@ pub fn run_mi(req: &MiRequest<'_>) -> Result<Value, String> {
     let r =
         register(&fixed, &moving, init.as_ref(), &req.options).map_err(|e| format!("mi: {e}"))?;
     let secs = start.elapsed().as_secs_f64();
-    if let Some(out) = req.moved_out {
+    if req.moved_out.is_some() || req.record.is_some() {
         let moved = resample_onto(&fixed, &moving, &r.fixed_from_floating, 0.0)
             .map_err(|e| format!("--moved-out: {e}"))?;
-        crate::imaging::nifti_io::write_volume(out, &moved)
-            .map_err(|e| format!("--moved-out {e}"))?;
+        if let Some(out) = req.moved_out {
+            crate::imaging::nifti_io::write_volume(out, &moved)
+                .map_err(|e| format!("--moved-out {e}"))?;
+        }
+        if let Some(path) = req.record {
+            let before = resample_onto(&fixed, &moving, &r.start, 0.0)
+                .map_err(|e| format!("--record: {e}"))?;
+            super::register_record::write_volumes(
+                path,
+                &super::register_record::VolumeView {
+                    title: format!(
+                        "register mi {} ← {}",
+                        req.fixed.display(),
+                        req.moving.display()
+                    ),
+                    fixed: &fixed,
+                    before: &before,
+                    after: &moved,
+                },
+            )?;
+        }
     }
     let centre = |b: &crate::registration::mutual_information::Binning, k: usize| {
         b.min + (k as f64 + 0.5) * b.width

@@ -3,7 +3,9 @@
 //! the fixed points (grey), the moving points as given (orange) and as registered (green),
 //! and for landmarks each residual as a red segment from the fixed landmark to its moved
 //! partner; a plot holds the residual RMS per iteration (ICP, in its metric: point-to-plane
-//! or point-to-point). Points keep the files' unit.
+//! or point-to-point). Points keep the files' unit. A volume registration (MI) shows the
+//! fixed volume and the moving one resampled on its grid before and after, on the three
+//! middle slices.
 
 use std::path::Path;
 
@@ -120,5 +122,91 @@ pub fn write(path: &Path, view: &RegistrationView<'_>) -> Result<(), String> {
         Ok(())
     })()
     .map_err(|e| fail(&e))?;
+    rec.flush_blocking().map_err(|e| fail(&e))
+}
+
+/// What a volume registration shows: the fixed volume and the moving one resampled on the
+/// fixed grid before and after, on the fixed grid's three middle slices.
+pub struct VolumeView<'a> {
+    /// The recording's name.
+    pub title: String,
+    /// The fixed volume.
+    pub fixed: &'a crate::imaging::volume::Volume<f32>,
+    /// The moving volume on the fixed grid at the start.
+    pub before: &'a crate::imaging::volume::Volume<f32>,
+    /// The moving volume on the fixed grid at the answer.
+    pub after: &'a crate::imaging::volume::Volume<f32>,
+}
+
+/// A middle slice across `axis` (0: x, 1: y, 2: z) of `v`, as 8-bit grey over the finite
+/// range of the whole volume (so slices of one volume compare).
+fn middle_slice(v: &crate::imaging::volume::Volume<f32>, axis: usize) -> (Vec<u8>, [u32; 2]) {
+    let [nx, ny, nz] = v.dims();
+    let (lo, hi) = v
+        .data()
+        .iter()
+        .filter(|x| x.is_finite())
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &x| {
+            (a.min(x), b.max(x))
+        });
+    let span = if hi > lo { hi - lo } else { 1.0 };
+    let grey = |x: Option<f32>| match x {
+        Some(x) if x.is_finite() => ((x - lo) / span * 255.0).round().clamp(0.0, 255.0) as u8,
+        _ => 0,
+    };
+    // Rows run down the image: the slice's second axis is flipped so up is up.
+    let (w, h) = match axis {
+        0 => (ny, nz),
+        1 => (nx, nz),
+        _ => (nx, ny),
+    };
+    let mut out = Vec::with_capacity(w * h);
+    for row in 0..h {
+        let r = h - 1 - row;
+        for col in 0..w {
+            out.push(grey(match axis {
+                0 => v.get(nx / 2, col, r),
+                1 => v.get(col, ny / 2, r),
+                _ => v.get(col, r, nz / 2),
+            }));
+        }
+    }
+    (out, [w as u32, h as u32])
+}
+
+/// Writes `view` to `path`: for each middle slice (sagittal, coronal, axial) the fixed
+/// slice, and the moving one before and after, each as its own 2-D view.
+pub fn write_volumes(path: &Path, view: &VolumeView<'_>) -> Result<(), String> {
+    use rerun::blueprint::{ContainerLike, Grid, Spatial2DView};
+    let fail = |e: &dyn std::fmt::Display| format!("--record {}: {e}", path.display());
+    let planes = ["sagittal", "coronal", "axial"];
+    let sets = ["fixed", "moving_before", "moving_after"];
+    let views: Vec<ContainerLike> = planes
+        .iter()
+        .flat_map(|p| {
+            sets.iter().map(move |s| {
+                Spatial2DView::new(format!("{p}: {}", s.replace('_', " ")))
+                    .with_origin(format!("slices/{p}/{s}"))
+                    .into()
+            })
+        })
+        .collect();
+    let rec = rerun::RecordingStreamBuilder::new("medrob")
+        .recording_name(view.title.clone())
+        .send_properties(true)
+        .with_blueprint(Blueprint::new(Grid::new(views).with_grid_columns(3)))
+        .save(path)
+        .map_err(|e| fail(&e))?;
+    rec.set_log_time_enabled(false);
+    for (axis, plane) in planes.iter().enumerate() {
+        for (set, v) in sets.iter().zip([view.fixed, view.before, view.after]) {
+            let (pixels, size) = middle_slice(v, axis);
+            rec.log_static(
+                format!("slices/{plane}/{set}"),
+                &rerun::Image::from_elements(&pixels, size, rerun::ColorModel::L),
+            )
+            .map_err(|e| fail(&e))?;
+        }
+    }
     rec.flush_blocking().map_err(|e| fail(&e))
 }

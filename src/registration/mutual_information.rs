@@ -478,6 +478,8 @@ impl PoseParams {
 pub struct MiResult {
     /// T: floating world → fixed world (`fixed ≈ T · floating`).
     pub fixed_from_floating: Isometry3<f64>,
+    /// The T the search started from (the given one, or the centres aligned).
+    pub start: Isometry3<f64>,
     /// T's parameters (spec §6.6).
     pub params: PoseParams,
     /// I at the start and at the answer (full resolution), bits.
@@ -984,6 +986,7 @@ pub fn register(
     let hist = hist_full(&params);
     Ok(MiResult {
         fixed_from_floating: params.isometry(),
+        start: start.isometry(),
         params,
         mi_start,
         mi: hist.mutual_information(),
