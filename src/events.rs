@@ -207,11 +207,14 @@ pub enum RunEvent {
     XrayTaken {
         /// The imager.
         sensor: SensorId,
-        /// Fiducials localised.
-        fiducials_seen: usize,
+        /// Fiducials localised (None for an imager that localises none: a C-arm's single
+        /// view).
+        fiducials_seen: Option<usize>,
         /// The 4D-CT phase a marker-less imager matched (None for fiducial imaging or no
         /// match).
         phase: Option<f64>,
+        /// Pixel images taken.
+        images: usize,
     },
     /// A corrector registered its plan on its first acquisition.
     PlanRegistered {
@@ -489,16 +492,26 @@ impl RunEvent {
                 sensor,
                 fiducials_seen,
                 phase,
-            } => match phase {
-                Some(phase) => format!(
-                    "imager `{}` exposed: matched 4D-CT phase {phase:.3}",
-                    n.sensor(*sensor)
-                ),
-                None => format!(
-                    "imager `{}` exposed: {fiducials_seen} fiducials localised",
-                    n.sensor(*sensor)
-                ),
-            },
+                images,
+            } => {
+                let mut said = Vec::new();
+                match (phase, fiducials_seen) {
+                    (Some(phase), _) => said.push(format!("matched 4D-CT phase {phase:.3}")),
+                    (None, Some(k)) => said.push(format!("{k} fiducials localised")),
+                    (None, None) => {}
+                }
+                if *images > 0 || said.is_empty() {
+                    said.push(format!(
+                        "{images} image{}",
+                        if *images == 1 { "" } else { "s" }
+                    ));
+                }
+                format!(
+                    "imager `{}` exposed: {}",
+                    n.sensor(*sensor),
+                    said.join(", ")
+                )
+            }
             RunEvent::PlanRegistered {
                 task,
                 sensor,

@@ -477,7 +477,7 @@ latency_ms = 0
         let report = sim.step();
         for e in &report.events {
             if let RunEvent::XrayTaken { fiducials_seen, .. } = e {
-                assert_eq!(*fiducials_seen, 3);
+                assert_eq!(*fiducials_seen, Some(3));
                 exposures.push(tick);
             }
         }

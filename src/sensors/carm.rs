@@ -75,11 +75,12 @@ impl Sensor for CArmImager {
         _seen: &mut Vec<bool>,
         events: &mut Vec<crate::events::RunEvent>,
     ) {
-        if let Reading::Xray(_) = reading {
+        if let Reading::Xray(shot) = reading {
             events.push(crate::events::RunEvent::XrayTaken {
                 sensor: id,
-                fiducials_seen: 0,
+                fiducials_seen: None,
                 phase: None,
+                images: shot.images.len(),
             });
         }
     }

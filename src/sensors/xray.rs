@@ -189,8 +189,9 @@ impl Sensor for StereoXray {
         if let Reading::Xray(x) = reading {
             events.push(crate::events::RunEvent::XrayTaken {
                 sensor: id,
-                fiducials_seen: x.fiducials.iter().flatten().count(),
+                fiducials_seen: Some(x.fiducials.iter().flatten().count()),
                 phase: x.phase.map(|m| m.phase()),
+                images: x.images.len(),
             });
         }
     }
