@@ -155,6 +155,29 @@ enum Command {
         #[arg(long, value_name = "FILE")]
         out: PathBuf,
     },
+    /// A stereotaxic slice registered to the frame by its N-localizer dots (book §1.1.3):
+    /// the pixel → frame map, the check on the parallel rods, and the targets' frame
+    /// coordinates, as JSON. Exit 1 when the parallel-rod check fails (a detection error or
+    /// a swapped rod).
+    Nlocalizer {
+        /// The dots in pixels (CSV or PLY, `u v`): per N, rod 1, the diagonal, rod 3, one N
+        /// after another in the box's order.
+        #[arg(long, value_name = "FILE")]
+        dots: PathBuf,
+        /// The box: one N per row, `rod1_x rod1_y rod3_x rod3_y z0 length` (mm); default
+        /// the Leksell-like box of spec §9.2 (left, right, front).
+        #[arg(long = "box", value_name = "FILE")]
+        frame_box: Option<PathBuf>,
+        /// The pixel size "su sv" (mm).
+        #[arg(long, default_value = "1 1")]
+        pixel_mm: String,
+        /// A target's pixel "u v" in the slice (repeatable).
+        #[arg(long = "target", allow_hyphen_values = true)]
+        targets: Vec<String>,
+        /// The parallel-rod check: each rod dot, mapped, within this of its rod (mm).
+        #[arg(long, default_value_t = 0.5)]
+        tolerance_mm: f64,
+    },
     /// Write a procedural CT phantom (head, femur) as NIfTI: the CT in HU, optionally its
     /// labels and its MR-like twin.
     Phantom {
@@ -722,6 +745,30 @@ fn main() -> ExitCode {
                 Err(e) => bad_input(e),
             }
         }
+        Command::Nlocalizer {
+            dots,
+            frame_box,
+            pixel_mm,
+            targets,
+            tolerance_mm,
+        } => match medrob::cli::nlocalizer::run(&medrob::cli::nlocalizer::NLocalizerRequest {
+            dots: &dots,
+            frame_box: frame_box.as_deref(),
+            pixel_mm: &pixel_mm,
+            targets: &targets,
+            tolerance_mm,
+        }) {
+            Ok((j, ok)) => {
+                say(&json_text(&j));
+                if ok {
+                    ExitCode::SUCCESS
+                } else {
+                    say_err("the parallel-rod check fails: a dot is misdetected or a rod swapped");
+                    ExitCode::from(1)
+                }
+            }
+            Err(e) => bad_input(e),
+        },
         Command::Drr {
             ct,
             phantom,

@@ -1424,3 +1424,128 @@ fn register_record_writes_the_registration_for_the_viewer() {
     }
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// `medrob nlocalizer` on TV-NLOC-1's dots (spec §9.3): the map M and the target's frame
+/// point exactly; rod 1 and rod 3 of one N swapped fail the parallel-rod check (exit 1); a
+/// custom box file gives the same answer as the default it spells out; bad input is exit 2.
+#[test]
+fn nlocalizer_registers_tv_nloc_1_and_catches_a_swapped_rod() {
+    let dir = temp_dir("nlocalizer");
+    let d = |f: &str| dir.join(f).to_str().unwrap().to_string();
+    let dots =
+        "u,v\n56,136\n56,216\n56,376\n456,376\n456,296\n456,136\n136,496\n216,496\n376,496\n";
+    std::fs::write(d("dots.csv"), dots).unwrap();
+    std::fs::write(
+        d("box.csv"),
+        "# rod1_x rod1_y rod3_x rod3_y z0 length\n-100 -60 -100 60 0 120\n100 60 100 -60 0 120\n-60 120 60 120 0 120\n",
+    )
+    .unwrap();
+    let run = |extra: &[&str]| {
+        let mut args = vec!["nlocalizer", "--pixel-mm", "0.5 0.5", "--target", "302 194"];
+        args.extend_from_slice(extra);
+        medrob(&args)
+    };
+    for extra in [
+        vec!["--dots", &d("dots.csv")],
+        vec!["--dots", &d("dots.csv"), "--box", &d("box.csv")],
+    ] {
+        let out = run(&extra);
+        assert_eq!(
+            out.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let m: Vec<f64> = j["frame_from_pixel"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .flat_map(|r| r.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()))
+            .collect();
+        let want = [0.5, 0.0, -128.0, 0.0, 0.5, -128.0, 0.0, 0.0, 40.0];
+        for (a, b) in m.iter().zip(want) {
+            assert!((a - b).abs() < 1e-9, "{m:?}");
+        }
+        let f: Vec<f64> = j["targets"][0]["frame_mm"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect();
+        for (a, b) in f.iter().zip([23.0, -31.0, 40.0]) {
+            assert!((a - b).abs() < 1e-9, "{f:?}");
+        }
+        assert_eq!(j["consistent"], true);
+    }
+    // Rod 1 and rod 3 of the left N swapped: the answer is computed but inconsistent.
+    std::fs::write(
+        d("swapped.csv"),
+        dots.replace("56,136\n56,216\n56,376", "56,376\n56,216\n56,136"),
+    )
+    .unwrap();
+    let out = run(&["--dots", &d("swapped.csv")]);
+    assert_eq!(out.status.code(), Some(1));
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(j["rod_residual_mm"].as_f64().unwrap() > 0.5);
+    std::fs::write(d("few.csv"), "56,136\n56,216\n").unwrap();
+    std::fs::write(d("bad_box.csv"), "-100 -60 -100 60 0 abc\n").unwrap();
+    std::fs::write(
+        d("line.csv"),
+        "0,0\n1,0\n2,0\n3,0\n4,0\n5,0\n6,0\n7,0\n8,0\n",
+    )
+    .unwrap();
+    assert_bad_inputs(
+        &["nlocalizer"],
+        &[
+            (
+                vec!["--dots".into(), d("few.csv")],
+                "2 dots for 3 N-localizers",
+            ),
+            (
+                vec![
+                    "--dots".into(),
+                    d("dots.csv"),
+                    "--box".into(),
+                    d("bad_box.csv"),
+                ],
+                "bad_box.csv:1: column 6",
+            ),
+            (
+                vec![
+                    "--dots".into(),
+                    d("dots.csv"),
+                    "--pixel-mm".into(),
+                    "nan 1".into(),
+                ],
+                "--pixel-mm",
+            ),
+            (
+                vec![
+                    "--dots".into(),
+                    d("dots.csv"),
+                    "--pixel-mm".into(),
+                    "0 1".into(),
+                ],
+                "--pixel-mm",
+            ),
+            (
+                vec![
+                    "--dots".into(),
+                    d("dots.csv"),
+                    "--target".into(),
+                    "1".into(),
+                ],
+                "--target",
+            ),
+            (
+                vec!["--dots".into(), d("dots.csv"), "--tolerance-mm=-1".into()],
+                "--tolerance-mm",
+            ),
+            (vec!["--dots".into(), d("line.csv")], "collinear"),
+            (vec!["--dots".into(), d("")], "is a folder"),
+            (vec!["--dots".into(), d("missing.csv")], "missing.csv"),
+        ],
+    );
+    let _ = std::fs::remove_dir_all(dir);
+}

@@ -7,6 +7,7 @@ pub mod bench_prediction;
 pub mod bench_registration;
 pub mod drr;
 pub mod kin;
+pub mod nlocalizer;
 pub mod predict;
 pub mod register;
 pub mod register_record;

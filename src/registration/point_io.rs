@@ -104,13 +104,14 @@ impl Columns {
                 .iter()
                 .position(|n| want.contains(&n.to_ascii_lowercase().as_str()))
         };
-        let x = find(&["x", "x_mm", "x_m"]);
-        let y = find(&["y", "y_mm", "y_m"]);
+        // Pixel coordinates (an image's dots) may be named u and v.
+        let x = find(&["x", "x_mm", "x_m", "u", "u_px"]);
+        let y = find(&["y", "y_mm", "y_m", "v", "v_px"]);
         let (Some(x), Some(y)) = (x, y) else {
             return Err(at(
                 line,
                 format!(
-                    "the header `{}` has no x and y columns (names: x, y, z, nx, ny, nz, name)",
+                    "the header `{}` has no x and y columns (names: x, y, z, nx, ny, nz, name; u, v for pixels)",
                     names.join(",")
                 ),
             ));
