@@ -1,6 +1,7 @@
 //! The stack keys of `[[task]]` entries (style.md §6): `correctors`, `safety` and their
 //! parameter tables, checked against the executor they feed and the sensors and tools they
-//! read. Runs after the sensors are built, since correctors and safety checks name them.
+//! read; and the one executor key that names a sensor, a `carm_aim` task's `imager`. Runs
+//! after the sensors are built, since these keys name them.
 
 use crate::bounds::{self, fmt_num};
 use crate::clock::ticks_at;
