@@ -339,6 +339,30 @@ enum RegisterCommand {
         #[arg(long, value_name = "FILE.rrd")]
         record: Option<PathBuf>,
     },
+    /// A 2-D deformation from landmark pairs (book §5.5): a thin-plate spline or the book's
+    /// cubic taking the moving (measured) points onto the fixed (true) ones, e.g. a C-arm's
+    /// distortion correction from a calibration grid (Example 5.7). JSON: the residuals, the
+    /// leave-one-out error, and the warped `--apply` points.
+    Warp {
+        /// The true positions (CSV or PLY, `x,y`).
+        #[arg(long, value_name = "FILE")]
+        fixed: PathBuf,
+        /// The measured positions, same count and order (or names).
+        #[arg(long, value_name = "FILE")]
+        moving: PathBuf,
+        /// The map.
+        #[arg(long, value_enum, default_value = "tps")]
+        model: medrob::cli::register_warp::WarpModel,
+        /// The TPS's smoothing λ (0 interpolates the landmarks).
+        #[arg(long, default_value_t = 0.0)]
+        smoothing: f64,
+        /// More measured points to correct (CSV or PLY, `x,y`).
+        #[arg(long, value_name = "FILE")]
+        apply: Option<PathBuf>,
+        /// Write the corrected `--apply` points here (CSV) instead of into the JSON.
+        #[arg(long, value_name = "FILE")]
+        moved_out: Option<PathBuf>,
+    },
     /// Write a worked example to try these commands on: a head-like surface (PLY),
     /// digitised points and named landmarks in an offset frame (CSV), and the truth (JSON).
     Example {
@@ -1006,6 +1030,37 @@ fn main() -> ExitCode {
                             say_err("the RMS position residual exceeds --max-rms");
                             ExitCode::from(1)
                         }
+                    }
+                    Err(e) => bad_input(e),
+                }
+            }
+            RegisterCommand::Warp {
+                fixed,
+                moving,
+                model,
+                smoothing,
+                apply,
+                moved_out,
+            } => {
+                if let Some(p) = &moved_out {
+                    if apply.is_none() {
+                        return bad_input("--moved-out writes the --apply points: give --apply");
+                    }
+                    if let Err(m) = check_output_path(p) {
+                        return bad_input(m);
+                    }
+                }
+                match medrob::cli::register_warp::run(&medrob::cli::register_warp::WarpRequest {
+                    fixed: &fixed,
+                    moving: &moving,
+                    model,
+                    smoothing,
+                    apply: apply.as_deref(),
+                    moved_out: moved_out.as_deref(),
+                }) {
+                    Ok(j) => {
+                        say(&json_text(&j));
+                        ExitCode::SUCCESS
                     }
                     Err(e) => bad_input(e),
                 }

@@ -1549,3 +1549,160 @@ fn nlocalizer_registers_tv_nloc_1_and_catches_a_swapped_rod() {
     );
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// `register warp`: a pincushion distortion of a 9 × 9 calibration grid (Example 5.7's kind)
+/// is corrected by the TPS and the cubic: at points between the grid's the corrected
+/// positions land within 0.15 mm of the truth where the distortion moved them by millimetres;
+/// bad input is exit 2.
+#[test]
+fn register_warp_corrects_a_grid_distortion_between_the_grid_points() {
+    let dir = temp_dir("warp");
+    let d = |f: &str| dir.join(f).to_str().unwrap().to_string();
+    let distort = |x: f64, y: f64| {
+        let k = 3e-6 * (x * x + y * y);
+        (x * (1.0 + k) + 2e-4 * y * y, y * (1.0 + k) + 1.5)
+    };
+    let (mut truth, mut measured) = (String::from("x,y\n"), String::from("x,y\n"));
+    for i in -4..=4 {
+        for j in -4..=4 {
+            let (x, y) = (i as f64 * 25.0, j as f64 * 25.0);
+            let (mx, my) = distort(x, y);
+            truth.push_str(&format!("{x},{y}\n"));
+            measured.push_str(&format!("{mx},{my}\n"));
+        }
+    }
+    let between: Vec<(f64, f64)> = (0..12)
+        .map(|k| (-80.0 + 13.7 * k as f64, 60.0 - 11.3 * k as f64))
+        .collect();
+    let mut extra = String::from("x,y\n");
+    for &(x, y) in &between {
+        let (mx, my) = distort(x, y);
+        extra.push_str(&format!("{mx},{my}\n"));
+    }
+    std::fs::write(d("true.csv"), truth).unwrap();
+    std::fs::write(d("measured.csv"), measured).unwrap();
+    std::fs::write(d("extra.csv"), extra).unwrap();
+    for model in ["tps", "cubic"] {
+        let out = medrob(&[
+            "register",
+            "warp",
+            "--fixed",
+            &d("true.csv"),
+            "--moving",
+            &d("measured.csv"),
+            "--model",
+            model,
+            "--apply",
+            &d("extra.csv"),
+        ]);
+        assert_eq!(
+            out.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(j["points"], 81);
+        assert!(
+            j["leave_one_out"]["rms"].as_f64().unwrap() < 0.2,
+            "{model}: {}",
+            j["leave_one_out"]
+        );
+        let applied = j["applied"].as_array().unwrap();
+        for (p, &(x, y)) in applied.iter().zip(&between) {
+            let (px, py) = (p[0].as_f64().unwrap(), p[1].as_f64().unwrap());
+            let moved = {
+                let (mx, my) = distort(x, y);
+                (mx - x).hypot(my - y)
+            };
+            let err = (px - x).hypot(py - y);
+            assert!(
+                err < 0.15 && moved > 1.0,
+                "{model}: {err} mm after, {moved} mm before"
+            );
+        }
+    }
+    // The TPS interpolates: zero residual at the grid.
+    let out = medrob(&[
+        "register",
+        "warp",
+        "--fixed",
+        &d("true.csv"),
+        "--moving",
+        &d("measured.csv"),
+        "--apply",
+        &d("extra.csv"),
+        "--moved-out",
+        &d("corrected.csv"),
+    ]);
+    assert_eq!(out.status.code(), Some(0));
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(j["fit"]["max"].as_f64().unwrap() < 1e-6);
+    assert_eq!(
+        std::fs::read_to_string(d("corrected.csv"))
+            .unwrap()
+            .lines()
+            .count(),
+        between.len() + 1
+    );
+    std::fs::write(d("few.csv"), "x,y\n0,0\n1,0\n2,1\n3,3\n").unwrap();
+    std::fs::write(d("three_d.csv"), "x,y,z\n0,0,0\n1,0,0\n0,1,0\n").unwrap();
+    let base = |f: &str, m: &str| vec!["--fixed".to_string(), d(f), "--moving".into(), d(m)];
+    assert_bad_inputs(
+        &["register", "warp"],
+        &[
+            (
+                [
+                    base("few.csv", "few.csv"),
+                    vec!["--model".into(), "cubic".into()],
+                ]
+                .concat(),
+                "at least 10",
+            ),
+            (base("three_d.csv", "three_d.csv"), "2-D"),
+            (
+                base("true.csv", "few.csv"),
+                "81 fixed points but 4 moving points",
+            ),
+            (
+                [
+                    base("true.csv", "measured.csv"),
+                    vec!["--smoothing=-1".into()],
+                ]
+                .concat(),
+                "--smoothing",
+            ),
+            (
+                [
+                    base("true.csv", "measured.csv"),
+                    vec![
+                        "--model".into(),
+                        "cubic".into(),
+                        "--smoothing".into(),
+                        "2".into(),
+                    ],
+                ]
+                .concat(),
+                "--smoothing",
+            ),
+            (
+                [
+                    base("true.csv", "measured.csv"),
+                    vec!["--moved-out".into(), d("x.csv")],
+                ]
+                .concat(),
+                "give --apply",
+            ),
+            (
+                [
+                    base("true.csv", "measured.csv"),
+                    vec!["--apply".into(), d("three_d.csv")],
+                ]
+                .concat(),
+                "--apply",
+            ),
+            (base("true.csv", "missing.csv"), "missing.csv"),
+        ],
+    );
+    let _ = std::fs::remove_dir_all(dir);
+}

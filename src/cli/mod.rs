@@ -11,6 +11,7 @@ pub mod nlocalizer;
 pub mod predict;
 pub mod register;
 pub mod register_record;
+pub mod register_warp;
 pub mod trace;
 
 /// Splits a `--param key=value` flag into its key and finite number; the error names the

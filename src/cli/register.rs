@@ -32,7 +32,7 @@ pub fn read_points(flag: &str, path: &Path) -> Result<PointSet, String> {
 }
 
 /// Fixed and moving landmarks paired, with their names.
-type PairedLandmarks = (Vec<Point3<f64>>, Vec<Point3<f64>>, Vec<String>);
+pub(crate) type PairedLandmarks = (Vec<Point3<f64>>, Vec<Point3<f64>>, Vec<String>);
 
 /// The landmark solvers.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -83,7 +83,10 @@ fn euler_zyz_deg(m: &Matrix3<f64>) -> [f64; 3] {
 }
 
 /// Pairs the two landmark sets: by name when both name their points, by order otherwise.
-fn pair_landmarks(fixed: &PointSet, moving: &PointSet) -> Result<PairedLandmarks, String> {
+pub(crate) fn pair_landmarks(
+    fixed: &PointSet,
+    moving: &PointSet,
+) -> Result<PairedLandmarks, String> {
     if fixed.dim != moving.dim {
         return Err(format!(
             "the fixed set is {}-D and the moving set {}-D",
