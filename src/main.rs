@@ -513,6 +513,23 @@ fn bad_input(msg: impl std::fmt::Display) -> ExitCode {
     ExitCode::from(2)
 }
 
+/// A JSON answer with a gate: printed, then exit 0 when it passed, 1 saying `failed`
+/// otherwise; bad input is exit 2.
+fn gated_answer(answer: Result<(serde_json::Value, bool), String>, failed: &str) -> ExitCode {
+    match answer {
+        Ok((j, passed)) => {
+            say(&json_text(&j));
+            if passed {
+                ExitCode::SUCCESS
+            } else {
+                say_err(failed);
+                ExitCode::from(1)
+            }
+        }
+        Err(e) => bad_input(e),
+    }
+}
+
 /// Writes to stdout. A closed pipe (`medrob … | head -1`) is not an error: the reader has
 /// what it wanted, so the rest is dropped quietly (println! would panic).
 fn say(text: &str) {
@@ -775,24 +792,16 @@ fn main() -> ExitCode {
             pixel_mm,
             targets,
             tolerance_mm,
-        } => match medrob::cli::nlocalizer::run(&medrob::cli::nlocalizer::NLocalizerRequest {
-            dots: &dots,
-            frame_box: frame_box.as_deref(),
-            pixel_mm: &pixel_mm,
-            targets: &targets,
-            tolerance_mm,
-        }) {
-            Ok((j, ok)) => {
-                say(&json_text(&j));
-                if ok {
-                    ExitCode::SUCCESS
-                } else {
-                    say_err("the parallel-rod check fails: a dot is misdetected or a rod swapped");
-                    ExitCode::from(1)
-                }
-            }
-            Err(e) => bad_input(e),
-        },
+        } => gated_answer(
+            medrob::cli::nlocalizer::run(&medrob::cli::nlocalizer::NLocalizerRequest {
+                dots: &dots,
+                frame_box: frame_box.as_deref(),
+                pixel_mm: &pixel_mm,
+                targets: &targets,
+                tolerance_mm,
+            }),
+            "the parallel-rod check fails: a dot is misdetected or a rod swapped",
+        ),
         Command::Drr {
             ct,
             phantom,
@@ -1023,13 +1032,7 @@ fn main() -> ExitCode {
                         if let Some(m) = max_rms {
                             j["max_rms"] = serde_json::json!(m);
                         }
-                        say(&json_text(&j));
-                        if ok {
-                            ExitCode::SUCCESS
-                        } else {
-                            say_err("the RMS position residual exceeds --max-rms");
-                            ExitCode::from(1)
-                        }
+                        gated_answer(Ok((j, ok)), "the RMS position residual exceeds --max-rms")
                     }
                     Err(e) => bad_input(e),
                 }
@@ -1078,25 +1081,17 @@ fn main() -> ExitCode {
                 {
                     return bad_input(m);
                 }
-                match medrob::cli::register::landmark(
-                    &fixed,
-                    &moving,
-                    method,
-                    iterations,
-                    max_fre,
-                    record.as_deref(),
-                ) {
-                    Ok((j, ok)) => {
-                        say(&json_text(&j));
-                        if ok {
-                            ExitCode::SUCCESS
-                        } else {
-                            say_err("the FRE exceeds --max-fre");
-                            ExitCode::from(1)
-                        }
-                    }
-                    Err(e) => bad_input(e),
-                }
+                gated_answer(
+                    medrob::cli::register::landmark(
+                        &fixed,
+                        &moving,
+                        method,
+                        iterations,
+                        max_fre,
+                        record.as_deref(),
+                    ),
+                    "the FRE exceeds --max-fre",
+                )
             }
             RegisterCommand::Icp {
                 fixed,

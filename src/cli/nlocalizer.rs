@@ -23,44 +23,18 @@ const MAX_BOX_FILE_BYTES: u64 = 1 << 20;
 /// split at commas, semicolons, tabs or spaces, `#` comments, a first row of words a header.
 pub fn parse_box(text: &str) -> Result<Vec<NLocalizer>, (usize, String)> {
     let mut out = Vec::new();
-    let mut seen_data = false;
-    for (k, raw) in text.lines().enumerate() {
-        let line = raw.split('#').next().unwrap_or("").trim();
-        if line.is_empty() {
-            continue;
-        }
-        let fields: Vec<&str> = line
-            .split([',', ';', '\t', ' '])
-            .filter(|f| !f.is_empty())
-            .collect();
-        let numbers: Vec<Option<f64>> = fields.iter().map(|f| f.parse().ok()).collect();
-        if !seen_data && numbers.iter().all(Option::is_none) {
-            continue;
-        }
-        seen_data = true;
-        if fields.len() != 6 {
+    for (line, v) in super::register::numeric_rows(text, 1e4)? {
+        if v.len() != 6 {
             return Err((
-                k + 1,
+                line,
                 format!(
                     "{} fields; an N is `rod1_x rod1_y rod3_x rod3_y z0 length` (6, mm)",
-                    fields.len()
+                    v.len()
                 ),
             ));
         }
-        let mut v = [0.0; 6];
-        for (c, (f, x)) in fields.iter().zip(&numbers).enumerate() {
-            match x {
-                Some(x) if x.is_finite() && x.abs() <= 1e4 => v[c] = *x,
-                _ => {
-                    return Err((
-                        k + 1,
-                        format!("column {}: `{f}` is not a number within ±10000 mm", c + 1),
-                    ));
-                }
-            }
-        }
         if !(v[5] > 0.0) {
-            return Err((k + 1, format!("the length {} mm must be positive", v[5])));
+            return Err((line, format!("the length {} mm must be positive", v[5])));
         }
         out.push(NLocalizer {
             rod1: Vector2::new(v[0], v[1]),

@@ -515,12 +515,14 @@ const MAX_POSE_FILE_BYTES: u64 = 64 << 20;
 /// A rotation read from a file is accepted this far from orthonormal, then projected.
 const ROTATION_TOLERANCE: f64 = 1e-3;
 
-/// Parses a pose file: one pose per row, `x y z qw qx qy qz` (7 numbers), a row-major 3 × 4
-/// or 4 × 4 matrix (12 or 16), or `x y z` (a position only). Fields split at commas,
-/// semicolons, tabs or spaces; `#` starts a comment; a first row that is not numbers is a
-/// header. Quaternions within 1e-3 of unit length and matrices within 1e-3 of a rotation
-/// are normalised; others are errors.
-pub fn parse_pose_file(text: &str) -> Result<Vec<PoseRow>, (usize, String)> {
+/// Rows of numbers, each with its 1-based line number.
+pub(crate) type NumericRows = Vec<(usize, Vec<f64>)>;
+
+/// The numeric rows of a small table file (pose files, frame boxes): fields split at commas,
+/// semicolons, tabs or spaces; `#` starts a comment; blank lines skipped; a first row with
+/// no number is a header. Each row with its 1-based line number; a field that is not a
+/// finite number below `max_abs` is an error naming its line and column.
+pub(crate) fn numeric_rows(text: &str, max_abs: f64) -> Result<NumericRows, (usize, String)> {
     let mut rows = Vec::new();
     let mut seen_data = false;
     for (k, raw) in text.lines().enumerate() {
@@ -541,16 +543,32 @@ pub fn parse_pose_file(text: &str) -> Result<Vec<PoseRow>, (usize, String)> {
         let mut v = Vec::with_capacity(fields.len());
         for (c, (f, x)) in fields.iter().zip(&parsed).enumerate() {
             match x {
-                Some(x) if x.is_finite() && x.abs() < 1e12 => v.push(*x),
+                Some(x) if x.is_finite() && x.abs() < max_abs => v.push(*x),
                 Some(_) => {
                     return Err((
                         line_no,
-                        format!("column {}: `{f}` is not a finite number below 1e12", c + 1),
+                        format!(
+                            "column {}: `{f}` is not a finite number below {max_abs:e}",
+                            c + 1
+                        ),
                     ));
                 }
                 None => return Err((line_no, format!("column {}: `{f}` is not a number", c + 1))),
             }
         }
+        rows.push((line_no, v));
+    }
+    Ok(rows)
+}
+
+/// Parses a pose file: one pose per row, `x y z qw qx qy qz` (7 numbers), a row-major 3 × 4
+/// or 4 × 4 matrix (12 or 16), or `x y z` (a position only). Fields split at commas,
+/// semicolons, tabs or spaces; `#` starts a comment; a first row that is not numbers is a
+/// header. Quaternions within 1e-3 of unit length and matrices within 1e-3 of a rotation
+/// are normalised; others are errors.
+pub fn parse_pose_file(text: &str) -> Result<Vec<PoseRow>, (usize, String)> {
+    let mut rows = Vec::new();
+    for (line_no, v) in numeric_rows(text, 1e12)? {
         let row = match v.len() {
             3 => PoseRow::Point(Vector3::new(v[0], v[1], v[2])),
             7 => {
