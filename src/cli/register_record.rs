@@ -142,13 +142,7 @@ pub struct VolumeView<'a> {
 /// range of the whole volume (so slices of one volume compare).
 fn middle_slice(v: &crate::imaging::volume::Volume<f32>, axis: usize) -> (Vec<u8>, [u32; 2]) {
     let [nx, ny, nz] = v.dims();
-    let (lo, hi) = v
-        .data()
-        .iter()
-        .filter(|x| x.is_finite())
-        .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &x| {
-            (a.min(x), b.max(x))
-        });
+    let (lo, hi) = v.finite_range().unwrap_or((0.0, 1.0));
     let span = if hi > lo { hi - lo } else { 1.0 };
     let grey = |x: Option<f32>| match x {
         Some(x) if x.is_finite() => ((x - lo) / span * 255.0).round().clamp(0.0, 255.0) as u8,

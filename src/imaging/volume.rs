@@ -180,6 +180,20 @@ impl<T: Copy> Volume<T> {
     }
 }
 
+impl Volume<f32> {
+    /// The least and greatest finite value, None when there is no finite value.
+    pub fn finite_range(&self) -> Option<(f32, f32)> {
+        let (lo, hi) = self
+            .data()
+            .iter()
+            .filter(|x| x.is_finite())
+            .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &x| {
+                (a.min(x), b.max(x))
+            });
+        (lo <= hi).then_some((lo, hi))
+    }
+}
+
 impl<T> Volume<T> {
     /// N_x, N_y, N_z.
     pub fn dims(&self) -> [usize; 3] {

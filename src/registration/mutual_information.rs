@@ -533,13 +533,7 @@ fn dimension(v: &Volume<f32>) -> usize {
 
 /// The range of the finite values of an image.
 fn value_range(v: &Volume<f32>) -> Option<(f64, f64)> {
-    let (lo, hi) = v
-        .data()
-        .iter()
-        .filter(|x| x.is_finite())
-        .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &x| {
-            (a.min(x), b.max(x))
-        });
+    let (lo, hi) = v.finite_range()?;
     (lo < hi).then_some((lo as f64, hi as f64))
 }
 
