@@ -7,7 +7,7 @@ fn main() {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(5);
-    match medrob::cli::bench::core(&medrob::cli::bench::default_core_scene(), repeats) {
+    match medrob::cli::bench::core::core(&medrob::cli::bench::core::default_core_scene(), repeats) {
         Ok(b) => println!("{}", serde_json::to_string_pretty(&b).unwrap_or_default()),
         Err(e) => {
             eprintln!("error: {e}");

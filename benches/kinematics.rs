@@ -6,7 +6,7 @@ fn main() {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(2000);
-    match medrob::cli::bench_kin::kinematics(poses) {
+    match medrob::cli::bench::kinematics::kinematics(poses) {
         Ok(b) => println!("{}", serde_json::to_string_pretty(&b).unwrap_or_default()),
         Err(e) => {
             eprintln!("error: {e}");

@@ -48,7 +48,25 @@ pub const SCENES: &[Shipped] = &[
     shipped!("arm_trajectory", "scenes/arm_trajectory.toml"),
     shipped!("breathing_phantom", "scenes/breathing_phantom.toml"),
     shipped!("carm_positioning", "scenes/carm_positioning.toml"),
+    shipped!("carm_xray", "scenes/carm_xray.toml"),
     shipped!("image_guided", "scenes/image_guided.toml"),
+    shipped!("radiosurgery_lung", "scenes/radiosurgery_lung.toml"),
+    shipped!(
+        "radiosurgery_lung_calibrated",
+        "scenes/radiosurgery_lung_calibrated.toml"
+    ),
+    shipped!(
+        "radiosurgery_lung_markerless",
+        "scenes/radiosurgery_lung_markerless.toml"
+    ),
+    shipped!(
+        "radiosurgery_lung_occluded",
+        "scenes/radiosurgery_lung_occluded.toml"
+    ),
+    shipped!(
+        "radiosurgery_lung_trace",
+        "scenes/radiosurgery_lung_trace.toml"
+    ),
     shipped!("two_arms", "scenes/two_arms.toml"),
 ];
 
@@ -56,7 +74,37 @@ pub const SCENES: &[Shipped] = &[
 pub const PHANTOMS: &[Shipped] = &[shipped!("chest", "assets/phantoms/chest.toml")];
 
 /// The shipped breathing traces.
-pub const TRACES: &[Shipped] = &[shipped!("r1_seed7", "assets/traces/r1_seed7.csv")];
+pub const TRACES: &[Shipped] = &[
+    shipped!("irregular_seed3", "assets/traces/irregular_seed3.csv"),
+    shipped!("r1_seed7", "assets/traces/r1_seed7.csv"),
+];
+
+/// A binary file compiled into the binary (a CT volume).
+#[derive(Debug, PartialEq, Eq)]
+pub struct ShippedBytes {
+    /// Short name: `femur_ct`.
+    pub name: &'static str,
+    /// Path in the source tree.
+    pub path: &'static str,
+    /// The file's bytes.
+    pub bytes: &'static [u8],
+}
+
+/// The shipped CT volumes (`drr --ct shipped:femur_ct`).
+pub const VOLUMES: &[ShippedBytes] = &[ShippedBytes {
+    name: "femur_ct",
+    path: "assets/phantoms/femur_ct.nii.gz",
+    bytes: include_bytes!("../assets/phantoms/femur_ct.nii.gz"),
+}];
+
+/// A shipped volume by name (`femur_ct`, `femur_ct.nii.gz`, or its source-tree path).
+pub fn volume(name: &str) -> Option<&'static ShippedBytes> {
+    VOLUMES.iter().find(|s| {
+        s.name == name
+            || s.path == name
+            || Path::new(s.path).file_name().and_then(|f| f.to_str()) == Some(name)
+    })
+}
 
 /// Largest anatomy or trace file read (bytes).
 pub const MAX_DATA_BYTES: u64 = 64 << 20;

@@ -28,6 +28,35 @@ pub const MAX_GRAVITY_MPS2: f64 = 1e3;
 /// Largest joint speed (rad/s or m/s) and acceleration (per s²) of a URDF limit.
 pub const MAX_JOINT_RATE: f64 = 1e6;
 
+/// The memory one command may ask for (bytes): a third of these machines' 24 GiB, so a
+/// request that passes leaves the machine room for everything else.
+pub const MEMORY_BUDGET_BYTES: f64 = 8.0 * (1u64 << 30) as f64;
+
+/// Checks what a request would allocate (an estimate, bytes) against
+/// [`MEMORY_BUDGET_BYTES`], before anything is allocated: the error says how much it needs.
+pub fn check_memory(what: &str, bytes: f64) -> Result<(), String> {
+    if bytes <= MEMORY_BUDGET_BYTES {
+        Ok(())
+    } else {
+        Err(format!(
+            "{what} needs about {} of memory, more than the {} one command may use",
+            fmt_bytes(bytes),
+            fmt_bytes(MEMORY_BUDGET_BYTES)
+        ))
+    }
+}
+
+/// A byte count as a person reads it: `2.1 GB`, `340 kB`.
+pub fn fmt_bytes(b: f64) -> String {
+    if b >= 1e9 {
+        format!("{:.1} GB", b / 1e9)
+    } else if b >= 1e6 {
+        format!("{:.1} MB", b / 1e6)
+    } else {
+        format!("{:.0} kB", (b / 1e3).ceil())
+    }
+}
+
 /// Whether `v` is finite with |v| ≤ `max`.
 pub fn within(v: f64, max: f64) -> bool {
     v.is_finite() && v.abs() <= max

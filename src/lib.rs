@@ -25,6 +25,7 @@ pub mod clock;
 pub mod control;
 pub mod engine;
 pub mod events;
+pub mod files;
 pub mod ids;
 pub mod imaging;
 pub mod kinematics;

@@ -26,6 +26,9 @@ pub struct Model {
     pub file: PathBuf,
     /// FNV-1a of the effective scene text (after `--set`) and of every asset it loads.
     pub scene_hash: u64,
+    /// The files on disk the scene read: itself first, then its robots, anatomy and traces
+    /// (shipped files are not listed). No output of a run may be one of them.
+    pub inputs: Vec<PathBuf>,
     /// The one seed.
     pub seed: u64,
     /// Engine parameters.
@@ -101,6 +104,38 @@ pub enum BodyKind {
         /// Index into the patient's structures.
         structure: usize,
     },
+}
+
+impl BodyKind {
+    /// The kind as `validate` describes it, in words and SI units.
+    pub fn describe(&self) -> String {
+        use crate::bounds::fmt_num;
+        match self {
+            BodyKind::Static => "static".into(),
+            BodyKind::Dynamic { mass_kg } => format!("dynamic, {} kg", fmt_num(*mass_kg)),
+            BodyKind::Kinematic(BodyMotion::Still) => "kinematic, still".into(),
+            BodyKind::Kinematic(BodyMotion::Sinusoid {
+                axis,
+                amplitude_m,
+                period_s,
+                ..
+            }) => format!(
+                "kinematic, a sinusoid of {} mm along ({:.3}, {:.3}, {:.3}) every {} s",
+                fmt_num(amplitude_m * 1e3),
+                axis.x,
+                axis.y,
+                axis.z,
+                fmt_num(*period_s)
+            ),
+            BodyKind::Kinematic(BodyMotion::Waypoints { points }) => format!(
+                "kinematic, {} waypoints from {} s to {} s",
+                points.len(),
+                fmt_num(points.first().map_or(0.0, |p| p.0)),
+                fmt_num(points.last().map_or(0.0, |p| p.0))
+            ),
+            BodyKind::Patient { structure } => format!("the patient's structure {structure}"),
+        }
+    }
 }
 
 /// A scripted motion of a kinematic body.

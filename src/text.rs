@@ -33,6 +33,25 @@ fn needs_escape(c: char) -> bool {
             | '\u{00ad}')
 }
 
+/// The most characters of one user-supplied value a message echoes.
+pub const ECHO_CHARS: usize = 200;
+
+/// [`escape`]d, and cut to `max` characters with its length said (`abc… (102400
+/// characters)`): a 100-kB id echoed in every message it appears in would fill a terminal.
+pub fn escape_within(s: &str, max: usize) -> String {
+    let n = s.chars().count();
+    if n <= max {
+        return escape(s).into_owned();
+    }
+    let head: String = s.chars().take(max.saturating_sub(40).max(8)).collect();
+    format!("{}… ({n} characters)", escape(&head))
+}
+
+/// [`escape_within`] at [`ECHO_CHARS`].
+pub fn escape_capped(s: &str) -> String {
+    escape_within(s, ECHO_CHARS)
+}
+
 /// Each line of a multi-line message escaped on its own: the line breaks medrob puts
 /// between problems stay, anything inside a line is shown escaped.
 pub fn escape_lines(s: &str) -> String {

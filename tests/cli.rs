@@ -404,15 +404,18 @@ fn bench_prediction_reports_every_predictor_and_the_book_ordering() {
         ps.iter()
             .all(|p| p["us_per_sample"].as_f64().unwrap() > 0.0)
     );
-    // The spec's goals are each reported with their value, and met.
+    // The spec's goals are each reported with their value; the accuracy goals (ST-5, on
+    // the worst seed) are met. ST-16's costs are wall-clock figures: reported, not asserted.
     let goals = j["spec_goals"].as_array().unwrap();
-    assert_eq!(goals.len(), 5);
+    assert_eq!(goals.len(), 10);
     for g in goals {
         assert_eq!(
             g["met"].as_bool().unwrap(),
             g["value"].as_f64().unwrap() <= g["limit"].as_f64().unwrap()
         );
-        assert!(g["met"].as_bool().unwrap(), "{g}");
+        if !g["goal"].as_str().unwrap().starts_with("ST-16") {
+            assert!(g["met"].as_bool().unwrap(), "{g}");
+        }
     }
     assert_eq!(j["spec_ranking_holds"], true);
 }
@@ -1323,14 +1326,7 @@ fn register_record_writes_the_registration_for_the_viewer() {
         Some(0)
     );
     let entities = |rrd: &str| -> Vec<String> {
-        let mut f = std::fs::File::open(rrd).unwrap();
-        let stores =
-            rerun::ChunkStore::from_rrd_reader(&rerun::ChunkStoreConfig::DEFAULT, &mut f).unwrap();
-        let (_, store) = stores
-            .into_iter()
-            .find(|(id, _)| id.kind() == rerun::StoreKind::Recording)
-            .unwrap();
-        store
+        rrd_recording(std::path::Path::new(rrd))
             .all_entities_sorted()
             .iter()
             .map(|e| e.to_string())

@@ -636,7 +636,9 @@ fn an_interrupted_run_writes_its_report_and_a_recording_that_opens() {
         .unwrap();
     // Let it get going, then stop it as a terminal's Ctrl-C or a CI timeout would.
     let start = Instant::now();
-    while !rrd.exists() && start.elapsed() < Duration::from_secs(60) {
+    // The recording is written beside its name and renamed at the end: wait for that file.
+    let started = || std::fs::read_dir(&dir).is_ok_and(|d| d.count() > 0);
+    while !started() && start.elapsed() < Duration::from_secs(60) {
         std::thread::sleep(Duration::from_millis(50));
     }
     std::thread::sleep(Duration::from_millis(1500));
@@ -659,9 +661,7 @@ fn an_interrupted_run_writes_its_report_and_a_recording_that_opens() {
     assert_eq!(r["metrics"]["run_completed"], 0.0);
     let ticks = r["ticks_run"].as_u64().unwrap();
     assert!(ticks > 0 && ticks < 100_000_000, "{ticks}");
-    let mut f = std::fs::File::open(&rrd).unwrap();
-    let stores = rerun::ChunkStore::from_rrd_reader(&rerun::ChunkStoreConfig::DEFAULT, &mut f)
-        .expect("the recording of an interrupted run decodes");
+    let stores = rrd_stores(&rrd);
     let (_, store) = stores
         .iter()
         .find(|(id, _)| id.kind() == rerun::StoreKind::Recording)

@@ -99,3 +99,25 @@ fn controllers_read_only_their_inbox() {
         hits.join("\n")
     );
 }
+
+/// Ground truth belongs to the probes (and the recorder): a measurement, a controller or a
+/// motion algorithm that read the breathing driver's state (its inhale flag, its signal) or
+/// a `*_true` quantity would make every figure built on it optimistic. Sensors sample the
+/// room as it is (a structure's pose, through the view); what drives it stays hidden.
+#[test]
+fn no_measurement_controller_or_motion_algorithm_reads_ground_truth() {
+    let hits = offending(
+        &["sensors", "control", "motion"],
+        &[".driver.", "_true", "inhaling("],
+    );
+    // The generator G is the driver: its own module defines it.
+    let hits: Vec<String> = hits
+        .into_iter()
+        .filter(|h| !h.contains("src/motion/breathing.rs"))
+        .collect();
+    assert!(
+        hits.is_empty(),
+        "ground truth read outside the probes:\n{}",
+        hits.join("\n")
+    );
+}

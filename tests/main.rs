@@ -4,8 +4,10 @@
 mod bad_input;
 mod cli;
 mod common;
+mod defects;
 mod hardening;
 mod layers;
+mod readme;
 mod recording;
 mod scenes;
 mod sensing;

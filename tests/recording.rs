@@ -18,22 +18,9 @@ fn record(model: &medrob::model::Model, rrd: &std::path::Path) -> medrob::output
     .expect("run")
 }
 
-/// Every store of an `.rrd` file.
-fn stores(rrd: &std::path::Path) -> BTreeMap<rerun::StoreId, rerun::ChunkStore> {
-    let mut file = std::fs::File::open(rrd).expect("rrd written");
-    rerun::ChunkStore::from_rrd_reader(&rerun::ChunkStoreConfig::DEFAULT, &mut file)
-        .expect("rrd decodes")
-        .into_iter()
-        .collect()
-}
-
-/// The recording store of an `.rrd` file.
+/// The recording store of an `.rrd` file, verified as `rerun rrd verify` does.
 fn recording(rrd: &std::path::Path) -> rerun::ChunkStore {
-    stores(rrd)
-        .into_iter()
-        .find(|(id, _)| id.kind() == rerun::StoreKind::Recording)
-        .map(|(_, s)| s)
-        .expect("a recording store")
+    rrd_recording(rrd)
 }
 
 /// Entity paths of a store.
@@ -78,7 +65,7 @@ fn arm_trajectory_recording_has_the_entity_tree_and_one_row_per_record_tick() {
     let report = record(&model, &rrd);
     assert!(report.passed, "{}", report.summary());
 
-    let all = stores(&rrd);
+    let all = rrd_stores(&rrd);
     assert!(
         all.keys()
             .any(|id| id.kind() == rerun::StoreKind::Blueprint),
@@ -158,7 +145,8 @@ fn recording_off_writes_nothing_and_does_not_change_the_result() {
     .unwrap();
     let without = run(&model, &RunOptions::default()).unwrap();
     assert_eq!(with.deterministic_part(), without.deterministic_part());
-    assert!(rrd.is_file());
+    verify_rrd(&rrd);
+    // Only the recording: its temporary file was renamed onto it.
     assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1);
     let _ = std::fs::remove_dir_all(dir);
 }

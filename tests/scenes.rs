@@ -3,17 +3,60 @@
 
 use crate::common::*;
 
+/// The files of a folder of the source tree with extension `ext`, sorted.
+fn tree_files(dir: &str, ext: &str) -> Vec<std::path::PathBuf> {
+    let mut v: Vec<_> = std::fs::read_dir(root().join(dir))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == ext))
+        .collect();
+    v.sort();
+    v
+}
+
 #[test]
-fn every_shipped_scene_validates() {
-    let mut n = 0;
-    for entry in std::fs::read_dir(root().join("scenes")).unwrap() {
-        let p = entry.unwrap().path();
-        if p.extension().is_some_and(|e| e == "toml") {
-            medrob::scene::load(&p, &[]).unwrap_or_else(|e| panic!("{e}"));
-            n += 1;
+fn every_scene_file_is_shipped_and_validates_from_the_binary() {
+    let files = tree_files("scenes", "toml");
+    assert!(files.len() >= 12, "expected the scenes, found {files:?}");
+    for p in &files {
+        let name = p.file_stem().unwrap().to_str().unwrap();
+        let shipped = medrob::assets::scene(name)
+            .unwrap_or_else(|| panic!("{} is not shipped: add it to assets::SCENES", p.display()));
+        assert_eq!(
+            shipped.text,
+            std::fs::read_to_string(p).unwrap(),
+            "{name}: the shipped text is not the file's"
+        );
+        medrob::scene::load(p, &[]).unwrap_or_else(|e| panic!("{e}"));
+        // From the binary: its anatomy, traces and robots resolve among the shipped files.
+        let from_binary =
+            medrob::scene::load(std::path::Path::new(&format!("shipped:{name}")), &[])
+                .unwrap_or_else(|e| panic!("shipped:{name}: {e}"));
+        assert_eq!(from_binary.name, medrob::scene::load(p, &[]).unwrap().name);
+    }
+    assert_eq!(
+        medrob::assets::SCENES.len(),
+        files.len(),
+        "a shipped scene has no file"
+    );
+}
+
+#[test]
+fn every_asset_a_scene_can_name_is_shipped() {
+    for (dir, ext, list) in [
+        ("assets/robots", "urdf", medrob::assets::ROBOTS),
+        ("assets/phantoms", "toml", medrob::assets::PHANTOMS),
+        ("assets/traces", "csv", medrob::assets::TRACES),
+    ] {
+        for p in tree_files(dir, ext) {
+            let rel = format!("{dir}/{}", p.file_name().unwrap().to_str().unwrap());
+            let shipped = list
+                .iter()
+                .find(|s| s.path == rel)
+                .unwrap_or_else(|| panic!("{rel} is not shipped"));
+            assert_eq!(shipped.text, std::fs::read_to_string(&p).unwrap(), "{rel}");
         }
     }
-    assert!(n >= 2, "expected the shipped scenes, found {n}");
 }
 
 #[test]
@@ -130,8 +173,10 @@ fn another_seed_gives_other_metrics_in_two_arms() {
     assert!(b.passed, "{}", b.summary());
 }
 
+/// Two simulations of one model step to equal states (and digests), one more step tells
+/// them apart, and the command line's run of the scene ends in the state the library's does.
 #[test]
-fn a_clone_of_the_state_is_equal_and_the_step_is_the_same_for_cli_and_tests() {
+fn equal_models_step_alike_and_the_cli_runs_the_library_step() {
     use medrob::engine::Simulation;
     let model = load("two_arms.toml", &[]);
     let mut a = Simulation::new(&model);
@@ -144,6 +189,29 @@ fn a_clone_of_the_state_is_equal_and_the_step_is_the_same_for_cli_and_tests() {
     assert_eq!(a.digest(), b.digest());
     b.step();
     assert_ne!(a.digest(), b.digest());
+    let dir = temp_dir("cli-digest");
+    let report = dir.join("r.json");
+    let out = medrob(&[
+        "run",
+        "scenes/two_arms.toml",
+        "-q",
+        "--report",
+        report.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let cli: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let library = run_model(&model);
+    assert_eq!(
+        cli["final_state_digest"].as_str(),
+        Some(library.final_state_digest.as_str())
+    );
+    let _ = std::fs::remove_dir_all(dir);
 }
 
 /// A running simulation, physics included, cloned mid-run (here after the elbow arm has met
@@ -324,7 +392,9 @@ fn an_unreachable_beam_target_is_reported_not_a_panic() {
             .iter()
             .any(|e| e.kind == "ik_failure" && e.message.contains("target 1"))
     );
-    assert!(metric(&r, "carm.beam_axis_distance_max_mm").is_nan() || !r.passed);
+    // The run goes on to its end, and the target before the unreachable one was reached.
+    assert_eq!(metric(&r, "run_completed"), 1.0);
+    assert!(metric(&r, "carm.beam_axis_distance_aim0_mm") < 0.1);
 }
 
 /// Each task has its own rate (and its device's servo interpolates over that period): the

@@ -881,12 +881,29 @@ fn markerless_ct() -> (
 }
 
 #[test]
-fn the_4d_ct_match_recovers_the_phase_and_the_rigid_shift() {
+fn the_4d_ct_match_recovers_the_phase_and_the_rigid_shift_in_the_right_half_cycle() {
     let (mut patient, ct) = markerless_ct();
     let (start, period) = ct.cycle;
     assert_eq!(ct.phases.len(), 10);
     // The spine is the reference: it breathes least.
     assert_eq!(patient.structures[ct.imaged[ct.reference]].id, "spine");
+    // The CT's own halves (from its principal mode of motion) are the driver's inhale and
+    // exhale, up to which one is called rising: contiguous, and agreeing with the truth at
+    // all but the turning phases.
+    let flips = (0..10)
+        .filter(|&k| ct.phases[k].rising != ct.phases[(k + 1) % 10].rising)
+        .count();
+    assert_eq!(flips, 2, "two half-cycles");
+    let agree = (0..10)
+        .filter(|&k| {
+            let t = start + period * k as f64 / 10.0;
+            ct.phases[k].rising == patient.driver.inhaling(t)
+        })
+        .count();
+    assert!(
+        agree >= 8 || agree <= 2,
+        "{agree} of 10 phases agree with inhale"
+    );
     let live = |p: &medrob::sources::patient::PatientModel, t: f64| {
         ct.imaged
             .iter()
@@ -901,17 +918,27 @@ fn the_4d_ct_match_recovers_the_phase_and_the_rigid_shift() {
     for k in 0..300 {
         let t = 20.0 + 0.037 * k as f64;
         let truth = ((t - start) / period).rem_euclid(1.0);
-        let m = ct
-            .match_live(
-                &live(&patient, t),
-                medrob::sensors::four_d_ct::inhaling(&patient, t),
-            )
-            .expect("a match");
+        let answers = ct.match_live(&live(&patient, t));
+        assert_eq!(answers.len(), 2, "one match per half-cycle");
+        assert!(answers[0].cost_m2 <= answers[1].cost_m2, "best first");
+        // The answer of the half the patient is in: the CT's label at the true phase (the
+        // truth, as a test may read it; near the turning points the lungs lag the driver,
+        // so its own inhale flag and the CT's halves differ there).
+        let k_true = ((truth * 10.0).round() as usize) % 10;
+        let m = answers
+            .iter()
+            .find(|m| m.rising == ct.phases[k_true].rising)
+            .expect("a match in each half");
         worst = worst.max(circular(m.phase(), truth));
         sum += circular(m.phase(), truth);
         sum_nearest += circular(m.index as f64 / 10.0, truth);
         // No shift: what remains (µm) is the spine's breathing between two phases, interpolated.
         assert!(m.shift_m.norm() < 2e-5, "t {t}: {:?}", m.shift_m);
+        // Both halves show nearly the same amplitude.
+        assert!(
+            (answers[0].amplitude_m - answers[1].amplitude_m).abs() < 2e-3,
+            "{answers:?}"
+        );
     }
     // Refined between the phases: on average well within the nearest phase's error (a
     // quarter step), and never beyond half a step (near the turning points the lungs lag
@@ -930,17 +957,16 @@ fn the_4d_ct_match_recovers_the_phase_and_the_rigid_shift() {
         offset_m: offset,
     });
     let t = start + 20.0 * period + 0.3 * period;
-    let m = ct
-        .match_live(
-            &live(&patient, t),
-            medrob::sensors::four_d_ct::inhaling(&patient, t),
-        )
+    let answers = ct.match_live(&live(&patient, t));
+    let m = answers
+        .iter()
+        .find(|m| m.rising == ct.phases[3].rising)
         .unwrap();
     let world_offset = patient.world_from_patient.rotation * offset;
     assert!((m.shift_m - world_offset).norm() < 2e-5, "{:?}", m.shift_m);
     assert!(circular(m.phase(), 0.3) < 0.05, "{}", m.phase());
     // Nothing seen, nothing matched.
-    assert!(ct.match_live(&vec![None; ct.imaged.len()], true).is_none());
+    assert!(ct.match_live(&vec![None; ct.imaged.len()]).is_empty());
 }
 
 #[test]
@@ -1041,6 +1067,7 @@ fn the_thorax_ct_matches_the_room_and_breathes_with_it() {
 /// held, the tracker's marker poses (noise 0.1 mm, occluded poses dropped) and the flange
 /// poses give X and Y (book §5.6), and points the camera sees are put into robot coordinates
 /// through Y (the navigation use of §8.1), against the truth.
+/// Deviates from the spec's bound: see the README's "Deviations from the spec's bounds".
 #[test]
 fn tv_he_5_hand_eye_calibration_in_the_room() {
     use medrob::registration::handeye::{HandEyeOptions, hand_eye};

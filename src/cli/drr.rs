@@ -5,9 +5,6 @@
 //! where `--ct-at` says, in the C-arm's root frame), converted to attenuation, and cast
 //! from the source at O5 − (f/2)u onto the detector at O5 + (f/2)u (spec §2.5). The image
 //! is written as PNG (attenuation, bone bright) and a JSON summary goes to stdout.
-//!
-//! `phantom` writes a procedural phantom (head, femur) as NIfTI: the CT in HU, and
-//! optionally its label volume and its MR-like twin.
 
 use std::path::Path;
 use std::time::Instant;
@@ -17,7 +14,7 @@ use serde_json::{Value, json};
 
 use crate::imaging::attenuation::{attenuation, ct_of_labels};
 use crate::imaging::drr::{Projection, render};
-use crate::imaging::nifti_io::{read_volume, write_volume};
+use crate::imaging::nifti_io::read_volume;
 use crate::imaging::phantom;
 use crate::imaging::volume::Volume;
 use crate::sim::urdf::{AnalyticKind, RobotDescription};
@@ -34,6 +31,36 @@ pub enum PhantomKind {
 }
 
 impl PhantomKind {
+    /// The phantom's voxels at `spacing_mm`.
+    fn voxels(self, spacing_mm: f64) -> f64 {
+        phantom::voxels_of(
+            match self {
+                PhantomKind::Head => phantom::HEAD_EXTENT_MM,
+                PhantomKind::Femur => phantom::FEMUR_EXTENT_MM,
+            },
+            spacing_mm,
+        )
+    }
+
+    /// The labels at `spacing_mm`, after checking that `bytes_per_voxel` (what the command
+    /// holds per voxel at its peak) fits the memory budget.
+    pub(super) fn labels_within_budget(
+        self,
+        spacing_mm: f64,
+        bytes_per_voxel: f64,
+    ) -> Result<Volume<u8>, String> {
+        let n = self.voxels(spacing_mm);
+        crate::bounds::check_memory(
+            &format!(
+                "--spacing-mm {spacing_mm}: the {} phantom's {} voxels",
+                format!("{self:?}").to_lowercase(),
+                crate::bounds::fmt_num(n.round())
+            ),
+            n * bytes_per_voxel,
+        )?;
+        self.labels(spacing_mm)
+    }
+
     fn labels(self, spacing_mm: f64) -> Result<Volume<u8>, String> {
         match self {
             PhantomKind::Head => phantom::head(spacing_mm),
@@ -41,6 +68,73 @@ impl PhantomKind {
         }
         .map_err(|e| format!("--spacing-mm {spacing_mm}: {e}"))
     }
+}
+
+/// The DRR a C-arm at joint values q takes of a CT (NIfTI in HU, or a phantom): a PNG,
+/// and a JSON summary on stdout.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The CT: a NIfTI file (.nii, .nii.gz) in Hounsfield units, or `shipped:femur_ct`.
+    #[arg(long, value_name = "FILE")]
+    ct: Option<std::path::PathBuf>,
+    /// A procedural phantom instead of a file.
+    #[arg(long, value_enum)]
+    phantom: Option<PhantomKind>,
+    /// The phantom's voxel spacing (mm).
+    #[arg(long, default_value_t = 1.0)]
+    spacing_mm: f64,
+    /// The C-arm: `carm` (shipped) or a URDF file that declares the C-arm model.
+    #[arg(long, default_value = "carm")]
+    carm: String,
+    /// Joint values d1 θ2 d3 θ4 θ5 (m, deg), e.g. "0.8 0 0.6 20 0".
+    #[arg(long, allow_hyphen_values = true)]
+    q: String,
+    /// Where the CT's centre goes: "x y z" (m, the C-arm's root frame); default the
+    /// beam's midpoint O5.
+    #[arg(long, allow_hyphen_values = true)]
+    ct_at: Option<String>,
+    /// Source–detector distance f (mm).
+    #[arg(long, default_value_t = 1000.0)]
+    sid_mm: f64,
+    /// Detector side (pixels).
+    #[arg(long, default_value_t = 256)]
+    size_px: usize,
+    /// Pixel pitch (mm): 256 px at 1.2 mm is a 30-cm detector.
+    #[arg(long, default_value_t = 1.2)]
+    pitch_mm: f64,
+    /// μ of water (per mm).
+    #[arg(long, default_value_t = crate::imaging::attenuation::MU_WATER_PER_MM)]
+    mu_water: f64,
+    /// The PNG written.
+    #[arg(long, value_name = "FILE")]
+    out: std::path::PathBuf,
+}
+
+/// Runs `medrob drr`.
+pub fn main(a: Args) -> std::process::ExitCode {
+    let inputs: Vec<(&str, &Path)> = a.ct.iter().map(|p| ("--ct", p.as_path())).collect();
+    if let Err(m) = crate::files::check_outputs(
+        &inputs,
+        &[crate::files::Output {
+            flag: "--out",
+            path: &a.out,
+        }],
+    ) {
+        return super::answer::bad_input(m);
+    }
+    super::answer::json_answer(drr(&DrrRequest {
+        ct: a.ct.as_deref(),
+        phantom: a.phantom,
+        spacing_mm: a.spacing_mm,
+        carm: &a.carm,
+        q: &a.q,
+        ct_at: a.ct_at.as_deref(),
+        sid_mm: a.sid_mm,
+        size_px: a.size_px,
+        pitch_mm: a.pitch_mm,
+        mu_water_per_mm: a.mu_water,
+        out: &a.out,
+    }))
 }
 
 /// A `drr` request, as given on the command line.
@@ -70,7 +164,7 @@ pub struct DrrRequest<'a> {
     pub out: &'a Path,
 }
 
-fn positive(flag: &str, v: f64, max: f64) -> Result<f64, String> {
+pub(super) fn positive(flag: &str, v: f64, max: f64) -> Result<f64, String> {
     if v.is_finite() && v > 0.0 && v <= max {
         Ok(v)
     } else {
@@ -101,15 +195,52 @@ pub fn drr(req: &DrrRequest<'_>) -> Result<Value, String> {
     let centre_mm = Point3::from(beam.translation.vector * 1e3);
     let axis = Unit::new_normalize(beam.rotation * Vector3::z());
     let x5 = Unit::new_normalize(beam.rotation * Vector3::x());
+    // At its peak the command holds the CT and its attenuation (4 + 4 bytes a voxel), and
+    // for a phantom its labels (1 more) while the CT is made.
     let (ct_hu, source_name) = match (req.ct, req.phantom) {
-        (Some(path), None) => (
-            read_volume(path).map_err(|e| e.to_string())?,
-            path.display().to_string(),
-        ),
+        (Some(path), None)
+            if path
+                .to_str()
+                .and_then(crate::assets::shipped_name)
+                .is_some() =>
+        {
+            let name = path
+                .to_str()
+                .and_then(crate::assets::shipped_name)
+                .unwrap_or("");
+            let shipped = crate::assets::volume(name).ok_or_else(|| {
+                format!(
+                    "--ct {}: no shipped volume `{name}` (shipped: {})",
+                    path.display(),
+                    crate::assets::VOLUMES
+                        .iter()
+                        .map(|v| v.name)
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                )
+            })?;
+            (
+                crate::imaging::nifti_io::read_volume_bytes(shipped.path, shipped.bytes)
+                    .map_err(|e| format!("--ct {e}"))?,
+                format!("{}{}", crate::assets::PREFIX, shipped.path),
+            )
+        }
+        (Some(path), None) => {
+            let dims =
+                crate::imaging::nifti_io::read_dims(path).map_err(|e| format!("--ct {e}"))?;
+            crate::bounds::check_memory(
+                &format!("--ct {}: a volume of {dims:?} voxels", path.display()),
+                8.0 * dims.iter().map(|&d| d as f64).product::<f64>(),
+            )?;
+            (
+                read_volume(path).map_err(|e| format!("--ct {e}"))?,
+                path.display().to_string(),
+            )
+        }
         (None, Some(kind)) => {
             positive("--spacing-mm", req.spacing_mm, 50.0)?;
             (
-                ct_of_labels(&kind.labels(req.spacing_mm)?),
+                ct_of_labels(&kind.labels_within_budget(req.spacing_mm, 9.0)?),
                 format!("phantom {kind:?}").to_lowercase(),
             )
         }
@@ -120,12 +251,7 @@ pub fn drr(req: &DrrRequest<'_>) -> Result<Value, String> {
     };
     let at_mm = match req.ct_at {
         Some(text) => {
-            let v = parse_numbers("--ct-at", text, 3).map_err(|e| e.to_string())?;
-            if v.iter().any(|x| x.abs() > 1e3) {
-                return Err(format!(
-                    "--ct-at \"{text}\": each coordinate must be within ±1000 m"
-                ));
-            }
+            let v = super::parse_numbers("--ct-at", text, 3, 1e3, "positions in the room (m)")?;
             Point3::new(v[0], v[1], v[2]) * 1e3
         }
         None => centre_mm,
@@ -164,36 +290,5 @@ pub fn drr(req: &DrrRequest<'_>) -> Result<Value, String> {
         "attenuation": { "min": lo, "max": hi, "mean": mean },
         "render_ms": render_ms,
         "out": req.out.display().to_string(),
-    }))
-}
-
-/// Runs `phantom`: writes the CT (HU) to `out`, the labels and the MR twin where asked.
-pub fn phantom(
-    kind: PhantomKind,
-    spacing_mm: f64,
-    out: &Path,
-    labels_out: Option<&Path>,
-    mr_out: Option<&Path>,
-    seed: u64,
-) -> Result<Value, String> {
-    positive("--spacing-mm", spacing_mm, 50.0)?;
-    let labels = kind.labels(spacing_mm)?;
-    let ct = ct_of_labels(&labels);
-    write_volume(out, &ct).map_err(|e| e.to_string())?;
-    if let Some(p) = labels_out {
-        write_volume(p, &labels.map(|l| l as f32)).map_err(|e| e.to_string())?;
-    }
-    if let Some(p) = mr_out {
-        use rand::SeedableRng;
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-        write_volume(p, &phantom::mr_twin(&labels, 5.0, &mut rng)).map_err(|e| e.to_string())?;
-    }
-    Ok(json!({
-        "phantom": format!("{kind:?}").to_lowercase(),
-        "dims": labels.dims(),
-        "spacing_mm": spacing_mm,
-        "out": out.display().to_string(),
-        "labels_out": labels_out.map(|p| p.display().to_string()),
-        "mr_out": mr_out.map(|p| p.display().to_string()),
     }))
 }

@@ -21,6 +21,70 @@ use crate::math::pose_from_xyz_rpy;
 use crate::math::rotation::Ypr;
 use crate::sim::urdf::{AnalyticKind, RobotDescription};
 
+/// Forward and inverse kinematics of a robot, as JSON.
+#[derive(clap::Subcommand)]
+pub enum Command {
+    /// Flange pose (and beam, for the C-arm) for joint values.
+    Fk {
+        /// lbr7, elbow6, carm, or a URDF file that declares its closed-form model.
+        #[arg(long)]
+        robot: String,
+        /// Joint values, deg (m for prismatic joints), e.g. "0 30 0 -60 0 45 0".
+        #[arg(long, allow_hyphen_values = true)]
+        q: String,
+    },
+    /// Every closed-form IK solution.
+    Ik {
+        /// lbr7, elbow6, carm, or a URDF file that declares its closed-form model.
+        #[arg(long)]
+        robot: String,
+        /// Flange pose in the robot's root frame: "x y z roll pitch yaw" (m, deg). Arms only.
+        #[arg(long, allow_hyphen_values = true)]
+        pose: Option<String>,
+        /// Redundancy parameter Δ of the seven-joint arm (book §3.3: offset of joint 1 from
+        /// the wrist-centre azimuth), deg; default 0. Seven-joint arms only.
+        #[arg(long = "elbow-deg", allow_hyphen_values = true)]
+        elbow_deg: Option<f64>,
+        /// C-arm: beam target point "x y z" (m, root frame).
+        #[arg(long, allow_hyphen_values = true)]
+        target: Option<String>,
+        /// C-arm: beam direction "x y z" (root frame).
+        #[arg(long, allow_hyphen_values = true)]
+        direction: Option<String>,
+    },
+}
+
+/// Runs `medrob kin fk|ik`.
+pub fn main(c: Command) -> std::process::ExitCode {
+    use super::answer::{bad_input, json_text, say, say_err};
+    let result = match c {
+        Command::Fk { robot, q } => fk(&robot, &q),
+        Command::Ik {
+            robot,
+            pose,
+            elbow_deg,
+            target,
+            direction,
+        } => ik(&IkRequest {
+            robot: &robot,
+            pose: pose.as_deref(),
+            elbow_deg,
+            target: target.as_deref(),
+            direction: direction.as_deref(),
+        }),
+    };
+    match result {
+        Ok(a) => {
+            say(&json_text(&a.json));
+            if let Some(m) = &a.message {
+                say_err(m);
+            }
+            std::process::ExitCode::from(a.exit_code)
+        }
+        Err(e) => bad_input(e),
+    }
+}
+
 /// A `kin` request that cannot be answered: bad input (exit code 2).
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]
@@ -72,43 +136,17 @@ fn load(name: &str) -> Result<RobotDescription, KinToolError> {
     RobotDescription::from_source(&robot_source(name)?).map_err(|e| KinToolError(e.to_string()))
 }
 
-/// Parses `n` finite numbers separated by spaces or commas (`flag` names the option).
+/// Parses `n` finite numbers separated by spaces or commas (`flag` names the option), each
+/// within [`MAX_KIN_VALUE`].
 pub fn parse_numbers(flag: &str, text: &str, n: usize) -> Result<Vec<f64>, KinToolError> {
-    let words: Vec<&str> = text
-        .split(|c: char| c.is_whitespace() || c == ',')
-        .filter(|s| !s.is_empty())
-        .collect();
-    let shown = crate::text::escape(text);
-    let mut v = Vec::with_capacity(words.len());
-    for w in &words {
-        match w.parse::<f64>() {
-            Ok(x) if x.is_finite() => v.push(x),
-            Ok(_) => {
-                return Err(KinToolError(format!(
-                    "{flag} \"{shown}\": {} is not a finite number",
-                    crate::text::escape(w)
-                )));
-            }
-            Err(_) => {
-                return Err(KinToolError(format!(
-                    "{flag} \"{shown}\": `{}` is not a number",
-                    crate::text::escape(w)
-                )));
-            }
-        }
-    }
-    if v.len() != n {
-        return Err(KinToolError(format!(
-            "{flag} \"{shown}\": expected {n} numbers, got {}",
-            v.len()
-        )));
-    }
-    if let Some(x) = v.iter().find(|x| x.abs() > MAX_KIN_VALUE) {
-        return Err(KinToolError(format!(
-            "{flag} \"{shown}\": {x:e} is outside ±{MAX_KIN_VALUE:e}, the range in which forward kinematics stays finite"
-        )));
-    }
-    Ok(v)
+    super::parse_numbers(
+        flag,
+        text,
+        n,
+        MAX_KIN_VALUE,
+        "numbers for which forward kinematics stays finite",
+    )
+    .map_err(KinToolError)
 }
 
 /// Largest magnitude of a number `kin` accepts (m or deg). Beyond it the products of forward

@@ -13,7 +13,7 @@ use serde_json::{Value, json};
 
 use crate::registration::nlocalizer::{NDots, NLocalizer, leksell_box, register_slice};
 
-use super::kin::parse_numbers;
+use super::parse_numbers;
 use super::register::read_points;
 
 /// Box files may be this large.
@@ -23,7 +23,7 @@ const MAX_BOX_FILE_BYTES: u64 = 1 << 20;
 /// split at commas, semicolons, tabs or spaces, `#` comments, a first row of words a header.
 pub fn parse_box(text: &str) -> Result<Vec<NLocalizer>, (usize, String)> {
     let mut out = Vec::new();
-    for (line, v) in super::register::numeric_rows(text, 1e4)? {
+    for (line, v) in crate::registration::io::numeric_rows(text, 1e4)? {
         if v.len() != 6 {
             return Err((
                 line,
@@ -36,6 +36,15 @@ pub fn parse_box(text: &str) -> Result<Vec<NLocalizer>, (usize, String)> {
         if !(v[5] > 0.0) {
             return Err((line, format!("the length {} mm must be positive", v[5])));
         }
+        if (v[0] - v[2]).hypot(v[1] - v[3]) < 1e-6 * v[5] {
+            return Err((
+                line,
+                format!(
+                    "rod 1 and rod 3 are at the same place ({}, {}) mm: an N needs two distinct rods (its diagonal would be vertical)",
+                    v[0], v[1]
+                ),
+            ));
+        }
         out.push(NLocalizer {
             rod1: Vector2::new(v[0], v[1]),
             rod3: Vector2::new(v[2], v[3]),
@@ -44,6 +53,45 @@ pub fn parse_box(text: &str) -> Result<Vec<NLocalizer>, (usize, String)> {
         });
     }
     Ok(out)
+}
+
+/// A stereotaxic slice registered to the frame by its N-localizer dots (book §1.1.3):
+/// the pixel → frame map, the check on the parallel rods, and the targets' frame
+/// coordinates, as JSON. Exit 1 when the parallel-rod check fails (a detection error or
+/// a swapped rod).
+#[derive(clap::Args)]
+pub struct Args {
+    /// The dots in pixels (CSV or PLY, `u v`): per N, rod 1, the diagonal, rod 3, one N
+    /// after another in the box's order.
+    #[arg(long, value_name = "FILE")]
+    dots: std::path::PathBuf,
+    /// The box: one N per row, `rod1_x rod1_y rod3_x rod3_y z0 length` (mm); default
+    /// the Leksell-like box of spec §9.2 (left, right, front).
+    #[arg(long = "box", value_name = "FILE")]
+    frame_box: Option<std::path::PathBuf>,
+    /// The pixel size "su sv" (mm).
+    #[arg(long, default_value = "1 1")]
+    pixel_mm: String,
+    /// A target's pixel "u v" in the slice (repeatable).
+    #[arg(long = "target", allow_hyphen_values = true)]
+    targets: Vec<String>,
+    /// The parallel-rod check: each rod dot, mapped, within this of its rod (mm).
+    #[arg(long, default_value_t = 0.5)]
+    tolerance_mm: f64,
+}
+
+/// Runs `medrob nlocalizer`.
+pub fn main(a: Args) -> std::process::ExitCode {
+    super::answer::gated_answer(
+        run(&NLocalizerRequest {
+            dots: &a.dots,
+            frame_box: a.frame_box.as_deref(),
+            pixel_mm: &a.pixel_mm,
+            targets: &a.targets,
+            tolerance_mm: a.tolerance_mm,
+        }),
+        "the parallel-rod check fails: a dot is misdetected or a rod swapped",
+    )
 }
 
 /// An `nlocalizer` request, as given on the command line.
@@ -69,7 +117,7 @@ pub fn run(req: &NLocalizerRequest<'_>) -> Result<(Value, bool), String> {
             req.tolerance_mm
         ));
     }
-    let px = parse_numbers("--pixel-mm", req.pixel_mm, 2).map_err(|e| e.to_string())?;
+    let px = parse_numbers("--pixel-mm", req.pixel_mm, 2, 1e3, "pixel sizes (mm)")?;
     if !px.iter().all(|p| *p > 0.0 && *p <= 1e3) {
         return Err(format!(
             "--pixel-mm \"{}\": each pixel size must be positive, up to 1000 mm",
@@ -116,7 +164,7 @@ pub fn run(req: &NLocalizerRequest<'_>) -> Result<(Value, bool), String> {
         .map_err(|e| format!("--dots {}: {e}", req.dots.display()))?;
     let mut targets = Vec::new();
     for t in req.targets {
-        let uv = parse_numbers("--target", t, 2).map_err(|e| e.to_string())?;
+        let uv = parse_numbers("--target", t, 2, 1e6, "pixel coordinates")?;
         let f = slice.frame_point(uv[0], uv[1]);
         targets.push(json!({"pixel": [uv[0], uv[1]], "frame_mm": [f.x, f.y, f.z]}));
     }

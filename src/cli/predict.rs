@@ -15,10 +15,78 @@ use crate::motion::{Trace, TraceEnd};
 
 pub use crate::motion::predictors::{Method, Params};
 
-/// Applies `key=value` from `--param`.
-fn set_param(p: &mut Params, assignment: &str) -> Result<(), String> {
+/// Run a motion predictor (book ch. 8) on a trace: the predicted series as CSV, the
+/// measures (RMS, relative RMS, max error, jitter) as JSON.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The trace: CSV of time (s) plus 1–3 axes, equidistant samples.
+    #[arg(long, value_name = "FILE")]
+    trace: std::path::PathBuf,
+    /// The predictor.
+    #[arg(long, value_enum, default_value = "wlms")]
+    method: Method,
+    /// The horizon (ms): the latency to predict over (rounded to whole samples).
+    #[arg(long, default_value_t = 100.0)]
+    horizon_ms: f64,
+    /// Evaluate the measures from this time (s after the first sample) on, and after the
+    /// predictor's warm-up; a common start makes methods comparable.
+    #[arg(long, default_value_t = 0.0)]
+    eval_from_s: f64,
+    /// A predictor parameter, e.g. --param order=1 (repeatable). By method: extrapolate
+    /// order; mulin order, step, mu; lms taps, mu; nlms taps, mu, alpha; wlms levels, rows,
+    /// mu, lambda; svr window, stride, rows, c, epsilon, sigma, refit; aosvr window, stride,
+    /// rows, c, epsilon, sigma; wsvr levels, rows, c, epsilon, sigma; none and fast_lane
+    /// none. A parameter the method does not read is an error.
+    #[arg(long = "param", value_name = "KEY=VALUE")]
+    param: Vec<String>,
+    /// Write the predicted series (CSV) here instead of stdout.
+    #[arg(long, value_name = "FILE")]
+    out: Option<std::path::PathBuf>,
+    /// Write the measures (JSON) here instead of stderr.
+    #[arg(long, value_name = "FILE")]
+    measures: Option<std::path::PathBuf>,
+}
+
+/// Runs `medrob predict`.
+pub fn main(a: Args) -> std::process::ExitCode {
+    use super::answer::{bad_input, say, say_err};
+    use crate::files::{Output, check_outputs};
+    let outputs: Vec<Output<'_>> = [("--out", &a.out), ("--measures", &a.measures)]
+        .into_iter()
+        .filter_map(|(flag, p)| p.as_deref().map(|path| Output { flag, path }))
+        .collect();
+    if let Err(m) = check_outputs(&[("--trace", &a.trace)], &outputs) {
+        return bad_input(m);
+    }
+    let (csv, m) = match run(&a.trace, a.method, a.horizon_ms, a.eval_from_s, &a.param) {
+        Ok(r) => r,
+        Err(e) => return bad_input(e),
+    };
+    let json = serde_json::to_string_pretty(&m).unwrap_or_default();
+    let written = match &a.out {
+        Some(path) => crate::files::write(path, csv).map_err(|e| format!("--out {e}")),
+        None => {
+            say(&csv);
+            Ok(())
+        }
+    }
+    .and_then(|()| match &a.measures {
+        Some(path) => crate::files::write(path, &json).map_err(|e| format!("--measures {e}")),
+        None => {
+            say_err(&json);
+            Ok(())
+        }
+    });
+    match written {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => bad_input(e),
+    }
+}
+
+/// Applies `key=value` from `--param` to `method`'s parameters.
+fn set_param(p: &mut Params, method: Method, assignment: &str) -> Result<(), String> {
     let (key, v) = super::param_assignment(assignment)?;
-    p.set(key, v).map_err(|e| {
+    p.set_for(method, key, v).map_err(|e| {
         if e.starts_with("is not") {
             format!(
                 "--param {key}: not a parameter ({})",
@@ -78,7 +146,7 @@ pub fn run(
     let shown = path.display().to_string();
     let mut p = Params::defaults(method);
     for a in params {
-        set_param(&mut p, a)?;
+        set_param(&mut p, method, a)?;
     }
     if !(0.0..=1e9).contains(&eval_from_s) {
         return Err(format!(
@@ -164,7 +232,9 @@ pub fn run(
     }
     if warm >= n {
         return Err(format!(
-            "{shown}: {n} samples are too few for {method:?} with these parameters to predict anything (it needs a longer warm-up)"
+            "{shown}: {} predicts none of its {n} samples: its warm-up and the horizon of {delta} samples ({} ms) need more; give a longer trace or a shorter --horizon-ms",
+            method.name(),
+            fmt_num(delta as f64 * dt * 1e3)
         ));
     }
     // The evaluation starts after the warm-up and not before --eval-from-s (a common start

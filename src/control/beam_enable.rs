@@ -17,14 +17,14 @@
 //!   holds the device.
 //!
 //! Every on/off is a `BeamOn` / `BeamOff` event with its reason. Inputs: the inbox, the
-//! correctors' [`super::stack::TrackingEstimate`] and the executor's command.
+//! correctors. [`super::contract::TrackingEstimate`] and the executor's command.
 
 use crate::clock::Tick;
 use crate::events::{BeamOffReason, RunEvent};
 use crate::ids::{SensorId, TaskId};
 use crate::sensors::Reading;
 
-use super::stack::PlanCorrection;
+use super::contract::PlanCorrection;
 use super::{Command, Inbox, TaskTime};
 
 /// Parameters of a beam enable.

@@ -11,7 +11,7 @@ use crate::clock::Tick;
 use crate::events::RunEvent;
 use crate::ids::{SensorId, TaskId};
 
-use super::stack::{Safety, Verdict};
+use super::contract::{Safety, Verdict};
 use super::{Command, Inbox, TaskTime};
 
 /// Parameters of a staleness hold.

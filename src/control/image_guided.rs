@@ -19,7 +19,7 @@ use crate::ids::{SensorId, TaskId};
 use crate::registration::rigid::kabsch;
 use crate::sensors::Reading;
 
-use super::stack::{Corrector, PlanCorrection};
+use super::contract::{Corrector, PlanCorrection};
 use super::{Inbox, TaskTime};
 
 /// Parameters of an image-guided corrector.

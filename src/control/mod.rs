@@ -11,6 +11,7 @@
 pub mod beam_enable;
 pub mod carm_aim;
 pub mod cartesian;
+pub mod contract;
 pub mod hold_when_stale;
 pub mod image_guided;
 pub mod joint;

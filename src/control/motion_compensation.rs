@@ -16,7 +16,9 @@
 //! On each new x-ray acquisition the fiducials' centroid is paired with the surrogate at the
 //! acquisition time (interpolated in the surrogate history, spec §3.1); with double
 //! correlation (a marker-less imager, book §7.4) the phase and rigid shift the imager
-//! matched in the planning 4D CT take the centroid's place. The pair is scored
+//! matched in the planning 4D CT take the centroid's place: the imager matches in both
+//! half-cycles, and the half is the one whose CT amplitude moves as the surrogate does at
+//! the exposure (their orientation learnt from the first pairs' correlation). The pair is scored
 //! against the current model (the model residual, reported as an event) and, unless updates
 //! are off, the model is refitted over its sliding window. The beam decisions belong to the
 //! `beam_enable` safety check, which reads the [`TrackingEstimate`] this corrector leaves.
@@ -37,7 +39,7 @@ use crate::motion::predictors::{AnyPredictor, Horizon, Method, Params};
 use crate::motion::updater::{ModelKind, Updater};
 use crate::sensors::Reading;
 
-use super::stack::{Corrector, PlanCorrection, TrackingEstimate};
+use super::contract::{Corrector, PlanCorrection, TrackingEstimate};
 use super::{Inbox, TaskTime};
 
 /// The surrogate history kept for pairing x-rays with the surrogate (s).
@@ -107,6 +109,33 @@ enum Correlator {
     Direct(Updater),
     Double(PhaseUpdater),
 }
+
+/// The phase a marker-less x-ray matched in one half-cycle of the 4D CT (mm, world).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct HalfMatch {
+    /// The CT's amplitude rises in this half.
+    rising: bool,
+    /// The CT's amplitude at the phase (mm).
+    amplitude_mm: f64,
+    /// The phase (0..1).
+    phase: f64,
+    /// The rigid shift (mm).
+    shift: Vector3<f64>,
+}
+
+/// What an x-ray showed, before a marker-less match's half-cycle is chosen.
+#[derive(Clone, Debug, PartialEq)]
+enum Seen {
+    /// The target, or a phase already chosen.
+    Shown(Shown),
+    /// The phase matched in each half-cycle, best match first: one image cannot tell
+    /// breathing in from out, the surrogate's slope at the exposure does.
+    Halves(Vec<HalfMatch>),
+}
+
+/// The smallest |correlation| of the surrogate with the 4D CT's amplitude over the first
+/// pairs that fixes how the two are oriented; below it the best match is taken.
+const MIN_DIRECTION_CORRELATION: f64 = 0.5;
 
 /// What an x-ray shows the correlation (mm, world).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -213,7 +242,11 @@ pub struct MotionState {
     /// Surrogate samples (measurement tick, marker mean in the camera frame, mm).
     history: VecDeque<(Tick, Vector3<f64>)>,
     /// Pairs waiting for the first fit: (surrogate at t, at t − 0.2 s, what the x-ray showed).
-    pending: Vec<(Vector3<f64>, Vector3<f64>, Shown)>,
+    pending: Vec<(Vector3<f64>, Vector3<f64>, Seen)>,
+    /// Double correlation: whether the 4D CT's amplitude rises as the surrogate coordinate
+    /// does (fixed at the first fit from the pairs' correlation; None when they do not
+    /// correlate enough to say).
+    ct_rises_with_surrogate: Option<bool>,
     /// The surrogate's reference point and principal direction, fixed at the first fit.
     axis: Option<(Vector3<f64>, Vector3<f64>)>,
     /// The model and its window.
@@ -371,12 +404,19 @@ impl MotionCompensation {
         let Reading::Xray(shot) = &stamped.value else {
             return;
         };
-        let shown = match (&self.model, &shot.phase) {
-            (Correlation::Double(_), Some(m)) => Shown::Phase {
-                phase: m.phase(),
-                shift: m.shift_m * 1e3,
-            },
-            (Correlation::Double(_), None) => {
+        let seen = match (&self.model, shot.phases.is_empty()) {
+            (Correlation::Double(_), false) => Seen::Halves(
+                shot.phases
+                    .iter()
+                    .map(|m| HalfMatch {
+                        rising: m.rising,
+                        amplitude_mm: m.amplitude_m * 1e3,
+                        phase: m.phase(),
+                        shift: m.shift_m * 1e3,
+                    })
+                    .collect(),
+            ),
+            (Correlation::Double(_), true) => {
                 events.push(RunEvent::CorrectionSkipped {
                     task,
                     sensor: self.imager,
@@ -398,14 +438,13 @@ impl MotionCompensation {
                     });
                     return;
                 }
-                Shown::Target(
+                Seen::Shown(Shown::Target(
                     (located.iter().map(|p| p.coords).sum::<Vector3<f64>>() / located.len() as f64
                         + self.target_from_fiducials)
                         * 1e3,
-                )
+                ))
             }
         };
-        let centroid = self.model.target_of(&shown);
         let at = stamped.measured_at as f64;
         let (Some(now), Some(back)) = (
             Self::surrogate_at(st, at),
@@ -416,6 +455,8 @@ impl MotionCompensation {
         };
         match (&st.axis, &mut st.updater) {
             (Some(axis), Some(updater)) => {
+                let shown = pick_half(&seen, axis, &now, &back, st.ct_rises_with_surrogate);
+                let centroid = self.model.target_of(&shown);
                 let x = self.features(axis, &now, &back);
                 let before = updater.predict(&x);
                 let update = if self.update || updater.predict(&x).is_none() {
@@ -452,7 +493,15 @@ impl MotionCompensation {
                 }
             }
             _ => {
-                st.pending.push((now, back, shown));
+                // Until the first fit, the target the best match shows.
+                let centroid = self.model.target_of(&match &seen {
+                    Seen::Shown(s) => *s,
+                    Seen::Halves(h) => Shown::Phase {
+                        phase: h[0].phase,
+                        shift: h[0].shift,
+                    },
+                });
+                st.pending.push((now, back, seen));
                 if st.pending.len() >= self.min_pairs {
                     self.first_fit(st);
                 }
@@ -487,7 +536,10 @@ impl MotionCompensation {
             let d = s - mean;
             cov += d * d.transpose();
         }
-        let eig = SymmetricEigen::new(cov);
+        // Bounded iterations: a non-finite surrogate sample ends the fit, never the run.
+        let Some(eig) = SymmetricEigen::try_new(cov, f64::EPSILON, 1000) else {
+            return;
+        };
         let k = eig.eigenvalues.imax();
         let mut dir: Vector3<f64> = eig.eigenvectors.column(k).into_owned();
         // A fixed sign: the direction's largest component positive (deterministic).
@@ -499,11 +551,13 @@ impl MotionCompensation {
             return;
         }
         let axis = (mean, dir);
+        let rises = ct_rises_with_surrogate(&axis, &st.pending);
         let mut updater = Correlator::new(&self.model, self.buffer, self.min_pairs);
-        for (now, back, p) in std::mem::take(&mut st.pending) {
-            let x = self.features(&axis, &now, &back);
-            updater.add(x, p);
+        for (now, back, seen) in &st.pending {
+            let x = self.features(&axis, now, back);
+            updater.add(x, pick_half(seen, &axis, now, back, rises));
         }
+        st.pending.clear();
         if updater
             .predict(&vec![0.0; if self.velocity { 2 } else { 1 }])
             .is_none()
@@ -512,7 +566,71 @@ impl MotionCompensation {
             return;
         }
         st.axis = Some(axis);
+        st.ct_rises_with_surrogate = rises;
         st.updater = Some(updater);
+    }
+}
+
+/// Whether the 4D CT's amplitude rises with the surrogate coordinate along `axis`: the sign
+/// of their correlation over the marker-less pairs (the best match's amplitude; both halves
+/// show nearly the same), when it is strong enough to say.
+fn ct_rises_with_surrogate(
+    axis: &(Vector3<f64>, Vector3<f64>),
+    pairs: &[(Vector3<f64>, Vector3<f64>, Seen)],
+) -> Option<bool> {
+    let points: Vec<(f64, f64)> = pairs
+        .iter()
+        .filter_map(|(now, _, seen)| match seen {
+            Seen::Halves(h) => Some((axis.1.dot(&(now - axis.0)), h[0].amplitude_mm)),
+            Seen::Shown(_) => None,
+        })
+        .collect();
+    let n = points.len() as f64;
+    if n < 3.0 {
+        return None;
+    }
+    let (ms, ma) = (
+        points.iter().map(|p| p.0).sum::<f64>() / n,
+        points.iter().map(|p| p.1).sum::<f64>() / n,
+    );
+    let (mut sa, mut ss, mut aa) = (0.0, 0.0, 0.0);
+    for (s, a) in &points {
+        sa += (s - ms) * (a - ma);
+        ss += (s - ms) * (s - ms);
+        aa += (a - ma) * (a - ma);
+    }
+    let r = sa / (ss * aa).sqrt();
+    (r.abs() >= MIN_DIRECTION_CORRELATION).then_some(r > 0.0)
+}
+
+/// The half-cycle a marker-less match is taken in: the one whose amplitude moves as the
+/// surrogate does at the exposure (its slope over the velocity look-back), once the two are
+/// known to be oriented alike or opposite; otherwise, or at a standstill, the best match.
+fn pick_half(
+    seen: &Seen,
+    axis: &(Vector3<f64>, Vector3<f64>),
+    now: &Vector3<f64>,
+    back: &Vector3<f64>,
+    ct_rises_with_surrogate: Option<bool>,
+) -> Shown {
+    let halves = match seen {
+        Seen::Shown(s) => return *s,
+        Seen::Halves(h) => h,
+    };
+    let slope = axis.1.dot(&(now - back));
+    let chosen = match ct_rises_with_surrogate {
+        Some(alike) if slope != 0.0 => {
+            let rising = (slope > 0.0) == alike;
+            halves
+                .iter()
+                .find(|h| h.rising == rising)
+                .unwrap_or(&halves[0])
+        }
+        _ => &halves[0],
+    };
+    Shown::Phase {
+        phase: chosen.phase,
+        shift: chosen.shift,
     }
 }
 
@@ -535,7 +653,7 @@ fn measure_delay(
             let d = p - mean;
             cov += d * d.transpose();
         }
-        let eig = SymmetricEigen::new(cov);
+        let eig = SymmetricEigen::try_new(cov, f64::EPSILON, 1000)?;
         let dir: Vector3<f64> = eig.eigenvectors.column(eig.eigenvalues.imax()).into_owned();
         dir.iter()
             .all(|x| x.is_finite())
@@ -737,5 +855,75 @@ impl Corrector for MotionCompensation {
         }
         self.calibrate(task, st, inbox, now, commanded.map(|d| d * 1e3), events);
         correction.tracking = Some(estimate);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn halves(amplitude_mm: f64) -> Seen {
+        Seen::Halves(vec![
+            HalfMatch {
+                rising: false,
+                amplitude_mm,
+                phase: 0.7,
+                shift: Vector3::zeros(),
+            },
+            HalfMatch {
+                rising: true,
+                amplitude_mm,
+                phase: 0.3,
+                shift: Vector3::zeros(),
+            },
+        ])
+    }
+
+    #[test]
+    fn the_half_cycle_follows_the_surrogates_slope_once_the_orientation_is_known() {
+        let axis = (Vector3::zeros(), Vector3::x());
+        // The CT amplitude falls as the surrogate coordinate rises (a camera looking the
+        // other way): the first pairs' correlation says so.
+        let pairs: Vec<(Vector3<f64>, Vector3<f64>, Seen)> = (0..8)
+            .map(|k| {
+                let s = (k as f64 * 0.9).sin() * 5.0;
+                (
+                    Vector3::new(s, 0.0, 0.0),
+                    Vector3::zeros(),
+                    halves(-2.0 * s),
+                )
+            })
+            .collect();
+        let rises = ct_rises_with_surrogate(&axis, &pairs);
+        assert_eq!(rises, Some(false));
+        let phase = |seen: &Seen, now: f64, back: f64, r: Option<bool>| match pick_half(
+            seen,
+            &axis,
+            &Vector3::new(now, 0.0, 0.0),
+            &Vector3::new(back, 0.0, 0.0),
+            r,
+        ) {
+            Shown::Phase { phase, .. } => phase,
+            Shown::Target(_) => f64::NAN,
+        };
+        let seen = halves(1.0);
+        // The surrogate rises, so the amplitude falls: the falling half (0.7)…
+        assert_eq!(phase(&seen, 2.0, 1.0, rises), 0.7);
+        // …and as it falls, the rising half (0.3), even though it is not the best match.
+        assert_eq!(phase(&seen, 1.0, 2.0, rises), 0.3);
+        // Unknown orientation or a standstill: the best match.
+        assert_eq!(phase(&seen, 1.0, 2.0, None), 0.7);
+        assert_eq!(phase(&seen, 1.0, 1.0, rises), 0.7);
+        // Pairs that do not correlate leave the orientation open.
+        let flat: Vec<(Vector3<f64>, Vector3<f64>, Seen)> = (0..8)
+            .map(|k| {
+                (
+                    Vector3::new(k as f64, 0.0, 0.0),
+                    Vector3::zeros(),
+                    halves(((k * 7) % 3) as f64 - 1.0),
+                )
+            })
+            .collect();
+        assert_eq!(ct_rises_with_surrogate(&axis, &flat), None);
     }
 }

@@ -33,6 +33,31 @@ pub struct Projection {
 /// The largest image rendered (16 Mpx).
 pub const MAX_PIXELS: usize = 1 << 24;
 
+/// The detector geometry every imager shares: where the ray from `source` through `p`
+/// meets the plane through `centre` spanned by the unit, orthogonal `axes`. Returns the
+/// hit's in-plane coordinates (from `centre` along the axes, in the points' unit) and s, the
+/// hit's multiple of `p − source` (s > 1: the plane lies beyond `p`; 0 < s ≤ 1: between the
+/// source and `p`). None when the ray runs parallel to the plane or away from it (s ≤ 0).
+pub fn ray_plane_hit(
+    source: &Point3<f64>,
+    centre: &Point3<f64>,
+    axes: &[Unit<Vector3<f64>>; 2],
+    p: &Point3<f64>,
+) -> Option<([f64; 2], f64)> {
+    let normal = axes[0].cross(&axes[1]);
+    let d = p - source;
+    let denom = normal.dot(&d);
+    if !(denom.abs() > 1e-12) {
+        return None;
+    }
+    let s = normal.dot(&(centre - source)) / denom;
+    if !(s > 0.0) {
+        return None;
+    }
+    let hit = source + d * s - centre;
+    Some(([hit.dot(&axes[0]), hit.dot(&axes[1])], s))
+}
+
 impl Projection {
     /// The C-arm's projection (spec §2.5): source at `O5 − (f/2)u`, detector centre at
     /// `O5 + (f/2)u`, rays along +u; the detector's columns along x5 and rows along
@@ -104,20 +129,10 @@ impl Projection {
     /// Where the ray from the source through `p` meets the detector, in pixel coordinates
     /// (col, row); None when `p` is not between the source and the detector plane's side.
     pub fn project(&self, p: &Point3<f64>) -> Option<[f64; 2]> {
-        let normal = self.axes[0].cross(&self.axes[1]);
-        let d = p - self.source_mm;
-        let denom = normal.dot(&d);
-        if !(denom.abs() > 1e-12) {
-            return None;
-        }
-        let s = normal.dot(&(self.detector_centre_mm - self.source_mm)) / denom;
-        if !(s > 0.0) {
-            return None;
-        }
-        let hit = self.source_mm + d * s - self.detector_centre_mm;
+        let (uv, _) = ray_plane_hit(&self.source_mm, &self.detector_centre_mm, &self.axes, p)?;
         Some([
-            self.principal_px[0] + hit.dot(&self.axes[0]) / self.pitch_mm[0],
-            self.principal_px[1] + hit.dot(&self.axes[1]) / self.pitch_mm[1],
+            self.principal_px[0] + uv[0] / self.pitch_mm[0],
+            self.principal_px[1] + uv[1] / self.pitch_mm[1],
         ])
     }
 

@@ -19,7 +19,7 @@ pub struct Image {
 #[derive(Debug, thiserror::Error)]
 pub enum ImageError {
     /// The file could not be written.
-    #[error("{path}: {source}")]
+    #[error("{path}: {}", crate::files::io_text(source))]
     Io {
         /// The file.
         path: String,
@@ -138,7 +138,9 @@ impl Image {
     /// Writes an 8-bit grey PNG (see [`Image::to_grey`]).
     pub fn write_png(&self, path: &Path, window: Option<(f32, f32)>) -> Result<(), ImageError> {
         let name = path.display().to_string();
-        let file = std::fs::File::create(path).map_err(|source| ImageError::Io {
+        // Written beside its name and renamed when complete: a failed write keeps the old file.
+        let pending = crate::files::PendingFile::new(path, ".png");
+        let file = std::fs::File::create(pending.path()).map_err(|source| ImageError::Io {
             path: name.clone(),
             source,
         })?;
@@ -155,7 +157,10 @@ impl Image {
         };
         let mut w = enc.write_header().map_err(encode)?;
         w.write_image_data(&self.to_grey(window)).map_err(encode)?;
-        w.finish().map_err(encode)
+        w.finish().map_err(encode)?;
+        pending
+            .commit()
+            .map_err(|why| ImageError::Encode { path: name, why })
     }
 }
 

@@ -13,7 +13,9 @@
 use std::path::Path;
 
 use nalgebra::{Matrix3, Matrix4, Quaternion, UnitQuaternion, Vector3};
-use nifti::{IntoNdArray, NiftiHeader, NiftiObject, ReaderOptions};
+use std::io::Read;
+
+use nifti::NiftiHeader;
 
 use super::volume::{MAX_VOXELS, Volume};
 
@@ -37,9 +39,206 @@ fn err(path: &Path, why: impl Into<String>) -> NiftiIoError {
 /// The largest file read (4 GiB, compressed or not).
 const MAX_FILE_BYTES: u64 = 4 << 30;
 
-/// Reads a 3-D NIfTI volume (extra dimensions must be 1) as f32 values.
-pub fn read_volume(path: &Path) -> Result<Volume<f32>, NiftiIoError> {
-    let meta = std::fs::metadata(path).map_err(|e| err(path, e.to_string()))?;
+/// The largest volume read (2^29 voxels: 2 GiB as f32, e.g. 812³ or 512 × 512 × 2048), so
+/// that a command holding two volumes and their working copies stays well inside a
+/// machine's memory. The values are read straight into the one f32 array kept.
+pub const MAX_READ_VOXELS: usize = 1 << 29;
+
+/// The range of a voxel's side (mm): 1 µm to 1 m.
+const MIN_SPACING_MM: f64 = 1e-3;
+const MAX_SPACING_MM: f64 = 1e3;
+/// The farthest a volume's origin may lie from the scanner's (mm).
+const MAX_ORIGIN_MM: f64 = 1e6;
+
+/// The NIfTI-1 header's size (bytes): the data of a single `.nii` file starts at or after it.
+const HEADER_BYTES: u64 = 348;
+
+/// A NIfTI data type medrob reads: its code, its bits per voxel, and how a voxel's bytes
+/// become a number.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum DataType {
+    U8,
+    I8,
+    I16,
+    U16,
+    I32,
+    U32,
+    I64,
+    U64,
+    F32,
+    F64,
+}
+
+impl DataType {
+    /// The type of a header's `datatype` code, with the `bitpix` it must carry; a clear
+    /// error for the codes medrob does not read (RGB, complex, 128-bit) and for a `bitpix`
+    /// that disagrees (the crate would panic on it).
+    fn of(h: &NiftiHeader) -> Result<Self, String> {
+        let (t, bits) = match h.datatype {
+            2 => (Self::U8, 8),
+            256 => (Self::I8, 8),
+            4 => (Self::I16, 16),
+            512 => (Self::U16, 16),
+            8 => (Self::I32, 32),
+            768 => (Self::U32, 32),
+            1024 => (Self::I64, 64),
+            1280 => (Self::U64, 64),
+            16 => (Self::F32, 32),
+            64 => (Self::F64, 64),
+            32 | 1792 | 2048 => {
+                return Err(format!(
+                    "datatype = {}: complex data is not a CT (give real-valued voxels)",
+                    h.datatype
+                ));
+            }
+            128 | 2304 => {
+                return Err(format!(
+                    "datatype = {}: RGB colour data is not a CT (give one value per voxel)",
+                    h.datatype
+                ));
+            }
+            1536 => {
+                return Err("datatype = 1536: 128-bit floats are not read".into());
+            }
+            c => return Err(format!("datatype = {c}: not a NIfTI-1 data type")),
+        };
+        if h.bitpix != bits {
+            return Err(format!(
+                "bitpix = {} disagrees with datatype = {} ({bits} bits per voxel)",
+                h.bitpix, h.datatype
+            ));
+        }
+        Ok(t)
+    }
+
+    fn bytes(self) -> usize {
+        match self {
+            Self::U8 | Self::I8 => 1,
+            Self::I16 | Self::U16 => 2,
+            Self::I32 | Self::U32 | Self::F32 => 4,
+            Self::I64 | Self::U64 | Self::F64 => 8,
+        }
+    }
+
+    /// One voxel's value from its bytes in the file's byte order.
+    fn value(self, b: &[u8], big_endian: bool) -> f64 {
+        macro_rules! num {
+            ($t:ty, $n:literal) => {{
+                let mut a = [0u8; $n];
+                a.copy_from_slice(&b[..$n]);
+                (if big_endian {
+                    <$t>::from_be_bytes(a)
+                } else {
+                    <$t>::from_le_bytes(a)
+                }) as f64
+            }};
+        }
+        match self {
+            Self::U8 => b[0] as f64,
+            Self::I8 => b[0] as i8 as f64,
+            Self::I16 => num!(i16, 2),
+            Self::U16 => num!(u16, 2),
+            Self::I32 => num!(i32, 4),
+            Self::U32 => num!(u32, 4),
+            Self::I64 => num!(i64, 8),
+            Self::U64 => num!(u64, 8),
+            Self::F32 => num!(f32, 4),
+            Self::F64 => num!(f64, 8),
+        }
+    }
+}
+
+/// What the header promises, checked before any voxel is read.
+struct Layout {
+    dims: [usize; 3],
+    affine: Matrix4<f64>,
+    data_type: DataType,
+    big_endian: bool,
+    /// Bytes from the end of the header to the first voxel.
+    skip: u64,
+    /// `scl_slope`, `scl_inter` (slope 0: unscaled, as the standard says).
+    scale: (f64, f64),
+}
+
+fn layout(h: &NiftiHeader, file_bytes: Option<u64>) -> Result<Layout, String> {
+    let data_type = DataType::of(h)?;
+    let dims = dims_of(h)?;
+    let affine = affine_of(h)?;
+    for (a, axis) in ["i", "j", "k"].iter().enumerate() {
+        let step = affine.fixed_view::<3, 1>(0, a).norm();
+        if !(MIN_SPACING_MM..=MAX_SPACING_MM).contains(&step) {
+            return Err(format!(
+                "the voxel spacing along {axis} is {} mm: a voxel must be from 1 µm to 1 m",
+                crate::bounds::fmt_num(step)
+            ));
+        }
+    }
+    if let Some(t) = (0..3)
+        .map(|r| affine[(r, 3)])
+        .find(|t| t.abs() > MAX_ORIGIN_MM)
+    {
+        return Err(format!(
+            "the volume's origin is {} mm from the scanner's: more than 1 km",
+            crate::bounds::fmt_num(t)
+        ));
+    }
+    let offset = h.vox_offset;
+    if !(offset.is_finite() && offset >= 0.0 && offset.fract() == 0.0) {
+        return Err(format!(
+            "vox_offset = {offset}: the data's offset must be a whole number of bytes"
+        ));
+    }
+    let offset = offset as u64;
+    if offset < HEADER_BYTES {
+        return Err(format!(
+            "vox_offset = {offset}: a single-file NIfTI's data starts after its {HEADER_BYTES}-byte header (352 by the standard)"
+        ));
+    }
+    let n = dims[0] * dims[1] * dims[2];
+    let data_bytes = (n as u64).saturating_mul(data_type.bytes() as u64);
+    if let Some(len) = file_bytes
+        && offset.saturating_add(data_bytes) > len
+    {
+        return Err(format!(
+            "the header promises {data_bytes} bytes of data from vox_offset = {offset}, but the file has {len} bytes"
+        ));
+    }
+    if offset > MAX_FILE_BYTES {
+        return Err(format!(
+            "vox_offset = {offset}: beyond the largest file read (4 GiB)"
+        ));
+    }
+    let (slope, inter) = (h.scl_slope as f64, h.scl_inter as f64);
+    if !(slope.is_finite() && inter.is_finite()) {
+        return Err(format!(
+            "scl_slope = {slope}, scl_inter = {inter}: the scaling must be finite"
+        ));
+    }
+    Ok(Layout {
+        dims,
+        affine,
+        data_type,
+        big_endian: h.endianness == nifti::Endianness::Big,
+        skip: offset - HEADER_BYTES,
+        scale: if slope == 0.0 {
+            (1.0, 0.0)
+        } else {
+            (slope, inter)
+        },
+    })
+}
+
+/// The dimensions of a NIfTI volume from its header alone (for a command to budget its
+/// memory before reading anything).
+pub fn read_dims(path: &Path) -> Result<[usize; 3], NiftiIoError> {
+    let (header, _) = open(path)?;
+    dims_of(&header).map_err(|why| err(path, why))
+}
+
+/// Opens a file for reading, with its checks, and reads its header: the reader is left at
+/// the end of the header.
+fn open(path: &Path) -> Result<(NiftiHeader, Box<dyn Read>), NiftiIoError> {
+    let meta = std::fs::metadata(path).map_err(|e| err(path, crate::files::io_text(&e)))?;
     if !meta.is_file() {
         return Err(err(path, "is not a regular file"));
     }
@@ -50,55 +249,150 @@ pub fn read_volume(path: &Path) -> Result<Volume<f32>, NiftiIoError> {
         ));
     }
     let name = path.to_string_lossy();
-    if !(name.ends_with(".nii") || name.ends_with(".nii.gz")) {
+    let gz = name.ends_with(".nii.gz");
+    if !(name.ends_with(".nii") || gz) {
         return Err(err(path, "is not a .nii or .nii.gz file"));
     }
-    // The header first: its dimensions bound what the volume may allocate.
-    let header = NiftiHeader::from_file(path).map_err(|e| err(path, format!("header: {e}")))?;
-    let dims = dims_of(&header).map_err(|why| err(path, why))?;
-    let affine = affine_of(&header).map_err(|why| err(path, why))?;
-    let obj = ReaderOptions::new()
-        .read_file(path)
-        .map_err(|e| err(path, format!("volume: {e}")))?;
-    let array = obj
-        .into_volume()
-        .into_ndarray::<f32>()
-        .map_err(|e| err(path, format!("volume: {e}")))?;
-    let n = dims[0] * dims[1] * dims[2];
-    if array.len() != n {
-        return Err(err(
-            path,
-            format!("holds {} values for dim {:?}", array.len(), dims),
-        ));
-    }
-    // The array is indexed [i, j, k, …] (any further indices 0): i fastest in medrob's
-    // order.
-    let mut data = vec![0.0f32; n];
-    for (idx, v) in array.indexed_iter() {
-        let (i, j, k) = (idx[0], idx[1], idx[2]);
-        data[i + dims[0] * (j + dims[1] * k)] = *v;
-    }
-    if let Some(bad) = data.iter().position(|v| !v.is_finite()) {
-        let (i, j, k) = (
-            bad % dims[0],
-            (bad / dims[0]) % dims[1],
-            bad / (dims[0] * dims[1]),
-        );
-        return Err(err(
-            path,
-            format!("voxel ({i}, {j}, {k}) is {} (not finite)", data[bad]),
-        ));
-    }
-    Volume::from_affine(dims, affine, data).map_err(|e| err(path, e.to_string()))
+    let file = std::fs::File::open(path).map_err(|e| err(path, crate::files::io_text(&e)))?;
+    let file = std::io::BufReader::new(file);
+    let mut reader: Box<dyn Read> = if gz {
+        Box::new(flate2::read::GzDecoder::new(file))
+    } else {
+        Box::new(file)
+    };
+    let header =
+        NiftiHeader::from_reader(&mut reader).map_err(|e| err(path, format!("header: {e}")))?;
+    Ok((header, reader))
 }
 
-/// Writes `v` as float32 NIfTI-1 (`.nii`, or compressed when the name ends in `.gz`).
-pub fn write_volume(path: &Path, v: &Volume<f32>) -> Result<(), NiftiIoError> {
-    let [nx, ny, nz] = v.dims();
-    let mut array = ndarray::Array3::<f32>::zeros((nx, ny, nz));
-    for ((i, j, k), x) in array.indexed_iter_mut() {
-        *x = v.data()[i + nx * (j + ny * k)];
+/// Reads a 3-D NIfTI volume (extra dimensions must be 1) as f32 values. The header is
+/// checked in full first (data type, bits, offset, dimensions, the voxel budget
+/// [`MAX_READ_VOXELS`]); then the voxels are read in blocks straight into the volume.
+pub fn read_volume(path: &Path) -> Result<Volume<f32>, NiftiIoError> {
+    let gz = path.to_string_lossy().ends_with(".gz");
+    let (header, reader) = open(path)?;
+    let file_bytes = if gz {
+        None
+    } else {
+        std::fs::metadata(path).ok().map(|m| m.len())
+    };
+    read_body(&header, reader, file_bytes).map_err(|why| err(path, why))
+}
+
+/// Reads a volume from the bytes of a `.nii` or `.nii.gz` file (a shipped phantom).
+pub fn read_volume_bytes(name: &str, bytes: &[u8]) -> Result<Volume<f32>, NiftiIoError> {
+    let named = Path::new(name);
+    let mut reader: Box<dyn Read + '_> = if name.ends_with(".gz") {
+        Box::new(flate2::read::GzDecoder::new(bytes))
+    } else {
+        Box::new(bytes)
+    };
+    let header =
+        NiftiHeader::from_reader(&mut reader).map_err(|e| err(named, format!("header: {e}")))?;
+    let len = (!name.ends_with(".gz")).then_some(bytes.len() as u64);
+    read_body(&header, reader, len).map_err(|why| err(named, why))
+}
+
+fn read_body(
+    header: &NiftiHeader,
+    mut reader: impl Read,
+    file_bytes: Option<u64>,
+) -> Result<Volume<f32>, String> {
+    let l = layout(header, file_bytes)?;
+    let n = l.dims[0] * l.dims[1] * l.dims[2];
+    if n > MAX_READ_VOXELS {
+        return Err(format!(
+            "dim {:?} is {n} voxels: {} as f32, more than the {} a volume may take (2^29 voxels)",
+            l.dims,
+            crate::bounds::fmt_bytes(4.0 * n as f64),
+            crate::bounds::fmt_bytes(4.0 * MAX_READ_VOXELS as f64)
+        ));
     }
+    let skipped = std::io::copy(&mut (&mut reader).take(l.skip), &mut std::io::sink())
+        .map_err(|e| format!("volume: {}", crate::files::io_text(&e)))?;
+    if skipped < l.skip {
+        return Err(format!(
+            "vox_offset = {}: the file ends before its data starts",
+            l.skip + HEADER_BYTES
+        ));
+    }
+    let size = l.data_type.bytes();
+    let mut data: Vec<f32> = Vec::new();
+    data.try_reserve_exact(n).map_err(|_| {
+        format!(
+            "cannot allocate {} for the volume",
+            crate::bounds::fmt_bytes(4.0 * n as f64)
+        )
+    })?;
+    // Blocks of whole voxels.
+    let mut block = vec![0u8; size * 65536];
+    let (slope, inter) = l.scale;
+    while data.len() < n {
+        let want = (n - data.len()).min(65536) * size;
+        let got = read_full(&mut reader, &mut block[..want])
+            .map_err(|e| format!("volume: {}", crate::files::io_text(&e)))?;
+        for v in block[..got - got % size].chunks_exact(size) {
+            let x = (l.data_type.value(v, l.big_endian) * slope + inter) as f32;
+            if !x.is_finite() {
+                let at = data.len();
+                let (i, j, k) = (
+                    at % l.dims[0],
+                    (at / l.dims[0]) % l.dims[1],
+                    at / (l.dims[0] * l.dims[1]),
+                );
+                return Err(format!("voxel ({i}, {j}, {k}) is {x} (not finite)"));
+            }
+            data.push(x);
+        }
+        if got < want {
+            return Err(format!(
+                "holds {} values for dim {:?} ({n} voxels): the file is cut short",
+                data.len(),
+                l.dims
+            ));
+        }
+    }
+    Volume::from_affine(l.dims, l.affine, data).map_err(|e| e.to_string())
+}
+
+/// Reads until `buf` is full or the input ends; the bytes read.
+fn read_full(r: &mut impl Read, buf: &mut [u8]) -> std::io::Result<usize> {
+    let mut got = 0;
+    while got < buf.len() {
+        match r.read(&mut buf[got..]) {
+            Ok(0) => break,
+            Ok(k) => got += k,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(got)
+}
+
+/// The suffix of a NIfTI file name (`.nii`, `.nii.gz`), None for any other name.
+pub fn nifti_suffix(path: &Path) -> Option<&'static str> {
+    let name = path.file_name()?.to_string_lossy();
+    if name.ends_with(".nii.gz") && name.len() > ".nii.gz".len() {
+        Some(".nii.gz")
+    } else if name.ends_with(".nii") && name.len() > ".nii".len() {
+        Some(".nii")
+    } else {
+        None
+    }
+}
+
+/// Writes `v` as float32 NIfTI-1 (`.nii`, or compressed for `.nii.gz`; any other name is
+/// refused, since the writer would pick a name of its own). The file is written beside the
+/// target and renamed onto it when complete.
+pub fn write_volume(path: &Path, v: &Volume<f32>) -> Result<(), NiftiIoError> {
+    use ndarray::ShapeBuilder as _;
+    let Some(suffix) = nifti_suffix(path) else {
+        return Err(err(path, "a NIfTI file's name ends in .nii or .nii.gz"));
+    };
+    let [nx, ny, nz] = v.dims();
+    // medrob's order (i fastest) is NIfTI's: the values are written as they lie.
+    let array = ndarray::ArrayView3::from_shape((nx, ny, nz).f(), v.data())
+        .map_err(|e| err(path, e.to_string()))?;
     let m = v.world_from_index();
     let spacing = v.spacing_mm();
     let row = |r: usize| {
@@ -162,10 +456,25 @@ pub fn write_volume(path: &Path, v: &Volume<f32>) -> Result<(), NiftiIoError> {
     {
         return Err(err(path, "its folder does not exist"));
     }
-    nifti::writer::WriterOptions::new(path)
+    if crate::files::is_char_device(path) {
+        return Err(err(
+            path,
+            "is a device: a NIfTI file is written to a regular file",
+        ));
+    }
+    let pending = crate::files::PendingFile::new(path, suffix);
+    nifti::writer::WriterOptions::new(pending.path())
         .reference_header(&header)
         .write_nifti(&array)
-        .map_err(|e| err(path, e.to_string()))
+        .map_err(|e| match e {
+            // The crate shows its I/O errors as Rust debug text.
+            nifti::NiftiError::Io(io) => err(
+                path,
+                format!("cannot write: {}", crate::files::io_text(&io)),
+            ),
+            e => err(path, e.to_string()),
+        })?;
+    pending.commit().map_err(|e| err(path, e))
 }
 
 /// The volume's dimensions: `dim[0]` ≥ 3, `dim[1..=3]` ≥ 1, any further ones 1.

@@ -209,11 +209,28 @@ pub fn head_parts() -> Vec<Part> {
 /// Where the head phantom's tumour is (mm).
 pub const HEAD_TUMOUR_MM: [f64; 3] = [20.0, 25.0, 15.0];
 
+/// The head phantom's box (mm).
+pub const HEAD_EXTENT_MM: [f64; 3] = [180.0, 220.0, 200.0];
+/// The femur phantom's box (mm).
+pub const FEMUR_EXTENT_MM: [f64; 3] = [160.0, 200.0, 150.0];
+
+/// The voxels of a phantom box of `extent_mm` at `spacing_mm` (as [`grid_about_origin`]
+/// lays them), for budgeting before anything is allocated; infinite for a bad spacing.
+pub fn voxels_of(extent_mm: [f64; 3], spacing_mm: f64) -> f64 {
+    if !(spacing_mm > 0.0 && spacing_mm.is_finite()) {
+        return f64::INFINITY;
+    }
+    extent_mm
+        .iter()
+        .map(|e| (e / spacing_mm).ceil().max(1.0))
+        .product()
+}
+
 /// The head phantom as a label volume at `spacing_mm` (a 180 × 220 × 200 mm box).
 pub fn head(spacing_mm: f64) -> Result<Volume<u8>, VolumeError> {
     Ok(voxelise(
         &head_parts(),
-        grid_about_origin(Vector3::new(180.0, 220.0, 200.0), spacing_mm)?,
+        grid_about_origin(Vector3::from(HEAD_EXTENT_MM), spacing_mm)?,
     ))
 }
 
@@ -293,7 +310,7 @@ pub const FEMUR_HEAD_MM: [f64; 3] = [38.302222, 32.139380, 0.0];
 /// The femur phantom as a label volume at `spacing_mm`: a 160 × 200 × 150 mm box over the
 /// proximal femur (the head, the neck and 120 mm of shaft), as a hip CT would hold.
 pub fn femur(spacing_mm: f64) -> Result<Volume<u8>, VolumeError> {
-    let grid = grid_about_origin(Vector3::new(160.0, 200.0, 150.0), spacing_mm)?;
+    let grid = grid_about_origin(Vector3::from(FEMUR_EXTENT_MM), spacing_mm)?;
     // The box's centre is 20 mm below the shaft's top.
     let grid = grid.moved(&Isometry3::translation(15.0, -20.0, 0.0));
     Ok(voxelise(&femur_parts(), grid))

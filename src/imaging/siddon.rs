@@ -327,8 +327,12 @@ mod tests {
             let (a, b) = (r(&mut rng), r(&mut rng));
             let exact = line_integral(&v, &a, &b);
             let fine = marched_line_integral(&v, &a, &b, 1e-4);
+            // The marcher misplaces each voxel boundary by at most one step (1e-4 mm) and
+            // the values jump by at most 12 there; a ray crosses at most 7 + 9 + 5 + 3
+            // boundaries: |error| ≤ 24 · 12 · 1e-4 ≈ 0.03, and half that on average. The
+            // bound is that error, not a share of the integral.
             assert!(
-                (exact - fine).abs() < 2e-2 * (1.0 + exact.abs()),
+                (exact - fine).abs() < 24.0 * 12.0 * 1e-4,
                 "{exact} vs {fine}"
             );
         }

@@ -142,6 +142,54 @@ mod tests {
         kaczmarz_sweep(&a, &b, &mut x, &[0, 1, 2, 3, 4]);
         assert!((&x - &before).norm() < 1e-9, "a limit cycle of one sweep");
         assert!((x[0] - 0.4).abs() > 0.5);
+        // The ten intersections of two of the lines (the book's "2 lines chosen at random").
+        let pairs = [
+            ((0, 1), (-3.0, 12.0)),
+            ((0, 2), (-3.0, 12.0)),
+            ((0, 3), (-1.0, 10.0)),
+            ((0, 4), (-1.25, 10.25)),
+            ((1, 2), (-3.0, 12.0)),
+            ((1, 3), (3.0, 9.0)),
+            ((1, 4), (5.0 / 3.0, 29.0 / 3.0)),
+            ((2, 3), (15.0, 6.0)),
+            ((2, 4), (7.5, 8.5)),
+            ((3, 4), (-5.0, 11.0)),
+        ];
+        for ((i, j), (bw, mw)) in pairs {
+            let m2 = nalgebra::Matrix2::new(a[(i, 0)], a[(i, 1)], a[(j, 0)], a[(j, 1)]);
+            let s = m2.lu().solve(&nalgebra::Vector2::new(b[i], b[j])).unwrap();
+            assert!(
+                (s[0] - bw).abs() < 1e-12 && (s[1] - mw).abs() < 1e-12,
+                "({i}, {j}): {s}"
+            );
+        }
+        // In random order it wanders about the least-squares line (spec: std ≈ (0.42, 0.51)).
+        use rand::{SeedableRng, seq::SliceRandom};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let mut order = [0, 1, 2, 3, 4];
+        let mut ends = Vec::new();
+        for k in 0..4000 {
+            order.shuffle(&mut rng);
+            kaczmarz_sweep(&a, &b, &mut x, &order);
+            if k >= 1000 {
+                ends.push((x[0], x[1]));
+            }
+        }
+        let n = ends.len() as f64;
+        let mean = ends
+            .iter()
+            .fold((0.0, 0.0), |s, e| (s.0 + e.0 / n, s.1 + e.1 / n));
+        let sd = ends.iter().fold((0.0f64, 0.0f64), |s, e| {
+            (
+                s.0 + (e.0 - mean.0).powi(2) / n,
+                s.1 + (e.1 - mean.1).powi(2) / n,
+            )
+        });
+        let sd = (sd.0.sqrt(), sd.1.sqrt());
+        assert!(
+            (sd.0 - 0.42).abs() < 0.1 && (sd.1 - 0.51).abs() < 0.12,
+            "random-order spread {sd:?}"
+        );
     }
 
     /// TV-C14: min x² + y² s.t. x + y = 2 → (1, 1), α = 2, f = 2.

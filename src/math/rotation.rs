@@ -621,6 +621,36 @@ mod tests {
         );
     }
 
+    /// TV-Q-1 (registration spec §10.4): π about z is the quaternion (0, 0, 0, 1) both ways,
+    /// and R → q → R holds for 1000 random rotations and at θ = π and θ = 0 exactly.
+    #[test]
+    fn tv_q_1_half_turn_about_z_and_round_trips_to_1e_12() {
+        let half_turn = axis_angle_matrix(&Vector3::z(), PI);
+        let q = Quat::from_matrix(&half_turn);
+        let sign = q.0[3].signum();
+        for (got, want) in q.0.iter().zip([0.0, 0.0, 0.0, 1.0]) {
+            assert!((got * sign - want).abs() < 1e-12, "{q:?}");
+        }
+        assert_relative_eq!(
+            Quat([0.0, 0.0, 0.0, 1.0]).matrix(),
+            half_turn,
+            epsilon = 1e-12
+        );
+        let mut r = rng();
+        let mut cases: Vec<Matrix3<f64>> = (0..1000).map(|_| random_rotation(&mut r)).collect();
+        cases.push(Matrix3::identity());
+        for u in [
+            Vector3::x(),
+            Vector3::y(),
+            Vector3::new(1.0, -2.0, 0.5).normalize(),
+        ] {
+            cases.push(axis_angle_matrix(&u, PI));
+        }
+        for m in cases {
+            assert_relative_eq!(Quat::from_matrix(&m).matrix(), m, epsilon = 1e-12);
+        }
+    }
+
     #[test]
     fn pt_k10_rotation_round_trips() {
         let mut r = rng();

@@ -404,15 +404,31 @@ mod tests {
 
     #[test]
     fn tv_c2_the_gradient_of_the_sse_vanishes_at_the_solution() {
-        // ∂/∂b Σ(b + m x − y)² = 2(5b + 15m − 152), ∂/∂m = 2(15b + 55m − 556).
-        let (b, m) = (0.4, 10.0);
-        assert!((5.0 * b + 15.0 * m - 152.0_f64).abs() < 1e-12);
-        assert!((15.0 * b + 55.0 * m - 556.0_f64).abs() < 1e-12);
+        // The fitted line, and the SSE's gradient at it from the data itself:
+        // ∂/∂b Σ(b + m x − y)² = 2 Σ(b + m x − y), ∂/∂m = 2 Σ x (b + m x − y).
         let (x, p) = tv_c1();
         let f = LeastSquares::fit(&x, &p, Basis::Polynomial(1), 0.0).unwrap();
-        // The fitted line's intercept and slope are those.
-        assert!((f.predict(&[0.0]).z - b).abs() < 1e-9);
-        assert!((f.predict(&[1.0]).z - f.predict(&[0.0]).z - m).abs() < 1e-9);
+        let b = f.predict(&[0.0]).z;
+        let m = f.predict(&[1.0]).z - b;
+        let (mut gb, mut gm) = (0.0, 0.0);
+        for (xi, pi) in x.iter().zip(&p) {
+            let r = b + m * xi[0] - pi.z;
+            gb += 2.0 * r;
+            gm += 2.0 * xi[0] * r;
+        }
+        assert!(gb.abs() < 1e-9 && gm.abs() < 1e-9, "gradient ({gb}, {gm})");
+        // A step off the solution raises the SSE: it is the minimum, not a saddle.
+        let sse = |b: f64, m: f64| -> f64 {
+            x.iter()
+                .zip(&p)
+                .map(|(xi, pi)| (b + m * xi[0] - pi.z).powi(2))
+                .sum()
+        };
+        for (db, dm) in [(0.1, 0.0), (0.0, 0.1), (-0.1, 0.05)] {
+            assert!(sse(b + db, m + dm) > sse(b, m));
+        }
+        // The spec's numbers: b = 0.4, m = 10.
+        assert!((b - 0.4).abs() < 1e-9 && (m - 10.0).abs() < 1e-9);
     }
 
     #[test]

@@ -392,13 +392,18 @@ mod tests {
         }
         assert!(u.has_model());
         assert_eq!(u.len(), 12);
-        // A phase it has seen: the chain returns its target plus the shift.
+        // Phase 0.25 lies three quarters of the way from phase 0 (z = 0) to phase 1/3
+        // (z = 10 mm): the target is at z = 7.5 mm, plus the shift. Model 1 recovers the
+        // phase from the features (the slope there is 30 mm per cycle, so 0.005 of a cycle
+        // is 0.15 mm).
         let phase = 0.25;
+        let found = u.phase(&features(phase)).unwrap();
+        assert!((found - phase).abs() < 0.005, "phase {found}");
         let p = u.predict(&features(phase)).unwrap();
-        let want = u.shown(phase, &shift);
-        assert!((p - want).norm() < 0.6, "{p:?} vs {want:?}");
+        let want = Vector3::new(1.0, 0.0, 7.5);
+        assert!((p - want).norm() < 0.15, "{p:?} vs {want:?}");
         let up = u.add(features(phase), phase, shift);
-        assert!(up.residual.unwrap() < 0.6);
+        assert!(up.residual.unwrap() < 0.15);
         u.restart();
         assert!(!u.has_model());
         assert_eq!(u.len(), 1);

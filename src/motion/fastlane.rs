@@ -9,12 +9,11 @@
 use std::collections::VecDeque;
 
 use super::predict::Predictor;
-use super::predictors::{AnyPredictor, FAST_LANE_BANK, Variant, variants};
 
 /// One member of the bank.
 #[derive(Clone, Debug, PartialEq)]
-struct Member {
-    predictor: AnyPredictor,
+struct Member<P> {
+    predictor: P,
     centred: bool,
     /// Its predictions of the samples still to come (made δ samples before them).
     pending: VecDeque<Option<f64>>,
@@ -24,10 +23,11 @@ struct Member {
     last: Option<f64>,
 }
 
-/// The fast-lane selector over a bank of predictors.
+/// The fast-lane selector over a bank of predictors of type `P` (the spec's default bank is
+/// `predictors::default_fast_lane`).
 #[derive(Clone, Debug, PartialEq)]
-pub struct FastLane {
-    members: Vec<Member>,
+pub struct FastLane<P> {
+    members: Vec<Member<P>>,
     names: Vec<String>,
     horizon: usize,
     window: usize,
@@ -38,35 +38,37 @@ pub struct FastLane {
     current: Option<usize>,
 }
 
-impl FastLane {
-    /// The spec's default bank (§4.8): MULIN 0 (μ = 1), MULIN 1 (μ = 0.5), nLMS (M = 3,
-    /// μ = 0.2), LMS (M = 5, μ = 2e-4), wLMS J = 2 and J = 3 (M = 100), over `horizon`
-    /// samples of period `dt_s`, scored over `window_s`, with hysteresis `h`.
-    pub fn default_bank(horizon: usize, dt_s: f64, window_s: f64, h: f64) -> Self {
-        let all = variants();
-        let bank: Vec<&Variant> = FAST_LANE_BANK
-            .iter()
-            .filter_map(|k| all.iter().find(|v| v.key == *k))
-            .collect();
+impl<P: Predictor> FastLane<P> {
+    /// A selector over `bank` (each member's name, predictor, and whether it runs on the
+    /// centred stream), predicting `horizon` samples of period `dt_s` ahead, scored over
+    /// `window_s`, with hysteresis `h`.
+    pub fn new(
+        bank: Vec<(String, P, bool)>,
+        horizon: usize,
+        dt_s: f64,
+        window_s: f64,
+        h: f64,
+    ) -> Self {
         let horizon = horizon.max(1);
         let dt = if dt_s > 0.0 && dt_s.is_finite() {
             dt_s
         } else {
             0.05
         };
+        let names = bank.iter().map(|(n, _, _)| n.clone()).collect();
         Self {
             members: bank
-                .iter()
-                .map(|v| Member {
-                    predictor: AnyPredictor::new(v.method, &v.params, horizon),
-                    centred: v.method.needs_centring(),
+                .into_iter()
+                .map(|(_, predictor, centred)| Member {
+                    predictor,
+                    centred,
                     pending: VecDeque::new(),
                     errors: VecDeque::new(),
                     sum: 0.0,
                     last: None,
                 })
                 .collect(),
-            names: bank.iter().map(|v| v.key.to_string()).collect(),
+            names,
             horizon,
             window: ((window_s / dt).round() as usize).max(1),
             hysteresis: h.clamp(0.0, 0.99),
@@ -82,12 +84,12 @@ impl FastLane {
         self.current.map(|k| self.names[k].as_str())
     }
 
-    fn rms(m: &Member) -> Option<f64> {
+    fn rms(m: &Member<P>) -> Option<f64> {
         (!m.errors.is_empty()).then(|| (m.sum.max(0.0) / m.errors.len() as f64).sqrt())
     }
 }
 
-impl Predictor for FastLane {
+impl<P: Predictor> Predictor for FastLane<P> {
     fn observe(&mut self, t_s: f64, y: f64) -> Option<f64> {
         if self.offset.is_none() {
             self.seen.push(y);
@@ -158,15 +160,16 @@ impl Predictor for FastLane {
 mod tests {
     use super::*;
     use crate::motion::measures;
+    use crate::motion::predictors::AnyPredictor;
     use crate::motion::{Breathing, Preset};
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
 
     /// ST-6: on R1 (δ = 2, W = 10 s) the selector is within 5 % of the best member and
-    /// ≤ 0.47, for every seed.
+    /// ≤ 0.47, for every seed of ST-5's ten.
     #[test]
     fn st_6_fast_lane_is_within_5_percent_of_the_best_member_on_r1() {
-        for seed in 0..3u64 {
+        for seed in 0..10u64 {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
             let b = Breathing::preset(Preset::R1, 300.0, &mut rng).unwrap();
             let mut noise = ChaCha8Rng::seed_from_u64(seed + 100);
@@ -187,10 +190,10 @@ mod tests {
                 let g: Vec<[f64; 3]> = guess[first..].to_vec();
                 measures::rms(&y[first..], &g) / measures::delayed_rms(&y, 2, first)
             };
-            let mut lane = FastLane::default_bank(2, 0.05, 10.0, 0.0);
+            let mut lane = crate::motion::predictors::default_fast_lane(2, 0.05, 10.0, 0.0);
             let lane_rel = score(&mut lane);
             let mut best = f64::INFINITY;
-            for m in FastLane::default_bank(2, 0.05, 10.0, 0.0).members {
+            for m in crate::motion::predictors::default_fast_lane(2, 0.05, 10.0, 0.0).members {
                 let mut p = m.predictor.clone();
                 let rel = if m.centred {
                     let c = y[..300].iter().map(|v| v[0]).sum::<f64>() / 300.0;

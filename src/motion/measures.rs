@@ -106,16 +106,21 @@ mod tests {
 
     #[test]
     fn tv_p18_sinusoid_references() {
-        // A = 10 mm, T = 4 s, 800 samples at 20 Hz (40 s), δΔt = 0.1 s.
-        let y: Vec<f64> = (0..800)
+        // A = 10 mm, T = 4 s at 20 Hz, δΔt = 0.1 s (δ = 2). Evaluated over whole periods
+        // (samples 2..802: ten of them) the sampled RMS is the continuous one exactly.
+        let y: Vec<f64> = (0..802)
             .map(|k| 10.0 * (std::f64::consts::TAU * k as f64 / 20.0 / 4.0).sin())
             .collect();
         let d = delayed_rms(&y, 2, 2);
-        assert!((d - 2f64.sqrt() * 10.0 * (std::f64::consts::PI / 40.0).sin()).abs() < 2e-3);
+        let want = 2f64.sqrt() * 10.0 * (std::f64::consts::PI / 40.0).sin();
+        assert!((d - want).abs() < 1e-9, "{d} vs {want}");
+        assert!((want - 1.109579).abs() < 1e-6);
+        // The jitter over 40 s (800 samples).
+        let y = &y[..800];
         assert!(
-            (jitter(&y, 0.05) - 9.99288).abs() < 1e-4,
+            (jitter(y, 0.05) - 9.99288).abs() < 1e-4,
             "{}",
-            jitter(&y, 0.05)
+            jitter(y, 0.05)
         );
         assert!(rms::<f64>(&[], &[]).is_nan() && jitter(&[1.0], 0.05).is_nan());
     }

@@ -648,9 +648,9 @@ mod tests {
                     "{dim}-D, op {op}: KKT {}",
                     online.kkt_violation()
                 );
-                // With no margin vector the bias is not unique (spec §3.6.6): compare f
-                // where it is determined.
-                if (op % 10 == 9 || op < 5) && online.margin_count() > 0 {
+                // After every operation (spec ST-9). With no margin vector the bias is not
+                // unique (spec §3.6.6): compare f where it is determined.
+                if online.margin_count() > 0 {
                     let (xs, ys): (Vec<Vec<f64>>, Vec<f64>) =
                         online.samples().map(|(x, y)| (x.to_vec(), y)).unzip();
                     let batch = Svr::fit(&xs, &ys, kernel, c, eps, 1e-10).unwrap();

@@ -595,6 +595,27 @@ pub(crate) mod tests {
             false,
         );
         assert!(b < 1e-6, "{b}");
+        // Horizon 1: the book-literal form (M = 3, μ = 0.2) and plain LMS (M = 5, μ = 1e-3)
+        // in both forms.
+        let at_one = |p: &mut dyn Predictor| {
+            let out: Vec<Option<f64>> = y
+                .iter()
+                .enumerate()
+                .map(|(n, v)| p.observe(n as f64 / 20.0, *v))
+                .collect();
+            let (mut e, mut e0) = (0.0, 0.0);
+            for i in 1200..y.len() {
+                e += (y[i] - out[i - 1].unwrap_or(y[i - 1])).powi(2);
+                e0 += (y[i] - y[i - 1]).powi(2);
+            }
+            (e / e0).sqrt()
+        };
+        let c = at_one(&mut Lms::nlms(3, 1, 0.2, 1e-4, LmsForm::BookLiteral));
+        assert!(c < 1e-5, "book-literal nLMS {c}");
+        for form in [LmsForm::BookLiteral, LmsForm::Standard] {
+            let d = at_one(&mut Lms::plain(5, 1, 1e-3, form));
+            assert!(d < 0.05, "{form:?} LMS {d}");
+        }
     }
 
     #[test]

@@ -44,6 +44,40 @@ impl Method {
     pub const NAMES: &'static str =
         "none, extrapolate, mulin, lms, nlms, wlms, fast_lane, svr, aosvr, wsvr";
 
+    /// The parameters ([`Params::set`] names) this method reads; the others would be
+    /// silently unused.
+    pub fn parameters(self) -> &'static [&'static str] {
+        match self {
+            Method::None => &[],
+            Method::Extrapolate => &["order"],
+            Method::Mulin => &["order", "step", "mu"],
+            Method::Lms => &["taps", "mu"],
+            Method::Nlms => &["taps", "mu", "alpha"],
+            Method::Wlms => &["levels", "rows", "mu", "lambda"],
+            // The bank's members keep their own defaults.
+            Method::FastLane => &[],
+            Method::Svr => &["window", "stride", "rows", "c", "epsilon", "sigma", "refit"],
+            Method::Aosvr => &["window", "stride", "rows", "c", "epsilon", "sigma"],
+            Method::Wsvr => &["levels", "rows", "c", "epsilon", "sigma"],
+        }
+    }
+
+    /// The method's name as a flag or a scene writes it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::None => "none",
+            Method::Extrapolate => "extrapolate",
+            Method::Mulin => "mulin",
+            Method::Lms => "lms",
+            Method::Nlms => "nlms",
+            Method::Wlms => "wlms",
+            Method::FastLane => "fast_lane",
+            Method::Svr => "svr",
+            Method::Aosvr => "aosvr",
+            Method::Wsvr => "wsvr",
+        }
+    }
+
     /// Whether the method needs a signal centred by a reference (the LMS family has no bias
     /// term, spec §4.1).
     pub fn needs_centring(self) -> bool {
@@ -116,6 +150,24 @@ impl Params {
             sigma: 10.0,
             refit: 5,
         }
+    }
+
+    /// Sets parameter `key` of `method` to `value`: a parameter the method does not read is
+    /// an error too (it would be accepted and ignored).
+    pub fn set_for(&mut self, method: Method, key: &str, value: f64) -> Result<(), String> {
+        if PARAM_NAMES.split(", ").any(|n| n == key) && !method.parameters().contains(&key) {
+            let takes = method.parameters();
+            return Err(format!(
+                "does not apply to {}, which takes {}",
+                method.name(),
+                if takes.is_empty() {
+                    "no parameters".to_string()
+                } else {
+                    takes.join(", ")
+                }
+            ));
+        }
+        self.set(key, value)
     }
 
     /// Sets parameter `key` to `value`; the error says what the value must be.
@@ -262,6 +314,30 @@ pub fn variants() -> Vec<Variant> {
     ]
 }
 
+/// The spec's default fast-lane bank (§4.8): MULIN 0 (μ = 1), MULIN 1 (μ = 0.5), nLMS
+/// (M = 3, μ = 0.2), LMS (M = 5, μ = 2e-4), wLMS J = 2 and J = 3 (M = 100), over `horizon`
+/// samples of period `dt_s`, scored over `window_s`, with hysteresis `h`.
+pub fn default_fast_lane(
+    horizon: usize,
+    dt_s: f64,
+    window_s: f64,
+    h: f64,
+) -> FastLane<AnyPredictor> {
+    let all = variants();
+    let bank = FAST_LANE_BANK
+        .iter()
+        .filter_map(|k| all.iter().find(|v| v.key == *k))
+        .map(|v| {
+            (
+                v.key.to_string(),
+                AnyPredictor::new(v.method, &v.params, horizon.max(1)),
+                v.method.needs_centring(),
+            )
+        })
+        .collect();
+    FastLane::new(bank, horizon, dt_s, window_s, h)
+}
+
 /// Any predictor of [`Method`], as a value (Clone, comparable), behind the spec's contract.
 #[derive(Clone, Debug, PartialEq)]
 pub enum AnyPredictor {
@@ -276,7 +352,7 @@ pub enum AnyPredictor {
     /// wLMS.
     Wlms(Box<Wlms>),
     /// The fast-lane selector.
-    FastLane(Box<FastLane>),
+    FastLane(Box<FastLane<AnyPredictor>>),
     /// SVRpred, AOSVR or wSVR.
     Svr(Box<SvrPredictor>),
 }
@@ -310,7 +386,7 @@ impl AnyPredictor {
                 p.lambda,
             ))),
             Method::FastLane => {
-                AnyPredictor::FastLane(Box::new(FastLane::default_bank(delta, dt_s, 10.0, 0.0)))
+                AnyPredictor::FastLane(Box::new(default_fast_lane(delta, dt_s, 10.0, 0.0)))
             }
             Method::Svr | Method::Aosvr | Method::Wsvr => {
                 let s = SvrSettings {

@@ -498,13 +498,26 @@ mod tests {
         .unwrap();
         for i in 0..400 {
             assert!(sign(inside[i]) * quad.decision(&x[i]) > 0.0, "point {i}");
-            let f = [
-                x[i][0] * x[i][0],
-                x[i][0] * x[i][1],
-                x[i][1] * x[i][0],
-                x[i][1] * x[i][1],
-            ];
-            assert_eq!((1.0 - f[0] - f[3]) > 0.0, inside[i]);
+        }
+        // After the feature map F(x) = (x1², x1 x2, x2 x1, x2²) explicitly (no kernel), a
+        // plane separates every point with the hard margin's constraints met...
+        let features = |p: &[f64]| vec![p[0] * p[0], p[0] * p[1], p[1] * p[0], p[1] * p[1]];
+        let fx: Vec<Vec<f64>> = x.iter().map(|p| features(p)).collect();
+        let plane = MaxMargin::fit(&fx, &inside, Kernel::Linear, 1e6, 1e-6).unwrap();
+        for i in 0..400 {
+            assert!(
+                sign(inside[i]) * plane.decision(&fx[i]) > 1.0 - 1e-3,
+                "point {i} within the margin: {}",
+                plane.decision(&fx[i])
+            );
+        }
+        // ...and it is the spec's plane x̃1 + x̃4 = 1: the unit circle lies near it, the
+        // centre well inside.
+        let centre = plane.decision(&features(&[0.0, 0.0]));
+        for k in 0..16 {
+            let t = k as f64 * std::f64::consts::TAU / 16.0;
+            let d = plane.decision(&features(&[t.cos(), t.sin()]));
+            assert!(d.abs() < 0.2 * centre, "angle {t}: {d} against {centre}");
         }
     }
 }

@@ -5,3 +5,4 @@ pub mod probes;
 pub mod record;
 pub mod record_room;
 pub mod report;
+pub mod rerun_convert;

@@ -20,6 +20,7 @@ use crate::engine::WorldView;
 use crate::ids::{BodyId, RobotId};
 use crate::model::{BodyKind, Model, TaskKind};
 use crate::output::probes::{Probes, Simulated};
+use crate::output::rerun_convert::log_static_pose;
 use crate::sim::shape::{PlacedShape, Shape};
 
 /// The recording could not be created or written.
@@ -85,6 +86,8 @@ const SAMPLES_PER_CHUNK: usize = 250;
 pub struct Recorder {
     rec: RecordingStream,
     path: PathBuf,
+    /// The file being written, renamed onto `path` when the recording is complete.
+    file: crate::files::PendingFile,
     steps: Vec<i64>,
     times_s: Vec<f64>,
     links: Vec<Vec<(usize, PoseTrack)>>,
@@ -197,23 +200,6 @@ fn blueprint(model: &Model, probes: &Probes) -> Blueprint {
         )
 }
 
-/// Logs a pose that never changes (f64 → rerun's f32 arrays).
-pub(crate) fn log_static_pose(
-    rec: &RecordingStream,
-    entity: &str,
-    p: &Isometry3<f64>,
-) -> rerun::RecordingStreamResult<()> {
-    let t = p.translation.vector;
-    let q = p.rotation.quaternion();
-    rec.log_static(
-        entity,
-        &rerun::Transform3D::from_translation_rotation(
-            [t.x as f32, t.y as f32, t.z as f32],
-            rerun::Quaternion::from_xyzw([q.i as f32, q.j as f32, q.k as f32, q.w as f32]),
-        ),
-    )
-}
-
 fn log_shape(
     rec: &RecordingStream,
     entity: &str,
@@ -265,6 +251,7 @@ fn log_shape(
 impl Recorder {
     /// Opens `path` and logs the static parts: view coordinates, blueprint, geometry.
     pub fn create(model: &Model, probes: &Probes, path: &Path) -> Result<Self, RecordError> {
+        let file = crate::files::PendingFile::new(path, ".rrd");
         let rec = rerun::RecordingStreamBuilder::new("medrob")
             .recording_name(format!("{} (seed {})", model.name, model.seed))
             .recording_id(format!(
@@ -278,15 +265,13 @@ impl Recorder {
             .send_properties(true)
             .with_blueprint(blueprint(model, probes))
             // Chunks go to the file writer as they come (its thread encodes them on the other
-            // core while the run goes on), and the file has no footer manifest, whose
-            // per-chunk index costs ~8 ms at close and only speeds up random access to large
-            // files (`rerun rrd optimize` adds it): short runs finish without waiting.
+            // core while the run goes on). The file ends with rerun's footer and manifest
+            // (the per-chunk index `rerun rrd verify`, random access and the lazy store
+            // need), written when the stream closes.
             .batcher_config(rerun::log::ChunkBatcherConfig::LOW_LATENCY)
             .set_sinks((rerun::sink::FileSink::with_options(
-                path,
-                rerun::sink::FileSinkOptions {
-                    write_footer: false,
-                },
+                file.path(),
+                rerun::sink::FileSinkOptions { write_footer: true },
             )
             .map_err(|e| err(path, e))?,))
             .map_err(|e| err(path, e))?;
@@ -419,6 +404,7 @@ impl Recorder {
         Ok(Self {
             rec,
             path: path.to_path_buf(),
+            file,
             steps: Vec::new(),
             times_s: Vec::new(),
             links,
@@ -609,7 +595,13 @@ impl Recorder {
             .log_static("report", &rerun::TextDocument::new(summary.join("\n")))
             .map_err(e)?;
         self.rec.flush_blocking().map_err(|x| err(&self.path, x))?;
-        Ok(())
+        // Closing the stream joins the file writer, which writes the footer; only then is
+        // the file complete and put in place.
+        let Self {
+            rec, path, file, ..
+        } = self;
+        drop(rec);
+        file.commit().map_err(|m| err(&path, m))
     }
 
     fn send_track(&self, t: &PoseTrack) -> Result<(), RecordError> {

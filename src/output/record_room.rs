@@ -19,11 +19,9 @@ use crate::sensors::xray_image::XrayImage;
 use crate::sensors::{Reading, SensorKind};
 use crate::sources::patient::Role;
 
-type Result = rerun::RecordingStreamResult<()>;
+use crate::output::rerun_convert::p32;
 
-fn p32(p: &Point3<f64>) -> [f32; 3] {
-    [p.x as f32, p.y as f32, p.z as f32]
-}
+type Result = rerun::RecordingStreamResult<()>;
 
 const CLEAR: [u8; 4] = [60, 220, 90, 200];
 const BEAM: [u8; 4] = [255, 200, 60, 255];
@@ -130,7 +128,7 @@ pub fn log_static(rec: &RecordingStream, model: &Model) -> Result {
         match &s.kind {
             SensorKind::Optical(o) => {
                 let e = format!("world/trackers/{}", s.id);
-                crate::output::record::log_static_pose(rec, &e, &o.world_from_camera)?;
+                crate::output::rerun_convert::log_static_pose(rec, &e, &o.world_from_camera)?;
                 let half = (o.eyes[1] - o.eyes[0]).norm() / 2.0 + 0.05;
                 rec.log_static(
                     format!("{e}/body"),

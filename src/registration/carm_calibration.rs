@@ -217,6 +217,7 @@ mod tests {
         ]
     }
 
+    /// Deviates from the spec's bound: see the README's "Deviations from the spec's bounds".
     #[test]
     fn tv_dist_1_distortion_correction_by_each_method_and_its_pose_dependence() {
         let (grid, seen, d1) = detected(30f64.to_radians(), 1);
@@ -229,38 +230,41 @@ mod tests {
             })
             .collect();
         let (_, seen2, d2) = detected(-20f64.to_radians(), 2);
-        for (name, f) in fits(&grid, &seen) {
-            // RMS over the crosses: their detection noise (σ 0.02 mm) alone reaches 0.06 mm at
-            // the worst of 121.
-            let at_grid = (grid
-                .iter()
-                .zip(&seen)
-                .map(|(g, s)| (f(g) - s).norm_squared())
-                .sum::<f64>()
-                / grid.len() as f64)
-                .sqrt();
-            let held = held_out
-                .iter()
-                .map(|x| (f(x) - d1.apply(x)).norm())
-                .fold(0.0, f64::max);
-            let other_pose = held_out
-                .iter()
-                .map(|x| (f(x) - d2.apply(x)).norm())
-                .fold(0.0, f64::max);
-            eprintln!(
-                "TV-DIST-1 {name}: grid residual {at_grid:.2e} mm, held-out {held:.4} mm, applied at the other angle {other_pose:.3} mm"
-            );
-            match name {
-                "tps" => assert!(at_grid < 1e-9 && held < 0.1),
-                "cubic" => assert!(at_grid < 0.05 && held < 0.1),
-                _ => assert!(held < 0.3),
+        // Each angle fitted in turn (spec: "redo for a second C-arm angle"), and its
+        // correction applied at the other.
+        for (seen, d1, d2) in [(&seen, &d1, &d2), (&seen2, &d2, &d1)] {
+            for (name, f) in fits(&grid, seen) {
+                // RMS over the crosses: their detection noise (σ 0.02 mm) alone reaches 0.06 mm at
+                // the worst of 121.
+                let at_grid = (grid
+                    .iter()
+                    .zip(seen.iter())
+                    .map(|(g, s)| (f(g) - s).norm_squared())
+                    .sum::<f64>()
+                    / grid.len() as f64)
+                    .sqrt();
+                let held = held_out
+                    .iter()
+                    .map(|x| (f(x) - d1.apply(x)).norm())
+                    .fold(0.0, f64::max);
+                let other_pose = held_out
+                    .iter()
+                    .map(|x| (f(x) - d2.apply(x)).norm())
+                    .fold(0.0, f64::max);
+                eprintln!(
+                    "TV-DIST-1 {name}: grid residual {at_grid:.2e} mm, held-out {held:.4} mm, applied at the other angle {other_pose:.3} mm"
+                );
+                match name {
+                    "tps" => assert!(at_grid < 1e-9 && held < 0.1),
+                    "cubic" => assert!(at_grid < 0.05 && held < 0.1),
+                    _ => assert!(held < 0.3),
+                }
+                assert!(
+                    other_pose > 2.0 * held,
+                    "{name}: the correction is pose-dependent"
+                );
             }
-            assert!(
-                other_pose > 2.0 * held,
-                "{name}: the correction is pose-dependent"
-            );
         }
-        let _ = seen2;
     }
 
     #[test]

@@ -270,16 +270,70 @@ fn distance<const D: usize>(a: &[f64; D], b: &[f64; D]) -> f64 {
         .sqrt()
 }
 
+/// The TPS system `L = [K + λI, P; Pᵀ, 0]` of `points`, with the affine columns scaled to
+/// the kernel block's size (a diagonal similarity that leaves the solution unchanged,
+/// a_c = y_c · d_c, but keeps the system well conditioned in any length unit: kernel entries
+/// grow like r² ln r while the affine block holds ones and coordinates); and the scales d.
+fn tps_system<const D: usize>(
+    points: &[[f64; D]],
+    kernel: Kernel,
+    with_affine: bool,
+    smoothing: f64,
+) -> (DMatrix<f64>, Vec<f64>) {
+    let n = points.len();
+    let extra = if with_affine { D + 1 } else { 0 };
+    let size = n + extra;
+    let mut l = DMatrix::zeros(size, size);
+    for i in 0..n {
+        for j in 0..i {
+            let u = kernel.u(distance(&points[i], &points[j]));
+            l[(i, j)] = u;
+            l[(j, i)] = u;
+        }
+        l[(i, i)] = kernel.u(0.0) + smoothing;
+    }
+    let kmax = l.amax();
+    let kmax = if kmax > 0.0 { kmax } else { 1.0 };
+    let mut d = vec![1.0; extra];
+    if with_affine {
+        for (c, dc) in d.iter_mut().enumerate() {
+            let col_max = if c == 0 {
+                1.0
+            } else {
+                points.iter().map(|p| p[c - 1].abs()).fold(0.0, f64::max)
+            };
+            *dc = if col_max > 0.0 { kmax / col_max } else { 1.0 };
+        }
+        for i in 0..n {
+            for c in 0..=D {
+                let v = if c == 0 { 1.0 } else { points[i][c - 1] } * d[c];
+                l[(i, n + c)] = v;
+                l[(n + c, i)] = v;
+            }
+        }
+    }
+    (l, d)
+}
+
+/// The numerical rank of `l` (singular values above 1e-12 of the largest): the diagnosis
+/// of a system that failed, computed only then (an SVD costs several LU solves).
+fn numerical_rank(l: &DMatrix<f64>) -> usize {
+    let sv = l.clone().svd(false, false).singular_values;
+    let tol = 1e-12 * sv.max();
+    sv.iter().filter(|s| **s > tol).count()
+}
+
 impl<const D: usize> ThinPlateSpline<D> {
-    /// Fits the spline through `targets` (N × M) at `points`. `smoothing` λ ≥ 0 adds λI to K
-    /// (an approximating spline, spec §7.3 option [A]); 0 interpolates.
-    pub fn fit(
+    /// The structural checks of a fit, before any system is solved: finite inputs, no two
+    /// control points at one place (their rows would be equal), and not the book's r²
+    /// kernel with the affine part (always singular).
+    fn check_inputs(
         points: &[[f64; D]],
         targets: &DMatrix<f64>,
         kernel: Kernel,
         with_affine: bool,
         smoothing: f64,
-    ) -> Result<Self, DeformError> {
+    ) -> Result<(), DeformError> {
         let n = points.len();
         if targets.nrows() != n || n == 0 {
             return Err(DeformError::Input(format!(
@@ -295,66 +349,81 @@ impl<const D: usize> ThinPlateSpline<D> {
                 "a control point, target or the smoothing is not finite".into(),
             ));
         }
-        let extra = if with_affine { D + 1 } else { 0 };
-        let size = n + extra;
-        let mut l = DMatrix::zeros(size, size);
-        for i in 0..n {
-            for j in 0..n {
-                l[(i, j)] = kernel.u(distance(&points[i], &points[j]));
-            }
-            l[(i, i)] += smoothing;
-        }
-        // The affine columns (and rows) are scaled to the kernel block's size, a diagonal
-        // similarity that leaves the solution unchanged (a_c = y_c · d_c) but keeps the
-        // system well conditioned in any length unit: kernel entries grow like r² ln r while
-        // the affine block holds ones and coordinates.
-        let kmax = l.amax();
-        let kmax = if kmax > 0.0 { kmax } else { 1.0 };
-        let mut d = vec![1.0; extra];
-        if with_affine {
-            for (c, dc) in d.iter_mut().enumerate() {
-                let col_max = if c == 0 {
-                    1.0
-                } else {
-                    points.iter().map(|p| p[c - 1].abs()).fold(0.0, f64::max)
-                };
-                *dc = if col_max > 0.0 { kmax / col_max } else { 1.0 };
-            }
-            for i in 0..n {
-                for c in 0..=D {
-                    let v = if c == 0 { 1.0 } else { points[i][c - 1] } * d[c];
-                    l[(i, n + c)] = v;
-                    l[(n + c, i)] = v;
+        // Coincident points: sorted along the first coordinate, compared with their
+        // neighbours in that order within the extent's rounding.
+        let extent = points
+            .iter()
+            .flat_map(|p| p.iter().map(|v| v.abs()))
+            .fold(0.0f64, f64::max)
+            .max(f64::MIN_POSITIVE);
+        let close = 1e-12 * extent;
+        let mut order: Vec<usize> = (0..n).collect();
+        order.sort_by(|&a, &b| points[a][0].total_cmp(&points[b][0]));
+        for (k, &a) in order.iter().enumerate() {
+            for &b in &order[k + 1..] {
+                if points[b][0] - points[a][0] > close {
+                    break;
+                }
+                if distance(&points[a], &points[b]) <= close && smoothing == 0.0 {
+                    return Err(DeformError::Input(format!(
+                        "control points {} and {} are at the same place: an interpolating spline cannot take two values there (remove one, or smooth)",
+                        a.min(b),
+                        a.max(b)
+                    )));
                 }
             }
         }
-        let svd = l.clone().svd(false, false);
-        let smax = svd.singular_values.max();
-        let tol = 1e-12 * smax;
-        let rank = svd.singular_values.iter().filter(|s| **s > tol).count();
-        if rank < size || !(smax > 0.0) {
+        if with_affine && kernel == Kernel::R2 {
+            let (l, _) = tps_system(points, kernel, with_affine, smoothing);
             return Err(DeformError::Singular {
-                rank,
-                unknowns: size,
-                hint: match (kernel, with_affine) {
-                    (Kernel::R2, true) => {
-                        ": the book's r² kernel with the affine part is always singular; use r² ln r (2-D), r (3-D) or r³ (1-D)"
-                    }
-                    (_, false) => {
-                        ": without the affine part the kernel matrix must be invertible; add the affine part"
-                    }
-                    _ => ": the control points must include D + 1 in general position",
-                },
+                rank: numerical_rank(&l),
+                unknowns: n + D + 1,
+                hint: ": the book's r² kernel with the affine part is always singular; use r² ln r (2-D), r (3-D) or r³ (1-D)",
             });
         }
+        Ok(())
+    }
+
+    /// Fits the spline through `targets` (N × M) at `points`. `smoothing` λ ≥ 0 adds λI to K
+    /// (an approximating spline, spec §7.3 option [A]); 0 interpolates. The system is solved
+    /// by LU with partial pivoting (backward stable, a third of a full-pivot solve and a
+    /// small part of an SVD); a solve that fails, or whose residual is not at rounding level
+    /// against the system's own scale, is reported with the system's numerical rank.
+    pub fn fit(
+        points: &[[f64; D]],
+        targets: &DMatrix<f64>,
+        kernel: Kernel,
+        with_affine: bool,
+        smoothing: f64,
+    ) -> Result<Self, DeformError> {
+        Self::check_inputs(points, targets, kernel, with_affine, smoothing)?;
+        let n = points.len();
+        let (l, d) = tps_system(points, kernel, with_affine, smoothing);
+        let size = l.nrows();
         let mut rhs = DMatrix::zeros(size, targets.ncols());
         rhs.view_mut((0, 0), (n, targets.ncols()))
             .copy_from(targets);
-        let sol = l.full_piv_lu().solve(&rhs).ok_or(DeformError::Singular {
-            rank,
+        let singular = |l: &DMatrix<f64>| DeformError::Singular {
+            rank: numerical_rank(l),
             unknowns: size,
-            hint: "",
-        })?;
+            hint: match with_affine {
+                false => {
+                    ": without the affine part the kernel matrix must be invertible; add the affine part"
+                }
+                true => ": the control points must include D + 1 in general position",
+            },
+        };
+        let sol = match l.clone().lu().solve(&rhs) {
+            Some(x) if x.iter().all(|v| v.is_finite()) => x,
+            _ => return Err(singular(&l)),
+        };
+        // Backward stability: the residual is at rounding level of ‖L‖‖x‖ unless the
+        // elimination broke down on a (numerically) singular system.
+        let residual = (&l * &sol - &rhs).amax();
+        let scale = l.amax() * sol.amax() + rhs.amax();
+        if !(residual <= 1e-8 * scale) {
+            return Err(singular(&l));
+        }
         Ok(Self {
             kernel,
             points: points.to_vec(),
@@ -367,6 +436,51 @@ impl<const D: usize> ThinPlateSpline<D> {
                 a
             }),
         })
+    }
+
+    /// The leave-one-out errors of the spline [`Self::fit`] would give: for each control
+    /// point k, `y_k − f⁽ᵏ⁾(p_k)` per output, where `f⁽ᵏ⁾` is the spline fitted without point
+    /// k. By Rippa's identity (Adv. Comput. Math. 11, 1999) this is `c_k / (L⁻¹)_kk`, with c
+    /// the solution of the full system L c = y and L⁻¹ its inverse: one inversion instead
+    /// of N fits. It holds for the smoothed system too (λ sits on L's diagonal, which a
+    /// left-out point's prediction never uses).
+    pub fn leave_one_out(
+        points: &[[f64; D]],
+        targets: &DMatrix<f64>,
+        kernel: Kernel,
+        with_affine: bool,
+        smoothing: f64,
+    ) -> Result<DMatrix<f64>, DeformError> {
+        Self::check_inputs(points, targets, kernel, with_affine, smoothing)?;
+        let n = points.len();
+        let (l, _) = tps_system(points, kernel, with_affine, smoothing);
+        let size = l.nrows();
+        let singular = |l: &DMatrix<f64>| DeformError::Singular {
+            rank: numerical_rank(l),
+            unknowns: size,
+            hint: ": a fit without one landmark is singular",
+        };
+        let Some(inverse) = l.clone().lu().try_inverse() else {
+            return Err(singular(&l));
+        };
+        let mut rhs = DMatrix::zeros(size, targets.ncols());
+        rhs.view_mut((0, 0), (n, targets.ncols()))
+            .copy_from(targets);
+        let c = &inverse * &rhs;
+        let mut errors = DMatrix::zeros(n, targets.ncols());
+        for k in 0..n {
+            let diagonal = inverse[(k, k)];
+            if !(diagonal.abs() > 0.0 && diagonal.is_finite()) {
+                return Err(singular(&l));
+            }
+            for m in 0..targets.ncols() {
+                errors[(k, m)] = c[(k, m)] / diagonal;
+            }
+        }
+        if !errors.iter().all(|v| v.is_finite()) {
+            return Err(singular(&l));
+        }
+        Ok(errors)
     }
 
     /// f(p), one value per output.
@@ -1302,5 +1416,90 @@ mod tests {
         let (e_tps, e_rigid) = (interior_rms(&warped), interior_rms(&rigid));
         eprintln!("TV-ELASTIC-1: intensity RMS after TPS {e_tps:.2}, rigid only {e_rigid:.2}");
         assert!(e_tps <= 0.5 * e_rigid, "{e_tps} vs {e_rigid}");
+    }
+
+    #[test]
+    fn rippa_leave_one_out_equals_refitting_without_each_point() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let points: Vec<[f64; 2]> = (0..40)
+            .map(|_| {
+                [
+                    rng.random_range(-100.0..100.0),
+                    rng.random_range(-80.0..80.0),
+                ]
+            })
+            .collect();
+        let targets = DMatrix::from_fn(40, 2, |r, c| {
+            let p = points[r];
+            p[c] + 0.01 * p[0] * p[1] * if c == 0 { 1.0 } else { -0.5 } + 3.0
+        });
+        for smoothing in [0.0, 50.0] {
+            let fast =
+                ThinPlateSpline::leave_one_out(&points, &targets, Kernel::R2LnR, true, smoothing)
+                    .unwrap();
+            for k in 0..points.len() {
+                let keep: Vec<usize> = (0..points.len()).filter(|&i| i != k).collect();
+                let p: Vec<[f64; 2]> = keep.iter().map(|&i| points[i]).collect();
+                let t = DMatrix::from_fn(keep.len(), 2, |r, c| targets[(keep[r], c)]);
+                let f = ThinPlateSpline::fit(&p, &t, Kernel::R2LnR, true, smoothing).unwrap();
+                let at = f.eval(&points[k]);
+                for c in 0..2 {
+                    let slow = targets[(k, c)] - at[c];
+                    assert!(
+                        (fast[(k, c)] - slow).abs() < 1e-6 * (1.0 + slow.abs()),
+                        "λ {smoothing}, point {k}: {} vs {slow}",
+                        fast[(k, c)]
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn coincident_control_points_are_named_and_general_position_fits() {
+        let mut points: Vec<[f64; 2]> = (0..12)
+            .map(|k| [k as f64 * 7.0 % 31.0, (k * k) as f64 % 17.0])
+            .collect();
+        points.push(points[3]);
+        let targets = DMatrix::from_fn(points.len(), 2, |r, c| points[r][c]);
+        match ThinPlateSpline::fit(&points, &targets, Kernel::R2LnR, true, 0.0) {
+            Err(DeformError::Input(m)) => assert!(m.contains("3 and 12"), "{m}"),
+            other => panic!("{other:?}"),
+        }
+        // With smoothing the two values are averaged: no error.
+        ThinPlateSpline::fit(&points, &targets, Kernel::R2LnR, true, 1.0).unwrap();
+    }
+
+    /// A large random set in general position fits (its rank test is the solve's own
+    /// residual, scale-aware, not an SVD threshold that a well-posed but large system fails),
+    /// and its leave-one-out comes from the same one factorisation.
+    #[test]
+    fn a_large_tps_in_general_position_fits_and_predicts_its_landmarks() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5000);
+        let n = 1500;
+        let points: Vec<[f64; 2]> = (0..n)
+            .map(|_| {
+                [
+                    rng.random_range(-150.0..150.0),
+                    rng.random_range(-150.0..150.0),
+                ]
+            })
+            .collect();
+        let targets = DMatrix::from_fn(n, 2, |r, c| {
+            points[r][c] + 0.5 * (points[r][1 - c] / 40.0).sin()
+        });
+        let f = ThinPlateSpline::fit(&points, &targets, Kernel::R2LnR, true, 0.0).unwrap();
+        let worst = (0..n)
+            .map(|k| {
+                let v = f.eval(&points[k]);
+                (v[0] - targets[(k, 0)]).hypot(v[1] - targets[(k, 1)])
+            })
+            .fold(0.0f64, f64::max);
+        assert!(worst < 1e-6, "interpolation residual {worst}");
+        let loo =
+            ThinPlateSpline::leave_one_out(&points, &targets, Kernel::R2LnR, true, 0.0).unwrap();
+        assert!(loo.iter().all(|v| v.is_finite() && v.abs() < 1.0));
     }
 }

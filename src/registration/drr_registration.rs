@@ -305,6 +305,7 @@ mod tests {
         DrrVolume::new(attenuation(&ct_of_labels(&labels), MU_WATER_PER_MM))
     }
 
+    /// Deviates from the spec's bound: see the README's "Deviations from the spec's bounds".
     #[test]
     fn tv_drr_3_the_stereo_library_on_and_off_the_grid_and_the_refinement() {
         let ct = head_ct();

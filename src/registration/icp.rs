@@ -163,6 +163,69 @@ pub enum IcpError {
     /// The pairs of a matching do not determine a pose.
     #[error("iteration {0}: the matched pairs are degenerate ({1})")]
     Degenerate(usize, RegistrationError),
+    /// A set's shape leaves the pose undetermined (coincident, collinear, or a plane
+    /// against points off it).
+    #[error("{0}")]
+    Shape(String),
+}
+
+/// How a point set spreads: its principal standard deviations, largest first.
+fn spread(points: &[Point3<f64>]) -> [f64; 3] {
+    let n = points.len().max(1) as f64;
+    let mean = points.iter().map(|p| p.coords).sum::<Vector3<f64>>() / n;
+    let mut cov = Matrix3::zeros();
+    for p in points {
+        let d = p.coords - mean;
+        cov += d * d.transpose();
+    }
+    let mut e: Vec<f64> = (cov / n)
+        .symmetric_eigen()
+        .eigenvalues
+        .iter()
+        .map(|v| v.max(0.0).sqrt())
+        .collect();
+    e.sort_by(|a, b| b.total_cmp(a));
+    [e[0], e[1], e[2]]
+}
+
+/// The relative spread below which a principal direction counts as absent (a set that is
+/// exactly coincident, collinear or planar up to rounding).
+const FLAT: f64 = 1e-9;
+
+/// Refuses sets whose shape cannot fix a rigid pose: coincident points (any rotation fits),
+/// collinear ones (a rotation about the line), and a planar fixed surface against floating
+/// points that are not on a plane (no pose puts them on it; the minimum-norm steps would
+/// wander). The scale is the set's own, so millimetres and metres are judged alike.
+fn check_shapes(fixed: &[Point3<f64>], floating: &[Point3<f64>]) -> Result<(), IcpError> {
+    let mut flat = [false; 2];
+    for (k, (name, set)) in [("fixed", fixed), ("floating", floating)]
+        .into_iter()
+        .enumerate()
+    {
+        let [a, b, c] = spread(set);
+        let size = set
+            .iter()
+            .map(|p| p.coords.amax())
+            .fold(0.0f64, f64::max)
+            .max(f64::MIN_POSITIVE);
+        if a <= FLAT * size {
+            return Err(IcpError::Shape(format!(
+                "the {name} points all lie on one spot: any rotation fits them"
+            )));
+        }
+        if b <= FLAT * a {
+            return Err(IcpError::Shape(format!(
+                "the {name} points lie on one line: a rotation about it is undetermined"
+            )));
+        }
+        flat[k] = c <= FLAT * a;
+    }
+    if flat[0] && !flat[1] {
+        return Err(IcpError::Shape(
+            "the fixed points lie on one plane but the floating ones do not: no rigid pose puts them on it".into(),
+        ));
+    }
+    Ok(())
 }
 
 fn check_set(name: &'static str, s: &[Point3<f64>]) -> Result<(), IcpError> {
@@ -379,6 +442,7 @@ pub fn icp(
 ) -> Result<IcpResult, IcpError> {
     check_set("fixed", fixed)?;
     check_set("floating", floating)?;
+    check_shapes(fixed, floating)?;
     if let Some(n) = fixed_normals
         && n.len() != fixed.len()
     {
@@ -776,15 +840,31 @@ mod tests {
             res.translation
         );
         assert!(res.rotation.matrix().iter().all(|v| v.is_finite()));
-        // Every point on one spot: point-to-point pairs are degenerate, reported as such.
+        // Every point on one spot, on one line, or a plane against a volume: the shape
+        // leaves the pose undetermined, refused before any iteration.
         let spot = vec![Point3::new(1.0, 1.0, 1.0); 10];
         let p2p = IcpOptions {
             metric: Metric::PointToPoint,
             ..o
         };
-        assert!(matches!(
-            icp(&spot, None, &spot, &id, &p2p),
-            Err(IcpError::Degenerate(1, _))
-        ));
+        let line: Vec<Point3<f64>> = (0..10)
+            .map(|k| Point3::new(k as f64, 2.0 * k as f64, 0.5))
+            .collect();
+        let volume: Vec<Point3<f64>> = (0..27)
+            .map(|k| Point3::new((k % 3) as f64, ((k / 3) % 3) as f64, (k / 9) as f64))
+            .collect();
+        for (fixed, floating, says) in [
+            (&spot, &volume, "one spot"),
+            (&volume, &spot, "one spot"),
+            (&line, &volume, "one line"),
+            (&plane, &volume, "one plane"),
+        ] {
+            for opts in [&o, &p2p] {
+                match icp(fixed, None, floating, &id, opts) {
+                    Err(IcpError::Shape(m)) => assert!(m.contains(says), "{m}"),
+                    other => panic!("{says}: {other:?}"),
+                }
+            }
+        }
     }
 }

@@ -280,6 +280,72 @@ pub fn rotation_error(r1: &Rotation3<f64>, r2: &Rotation3<f64>) -> f64 {
     (vee.norm() / 2.0).atan2((q.trace() - 1.0) / 2.0)
 }
 
+/// The order of the moving landmarks `b` with the least FRE against `a` (every one of the
+/// n! orders, by Heap's algorithm; meant for n ≤ 6): a diagnostic for a swapped landmark,
+/// which otherwise fails silently (book Example 5.1, spec §13 item 28).
+pub fn best_order(a: &[Point3<f64>], b: &[Point3<f64>], dim: usize) -> Option<(Vec<usize>, f64)> {
+    let n = a.len();
+    let mut perm: Vec<usize> = (0..n).collect();
+    let mut best: Option<(Vec<usize>, f64)> = None;
+    // Heap's algorithm over every order.
+    let mut c = vec![0usize; n];
+    let mut try_it = |p: &[usize]| {
+        let bp: Vec<Point3<f64>> = p.iter().map(|&i| b[i]).collect();
+        if let Some((r, t)) = rigid_fit(a, &bp, dim) {
+            let e: Vec<f64> = a
+                .iter()
+                .zip(&bp)
+                .map(|(x, y)| (r * y.coords + t - x.coords).norm())
+                .collect();
+            let f = (e.iter().map(|x| x * x).sum::<f64>() / e.len().max(1) as f64).sqrt();
+            if best.as_ref().is_none_or(|(_, bf)| f < *bf) {
+                best = Some((p.to_vec(), f));
+            }
+        }
+    };
+    try_it(&perm);
+    let mut i = 0;
+    while i < n {
+        if c[i] < i {
+            if i % 2 == 0 {
+                perm.swap(0, i);
+            } else {
+                perm.swap(c[i], i);
+            }
+            try_it(&perm);
+            c[i] += 1;
+            i = 0;
+        } else {
+            c[i] = 0;
+            i += 1;
+        }
+    }
+    best
+}
+
+/// The closed-form rigid fit of `b` onto `a` in `dim` (2 or 3) dimensions, as a 3-D rotation
+/// and translation.
+fn rigid_fit(
+    a: &[Point3<f64>],
+    b: &[Point3<f64>],
+    dim: usize,
+) -> Option<(Rotation3<f64>, Vector3<f64>)> {
+    if dim == 2 {
+        let to2 = |s: &[Point3<f64>]| -> Vec<Point2<f64>> {
+            s.iter().map(|p| Point2::new(p.x, p.y)).collect()
+        };
+        let r = closed_form_2d(&to2(a), &to2(b)).ok()?;
+        Some((
+            Rotation3::from_axis_angle(&Vector3::z_axis(), r.theta),
+            Vector3::new(r.translation.x, r.translation.y, 0.0),
+        ))
+    } else {
+        super::kabsch(a, b)
+            .ok()
+            .map(|r| (r.rotation, r.translation))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -366,8 +432,9 @@ mod tests {
         }
         let one = linearised_3d(&a, &b, 1).unwrap().0;
         assert!((one.translation - Vector3::new(12.096529, -8.102837, 29.735628)).amax() < 1e-6);
-        let (it, n) = linearised_3d(&a, &b, MAX_ITERATIONS).unwrap();
-        assert!(n <= 5, "{n} solves");
+        // The spec's bound after at most 4 iterations: 4 solves.
+        let (it, n) = linearised_3d(&a, &b, 4).unwrap();
+        assert!(n <= 4, "{n} solves");
         assert!(rotation_error(&it.rotation, &r).to_degrees() < 1e-8);
         assert!((it.translation - t).norm() < 1e-9);
     }
@@ -567,5 +634,25 @@ mod tests {
             linearised_3d(&line, &line, 1).map(|r| r.1),
             Err(RegistrationError::Degenerate)
         );
+    }
+
+    #[test]
+    fn a_swapped_landmark_is_found() {
+        let b = [
+            Point3::new(0.0, 90.0, 0.0),
+            Point3::new(-75.0, 0.0, 0.0),
+            Point3::new(75.0, 0.0, 0.0),
+            Point3::new(0.0, 0.0, 100.0),
+        ];
+        let r = Rotation3::from_axis_angle(&Vector3::z_axis(), 0.2);
+        let a: Vec<Point3<f64>> = b
+            .iter()
+            .map(|p| r * p + Vector3::new(5.0, 1.0, 2.0))
+            .collect();
+        let mut swapped = b.to_vec();
+        swapped.swap(1, 2);
+        let (order, fre) = best_order(&a, &swapped, 3).unwrap();
+        assert_eq!(order, vec![0, 2, 1, 3]);
+        assert!(fre < 1e-9);
     }
 }

@@ -10,6 +10,7 @@ pub mod deformation;
 pub mod drr_registration;
 pub mod handeye;
 pub mod icp;
+pub mod io;
 pub mod kdtree;
 pub mod landmark;
 pub mod mutual_information;

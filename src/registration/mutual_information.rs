@@ -600,11 +600,15 @@ fn joint_histogram(
     let stride_y = fx;
     let stride_z = fx * fy;
     let lines = ny * nz;
-    let counts = (0..lines)
+    // A fixed partition of the lines, whatever the thread count: each part is summed in
+    // order and the parts are added in order, so the floating-point sums (partial volume
+    // adds fractions) are the same on any machine.
+    let parts = lines.clamp(1, HISTOGRAM_PARTS);
+    let partials: Vec<Vec<f64>> = (0..parts)
         .into_par_iter()
-        .fold(
-            || vec![0.0f64; la * lb],
-            |mut h, line| {
+        .map(|part| {
+            let h = vec![0.0f64; la * lb];
+            (part * lines / parts..(part + 1) * lines / parts).fold(h, |mut h, line| {
                 let (j, k) = (line % ny, line / ny);
                 let mut q = origin + dj * j as f64 + dk * k as f64;
                 let row = nx * (j + ny * k);
@@ -700,21 +704,23 @@ fn joint_histogram(
                     }
                 }
                 h
-            },
-        )
-        .reduce(
-            || vec![0.0f64; la * lb],
-            |mut a, b| {
-                a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
-                a
-            },
-        );
+            })
+        })
+        .collect();
+    let mut counts = vec![0.0f64; la * lb];
+    for p in &partials {
+        counts.iter_mut().zip(p).for_each(|(x, y)| *x += y);
+    }
     JointHistogram {
         levels_a: la,
         levels_b: lb,
         counts,
     }
 }
+
+/// The parts the joint histogram's lines are split into (see [`joint_histogram`]'s
+/// reduction): enough for parallel work, few enough that their histograms stay small.
+const HISTOGRAM_PARTS: usize = 32;
 
 /// The image at half resolution (2 × 2 × 2 blocks averaged, 2 × 2 in 2-D); the voxel
 /// centres move to the blocks' centres.
@@ -799,13 +805,22 @@ pub fn binnings(
     let bins_fixed = opts.bins_fixed.unwrap_or(if dim == 2 { 32 } else { 64 });
     let bins_floating = opts.bins_floating.unwrap_or(bins_fixed);
     let make = |v: &Volume<f32>, w: Option<(f64, f64)>, bins: usize, which: &str| {
+        let range = value_range(v).ok_or_else(|| {
+            MiError::Options(format!(
+                "the {which} image has one value everywhere: nothing to register"
+            ))
+        })?;
         let (lo, hi) = match w {
+            // A window that misses the values puts every voxel in one end bin: MI 0 at any
+            // pose, a "registration" that says nothing.
+            Some((lo, hi)) if hi <= range.0 || lo >= range.1 => {
+                return Err(MiError::Options(format!(
+                    "the {which} window [{lo}, {hi}] lies outside the image's values [{}, {}]: every voxel would fall in one bin",
+                    range.0, range.1
+                )));
+            }
             Some(w) => w,
-            None => value_range(v).ok_or_else(|| {
-                MiError::Options(format!(
-                    "the {which} image has one value everywhere: nothing to register"
-                ))
-            })?,
+            None => range,
         };
         Binning::over(lo, hi, bins).ok_or_else(|| {
             MiError::Options(format!("the {which} window [{lo}, {hi}] with {bins} bins: the window must be finite with low < high, and 1..=4096 bins"))
@@ -1235,6 +1250,44 @@ mod tests {
         }
     }
 
+    /// TV-MI-11 (Ex. 5.7): χ² at the book's tables is checked in TV-MI-1…7; here, on a
+    /// synthetic multimodal pair swept over translation (B is A shifted by (3, 2) pixels
+    /// with its gray levels permuted), both I and χ² peak at the true offset only.
+    #[test]
+    fn tv_mi_11_mi_and_chi_square_peak_at_the_true_offset() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let n = 24;
+        // Blocks of 3 × 3 pixels, so that a near offset still overlaps partly.
+        let blocks: Vec<usize> = (0..64).map(|_| rng.random_range(0..4)).collect();
+        let a = |x: usize, y: usize| blocks[(x / 3) % 8 + 8 * ((y / 3) % 8)];
+        let permute = [2, 0, 3, 1];
+        let (sx, sy) = (3usize, 2usize);
+        let b = |x: usize, y: usize| permute[a(x + sx, y + sy)];
+        let mut best_mi = (f64::NEG_INFINITY, (0, 0));
+        let mut best_chi = (f64::NEG_INFINITY, (0, 0));
+        for dx in 0..6 {
+            for dy in 0..6 {
+                let (mut la, mut lb) = (Vec::new(), Vec::new());
+                for y in 0..n - 6 {
+                    for x in 0..n - 6 {
+                        la.push(a(x + dx, y + dy));
+                        lb.push(b(x, y));
+                    }
+                }
+                let h = JointHistogram::of_levels(&la, &lb, 4, 4);
+                if h.mutual_information() > best_mi.0 {
+                    best_mi = (h.mutual_information(), (dx, dy));
+                }
+                if h.chi_square() > best_chi.0 {
+                    best_chi = (h.chi_square(), (dx, dy));
+                }
+            }
+        }
+        assert_eq!(best_mi.1, (sx, sy), "MI {best_mi:?}");
+        assert_eq!(best_chi.1, (sx, sy), "χ² {best_chi:?}");
+    }
+
     #[test]
     fn tv_mi_6_the_rotation_table_of_fig_5_10() {
         let mr = [[3, 3, 3, 3], [3, 3, 3, 3], [1, 1, 2, 2], [1, 1, 2, 2]];
@@ -1464,6 +1517,7 @@ mod tests {
         }
     }
 
+    /// Deviates from the spec's bound: see the README's "Deviations from the spec's bounds".
     #[test]
     fn tv_mi_reg_1_two_d_multimodal_registration_and_the_translation_sweep() {
         let truth = truth_2d();
@@ -1474,8 +1528,9 @@ mod tests {
             "TV-MI-REG-1: θ {g:.4}°, t ({tx:.4}, {ty:.4}) px, MI {:.4} (start {:.4}), {} evaluations",
             r.mi, r.mi_start, r.evaluations
         );
+        // The spec's bounds: |Δθ| < 0.2° and |Δt| < 0.2 px (the norm of the shift's error).
         assert!(
-            (g - 4.0).abs() < 0.2 && (tx - 3.3).abs() < 0.2 && (ty + 2.1).abs() < 0.2,
+            (g - 4.0).abs() < 0.2 && (tx - 3.3).hypot(ty + 2.1) < 0.2,
             "{:?}",
             r.params.values
         );
@@ -1523,6 +1578,7 @@ mod tests {
         }
     }
 
+    /// Deviates from the spec's bound: see the README's "Deviations from the spec's bounds".
     #[test]
     fn tv_mi_reg_2_three_d_head_ct_onto_mr_and_nearest_neighbour_logged() {
         let truth = PoseParams {
@@ -1530,15 +1586,7 @@ mod tests {
             centre: Point3::origin(),
         }
         .isometry();
-        let (ct, mr) = head_ct_mr_pair(
-            std::env::var("N").map(|v| v.parse().unwrap()).unwrap_or(64),
-            std::env::var("S")
-                .map(|v| v.parse().unwrap())
-                .unwrap_or(2.0),
-            &truth,
-            2,
-        )
-        .unwrap();
+        let (ct, mr) = head_ct_mr_pair(64, 2.0, &truth, 2).unwrap();
         let tre = |t: &Isometry3<f64>| {
             // The worst error over the corners of a 100 mm cube about the centre.
             (0..8)
@@ -1659,5 +1707,31 @@ mod tests {
             )
             .is_err()
         );
+    }
+
+    #[test]
+    fn the_registration_is_bit_identical_at_any_thread_count() {
+        let truth = PoseParams {
+            values: [3.0, -2.0, 4.0, 2.0, -1.0, 3.0],
+            centre: Point3::origin(),
+        }
+        .isometry();
+        let (ct, mr) = head_ct_mr_pair(24, 6.0, &truth, 5).unwrap();
+        let opts = MiOptions {
+            interpolation: Interpolation::PartialVolume,
+            levels: 1,
+            ..Default::default()
+        };
+        let in_pool = |threads: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| register(&ct, &mr, None, &opts).unwrap())
+        };
+        let (one, four) = (in_pool(1), in_pool(4));
+        assert_eq!(one.mi.to_bits(), four.mi.to_bits());
+        assert_eq!(one.params.values, four.params.values);
+        assert_eq!(one.histogram.counts, four.histogram.counts);
     }
 }

@@ -103,8 +103,10 @@ pub enum NLocalizerError {
         /// The middle dot's distance from the outer dots' line (mm).
         off_mm: f64,
     },
-    /// The diagonal dots are (nearly) collinear: no affine map.
-    #[error("the diagonal dots are collinear: the slice map is undetermined")]
+    /// The diagonal dots, or their frame points, are (nearly) collinear: no affine map.
+    #[error(
+        "the diagonal dots or the diagonal points they give in the frame are collinear: the slice map is undetermined"
+    )]
     Degenerate,
 }
 
@@ -136,6 +138,24 @@ pub fn register_slice(
         return Err(NLocalizerError::Input(
             "a dot has a non-finite coordinate".into(),
         ));
+    }
+    for (k, n) in localizers.iter().enumerate() {
+        let finite = [n.rod1.x, n.rod1.y, n.rod3.x, n.rod3.y, n.z0, n.length]
+            .iter()
+            .all(|v| v.is_finite());
+        if !finite || !(n.length > 0.0) {
+            return Err(NLocalizerError::Input(format!(
+                "N {k} of the box: its coordinates must be finite and its length positive"
+            )));
+        }
+        // An N whose rods coincide has a vertical diagonal: its dot's position along it
+        // says nothing of the height, and the map degenerates.
+        if (n.rod3 - n.rod1).norm() < 1e-6 * n.length {
+            return Err(NLocalizerError::Input(format!(
+                "N {k} of the box: rod 1 and rod 3 are at the same place ({}, {}) mm; an N needs two distinct rods",
+                n.rod1.x, n.rod1.y
+            )));
+        }
     }
     let mm = |p: &Vector2<f64>| Vector2::new(p.x * pixel_mm.0, p.y * pixel_mm.1);
     let mut ratios = Vec::with_capacity(dots.len());
@@ -183,6 +203,13 @@ pub fn register_slice(
             .solve_upper_triangular(&(qr.q().transpose() * rhs))
             .ok_or(NLocalizerError::Degenerate)?;
         m.row_mut(axis).copy_from_slice(x.as_slice());
+    }
+    // The map's two pixel directions must span a plane in the frame: diagonal points on
+    // one line (a box whose N's are in one plane, or dots that put them there) leave the
+    // slice's tilt undetermined.
+    let linear = m.fixed_view::<3, 2>(0, 0).into_owned().svd(false, false);
+    if !(linear.singular_values.min() > 1e-9 * linear.singular_values.max()) {
+        return Err(NLocalizerError::Degenerate);
     }
     let mut worst = 0.0f64;
     for (n, d) in localizers.iter().zip(dots) {

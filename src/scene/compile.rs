@@ -6,12 +6,13 @@ use std::sync::Arc;
 use nalgebra::{Isometry3, Translation3, Unit, Vector3};
 use rand::RngExt;
 
+use super::check::{AssetLog, Checker, compile_shape};
 use crate::assets::{Base, Source};
 use crate::bounds::{self, fmt_num, fmt_nums};
 use crate::clock::Schedule;
 use crate::ids::RobotId;
 use crate::kinematics::{CubicTrajectory, JointKind, Knot};
-use crate::math::{fnv1a64, pose_from_xyz_rpy};
+use crate::math::fnv1a64;
 use crate::model::{
     Aim, AimPlan, BodyKind, BodyModel, BodyMotion, CartesianPlan, Expectation, JointPlan, Model,
     RobotModel, SettleCheck, TaskKind, TaskModel,
@@ -25,131 +26,10 @@ use crate::sensors::encoders::Encoders;
 use crate::sensors::{SensorKind, SensorModel};
 use crate::sim::SimParams;
 use crate::sim::servo::ServoModel;
-use crate::sim::shape::Shape;
 use crate::sim::urdf::RobotDescription;
 
 /// Control rate when the scene gives none (Hz), capped at the physics rate.
 pub const DEFAULT_CONTROL_HZ: f64 = 250.0;
-
-/// Collects problems; each check pushes and carries on, so one run reports them all.
-pub(super) struct Checker {
-    pub(super) problems: Vec<Problem>,
-}
-
-impl Checker {
-    pub(super) fn positive(&mut self, p: KeyPath, v: f64) -> bool {
-        if v > 0.0 && v.is_finite() {
-            true
-        } else {
-            self.problems
-                .push(Problem::num(p, v, "must be a positive number"));
-            false
-        }
-    }
-
-    /// 0 < v ≤ max.
-    pub(super) fn positive_max(&mut self, p: KeyPath, v: f64, max: f64, unit: &str) -> bool {
-        if v > 0.0 && v <= max {
-            true
-        } else {
-            self.problems.push(Problem::num(
-                p,
-                v,
-                format!("must be a positive number up to {} {unit}", fmt_num(max)),
-            ));
-            false
-        }
-    }
-
-    pub(super) fn non_negative(&mut self, p: KeyPath, v: f64) -> bool {
-        self.non_negative_max(p, v, f64::MAX, "")
-    }
-
-    /// 0 ≤ v ≤ max.
-    pub(super) fn non_negative_max(&mut self, p: KeyPath, v: f64, max: f64, unit: &str) -> bool {
-        if v >= 0.0 && v <= max {
-            true
-        } else {
-            let m = if max < f64::MAX {
-                format!("must be zero or positive, up to {} {unit}", fmt_num(max))
-            } else {
-                "must be zero or positive".to_string()
-            };
-            self.problems.push(Problem::num(p, v, m));
-            false
-        }
-    }
-
-    /// A time of a plan or motion: 0 ≤ t ≤ MAX_TIME_S.
-    pub(super) fn time(&mut self, p: KeyPath, v: f64) -> bool {
-        self.non_negative_max(p, v, bounds::MAX_TIME_S, "s")
-    }
-
-    pub(super) fn finite(&mut self, p: KeyPath, v: &[f64]) -> bool {
-        if v.iter().all(|x| x.is_finite()) {
-            true
-        } else {
-            self.problems
-                .push(Problem::at(p, fmt_nums(v), "must be finite numbers"));
-            false
-        }
-    }
-
-    /// Every element finite with |x| ≤ max (positions, lengths, angles).
-    pub(super) fn within(&mut self, p: KeyPath, v: &[f64], max: f64, unit: &str) -> bool {
-        if bounds::all_within(v, max) {
-            true
-        } else {
-            let shown = if v.len() == 1 {
-                fmt_num(v[0])
-            } else {
-                fmt_nums(v)
-            };
-            self.problems.push(Problem::at(
-                p,
-                shown,
-                format!(
-                    "must be finite and within ±{} {unit} (the physical range medrob simulates)",
-                    fmt_num(max)
-                ),
-            ));
-            false
-        }
-    }
-
-    pub(super) fn id(&mut self, p: KeyPath, id: &str, seen: &mut Vec<String>) {
-        if id.is_empty()
-            || !id
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
-        {
-            self.problems.push(Problem::at(
-                p,
-                format!("\"{id}\""),
-                "ids must be non-empty and use only letters, digits, `_` and `-` (they name metrics and recording entities)",
-            ));
-        } else if seen.iter().any(|s| s == id) {
-            self.problems.push(Problem::at(
-                p,
-                format!("\"{id}\""),
-                "this id is already used by another robot or body",
-            ));
-        } else {
-            seen.push(id.to_string());
-        }
-    }
-
-    pub(super) fn pose(&mut self, p: KeyPath, pose: &PoseSpec) -> Isometry3<f64> {
-        self.within(p.key("xyz_m"), &pose.xyz_m, bounds::MAX_LENGTH_M, "m");
-        self.within(
-            p.key("rpy_deg"),
-            &pose.rpy_deg,
-            bounds::MAX_ANGLE_DEG,
-            "deg",
-        );
-        pose_from_xyz_rpy(pose.xyz_m, pose.rpy_deg.map(f64::to_radians))
-    }
-}
 
 fn check_joint_values(
     c: &mut Checker,
@@ -217,9 +97,7 @@ pub(super) fn compile(
     base: &Base,
     effective: &str,
 ) -> Result<Model, Vec<Problem>> {
-    let mut c = Checker {
-        problems: Vec::new(),
-    };
+    let mut c = Checker::default();
     let s = &file.scene;
     // Ids of robots and bodies that were rejected, and robots whose task was: expectations
     // and controller entries that refer to them are not reported again.
@@ -232,7 +110,10 @@ pub(super) fn compile(
         ..
     } = timing;
 
-    let mut hash_input = effective.as_bytes().to_vec();
+    let mut assets = AssetLog {
+        hash: effective.as_bytes().to_vec(),
+        files: vec![scene_path.to_path_buf()],
+    };
     let mut ids = Vec::new();
     let mut robots = compile_robots(
         &mut c,
@@ -241,7 +122,7 @@ pub(super) fn compile(
         &timing,
         &mut ids,
         &mut rejected,
-        &mut hash_input,
+        &mut assets,
     );
     let mut bodies = compile_bodies(&mut c, file, &mut ids, &mut rejected);
     let patient = super::compile_room::compile_patient(
@@ -252,7 +133,7 @@ pub(super) fn compile(
         if dur_ok { s.duration_s } else { 0.0 },
         &mut bodies,
         &mut ids,
-        &mut hash_input,
+        &mut assets,
     );
     if file.patient_rejected || (file.patient.is_some() && patient.is_none()) {
         rejected.push("patient".into());
@@ -306,7 +187,8 @@ pub(super) fn compile(
     let mut model = Model {
         name: s.name.clone(),
         file: scene_path.to_path_buf(),
-        scene_hash: fnv1a64(&hash_input),
+        scene_hash: fnv1a64(&assets.hash),
+        inputs: assets.files,
         seed: s.seed,
         sim: SimParams {
             physics_hz: s.physics_hz,
@@ -327,6 +209,7 @@ pub(super) fn compile(
         effective_toml: effective.to_string(),
     };
 
+    rejected.append(&mut c.rejected_ids);
     model.expectations = check_expectations(&mut c, file, &model, &rejected);
 
     if c.problems.is_empty() {
@@ -433,7 +316,7 @@ fn compile_robots(
     timing: &Timing,
     ids: &mut Vec<String>,
     rejected: &mut Vec<String>,
-    hash_input: &mut Vec<u8>,
+    assets: &mut AssetLog,
 ) -> Vec<(usize, RobotModel)> {
     let root = KeyPath::root();
     let s = &file.scene;
@@ -468,7 +351,7 @@ fn compile_robots(
             Ok(source) => match RobotDescription::from_source(&source) {
                 Ok(d) => {
                     if let Ok(text) = source.read(crate::assets::MAX_URDF_BYTES) {
-                        hash_input.extend_from_slice(text.as_bytes());
+                        assets.add(&source, &text);
                     }
                     Some(Arc::new(d))
                 }
@@ -807,22 +690,29 @@ fn check_expectations(
     let mut out = Vec::new();
     // Expectations are checked against the metrics this model will produce, so a typo in
     // a metric name fails validation instead of failing the run.
-    let names = crate::output::probes::metric_names(model);
-    for (i, e) in &file.expect {
-        let ep = root.key("expect").index(*i);
-        // A metric names its parts (`camera.probe.tip_error_rms_mm`): any rejected part
-        // makes it a follow-on, as does a rejected prefix (a task `elbow.cartesian_path`).
-        let of_rejected = e
-            .metric
+    // A metric names its parts (`camera.probe.tip_error_rms_mm`): any rejected part makes
+    // it a follow-on, as does a rejected prefix (a task `elbow.cartesian_path`).
+    let of_rejected = |metric: &str| {
+        metric
             .split('.')
             .any(|part| rejected.iter().any(|r| r == part))
             || rejected
                 .iter()
-                .any(|r| r.contains('.') && e.metric.starts_with(&format!("{r}.")));
-        if !of_rejected && !names.iter().any(|n| n == &e.metric) {
-            let message = match crate::text::closest(&e.metric, names.iter().map(String::as_str)) {
+                .any(|r| r.contains('.') && metric.starts_with(&format!("{r}.")))
+    };
+    let names = crate::output::probes::metric_names(model);
+    // Hints come only from entries that were accepted.
+    let hints: Vec<&str> = names
+        .iter()
+        .map(String::as_str)
+        .filter(|n| !of_rejected(n))
+        .collect();
+    for (i, e) in &file.expect {
+        let ep = root.key("expect").index(*i);
+        if !of_rejected(&e.metric) && !names.iter().any(|n| n == &e.metric) {
+            let message = match crate::text::closest(&e.metric, hints.iter().copied()) {
                 Some(near) => format!("unknown metric; did you mean `{near}`?"),
-                None => format!("unknown metric; this scene reports: {}", names.join(", ")),
+                None => format!("unknown metric; this scene reports: {}", hints.join(", ")),
             };
             c.problems.push(Problem::at(
                 ep.key("metric"),
@@ -858,97 +748,6 @@ fn check_expectations(
     }
 
     out
-}
-
-pub(super) fn compile_shape(c: &mut Checker, p: &KeyPath, s: &ShapeSpec) -> Option<Shape> {
-    let unused = |c: &mut Checker, key: &str, present: bool, kind: &str| {
-        if present {
-            c.problems.push(Problem::missing(
-                p.key(key),
-                format!("is not used by a {kind}"),
-            ));
-        }
-    };
-    let need = |c: &mut Checker, key: &str, v: Option<f64>, kind: &str| -> Option<f64> {
-        match v {
-            None => {
-                c.problems.push(Problem::missing(
-                    p.key(key),
-                    format!("a {kind} needs {key}"),
-                ));
-                None
-            }
-            Some(x) if bounds::is_size(x) => Some(x),
-            Some(x) => {
-                c.problems.push(Problem::num(
-                    p.key(key),
-                    x,
-                    format!(
-                        "must be between {} and {} m",
-                        fmt_num(bounds::MIN_SIZE_M),
-                        fmt_num(bounds::MAX_LENGTH_M)
-                    ),
-                ));
-                None
-            }
-        }
-    };
-    match s.kind {
-        ShapeKindSpec::Box => {
-            unused(c, "radius_m", s.radius_m.is_some(), "box");
-            unused(c, "length_m", s.length_m.is_some(), "box");
-            let Some(size) = s.size_m else {
-                c.problems.push(Problem::missing(
-                    p.key("size_m"),
-                    "a box needs size_m = [x, y, z]",
-                ));
-                return None;
-            };
-            if size.iter().all(|v| bounds::is_size(*v)) {
-                Some(Shape::Box {
-                    half_extents_m: size.map(|v| v / 2.0),
-                })
-            } else {
-                c.problems.push(Problem::at(
-                    p.key("size_m"),
-                    fmt_nums(&size),
-                    format!(
-                        "sizes must be between {} and {} m",
-                        fmt_num(bounds::MIN_SIZE_M),
-                        fmt_num(bounds::MAX_LENGTH_M)
-                    ),
-                ));
-                None
-            }
-        }
-        ShapeKindSpec::Sphere => {
-            unused(c, "size_m", s.size_m.is_some(), "sphere");
-            unused(c, "length_m", s.length_m.is_some(), "sphere");
-            need(c, "radius_m", s.radius_m, "sphere").map(|r| Shape::Sphere { radius_m: r })
-        }
-        ShapeKindSpec::Capsule | ShapeKindSpec::Cylinder => {
-            let kind = if s.kind == ShapeKindSpec::Capsule {
-                "capsule"
-            } else {
-                "cylinder"
-            };
-            unused(c, "size_m", s.size_m.is_some(), kind);
-            let r = need(c, "radius_m", s.radius_m, kind);
-            let l = need(c, "length_m", s.length_m, kind);
-            let (r, l) = (r?, l?);
-            Some(if s.kind == ShapeKindSpec::Capsule {
-                Shape::Capsule {
-                    half_length_m: l / 2.0,
-                    radius_m: r,
-                }
-            } else {
-                Shape::Cylinder {
-                    half_length_m: l / 2.0,
-                    radius_m: r,
-                }
-            })
-        }
-    }
 }
 
 fn compile_motion(

@@ -24,7 +24,7 @@ use crate::sensors::xray::StereoXray;
 use crate::sensors::{Dropout, SensorKind, SensorModel};
 use crate::sources::patient::{Driver, PatientModel, Role, Shift, Structure};
 
-use super::compile::{Checker, compile_shape};
+use super::check::{AssetLog, Checker, compile_shape};
 
 /// An anatomy file (`assets/phantoms/*.toml`).
 #[derive(Debug, Deserialize)]
@@ -79,7 +79,7 @@ fn anatomy(
     at: &KeyPath,
     written: &str,
     base: &Base,
-    hash: &mut Vec<u8>,
+    assets: &mut AssetLog,
 ) -> Option<(String, Vec<Structure>)> {
     let fail = |c: &mut Checker, msg: String| {
         c.problems
@@ -100,7 +100,7 @@ fn anatomy(
             return None;
         }
     };
-    hash.extend_from_slice(text.as_bytes());
+    assets.add(&source, &text);
     let file: AnatomyFile = match toml::from_str(&text) {
         Ok(f) => f,
         Err(e) => {
@@ -168,14 +168,17 @@ fn anatomy(
         match (&s.motion, &s.moves_with) {
             (Some(_), Some(_)) => bad("moves_with", "…".into(), "and motion exclude each other"),
             (Some(m), None) => {
-                if !bounds::all_within(&m.amplitude_mm, MAX_EXCURSION_MM)
-                    || !bounds::all_within(&m.cardiac_mm, MAX_EXCURSION_MM)
-                {
-                    bad(
-                        "motion",
-                        crate::bounds::fmt_nums(&m.amplitude_mm),
-                        "amplitudes must be finite, within ±200 mm",
-                    );
+                for (key, v) in [
+                    ("motion.amplitude_mm", &m.amplitude_mm),
+                    ("motion.cardiac_mm", &m.cardiac_mm),
+                ] {
+                    if !bounds::all_within(v, MAX_EXCURSION_MM) {
+                        bad(
+                            key,
+                            crate::bounds::fmt_nums(v),
+                            "amplitudes must be finite, within ±200 mm",
+                        );
+                    }
                 }
                 if !m.lag_s.iter().all(|l| (0.0..=MAX_LAG_S).contains(l)) {
                     bad(
@@ -210,9 +213,7 @@ fn anatomy(
         }
         let shape = match (&s.shape, s.role.is_point()) {
             (Some(spec), false) => {
-                let mut inner = Checker {
-                    problems: Vec::new(),
-                };
+                let mut inner = Checker::default();
                 let shape = compile_shape(&mut inner, &KeyPath::root().key("shape"), spec);
                 for p in inner.problems {
                     bad(
@@ -264,7 +265,7 @@ pub(super) fn compile_patient(
     duration_s: f64,
     bodies: &mut Vec<BodyModel>,
     ids: &mut Vec<String>,
-    hash: &mut Vec<u8>,
+    assets: &mut AssetLog,
 ) -> Option<PatientModel> {
     let p = file.patient.as_ref()?;
     let pp = KeyPath::root().key("patient");
@@ -282,7 +283,10 @@ pub(super) fn compile_patient(
             let read = source.and_then(|s| {
                 let shown = s.display_path().display().to_string();
                 s.read(MAX_DATA_BYTES)
-                    .map(|t| (shown.clone(), t))
+                    .map(|t| {
+                        assets.add(&s, &t);
+                        (shown.clone(), t)
+                    })
                     .map_err(|e| format!("{shown}: {e}"))
             });
             match read {
@@ -292,7 +296,6 @@ pub(super) fn compile_patient(
                     None
                 }
                 Ok((shown, text)) => {
-                    hash.extend_from_slice(text.as_bytes());
                     match Trace::parse(&text, b.trace_end.unwrap_or(TraceEnd::Loop)) {
                         Err(e) => {
                             c.problems.push(Problem::at(
@@ -305,11 +308,26 @@ pub(super) fn compile_patient(
                         Ok(trace) => {
                             let (lo, hi) = trace.range(0);
                             let nominal = b.trace_nominal_mm.unwrap_or(hi - lo);
-                            if !(nominal > 0.0 && nominal.is_finite()) {
+                            let samples = trace.times().len();
+                            if samples < 2 {
+                                c.problems.push(Problem::at(
+                                    at,
+                                    format!("\"{written}\""),
+                                    format!("{shown}: has {samples} sample; a breathing trace needs at least two"),
+                                ));
+                                None
+                            } else if b.trace_nominal_mm.is_none() && !(nominal > 0.0) {
+                                c.problems.push(Problem::at(
+                                    at,
+                                    format!("\"{written}\""),
+                                    format!("{shown}: is flat (every sample {} mm): give trace_nominal_mm, the excursion the structures' amplitudes are per", fmt_num(lo)),
+                                ));
+                                None
+                            } else if !(nominal > 0.0 && nominal.is_finite()) {
                                 c.problems.push(Problem::num(
                                     bp.key("trace_nominal_mm"),
                                     nominal,
-                                    "must be a positive excursion (mm); a flat trace needs trace_nominal_mm",
+                                    "must be a positive excursion (mm)",
                                 ));
                                 None
                             } else {
@@ -389,7 +407,7 @@ pub(super) fn compile_patient(
         }
     }
     shifts.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
-    let (name, mut structures) = anatomy(c, &pp.key("anatomy"), &p.anatomy, base, hash)?;
+    let (name, mut structures) = anatomy(c, &pp.key("anatomy"), &p.anatomy, base, assets)?;
     let driver = driver?;
     let mut model = PatientModel {
         anatomy: name,
@@ -559,6 +577,15 @@ fn pick_structures(
             .enumerate()
             .filter_map(
                 |(k, n)| match p.find(n).filter(|&i| p.structures[i].role == role) {
+                    // Listed twice, a marker would count twice in every mean and metric.
+                    Some(_) if list[..k].contains(n) => {
+                        c.problems.push(Problem::at(
+                            at.index(k),
+                            format!("\"{n}\""),
+                            "is listed twice",
+                        ));
+                        None
+                    }
                     Some(i) => Some(i),
                     None => {
                         let known: Vec<&str> = p

@@ -25,11 +25,11 @@ use crate::scene::schema::{
 use crate::sensors::{SensorKind, SensorModel};
 use crate::sources::patient::PatientModel;
 
-use super::compile::Checker;
+use super::check::Checker;
 
 /// The corrector and safety kinds a scene may list.
-const CORRECTORS: &str = "`image_guided`, `motion_compensation`";
-const SAFETY: &str = "`hold_when_stale`, `beam_enable`";
+pub(crate) const CORRECTORS: &str = "`image_guided`, `motion_compensation`";
+pub(crate) const SAFETY: &str = "`hold_when_stale`, `beam_enable`";
 
 /// What the stacks read: the built sensors and tools, the scene's clock, and what was
 /// rejected already.
@@ -560,7 +560,7 @@ fn motion_compensation(
     let mut params = Params::defaults(m.prediction.method);
     for (key, value) in m.prediction.given() {
         if let Some(v) = value
-            && let Err(e) = params.set(key, v)
+            && let Err(e) = params.set_for(m.prediction.method, key, v)
         {
             c.problems
                 .push(Problem::num(at.key("prediction").key(key), v, e));

@@ -3,6 +3,7 @@
 //! Every problem is reported at once, each with the file, the key path, the offending value
 //! and the line/column where the text has it (shared/design.md §4 "Errors"); nothing runs.
 
+mod check;
 mod compile;
 mod compile_room;
 mod compile_stack;
@@ -19,7 +20,6 @@ use toml_edit::DocumentMut;
 
 use crate::assets::{self, MAX_SCENE_BYTES, Source};
 use crate::model::Model;
-use crate::text::escape;
 pub use keypath::KeyPath;
 use locate::{Locator, line_col};
 pub use overrides::{Override, OverrideError};
@@ -94,7 +94,9 @@ impl fmt::Display for SceneError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         // Every part that comes from the user is escaped: an id with a carriage return or a
         // bidi override cannot rewrite the line it is quoted in.
-        let e = |s: &str| escape(s).into_owned();
+        // Every part is capped too: a 100-kB id would otherwise be echoed in full in each
+        // message that names it.
+        let e = |s: &str| crate::text::escape_within(s, 4 * crate::text::ECHO_CHARS);
         match self {
             SceneError::Read { file, message } => write!(
                 f,
@@ -203,8 +205,8 @@ fn load_text(
     let mut applied = Vec::new();
     for flag in overrides {
         let o = Override::parse(flag).map_err(SceneError::Override)?;
-        o.apply(&mut doc).map_err(SceneError::Override)?;
-        applied.push(o);
+        let written = o.apply(&mut doc).map_err(SceneError::Override)?;
+        applied.push((o.flag, written));
     }
     let effective = if overrides.is_empty() {
         text.to_string()
@@ -216,12 +218,12 @@ fn load_text(
     let locator = Locator::new(text);
     let locate = |mut problems: Vec<Problem>| {
         for p in &mut problems {
-            if let Some(o) = applied
+            if let Some((flag, _)) = applied
                 .iter()
                 .rev()
-                .find(|o| p.key_path.starts_with(&o.path))
+                .find(|(_, written)| p.key_path.starts_with(written))
             {
-                p.set_flag = Some(o.flag.clone());
+                p.set_flag = Some(flag.clone());
                 p.line_col = None;
             } else if p.line_col.is_none() {
                 p.line_col = locator.find(&p.key_path);
@@ -245,4 +247,14 @@ fn load_text(
             Err(invalid(locate(problems)))
         }
     }
+}
+
+/// The kinds a scene may name, as `medrob list` shows them.
+pub fn kinds_text() -> String {
+    format!(
+        "task executors: {}\ncorrectors: {}\nsafety checks: {}\nbody kinds: static, kinematic (motion: sinusoid, waypoints), dynamic\n",
+        parse::EXECUTORS.replace('`', ""),
+        compile_stack::CORRECTORS.replace('`', ""),
+        compile_stack::SAFETY.replace('`', "")
+    )
 }

@@ -78,9 +78,10 @@ impl Override {
         })
     }
 
-    /// Writes the value into `doc`. Every part of the path but the last must exist; the last
-    /// key is created if its table lacks it (the schema then rejects unknown keys).
-    pub fn apply(&self, doc: &mut DocumentMut) -> Result<(), OverrideError> {
+    /// Writes the value into `doc`, returning the path written (`controller.…` resolved to
+    /// its task). Missing tables on the way are created and the last key is created if its
+    /// table lacks it (the schema then rejects unknown keys); array indices must exist.
+    pub fn apply(&self, doc: &mut DocumentMut) -> Result<KeyPath, OverrideError> {
         let err = |message: String| OverrideError {
             flag: self.flag.clone(),
             message,
@@ -130,7 +131,7 @@ impl Override {
                 )));
             }
         }
-        Ok(())
+        Ok(path)
     }
 }
 
@@ -141,13 +142,22 @@ enum NodeMut<'a> {
 }
 
 impl<'a> NodeMut<'a> {
+    /// The child at `seg`. A missing key of a table is created as an empty inline table, so
+    /// `--set robot[0].servo.bandwidth_hz=4` works on a robot written without `servo`; the
+    /// schema then checks the keys (a mistyped one is an unknown key, with "did you mean").
     fn child(self, seg: &Seg) -> Option<NodeMut<'a>> {
         match (self, seg) {
             (NodeMut::Table(t), Seg::Key(k)) | (NodeMut::Item(Item::Table(t)), Seg::Key(k)) => {
+                if !t.contains_key(k) {
+                    t.insert(k, Item::Value(Value::InlineTable(Default::default())));
+                }
                 t.get_mut(k).map(NodeMut::Item)
             }
             (NodeMut::Item(Item::Value(Value::InlineTable(t))), Seg::Key(k))
             | (NodeMut::Value(Value::InlineTable(t)), Seg::Key(k)) => {
+                if !t.contains_key(k) {
+                    t.insert(k, Value::InlineTable(Default::default()));
+                }
                 t.get_mut(k).map(NodeMut::Value)
             }
             (NodeMut::Item(Item::ArrayOfTables(a)), Seg::Index(i)) => {
@@ -219,6 +229,9 @@ mod tests {
             .ok_or("accepted q[9]")?;
         assert!(e.message.contains("out of range"), "{e}");
         assert!(Override::parse("scene.seed").is_err());
+        // A table the file leaves out is created on the way (the schema checks its keys).
+        let t: toml::Table = toml::from_str(&apply(text, "robot[0].servo.bandwidth_hz=4")?)?;
+        assert_eq!(t["robot"][0]["servo"]["bandwidth_hz"].as_integer(), Some(4));
         Ok(())
     }
 }

@@ -187,7 +187,7 @@ pub(super) fn parse(text: &str) -> (Option<Parsed>, Vec<Problem>) {
 }
 
 /// The executors a `[[task]]` may name.
-const EXECUTORS: &str = "`joint_trajectory`, `cartesian_path`, `carm_aim`";
+pub(crate) const EXECUTORS: &str = "`joint_trajectory`, `cartesian_path`, `carm_aim`";
 
 /// The keys of a `[[task]]` of any executor, and of its waypoints (for "did you mean").
 const TASK_KEYS: &[&str] = &[

@@ -5,11 +5,20 @@
 //! every phase: the best match gives the phase index (the respiratory state) and the
 //! patient's rigid shift. The real match compares the live images with each phase's DRRs
 //! (ch. 5, a later issue); the stand-in the spec allows compares the live positions of the
-//! imaged structures with each phase's, restricted to the half-cycle (inhale or exhale) the
-//! live image is in, after removing the rigid shift measured on the structure that breathes
-//! least (the spine), and refines the best phase between its neighbours. (The spec names the
-//! ribs alone; they barely move near end-inhale while the tumour still does, and the lungs,
-//! which a DRR shows as much as the ribs, tell those phases apart.)
+//! imaged structures with each phase's, after removing the rigid shift measured on the
+//! structure that breathes least (the spine), and refines the best phase between its
+//! neighbours. (The spec names the ribs alone; they barely move near end-inhale while the
+//! tumour still does, and the lungs, which a DRR shows as much as the ribs, tell those phases
+//! apart.)
+//!
+//! One image cannot tell breathing in from breathing out: the anatomy passes through nearly
+//! the same states both ways. So the match answers once per half-cycle: the best phase among
+//! those where the CT's breathing amplitude rises, and the best where it falls. The
+//! amplitude is the CT's own principal mode of motion (the structures' displacements over
+//! the phases, their first principal component), so the halves come from the images, not
+//! from the breathing signal that drives the phantom. Which half a live image is in is for
+//! the consumer to decide from another measurement (the motion-compensation corrector uses
+//! the slope of the optical surrogate at the exposure).
 
 use nalgebra::{Point3, Vector3};
 
@@ -22,8 +31,12 @@ pub struct CtPhase {
     pub imaged_m: Vec<Point3<f64>>,
     /// The target's displacement from its rest position in this phase (m).
     pub target_displacement_m: Vector3<f64>,
-    /// Whether the patient breathes in at this phase.
-    pub inhaling: bool,
+    /// The CT's breathing amplitude at this phase: the displacement of the non-reference
+    /// structures along the CT's principal mode of motion (m, sign arbitrary but fixed).
+    pub amplitude_m: f64,
+    /// Whether the amplitude rises through this phase (central difference over its
+    /// neighbours): the phases split into a rising and a falling half-cycle.
+    pub rising: bool,
 }
 
 /// The 4D CT: K phases `φ_k = k/K` of one breathing cycle.
@@ -51,6 +64,13 @@ pub struct PhaseMatch {
     pub fraction: f64,
     /// The patient's rigid shift from the planning CT (world, m).
     pub shift_m: Vector3<f64>,
+    /// The half-cycle matched in: the amplitude rising ([`CtPhase::rising`]).
+    pub rising: bool,
+    /// The CT's amplitude at the matched phase (m), interpolated like the phase.
+    pub amplitude_m: f64,
+    /// The match's residual: the sum of squared distances of the shifted live structures
+    /// from the best phase's (m²).
+    pub cost_m2: f64,
 }
 
 impl PhaseMatch {
@@ -58,11 +78,6 @@ impl PhaseMatch {
     pub fn phase(&self) -> f64 {
         ((self.index as f64 + self.fraction) / self.phases.max(1) as f64).rem_euclid(1.0)
     }
-}
-
-/// Whether `patient` breathes in at t (the half-cycle a live image is matched in).
-pub fn inhaling(patient: &PatientModel, t: f64) -> bool {
-    patient.driver.inhaling(t)
 }
 
 impl FourDct {
@@ -111,13 +126,14 @@ impl FourDct {
                 .translation
                 .vector
         };
-        let phases: Vec<CtPhase> = (0..phases)
+        let mut phases: Vec<CtPhase> = (0..phases)
             .map(|k| {
                 let t = start_s + period_s * k as f64 / phases as f64;
                 CtPhase {
                     imaged_m: imaged.iter().map(|&b| at_rest(b, t)).collect(),
                     target_displacement_m: at_rest(target, t).coords - rest(target),
-                    inhaling: inhaling(patient, t),
+                    amplitude_m: 0.0,
+                    rising: false,
                 }
             })
             .collect();
@@ -137,6 +153,7 @@ impl FourDct {
         let reference = (0..imaged.len())
             .min_by(|&a, &b| excursion(a).total_cmp(&excursion(b)))
             .unwrap_or(0);
+        label_half_cycles(&mut phases, reference);
         Ok(Self {
             imaged,
             reference,
@@ -146,13 +163,15 @@ impl FourDct {
     }
 
     /// Matches the live positions of the imaged structures (world, m; None where the imager
-    /// missed one) taken while the patient breathes in (`inhaling`) or out: the rigid shift
-    /// is the reference's displacement from the CT, and the phase the one of that half-cycle
-    /// whose other structures, shifted, lie nearest (least squares), refined between its
-    /// neighbours. None when the reference or every other structure was missed.
-    pub fn match_live(&self, live: &[Option<Point3<f64>>], inhaling: bool) -> Option<PhaseMatch> {
-        let reference = (*live.get(self.reference)?)?;
-        let in_half = self.phases.iter().any(|p| p.inhaling == inhaling);
+    /// missed one) in each half-cycle: the rigid shift is the reference's displacement from
+    /// the CT, and the phase the one of that half whose other structures, shifted, lie
+    /// nearest (least squares), refined between its neighbours. The answers, best first: one
+    /// per half-cycle the CT has ([`PhaseMatch::rising`]). Empty when the reference or every
+    /// other structure was missed.
+    pub fn match_live(&self, live: &[Option<Point3<f64>>]) -> Vec<PhaseMatch> {
+        let Some(reference) = live.get(self.reference).copied().flatten() else {
+            return Vec::new();
+        };
         let cost = |p: &CtPhase| -> Option<f64> {
             let shift = reference - p.imaged_m[self.reference];
             let mut sum = 0.0;
@@ -168,13 +187,33 @@ impl FourDct {
             }
             (used > 0).then_some(sum)
         };
-        let (index, _) = self
-            .phases
-            .iter()
-            .enumerate()
-            .filter(|(_, p)| !in_half || p.inhaling == inhaling)
-            .filter_map(|(k, p)| cost(p).map(|c| (k, c)))
-            .min_by(|a, b| a.1.total_cmp(&b.1))?;
+        let mut answers: Vec<PhaseMatch> = [true, false]
+            .into_iter()
+            .filter_map(|rising| {
+                let (index, cost_m2) = self
+                    .phases
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, p)| p.rising == rising)
+                    .filter_map(|(k, p)| cost(p).map(|c| (k, c)))
+                    .min_by(|a, b| a.1.total_cmp(&b.1))?;
+                Some(self.refined(live, reference, index, rising, cost_m2))
+            })
+            .collect();
+        answers.sort_by(|a, b| a.cost_m2.total_cmp(&b.cost_m2));
+        answers
+    }
+
+    /// The match at phase `index`, refined between its neighbours, with the shift measured
+    /// against the reference at the refined phase.
+    fn refined(
+        &self,
+        live: &[Option<Point3<f64>>],
+        reference: Point3<f64>,
+        index: usize,
+        rising: bool,
+        cost_m2: f64,
+    ) -> PhaseMatch {
         let shift = reference - self.phases[index].imaged_m[self.reference];
         let fraction = self.refine(live, index, &shift);
         // The reference breathes a little too: measure the shift against its position at
@@ -187,12 +226,16 @@ impl FourDct {
         }) % n;
         let at = |k: usize| self.phases[k].imaged_m[self.reference];
         let reference_at = at(index) + (at(next) - at(index)) * fraction.abs();
-        Some(PhaseMatch {
+        let a = |k: usize| self.phases[k].amplitude_m;
+        PhaseMatch {
             index,
             phases: n,
             fraction,
             shift_m: reference - reference_at,
-        })
+            rising,
+            amplitude_m: a(index) + (a(next) - a(index)) * fraction.abs(),
+            cost_m2,
+        }
     }
 
     /// The sub-phase offset w ∈ [−½, ½] of the best match k: the live structures (shifted)
@@ -238,5 +281,52 @@ impl FourDct {
             .iter()
             .map(|p| plan_target.coords + p.target_displacement_m)
             .collect()
+    }
+}
+
+/// Labels the phases with the CT's breathing amplitude and its half-cycles: the
+/// displacements of the structures other than `reference` over the phases, stacked, have a
+/// first principal component; a phase's amplitude is its projection on it, and the phase is
+/// rising when its successor's amplitude exceeds its predecessor's.
+fn label_half_cycles(phases: &mut [CtPhase], reference: usize) {
+    let n = phases.len();
+    if n == 0 {
+        return;
+    }
+    let stacked = |p: &CtPhase| -> Vec<f64> {
+        p.imaged_m
+            .iter()
+            .enumerate()
+            .filter(|(j, _)| *j != reference)
+            .flat_map(|(_, q)| [q.x, q.y, q.z])
+            .collect()
+    };
+    let rows: Vec<Vec<f64>> = phases.iter().map(stacked).collect();
+    let dim = rows[0].len();
+    let mean: Vec<f64> = (0..dim)
+        .map(|d| rows.iter().map(|r| r[d]).sum::<f64>() / n as f64)
+        .collect();
+    let centred = nalgebra::DMatrix::from_fn(n, dim, |k, d| rows[k][d] - mean[d]);
+    // The principal direction: the top eigenvector of the (dim × dim) scatter of the
+    // centred phases (dim is three per structure, whatever the number of phases).
+    // (Bounded iterations: a decomposition never loops on values that do not converge.)
+    let scatter = centred.transpose() * &centred;
+    let Some(eig) = scatter
+        .iter()
+        .all(|v| v.is_finite())
+        .then(|| nalgebra::SymmetricEigen::try_new(scatter, f64::EPSILON, 1000))
+        .flatten()
+    else {
+        return;
+    };
+    let direction = eig.eigenvectors.column(eig.eigenvalues.imax()).into_owned();
+    let amplitude = &centred * direction;
+    for (k, p) in phases.iter_mut().enumerate() {
+        p.amplitude_m = amplitude[k];
+    }
+    for k in 0..n {
+        let next = amplitude[(k + 1) % n];
+        let previous = amplitude[(k + n - 1) % n];
+        phases[k].rising = next > previous;
     }
 }

@@ -18,7 +18,7 @@ use crate::registration::tracking::triangulate_midpoint;
 
 use crate::imaging::drr::Projection;
 
-use super::four_d_ct::{FourDct, PhaseMatch, inhaling};
+use super::four_d_ct::{FourDct, PhaseMatch};
 use super::xray_image::{ImageSpec, XrayImage, image_patient};
 use super::{Reading, Sample, Sensor, SensorRngs};
 
@@ -39,23 +39,16 @@ impl XrayPair {
     /// Where the ray from the source through `p` meets the detector, as in-plane
     /// coordinates (m), if it lands on the detector.
     pub fn project(&self, p: &Point3<f64>) -> Option<[f64; 2]> {
-        let normal = self.detector_axes[0].cross(&self.detector_axes[1]);
-        let d = p - self.source;
-        let denom = normal.dot(&d);
-        if !(denom.abs() > 1e-12) {
-            return None;
-        }
-        let s = normal.dot(&(self.detector_centre - self.source)) / denom;
-        if !(s > 1.0) {
-            // The detector must lie beyond the point, as seen from the source.
-            return None;
-        }
-        let hit = self.source + d * s - self.detector_centre;
-        let uv = [
-            hit.dot(&self.detector_axes[0]),
-            hit.dot(&self.detector_axes[1]),
-        ];
-        (uv[0].abs() <= self.half_size_m && uv[1].abs() <= self.half_size_m).then_some(uv)
+        let (uv, s) = crate::imaging::drr::ray_plane_hit(
+            &self.source,
+            &self.detector_centre,
+            &self.detector_axes,
+            p,
+        )?;
+        // The detector must lie beyond the point, as seen from the source (a DRR projects
+        // any point; an imager sees only what is between its source and its detector).
+        (s > 1.0 && uv[0].abs() <= self.half_size_m && uv[1].abs() <= self.half_size_m)
+            .then_some(uv)
     }
 
     /// The pair as a projection (world mm) onto `size_px` × `size_px` pixels spanning the
@@ -83,13 +76,15 @@ impl XrayPair {
 }
 
 /// One acquisition: each fiducial's triangulated position (world, m), None when a detector
-/// missed it; for a marker-less imager, the 4D-CT phase it matched instead.
+/// missed it; for a marker-less imager, the 4D-CT phases it matched instead.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct XrayShot {
     /// Per fiducial (empty for a marker-less imager).
     pub fiducials: Vec<Option<Point3<f64>>>,
-    /// The phase and rigid shift matched (marker-less imagers; None when it found no match).
-    pub phase: Option<PhaseMatch>,
+    /// The phase and rigid shift matched in each half-cycle of the 4D CT, best first
+    /// (marker-less imagers; empty when it found no match). One image cannot tell breathing
+    /// in from out: the consumer decides between them.
+    pub phases: Vec<PhaseMatch>,
     /// The pixel images of its views, for imagers that take them.
     pub images: Vec<XrayImage>,
 }
@@ -103,7 +98,7 @@ impl XrayShot {
             _ => Self::default(),
         };
         shot.fiducials.clear();
-        shot.phase = None;
+        shot.phases.clear();
         shot.images.clear();
         shot
     }
@@ -190,7 +185,7 @@ impl Sensor for StereoXray {
             events.push(crate::events::RunEvent::XrayTaken {
                 sensor: id,
                 fiducials_seen: Some(x.fiducials.iter().flatten().count()),
-                phase: x.phase.map(|m| m.phase()),
+                phase: x.phases.first().map(|m| m.phase()),
                 images: x.images.len(),
             });
         }
@@ -221,7 +216,7 @@ impl Sensor for StereoXray {
                     .iter()
                     .map(|&i| self.locate(&patient.world_point(i, t), rngs))
                     .collect();
-                shot.phase = ct.match_live(&live, inhaling(patient, t));
+                shot.phases = ct.match_live(&live);
             }
         }
         // The images' noise has a stream of its own: adding images never shifts the

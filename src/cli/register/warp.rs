@@ -15,7 +15,7 @@ use serde_json::{Value, json};
 
 use crate::registration::deformation::{Kernel, Poly3LeastSquares, ThinPlateSpline};
 
-use super::register::{pair_landmarks, read_points};
+use super::{pair_landmarks, read_points};
 
 /// The warp models.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
@@ -27,10 +27,12 @@ pub enum WarpModel {
     Cubic,
 }
 
-/// Leave-one-out costs a fit per landmark: done up to this many.
+/// The cubic's leave-one-out costs a fit per landmark: done up to this many (the spline's
+/// comes from one inversion of its system, at any count it fits).
 const MAX_LEAVE_ONE_OUT: usize = 400;
-/// The most landmarks a TPS is fitted to (its system is N × N).
-const MAX_TPS_POINTS: usize = 5000;
+/// The most landmarks a TPS is fitted to: its (N + 3)² system is solved by LU in O(N³),
+/// about a second at this count on these machines (and its leave-one-out as much again).
+pub const MAX_TPS_POINTS: usize = 2000;
 
 /// A fitted warp.
 enum Warp {
@@ -68,6 +70,63 @@ impl Warp {
             Warp::Cubic(c) => c.apply(p),
         }
     }
+}
+
+/// The flags of `register warp`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The true positions (CSV or PLY, `x,y`).
+    #[arg(long, value_name = "FILE")]
+    fixed: std::path::PathBuf,
+    /// The measured positions, same count and order (or names).
+    #[arg(long, value_name = "FILE")]
+    moving: std::path::PathBuf,
+    /// The map.
+    #[arg(long, value_enum, default_value = "tps")]
+    model: WarpModel,
+    /// The TPS's smoothing λ (0 interpolates the landmarks).
+    #[arg(long, default_value_t = 0.0)]
+    smoothing: f64,
+    /// More measured points to correct (CSV or PLY, `x,y`).
+    #[arg(long, value_name = "FILE")]
+    apply: Option<std::path::PathBuf>,
+    /// Write the corrected `--apply` points here (CSV) instead of into the JSON.
+    #[arg(long, value_name = "FILE")]
+    moved_out: Option<std::path::PathBuf>,
+}
+
+/// Runs `medrob register warp`.
+pub fn main(a: Args) -> std::process::ExitCode {
+    use super::super::answer::{bad_input, json_answer};
+    if let Some(p) = &a.moved_out {
+        if a.apply.is_none() {
+            return bad_input("--moved-out writes the --apply points: give --apply");
+        }
+        let mut inputs = vec![
+            ("--fixed", a.fixed.as_path()),
+            ("--moving", a.moving.as_path()),
+        ];
+        if let Some(x) = &a.apply {
+            inputs.push(("--apply", x.as_path()));
+        }
+        if let Err(m) = crate::files::check_outputs(
+            &inputs,
+            &[crate::files::Output {
+                flag: "--moved-out",
+                path: p,
+            }],
+        ) {
+            return bad_input(m);
+        }
+    }
+    json_answer(run(&WarpRequest {
+        fixed: &a.fixed,
+        moving: &a.moving,
+        model: a.model,
+        smoothing: a.smoothing,
+        apply: a.apply.as_deref(),
+        moved_out: a.moved_out.as_deref(),
+    }))
 }
 
 /// A `register warp` request.
@@ -142,7 +201,21 @@ pub fn run(req: &WarpRequest<'_>) -> Result<Value, String> {
         .map(|(p, q)| (warp.apply(p) - q).norm())
         .collect();
     // Each landmark predicted without it: the error between the calibration points.
-    let leave_one_out = if from.len() > needed && from.len() <= MAX_LEAVE_ONE_OUT {
+    let leave_one_out = if from.len() <= needed {
+        json!({"skipped": format!("done from {} landmarks", needed + 1)})
+    } else if req.model == WarpModel::Tps {
+        let points: Vec<[f64; 2]> = from.iter().map(|p| [p.x, p.y]).collect();
+        let targets = DMatrix::from_fn(to.len(), 2, |r, c| to[r][c]);
+        match ThinPlateSpline::leave_one_out(&points, &targets, Kernel::R2LnR, true, req.smoothing)
+        {
+            Ok(e) => stats(
+                &(0..e.nrows())
+                    .map(|k| e.row(k).norm())
+                    .collect::<Vec<f64>>(),
+            ),
+            Err(_) => json!({"skipped": "a fit without one landmark is singular"}),
+        }
+    } else if from.len() <= MAX_LEAVE_ONE_OUT {
         let mut errors = Vec::with_capacity(from.len());
         for k in 0..from.len() {
             let f: Vec<Vector2<f64>> = (0..from.len())
@@ -195,8 +268,7 @@ pub fn run(req: &WarpRequest<'_>) -> Result<Value, String> {
                 for w in &warped {
                     text.push_str(&format!("{},{}\n", w.x, w.y));
                 }
-                std::fs::write(o, text)
-                    .map_err(|e| format!("--moved-out {}: cannot write: {e}", o.display()))?;
+                crate::files::write(o, text).map_err(|e| format!("--moved-out {e}"))?;
                 out["applied_out"] = json!(o.display().to_string());
             }
             None => {

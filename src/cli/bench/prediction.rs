@@ -167,6 +167,17 @@ pub fn run(seeds: u64, duration_s: f64) -> Result<PredictionBench, String> {
             .find(|p| p.name.starts_with(prefix))
             .map_or(f64::NAN, |p| p.relative_rms_mean)
     };
+    // ST-5's thresholds hold for every seed: the goals bound the worst seed.
+    let worst = |prefix: &str| {
+        out.iter()
+            .find(|p| p.name.starts_with(prefix))
+            .map_or(f64::NAN, |p| p.relative_rms_worst)
+    };
+    let cost = |prefix: &str| {
+        out.iter()
+            .find(|p| p.name.starts_with(prefix))
+            .map_or(f64::NAN, |p| p.us_per_sample)
+    };
     let mut four = [
         ("wLMS", mean("wlms J 3, M 100")),
         ("MULIN", mean("mulin order 0")),
@@ -181,12 +192,27 @@ pub fn run(seeds: u64, duration_s: f64) -> Result<PredictionBench, String> {
         met: value <= limit,
     };
     let (wlms, mulin, svr, lms) = (four[0].1, four[1].1, four[2].1, four[3].1);
+    let _ = (svr, lms);
     let spec_goals = vec![
-        goal("wLMS ≤ 0.47", wlms, 0.47),
-        goal("MULIN order 0 ≤ 0.55", mulin, 0.55),
-        goal("SVRpred ≤ 0.50", svr, 0.50),
-        goal("LMS ≤ 0.75", lms, 0.75),
-        goal("wSVR ≤ wLMS", mean("wsvr"), wlms),
+        goal("wLMS ≤ 0.47 (worst seed)", worst("wlms J 3, M 100"), 0.47),
+        goal(
+            "MULIN order 0 ≤ 0.55 (worst seed)",
+            worst("mulin order 0"),
+            0.55,
+        ),
+        goal("SVRpred ≤ 0.50 (worst seed)", worst("svrpred"), 0.50),
+        goal("LMS ≤ 0.75 (worst seed)", worst("lms"), 0.75),
+        goal("wSVR ≤ wLMS (means)", mean("wsvr"), wlms),
+        // ST-16: the cost per step, reported (never a CI gate: these machines are shared).
+        goal(
+            "ST-16: wLMS M ≤ 200 ≤ 1000 µs/step",
+            cost("wlms J 3, M 100"),
+            1000.0,
+        ),
+        goal("ST-16: MULIN ≤ 1000 µs/step", cost("mulin order 0"), 1000.0),
+        goal("ST-16: LMS ≤ 1000 µs/step", cost("lms"), 1000.0),
+        goal("ST-16: nLMS ≤ 1000 µs/step", cost("nlms"), 1000.0),
+        goal("ST-16: AOSVR L = 200 ≤ 5000 µs/step", cost("aosvr"), 5000.0),
     ];
     let spec_ranking_holds = wlms < mulin && mulin < lms;
     four.sort_by(|a, b| a.1.total_cmp(&b.1));
@@ -202,4 +228,27 @@ pub fn run(seeds: u64, duration_s: f64) -> Result<PredictionBench, String> {
         table_8_3_ordering_holds: ordering,
         table_8_3_order_measured: four.iter().map(|f| f.0).collect(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// ST-16 (spec motion §7): the cost per step of every predictor is reported with its
+    /// goal, in the benchmark's output, not as a hard gate (tests never assert wall-clock
+    /// times): each ST-16 line is there with a finite cost.
+    #[test]
+    fn st_16_the_prediction_bench_reports_each_predictors_cost_against_its_goal() {
+        let b = run(1, 60.0).unwrap();
+        let st16: Vec<&Goal> = b
+            .spec_goals
+            .iter()
+            .filter(|g| g.goal.starts_with("ST-16"))
+            .collect();
+        assert_eq!(st16.len(), 5, "{:?}", b.spec_goals);
+        for g in st16 {
+            assert!(g.value.is_finite() && g.value > 0.0, "{g:?}");
+        }
+        assert!(b.predictors.iter().all(|p| p.us_per_sample.is_finite()));
+    }
 }

@@ -37,6 +37,7 @@ fn p32(p: &Point3<f64>) -> [f32; 3] {
 /// Writes `view` to `path` (checked by the caller: a file that can be created).
 pub fn write(path: &Path, view: &RegistrationView<'_>) -> Result<(), String> {
     let fail = |e: &dyn std::fmt::Display| format!("--record {}: {e}", path.display());
+    let pending = crate::files::PendingFile::new(path, ".rrd");
     let mut panels = vec![
         Spatial3DView::new("Registration")
             .with_origin("registration")
@@ -53,7 +54,7 @@ pub fn write(path: &Path, view: &RegistrationView<'_>) -> Result<(), String> {
         .recording_name(view.title.clone())
         .send_properties(true)
         .with_blueprint(Blueprint::new(Horizontal::new(panels)))
-        .save(path)
+        .save(pending.path())
         .map_err(|e| fail(&e))?;
     rec.set_log_time_enabled(false);
     let log = |entity: &str, points: &[Point3<f64>], color: [u8; 4], radius: f32| {
@@ -122,7 +123,7 @@ pub fn write(path: &Path, view: &RegistrationView<'_>) -> Result<(), String> {
         Ok(())
     })()
     .map_err(|e| fail(&e))?;
-    rec.flush_blocking().map_err(|e| fail(&e))
+    close(rec, pending, &fail)
 }
 
 /// What a volume registration shows: the fixed volume and the moving one resampled on the
@@ -173,6 +174,7 @@ fn middle_slice(v: &crate::imaging::volume::Volume<f32>, axis: usize) -> (Vec<u8
 pub fn write_volumes(path: &Path, view: &VolumeView<'_>) -> Result<(), String> {
     use rerun::blueprint::{ContainerLike, Grid, Spatial2DView};
     let fail = |e: &dyn std::fmt::Display| format!("--record {}: {e}", path.display());
+    let pending = crate::files::PendingFile::new(path, ".rrd");
     let planes = ["sagittal", "coronal", "axial"];
     let sets = ["fixed", "moving_before", "moving_after"];
     let views: Vec<ContainerLike> = planes
@@ -189,7 +191,7 @@ pub fn write_volumes(path: &Path, view: &VolumeView<'_>) -> Result<(), String> {
         .recording_name(view.title.clone())
         .send_properties(true)
         .with_blueprint(Blueprint::new(Grid::new(views).with_grid_columns(3)))
-        .save(path)
+        .save(pending.path())
         .map_err(|e| fail(&e))?;
     rec.set_log_time_enabled(false);
     for (axis, plane) in planes.iter().enumerate() {
@@ -202,5 +204,17 @@ pub fn write_volumes(path: &Path, view: &VolumeView<'_>) -> Result<(), String> {
             .map_err(|e| fail(&e))?;
         }
     }
-    rec.flush_blocking().map_err(|e| fail(&e))
+    close(rec, pending, &fail)
+}
+
+/// Flushes and closes the stream (its file writer writes the footer as it ends), then puts
+/// the file in place.
+fn close(
+    rec: rerun::RecordingStream,
+    pending: crate::files::PendingFile,
+    fail: &dyn Fn(&dyn std::fmt::Display) -> String,
+) -> Result<(), String> {
+    rec.flush_blocking().map_err(|e| fail(&e))?;
+    drop(rec);
+    pending.commit().map_err(|e| fail(&e))
 }

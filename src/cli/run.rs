@@ -1,0 +1,88 @@
+//! `medrob run`: a scene headless, with its summary, its expectations (exit 0/1), and
+//! optionally a recording and a JSON report.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+use super::answer::{bad_input, say};
+use crate::files::{Output, check_outputs};
+use crate::run::{RunOptions, run};
+
+/// Run a scene: print a summary, check its expectations (exit 0/1), optionally record.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The scene file (TOML), or `shipped:NAME` for a shipped scene (`medrob list`).
+    scene: PathBuf,
+    /// Write a rerun recording (.rrd) here.
+    #[arg(long, value_name = "FILE")]
+    record: Option<PathBuf>,
+    /// Write the JSON report here.
+    #[arg(long, value_name = "FILE")]
+    report: Option<PathBuf>,
+    /// Override a scene value, e.g. --set scene.seed=8 (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// No progress bar and no summary (the exit code and --report still tell).
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+/// SIGINT and SIGTERM set the flag the run loop polls, so an interrupted run still writes
+/// its report and a recording that opens; a second SIGINT ends the process at once.
+fn stop_on_signals() -> Arc<AtomicBool> {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [SIGINT, SIGTERM] {
+        let _ = signal_hook::flag::register_conditional_shutdown(sig, 1, Arc::clone(&stop));
+        let _ = signal_hook::flag::register(sig, Arc::clone(&stop));
+    }
+    stop
+}
+
+/// Runs `medrob run`.
+pub fn main(a: Args) -> ExitCode {
+    let outputs: Vec<Output<'_>> = [("--record", &a.record), ("--report", &a.report)]
+        .into_iter()
+        .filter_map(|(flag, p)| p.as_deref().map(|path| Output { flag, path }))
+        .collect();
+    // The paths first (a missing folder is said before a long load), then against every
+    // file the scene read.
+    if let Err(m) = check_outputs(&[], &outputs) {
+        return bad_input(m);
+    }
+    let model = match crate::scene::load(&a.scene, &a.set) {
+        Ok(m) => m,
+        Err(e) => return bad_input(e),
+    };
+    let inputs: Vec<(&str, &std::path::Path)> = model
+        .inputs
+        .iter()
+        .map(|p| ("(read by the scene)", p.as_path()))
+        .collect();
+    if let Err(m) = check_outputs(&inputs, &outputs) {
+        return bad_input(m);
+    }
+    let result = match run(
+        &model,
+        &RunOptions {
+            record: a.record,
+            progress: !a.quiet,
+            stop: Some(stop_on_signals()),
+            profile: false,
+        },
+    ) {
+        Ok(r) => r,
+        Err(e) => return bad_input(e),
+    };
+    if !a.quiet {
+        say(&result.summary());
+    }
+    if let Some(path) = a.report
+        && let Err(e) = crate::files::write(&path, result.to_json())
+    {
+        return bad_input(format!("--report {e}"));
+    }
+    ExitCode::from(result.exit_code())
+}
