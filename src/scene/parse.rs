@@ -189,18 +189,21 @@ pub(super) fn parse(text: &str) -> (Option<Parsed>, Vec<Problem>) {
 /// The executors a `[[task]]` may name.
 pub(crate) const EXECUTORS: &str = "`joint_trajectory`, `cartesian_path`, `carm_aim`";
 
-/// The keys of a `[[task]]` of any executor, and of its waypoints (for "did you mean").
-const TASK_KEYS: &[&str] = &[
-    "device",
-    "executor",
-    "rate_hz",
-    "waypoints",
-    "targets",
-    "correctors",
-    "safety",
-    "image_guided",
-    "hold_when_stale",
-];
+/// The keys of a `[[task]]` of any executor besides its stack's (for "did you mean").
+const TASK_OWN_KEYS: [&str; 5] = ["device", "executor", "rate_hz", "waypoints", "targets"];
+
+/// Every key of a `[[task]]`: its own and its stack's ([`StackSection::KEYS`], one list
+/// with the schema, so a corrector or safety kind added there gets its hints here).
+fn task_keys() -> &'static [&'static str] {
+    static KEYS: std::sync::LazyLock<Vec<&'static str>> = std::sync::LazyLock::new(|| {
+        TASK_OWN_KEYS
+            .iter()
+            .chain(StackSection::KEYS.iter())
+            .copied()
+            .collect()
+    });
+    &KEYS
+}
 const WAYPOINT_KEYS: &[&str] = &["t_s", "q_deg", "xyz_m", "rpy_deg", "hold_s"];
 
 /// What a scene written for medrob ≤ 0.1 is told about its `[controller]`.
@@ -327,6 +330,16 @@ fn type_problem<T: DeserializeOwned>(
             Some((_, rest)) => format!("must be {rest}"),
             None => message.clone(),
         };
+    } else if let Some(v) = message.strip_prefix("unknown field `") {
+        // A strict table's unknown key: the nearest of the keys it takes, as elsewhere.
+        let field = v.split('`').next().unwrap_or("");
+        let known: Vec<&str> = v
+            .split_once("expected one of ")
+            .map(|(_, list)| list.split('`').skip(1).step_by(2).collect())
+            .unwrap_or_default();
+        if let Some(near) = closest(field, known.iter().copied()) {
+            message = format!("unknown key; did you mean `{near}`?");
+        }
     }
     let path = join(at, rel);
     match found {
@@ -552,11 +565,17 @@ fn known_keys(path: &KeyPath) -> &'static [&'static str] {
         ["body", "shape"] => fields_of::<ShapeSpec>(),
         ["body", "motion"] => fields_of::<MotionSpec>(),
         ["body", "motion", "points"] => fields_of::<MotionPoint>(),
-        ["task"] => TASK_KEYS,
+        ["task"] => task_keys(),
         ["task", "waypoints"] => WAYPOINT_KEYS,
         ["task", "targets"] => fields_of::<AimTarget>(),
         ["task", "image_guided"] => fields_of::<ImageGuidedSection>(),
         ["task", "hold_when_stale"] => fields_of::<HoldWhenStaleSection>(),
+        ["task", "motion_compensation"] => fields_of::<MotionCompensationSection>(),
+        ["task", "motion_compensation", "prediction"] => fields_of::<PredictionSection>(),
+        ["task", "motion_compensation", "latency_calibration"] => {
+            fields_of::<LatencyCalibrationSection>()
+        }
+        ["task", "beam_enable"] => fields_of::<BeamEnableSection>(),
         ["expect"] => fields_of::<ExpectSection>(),
         ["patient"] => fields_of::<PatientSection>(),
         ["patient", "pose"] | ["tool" | "tracker", "pose"] => fields_of::<PoseSpec>(),
