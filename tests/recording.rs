@@ -229,11 +229,44 @@ fn breathing_phantom_recording_shows_the_sensed_room() {
 fn radiosurgery_recording_shows_the_beam_the_target_and_the_fit_at_each_xray() {
     let dir = temp_dir("recording-radiosurgery");
     let rrd = dir.join("lung.rrd");
-    record(
+    let report = record(
         &load("radiosurgery_lung.toml", &["scene.duration_s=40.0"]),
         &rrd,
     );
     let store = recording(&rrd);
+    // Each x-ray's pair (the target it shows, the model there) is shown for a moment after
+    // it: as many runs of samples on `xray_si_mm` as the model took x-rays.
+    let updates = report
+        .events
+        .iter()
+        .filter(|e| e.kind == "correlation_updated")
+        .count();
+    assert!(updates >= 6, "{updates} x-ray pairs in 40 s");
+    let entity = "/metrics/motion_target/linac.cartesian_path/xray_si_mm";
+    let mut rows: Vec<(i64, bool)> = Vec::new();
+    for c in store
+        .iter_physical_chunks()
+        .filter(|c| !c.is_static() && c.entity_path().to_string() == entity)
+    {
+        let steps = c
+            .timelines()
+            .get(&rerun::TimelineName::from("step"))
+            .expect("the step timeline");
+        let id = c
+            .components_identifiers()
+            .find(|i| i.to_string().contains("scalars"))
+            .expect("scalars");
+        for (t, v) in steps.times_raw().iter().zip(c.iter_slices::<f64>(id)) {
+            rows.push((*t, v.first().is_some_and(|x| x.is_finite())));
+        }
+    }
+    rows.sort();
+    let runs = rows
+        .iter()
+        .enumerate()
+        .filter(|(k, (_, shown))| *shown && (*k == 0 || !rows[k - 1].1))
+        .count();
+    assert_eq!(runs, updates, "one run of the pair per x-ray");
     let task = "linac.cartesian_path";
     assert_entities(
         &entities(&store),
