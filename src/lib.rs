@@ -35,6 +35,7 @@ pub mod motion;
 pub mod output;
 pub mod registration;
 pub mod rng;
+pub mod room;
 pub mod run;
 pub mod scene;
 pub mod sensors;

@@ -257,7 +257,11 @@ impl<'m> Simulation<'m> {
         self.report.events.clear();
         for source in &model.sources {
             let world = &mut self.world;
-            source.advance(model, t_next, &mut |b, pose| {
+            let room = crate::sources::Moved {
+                bodies: &model.bodies,
+                patient: model.patient.as_ref(),
+            };
+            source.advance(room, t_next, &mut |b, pose| {
                 world.set_body_next_pose(b.index(), pose)
             });
         }

@@ -10,12 +10,23 @@ pub mod patient_ct;
 use nalgebra::Isometry3;
 
 use crate::ids::BodyId;
-use crate::model::{BodyKind, Model};
+use crate::room::body::{BodyKind, BodyModel};
+
+use patient::PatientModel;
+
+/// What the motion sources move: the room's bodies and the patient.
+#[derive(Clone, Copy)]
+pub struct Moved<'a> {
+    /// The scene's bodies.
+    pub bodies: &'a [BodyModel],
+    /// The phantom patient, if the scene has one.
+    pub patient: Option<&'a PatientModel>,
+}
 
 /// The contract of a motion source: the poses of its bodies at time `t_next`.
 pub trait MotionSource {
     /// Calls `pose(body, world_from_body)` for each body it moves, for time `t_next` (s).
-    fn advance(&self, model: &Model, t_next: f64, pose: &mut dyn FnMut(BodyId, &Isometry3<f64>));
+    fn advance(&self, room: Moved<'_>, t_next: f64, pose: &mut dyn FnMut(BodyId, &Isometry3<f64>));
 }
 
 /// The kinds of motion source.
@@ -28,10 +39,10 @@ pub enum SourceKind {
 }
 
 impl MotionSource for SourceKind {
-    fn advance(&self, model: &Model, t_next: f64, pose: &mut dyn FnMut(BodyId, &Isometry3<f64>)) {
+    fn advance(&self, room: Moved<'_>, t_next: f64, pose: &mut dyn FnMut(BodyId, &Isometry3<f64>)) {
         match self {
             SourceKind::Scripted => {
-                for (i, b) in model.bodies.iter().enumerate() {
+                for (i, b) in room.bodies.iter().enumerate() {
                     if let BodyKind::Kinematic(m) = &b.kind {
                         pose(
                             BodyId::from_index(i),
@@ -41,7 +52,7 @@ impl MotionSource for SourceKind {
                 }
             }
             SourceKind::Patient => {
-                if let Some(p) = &model.patient {
+                if let Some(p) = room.patient {
                     p.pose_bodies(t_next, pose);
                 }
             }
