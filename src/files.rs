@@ -16,6 +16,14 @@ pub struct Output<'a> {
     pub path: &'a Path,
 }
 
+/// The outputs a command was given: each `(flag, path)` whose path is set.
+pub fn given<'a>(flags: &[(&'a str, Option<&'a Path>)]) -> Vec<Output<'a>> {
+    flags
+        .iter()
+        .filter_map(|&(flag, p)| p.map(|path| Output { flag, path }))
+        .collect()
+}
+
 /// The identity of an existing file (device and inode on Unix), for "the same file".
 #[cfg(unix)]
 fn identity(p: &Path) -> Option<(u64, u64)> {

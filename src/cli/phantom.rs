@@ -7,7 +7,7 @@ use std::process::ExitCode;
 use serde_json::{Value, json};
 
 use super::drr::PhantomKind;
-use crate::files::{Output, check_outputs};
+use crate::files::check_outputs;
 use crate::imaging::attenuation::ct_of_labels;
 use crate::imaging::nifti_io::write_volume;
 use crate::imaging::phantom;
@@ -38,14 +38,11 @@ pub struct Args {
 
 /// Runs `medrob phantom`.
 pub fn main(a: Args) -> ExitCode {
-    let outputs: Vec<Output<'_>> = [
-        ("--out", Some(&a.out)),
-        ("--labels-out", a.labels_out.as_ref()),
-        ("--mr-out", a.mr_out.as_ref()),
-    ]
-    .into_iter()
-    .filter_map(|(flag, p)| p.map(|path| Output { flag, path }))
-    .collect();
+    let outputs = crate::files::given(&[
+        ("--out", Some(a.out.as_path())),
+        ("--labels-out", a.labels_out.as_deref()),
+        ("--mr-out", a.mr_out.as_deref()),
+    ]);
     if let Err(m) = check_outputs(&[], &outputs) {
         return super::answer::bad_input(m);
     }

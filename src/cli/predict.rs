@@ -50,11 +50,11 @@ pub struct Args {
 /// Runs `medrob predict`.
 pub fn main(a: Args) -> std::process::ExitCode {
     use super::answer::{bad_input, say, say_err};
-    use crate::files::{Output, check_outputs};
-    let outputs: Vec<Output<'_>> = [("--out", &a.out), ("--measures", &a.measures)]
-        .into_iter()
-        .filter_map(|(flag, p)| p.as_deref().map(|path| Output { flag, path }))
-        .collect();
+    use crate::files::check_outputs;
+    let outputs = crate::files::given(&[
+        ("--out", a.out.as_deref()),
+        ("--measures", a.measures.as_deref()),
+    ]);
     if let Err(m) = check_outputs(&[("--trace", &a.trace)], &outputs) {
         return bad_input(m);
     }

@@ -7,7 +7,7 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
 use super::answer::{bad_input, say};
-use crate::files::{Output, check_outputs};
+use crate::files::check_outputs;
 use crate::run::{RunOptions, run};
 
 /// Run a scene: print a summary, check its expectations (exit 0/1), optionally record.
@@ -43,10 +43,10 @@ fn stop_on_signals() -> Arc<AtomicBool> {
 
 /// Runs `medrob run`.
 pub fn main(a: Args) -> ExitCode {
-    let outputs: Vec<Output<'_>> = [("--record", &a.record), ("--report", &a.report)]
-        .into_iter()
-        .filter_map(|(flag, p)| p.as_deref().map(|path| Output { flag, path }))
-        .collect();
+    let outputs = crate::files::given(&[
+        ("--record", a.record.as_deref()),
+        ("--report", a.report.as_deref()),
+    ]);
     // The paths first (a missing folder is said before a long load), then against every
     // file the scene read.
     if let Err(m) = check_outputs(&[], &outputs) {

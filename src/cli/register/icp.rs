@@ -68,11 +68,10 @@ pub struct Args {
 
 /// Runs `medrob register icp`.
 pub fn main(a: Args) -> ExitCode {
-    let outputs: Vec<crate::files::Output<'_>> =
-        [("--moved-out", &a.moved_out), ("--record", &a.record)]
-            .into_iter()
-            .filter_map(|(flag, p)| p.as_deref().map(|path| crate::files::Output { flag, path }))
-            .collect();
+    let outputs = crate::files::given(&[
+        ("--moved-out", a.moved_out.as_deref()),
+        ("--record", a.record.as_deref()),
+    ]);
     if let Err(m) =
         crate::files::check_outputs(&[("--fixed", &a.fixed), ("--moving", &a.moving)], &outputs)
     {

@@ -102,11 +102,10 @@ pub fn main(a: Args) -> ExitCode {
     if !(1..=6).contains(&a.levels) {
         return bad_input(format!("--levels {}: must be 1..=6", a.levels));
     }
-    let outputs: Vec<crate::files::Output<'_>> =
-        [("--moved-out", &a.moved_out), ("--record", &a.record)]
-            .into_iter()
-            .filter_map(|(flag, p)| p.as_deref().map(|path| crate::files::Output { flag, path }))
-            .collect();
+    let outputs = crate::files::given(&[
+        ("--moved-out", a.moved_out.as_deref()),
+        ("--record", a.record.as_deref()),
+    ]);
     if let Err(m) =
         crate::files::check_outputs(&[("--fixed", &a.fixed), ("--moving", &a.moving)], &outputs)
     {
