@@ -305,6 +305,7 @@ mod tests {
         )
         .unwrap();
         check_outputs(&[("SCENE", &input)], &[out("--report", &d.join("r.json"))]).unwrap();
+        let _ = std::fs::remove_dir_all(d);
     }
 
     #[test]
@@ -322,6 +323,7 @@ mod tests {
         write(&target, "new").unwrap();
         assert_eq!(std::fs::read_to_string(&target).unwrap(), "new");
         assert_eq!(std::fs::read_dir(&d).unwrap().count(), 1);
+        let _ = std::fs::remove_dir_all(d);
     }
 
     #[test]

@@ -274,6 +274,27 @@ fn a_trace_parameter_out_of_range_is_named_as_the_flag_names_it() {
 }
 
 #[test]
+fn a_huge_number_is_echoed_in_e_notation_not_309_digits() {
+    let err = refused(
+        &[
+            "phantom",
+            "--kind",
+            "femur",
+            "--spacing-mm",
+            "1e308",
+            "--out",
+            "x.nii",
+        ],
+        "--spacing-mm 1e308: must be a positive number up to 50",
+    );
+    assert!(err.len() < 200, "{err}");
+    refused(
+        &["nlocalizer", "--dots", "x.csv", "--tolerance-mm", "1e300"],
+        "--tolerance-mm 1e300:",
+    );
+}
+
+#[test]
 fn a_predictor_parameter_the_method_does_not_read_is_refused() {
     refused(
         &[

@@ -66,7 +66,7 @@ impl PhantomKind {
             PhantomKind::Head => phantom::head(spacing_mm),
             PhantomKind::Femur => phantom::femur(spacing_mm),
         }
-        .map_err(|e| format!("--spacing-mm {spacing_mm}: {e}"))
+        .map_err(|e| format!("--spacing-mm {}: {e}", crate::bounds::fmt_num(spacing_mm)))
     }
 }
 
@@ -168,7 +168,11 @@ pub(super) fn positive(flag: &str, v: f64, max: f64) -> Result<f64, String> {
     if v.is_finite() && v > 0.0 && v <= max {
         Ok(v)
     } else {
-        Err(format!("{flag} {v}: must be a positive number up to {max}"))
+        Err(format!(
+            "{flag} {}: must be a positive number up to {}",
+            crate::bounds::fmt_num(v),
+            crate::bounds::fmt_num(max)
+        ))
     }
 }
 

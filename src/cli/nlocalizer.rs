@@ -114,7 +114,7 @@ pub fn run(req: &NLocalizerRequest<'_>) -> Result<(Value, bool), String> {
     if !(req.tolerance_mm > 0.0 && req.tolerance_mm <= 1e3) {
         return Err(format!(
             "--tolerance-mm {}: must be a positive number up to 1000",
-            req.tolerance_mm
+            crate::bounds::fmt_num(req.tolerance_mm)
         ));
     }
     let px = parse_numbers("--pixel-mm", req.pixel_mm, 2, 1e3, "pixel sizes (mm)")?;

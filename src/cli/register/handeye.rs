@@ -66,12 +66,18 @@ pub fn main(a: Args) -> ExitCode {
     if let Some(w) = a.rotation_weight
         && !(w.is_finite() && w > 0.0)
     {
-        return bad_input(format!("--rotation-weight {w}: must be a positive length"));
+        return bad_input(format!(
+            "--rotation-weight {}: must be a positive length",
+            crate::bounds::fmt_num(w)
+        ));
     }
     if let Some(m) = a.max_rms
         && !(m.is_finite() && m > 0.0)
     {
-        return bad_input(format!("--max-rms {m}: must be a positive length"));
+        return bad_input(format!(
+            "--max-rms {}: must be a positive length",
+            crate::bounds::fmt_num(m)
+        ));
     }
     if let Some(s) = a.art_sweeps
         && !(1..=1_000_000).contains(&s)

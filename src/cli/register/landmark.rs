@@ -136,7 +136,10 @@ pub fn landmark(
     if let Some(m) = max_fre
         && !(m.is_finite() && m > 0.0)
     {
-        return Err(format!("--max-fre {m}: must be a positive number"));
+        return Err(format!(
+            "--max-fre {}: must be a positive number",
+            crate::bounds::fmt_num(m)
+        ));
     }
     let fixed = read_points("--fixed", fixed_path)?;
     let moving = read_points("--moving", moving_path)?;

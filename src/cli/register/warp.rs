@@ -159,7 +159,7 @@ pub fn run(req: &WarpRequest<'_>) -> Result<Value, String> {
     if !(req.smoothing >= 0.0 && req.smoothing <= 1e6) {
         return Err(format!(
             "--smoothing {}: must be from 0 (interpolating) to 1e6",
-            req.smoothing
+            crate::bounds::fmt_num(req.smoothing)
         ));
     }
     if req.model == WarpModel::Cubic && req.smoothing != 0.0 {
