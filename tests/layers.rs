@@ -121,3 +121,240 @@ fn no_measurement_controller_or_motion_algorithm_reads_ground_truth() {
         hits.join("\n")
     );
 }
+
+/// The module path of a source file (`src/control/stack.rs` → `control::stack`;
+/// `mod.rs` names its folder; `lib.rs` and `main.rs` the crate root).
+fn module_of(src: &Path, file: &Path) -> Vec<String> {
+    let rel = file.strip_prefix(src).unwrap().with_extension("");
+    let mut parts: Vec<String> = rel
+        .components()
+        .map(|c| c.as_os_str().to_string_lossy().into_owned())
+        .collect();
+    if parts.last().is_some_and(|p| p == "mod") {
+        parts.pop();
+    }
+    if parts == ["lib"] || parts == ["main"] {
+        parts.clear();
+    }
+    parts
+}
+
+/// The text without `#[cfg(test)] mod … { … }` blocks and `//` comments (test code may
+/// import freely; a doc link is not an import).
+fn without_tests_and_comments(text: &str) -> String {
+    let mut out = String::new();
+    let mut rest = text;
+    while let Some(at) = rest.find("#[cfg(test)]") {
+        out.push_str(&rest[..at]);
+        let after = &rest[at..];
+        match after.find('{') {
+            Some(open) if after[..open].contains("mod ") => {
+                let mut depth = 0;
+                let mut end = after.len();
+                for (k, ch) in after[open..].char_indices() {
+                    match ch {
+                        '{' => depth += 1,
+                        '}' => {
+                            depth -= 1;
+                            if depth == 0 {
+                                end = open + k + 1;
+                                break;
+                            }
+                        }
+                        _ => {}
+                    }
+                }
+                rest = &after[end..];
+            }
+            _ => {
+                out.push_str("#[cfg(test)]");
+                rest = &after["#[cfg(test)]".len()..];
+            }
+        }
+    }
+    out.push_str(rest);
+    out.lines()
+        .map(|l| l.split("//").next().unwrap_or(""))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+/// The import circles between files of the crate: every `crate::…` and `super::…` path
+/// (one level of `{…}` groups expanded) resolved to the deepest module file it names, and
+/// the strongly connected groups of more than one file (what `shared/tools/cycles.py`
+/// reports).
+fn import_circles() -> Vec<Vec<String>> {
+    use std::collections::BTreeMap;
+    let src = root().join("src");
+    let mut files = Vec::new();
+    rust_files(&src, &mut files);
+    let modules: BTreeMap<Vec<String>, String> = files
+        .iter()
+        .map(|f| {
+            (
+                module_of(&src, f),
+                f.strip_prefix(&src).unwrap().display().to_string(),
+            )
+        })
+        .collect();
+    let resolve = |path: &[String]| -> Option<&String> {
+        (0..=path.len()).rev().find_map(|k| modules.get(&path[..k]))
+    };
+    let word = |c: char| c.is_alphanumeric() || c == '_';
+    let mut edges: BTreeMap<String, Vec<String>> = BTreeMap::new();
+    for f in &files {
+        let me = module_of(&src, f);
+        let name = f.strip_prefix(&src).unwrap().display().to_string();
+        let text = without_tests_and_comments(&std::fs::read_to_string(f).unwrap());
+        let mut targets = Vec::new();
+        for head in ["crate::", "super::"] {
+            let mut from = 0;
+            while let Some(k) = text[from..].find(head) {
+                let at = from + k;
+                from = at + head.len();
+                if at > 0 && text[..at].chars().next_back().is_some_and(word) {
+                    continue;
+                }
+                // The path's segments, then an optional `{…}` group.
+                let tail = &text[from..];
+                let mut segs: Vec<String> = Vec::new();
+                let mut rest = tail;
+                loop {
+                    let n = rest.find(|c: char| !word(c)).unwrap_or(rest.len());
+                    if n == 0 {
+                        break;
+                    }
+                    segs.push(rest[..n].to_string());
+                    rest = &rest[n..];
+                    match rest.strip_prefix("::") {
+                        Some(r) => rest = r,
+                        None => break,
+                    }
+                }
+                let base: Vec<String> = if head == "crate::" {
+                    segs.clone()
+                } else {
+                    let mut b: Vec<String> = me[..me.len().saturating_sub(1)].to_vec();
+                    b.extend(segs.clone());
+                    b
+                };
+                let mut heads = vec![base.clone()];
+                if let Some(group) = rest.strip_prefix('{') {
+                    let inner = &group[..group.find('}').unwrap_or(group.len())];
+                    let items: Vec<Vec<String>> = inner
+                        .split(',')
+                        .map(|x| x.trim().split("::").next().unwrap_or("").trim().to_string())
+                        .filter(|x| !x.is_empty() && x != "self")
+                        .map(|x| {
+                            let mut h = base.clone();
+                            h.push(x);
+                            h
+                        })
+                        .collect();
+                    if !items.is_empty() {
+                        heads = items;
+                    }
+                }
+                for h in heads {
+                    if let Some(t) = resolve(&h)
+                        && *t != name
+                    {
+                        targets.push(t.clone());
+                    }
+                }
+            }
+        }
+        targets.sort();
+        targets.dedup();
+        edges.insert(name, targets);
+    }
+    // Strongly connected groups (Tarjan).
+    struct Tarjan<'a> {
+        edges: &'a BTreeMap<String, Vec<String>>,
+        index: BTreeMap<String, usize>,
+        low: BTreeMap<String, usize>,
+        stack: Vec<String>,
+        on: std::collections::BTreeSet<String>,
+        next: usize,
+        out: Vec<Vec<String>>,
+    }
+    impl Tarjan<'_> {
+        fn visit(&mut self, v: &str) {
+            self.index.insert(v.to_string(), self.next);
+            self.low.insert(v.to_string(), self.next);
+            self.next += 1;
+            self.stack.push(v.to_string());
+            self.on.insert(v.to_string());
+            for w in self.edges.get(v).cloned().unwrap_or_default() {
+                if !self.index.contains_key(&w) {
+                    self.visit(&w);
+                    let l = self.low[&w].min(self.low[v]);
+                    self.low.insert(v.to_string(), l);
+                } else if self.on.contains(&w) {
+                    let l = self.index[&w].min(self.low[v]);
+                    self.low.insert(v.to_string(), l);
+                }
+            }
+            if self.low[v] == self.index[v] {
+                let mut group = Vec::new();
+                while let Some(w) = self.stack.pop() {
+                    self.on.remove(&w);
+                    let done = w == v;
+                    group.push(w);
+                    if done {
+                        break;
+                    }
+                }
+                if group.len() > 1 {
+                    group.sort();
+                    self.out.push(group);
+                }
+            }
+        }
+    }
+    let mut t = Tarjan {
+        edges: &edges,
+        index: BTreeMap::new(),
+        low: BTreeMap::new(),
+        stack: Vec::new(),
+        on: Default::default(),
+        next: 0,
+        out: Vec::new(),
+    };
+    for v in edges.keys() {
+        if !t.index.contains_key(v) {
+            t.visit(v);
+        }
+    }
+    t.out
+}
+
+/// No import circle between files, but the one engine circle issue 18 still has to cut
+/// (sensors read the engine's view, the model holds the control kinds): a ratchet until then —
+/// no new circle, and that one may only shrink.
+#[test]
+fn no_import_circle_but_the_known_engine_one_which_may_only_shrink() {
+    // (`shared/tools/cycles.py` lists 8 of these: it skips `use super::{…}` groups, which
+    // bring contract.rs and hold_when_stale.rs in through control/mod.rs.)
+    let known = [
+        "control/beam_enable.rs",
+        "control/contract.rs",
+        "control/hold_when_stale.rs",
+        "control/image_guided.rs",
+        "control/mod.rs",
+        "control/motion_compensation.rs",
+        "control/stack.rs",
+        "engine/mod.rs",
+        "model.rs",
+        "sensors/mod.rs",
+    ];
+    let circles = import_circles();
+    for c in &circles {
+        assert!(
+            c.iter().all(|f| known.contains(&f.as_str())),
+            "an import circle: {}",
+            c.join(" ")
+        );
+    }
+    assert!(circles.len() <= 1, "{circles:?}");
+}
