@@ -162,22 +162,16 @@ pub fn run(seeds: u64, duration_s: f64) -> Result<PredictionBench, String> {
             us_per_sample: wall / s * 1e6,
         });
     }
-    let mean = |prefix: &str| {
+    // A predictor's figures by the start of its name; NaN when the bank has none.
+    let figure = |prefix: &str, of: fn(&PredictorFigures) -> f64| {
         out.iter()
             .find(|p| p.name.starts_with(prefix))
-            .map_or(f64::NAN, |p| p.relative_rms_mean)
+            .map_or(f64::NAN, of)
     };
+    let mean = |prefix: &str| figure(prefix, |p| p.relative_rms_mean);
     // ST-5's thresholds hold for every seed: the goals bound the worst seed.
-    let worst = |prefix: &str| {
-        out.iter()
-            .find(|p| p.name.starts_with(prefix))
-            .map_or(f64::NAN, |p| p.relative_rms_worst)
-    };
-    let cost = |prefix: &str| {
-        out.iter()
-            .find(|p| p.name.starts_with(prefix))
-            .map_or(f64::NAN, |p| p.us_per_sample)
-    };
+    let worst = |prefix: &str| figure(prefix, |p| p.relative_rms_worst);
+    let cost = |prefix: &str| figure(prefix, |p| p.us_per_sample);
     let mut four = [
         ("wLMS", mean("wlms J 3, M 100")),
         ("MULIN", mean("mulin order 0")),
@@ -191,8 +185,7 @@ pub fn run(seeds: u64, duration_s: f64) -> Result<PredictionBench, String> {
         limit,
         met: value <= limit,
     };
-    let (wlms, mulin, svr, lms) = (four[0].1, four[1].1, four[2].1, four[3].1);
-    let _ = (svr, lms);
+    let (wlms, mulin, lms) = (four[0].1, four[1].1, four[3].1);
     let spec_goals = vec![
         goal("wLMS ≤ 0.47 (worst seed)", worst("wlms J 3, M 100"), 0.47),
         goal(
@@ -205,7 +198,7 @@ pub fn run(seeds: u64, duration_s: f64) -> Result<PredictionBench, String> {
         goal("wSVR ≤ wLMS (means)", mean("wsvr"), wlms),
         // ST-16: the cost per step, reported (never a CI gate: these machines are shared).
         goal(
-            "ST-16: wLMS M ≤ 200 ≤ 1000 µs/step",
+            "ST-16: wLMS (M 100) ≤ 1000 µs/step",
             cost("wlms J 3, M 100"),
             1000.0,
         ),
