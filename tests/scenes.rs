@@ -412,3 +412,51 @@ fn tasks_run_at_their_own_rates() {
     assert!(metric(&r, "elbow.tracking_error_bound_ratio") <= 1.0);
     assert!(metric(&r, "lbr.tracking_error_bound_ratio") <= 1.0);
 }
+
+/// The recorded outcome of every shipped scene (`tests/golden/shipped_reports.txt`): its
+/// final-state digest and the FNV-1a of its report's deterministic JSON (metrics,
+/// expectations, events, ticks, verdict). A reshape of the engine must keep both
+/// bit-identical; a change meant to alter a scene's run re-records them with
+/// `MEDROB_BLESS_GOLDEN=1` and says why in its commit.
+#[test]
+fn every_shipped_scene_runs_exactly_as_recorded() {
+    let golden_path = root().join("tests/golden/shipped_reports.txt");
+    let mut lines = Vec::new();
+    for p in tree_files("scenes", "toml") {
+        let name = p.file_name().unwrap().to_str().unwrap();
+        let r = run_model(&load(name, &[]));
+        let part = serde_json::json!({
+            "metrics": r.metrics,
+            "expectations": r.expectations,
+            "events": r.events,
+            "events_dropped": r.events_dropped,
+            "ticks_run": r.ticks_run,
+            "completed": r.completed,
+            "stop_reason": r.stop_reason,
+            "passed": r.passed,
+        });
+        let hash = medrob::math::fnv1a64(part.to_string().as_bytes());
+        lines.push(format!(
+            "{name} digest={} report={hash:016x} metrics={} events={}",
+            r.final_state_digest,
+            r.metrics.len(),
+            r.events.len()
+        ));
+    }
+    let now = lines.join("\n") + "\n";
+    if std::env::var_os("MEDROB_BLESS_GOLDEN").is_some() {
+        std::fs::create_dir_all(golden_path.parent().unwrap()).unwrap();
+        std::fs::write(&golden_path, &now).unwrap();
+        return;
+    }
+    let recorded = std::fs::read_to_string(&golden_path).expect("tests/golden/shipped_reports.txt");
+    let differ: Vec<_> = now
+        .lines()
+        .filter(|l| !recorded.lines().any(|g| g == *l))
+        .collect();
+    assert!(
+        differ.is_empty() && now.lines().count() == recorded.lines().count(),
+        "shipped scenes run differently from tests/golden/shipped_reports.txt:\n{}",
+        differ.join("\n")
+    );
+}
