@@ -3,18 +3,22 @@
 //! [`crate::scene::load`]; everything that changes per step lives in [`crate::engine`].
 
 use std::path::PathBuf;
-use std::sync::Arc;
-
-use nalgebra::{Isometry3, Unit, Vector3};
 
 use crate::clock::{Schedule, Tick};
 use crate::events::Names;
 use crate::ids::{BodyId, RobotId, SensorId, TaskId};
-use crate::kinematics::CubicTrajectory;
 use crate::sensors::{SensorKind, SensorModel};
 use crate::sim::SimParams;
-use crate::sim::servo::ServoModel;
-use crate::sim::urdf::RobotDescription;
+
+// The parts the model aggregates live below it, beside what reads them; they are named here
+// too so that the layers above (scene, output, cli) find the whole model in one place.
+pub use crate::control::carm_aim::{Aim, AimPlan};
+pub use crate::control::cartesian::CartesianPlan;
+pub use crate::control::joint::{JointPlan, SettleCheck};
+pub use crate::control::task::{TaskKind, TaskModel};
+pub use crate::room::body::{BodyKind, BodyModel, BodyMotion};
+pub use crate::room::robot::RobotModel;
+pub use crate::room::tool::{Carrier, ToolModel};
 
 /// Everything a run needs, read-only.
 #[derive(Clone, Debug)]
@@ -58,162 +62,6 @@ pub struct Model {
     pub expectations: Vec<Expectation>,
     /// The effective scene text (after `--set`).
     pub effective_toml: String,
-}
-
-/// A robot placed in the room.
-#[derive(Clone, Debug)]
-pub struct RobotModel {
-    /// Scene id.
-    pub id: String,
-    /// Kinematics, limits, geometry.
-    pub description: Arc<RobotDescription>,
-    /// Where its base is.
-    pub world_from_base: Isometry3<f64>,
-    /// Initial joint values (rad / m).
-    pub initial_q: Vec<f64>,
-    /// Servo model of its drives.
-    pub servo: ServoModel,
-    /// `flange_from_tool`.
-    pub flange_from_tool: Isometry3<f64>,
-}
-
-impl RobotModel {
-    /// `world_from_tool` at joint values `q` by the URDF joint tree (ground truth for
-    /// metrics and the recorder; the controllers use the closed-form model).
-    pub fn world_from_tool(&self, q: &[f64]) -> Option<Isometry3<f64>> {
-        Some(self.world_from_base * self.description.flange_pose(q).ok()? * self.flange_from_tool)
-    }
-}
-
-pub use crate::room::body::{BodyKind, BodyModel, BodyMotion};
-
-/// A control task: what it does and the device it commands.
-#[derive(Clone, Debug)]
-pub struct TaskModel {
-    /// Scene id (`<robot>.<kind>` for tasks written per robot).
-    pub id: String,
-    /// The device commanded.
-    pub device: RobotId,
-    /// Control rate (Hz).
-    pub rate_hz: f64,
-    /// When it runs.
-    pub schedule: Schedule,
-    /// Its executor: what it does.
-    pub kind: TaskKind,
-    /// Correctors, run before the executor in this order (style.md §6).
-    pub correctors: Vec<crate::control::stack::CorrectorKind>,
-    /// Safety checks, run after it.
-    pub safety: Vec<crate::control::stack::SafetyKind>,
-}
-
-/// The kinds of control task.
-#[derive(Clone, Debug)]
-pub enum TaskKind {
-    /// Follow a joint plan (`joint_trajectory`; robots without a task hold still).
-    Joint(JointPlan),
-    /// Follow a tool path by closed-form IK (`cartesian_path`).
-    Cartesian(CartesianPlan),
-    /// Aim a C-arm's beam at targets (`carm_aim`).
-    Aim(AimPlan),
-}
-
-impl TaskKind {
-    /// The joint plan, for joint tasks.
-    pub fn joint_plan(&self) -> Option<&JointPlan> {
-        match self {
-            TaskKind::Joint(p) => Some(p),
-            _ => None,
-        }
-    }
-}
-
-/// A timed tool path: poses `world_from_tool` that the tool reaches at rest (cubic time
-/// scaling `s = 3τ² − 2τ³` between consecutive poses, straight lines and slerp between them).
-#[derive(Clone, Debug, PartialEq)]
-pub struct CartesianPlan {
-    /// (time s, world_from_tool), strictly increasing times; the first is the initial pose at 0.
-    pub poses: Vec<(f64, Isometry3<f64>)>,
-}
-
-impl CartesianPlan {
-    /// The planned tool pose at `t_s`.
-    pub fn pose_at(&self, t_s: f64) -> Isometry3<f64> {
-        let Some(first) = self.poses.first() else {
-            return Isometry3::identity();
-        };
-        if t_s <= first.0 {
-            return first.1;
-        }
-        let i = self.poses.partition_point(|p| p.0 <= t_s);
-        if i >= self.poses.len() {
-            return self.poses[self.poses.len() - 1].1;
-        }
-        let (t0, p0) = self.poses[i - 1];
-        let (t1, p1) = self.poses[i];
-        let tau = (t_s - t0) / (t1 - t0);
-        p0.lerp_slerp(&p1, tau * tau * (3.0 - 2.0 * tau))
-    }
-
-    /// Whether the tool dwells at `t_s`: the plan holds one pose there (or has ended), as
-    /// opposed to moving between poses.
-    pub fn dwells_at(&self, t_s: f64) -> bool {
-        let i = self.poses.partition_point(|p| p.0 <= t_s);
-        if i == 0 {
-            return self.poses.len() <= 1;
-        }
-        if i >= self.poses.len() {
-            return true;
-        }
-        self.poses[i - 1].1 == self.poses[i].1
-    }
-
-    /// Time of the last pose (s).
-    pub fn end_s(&self) -> f64 {
-        self.poses.last().map_or(0.0, |p| p.0)
-    }
-}
-
-/// C-arm beam targets.
-#[derive(Clone, Debug, PartialEq)]
-pub struct AimPlan {
-    /// Targets in time order.
-    pub targets: Vec<Aim>,
-    /// The C-arm's imager, asked for one image at the end of each target's hold.
-    pub imager: Option<crate::ids::SensorId>,
-}
-
-/// Place the beam centre on `point` with the beam along `direction` by `t_s`, and hold.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Aim {
-    /// Arrival time (s).
-    pub t_s: f64,
-    /// Target point (world, m).
-    pub point: nalgebra::Point3<f64>,
-    /// Beam direction, source → detector (world, unit).
-    pub direction: Unit<Vector3<f64>>,
-    /// Hold time (s); the beam is measured at its end.
-    pub hold_s: f64,
-}
-
-/// A robot's joint-space plan and the points where it must have settled.
-#[derive(Clone, Debug)]
-pub struct JointPlan {
-    /// Reference trajectory (rad / m).
-    pub trajectory: CubicTrajectory,
-    /// Settling checks, in time order.
-    pub settle_checks: Vec<SettleCheck>,
-}
-
-/// "At `t_s` the arm rests at `q`", for the settled-error metric.
-#[derive(Clone, Debug, PartialEq)]
-pub struct SettleCheck {
-    /// Label used in metric names (`wp2`: waypoint index 2).
-    pub label: String,
-    /// When it is checked (s): end of the hold, or the end of the run for the last waypoint.
-    /// A check after the end of the run is not measured (the metric is null).
-    pub t_s: f64,
-    /// The waypoint (rad / m).
-    pub q: Vec<f64>,
 }
 
 /// `min ≤ metric ≤ max`.
@@ -271,11 +119,10 @@ impl Model {
     fn image_bytes(&self, samples: u64) -> f64 {
         let mut bytes = 0.0;
         for (k, s) in self.sensors.iter().enumerate() {
-            let (views, px) = match &s.kind {
-                SensorKind::Xray(x) => (2.0, x.image.map_or(0, |i| i.size_px)),
-                SensorKind::CArm(x) => (1.0, x.image.size_px),
-                _ => continue,
+            let Some(images) = s.kind.capabilities().images else {
+                continue;
             };
+            let (views, px) = (images.views as f64, images.spec.size_px);
             let shots = if s.on_request {
                 self.tasks
                     .iter()
@@ -328,29 +175,4 @@ impl Names for Model {
             _ => "?",
         }
     }
-}
-
-/// What carries a tool.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Carrier {
-    /// A robot's flange.
-    Flange(RobotId),
-    /// A scene body.
-    Body(BodyId),
-}
-
-/// A tracked tool: markers in its own frame, carried by a flange or a body
-/// (spec registration §10.2 "Tool pose").
-#[derive(Clone, Debug, PartialEq)]
-pub struct ToolModel {
-    /// Scene id.
-    pub id: String,
-    /// What carries it.
-    pub carrier: Carrier,
-    /// The tool frame in the carrier's frame.
-    pub carrier_from_tool: Isometry3<f64>,
-    /// Marker centres in the tool frame (m).
-    pub markers_in_tool: Vec<nalgebra::Point3<f64>>,
-    /// The tip in the tool frame (m).
-    pub tip_in_tool: nalgebra::Point3<f64>,
 }

@@ -61,6 +61,15 @@ pub fn escape_lines(s: &str) -> String {
         .join("\n")
 }
 
+/// Names as a message lists them: `` `a`, `b`, `c` ``.
+pub fn backticked(names: &[&str]) -> String {
+    names
+        .iter()
+        .map(|n| format!("`{n}`"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
 /// The closest of `known` to `word` within an edit distance of 2 (or a third of its
 /// length), for "did you mean" hints.
 pub fn closest<'a>(word: &str, known: impl IntoIterator<Item = &'a str>) -> Option<&'a str> {

@@ -89,13 +89,44 @@ fn controllers_read_only_their_inbox() {
             "crate::sim",
             "crate::run",
             "crate::engine",
-            "WorldView",
+            "Observation",
+            "RoomView",
             "crate::output",
         ],
     );
     assert!(
         hits.is_empty(),
         "a controller reads the simulation:\n{}",
+        hits.join("\n")
+    );
+}
+
+/// The order below the model (design.md §2.1): the room's static parts and its view at the
+/// bottom, the families (motion sources, sensors, control) on it, each reading the room and
+/// the contracts, never the model that aggregates them nor the engine that runs them.
+#[test]
+fn the_room_and_the_families_sit_below_the_model_and_the_engine() {
+    let above = [
+        "crate::model",
+        "crate::engine",
+        "crate::output",
+        "crate::scene",
+        "crate::run",
+        "crate::cli",
+    ];
+    let mut hits = Vec::new();
+    for (modules, also) in [
+        (&["room"][..], &["crate::sensors", "crate::control"][..]),
+        (&["sources"][..], &["crate::sensors", "crate::control"][..]),
+        (&["sensors"][..], &["crate::control", "Observation"][..]),
+        (&["control"][..], &[][..]),
+    ] {
+        let forbidden: Vec<&str> = above.iter().chain(also).copied().collect();
+        hits.extend(offending(modules, &forbidden));
+    }
+    assert!(
+        hits.is_empty(),
+        "a lower layer reaches up:\n{}",
         hits.join("\n")
     );
 }
@@ -332,29 +363,20 @@ fn import_circles() -> Vec<Vec<String>> {
 /// No import circle between files, but the one engine circle issue 18 still has to cut
 /// (sensors read the engine's view, the model holds the control kinds): a ratchet until then —
 /// no new circle, and that one may only shrink.
+/// The tree's files import each other without a circle (design.md §2: the room and the
+/// contracts below the families, the families below the model, the model below the engine,
+/// the engine below the outputs), so that any file can be read, tested and changed with
+/// what lies under it alone.
 #[test]
-fn no_import_circle_but_the_known_engine_one_which_may_only_shrink() {
-    // (`shared/tools/cycles.py` lists 8 of these: it skips `use super::{…}` groups, which
-    // bring contract.rs and hold_when_stale.rs in through control/mod.rs.)
-    let known = [
-        "control/beam_enable.rs",
-        "control/contract.rs",
-        "control/hold_when_stale.rs",
-        "control/image_guided.rs",
-        "control/mod.rs",
-        "control/motion_compensation.rs",
-        "control/stack.rs",
-        "engine/mod.rs",
-        "model.rs",
-        "sensors/mod.rs",
-    ];
+fn no_import_circle_between_files() {
     let circles = import_circles();
-    for c in &circles {
-        assert!(
-            c.iter().all(|f| known.contains(&f.as_str())),
-            "an import circle: {}",
-            c.join(" ")
-        );
-    }
-    assert!(circles.len() <= 1, "{circles:?}");
+    assert!(
+        circles.is_empty(),
+        "import circles:\n{}",
+        circles
+            .iter()
+            .map(|c| c.join(" "))
+            .collect::<Vec<_>>()
+            .join("\n")
+    );
 }

@@ -286,8 +286,7 @@ fn tv_trk_3_a_tool_at_100_mm_per_s_with_5_ms_latency_lags_by_half_a_millimetre()
     let mut checked = 0;
     for _ in 0..1500 {
         let view = sim.view();
-        let (world_from_tool, _) =
-            medrob::sensors::optical::tool_pose(&view, medrob::ids::ToolId(0));
+        let (world_from_tool, _) = view.tool_pose(medrob::ids::ToolId(0));
         truth_tip.push((world_from_tool * model.tools[0].tip_in_tool).x);
         sim.step();
         let view = sim.view();

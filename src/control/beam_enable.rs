@@ -25,7 +25,7 @@ use crate::ids::{SensorId, TaskId};
 use crate::sensors::Reading;
 
 use super::contract::PlanCorrection;
-use super::{Command, Inbox, TaskTime};
+use super::contract::{Command, Inbox, TaskTime};
 
 /// Parameters of a beam enable.
 #[derive(Clone, Debug, PartialEq)]

@@ -11,17 +11,39 @@
 //! Inputs: joint encoders. Output: joint set-points and image requests. State: the current
 //! target and segment, the images asked for.
 
-use nalgebra::Vector3;
+use nalgebra::{Point3, Unit, Vector3};
 
 use crate::events::{IkTarget, RunEvent};
 use crate::ids::{RobotId, TaskId};
 use crate::kinematics::closed_form::AnalyticKind;
 use crate::kinematics::ik::NearestWithinLimits;
 use crate::kinematics::{CubicTrajectory, IkError, Knot};
-use crate::model::{AimPlan, RobotModel};
+use crate::room::robot::RobotModel;
 
+use super::contract::{Command, ExecInput, Executor};
 use super::solve::{dh_base_from_world, limits};
-use super::{Command, ExecInput, Executor};
+
+/// C-arm beam targets.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AimPlan {
+    /// Targets in time order.
+    pub targets: Vec<Aim>,
+    /// The C-arm's imager, asked for one image at the end of each target's hold.
+    pub imager: Option<crate::ids::SensorId>,
+}
+
+/// Place the beam centre on `point` with the beam along `direction` by `t_s`, and hold.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Aim {
+    /// Arrival time (s).
+    pub t_s: f64,
+    /// Target point (world, m).
+    pub point: Point3<f64>,
+    /// Beam direction, source → detector (world, unit).
+    pub direction: Unit<Vector3<f64>>,
+    /// Hold time (s); the beam is measured at its end.
+    pub hold_s: f64,
+}
 
 /// State of a C-arm aim.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -160,7 +182,7 @@ pub fn solve(
     };
     let base_from_world =
         dh_base_from_world(robot).ok_or(IkError::Degenerate("no closed-form model"))?;
-    let p = base_from_world * nalgebra::Point3::from(*point);
+    let p = base_from_world * Point3::from(*point);
     let u = base_from_world.rotation * direction;
     let lim = limits(robot);
     let range = (

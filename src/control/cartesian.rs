@@ -8,14 +8,62 @@
 //! Inputs: joint encoders. Output: joint set-points. State: the Δ schedule, the stop flag.
 //! An unreachable pose stops the robot (no further set-points) and is reported once.
 
+use nalgebra::Isometry3;
+
 use crate::events::{IkTarget, RunEvent};
 use crate::ids::{RobotId, TaskId};
 use crate::kinematics::arm7::Config7;
 use crate::kinematics::closed_form::AnalyticKind;
-use crate::model::{CartesianPlan, RobotModel};
+use crate::room::robot::RobotModel;
 
+use super::contract::{Command, ExecInput, Executor};
 use super::solve::{limit_margin, limits, tool_ik};
-use super::{Command, ExecInput, Executor};
+
+/// A timed tool path: poses `world_from_tool` that the tool reaches at rest (cubic time
+/// scaling `s = 3τ² − 2τ³` between consecutive poses, straight lines and slerp between them).
+#[derive(Clone, Debug, PartialEq)]
+pub struct CartesianPlan {
+    /// (time s, world_from_tool), strictly increasing times; the first is the initial pose at 0.
+    pub poses: Vec<(f64, Isometry3<f64>)>,
+}
+
+impl CartesianPlan {
+    /// The planned tool pose at `t_s`.
+    pub fn pose_at(&self, t_s: f64) -> Isometry3<f64> {
+        let Some(first) = self.poses.first() else {
+            return Isometry3::identity();
+        };
+        if t_s <= first.0 {
+            return first.1;
+        }
+        let i = self.poses.partition_point(|p| p.0 <= t_s);
+        if i >= self.poses.len() {
+            return self.poses[self.poses.len() - 1].1;
+        }
+        let (t0, p0) = self.poses[i - 1];
+        let (t1, p1) = self.poses[i];
+        let tau = (t_s - t0) / (t1 - t0);
+        p0.lerp_slerp(&p1, tau * tau * (3.0 - 2.0 * tau))
+    }
+
+    /// Whether the tool dwells at `t_s`: the plan holds one pose there (or has ended), as
+    /// opposed to moving between poses.
+    pub fn dwells_at(&self, t_s: f64) -> bool {
+        let i = self.poses.partition_point(|p| p.0 <= t_s);
+        if i == 0 {
+            return self.poses.len() <= 1;
+        }
+        if i >= self.poses.len() {
+            return true;
+        }
+        self.poses[i - 1].1 == self.poses[i].1
+    }
+
+    /// Time of the last pose (s).
+    pub fn end_s(&self) -> f64 {
+        self.poses.last().map_or(0.0, |p| p.0)
+    }
+}
 
 /// State of a tool path.
 #[derive(Clone, Debug, Default, PartialEq)]

@@ -1,15 +1,110 @@
-//! The contracts of a task's stack (style.md §6): what correctors keep about the plan
-//! ([`PlanCorrection`]), the [`Corrector`] and [`Safety`] traits, and the safety checks'
-//! [`Verdict`]. Apart from the kinds (`stack.rs`) so that a kind depends on the
-//! contract, not on the list of kinds.
+//! The contracts of a task's stack (style.md §6): what a task reads ([`Inbox`], [`TaskTime`])
+//! and writes ([`Command`]), what correctors keep about the plan ([`PlanCorrection`]), the
+//! [`Executor`], [`Corrector`] and [`Safety`] traits, and the safety checks' [`Verdict`].
+//! Apart from the kinds (`stack.rs`, `task.rs`) and the engine's loop (`mod.rs`), so that
+//! a kind depends on the contract, not on the list of kinds.
 
 use nalgebra::{Isometry3, Point3};
 
-use crate::clock::Tick;
+use crate::clock::{Stamped, Tick};
 use crate::events::RunEvent;
-use crate::ids::TaskId;
+use crate::ids::{RobotId, SensorId, TaskId};
+use crate::room::robot::RobotModel;
+use crate::sensors::Reading;
 
-use super::{Command, Inbox, TaskTime};
+/// What a task writes in one update: a joint set-point for its device (when `fresh`) and
+/// the events of the update. Buffers are reused across ticks.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Command {
+    /// Joint set-point (rad / m); meaningful where `fresh` is set.
+    pub joint: Vec<f64>,
+    /// Whether this update produced a new set-point.
+    pub fresh: bool,
+    /// Events of this update, e.g. an unreachable target.
+    pub events: Vec<RunEvent>,
+    /// On-request sensors to sample at the next tick (an x-ray image, say).
+    pub acquire: Vec<SensorId>,
+    /// The executor could not reach its (moving) target this update.
+    pub unreachable: bool,
+    /// The plan moves the tool between its poses now (a beam stays off until it dwells).
+    pub moving: bool,
+    /// How far the tool is, by its encoders, from the pose asked (m, rad), for executors
+    /// that serve a pose.
+    pub pose_error: Option<(f64, f64)>,
+}
+
+/// What a task reads: the latest delivered reading of each sensor, by sensor index, and
+/// the map from devices to their encoders. Built by the engine; a test can fill one by hand.
+pub struct Inbox<'a> {
+    /// Latest delivered sample of each sensor (None before the first one arrives).
+    pub latest: &'a [Option<Stamped<Reading>>],
+    /// The encoder sensor of each robot, by robot index.
+    pub encoder_of: &'a [usize],
+    /// Per sensor, per tool: when the tool was last measured in a delivered reading.
+    pub tool_seen_at: &'a [Vec<Option<Tick>>],
+}
+
+impl Inbox<'_> {
+    /// The latest joint reading of `robot`'s encoders (rad / m).
+    pub fn encoders(&self, robot: RobotId) -> Option<&[f64]> {
+        let s = *self.encoder_of.get(robot.index())?;
+        match self.latest.get(s)?.as_ref()?.value {
+            Reading::Joints(ref q) => Some(q),
+            _ => None,
+        }
+    }
+
+    /// The latest delivered reading of a sensor, with its stamps.
+    pub fn reading(&self, sensor: SensorId) -> Option<&Stamped<Reading>> {
+        self.latest.get(sensor.index())?.as_ref()
+    }
+
+    /// How old (ticks) the last delivered measurement of tool `tool` of tracker `sensor` is
+    /// at `now`: the staleness a controller watches. None if it was never measured.
+    pub fn tool_age(&self, sensor: SensorId, tool: usize, now: Tick) -> Option<Tick> {
+        let seen = (*self.tool_seen_at.get(sensor.index())?.get(tool)?)?;
+        Some(now.saturating_sub(seen))
+    }
+}
+
+/// When a task runs: the tick and the time (s) of the update.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TaskTime {
+    /// The tick.
+    pub tick: Tick,
+    /// Its time (s).
+    pub t_s: f64,
+}
+
+/// What an executor reads in one update: its inbox, the time, and the correctors' belief
+/// about its plan.
+#[derive(Clone, Copy)]
+pub struct ExecInput<'a> {
+    /// The delivered readings.
+    pub inbox: &'a Inbox<'a>,
+    /// When the update is due.
+    pub now: TaskTime,
+    /// The plan correction to apply to every planned pose or target.
+    pub correction: &'a PlanCorrection,
+}
+
+/// The contract of every executor kind: parameters in `&self` (the model), memory in
+/// `State`, inputs only from the inbox and the correctors' [`PlanCorrection`].
+pub trait Executor {
+    /// What the executor remembers between updates.
+    type State;
+    /// One update, due at `input.now`: writes `out.joint` and sets `out.fresh` for a new
+    /// set-point, for the plan as `input.correction` maps it; failures become events in
+    /// `out.events` (the device then holds).
+    fn update(
+        &self,
+        id: TaskId,
+        device: (RobotId, &RobotModel),
+        st: &mut Self::State,
+        input: &ExecInput<'_>,
+        out: &mut Command,
+    );
+}
 
 /// What the correctors of a task believe about its plan, held between their updates.
 #[derive(Clone, Debug, PartialEq)]

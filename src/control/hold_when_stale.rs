@@ -11,8 +11,8 @@ use crate::clock::Tick;
 use crate::events::RunEvent;
 use crate::ids::{SensorId, TaskId};
 
+use super::contract::{Command, Inbox, TaskTime};
 use super::contract::{Safety, Verdict};
-use super::{Command, Inbox, TaskTime};
 
 /// Parameters of a staleness hold.
 #[derive(Clone, Debug, PartialEq)]

@@ -20,7 +20,7 @@ use crate::registration::rigid::kabsch;
 use crate::sensors::Reading;
 
 use super::contract::{Corrector, PlanCorrection};
-use super::{Inbox, TaskTime};
+use super::contract::{Inbox, TaskTime};
 
 /// Parameters of an image-guided corrector.
 #[derive(Clone, Debug, PartialEq)]

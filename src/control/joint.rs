@@ -4,9 +4,31 @@
 //! correct, so validation gives it no correctors.
 
 use crate::ids::{RobotId, TaskId};
-use crate::model::{JointPlan, RobotModel};
+use crate::kinematics::CubicTrajectory;
+use crate::room::robot::RobotModel;
 
-use super::{Command, ExecInput, Executor};
+use super::contract::{Command, ExecInput, Executor};
+
+/// A robot's joint-space plan and the points where it must have settled.
+#[derive(Clone, Debug)]
+pub struct JointPlan {
+    /// Reference trajectory (rad / m).
+    pub trajectory: CubicTrajectory,
+    /// Settling checks, in time order.
+    pub settle_checks: Vec<SettleCheck>,
+}
+
+/// "At `t_s` the arm rests at `q`", for the settled-error metric.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SettleCheck {
+    /// Label used in metric names (`wp2`: waypoint index 2).
+    pub label: String,
+    /// When it is checked (s): end of the hold, or the end of the run for the last waypoint.
+    /// A check after the end of the run is not measured (the metric is null).
+    pub t_s: f64,
+    /// The waypoint (rad / m).
+    pub q: Vec<f64>,
+}
 
 /// A joint plan needs no memory.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]

@@ -40,7 +40,7 @@ use crate::motion::updater::{ModelKind, Updater};
 use crate::sensors::Reading;
 
 use super::contract::{Corrector, PlanCorrection, TrackingEstimate};
-use super::{Inbox, TaskTime};
+use super::contract::{Inbox, TaskTime};
 
 /// The surrogate history kept for pairing x-rays with the surrogate (s).
 const HISTORY_S: f64 = 10.0;

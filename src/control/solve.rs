@@ -8,7 +8,7 @@ use crate::kinematics::arm6::Prefs6;
 use crate::kinematics::arm7::{Config7, Prefs7};
 use crate::kinematics::closed_form::AnalyticKind;
 use crate::kinematics::ik::{IkError, NearestWithinLimits, joint_margin};
-use crate::model::RobotModel;
+use crate::room::robot::RobotModel;
 
 /// `dh_base_from_world` of a robot (None if its URDF declares no closed-form model).
 pub fn dh_base_from_world(robot: &RobotModel) -> Option<Isometry3<f64>> {

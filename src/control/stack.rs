@@ -14,9 +14,9 @@ use super::motion_compensation::{MotionCompensation, MotionState};
 use crate::events::RunEvent;
 use crate::ids::TaskId;
 
+use super::contract::{Command, Inbox, TaskTime};
 use super::hold_when_stale::{HoldState, HoldWhenStale};
 use super::image_guided::{ImageGuided, ImageGuidedState};
-use super::{Command, Inbox, TaskTime};
 
 pub use super::contract::{Corrector, Decision, PlanCorrection, Safety, TrackingEstimate, Verdict};
 
@@ -30,12 +30,16 @@ pub enum CorrectorKind {
 }
 
 impl CorrectorKind {
+    /// The scene's names of the kinds, in the enum's order: what `correctors` may list, and
+    /// the key of each kind's parameter table in a `[[task]]`.
+    pub const NAMES: [&'static str; 2] = ["image_guided", "motion_compensation"];
+
     /// The scene's name of the kind.
     pub fn name(&self) -> &'static str {
-        match self {
-            CorrectorKind::ImageGuided(_) => "image_guided",
-            CorrectorKind::MotionCompensation(_) => "motion_compensation",
-        }
+        Self::NAMES[match self {
+            CorrectorKind::ImageGuided(_) => 0,
+            CorrectorKind::MotionCompensation(_) => 1,
+        }]
     }
 }
 
@@ -70,12 +74,16 @@ pub enum SafetyKind {
 }
 
 impl SafetyKind {
+    /// The scene's names of the kinds, in the enum's order: what `safety` may list, and the
+    /// key of each kind's parameter table in a `[[task]]`.
+    pub const NAMES: [&'static str; 2] = ["hold_when_stale", "beam_enable"];
+
     /// The scene's name of the kind.
     pub fn name(&self) -> &'static str {
-        match self {
-            SafetyKind::HoldWhenStale(_) => "hold_when_stale",
-            SafetyKind::BeamEnable(_) => "beam_enable",
-        }
+        Self::NAMES[match self {
+            SafetyKind::HoldWhenStale(_) => 0,
+            SafetyKind::BeamEnable(_) => 1,
+        }]
     }
 }
 

@@ -1,5 +1,5 @@
 //! The engine: one step function shared by the CLI, the tests and the benchmarks
-//! (style.md §2.2), the state it advances, and the read-only [`WorldView`] of the room. The
+//! (style.md §2.2), the state it advances, and the read-only [`Observation`] of the run. The
 //! scenario driver ([`crate::run`]) loops over it and feeds the outputs; the engine knows
 //! nothing of probes, reports or recordings.
 
@@ -15,12 +15,13 @@ use crate::events::{RunEvent, Touched};
 use crate::ids::{RobotId, SensorId, TaskId};
 use crate::math::fnv1a64;
 use crate::model::{BodyKind, Model};
+use crate::room::view::RoomView;
 use crate::sensors::{self, Reading, SensorState};
 use crate::sim::servo::ServoState;
 use crate::sim::{Contact, Entity, World};
 use crate::sources::MotionSource;
 
-pub use view::WorldView;
+pub use view::Observation;
 
 /// Everything of a run that changes per step, apart from the rapier world (style.md §6:
 /// plain data, `Clone + PartialEq`).
@@ -223,19 +224,27 @@ impl<'m> Simulation<'m> {
     }
 
     /// The room at the current tick, read-only (for sensors, probes and the recorder).
-    pub fn view(&self) -> WorldView<'_> {
-        WorldView {
+    pub fn view(&self) -> Observation<'_> {
+        Observation {
+            room: self.room(),
             model: self.model,
-            tick: self.state.tick,
-            world: &self.world,
-            link_poses: &self.link_poses,
-            servos: &self.state.servos,
             contacts: &self.contacts,
             events: &self.report.events,
             inbox: &self.state.inbox,
             tool_seen_at: &self.state.tool_seen_at,
             tasks: &self.state.tasks,
         }
+    }
+
+    /// The room at the current tick as the sensors sample it.
+    fn room(&self) -> RoomView<'_> {
+        room_view(
+            self.model,
+            self.state.tick,
+            &self.world,
+            &self.link_poses,
+            &self.state.servos,
+        )
     }
 
     /// Advances from tick n to n + 1, in this order (style.md §6 "One tick"):
@@ -267,18 +276,7 @@ impl<'m> Simulation<'m> {
         }
         lap(&mut self.profile, &mut clock, |p| &mut p.motion_ns);
         {
-            let view = WorldView {
-                model,
-                tick: n,
-                world: &self.world,
-                link_poses: &self.link_poses,
-                servos: &self.state.servos,
-                contacts: &self.contacts,
-                events: &[],
-                inbox: &self.state.inbox,
-                tool_seen_at: &self.state.tool_seen_at,
-                tasks: &self.state.tasks,
-            };
+            let view = room_view(model, n, &self.world, &self.link_poses, &self.state.servos);
             for (k, (sm, st)) in model
                 .sensors
                 .iter()
@@ -459,5 +457,26 @@ impl<'m> Simulation<'m> {
         }
         bytes.extend_from_slice(&self.world.digest().to_le_bytes());
         fnv1a64(&bytes)
+    }
+}
+
+/// The room of `model` at `tick`, from the parts of the engine that hold it (fields
+/// borrowed one by one, so that the sensors' states stay free to change).
+fn room_view<'a>(
+    model: &'a Model,
+    tick: Tick,
+    world: &'a World,
+    link_poses: &'a [Vec<Isometry3<f64>>],
+    servos: &'a [ServoState],
+) -> RoomView<'a> {
+    RoomView {
+        tick,
+        dt_s: model.sim.dt_s(),
+        robots: &model.robots,
+        tools: &model.tools,
+        patient: model.patient.as_ref(),
+        world,
+        link_poses,
+        servos,
     }
 }

@@ -1,5 +1,5 @@
 //! The outputs of a run: probes (the metrics), the rerun recording and the report. They
-//! only read the room, through [`crate::engine::WorldView`].
+//! only read the room, through [`crate::engine::Observation`].
 
 pub mod probes;
 pub mod record;

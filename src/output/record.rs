@@ -16,7 +16,7 @@ use rerun::blueprint::{
 };
 use rerun::{RecordingStream, TimeColumn};
 
-use crate::engine::WorldView;
+use crate::engine::Observation;
 use crate::ids::{BodyId, RobotId};
 use crate::model::{BodyKind, Model, TaskKind};
 use crate::output::probes::{Probes, Simulated};
@@ -425,7 +425,7 @@ impl Recorder {
 
     /// Buffers one sample of the room and of the probes' series (called at the record
     /// rate), handing full buffers to rerun.
-    pub fn observe(&mut self, view: &WorldView<'_>, probes: &Probes) -> Result<(), RecordError> {
+    pub fn observe(&mut self, view: &Observation<'_>, probes: &Probes) -> Result<(), RecordError> {
         let model = view.model();
         self.steps.push(view.tick() as i64);
         self.times_s.push(view.t_s());

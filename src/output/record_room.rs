@@ -11,10 +11,10 @@ use nalgebra::Point3;
 use rerun::RecordingStream;
 
 use crate::clock::Tick;
-use crate::engine::WorldView;
+use crate::engine::Observation;
 use crate::imaging::drr::Projection;
 use crate::model::Model;
-use crate::sensors::optical::{patient_markers, tool_pose};
+use crate::sensors::optical::patient_markers;
 use crate::sensors::xray_image::XrayImage;
 use crate::sensors::{Reading, SensorKind};
 use crate::sources::patient::Role;
@@ -31,11 +31,7 @@ const BEAM: [u8; 4] = [255, 200, 60, 255];
 pub fn image_views(model: &Model) -> Vec<(String, String)> {
     let mut out = Vec::new();
     for s in &model.sensors {
-        let views = match &s.kind {
-            SensorKind::Xray(x) if x.image.is_some() => 2,
-            SensorKind::CArm(_) => 1,
-            _ => 0,
-        };
+        let views = s.kind.capabilities().images.map_or(0, |i| i.views);
         for k in 0..views {
             out.push((
                 if views > 1 {
@@ -276,7 +272,7 @@ impl RoomLog {
     }
 
     /// Logs one record sample (the caller has set the time lines).
-    pub fn sample(&mut self, rec: &RecordingStream, view: &WorldView<'_>) -> Result {
+    pub fn sample(&mut self, rec: &RecordingStream, view: &Observation<'_>) -> Result {
         let model = view.model();
         if let Some(p) = &model.patient {
             let t = view.t_s();
@@ -305,7 +301,7 @@ impl RoomLog {
                             .map(|w| (w.position, w.carrier))
                             .collect();
                     for &tool in &o.tools {
-                        let (world_from_tool, carrier) = tool_pose(view, tool);
+                        let (world_from_tool, carrier) = view.tool_pose(tool);
                         for m in &model.tools[tool.index()].markers_in_tool {
                             targets.push((world_from_tool * m, Some(carrier)));
                         }

@@ -1,5 +1,8 @@
-//! The room's static parts that the families (motion sources, sensors) read, below the
-//! model that aggregates them: so far its bodies. (Robots, tools and a read-only room
-//! view for the sensors are to follow: shared/review/engine.md §B.)
+//! The room's static parts that the families (motion sources, sensors, executors) read,
+//! below the model that aggregates them: its bodies, robots and tracked tools, and the
+//! read-only [`view::RoomView`] the sensors sample (shared/review/engine.md §B).
 
 pub mod body;
+pub mod robot;
+pub mod tool;
+pub mod view;

@@ -22,8 +22,7 @@ use crate::scene::Problem;
 use crate::scene::keypath::KeyPath;
 use crate::scene::parse::Parsed;
 use crate::scene::schema::*;
-use crate::sensors::encoders::Encoders;
-use crate::sensors::{SensorKind, SensorModel};
+use crate::sensors::SensorModel;
 use crate::sim::SimParams;
 use crate::sim::servo::ServoModel;
 use crate::sim::urdf::RobotDescription;
@@ -145,7 +144,7 @@ pub(super) fn compile(
     let tools =
         super::compile_room::compile_tools(&mut c, file, &robots, &bodies, &mut ids, &mut rejected);
     let mut sensors = sensors;
-    sensors.extend(super::compile_room::compile_trackers(
+    sensors.extend(super::sensor::optical::compile_trackers(
         &mut c,
         file,
         s.physics_hz,
@@ -154,7 +153,7 @@ pub(super) fn compile(
         &mut ids,
         &mut rejected,
     ));
-    sensors.extend(super::compile_room::compile_imagers(
+    sensors.extend(super::sensor::imager::compile_imagers(
         &mut c,
         file,
         s.physics_hz,
@@ -638,11 +637,7 @@ fn compile_tasks(
             } else {
                 1
             };
-            let name = match kind {
-                TaskKind::Joint(_) => "joint_trajectory",
-                TaskKind::Cartesian(_) => "cartesian_path",
-                TaskKind::Aim(_) => "carm_aim",
-            };
+            let name = kind.name();
             TaskModel {
                 id: format!("{}.{name}", r.id),
                 device: RobotId::from_index(i),
@@ -663,20 +658,7 @@ fn encoder_sensors(
     hz_ok: bool,
 ) -> Vec<SensorModel> {
     let hz = if hz_ok { physics_hz } else { 1.0 };
-    robots
-        .iter()
-        .enumerate()
-        .map(|(i, (_, r))| SensorModel {
-            id: format!("{}.encoders", r.id),
-            schedule: Schedule::new(hz, hz),
-            latency_ticks: 0,
-            dropout: None,
-            on_request: false,
-            kind: SensorKind::Encoders(Encoders {
-                robot: RobotId::from_index(i),
-            }),
-        })
-        .collect()
+    super::sensor::encoders(robots.iter().map(|(_, r)| r), hz)
 }
 
 /// `[[expect]]` entries, against the metric names of the probes `model` will run.

@@ -26,10 +26,7 @@ use crate::sensors::{SensorKind, SensorModel};
 use crate::sources::patient::PatientModel;
 
 use super::check::Checker;
-
-/// The corrector and safety kinds a scene may list.
-pub(crate) const CORRECTORS: &str = "`image_guided`, `motion_compensation`";
-pub(crate) const SAFETY: &str = "`hold_when_stale`, `beam_enable`";
+use crate::text::backticked;
 
 /// What the stacks read: the built sensors and tools, the scene's clock, and what was
 /// rejected already.
@@ -130,39 +127,19 @@ fn stack_of(
     let mut correctors = Vec::new();
     let mut safety = Vec::new();
     // A parameter table without its kind in the list would be silently ignored.
-    for (key, list_key, given, listed) in [
-        (
-            "image_guided",
-            "correctors",
-            stack.image_guided.is_some(),
-            &stack.correctors,
-        ),
-        (
-            "hold_when_stale",
-            "safety",
-            stack.hold_when_stale.is_some(),
-            &stack.safety,
-        ),
-        (
-            "motion_compensation",
-            "correctors",
-            stack.motion_compensation.is_some(),
-            &stack.correctors,
-        ),
-        (
-            "beam_enable",
-            "safety",
-            stack.beam_enable.is_some(),
-            &stack.safety,
-        ),
+    for (names, list_key, listed) in [
+        (&CorrectorKind::NAMES[..], "correctors", &stack.correctors),
+        (&SafetyKind::NAMES[..], "safety", &stack.safety),
     ] {
-        if given && !listed.iter().any(|k| k == key) {
-            c.problems.push(Problem::missing(
-                tp.key(key),
-                format!(
-                    "is given but `{key}` is not in {list_key}; add it there, or remove the table"
-                ),
-            ));
+        for &key in names {
+            if stack.has_table(key) && !listed.iter().any(|k| k == key) {
+                c.problems.push(Problem::missing(
+                    tp.key(key),
+                    format!(
+                        "is given but `{key}` is not in {list_key}; add it there, or remove the table"
+                    ),
+                ));
+            }
         }
     }
     for (k, name) in stack.correctors.iter().enumerate() {
@@ -219,7 +196,10 @@ fn stack_of(
             _ => c.problems.push(Problem::at(
                 kp,
                 format!("\"{name}\""),
-                format!("is not a corrector (correctors: {CORRECTORS})"),
+                format!(
+                    "is not a corrector (correctors: {})",
+                    backticked(&CorrectorKind::NAMES)
+                ),
             )),
         }
     }
@@ -272,7 +252,10 @@ fn stack_of(
             _ => c.problems.push(Problem::at(
                 kp,
                 format!("\"{name}\""),
-                format!("is not a safety check (safety: {SAFETY})"),
+                format!(
+                    "is not a safety check (safety: {})",
+                    backticked(&SafetyKind::NAMES)
+                ),
             )),
         }
     }

@@ -12,6 +12,7 @@ pub mod locate;
 pub mod overrides;
 mod parse;
 pub mod schema;
+mod sensor;
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -253,8 +254,8 @@ fn load_text(
 pub fn kinds_text() -> String {
     format!(
         "task executors: {}\ncorrectors: {}\nsafety checks: {}\nbody kinds: static, kinematic (motion: sinusoid, waypoints), dynamic\n",
-        parse::EXECUTORS.replace('`', ""),
-        compile_stack::CORRECTORS.replace('`', ""),
-        compile_stack::SAFETY.replace('`', "")
+        crate::control::TaskKind::NAMES.join(", "),
+        crate::control::stack::CorrectorKind::NAMES.join(", "),
+        crate::control::stack::SafetyKind::NAMES.join(", ")
     )
 }

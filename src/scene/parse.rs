@@ -132,7 +132,7 @@ pub(super) fn parse(text: &str) -> (Option<Parsed>, Vec<Problem>) {
         // The stack's keys are shared by every executor: read apart from the executor's own.
         let mut stack_table = toml::Table::new();
         if let Some(t) = v.as_table_mut() {
-            for k in StackSection::KEYS {
+            for k in StackSection::keys() {
                 if let Some(x) = t.remove(k) {
                     stack_table.insert(k.to_string(), x);
                 }
@@ -147,14 +147,14 @@ pub(super) fn parse(text: &str) -> (Option<Parsed>, Vec<Problem>) {
                 problems.push(Problem::at(
                     at.key("executor"),
                     other.map_or_else(|| shown(&v["executor"]), |s| format!("\"{s}\"")),
-                    format!("must be one of {EXECUTORS}"),
+                    format!("must be one of {}", executors()),
                 ));
                 None
             }
             None => {
                 problems.push(Problem::missing(
                     at.key("executor"),
-                    format!("a task needs executor = one of {EXECUTORS}"),
+                    format!("a task needs executor = one of {}", executors()),
                 ));
                 None
             }
@@ -186,21 +186,29 @@ pub(super) fn parse(text: &str) -> (Option<Parsed>, Vec<Problem>) {
     (parsed, problems)
 }
 
-/// The executors a `[[task]]` may name.
-pub(crate) const EXECUTORS: &str = "`joint_trajectory`, `cartesian_path`, `carm_aim`";
+/// The executors a `[[task]]` may name, as messages list them (from the kind enum).
+pub(crate) fn executors() -> String {
+    crate::text::backticked(&crate::control::TaskKind::NAMES)
+}
 
-/// The keys of a `[[task]]` of any executor besides its stack's (for "did you mean").
-const TASK_OWN_KEYS: [&str; 5] = ["device", "executor", "rate_hz", "waypoints", "targets"];
-
-/// Every key of a `[[task]]`: its own and its stack's ([`StackSection::KEYS`], one list
-/// with the schema, so a corrector or safety kind added there gets its hints here).
+/// Every key of a `[[task]]`: those of each executor's section and the stack's
+/// ([`StackSection::keys`]), read from the schema, so that a kind added there gets its
+/// hints here.
 fn task_keys() -> &'static [&'static str] {
     static KEYS: std::sync::LazyLock<Vec<&'static str>> = std::sync::LazyLock::new(|| {
-        TASK_OWN_KEYS
+        let mut keys: Vec<&'static str> = Vec::new();
+        for k in fields_of::<JointTaskSection>()
             .iter()
-            .chain(StackSection::KEYS.iter())
+            .chain(fields_of::<PathTaskSection>())
+            .chain(fields_of::<AimTaskSection>())
             .copied()
-            .collect()
+            .chain(StackSection::keys())
+        {
+            if !keys.contains(&k) {
+                keys.push(k);
+            }
+        }
+        keys
     });
     &KEYS
 }
@@ -697,5 +705,50 @@ mod tests {
         }
         let ok = format!("{base}shape = {{ kind = \"box\", size_m = [1, 0.5, 2] }}\n");
         assert!(problems(&ok).is_empty(), "{:?}", problems(&ok));
+    }
+
+    /// The task's key lists come from the schema and the kind enums: the stack's keys are
+    /// exactly `StackSection`'s fields, each kind's name is its table's key (and the
+    /// scene sees the table as given), and every executor name is a `ControlModeSpec`.
+    #[test]
+    fn the_task_keys_and_kind_names_agree_with_the_schema() {
+        use crate::control::TaskKind;
+        use crate::control::stack::{CorrectorKind, SafetyKind};
+        let mut fields: Vec<&str> = fields_of::<StackSection>().to_vec();
+        let mut keys: Vec<&str> = StackSection::keys().collect();
+        fields.sort();
+        keys.sort();
+        assert_eq!(fields, keys);
+        for name in CorrectorKind::NAMES.iter().chain(&SafetyKind::NAMES) {
+            assert!(task_keys().contains(name), "{name}");
+            assert!(!StackSection::default().has_table(name), "{name}");
+        }
+        let given: StackSection =
+            toml::from_str("hold_when_stale = { tool = \"probe\" }\n").unwrap();
+        assert!(given.has_table("hold_when_stale"));
+        assert!(!given.has_table("image_guided"));
+        for name in TaskKind::NAMES {
+            let mode: Result<ControlModeSpec, _> =
+                serde::Deserialize::deserialize(serde::de::value::StrDeserializer::<
+                    serde::de::value::Error,
+                >::new(name));
+            assert!(mode.is_ok(), "{name} is not a ControlModeSpec");
+        }
+        // The AimTask's `imager` was missing from the hand-written list this replaced.
+        for key in [
+            "device",
+            "executor",
+            "rate_hz",
+            "waypoints",
+            "targets",
+            "imager",
+        ] {
+            assert!(task_keys().contains(&key), "{key}");
+        }
+        let p = problems(
+            "[scene]\nname = \"x\"\nduration_s = 1\n\n[[task]]\ndevice = \"c\"\nexecutor = \"carm_aim\"\nimagr = \"i\"\ntargets = []\n",
+        )
+        .join("\n");
+        assert!(p.contains("did you mean `imager`"), "{p}");
     }
 }

@@ -7,6 +7,8 @@ use std::fmt;
 use serde::de::{self, Deserializer, IgnoredAny, SeqAccess, Visitor};
 use serde::{Deserialize, Serialize};
 
+use crate::control::stack::{CorrectorKind, SafetyKind};
+
 /// Reads `[x, y, z]`: exactly three numbers. serde's `[f64; 3]` takes the first three and
 /// accepted `[0.1, 0.1, 0.1, nan, "junk", {a = 1}]`; here any other length, or anything but
 /// numbers, is an error naming the key.
@@ -403,10 +405,10 @@ impl TaskSection {
 #[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct StackSection {
-    /// Corrector kinds: `image_guided`.
+    /// Corrector kinds ([`CorrectorKind::NAMES`]).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub correctors: Vec<String>,
-    /// Safety kinds: `hold_when_stale`.
+    /// Safety kinds ([`SafetyKind::NAMES`]).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub safety: Vec<String>,
     /// `[task.image_guided]`: parameters of that corrector.
@@ -424,15 +426,24 @@ pub struct StackSection {
 }
 
 impl StackSection {
-    /// The keys it takes out of a `[[task]]` table.
-    pub const KEYS: [&'static str; 6] = [
-        "correctors",
-        "safety",
-        "image_guided",
-        "hold_when_stale",
-        "motion_compensation",
-        "beam_enable",
-    ];
+    /// The keys it takes out of a `[[task]]` table: the two lists, and each corrector's and
+    /// safety check's table, keyed by the kind's name (from the kind enums; a test holds
+    /// them equal to this struct's fields).
+    pub fn keys() -> impl Iterator<Item = &'static str> {
+        ["correctors", "safety"]
+            .into_iter()
+            .chain(CorrectorKind::NAMES)
+            .chain(SafetyKind::NAMES)
+    }
+
+    /// Whether the scene gave the parameter table of kind `name` (read through the
+    /// serialised form, where an absent table is skipped, so no per-kind list is kept).
+    pub fn has_table(&self, name: &str) -> bool {
+        serde_json::to_value(self)
+            .ok()
+            .and_then(|v| v.get(name).map(|t| !t.is_null()))
+            .unwrap_or(false)
+    }
 }
 
 /// Correlation model kinds of `[task.motion_compensation]` (motion spec §3, §9).

@@ -8,9 +8,9 @@
 use nalgebra::{Isometry3, Point3, Unit, Vector3};
 
 use crate::clock::Tick;
-use crate::engine::WorldView;
 use crate::ids::RobotId;
 use crate::imaging::drr::Projection;
+use crate::room::view::RoomView;
 
 use super::xray::XrayShot;
 use super::xray_image::{ImageSpec, image_patient};
@@ -45,15 +45,26 @@ impl CArmImager {
 }
 
 impl Sensor for CArmImager {
+    fn capabilities(&self) -> super::Capabilities {
+        super::Capabilities {
+            tracks: false,
+            localises: false,
+            images: Some(super::Images {
+                views: 1,
+                spec: self.image,
+            }),
+        }
+    }
+
     fn sample(
         &self,
-        view: &WorldView<'_>,
+        view: &RoomView<'_>,
         _n: Tick,
         rngs: &mut SensorRngs,
         spare: Option<Reading>,
     ) -> Sample<Reading> {
         let mut shot = XrayShot::emptied(spare);
-        if let Some(patient) = &view.model().patient {
+        if let Some(patient) = view.patient() {
             let projection = self.projection(&view.world_from_flange(self.robot));
             image_patient(
                 patient,

@@ -2,8 +2,8 @@
 //! default (the servo's own latency models the command path).
 
 use crate::clock::Tick;
-use crate::engine::WorldView;
 use crate::ids::RobotId;
+use crate::room::view::RoomView;
 
 use super::{Reading, Sample, Sensor, SensorRngs};
 
@@ -17,7 +17,7 @@ pub struct Encoders {
 impl Sensor for Encoders {
     fn sample(
         &self,
-        view: &WorldView<'_>,
+        view: &RoomView<'_>,
         _n: Tick,
         _rngs: &mut SensorRngs,
         spare: Option<Reading>,

@@ -1,5 +1,5 @@
 //! Sensors (style.md §6 "Sensor"; design.md §2.1): each kind samples the room through the
-//! read-only [`WorldView`] and returns a [`Sample`]; what the kinds share is written once
+//! read-only [`RoomView`] and returns a [`Sample`]; what the kinds share is written once
 //! here: the schedule, the latency queue (the sample of tick n reaches the inbox at
 //! n + latency, through [`LatencyQueue`], the type the servo uses too), and the seeded
 //! noise and dropout streams, drawn once per sample attempt so that changing one never
@@ -18,9 +18,9 @@ pub mod xray_image;
 use rand_chacha::ChaCha8Rng;
 
 use crate::clock::{LatencyQueue, Schedule, ScheduleCursor, Stamped, Tick};
-use crate::engine::WorldView;
 use crate::events::RunEvent;
 use crate::ids::SensorId;
+use crate::room::view::RoomView;
 use rand::RngExt;
 
 /// One attempt to measure: a reading, or why there is none.
@@ -57,6 +57,27 @@ pub struct SensorRngs {
     pub image: ChaCha8Rng,
 }
 
+/// What a kind measures, so that the consumers (probe wiring, the recorder's views, the
+/// recording's size estimate) ask the kind instead of matching on it.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Capabilities {
+    /// It tracks markers and tools (the tracker probe watches it).
+    pub tracks: bool,
+    /// It localises the patient's fiducials or bones (the imager probe scores it).
+    pub localises: bool,
+    /// The pixel images each acquisition takes, if any.
+    pub images: Option<Images>,
+}
+
+/// The pixel images of one acquisition.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Images {
+    /// Views imaged at once (two for a stereo pair).
+    pub views: usize,
+    /// How each is imaged.
+    pub spec: xray_image::ImageSpec,
+}
+
 /// The contract of a sensor kind: a pure function of the view at tick `n` and the streams,
 /// and what its readings say beyond their values (events, tools measured). Everything else
 /// (schedule, dropout, latency, delivery) is shared and written once in this module.
@@ -65,7 +86,7 @@ pub trait Sensor {
     /// it can.
     fn sample(
         &self,
-        view: &WorldView<'_>,
+        view: &RoomView<'_>,
         n: Tick,
         rngs: &mut SensorRngs,
         spare: Option<Reading>,
@@ -92,6 +113,11 @@ pub trait Sensor {
     fn tool_measured(&self, _reading: &Reading, _k: usize) -> bool {
         false
     }
+
+    /// What it measures. Default: nothing the probes or the recorder single out.
+    fn capabilities(&self) -> Capabilities {
+        Capabilities::default()
+    }
 }
 
 /// The kinds of sensor.
@@ -108,6 +134,11 @@ pub enum SensorKind {
 }
 
 impl SensorKind {
+    /// What the kind measures.
+    pub fn capabilities(&self) -> Capabilities {
+        self.as_sensor().capabilities()
+    }
+
     fn as_sensor(&self) -> &dyn Sensor {
         match self {
             SensorKind::Encoders(e) => e,
@@ -188,7 +219,7 @@ pub fn sample_if_due(
     id: SensorId,
     model: &SensorModel,
     st: &mut SensorState,
-    view: &WorldView<'_>,
+    view: &RoomView<'_>,
     n: Tick,
     events: &mut Vec<RunEvent>,
 ) {

@@ -9,11 +9,10 @@
 use nalgebra::{Isometry3, Point3, Vector3};
 
 use crate::clock::Tick;
-use crate::engine::WorldView;
 use crate::ids::ToolId;
-use crate::model::Carrier;
 use crate::registration::kabsch;
 use crate::registration::tracking::{CameraNoise, StereoRig, WorkingVolume, faces};
+use crate::room::view::RoomView;
 use crate::sim::Entity;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -125,7 +124,7 @@ impl OpticalTracker {
     /// flat markers) is seen by both cameras; `blocker` receives what hid it.
     pub fn sees(
         &self,
-        view: &WorldView<'_>,
+        view: &RoomView<'_>,
         p: &Point3<f64>,
         normal: Option<&Vector3<f64>>,
         carrier: Option<Entity>,
@@ -157,7 +156,7 @@ impl OpticalTracker {
     /// The sight lines of a marker: one segment per camera, with whether it is clear.
     pub fn sight_lines(
         &self,
-        view: &WorldView<'_>,
+        view: &RoomView<'_>,
         p: &Point3<f64>,
         carrier: Option<Entity>,
     ) -> [(Point3<f64>, bool); 2] {
@@ -187,8 +186,8 @@ pub struct Watched {
 }
 
 /// The watched patient markers at the view's tick.
-pub fn patient_markers(t: &OpticalTracker, view: &WorldView<'_>) -> Vec<Watched> {
-    let Some(patient) = &view.model().patient else {
+pub fn patient_markers(t: &OpticalTracker, view: &RoomView<'_>) -> Vec<Watched> {
+    let Some(patient) = view.patient() else {
         return Vec::new();
     };
     let skin = patient.skin_body().map(Entity::Body);
@@ -204,22 +203,14 @@ pub fn patient_markers(t: &OpticalTracker, view: &WorldView<'_>) -> Vec<Watched>
         .collect()
 }
 
-/// `world_from_tool` of a tool and the entity that carries it.
-pub fn tool_pose(view: &WorldView<'_>, tool: ToolId) -> (Isometry3<f64>, Entity) {
-    let t = &view.model().tools[tool.index()];
-    match t.carrier {
-        Carrier::Flange(r) => {
-            let link = view.model().robots[r.index()].description.flange;
-            (
-                view.world_from_flange(r) * t.carrier_from_tool,
-                Entity::RobotLink { robot: r, link },
-            )
-        }
-        Carrier::Body(b) => (view.body_pose(b) * t.carrier_from_tool, Entity::Body(b)),
-    }
-}
-
 impl Sensor for OpticalTracker {
+    fn capabilities(&self) -> super::Capabilities {
+        super::Capabilities {
+            tracks: true,
+            ..Default::default()
+        }
+    }
+
     /// Markers and tools lost or found since the last sample.
     fn report(
         &self,
@@ -252,7 +243,7 @@ impl Sensor for OpticalTracker {
 
     fn sample(
         &self,
-        view: &WorldView<'_>,
+        view: &RoomView<'_>,
         _n: Tick,
         rngs: &mut SensorRngs,
         spare: Option<Reading>,
@@ -281,8 +272,8 @@ impl Sensor for OpticalTracker {
         let mut measured = Vec::new();
         let mut model_points = Vec::new();
         for &tool in &self.tools {
-            let (world_from_tool, carrier) = tool_pose(view, tool);
-            let tm = &view.model().tools[tool.index()];
+            let (world_from_tool, carrier) = view.tool_pose(tool);
+            let tm = &view.tools()[tool.index()];
             measured.clear();
             model_points.clear();
             for m in &tm.markers_in_tool {

@@ -13,8 +13,8 @@ use nalgebra::{Point3, Unit, Vector3};
 use rand_distr::{Distribution, StandardNormal};
 
 use crate::clock::Tick;
-use crate::engine::WorldView;
 use crate::registration::tracking::triangulate_midpoint;
+use crate::room::view::RoomView;
 
 use crate::imaging::drr::Projection;
 
@@ -173,6 +173,14 @@ impl StereoXray {
 }
 
 impl Sensor for StereoXray {
+    fn capabilities(&self) -> super::Capabilities {
+        super::Capabilities {
+            tracks: false,
+            localises: true,
+            images: self.image.map(|spec| super::Images { views: 2, spec }),
+        }
+    }
+
     /// Each acquisition is an exposure (the imaging dose).
     fn report(
         &self,
@@ -193,13 +201,13 @@ impl Sensor for StereoXray {
 
     fn sample(
         &self,
-        view: &WorldView<'_>,
+        view: &RoomView<'_>,
         _n: Tick,
         rngs: &mut SensorRngs,
         spare: Option<Reading>,
     ) -> Sample<Reading> {
         let mut shot = XrayShot::emptied(spare);
-        let Some(patient) = &view.model().patient else {
+        let Some(patient) = view.patient() else {
             return Sample::Ok(Reading::Xray(shot));
         };
         let t = view.t_s();

@@ -2,7 +2,7 @@
 //! beam and the asked direction, at the end of each target's hold; and the task's failures.
 
 use crate::clock::Tick;
-use crate::engine::WorldView;
+use crate::engine::Observation;
 use crate::events::RunEvent;
 use crate::ids::{RobotId, TaskId};
 use crate::model::{AimPlan, Model, TaskKind};
@@ -57,7 +57,7 @@ impl Probe for BeamProbe {
         }
     }
 
-    fn observe(&mut self, view: &WorldView<'_>) {
+    fn observe(&mut self, view: &Observation<'_>) {
         let TaskKind::Aim(plan) = &view.model().tasks[self.task.index()].kind else {
             return;
         };
@@ -93,7 +93,7 @@ impl Probe for BeamProbe {
         }
     }
 
-    fn finish(&self, view: &WorldView<'_>, _completed: bool, out: &mut MetricMap) {
+    fn finish(&self, view: &Observation<'_>, _completed: bool, out: &mut MetricMap) {
         let id = &view.model().robots[self.robot.index()].id;
         out.insert(
             format!("{id}.beam_axis_distance_max_mm"),
@@ -116,7 +116,7 @@ impl Probe for BeamProbe {
         SeriesSpec::joints(r, "q_cmd_rad", "commanded", out);
     }
 
-    fn sample(&self, view: &WorldView<'_>, out: &mut Vec<f64>) {
+    fn sample(&self, view: &Observation<'_>, out: &mut Vec<f64>) {
         out.push(self.distance_now_mm);
         let drive = view.drive(self.robot);
         out.extend_from_slice(&drive.q);

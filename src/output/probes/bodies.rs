@@ -1,6 +1,6 @@
 //! Bodies that can move (kinematic and dynamic): how far each ended from where it started.
 
-use crate::engine::WorldView;
+use crate::engine::Observation;
 use crate::ids::BodyId;
 use crate::model::{BodyKind, Model};
 
@@ -19,9 +19,9 @@ impl Probe for BodiesProbe {
         }
     }
 
-    fn observe(&mut self, _view: &WorldView<'_>) {}
+    fn observe(&mut self, _view: &Observation<'_>) {}
 
-    fn finish(&self, view: &WorldView<'_>, _completed: bool, out: &mut MetricMap) {
+    fn finish(&self, view: &Observation<'_>, _completed: bool, out: &mut MetricMap) {
         for (i, b) in view.model().bodies.iter().enumerate() {
             if !matches!(b.kind, BodyKind::Static) {
                 let now = view.body_pose(BodyId::from_index(i));

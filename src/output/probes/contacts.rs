@@ -1,7 +1,7 @@
 //! Contacts: episodes (one per pair each time it starts touching) between robots and bodies
 //! or the floor, between robots, per body, and the time any robot touches a body.
 
-use crate::engine::WorldView;
+use crate::engine::Observation;
 use crate::events::{RunEvent, Touched};
 use crate::model::Model;
 use crate::sim::Entity;
@@ -48,7 +48,7 @@ impl Probe for ContactsProbe {
         }
     }
 
-    fn observe(&mut self, view: &WorldView<'_>) {
+    fn observe(&mut self, view: &Observation<'_>) {
         if view
             .contacts()
             .iter()
@@ -70,7 +70,7 @@ impl Probe for ContactsProbe {
         }
     }
 
-    fn finish(&self, view: &WorldView<'_>, _completed: bool, out: &mut MetricMap) {
+    fn finish(&self, view: &Observation<'_>, _completed: bool, out: &mut MetricMap) {
         out.insert("contacts_robot_body".into(), self.robot_body as f64);
         out.insert("contacts_robot_robot".into(), self.robot_robot as f64);
         out.insert(
@@ -86,7 +86,7 @@ impl Probe for ContactsProbe {
         out.push("metrics/contacts_robot_body".into());
     }
 
-    fn sample(&self, _view: &WorldView<'_>, out: &mut Vec<f64>) {
+    fn sample(&self, _view: &Observation<'_>, out: &mut Vec<f64>) {
         out.push(self.robot_body as f64);
     }
 

@@ -8,7 +8,7 @@
 
 use nalgebra::Point3;
 
-use crate::engine::WorldView;
+use crate::engine::Observation;
 use crate::ids::SensorId;
 use crate::imaging::analytic::PartsPhantom;
 use crate::imaging::attenuation::Tissue;
@@ -43,11 +43,8 @@ pub struct ImagerProbe {
 impl ImagerProbe {
     /// For sensor `sensor` (an x-ray imager).
     pub fn new(model: &Model, sensor: SensorId) -> Self {
-        let (localises, takes_images) = match &model.sensors[sensor.index()].kind {
-            SensorKind::Xray(x) => (true, x.image.is_some()),
-            SensorKind::CArm(_) => (false, true),
-            _ => (false, false),
-        };
+        let can = model.sensors[sensor.index()].kind.capabilities();
+        let (localises, takes_images) = (can.localises, can.images.is_some());
         Self {
             sensor,
             localises,
@@ -133,7 +130,7 @@ impl Probe for ImagerProbe {
         }
     }
 
-    fn observe(&mut self, view: &WorldView<'_>) {
+    fn observe(&mut self, view: &Observation<'_>) {
         let model = view.model();
         let id = self.sensor;
         self.exposures += view
@@ -176,12 +173,13 @@ impl Probe for ImagerProbe {
                 .of_role(Role::Fiducial)
                 .map(|i| Point3::from(p.world_point(i, t).coords * 1e3))
                 .collect();
-            let mu_water = match &model.sensors[id.index()].kind {
-                SensorKind::Xray(x) => x.image.map(|s| s.mu_water_per_mm),
-                SensorKind::CArm(x) => Some(x.image.mu_water_per_mm),
-                _ => None,
-            }
-            .unwrap_or(crate::imaging::attenuation::MU_WATER_PER_MM);
+            let mu_water = model.sensors[id.index()]
+                .kind
+                .capabilities()
+                .images
+                .map_or(crate::imaging::attenuation::MU_WATER_PER_MM, |i| {
+                    i.spec.mu_water_per_mm
+                });
             let anatomy: Vec<_> = p
                 .ct_parts(t)
                 .into_iter()
@@ -200,7 +198,7 @@ impl Probe for ImagerProbe {
         }
     }
 
-    fn finish(&self, view: &WorldView<'_>, _completed: bool, out: &mut MetricMap) {
+    fn finish(&self, view: &Observation<'_>, _completed: bool, out: &mut MetricMap) {
         let id = &view.model().sensors[self.sensor.index()].id;
         out.insert(format!("{id}.exposures"), self.exposures as f64);
         if self.localises {
@@ -244,7 +242,7 @@ impl Probe for ImagerProbe {
         }
     }
 
-    fn sample(&self, _view: &WorldView<'_>, out: &mut Vec<f64>) {
+    fn sample(&self, _view: &Observation<'_>, out: &mut Vec<f64>) {
         if self.localises {
             out.push(self.last_rms_mm);
         }

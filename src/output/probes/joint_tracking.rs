@@ -3,7 +3,7 @@
 //! at each waypoint's check.
 
 use crate::clock::Tick;
-use crate::engine::WorldView;
+use crate::engine::Observation;
 use crate::ids::{RobotId, TaskId};
 use crate::model::{JointPlan, Model, TaskKind};
 
@@ -75,7 +75,7 @@ impl Probe for JointTrackingProbe {
         }
     }
 
-    fn observe(&mut self, view: &WorldView<'_>) {
+    fn observe(&mut self, view: &Observation<'_>) {
         let Some(plan) = self.plan(view.model()) else {
             return;
         };
@@ -110,7 +110,7 @@ impl Probe for JointTrackingProbe {
         }
     }
 
-    fn finish(&self, view: &WorldView<'_>, _completed: bool, out: &mut MetricMap) {
+    fn finish(&self, view: &Observation<'_>, _completed: bool, out: &mut MetricMap) {
         let model = view.model();
         let r = &model.robots[self.robot.index()];
         let id = &r.id;
@@ -164,7 +164,7 @@ impl Probe for JointTrackingProbe {
         SeriesSpec::joints(r, "q_ref_rad", "reference", out);
     }
 
-    fn sample(&self, view: &WorldView<'_>, out: &mut Vec<f64>) {
+    fn sample(&self, view: &Observation<'_>, out: &mut Vec<f64>) {
         out.push(self.error_now);
         out.extend_from_slice(view.joints(self.robot));
         out.extend_from_slice(&self.ref_now);

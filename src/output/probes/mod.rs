@@ -1,5 +1,5 @@
 //! Probes (design.md §2.1): each concern of the report owns one probe. A probe declares its
-//! metric names, observes every step through the read-only [`WorldView`], finishes into the
+//! metric names, observes every step through the read-only [`Observation`], finishes into the
 //! report and logs its own time series to the recorder. The list of names validation checks
 //! expectations against is the probes' own ([`metric_names`]), so a new metric is one probe
 //! edit.
@@ -27,10 +27,9 @@ use std::collections::BTreeMap;
 use serde::Serialize;
 
 use crate::clock::Tick;
-use crate::engine::WorldView;
+use crate::engine::Observation;
 use crate::ids::{RobotId, SensorId, TaskId};
 use crate::model::{Model, TaskKind};
-use crate::sensors::SensorKind;
 
 /// Metric values by name (NaN where a metric could not be measured).
 pub type MetricMap = BTreeMap<String, f64>;
@@ -100,14 +99,14 @@ pub trait Probe {
     /// Appends the names of the metrics it reports, in report order.
     fn names(&self, model: &Model, out: &mut Vec<String>);
     /// Reads the room after a step (and once at tick 0).
-    fn observe(&mut self, view: &WorldView<'_>);
+    fn observe(&mut self, view: &Observation<'_>);
     /// Writes its metrics.
-    fn finish(&self, view: &WorldView<'_>, completed: bool, out: &mut MetricMap);
+    fn finish(&self, view: &Observation<'_>, completed: bool, out: &mut MetricMap);
     /// Appends the series it logs (default: none).
     fn series(&self, _model: &Model, _out: &mut Vec<SeriesSpec>) {}
     /// Appends each series' values ([`SeriesSpec::width`] each), in [`Probe::series`] order,
     /// for the current tick.
-    fn sample(&self, _view: &WorldView<'_>, _out: &mut Vec<f64>) {}
+    fn sample(&self, _view: &Observation<'_>, _out: &mut Vec<f64>) {}
     /// Plot panels for its series: (title, entity origin).
     fn panels(&self) -> &'static [(&'static str, &'static str)] {
         &[]
@@ -252,14 +251,15 @@ impl Probes {
         }
         for (k, s) in model.sensors.iter().enumerate() {
             let id = SensorId::from_index(k);
-            match s.kind {
-                SensorKind::Optical(_) => list.push(ProbeKind::Tracker(Box::new(
-                    tracker::TrackerProbe::new(model, id),
-                ))),
-                SensorKind::Xray(_) | SensorKind::CArm(_) => list.push(ProbeKind::Imager(
-                    Box::new(imager::ImagerProbe::new(model, id)),
-                )),
-                SensorKind::Encoders(_) => {}
+            let can = s.kind.capabilities();
+            if can.tracks {
+                list.push(ProbeKind::Tracker(Box::new(tracker::TrackerProbe::new(
+                    model, id,
+                ))));
+            } else if can.localises || can.images.is_some() {
+                list.push(ProbeKind::Imager(Box::new(imager::ImagerProbe::new(
+                    model, id,
+                ))));
             }
         }
         list.push(ProbeKind::Contacts(contacts::ContactsProbe::new(model)));
@@ -282,7 +282,7 @@ impl Probes {
     }
 
     /// Every probe reads the room after a step; the step's events enter the log.
-    pub fn observe(&mut self, view: &WorldView<'_>) {
+    pub fn observe(&mut self, view: &Observation<'_>) {
         for p in &mut self.list {
             p.probe_mut().observe(view);
         }
@@ -311,7 +311,7 @@ impl Probes {
     }
 
     /// The current value of every series.
-    pub fn sample_into(&self, view: &WorldView<'_>, out: &mut Vec<f64>) {
+    pub fn sample_into(&self, view: &Observation<'_>, out: &mut Vec<f64>) {
         out.clear();
         for p in &self.list {
             p.probe().sample(view, out);
@@ -332,7 +332,7 @@ impl Probes {
     }
 
     /// The final metrics and the event log.
-    pub fn finish(self, view: &WorldView<'_>, completed: bool) -> Simulated {
+    pub fn finish(self, view: &Observation<'_>, completed: bool) -> Simulated {
         let mut metrics = MetricMap::new();
         for p in &self.list {
             p.probe().finish(view, completed, &mut metrics);

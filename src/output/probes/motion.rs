@@ -17,7 +17,7 @@ use nalgebra::{Point3, Vector3};
 
 use crate::clock::Tick;
 use crate::control::stack::{CorrectorKind, SafetyKind};
-use crate::engine::WorldView;
+use crate::engine::Observation;
 use crate::events::RunEvent;
 use crate::ids::{RobotId, SensorId, TaskId};
 use crate::model::Model;
@@ -156,7 +156,7 @@ impl MotionProbe {
     }
 
     /// The true target at the view's time.
-    fn truth(&self, view: &WorldView<'_>) -> Option<Point3<f64>> {
+    fn truth(&self, view: &Observation<'_>) -> Option<Point3<f64>> {
         let p = view.model().patient.as_ref()?;
         if self.fiducials.is_empty() {
             return None;
@@ -220,7 +220,7 @@ impl Probe for MotionProbe {
         out.extend(NAMES.iter().map(|m| format!("{id}.{m}")));
     }
 
-    fn observe(&mut self, view: &WorldView<'_>) {
+    fn observe(&mut self, view: &Observation<'_>) {
         for e in view.events() {
             match e {
                 RunEvent::CorrelationUpdated {
@@ -325,7 +325,7 @@ impl Probe for MotionProbe {
         }
     }
 
-    fn finish(&self, view: &WorldView<'_>, _completed: bool, out: &mut MetricMap) {
+    fn finish(&self, view: &Observation<'_>, _completed: bool, out: &mut MetricMap) {
         let id = self.prefix(view.model());
         let dt = view.dt_s();
         let on = &self.errors_on_mm;
@@ -404,7 +404,7 @@ impl Probe for MotionProbe {
         out.push(format!("metrics/motion_error/{id}/residual_mm").into());
     }
 
-    fn sample(&self, view: &WorldView<'_>, out: &mut Vec<f64>) {
+    fn sample(&self, view: &Observation<'_>, out: &mut Vec<f64>) {
         let si = |p: Option<Point3<f64>>| {
             p.map_or(f64::NAN, |p| {
                 (p - self.plan_target).dot(&self.si_axis) * 1e3

@@ -4,7 +4,7 @@
 
 use nalgebra::Isometry3;
 
-use crate::engine::WorldView;
+use crate::engine::Observation;
 use crate::model::Model;
 use crate::sources::patient::{PatientModel, Role};
 
@@ -57,7 +57,7 @@ impl Probe for PatientProbe {
         }
     }
 
-    fn observe(&mut self, view: &WorldView<'_>) {
+    fn observe(&mut self, view: &Observation<'_>) {
         let (Some(p), Some(i)) = (&view.model().patient, self.target) else {
             return;
         };
@@ -76,7 +76,7 @@ impl Probe for PatientProbe {
         self.si_now_mm = measured * 1e3;
     }
 
-    fn finish(&self, _view: &WorldView<'_>, _completed: bool, out: &mut MetricMap) {
+    fn finish(&self, _view: &Observation<'_>, _completed: bool, out: &mut MetricMap) {
         let (m, e) = (span(self.si_measured), span(self.si_model));
         out.insert("patient.tumour_si_excursion_mm".into(), m);
         out.insert("patient.tumour_si_excursion_model_mm".into(), e);
@@ -96,7 +96,7 @@ impl Probe for PatientProbe {
         out.push("metrics/patient/skin_marker_ap_mm".into());
     }
 
-    fn sample(&self, view: &WorldView<'_>, out: &mut Vec<f64>) {
+    fn sample(&self, view: &Observation<'_>, out: &mut Vec<f64>) {
         let Some(p) = &view.model().patient else {
             out.extend([f64::NAN; 3]);
             return;

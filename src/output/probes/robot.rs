@@ -3,7 +3,7 @@
 
 use nalgebra::Point3;
 
-use crate::engine::WorldView;
+use crate::engine::Observation;
 use crate::events::{RunEvent, Touched};
 use crate::ids::RobotId;
 use crate::model::Model;
@@ -43,7 +43,7 @@ impl Probe for RobotProbe {
         }
     }
 
-    fn observe(&mut self, view: &WorldView<'_>) {
+    fn observe(&mut self, view: &Observation<'_>) {
         let flange = Point3::from(view.world_from_flange(self.robot).translation.vector);
         if let Some(prev) = self.flange_prev {
             self.path_length_m += (flange - prev).norm();
@@ -59,7 +59,7 @@ impl Probe for RobotProbe {
         }
     }
 
-    fn finish(&self, view: &WorldView<'_>, _completed: bool, out: &mut MetricMap) {
+    fn finish(&self, view: &Observation<'_>, _completed: bool, out: &mut MetricMap) {
         let id = &view.model().robots[self.robot.index()].id;
         out.insert(format!("{id}.flange_path_length_m"), self.path_length_m);
         out.insert(

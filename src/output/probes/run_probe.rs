@@ -1,6 +1,6 @@
 //! The run itself: `run_completed` (1 when the run reached its end, 0 when it stopped).
 
-use crate::engine::WorldView;
+use crate::engine::Observation;
 use crate::model::Model;
 
 use super::{MetricMap, Probe};
@@ -14,9 +14,9 @@ impl Probe for RunProbe {
         out.push("run_completed".into());
     }
 
-    fn observe(&mut self, _view: &WorldView<'_>) {}
+    fn observe(&mut self, _view: &Observation<'_>) {}
 
-    fn finish(&self, _view: &WorldView<'_>, completed: bool, out: &mut MetricMap) {
+    fn finish(&self, _view: &Observation<'_>, completed: bool, out: &mut MetricMap) {
         out.insert("run_completed".into(), if completed { 1.0 } else { 0.0 });
     }
 }

@@ -8,7 +8,7 @@
 use nalgebra::{Isometry3, Point3};
 
 use crate::control::stack::CorrectorKind;
-use crate::engine::WorldView;
+use crate::engine::Observation;
 use crate::events::RunEvent;
 use crate::ids::{RobotId, TaskId};
 use crate::model::{Model, TaskKind};
@@ -108,7 +108,7 @@ impl Probe for StackProbe {
         }
     }
 
-    fn observe(&mut self, view: &WorldView<'_>) {
+    fn observe(&mut self, view: &Observation<'_>) {
         for e in view.events() {
             match e {
                 RunEvent::PlanCorrected { task, .. } if *task == self.task => self.corrections += 1,
@@ -167,7 +167,7 @@ impl Probe for StackProbe {
         self.error_n += 1;
     }
 
-    fn finish(&self, view: &WorldView<'_>, _completed: bool, out: &mut MetricMap) {
+    fn finish(&self, view: &Observation<'_>, _completed: bool, out: &mut MetricMap) {
         let model = view.model();
         let id = self.prefix(model);
         let t = &model.tasks[self.task.index()];
@@ -213,7 +213,7 @@ impl Probe for StackProbe {
         }
     }
 
-    fn sample(&self, view: &WorldView<'_>, out: &mut Vec<f64>) {
+    fn sample(&self, view: &Observation<'_>, out: &mut Vec<f64>) {
         out.push(self.correction_now_mm);
         out.push(f64::from(u8::from(view.task_held(self.task))));
         if self.measures_error() {

@@ -1,7 +1,7 @@
 //! A Cartesian task: the tool's position and orientation error against the planned path,
 //! the dexterity of the arm along it (book §3.4), and the task's IK failures.
 
-use crate::engine::WorldView;
+use crate::engine::Observation;
 use crate::events::RunEvent;
 use crate::ids::{RobotId, TaskId};
 use crate::kinematics::closed_form::AnalyticKind;
@@ -76,7 +76,7 @@ impl Probe for ToolPathProbe {
         }
     }
 
-    fn observe(&mut self, view: &WorldView<'_>) {
+    fn observe(&mut self, view: &Observation<'_>) {
         let model = view.model();
         let TaskKind::Cartesian(plan) = &model.tasks[self.task.index()].kind else {
             return;
@@ -113,7 +113,7 @@ impl Probe for ToolPathProbe {
         }
     }
 
-    fn finish(&self, view: &WorldView<'_>, _completed: bool, out: &mut MetricMap) {
+    fn finish(&self, view: &Observation<'_>, _completed: bool, out: &mut MetricMap) {
         let id = &view.model().robots[self.robot.index()].id;
         out.insert(format!("{id}.tool_position_error_max_mm"), self.max_mm);
         out.insert(
@@ -141,7 +141,7 @@ impl Probe for ToolPathProbe {
         SeriesSpec::joints(r, "q_cmd_rad", "commanded", out);
     }
 
-    fn sample(&self, view: &WorldView<'_>, out: &mut Vec<f64>) {
+    fn sample(&self, view: &Observation<'_>, out: &mut Vec<f64>) {
         out.push(self.error_now_mm);
         let drive = view.drive(self.robot);
         out.extend_from_slice(&drive.q);

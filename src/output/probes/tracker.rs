@@ -9,11 +9,11 @@ use std::collections::VecDeque;
 use nalgebra::Point3;
 
 use crate::clock::{ScheduleCursor, Tick};
-use crate::engine::WorldView;
+use crate::engine::Observation;
 use crate::events::RunEvent;
 use crate::ids::SensorId;
 use crate::model::Model;
-use crate::sensors::optical::{OpticalTracker, patient_markers, tool_pose};
+use crate::sensors::optical::{OpticalTracker, patient_markers};
 use crate::sensors::{Reading, SensorKind};
 
 use super::{MetricMap, Probe, SeriesSpec, rms};
@@ -130,7 +130,7 @@ impl Probe for TrackerProbe {
         }
     }
 
-    fn observe(&mut self, view: &WorldView<'_>) {
+    fn observe(&mut self, view: &Observation<'_>) {
         let model = view.model();
         let Some(tracker) = self.tracker(model) else {
             return;
@@ -160,7 +160,7 @@ impl Probe for TrackerProbe {
                 .tools
                 .iter()
                 .map(|&t| {
-                    let (world_from_tool, _) = tool_pose(view, t);
+                    let (world_from_tool, _) = view.tool_pose(t);
                     camera_from_world * (world_from_tool * model.tools[t.index()].tip_in_tool)
                 })
                 .collect();
@@ -230,7 +230,7 @@ impl Probe for TrackerProbe {
         }
     }
 
-    fn finish(&self, view: &WorldView<'_>, _completed: bool, out: &mut MetricMap) {
+    fn finish(&self, view: &Observation<'_>, _completed: bool, out: &mut MetricMap) {
         let model = view.model();
         let id = &model.sensors[self.sensor.index()].id;
         let or_nan = |n: u64, v: f64| if n > 0 { v } else { f64::NAN };
@@ -283,7 +283,7 @@ impl Probe for TrackerProbe {
         }
     }
 
-    fn sample(&self, view: &WorldView<'_>, out: &mut Vec<f64>) {
+    fn sample(&self, view: &Observation<'_>, out: &mut Vec<f64>) {
         out.push(self.last_error_mm);
         out.push(self.hidden_now as f64);
         for s in &self.tools {
