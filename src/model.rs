@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use crate::clock::{Schedule, Tick};
 use crate::events::Names;
 use crate::ids::{BodyId, RobotId, SensorId, TaskId};
-use crate::sensors::{SensorKind, SensorModel};
+use crate::sensors::SensorModel;
 use crate::sim::SimParams;
 
 // The parts the model aggregates live below it, beside what reads them; they are named here
@@ -156,23 +156,20 @@ impl Names for Model {
         self.sensors.get(id.index()).map_or("?", |s| s.id.as_str())
     }
     fn marker(&self, sensor: SensorId, k: usize) -> &str {
-        let structure = match self.sensors.get(sensor.index()).map(|s| &s.kind) {
-            Some(SensorKind::Optical(o)) => o.markers.get(k).copied(),
-            _ => None,
-        };
+        let structure = self
+            .sensors
+            .get(sensor.index())
+            .and_then(|s| s.kind.watched_markers().get(k).copied());
         match (structure, &self.patient) {
             (Some(i), Some(p)) => p.structures.get(i).map_or("?", |s| s.id.as_str()),
             _ => "?",
         }
     }
     fn tool(&self, sensor: SensorId, k: usize) -> &str {
-        match self.sensors.get(sensor.index()).map(|s| &s.kind) {
-            Some(SensorKind::Optical(o)) => o
-                .tools
-                .get(k)
-                .and_then(|t| self.tools.get(t.index()))
-                .map_or("?", |t| t.id.as_str()),
-            _ => "?",
-        }
+        self.sensors
+            .get(sensor.index())
+            .and_then(|s| s.kind.watched_tools().get(k))
+            .and_then(|t| self.tools.get(t.index()))
+            .map_or("?", |t| t.id.as_str())
     }
 }

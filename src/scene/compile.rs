@@ -164,11 +164,11 @@ pub(super) fn compile(
         &mut rejected,
     ));
     let robot_ids: Vec<&str> = robots.iter().map(|r| r.id.as_str()).collect();
-    let stacks_rejected = super::compile_stack::compile_stacks(
+    let stacks_rejected = super::stack::compile_stacks(
         &mut c,
         file,
         &mut tasks,
-        &super::compile_stack::StackInputs {
+        &super::stack::StackInputs {
             sensors: &sensors,
             tools: &tools,
             robot_ids: &robot_ids,

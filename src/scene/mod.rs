@@ -6,13 +6,13 @@
 mod check;
 mod compile;
 mod compile_room;
-mod compile_stack;
 pub mod keypath;
 pub mod locate;
 pub mod overrides;
 mod parse;
 pub mod schema;
 mod sensor;
+mod stack;
 
 use std::fmt;
 use std::path::{Path, PathBuf};

@@ -118,6 +118,18 @@ pub trait Sensor {
     fn capabilities(&self) -> Capabilities {
         Capabilities::default()
     }
+
+    /// The patient structures whose markers its readings list, in reading order (what
+    /// the events' marker numbers refer to). Default: none.
+    fn watched_markers(&self) -> &[usize] {
+        &[]
+    }
+
+    /// The tools its readings list, in reading order (what the events' tool numbers refer
+    /// to). Default: none.
+    fn watched_tools(&self) -> &[crate::ids::ToolId] {
+        &[]
+    }
 }
 
 /// The kinds of sensor.
@@ -137,6 +149,16 @@ impl SensorKind {
     /// What the kind measures.
     pub fn capabilities(&self) -> Capabilities {
         self.as_sensor().capabilities()
+    }
+
+    /// The patient structures whose markers its readings list ([`Sensor::watched_markers`]).
+    pub fn watched_markers(&self) -> &[usize] {
+        self.as_sensor().watched_markers()
+    }
+
+    /// The tools its readings list ([`Sensor::watched_tools`]).
+    pub fn watched_tools(&self) -> &[crate::ids::ToolId] {
+        self.as_sensor().watched_tools()
     }
 
     fn as_sensor(&self) -> &dyn Sensor {

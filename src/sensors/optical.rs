@@ -211,6 +211,14 @@ impl Sensor for OpticalTracker {
         }
     }
 
+    fn watched_markers(&self) -> &[usize] {
+        &self.markers
+    }
+
+    fn watched_tools(&self) -> &[ToolId] {
+        &self.tools
+    }
+
     /// Markers and tools lost or found since the last sample.
     fn report(
         &self,

@@ -1,0 +1,373 @@
+//! The stack keys of `[[task]]` entries (style.md §6): `correctors`, `safety` and their
+//! parameter tables, checked against the executor they feed and the sensors and tools they
+//! read; and the one executor key that names a sensor, a `carm_aim` task's `imager`. Runs
+//! after the sensors are built, since these keys name them. The lists and the dispatch
+//! on a kind's name are here; each kind's table is compiled in its own file.
+
+mod beam_enable;
+mod hold_when_stale;
+mod image_guided;
+mod motion_compensation;
+
+use beam_enable::beam_enable;
+use hold_when_stale::hold_when_stale;
+use image_guided::image_guided;
+use motion_compensation::motion_compensation;
+
+use crate::control::stack::{CorrectorKind, SafetyKind};
+use crate::ids::SensorId;
+use crate::model::{RobotModel, TaskKind, TaskModel, ToolModel};
+use crate::scene::Problem;
+use crate::scene::check::Checker;
+use crate::scene::keypath::KeyPath;
+use crate::scene::parse::Parsed;
+use crate::scene::schema::{ImageGuidedSection, StackSection};
+use crate::sensors::{SensorKind, SensorModel};
+use crate::sources::patient::PatientModel;
+use crate::text::backticked;
+
+/// What the stacks read: the built sensors and tools, the scene's clock, and what was
+/// rejected already.
+pub(super) struct StackInputs<'a> {
+    pub sensors: &'a [SensorModel],
+    pub tools: &'a [ToolModel],
+    pub robot_ids: &'a [&'a str],
+    pub robots: &'a [RobotModel],
+    pub patient: Option<&'a PatientModel>,
+    pub physics_hz: f64,
+    pub rejected: &'a [String],
+}
+
+/// Fills each task's correctors and safety checks from its `[[task]]` entry. Returns the
+/// ids of the tasks whose stack had a problem (their metrics are not reported as unknown).
+pub(super) fn compile_stacks(
+    c: &mut Checker,
+    file: &Parsed,
+    tasks: &mut [TaskModel],
+    inputs: &StackInputs<'_>,
+) -> Vec<String> {
+    let mut rejected = Vec::new();
+    for (i, entry, stack) in &file.task {
+        let tp = KeyPath::root().key("task").index(*i);
+        let device = entry.device();
+        if inputs.rejected.iter().any(|r| r == device) {
+            continue;
+        }
+        let Some(task) = tasks
+            .iter_mut()
+            .find(|t| inputs.robot_ids.get(t.device.index()) == Some(&device))
+        else {
+            continue;
+        };
+        let before = c.problems.len();
+        if let crate::scene::schema::TaskSection::Aim(a) = entry
+            && let Some(name) = &a.imager
+        {
+            let imager = aim_imager(c, &tp.key("imager"), name, task, inputs);
+            if let TaskKind::Aim(plan) = &mut task.kind {
+                plan.imager = imager;
+            }
+        }
+        let (correctors, safety) = stack_of(c, &tp, stack, task, inputs);
+        let lost = correctors.len() < stack.correctors.len() || safety.len() < stack.safety.len();
+        task.correctors = correctors;
+        task.safety = safety;
+        // A stack with a problem, or one that lost a part to a sensor rejected for its own
+        // problems: its metrics are follow-ons, not reported unknown.
+        if c.problems.len() > before || lost {
+            rejected.push(task.id.clone());
+        }
+    }
+    rejected
+}
+
+/// The `imager` of a `carm_aim` task: a `c_arm` imager riding on the task's C-arm.
+fn aim_imager(
+    c: &mut Checker,
+    at: &KeyPath,
+    name: &str,
+    task: &TaskModel,
+    inputs: &StackInputs<'_>,
+) -> Option<SensorId> {
+    let imager = sensor_of(
+        c,
+        at.clone(),
+        Some(name),
+        inputs,
+        |k| matches!(k, SensorKind::CArm(_)),
+        ("a", "C-arm imager"),
+    )?;
+    if let SensorKind::CArm(x) = &inputs.sensors[imager.index()].kind
+        && x.robot != task.device
+    {
+        c.problems.push(Problem::at(
+            at.clone(),
+            format!("\"{name}\""),
+            format!(
+                "rides on {}, not on this task's C-arm {}",
+                inputs.robot_ids.get(x.robot.index()).unwrap_or(&"?"),
+                inputs.robot_ids.get(task.device.index()).unwrap_or(&"?")
+            ),
+        ));
+        return None;
+    }
+    Some(imager)
+}
+
+fn stack_of(
+    c: &mut Checker,
+    tp: &KeyPath,
+    stack: &StackSection,
+    task: &TaskModel,
+    inputs: &StackInputs<'_>,
+) -> (Vec<CorrectorKind>, Vec<SafetyKind>) {
+    let executor = &task.kind;
+    let mut correctors = Vec::new();
+    let mut safety = Vec::new();
+    // A parameter table without its kind in the list would be silently ignored.
+    for (names, list_key, listed) in [
+        (&CorrectorKind::NAMES[..], "correctors", &stack.correctors),
+        (&SafetyKind::NAMES[..], "safety", &stack.safety),
+    ] {
+        for &key in names {
+            if stack.has_table(key) && !listed.iter().any(|k| k == key) {
+                c.problems.push(Problem::missing(
+                    tp.key(key),
+                    format!(
+                        "is given but `{key}` is not in {list_key}; add it there, or remove the table"
+                    ),
+                ));
+            }
+        }
+    }
+    for (k, name) in stack.correctors.iter().enumerate() {
+        let kp = tp.key("correctors").index(k);
+        if stack.correctors[..k].contains(name) {
+            c.problems
+                .push(Problem::at(kp, format!("\"{name}\""), "is listed twice"));
+            continue;
+        }
+        match name.as_str() {
+            "image_guided" => {
+                if matches!(executor, TaskKind::Joint(_)) {
+                    c.problems.push(Problem::at(
+                        kp,
+                        format!("\"{name}\""),
+                        "corrects poses, and a joint_trajectory has none: use executor = \"cartesian_path\" or \"carm_aim\"",
+                    ));
+                    continue;
+                }
+                let section = stack.image_guided.clone().unwrap_or(ImageGuidedSection {
+                    imager: None,
+                    threshold_mm: 1.0,
+                    threshold_deg: 1.0,
+                    stop_mm: 5.0,
+                    rotation: true,
+                });
+                if let Some(g) = image_guided(c, &tp.key("image_guided"), &section, inputs) {
+                    correctors.push(CorrectorKind::ImageGuided(g));
+                }
+            }
+            "motion_compensation" => {
+                if !matches!(executor, TaskKind::Cartesian(_)) {
+                    c.problems.push(Problem::at(
+                        kp,
+                        format!("\"{name}\""),
+                        "moves the beam poses of a plan: use executor = \"cartesian_path\" with the beam nodes as tool poses",
+                    ));
+                    continue;
+                }
+                match &stack.motion_compensation {
+                    Some(m) => {
+                        if let Some(m) =
+                            motion_compensation(c, &tp.key("motion_compensation"), m, task, inputs)
+                        {
+                            correctors.push(CorrectorKind::MotionCompensation(Box::new(m)));
+                        }
+                    }
+                    None => c.problems.push(Problem::missing(
+                        tp.key("motion_compensation"),
+                        "motion_compensation needs its table: [task.motion_compensation] with target_xyz_m = [x, y, z] (the planned target)",
+                    )),
+                }
+            }
+            _ => c.problems.push(Problem::at(
+                kp,
+                format!("\"{name}\""),
+                format!(
+                    "is not a corrector (correctors: {})",
+                    backticked(&CorrectorKind::NAMES)
+                ),
+            )),
+        }
+    }
+    for (k, name) in stack.safety.iter().enumerate() {
+        let kp = tp.key("safety").index(k);
+        if stack.safety[..k].contains(name) {
+            c.problems
+                .push(Problem::at(kp, format!("\"{name}\""), "is listed twice"));
+            continue;
+        }
+        match name.as_str() {
+            "hold_when_stale" => match &stack.hold_when_stale {
+                Some(h) => {
+                    if let Some(h) = hold_when_stale(c, &tp.key("hold_when_stale"), h, inputs) {
+                        safety.push(SafetyKind::HoldWhenStale(h));
+                    }
+                }
+                None => c.problems.push(Problem::missing(
+                    tp.key("hold_when_stale"),
+                    "hold_when_stale needs its table: [task.hold_when_stale] with tool = \"…\" (the tracked tool to watch)",
+                )),
+            },
+            "beam_enable" => {
+                if k + 1 != stack.safety.len() {
+                    c.problems.push(Problem::at(
+                        kp,
+                        format!("\"{name}\""),
+                        "must be the last safety check: it decides on the beam knowing whether the others hold the device",
+                    ));
+                    continue;
+                }
+                let Some(CorrectorKind::MotionCompensation(m)) = correctors
+                    .iter()
+                    .find(|k| matches!(k, CorrectorKind::MotionCompensation(_)))
+                else {
+                    if stack.motion_compensation.is_none() {
+                        c.problems.push(Problem::at(
+                            kp,
+                            format!("\"{name}\""),
+                            "gates the beam on the tracking of a motion_compensation corrector: add \"motion_compensation\" to correctors",
+                        ));
+                    }
+                    continue;
+                };
+                let section = stack.beam_enable.clone().unwrap_or_default();
+                if let Some(b) = beam_enable(c, &tp.key("beam_enable"), &section, m, task, inputs) {
+                    safety.push(SafetyKind::BeamEnable(b));
+                }
+            }
+            _ => c.problems.push(Problem::at(
+                kp,
+                format!("\"{name}\""),
+                format!(
+                    "is not a safety check (safety: {})",
+                    backticked(&SafetyKind::NAMES)
+                ),
+            )),
+        }
+    }
+    (correctors, safety)
+}
+
+/// The sensor a stack entry reads: the one named, or the scene's only one of the kind.
+/// None (with a problem, unless the named one was rejected) when there is no such sensor.
+pub(super) fn sensor_of(
+    c: &mut Checker,
+    at: KeyPath,
+    named: Option<&str>,
+    inputs: &StackInputs<'_>,
+    is_kind: fn(&SensorKind) -> bool,
+    (article, kind): (&str, &str),
+) -> Option<SensorId> {
+    let of_kind: Vec<usize> = (0..inputs.sensors.len())
+        .filter(|&s| is_kind(&inputs.sensors[s].kind))
+        .collect();
+    let names = || {
+        let ids: Vec<&str> = of_kind
+            .iter()
+            .map(|&s| inputs.sensors[s].id.as_str())
+            .collect();
+        if ids.is_empty() {
+            "none".to_string()
+        } else {
+            ids.join(", ")
+        }
+    };
+    match named {
+        Some(n) => match of_kind.iter().find(|&&s| inputs.sensors[s].id == n) {
+            Some(&s) => Some(SensorId::from_index(s)),
+            None => {
+                if !inputs.rejected.iter().any(|r| r == n) {
+                    c.problems.push(Problem::at(
+                        at,
+                        format!("\"{n}\""),
+                        format!(
+                            "is not {article} {kind} of this scene ({kind}s: {})",
+                            names()
+                        ),
+                    ));
+                }
+                None
+            }
+        },
+        None => match of_kind.as_slice() {
+            [s] => Some(SensorId::from_index(*s)),
+            // A sensor rejected for its own problems is not reported missing again.
+            [] if !inputs.rejected.is_empty() => None,
+            [] => {
+                c.problems.push(Problem::missing(
+                    at,
+                    format!("the scene has no {kind} to read: add {article} [[{kind}]]"),
+                ));
+                None
+            }
+            _ => {
+                c.problems.push(Problem::missing(
+                    at,
+                    format!("the scene has several {kind}s ({}): name one", names()),
+                ));
+                None
+            }
+        },
+    }
+}
+
+/// The index of tool `id` among the tools tracker `tracker` watches; a problem at `key`
+/// when no tool has that id or the tracker does not watch it (the id is checked even
+/// without a tracker, so one run reports both mistakes).
+pub(super) fn tracked_tool(
+    c: &mut Checker,
+    key: &KeyPath,
+    id: &str,
+    tracker: Option<SensorId>,
+    inputs: &StackInputs<'_>,
+) -> Option<usize> {
+    let tool = match inputs.tools.iter().position(|t| t.id == id) {
+        Some(k) => k,
+        None => {
+            if !inputs.rejected.iter().any(|r| r == id) {
+                let known: Vec<&str> = inputs.tools.iter().map(|t| t.id.as_str()).collect();
+                c.problems.push(Problem::at(
+                    key.clone(),
+                    format!("\"{id}\""),
+                    format!(
+                        "no tool has this id (tools: {})",
+                        if known.is_empty() {
+                            "none".to_string()
+                        } else {
+                            known.join(", ")
+                        }
+                    ),
+                ));
+            }
+            return None;
+        }
+    };
+    let tracker = tracker?;
+    let SensorKind::Optical(o) = &inputs.sensors[tracker.index()].kind else {
+        return None;
+    };
+    let among = o.tools.iter().position(|t| t.index() == tool);
+    if among.is_none() {
+        c.problems.push(Problem::at(
+            key.clone(),
+            format!("\"{id}\""),
+            format!(
+                "is not watched by tracker `{}`: add it to that tracker's tools",
+                inputs.sensors[tracker.index()].id
+            ),
+        ));
+    }
+    among
+}
