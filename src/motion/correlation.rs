@@ -644,17 +644,42 @@ mod tests {
         }
     }
 
+    /// ST-10's ε-SVR (RBF γ = 0.1 on standardised (s, v), C = 100, ε = 0.1 mm, spec §3.6.7)
+    /// trained on `(x, p)`, as a predictor of the target.
+    fn st_10_svr(x: &[Vec<f64>], p: &[Vector3<f64>]) -> impl Fn(&[f64]) -> Vector3<f64> {
+        let stats: Vec<(f64, f64)> = (0..2)
+            .map(|a| {
+                let m = x.iter().map(|r| r[a]).sum::<f64>() / x.len() as f64;
+                let v = x.iter().map(|r| (r[a] - m).powi(2)).sum::<f64>() / x.len() as f64;
+                (m, v.sqrt())
+            })
+            .collect();
+        let std = move |r: &[f64]| -> Vec<f64> {
+            (0..2).map(|a| (r[a] - stats[a].0) / stats[a].1).collect()
+        };
+        let xs: Vec<Vec<f64>> = x.iter().map(|r| std(r)).collect();
+        let zs: Vec<f64> = p.iter().map(|q| q.z).collect();
+        let svr = crate::motion::svr::Svr::fit(
+            &xs,
+            &zs,
+            crate::motion::svr::Kernel::Rbf { gamma: 0.1 },
+            100.0,
+            0.1,
+            1e-3,
+        )
+        .unwrap();
+        move |r: &[f64]| Vector3::new(0.0, 0.0, svr.predict(&std(r)))
+    }
+
+    /// ST-10 with both of its training sizes: on 40 samples the line, the two-line model,
+    /// the affine (s, v) model and the SVR each meet their bound, and the SVR beats the
+    /// affine model on average; on 20 samples the SVR stays within 0.45 × the line.
     #[test]
     fn st_10_hysteresis_models_beat_the_line_on_h1() {
         use rand::RngExt;
         let (mut svr_sum, mut affine_sum) = (0.0, 0.0);
         for seed in 0..20 {
-            let mut pick = crate::rng::rng_for(seed, "st/h1/times");
-            let train_t: Vec<f64> = (0..40)
-                .map(|_| 10.0 + 120.0 * pick.random::<f64>())
-                .collect();
             let test_t: Vec<f64> = (0..=800).map(|k| 140.0 + 0.2 * k as f64).collect();
-            let (x, p) = h1(seed, &train_t);
             let (xt, pt) = h1(seed, &test_t);
             let rms = |f: &dyn Fn(&[f64]) -> Vector3<f64>| {
                 (xt.iter()
@@ -664,48 +689,40 @@ mod tests {
                     / xt.len() as f64)
                     .sqrt()
             };
-            let s_only: Vec<Vec<f64>> = x.iter().map(|r| vec![r[0]]).collect();
-            let line = LeastSquares::fit(&s_only, &p, Basis::Polynomial(1), 0.0).unwrap();
-            let r_line = rms(&|r| line.predict(&r[..1]));
-            assert!((2.0..=3.0).contains(&r_line), "seed {seed}: line {r_line}");
-            let two = TwoBranch::fit(&x, &p, 1, 0.0).unwrap();
-            let r_two = rms(&|r| two.predict(r));
-            assert!(
-                r_two <= 0.8 * r_line,
-                "seed {seed}: two lines {r_two} vs {r_line}"
-            );
-            let affine = LeastSquares::fit(&x, &p, Basis::Affine, 0.0).unwrap();
-            let r_aff = rms(&|r| affine.predict(r));
-            assert!(r_aff <= 0.6, "seed {seed}: affine (s, v) {r_aff}");
-            // ε-SVR, RBF γ = 0.1 on standardised (s, v), C = 100, ε = 0.1 mm (spec §3.6.7).
-            let stats: Vec<(f64, f64)> = (0..2)
-                .map(|a| {
-                    let m = x.iter().map(|r| r[a]).sum::<f64>() / x.len() as f64;
-                    let v = x.iter().map(|r| (r[a] - m).powi(2)).sum::<f64>() / x.len() as f64;
-                    (m, v.sqrt())
-                })
-                .collect();
-            let std = |r: &[f64]| -> Vec<f64> {
-                (0..2).map(|a| (r[a] - stats[a].0) / stats[a].1).collect()
-            };
-            let xs: Vec<Vec<f64>> = x.iter().map(|r| std(r)).collect();
-            let zs: Vec<f64> = p.iter().map(|q| q.z).collect();
-            let svr = crate::motion::svr::Svr::fit(
-                &xs,
-                &zs,
-                crate::motion::svr::Kernel::Rbf { gamma: 0.1 },
-                100.0,
-                0.1,
-                1e-3,
-            )
-            .unwrap();
-            let r_svr = rms(&|r| Vector3::new(0.0, 0.0, svr.predict(&std(r))));
-            assert!(
-                r_svr <= 0.5 && r_svr <= 0.25 * r_line,
-                "seed {seed}: SVR {r_svr} (line {r_line})"
-            );
-            svr_sum += r_svr;
-            affine_sum += r_aff;
+            for n_train in [40, 20] {
+                let mut pick = crate::rng::rng_for(seed, "st/h1/times");
+                let train_t: Vec<f64> = (0..n_train)
+                    .map(|_| 10.0 + 120.0 * pick.random::<f64>())
+                    .collect();
+                let (x, p) = h1(seed, &train_t);
+                let s_only: Vec<Vec<f64>> = x.iter().map(|r| vec![r[0]]).collect();
+                let line = LeastSquares::fit(&s_only, &p, Basis::Polynomial(1), 0.0).unwrap();
+                let r_line = rms(&|r| line.predict(&r[..1]));
+                let r_svr = rms(&st_10_svr(&x, &p));
+                if n_train == 20 {
+                    assert!(
+                        r_svr <= 0.45 * r_line,
+                        "seed {seed}, 20 samples: SVR {r_svr} (line {r_line})"
+                    );
+                    continue;
+                }
+                assert!((2.0..=3.0).contains(&r_line), "seed {seed}: line {r_line}");
+                let two = TwoBranch::fit(&x, &p, 1, 0.0).unwrap();
+                let r_two = rms(&|r| two.predict(r));
+                assert!(
+                    r_two <= 0.8 * r_line,
+                    "seed {seed}: two lines {r_two} vs {r_line}"
+                );
+                let affine = LeastSquares::fit(&x, &p, Basis::Affine, 0.0).unwrap();
+                let r_aff = rms(&|r| affine.predict(r));
+                assert!(r_aff <= 0.6, "seed {seed}: affine (s, v) {r_aff}");
+                assert!(
+                    r_svr <= 0.5 && r_svr <= 0.25 * r_line,
+                    "seed {seed}: SVR {r_svr} (line {r_line})"
+                );
+                svr_sum += r_svr;
+                affine_sum += r_aff;
+            }
         }
         assert!(svr_sum < affine_sum, "{svr_sum} vs {affine_sum}");
     }
