@@ -18,7 +18,6 @@ pub mod joint;
 pub mod motion_compensation;
 pub mod solve;
 pub mod stack;
-
 pub mod task;
 
 pub use contract::{Command, ExecInput, Executor, Inbox, TaskTime};

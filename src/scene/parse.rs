@@ -723,8 +723,10 @@ mod tests {
             assert!(task_keys().contains(name), "{name}");
             assert!(!StackSection::default().has_table(name), "{name}");
         }
-        let given: StackSection =
-            toml::from_str("hold_when_stale = { tool = \"probe\" }\n").unwrap();
+        let Ok(given) = toml::from_str::<StackSection>("hold_when_stale = { tool = \"probe\" }\n")
+        else {
+            panic!("a stack with a hold_when_stale table does not parse");
+        };
         assert!(given.has_table("hold_when_stale"));
         assert!(!given.has_table("image_guided"));
         for name in TaskKind::NAMES {
