@@ -305,12 +305,13 @@ mod tests {
         DrrVolume::new(attenuation(&ct_of_labels(&labels), MU_WATER_PER_MM))
     }
 
-    /// Deviates from the spec's bound: see the README's "Deviations from the spec's bounds".
+    /// TV-DRR-3 on the spec's geometry: the head at 64³ × 3 mm, two views at ±45° (SAD
+    /// 1000 mm, SID 1500 mm), 200 × 200 mm detectors at 1-mm pitch, the 729-pose library.
     #[test]
     fn tv_drr_3_the_stereo_library_on_and_off_the_grid_and_the_refinement() {
         let ct = head_ct();
         let centre = Point3::origin();
-        let views = stereo_views(centre, 1000.0, 1500.0, 100, 2.0);
+        let views = stereo_views(centre, 1000.0, 1500.0, 200, 1.0);
         let planned = Isometry3::identity();
         let lib = DrrLibrary::build(&ct, &views, centre, planned, 4.0, 1.0).unwrap();
         assert_eq!(lib.entries.len(), 729);
