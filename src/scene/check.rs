@@ -60,7 +60,9 @@ impl Checker {
             self.problems.push(Problem::num(
                 p,
                 v,
-                format!("must be a positive number up to {} {unit}", fmt_num(max)),
+                format!("must be a positive number up to {} {unit}", fmt_num(max))
+                    .trim_end()
+                    .to_string(),
             ));
             false
         }
@@ -77,6 +79,8 @@ impl Checker {
         } else {
             let m = if max < f64::MAX {
                 format!("must be zero or positive, up to {} {unit}", fmt_num(max))
+                    .trim_end()
+                    .to_string()
             } else {
                 "must be zero or positive".to_string()
             };
