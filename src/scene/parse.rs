@@ -212,7 +212,19 @@ fn task_keys() -> &'static [&'static str] {
     });
     &KEYS
 }
-const WAYPOINT_KEYS: &[&str] = &["t_s", "q_deg", "xyz_m", "rpy_deg", "hold_s"];
+/// Every key of a `[[task]]` waypoint: a joint waypoint's and a tool pose's, from the schema.
+fn waypoint_keys() -> &'static [&'static str] {
+    static KEYS: std::sync::LazyLock<Vec<&'static str>> = std::sync::LazyLock::new(|| {
+        let mut keys: Vec<&'static str> = fields_of::<WaypointSpec>().to_vec();
+        for k in fields_of::<PoseWaypoint>() {
+            if !keys.contains(k) {
+                keys.push(k);
+            }
+        }
+        keys
+    });
+    &KEYS
+}
 
 /// What a scene written for medrob ≤ 0.1 is told about its `[controller]`.
 const OLD_CONTROLLER: &str = "`[controller]` is gone: control tasks are `[[task]]` entries, \
@@ -574,7 +586,7 @@ fn known_keys(path: &KeyPath) -> &'static [&'static str] {
         ["body", "motion"] => fields_of::<MotionSpec>(),
         ["body", "motion", "points"] => fields_of::<MotionPoint>(),
         ["task"] => task_keys(),
-        ["task", "waypoints"] => WAYPOINT_KEYS,
+        ["task", "waypoints"] => waypoint_keys(),
         ["task", "targets"] => fields_of::<AimTarget>(),
         ["task", "image_guided"] => fields_of::<ImageGuidedSection>(),
         ["task", "hold_when_stale"] => fields_of::<HoldWhenStaleSection>(),
