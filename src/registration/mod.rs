@@ -4,6 +4,7 @@
 //! the working volume, the facing test and camera-frame noise. nalgebra only; lengths in
 //! the caller's unit (the spec's test vectors run in mm).
 
+pub mod accuracy;
 pub mod carm_calibration;
 pub mod contour;
 pub mod deformation;
@@ -15,6 +16,7 @@ pub mod kdtree;
 pub mod landmark;
 pub mod mutual_information;
 pub mod nlocalizer;
+pub mod pivot;
 pub mod point_io;
 pub mod rigid;
 pub mod tracking;
