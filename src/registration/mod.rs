@@ -14,6 +14,7 @@ pub mod icp;
 pub mod io;
 pub mod kdtree;
 pub mod landmark;
+pub mod magnetic;
 pub mod mutual_information;
 pub mod nlocalizer;
 pub mod pivot;
