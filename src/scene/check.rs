@@ -52,6 +52,21 @@ impl Checker {
         }
     }
 
+    /// A count (pixels, phases, pairs) within `range`; else the problem `message` at `p`.
+    pub(super) fn count_within(
+        &mut self,
+        p: KeyPath,
+        v: usize,
+        range: std::ops::RangeInclusive<usize>,
+        message: impl Into<String>,
+    ) -> bool {
+        let ok = range.contains(&v);
+        if !ok {
+            self.problems.push(Problem::num(p, v as f64, message));
+        }
+        ok
+    }
+
     /// 0 < v ≤ max.
     pub(super) fn positive_max(&mut self, p: KeyPath, v: f64, max: f64, unit: &str) -> bool {
         if v > 0.0 && v <= max {

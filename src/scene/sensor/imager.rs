@@ -160,15 +160,12 @@ fn image_spec(
     at: &KeyPath,
     img: &crate::scene::schema::ImageSection,
 ) -> Option<crate::sensors::xray_image::ImageSpec> {
-    let mut ok = true;
-    if !(1..=MAX_IMAGE_PX).contains(&img.size_px) {
-        c.problems.push(Problem::num(
-            at.key("size_px"),
-            img.size_px as f64,
-            format!("must be from 1 to {MAX_IMAGE_PX} pixels"),
-        ));
-        ok = false;
-    }
+    let mut ok = c.count_within(
+        at.key("size_px"),
+        img.size_px,
+        1..=MAX_IMAGE_PX,
+        format!("must be from 1 to {MAX_IMAGE_PX} pixels"),
+    );
     ok &= c.non_negative_max(
         at.key("photons_per_px"),
         img.photons_per_px,
@@ -343,15 +340,12 @@ fn four_d_ct(
     spec: &FourDctSection,
     patient: &PatientModel,
 ) -> Option<FourDct> {
-    let mut ok = true;
-    if !(2..=100).contains(&spec.phases) {
-        c.problems.push(Problem::num(
-            at.key("phases"),
-            spec.phases as f64,
-            "must be from 2 to 100",
-        ));
-        ok = false;
-    }
+    let mut ok = c.count_within(
+        at.key("phases"),
+        spec.phases,
+        2..=100,
+        "must be from 2 to 100",
+    );
     if let Some(v) = spec.start_s {
         ok &= c.non_negative_max(at.key("start_s"), v, bounds::MAX_TIME_S, "s");
     }

@@ -47,36 +47,25 @@ pub(super) fn motion_compensation(
         bounds::MAX_LENGTH_M,
         "m",
     );
-    let degree_ok = (1..=5).contains(&m.degree);
-    if !degree_ok {
-        c.problems.push(Problem::num(
-            at.key("degree"),
-            m.degree as f64,
-            "must be from 1 to 5",
-        ));
-        ok = false;
-    }
+    let degree_ok = c.count_within(at.key("degree"), m.degree, 1..=5, "must be from 1 to 5");
+    ok &= degree_ok;
     let buffer = m.buffer.unwrap_or(if m.model == CorrelationModelSpec::Svr {
         40
     } else {
         15
     });
-    if !(2..=500).contains(&buffer) {
-        c.problems.push(Problem::num(
-            at.key("buffer"),
-            buffer as f64,
-            "must be from 2 to 500 pairs",
-        ));
-        ok = false;
-    }
-    if !(1..=buffer).contains(&m.min_pairs) {
-        c.problems.push(Problem::num(
-            at.key("min_pairs"),
-            m.min_pairs as f64,
-            format!("must be from 1 to buffer = {buffer}"),
-        ));
-        ok = false;
-    }
+    ok &= c.count_within(
+        at.key("buffer"),
+        buffer,
+        2..=500,
+        "must be from 2 to 500 pairs",
+    );
+    ok &= c.count_within(
+        at.key("min_pairs"),
+        m.min_pairs,
+        1..=buffer,
+        format!("must be from 1 to buffer = {buffer}"),
+    );
     let model = match m.model {
         CorrelationModelSpec::TwoPoint => ModelKind::TwoPoint,
         CorrelationModelSpec::PiecewiseLinear => ModelKind::PiecewiseLinear,
