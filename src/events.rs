@@ -2,7 +2,7 @@
 //! carries the ids and the data of its cause, and is turned into words only at the report
 //! and the recording, where [`RunEvent::describe`] names the parts.
 
-use crate::ids::{BodyId, RobotId, SensorId, TaskId};
+use crate::ids::{BodyId, CalibrationId, RobotId, SensorId, TaskId};
 use crate::kinematics::{IkError, KinError, TrajectoryError};
 
 /// What a robot link touched or stopped touching.
@@ -340,6 +340,24 @@ pub enum RunEvent {
         /// The task.
         task: TaskId,
     },
+    /// A pivot calibration was solved.
+    PivotCalibrated {
+        /// The stage.
+        calibration: CalibrationId,
+        /// Poses used.
+        poses: usize,
+        /// RMS residual (m).
+        rms_m: f64,
+        /// The tip in the tool frame (m).
+        tip_m: [f64; 3],
+    },
+    /// A calibration stage could not solve (too few poses, no rotation).
+    CalibrationFailed {
+        /// The stage.
+        calibration: CalibrationId,
+        /// Why.
+        why: String,
+    },
     /// rapier quarantined a body with non-finite numbers: the run stops.
     NonFinite,
 }
@@ -358,6 +376,8 @@ pub trait Names {
     fn marker(&self, sensor: SensorId, k: usize) -> &str;
     /// The id of tool `k` of a tracker.
     fn tool(&self, sensor: SensorId, k: usize) -> &str;
+    /// The scene id of a calibration stage.
+    fn calibration(&self, id: CalibrationId) -> &str;
 }
 
 impl RunEvent {
@@ -390,6 +410,8 @@ impl RunEvent {
             RunEvent::BeamOff { .. } => "beam_off",
             RunEvent::TargetUnreachable { .. } => "target_unreachable",
             RunEvent::TargetReachable { .. } => "target_reachable",
+            RunEvent::PivotCalibrated { .. } => "pivot_calibrated",
+            RunEvent::CalibrationFailed { .. } => "calibration_failed",
             RunEvent::NonFinite => "non_finite",
         }
     }
@@ -408,6 +430,7 @@ impl RunEvent {
                 | RunEvent::CorrelationUpdated { .. }
                 | RunEvent::BeamOn { .. }
                 | RunEvent::TargetReachable { .. }
+                | RunEvent::PivotCalibrated { .. }
         )
     }
 
@@ -664,6 +687,25 @@ impl RunEvent {
             ),
             RunEvent::TargetReachable { task } => {
                 format!("task `{}`: target in reach again", n.task(*task))
+            }
+            RunEvent::PivotCalibrated {
+                calibration,
+                poses,
+                rms_m,
+                tip_m,
+            } => format!(
+                "calibration `{}`: pivot solved from {poses} poses: tip at ({:.2}, {:.2}, {:.2}) mm in the tool frame, RMS residual {:.3} mm",
+                n.calibration(*calibration),
+                tip_m[0] * 1e3,
+                tip_m[1] * 1e3,
+                tip_m[2] * 1e3,
+                rms_m * 1e3
+            ),
+            RunEvent::CalibrationFailed { calibration, why } => {
+                format!(
+                    "calibration `{}` failed: {why}",
+                    n.calibration(*calibration)
+                )
             }
             RunEvent::NonFinite => {
                 "rapier quarantined a body with non-finite numbers; the run stops".to_string()

@@ -42,3 +42,7 @@ id_type!(
     /// A control task: `Model::tasks[i]`.
     TaskId
 );
+id_type!(
+    /// A calibration stage: `Model::calibrations[i]`.
+    CalibrationId
+);

@@ -32,6 +32,7 @@ pub mod kinematics;
 pub mod math;
 pub mod model;
 pub mod motion;
+pub mod navigation;
 pub mod output;
 pub mod registration;
 pub mod rng;

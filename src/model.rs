@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use crate::clock::{Schedule, Tick};
 use crate::events::Names;
-use crate::ids::{BodyId, RobotId, SensorId, TaskId};
+use crate::ids::{BodyId, CalibrationId, RobotId, SensorId, TaskId};
 use crate::sensors::SensorModel;
 use crate::sim::SimParams;
 
@@ -58,6 +58,8 @@ pub struct Model {
     pub patient: Option<crate::sources::patient::PatientModel>,
     /// Tracked tools (marker sets).
     pub tools: Vec<ToolModel>,
+    /// Calibration stages (run before the tasks in each tick).
+    pub calibrations: Vec<crate::navigation::CalibrationModel>,
     /// Pass/fail conditions.
     pub expectations: Vec<Expectation>,
     /// The effective scene text (after `--set`).
@@ -171,5 +173,10 @@ impl Names for Model {
             .and_then(|s| s.kind.watched_tools().get(k))
             .and_then(|t| self.tools.get(t.index()))
             .map_or("?", |t| t.id.as_str())
+    }
+    fn calibration(&self, id: CalibrationId) -> &str {
+        self.calibrations
+            .get(id.index())
+            .map_or("?", |c| c.id.as_str())
     }
 }

@@ -82,7 +82,7 @@ fn algorithm_modules_import_neither_the_simulation_nor_rapier_nor_rerun() {
 #[test]
 fn controllers_read_only_their_inbox() {
     let hits = offending(
-        &["control"],
+        &["control", "navigation"],
         &[
             "rapier3d",
             "rerun",
@@ -120,6 +120,7 @@ fn the_room_and_the_families_sit_below_the_model_and_the_engine() {
         (&["sources"][..], &["crate::sensors", "crate::control"][..]),
         (&["sensors"][..], &["crate::control", "Observation"][..]),
         (&["control"][..], &[][..]),
+        (&["navigation"][..], &[][..]),
     ] {
         let forbidden: Vec<&str> = above.iter().chain(also).copied().collect();
         hits.extend(offending(modules, &forbidden));
@@ -138,7 +139,7 @@ fn the_room_and_the_families_sit_below_the_model_and_the_engine() {
 #[test]
 fn no_measurement_controller_or_motion_algorithm_reads_ground_truth() {
     let hits = offending(
-        &["sensors", "control", "motion"],
+        &["sensors", "control", "navigation", "motion"],
         &[".driver.", "_true", "inhaling("],
     );
     // The generator G is the driver: its own module defines it.

@@ -7,6 +7,7 @@ mod common;
 mod defects;
 mod hardening;
 mod layers;
+mod navigation;
 mod readme;
 mod recording;
 mod scenes;

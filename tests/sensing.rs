@@ -292,7 +292,7 @@ fn tv_trk_3_a_tool_at_100_mm_per_s_with_5_ms_latency_lags_by_half_a_millimetre()
         let view = sim.view();
         if let Some(d) = view.delivered(cam)
             && d.available_at + 1 == view.tick()
-            && let Reading::Optical(f) = &d.value
+            && let Reading::Tracked(f) = &d.value
         {
             let reported = f.tools[0].as_ref().expect("the tool is in sight").tip.x;
             // What the controller has at the delivery tick against the truth then.
@@ -1139,11 +1139,11 @@ waypoints = [{}]
         let view = sim.view();
         if sample_ticks.contains(&view.tick())
             && let Some(d) = view.delivered(cam)
-            && let Reading::Optical(f) = &d.value
+            && let Reading::Tracked(f) = &d.value
             && let Some(Some(tool)) = f.tools.first()
         {
             a.push(base.inverse() * view.world_from_flange(robot));
-            b.push(tool.camera_from_tool);
+            b.push(tool.tracker_from_tool);
         }
     }
     assert!(a.len() >= 12, "only {} poses seen", a.len());

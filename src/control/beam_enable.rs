@@ -81,7 +81,7 @@ impl BeamEnable {
         }
         let reading = inbox.reading(self.tracker);
         let frame = match reading.map(|r| &r.value) {
-            Some(Reading::Optical(f)) => Some(f),
+            Some(Reading::Tracked(f)) => Some(f),
             _ => None,
         };
         let Some(frame) = frame else {

@@ -301,14 +301,14 @@ impl MotionCompensation {
             return;
         }
         if let Some(stamped) = inbox.reading(self.tracker)
-            && let Reading::Optical(frame) = &stamped.value
+            && let Reading::Tracked(frame) = &stamped.value
             && let Some(Some(pose)) = frame.tools.get(cal.tool)
             && st
                 .tool_track
                 .last()
                 .is_none_or(|(t, _)| *t != stamped.measured_at)
         {
-            let p = pose.camera_from_tool.translation.vector * 1e3;
+            let p = pose.tracker_from_tool.translation.vector * 1e3;
             if p.iter().all(|v| v.is_finite()) {
                 st.tool_track.push((stamped.measured_at, p));
             }
@@ -740,7 +740,7 @@ impl Corrector for MotionCompensation {
         // 1. The surrogate, when a complete new reading arrived.
         let mut surrogate_at = None;
         if let Some(stamped) = inbox.reading(self.tracker)
-            && let Reading::Optical(frame) = &stamped.value
+            && let Reading::Tracked(frame) = &stamped.value
             && let Some(mean) = frame.mean_of(&self.markers)
         {
             let mean = mean.coords * 1e3;

@@ -39,6 +39,8 @@ pub struct State {
     pub tool_seen_at: Vec<Vec<Option<Tick>>>,
     /// One state per task.
     pub tasks: Vec<TaskSlot>,
+    /// One state per calibration stage.
+    pub calibrations: Vec<crate::navigation::CalibrationState>,
     /// The touching pairs after the last step (sorted), for contact started/ended events.
     pub touching: Vec<(RobotId, Touched)>,
 }
@@ -208,6 +210,11 @@ impl<'m> Simulation<'m> {
                     .iter()
                     .map(|t| TaskSlot::initial(t, model.sim.dt_s()))
                     .collect(),
+                calibrations: model
+                    .calibrations
+                    .iter()
+                    .map(crate::navigation::CalibrationState::initial)
+                    .collect(),
                 touching: Vec::new(),
             },
             link_poses,
@@ -233,6 +240,7 @@ impl<'m> Simulation<'m> {
             inbox: &self.state.inbox,
             tool_seen_at: &self.state.tool_seen_at,
             tasks: &self.state.tasks,
+            calibrations: &self.state.calibrations,
         }
     }
 
@@ -251,7 +259,8 @@ impl<'m> Simulation<'m> {
     /// 1. motion sources set the kinematic targets for t[n+1] (scripted bodies);
     /// 2. due sensors sample the view at n into their latency queues;
     /// 3. samples with `available_at ≤ n` reach the inbox (latency 0: the same tick);
-    /// 4. due tasks run on their inbox, and their set-points enter the servo latency queues;
+    /// 4. calibration stages, then due tasks, run on their inbox; the tasks' set-points enter
+    ///    the servo latency queues;
     /// 5. each robot's servo integrates q[n] → q[n+1] and its links are posed by forward
     ///    kinematics at q[n+1] (kinematic bodies);
     /// 6. rapier steps (contacts, dynamic bodies pushed by the links);
@@ -308,6 +317,25 @@ impl<'m> Simulation<'m> {
             encoder_of: &self.encoder_of,
             tool_seen_at: &self.state.tool_seen_at,
         };
+        let now = control::TaskTime {
+            tick: n,
+            t_s: n as f64 * dt,
+        };
+        for (k, (stage, st)) in model
+            .calibrations
+            .iter()
+            .zip(self.state.calibrations.iter_mut())
+            .enumerate()
+        {
+            crate::navigation::update(
+                crate::ids::CalibrationId::from_index(k),
+                stage,
+                st,
+                &inbox,
+                now,
+                &mut self.report.events,
+            );
+        }
         self.report.controller_ran = false;
         for (k, ((task, slot), cmd)) in model
             .tasks
@@ -322,10 +350,7 @@ impl<'m> Simulation<'m> {
                 &model.robots,
                 slot,
                 &inbox,
-                control::TaskTime {
-                    tick: n,
-                    t_s: n as f64 * dt,
-                },
+                now,
                 cmd,
             );
             self.report.controller_ran |= ran;

@@ -26,6 +26,7 @@ pub struct Observation<'a> {
     pub(super) inbox: &'a [Option<Stamped<Reading>>],
     pub(super) tool_seen_at: &'a [Vec<Option<Tick>>],
     pub(super) tasks: &'a [TaskSlot],
+    pub(super) calibrations: &'a [crate::navigation::CalibrationState],
 }
 
 impl<'a> Deref for Observation<'a> {
@@ -66,6 +67,14 @@ impl<'a> Observation<'a> {
     /// The beam of a task with a `beam_enable` check as last decided (None without a beam).
     pub fn beam_on(&self, task: TaskId) -> Option<bool> {
         self.tasks[task.index()].beam_on
+    }
+
+    /// What calibration stage `k` has collected and found so far.
+    pub fn calibration(
+        &self,
+        k: crate::ids::CalibrationId,
+    ) -> &'a crate::navigation::CalibrationState {
+        &self.calibrations[k.index()]
     }
 
     /// Robot links touching something.

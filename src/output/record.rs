@@ -110,6 +110,8 @@ pub struct Recorder {
 const ROBOT_COLOR: [u8; 4] = [230, 140, 40, 255];
 const STATIC_COLOR: [u8; 4] = [150, 150, 160, 255];
 const KINEMATIC_COLOR: [u8; 4] = [200, 60, 60, 255];
+/// Metal that distorts a magnetic tracker: bluish steel.
+const METAL_COLOR: [u8; 4] = [120, 150, 190, 255];
 const DYNAMIC_COLOR: [u8; 4] = [60, 120, 210, 255];
 
 /// A patient structure's colour by role: translucent skin, white bone, pink lungs, a red
@@ -184,6 +186,12 @@ fn blueprint(model: &Model, probes: &Probes) -> Blueprint {
                 .into()
         })
         .collect();
+    // Navigation scenes: a close-up of the tracked tools beside the room (the view frames
+    // what it shows, and the tools are small in a room seen whole).
+    let room = match close_up(model) {
+        Some(close) => Horizontal::new([room, close]).into(),
+        None => room,
+    };
     let room = if images.is_empty() {
         room
     } else {
@@ -198,6 +206,43 @@ fn blueprint(model: &Model, probes: &Probes) -> Blueprint {
                 .with_timeline("sim_time")
                 .with_play_state(rerun::blueprint::components::PlayState::Following),
         )
+}
+
+/// A 3-D view of the tools' carriers, the calibrations' results and what the trackers
+/// measured, for scenes that calibrate a tool or follow one with a magnetic tracker.
+fn close_up(model: &Model) -> Option<ContainerLike> {
+    let navigated = !model.calibrations.is_empty()
+        || model
+            .sensors
+            .iter()
+            .any(|s| matches!(s.kind, crate::sensors::SensorKind::Magnetic(_)));
+    if !navigated || model.tools.is_empty() {
+        return None;
+    }
+    let mut contents: Vec<String> = model
+        .tools
+        .iter()
+        .map(|t| {
+            let e = crate::output::record_room::tool_entity(model, t);
+            let carrier = e.split("/tools/").next().unwrap_or(&e).to_string();
+            format!("+ {carrier}/**")
+        })
+        .collect();
+    contents.extend(
+        model
+            .bodies
+            .iter()
+            .filter(|b| b.metal.is_some())
+            .map(|b| format!("+ world/bodies/{}/**", b.id)),
+    );
+    contents.push("+ world/calibrations/**".into());
+    contents.push("+ world/trackers/*/measured".into());
+    Some(
+        Spatial3DView::new("Tracked tools")
+            .with_origin("world")
+            .with_contents(contents)
+            .into(),
+    )
 }
 
 fn log_shape(
@@ -381,6 +426,7 @@ impl Recorder {
         for b in &model.bodies {
             let entity = format!("world/bodies/{}", b.id);
             let color = match b.kind {
+                _ if b.metal.is_some() => METAL_COLOR,
                 BodyKind::Static => STATIC_COLOR,
                 BodyKind::Kinematic(_) => KINEMATIC_COLOR,
                 BodyKind::Patient { structure } => patient_color(model, structure),

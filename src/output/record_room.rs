@@ -120,6 +120,9 @@ pub fn log_static(rec: &RecordingStream, model: &Model) -> Result {
             )?;
         }
     }
+    for tool in &model.tools {
+        log_tool(rec, model, tool)?;
+    }
     for s in &model.sensors {
         match &s.kind {
             SensorKind::Optical(o) => {
@@ -184,9 +187,89 @@ pub fn log_static(rec: &RecordingStream, model: &Model) -> Result {
                     }
                 }
             }
+            SensorKind::Magnetic(m) => {
+                let e = format!("world/trackers/{}", s.id);
+                crate::output::rerun_convert::log_static_pose(rec, &e, &m.world_from_generator)?;
+                rec.log_static(
+                    format!("{e}/body"),
+                    &rerun::Boxes3D::from_half_sizes([[0.05f32, 0.05, 0.03]])
+                        .with_colors([[70, 60, 50, 255]])
+                        .with_fill_mode(rerun::FillMode::Solid),
+                )?;
+                let h = m.field.half_side as f32;
+                rec.log_static(
+                    format!("{e}/working_volume"),
+                    &rerun::Boxes3D::from_half_sizes([[h, h, h]])
+                        .with_colors([[255, 170, 80, 120]]),
+                )?;
+                rec.log_static(
+                    format!("{e}/measured"),
+                    &rerun::Points3D::update_fields()
+                        .with_radii([0.003])
+                        .with_colors([[255, 140, 0, 255]]),
+                )?;
+            }
             SensorKind::CArm(_) | SensorKind::Encoders(_) => {}
         }
     }
+    Ok(())
+}
+
+/// The entity of a tool: under its carrier's (a body's, or a robot's flange link), so that it
+/// moves with it.
+pub fn tool_entity(model: &Model, tool: &crate::model::ToolModel) -> String {
+    match tool.carrier {
+        crate::room::tool::Carrier::Body(b) => {
+            format!(
+                "world/bodies/{}/tools/{}",
+                model.bodies[b.index()].id,
+                tool.id
+            )
+        }
+        crate::room::tool::Carrier::Flange(r) => {
+            let robot = &model.robots[r.index()];
+            let d = &robot.description;
+            let flange = d.tree.links.get(d.flange).map_or("flange", String::as_str);
+            format!("world/robots/{}/{flange}/tools/{}", robot.id, tool.id)
+        }
+    }
+}
+
+/// A tool as it is built: its marker spheres (silver), its tip (red) and the line from the
+/// markers' centre to the tip, fixed on its carrier.
+fn log_tool(rec: &RecordingStream, model: &Model, tool: &crate::model::ToolModel) -> Result {
+    let e = tool_entity(model, tool);
+    crate::output::rerun_convert::log_static_pose(rec, &e, &tool.carrier_from_tool)?;
+    if !tool.markers_in_tool.is_empty() {
+        rec.log_static(
+            format!("{e}/markers"),
+            &rerun::Points3D::new(tool.markers_in_tool.iter().map(p32))
+                .with_radii([0.0055])
+                .with_colors([[225, 225, 235, 255]]),
+        )?;
+    }
+    let centre = if tool.markers_in_tool.is_empty() {
+        Point3::origin()
+    } else {
+        Point3::from(
+            tool.markers_in_tool
+                .iter()
+                .map(|m| m.coords)
+                .sum::<nalgebra::Vector3<f64>>()
+                / tool.markers_in_tool.len() as f64,
+        )
+    };
+    rec.log_static(
+        format!("{e}/shaft"),
+        &rerun::LineStrips3D::new([[p32(&centre), p32(&tool.tip_in_tool)]])
+            .with_colors([[200, 200, 210, 255]]),
+    )?;
+    rec.log_static(
+        format!("{e}/tip"),
+        &rerun::Points3D::new([p32(&tool.tip_in_tool)])
+            .with_radii([0.002])
+            .with_colors([[255, 60, 60, 255]]),
+    )?;
     Ok(())
 }
 
@@ -231,6 +314,7 @@ fn column<'a, T: Default>(
 #[derive(Default)]
 pub struct RoomLog {
     last_xray: Vec<Option<Tick>>,
+    calibrations_drawn: Vec<bool>,
     points: Vec<PointColumn>,
     strips: Vec<StripColumn>,
 }
@@ -324,7 +408,7 @@ impl RoomLog {
                     let col = self.point_column(&format!("{e}/measured"));
                     let before = col.points.len();
                     if let Some(d) = view.delivered(id)
-                        && let Reading::Optical(f) = &d.value
+                        && let Reading::Tracked(f) = &d.value
                     {
                         col.points.extend(
                             f.markers
@@ -374,9 +458,77 @@ impl RoomLog {
                         log_view(rec, &view_entity(&s.id, v), image, fixed_views)?;
                     }
                 }
+                SensorKind::Magnetic(m) => {
+                    let col = self.point_column(&format!("world/trackers/{}/measured", s.id));
+                    let before = col.points.len();
+                    if let Some(d) = view.delivered(id)
+                        && let Reading::Tracked(f) = &d.value
+                    {
+                        col.points.extend(
+                            f.tools
+                                .iter()
+                                .flatten()
+                                .map(|t| p32(&(m.world_from_generator * t.tip))),
+                        );
+                    }
+                    col.lengths.push(col.points.len() - before);
+                }
                 SensorKind::Encoders(_) => {}
+            }
+        }
+        self.calibrations_drawn
+            .resize(model.calibrations.len(), false);
+        for (k, stage) in model.calibrations.iter().enumerate() {
+            if !self.calibrations_drawn[k] {
+                self.calibrations_drawn[k] =
+                    draw_calibration(rec, view, crate::ids::CalibrationId::from_index(k), stage)?;
             }
         }
         Ok(())
     }
+}
+
+/// Draws a calibration stage's result once it is solved: the pivot it found (gold) and the
+/// tip of every pose it used as the solved offset puts it (a tight cloud about the pivot
+/// when the calibration is good), in the room as the tracker (or the reference base, where
+/// it is now) places them. Returns whether it drew.
+fn draw_calibration(
+    rec: &RecordingStream,
+    view: &Observation<'_>,
+    id: crate::ids::CalibrationId,
+    stage: &crate::navigation::CalibrationModel,
+) -> std::result::Result<bool, rerun::RecordingStreamError> {
+    let crate::navigation::CalibrationKind::Pivot(p) = &stage.kind;
+    let crate::navigation::CalibrationState::Pivot(st) = view.calibration(id);
+    let Some(outcome) = &st.outcome else {
+        return Ok(false);
+    };
+    let Ok(solved) = outcome else {
+        return Ok(true);
+    };
+    let model = view.model();
+    let sensor = &model.sensors[p.tracker.index()].kind;
+    let world_from_frame = match p.reference.and_then(|r| sensor.watched_tools().get(r)) {
+        Some(&reference) => view.tool_pose(reference).0,
+        None => sensor.world_from_tracker().unwrap_or_default(),
+    };
+    let e = format!("world/calibrations/{}", stage.id);
+    rec.log(
+        format!("{e}/pivot"),
+        &rerun::Points3D::new([p32(&(world_from_frame * solved.pivot_in_world))])
+            .with_radii([0.004])
+            .with_colors([[255, 200, 0, 255]]),
+    )?;
+    let tips: Vec<[f32; 3]> = st
+        .poses
+        .iter()
+        .map(|pose| p32(&(world_from_frame * (pose * solved.tip_in_tool))))
+        .collect();
+    rec.log(
+        format!("{e}/tips"),
+        &rerun::Points3D::new(tips)
+            .with_radii([0.0008])
+            .with_colors([[255, 120, 200, 200]]),
+    )?;
+    Ok(true)
 }

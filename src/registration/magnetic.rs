@@ -31,8 +31,6 @@ pub struct MagneticField {
     pub sigma_position: f64,
     /// Orientation noise σ per axis at the centre (rad; 0.2°); twice that at the faces.
     pub sigma_orientation: f64,
-    /// Metal objects near the volume.
-    pub metals: Vec<MetalDistortion>,
 }
 
 impl MagneticField {
@@ -47,9 +45,9 @@ impl MagneticField {
         1.0 + self.depth(p).min(1.0)
     }
 
-    /// The metals' bias at p (generator frame).
-    pub fn bias(&self, p: &Point3<f64>) -> Vector3<f64> {
-        self.metals
+    /// The bias of `metals` (where they are now) at p (generator frame).
+    pub fn bias(&self, p: &Point3<f64>, metals: &[MetalDistortion]) -> Vector3<f64> {
+        metals
             .iter()
             .map(|m| {
                 let away = p - m.position;
@@ -64,13 +62,14 @@ impl MagneticField {
             .sum()
     }
 
-    /// A measurement of a sensor at `generator_from_sensor`: the pose biased by the metals
+    /// A measurement of a sensor at `generator_from_sensor`: the pose biased by `metals`
     /// and perturbed by the noise of its depth, or None outside the volume (or for a pose
     /// that is not finite). It draws six normal numbers whether or not the sensor is
     /// measured, so that where one sensor is never shifts the noise of the others.
     pub fn measure<R: Rng + ?Sized>(
         &self,
         generator_from_sensor: &Isometry3<f64>,
+        metals: &[MetalDistortion],
         rng: &mut R,
     ) -> Option<Isometry3<f64>> {
         let mut z = [0.0; 6];
@@ -91,7 +90,7 @@ impl MagneticField {
         let dp = Vector3::new(z[0], z[1], z[2]) * self.sigma_position * scale;
         let dr = Vector3::new(z[3], z[4], z[5]) * self.sigma_orientation * scale;
         Some(Isometry3::from_parts(
-            Translation3::from(p.coords + self.bias(&p) + dp),
+            Translation3::from(p.coords + self.bias(&p, metals) + dp),
             UnitQuaternion::from_scaled_axis(dr) * generator_from_sensor.rotation,
         ))
     }
@@ -101,12 +100,11 @@ impl MagneticField {
 mod tests {
     use super::*;
 
-    fn field(metals: Vec<MetalDistortion>) -> MagneticField {
+    fn field() -> MagneticField {
         MagneticField {
             half_side: 250.0,
             sigma_position: 0.5,
             sigma_orientation: 0.2f64.to_radians(),
-            metals,
         }
     }
 
@@ -114,13 +112,13 @@ mod tests {
     /// place, estimated σ within 5 %).
     #[test]
     fn the_noise_is_the_spec_s_at_the_centre_and_doubles_at_the_faces() {
-        let f = field(Vec::new());
+        let f = field();
         let mut rng = crate::rng::rng_for(3, "magnetic/noise");
         for (at, factor) in [(0.0, 1.0), (249.0, 1.996)] {
             let pose = Isometry3::translation(at, 0.0, 0.0);
             let (mut pos2, mut rot2, n) = (0.0, 0.0, 8000);
             for _ in 0..n {
-                let m = f.measure(&pose, &mut rng).unwrap();
+                let m = f.measure(&pose, &[], &mut rng).unwrap();
                 pos2 += (m.translation.vector - pose.translation.vector).norm_squared();
                 rot2 += m.rotation.angle_to(&pose.rotation).powi(2);
             }
@@ -147,17 +145,18 @@ mod tests {
             strength: 2.0,
             reach: 20.0,
         };
-        let f = field(vec![metal]);
+        let f = field();
+        let metals = [metal];
         let mut last = f64::INFINITY;
         for k in 0..50 {
             let p = Point3::new(100.0 - 20.0 - 4.0 * k as f64, 0.0, 0.0);
-            let b = f.bias(&p);
+            let b = f.bias(&p, &metals);
             assert!(b.norm() < last, "not monotonic at {p}");
             assert!(b.x < 0.0, "points away from the metal");
             last = b.norm();
         }
-        assert!((f.bias(&Point3::new(80.0, 0.0, 0.0)).norm() - 2.0).abs() < 1e-12);
-        assert!(f.bias(&metal.position).norm().is_finite());
+        assert!((f.bias(&Point3::new(80.0, 0.0, 0.0), &metals).norm() - 2.0).abs() < 1e-12);
+        assert!(f.bias(&metal.position, &metals).norm().is_finite());
         // Measured errors at the same depth (so the same noise): 25 mm from the metal the
         // bias (1.02 mm) adds to the noise; 175 mm from it, the noise alone remains.
         let mut rng = crate::rng::rng_for(4, "magnetic/metal");
@@ -165,7 +164,8 @@ mod tests {
             let pose = Isometry3::translation(x, 0.0, 0.0);
             let sum: f64 = (0..4000)
                 .map(|_| {
-                    (f.measure(&pose, rng).unwrap().translation.vector - pose.translation.vector)
+                    (f.measure(&pose, &metals, rng).unwrap().translation.vector
+                        - pose.translation.vector)
                         .norm_squared()
                 })
                 .sum();
@@ -188,19 +188,19 @@ mod tests {
 
     #[test]
     fn outside_the_volume_or_not_finite_is_not_measured_and_draws_the_same() {
-        let f = field(Vec::new());
+        let f = field();
         let mut a = crate::rng::rng_for(5, "magnetic/draws");
         let mut b = a.clone();
         assert!(
-            f.measure(&Isometry3::translation(0.0, 251.0, 0.0), &mut a)
+            f.measure(&Isometry3::translation(0.0, 251.0, 0.0), &[], &mut a)
                 .is_none()
         );
         assert!(
-            f.measure(&Isometry3::translation(f64::NAN, 0.0, 0.0), &mut a)
+            f.measure(&Isometry3::translation(f64::NAN, 0.0, 0.0), &[], &mut a)
                 .is_none()
         );
-        assert!(f.measure(&Isometry3::identity(), &mut b).is_some());
-        assert!(f.measure(&Isometry3::identity(), &mut b).is_some());
+        assert!(f.measure(&Isometry3::identity(), &[], &mut b).is_some());
+        assert!(f.measure(&Isometry3::identity(), &[], &mut b).is_some());
         // Two refused measurements consumed what two taken ones did.
         let (x, y): (f64, f64) = (StandardNormal.sample(&mut a), StandardNormal.sample(&mut b));
         assert_eq!(x, y);

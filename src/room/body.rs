@@ -47,6 +47,19 @@ impl BodyKind {
                 axis.z,
                 fmt_num(*period_s)
             ),
+            BodyKind::Kinematic(BodyMotion::Pivot {
+                about,
+                tilt_rad,
+                period_s,
+                ..
+            }) => format!(
+                "kinematic, pivoting up to {}° about ({:.3}, {:.3}, {:.3}) m every {} s",
+                fmt_num(tilt_rad.to_degrees()),
+                about.x,
+                about.y,
+                about.z,
+                fmt_num(*period_s)
+            ),
             BodyKind::Kinematic(BodyMotion::Waypoints { points }) => format!(
                 "kinematic, {} waypoints from {} s to {} s",
                 points.len(),
@@ -81,6 +94,23 @@ pub enum BodyMotion {
         /// (time s, world_from_body).
         points: Vec<(f64, Isometry3<f64>)>,
     },
+    /// Turning about the fixed world point `about`: at time t (less `start_s`) the tilt
+    /// swings round towards azimuth `φ = 2π t / period`, its angle
+    /// `α = tilt · (1 − cos(2π t / 3 period)) / 2` rises and falls, and a twist
+    /// `ψ = twist · sin(2π t / 1.7 period)` turns about the vertical, so that the poses
+    /// rotate about many axes (a pivot calibration needs two at least).
+    Pivot {
+        /// The fixed point (world).
+        about: nalgebra::Point3<f64>,
+        /// Largest tilt (rad).
+        tilt_rad: f64,
+        /// Twist amplitude (rad).
+        twist_rad: f64,
+        /// One swing round (s).
+        period_s: f64,
+        /// When it starts (s; the seeded start delay).
+        start_s: f64,
+    },
 }
 
 impl BodyMotion {
@@ -112,6 +142,24 @@ impl BodyMotion {
                 let (t1, p1) = points[i];
                 p0.lerp_slerp(&p1, (t_s - t0) / (t1 - t0))
             }
+            BodyMotion::Pivot {
+                about,
+                tilt_rad,
+                twist_rad,
+                period_s,
+                start_s,
+            } => {
+                use std::f64::consts::TAU;
+                let t = (t_s - start_s).max(0.0);
+                let phi = TAU * t / period_s;
+                let alpha = tilt_rad * (1.0 - (TAU * t / (3.0 * period_s)).cos()) / 2.0;
+                let psi = twist_rad * (TAU * t / (1.7 * period_s)).sin();
+                let tilt_axis = Unit::new_unchecked(Vector3::new(phi.cos(), phi.sin(), 0.0));
+                let r = nalgebra::UnitQuaternion::from_axis_angle(&tilt_axis, alpha)
+                    * nalgebra::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), psi);
+                let to = Translation3::from(about.coords);
+                to * r * to.inverse() * initial
+            }
         }
     }
 }
@@ -129,6 +177,19 @@ pub struct BodyModel {
     pub kind: BodyKind,
     /// Coulomb friction.
     pub friction: f64,
+    /// It is metal, distorting a magnetic tracker's field (spec registration §10.3).
+    pub metal: Option<Metal>,
+}
+
+/// How a metal body distorts a magnetic tracker's field: a sensor at distance d from the
+/// body's centre is biased by `strength_m · (reach_m / d)³` away from it, with d taken as
+/// at least `reach_m` (spec registration §10.3).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Metal {
+    /// c: the bias at distance `reach_m` (m).
+    pub strength_m: f64,
+    /// r0 (m).
+    pub reach_m: f64,
 }
 
 impl BodyModel {
@@ -138,5 +199,43 @@ impl BodyModel {
             BodyKind::Kinematic(m) => m.pose_at(&self.world_from_body, 0.0),
             _ => self.world_from_body,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Point3;
+
+    /// The body point at the pivot stays there, the tilt stays within its bound, and the
+    /// poses turn about more than one axis (a pivot calibration on them is well posed).
+    #[test]
+    fn a_pivot_motion_turns_about_its_point_within_its_tilt() {
+        let about = Point3::new(0.1, -0.2, 1.0);
+        let initial = Isometry3::translation(0.1, -0.2, 1.08);
+        let m = BodyMotion::Pivot {
+            about,
+            tilt_rad: 30f64.to_radians(),
+            twist_rad: 40f64.to_radians(),
+            period_s: 4.0,
+            start_s: 0.5,
+        };
+        let in_body = initial.inverse() * about;
+        let mut poses = Vec::new();
+        let mut max_tilt: f64 = 0.0;
+        for k in 0..=240 {
+            let t = k as f64 * 0.05;
+            let pose = m.pose_at(&initial, t);
+            assert!((pose * in_body - about).norm() < 1e-12, "t = {t}");
+            let shaft = pose.rotation * Vector3::z();
+            max_tilt = max_tilt.max(shaft.angle(&Vector3::z()));
+            poses.push(pose);
+        }
+        assert!(max_tilt <= 30f64.to_radians() + 1e-12);
+        assert!(max_tilt > 29f64.to_radians(), "{}", max_tilt.to_degrees());
+        assert_eq!(m.pose_at(&initial, 0.3), initial, "before its start");
+        let c = crate::registration::pivot::pivot_calibration(&poses).unwrap();
+        assert!(c.condition < 20.0, "{}", c.condition);
+        assert!((c.pivot_in_world - about).norm() < 1e-9);
     }
 }

@@ -153,6 +153,15 @@ pub(super) fn compile(
         &mut ids,
         &mut rejected,
     ));
+    sensors.extend(super::sensor::magnetic::compile_magnetic(
+        &mut c,
+        file,
+        s.physics_hz,
+        &tools,
+        &bodies,
+        &mut ids,
+        &mut rejected,
+    ));
     sensors.extend(super::sensor::imager::compile_imagers(
         &mut c,
         file,
@@ -164,20 +173,19 @@ pub(super) fn compile(
         &mut rejected,
     ));
     let robot_ids: Vec<&str> = robots.iter().map(|r| r.id.as_str()).collect();
-    let stacks_rejected = super::stack::compile_stacks(
-        &mut c,
-        file,
-        &mut tasks,
-        &super::stack::StackInputs {
-            sensors: &sensors,
-            tools: &tools,
-            robot_ids: &robot_ids,
-            robots: &robots,
-            patient: patient.as_ref(),
-            physics_hz: if hz_ok { s.physics_hz } else { 1.0 },
-            rejected: &rejected,
-        },
-    );
+    let inputs_rejected = rejected.clone();
+    let inputs = super::stack::StackInputs {
+        sensors: &sensors,
+        tools: &tools,
+        robot_ids: &robot_ids,
+        robots: &robots,
+        patient: patient.as_ref(),
+        physics_hz: if hz_ok { s.physics_hz } else { 1.0 },
+        rejected: &inputs_rejected,
+    };
+    let stacks_rejected = super::stack::compile_stacks(&mut c, file, &mut tasks, &inputs);
+    let calibrations =
+        super::calibration::compile_calibrations(&mut c, file, &inputs, &mut ids, &mut rejected);
     rejected.extend(stacks_rejected);
     let mut sources = vec![crate::sources::SourceKind::Scripted];
     if patient.is_some() {
@@ -204,6 +212,7 @@ pub(super) fn compile(
         sources,
         patient,
         tools,
+        calibrations,
         expectations: Vec::new(),
         effective_toml: effective.to_string(),
     };
@@ -502,16 +511,25 @@ fn compile_bodies(
             .map(BodyKind::Kinematic),
             (k, _) => k,
         };
-        if shape.is_none() || kind.is_none() {
+        let metal_ok = b.metal.as_ref().is_none_or(|m| {
+            let mp = bp.key("metal");
+            c.non_negative_max(mp.key("bias_mm"), m.bias_mm, 1e3, "mm")
+                & c.positive_max(mp.key("reach_mm"), m.reach_mm, 1e4, "mm")
+        });
+        if shape.is_none() || kind.is_none() || !metal_ok {
             rejected.push(b.id.clone());
         }
-        if let (Some(shape), Some(kind)) = (shape, kind) {
+        if let (Some(shape), Some(kind), true) = (shape, kind, metal_ok) {
             bodies.push(BodyModel {
                 id: b.id.clone(),
                 shape,
                 world_from_body,
                 kind,
                 friction: b.friction,
+                metal: b.metal.as_ref().map(|m| crate::room::body::Metal {
+                    strength_m: m.bias_mm * 1e-3,
+                    reach_m: m.reach_mm * 1e-3,
+                }),
             });
         }
     }
@@ -757,7 +775,12 @@ fn compile_motion(
     };
     let motion = match m.kind {
         MotionKindSpec::Sinusoid => {
-            for (key, present) in [("points", m.points.is_some())] {
+            for (key, present) in [
+                ("points", m.points.is_some()),
+                ("about_m", m.about_m.is_some()),
+                ("tilt_deg", m.tilt_deg.is_some()),
+                ("twist_deg", m.twist_deg != 0.0),
+            ] {
                 if present {
                     c.problems
                         .push(Problem::missing(p.key(key), "is not used by a sinusoid"));
@@ -828,6 +851,9 @@ fn compile_motion(
                 ("axis", m.axis.is_some()),
                 ("amplitude_m", m.amplitude_m.is_some()),
                 ("period_s", m.period_s.is_some()),
+                ("about_m", m.about_m.is_some()),
+                ("tilt_deg", m.tilt_deg.is_some()),
+                ("twist_deg", m.twist_deg != 0.0),
             ] {
                 if present {
                     c.problems.push(Problem::missing(
@@ -885,6 +911,69 @@ fn compile_motion(
             }
             let _ = initial;
             BodyMotion::Waypoints { points: out }
+        }
+        MotionKindSpec::Pivot => {
+            for (key, present) in [
+                ("axis", m.axis.is_some()),
+                ("amplitude_m", m.amplitude_m.is_some()),
+                ("points", m.points.is_some()),
+                ("jitter_m", m.jitter_m != 0.0),
+                ("phase_deg", m.phase_deg != 0.0),
+            ] {
+                if present {
+                    c.problems.push(Problem::missing(
+                        p.key(key),
+                        "is not used by a pivot motion",
+                    ));
+                }
+            }
+            let about = match m.about_m {
+                None => {
+                    c.problems.push(Problem::missing(
+                        p.key("about_m"),
+                        "a pivot motion needs about_m = [x, y, z], the point it turns about",
+                    ));
+                    None
+                }
+                Some(a) => c
+                    .within(p.key("about_m"), &a, bounds::MAX_LENGTH_M, "m")
+                    .then(|| nalgebra::Point3::from(Vector3::from(a))),
+            };
+            let tilt = match m.tilt_deg {
+                None => {
+                    c.problems.push(Problem::missing(
+                        p.key("tilt_deg"),
+                        "a pivot motion needs tilt_deg, its largest tilt",
+                    ));
+                    None
+                }
+                Some(t) => c
+                    .positive_max(p.key("tilt_deg"), t, 80.0, "deg")
+                    .then(|| t.to_radians()),
+            };
+            let twist_ok = c.within(p.key("twist_deg"), &[m.twist_deg], 180.0, "deg");
+            let period_s = match m.period_s {
+                None => {
+                    c.problems.push(Problem::missing(
+                        p.key("period_s"),
+                        "a pivot motion needs period_s, the time of one swing round",
+                    ));
+                    None
+                }
+                Some(t) => c
+                    .positive_max(p.key("period_s"), t, bounds::MAX_TIME_S, "s")
+                    .then_some(t),
+            };
+            if !twist_ok {
+                return None;
+            }
+            BodyMotion::Pivot {
+                about: about?,
+                tilt_rad: tilt?,
+                twist_rad: m.twist_deg.to_radians(),
+                period_s: period_s?,
+                start_s: delay_s,
+            }
         }
     };
     (c.problems.len() == before).then_some(motion)

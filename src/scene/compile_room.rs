@@ -432,6 +432,7 @@ pub(super) fn compile_patient(
                 world_from_body: Isometry3::identity(),
                 kind: BodyKind::Patient { structure: 0 },
                 friction: 0.5,
+                metal: None,
             });
         }
     }
@@ -464,7 +465,7 @@ pub(super) fn compile_tools(
     let mut out = Vec::new();
     for (i, t) in &file.tool {
         let tp = KeyPath::root().key("tool").index(*i);
-        match tool(c, &tp, t, robots, bodies, ids) {
+        match tool(c, &tp, t, robots, bodies, ids, rejected) {
             Some(m) => out.push(m),
             None => rejected.push(t.id.clone()),
         }
@@ -479,11 +480,14 @@ fn tool(
     robots: &[RobotModel],
     bodies: &[BodyModel],
     ids: &mut Vec<String>,
+    rejected: &[String],
 ) -> Option<ToolModel> {
     c.id(tp.key("id"), &t.id, ids);
     let carrier = match (&t.robot, &t.body) {
         (Some(r), None) => match robots.iter().position(|x| &x.id == r) {
             Some(k) => Some(Carrier::Flange(RobotId::from_index(k))),
+            // Its robot was rejected: said once, there.
+            None if rejected.contains(r) => None,
             None => {
                 c.problems.push(Problem::at(
                     tp.key("robot"),
@@ -495,6 +499,7 @@ fn tool(
         },
         (None, Some(b)) => match bodies.iter().position(|x| &x.id == b) {
             Some(k) => Some(Carrier::Body(BodyId::from_index(k))),
+            None if rejected.contains(b) => None,
             None => {
                 c.problems.push(Problem::at(
                     tp.key("body"),
@@ -519,15 +524,16 @@ fn tool(
             markers.push(Point3::from(Vector3::from(m.0) * 1e-3));
         }
     }
-    if t.markers_mm.len() < 3 {
+    if matches!(t.markers_mm.len(), 1 | 2) {
         c.problems.push(Problem::at(
             tp.key("markers_mm"),
             t.markers_mm.len(),
-            "a tool needs at least 3 markers (Kabsch needs 3 non-collinear points)",
+            "a tool needs at least 3 markers (Kabsch needs 3 non-collinear points), or none for a tool only a magnetic tracker follows",
         ));
         return None;
     }
-    if markers.len() == t.markers_mm.len()
+    if !markers.is_empty()
+        && markers.len() == t.markers_mm.len()
         && crate::registration::kabsch(&markers, &markers).is_err()
     {
         c.problems.push(Problem::missing(

@@ -3,6 +3,7 @@
 //! Every problem is reported at once, each with the file, the key path, the offending value
 //! and the line/column where the text has it (shared/design.md §4 "Errors"); nothing runs.
 
+mod calibration;
 mod check;
 mod compile;
 mod compile_room;
@@ -253,7 +254,7 @@ fn load_text(
 /// The kinds a scene may name, as `medrob list` shows them.
 pub fn kinds_text() -> String {
     format!(
-        "task executors: {}\ncorrectors: {}\nsafety checks: {}\nbody kinds: static, kinematic (motion: sinusoid, waypoints), dynamic\n",
+        "task executors: {}\ncorrectors: {}\nsafety checks: {}\nbody kinds: static, kinematic (motion: sinusoid, waypoints, pivot), dynamic\ntracker kinds: optical, magnetic\n",
         crate::control::TaskKind::NAMES.join(", "),
         crate::control::stack::CorrectorKind::NAMES.join(", "),
         crate::control::stack::SafetyKind::NAMES.join(", ")

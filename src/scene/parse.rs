@@ -23,7 +23,10 @@ pub(super) struct Parsed {
     pub patient_rejected: bool,
     pub tool: Vec<(usize, ToolSection)>,
     pub tracker: Vec<(usize, TrackerSection)>,
+    /// `[[tracker]]` entries of `kind = "magnetic"`.
+    pub magnetic: Vec<(usize, MagneticTrackerSection)>,
     pub imager: Vec<(usize, ImagerSection)>,
+    pub calibration: Vec<(usize, CalibrationSection)>,
     /// Ids (as far as they could be read) of robots and bodies that did not deserialise:
     /// references to them are not reported again.
     pub rejected_ids: Vec<String>,
@@ -80,14 +83,25 @@ pub(super) fn parse(text: &str) -> (Option<Parsed>, Vec<Problem>) {
     let tool_values = list("tool", &mut problems);
     let tracker_values = list("tracker", &mut problems);
     let imager_values = list("imager", &mut problems);
+    let calibration_values = list("calibration", &mut problems);
     let tool = entries(
         tool_values,
         &root.key("tool"),
         &mut problems,
         &mut rejected_ids,
     );
+    // Each tracker kind has its own table; the kind picks it.
+    let (magnetic_values, tracker_values): (Vec<_>, Vec<_>) = tracker_values
+        .into_iter()
+        .partition(|(_, v)| v.get("kind").and_then(|k| k.as_str()) == Some("magnetic"));
     let tracker = entries(
         tracker_values,
+        &root.key("tracker"),
+        &mut problems,
+        &mut rejected_ids,
+    );
+    let magnetic = entries(
+        magnetic_values,
         &root.key("tracker"),
         &mut problems,
         &mut rejected_ids,
@@ -95,6 +109,12 @@ pub(super) fn parse(text: &str) -> (Option<Parsed>, Vec<Problem>) {
     let imager = entries(
         imager_values,
         &root.key("imager"),
+        &mut problems,
+        &mut rejected_ids,
+    );
+    let calibration = entries(
+        calibration_values,
+        &root.key("calibration"),
         &mut problems,
         &mut rejected_ids,
     );
@@ -179,7 +199,9 @@ pub(super) fn parse(text: &str) -> (Option<Parsed>, Vec<Problem>) {
         patient_rejected,
         tool,
         tracker,
+        magnetic,
         imager,
+        calibration,
         rejected_ids,
     });
     hint_missing_fields(&mut problems);
@@ -524,9 +546,12 @@ fn unknown_key(path: KeyPath, known: &[&'static str]) -> Problem {
     };
     let message = match hint {
         // A key of another variant of the table (a pose waypoint's `xyz_m` in a joint plan).
-        Some(h) if path.0.last() == Some(&Seg::Key(h.to_string())) => {
-            "not a key of this entry (it belongs to another executor's table)".to_string()
-        }
+        Some(h) if path.0.last() == Some(&Seg::Key(h.to_string())) => match path.0.first() {
+            Some(Seg::Key(k)) if k == "tracker" => {
+                "not a key of this entry (it belongs to another tracker kind's table)".to_string()
+            }
+            _ => "not a key of this entry (it belongs to another executor's table)".to_string(),
+        },
         Some(h) => format!("unknown key; did you mean `{h}`?"),
         None if known.is_empty() => {
             "unknown key (a typo?); see the scene-file reference in README.md".to_string()
@@ -584,6 +609,7 @@ fn known_keys(path: &KeyPath) -> &'static [&'static str] {
         ["body"] => fields_of::<BodySection>(),
         ["body", "shape"] => fields_of::<ShapeSpec>(),
         ["body", "motion"] => fields_of::<MotionSpec>(),
+        ["body", "metal"] => fields_of::<MetalSection>(),
         ["body", "motion", "points"] => fields_of::<MotionPoint>(),
         ["task"] => task_keys(),
         ["task", "waypoints"] => waypoint_keys(),
@@ -603,10 +629,25 @@ fn known_keys(path: &KeyPath) -> &'static [&'static str] {
         ["patient", "shift"] => fields_of::<ShiftSection>(),
         ["patient", "random_shifts"] => fields_of::<RandomShiftsSection>(),
         ["tool"] => fields_of::<ToolSection>(),
-        ["tracker"] => fields_of::<TrackerSection>(),
+        ["tracker"] => tracker_keys(),
         ["imager"] => fields_of::<ImagerSection>(),
+        ["calibration"] => fields_of::<CalibrationSection>(),
         _ => &[],
     }
+}
+
+/// Every key of a `[[tracker]]`, of any kind.
+fn tracker_keys() -> &'static [&'static str] {
+    static KEYS: std::sync::LazyLock<Vec<&'static str>> = std::sync::LazyLock::new(|| {
+        let mut keys: Vec<&'static str> = fields_of::<TrackerSection>().to_vec();
+        for k in fields_of::<MagneticTrackerSection>() {
+            if !keys.contains(k) {
+                keys.push(k);
+            }
+        }
+        keys
+    });
+    &KEYS
 }
 
 /// The field names of a `#[derive(Deserialize)]` struct, read from the derive itself (it

@@ -128,6 +128,9 @@ pub struct SceneFile {
     /// `[[imager]]`: stereo x-ray imagers.
     #[serde(default)]
     pub imager: Vec<ImagerSection>,
+    /// `[[calibration]]`: calibrations run in the room (a pointer's pivot calibration).
+    #[serde(default)]
+    pub calibration: Vec<CalibrationSection>,
     /// `[[expect]]`: pass/fail conditions on metrics.
     #[serde(default)]
     pub expect: Vec<ExpectSection>,
@@ -300,6 +303,9 @@ pub struct BodySection {
     /// Scripted motion, kinematic bodies only.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub motion: Option<MotionSpec>,
+    /// The body is metal: it distorts a magnetic tracker's field.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub metal: Option<MetalSection>,
 }
 
 /// Motion kinds of kinematic bodies.
@@ -310,6 +316,10 @@ pub enum MotionKindSpec {
     Sinusoid,
     /// Piecewise-linear through timed poses (rotation by slerp).
     Waypoints,
+    /// Rotating about a fixed point of the room, as a pointer pivoted in a divot: the tilt
+    /// swings round once a `period_s` and rises and falls between 0 and `tilt_deg` every
+    /// three periods, with an optional twist about the vertical.
+    Pivot,
 }
 
 /// `motion = { .. }` of a kinematic body.
@@ -342,6 +352,19 @@ pub struct MotionSpec {
     /// Seeded random offset of each waypoint position, uniform in ±jitter_m per axis (m). Default 0.
     #[serde(default)]
     pub jitter_m: f64,
+    /// Pivot: the fixed point (world, m) the body turns about. Pivot only.
+    #[serde(
+        default,
+        deserialize_with = "opt_vec3",
+        skip_serializing_if = "Option::is_none"
+    )]
+    pub about_m: Option<[f64; 3]>,
+    /// Pivot: the largest tilt from the initial pose (deg, up to 80). Pivot only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tilt_deg: Option<f64>,
+    /// Pivot: the amplitude of the twist about the vertical (deg). Default 0.
+    #[serde(default)]
+    pub twist_deg: f64,
 }
 
 /// One timed pose of a waypoint motion.
@@ -977,7 +1000,9 @@ pub struct ToolSection {
     /// The tool frame in the carrier's frame (flange or body).
     #[serde(default)]
     pub pose: PoseSpec,
-    /// Marker centres in the tool frame (mm); at least 3.
+    /// Marker centres in the tool frame (mm): at least 3 for an optical tracker to locate
+    /// it; none for a tool only a magnetic tracker follows (its coil is the tool frame).
+    #[serde(default)]
     pub markers_mm: Vec<Xyz>,
     /// The tip in the tool frame (mm). Default the origin.
     #[serde(default, deserialize_with = "vec3")]
@@ -990,6 +1015,72 @@ pub struct ToolSection {
 pub enum TrackerKindSpec {
     /// An infrared stereo camera (spec registration §10.2).
     Optical,
+    /// An electromagnetic field generator (spec registration §10.3).
+    Magnetic,
+}
+
+/// `[[tracker]]` of `kind = "magnetic"`: a field generator with a cubic working volume
+/// centred on its pose, no line of sight, noise that doubles from the centre to the faces
+/// and a bias near metal bodies (spec registration §10.3; defaults [A]).
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+pub struct MagneticTrackerSection {
+    /// Tracker id.
+    pub id: String,
+    /// Kind: `magnetic`.
+    pub kind: TrackerKindSpec,
+    /// `world_from_generator`: the centre of the working volume and its axes.
+    pub pose: PoseSpec,
+    /// Sample rate (Hz), up to 1000 (the spec's devices: 40–250). Default 40.
+    #[serde(default = "default_magnetic_hz")]
+    pub rate_hz: f64,
+    /// Latency (ms). Default 10.
+    #[serde(default = "default_magnetic_latency")]
+    pub latency_ms: f64,
+    /// Side of the cubic working volume (mm). Default 500.
+    #[serde(default = "default_magnetic_side")]
+    pub volume_side_mm: f64,
+    /// Position noise σ per axis at the centre (mm); twice that at the faces. Default 0.5.
+    #[serde(default = "default_magnetic_noise")]
+    pub noise_position_mm: f64,
+    /// Orientation noise σ per axis at the centre (deg); twice that at the faces. Default 0.2.
+    #[serde(default = "default_magnetic_noise_deg")]
+    pub noise_orientation_deg: f64,
+    /// Probability that a dropout burst starts at a sample. Default 0.
+    #[serde(default)]
+    pub dropout_probability: f64,
+    /// Mean dropout burst length (samples). Default 5.
+    #[serde(default = "default_burst")]
+    pub dropout_mean_samples: f64,
+    /// Tools whose sensor coil it follows; default every tool.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tools: Option<Vec<String>>,
+}
+
+fn default_magnetic_hz() -> f64 {
+    40.0
+}
+fn default_magnetic_latency() -> f64 {
+    10.0
+}
+fn default_magnetic_side() -> f64 {
+    500.0
+}
+fn default_magnetic_noise() -> f64 {
+    0.5
+}
+fn default_magnetic_noise_deg() -> f64 {
+    0.2
+}
+
+/// `metal = { .. }` of a body: it distorts a magnetic tracker's field, biasing a sensor at
+/// distance d from the body's centre by `bias_mm · (reach_mm / d)³`, away from it, with d
+/// taken as at least reach_mm (spec registration §10.3).
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+pub struct MetalSection {
+    /// c: the bias at distance reach_mm (mm).
+    pub bias_mm: f64,
+    /// r0 (mm).
+    pub reach_mm: f64,
 }
 
 /// `[[tracker]]`: an optical tracking camera (spec registration §10.2; defaults [A]).
@@ -1265,3 +1356,39 @@ pub const DEFAULT_XRAY_NOISE_MM: f64 = 0.15;
 /// Three numbers `[x, y, z]` in a list of points.
 #[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
 pub struct Xyz(#[serde(deserialize_with = "vec3")] pub [f64; 3]);
+
+/// Calibration kinds.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum CalibrationKindSpec {
+    /// A tracked pointer pivoted in a divot: its tip offset.
+    Pivot,
+}
+
+/// `[[calibration]]`: a calibration run in the room on what a tracker delivers.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+pub struct CalibrationSection {
+    /// Id (its metrics are `<id>.<metric>`).
+    pub id: String,
+    /// Kind: `pivot`.
+    pub kind: CalibrationKindSpec,
+    /// The tracker read.
+    pub tracker: String,
+    /// The pointer (a `[[tool]]` the tracker follows).
+    pub tool: String,
+    /// A reference base carrying the divot (a `[[tool]]` the tracker follows): the poses are
+    /// taken relative to it. Default none: the divot is fixed in the room.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference: Option<String>,
+    /// Start of the window of readings used (s, measurement time).
+    pub from_s: f64,
+    /// End of the window (s).
+    pub to_s: f64,
+    /// Poses used per second, at most (Hz). Default 20.
+    #[serde(default = "default_calibration_hz")]
+    pub rate_hz: f64,
+}
+
+fn default_calibration_hz() -> f64 {
+    20.0
+}

@@ -11,7 +11,9 @@
 pub mod carm;
 pub mod encoders;
 pub mod four_d_ct;
+pub mod magnetic;
 pub mod optical;
+pub mod tracked;
 pub mod xray;
 pub mod xray_image;
 
@@ -40,7 +42,7 @@ pub enum Reading {
     /// Joint positions of a device (rad / m).
     Joints(Vec<f64>),
     /// Markers and tools seen by an optical tracker (camera frame).
-    Optical(optical::OpticalFrame),
+    Tracked(tracked::TrackerFrame),
     /// An x-ray acquisition: fiducials localised (world frame), and its pixel images.
     Xray(xray::XrayShot),
 }
@@ -130,6 +132,11 @@ pub trait Sensor {
     fn watched_tools(&self) -> &[crate::ids::ToolId] {
         &[]
     }
+
+    /// The frame a tracker reports in (`world_from_tracker`). Default: none (not a tracker).
+    fn world_from_tracker(&self) -> Option<nalgebra::Isometry3<f64>> {
+        None
+    }
 }
 
 /// The kinds of sensor.
@@ -139,6 +146,8 @@ pub enum SensorKind {
     Encoders(encoders::Encoders),
     /// An optical tracking camera.
     Optical(Box<optical::OpticalTracker>),
+    /// A magnetic tracker.
+    Magnetic(Box<magnetic::MagneticTracker>),
     /// A stereo x-ray imager.
     Xray(Box<xray::StereoXray>),
     /// A C-arm's x-ray imager.
@@ -161,10 +170,16 @@ impl SensorKind {
         self.as_sensor().watched_tools()
     }
 
+    /// The frame a tracker reports in ([`Sensor::world_from_tracker`]).
+    pub fn world_from_tracker(&self) -> Option<nalgebra::Isometry3<f64>> {
+        self.as_sensor().world_from_tracker()
+    }
+
     fn as_sensor(&self) -> &dyn Sensor {
         match self {
             SensorKind::Encoders(e) => e,
             SensorKind::Optical(o) => o.as_ref(),
+            SensorKind::Magnetic(m) => m.as_ref(),
             SensorKind::Xray(x) => x.as_ref(),
             SensorKind::CArm(x) => x.as_ref(),
         }

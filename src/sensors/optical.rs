@@ -17,45 +17,8 @@ use crate::sim::Entity;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
+use super::tracked::{ToolPose, TrackerFrame};
 use super::{Reading, Sample, Sensor, SensorRngs};
-
-/// A tool located in one sample.
-#[derive(Clone, Debug, PartialEq)]
-pub struct ToolPose {
-    /// `camera_from_tool` by Kabsch of the seen markers.
-    pub camera_from_tool: Isometry3<f64>,
-    /// The tip in the camera frame (m).
-    pub tip: Point3<f64>,
-    /// RMS marker fit error (m).
-    pub fit_rms_m: f64,
-    /// Markers used.
-    pub markers_used: usize,
-}
-
-/// One sample of the tracker, in the camera's base frame.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct OpticalFrame {
-    /// Each watched patient marker (m), None when not seen.
-    pub markers: Vec<Option<Point3<f64>>>,
-    /// Each tracked tool, None with fewer than 3 markers seen.
-    pub tools: Vec<Option<ToolPose>>,
-}
-
-impl OpticalFrame {
-    /// The mean position of watched markers `markers` (indices into `self.markers`), if
-    /// every one of them is in this frame; None for an empty list. A surrogate built from
-    /// an incomplete set would jump when a marker drops out.
-    pub fn mean_of(&self, markers: &[usize]) -> Option<Point3<f64>> {
-        if markers.is_empty() {
-            return None;
-        }
-        let mut sum = Vector3::zeros();
-        for &k in markers {
-            sum += self.markers.get(k).copied().flatten()?.coords;
-        }
-        Some(Point3::from(sum / markers.len() as f64))
-    }
-}
 
 /// An optical tracker's static description.
 #[derive(Clone, Debug, PartialEq)]
@@ -219,6 +182,10 @@ impl Sensor for OpticalTracker {
         &self.tools
     }
 
+    fn world_from_tracker(&self) -> Option<Isometry3<f64>> {
+        Some(self.world_from_camera)
+    }
+
     /// Markers and tools lost or found since the last sample.
     fn report(
         &self,
@@ -227,7 +194,7 @@ impl Sensor for OpticalTracker {
         seen: &mut Vec<bool>,
         events: &mut Vec<crate::events::RunEvent>,
     ) {
-        if let Reading::Optical(f) = reading {
+        if let Reading::Tracked(f) = reading {
             super::report_visibility(
                 id,
                 f.markers.iter().map(Option::is_some),
@@ -240,13 +207,13 @@ impl Sensor for OpticalTracker {
 
     fn tool_count(&self, reading: &Reading) -> usize {
         match reading {
-            Reading::Optical(f) => f.tools.len(),
+            Reading::Tracked(f) => f.tools.len(),
             _ => 0,
         }
     }
 
     fn tool_measured(&self, reading: &Reading, k: usize) -> bool {
-        matches!(reading, Reading::Optical(f) if f.tools.get(k).is_some_and(Option::is_some))
+        matches!(reading, Reading::Tracked(f) if f.tools.get(k).is_some_and(Option::is_some))
     }
 
     fn sample(
@@ -257,8 +224,8 @@ impl Sensor for OpticalTracker {
         spare: Option<Reading>,
     ) -> Sample<Reading> {
         let mut frame = match spare {
-            Some(Reading::Optical(f)) => f,
-            _ => OpticalFrame::default(),
+            Some(Reading::Tracked(f)) => f,
+            _ => TrackerFrame::default(),
         };
         frame.markers.clear();
         frame.tools.clear();
@@ -298,10 +265,10 @@ impl Sensor for OpticalTracker {
             }
             let pose = if measured.len() >= 3 {
                 kabsch(&measured, &model_points).ok().map(|reg| {
-                    let camera_from_tool = reg.isometry();
+                    let tracker_from_tool = reg.isometry();
                     ToolPose {
-                        tip: camera_from_tool * tm.tip_in_tool,
-                        camera_from_tool,
+                        tip: tracker_from_tool * tm.tip_in_tool,
+                        tracker_from_tool,
                         fit_rms_m: reg.fre,
                         markers_used: measured.len(),
                     }
@@ -311,7 +278,7 @@ impl Sensor for OpticalTracker {
             };
             frame.tools.push(pose);
         }
-        Sample::Ok(Reading::Optical(frame))
+        Sample::Ok(Reading::Tracked(frame))
     }
 }
 
@@ -321,7 +288,7 @@ mod tests {
 
     #[test]
     fn a_surrogate_mean_needs_every_marker() {
-        let f = OpticalFrame {
+        let f = TrackerFrame {
             markers: vec![
                 Some(Point3::new(1.0, 0.0, 0.0)),
                 Some(Point3::new(3.0, 2.0, 0.0)),

@@ -11,9 +11,11 @@
 
 pub mod beam;
 pub mod bodies;
+pub mod calibration;
 pub mod contacts;
 pub mod imager;
 pub mod joint_tracking;
+pub mod magnetic;
 pub mod motion;
 pub mod patient;
 pub mod robot;
@@ -134,12 +136,16 @@ pub enum ProbeKind {
     Patient(Box<patient::PatientProbe>),
     /// An optical tracker's accuracy, visibility and staleness.
     Tracker(Box<tracker::TrackerProbe>),
+    /// A magnetic tracker's accuracy, near metal and far from it.
+    Magnetic(Box<magnetic::MagneticProbe>),
     /// An x-ray imager's exposures and localisation error.
     Imager(Box<imager::ImagerProbe>),
     /// A task's correctors and safety checks, and its true error to plan.
     Stack(Box<stack::StackProbe>),
     /// A motion-compensated beam (mode 3).
     Motion(Box<motion::MotionProbe>),
+    /// A calibration stage's result against the truth.
+    Calibration(calibration::CalibrationProbe),
 }
 
 impl ProbeKind {
@@ -154,9 +160,11 @@ impl ProbeKind {
             ProbeKind::Beam(p) => p,
             ProbeKind::Patient(p) => p.as_ref(),
             ProbeKind::Tracker(p) => p.as_ref(),
+            ProbeKind::Magnetic(p) => p.as_ref(),
             ProbeKind::Imager(p) => p.as_ref(),
             ProbeKind::Stack(p) => p.as_ref(),
             ProbeKind::Motion(p) => p.as_ref(),
+            ProbeKind::Calibration(p) => p,
         }
     }
 
@@ -171,9 +179,11 @@ impl ProbeKind {
             ProbeKind::Beam(p) => p,
             ProbeKind::Patient(p) => p.as_mut(),
             ProbeKind::Tracker(p) => p.as_mut(),
+            ProbeKind::Magnetic(p) => p.as_mut(),
             ProbeKind::Imager(p) => p.as_mut(),
             ProbeKind::Stack(p) => p.as_mut(),
             ProbeKind::Motion(p) => p.as_mut(),
+            ProbeKind::Calibration(p) => p,
         }
     }
 }
@@ -252,7 +262,11 @@ impl Probes {
         for (k, s) in model.sensors.iter().enumerate() {
             let id = SensorId::from_index(k);
             let can = s.kind.capabilities();
-            if can.tracks {
+            if let crate::sensors::SensorKind::Magnetic(_) = &s.kind {
+                list.push(ProbeKind::Magnetic(Box::new(magnetic::MagneticProbe::new(
+                    model, id,
+                ))));
+            } else if can.tracks {
                 list.push(ProbeKind::Tracker(Box::new(tracker::TrackerProbe::new(
                     model, id,
                 ))));
@@ -261,6 +275,11 @@ impl Probes {
                     model, id,
                 ))));
             }
+        }
+        for k in 0..model.calibrations.len() {
+            list.push(ProbeKind::Calibration(calibration::CalibrationProbe::new(
+                crate::ids::CalibrationId::from_index(k),
+            )));
         }
         list.push(ProbeKind::Contacts(contacts::ContactsProbe::new(model)));
         list.push(ProbeKind::Bodies(bodies::BodiesProbe));

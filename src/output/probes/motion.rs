@@ -255,7 +255,7 @@ impl Probe for MotionProbe {
         }
         // The surrogate as delivered: complete readings only.
         if let Some(r) = view.delivered(self.tracker)
-            && let Reading::Optical(f) = &r.value
+            && let Reading::Tracked(f) = &r.value
             && let Some(mean) = f.mean_of(&self.markers)
         {
             self.last_complete = Some(

@@ -193,7 +193,7 @@ impl Probe for TrackerProbe {
         if truth.tick != d.measured_at {
             return;
         }
-        let Reading::Optical(frame) = &d.value else {
+        let Reading::Tracked(frame) = &d.value else {
             return;
         };
         self.samples += 1;

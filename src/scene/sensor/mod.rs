@@ -4,12 +4,13 @@
 //! bursts ([`Timing`] → [`SensorTiming`]). A device's encoders are built here too.
 
 pub(super) mod imager;
+pub(super) mod magnetic;
 pub(super) mod optical;
 
 use crate::bounds::{self, fmt_num};
 use crate::clock::{Schedule, Tick, ticks_at};
-use crate::ids::RobotId;
-use crate::model::RobotModel;
+use crate::ids::{RobotId, ToolId};
+use crate::model::{RobotModel, ToolModel};
 use crate::scene::Problem;
 use crate::scene::keypath::KeyPath;
 use crate::sensors::encoders::Encoders;
@@ -185,6 +186,55 @@ pub(super) fn encoders<'a>(
                     robot: RobotId::from_index(i),
                 }),
             )
+        })
+        .collect()
+}
+
+/// The tools a tracker at `at` follows: those named in `names`, or every tool it can
+/// follow when none are named. `cannot` says why a tool is not one it can follow; a tool
+/// in `rejected` had its problem reported already.
+pub(super) fn pick_tools(
+    c: &mut Checker,
+    at: KeyPath,
+    tools: &[ToolModel],
+    names: Option<&Vec<String>>,
+    rejected: &[String],
+    cannot: impl Fn(&ToolModel) -> Option<&'static str>,
+) -> Vec<ToolId> {
+    let Some(list) = names else {
+        return (0..tools.len())
+            .filter(|&j| cannot(&tools[j]).is_none())
+            .map(ToolId::from_index)
+            .collect();
+    };
+    list.iter()
+        .enumerate()
+        .filter_map(|(k, n)| match tools.iter().position(|x| &x.id == n) {
+            Some(_) if list[..k].contains(n) => {
+                c.problems.push(Problem::at(
+                    at.index(k),
+                    format!("\"{n}\""),
+                    "is listed twice",
+                ));
+                None
+            }
+            Some(j) => match cannot(&tools[j]) {
+                Some(why) => {
+                    c.problems
+                        .push(Problem::at(at.index(k), format!("\"{n}\""), why));
+                    None
+                }
+                None => Some(ToolId::from_index(j)),
+            },
+            None if rejected.contains(n) => None,
+            None => {
+                c.problems.push(Problem::at(
+                    at.index(k),
+                    format!("\"{n}\""),
+                    "no [[tool]] has this id",
+                ));
+                None
+            }
         })
         .collect()
 }

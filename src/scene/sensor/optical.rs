@@ -4,7 +4,6 @@
 use nalgebra::Point3;
 
 use crate::bounds::fmt_num;
-use crate::ids::ToolId;
 use crate::model::ToolModel;
 use crate::registration::tracking::{CameraNoise, StereoRig, WorkingVolume};
 use crate::scene::Problem;
@@ -74,24 +73,17 @@ pub(in crate::scene) fn compile_trackers(
             Role::SkinMarker,
             t.markers.as_ref(),
         );
-        let tool_ids: Vec<ToolId> = match &t.tools {
-            None => (0..tools.len()).map(ToolId::from_index).collect(),
-            Some(list) => list
-                .iter()
-                .enumerate()
-                .filter_map(|(k, n)| match tools.iter().position(|x| &x.id == n) {
-                    Some(j) => Some(ToolId::from_index(j)),
-                    None => {
-                        c.problems.push(Problem::at(
-                            tp.key("tools").index(k),
-                            format!("\"{n}\""),
-                            "no [[tool]] has this id",
-                        ));
-                        None
-                    }
-                })
-                .collect(),
-        };
+        let tool_ids = super::pick_tools(
+            c,
+            tp.key("tools"),
+            tools,
+            t.tools.as_ref(),
+            rejected,
+            |tool| {
+                (tool.markers_in_tool.len() < 3)
+                    .then_some("has no markers an optical tracker could see")
+            },
+        );
         let camera_ok = c.positive_max(tp.key("focal_px"), t.focal_px, 1e6, "px")
             & c.positive_max(tp.key("image_px"), t.image_px, 1e6, "px");
         if let Some(px) = t.pixel_noise_px {

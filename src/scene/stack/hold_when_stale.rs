@@ -7,7 +7,6 @@ use crate::control::hold_when_stale::HoldWhenStale;
 use crate::scene::check::Checker;
 use crate::scene::keypath::KeyPath;
 use crate::scene::schema::HoldWhenStaleSection;
-use crate::sensors::SensorKind;
 
 use super::{StackInputs, sensor_of, tracked_tool};
 
@@ -24,7 +23,7 @@ pub(super) fn hold_when_stale(
         at.key("tracker"),
         h.tracker.as_deref(),
         inputs,
-        |k| matches!(k, SensorKind::Optical(_)),
+        |k| k.capabilities().tracks,
         ("a", "tracker"),
     );
     let age_ok = c.positive_max(

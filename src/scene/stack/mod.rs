@@ -355,10 +355,11 @@ pub(super) fn tracked_tool(
         }
     };
     let tracker = tracker?;
-    let SensorKind::Optical(o) = &inputs.sensors[tracker.index()].kind else {
-        return None;
-    };
-    let among = o.tools.iter().position(|t| t.index() == tool);
+    let among = inputs.sensors[tracker.index()]
+        .kind
+        .watched_tools()
+        .iter()
+        .position(|t| t.index() == tool);
     if among.is_none() {
         c.problems.push(Problem::at(
             key.clone(),

@@ -1,0 +1,105 @@
+//! A calibration stage's result against the truth. For a pivot calibration: the error of
+//! the solved tip offset against the tool's true tip (tool frame), the solved pivot against
+//! where the true tip was during the window (the tracker's or the reference's frame,
+//! averaged over the window's ticks), the RMS residual the stage reports (as PLUS does),
+//! the poses used and the system's condition.
+
+use nalgebra::{Point3, Vector3};
+
+use crate::engine::Observation;
+use crate::ids::CalibrationId;
+use crate::model::Model;
+use crate::navigation::{CalibrationKind, CalibrationState};
+
+use super::{MetricMap, Probe};
+
+/// Measures one calibration stage.
+#[derive(Clone, Debug)]
+pub struct CalibrationProbe {
+    stage: CalibrationId,
+    /// Sum of the true tip positions (calibration frame) over the window's ticks.
+    pivot_sum: Vector3<f64>,
+    pivot_n: u64,
+}
+
+const METRICS: [&str; 6] = [
+    "calibrated",
+    "poses",
+    "tip_error_mm",
+    "pivot_error_mm",
+    "rms_residual_mm",
+    "condition",
+];
+
+impl CalibrationProbe {
+    /// For stage `stage`.
+    pub fn new(stage: CalibrationId) -> Self {
+        Self {
+            stage,
+            pivot_sum: Vector3::zeros(),
+            pivot_n: 0,
+        }
+    }
+}
+
+impl Probe for CalibrationProbe {
+    fn names(&self, model: &Model, out: &mut Vec<String>) {
+        let id = &model.calibrations[self.stage.index()].id;
+        out.extend(METRICS.iter().map(|m| format!("{id}.{m}")));
+    }
+
+    fn observe(&mut self, view: &Observation<'_>) {
+        let model = view.model();
+        let CalibrationKind::Pivot(p) = &model.calibrations[self.stage.index()].kind;
+        if !(p.from_tick..=p.to_tick).contains(&view.tick()) {
+            return;
+        }
+        let sensor = &model.sensors[p.tracker.index()];
+        let tools = sensor.kind.watched_tools();
+        let (Some(world_from_tracker), Some(&pointer)) =
+            (sensor.kind.world_from_tracker(), tools.get(p.tool))
+        else {
+            return;
+        };
+        let tip_world = view.tool_pose(pointer).0 * model.tools[pointer.index()].tip_in_tool;
+        let frame_from_world = match p.reference.and_then(|r| tools.get(r)) {
+            Some(&reference) => view.tool_pose(reference).0.inverse(),
+            None => world_from_tracker.inverse(),
+        };
+        self.pivot_sum += (frame_from_world * tip_world).coords;
+        self.pivot_n += 1;
+    }
+
+    fn finish(&self, view: &Observation<'_>, _completed: bool, out: &mut MetricMap) {
+        let model = view.model();
+        let stage = &model.calibrations[self.stage.index()];
+        let id = &stage.id;
+        let CalibrationKind::Pivot(p) = &stage.kind;
+        let CalibrationState::Pivot(st) = view.calibration(self.stage);
+        let pointer = model.sensors[p.tracker.index()]
+            .kind
+            .watched_tools()
+            .get(p.tool)
+            .map(|t| model.tools[t.index()].tip_in_tool);
+        let solved = st.outcome.as_ref().and_then(|o| o.as_ref().ok());
+        let true_pivot =
+            (self.pivot_n > 0).then(|| Point3::from(self.pivot_sum / self.pivot_n as f64));
+        let values = [
+            f64::from(u8::from(solved.is_some())),
+            st.poses.len() as f64,
+            match (solved, pointer) {
+                (Some(s), Some(tip)) => (s.tip_in_tool - tip).norm() * 1e3,
+                _ => f64::NAN,
+            },
+            match (solved, true_pivot) {
+                (Some(s), Some(c)) => (s.pivot_in_world - c).norm() * 1e3,
+                _ => f64::NAN,
+            },
+            solved.map_or(f64::NAN, |s| s.rms * 1e3),
+            solved.map_or(f64::NAN, |s| s.condition),
+        ];
+        for (m, v) in METRICS.iter().zip(values) {
+            out.insert(format!("{id}.{m}"), v);
+        }
+    }
+}
