@@ -49,7 +49,9 @@ pub const SCENES: &[Shipped] = &[
     shipped!("breathing_phantom", "scenes/breathing_phantom.toml"),
     shipped!("carm_positioning", "scenes/carm_positioning.toml"),
     shipped!("carm_xray", "scenes/carm_xray.toml"),
+    shipped!("em_needle", "scenes/em_needle.toml"),
     shipped!("image_guided", "scenes/image_guided.toml"),
+    shipped!("pointer_pivot", "scenes/pointer_pivot.toml"),
     shipped!("radiosurgery_lung", "scenes/radiosurgery_lung.toml"),
     shipped!(
         "radiosurgery_lung_calibrated",
@@ -67,6 +69,7 @@ pub const SCENES: &[Shipped] = &[
         "radiosurgery_lung_trace",
         "scenes/radiosurgery_lung_trace.toml"
     ),
+    shipped!("tms_head", "scenes/tms_head.toml"),
     shipped!("two_arms", "scenes/two_arms.toml"),
 ];
 

@@ -2,7 +2,7 @@
 //! carries the ids and the data of its cause, and is turned into words only at the report
 //! and the recording, where [`RunEvent::describe`] names the parts.
 
-use crate::ids::{BodyId, CalibrationId, RobotId, SensorId, TaskId};
+use crate::ids::{BodyId, RobotId, SensorId, StageId, TaskId};
 use crate::kinematics::{IkError, KinError, TrajectoryError};
 
 /// What a robot link touched or stopped touching.
@@ -343,7 +343,7 @@ pub enum RunEvent {
     /// A pivot calibration was solved.
     PivotCalibrated {
         /// The stage.
-        calibration: CalibrationId,
+        calibration: StageId,
         /// Poses used.
         poses: usize,
         /// RMS residual (m).
@@ -354,7 +354,66 @@ pub enum RunEvent {
     /// A calibration stage could not solve (too few poses, no rotation).
     CalibrationFailed {
         /// The stage.
-        calibration: CalibrationId,
+        calibration: StageId,
+        /// Why.
+        why: String,
+    },
+    /// A digitiser's pedal press gave a landmark.
+    LandmarkDigitised {
+        /// The stage.
+        stage: StageId,
+        /// The landmark's index in the protocol.
+        landmark: usize,
+        /// Readings averaged.
+        samples: u32,
+    },
+    /// A pedal press's window passed without a reading that located the pointer (and the
+    /// reference): the landmark is missing.
+    LandmarkMissed {
+        /// The stage.
+        stage: StageId,
+        /// The landmark's index in the protocol.
+        landmark: usize,
+    },
+    /// A digitiser's swipes ended.
+    SurfaceDigitised {
+        /// The stage.
+        stage: StageId,
+        /// Points taken.
+        points: usize,
+        /// Readings in the swipes that lacked the pointer or the reference.
+        missed: u64,
+    },
+    /// A registering corrector registered the plan (or registered it again on new points).
+    PointsRegistered {
+        /// The task.
+        task: TaskId,
+        /// Landmarks used.
+        landmarks: usize,
+        /// Their FRE (m).
+        fre_m: f64,
+        /// Surface points used by the ICP (0 before the swipes).
+        surface_points: usize,
+        /// The ICP's RMS distance (m), with surface points.
+        icp_rms_m: Option<f64>,
+    },
+    /// The landmarks fit much better in another order: a landmark was likely touched out of
+    /// turn (book Example 5.1). The registration keeps the protocol's order.
+    LandmarksSwapped {
+        /// The task.
+        task: TaskId,
+        /// The protocol's FRE (m).
+        fre_m: f64,
+        /// The better order's FRE (m).
+        better_fre_m: f64,
+        /// The better order: which digitised point (1-based) pairs with each landmark.
+        order: Vec<usize>,
+    },
+    /// A registering corrector could not register (too few landmarks, degenerate, ICP
+    /// refused).
+    RegistrationFailed {
+        /// The task.
+        task: TaskId,
         /// Why.
         why: String,
     },
@@ -377,7 +436,7 @@ pub trait Names {
     /// The id of tool `k` of a tracker.
     fn tool(&self, sensor: SensorId, k: usize) -> &str;
     /// The scene id of a calibration stage.
-    fn calibration(&self, id: CalibrationId) -> &str;
+    fn stage(&self, id: StageId) -> &str;
 }
 
 impl RunEvent {
@@ -412,6 +471,12 @@ impl RunEvent {
             RunEvent::TargetReachable { .. } => "target_reachable",
             RunEvent::PivotCalibrated { .. } => "pivot_calibrated",
             RunEvent::CalibrationFailed { .. } => "calibration_failed",
+            RunEvent::LandmarkDigitised { .. } => "landmark_digitised",
+            RunEvent::LandmarkMissed { .. } => "landmark_missed",
+            RunEvent::SurfaceDigitised { .. } => "surface_digitised",
+            RunEvent::PointsRegistered { .. } => "points_registered",
+            RunEvent::LandmarksSwapped { .. } => "landmarks_swapped",
+            RunEvent::RegistrationFailed { .. } => "registration_failed",
             RunEvent::NonFinite => "non_finite",
         }
     }
@@ -431,6 +496,9 @@ impl RunEvent {
                 | RunEvent::BeamOn { .. }
                 | RunEvent::TargetReachable { .. }
                 | RunEvent::PivotCalibrated { .. }
+                | RunEvent::LandmarkDigitised { .. }
+                | RunEvent::SurfaceDigitised { .. }
+                | RunEvent::PointsRegistered { .. }
         )
     }
 
@@ -695,17 +763,72 @@ impl RunEvent {
                 tip_m,
             } => format!(
                 "calibration `{}`: pivot solved from {poses} poses: tip at ({:.2}, {:.2}, {:.2}) mm in the tool frame, RMS residual {:.3} mm",
-                n.calibration(*calibration),
+                n.stage(*calibration),
                 tip_m[0] * 1e3,
                 tip_m[1] * 1e3,
                 tip_m[2] * 1e3,
                 rms_m * 1e3
             ),
             RunEvent::CalibrationFailed { calibration, why } => {
+                format!("calibration `{}` failed: {why}", n.stage(*calibration))
+            }
+            RunEvent::LandmarkDigitised {
+                stage,
+                landmark,
+                samples,
+            } => format!(
+                "digitiser `{}`: landmark {} digitised ({samples} readings averaged)",
+                n.stage(*stage),
+                landmark + 1
+            ),
+            RunEvent::LandmarkMissed { stage, landmark } => format!(
+                "digitiser `{}`: landmark {} missed: no reading located the pointer and the reference during its pedal press",
+                n.stage(*stage),
+                landmark + 1
+            ),
+            RunEvent::SurfaceDigitised {
+                stage,
+                points,
+                missed,
+            } => format!(
+                "digitiser `{}`: swipes done, {points} surface points ({missed} readings without the pointer or the reference)",
+                n.stage(*stage)
+            ),
+            RunEvent::PointsRegistered {
+                task,
+                landmarks,
+                fre_m,
+                surface_points,
+                icp_rms_m,
+            } => {
+                let icp = match icp_rms_m {
+                    Some(r) => format!(
+                        ", then ICP on {surface_points} surface points, RMS {:.3} mm",
+                        r * 1e3
+                    ),
+                    None => String::new(),
+                };
                 format!(
-                    "calibration `{}` failed: {why}",
-                    n.calibration(*calibration)
+                    "task `{}`: registered on {landmarks} landmarks, FRE {:.3} mm{icp}",
+                    n.task(*task),
+                    fre_m * 1e3
                 )
+            }
+            RunEvent::LandmarksSwapped {
+                task,
+                fre_m,
+                better_fre_m,
+                order,
+            } => format!(
+                "task `{}`: the landmarks fit much better in another order (FRE {:.2} mm instead of {:.2} mm, digitised points {:?} for landmarks 1..{}): check the order they were touched in",
+                n.task(*task),
+                better_fre_m * 1e3,
+                fre_m * 1e3,
+                order,
+                order.len()
+            ),
+            RunEvent::RegistrationFailed { task, why } => {
+                format!("task `{}`: registration failed: {why}", n.task(*task))
             }
             RunEvent::NonFinite => {
                 "rapier quarantined a body with non-finite numbers; the run stops".to_string()

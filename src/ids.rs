@@ -43,6 +43,6 @@ id_type!(
     TaskId
 );
 id_type!(
-    /// A calibration stage: `Model::calibrations[i]`.
-    CalibrationId
+    /// A calibration stage: `Model::stages[i]`.
+    StageId
 );

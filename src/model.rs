@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use crate::clock::{Schedule, Tick};
 use crate::events::Names;
-use crate::ids::{BodyId, CalibrationId, RobotId, SensorId, TaskId};
+use crate::ids::{BodyId, RobotId, SensorId, StageId, TaskId};
 use crate::sensors::SensorModel;
 use crate::sim::SimParams;
 
@@ -59,7 +59,7 @@ pub struct Model {
     /// Tracked tools (marker sets).
     pub tools: Vec<ToolModel>,
     /// Calibration stages (run before the tasks in each tick).
-    pub calibrations: Vec<crate::navigation::CalibrationModel>,
+    pub stages: Vec<crate::navigation::StageModel>,
     /// Pass/fail conditions.
     pub expectations: Vec<Expectation>,
     /// The effective scene text (after `--set`).
@@ -174,9 +174,7 @@ impl Names for Model {
             .and_then(|t| self.tools.get(t.index()))
             .map_or("?", |t| t.id.as_str())
     }
-    fn calibration(&self, id: CalibrationId) -> &str {
-        self.calibrations
-            .get(id.index())
-            .map_or("?", |c| c.id.as_str())
+    fn stage(&self, id: StageId) -> &str {
+        self.stages.get(id.index()).map_or("?", |c| c.id.as_str())
     }
 }

@@ -74,3 +74,101 @@ fn em_needle_is_never_occluded_and_is_biased_towards_the_metal() {
     let r = run_model(&load("em_needle.toml", &["body.1.metal.bias_mm=0"]));
     assert_eq!(failed(&r), ["em.needle.tip_bias_near_metal_mm"]);
 }
+
+/// Robotic TMS: six landmarks digitised relative to the head's base, registered by SVD,
+/// refined by ICP on the swiped scalp; the accuracy chain is reported (the measured FLE is
+/// the hand's touch error, the landmarks' TRE near Fitzpatrick's prediction) and the coil
+/// holds the target through the head's drift, turn and jump.
+#[test]
+fn tms_head_registers_the_head_and_holds_the_coil_on_the_target() {
+    let r = run_model(&load("tms_head.toml", &[]));
+    assert!(r.passed, "{}", r.summary());
+    // The hand's 2 mm RMS touch error, over six landmarks.
+    let fle = metric(&r, "elbow.cartesian_path.fle_mm");
+    assert!((1.0..3.0).contains(&fle), "{fle}");
+    // The swiped surface pins the registration far better than the landmarks alone.
+    assert!(
+        metric(&r, "elbow.cartesian_path.tre_mm")
+            < 0.5 * metric(&r, "elbow.cartesian_path.tre_landmarks_mm")
+    );
+    assert_eq!(metric(&r, "elbow.cartesian_path.surface_points"), 601.0);
+    let (tre, predicted) = (
+        metric(&r, "elbow.cartesian_path.tre_landmarks_mm"),
+        metric(&r, "elbow.cartesian_path.tre_predicted_mm"),
+    );
+    // One seed: the measured TRE is a draw about the predicted RMS, not equal to it.
+    assert!(
+        tre > 0.25 * predicted && tre < 3.0 * predicted,
+        "{tre} vs {predicted}"
+    );
+    // The arm waited for the registration: nothing is measured against the target before.
+    let registered = r
+        .events
+        .iter()
+        .find(|e| e.kind == "points_registered")
+        .map(|e| e.t_s);
+    assert!(registered.is_some_and(|t| t > 12.0), "{registered:?}");
+    assert!(r.events.iter().any(|e| e.kind == "surface_digitised"));
+    // Both shares are below the total's bound; navigation's (registration + reference
+    // following) is the larger.
+    let nav = metric(&r, "elbow.cartesian_path.navigation_share_rms_mm");
+    let robot = metric(&r, "elbow.cartesian_path.robot_share_rms_mm");
+    assert!(nav < 1.0 && robot < nav, "{nav} {robot}");
+}
+
+/// Without the reference follower the coil stays where the head was; a landmark touched
+/// out of turn is reported as a swap and the registration is refused, so the arm never
+/// moves.
+#[test]
+fn tms_head_fails_without_following_the_head_or_with_a_swapped_landmark() {
+    let r = run_model(&load(
+        "tms_head.toml",
+        &["task.0.correctors=[\"point_registration\"]"],
+    ));
+    assert_eq!(failed(&r), ["elbow.cartesian_path.tool_to_target_p95_mm"]);
+    assert!(metric(&r, "elbow.cartesian_path.tool_to_target_p95_mm") > 3.0);
+    let r = run_model(&load("tms_head.toml", &["digitise.0.order=[2,1,3,4,5,6]"]));
+    assert_eq!(metric(&r, "elbow.cartesian_path.landmarks_swapped"), 1.0);
+    assert_eq!(metric(&r, "elbow.cartesian_path.registered"), 0.0);
+    assert!(r.events.iter().any(|e| e.kind == "landmarks_swapped"));
+    assert!(r.events.iter().any(|e| e.kind == "registration_failed"));
+    assert_eq!(metric(&r, "elbow.flange_path_length_m"), 0.0);
+}
+
+/// Spec §12 and issue 19: over 50 seeds, the RMS of the TRE the landmarks leave at a target
+/// (not used to register) is Fitzpatrick's predicted RMS from the measured FLE, within
+/// 0.8–1.25, at three targets: the cortical target near the landmarks, the deep tumour, and
+/// a point behind the head far from them. The FLE is the hand's 2-D touch error along the
+/// scalp plus the tracker's noise, so this checks the prediction on the room's own error,
+/// not on the isotropic one it assumes.
+#[test]
+fn tre_over_fifty_seeds_is_fitzpatricks_prediction_at_three_targets() {
+    let targets = ["[[-17.9, 66.0, 27.3]]", "[[20, 25, 15]]", "[[0, -60, -40]]"];
+    let ratios: Vec<f64> = std::thread::scope(|s| {
+        let handles: Vec<_> = targets
+            .iter()
+            .map(|target| {
+                s.spawn(move || {
+                    let (mut measured, mut predicted) = (0.0, 0.0);
+                    for seed in 1..=50 {
+                        let r = run_model(&load(
+                            "tms_head.toml",
+                            &[
+                                &format!("scene.seed={seed}"),
+                                "scene.duration_s=13",
+                                &format!("task.0.point_registration.targets_mm={target}"),
+                            ],
+                        ));
+                        measured += metric(&r, "elbow.cartesian_path.tre_landmarks_mm").powi(2);
+                        predicted += metric(&r, "elbow.cartesian_path.tre_predicted_mm").powi(2);
+                    }
+                    (measured / predicted).sqrt()
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    for (t, ratio) in targets.iter().zip(&ratios) {
+        assert!((0.8..=1.25).contains(ratio), "{t}: ratio {ratio}");
+    }
+}

@@ -329,6 +329,7 @@ fn a_controller_reads_only_its_hand_filled_inbox() {
         latest: &empty,
         encoder_of: &[0],
         tool_seen_at: &[],
+        stages: &[],
     };
     let now = TaskTime { tick: 0, t_s: 0.0 };
     let id = medrob::ids::TaskId(0);
@@ -356,6 +357,7 @@ fn a_controller_reads_only_its_hand_filled_inbox() {
         latest: &latest,
         encoder_of: &[0],
         tool_seen_at: &[],
+        stages: &[],
     };
     plan.update(
         id,
@@ -403,6 +405,7 @@ fn a_controller_reads_only_its_hand_filled_inbox() {
         latest: &latest,
         encoder_of: &[0],
         tool_seen_at: &seen,
+        stages: &[],
     };
     assert_eq!(inbox.tool_age(SensorId(1), 0, 130), Some(30));
     assert_eq!(inbox.tool_age(SensorId(1), 1, 130), None, "never measured");

@@ -25,6 +25,10 @@ use super::solve::{limit_margin, limits, tool_ik};
 pub struct CartesianPlan {
     /// (time s, world_from_tool), strictly increasing times; the first is the initial pose at 0.
     pub poses: Vec<(f64, Isometry3<f64>)>,
+    /// The first pose is where the robot starts in the room, not a pose on the anatomy: the
+    /// plan correction leaves it alone (a registered plan moves the robot from where it is
+    /// to the corrected poses).
+    pub start_fixed: bool,
 }
 
 impl CartesianPlan {
@@ -44,6 +48,19 @@ impl CartesianPlan {
         let (t1, p1) = self.poses[i];
         let tau = (t_s - t0) / (t1 - t0);
         p0.lerp_slerp(&p1, tau * tau * (3.0 - 2.0 * tau))
+    }
+
+    /// The tool pose the plan asks for at `t_s` under the correction `world_from_plan`:
+    /// every pose moved by it, except a fixed start, which is blended into the corrected
+    /// second pose along the first segment.
+    pub fn target_at(&self, world_from_plan: &Isometry3<f64>, t_s: f64) -> Isometry3<f64> {
+        match (self.start_fixed, self.poses.as_slice()) {
+            (true, [(_, start), (t1, p1), ..]) if t_s < *t1 => {
+                let tau = (t_s / t1).clamp(0.0, 1.0);
+                start.lerp_slerp(&(world_from_plan * p1), tau * tau * (3.0 - 2.0 * tau))
+            }
+            _ => world_from_plan * self.pose_at(t_s),
+        }
     }
 
     /// Whether the tool dwells at `t_s`: the plan holds one pose there (or has ended), as
@@ -147,7 +164,7 @@ impl Executor for CartesianPlan {
             .get_or_insert_with(|| plan_delta(self, robot, q));
         let f = (now.t_s / t_reach).clamp(0.0, 1.0);
         let delta = d0 + crate::math::wrap_angle(d1 - d0) * f * f * (3.0 - 2.0 * f);
-        let target = correction.world_from_plan * self.pose_at(now.t_s);
+        let target = self.target_at(&correction.world_from_plan, now.t_s);
         out.moving = !self.dwells_at(now.t_s);
         out.pose_error = robot.world_from_tool(q).map(|at| {
             (

@@ -8,7 +8,8 @@ use nalgebra::{Isometry3, Point3};
 
 use crate::clock::{Stamped, Tick};
 use crate::events::RunEvent;
-use crate::ids::{RobotId, SensorId, TaskId};
+use crate::ids::{RobotId, SensorId, StageId, TaskId};
+use crate::navigation::state::StageState;
 use crate::room::robot::RobotModel;
 use crate::sensors::Reading;
 
@@ -42,6 +43,9 @@ pub struct Inbox<'a> {
     pub encoder_of: &'a [usize],
     /// Per sensor, per tool: when the tool was last measured in a delivered reading.
     pub tool_seen_at: &'a [Vec<Option<Tick>>],
+    /// What each navigation stage has delivered (digitised points, a calibrated tip), by
+    /// stage index: for a task, every stage as updated in this tick.
+    pub stages: &'a [StageState],
 }
 
 impl Inbox<'_> {
@@ -64,6 +68,11 @@ impl Inbox<'_> {
     pub fn tool_age(&self, sensor: SensorId, tool: usize, now: Tick) -> Option<Tick> {
         let seen = (*self.tool_seen_at.get(sensor.index())?.get(tool)?)?;
         Some(now.saturating_sub(seen))
+    }
+
+    /// What navigation stage `stage` has delivered so far.
+    pub fn stage(&self, stage: StageId) -> Option<&StageState> {
+        self.stages.get(stage.index())
     }
 }
 
@@ -123,6 +132,26 @@ pub struct PlanCorrection {
     pub live: bool,
     /// A motion-compensation corrector's estimate of the moving target.
     pub tracking: Option<TrackingEstimate>,
+    /// The plan waits for its registration: the executor does not run, the device holds
+    /// and the plan's clock stands still (not a fault).
+    pub awaiting: bool,
+    /// The plan registered to a tracked reference base: what a `follow_reference`
+    /// corrector needs to carry it with the base.
+    pub anchor: Option<Anchor>,
+}
+
+/// A plan registered to a tracked reference base (book §1.1.2 "dynamic reference"): its
+/// poses sit fixed in the base's frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Anchor {
+    /// The tracker that sees the base.
+    pub tracker: SensorId,
+    /// The base: its index among the tracker's tools.
+    pub reference: usize,
+    /// The room's calibration of the tracker.
+    pub world_from_tracker: Isometry3<f64>,
+    /// The plan in the base's frame.
+    pub reference_from_plan: Isometry3<f64>,
 }
 
 /// What a motion-compensation corrector believes about the moving target at its last update
@@ -158,6 +187,8 @@ impl Default for PlanCorrection {
             halted: false,
             live: false,
             tracking: None,
+            awaiting: false,
+            anchor: None,
         }
     }
 }

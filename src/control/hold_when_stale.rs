@@ -95,6 +95,7 @@ mod tests {
                 latest: &[],
                 encoder_of: &[],
                 tool_seen_at: &seen_at,
+                stages: &[],
             };
             let now = TaskTime {
                 tick,

@@ -203,6 +203,7 @@ mod tests {
                 latest: &latest,
                 encoder_of: &[],
                 tool_seen_at: &[],
+                stages: &[],
             };
             let mut events = Vec::new();
             // Twice: a task runs many times between acquisitions and uses each once.
@@ -338,6 +339,7 @@ mod tests {
                 latest: &latest,
                 encoder_of: &[],
                 tool_seen_at: &[],
+                stages: &[],
             };
             let mut events = Vec::new();
             r.corrector.correct(

@@ -12,10 +12,12 @@ pub mod beam_enable;
 pub mod carm_aim;
 pub mod cartesian;
 pub mod contract;
+pub mod follow_reference;
 pub mod hold_when_stale;
 pub mod image_guided;
 pub mod joint;
 pub mod motion_compensation;
+pub mod point_registration;
 pub mod solve;
 pub mod stack;
 pub mod task;
@@ -146,7 +148,8 @@ pub fn update(
         &mut slot.correction,
         &mut out.events,
     );
-    if !slot.correction.halted {
+    let waits = slot.correction.awaiting;
+    if !slot.correction.halted && !waits {
         let device = (task.device, &robots[task.device.index()]);
         let input = ExecInput {
             inbox,
@@ -175,7 +178,7 @@ pub fn update(
         &mut events,
     );
     out.events = events;
-    slot.held = decision.verdict == Verdict::Hold;
+    slot.held = decision.verdict == Verdict::Hold || waits;
     slot.beam_on = decision.beam_on;
     if slot.held {
         out.fresh = false;

@@ -3,13 +3,16 @@
 //! the corrected plan into a set-point, and its safety checks run last and can only take
 //! motion away. The order is fixed; the scene lists the correctors and checks of each task.
 //!
-//! Corrector kinds: `image_guided` (mode 2, [`super::image_guided`]) and
-//! `motion_compensation` (mode 3, [`super::motion_compensation`]). Safety kinds:
+//! Corrector kinds: `image_guided` (mode 2, [`super::image_guided`]),
+//! `motion_compensation` (mode 3, [`super::motion_compensation`]), `point_registration`
+//! ([`super::point_registration`]) and `follow_reference` ([`super::follow_reference`]). Safety kinds:
 //! `hold_when_stale` ([`super::hold_when_stale`]) and `beam_enable`
 //! ([`super::beam_enable`]), which gates a LINAC's beam and must come last.
 
 use super::beam_enable::{BeamEnable, BeamState};
+use super::follow_reference::{FollowReference, FollowState};
 use super::motion_compensation::{MotionCompensation, MotionState};
+use super::point_registration::{PointRegistration, PointRegistrationState};
 
 use crate::events::RunEvent;
 use crate::ids::TaskId;
@@ -27,18 +30,29 @@ pub enum CorrectorKind {
     ImageGuided(ImageGuided),
     /// Mode 3: follows the breathing target through correlation and prediction.
     MotionCompensation(Box<MotionCompensation>),
+    /// Registers the plan on landmarks and surface points a tracked pointer digitised.
+    PointRegistration(Box<PointRegistration>),
+    /// Carries a registered plan with its tracked reference base.
+    FollowReference(FollowReference),
 }
 
 impl CorrectorKind {
     /// The scene's names of the kinds, in the enum's order: what `correctors` may list, and
     /// the key of each kind's parameter table in a `[[task]]`.
-    pub const NAMES: [&'static str; 2] = ["image_guided", "motion_compensation"];
+    pub const NAMES: [&'static str; 4] = [
+        "image_guided",
+        "motion_compensation",
+        "point_registration",
+        "follow_reference",
+    ];
 
     /// The scene's name of the kind.
     pub fn name(&self) -> &'static str {
         Self::NAMES[match self {
             CorrectorKind::ImageGuided(_) => 0,
             CorrectorKind::MotionCompensation(_) => 1,
+            CorrectorKind::PointRegistration(_) => 2,
+            CorrectorKind::FollowReference(_) => 3,
         }]
     }
 }
@@ -50,6 +64,10 @@ pub enum CorrectorState {
     ImageGuided(ImageGuidedState),
     /// Of a motion-compensation corrector.
     MotionCompensation(Box<MotionState>),
+    /// Of a point registration.
+    PointRegistration(Box<PointRegistrationState>),
+    /// Of a reference follower.
+    FollowReference(FollowState),
 }
 
 impl CorrectorState {
@@ -59,6 +77,12 @@ impl CorrectorState {
             CorrectorKind::ImageGuided(_) => CorrectorState::ImageGuided(Default::default()),
             CorrectorKind::MotionCompensation(_) => {
                 CorrectorState::MotionCompensation(Default::default())
+            }
+            CorrectorKind::PointRegistration(_) => {
+                CorrectorState::PointRegistration(Default::default())
+            }
+            CorrectorKind::FollowReference(_) => {
+                CorrectorState::FollowReference(Default::default())
             }
         }
     }
@@ -122,6 +146,12 @@ pub fn correct_all(
                 c.correct(task, s, inbox, now, correction, events)
             }
             (CorrectorKind::MotionCompensation(c), CorrectorState::MotionCompensation(s)) => {
+                c.correct(task, s, inbox, now, correction, events)
+            }
+            (CorrectorKind::PointRegistration(c), CorrectorState::PointRegistration(s)) => {
+                c.correct(task, s, inbox, now, correction, events)
+            }
+            (CorrectorKind::FollowReference(c), CorrectorState::FollowReference(s)) => {
                 c.correct(task, s, inbox, now, correction, events)
             }
             // States are built from their kinds: they always match.

@@ -40,7 +40,7 @@ pub struct State {
     /// One state per task.
     pub tasks: Vec<TaskSlot>,
     /// One state per calibration stage.
-    pub calibrations: Vec<crate::navigation::CalibrationState>,
+    pub stages: Vec<crate::navigation::StageState>,
     /// The touching pairs after the last step (sorted), for contact started/ended events.
     pub touching: Vec<(RobotId, Touched)>,
 }
@@ -171,7 +171,13 @@ impl<'m> Simulation<'m> {
                 BodyKind::Dynamic { mass_kg } => (false, Some(*mass_kg)),
                 BodyKind::Kinematic(_) | BodyKind::Patient { .. } => (true, None),
             };
-            world.add_body(&b.shape, &b.start_pose(), kinematic, mass, b.friction);
+            world.add_body(
+                &b.shape,
+                &b.start_pose(&model.bodies),
+                kinematic,
+                mass,
+                b.friction,
+            );
         }
         let commands = model
             .tasks
@@ -210,10 +216,10 @@ impl<'m> Simulation<'m> {
                     .iter()
                     .map(|t| TaskSlot::initial(t, model.sim.dt_s()))
                     .collect(),
-                calibrations: model
-                    .calibrations
+                stages: model
+                    .stages
                     .iter()
-                    .map(crate::navigation::CalibrationState::initial)
+                    .map(crate::navigation::initial)
                     .collect(),
                 touching: Vec::new(),
             },
@@ -240,7 +246,7 @@ impl<'m> Simulation<'m> {
             inbox: &self.state.inbox,
             tool_seen_at: &self.state.tool_seen_at,
             tasks: &self.state.tasks,
-            calibrations: &self.state.calibrations,
+            stages: &self.state.stages,
         }
     }
 
@@ -312,30 +318,35 @@ impl<'m> Simulation<'m> {
             sensors::deliver(sm, st, n, latest, seen);
         }
         lap(&mut self.profile, &mut clock, |p| &mut p.sensors_ns);
-        let inbox = Inbox {
-            latest: &self.state.inbox,
-            encoder_of: &self.encoder_of,
-            tool_seen_at: &self.state.tool_seen_at,
-        };
         let now = control::TaskTime {
             tick: n,
             t_s: n as f64 * dt,
         };
-        for (k, (stage, st)) in model
-            .calibrations
-            .iter()
-            .zip(self.state.calibrations.iter_mut())
-            .enumerate()
-        {
+        // Each stage sees the stages before it (a digitiser, the pivot calibration of its
+        // pointer); the tasks see them all, as updated in this tick.
+        for k in 0..self.state.stages.len() {
+            let (done, rest) = self.state.stages.split_at_mut(k);
+            let inbox = Inbox {
+                latest: &self.state.inbox,
+                encoder_of: &self.encoder_of,
+                tool_seen_at: &self.state.tool_seen_at,
+                stages: done,
+            };
             crate::navigation::update(
-                crate::ids::CalibrationId::from_index(k),
-                stage,
-                st,
+                crate::ids::StageId::from_index(k),
+                &model.stages[k],
+                &mut rest[0],
                 &inbox,
                 now,
                 &mut self.report.events,
             );
         }
+        let inbox = Inbox {
+            latest: &self.state.inbox,
+            encoder_of: &self.encoder_of,
+            tool_seen_at: &self.state.tool_seen_at,
+            stages: &self.state.stages,
+        };
         self.report.controller_ran = false;
         for (k, ((task, slot), cmd)) in model
             .tasks

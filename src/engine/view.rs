@@ -26,7 +26,7 @@ pub struct Observation<'a> {
     pub(super) inbox: &'a [Option<Stamped<Reading>>],
     pub(super) tool_seen_at: &'a [Vec<Option<Tick>>],
     pub(super) tasks: &'a [TaskSlot],
-    pub(super) calibrations: &'a [crate::navigation::CalibrationState],
+    pub(super) stages: &'a [crate::navigation::StageState],
 }
 
 impl<'a> Deref for Observation<'a> {
@@ -59,6 +59,12 @@ impl<'a> Observation<'a> {
         self.tasks[task.index()].plan_time(self.room.tick)
     }
 
+    /// What each corrector of a task remembers, in stack order (what it found, to compare
+    /// with the truth).
+    pub fn correctors(&self, task: TaskId) -> &'a [crate::control::stack::CorrectorState] {
+        &self.tasks[task.index()].correctors
+    }
+
     /// Whether a task's safety checks held its device at its last update.
     pub fn task_held(&self, task: TaskId) -> bool {
         self.tasks[task.index()].held
@@ -70,11 +76,8 @@ impl<'a> Observation<'a> {
     }
 
     /// What calibration stage `k` has collected and found so far.
-    pub fn calibration(
-        &self,
-        k: crate::ids::CalibrationId,
-    ) -> &'a crate::navigation::CalibrationState {
-        &self.calibrations[k.index()]
+    pub fn stage(&self, k: crate::ids::StageId) -> &'a crate::navigation::StageState {
+        &self.stages[k.index()]
     }
 
     /// Robot links touching something.

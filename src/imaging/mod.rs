@@ -12,4 +12,5 @@ pub mod image;
 pub mod nifti_io;
 pub mod phantom;
 pub mod siddon;
+pub mod surface;
 pub mod volume;

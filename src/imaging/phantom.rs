@@ -70,7 +70,7 @@ impl Solid {
     }
 
     /// Half the extent of a box around it in its own frame (mm).
-    fn half_extent(&self) -> Vector3<f64> {
+    pub fn half_extent(&self) -> Vector3<f64> {
         match *self {
             Solid::Ellipsoid(a) | Solid::Box(a) => a,
             Solid::Cylinder {

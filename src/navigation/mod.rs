@@ -3,70 +3,72 @@
 //! command no device. Like a controller, a stage reads only its [`Inbox`]; the probes compare
 //! what it found with the truth.
 //!
-//! Kinds: the pivot calibration of a tracked pointer ([`pivot`]).
+//! Kinds: the pivot calibration of a tracked pointer ([`pivot`]) and the digitiser of
+//! landmarks and surface points ([`digitise`]). What they remember is plain data
+//! ([`state`]), which a task's inbox carries to a registering corrector.
 
+pub mod digitise;
 pub mod pivot;
+pub mod state;
+
+pub use state::StageState;
 
 use crate::control::{Inbox, TaskTime};
 use crate::events::RunEvent;
-use crate::ids::CalibrationId;
+use crate::ids::StageId;
 
 /// The kinds of calibration stage.
 #[derive(Clone, Debug, PartialEq)]
-pub enum CalibrationKind {
+pub enum StageKind {
     /// A tracked pointer pivoted in a divot: its tip offset.
     Pivot(pivot::PivotStage),
+    /// A tracked pointer digitising landmarks and surface points.
+    Digitise(digitise::DigitiseStage),
 }
 
-impl CalibrationKind {
+impl StageKind {
     /// The kind's name in a scene (`kind = "pivot"`).
     pub fn name(&self) -> &'static str {
         match self {
-            CalibrationKind::Pivot(_) => "pivot",
+            StageKind::Pivot(_) => "pivot",
+            StageKind::Digitise(_) => "digitise",
         }
     }
 
     /// Every kind's name, as scene messages list them.
-    pub const NAMES: [&'static str; 1] = ["pivot"];
+    pub const NAMES: [&'static str; 2] = ["pivot", "digitise"];
 }
 
 /// A calibration stage of the scene.
 #[derive(Clone, Debug, PartialEq)]
-pub struct CalibrationModel {
+pub struct StageModel {
     /// Scene id (its metrics are `<id>.<metric>`).
     pub id: String,
     /// What it calibrates, from which sensors, when.
-    pub kind: CalibrationKind,
+    pub kind: StageKind,
 }
 
-/// What a stage remembers, by kind.
-#[derive(Clone, Debug, PartialEq)]
-pub enum CalibrationState {
-    /// A pivot calibration's poses and result.
-    Pivot(pivot::PivotState),
-}
-
-impl CalibrationState {
-    /// The state at tick 0.
-    pub fn initial(model: &CalibrationModel) -> Self {
-        match &model.kind {
-            CalibrationKind::Pivot(_) => CalibrationState::Pivot(pivot::PivotState::default()),
-        }
+/// The state of a stage at tick 0.
+pub fn initial(model: &StageModel) -> StageState {
+    match &model.kind {
+        StageKind::Pivot(_) => StageState::Pivot(Default::default()),
+        StageKind::Digitise(_) => StageState::Digitise(Default::default()),
     }
 }
 
 /// One update of stage `id` at `now`, on the delivered readings.
 pub fn update(
-    id: CalibrationId,
-    model: &CalibrationModel,
-    st: &mut CalibrationState,
+    id: StageId,
+    model: &StageModel,
+    st: &mut StageState,
     inbox: &Inbox<'_>,
     now: TaskTime,
     events: &mut Vec<RunEvent>,
 ) {
     match (&model.kind, st) {
-        (CalibrationKind::Pivot(p), CalibrationState::Pivot(s)) => {
-            p.update(id, s, inbox, now, events)
-        }
+        (StageKind::Pivot(p), StageState::Pivot(s)) => p.update(id, s, inbox, now, events),
+        (StageKind::Digitise(d), StageState::Digitise(s)) => d.update(id, s, inbox, now, events),
+        // States are built from their kinds: they always match.
+        _ => {}
     }
 }

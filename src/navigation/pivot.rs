@@ -6,13 +6,13 @@
 //! squares ([`crate::registration::pivot`]) and reported with the RMS residual, as PLUS
 //! does. Inputs: the tracker's readings only.
 
-use nalgebra::Isometry3;
-
 use crate::clock::Tick;
 use crate::control::{Inbox, TaskTime};
 use crate::events::RunEvent;
-use crate::ids::{CalibrationId, SensorId};
-use crate::registration::pivot::{PivotCalibration, PivotError, pivot_calibration};
+use crate::ids::{SensorId, StageId};
+use crate::registration::pivot::pivot_calibration;
+
+pub use super::state::PivotState;
 use crate::sensors::Reading;
 
 /// The most poses a stage collects; more add nothing to a six-unknown fit.
@@ -39,28 +39,11 @@ pub struct PivotStage {
     pub solve_by_tick: Tick,
 }
 
-/// What a pivot calibration remembers.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct PivotState {
-    /// The poses collected (m).
-    pub poses: Vec<Isometry3<f64>>,
-    /// The measurement tick of the last reading looked at.
-    last_measured_at: Option<Tick>,
-    /// The measurement tick of the last pose used.
-    last_used_at: Option<Tick>,
-    /// Readings in the window that lacked the pointer or the reference.
-    pub missed: u64,
-    /// The result, once solved.
-    pub outcome: Option<Result<PivotCalibration, PivotError>>,
-    /// When it was solved.
-    pub solved_at: Option<Tick>,
-}
-
 impl PivotStage {
     /// One update at `now`.
     pub fn update(
         &self,
-        id: CalibrationId,
+        id: StageId,
         st: &mut PivotState,
         inbox: &Inbox<'_>,
         now: TaskTime,
@@ -130,8 +113,9 @@ mod tests {
     //! and the refusals.
     use super::*;
     use crate::clock::Stamped;
+    use crate::registration::pivot::PivotError;
     use crate::sensors::tracked::{ToolPose, TrackerFrame};
-    use nalgebra::{Point3, Translation3, UnitQuaternion, Vector3};
+    use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
     const TIP: [f64; 3] = [0.001, -0.002, -0.19];
 
@@ -179,9 +163,10 @@ mod tests {
                 latest: &latest,
                 encoder_of: &[],
                 tool_seen_at: &[],
+                stages: &[],
             };
             stage.update(
-                CalibrationId(0),
+                StageId(0),
                 &mut st,
                 &inbox,
                 TaskTime {
@@ -253,10 +238,11 @@ mod tests {
             latest: &[None],
             encoder_of: &[],
             tool_seen_at: &[],
+            stages: &[],
         };
         for tick in 0..=6000 {
             stage(None).update(
-                CalibrationId(0),
+                StageId(0),
                 &mut st,
                 &inbox,
                 TaskTime {

@@ -211,7 +211,7 @@ fn blueprint(model: &Model, probes: &Probes) -> Blueprint {
 /// A 3-D view of the tools' carriers, the calibrations' results and what the trackers
 /// measured, for scenes that calibrate a tool or follow one with a magnetic tracker.
 fn close_up(model: &Model) -> Option<ContainerLike> {
-    let navigated = !model.calibrations.is_empty()
+    let navigated = !model.stages.is_empty()
         || model
             .sensors
             .iter()
@@ -236,6 +236,7 @@ fn close_up(model: &Model) -> Option<ContainerLike> {
             .map(|b| format!("+ world/bodies/{}/**", b.id)),
     );
     contents.push("+ world/calibrations/**".into());
+    contents.push("+ world/registration/**".into());
     contents.push("+ world/trackers/*/measured".into());
     Some(
         Spatial3DView::new("Tracked tools")

@@ -315,6 +315,8 @@ fn column<'a, T: Default>(
 pub struct RoomLog {
     last_xray: Vec<Option<Tick>>,
     calibrations_drawn: Vec<bool>,
+    /// Per task, the registration last drawn (its tick).
+    registrations_drawn: Vec<Option<Tick>>,
     points: Vec<PointColumn>,
     strips: Vec<StripColumn>,
 }
@@ -476,16 +478,87 @@ impl RoomLog {
                 SensorKind::Encoders(_) => {}
             }
         }
-        self.calibrations_drawn
-            .resize(model.calibrations.len(), false);
-        for (k, stage) in model.calibrations.iter().enumerate() {
+        self.calibrations_drawn.resize(model.stages.len(), false);
+        for (k, stage) in model.stages.iter().enumerate() {
             if !self.calibrations_drawn[k] {
                 self.calibrations_drawn[k] =
-                    draw_calibration(rec, view, crate::ids::CalibrationId::from_index(k), stage)?;
+                    draw_calibration(rec, view, crate::ids::StageId::from_index(k), stage)?;
+            }
+        }
+        self.registrations_drawn.resize(model.tasks.len(), None);
+        for (t, task) in model.tasks.iter().enumerate() {
+            let id = crate::ids::TaskId::from_index(t);
+            for (c, st) in task.correctors.iter().zip(view.correctors(id)) {
+                if let (
+                    crate::control::stack::CorrectorKind::PointRegistration(p),
+                    crate::control::stack::CorrectorState::PointRegistration(s),
+                ) = (c, st)
+                    && let Some(reg) = &s.registered
+                    && self.registrations_drawn[t] != Some(reg.last_at)
+                    && !view.correction(id).awaiting
+                {
+                    self.registrations_drawn[t] = Some(reg.last_at);
+                    draw_registration(rec, view, &task.id, id, p, reg)?;
+                }
             }
         }
         Ok(())
     }
+}
+
+/// The most CT surface points drawn for a registration.
+const DRAWN_SURFACE_POINTS: usize = 6000;
+
+/// Draws a registration when it is made: the CT's surface (blue) where the registration puts
+/// it in the room, and the digitised landmarks (gold) and surface points (green) mapped
+/// into the room by the same transform, so they lie on that surface as far as the
+/// registration is good; beside the true head, the offset is the registration's error.
+fn draw_registration(
+    rec: &RecordingStream,
+    view: &Observation<'_>,
+    task_id: &str,
+    task: crate::ids::TaskId,
+    p: &crate::control::point_registration::PointRegistration,
+    reg: &crate::control::point_registration::Registered,
+) -> Result {
+    let world_from_image = view.correction(task).world_from_plan * p.world_from_image_planned;
+    let e = format!("world/registration/{task_id}");
+    let step = p.surface.points.len().div_ceil(DRAWN_SURFACE_POINTS).max(1);
+    let ct: Vec<[f32; 3]> = p
+        .surface
+        .points
+        .iter()
+        .step_by(step)
+        .map(|q| p32(&(world_from_image * q)))
+        .collect();
+    if !ct.is_empty() {
+        rec.log(
+            format!("{e}/ct_surface"),
+            &rerun::Points3D::new(ct)
+                .with_radii([0.0004])
+                .with_colors([[90, 140, 255, 120]]),
+        )?;
+    }
+    let image_from_reference = reg.reference_from_image.inverse();
+    if let Some(d) = view.stage(p.digitiser).digitised() {
+        let to_world =
+            |q: &nalgebra::Point3<f64>| p32(&(world_from_image * (image_from_reference * q)));
+        let landmarks: Vec<[f32; 3]> = d.landmarks_done().map(|(_, q)| to_world(&q.at)).collect();
+        rec.log(
+            format!("{e}/landmarks"),
+            &rerun::Points3D::new(landmarks)
+                .with_radii([0.002])
+                .with_colors([[255, 200, 0, 255]]),
+        )?;
+        let surface: Vec<[f32; 3]> = d.surface.iter().map(|q| to_world(&q.at)).collect();
+        rec.log(
+            format!("{e}/digitised"),
+            &rerun::Points3D::new(surface)
+                .with_radii([0.0008])
+                .with_colors([[60, 220, 90, 255]]),
+        )?;
+    }
+    Ok(())
 }
 
 /// Draws a calibration stage's result once it is solved: the pivot it found (gold) and the
@@ -495,11 +568,14 @@ impl RoomLog {
 fn draw_calibration(
     rec: &RecordingStream,
     view: &Observation<'_>,
-    id: crate::ids::CalibrationId,
-    stage: &crate::navigation::CalibrationModel,
+    id: crate::ids::StageId,
+    stage: &crate::navigation::StageModel,
 ) -> std::result::Result<bool, rerun::RecordingStreamError> {
-    let crate::navigation::CalibrationKind::Pivot(p) = &stage.kind;
-    let crate::navigation::CalibrationState::Pivot(st) = view.calibration(id);
+    let (crate::navigation::StageKind::Pivot(p), crate::navigation::StageState::Pivot(st)) =
+        (&stage.kind, view.stage(id))
+    else {
+        return Ok(true);
+    };
     let Some(outcome) = &st.outcome else {
         return Ok(false);
     };

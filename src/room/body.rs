@@ -60,7 +60,9 @@ impl BodyKind {
                 about.z,
                 fmt_num(*period_s)
             ),
-            BodyKind::Kinematic(BodyMotion::Waypoints { points }) => format!(
+            BodyKind::Kinematic(
+                BodyMotion::Waypoints { points } | BodyMotion::OnBody { points, .. },
+            ) => format!(
                 "kinematic, {} waypoints from {} s to {} s",
                 points.len(),
                 fmt_num(points.first().map_or(0.0, |p| p.0)),
@@ -111,6 +113,15 @@ pub enum BodyMotion {
         /// When it starts (s; the seeded start delay).
         start_s: f64,
     },
+    /// Timed poses in the frame of another scripted body (a hand that follows the anatomy
+    /// it works on), interpolated as [`BodyMotion::Waypoints`]: `world_from_body =
+    /// world_from_on(t) · on_from_body(t)`.
+    OnBody {
+        /// The body whose frame the poses are in (itself not moving `OnBody`).
+        on: crate::ids::BodyId,
+        /// (time s, on_from_body).
+        points: Vec<(f64, Isometry3<f64>)>,
+    },
 }
 
 impl BodyMotion {
@@ -127,7 +138,9 @@ impl BodyMotion {
                 let s = (std::f64::consts::TAU * t_s / period_s + phase_rad).sin();
                 Translation3::from(axis.into_inner() * (amplitude_m * s)) * initial
             }
-            BodyMotion::Waypoints { points } => {
+            // For `OnBody`, the pose in the other body's frame: [`BodyModel::pose_at`]
+            // composes it.
+            BodyMotion::Waypoints { points } | BodyMotion::OnBody { points, .. } => {
                 let Some(first) = points.first() else {
                     return *initial;
                 };
@@ -179,6 +192,22 @@ pub struct BodyModel {
     pub friction: f64,
     /// It is metal, distorting a magnetic tracker's field (spec registration §10.3).
     pub metal: Option<Metal>,
+    /// Its CT: the solids a scanner images, in the body frame (mm), for navigation on it.
+    pub ct: Option<BodyCt>,
+}
+
+/// The CT of a body (spec registration.md §2.2): a procedural phantom whose frame is the
+/// body's, imaged on a grid of `spacing_mm`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BodyCt {
+    /// The phantom's name (`head`, `femur`).
+    pub phantom: String,
+    /// Its solids, in the body frame (mm).
+    pub parts: Vec<crate::imaging::phantom::Part>,
+    /// The scanned box, centred on the body's origin (mm).
+    pub extent_mm: [f64; 3],
+    /// The voxel size (mm).
+    pub spacing_mm: f64,
 }
 
 /// How a metal body distorts a magnetic tracker's field: a sensor at distance d from the
@@ -193,10 +222,28 @@ pub struct Metal {
 }
 
 impl BodyModel {
-    /// `world_from_body` at tick 0 (a scripted body's pose at t = 0).
-    pub fn start_pose(&self) -> Isometry3<f64> {
+    /// `world_from_body` at tick 0 (a scripted body's pose at t = 0), among `bodies`.
+    pub fn start_pose(&self, bodies: &[BodyModel]) -> Isometry3<f64> {
+        self.pose_at(bodies, 0.0)
+    }
+
+    /// `world_from_body` of a static or scripted body at `t_s`, among the scene's `bodies`
+    /// (for a body moving `OnBody`, the other body's pose at `t_s` times its own).
+    pub fn pose_at(&self, bodies: &[BodyModel], t_s: f64) -> Isometry3<f64> {
         match &self.kind {
-            BodyKind::Kinematic(m) => m.pose_at(&self.world_from_body, 0.0),
+            BodyKind::Kinematic(m @ BodyMotion::OnBody { on, .. }) => {
+                let world_from_on =
+                    bodies
+                        .get(on.index())
+                        .map_or(Isometry3::identity(), |b| match &b.kind {
+                            // The scene refuses a chain of `OnBody` motions: one level.
+                            BodyKind::Kinematic(BodyMotion::OnBody { .. }) => b.world_from_body,
+                            BodyKind::Kinematic(p) => p.pose_at(&b.world_from_body, t_s),
+                            _ => b.world_from_body,
+                        });
+                world_from_on * m.pose_at(&self.world_from_body, t_s)
+            }
+            BodyKind::Kinematic(m) => m.pose_at(&self.world_from_body, t_s),
             _ => self.world_from_body,
         }
     }

@@ -4,7 +4,7 @@
 use crate::bounds;
 use crate::clock::ticks_at;
 use crate::navigation::pivot::PivotStage;
-use crate::navigation::{CalibrationKind, CalibrationModel};
+use crate::navigation::{StageKind, StageModel};
 use crate::scene::Problem;
 use crate::scene::keypath::KeyPath;
 use crate::scene::parse::Parsed;
@@ -24,16 +24,16 @@ pub(super) fn compile_calibrations(
     inputs: &StackInputs<'_>,
     ids: &mut Vec<String>,
     rejected: &mut Vec<String>,
-) -> Vec<CalibrationModel> {
+) -> Vec<StageModel> {
     let mut out = Vec::new();
     for (i, s) in &file.calibration {
         let at = KeyPath::root().key("calibration").index(*i);
         c.id(at.key("id"), &s.id, ids);
         let kind = match s.kind {
-            CalibrationKindSpec::Pivot => pivot(c, &at, s, inputs).map(CalibrationKind::Pivot),
+            CalibrationKindSpec::Pivot => pivot(c, &at, s, inputs).map(StageKind::Pivot),
         };
         match kind {
-            Some(kind) => out.push(CalibrationModel {
+            Some(kind) => out.push(StageModel {
                 id: s.id.clone(),
                 kind,
             }),

@@ -138,7 +138,7 @@ pub(super) fn compile(
         rejected.push("patient".into());
     }
 
-    let mut tasks = compile_tasks(&mut c, file, &timing, &mut robots, &mut rejected);
+    let mut tasks = compile_tasks(&mut c, file, &timing, &mut robots, &bodies, &mut rejected);
     let sensors = encoder_sensors(&robots, s.physics_hz, hz_ok);
     let robots: Vec<RobotModel> = robots.into_iter().map(|(_, r)| r).collect();
     let tools =
@@ -183,9 +183,29 @@ pub(super) fn compile(
         physics_hz: if hz_ok { s.physics_hz } else { 1.0 },
         rejected: &inputs_rejected,
     };
-    let stacks_rejected = super::stack::compile_stacks(&mut c, file, &mut tasks, &inputs);
-    let calibrations =
+    let mut calibrations =
         super::calibration::compile_calibrations(&mut c, file, &inputs, &mut ids, &mut rejected);
+    let digitisers = super::digitise::compile_digitisers(
+        &mut c,
+        file,
+        &inputs,
+        &mut bodies,
+        &mut calibrations,
+        &mut ids,
+        &mut rejected,
+    );
+    let stacks_rejected = super::stack::compile_stacks(
+        &mut c,
+        file,
+        &mut tasks,
+        &inputs,
+        &super::stack::Navigation {
+            digitisers: &digitisers,
+            bodies: &bodies,
+            stages: &calibrations,
+            rejected: &rejected,
+        },
+    );
     rejected.extend(stacks_rejected);
     let mut sources = vec![crate::sources::SourceKind::Scripted];
     if patient.is_some() {
@@ -212,7 +232,7 @@ pub(super) fn compile(
         sources,
         patient,
         tools,
-        calibrations,
+        stages: calibrations,
         expectations: Vec::new(),
         effective_toml: effective.to_string(),
     };
@@ -516,16 +536,22 @@ fn compile_bodies(
             c.non_negative_max(mp.key("bias_mm"), m.bias_mm, 1e3, "mm")
                 & c.positive_max(mp.key("reach_mm"), m.reach_mm, 1e4, "mm")
         });
-        if shape.is_none() || kind.is_none() || !metal_ok {
+        let ct =
+            b.ct.as_ref()
+                .map(|ct| compile_body_ct(c, &bp.key("ct"), ct));
+        let ct_ok = !matches!(ct, Some(None));
+        let ct = ct.flatten();
+        if shape.is_none() || kind.is_none() || !metal_ok || !ct_ok {
             rejected.push(b.id.clone());
         }
-        if let (Some(shape), Some(kind), true) = (shape, kind, metal_ok) {
+        if let (Some(shape), Some(kind), true, true) = (shape, kind, metal_ok, ct_ok) {
             bodies.push(BodyModel {
                 id: b.id.clone(),
                 shape,
                 world_from_body,
                 kind,
                 friction: b.friction,
+                ct,
                 metal: b.metal.as_ref().map(|m| crate::room::body::Metal {
                     strength_m: m.bias_mm * 1e-3,
                     reach_m: m.reach_mm * 1e-3,
@@ -537,6 +563,45 @@ fn compile_bodies(
     bodies
 }
 
+/// The voxel sizes a body's CT may have (mm): finer would not fit the budget of a run, coarser
+/// would not show the anatomy.
+const CT_SPACING_MM: (f64, f64) = (0.5, 5.0);
+
+/// `ct = { phantom, spacing_mm }` of a `[[body]]`.
+fn compile_body_ct(
+    c: &mut Checker,
+    at: &KeyPath,
+    s: &crate::scene::schema::BodyCtSection,
+) -> Option<crate::room::body::BodyCt> {
+    use crate::imaging::phantom;
+    if !(s.spacing_mm >= CT_SPACING_MM.0 && s.spacing_mm <= CT_SPACING_MM.1) {
+        c.problems.push(Problem::num(
+            at.key("spacing_mm"),
+            s.spacing_mm,
+            format!(
+                "must be a voxel size from {} to {} mm",
+                fmt_num(CT_SPACING_MM.0),
+                fmt_num(CT_SPACING_MM.1)
+            ),
+        ));
+        return None;
+    }
+    let (name, parts, extent_mm) = match s.phantom {
+        crate::scene::schema::PhantomSpec::Head => {
+            ("head", phantom::head_parts(), phantom::HEAD_EXTENT_MM)
+        }
+        crate::scene::schema::PhantomSpec::Femur => {
+            ("femur", phantom::femur_parts(), phantom::FEMUR_EXTENT_MM)
+        }
+    };
+    Some(crate::room::body::BodyCt {
+        phantom: name.to_string(),
+        parts,
+        extent_mm,
+        spacing_mm: s.spacing_mm,
+    })
+}
+
 /// `[[task]]`: one task per entry, naming its device, and a hold task for every robot
 /// without one; each device's servo interpolates over its task's control period. One
 /// executor per device (the corrector stack of style.md §6 comes with the first correctors).
@@ -545,6 +610,7 @@ fn compile_tasks(
     file: &Parsed,
     timing: &Timing,
     robots: &mut [(usize, RobotModel)],
+    bodies: &[BodyModel],
     rejected: &mut Vec<String>,
 ) -> Vec<TaskModel> {
     let root = KeyPath::root();
@@ -630,7 +696,7 @@ fn compile_tasks(
             TaskSection::Joint(t) => {
                 compile_plan(c, &tp, t, robot, s.duration_s).map(TaskKind::Joint)
             }
-            TaskSection::Path(p) => compile_path(c, &tp, p, robot).map(TaskKind::Cartesian),
+            TaskSection::Path(p) => compile_path(c, &tp, p, robot, bodies).map(TaskKind::Cartesian),
             TaskSection::Aim(a) => compile_aim(c, &tp, a, robot).map(TaskKind::Aim),
         };
         match task {
@@ -1123,6 +1189,7 @@ fn compile_path(
     tp: &KeyPath,
     p: &PathTaskSection,
     robot: &RobotModel,
+    bodies: &[BodyModel],
 ) -> Option<CartesianPlan> {
     if !needs_model(c, tp, robot, false) {
         return None;
@@ -1156,13 +1223,39 @@ fn compile_path(
                 rpy_deg: w.rpy_deg,
             },
         );
+        // A pose on a body is planned where the scene places that body (its CT, for a
+        // navigated plan): a registering corrector maps it to where the body is found.
+        let pose = match &w.frame {
+            None => pose,
+            Some(id) => match bodies.iter().find(|b| &b.id == id) {
+                Some(b) => b.start_pose(bodies) * pose,
+                None => {
+                    c.problems
+                        .push(Problem::at(wp.key("frame"), format!("\"{id}\""), {
+                            let known: Vec<&str> = bodies.iter().map(|b| b.id.as_str()).collect();
+                            format!(
+                                "is not a body of the scene (bodies: {})",
+                                if known.is_empty() {
+                                    "none".into()
+                                } else {
+                                    crate::text::backticked(&known)
+                                }
+                            )
+                        }));
+                    continue;
+                }
+            },
+        };
         poses.push((w.t_s, pose));
         if w.hold_s > 0.0 {
             poses.push((w.t_s + w.hold_s, pose));
         }
         prev_end = w.t_s + w.hold_s;
     }
-    (c.problems.len() == before).then_some(CartesianPlan { poses })
+    (c.problems.len() == before).then_some(CartesianPlan {
+        poses,
+        start_fixed: false,
+    })
 }
 
 fn compile_aim(

@@ -433,6 +433,7 @@ pub(super) fn compile_patient(
                 kind: BodyKind::Patient { structure: 0 },
                 friction: 0.5,
                 metal: None,
+                ct: None,
             });
         }
     }

@@ -7,6 +7,7 @@ mod calibration;
 mod check;
 mod compile;
 mod compile_room;
+mod digitise;
 pub mod keypath;
 pub mod locate;
 pub mod overrides;

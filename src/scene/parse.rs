@@ -27,6 +27,7 @@ pub(super) struct Parsed {
     pub magnetic: Vec<(usize, MagneticTrackerSection)>,
     pub imager: Vec<(usize, ImagerSection)>,
     pub calibration: Vec<(usize, CalibrationSection)>,
+    pub digitise: Vec<(usize, DigitiseSection)>,
     /// Ids (as far as they could be read) of robots and bodies that did not deserialise:
     /// references to them are not reported again.
     pub rejected_ids: Vec<String>,
@@ -84,6 +85,7 @@ pub(super) fn parse(text: &str) -> (Option<Parsed>, Vec<Problem>) {
     let tracker_values = list("tracker", &mut problems);
     let imager_values = list("imager", &mut problems);
     let calibration_values = list("calibration", &mut problems);
+    let digitise_values = list("digitise", &mut problems);
     let tool = entries(
         tool_values,
         &root.key("tool"),
@@ -115,6 +117,12 @@ pub(super) fn parse(text: &str) -> (Option<Parsed>, Vec<Problem>) {
     let calibration = entries(
         calibration_values,
         &root.key("calibration"),
+        &mut problems,
+        &mut rejected_ids,
+    );
+    let digitise = entries(
+        digitise_values,
+        &root.key("digitise"),
         &mut problems,
         &mut rejected_ids,
     );
@@ -202,6 +210,7 @@ pub(super) fn parse(text: &str) -> (Option<Parsed>, Vec<Problem>) {
         magnetic,
         imager,
         calibration,
+        digitise,
         rejected_ids,
     });
     hint_missing_fields(&mut problems);
@@ -610,6 +619,7 @@ fn known_keys(path: &KeyPath) -> &'static [&'static str] {
         ["body", "shape"] => fields_of::<ShapeSpec>(),
         ["body", "motion"] => fields_of::<MotionSpec>(),
         ["body", "metal"] => fields_of::<MetalSection>(),
+        ["body", "ct"] => fields_of::<BodyCtSection>(),
         ["body", "motion", "points"] => fields_of::<MotionPoint>(),
         ["task"] => task_keys(),
         ["task", "waypoints"] => waypoint_keys(),
@@ -622,6 +632,8 @@ fn known_keys(path: &KeyPath) -> &'static [&'static str] {
             fields_of::<LatencyCalibrationSection>()
         }
         ["task", "beam_enable"] => fields_of::<BeamEnableSection>(),
+        ["task", "point_registration"] => fields_of::<PointRegistrationSection>(),
+        ["task", "follow_reference"] => fields_of::<FollowReferenceSection>(),
         ["expect"] => fields_of::<ExpectSection>(),
         ["patient"] => fields_of::<PatientSection>(),
         ["patient", "pose"] | ["tool" | "tracker", "pose"] => fields_of::<PoseSpec>(),
@@ -632,6 +644,8 @@ fn known_keys(path: &KeyPath) -> &'static [&'static str] {
         ["tracker"] => tracker_keys(),
         ["imager"] => fields_of::<ImagerSection>(),
         ["calibration"] => fields_of::<CalibrationSection>(),
+        ["digitise"] => fields_of::<DigitiseSection>(),
+        ["digitise", "swipe"] => fields_of::<SwipeSection>(),
         _ => &[],
     }
 }

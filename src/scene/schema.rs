@@ -131,6 +131,9 @@ pub struct SceneFile {
     /// `[[calibration]]`: calibrations run in the room (a pointer's pivot calibration).
     #[serde(default)]
     pub calibration: Vec<CalibrationSection>,
+    /// `[[digitise]]`: a tracked pointer digitising landmarks and surfaces on a body.
+    #[serde(default)]
+    pub digitise: Vec<DigitiseSection>,
     /// `[[expect]]`: pass/fail conditions on metrics.
     #[serde(default)]
     pub expect: Vec<ExpectSection>,
@@ -306,6 +309,35 @@ pub struct BodySection {
     /// The body is metal: it distorts a magnetic tracker's field.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub metal: Option<MetalSection>,
+    /// The body has a CT (a procedural phantom in the body's frame): what navigation
+    /// registers it on.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ct: Option<BodyCtSection>,
+}
+
+/// The procedural CT phantoms a body may carry.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum PhantomSpec {
+    /// An adult head: scalp, three-layer skull, brain, a tumour (180 × 220 × 200 mm).
+    Head,
+    /// A proximal femur in the thigh (160 × 200 × 150 mm).
+    Femur,
+}
+
+/// `ct = { .. }` of a `[[body]]`.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct BodyCtSection {
+    /// The phantom, in the body's frame (its origin at the body's origin).
+    pub phantom: PhantomSpec,
+    /// The voxel size (mm), 0.5 to 5. Default 1.5.
+    #[serde(default = "default_ct_spacing_mm")]
+    pub spacing_mm: f64,
+}
+
+fn default_ct_spacing_mm() -> f64 {
+    1.5
 }
 
 /// Motion kinds of kinematic bodies.
@@ -446,6 +478,57 @@ pub struct StackSection {
     /// `[task.beam_enable]`: parameters of that safety check.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub beam_enable: Option<BeamEnableSection>,
+    /// `[task.point_registration]`: parameters of that corrector.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub point_registration: Option<PointRegistrationSection>,
+    /// `[task.follow_reference]`: parameters of that corrector.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub follow_reference: Option<FollowReferenceSection>,
+}
+
+/// `[task.point_registration]`: register the plan on a digitiser's points.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PointRegistrationSection {
+    /// The `[[digitise]]` whose points are registered.
+    pub digitiser: String,
+    /// A larger landmark FRE (mm) refuses the registration. Default 3.
+    #[serde(default = "default_max_fre_mm")]
+    pub max_fre_mm: f64,
+    /// Surface points before the first ICP. Default 100.
+    #[serde(default = "default_min_surface_points")]
+    pub min_surface_points: usize,
+    /// Refine on the swiped surface points by ICP. Default true.
+    #[serde(default = "default_true")]
+    pub icp: bool,
+    /// Targets in the CT (mm) where the report gives the TRE (not used to register).
+    #[serde(default)]
+    pub targets_mm: Vec<Xyz>,
+    /// An error of the room's calibration of the tracker, as a hand-eye calibration might
+    /// leave (mm along x, y, z of the world). Default none.
+    #[serde(default, deserialize_with = "vec3")]
+    pub tracker_calibration_error_mm: [f64; 3],
+}
+
+fn default_max_fre_mm() -> f64 {
+    3.0
+}
+
+fn default_min_surface_points() -> usize {
+    100
+}
+
+/// `[task.follow_reference]`: the plan rides on the registered reference base.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct FollowReferenceSection {
+    /// A larger jump of the plan between two readings (mm) halts it. Default 50.
+    #[serde(default = "default_follow_stop_mm")]
+    pub stop_mm: f64,
+}
+
+fn default_follow_stop_mm() -> f64 {
+    50.0
 }
 
 impl StackSection {
@@ -863,6 +946,10 @@ pub struct PoseWaypoint {
     /// Time to stay (s). Default 0.
     #[serde(default)]
     pub hold_s: f64,
+    /// A body whose frame `xyz_m` and `rpy_deg` are in (as the scene places it), e.g. a
+    /// target in a head's CT. Default the world.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frame: Option<String>,
 }
 
 /// Aim the beam through `point_m` along `direction` (source → detector) by `t_s`.
@@ -1391,4 +1478,98 @@ pub struct CalibrationSection {
 
 fn default_calibration_hz() -> f64 {
     20.0
+}
+
+/// `[[digitise]]`: the surgeon's hand touches landmarks on a body with a tracked pointer,
+/// pressing a pedal at each, then swipes the pointer over the body's surface; the digitiser
+/// takes the tip's points relative to a reference base.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct DigitiseSection {
+    /// Id (its metrics are `<id>.<metric>`).
+    pub id: String,
+    /// The tracker read.
+    pub tracker: String,
+    /// The pointer (a `[[tool]]` on a kinematic body without a motion: the hand moves it).
+    pub tool: String,
+    /// The reference base (a `[[tool]]` on the `on` body): points are taken in its frame.
+    pub reference: String,
+    /// The body touched; it has a `ct`.
+    pub on: String,
+    /// A `[[calibration]]` of kind pivot of this pointer: its tip is used instead of the
+    /// tool's configured one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tip_from: Option<String>,
+    /// The landmarks in the body's CT (mm), in the order of the protocol (at least 3).
+    pub landmarks_mm: Vec<Xyz>,
+    /// The order the hand touches them in (1-based), default the protocol's: a
+    /// permutation here is a landmark touched out of turn.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub order: Option<Vec<usize>>,
+    /// When the hand starts (s). Default 0.5.
+    #[serde(default = "default_digitise_from_s")]
+    pub from_s: f64,
+    /// The time from one landmark to the next (s). Default 1.5.
+    #[serde(default = "default_move_s")]
+    pub move_s: f64,
+    /// The time the tip rests on each landmark (s); the pedal averages its middle half.
+    /// Default 1.
+    #[serde(default = "default_one")]
+    pub dwell_s: f64,
+    /// How far the hand lifts the tip off the surface between landmarks (mm). Default 30.
+    #[serde(default = "default_lift_mm")]
+    pub lift_mm: f64,
+    /// The RMS distance from the true landmark at which the hand puts the tip, along the
+    /// surface (mm; a seeded 2-D normal error in the tangent plane). Default 1.
+    #[serde(default = "default_one")]
+    pub touch_error_mm: f64,
+    /// The swipe over the surface after the landmarks. Default none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub swipe: Option<SwipeSection>,
+}
+
+fn default_digitise_from_s() -> f64 {
+    0.5
+}
+
+fn default_move_s() -> f64 {
+    1.5
+}
+
+fn default_lift_mm() -> f64 {
+    30.0
+}
+
+/// `swipe = { .. }` of a `[[digitise]]`: a spiral over a cap of the body's surface.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SwipeSection {
+    /// How long the swipe takes (s).
+    pub duration_s: f64,
+    /// Points taken per second (Hz). Default 20.
+    #[serde(default = "default_calibration_hz")]
+    pub rate_hz: f64,
+    /// How far down from the +z axis the cap reaches (deg, up to 150). Default 100.
+    #[serde(default = "default_cap_deg")]
+    pub cap_deg: f64,
+    /// Turns of the spiral. Default 6.
+    #[serde(default = "default_turns")]
+    pub turns: f64,
+    /// The cap's centre, a direction from the body's origin in its CT frame. Default
+    /// `[0, 0, 1]`. A cap over distinct relief (the forehead and the nose) pins the
+    /// registration; a smooth one lets ICP slide.
+    #[serde(default = "default_cap_axis", deserialize_with = "vec3")]
+    pub axis: [f64; 3],
+}
+
+fn default_cap_axis() -> [f64; 3] {
+    [0.0, 0.0, 1.0]
+}
+
+fn default_cap_deg() -> f64 {
+    100.0
+}
+
+fn default_turns() -> f64 {
+    6.0
 }

@@ -43,11 +43,8 @@ impl MotionSource for SourceKind {
         match self {
             SourceKind::Scripted => {
                 for (i, b) in room.bodies.iter().enumerate() {
-                    if let BodyKind::Kinematic(m) = &b.kind {
-                        pose(
-                            BodyId::from_index(i),
-                            &m.pose_at(&b.world_from_body, t_next),
-                        );
+                    if let BodyKind::Kinematic(_) = &b.kind {
+                        pose(BodyId::from_index(i), &b.pose_at(room.bodies, t_next));
                     }
                 }
             }

@@ -27,7 +27,9 @@ impl Probe for BodiesProbe {
                 let now = view.body_pose(BodyId::from_index(i));
                 out.insert(
                     format!("{}.displacement_m", b.id),
-                    (now.translation.vector - b.start_pose().translation.vector).norm(),
+                    (now.translation.vector
+                        - b.start_pose(&view.model().bodies).translation.vector)
+                        .norm(),
                 );
             }
         }

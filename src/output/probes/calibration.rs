@@ -7,16 +7,16 @@
 use nalgebra::{Point3, Vector3};
 
 use crate::engine::Observation;
-use crate::ids::CalibrationId;
+use crate::ids::StageId;
 use crate::model::Model;
-use crate::navigation::{CalibrationKind, CalibrationState};
+use crate::navigation::{StageKind, StageState};
 
 use super::{MetricMap, Probe};
 
 /// Measures one calibration stage.
 #[derive(Clone, Debug)]
 pub struct CalibrationProbe {
-    stage: CalibrationId,
+    stage: StageId,
     /// Sum of the true tip positions (calibration frame) over the window's ticks.
     pivot_sum: Vector3<f64>,
     pivot_n: u64,
@@ -33,7 +33,7 @@ const METRICS: [&str; 6] = [
 
 impl CalibrationProbe {
     /// For stage `stage`.
-    pub fn new(stage: CalibrationId) -> Self {
+    pub fn new(stage: StageId) -> Self {
         Self {
             stage,
             pivot_sum: Vector3::zeros(),
@@ -44,13 +44,15 @@ impl CalibrationProbe {
 
 impl Probe for CalibrationProbe {
     fn names(&self, model: &Model, out: &mut Vec<String>) {
-        let id = &model.calibrations[self.stage.index()].id;
+        let id = &model.stages[self.stage.index()].id;
         out.extend(METRICS.iter().map(|m| format!("{id}.{m}")));
     }
 
     fn observe(&mut self, view: &Observation<'_>) {
         let model = view.model();
-        let CalibrationKind::Pivot(p) = &model.calibrations[self.stage.index()].kind;
+        let StageKind::Pivot(p) = &model.stages[self.stage.index()].kind else {
+            return;
+        };
         if !(p.from_tick..=p.to_tick).contains(&view.tick()) {
             return;
         }
@@ -72,10 +74,12 @@ impl Probe for CalibrationProbe {
 
     fn finish(&self, view: &Observation<'_>, _completed: bool, out: &mut MetricMap) {
         let model = view.model();
-        let stage = &model.calibrations[self.stage.index()];
+        let stage = &model.stages[self.stage.index()];
         let id = &stage.id;
-        let CalibrationKind::Pivot(p) = &stage.kind;
-        let CalibrationState::Pivot(st) = view.calibration(self.stage);
+        let (StageKind::Pivot(p), StageState::Pivot(st)) = (&stage.kind, view.stage(self.stage))
+        else {
+            return;
+        };
         let pointer = model.sensors[p.tracker.index()]
             .kind
             .watched_tools()
@@ -99,6 +103,52 @@ impl Probe for CalibrationProbe {
             solved.map_or(f64::NAN, |s| s.condition),
         ];
         for (m, v) in METRICS.iter().zip(values) {
+            out.insert(format!("{id}.{m}"), v);
+        }
+    }
+}
+
+/// A digitiser's points: landmarks digitised and missed, surface points, readings that
+/// lacked the pointer or the reference.
+#[derive(Clone, Debug)]
+pub struct DigitiseProbe {
+    stage: StageId,
+}
+
+const DIGITISE_METRICS: [&str; 4] = [
+    "landmarks_digitised",
+    "landmarks_missed",
+    "surface_points",
+    "readings_missed",
+];
+
+impl DigitiseProbe {
+    /// For stage `stage`.
+    pub fn new(stage: StageId) -> Self {
+        Self { stage }
+    }
+}
+
+impl Probe for DigitiseProbe {
+    fn names(&self, model: &Model, out: &mut Vec<String>) {
+        let id = &model.stages[self.stage.index()].id;
+        out.extend(DIGITISE_METRICS.iter().map(|m| format!("{id}.{m}")));
+    }
+
+    fn observe(&mut self, _view: &Observation<'_>) {}
+
+    fn finish(&self, view: &Observation<'_>, _completed: bool, out: &mut MetricMap) {
+        let id = &view.model().stages[self.stage.index()].id;
+        let Some(d) = view.stage(self.stage).digitised() else {
+            return;
+        };
+        let values = [
+            d.landmarks_done().count() as f64,
+            f64::from(d.failed_landmarks),
+            d.surface.len() as f64,
+            d.missed as f64,
+        ];
+        for (m, v) in DIGITISE_METRICS.iter().zip(values) {
             out.insert(format!("{id}.{m}"), v);
         }
     }

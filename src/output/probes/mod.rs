@@ -18,6 +18,7 @@ pub mod joint_tracking;
 pub mod magnetic;
 pub mod motion;
 pub mod patient;
+pub mod registration;
 pub mod robot;
 pub mod run_probe;
 pub mod stack;
@@ -146,6 +147,10 @@ pub enum ProbeKind {
     Motion(Box<motion::MotionProbe>),
     /// A calibration stage's result against the truth.
     Calibration(calibration::CalibrationProbe),
+    /// A digitiser's points.
+    Digitise(calibration::DigitiseProbe),
+    /// A navigated task's accuracy chain.
+    Registration(Box<registration::RegistrationProbe>),
 }
 
 impl ProbeKind {
@@ -165,6 +170,8 @@ impl ProbeKind {
             ProbeKind::Stack(p) => p.as_ref(),
             ProbeKind::Motion(p) => p.as_ref(),
             ProbeKind::Calibration(p) => p,
+            ProbeKind::Digitise(p) => p,
+            ProbeKind::Registration(p) => p.as_ref(),
         }
     }
 
@@ -184,6 +191,8 @@ impl ProbeKind {
             ProbeKind::Stack(p) => p.as_mut(),
             ProbeKind::Motion(p) => p.as_mut(),
             ProbeKind::Calibration(p) => p,
+            ProbeKind::Digitise(p) => p,
+            ProbeKind::Registration(p) => p.as_mut(),
         }
     }
 }
@@ -276,10 +285,19 @@ impl Probes {
                 ))));
             }
         }
-        for k in 0..model.calibrations.len() {
-            list.push(ProbeKind::Calibration(calibration::CalibrationProbe::new(
-                crate::ids::CalibrationId::from_index(k),
-            )));
+        for (k, stage) in model.stages.iter().enumerate() {
+            let id = crate::ids::StageId::from_index(k);
+            list.push(match stage.kind {
+                crate::navigation::StageKind::Pivot(_) => {
+                    ProbeKind::Calibration(calibration::CalibrationProbe::new(id))
+                }
+                crate::navigation::StageKind::Digitise(_) => {
+                    ProbeKind::Digitise(calibration::DigitiseProbe::new(id))
+                }
+            });
+        }
+        for p in registration::RegistrationProbe::for_model(model) {
+            list.push(ProbeKind::Registration(Box::new(p)));
         }
         list.push(ProbeKind::Contacts(contacts::ContactsProbe::new(model)));
         list.push(ProbeKind::Bodies(bodies::BodiesProbe));

@@ -84,8 +84,15 @@ impl Probe for ToolPathProbe {
         let actual = view.world_from_tool(self.robot);
         // Against the plan as corrected, on its clock: this measures the executor, the stack
         // probe the correction.
-        let want = view.correction(self.task).world_from_plan
-            * plan.pose_at(view.plan_time(self.task).t_s);
+        // While the plan waits for its registration there is nothing to follow.
+        if view.correction(self.task).awaiting {
+            self.error_now_mm = f64::NAN;
+            return;
+        }
+        let want = plan.target_at(
+            &view.correction(self.task).world_from_plan,
+            view.plan_time(self.task).t_s,
+        );
         let e_mm = (actual.translation.vector - want.translation.vector).norm() * 1e3;
         let e_deg = actual.rotation.angle_to(&want.rotation).to_degrees();
         self.error_now_mm = e_mm;

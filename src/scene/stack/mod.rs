@@ -8,6 +8,7 @@ mod beam_enable;
 mod hold_when_stale;
 mod image_guided;
 mod motion_compensation;
+mod point_registration;
 
 use beam_enable::beam_enable;
 use hold_when_stale::hold_when_stale;
@@ -38,6 +39,27 @@ pub(super) struct StackInputs<'a> {
     pub rejected: &'a [String],
 }
 
+/// What a compiled digitiser leaves for the registering correctors: its landmarks in the
+/// CT (m), as projected onto the body's surface, and the body it registers.
+#[derive(Clone, Debug, PartialEq)]
+pub(in crate::scene) struct DigitiserInfo {
+    pub id: String,
+    pub stage: usize,
+    pub on: usize,
+    pub landmarks_m: Vec<nalgebra::Point3<f64>>,
+    /// Whether it swipes a surface.
+    pub swipes: bool,
+}
+
+/// What the navigation of the scene offers a registering corrector: the digitisers (with
+/// the landmarks they project onto the CT), the bodies with their CTs, the stages.
+pub(super) struct Navigation<'a> {
+    pub digitisers: &'a [DigitiserInfo],
+    pub bodies: &'a [crate::room::body::BodyModel],
+    pub stages: &'a [crate::navigation::StageModel],
+    pub rejected: &'a [String],
+}
+
 /// Fills each task's correctors and safety checks from its `[[task]]` entry. Returns the
 /// ids of the tasks whose stack had a problem (their metrics are not reported as unknown).
 pub(super) fn compile_stacks(
@@ -45,6 +67,7 @@ pub(super) fn compile_stacks(
     file: &Parsed,
     tasks: &mut [TaskModel],
     inputs: &StackInputs<'_>,
+    nav: &Navigation<'_>,
 ) -> Vec<String> {
     let mut rejected = Vec::new();
     for (i, entry, stack) in &file.task {
@@ -68,8 +91,16 @@ pub(super) fn compile_stacks(
                 plan.imager = imager;
             }
         }
-        let (correctors, safety) = stack_of(c, &tp, stack, task, inputs);
+        let (correctors, safety) = stack_of(c, &tp, stack, task, inputs, nav);
         let lost = correctors.len() < stack.correctors.len() || safety.len() < stack.safety.len();
+        // A registered plan is on the anatomy; the robot starts where it stands.
+        if correctors
+            .iter()
+            .any(|k| matches!(k, CorrectorKind::PointRegistration(_)))
+            && let TaskKind::Cartesian(plan) = &mut task.kind
+        {
+            plan.start_fixed = true;
+        }
         task.correctors = correctors;
         task.safety = safety;
         // A stack with a problem, or one that lost a part to a sensor rejected for its own
@@ -120,6 +151,7 @@ fn stack_of(
     stack: &StackSection,
     task: &TaskModel,
     inputs: &StackInputs<'_>,
+    nav: &Navigation<'_>,
 ) -> (Vec<CorrectorKind>, Vec<SafetyKind>) {
     let executor = &task.kind;
     let mut correctors = Vec::new();
@@ -189,6 +221,62 @@ fn stack_of(
                         tp.key("motion_compensation"),
                         "motion_compensation needs its table: [task.motion_compensation] with target_xyz_m = [x, y, z] (the planned target)",
                     )),
+                }
+            }
+            "point_registration" => {
+                if !matches!(executor, TaskKind::Cartesian(_)) {
+                    c.problems.push(Problem::at(
+                        kp,
+                        format!("\"{name}\""),
+                        "registers the poses of a plan: use executor = \"cartesian_path\"",
+                    ));
+                    continue;
+                }
+                match &stack.point_registration {
+                    Some(s) => {
+                        if let Some(p) = point_registration::point_registration(
+                            c,
+                            &tp.key("point_registration"),
+                            s,
+                            inputs,
+                            nav,
+                        ) {
+                            correctors.push(CorrectorKind::PointRegistration(Box::new(p)));
+                        }
+                    }
+                    None => c.problems.push(Problem::missing(
+                        tp.key("point_registration"),
+                        "point_registration needs its table: [task.point_registration] with digitiser = \"…\" (a [[digitise]] id)",
+                    )),
+                }
+            }
+            "follow_reference" => {
+                let before_it = stack.correctors[..k]
+                    .iter()
+                    .any(|n| n == "point_registration");
+                if !before_it {
+                    c.problems.push(Problem::at(
+                        kp,
+                        format!("\"{name}\""),
+                        "carries a registered plan with its reference base: list \"point_registration\" before it",
+                    ));
+                    continue;
+                }
+                if !correctors
+                    .iter()
+                    .any(|k| matches!(k, CorrectorKind::PointRegistration(_)))
+                {
+                    // The registration had its own problem, reported there.
+                    continue;
+                }
+                let section = stack
+                    .follow_reference
+                    .clone()
+                    .unwrap_or(crate::scene::schema::FollowReferenceSection { stop_mm: 50.0 });
+                if let Some(f) =
+                    point_registration::follow_reference(c, &tp.key("follow_reference"), &section)
+                {
+                    correctors.push(CorrectorKind::FollowReference(f));
                 }
             }
             _ => c.problems.push(Problem::at(

@@ -1,0 +1,101 @@
+//! What the navigation stages remember and deliver: plain data, apart from the stages' code,
+//! so that a task's inbox can carry it (a registering corrector reads the digitised points
+//! the way it reads a sensor) without the contract depending on the stages.
+
+use nalgebra::{Isometry3, Point3};
+
+use crate::clock::Tick;
+use crate::registration::pivot::{PivotCalibration, PivotError};
+
+/// What a stage remembers, by kind.
+#[derive(Clone, Debug, PartialEq)]
+pub enum StageState {
+    /// A pivot calibration's poses and result.
+    Pivot(PivotState),
+    /// A digitiser's points.
+    Digitise(DigitiseState),
+}
+
+impl StageState {
+    /// The digitised points, for a digitiser.
+    pub fn digitised(&self) -> Option<&DigitiseState> {
+        match self {
+            StageState::Digitise(d) => Some(d),
+            StageState::Pivot(_) => None,
+        }
+    }
+
+    /// The pivot calibration, once solved.
+    pub fn pivot(&self) -> Option<&PivotCalibration> {
+        match self {
+            StageState::Pivot(p) => p.outcome.as_ref()?.as_ref().ok(),
+            StageState::Digitise(_) => None,
+        }
+    }
+}
+
+/// What a pivot calibration remembers.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PivotState {
+    /// The poses collected (m).
+    pub poses: Vec<Isometry3<f64>>,
+    /// The measurement tick of the last reading looked at.
+    pub(super) last_measured_at: Option<Tick>,
+    /// The measurement tick of the last pose used.
+    pub(super) last_used_at: Option<Tick>,
+    /// Readings in the window that lacked the pointer or the reference.
+    pub missed: u64,
+    /// The result, once solved.
+    pub outcome: Option<Result<PivotCalibration, PivotError>>,
+    /// When it was solved.
+    pub solved_at: Option<Tick>,
+}
+
+/// A digitised point: the pointer's tip in the reference base's frame (or the tracker's,
+/// without a reference), as the tracker delivered it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DigitisedPoint {
+    /// The tip (m), `reference_from_tip`.
+    pub at: Point3<f64>,
+    /// The measurement tick (of the last reading averaged, for a landmark).
+    pub measured_at: Tick,
+    /// Readings averaged.
+    pub samples: u32,
+}
+
+/// What a digitiser remembers and delivers.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct DigitiseState {
+    /// Each landmark, once its pedal press was digitised (in the order of the protocol).
+    pub landmarks: Vec<Option<DigitisedPoint>>,
+    /// The surface points of the swipes, in order.
+    pub surface: Vec<DigitisedPoint>,
+    /// Readings inside a pedal's window or a swipe that lacked the pointer or the reference.
+    pub missed: u64,
+    /// Pedal presses whose window passed without one usable reading.
+    pub failed_landmarks: u32,
+    /// Changes each time a point is added: a corrector re-registers when it changes.
+    pub revision: u32,
+    /// The running sum of the pending landmark: (landmark, sum of tips, samples).
+    pub(super) pending: Option<(usize, nalgebra::Vector3<f64>, u32)>,
+    /// The measurement tick of the last reading looked at.
+    pub(super) last_measured_at: Option<Tick>,
+    /// The measurement tick of the last surface point taken.
+    pub(super) last_swipe_at: Option<Tick>,
+    /// The next pedal press to close.
+    pub(super) next_pedal: usize,
+    /// The measurement tick of the pending landmark's last reading.
+    pub(super) pending_last: Tick,
+    /// The swipes have ended (and were reported).
+    pub swipes_done: bool,
+}
+
+impl DigitiseState {
+    /// The landmarks digitised so far, with their index in the protocol.
+    pub fn landmarks_done(&self) -> impl Iterator<Item = (usize, &DigitisedPoint)> {
+        self.landmarks
+            .iter()
+            .enumerate()
+            .filter_map(|(k, p)| p.as_ref().map(|p| (k, p)))
+    }
+}

@@ -1,0 +1,159 @@
+//! `[task.point_registration]` and `[task.follow_reference]` → the registering correctors
+//! ([`crate::control::point_registration`], [`crate::control::follow_reference`]): the
+//! digitiser read, the CT's landmarks and outer surface (extracted here, at compile time,
+//! from the body's CT at its voxel size), the room's calibration of the tracker.
+
+use std::sync::Arc;
+
+use nalgebra::{Isometry3, Point3, Translation3};
+
+use crate::control::follow_reference::FollowReference;
+use crate::control::point_registration::{CtSurface, PointRegistration};
+use crate::imaging::phantom::grid_about_origin;
+use crate::imaging::surface::{iso_points, occupancy};
+use crate::navigation::StageKind;
+use crate::registration::icp::{IcpOptions, Metric, pca_normals};
+use crate::room::body::BodyCt;
+use crate::scene::Problem;
+use crate::scene::check::Checker;
+use crate::scene::keypath::KeyPath;
+use crate::scene::schema::{FollowReferenceSection, PointRegistrationSection};
+
+use super::{Navigation, StackInputs};
+
+/// The outer surface of `ct` as its CT shows it (image frame, m), computed once per
+/// phantom and voxel size in a process (a sweep or a fuzz loads the same scene many times;
+/// the surface is a pure function of the two).
+pub(crate) fn ct_surface(ct: &BodyCt) -> Option<Arc<CtSurface>> {
+    type Cache = std::sync::Mutex<Vec<((String, u64), Arc<CtSurface>)>>;
+    static CACHE: std::sync::LazyLock<Cache> = std::sync::LazyLock::new(Default::default);
+    let key = (ct.phantom.clone(), ct.spacing_mm.to_bits());
+    if let Ok(cache) = CACHE.lock()
+        && let Some((_, s)) = cache.iter().find(|(k, _)| *k == key)
+    {
+        return Some(s.clone());
+    }
+    let surface = Arc::new(extract_surface(ct)?);
+    if let Ok(mut cache) = CACHE.lock() {
+        cache.push((key, surface.clone()));
+    }
+    Some(surface)
+}
+
+fn extract_surface(ct: &BodyCt) -> Option<CtSurface> {
+    let grid = grid_about_origin(nalgebra::Vector3::from(ct.extent_mm), ct.spacing_mm).ok()?;
+    let occ = occupancy(&ct.parts, &grid).ok()?;
+    let pts = iso_points(&occ, 0.5);
+    let points: Vec<Point3<f64>> = pts
+        .iter()
+        .map(|p| Point3::from(p.at.coords * 1e-3))
+        .collect();
+    Some(CtSurface {
+        points: points.clone(),
+        // PCA normals of the dense cloud: the occupancy gradient's are rougher (up to 30°
+        // off at 1.5 mm), which biases a point-to-plane ICP along the scalp.
+        normals: pca_normals(&points, 12, None),
+    })
+}
+
+/// The point registration of a task's table at `at`.
+pub(super) fn point_registration(
+    c: &mut Checker,
+    at: &KeyPath,
+    s: &PointRegistrationSection,
+    inputs: &StackInputs<'_>,
+    nav: &Navigation<'_>,
+) -> Option<PointRegistration> {
+    let ok = c.positive_max(at.key("max_fre_mm"), s.max_fre_mm, 1e3, "mm")
+        & c.count_within(
+            at.key("min_surface_points"),
+            s.min_surface_points,
+            6..=100_000,
+            "needs 6 to 100000 surface points before the ICP",
+        )
+        & c.within(
+            at.key("tracker_calibration_error_mm"),
+            &s.tracker_calibration_error_mm,
+            1e3,
+            "mm",
+        );
+    for (k, t) in s.targets_mm.iter().enumerate() {
+        c.within(at.key("targets_mm").index(k), &t.0, 1e4, "mm");
+    }
+    let Some(d) = nav.digitisers.iter().find(|d| d.id == s.digitiser) else {
+        if !nav.rejected.iter().any(|r| r == &s.digitiser) {
+            let known: Vec<&str> = nav.digitisers.iter().map(|d| d.id.as_str()).collect();
+            c.problems.push(Problem::at(
+                at.key("digitiser"),
+                format!("\"{}\"", s.digitiser),
+                format!(
+                    "is not a [[digitise]] of the scene (digitisers: {})",
+                    if known.is_empty() {
+                        "none".into()
+                    } else {
+                        crate::text::backticked(&known)
+                    }
+                ),
+            ));
+        }
+        return None;
+    };
+    if !ok {
+        return None;
+    }
+    let body = nav.bodies.get(d.on)?;
+    let ct = body.ct.as_ref()?;
+    let StageKind::Digitise(stage) = &nav.stages.get(d.stage)?.kind else {
+        return None;
+    };
+    let world_from_tracker = inputs.sensors[stage.tracker.index()]
+        .kind
+        .world_from_tracker()?;
+    let e = s.tracker_calibration_error_mm;
+    // Without swipes there is nothing to refine on.
+    let surface = if s.icp && d.swipes {
+        ct_surface(ct).unwrap_or_default()
+    } else {
+        Arc::new(CtSurface::default())
+    };
+    Some(PointRegistration {
+        digitiser: crate::ids::StageId::from_index(d.stage),
+        tracker: stage.tracker,
+        reference: stage.reference,
+        landmarks: d.landmarks_m.clone(),
+        surface,
+        min_surface_points: s.min_surface_points,
+        icp: IcpOptions {
+            metric: Metric::PointToPlane,
+            trim: 0.95,
+            max_iterations: 100,
+            rms_tolerance: 1e-9,
+            ..IcpOptions::default()
+        },
+        world_from_tracker: Isometry3::from(Translation3::new(
+            e[0] * 1e-3,
+            e[1] * 1e-3,
+            e[2] * 1e-3,
+        )) * world_from_tracker,
+        world_from_image_planned: body.start_pose(nav.bodies),
+        max_fre_m: s.max_fre_mm * 1e-3,
+        on: crate::ids::BodyId::from_index(d.on),
+        targets: s
+            .targets_mm
+            .iter()
+            .map(|t| Point3::new(t.0[0], t.0[1], t.0[2]) * 1e-3)
+            .collect(),
+    })
+}
+
+/// The reference follower of a task's table at `at`.
+pub(super) fn follow_reference(
+    c: &mut Checker,
+    at: &KeyPath,
+    s: &FollowReferenceSection,
+) -> Option<FollowReference> {
+    c.positive_max(at.key("stop_mm"), s.stop_mm, 1e4, "mm")
+        .then_some(FollowReference {
+            stop_m: s.stop_mm * 1e-3,
+        })
+}
