@@ -22,11 +22,12 @@
 use std::ops::Not;
 use std::sync::Arc;
 
-use nalgebra::{Isometry3, Point3, Vector3};
+use nalgebra::{Isometry3, Point3};
 
 use crate::clock::Tick;
 use crate::events::RunEvent;
 use crate::ids::{SensorId, StageId, TaskId};
+use crate::imaging::surface::CtSurface;
 use crate::registration::icp::{IcpOptions, icp};
 use crate::registration::landmark::best_order;
 use crate::registration::rigid::kabsch;
@@ -39,15 +40,6 @@ use super::contract::{Anchor, Corrector, Inbox, PlanCorrection, TaskTime};
 const MAX_ICP_SHIFT_FRE: f64 = 4.0;
 /// The least such bound (m).
 const MIN_ICP_SHIFT_M: f64 = 3e-3;
-
-/// A surface from the patient's CT, in the image frame (m), with outward unit normals.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct CtSurface {
-    /// The points (m).
-    pub points: Vec<Point3<f64>>,
-    /// Their normals.
-    pub normals: Vec<Vector3<f64>>,
-}
 
 /// Parameters of a point registration.
 #[derive(Clone, Debug, PartialEq)]
@@ -371,7 +363,7 @@ mod tests {
     use super::*;
     use crate::imaging::phantom::{HEAD_EXTENT_MM, grid_about_origin, head_parts};
     use crate::imaging::surface::{exit_point, iso_points, occupancy};
-    use nalgebra::{Translation3, UnitQuaternion};
+    use nalgebra::{Translation3, UnitQuaternion, Vector3};
 
     #[test]
     fn icp_on_swiped_scalp_points_recovers_the_head_from_a_rough_start() {

@@ -102,6 +102,16 @@ pub fn occupancy(parts: &[Part], grid: &Volume<u8>) -> Result<Volume<f32>, Volum
     Ok(out)
 }
 
+/// A surface from a patient's CT as a point cloud, in the image frame (m), with unit
+/// normals (empty: none known).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct CtSurface {
+    /// The points (m).
+    pub points: Vec<Point3<f64>>,
+    /// Their normals.
+    pub normals: Vec<Vector3<f64>>,
+}
+
 /// A point of a surface with its outward unit normal (the volume's world frame, mm).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SurfacePoint {

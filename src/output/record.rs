@@ -246,6 +246,9 @@ fn close_up(model: &Model) -> Option<ContainerLike> {
     )
 }
 
+/// The most points of a body's CT surface drawn.
+const CT_POINTS_DRAWN: usize = 8000;
+
 fn log_shape(
     rec: &RecordingStream,
     entity: &str,
@@ -437,7 +440,29 @@ impl Recorder {
                 body_from_shape: Isometry3::identity(),
                 shape: b.shape,
             };
+            // A body with a CT shows its CT's outer surface; its collider, faint, inside.
+            let color = if b.ct.is_some() {
+                [color[0], color[1], color[2], 50]
+            } else {
+                color
+            };
             log_shape(&rec, &format!("{entity}/shape"), &shape, color).map_err(e)?;
+            if let Some(surface) = b.ct.as_ref().and_then(|ct| ct.surface()) {
+                let step = surface.points.len().div_ceil(CT_POINTS_DRAWN).max(1);
+                let points: Vec<[f32; 3]> = surface
+                    .points
+                    .iter()
+                    .step_by(step)
+                    .map(crate::output::rerun_convert::p32)
+                    .collect();
+                rec.log_static(
+                    format!("{entity}/ct_surface"),
+                    &rerun::Points3D::new(points)
+                        .with_radii([0.0005])
+                        .with_colors([[230, 190, 160, 255]]),
+                )
+                .map_err(e)?;
+            }
             if matches!(b.kind, BodyKind::Static) {
                 log_static_pose(&rec, &entity, &b.world_from_body).map_err(e)?;
                 bodies.push(None);

@@ -2,6 +2,11 @@
 //! geometry, how each moves, and where it starts. Below the families: motion sources read
 //! them, the model holds them.
 
+use std::sync::Arc;
+
+use crate::imaging::phantom::grid_about_origin;
+use crate::imaging::surface::{CtSurface, iso_points, occupancy};
+use crate::registration::icp::pca_normals;
 use nalgebra::{Isometry3, Translation3, Unit, Vector3};
 
 use crate::sim::shape::Shape;
@@ -208,6 +213,37 @@ pub struct BodyCt {
     pub extent_mm: [f64; 3],
     /// The voxel size (mm).
     pub spacing_mm: f64,
+}
+
+impl BodyCt {
+    /// The outer surface as this CT shows it (the body's frame, m): the points where the
+    /// partial-volume occupancy crosses one half, with PCA normals of the dense cloud (the
+    /// occupancy gradient's are rougher, up to 30° off at 1.5 mm, which biases a
+    /// point-to-plane ICP along the scalp). Computed once per phantom and voxel size in a
+    /// process: a sweep or a fuzz loads the same scene many times, and the surface is a
+    /// pure function of the two.
+    pub fn surface(&self) -> Option<Arc<CtSurface>> {
+        type Cache = std::sync::Mutex<Vec<((String, u64), Arc<CtSurface>)>>;
+        static CACHE: std::sync::LazyLock<Cache> = std::sync::LazyLock::new(Default::default);
+        let key = (self.phantom.clone(), self.spacing_mm.to_bits());
+        if let Ok(cache) = CACHE.lock()
+            && let Some((_, s)) = cache.iter().find(|(k, _)| *k == key)
+        {
+            return Some(s.clone());
+        }
+        let grid = grid_about_origin(Vector3::from(self.extent_mm), self.spacing_mm).ok()?;
+        let occ = occupancy(&self.parts, &grid).ok()?;
+        let points: Vec<nalgebra::Point3<f64>> = iso_points(&occ, 0.5)
+            .iter()
+            .map(|p| nalgebra::Point3::from(p.at.coords * 1e-3))
+            .collect();
+        let normals = pca_normals(&points, 12, None);
+        let surface = Arc::new(CtSurface { points, normals });
+        if let Ok(mut cache) = CACHE.lock() {
+            cache.push((key, surface.clone()));
+        }
+        Some(surface)
+    }
 }
 
 /// How a metal body distorts a magnetic tracker's field: a sensor at distance d from the

@@ -8,53 +8,16 @@ use std::sync::Arc;
 use nalgebra::{Isometry3, Point3, Translation3};
 
 use crate::control::follow_reference::FollowReference;
-use crate::control::point_registration::{CtSurface, PointRegistration};
-use crate::imaging::phantom::grid_about_origin;
-use crate::imaging::surface::{iso_points, occupancy};
+use crate::control::point_registration::PointRegistration;
+use crate::imaging::surface::CtSurface;
 use crate::navigation::StageKind;
-use crate::registration::icp::{IcpOptions, Metric, pca_normals};
-use crate::room::body::BodyCt;
+use crate::registration::icp::{IcpOptions, Metric};
 use crate::scene::Problem;
 use crate::scene::check::Checker;
 use crate::scene::keypath::KeyPath;
 use crate::scene::schema::{FollowReferenceSection, PointRegistrationSection};
 
 use super::{Navigation, StackInputs};
-
-/// The outer surface of `ct` as its CT shows it (image frame, m), computed once per
-/// phantom and voxel size in a process (a sweep or a fuzz loads the same scene many times;
-/// the surface is a pure function of the two).
-pub(crate) fn ct_surface(ct: &BodyCt) -> Option<Arc<CtSurface>> {
-    type Cache = std::sync::Mutex<Vec<((String, u64), Arc<CtSurface>)>>;
-    static CACHE: std::sync::LazyLock<Cache> = std::sync::LazyLock::new(Default::default);
-    let key = (ct.phantom.clone(), ct.spacing_mm.to_bits());
-    if let Ok(cache) = CACHE.lock()
-        && let Some((_, s)) = cache.iter().find(|(k, _)| *k == key)
-    {
-        return Some(s.clone());
-    }
-    let surface = Arc::new(extract_surface(ct)?);
-    if let Ok(mut cache) = CACHE.lock() {
-        cache.push((key, surface.clone()));
-    }
-    Some(surface)
-}
-
-fn extract_surface(ct: &BodyCt) -> Option<CtSurface> {
-    let grid = grid_about_origin(nalgebra::Vector3::from(ct.extent_mm), ct.spacing_mm).ok()?;
-    let occ = occupancy(&ct.parts, &grid).ok()?;
-    let pts = iso_points(&occ, 0.5);
-    let points: Vec<Point3<f64>> = pts
-        .iter()
-        .map(|p| Point3::from(p.at.coords * 1e-3))
-        .collect();
-    Some(CtSurface {
-        points: points.clone(),
-        // PCA normals of the dense cloud: the occupancy gradient's are rougher (up to 30°
-        // off at 1.5 mm), which biases a point-to-plane ICP along the scalp.
-        normals: pca_normals(&points, 12, None),
-    })
-}
 
 /// The point registration of a task's table at `at`.
 pub(super) fn point_registration(
@@ -112,7 +75,7 @@ pub(super) fn point_registration(
     let e = s.tracker_calibration_error_mm;
     // Without swipes there is nothing to refine on.
     let surface = if s.icp && d.swipes {
-        ct_surface(ct).unwrap_or_default()
+        ct.surface().unwrap_or_default()
     } else {
         Arc::new(CtSurface::default())
     };
