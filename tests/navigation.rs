@@ -125,7 +125,13 @@ fn tms_head_fails_without_following_the_head_or_with_a_swapped_landmark() {
         "tms_head.toml",
         &["task.0.correctors=[\"point_registration\"]"],
     ));
-    assert_eq!(failed(&r), ["elbow.cartesian_path.tool_to_target_p95_mm"]);
+    assert_eq!(
+        failed(&r),
+        [
+            "elbow.cartesian_path.tool_to_target_p95_mm",
+            "elbow.cartesian_path.tool_to_target_excursion_s"
+        ]
+    );
     assert!(metric(&r, "elbow.cartesian_path.tool_to_target_p95_mm") > 3.0);
     let r = run_model(&load("tms_head.toml", &["digitise.0.order=[2,1,3,4,5,6]"]));
     assert_eq!(metric(&r, "elbow.cartesian_path.landmarks_swapped"), 1.0);

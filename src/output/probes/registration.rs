@@ -7,7 +7,8 @@
 //! - TRE at the scene's targets (not used to register): after the landmarks alone, with
 //!   Fitzpatrick's prediction from the measured FLE beside it, and after the ICP (RMS, max).
 //! - The tool against the target where the anatomy truly is, while the plan dwells after
-//!   the registration, and its two shares: the robot's (the tool against the plan as the
+//!   the registration (RMS, p95, max, and the longest time it stays more than 1 mm off:
+//!   how long re-placing it takes after the anatomy jumps), and its two shares: the robot's (the tool against the plan as the
 //!   correctors put it) and navigation's (that plan against the truth: registration,
 //!   tracker calibration and the reference's latency and noise).
 
@@ -22,7 +23,7 @@ use crate::registration::accuracy::predicted_tre_rms;
 
 use super::{MetricMap, Probe, SeriesSpec};
 
-const METRICS: [&str; 17] = [
+const METRICS: [&str; 18] = [
     "registered",
     "registered_at_s",
     "landmarks",
@@ -38,6 +39,7 @@ const METRICS: [&str; 17] = [
     "tool_to_target_rms_mm",
     "tool_to_target_p95_mm",
     "tool_to_target_max_mm",
+    "tool_to_target_excursion_s",
     "robot_share_rms_mm",
     "navigation_share_rms_mm",
 ];
@@ -54,7 +56,14 @@ pub struct RegistrationProbe {
     robot_sq: f64,
     navigation_sq: f64,
     now_mm: f64,
+    /// Ticks in the current run above [`EXCURSION_MM`], and the longest run.
+    over_ticks: u64,
+    longest_over_ticks: u64,
 }
+
+/// The tool-to-target error above which the tool counts as off the target (mm): the
+/// longest time it stays off is how long re-placing it takes after the anatomy jumps.
+const EXCURSION_MM: f64 = 1.0;
 
 impl RegistrationProbe {
     /// For task `task` (on robot `robot`), whose corrector `corrector` registers points.
@@ -67,6 +76,8 @@ impl RegistrationProbe {
             robot_sq: 0.0,
             navigation_sq: 0.0,
             now_mm: f64::NAN,
+            over_ticks: 0,
+            longest_over_ticks: 0,
         }
     }
 
@@ -150,6 +161,12 @@ impl Probe for RegistrationProbe {
         self.robot_sq += ((actual - want_corrected).norm() * 1e3).powi(2);
         self.navigation_sq += ((want_corrected - want_true).norm() * 1e3).powi(2);
         self.now_mm = total;
+        if total > EXCURSION_MM {
+            self.over_ticks += 1;
+            self.longest_over_ticks = self.longest_over_ticks.max(self.over_ticks);
+        } else {
+            self.over_ticks = 0;
+        }
     }
 
     fn finish(&self, view: &Observation<'_>, _completed: bool, out: &mut MetricMap) {
@@ -252,6 +269,14 @@ impl Probe for RegistrationProbe {
         put(
             "tool_to_target_max_mm",
             sorted.last().copied().unwrap_or(f64::NAN),
+        );
+        put(
+            "tool_to_target_excursion_s",
+            if n == 0 {
+                f64::NAN
+            } else {
+                self.longest_over_ticks as f64 / model.sim.physics_hz
+            },
         );
         let share = |sq: f64| {
             if n == 0 {
