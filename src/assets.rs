@@ -50,6 +50,7 @@ pub const SCENES: &[Shipped] = &[
     shipped!("carm_positioning", "scenes/carm_positioning.toml"),
     shipped!("carm_xray", "scenes/carm_xray.toml"),
     shipped!("em_needle", "scenes/em_needle.toml"),
+    shipped!("handeye_room", "scenes/handeye_room.toml"),
     shipped!("image_guided", "scenes/image_guided.toml"),
     shipped!("pointer_pivot", "scenes/pointer_pivot.toml"),
     shipped!("radiosurgery_lung", "scenes/radiosurgery_lung.toml"),

@@ -351,6 +351,15 @@ pub enum RunEvent {
         /// The tip in the tool frame (m).
         tip_m: [f64; 3],
     },
+    /// A hand-eye calibration solved `A X = Y B`.
+    HandEyeCalibrated {
+        /// The stage.
+        calibration: StageId,
+        /// Pose pairs used.
+        poses: usize,
+        /// The largest position residual of the direct solution (m).
+        residual_m: f64,
+    },
     /// A calibration stage could not solve (too few poses, no rotation).
     CalibrationFailed {
         /// The stage.
@@ -471,6 +480,7 @@ impl RunEvent {
             RunEvent::TargetReachable { .. } => "target_reachable",
             RunEvent::PivotCalibrated { .. } => "pivot_calibrated",
             RunEvent::CalibrationFailed { .. } => "calibration_failed",
+            RunEvent::HandEyeCalibrated { .. } => "handeye_calibrated",
             RunEvent::LandmarkDigitised { .. } => "landmark_digitised",
             RunEvent::LandmarkMissed { .. } => "landmark_missed",
             RunEvent::SurfaceDigitised { .. } => "surface_digitised",
@@ -496,6 +506,7 @@ impl RunEvent {
                 | RunEvent::BeamOn { .. }
                 | RunEvent::TargetReachable { .. }
                 | RunEvent::PivotCalibrated { .. }
+                | RunEvent::HandEyeCalibrated { .. }
                 | RunEvent::LandmarkDigitised { .. }
                 | RunEvent::SurfaceDigitised { .. }
                 | RunEvent::PointsRegistered { .. }
@@ -768,6 +779,15 @@ impl RunEvent {
                 tip_m[1] * 1e3,
                 tip_m[2] * 1e3,
                 rms_m * 1e3
+            ),
+            RunEvent::HandEyeCalibrated {
+                calibration,
+                poses,
+                residual_m,
+            } => format!(
+                "calibration `{}`: hand-eye solved from {poses} pose pairs, largest position residual {:.3} mm",
+                n.stage(*calibration),
+                residual_m * 1e3
             ),
             RunEvent::CalibrationFailed { calibration, why } => {
                 format!("calibration `{}` failed: {why}", n.stage(*calibration))

@@ -178,3 +178,24 @@ fn tre_over_fifty_seeds_is_fitzpatricks_prediction_at_three_targets() {
         assert!((0.8..=1.25).contains(ratio), "{t}: ratio {ratio}");
     }
 }
+
+/// Hand-eye calibration in the room: 20 rest poses of the arm's plate; the direct solution
+/// finds X and Y near the truth, the book's form is several times further off (errata
+/// §13.16); three poses solve but leave Y off.
+#[test]
+fn handeye_room_solves_x_and_y_and_the_direct_form_beats_the_book() {
+    let r = run_model(&load("handeye_room.toml", &[]));
+    assert!(r.passed, "{}", r.summary());
+    assert_eq!(metric(&r, "handeye.poses"), 20.0);
+    assert!(
+        metric(&r, "handeye.book_y_translation_error_mm")
+            > metric(&r, "handeye.y_translation_error_mm")
+    );
+    assert!(r.events.iter().any(|e| e.kind == "handeye_calibrated"));
+    let r = run_model(&load(
+        "handeye_room.toml",
+        &["calibration.0.at_s=[2.5, 5.5, 8.5]"],
+    ));
+    assert!(!r.passed);
+    assert_eq!(metric(&r, "handeye.poses"), 3.0);
+}

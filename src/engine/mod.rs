@@ -337,6 +337,7 @@ impl<'m> Simulation<'m> {
                 &model.stages[k],
                 &mut rest[0],
                 &inbox,
+                &model.robots,
                 now,
                 &mut self.report.events,
             );

@@ -8,6 +8,7 @@
 //! ([`state`]), which a task's inbox carries to a registering corrector.
 
 pub mod digitise;
+pub mod handeye;
 pub mod pivot;
 pub mod state;
 
@@ -24,6 +25,8 @@ pub enum StageKind {
     Pivot(pivot::PivotStage),
     /// A tracked pointer digitising landmarks and surface points.
     Digitise(digitise::DigitiseStage),
+    /// The arm calibrating the tracker to itself (`A X = Y B`).
+    HandEye(handeye::HandEyeStage),
 }
 
 impl StageKind {
@@ -32,11 +35,12 @@ impl StageKind {
         match self {
             StageKind::Pivot(_) => "pivot",
             StageKind::Digitise(_) => "digitise",
+            StageKind::HandEye(_) => "handeye",
         }
     }
 
     /// Every kind's name, as scene messages list them.
-    pub const NAMES: [&'static str; 2] = ["pivot", "digitise"];
+    pub const NAMES: [&'static str; 3] = ["pivot", "digitise", "handeye"];
 }
 
 /// A calibration stage of the scene.
@@ -53,6 +57,7 @@ pub fn initial(model: &StageModel) -> StageState {
     match &model.kind {
         StageKind::Pivot(_) => StageState::Pivot(Default::default()),
         StageKind::Digitise(_) => StageState::Digitise(Default::default()),
+        StageKind::HandEye(_) => StageState::HandEye(Default::default()),
     }
 }
 
@@ -62,12 +67,16 @@ pub fn update(
     model: &StageModel,
     st: &mut StageState,
     inbox: &Inbox<'_>,
+    robots: &[crate::room::robot::RobotModel],
     now: TaskTime,
     events: &mut Vec<RunEvent>,
 ) {
     match (&model.kind, st) {
         (StageKind::Pivot(p), StageState::Pivot(s)) => p.update(id, s, inbox, now, events),
         (StageKind::Digitise(d), StageState::Digitise(s)) => d.update(id, s, inbox, now, events),
+        (StageKind::HandEye(h), StageState::HandEye(s)) => {
+            h.update(id, s, inbox, robots, now, events)
+        }
         // States are built from their kinds: they always match.
         _ => {}
     }

@@ -14,6 +14,8 @@ pub enum StageState {
     Pivot(PivotState),
     /// A digitiser's points.
     Digitise(DigitiseState),
+    /// A hand-eye calibration's pose pairs and results.
+    HandEye(HandEyeState),
 }
 
 impl StageState {
@@ -21,7 +23,7 @@ impl StageState {
     pub fn digitised(&self) -> Option<&DigitiseState> {
         match self {
             StageState::Digitise(d) => Some(d),
-            StageState::Pivot(_) => None,
+            _ => None,
         }
     }
 
@@ -29,7 +31,7 @@ impl StageState {
     pub fn pivot(&self) -> Option<&PivotCalibration> {
         match self {
             StageState::Pivot(p) => p.outcome.as_ref()?.as_ref().ok(),
-            StageState::Digitise(_) => None,
+            _ => None,
         }
     }
 }
@@ -98,4 +100,25 @@ impl DigitiseState {
             .enumerate()
             .filter_map(|(k, p)| p.as_ref().map(|p| (k, p)))
     }
+}
+
+/// What a hand-eye calibration remembers: the pose pairs and the two solutions.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct HandEyeState {
+    /// `A_i`, by the arm's kinematics (m).
+    pub base_from_flange: Vec<Isometry3<f64>>,
+    /// `B_i`, as the tracker delivered them (m).
+    pub tracker_from_plate: Vec<Isometry3<f64>>,
+    /// The next rest pose to take.
+    pub(super) next: usize,
+    /// Rest poses whose reading lacked the plate (or the encoders).
+    pub missed: u64,
+    /// The spec's direct least-squares solution `(X, Y)`, once solved.
+    pub robust: Option<(Isometry3<f64>, Isometry3<f64>)>,
+    /// The book's solution, where it exists.
+    pub book: Option<(Isometry3<f64>, Isometry3<f64>)>,
+    /// Why it could not solve.
+    pub failed: Option<String>,
+    /// When it solved (or failed).
+    pub solved_at: Option<Tick>,
 }

@@ -571,6 +571,11 @@ fn draw_calibration(
     id: crate::ids::StageId,
     stage: &crate::navigation::StageModel,
 ) -> std::result::Result<bool, rerun::RecordingStreamError> {
+    if let (crate::navigation::StageKind::HandEye(h), crate::navigation::StageState::HandEye(st)) =
+        (&stage.kind, view.stage(id))
+    {
+        return draw_handeye(rec, view, &stage.id, h, st);
+    }
     let (crate::navigation::StageKind::Pivot(p), crate::navigation::StageState::Pivot(st)) =
         (&stage.kind, view.stage(id))
     else {
@@ -605,6 +610,54 @@ fn draw_calibration(
         &rerun::Points3D::new(tips)
             .with_radii([0.0008])
             .with_colors([[255, 120, 200, 200]]),
+    )?;
+    Ok(true)
+}
+
+/// Draws a hand-eye calibration once solved: the tracker where each solution's Y puts it
+/// from the arm's base (gold: the direct one; pink: the book's), beside the tracker the
+/// scene placed, and the plate where the direct X puts it on the flange at each rest pose
+/// (as A_i X). Returns whether it drew.
+fn draw_handeye(
+    rec: &RecordingStream,
+    view: &Observation<'_>,
+    id: &str,
+    h: &crate::navigation::handeye::HandEyeStage,
+    st: &crate::navigation::state::HandEyeState,
+) -> std::result::Result<bool, rerun::RecordingStreamError> {
+    if st.solved_at.is_none() {
+        return Ok(false);
+    }
+    let Some((x, y)) = &st.robust else {
+        return Ok(true);
+    };
+    let world_from_base = view.model().robots[h.robot.index()].world_from_base;
+    let e = format!("world/calibrations/{id}");
+    let origin = nalgebra::Point3::origin();
+    rec.log(
+        format!("{e}/tracker_direct"),
+        &rerun::Points3D::new([p32(&(world_from_base * y * origin))])
+            .with_radii([0.01])
+            .with_colors([[255, 200, 0, 255]]),
+    )?;
+    if let Some((_, yb)) = &st.book {
+        rec.log(
+            format!("{e}/tracker_book"),
+            &rerun::Points3D::new([p32(&(world_from_base * yb * origin))])
+                .with_radii([0.01])
+                .with_colors([[255, 120, 200, 255]]),
+        )?;
+    }
+    let plates: Vec<[f32; 3]> = st
+        .base_from_flange
+        .iter()
+        .map(|a| p32(&(world_from_base * a * x * origin)))
+        .collect();
+    rec.log(
+        format!("{e}/plates"),
+        &rerun::Points3D::new(plates)
+            .with_radii([0.003])
+            .with_colors([[255, 200, 0, 255]]),
     )?;
     Ok(true)
 }

@@ -1450,6 +1450,8 @@ pub struct Xyz(#[serde(deserialize_with = "vec3")] pub [f64; 3]);
 pub enum CalibrationKindSpec {
     /// A tracked pointer pivoted in a divot: its tip offset.
     Pivot,
+    /// The arm carries a marker plate through rest poses: `A X = Y B`.
+    Handeye,
 }
 
 /// `[[calibration]]`: a calibration run in the room on what a tracker delivers.
@@ -1457,7 +1459,7 @@ pub enum CalibrationKindSpec {
 pub struct CalibrationSection {
     /// Id (its metrics are `<id>.<metric>`).
     pub id: String,
-    /// Kind: `pivot`.
+    /// Kind: `pivot` or `handeye`.
     pub kind: CalibrationKindSpec,
     /// The tracker read.
     pub tracker: String,
@@ -1467,13 +1469,21 @@ pub struct CalibrationSection {
     /// taken relative to it. Default none: the divot is fixed in the room.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reference: Option<String>,
-    /// Start of the window of readings used (s, measurement time).
-    pub from_s: f64,
-    /// End of the window (s).
-    pub to_s: f64,
-    /// Poses used per second, at most (Hz). Default 20.
+    /// Pivot: start of the window of readings used (s, measurement time).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub from_s: Option<f64>,
+    /// Pivot: end of the window (s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub to_s: Option<f64>,
+    /// Pivot: poses used per second, at most (Hz). Default 20.
     #[serde(default = "default_calibration_hz")]
     pub rate_hz: f64,
+    /// Handeye: the arm that carries the plate (`tool` is the plate on its flange).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub robot: Option<String>,
+    /// Handeye: the times (s) at which the arm rests in a pose, increasing.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub at_s: Vec<f64>,
 }
 
 fn default_calibration_hz() -> f64 {

@@ -153,3 +153,91 @@ impl Probe for DigitiseProbe {
         }
     }
 }
+
+/// A hand-eye calibration against the truth: `X = flange_from_plate` against the plate's
+/// pose on the flange, `Y = base_from_tracker` against where the scene puts the tracker
+/// relative to the arm's base; for the spec's direct solution and the book's.
+#[derive(Clone, Debug)]
+pub struct HandEyeProbe {
+    stage: StageId,
+}
+
+const HANDEYE_METRICS: [&str; 11] = [
+    "calibrated",
+    "poses",
+    "x_rotation_error_deg",
+    "x_translation_error_mm",
+    "y_rotation_error_deg",
+    "y_translation_error_mm",
+    "book_x_rotation_error_deg",
+    "book_x_translation_error_mm",
+    "book_y_rotation_error_deg",
+    "book_y_translation_error_mm",
+    "book_over_direct",
+];
+
+impl HandEyeProbe {
+    /// For stage `stage`.
+    pub fn new(stage: StageId) -> Self {
+        Self { stage }
+    }
+}
+
+impl Probe for HandEyeProbe {
+    fn names(&self, model: &Model, out: &mut Vec<String>) {
+        let id = &model.stages[self.stage.index()].id;
+        out.extend(HANDEYE_METRICS.iter().map(|m| format!("{id}.{m}")));
+    }
+
+    fn observe(&mut self, _view: &Observation<'_>) {}
+
+    fn finish(&self, view: &Observation<'_>, _completed: bool, out: &mut MetricMap) {
+        let model = view.model();
+        let stage = &model.stages[self.stage.index()];
+        let (StageKind::HandEye(h), StageState::HandEye(st)) =
+            (&stage.kind, view.stage(self.stage))
+        else {
+            return;
+        };
+        let sensor = &model.sensors[h.tracker.index()].kind;
+        let robot = &model.robots[h.robot.index()];
+        let x_true = sensor
+            .watched_tools()
+            .get(h.plate)
+            .map(|t| model.tools[t.index()].carrier_from_tool);
+        let y_true = sensor
+            .world_from_tracker()
+            .map(|w| robot.world_from_base.inverse() * w);
+        let errors = |found: Option<&(nalgebra::Isometry3<f64>, nalgebra::Isometry3<f64>)>| {
+            let e = |a: &nalgebra::Isometry3<f64>, b: Option<nalgebra::Isometry3<f64>>| match b {
+                Some(b) => (
+                    a.rotation.angle_to(&b.rotation).to_degrees(),
+                    (a.translation.vector - b.translation.vector).norm() * 1e3,
+                ),
+                None => (f64::NAN, f64::NAN),
+            };
+            match found {
+                Some((x, y)) => {
+                    let (xr, xt) = e(x, x_true);
+                    let (yr, yt) = e(y, y_true);
+                    [xr, xt, yr, yt]
+                }
+                None => [f64::NAN; 4],
+            }
+        };
+        let direct = errors(st.robust.as_ref());
+        let book = errors(st.book.as_ref());
+        let mut values = vec![
+            f64::from(u8::from(st.robust.is_some())),
+            st.base_from_flange.len() as f64,
+        ];
+        values.extend(direct);
+        values.extend(book);
+        // The book's error over the direct one: the larger of the two translations' ratios.
+        values.push((book[1] / direct[1]).max(book[3] / direct[3]));
+        let id = &stage.id;
+        for (m, v) in HANDEYE_METRICS.iter().zip(values) {
+            out.insert(format!("{id}.{m}"), v);
+        }
+    }
+}

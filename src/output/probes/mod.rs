@@ -149,6 +149,8 @@ pub enum ProbeKind {
     Calibration(calibration::CalibrationProbe),
     /// A digitiser's points.
     Digitise(calibration::DigitiseProbe),
+    /// A hand-eye calibration against the truth.
+    HandEye(calibration::HandEyeProbe),
     /// A navigated task's accuracy chain.
     Registration(Box<registration::RegistrationProbe>),
 }
@@ -171,6 +173,7 @@ impl ProbeKind {
             ProbeKind::Motion(p) => p.as_ref(),
             ProbeKind::Calibration(p) => p,
             ProbeKind::Digitise(p) => p,
+            ProbeKind::HandEye(p) => p,
             ProbeKind::Registration(p) => p.as_ref(),
         }
     }
@@ -192,6 +195,7 @@ impl ProbeKind {
             ProbeKind::Motion(p) => p.as_mut(),
             ProbeKind::Calibration(p) => p,
             ProbeKind::Digitise(p) => p,
+            ProbeKind::HandEye(p) => p,
             ProbeKind::Registration(p) => p.as_mut(),
         }
     }
@@ -293,6 +297,9 @@ impl Probes {
                 }
                 crate::navigation::StageKind::Digitise(_) => {
                     ProbeKind::Digitise(calibration::DigitiseProbe::new(id))
+                }
+                crate::navigation::StageKind::HandEye(_) => {
+                    ProbeKind::HandEye(calibration::HandEyeProbe::new(id))
                 }
             });
         }
