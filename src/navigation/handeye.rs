@@ -8,8 +8,6 @@
 //! (least squares, SVD polar projection), for `X = flange_from_plate` and
 //! `Y = base_from_tracker`. Inputs: the tracker's readings and the arm's encoders.
 
-use nalgebra::Isometry3;
-
 use crate::clock::Tick;
 use crate::control::{Inbox, TaskTime};
 use crate::events::RunEvent;
@@ -119,6 +117,3 @@ impl HandEyeStage {
         st.solved_at = Some(now.tick);
     }
 }
-
-/// `(X, Y)`: `flange_from_plate` and `base_from_tracker`.
-pub type HandEyePair = (Isometry3<f64>, Isometry3<f64>);

@@ -12,7 +12,7 @@ use crate::scene::parse::Parsed;
 use crate::scene::schema::CalibrationKindSpec;
 
 use super::check::Checker;
-use super::stack::{StackInputs, sensor_of, tracked_tool};
+use super::stack::{StackInputs, tracked_tool, tracker_and_tool};
 
 /// How long after its window a stage waits for the window's last reading (s): longer than
 /// any tracker latency a scene may set, shorter than a run would notice.
@@ -51,15 +51,7 @@ fn pivot(
     s: &crate::scene::schema::CalibrationSection,
     inputs: &StackInputs<'_>,
 ) -> Option<PivotStage> {
-    let tracker = sensor_of(
-        c,
-        at.key("tracker"),
-        Some(&s.tracker),
-        inputs,
-        |k| k.capabilities().tracks,
-        ("a", "tracker"),
-    );
-    let tool = tracked_tool(c, &at.key("tool"), &s.tool, tracker, inputs);
+    let (tracker, tool) = tracker_and_tool(c, at, &s.tracker, &s.tool, inputs);
     let reference = match &s.reference {
         Some(r) => {
             let among = tracked_tool(c, &at.key("reference"), r, tracker, inputs);
@@ -135,15 +127,7 @@ fn handeye(
     s: &crate::scene::schema::CalibrationSection,
     inputs: &StackInputs<'_>,
 ) -> Option<HandEyeStage> {
-    let tracker = sensor_of(
-        c,
-        at.key("tracker"),
-        Some(&s.tracker),
-        inputs,
-        |k| k.capabilities().tracks,
-        ("a", "tracker"),
-    );
-    let plate = tracked_tool(c, &at.key("tool"), &s.tool, tracker, inputs);
+    let (tracker, plate) = tracker_and_tool(c, at, &s.tracker, &s.tool, inputs);
     let before = c.problems.len();
     let robot = match &s.robot {
         Some(r) => match inputs.robot_ids.iter().position(|id| id == r) {

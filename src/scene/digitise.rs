@@ -20,7 +20,7 @@ use crate::scene::parse::Parsed;
 use crate::scene::schema::DigitiseSection;
 
 use super::check::Checker;
-use super::stack::{DigitiserInfo, StackInputs, sensor_of, tracked_tool};
+use super::stack::{DigitiserInfo, StackInputs, tracked_tool, tracker_and_tool};
 
 /// How long after a window a digitiser waits for its last reading (s).
 const GRACE_S: f64 = 1.0;
@@ -84,15 +84,7 @@ fn one(
     seed: u64,
 ) -> Option<Compiled> {
     let before = c.problems.len();
-    let tracker = sensor_of(
-        c,
-        at.key("tracker"),
-        Some(&s.tracker),
-        inputs,
-        |k| k.capabilities().tracks,
-        ("a", "tracker"),
-    );
-    let tool = tracked_tool(c, &at.key("tool"), &s.tool, tracker, inputs);
+    let (tracker, tool) = tracker_and_tool(c, at, &s.tracker, &s.tool, inputs);
     let reference = tracked_tool(c, &at.key("reference"), &s.reference, tracker, inputs);
     let on = bodies.iter().position(|b| b.id == s.on);
     let body = match on {

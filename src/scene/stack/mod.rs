@@ -348,6 +348,27 @@ fn stack_of(
     (correctors, safety)
 }
 
+/// The tracker named at `at.tracker` and the tool named at `at.tool` among its tools (each
+/// None, with a problem, when it cannot be found): what every navigation entry reads.
+pub(in crate::scene) fn tracker_and_tool(
+    c: &mut Checker,
+    at: &KeyPath,
+    tracker: &str,
+    tool: &str,
+    inputs: &StackInputs<'_>,
+) -> (Option<SensorId>, Option<usize>) {
+    let sensor = sensor_of(
+        c,
+        at.key("tracker"),
+        Some(tracker),
+        inputs,
+        |k| k.capabilities().tracks,
+        ("a", "tracker"),
+    );
+    let tool = tracked_tool(c, &at.key("tool"), tool, sensor, inputs);
+    (sensor, tool)
+}
+
 /// The sensor a stack entry reads: the one named, or the scene's only one of the kind.
 /// None (with a problem, unless the named one was rejected) when there is no such sensor.
 pub(super) fn sensor_of(
