@@ -696,7 +696,9 @@ fn compile_tasks(
             TaskSection::Joint(t) => {
                 compile_plan(c, &tp, t, robot, s.duration_s).map(TaskKind::Joint)
             }
-            TaskSection::Path(p) => compile_path(c, &tp, p, robot, bodies).map(TaskKind::Cartesian),
+            TaskSection::Path(p) => {
+                compile_path(c, &tp, p, robot, bodies, rejected).map(TaskKind::Cartesian)
+            }
             TaskSection::Aim(a) => compile_aim(c, &tp, a, robot).map(TaskKind::Aim),
         };
         match task {
@@ -1190,6 +1192,7 @@ fn compile_path(
     p: &PathTaskSection,
     robot: &RobotModel,
     bodies: &[BodyModel],
+    rejected: &[String],
 ) -> Option<CartesianPlan> {
     if !needs_model(c, tp, robot, false) {
         return None;
@@ -1229,6 +1232,8 @@ fn compile_path(
             None => pose,
             Some(id) => match bodies.iter().find(|b| &b.id == id) {
                 Some(b) => b.start_pose(bodies) * pose,
+                // A body rejected for its own problems is not reported again.
+                None if rejected.iter().any(|r| r == id) => continue,
                 None => {
                     c.problems
                         .push(Problem::at(wp.key("frame"), format!("\"{id}\""), {

@@ -89,6 +89,8 @@ fn one(
     let on = bodies.iter().position(|b| b.id == s.on);
     let body = match on {
         Some(b) => Some(&bodies[b]),
+        // Rejected for its own problems: not reported again.
+        None if inputs.rejected.iter().any(|r| r == &s.on) => None,
         None => {
             let known: Vec<&str> = bodies.iter().map(|b| b.id.as_str()).collect();
             c.problems.push(Problem::at(
