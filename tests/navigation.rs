@@ -114,6 +114,22 @@ fn tms_head_registers_the_head_and_holds_the_coil_on_the_target() {
     let nav = metric(&r, "elbow.cartesian_path.navigation_share_rms_mm");
     let robot = metric(&r, "elbow.cartesian_path.robot_share_rms_mm");
     assert!(nav < 1.0 && robot < nav, "{nav} {robot}");
+    // A 1 mm error in the room's calibration of the camera shows in the tracking's share,
+    // not the registration's.
+    let off = run_model(&load(
+        "tms_head.toml",
+        &["task.0.point_registration.tracker_calibration_error_mm=[1, 0, 0]"],
+    ));
+    let share = |r: &medrob::output::report::Report, m: &str| {
+        metric(r, &format!("elbow.cartesian_path.{m}_share_rms_mm"))
+    };
+    assert!(
+        (0.8..1.2).contains(&share(&off, "tracking")),
+        "{}",
+        share(&off, "tracking")
+    );
+    assert!(share(&r, "tracking") < 0.5);
+    assert!((share(&off, "registration") - share(&r, "registration")).abs() < 1e-9);
 }
 
 /// Without the reference follower the coil stays where the head was; a landmark touched

@@ -9,8 +9,9 @@
 //! - The tool against the target where the anatomy truly is, while the plan dwells after
 //!   the registration (RMS, p95, max, and the longest time it stays more than 1 mm off:
 //!   how long re-placing it takes after the anatomy jumps), and its two shares: the robot's (the tool against the plan as the
-//!   correctors put it) and navigation's (that plan against the truth: registration,
-//!   tracker calibration and the reference's latency and noise).
+//!   correctors put it) and navigation's (that plan against the truth), itself split into
+//!   the registration's (the registered image on the true base) and the tracking's (the
+//!   base where the correctors have it: tracker calibration, latency and noise).
 
 use nalgebra::Point3;
 
@@ -23,7 +24,7 @@ use crate::registration::accuracy::predicted_tre_rms;
 
 use super::{MetricMap, Probe, SeriesSpec};
 
-const METRICS: [&str; 18] = [
+const METRICS: [&str; 20] = [
     "registered",
     "registered_at_s",
     "landmarks",
@@ -42,6 +43,8 @@ const METRICS: [&str; 18] = [
     "tool_to_target_excursion_s",
     "robot_share_rms_mm",
     "navigation_share_rms_mm",
+    "registration_share_rms_mm",
+    "tracking_share_rms_mm",
 ];
 
 /// Measures one task with a `point_registration` corrector.
@@ -55,6 +58,8 @@ pub struct RegistrationProbe {
     total_mm: Vec<f64>,
     robot_sq: f64,
     navigation_sq: f64,
+    registration_sq: f64,
+    tracking_sq: f64,
     now_mm: f64,
     /// Ticks in the current run above [`EXCURSION_MM`], and the longest run.
     over_ticks: u64,
@@ -75,6 +80,8 @@ impl RegistrationProbe {
             total_mm: Vec::new(),
             robot_sq: 0.0,
             navigation_sq: 0.0,
+            registration_sq: 0.0,
+            tracking_sq: 0.0,
             now_mm: f64::NAN,
             over_ticks: 0,
             longest_over_ticks: 0,
@@ -160,6 +167,21 @@ impl Probe for RegistrationProbe {
         self.total_mm.push(total);
         self.robot_sq += ((actual - want_corrected).norm() * 1e3).powi(2);
         self.navigation_sq += ((want_corrected - want_true).norm() * 1e3).powi(2);
+        // Navigation's two parts: the registration (its image pose on the true base) and the
+        // tracking (where the correctors have the base now: its noise, latency and the
+        // tracker's calibration).
+        if let (Some(reg), Some(reference)) = (
+            &st.registered,
+            p.reference
+                .and_then(|r| model.sensors[p.tracker.index()].kind.watched_tools().get(r)),
+        ) {
+            let on_true_base = view.tool_pose(*reference).0
+                * reg.reference_from_image
+                * p.world_from_image_planned.inverse()
+                * Point3::from(planned);
+            self.registration_sq += ((on_true_base - want_true).norm() * 1e3).powi(2);
+            self.tracking_sq += ((want_corrected - on_true_base).norm() * 1e3).powi(2);
+        }
         self.now_mm = total;
         if total > EXCURSION_MM {
             self.over_ticks += 1;
@@ -286,6 +308,8 @@ impl Probe for RegistrationProbe {
             }
         };
         put("robot_share_rms_mm", share(self.robot_sq));
+        put("registration_share_rms_mm", share(self.registration_sq));
+        put("tracking_share_rms_mm", share(self.tracking_sq));
         put("navigation_share_rms_mm", share(self.navigation_sq));
     }
 
