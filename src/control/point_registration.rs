@@ -19,7 +19,6 @@
 //!
 //! Inputs: the digitiser's points (the inbox's stages) and the tracker's readings.
 
-use std::ops::Not;
 use std::sync::Arc;
 
 use nalgebra::{Isometry3, Point3};
@@ -345,7 +344,7 @@ impl Corrector for PointRegistration {
                 self.world_from_tracker * tracker_from_reference * reference_from_plan;
             correction.revision += 1;
         }
-        correction.awaiting = self.surface.points.is_empty().not() && !st.icp_after_swipes;
+        correction.awaiting = !self.surface.points.is_empty() && !st.icp_after_swipes;
         correction.anchor = self.reference.map(|reference| Anchor {
             tracker: self.tracker,
             reference,
