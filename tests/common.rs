@@ -147,3 +147,12 @@ pub fn rrd_recording(rrd: &Path) -> rerun::ChunkStore {
         .map(|(_, s)| s)
         .expect("a recording store")
 }
+
+/// The metrics of the expectations a run failed, in the scene's order.
+pub fn failed(r: &Report) -> Vec<String> {
+    r.expectations
+        .iter()
+        .filter(|e| !e.passed)
+        .map(|e| e.metric.clone())
+        .collect()
+}

@@ -1,16 +1,9 @@
-//! Navigation in the room (issue 19): the pivot calibration of a tracked pointer and the
-//! magnetic tracker, run from their shipped scenes, and each failing when its key step is
-//! taken away.
+//! Navigation in the room (issue 19): the pivot calibration of a tracked pointer, the
+//! magnetic tracker, point registration with reference following (robotic TMS, and the
+//! TRE over 50 seeds against Fitzpatrick's prediction) and hand-eye calibration, run from
+//! their shipped scenes, each failing when its key step is taken away.
 
-use crate::common::{load, metric, run_model};
-
-fn failed(r: &medrob::output::report::Report) -> Vec<String> {
-    r.expectations
-        .iter()
-        .filter(|e| !e.passed)
-        .map(|e| e.metric.clone())
-        .collect()
-}
+use crate::common::{failed, load, metric, run_model};
 
 #[test]
 fn pointer_pivot_finds_the_tip_within_the_tracker_s_noise() {

@@ -13,14 +13,6 @@ use medrob::sensors::Reading;
 
 use crate::common::*;
 
-fn failed(r: &medrob::output::report::Report) -> Vec<String> {
-    r.expectations
-        .iter()
-        .filter(|e| !e.passed)
-        .map(|e| e.metric.clone())
-        .collect()
-}
-
 #[test]
 fn breathing_phantom_meets_its_expectations() {
     let r = run_model(&load("breathing_phantom.toml", &[]));
