@@ -48,6 +48,11 @@ pub enum CorrectionSkip {
     /// A marker-less acquisition matched no phase of the 4D CT (the reference structure or
     /// every other one off the detectors).
     NoPhaseMatch,
+    /// The acquisition has not the images a DRR registration compares (one per view).
+    NoImages,
+    /// The DRR registration found no pose (the images match no library entry, or the
+    /// answer is not finite).
+    NoDrrMatch,
 }
 
 /// Why a LINAC's beam is off (control spec §4.5).
@@ -98,6 +103,8 @@ pub enum BeamOffReason {
     NoSetpoint,
     /// A corrector halted the plan.
     PlanHalted,
+    /// The plan waits for its registration (or a registration is being computed).
+    Registering,
 }
 
 impl BeamOffReason {
@@ -117,6 +124,7 @@ impl BeamOffReason {
             BeamOffReason::DeviceHeld => "device_held",
             BeamOffReason::NoSetpoint => "no_setpoint",
             BeamOffReason::PlanHalted => "plan_halted",
+            BeamOffReason::Registering => "registering",
         }
     }
 }
@@ -393,6 +401,20 @@ pub enum RunEvent {
         /// Readings in the swipes that lacked the pointer or the reference.
         missed: u64,
     },
+    /// A DRR registration registered an acquisition's images to the CT; its decision
+    /// applies after the pause.
+    ImagesRegistered {
+        /// The task.
+        task: TaskId,
+        /// The imager.
+        sensor: SensorId,
+        /// The CT's measured displacement from where the plan assumes it, at the target (m).
+        deviation_m: f64,
+        /// DRRs the refinement rendered.
+        renders: usize,
+        /// The pause the plan waits for it (s).
+        pause_s: f64,
+    },
     /// A registering corrector registered the plan (or registered it again on new points).
     PointsRegistered {
         /// The task.
@@ -485,6 +507,7 @@ impl RunEvent {
             RunEvent::LandmarkMissed { .. } => "landmark_missed",
             RunEvent::SurfaceDigitised { .. } => "surface_digitised",
             RunEvent::PointsRegistered { .. } => "points_registered",
+            RunEvent::ImagesRegistered { .. } => "images_registered",
             RunEvent::LandmarksSwapped { .. } => "landmarks_swapped",
             RunEvent::RegistrationFailed { .. } => "registration_failed",
             RunEvent::NonFinite => "non_finite",
@@ -510,6 +533,7 @@ impl RunEvent {
                 | RunEvent::LandmarkDigitised { .. }
                 | RunEvent::SurfaceDigitised { .. }
                 | RunEvent::PointsRegistered { .. }
+                | RunEvent::ImagesRegistered { .. }
         )
     }
 
@@ -654,6 +678,12 @@ impl RunEvent {
                     CorrectionSkip::NoPhaseMatch => {
                         "the anatomy it saw matches no phase of the 4D CT".to_string()
                     }
+                    CorrectionSkip::NoImages => {
+                        "it has not one image per view of the DRR library".to_string()
+                    }
+                    CorrectionSkip::NoDrrMatch => {
+                        "its images match no pose of the CT's DRRs".to_string()
+                    }
                 };
                 format!(
                     "task `{}`: acquisition of imager `{}` not used: {why}",
@@ -750,6 +780,7 @@ impl RunEvent {
                     }
                     BeamOffReason::DeviceHeld => "the device is held".to_string(),
                     BeamOffReason::NoSetpoint => "no set-point".to_string(),
+                    BeamOffReason::Registering => "registering".to_string(),
                     BeamOffReason::PlanHalted => "the plan is halted".to_string(),
                 };
                 format!("task `{}`: beam off: {why}", n.task(*task))
@@ -834,6 +865,19 @@ impl RunEvent {
                     fre_m * 1e3
                 )
             }
+            RunEvent::ImagesRegistered {
+                task,
+                sensor,
+                deviation_m,
+                renders,
+                pause_s,
+            } => format!(
+                "task `{}`: images of imager `{}` registered to the CT's DRRs ({renders} DRRs rendered to refine): {:.3} mm from where the plan assumes it; the plan waits {:.2} s for it",
+                n.task(*task),
+                n.sensor(*sensor),
+                deviation_m * 1e3,
+                pause_s
+            ),
             RunEvent::LandmarksSwapped {
                 task,
                 fre_m,

@@ -208,3 +208,113 @@ fn handeye_room_solves_x_and_y_and_the_direct_form_beats_the_book() {
     assert!(!r.passed);
     assert_eq!(metric(&r, "handeye.poses"), 3.0);
 }
+
+/// Mode 2 without fiducials (control spec §4.4; spec registration §2.4): every stereo pair
+/// is registered to the head's CT through the DRR library the scene compiled, each
+/// registration pauses the plan (and the beam) for its modelled second, and the drifting head
+/// is followed within criterion (c)'s bound while the beam is on.
+#[test]
+fn radiosurgery_head_follows_the_drifting_head_from_drr_registrations() {
+    let r = run_model(&load("radiosurgery_head.toml", &[]));
+    assert!(r.passed, "{}", r.summary());
+    let m = |k: &str| metric(&r, &format!("linac.cartesian_path.{k}"));
+    // Images at 0, 5, …, 60 s, each registered and each a 1-s pause.
+    assert_eq!(m("registrations"), 13.0);
+    assert_eq!(m("registration_pause_s"), 13.0);
+    // The registration's own error (against the CT where it truly was at the exposure),
+    // the spec's σ of 0.2 mm / 0.2° as the order of magnitude.
+    assert!(
+        m("registration_error_rms_mm") < 0.3,
+        "{}",
+        m("registration_error_rms_mm")
+    );
+    assert!(m("registration_rotation_error_max_deg") < 0.6);
+    // (a) Every correction comes when a registration's pause ends, never between.
+    let registered: Vec<f64> = r
+        .events
+        .iter()
+        .filter(|e| e.kind == "images_registered")
+        .map(|e| e.t_s)
+        .collect();
+    let corrected: Vec<f64> = r
+        .events
+        .iter()
+        .filter(|e| e.kind == "plan_corrected")
+        .map(|e| e.t_s)
+        .collect();
+    assert!((2..=4).contains(&corrected.len()), "{corrected:?}");
+    for t in &corrected {
+        assert!(
+            registered.iter().any(|r| (t - r - 1.0).abs() < 1e-6),
+            "{t} {registered:?}"
+        );
+    }
+    // The beam is off while a registration is computed.
+    assert!(
+        r.events
+            .iter()
+            .any(|e| e.kind == "beam_off" && e.message.contains("registering"))
+    );
+    // The drift never corrected: the target ends 3.5 mm off the beam axis.
+    let off = run_model(&load(
+        "radiosurgery_head.toml",
+        &["task.0.drr_registration.threshold_mm=4"],
+    ));
+    assert_eq!(
+        failed(&off),
+        [
+            "linac.cartesian_path.corrections",
+            "linac.cartesian_path.beam_on_error_max_mm"
+        ]
+    );
+    let end = metric(&off, "linac.cartesian_path.target_to_axis_final_mm");
+    assert!((3.0..4.0).contains(&end), "{end}");
+}
+
+/// TV-40 B, C and D in the room (a step of the head at 12 s; images every 5 s, delivered
+/// 0.2 s after the exposure and registered in 1 s): 3 mm is fixed at the 15-s image, 0.8 mm
+/// is never corrected, 6 mm halts the plan at the 15-s image with the beam off from then on.
+#[test]
+fn radiosurgery_head_steps_are_fixed_ignored_or_halted_as_tv_40_says() {
+    let step = |dx_mm: f64| {
+        let x = 0.07 + dx_mm * 1e-3;
+        run_model(&load(
+            "radiosurgery_head.toml",
+            &[
+                "scene.duration_s=24",
+                &format!(
+                    "body.0.motion.points=[{{t_s=12.0, xyz_m=[0.07,0.015,0.855]}}, {{t_s=12.2, xyz_m=[{x},0.015,0.855]}}]"
+                ),
+            ],
+        ))
+    };
+    let times = |r: &medrob::output::report::Report, kind: &str| -> Vec<f64> {
+        r.events
+            .iter()
+            .filter(|e| e.kind == kind)
+            .map(|e| e.t_s)
+            .collect()
+    };
+    let axis = |r: &medrob::output::report::Report| {
+        metric(r, "linac.cartesian_path.target_to_axis_final_mm")
+    };
+    // B: corrected once, when the 15-s image's registration ends; then back on the target.
+    let b = step(3.0);
+    let at = times(&b, "plan_corrected");
+    assert_eq!(at.len(), 1, "{at:?}");
+    assert!((at[0] - 16.201).abs() < 1e-6, "{at:?}");
+    assert!(axis(&b) < 0.5, "{}", axis(&b));
+    // Until then the beam was on 3 mm off: mode 2 sees nothing between images.
+    assert!(metric(&b, "linac.cartesian_path.beam_on_error_max_mm") > 2.5);
+    // C: below ε_t, never corrected; the error stays 0.8 mm.
+    let c = step(0.8);
+    assert!(times(&c, "plan_corrected").is_empty());
+    assert!((axis(&c) - 0.8).abs() < 0.3, "{}", axis(&c));
+    // D: beyond ε_stop, halted at the first image after the step; the beam stays off.
+    let d = step(6.0);
+    let halted = times(&d, "plan_halted");
+    assert_eq!(halted, [16.201]);
+    let beam_on = times(&d, "beam_on");
+    assert!(beam_on.iter().all(|&t| t < 16.201), "{beam_on:?}");
+    assert_eq!(metric(&d, "linac.cartesian_path.plan_halted"), 1.0);
+}

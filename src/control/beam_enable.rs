@@ -30,18 +30,11 @@ use super::contract::{Command, Inbox, TaskTime};
 /// Parameters of a beam enable.
 #[derive(Clone, Debug, PartialEq)]
 pub struct BeamEnable {
-    /// The tracker of the surrogate.
-    pub tracker: SensorId,
-    /// The surrogate markers, as indices among the tracker's watched markers.
-    pub markers: Vec<usize>,
-    /// The oldest surrogate reading (ticks) the beam may rely on.
-    pub max_age_ticks: Tick,
+    /// The conditions on a motion-compensation corrector's tracking (mode 3); None for an
+    /// image-guided plan (mode 2), whose beam waits only for the registration and the arm.
+    pub tracking: Option<TrackingGate>,
     /// The task's control period (ticks): the look-ahead to the next check.
     pub period_ticks: Tick,
-    /// ε_model (m).
-    pub residual_max_m: f64,
-    /// The oldest x-ray check of the model (ticks).
-    pub model_max_age_ticks: Tick,
     /// The largest distance of the tool (by its encoders) from the pose asked (m): the arm
     /// has arrived.
     pub max_pose_error_m: f64,
@@ -49,6 +42,21 @@ pub struct BeamEnable {
     pub max_pose_error_rad: f64,
     /// The physics step (s), for the ages the events report.
     pub tick_s: f64,
+}
+
+/// The beam's conditions on the tracking of a moving target (control spec §4.5).
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrackingGate {
+    /// The tracker of the surrogate.
+    pub tracker: SensorId,
+    /// The surrogate markers, as indices among the tracker's watched markers.
+    pub markers: Vec<usize>,
+    /// The oldest surrogate reading (ticks) the beam may rely on.
+    pub max_age_ticks: Tick,
+    /// ε_model (m).
+    pub residual_max_m: f64,
+    /// The oldest x-ray check of the model (ticks).
+    pub model_max_age_ticks: Tick,
 }
 
 /// Whether the beam is on, and why it is off.
@@ -73,47 +81,13 @@ impl BeamEnable {
         if correction.halted {
             return Some(BeamOffReason::PlanHalted);
         }
-        let Some(est) = &correction.tracking else {
-            return Some(BeamOffReason::Training);
-        };
-        if !est.model_ready {
-            return Some(BeamOffReason::Training);
+        if correction.awaiting {
+            return Some(BeamOffReason::Registering);
         }
-        let reading = inbox.reading(self.tracker);
-        let frame = match reading.map(|r| &r.value) {
-            Some(Reading::Tracked(f)) => Some(f),
-            _ => None,
-        };
-        let Some(frame) = frame else {
-            return Some(BeamOffReason::SurrogateStale { age_s: None });
-        };
-        if let Some(&k) = self
-            .markers
-            .iter()
-            .find(|&&k| frame.markers.get(k).is_none_or(Option::is_none))
+        if let Some(gate) = &self.tracking
+            && let Some(why) = self.tracking_off_reason(gate, inbox, now, correction)
         {
-            return Some(BeamOffReason::SurrogateLost {
-                sensor: self.tracker,
-                marker: k,
-            });
-        }
-        let measured = reading.map_or(0, |r| r.measured_at);
-        let age = now.tick.saturating_sub(measured);
-        if age + self.period_ticks > self.max_age_ticks {
-            return Some(BeamOffReason::SurrogateStale {
-                age_s: Some(age as f64 * self.tick_s),
-            });
-        }
-        if let Some(r) = est.residual_m
-            && !(r <= self.residual_max_m)
-        {
-            return Some(BeamOffReason::ModelResidual { residual_m: r });
-        }
-        let model_age = est.model_at.map(|t| now.tick.saturating_sub(t));
-        if model_age.is_none_or(|a| a > self.model_max_age_ticks) {
-            return Some(BeamOffReason::ModelOld {
-                age_s: model_age.map(|a| a as f64 * self.tick_s),
-            });
+            return Some(why);
         }
         if device_held {
             return Some(BeamOffReason::DeviceHeld);
@@ -129,14 +103,74 @@ impl BeamEnable {
             Some((d, _)) => return Some(BeamOffReason::NotSettled { error_m: d }),
             None => return Some(BeamOffReason::NoSetpoint),
         }
-        if !est.in_range {
-            return Some(BeamOffReason::OutOfModelRange);
+        if let Some(est) = &correction.tracking
+            && self.tracking.is_some()
+        {
+            if !est.in_range {
+                return Some(BeamOffReason::OutOfModelRange);
+            }
+            if !est.predicting {
+                return Some(BeamOffReason::PredictorWarmUp);
+            }
+            if est.predicted_m.is_none() {
+                return Some(BeamOffReason::NoSetpoint);
+            }
         }
-        if !est.predicting {
-            return Some(BeamOffReason::PredictorWarmUp);
-        }
-        if !cmd.fresh || est.predicted_m.is_none() {
+        if !cmd.fresh {
             return Some(BeamOffReason::NoSetpoint);
+        }
+        None
+    }
+
+    /// Why the tracking of a moving target keeps the beam off (the model, the surrogate).
+    fn tracking_off_reason(
+        &self,
+        gate: &TrackingGate,
+        inbox: &Inbox<'_>,
+        now: TaskTime,
+        correction: &PlanCorrection,
+    ) -> Option<BeamOffReason> {
+        let Some(est) = &correction.tracking else {
+            return Some(BeamOffReason::Training);
+        };
+        if !est.model_ready {
+            return Some(BeamOffReason::Training);
+        }
+        let reading = inbox.reading(gate.tracker);
+        let frame = match reading.map(|r| &r.value) {
+            Some(Reading::Tracked(f)) => Some(f),
+            _ => None,
+        };
+        let Some(frame) = frame else {
+            return Some(BeamOffReason::SurrogateStale { age_s: None });
+        };
+        if let Some(&k) = gate
+            .markers
+            .iter()
+            .find(|&&k| frame.markers.get(k).is_none_or(Option::is_none))
+        {
+            return Some(BeamOffReason::SurrogateLost {
+                sensor: gate.tracker,
+                marker: k,
+            });
+        }
+        let measured = reading.map_or(0, |r| r.measured_at);
+        let age = now.tick.saturating_sub(measured);
+        if age + self.period_ticks > gate.max_age_ticks {
+            return Some(BeamOffReason::SurrogateStale {
+                age_s: Some(age as f64 * self.tick_s),
+            });
+        }
+        if let Some(r) = est.residual_m
+            && !(r <= gate.residual_max_m)
+        {
+            return Some(BeamOffReason::ModelResidual { residual_m: r });
+        }
+        let model_age = est.model_at.map(|t| now.tick.saturating_sub(t));
+        if model_age.is_none_or(|a| a > gate.model_max_age_ticks) {
+            return Some(BeamOffReason::ModelOld {
+                age_s: model_age.map(|a| a as f64 * self.tick_s),
+            });
         }
         None
     }

@@ -12,6 +12,7 @@ pub mod beam_enable;
 pub mod carm_aim;
 pub mod cartesian;
 pub mod contract;
+pub mod drr_registration;
 pub mod follow_reference;
 pub mod hold_when_stale;
 pub mod image_guided;

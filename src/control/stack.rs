@@ -5,11 +5,13 @@
 //!
 //! Corrector kinds: `image_guided` (mode 2, [`super::image_guided`]),
 //! `motion_compensation` (mode 3, [`super::motion_compensation`]), `point_registration`
-//! ([`super::point_registration`]) and `follow_reference` ([`super::follow_reference`]). Safety kinds:
+//! ([`super::point_registration`]), `follow_reference` ([`super::follow_reference`]) and
+//! `drr_registration` (mode 2 on the CT's DRRs, [`super::drr_registration`]). Safety kinds:
 //! `hold_when_stale` ([`super::hold_when_stale`]) and `beam_enable`
 //! ([`super::beam_enable`]), which gates a LINAC's beam and must come last.
 
 use super::beam_enable::{BeamEnable, BeamState};
+use super::drr_registration::{DrrRegistration, DrrRegistrationState};
 use super::follow_reference::{FollowReference, FollowState};
 use super::motion_compensation::{MotionCompensation, MotionState};
 use super::point_registration::{PointRegistration, PointRegistrationState};
@@ -34,16 +36,19 @@ pub enum CorrectorKind {
     PointRegistration(Box<PointRegistration>),
     /// Carries a registered plan with its tracked reference base.
     FollowReference(FollowReference),
+    /// Mode 2 without fiducials: registers stereo x-rays to the CT's DRRs.
+    DrrRegistration(Box<DrrRegistration>),
 }
 
 impl CorrectorKind {
     /// The scene's names of the kinds, in the enum's order: what `correctors` may list, and
     /// the key of each kind's parameter table in a `[[task]]`.
-    pub const NAMES: [&'static str; 4] = [
+    pub const NAMES: [&'static str; 5] = [
         "image_guided",
         "motion_compensation",
         "point_registration",
         "follow_reference",
+        "drr_registration",
     ];
 
     /// The scene's name of the kind.
@@ -53,6 +58,7 @@ impl CorrectorKind {
             CorrectorKind::MotionCompensation(_) => 1,
             CorrectorKind::PointRegistration(_) => 2,
             CorrectorKind::FollowReference(_) => 3,
+            CorrectorKind::DrrRegistration(_) => 4,
         }]
     }
 }
@@ -68,6 +74,8 @@ pub enum CorrectorState {
     PointRegistration(Box<PointRegistrationState>),
     /// Of a reference follower.
     FollowReference(FollowState),
+    /// Of a DRR registration.
+    DrrRegistration(Box<DrrRegistrationState>),
 }
 
 impl CorrectorState {
@@ -83,6 +91,9 @@ impl CorrectorState {
             }
             CorrectorKind::FollowReference(_) => {
                 CorrectorState::FollowReference(Default::default())
+            }
+            CorrectorKind::DrrRegistration(_) => {
+                CorrectorState::DrrRegistration(Default::default())
             }
         }
     }
@@ -152,6 +163,9 @@ pub fn correct_all(
                 c.correct(task, s, inbox, now, correction, events)
             }
             (CorrectorKind::FollowReference(c), CorrectorState::FollowReference(s)) => {
+                c.correct(task, s, inbox, now, correction, events)
+            }
+            (CorrectorKind::DrrRegistration(c), CorrectorState::DrrRegistration(s)) => {
                 c.correct(task, s, inbox, now, correction, events)
             }
             // States are built from their kinds: they always match.

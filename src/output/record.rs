@@ -211,6 +211,31 @@ fn blueprint(model: &Model, probes: &Probes) -> Blueprint {
 /// A 3-D view of the tools' carriers, the calibrations' results and what the trackers
 /// measured, for scenes that calibrate a tool or follow one with a magnetic tracker.
 fn close_up(model: &Model) -> Option<ContainerLike> {
+    // Registered on DRRs: the body with its CT, where the registration puts the CT, and the
+    // arms that act on it (the x-ray sources, metres away, would make it small in the room).
+    let drr_bodies: Vec<String> = model
+        .tasks
+        .iter()
+        .flat_map(|t| &t.correctors)
+        .filter_map(|c| match c {
+            crate::control::stack::CorrectorKind::DrrRegistration(d) => Some(format!(
+                "+ world/bodies/{}/**",
+                model.bodies[d.on.index()].id
+            )),
+            _ => None,
+        })
+        .collect();
+    if !drr_bodies.is_empty() {
+        let mut contents = drr_bodies;
+        contents.push("+ world/registration/**".into());
+        contents.push("+ world/robots/**".into());
+        return Some(
+            Spatial3DView::new("Registered CT")
+                .with_origin("world")
+                .with_contents(contents)
+                .into(),
+        );
+    }
     let navigated = !model.stages.is_empty()
         || model
             .sensors

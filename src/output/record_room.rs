@@ -43,6 +43,18 @@ pub fn image_views(model: &Model) -> Vec<(String, String)> {
             ));
         }
     }
+    for task in &model.tasks {
+        for c in &task.correctors {
+            if let crate::control::stack::CorrectorKind::DrrRegistration(d) = c {
+                for k in 0..d.library.views.len() {
+                    out.push((
+                        format!("{} DRR view {}", task.id, k + 1),
+                        format!("{}/view{k}", drr_entity(&task.id)),
+                    ));
+                }
+            }
+        }
+    }
     out
 }
 
@@ -500,6 +512,16 @@ impl RoomLog {
                     self.registrations_drawn[t] = Some(reg.last_at);
                     draw_registration(rec, view, &task.id, id, p, reg)?;
                 }
+                if let (
+                    crate::control::stack::CorrectorKind::DrrRegistration(d),
+                    crate::control::stack::CorrectorState::DrrRegistration(s),
+                ) = (c, st)
+                    && let Some(r) = s.results.last()
+                    && self.registrations_drawn[t] != Some(r.measured_at)
+                {
+                    self.registrations_drawn[t] = Some(r.measured_at);
+                    draw_drr_registration(rec, view, &task.id, d, r)?;
+                }
             }
         }
         Ok(())
@@ -559,6 +581,67 @@ fn draw_registration(
         )?;
     }
     Ok(())
+}
+
+/// Draws a DRR registration when it is made: the CT's outer surface (blue) where it puts the
+/// CT in the room, beside the true head (the offset is the registration's error), and the
+/// DRR of each view at that pose (`drr/<task>/view<k>`), to compare with the live image the
+/// imager's view shows.
+fn draw_drr_registration(
+    rec: &RecordingStream,
+    view: &Observation<'_>,
+    task_id: &str,
+    d: &crate::control::drr_registration::DrrRegistration,
+    r: &crate::control::drr_registration::DrrResult,
+) -> Result {
+    let model = view.model();
+    if let Some(surface) = model.bodies[d.on.index()]
+        .ct
+        .as_ref()
+        .and_then(|ct| ct.surface())
+    {
+        let step = surface.points.len().div_ceil(DRAWN_SURFACE_POINTS).max(1);
+        let ct: Vec<[f32; 3]> = surface
+            .points
+            .iter()
+            .step_by(step)
+            .map(|q| p32(&(r.world_from_image * q)))
+            .collect();
+        rec.log(
+            format!("world/registration/{task_id}/ct_surface"),
+            &rerun::Points3D::new(ct)
+                .with_radii([0.0006])
+                .with_colors([[90, 140, 255, 120]]),
+        )?;
+    }
+    let world_from_ct_mm = nalgebra::Isometry3::from_parts(
+        nalgebra::Translation3::from(r.world_from_image.translation.vector * 1e3),
+        r.world_from_image.rotation,
+    );
+    let drrs = crate::registration::drr_registration::render_views(
+        &d.ct,
+        &d.library.views,
+        &world_from_ct_mm,
+    );
+    // A view that cannot be rendered is left out of the recording (the registration used it).
+    for (k, img) in drrs.iter().flatten().enumerate() {
+        let (_, hi) = img.range();
+        let grey = img.to_grey(Some((0.0, hi.max(1e-6))));
+        rec.log(
+            format!("{}/view{k}", drr_entity(task_id)),
+            &rerun::Image::from_elements(
+                &grey,
+                [img.width as u32, img.height as u32],
+                rerun::ColorModel::L,
+            ),
+        )?;
+    }
+    Ok(())
+}
+
+/// Where a DRR registration's DRRs are logged.
+fn drr_entity(task_id: &str) -> String {
+    format!("drr/{task_id}")
 }
 
 /// Draws a calibration stage's result once it is solved: the pivot it found (gold) and the

@@ -45,6 +45,7 @@ pub fn about(c: &Point3<f64>, r: &UnitQuaternion<f64>) -> Isometry3<f64> {
 }
 
 /// The offline library: DRRs for a grid of rotations about the isocentre.
+#[derive(Clone, Debug)]
 pub struct DrrLibrary {
     /// The views.
     pub views: Vec<Projection>,

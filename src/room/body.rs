@@ -199,6 +199,42 @@ pub struct BodyModel {
     pub metal: Option<Metal>,
     /// Its CT: the solids a scanner images, in the body frame (mm), for navigation on it.
     pub ct: Option<BodyCt>,
+    /// What x-rays see of a body without a CT (a frame's rods, an instrument): its shape,
+    /// made of this tissue. None: x-rays pass through it.
+    pub radiopaque: Option<crate::imaging::attenuation::Tissue>,
+}
+
+impl BodyModel {
+    /// The solids an x-ray image shows of this body, in its frame (mm): its CT's, else its
+    /// shape in its radiopaque tissue, else none.
+    pub fn xray_parts(&self) -> Vec<crate::imaging::phantom::Part> {
+        use crate::imaging::phantom::{Part, Solid};
+        if let Some(ct) = &self.ct {
+            return ct.parts.clone();
+        }
+        let Some(tissue) = self.radiopaque else {
+            return Vec::new();
+        };
+        let solid = match self.shape {
+            Shape::Box { half_extents_m: h } => Solid::Box(Vector3::new(h[0], h[1], h[2]) * 1e3),
+            Shape::Sphere { radius_m } => Solid::sphere(radius_m * 1e3),
+            Shape::Capsule {
+                half_length_m,
+                radius_m,
+            } => Solid::Capsule {
+                radius: radius_m * 1e3,
+                half_length: half_length_m * 1e3,
+            },
+            Shape::Cylinder {
+                half_length_m,
+                radius_m,
+            } => Solid::Cylinder {
+                radius: radius_m * 1e3,
+                half_length: half_length_m * 1e3,
+            },
+        };
+        vec![Part::new(solid, Isometry3::identity(), tissue)]
+    }
 }
 
 /// The CT of a body (spec registration.md §2.2): a procedural phantom whose frame is the

@@ -169,6 +169,7 @@ pub(super) fn compile(
         s.duration_s,
         patient.as_ref(),
         &robots,
+        &bodies,
         &mut ids,
         &mut rejected,
     ));
@@ -541,6 +542,13 @@ fn compile_bodies(
                 .map(|ct| compile_body_ct(c, &bp.key("ct"), ct));
         let ct_ok = !matches!(ct, Some(None));
         let ct = ct.flatten();
+        if ct.is_some() && b.radiopaque.is_some() {
+            c.problems.push(Problem::missing(
+                bp.key("radiopaque"),
+                "a body with a ct is imaged as its CT: remove radiopaque, or the ct",
+            ));
+        }
+        let ct_ok = ct_ok && !(ct.is_some() && b.radiopaque.is_some());
         if shape.is_none() || kind.is_none() || !metal_ok || !ct_ok {
             rejected.push(b.id.clone());
         }
@@ -552,6 +560,7 @@ fn compile_bodies(
                 kind,
                 friction: b.friction,
                 ct,
+                radiopaque: b.radiopaque.map(|r| r.tissue()),
                 metal: b.metal.as_ref().map(|m| crate::room::body::Metal {
                     strength_m: m.bias_mm * 1e-3,
                     reach_m: m.reach_mm * 1e-3,

@@ -434,6 +434,7 @@ pub(super) fn compile_patient(
                 friction: 0.5,
                 metal: None,
                 ct: None,
+                radiopaque: None,
             });
         }
     }

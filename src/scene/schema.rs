@@ -313,6 +313,34 @@ pub struct BodySection {
     /// registers it on.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ct: Option<BodyCtSection>,
+    /// What x-rays see of a body without a CT: its shape, made of this (a frame's rods are
+    /// `metal`, a bone model `bone`). Default: x-rays pass through it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub radiopaque: Option<RadiopaqueSpec>,
+}
+
+/// What a radiopaque body is made of, as x-rays see it.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum RadiopaqueSpec {
+    /// Metal (rods, instruments): brightest.
+    Metal,
+    /// Cortical bone.
+    Bone,
+    /// Soft tissue.
+    SoftTissue,
+}
+
+impl RadiopaqueSpec {
+    /// The tissue it is imaged as.
+    pub fn tissue(self) -> crate::imaging::attenuation::Tissue {
+        use crate::imaging::attenuation::Tissue;
+        match self {
+            RadiopaqueSpec::Metal => Tissue::Metal,
+            RadiopaqueSpec::Bone => Tissue::Cortical,
+            RadiopaqueSpec::SoftTissue => Tissue::SoftTissue,
+        }
+    }
 }
 
 /// The procedural CT phantoms a body may carry.
@@ -484,6 +512,66 @@ pub struct StackSection {
     /// `[task.follow_reference]`: parameters of that corrector.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub follow_reference: Option<FollowReferenceSection>,
+    /// `[task.drr_registration]`: parameters of that corrector.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drr_registration: Option<DrrRegistrationSection>,
+}
+
+/// `[task.drr_registration]`: mode 2 on stereo x-rays registered to a body's CT.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct DrrRegistrationSection {
+    /// The stereo x-ray imager read (it must take images); default the scene's only one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub imager: Option<String>,
+    /// The `[[body]]` with the CT the plan was made on.
+    pub on: String,
+    /// The treatment target in the CT (mm): where the deviation is measured. Default the
+    /// CT's origin.
+    #[serde(default, deserialize_with = "vec3")]
+    pub target_mm: [f64; 3],
+    /// More points in the CT (mm) where the report gives the registration's error.
+    #[serde(default)]
+    pub targets_mm: Vec<Xyz>,
+    /// ε_t (mm). Default 1.
+    #[serde(default = "default_one")]
+    pub threshold_mm: f64,
+    /// ε_r (deg). Default 1.
+    #[serde(default = "default_one")]
+    pub threshold_deg: f64,
+    /// ε_stop (mm). Default 5.
+    #[serde(default = "default_stop_mm")]
+    pub stop_mm: f64,
+    /// The library's rotations about the isocentre: each of α, β, γ over ± this (deg).
+    /// Default 2.
+    #[serde(default = "default_library_range_deg")]
+    pub library_range_deg: f64,
+    /// Their step (deg). Default 1.
+    #[serde(default = "default_one")]
+    pub library_step_deg: f64,
+    /// In-plane shifts searched per library entry (± px). Default 6.
+    #[serde(default = "default_search_px")]
+    pub search_px: i64,
+    /// DRRs the continuous refinement may render per registration; 0 keeps the library's
+    /// answer. Default 120.
+    #[serde(default = "default_refine_renders")]
+    pub refine_renders: usize,
+    /// How long one registration takes on the room's computer (s): the plan waits this long
+    /// after each acquisition's images arrive. Default 1.
+    #[serde(default = "default_one")]
+    pub pause_s: f64,
+}
+
+fn default_library_range_deg() -> f64 {
+    2.0
+}
+
+fn default_search_px() -> i64 {
+    6
+}
+
+fn default_refine_renders() -> usize {
+    120
 }
 
 /// `[task.point_registration]`: register the plan on a digitiser's points.

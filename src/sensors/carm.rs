@@ -13,7 +13,7 @@ use crate::imaging::drr::Projection;
 use crate::room::view::RoomView;
 
 use super::xray::XrayShot;
-use super::xray_image::{ImageSpec, image_patient};
+use super::xray_image::{ImageSpec, RadiopaqueBody, image_parts, room_parts};
 use super::{Reading, Sample, Sensor, SensorRngs};
 
 /// A C-arm imager's static description.
@@ -27,6 +27,8 @@ pub struct CArmImager {
     pub detector_m: f64,
     /// How it images.
     pub image: ImageSpec,
+    /// The room's radiopaque bodies.
+    pub bodies: Vec<RadiopaqueBody>,
 }
 
 impl CArmImager {
@@ -64,11 +66,11 @@ impl Sensor for CArmImager {
         spare: Option<Reading>,
     ) -> Sample<Reading> {
         let mut shot = XrayShot::emptied(spare);
-        if let Some(patient) = view.patient() {
+        let parts = room_parts(view, &self.bodies);
+        if !parts.is_empty() {
             let projection = self.projection(&view.world_from_flange(self.robot));
-            image_patient(
-                patient,
-                view.t_s(),
+            image_parts(
+                &parts,
                 [projection],
                 &self.image,
                 &mut rngs.image,

@@ -19,7 +19,7 @@ use crate::room::view::RoomView;
 use crate::imaging::drr::Projection;
 
 use super::four_d_ct::{FourDct, PhaseMatch};
-use super::xray_image::{ImageSpec, XrayImage, image_patient};
+use super::xray_image::{ImageSpec, RadiopaqueBody, XrayImage, image_parts, room_parts};
 use super::{Reading, Sample, Sensor, SensorRngs};
 
 /// One source/detector pair (world, m).
@@ -117,6 +117,8 @@ pub struct StereoXray {
     pub four_d_ct: Option<FourDct>,
     /// Pixel images of both views, when it takes them.
     pub image: Option<ImageSpec>,
+    /// The room's radiopaque bodies, imaged with the patient.
+    pub bodies: Vec<RadiopaqueBody>,
 }
 
 impl StereoXray {
@@ -176,7 +178,8 @@ impl Sensor for StereoXray {
     fn capabilities(&self) -> super::Capabilities {
         super::Capabilities {
             tracks: false,
-            localises: true,
+            // Without a patient (radiopaque bodies only) there is nothing to localise.
+            localises: !self.fiducials.is_empty() || self.four_d_ct.is_some(),
             images: self.image.map(|spec| super::Images { views: 2, spec }),
         }
     }
@@ -207,18 +210,16 @@ impl Sensor for StereoXray {
         spare: Option<Reading>,
     ) -> Sample<Reading> {
         let mut shot = XrayShot::emptied(spare);
-        let Some(patient) = view.patient() else {
-            return Sample::Ok(Reading::Xray(shot));
-        };
         let t = view.t_s();
-        match &self.four_d_ct {
-            None => {
+        match (&self.four_d_ct, view.patient()) {
+            (_, None) => {}
+            (None, Some(patient)) => {
                 for &i in &self.fiducials {
                     let p = self.locate(&patient.world_point(i, t), rngs);
                     shot.fiducials.push(p);
                 }
             }
-            Some(ct) => {
+            (Some(ct), Some(patient)) => {
                 let live: Vec<Option<Point3<f64>>> = ct
                     .imaged
                     .iter()
@@ -231,7 +232,8 @@ impl Sensor for StereoXray {
         // positions.
         if let Some(spec) = &self.image {
             let views = self.pairs.map(|p| p.projection(spec.size_px));
-            image_patient(patient, t, views, spec, &mut rngs.image, &mut shot.images);
+            let parts = room_parts(view, &self.bodies);
+            image_parts(&parts, views, spec, &mut rngs.image, &mut shot.images);
         }
         Sample::Ok(Reading::Xray(shot))
     }

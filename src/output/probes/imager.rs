@@ -140,7 +140,7 @@ impl Probe for ImagerProbe {
                 |e| matches!(e, crate::events::RunEvent::XrayTaken { sensor, .. } if *sensor == id),
             )
             .count() as u64;
-        let (Some(d), Some(p)) = (view.delivered(id), &model.patient) else {
+        let Some(d) = view.delivered(id) else {
             return;
         };
         if self.last_measured_at == Some(d.measured_at) {
@@ -151,6 +151,11 @@ impl Probe for ImagerProbe {
             return;
         };
         let t = d.measured_at as f64 * view.dt_s();
+        let Some(p) = &model.patient else {
+            // Radiopaque bodies only: no fiducials to score.
+            self.images += shot.images.len() as u64;
+            return;
+        };
         if let SensorKind::Xray(x) = &model.sensors[id.index()].kind {
             let (mut sum, mut k) = (0.0, 0);
             for (&i, f) in x.fiducials.iter().zip(&shot.fiducials) {

@@ -13,6 +13,7 @@ pub mod beam;
 pub mod bodies;
 pub mod calibration;
 pub mod contacts;
+pub mod drr;
 pub mod imager;
 pub mod joint_tracking;
 pub mod magnetic;
@@ -153,6 +154,8 @@ pub enum ProbeKind {
     HandEye(calibration::HandEyeProbe),
     /// A navigated task's accuracy chain.
     Registration(Box<registration::RegistrationProbe>),
+    /// A mode-2 task registered on DRRs.
+    Drr(Box<drr::DrrProbe>),
 }
 
 impl ProbeKind {
@@ -175,6 +178,7 @@ impl ProbeKind {
             ProbeKind::Digitise(p) => p,
             ProbeKind::HandEye(p) => p,
             ProbeKind::Registration(p) => p.as_ref(),
+            ProbeKind::Drr(p) => p.as_ref(),
         }
     }
 
@@ -197,6 +201,7 @@ impl ProbeKind {
             ProbeKind::Digitise(p) => p,
             ProbeKind::HandEye(p) => p,
             ProbeKind::Registration(p) => p.as_mut(),
+            ProbeKind::Drr(p) => p.as_mut(),
         }
     }
 }
@@ -305,6 +310,9 @@ impl Probes {
         }
         for p in registration::RegistrationProbe::for_model(model) {
             list.push(ProbeKind::Registration(Box::new(p)));
+        }
+        for p in drr::DrrProbe::for_model(model) {
+            list.push(ProbeKind::Drr(Box::new(p)));
         }
         list.push(ProbeKind::Contacts(contacts::ContactsProbe::new(model)));
         list.push(ProbeKind::Bodies(bodies::BodiesProbe));

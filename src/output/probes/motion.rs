@@ -85,7 +85,7 @@ impl MotionProbe {
             _ => None,
         })?;
         let b = t.safety.iter().find_map(|s| match s {
-            SafetyKind::BeamEnable(b) => Some(b),
+            SafetyKind::BeamEnable(b) => b.tracking.as_ref(),
             _ => None,
         })?;
         let mut fiducials = match &model.sensors[m.imager.index()].kind {

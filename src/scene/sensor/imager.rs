@@ -13,6 +13,7 @@ use crate::scene::parse::Parsed;
 use crate::scene::schema::FourDctSection;
 use crate::sensors::four_d_ct::FourDct;
 use crate::sensors::xray::StereoXray;
+use crate::sensors::xray_image::RadiopaqueBody;
 use crate::sensors::{SensorKind, SensorModel};
 use crate::sources::patient::{Driver, PatientModel, Role};
 
@@ -35,11 +36,21 @@ pub(in crate::scene) fn compile_imagers(
     duration_s: f64,
     patient: Option<&PatientModel>,
     robots: &[RobotModel],
+    bodies: &[crate::room::body::BodyModel],
     ids: &mut Vec<String>,
     rejected: &mut Vec<String>,
 ) -> Vec<SensorModel> {
     use crate::scene::schema::{self as sch, ImagerKindSpec};
     let mut out = Vec::new();
+    let radiopaque: Vec<RadiopaqueBody> = bodies
+        .iter()
+        .enumerate()
+        .map(|(k, b)| RadiopaqueBody {
+            body: crate::ids::BodyId::from_index(k),
+            parts: b.xray_parts(),
+        })
+        .filter(|b| !b.parts.is_empty())
+        .collect();
     for (i, x) in &file.imager {
         let xp = KeyPath::root().key("imager").index(*i);
         c.id(xp.key("id"), &x.id, ids);
@@ -125,13 +136,13 @@ pub(in crate::scene) fn compile_imagers(
         };
         let detector_size_m = x.detector_size_m.unwrap_or(default_detector);
         ok &= c.positive_max(xp.key("detector_size_m"), detector_size_m, 10.0, "m");
-        // Both kinds image (or localise in) the patient.
-        if patient.is_none() {
+        // Both kinds image (or localise in) the patient, or the room's radiopaque bodies.
+        if patient.is_none() && radiopaque.is_empty() {
             // The patient's own problems are reported; what follows from them is not.
             if !(file.patient.is_some() || file.patient_rejected) {
                 c.problems.push(Problem::missing(
                     xp.clone(),
-                    "an imager images the patient: the scene needs a [patient]",
+                    "an imager images the patient or radiopaque bodies: the scene needs a [patient], or a [[body]] with a ct or radiopaque",
                 ));
             }
             rejected.push(x.id.clone());
@@ -144,7 +155,8 @@ pub(in crate::scene) fn compile_imagers(
             ImagerKindSpec::CArm => {
                 carm_imager(c, &xp, x, detector_size_m, image, robots, rejected, &mut ok)
             }
-        };
+        }
+        .map(|kind| with_bodies(kind, &radiopaque));
         let (Some(kind), Some(timing)) = (kind.filter(|_| ok), timing) else {
             rejected.push(x.id.clone());
             continue;
@@ -152,6 +164,16 @@ pub(in crate::scene) fn compile_imagers(
         out.push(timing.sensor(x.id.clone(), kind));
     }
     out
+}
+
+/// `kind` imaging the room's radiopaque bodies too.
+fn with_bodies(mut kind: SensorKind, bodies: &[RadiopaqueBody]) -> SensorKind {
+    match &mut kind {
+        SensorKind::Xray(x) => x.bodies = bodies.to_vec(),
+        SensorKind::CArm(x) => x.bodies = bodies.to_vec(),
+        _ => {}
+    }
+    kind
 }
 
 /// An imager's `image` table, checked.
@@ -233,19 +255,25 @@ fn stereo_imager(
         ));
         *ok = false;
     }
-    let p = patient?;
-    let fiducials: Vec<usize> = if x.four_d_ct.is_none() {
-        p.of_role(Role::Fiducial).collect()
-    } else {
-        Vec::new()
+    let fiducials: Vec<usize> = match (patient, &x.four_d_ct) {
+        (Some(p), None) => p.of_role(Role::Fiducial).collect(),
+        _ => Vec::new(),
     };
-    let four_d_ct = match &x.four_d_ct {
-        Some(spec) => {
+    let four_d_ct = match (&x.four_d_ct, patient) {
+        (Some(spec), Some(p)) => {
             let ct = four_d_ct(c, &xp.key("four_d_ct"), spec, p);
             *ok &= ct.is_some();
             ct
         }
-        None => None,
+        (Some(_), None) => {
+            c.problems.push(Problem::missing(
+                xp.key("four_d_ct"),
+                "a 4D CT is of the breathing patient: the scene needs a [patient]",
+            ));
+            *ok = false;
+            None
+        }
+        (None, _) => None,
     };
     Some(SensorKind::Xray(Box::new(StereoXray {
         pairs: StereoXray::pairs_about(
@@ -259,6 +287,7 @@ fn stereo_imager(
         fiducials,
         four_d_ct,
         image,
+        bodies: Vec::new(),
     })))
 }
 
@@ -328,6 +357,7 @@ fn carm_imager(
             sid_m,
             detector_m: detector_size_m,
             image: image?,
+            bodies: Vec::new(),
         },
     )))
 }

@@ -5,6 +5,7 @@
 //! on a kind's name are here; each kind's table is compiled in its own file.
 
 mod beam_enable;
+mod drr_registration;
 mod hold_when_stale;
 mod image_guided;
 mod motion_compensation;
@@ -250,6 +251,33 @@ fn stack_of(
                     )),
                 }
             }
+            "drr_registration" => {
+                if !matches!(executor, TaskKind::Cartesian(_)) {
+                    c.problems.push(Problem::at(
+                        kp,
+                        format!("\"{name}\""),
+                        "registers the poses of a plan: use executor = \"cartesian_path\"",
+                    ));
+                    continue;
+                }
+                match &stack.drr_registration {
+                    Some(s) => {
+                        if let Some(d) = drr_registration::drr_registration(
+                            c,
+                            &tp.key("drr_registration"),
+                            s,
+                            inputs,
+                            nav,
+                        ) {
+                            correctors.push(CorrectorKind::DrrRegistration(Box::new(d)));
+                        }
+                    }
+                    None => c.problems.push(Problem::missing(
+                        tp.key("drr_registration"),
+                        "drr_registration needs its table: [task.drr_registration] with on = \"…\" (the [[body]] whose CT the plan was made on)",
+                    )),
+                }
+            }
             "follow_reference" => {
                 let before_it = stack.correctors[..k]
                     .iter()
@@ -317,21 +345,35 @@ fn stack_of(
                     ));
                     continue;
                 }
-                let Some(CorrectorKind::MotionCompensation(m)) = correctors
-                    .iter()
-                    .find(|k| matches!(k, CorrectorKind::MotionCompensation(_)))
-                else {
-                    if stack.motion_compensation.is_none() {
+                let tracking = correctors.iter().find_map(|k| match k {
+                    CorrectorKind::MotionCompensation(m) => Some(&**m),
+                    _ => None,
+                });
+                let registers = correctors.iter().any(|k| {
+                    matches!(
+                        k,
+                        CorrectorKind::ImageGuided(_) | CorrectorKind::DrrRegistration(_)
+                    )
+                });
+                if tracking.is_none() && !registers {
+                    let listed = |n: &str| stack.correctors.iter().any(|k| k == n);
+                    // A listed corrector that was rejected had its own problem reported.
+                    if !(listed("motion_compensation")
+                        || listed("image_guided")
+                        || listed("drr_registration"))
+                    {
                         c.problems.push(Problem::at(
                             kp,
                             format!("\"{name}\""),
-                            "gates the beam on the tracking of a motion_compensation corrector: add \"motion_compensation\" to correctors",
+                            "gates the beam on a corrector that places it: add \"motion_compensation\" (mode 3) or \"image_guided\" / \"drr_registration\" (mode 2) to correctors",
                         ));
                     }
                     continue;
-                };
+                }
                 let section = stack.beam_enable.clone().unwrap_or_default();
-                if let Some(b) = beam_enable(c, &tp.key("beam_enable"), &section, m, task, inputs) {
+                if let Some(b) =
+                    beam_enable(c, &tp.key("beam_enable"), &section, tracking, task, inputs)
+                {
                     safety.push(SafetyKind::BeamEnable(b));
                 }
             }
