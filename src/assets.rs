@@ -50,9 +50,11 @@ pub const SCENES: &[Shipped] = &[
     shipped!("carm_positioning", "scenes/carm_positioning.toml"),
     shipped!("carm_xray", "scenes/carm_xray.toml"),
     shipped!("em_needle", "scenes/em_needle.toml"),
+    shipped!("femur_navigation", "scenes/femur_navigation.toml"),
     shipped!("handeye_room", "scenes/handeye_room.toml"),
     shipped!("image_guided", "scenes/image_guided.toml"),
     shipped!("pointer_pivot", "scenes/pointer_pivot.toml"),
+    shipped!("radiosurgery_head", "scenes/radiosurgery_head.toml"),
     shipped!("radiosurgery_lung", "scenes/radiosurgery_lung.toml"),
     shipped!(
         "radiosurgery_lung_calibrated",
@@ -247,6 +249,13 @@ pub fn names(list: &[Shipped]) -> Vec<&'static str> {
 }
 
 /// `a/b/../c` → `a/c`, without touching the disk.
+/// `a/b/../c` → `a/c`, as a shipped file's key (`/`-separated).
+pub fn normalize_shipped(key: &str) -> String {
+    normalize(Path::new(key))
+        .to_string_lossy()
+        .replace('\\', "/")
+}
+
 fn normalize(p: &Path) -> PathBuf {
     let mut out = PathBuf::new();
     for c in p.components() {

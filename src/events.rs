@@ -53,6 +53,8 @@ pub enum CorrectionSkip {
     /// The DRR registration found no pose (the images match no library entry, or the
     /// answer is not finite).
     NoDrrMatch,
+    /// The reference base was not seen near the shot's exposure.
+    NoReference,
 }
 
 /// Why a LINAC's beam is off (control spec §4.5).
@@ -683,6 +685,9 @@ impl RunEvent {
                     }
                     CorrectionSkip::NoDrrMatch => {
                         "its images match no pose of the CT's DRRs".to_string()
+                    }
+                    CorrectionSkip::NoReference => {
+                        "the tracker did not see the reference base near its exposure".to_string()
                     }
                 };
                 format!(

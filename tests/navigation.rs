@@ -318,3 +318,104 @@ fn radiosurgery_head_steps_are_fixed_ignored_or_halted_as_tv_40_says() {
     assert!(beam_on.iter().all(|&t| t < 16.201), "{beam_on:?}");
     assert_eq!(metric(&d, "linac.cartesian_path.plan_halted"), 1.0);
 }
+
+/// Radiologic navigation (book §1.1.2): two C-arm shots, each kept with the reference base's
+/// pose at its exposure, registered to the femur's CT at once in the base's frame; the drill
+/// guide placed on the CT-planned axis and carried with the drifting bone. Without following
+/// the base the guide stays where the bone was; with one shot the depth is undetermined.
+#[test]
+fn femur_navigation_registers_two_carm_shots_and_guides_the_drill() {
+    let r = run_model(&load("femur_navigation.toml", &[]));
+    assert!(r.passed, "{}", r.summary());
+    let m = |r: &medrob::output::report::Report, k: &str| {
+        metric(r, &format!("elbow.cartesian_path.{k}"))
+    };
+    assert_eq!(m(&r, "registrations"), 1.0);
+    // Registered once the second shot arrived (8 s, 50 ms latency), applied after the 2-s
+    // pause; the arm waited for it.
+    let at = |r: &medrob::output::report::Report, kind: &str| -> Vec<f64> {
+        r.events
+            .iter()
+            .filter(|e| e.kind == kind)
+            .map(|e| e.t_s)
+            .collect()
+    };
+    assert_eq!(at(&r, "images_registered"), [8.061]);
+    assert_eq!(at(&r, "plan_corrected"), [10.061]);
+    assert_eq!(m(&r, "registration_pause_s"), 2.0);
+    // The set-up error (1.9 mm, 0.9°) is found to a fraction of it.
+    assert!(m(&r, "registration_error_max_mm") < 0.5);
+    assert!(m(&r, "registration_rotation_error_max_deg") < 0.6);
+    assert!(m(&r, "tool_to_target_final_mm") < 1.0);
+    assert!(m(&r, "axis_angle_final_deg") < 1.0);
+    let still = run_model(&load(
+        "femur_navigation.toml",
+        &["task.1.correctors=[\"drr_registration\"]"],
+    ));
+    assert_eq!(
+        failed(&still),
+        ["elbow.cartesian_path.tool_to_target_final_mm"]
+    );
+    assert!(m(&still, "tool_to_target_final_mm") > 2.0);
+    let one = run_model(&load(
+        "femur_navigation.toml",
+        &["task.1.drr_registration.shots=1"],
+    ));
+    assert!(m(&one, "registration_error_max_mm") > 1.0);
+    assert!(!one.passed);
+}
+
+/// A user's own CT in the room (issue 19 item 3): the head phantom written as NIfTI by
+/// `medrob phantom` is the head's CT; the stereo imager images the head through its voxels,
+/// and `drr_registration` registers its images to it. A missing file or a CT given twice is
+/// a problem naming the key.
+#[test]
+fn a_users_nifti_ct_is_imaged_and_registered_in_the_room() {
+    use crate::common::{medrob, temp_dir};
+    let dir = temp_dir("nifti-ct");
+    let ct = dir.join("head.nii.gz");
+    let out = medrob(&[
+        "phantom",
+        "--kind",
+        "head",
+        "--spacing-mm",
+        "3",
+        "--out",
+        ct.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let set = format!("body.0.ct={{nifti=\"{}\"}}", ct.display());
+    let r = run_model(&load(
+        "radiosurgery_head.toml",
+        &[&set, "scene.duration_s=12"],
+    ));
+    let m = |k: &str| metric(&r, &format!("linac.cartesian_path.{k}"));
+    assert_eq!(m("registrations"), 3.0);
+    assert!(metric(&r, "xray.images") >= 6.0);
+    assert!(
+        m("registration_error_max_mm") < 0.3,
+        "{}",
+        m("registration_error_max_mm")
+    );
+    for (set, key) in [
+        ("body.0.ct={nifti=\"no/such.nii.gz\"}", "body[0].ct.nifti"),
+        (
+            "body.0.ct={nifti=\"x.nii\", phantom=\"head\"}",
+            "body[0].ct.nifti",
+        ),
+        ("body.0.ct={spacing_mm=2}", "body[0].ct.phantom"),
+    ] {
+        let e = medrob::scene::load(
+            &crate::common::scene_path("radiosurgery_head.toml"),
+            &[set.to_string()],
+        )
+        .err()
+        .unwrap_or_else(|| panic!("{set} loaded"));
+        let text = e.to_string();
+        assert!(text.contains(key), "{set}: {text}");
+    }
+}

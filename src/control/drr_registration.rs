@@ -1,7 +1,8 @@
 //! `correctors = ["drr_registration"]`: control mode 2 without fiducials (book §5.1, the
 //! frameless radiosurgery set-up of §10.6; control spec §4.4; spec registration.md §2.4).
 //! Each stereo x-ray acquisition's two live images are registered to the patient's CT: first
-//! against the library of DRRs the scene prepared at compile time for rotations about the
+//! against the library of DRRs rendered before the run's first image (at its first control
+//! tick, shared per process: `medrob validate` renders nothing) for rotations about the
 //! isocentre (in-plane shifts by SSD, the translation from both views' shifts), then, if
 //! asked, by a continuous refinement that re-renders DRRs of the CT under the acquisition's
 //! own projections. The result is the CT's measured pose `T_meas,k`; the plan was made on
@@ -11,6 +12,14 @@
 //! (the target's displacement under Δ_k) and `e_r` (its angle). As for fiducials (control
 //! spec §4.4 steps 2–4): above ε_t or ε_r the plan follows, below both nothing changes,
 //! beyond ε_stop the plan halts for an operator.
+//!
+//! With a C-arm and a tracked reference base instead (radiologic navigation, book §1.1.2),
+//! the corrector collects `shots` single images, each with the base's pose in the tracker
+//! reading nearest its exposure, so that every view is known in the base's frame however
+//! the bone moved between the shots. It then registers the CT to all of them at once in
+//! that frame, refining from where the plan assumes the CT (no library: the C-arm's views
+//! are where its controller put it), and anchors the plan on the base (`reference_from_plan`)
+//! for a `follow_reference` corrector to carry.
 //!
 //! A registration takes time the control tick does not have: each one runs in a pause of
 //! `pause_ticks` after its images arrive, during which the plan waits (the device holds, the
@@ -26,23 +35,151 @@ use nalgebra::{Isometry3, Point3, Translation3};
 use crate::clock::Tick;
 use crate::events::{CorrectionSkip, RunEvent};
 use crate::ids::{BodyId, SensorId, TaskId};
-use crate::imaging::drr::DrrVolume;
+use crate::imaging::drr::{DrrVolume, Projection};
 use crate::imaging::image::Image;
-use crate::registration::drr_registration::{DrrLibrary, match_library, refine};
+use crate::registration::drr_registration::{
+    DrrLibrary, match_library, projection_in_volume, refine,
+};
 use crate::sensors::Reading;
+use crate::sensors::xray_image::XrayImage;
 
-use super::contract::{Corrector, Inbox, PlanCorrection, TaskTime};
+use super::contract::{Anchor, Corrector, Inbox, PlanCorrection, TaskTime};
+
+/// How far from a shot's exposure the base's pose may have been measured (s).
+pub const MAX_REFERENCE_SKEW_S: f64 = 0.1;
+/// Base poses remembered, to find the one nearest each shot.
+const REFERENCE_HISTORY: usize = 64;
+
+/// What a DRR registration renders before its first image.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DrrInputs {
+    /// The CT's phantom (its name), solids (mm), scanned box (mm) and voxel size (mm).
+    pub phantom: String,
+    /// See `phantom`.
+    pub parts: Vec<crate::imaging::phantom::Part>,
+    /// See `phantom`.
+    pub extent_mm: [f64; 3],
+    /// See `phantom`.
+    pub spacing_mm: f64,
+    /// A user's CT (HU, the body frame in mm), used instead of voxelising `parts`.
+    pub volume: Option<Arc<crate::imaging::volume::Volume<f32>>>,
+    /// A stereo imager's views (world mm); none for a C-arm (no library).
+    pub views: Vec<Projection>,
+    /// The planned CT pose (world mm).
+    pub planned_mm: Isometry3<f64>,
+    /// The library's centre of rotation, the target (the CT frame, mm).
+    pub target_mm: Point3<f64>,
+    /// The library's range and step (deg).
+    pub range_deg: f64,
+    /// See `range_deg`.
+    pub step_deg: f64,
+}
+
+type Rendered = (Option<Arc<DrrLibrary>>, Arc<DrrVolume>);
+
+/// The CT's attenuation volume and the DRR library, rendered once when first asked for
+/// (at the run's first control tick) and kept per process by their inputs' exact bits, so
+/// that a sweep or a fuzz loop over one scene renders them once.
+#[derive(Debug)]
+pub struct DrrPrepared {
+    /// What is rendered.
+    pub inputs: DrrInputs,
+    cell: std::sync::OnceLock<Result<Rendered, String>>,
+}
+
+/// Preparations kept per process (each tens of megabytes).
+const CACHED_PREPARATIONS: usize = 4;
+
+impl DrrPrepared {
+    /// Nothing rendered yet.
+    pub fn new(inputs: DrrInputs) -> Self {
+        Self {
+            inputs,
+            cell: std::sync::OnceLock::new(),
+        }
+    }
+
+    /// The library (None for a C-arm) and the CT's volume, rendered on the first call.
+    pub fn get(&self) -> Result<(Option<&DrrLibrary>, &DrrVolume), &str> {
+        match self.cell.get_or_init(|| render(&self.inputs)) {
+            Ok((library, volume)) => Ok((library.as_deref(), volume)),
+            Err(e) => Err(e),
+        }
+    }
+}
+
+/// Renders (or finds in the process's cache) the volume and library of `inputs`.
+fn render(inputs: &DrrInputs) -> Result<Rendered, String> {
+    use crate::imaging::attenuation::{MU_WATER_PER_MM, attenuation, ct_of_labels};
+    use crate::imaging::phantom::{grid_about_origin, voxelise};
+    type Cache = std::sync::Mutex<Vec<(DrrInputs, Rendered)>>;
+    static CACHE: std::sync::LazyLock<Cache> = std::sync::LazyLock::new(Default::default);
+    if let Ok(cache) = CACHE.lock()
+        && let Some((_, r)) = cache.iter().find(|(k, _)| k == inputs)
+    {
+        return Ok(r.clone());
+    }
+    let mu = match &inputs.volume {
+        Some(hu) => attenuation(hu, MU_WATER_PER_MM),
+        None => {
+            let grid =
+                grid_about_origin(nalgebra::Vector3::from(inputs.extent_mm), inputs.spacing_mm)
+                    .map_err(|e| e.to_string())?;
+            attenuation(
+                &ct_of_labels(&voxelise(&inputs.parts, grid)),
+                MU_WATER_PER_MM,
+            )
+        }
+    };
+    let volume = Arc::new(DrrVolume::new(mu));
+    let library = if inputs.views.is_empty() {
+        None
+    } else {
+        let centre = inputs.planned_mm * inputs.target_mm;
+        Some(Arc::new(DrrLibrary::build(
+            &volume,
+            &inputs.views,
+            centre,
+            inputs.planned_mm,
+            inputs.range_deg,
+            inputs.step_deg,
+        )?))
+    };
+    let rendered = (library, volume);
+    if let Ok(mut cache) = CACHE.lock() {
+        if cache.len() >= CACHED_PREPARATIONS {
+            cache.remove(0);
+        }
+        cache.push((inputs.clone(), rendered.clone()));
+    }
+    Ok(rendered)
+}
+
+/// A C-arm registration on a tracked reference base.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DrrAnchor {
+    /// The tracker that sees the base.
+    pub tracker: SensorId,
+    /// The base: its index among the tracker's tools.
+    pub reference: usize,
+    /// The room's calibration of the tracker.
+    pub world_from_tracker: Isometry3<f64>,
+    /// Shots registered together.
+    pub shots: usize,
+    /// The skew allowed between a shot and the base's pose (ticks).
+    pub max_skew_ticks: Tick,
+}
 
 /// Parameters of a DRR registration.
 #[derive(Clone, Debug)]
 pub struct DrrRegistration {
-    /// The stereo x-ray imager read.
+    /// The x-ray imager read (a stereo pair, or a C-arm with `anchor`).
     pub imager: SensorId,
-    /// The DRR library of the CT under the imager's views (world mm), about the planned
-    /// pose.
-    pub library: Arc<DrrLibrary>,
-    /// The CT's attenuation, for the refinement.
-    pub ct: Arc<DrrVolume>,
+    /// The CT's attenuation volume and, for a stereo imager, the library of its DRRs under
+    /// the imager's views (world mm) about the planned pose.
+    pub prepared: Arc<DrrPrepared>,
+    /// Registers C-arm shots on a tracked reference base.
+    pub anchor: Option<DrrAnchor>,
     /// In-plane shifts searched per library entry (± px).
     pub search_px: i64,
     /// DRRs the refinement may render per registration (0: the library's answer).
@@ -69,12 +206,12 @@ pub struct DrrRegistration {
     pub targets: Vec<Point3<f64>>,
 }
 
-/// Two registrations are the same if they share their library and CT (compiled once per
-/// scene) and every parameter.
+/// Two registrations are the same if they share their preparation (made once per scene)
+/// and every parameter.
 impl PartialEq for DrrRegistration {
     fn eq(&self, o: &Self) -> bool {
-        Arc::ptr_eq(&self.library, &o.library)
-            && Arc::ptr_eq(&self.ct, &o.ct)
+        Arc::ptr_eq(&self.prepared, &o.prepared)
+            && self.anchor == o.anchor
             && self.imager == o.imager
             && self.search_px == o.search_px
             && self.refine_renders == o.refine_renders
@@ -97,10 +234,26 @@ pub struct DrrResult {
     pub measured_at: Tick,
     /// The CT's measured pose, `T_meas,k` (m).
     pub world_from_image: Isometry3<f64>,
-    /// The library entry's rotation (deg, about the isocentre).
+    /// The library entry's rotation (deg, about the isocentre); zero without a library.
     pub library_angles_deg: [f64; 3],
     /// DRRs rendered by the refinement.
     pub renders: usize,
+    /// The views registered, in the room as they were at `measured_at` (world mm): the DRRs
+    /// of the CT at `world_from_image` under them are what matched the live images.
+    pub views: Vec<Projection>,
+    /// For a C-arm on a base: the CT in the base's frame (m).
+    pub reference_from_image: Option<Isometry3<f64>>,
+}
+
+/// A C-arm shot waiting for the others: its image and the base's pose at its exposure.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Shot {
+    /// The image, with its projection (world mm).
+    pub image: XrayImage,
+    /// The exposure's tick.
+    pub measured_at: Tick,
+    /// `world_from_reference` at the exposure (m).
+    pub world_from_reference: Isometry3<f64>,
 }
 
 /// What a DRR registration remembers.
@@ -116,27 +269,51 @@ pub struct DrrRegistrationState {
     pub paused_ticks: u64,
     /// The first registration's decision has been applied: the plan runs.
     pub registered: bool,
+    /// C-arm shots collected.
+    pub shots: Vec<Shot>,
+    /// The base's recent poses: (measurement tick, tracker_from_reference).
+    references: std::collections::VecDeque<(Tick, Isometry3<f64>)>,
+    /// The base's reading last looked at.
+    reference_measured_at: Option<Tick>,
+    /// The anchored registration being computed: the plan in the base's frame.
+    pending_anchor: Option<Isometry3<f64>>,
+    /// The CT's DRRs were asked for (at the first tick).
+    prepared: bool,
+}
+
+/// `T` in millimetres.
+fn mm(t: &Isometry3<f64>) -> Isometry3<f64> {
+    Isometry3::from_parts(Translation3::from(t.translation.vector * 1e3), t.rotation)
+}
+
+/// `T` in metres, if finite.
+fn metres(t: &Isometry3<f64>) -> Option<Isometry3<f64>> {
+    let t = Isometry3::from_parts(Translation3::from(t.translation.vector * 1e-3), t.rotation);
+    let finite = t.translation.vector.iter().all(|v| v.is_finite())
+        && t.rotation.coords.iter().all(|v| v.is_finite());
+    finite.then_some(t)
 }
 
 impl DrrRegistration {
-    /// `T_meas` from an acquisition's images, or why there is none.
-    fn register(
-        &self,
-        images: &[crate::sensors::xray_image::XrayImage],
-    ) -> Result<DrrResult, CorrectionSkip> {
-        if images.len() != self.library.views.len() {
+    /// `T_meas` from a stereo acquisition's images, or why there is none.
+    fn register(&self, images: &[XrayImage]) -> Result<DrrResult, CorrectionSkip> {
+        let (library, ct) = self
+            .prepared
+            .get()
+            .map_err(|_| CorrectionSkip::NoDrrMatch)?;
+        let library = library.ok_or(CorrectionSkip::NoDrrMatch)?;
+        if images.len() != library.views.len() {
             return Err(CorrectionSkip::NoImages);
         }
         let live: Vec<Image> = images.iter().map(|x| x.attenuation.clone()).collect();
-        let m = match_library(&self.library, &live, self.search_px)
-            .ok_or(CorrectionSkip::NoDrrMatch)?;
+        let m = match_library(library, &live, self.search_px).ok_or(CorrectionSkip::NoDrrMatch)?;
+        let views: Vec<Projection> = images.iter().map(|x| x.projection.clone()).collect();
         let (world_from_ct_mm, renders) = if self.refine_renders > 0 {
-            let views: Vec<_> = images.iter().map(|x| x.projection.clone()).collect();
             refine(
-                &self.ct,
+                ct,
                 &views,
                 &live,
-                &self.library.centre,
+                &library.centre,
                 &m.world_from_ct,
                 self.refine_renders,
             )
@@ -144,29 +321,158 @@ impl DrrRegistration {
         } else {
             (m.world_from_ct, 0)
         };
-        let world_from_image = Isometry3::from_parts(
-            Translation3::from(world_from_ct_mm.translation.vector * 1e-3),
-            world_from_ct_mm.rotation,
-        );
-        let finite = world_from_image
-            .translation
-            .vector
-            .iter()
-            .all(|v| v.is_finite())
-            && world_from_image
-                .rotation
-                .coords
-                .iter()
-                .all(|v| v.is_finite());
-        if !finite {
-            return Err(CorrectionSkip::NoDrrMatch);
-        }
         Ok(DrrResult {
             measured_at: 0,
-            world_from_image,
+            world_from_image: metres(&world_from_ct_mm).ok_or(CorrectionSkip::NoDrrMatch)?,
             library_angles_deg: m.angles_deg,
             renders,
+            views,
+            reference_from_image: None,
         })
+    }
+
+    /// The CT in the base's frame from the C-arm shots, refined from where the plan
+    /// assumes it (`world_from_plan`) relative to the base at the last shot.
+    fn register_shots(
+        &self,
+        shots: &[Shot],
+        correction: &PlanCorrection,
+    ) -> Result<DrrResult, CorrectionSkip> {
+        let last = shots.last().ok_or(CorrectionSkip::NoImages)?;
+        let live: Vec<Image> = shots.iter().map(|s| s.image.attenuation.clone()).collect();
+        // Each view in the base's frame, as the base was at its own exposure.
+        let views: Vec<Projection> = shots
+            .iter()
+            .map(|s| projection_in_volume(&s.image.projection, &mm(&s.world_from_reference)))
+            .collect();
+        let reference_from_world = last.world_from_reference.inverse();
+        let guess =
+            reference_from_world * correction.world_from_plan * self.world_from_image_planned;
+        let guess_mm = mm(&guess);
+        let centre = guess_mm * Point3::from(self.centre.coords * 1e3);
+        let (_, ct) = self
+            .prepared
+            .get()
+            .map_err(|_| CorrectionSkip::NoDrrMatch)?;
+        let (reference_from_ct_mm, renders) = refine(
+            ct,
+            &views,
+            &live,
+            &centre,
+            &guess_mm,
+            self.refine_renders.max(1),
+        )
+        .map_err(|_| CorrectionSkip::NoDrrMatch)?;
+        let reference_from_image =
+            metres(&reference_from_ct_mm).ok_or(CorrectionSkip::NoDrrMatch)?;
+        let to_world = mm(&last.world_from_reference);
+        Ok(DrrResult {
+            measured_at: last.measured_at,
+            world_from_image: last.world_from_reference * reference_from_image,
+            library_angles_deg: [0.0; 3],
+            renders,
+            views: views
+                .iter()
+                .map(|v| projection_in_volume(v, &to_world.inverse()))
+                .collect(),
+            reference_from_image: Some(reference_from_image),
+        })
+    }
+
+    /// Remembers the base's pose in a new tracker reading.
+    fn watch_reference(&self, a: &DrrAnchor, st: &mut DrrRegistrationState, inbox: &Inbox<'_>) {
+        let Some(reading) = inbox.reading(a.tracker) else {
+            return;
+        };
+        if st.reference_measured_at == Some(reading.measured_at) {
+            return;
+        }
+        st.reference_measured_at = Some(reading.measured_at);
+        if let Reading::Tracked(frame) = &reading.value
+            && let Some(base) = frame.tools.get(a.reference).and_then(Option::as_ref)
+        {
+            if st.references.len() == REFERENCE_HISTORY {
+                st.references.pop_front();
+            }
+            st.references
+                .push_back((reading.measured_at, base.tracker_from_tool));
+        }
+    }
+
+    /// A C-arm reading: its shot kept with the base's pose nearest its exposure; once there
+    /// are enough, the registration, its pause begun.
+    #[allow(clippy::too_many_arguments)]
+    fn take_shot(
+        &self,
+        task: TaskId,
+        a: &DrrAnchor,
+        st: &mut DrrRegistrationState,
+        images: &[XrayImage],
+        measured_at: Tick,
+        now: TaskTime,
+        correction: &mut PlanCorrection,
+        events: &mut Vec<RunEvent>,
+    ) {
+        if st.registered || st.pending_anchor.is_some() || st.shots.len() >= a.shots {
+            return;
+        }
+        let skip = |why| RunEvent::CorrectionSkipped {
+            task,
+            sensor: self.imager,
+            why,
+        };
+        let [image] = images else {
+            events.push(skip(CorrectionSkip::NoImages));
+            return;
+        };
+        let nearest = st
+            .references
+            .iter()
+            .min_by_key(|(t, _)| t.abs_diff(measured_at))
+            .filter(|(t, _)| t.abs_diff(measured_at) <= a.max_skew_ticks);
+        let Some(&(_, tracker_from_reference)) = nearest else {
+            events.push(skip(CorrectionSkip::NoReference));
+            return;
+        };
+        st.shots.push(Shot {
+            image: image.clone(),
+            measured_at,
+            world_from_reference: a.world_from_tracker * tracker_from_reference,
+        });
+        if st.shots.len() < a.shots {
+            return;
+        }
+        match self.register_shots(&st.shots, correction) {
+            Ok(r) => {
+                let Some(reference_from_image) = r.reference_from_image else {
+                    return;
+                };
+                let reference_from_plan =
+                    reference_from_image * self.world_from_image_planned.inverse();
+                let measured = r.world_from_image * self.world_from_image_planned.inverse();
+                let assumed =
+                    correction.world_from_plan * (self.world_from_image_planned * self.centre);
+                events.push(RunEvent::ImagesRegistered {
+                    task,
+                    sensor: self.imager,
+                    deviation_m: (measured * correction.world_from_plan.inverse() * assumed
+                        - assumed)
+                        .norm(),
+                    renders: r.renders,
+                    pause_s: self.pause_s,
+                });
+                st.results.push(r);
+                st.paused_ticks += self.pause_ticks;
+                st.pending = Some((now.tick + self.pause_ticks, measured));
+                st.pending_anchor = Some(reference_from_plan);
+                correction.awaiting = true;
+            }
+            Err(why) => {
+                // Shots that do not register are dropped; later ones may.
+                st.shots.clear();
+                events.push(skip(why));
+            }
+        }
     }
 
     /// Control spec §4.4 steps 2–4 on the plan measured.
@@ -223,16 +529,46 @@ impl Corrector for DrrRegistration {
             st.pending = None;
             return;
         }
+        if !st.prepared {
+            st.prepared = true;
+            if let Err(why) = self.prepared.get() {
+                events.push(RunEvent::RegistrationFailed {
+                    task,
+                    why: format!("the CT's DRRs cannot be rendered: {why}"),
+                });
+            }
+        }
         if let Some((due, measured)) = st.pending {
             if now.tick < due {
                 correction.awaiting = true;
                 return;
             }
             st.pending = None;
-            self.decide(task, &measured, correction, events);
+            match (st.pending_anchor.take(), &self.anchor) {
+                (Some(reference_from_plan), Some(a)) => {
+                    let delta = measured * correction.world_from_plan.inverse();
+                    correction.world_from_plan = measured;
+                    correction.revision += 1;
+                    correction.anchor = Some(Anchor {
+                        tracker: a.tracker,
+                        reference: a.reference,
+                        world_from_tracker: a.world_from_tracker,
+                        reference_from_plan,
+                    });
+                    events.push(RunEvent::PlanCorrected {
+                        task,
+                        translation_m: delta.translation.vector.norm(),
+                        rotation_rad: delta.rotation.angle(),
+                    });
+                }
+                _ => self.decide(task, &measured, correction, events),
+            }
             st.registered = true;
         }
         correction.awaiting = !st.registered;
+        if let Some(a) = &self.anchor {
+            self.watch_reference(a, st, inbox);
+        }
         let Some(stamped) = inbox.reading(self.imager) else {
             return;
         };
@@ -243,6 +579,19 @@ impl Corrector for DrrRegistration {
         let Reading::Xray(shot) = &stamped.value else {
             return;
         };
+        if let Some(a) = &self.anchor {
+            let measured_at = stamped.measured_at;
+            return self.take_shot(
+                task,
+                a,
+                st,
+                &shot.images,
+                measured_at,
+                now,
+                correction,
+                events,
+            );
+        }
         match self.register(&shot.images) {
             Ok(mut r) => {
                 r.measured_at = stamped.measured_at;

@@ -46,7 +46,11 @@ pub fn image_views(model: &Model) -> Vec<(String, String)> {
     for task in &model.tasks {
         for c in &task.correctors {
             if let crate::control::stack::CorrectorKind::DrrRegistration(d) = c {
-                for k in 0..d.library.views.len() {
+                let views = match &d.anchor {
+                    Some(a) => a.shots,
+                    None => d.prepared.inputs.views.len(),
+                };
+                for k in 0..views {
                     out.push((
                         format!("{} DRR view {}", task.id, k + 1),
                         format!("{}/view{k}", drr_entity(&task.id)),
@@ -618,11 +622,11 @@ fn draw_drr_registration(
         nalgebra::Translation3::from(r.world_from_image.translation.vector * 1e3),
         r.world_from_image.rotation,
     );
-    let drrs = crate::registration::drr_registration::render_views(
-        &d.ct,
-        &d.library.views,
-        &world_from_ct_mm,
-    );
+    let Ok((_, volume)) = d.prepared.get() else {
+        return Ok(());
+    };
+    let drrs =
+        crate::registration::drr_registration::render_views(volume, &r.views, &world_from_ct_mm);
     // A view that cannot be rendered is left out of the recording (the registration used it).
     for (k, img) in drrs.iter().flatten().enumerate() {
         let (_, hi) = img.range();

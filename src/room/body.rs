@@ -202,6 +202,9 @@ pub struct BodyModel {
     /// What x-rays see of a body without a CT (a frame's rods, an instrument): its shape,
     /// made of this tissue. None: x-rays pass through it.
     pub radiopaque: Option<crate::imaging::attenuation::Tissue>,
+    /// `start_from_planned`: where the plan assumes the body, from where it truly starts (the
+    /// patient's set-up error; identity without one).
+    pub start_from_planned: Isometry3<f64>,
 }
 
 impl BodyModel {
@@ -238,18 +241,24 @@ impl BodyModel {
 }
 
 /// The CT of a body (spec registration.md §2.2): a procedural phantom whose frame is the
-/// body's, imaged on a grid of `spacing_mm`.
+/// body's, imaged on a grid of `spacing_mm`, or a user's CT volume (NIfTI) whose world
+/// frame is the body's.
 #[derive(Clone, Debug, PartialEq)]
 pub struct BodyCt {
-    /// The phantom's name (`head`, `femur`).
+    /// The phantom's name (`head`, `femur`), or the volume's file as the scene wrote it.
     pub phantom: String,
-    /// Its solids, in the body frame (mm).
+    /// Its solids, in the body frame (mm); none for a volume.
     pub parts: Vec<crate::imaging::phantom::Part>,
-    /// The scanned box, centred on the body's origin (mm).
+    /// A user's CT (HU, the body frame in mm): x-rays and DRRs are rendered through it.
+    pub volume: Option<Arc<crate::imaging::volume::Volume<f32>>>,
+    /// The scanned box, centred on the body's origin (mm; a volume's own box otherwise).
     pub extent_mm: [f64; 3],
-    /// The voxel size (mm).
+    /// The voxel size (mm; a volume's smallest).
     pub spacing_mm: f64,
 }
+
+/// The CT number of the skin's surface in a user's CT (HU): halfway between air and water.
+pub const SKIN_HU: f32 = -500.0;
 
 impl BodyCt {
     /// The outer surface as this CT shows it (the body's frame, m): the points where the
@@ -261,14 +270,34 @@ impl BodyCt {
     pub fn surface(&self) -> Option<Arc<CtSurface>> {
         type Cache = std::sync::Mutex<Vec<((String, u64), Arc<CtSurface>)>>;
         static CACHE: std::sync::LazyLock<Cache> = std::sync::LazyLock::new(Default::default);
-        let key = (self.phantom.clone(), self.spacing_mm.to_bits());
+        // A volume's file may be rewritten between two loads: its dimensions and first voxels
+        // join the key.
+        let key = (
+            match &self.volume {
+                Some(v) => format!(
+                    "{}|{:?}|{:?}",
+                    self.phantom,
+                    v.dims(),
+                    &v.data()[..v.data().len().min(64)]
+                ),
+                None => self.phantom.clone(),
+            },
+            self.spacing_mm.to_bits(),
+        );
         if let Ok(cache) = CACHE.lock()
             && let Some((_, s)) = cache.iter().find(|(k, _)| *k == key)
         {
             return Some(s.clone());
         }
-        let grid = grid_about_origin(Vector3::from(self.extent_mm), self.spacing_mm).ok()?;
-        let occ = occupancy(&self.parts, &grid).ok()?;
+        let occ = match &self.volume {
+            // Air 0, water 1: the half crossing is the skin at SKIN_HU.
+            Some(v) => v.map(|hu| ((hu + 1000.0) / (2.0 * (SKIN_HU + 1000.0))).clamp(0.0, 1.0)),
+            None => {
+                let grid =
+                    grid_about_origin(Vector3::from(self.extent_mm), self.spacing_mm).ok()?;
+                occupancy(&self.parts, &grid).ok()?
+            }
+        };
         let points: Vec<nalgebra::Point3<f64>> = iso_points(&occ, 0.5)
             .iter()
             .map(|p| nalgebra::Point3::from(p.at.coords * 1e-3))
@@ -297,6 +326,12 @@ impl BodyModel {
     /// `world_from_body` at tick 0 (a scripted body's pose at t = 0), among `bodies`.
     pub fn start_pose(&self, bodies: &[BodyModel]) -> Isometry3<f64> {
         self.pose_at(bodies, 0.0)
+    }
+
+    /// Where the plan assumes the body (its CT; waypoints in its frame): the start pose
+    /// moved by the set-up error.
+    pub fn planned_pose(&self, bodies: &[BodyModel]) -> Isometry3<f64> {
+        self.start_pose(bodies) * self.start_from_planned
     }
 
     /// `world_from_body` of a static or scripted body at `t_s`, among the scene's `bodies`

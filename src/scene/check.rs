@@ -21,6 +21,16 @@ pub(super) struct AssetLog {
 }
 
 impl AssetLog {
+    /// Records a binary asset (a CT volume), read from disk at `path` or shipped.
+    pub fn add_bytes(&mut self, path: Option<&std::path::Path>, bytes: &[u8]) {
+        self.hash.extend_from_slice(bytes);
+        if let Some(p) = path
+            && !self.files.iter().any(|f| f == p)
+        {
+            self.files.push(p.to_path_buf());
+        }
+    }
+
     /// Records an asset read from `source`.
     pub fn add(&mut self, source: &Source, text: &str) {
         self.hash.extend_from_slice(text.as_bytes());

@@ -123,7 +123,7 @@ pub(super) fn compile(
         &mut rejected,
         &mut assets,
     );
-    let mut bodies = compile_bodies(&mut c, file, &mut ids, &mut rejected);
+    let mut bodies = compile_bodies(&mut c, file, base, &mut assets, &mut ids, &mut rejected);
     let patient = super::compile_room::compile_patient(
         &mut c,
         file,
@@ -467,6 +467,8 @@ fn compile_robots(
 fn compile_bodies(
     c: &mut Checker,
     file: &Parsed,
+    base: &Base,
+    assets: &mut AssetLog,
     ids: &mut Vec<String>,
     rejected: &mut Vec<String>,
 ) -> Vec<BodyModel> {
@@ -539,7 +541,7 @@ fn compile_bodies(
         });
         let ct =
             b.ct.as_ref()
-                .map(|ct| compile_body_ct(c, &bp.key("ct"), ct));
+                .map(|ct| compile_body_ct(c, &bp.key("ct"), ct, base, assets));
         let ct_ok = !matches!(ct, Some(None));
         let ct = ct.flatten();
         if ct.is_some() && b.radiopaque.is_some() {
@@ -549,6 +551,23 @@ fn compile_bodies(
             ));
         }
         let ct_ok = ct_ok && !(ct.is_some() && b.radiopaque.is_some());
+        let mut start_from_planned = Isometry3::identity();
+        let setup_ok = b.setup_error.as_ref().is_none_or(|e| {
+            let sp = bp.key("setup_error");
+            let ok = c.within(sp.key("xyz_mm"), &e.xyz_mm, 1e3, "mm")
+                & c.within(sp.key("rpy_deg"), &e.rpy_deg, 90.0, "deg");
+            let [r, p, y] = e.rpy_deg.map(f64::to_radians);
+            start_from_planned = Isometry3::from_parts(
+                nalgebra::Translation3::new(
+                    e.xyz_mm[0] * 1e-3,
+                    e.xyz_mm[1] * 1e-3,
+                    e.xyz_mm[2] * 1e-3,
+                ),
+                nalgebra::UnitQuaternion::from_euler_angles(r, p, y),
+            );
+            ok
+        });
+        let ct_ok = ct_ok && setup_ok;
         if shape.is_none() || kind.is_none() || !metal_ok || !ct_ok {
             rejected.push(b.id.clone());
         }
@@ -561,6 +580,7 @@ fn compile_bodies(
                 friction: b.friction,
                 ct,
                 radiopaque: b.radiopaque.map(|r| r.tissue()),
+                start_from_planned,
                 metal: b.metal.as_ref().map(|m| crate::room::body::Metal {
                     strength_m: m.bias_mm * 1e-3,
                     reach_m: m.reach_mm * 1e-3,
@@ -576,13 +596,42 @@ fn compile_bodies(
 /// would not show the anatomy.
 const CT_SPACING_MM: (f64, f64) = (0.5, 5.0);
 
-/// `ct = { phantom, spacing_mm }` of a `[[body]]`.
+/// The box a body's femur CT scans (mm): the thigh of [`crate::imaging::phantom::femur_parts`]
+/// whole (x from −55 to 85, y from −200 to 80, z ±70 about the neck's top).
+const FEMUR_THIGH_MM: [f64; 3] = [172.0, 404.0, 144.0];
+
+/// The most voxels a body's CT volume may have (a 512 × 512 × 256 CT).
+const MAX_CT_VOXELS: usize = 1 << 26;
+/// The largest CT volume file read (bytes).
+const MAX_CT_FILE_BYTES: u64 = 512 << 20;
+
+/// `ct = { phantom, spacing_mm }` or `ct = { nifti }` of a `[[body]]`.
 fn compile_body_ct(
     c: &mut Checker,
     at: &KeyPath,
     s: &crate::scene::schema::BodyCtSection,
+    base: &Base,
+    assets: &mut AssetLog,
 ) -> Option<crate::room::body::BodyCt> {
     use crate::imaging::phantom;
+    let phantom = match (s.phantom, &s.nifti) {
+        (Some(p), None) => p,
+        (None, Some(written)) => return nifti_ct(c, &at.key("nifti"), written, base, assets),
+        (Some(_), Some(_)) => {
+            c.problems.push(Problem::missing(
+                at.key("nifti"),
+                "a CT is a phantom or a NIfTI volume: give phantom or nifti, not both",
+            ));
+            return None;
+        }
+        (None, None) => {
+            c.problems.push(Problem::missing(
+                at.key("phantom"),
+                "a CT needs phantom = \"head\" | \"femur\", or nifti = \"<file>.nii.gz\" (your own CT)",
+            ));
+            return None;
+        }
+    };
     if !(s.spacing_mm >= CT_SPACING_MM.0 && s.spacing_mm <= CT_SPACING_MM.1) {
         c.problems.push(Problem::num(
             at.key("spacing_mm"),
@@ -595,19 +644,100 @@ fn compile_body_ct(
         ));
         return None;
     }
-    let (name, parts, extent_mm) = match s.phantom {
+    let (name, parts, extent_mm) = match phantom {
         crate::scene::schema::PhantomSpec::Head => {
             ("head", phantom::head_parts(), phantom::HEAD_EXTENT_MM)
         }
+        // The whole thigh the parts model, not the femur's box alone: x-rays of the leg see
+        // all of it, and DRRs of a CT cut short of their field would miss the rest.
         crate::scene::schema::PhantomSpec::Femur => {
-            ("femur", phantom::femur_parts(), phantom::FEMUR_EXTENT_MM)
+            ("femur", phantom::femur_parts(), FEMUR_THIGH_MM)
         }
     };
     Some(crate::room::body::BodyCt {
         phantom: name.to_string(),
         parts,
+        volume: None,
         extent_mm,
         spacing_mm: s.spacing_mm,
+    })
+}
+
+/// A user's CT volume (`ct = { nifti = "…" }`): read, checked (finite, at most
+/// [`MAX_CT_VOXELS`]) and recorded among the scene's assets.
+fn nifti_ct(
+    c: &mut Checker,
+    at: &KeyPath,
+    written: &str,
+    base: &Base,
+    assets: &mut AssetLog,
+) -> Option<crate::room::body::BodyCt> {
+    let mut fail = |msg: String| {
+        c.problems
+            .push(Problem::at(at.clone(), format!("\"{written}\""), msg));
+    };
+    let shipped = |name: &str| {
+        crate::assets::volume(name).ok_or_else(|| {
+            format!(
+                "no shipped CT volume `{name}` (shipped: {})",
+                crate::assets::VOLUMES
+                    .iter()
+                    .map(|v| v.name)
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        })
+    };
+    let read = match (crate::assets::shipped_name(written), base) {
+        (Some(name), _) => shipped(name).map(|v| (v.path.to_string(), v.bytes.to_vec(), None)),
+        (None, Base::Dir(d)) => {
+            let path = d.join(written);
+            crate::assets::read_data_file(&path, MAX_CT_FILE_BYTES)
+                .map(|bytes| (path.display().to_string(), bytes, Some(path.clone())))
+                .map_err(|e| format!("{}: {e}", path.display()))
+        }
+        (None, Base::Shipped(d)) => {
+            let key = d.join(written).to_string_lossy().replace('\\', "/");
+            let key = crate::assets::normalize_shipped(&key);
+            shipped(&key).map(|v| (v.path.to_string(), v.bytes.to_vec(), None))
+        }
+    };
+    let (shown, bytes, path) = match read {
+        Ok(r) => r,
+        Err(e) => {
+            fail(e);
+            return None;
+        }
+    };
+    let volume = match crate::imaging::nifti_io::read_volume_bytes(&shown, &bytes) {
+        Ok(v) => v,
+        Err(e) => {
+            fail(format!("{shown}: {e}"));
+            return None;
+        }
+    };
+    let n = volume.data().len();
+    if n > MAX_CT_VOXELS {
+        fail(format!(
+            "{shown}: {n} voxels, more than the {MAX_CT_VOXELS} medrob images in a run"
+        ));
+        return None;
+    }
+    if let Some(k) = volume.data().iter().position(|v| !v.is_finite()) {
+        fail(format!(
+            "{shown}: voxel {k} is not a finite CT number; a CT in the room must be finite"
+        ));
+        return None;
+    }
+    assets.add_bytes(path.as_deref(), &bytes);
+    let spacing = volume.spacing_mm();
+    let dims = volume.dims();
+    Some(crate::room::body::BodyCt {
+        phantom: written.to_string(),
+        parts: Vec::new(),
+        extent_mm: [0, 1, 2].map(|k| dims[k] as f64 * spacing[k]),
+        spacing_mm: spacing.min(),
+        volume: Some(Arc::new(volume)),
     })
 }
 
@@ -1240,7 +1370,7 @@ fn compile_path(
         let pose = match &w.frame {
             None => pose,
             Some(id) => match bodies.iter().find(|b| &b.id == id) {
-                Some(b) => b.start_pose(bodies) * pose,
+                Some(b) => b.planned_pose(bodies) * pose,
                 // A body rejected for its own problems is not reported again.
                 None if rejected.iter().any(|r| r == id) => continue,
                 None => {

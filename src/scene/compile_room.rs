@@ -435,6 +435,7 @@ pub(super) fn compile_patient(
                 metal: None,
                 ct: None,
                 radiopaque: None,
+                start_from_planned: Isometry3::identity(),
             });
         }
     }

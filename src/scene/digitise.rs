@@ -116,6 +116,14 @@ fn one(
                 "has no CT: give the body `ct = { phantom = \"head\" }` (or \"femur\")",
             ));
         }
+        if b.ct.as_ref().is_some_and(|ct| ct.volume.is_some()) {
+            c.problems.push(Problem::at(
+                at.key("on"),
+                format!("\"{}\"", s.on),
+                "has a NIfTI CT: the scripted hand touches a procedural phantom's surface (phantom = \"head\" or \"femur\"); a volume's is not modelled for touching yet",
+            ));
+            return None;
+        }
         b.ct.as_ref()
     });
     if matches!(

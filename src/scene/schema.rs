@@ -317,6 +317,24 @@ pub struct BodySection {
     /// `metal`, a bone model `bone`). Default: x-rays pass through it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub radiopaque: Option<RadiopaqueSpec>,
+    /// How far from where the body truly starts the plan assumes it (its CT, and waypoints
+    /// in its frame): the patient's set-up error, which a registration must find. Default
+    /// none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub setup_error: Option<SetupErrorSection>,
+}
+
+/// `setup_error = { xyz_mm, rpy_deg }` of a `[[body]]`: the planned pose is the body's start
+/// pose moved by this, in the body's frame.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SetupErrorSection {
+    /// Translation (mm).
+    #[serde(default, deserialize_with = "vec3")]
+    pub xyz_mm: [f64; 3],
+    /// Rotation (deg, roll–pitch–yaw).
+    #[serde(default, deserialize_with = "vec3")]
+    pub rpy_deg: [f64; 3],
 }
 
 /// What a radiopaque body is made of, as x-rays see it.
@@ -358,8 +376,13 @@ pub enum PhantomSpec {
 #[serde(deny_unknown_fields)]
 pub struct BodyCtSection {
     /// The phantom, in the body's frame (its origin at the body's origin).
-    pub phantom: PhantomSpec,
-    /// The voxel size (mm), 0.5 to 5. Default 1.5.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub phantom: Option<PhantomSpec>,
+    /// Or a CT volume of your own (NIfTI `.nii`/`.nii.gz`, in HU; relative to the scene, or
+    /// `shipped:femur_ct`): its world frame (mm) is the body's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub nifti: Option<String>,
+    /// The phantom's voxel size (mm), 0.5 to 5. Default 1.5.
     #[serde(default = "default_ct_spacing_mm")]
     pub spacing_mm: f64,
 }
@@ -560,6 +583,20 @@ pub struct DrrRegistrationSection {
     /// after each acquisition's images arrive. Default 1.
     #[serde(default = "default_one")]
     pub pause_s: f64,
+    /// A C-arm registration: the tracker that sees the reference base (required with a
+    /// `c_arm` imager).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tracker: Option<String>,
+    /// The reference base on the body (a `[[tool]]` the tracker follows).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference: Option<String>,
+    /// C-arm shots registered together. Default 2.
+    #[serde(default = "default_shots")]
+    pub shots: usize,
+}
+
+fn default_shots() -> usize {
+    2
 }
 
 fn default_library_range_deg() -> f64 {

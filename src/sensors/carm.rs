@@ -13,7 +13,7 @@ use crate::imaging::drr::Projection;
 use crate::room::view::RoomView;
 
 use super::xray::XrayShot;
-use super::xray_image::{ImageSpec, RadiopaqueBody, image_parts, room_parts};
+use super::xray_image::{ImageSpec, RadiopaqueBody, image_scene, room_scene};
 use super::{Reading, Sample, Sensor, SensorRngs};
 
 /// A C-arm imager's static description.
@@ -66,11 +66,11 @@ impl Sensor for CArmImager {
         spare: Option<Reading>,
     ) -> Sample<Reading> {
         let mut shot = XrayShot::emptied(spare);
-        let parts = room_parts(view, &self.bodies);
-        if !parts.is_empty() {
+        let scene = room_scene(view, &self.bodies);
+        if !scene.is_empty() {
             let projection = self.projection(&view.world_from_flange(self.robot));
-            image_parts(
-                &parts,
+            image_scene(
+                &scene,
                 [projection],
                 &self.image,
                 &mut rngs.image,

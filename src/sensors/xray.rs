@@ -19,7 +19,7 @@ use crate::room::view::RoomView;
 use crate::imaging::drr::Projection;
 
 use super::four_d_ct::{FourDct, PhaseMatch};
-use super::xray_image::{ImageSpec, RadiopaqueBody, XrayImage, image_parts, room_parts};
+use super::xray_image::{ImageSpec, RadiopaqueBody, XrayImage, image_scene, room_scene};
 use super::{Reading, Sample, Sensor, SensorRngs};
 
 /// One source/detector pair (world, m).
@@ -232,8 +232,8 @@ impl Sensor for StereoXray {
         // positions.
         if let Some(spec) = &self.image {
             let views = self.pairs.map(|p| p.projection(spec.size_px));
-            let parts = room_parts(view, &self.bodies);
-            image_parts(&parts, views, spec, &mut rngs.image, &mut shot.images);
+            let scene = room_scene(view, &self.bodies);
+            image_scene(&scene, views, spec, &mut rngs.image, &mut shot.images);
         }
         Sample::Ok(Reading::Xray(shot))
     }

@@ -12,28 +12,65 @@ use crate::ids::BodyId;
 use crate::imaging::analytic::PartsPhantom;
 use crate::imaging::drr::Projection;
 use crate::imaging::exposure::{blur, photon_noise};
+use std::sync::Arc;
+
+use nalgebra::Isometry3;
+
+use crate::imaging::drr::DrrVolume;
 use crate::imaging::image::Image;
 use crate::imaging::phantom::Part;
+use crate::registration::drr_registration::projection_in_volume;
 use crate::room::view::RoomView;
 use crate::sources::patient::PatientModel;
 
-/// A body of the room that x-rays see: its solids in its frame (mm).
-#[derive(Clone, Debug, PartialEq)]
+/// A body of the room that x-rays see: its solids in its frame (mm), or its CT volume.
+#[derive(Clone, Debug)]
 pub struct RadiopaqueBody {
     /// The body.
     pub body: BodyId,
     /// Its solids ([`crate::room::body::BodyModel::xray_parts`]).
     pub parts: Vec<Part>,
+    /// A user's CT as attenuation (per mm, the body frame in mm), rendered like a DRR.
+    pub volume: Option<Arc<DrrVolume>>,
 }
 
-/// What an imager sees at the view's tick: the patient's CT solids, then the radiopaque
-/// bodies' where they are (world mm; later solids replace what they overlap).
-pub fn room_parts(view: &RoomView<'_>, bodies: &[RadiopaqueBody]) -> Vec<Part> {
+impl PartialEq for RadiopaqueBody {
+    fn eq(&self, o: &Self) -> bool {
+        self.body == o.body
+            && self.parts == o.parts
+            && match (&self.volume, &o.volume) {
+                (Some(a), Some(b)) => Arc::ptr_eq(a, b),
+                (None, None) => true,
+                _ => false,
+            }
+    }
+}
+
+/// What an imager sees at the view's tick (world mm): the patient's CT solids, then the
+/// radiopaque bodies' where they are (later solids replace what they overlap), and the CT
+/// volumes of bodies that have one, each with `world_from_volume`.
+pub struct RoomScene {
+    /// The solids.
+    pub parts: Vec<Part>,
+    /// The volumes.
+    pub volumes: Vec<(Isometry3<f64>, Arc<DrrVolume>)>,
+}
+
+impl RoomScene {
+    /// Nothing to image.
+    pub fn is_empty(&self) -> bool {
+        self.parts.is_empty() && self.volumes.is_empty()
+    }
+}
+
+/// The room as an imager sees it at the view's tick.
+pub fn room_scene(view: &RoomView<'_>, bodies: &[RadiopaqueBody]) -> RoomScene {
     let t = view.t_s();
     let mut parts = view.patient().map_or_else(Vec::new, |p| p.ct_parts(t));
+    let mut volumes = Vec::new();
     for b in bodies {
         let pose = view.body_pose(b.body);
-        let world_from_body_mm = nalgebra::Isometry3::from_parts(
+        let world_from_body_mm = Isometry3::from_parts(
             nalgebra::Translation3::from(pose.translation.vector * 1e3),
             pose.rotation,
         );
@@ -41,8 +78,11 @@ pub fn room_parts(view: &RoomView<'_>, bodies: &[RadiopaqueBody]) -> Vec<Part> {
             pose: world_from_body_mm * p.pose,
             ..*p
         }));
+        if let Some(v) = &b.volume {
+            volumes.push((world_from_body_mm, v.clone()));
+        }
     }
-    parts
+    RoomScene { parts, volumes }
 }
 
 /// How an imager's detector images (checked when the scene is compiled).
@@ -78,26 +118,40 @@ pub fn image_patient(
     noise: &mut impl Rng,
     out: &mut Vec<XrayImage>,
 ) {
-    image_parts(&patient.ct_parts(t), projections, spec, noise, out);
+    let scene = RoomScene {
+        parts: patient.ct_parts(t),
+        volumes: Vec::new(),
+    };
+    image_scene(&scene, projections, spec, noise, out);
 }
 
-/// Images `parts` (world mm) under each of `projections`, into `out` (cleared first). The
-/// noise draws come from `noise`, one per pixel when there is noise, none otherwise. A
-/// projection that cannot be rendered (the compiled scene prevents it) yields no image.
-/// `noise` is the imager's image stream.
-pub fn image_parts(
-    parts: &[Part],
+/// Images `scene` (world mm) under each of `projections`, into `out` (cleared first): the
+/// solids' exact line integrals plus each volume's (Siddon through its voxels). The noise
+/// draws come from `noise`, one per pixel when there is noise, none otherwise. A projection
+/// that cannot be rendered (the compiled scene prevents it) yields no image. `noise` is the
+/// imager's image stream.
+pub fn image_scene(
+    scene: &RoomScene,
     projections: impl IntoIterator<Item = Projection>,
     spec: &ImageSpec,
     noise: &mut impl Rng,
     out: &mut Vec<XrayImage>,
 ) {
     out.clear();
-    let phantom = PartsPhantom::new(parts, spec.mu_water_per_mm);
-    for projection in projections {
+    let phantom = PartsPhantom::new(&scene.parts, spec.mu_water_per_mm);
+    'views: for projection in projections {
         let Ok(mut attenuation) = phantom.render(&projection) else {
             continue;
         };
+        for (world_from_volume, volume) in &scene.volumes {
+            let seen = projection_in_volume(&projection, world_from_volume);
+            let Ok(drr) = volume.render(&seen) else {
+                continue 'views;
+            };
+            for (a, d) in attenuation.data.iter_mut().zip(&drr.data) {
+                *a += *d;
+            }
+        }
         if spec.photons_per_px > 0.0 {
             // Checked at compile time; a failure leaves the image noise-free.
             let _ = photon_noise(&mut attenuation, spec.photons_per_px, noise);

@@ -17,7 +17,7 @@ use crate::model::Model;
 
 use super::{MetricMap, Probe, SeriesSpec};
 
-const METRICS: [&str; 14] = [
+const METRICS: [&str; 17] = [
     "registrations",
     "registration_error_rms_mm",
     "registration_error_max_mm",
@@ -25,6 +25,9 @@ const METRICS: [&str; 14] = [
     "registration_pause_s",
     "tool_to_target_rms_mm",
     "tool_to_target_max_mm",
+    "tool_to_target_final_mm",
+    "axis_angle_max_deg",
+    "axis_angle_final_deg",
     "target_to_axis_rms_mm",
     "target_to_axis_max_mm",
     "target_to_axis_final_mm",
@@ -51,6 +54,11 @@ pub struct DrrProbe {
     axis_max: f64,
     /// At the last tick the plan dwelt.
     axis_last: f64,
+    /// The tool's position error at the last tick the plan dwelt (mm).
+    tool_last: f64,
+    /// The angle of the tool's axis from the plan's on the true anatomy (deg): largest, last.
+    angle_max: f64,
+    angle_last: f64,
     on_sq: f64,
     on_n: u64,
     on_max: f64,
@@ -76,6 +84,9 @@ impl DrrProbe {
                         axis_sq: 0.0,
                         axis_max: f64::NAN,
                         axis_last: f64::NAN,
+                        tool_last: f64::NAN,
+                        angle_max: f64::NAN,
+                        angle_last: f64::NAN,
                         on_sq: 0.0,
                         on_n: 0,
                         on_max: f64::NAN,
@@ -142,11 +153,19 @@ impl Probe for DrrProbe {
         if !plan.dwells_at(plan_t) {
             return;
         }
-        let planned = Point3::from(plan.pose_at(plan_t).translation.vector);
+        let plan_pose = plan.pose_at(plan_t);
+        let planned = Point3::from(plan_pose.translation.vector);
         let truly = view.body_pose(d.on) * d.world_from_image_planned.inverse();
         let tool = view.world_from_tool(self.robot);
         let actual = Point3::from(tool.translation.vector);
         let e = (actual - truly * planned).norm() * 1e3;
+        self.tool_last = e;
+        let want_axis = truly.rotation * (plan_pose.rotation * nalgebra::Vector3::z());
+        let angle = (tool.rotation * nalgebra::Vector3::z())
+            .angle(&want_axis)
+            .to_degrees();
+        self.angle_max = self.angle_max.max(angle);
+        self.angle_last = angle;
         self.dwell_sq += e * e;
         self.dwell_n += 1;
         self.dwell_max = self.dwell_max.max(e);
@@ -194,6 +213,9 @@ impl Probe for DrrProbe {
         put("registration_pause_s", st.paused_ticks as f64 / hz);
         put("tool_to_target_rms_mm", rms_of(self.dwell_sq, self.dwell_n));
         put("tool_to_target_max_mm", self.dwell_max);
+        put("tool_to_target_final_mm", self.tool_last);
+        put("axis_angle_max_deg", self.angle_max);
+        put("axis_angle_final_deg", self.angle_last);
         put("target_to_axis_rms_mm", rms_of(self.axis_sq, self.dwell_n));
         put("target_to_axis_max_mm", self.axis_max);
         put("target_to_axis_final_mm", self.axis_last);

@@ -42,14 +42,22 @@ pub(in crate::scene) fn compile_imagers(
 ) -> Vec<SensorModel> {
     use crate::scene::schema::{self as sch, ImagerKindSpec};
     let mut out = Vec::new();
-    let radiopaque: Vec<RadiopaqueBody> = bodies
+    // Each body x-rays see: its solids, or its CT volume (HU).
+    let radiopaque: Vec<(
+        crate::ids::BodyId,
+        Vec<crate::imaging::phantom::Part>,
+        Option<HuVolume>,
+    )> = bodies
         .iter()
         .enumerate()
-        .map(|(k, b)| RadiopaqueBody {
-            body: crate::ids::BodyId::from_index(k),
-            parts: b.xray_parts(),
+        .map(|(k, b)| {
+            (
+                crate::ids::BodyId::from_index(k),
+                b.xray_parts(),
+                b.ct.as_ref().and_then(|ct| ct.volume.clone()),
+            )
         })
-        .filter(|b| !b.parts.is_empty())
+        .filter(|(_, parts, volume)| !parts.is_empty() || volume.is_some())
         .collect();
     for (i, x) in &file.imager {
         let xp = KeyPath::root().key("imager").index(*i);
@@ -166,11 +174,40 @@ pub(in crate::scene) fn compile_imagers(
     out
 }
 
-/// `kind` imaging the room's radiopaque bodies too.
-fn with_bodies(mut kind: SensorKind, bodies: &[RadiopaqueBody]) -> SensorKind {
+/// A body's CT volume in HU.
+type HuVolume = std::sync::Arc<crate::imaging::volume::Volume<f32>>;
+
+/// `kind` imaging the room's radiopaque bodies too (a CT volume as the attenuation its
+/// water's μ gives).
+fn with_bodies(
+    mut kind: SensorKind,
+    bodies: &[(
+        crate::ids::BodyId,
+        Vec<crate::imaging::phantom::Part>,
+        Option<HuVolume>,
+    )],
+) -> SensorKind {
+    let mu_water = kind
+        .capabilities()
+        .images
+        .map_or(crate::imaging::attenuation::MU_WATER_PER_MM, |i| {
+            i.spec.mu_water_per_mm
+        });
+    let list: Vec<RadiopaqueBody> = bodies
+        .iter()
+        .map(|(body, parts, volume)| RadiopaqueBody {
+            body: *body,
+            parts: parts.clone(),
+            volume: volume.as_ref().map(|v| {
+                std::sync::Arc::new(crate::imaging::drr::DrrVolume::new(
+                    crate::imaging::attenuation::attenuation(v, mu_water),
+                ))
+            }),
+        })
+        .collect();
     match &mut kind {
-        SensorKind::Xray(x) => x.bodies = bodies.to_vec(),
-        SensorKind::CArm(x) => x.bodies = bodies.to_vec(),
+        SensorKind::Xray(x) => x.bodies = list,
+        SensorKind::CArm(x) => x.bodies = list,
         _ => {}
     }
     kind

@@ -1,20 +1,19 @@
-//! `[task.drr_registration]` → the mode-2 corrector on DRRs
-//! ([`crate::control::drr_registration`]): the stereo imager read, the body's CT made an
-//! attenuation volume, and the library of its DRRs under the imager's two views, rendered
-//! here, at compile time (spec registration.md §2.4 step 1, "offline"). Both are kept per
-//! process, so a sweep or a fuzz loop that loads one scene many times renders them once.
+//! `[task.drr_registration]` → the corrector that registers x-rays to a body's CT
+//! ([`crate::control::drr_registration`]): the imager read, the body's CT made an
+//! attenuation volume, and for a stereo imager the library of its DRRs under the imager's two
+//! views (spec registration.md §2.4 step 1, "offline": what is rendered is fixed here, and
+//! rendered before the run's first image); for a C-arm, the tracker and the reference base
+//! its shots are registered on.
 
-use std::sync::{Arc, LazyLock, Mutex};
+use std::sync::Arc;
 
-use nalgebra::{Isometry3, Point3, Translation3, Vector3};
+use nalgebra::{Isometry3, Point3, Translation3};
 
 use crate::bounds::fmt_num;
-use crate::control::drr_registration::DrrRegistration;
-use crate::imaging::attenuation::{attenuation, ct_of_labels};
-use crate::imaging::drr::{DrrVolume, Projection};
-use crate::imaging::phantom::{grid_about_origin, voxelise};
-use crate::registration::drr_registration::DrrLibrary;
-use crate::room::body::BodyModel;
+use crate::control::drr_registration::{
+    DrrAnchor, DrrInputs, DrrPrepared, DrrRegistration, MAX_REFERENCE_SKEW_S,
+};
+use crate::imaging::drr::Projection;
 use crate::scene::Problem;
 use crate::scene::check::Checker;
 use crate::scene::keypath::KeyPath;
@@ -23,69 +22,9 @@ use crate::sensors::SensorKind;
 
 use super::{Navigation, StackInputs, sensor_of};
 
-/// The most DRR rays a library may cast at compile time (entries × views × pixels): about
-/// a minute of this machine.
+/// The most DRR rays a library may cast (entries × views × pixels): about a minute of this
+/// machine.
 const MAX_LIBRARY_RAYS: f64 = 2e8;
-/// Libraries kept per process (each tens of megabytes).
-const CACHED_LIBRARIES: usize = 4;
-
-type Prepared = (Arc<DrrLibrary>, Arc<DrrVolume>);
-type Cache = Mutex<Vec<(String, Prepared)>>;
-static LIBRARIES: LazyLock<Cache> = LazyLock::new(Default::default);
-
-/// The CT volume and the library of `body`'s CT under `views` about its planned pose
-/// `planned_mm` (world mm), its rotations about the target `target_mm` (the CT frame), from
-/// the process's cache when it has them.
-fn prepare(
-    body: &BodyModel,
-    views: &[Projection],
-    planned_mm: &Isometry3<f64>,
-    target_mm: &Point3<f64>,
-    range_deg: f64,
-    step_deg: f64,
-) -> Result<Prepared, String> {
-    let ct = body.ct.as_ref().ok_or("the body has no ct")?;
-    // Every input's exact bits: the same key means the same library.
-    let key = format!(
-        "{}|{}|{:?}|{:?}|{:?}|{}|{}",
-        ct.phantom,
-        ct.spacing_mm.to_bits(),
-        views,
-        planned_mm,
-        target_mm,
-        range_deg.to_bits(),
-        step_deg.to_bits()
-    );
-    if let Ok(cache) = LIBRARIES.lock()
-        && let Some((_, p)) = cache.iter().find(|(k, _)| *k == key)
-    {
-        return Ok(p.clone());
-    }
-    let grid =
-        grid_about_origin(Vector3::from(ct.extent_mm), ct.spacing_mm).map_err(|e| e.to_string())?;
-    let mu = attenuation(
-        &ct_of_labels(&voxelise(&ct.parts, grid)),
-        crate::imaging::attenuation::MU_WATER_PER_MM,
-    );
-    let volume = Arc::new(DrrVolume::new(mu));
-    let centre = *planned_mm * target_mm;
-    let library = Arc::new(DrrLibrary::build(
-        &volume,
-        views,
-        centre,
-        *planned_mm,
-        range_deg,
-        step_deg,
-    )?);
-    let prepared = (library, volume);
-    if let Ok(mut cache) = LIBRARIES.lock() {
-        if cache.len() >= CACHED_LIBRARIES {
-            cache.remove(0);
-        }
-        cache.push((key, prepared.clone()));
-    }
-    Ok(prepared)
-}
 
 /// The DRR registration of a task's `[task.drr_registration]` table at `at`; None, with the
 /// problems, when it cannot run.
@@ -101,8 +40,8 @@ pub(super) fn drr_registration(
         at.key("imager"),
         s.imager.as_deref(),
         inputs,
-        |k| matches!(k, SensorKind::Xray(_)),
-        ("a", "stereo_xray imager"),
+        |k| matches!(k, SensorKind::Xray(_) | SensorKind::CArm(_)),
+        ("an", "imager"),
     );
     let mut ok = c.positive_max(at.key("threshold_mm"), s.threshold_mm, 1e3, "mm")
         & c.positive_max(at.key("threshold_deg"), s.threshold_deg, 180.0, "deg")
@@ -194,68 +133,117 @@ pub(super) fn drr_registration(
         }
     };
     let (imager, body) = (imager?, body?);
-    let SensorKind::Xray(x) = &inputs.sensors[imager.index()].kind else {
-        return None;
-    };
     let imager_id = &inputs.sensors[imager.index()].id;
-    let Some(spec) = x.image else {
-        c.problems.push(Problem::at(
-            at.key("imager"),
-            format!("\"{imager_id}\""),
-            "takes no images: give it image = { size_px = … } to register its x-rays to DRRs",
-        ));
-        return None;
+    let (views, anchor) = match &inputs.sensors[imager.index()].kind {
+        SensorKind::Xray(x) => {
+            let Some(spec) = x.image else {
+                c.problems.push(Problem::at(
+                    at.key("imager"),
+                    format!("\"{imager_id}\""),
+                    "takes no images: give it image = { size_px = … } to register its x-rays to DRRs",
+                ));
+                return None;
+            };
+            for key in ["tracker", "reference"] {
+                let given = if key == "tracker" {
+                    &s.tracker
+                } else {
+                    &s.reference
+                };
+                if given.is_some() {
+                    c.problems.push(Problem::missing(
+                        at.key(key),
+                        "is for a C-arm's shots on a reference base: a stereo imager's views are fixed in the room",
+                    ));
+                    ok = false;
+                }
+            }
+            let views: Vec<Projection> =
+                x.pairs.iter().map(|p| p.projection(spec.size_px)).collect();
+            let entries = (2.0 * steps + 1.0).powi(3);
+            let rays = entries * views.len() as f64 * (spec.size_px as f64).powi(2);
+            if ok && rays > MAX_LIBRARY_RAYS {
+                c.problems.push(Problem::num(
+                    at.key("library_range_deg"),
+                    s.library_range_deg,
+                    format!(
+                        "makes a library of {} DRRs of {} px² each ({} rays): at most {} (narrow the range, widen the step, or shrink the imager's image)",
+                        fmt_num(entries * views.len() as f64),
+                        spec.size_px,
+                        fmt_num(rays),
+                        fmt_num(MAX_LIBRARY_RAYS)
+                    ),
+                ));
+                return None;
+            }
+            (views, None)
+        }
+        SensorKind::CArm(_) => {
+            ok &= c.count_within(
+                at.key("shots"),
+                s.shots,
+                1..=16,
+                "registers 1 to 16 shots together",
+            );
+            if s.refine_renders == 0 {
+                c.problems.push(Problem::num(
+                    at.key("refine_renders"),
+                    0.0,
+                    "must be at least 1 with a C-arm: its shots are registered by the refinement alone",
+                ));
+                ok = false;
+            }
+            let (Some(tracker), Some(reference)) = (&s.tracker, &s.reference) else {
+                c.problems.push(Problem::missing(
+                    at.key(if s.tracker.is_none() { "tracker" } else { "reference" }),
+                    "a C-arm's shots are registered on a tracked reference base: give tracker = \"…\" and reference = \"…\" (a [[tool]] on the body)",
+                ));
+                return None;
+            };
+            let (sensor, tool) =
+                super::tracker_and_tool(c, &at.clone(), tracker, reference, inputs);
+            let (sensor, tool) = (sensor?, tool?);
+            let world_from_tracker = inputs.sensors[sensor.index()].kind.world_from_tracker()?;
+            (
+                Vec::new(),
+                Some(DrrAnchor {
+                    tracker: sensor,
+                    reference: tool,
+                    world_from_tracker,
+                    shots: s.shots,
+                    max_skew_ticks: crate::clock::ticks_at(MAX_REFERENCE_SKEW_S, inputs.physics_hz),
+                }),
+            )
+        }
+        _ => return None,
     };
     if !ok {
         return None;
     }
-    let views: Vec<Projection> = x.pairs.iter().map(|p| p.projection(spec.size_px)).collect();
-    let entries = (2.0 * steps + 1.0).powi(3);
-    let rays = entries * views.len() as f64 * (spec.size_px as f64).powi(2);
-    if rays > MAX_LIBRARY_RAYS {
-        c.problems.push(Problem::num(
-            at.key("library_range_deg"),
-            s.library_range_deg,
-            format!(
-                "makes a library of {} DRRs of {} px² each ({} rays): at most {} (narrow the range, widen the step, or shrink the imager's image)",
-                fmt_num(entries * views.len() as f64),
-                spec.size_px,
-                fmt_num(rays),
-                fmt_num(MAX_LIBRARY_RAYS)
-            ),
-        ));
-        return None;
-    }
     let b = &nav.bodies[body];
-    let planned = b.start_pose(nav.bodies);
+    let planned = b.planned_pose(nav.bodies);
     let planned_mm = Isometry3::from_parts(
         Translation3::from(planned.translation.vector * 1e3),
         planned.rotation,
     );
-    let target_mm = Point3::from(s.target_mm);
-    let (library, ct) = match prepare(
-        b,
-        &views,
-        &planned_mm,
-        &target_mm,
-        s.library_range_deg,
-        s.library_step_deg,
-    ) {
-        Ok(p) => p,
-        Err(e) => {
-            c.problems.push(Problem::at(
-                at.key("on"),
-                format!("\"{}\"", s.on),
-                format!("its CT's DRR library cannot be made: {e}"),
-            ));
-            return None;
-        }
-    };
+    let ct_of = b.ct.as_ref()?;
+    let prepared = Arc::new(DrrPrepared::new(DrrInputs {
+        phantom: ct_of.phantom.clone(),
+        parts: ct_of.parts.clone(),
+        extent_mm: ct_of.extent_mm,
+        spacing_mm: ct_of.spacing_mm,
+        volume: ct_of.volume.clone(),
+        views,
+        planned_mm,
+        target_mm: Point3::from(s.target_mm),
+        range_deg: s.library_range_deg,
+        step_deg: s.library_step_deg,
+    }));
     let mm = |v: &[f64; 3]| Point3::new(v[0], v[1], v[2]) * 1e-3;
     Some(DrrRegistration {
         imager,
-        library,
-        ct,
+        prepared,
+        anchor,
         search_px: s.search_px,
         refine_renders: s.refine_renders,
         threshold_m: s.threshold_mm * 1e-3,

@@ -281,19 +281,21 @@ fn stack_of(
             "follow_reference" => {
                 let before_it = stack.correctors[..k]
                     .iter()
-                    .any(|n| n == "point_registration");
+                    .any(|n| n == "point_registration" || n == "drr_registration");
                 if !before_it {
                     c.problems.push(Problem::at(
                         kp,
                         format!("\"{name}\""),
-                        "carries a registered plan with its reference base: list \"point_registration\" before it",
+                        "carries a registered plan with its reference base: list \"point_registration\" or \"drr_registration\" before it",
                     ));
                     continue;
                 }
-                if !correctors
-                    .iter()
-                    .any(|k| matches!(k, CorrectorKind::PointRegistration(_)))
-                {
+                if !correctors.iter().any(|k| {
+                    matches!(
+                        k,
+                        CorrectorKind::PointRegistration(_) | CorrectorKind::DrrRegistration(_)
+                    )
+                }) {
                     // The registration had its own problem, reported there.
                     continue;
                 }

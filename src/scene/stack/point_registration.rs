@@ -98,7 +98,7 @@ pub(super) fn point_registration(
             e[1] * 1e-3,
             e[2] * 1e-3,
         )) * world_from_tracker,
-        world_from_image_planned: body.start_pose(nav.bodies),
+        world_from_image_planned: body.planned_pose(nav.bodies),
         max_fre_m: s.max_fre_mm * 1e-3,
         on: crate::ids::BodyId::from_index(d.on),
         targets: s
