@@ -299,6 +299,19 @@ fn stack_of(
                     // The registration had its own problem, reported there.
                     continue;
                 }
+                let anchors = correctors.iter().any(|k| match k {
+                    CorrectorKind::PointRegistration(p) => p.reference.is_some(),
+                    CorrectorKind::DrrRegistration(d) => d.anchor.is_some(),
+                    _ => false,
+                });
+                if !anchors {
+                    c.problems.push(Problem::at(
+                        kp,
+                        format!("\"{name}\""),
+                        "has no reference base to carry the plan with: the registration before it is made in the room (a stereo imager's, or a digitiser's without a reference); register on a base (a c_arm imager with tracker and reference, or a [[digitise]] with reference)",
+                    ));
+                    continue;
+                }
                 let section = stack
                     .follow_reference
                     .clone()
