@@ -127,10 +127,17 @@ impl Probe for DrrProbe {
             return;
         };
         let body = &model.bodies[d.on.index()];
+        // A body moved by physics has no pose but the present one: it stands in for the
+        // exposure's, a latency earlier.
+        let scripted = !matches!(body.kind, crate::room::body::BodyKind::Dynamic { .. });
         // Each new registration against the CT where it truly was at its exposure.
         for r in &st.results[self.scored..] {
             let t = r.measured_at as f64 / model.sim.physics_hz;
-            let truth = body.pose_at(&model.bodies, t);
+            let truth = if scripted {
+                body.pose_at(&model.bodies, t)
+            } else {
+                view.body_pose(d.on)
+            };
             let (mut sq, mut n) = (0.0, 0usize);
             for x in &d.targets {
                 sq += ((r.world_from_image * x - truth * x).norm() * 1e3).powi(2);
