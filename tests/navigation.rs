@@ -363,6 +363,17 @@ fn femur_navigation_registers_two_carm_shots_and_guides_the_drill() {
     ));
     assert!(m(&one, "registration_error_max_mm") > 1.0);
     assert!(!one.passed);
+    // Set up 25 mm and 12° off, the search ends 20° away; its DRRs match the images too
+    // little, so it is refused and the arm never moves.
+    let far = run_model(&load(
+        "femur_navigation.toml",
+        &["body.0.setup_error={xyz_mm=[20,-12,10], rpy_deg=[8,-6,6]}"],
+    ));
+    assert_eq!(m(&far, "registrations"), 0.0);
+    assert_eq!(m(&far, "registrations_refused"), 1.0);
+    assert!(far.events.iter().any(|e| e.kind == "registration_failed"));
+    assert_eq!(metric(&far, "elbow.flange_path_length_m"), 0.0);
+    assert!(m(&r, "registration_similarity_min") > 0.998);
 }
 
 /// A user's own CT in the room (issue 19 item 3): the head phantom written as NIfTI by

@@ -184,6 +184,9 @@ pub struct DrrRegistration {
     pub search_px: i64,
     /// DRRs the refinement may render per registration (0: the library's answer).
     pub refine_renders: usize,
+    /// A registration whose DRRs match the images less (normalised cross-correlation) is
+    /// refused: the search ended in a wrong pose.
+    pub min_similarity: f64,
     /// ε_t (m).
     pub threshold_m: f64,
     /// ε_r (rad).
@@ -215,6 +218,7 @@ impl PartialEq for DrrRegistration {
             && self.imager == o.imager
             && self.search_px == o.search_px
             && self.refine_renders == o.refine_renders
+            && self.min_similarity == o.min_similarity
             && self.threshold_m == o.threshold_m
             && self.threshold_rad == o.threshold_rad
             && self.stop_m == o.stop_m
@@ -238,6 +242,9 @@ pub struct DrrResult {
     pub library_angles_deg: [f64; 3],
     /// DRRs rendered by the refinement.
     pub renders: usize,
+    /// How alike the live images and the DRRs at the answer are: the least normalised
+    /// cross-correlation over the views (1 is identical).
+    pub similarity: f64,
     /// The views registered, in the room as they were at `measured_at` (world mm): the DRRs
     /// of the CT at `world_from_image` under them are what matched the live images.
     pub views: Vec<Projection>,
@@ -279,6 +286,44 @@ pub struct DrrRegistrationState {
     pending_anchor: Option<Isometry3<f64>>,
     /// The CT's DRRs were asked for (at the first tick).
     prepared: bool,
+    /// Registrations refused for matching their images too little.
+    pub refused: u32,
+}
+
+/// The normalised cross-correlation of two images of one size (0 when either is flat).
+fn ncc(a: &Image, b: &Image) -> f64 {
+    let n = a.data.len().min(b.data.len());
+    if n == 0 {
+        return 0.0;
+    }
+    let mean = |d: &[f32]| d[..n].iter().map(|&v| v as f64).sum::<f64>() / n as f64;
+    let (ma, mb) = (mean(&a.data), mean(&b.data));
+    let (mut ab, mut aa, mut bb) = (0.0, 0.0, 0.0);
+    for (&x, &y) in a.data[..n].iter().zip(&b.data[..n]) {
+        let (x, y) = (x as f64 - ma, y as f64 - mb);
+        ab += x * y;
+        aa += x * x;
+        bb += y * y;
+    }
+    let r = ab / (aa * bb).sqrt();
+    if r.is_finite() { r } else { 0.0 }
+}
+
+/// The least NCC over the views of `live` and the DRRs of `ct` at `world_from_ct_mm`.
+fn similarity(
+    ct: &DrrVolume,
+    views: &[Projection],
+    live: &[Image],
+    world_from_ct_mm: &Isometry3<f64>,
+) -> f64 {
+    match crate::registration::drr_registration::render_views(ct, views, world_from_ct_mm) {
+        Ok(drrs) => drrs
+            .iter()
+            .zip(live)
+            .map(|(d, l)| ncc(l, d))
+            .fold(f64::INFINITY, f64::min),
+        Err(_) => 0.0,
+    }
 }
 
 /// `T` in millimetres.
@@ -326,6 +371,7 @@ impl DrrRegistration {
             world_from_image: metres(&world_from_ct_mm).ok_or(CorrectionSkip::NoDrrMatch)?,
             library_angles_deg: m.angles_deg,
             renders,
+            similarity: similarity(ct, &views, &live, &world_from_ct_mm),
             views,
             reference_from_image: None,
         })
@@ -371,12 +417,35 @@ impl DrrRegistration {
             world_from_image: last.world_from_reference * reference_from_image,
             library_angles_deg: [0.0; 3],
             renders,
+            similarity: similarity(ct, &views, &live, &reference_from_ct_mm),
             views: views
                 .iter()
                 .map(|v| projection_in_volume(v, &to_world.inverse()))
                 .collect(),
             reference_from_image: Some(reference_from_image),
         })
+    }
+
+    /// Whether `r` is refused for matching its images too little (reported, and counted).
+    fn refuse(
+        &self,
+        task: TaskId,
+        r: &DrrResult,
+        st: &mut DrrRegistrationState,
+        events: &mut Vec<RunEvent>,
+    ) -> bool {
+        if r.similarity >= self.min_similarity {
+            return false;
+        }
+        st.refused += 1;
+        events.push(RunEvent::RegistrationFailed {
+            task,
+            why: format!(
+                "the DRRs at the registered pose match the images at NCC {:.3}, below {:.3}: the search ended in a wrong pose, the plan is not moved",
+                r.similarity, self.min_similarity
+            ),
+        });
+        true
     }
 
     /// Remembers the base's pose in a new tracker reading.
@@ -444,6 +513,10 @@ impl DrrRegistration {
         }
         match self.register_shots(&st.shots, correction) {
             Ok(r) => {
+                if self.refuse(task, &r, st, events) {
+                    st.shots.clear();
+                    return;
+                }
                 let Some(reference_from_image) = r.reference_from_image else {
                     return;
                 };
@@ -595,6 +668,9 @@ impl Corrector for DrrRegistration {
         match self.register(&shot.images) {
             Ok(mut r) => {
                 r.measured_at = stamped.measured_at;
+                if self.refuse(task, &r, st, events) {
+                    return;
+                }
                 let measured = r.world_from_image * self.world_from_image_planned.inverse();
                 let assumed =
                     correction.world_from_plan * (self.world_from_image_planned * self.centre);

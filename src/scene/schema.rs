@@ -579,6 +579,12 @@ pub struct DrrRegistrationSection {
     /// answer. Default 120.
     #[serde(default = "default_refine_renders")]
     pub refine_renders: usize,
+    /// A registration whose DRRs match the images less (the least normalised
+    /// cross-correlation over the views) is refused. Default 0.998: at 10⁵ photons per
+    /// pixel a right pose matches at 0.9994, a search caught 20° off at 0.994 (the
+    /// images are mostly smooth silhouettes); lower it for noisier images.
+    #[serde(default = "default_min_similarity")]
+    pub min_similarity: f64,
     /// How long one registration takes on the room's computer (s): the plan waits this long
     /// after each acquisition's images arrive. Default 1.
     #[serde(default = "default_one")]
@@ -605,6 +611,10 @@ fn default_library_range_deg() -> f64 {
 
 fn default_search_px() -> i64 {
     6
+}
+
+fn default_min_similarity() -> f64 {
+    0.998
 }
 
 fn default_refine_renders() -> usize {

@@ -17,8 +17,10 @@ use crate::model::Model;
 
 use super::{MetricMap, Probe, SeriesSpec};
 
-const METRICS: [&str; 17] = [
+const METRICS: [&str; 19] = [
     "registrations",
+    "registrations_refused",
+    "registration_similarity_min",
     "registration_error_rms_mm",
     "registration_error_max_mm",
     "registration_rotation_error_max_deg",
@@ -204,6 +206,14 @@ impl Probe for DrrProbe {
         };
         let hz = model.sim.physics_hz;
         put("registrations", st.results.len() as f64);
+        put("registrations_refused", f64::from(st.refused));
+        put(
+            "registration_similarity_min",
+            st.results
+                .iter()
+                .map(|r| r.similarity)
+                .fold(f64::NAN, f64::min),
+        );
         let n = self.errors.len() as u64;
         put(
             "registration_error_rms_mm",

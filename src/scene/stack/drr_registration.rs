@@ -55,6 +55,7 @@ pub(super) fn drr_registration(
         )
         & c.positive_max(at.key("library_step_deg"), s.library_step_deg, 20.0, "deg")
         & c.non_negative_max(at.key("pause_s"), s.pause_s, 600.0, "s")
+        & c.non_negative_max(at.key("min_similarity"), s.min_similarity, 1.0, "")
         & c.count_within(
             at.key("search_px"),
             s.search_px.max(0) as usize,
@@ -246,6 +247,7 @@ pub(super) fn drr_registration(
         anchor,
         search_px: s.search_px,
         refine_renders: s.refine_renders,
+        min_similarity: s.min_similarity,
         threshold_m: s.threshold_mm * 1e-3,
         threshold_rad: s.threshold_deg.to_radians(),
         stop_m: s.stop_mm * 1e-3,
