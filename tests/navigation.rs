@@ -428,5 +428,7 @@ fn a_users_nifti_ct_is_imaged_and_registered_in_the_room() {
         .unwrap_or_else(|| panic!("{set} loaded"));
         let text = e.to_string();
         assert!(text.contains(key), "{set}: {text}");
+        // The body's problem is reported once, not again as an imager with nothing to see.
+        assert!(!text.contains("an imager images"), "{set}: {text}");
     }
 }

@@ -711,8 +711,9 @@ fn nifti_ct(
     };
     let volume = match crate::imaging::nifti_io::read_volume_bytes(&shown, &bytes) {
         Ok(v) => v,
+        // The error names the file.
         Err(e) => {
-            fail(format!("{shown}: {e}"));
+            fail(format!("not a readable NIfTI-1 volume: {e}"));
             return None;
         }
     };

@@ -146,8 +146,10 @@ pub(in crate::scene) fn compile_imagers(
         ok &= c.positive_max(xp.key("detector_size_m"), detector_size_m, 10.0, "m");
         // Both kinds image (or localise in) the patient, or the room's radiopaque bodies.
         if patient.is_none() && radiopaque.is_empty() {
-            // The patient's own problems are reported; what follows from them is not.
-            if !(file.patient.is_some() || file.patient_rejected) {
+            // The patient's and the bodies' own problems are reported; what follows from
+            // them is not.
+            let body_rejected = file.body.iter().any(|(_, b)| rejected.contains(&b.id));
+            if !(file.patient.is_some() || file.patient_rejected || body_rejected) {
                 c.problems.push(Problem::missing(
                     xp.clone(),
                     "an imager images the patient or radiopaque bodies: the scene needs a [patient], or a [[body]] with a ct or radiopaque",
