@@ -548,7 +548,7 @@ impl DrrRegistration {
         }
     }
 
-    /// Control spec §4.4 steps 2–4 on the plan measured.
+    /// Control spec §4.4 steps 2–4 on the plan measured ([`super::image_guided::follow_or_halt`]).
     fn decide(
         &self,
         task: TaskId,
@@ -556,32 +556,15 @@ impl DrrRegistration {
         correction: &mut PlanCorrection,
         events: &mut Vec<RunEvent>,
     ) {
-        let assumed = correction.world_from_plan * (self.world_from_image_planned * self.centre);
-        let delta = measured * correction.world_from_plan.inverse();
-        let e_t = (delta * assumed - assumed).norm();
-        let e_r = delta.rotation.angle();
-        if !(e_t.is_finite() && e_r.is_finite()) {
-            events.push(RunEvent::CorrectionSkipped {
-                task,
-                sensor: self.imager,
-                why: CorrectionSkip::Degenerate,
-            });
-        } else if e_t > self.stop_m {
-            correction.halted = true;
-            events.push(RunEvent::PlanHalted {
-                task,
-                deviation_m: e_t,
-                limit_m: self.stop_m,
-            });
-        } else if e_t > self.threshold_m || e_r > self.threshold_rad {
-            correction.world_from_plan = *measured;
-            correction.revision += 1;
-            events.push(RunEvent::PlanCorrected {
-                task,
-                translation_m: e_t,
-                rotation_rad: e_r,
-            });
-        }
+        super::image_guided::follow_or_halt(
+            task,
+            self.imager,
+            measured,
+            &(self.world_from_image_planned * self.centre),
+            (self.threshold_m, self.threshold_rad, self.stop_m),
+            correction,
+            events,
+        );
     }
 }
 

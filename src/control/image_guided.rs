@@ -120,28 +120,56 @@ impl Corrector for ImageGuided {
                 Isometry3::translation(d.x, d.y, d.z)
             }
         };
-        let assumed = correction.world_from_plan * centroid_plan;
-        let delta = world_from_plan_measured * correction.world_from_plan.inverse();
-        let e_t = (delta * assumed - assumed).norm();
-        let e_r = delta.rotation.angle();
-        if !(e_t.is_finite() && e_r.is_finite()) {
-            events.push(skip(CorrectionSkip::Degenerate));
-        } else if e_t > self.stop_m {
-            correction.halted = true;
-            events.push(RunEvent::PlanHalted {
-                task,
-                deviation_m: e_t,
-                limit_m: self.stop_m,
-            });
-        } else if e_t > self.threshold_m || e_r > self.threshold_rad {
-            correction.world_from_plan = world_from_plan_measured;
-            correction.revision += 1;
-            events.push(RunEvent::PlanCorrected {
-                task,
-                translation_m: e_t,
-                rotation_rad: e_r,
-            });
-        }
+        follow_or_halt(
+            task,
+            self.imager,
+            &world_from_plan_measured,
+            &centroid_plan,
+            (self.threshold_m, self.threshold_rad, self.stop_m),
+            correction,
+            events,
+        );
+    }
+}
+
+/// Control spec §4.4 steps 2–4, shared by the mode-2 correctors: the deviation
+/// `Δ = world_from_plan_measured · world_from_plan⁻¹`, its displacement `e_t` of the plan's
+/// point `plan_point` and its angle `e_r`; beyond `stop_m` the plan halts, above
+/// `threshold_m` or `threshold_rad` it follows the measurement, below both nothing changes.
+pub(super) fn follow_or_halt(
+    task: TaskId,
+    sensor: SensorId,
+    world_from_plan_measured: &Isometry3<f64>,
+    plan_point: &Point3<f64>,
+    (threshold_m, threshold_rad, stop_m): (f64, f64, f64),
+    correction: &mut PlanCorrection,
+    events: &mut Vec<RunEvent>,
+) {
+    let assumed = correction.world_from_plan * plan_point;
+    let delta = world_from_plan_measured * correction.world_from_plan.inverse();
+    let e_t = (delta * assumed - assumed).norm();
+    let e_r = delta.rotation.angle();
+    if !(e_t.is_finite() && e_r.is_finite()) {
+        events.push(RunEvent::CorrectionSkipped {
+            task,
+            sensor,
+            why: CorrectionSkip::Degenerate,
+        });
+    } else if e_t > stop_m {
+        correction.halted = true;
+        events.push(RunEvent::PlanHalted {
+            task,
+            deviation_m: e_t,
+            limit_m: stop_m,
+        });
+    } else if e_t > threshold_m || e_r > threshold_rad {
+        correction.world_from_plan = *world_from_plan_measured;
+        correction.revision += 1;
+        events.push(RunEvent::PlanCorrected {
+            task,
+            translation_m: e_t,
+            rotation_rad: e_r,
+        });
     }
 }
 
