@@ -40,6 +40,10 @@ pub const ROBOTS: &[Shipped] = &[
     shipped!("carm", "assets/robots/carm.urdf"),
     shipped!("elbow6", "assets/robots/elbow6.urdf"),
     shipped!("lbr7", "assets/robots/lbr7.urdf"),
+    shipped!(
+        "stereotaxic_needle",
+        "assets/robots/stereotaxic_needle.urdf"
+    ),
 ];
 
 /// The shipped scenes.
@@ -72,6 +76,7 @@ pub const SCENES: &[Shipped] = &[
         "radiosurgery_lung_trace",
         "scenes/radiosurgery_lung_trace.toml"
     ),
+    shipped!("stereotaxic_biopsy", "scenes/stereotaxic_biopsy.toml"),
     shipped!("tms_head", "scenes/tms_head.toml"),
     shipped!("two_arms", "scenes/two_arms.toml"),
 ];

@@ -450,6 +450,45 @@ pub enum RunEvent {
         /// Why.
         why: String,
     },
+    /// A CT scanner took its slices.
+    CtScanned {
+        /// The scanner.
+        sensor: SensorId,
+        /// Slices taken.
+        slices: usize,
+    },
+    /// A stereotaxic plan was registered to the frame from the N-localizer's dots in the
+    /// CT slices (mode 1).
+    FrameRegistered {
+        /// The task.
+        task: TaskId,
+        /// The scanner.
+        sensor: SensorId,
+        /// Slices used.
+        slices: usize,
+        /// Slices refused.
+        refused: usize,
+        /// RMS of the rigid fit over the slices (m).
+        fit_rms_m: f64,
+    },
+    /// The fixation watchdog saw the frame move beyond ε_fix: the device holds for good.
+    FixationLost {
+        /// The task.
+        task: TaskId,
+        /// The frame-contact sensor.
+        sensor: SensorId,
+        /// The displacement read (m).
+        displacement_m: f64,
+        /// ε_fix (m).
+        limit_m: f64,
+    },
+    /// The fixation watchdog has no recent reading: the device holds until one comes.
+    FixationUnwatched {
+        /// The task.
+        task: TaskId,
+        /// The frame-contact sensor.
+        sensor: SensorId,
+    },
     /// rapier quarantined a body with non-finite numbers: the run stops.
     NonFinite,
 }
@@ -512,6 +551,10 @@ impl RunEvent {
             RunEvent::ImagesRegistered { .. } => "images_registered",
             RunEvent::LandmarksSwapped { .. } => "landmarks_swapped",
             RunEvent::RegistrationFailed { .. } => "registration_failed",
+            RunEvent::CtScanned { .. } => "ct_scanned",
+            RunEvent::FrameRegistered { .. } => "frame_registered",
+            RunEvent::FixationLost { .. } => "fixation_lost",
+            RunEvent::FixationUnwatched { .. } => "fixation_unwatched",
             RunEvent::NonFinite => "non_finite",
         }
     }
@@ -536,6 +579,8 @@ impl RunEvent {
                 | RunEvent::SurfaceDigitised { .. }
                 | RunEvent::PointsRegistered { .. }
                 | RunEvent::ImagesRegistered { .. }
+                | RunEvent::CtScanned { .. }
+                | RunEvent::FrameRegistered { .. }
         )
     }
 
@@ -899,6 +944,43 @@ impl RunEvent {
             RunEvent::RegistrationFailed { task, why } => {
                 format!("task `{}`: registration failed: {why}", n.task(*task))
             }
+            RunEvent::CtScanned { sensor, slices } => {
+                format!("CT scanner `{}` took {slices} slices", n.sensor(*sensor))
+            }
+            RunEvent::FrameRegistered {
+                task,
+                sensor,
+                slices,
+                refused,
+                fit_rms_m,
+            } => format!(
+                "task `{}`: the plan is registered to the stereotaxic frame from the localizer's dots in {slices} slices of CT scanner `{}`{} (rigid fit RMS {:.3} mm)",
+                n.task(*task),
+                n.sensor(*sensor),
+                if *refused > 0 {
+                    format!(", {refused} refused")
+                } else {
+                    String::new()
+                },
+                fit_rms_m * 1e3
+            ),
+            RunEvent::FixationLost {
+                task,
+                sensor,
+                displacement_m,
+                limit_m,
+            } => format!(
+                "task `{}`: fixation lost: frame-contact sensor `{}` reads {:.3} mm (ε_fix {:.3} mm); the device holds for good and the tool is off",
+                n.task(*task),
+                n.sensor(*sensor),
+                displacement_m * 1e3,
+                limit_m * 1e3
+            ),
+            RunEvent::FixationUnwatched { task, sensor } => format!(
+                "task `{}`: device holds: frame-contact sensor `{}` has no recent reading",
+                n.task(*task),
+                n.sensor(*sensor)
+            ),
             RunEvent::NonFinite => {
                 "rapier quarantined a body with non-finite numbers; the run stops".to_string()
             }

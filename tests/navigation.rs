@@ -432,3 +432,88 @@ fn a_users_nifti_ct_is_imaged_and_registered_in_the_room() {
         assert!(!text.contains("an imager images"), "{set}: {text}");
     }
 }
+
+/// Mode 1 (issue 19; control spec §4.3, TV-39; spec registration.md §9.3): the N-localizer's
+/// dots found in three tilted CT slices register the plan to the frame, the needle
+/// mechanism's IK takes the needle to the tumour, and when the head slips 2 mm along x at
+/// 5 s the fixation watchdog switches the tool off within one control period of the true
+/// crossing of ε_fix. Mode 1 never compensates: the needle ends 2.0 mm off, and without
+/// the watchdog the tool stays on there. With the slip removed (TV-39 (a)) the tool stays on
+/// at the tumour to the end.
+#[test]
+fn stereotaxic_biopsy_registers_the_frame_and_the_watchdog_stops_the_tool_as_tv_39_says() {
+    let r = run_model(&load("stereotaxic_biopsy.toml", &[]));
+    assert!(r.passed, "{}", r.summary());
+    let m = |r: &medrob::output::report::Report, k: &str| {
+        metric(r, &format!("needle.cartesian_path.{k}"))
+    };
+    let at = |r: &medrob::output::report::Report, kind: &str| -> Vec<f64> {
+        r.events
+            .iter()
+            .filter(|e| e.kind == kind)
+            .map(|e| e.t_s)
+            .collect()
+    };
+    assert_eq!(m(&r, "frame_slices_used"), 3.0);
+    // Registered when the scan arrived, after its 0.5 s of reconstruction.
+    assert_eq!(at(&r, "frame_registered"), [0.501]);
+    let reg = m(&r, "frame_registration_error_max_mm");
+    assert!(reg < 0.3, "{reg}");
+    // TV-39, watchdog on: the frame crosses 0.5 mm at 5.05 s (2 mm over 0.2 s); the next
+    // 100-Hz check holds the needle and the tool goes off with it.
+    let crossing = m(&r, "fixation_crossing_s");
+    assert!((crossing - 5.05).abs() < 2e-3, "{crossing}");
+    let delay = m(&r, "fixation_delay_ms");
+    assert!((0.0..=10.0).contains(&delay), "{delay}");
+    let lost = at(&r, "fixation_lost");
+    assert_eq!(lost.len(), 1);
+    assert!(
+        r.events
+            .iter()
+            .any(|e| e.kind == "beam_off" && e.t_s == lost[0] && e.message.contains("held"))
+    );
+    // The tool was on only at the tumour, settled, before the slip.
+    assert!(m(&r, "tool_on_s") > 0.5);
+    assert!(m(&r, "tool_on_error_max_mm") <= 0.5 + 0.1 + reg);
+    // The error from the slip on is the slip (± the registration's error).
+    assert!((m(&r, "tool_to_target_final_mm") - 2.0).abs() <= reg + 0.05);
+    assert!((m(&r, "frame_displacement_max_mm") - 2.0).abs() < 1e-6);
+
+    // Watchdog off: the tool stays on, 2.0 mm off the tumour.
+    let off = run_model(&load(
+        "stereotaxic_biopsy.toml",
+        &["task.0.safety=[\"beam_enable\"]"],
+    ));
+    assert_eq!(
+        failed(&off),
+        [
+            "needle.cartesian_path.tool_on_error_max_mm",
+            "needle.cartesian_path.fixation_delay_ms"
+        ]
+    );
+    assert!((m(&off, "tool_on_error_max_mm") - 2.0).abs() <= reg + 0.05);
+    assert!(m(&off, "tool_on_s") > 9.0);
+    assert!(at(&off, "fixation_lost").is_empty());
+
+    // The anatomy fixed: on at the tumour to the end, the watchdog silent.
+    let fixed = run_model(&load(
+        "stereotaxic_biopsy.toml",
+        &["body.0.motion.points=[{t_s=5.0, xyz_m=[0,0,1.0]}, {t_s=5.2, xyz_m=[0,0,1.0]}]"],
+    ));
+    assert!(fixed.passed || failed(&fixed) == ["needle.cartesian_path.fixation_delay_ms"]);
+    assert!(m(&fixed, "tool_on_s") > 9.0);
+    assert!(m(&fixed, "tool_on_error_max_mm") <= 0.1 + reg);
+    assert!(at(&fixed, "fixation_lost").is_empty());
+
+    // A parallel-rod check tighter than the slices' residuals: every slice refused, no
+    // plan in the room, the needle never moves.
+    let strict = run_model(&load(
+        "stereotaxic_biopsy.toml",
+        &["task.0.frame_registration.tolerance_mm=0.01"],
+    ));
+    assert_eq!(m(&strict, "frame_slices_used"), 0.0);
+    assert_eq!(m(&strict, "frame_slices_refused"), 3.0);
+    assert_eq!(at(&strict, "registration_failed").len(), 1);
+    assert_eq!(metric(&strict, "needle.flange_path_length_m"), 0.0);
+    assert_eq!(m(&strict, "tool_on_s"), 0.0);
+}

@@ -283,7 +283,7 @@ pub fn ik(req: &IkRequest) -> Result<KinAnswer, KinToolError> {
     let mut other_delta: Option<f64> = None;
     let goal: Isometry3<f64>;
     match model.kind {
-        AnalyticKind::Elbow6(_) | AnalyticKind::Lbr7(_) => {
+        AnalyticKind::Elbow6(_) | AnalyticKind::Lbr7(_) | AnalyticKind::Needle(_) => {
             let text = req.pose.ok_or_else(|| {
                 KinToolError("--pose \"x y z roll pitch yaw\" is required for an arm".into())
             })?;
@@ -308,6 +308,12 @@ pub fn ik(req: &IkRequest) -> Result<KinAnswer, KinToolError> {
                     }
                     if sols.is_empty() {
                         other_delta = reachable_delta_deg(&r, &local);
+                    }
+                }
+                // One solution: the needle's roll is free, θ4 is kept at 0 on its axis.
+                AnalyticKind::Needle(n) => {
+                    if let Ok(q) = n.ik(&local, 0.0) {
+                        sols.push((json!({}), q.to_vec()));
                     }
                 }
                 AnalyticKind::CArm(_) => {}
@@ -501,7 +507,7 @@ mod tests {
                         .into_iter()
                         .map(|(_, q)| q.to_vec())
                         .collect(),
-                    AnalyticKind::CArm(_) => unreachable!(),
+                    AnalyticKind::CArm(_) | AnalyticKind::Needle(_) => unreachable!(),
                 };
                 let Some(q) = candidates.into_iter().find(|q| within_limits(q, &lim)) else {
                     continue;

@@ -166,10 +166,21 @@ impl Executor for CartesianPlan {
         let delta = d0 + crate::math::wrap_angle(d1 - d0) * f * f * (3.0 - 2.0 * f);
         let target = self.target_at(&correction.world_from_plan, now.t_s);
         out.moving = !self.dwells_at(now.t_s);
+        // A needle has no roll: only its axis is served.
+        let axis_only = robot
+            .description
+            .analytic
+            .is_some_and(|a| a.kind.axis_only());
         out.pose_error = robot.world_from_tool(q).map(|at| {
+            let angle = if axis_only {
+                (at.rotation * nalgebra::Vector3::z())
+                    .angle(&(target.rotation * nalgebra::Vector3::z()))
+            } else {
+                at.rotation.angle_to(&target.rotation)
+            };
             (
                 (at.translation.vector - target.translation.vector).norm(),
-                at.rotation.angle_to(&target.rotation),
+                angle,
             )
         });
         match tool_ik(robot, &target, q, delta, flags, &mut out.joint) {

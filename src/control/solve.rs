@@ -51,8 +51,14 @@ pub fn tool_ik(
             .zip(&robot.servo.limits)
             .all(|(v, l)| *v >= l.lower && *v <= l.upper)
     };
-    // The arms' joints are all revolute.
-    let mut pick = NearestWithinLimits::new(current, within, &[]);
+    // The arms' joints are all revolute; the needle mechanism's first three slide.
+    const NEEDLE_PRISMATIC: [bool; 5] = [true, true, true, false, false];
+    let prismatic: &[bool] = if matches!(a.kind, AnalyticKind::Needle(_)) {
+        &NEEDLE_PRISMATIC
+    } else {
+        &[]
+    };
+    let mut pick = NearestWithinLimits::new(current, within, prismatic);
     let mut consider = |q: &[f64]| {
         if pick.offer(q) {
             out.copy_from_slice(q);
@@ -87,6 +93,16 @@ pub fn tool_ik(
                 "a C-arm is aimed, not given tool poses",
             ));
         }
+        AnalyticKind::Needle(n) => {
+            let pref = current.get(3).copied().unwrap_or(0.0);
+            let q = n.ik(&target, pref)?;
+            // θ4 is an angle: its turns either way are the same needle.
+            for turn in [0.0, -std::f64::consts::TAU, std::f64::consts::TAU] {
+                let mut w = q;
+                w[3] += turn;
+                consider(&w);
+            }
+        }
     }
     match pick.outcome() {
         Some(r) => r,
@@ -104,7 +120,7 @@ pub fn tool_ik(
                 let cfg = flags7.unwrap_or(crate::kinematics::arm7::Lbr7::configs()[0]);
                 r.ik(&target, delta, cfg, Prefs7::default()).err()
             }
-            AnalyticKind::CArm(_) => None,
+            AnalyticKind::CArm(_) | AnalyticKind::Needle(_) => None,
         }
         .unwrap_or(IkError::Degenerate(
             "no closed-form branch reaches the pose",

@@ -6,13 +6,17 @@
 //! Corrector kinds: `image_guided` (mode 2, [`super::image_guided`]),
 //! `motion_compensation` (mode 3, [`super::motion_compensation`]), `point_registration`
 //! ([`super::point_registration`]), `follow_reference` ([`super::follow_reference`]) and
-//! `drr_registration` (mode 2 on the CT's DRRs, [`super::drr_registration`]). Safety kinds:
-//! `hold_when_stale` ([`super::hold_when_stale`]) and `beam_enable`
-//! ([`super::beam_enable`]), which gates a LINAC's beam and must come last.
+//! `drr_registration` (mode 2 on the CT's DRRs, [`super::drr_registration`]) and
+//! `frame_registration` (mode 1, [`super::frame_registration`]). Safety kinds:
+//! `hold_when_stale` ([`super::hold_when_stale`]), `fixation_watchdog`
+//! ([`super::fixation_watchdog`]) and `beam_enable` ([`super::beam_enable`]), which gates a
+//! LINAC's beam (or a tool) and must come last.
 
 use super::beam_enable::{BeamEnable, BeamState};
 use super::drr_registration::{DrrRegistration, DrrRegistrationState};
+use super::fixation_watchdog::{FixationState, FixationWatchdog};
 use super::follow_reference::{FollowReference, FollowState};
+use super::frame_registration::{FrameRegistration, FrameRegistrationState};
 use super::motion_compensation::{MotionCompensation, MotionState};
 use super::point_registration::{PointRegistration, PointRegistrationState};
 
@@ -38,17 +42,20 @@ pub enum CorrectorKind {
     FollowReference(FollowReference),
     /// Mode 2 without fiducials: registers stereo x-rays to the CT's DRRs.
     DrrRegistration(Box<DrrRegistration>),
+    /// Mode 1: registers a plan on CT slices to the stereotaxic frame, once.
+    FrameRegistration(Box<FrameRegistration>),
 }
 
 impl CorrectorKind {
     /// The scene's names of the kinds, in the enum's order: what `correctors` may list, and
     /// the key of each kind's parameter table in a `[[task]]`.
-    pub const NAMES: [&'static str; 5] = [
+    pub const NAMES: [&'static str; 6] = [
         "image_guided",
         "motion_compensation",
         "point_registration",
         "follow_reference",
         "drr_registration",
+        "frame_registration",
     ];
 
     /// The scene's name of the kind.
@@ -59,6 +66,7 @@ impl CorrectorKind {
             CorrectorKind::PointRegistration(_) => 2,
             CorrectorKind::FollowReference(_) => 3,
             CorrectorKind::DrrRegistration(_) => 4,
+            CorrectorKind::FrameRegistration(_) => 5,
         }]
     }
 }
@@ -76,6 +84,8 @@ pub enum CorrectorState {
     FollowReference(FollowState),
     /// Of a DRR registration.
     DrrRegistration(Box<DrrRegistrationState>),
+    /// Of a frame registration.
+    FrameRegistration(Box<FrameRegistrationState>),
 }
 
 impl CorrectorState {
@@ -95,6 +105,9 @@ impl CorrectorState {
             CorrectorKind::DrrRegistration(_) => {
                 CorrectorState::DrrRegistration(Default::default())
             }
+            CorrectorKind::FrameRegistration(_) => {
+                CorrectorState::FrameRegistration(Default::default())
+            }
         }
     }
 }
@@ -106,18 +119,21 @@ pub enum SafetyKind {
     HoldWhenStale(HoldWhenStale),
     /// Gates a LINAC's beam on the tracking's health.
     BeamEnable(BeamEnable),
+    /// Holds the device for good once the stereotaxic frame has moved (mode 1).
+    FixationWatchdog(FixationWatchdog),
 }
 
 impl SafetyKind {
     /// The scene's names of the kinds, in the enum's order: what `safety` may list, and the
     /// key of each kind's parameter table in a `[[task]]`.
-    pub const NAMES: [&'static str; 2] = ["hold_when_stale", "beam_enable"];
+    pub const NAMES: [&'static str; 3] = ["hold_when_stale", "beam_enable", "fixation_watchdog"];
 
     /// The scene's name of the kind.
     pub fn name(&self) -> &'static str {
         Self::NAMES[match self {
             SafetyKind::HoldWhenStale(_) => 0,
             SafetyKind::BeamEnable(_) => 1,
+            SafetyKind::FixationWatchdog(_) => 2,
         }]
     }
 }
@@ -129,6 +145,8 @@ pub enum SafetyState {
     HoldWhenStale(HoldState),
     /// Of a beam enable.
     BeamEnable(BeamState),
+    /// Of a fixation watchdog.
+    FixationWatchdog(FixationState),
 }
 
 impl SafetyState {
@@ -137,6 +155,7 @@ impl SafetyState {
         match kind {
             SafetyKind::HoldWhenStale(_) => SafetyState::HoldWhenStale(Default::default()),
             SafetyKind::BeamEnable(_) => SafetyState::BeamEnable(Default::default()),
+            SafetyKind::FixationWatchdog(_) => SafetyState::FixationWatchdog(Default::default()),
         }
     }
 }
@@ -168,6 +187,9 @@ pub fn correct_all(
             (CorrectorKind::DrrRegistration(c), CorrectorState::DrrRegistration(s)) => {
                 c.correct(task, s, inbox, now, correction, events)
             }
+            (CorrectorKind::FrameRegistration(c), CorrectorState::FrameRegistration(s)) => {
+                c.correct(task, s, inbox, now, correction, events)
+            }
             // States are built from their kinds: they always match.
             _ => {}
         }
@@ -193,6 +215,11 @@ pub fn check_all(
         match (kind, st) {
             // Not a match guard: the check reports its transitions, so it runs every time.
             (SafetyKind::HoldWhenStale(c), SafetyState::HoldWhenStale(s)) => {
+                if c.check(task, s, inbox, now, cmd, events) == Verdict::Hold {
+                    verdict = Verdict::Hold;
+                }
+            }
+            (SafetyKind::FixationWatchdog(c), SafetyState::FixationWatchdog(s)) => {
                 if c.check(task, s, inbox, now, cmd, events) == Verdict::Hold {
                     verdict = Verdict::Hold;
                 }

@@ -125,6 +125,55 @@ impl StereotaxicFrame {
     }
 }
 
+/// The needle mechanism of a stereotaxic frame as a robot (book §1.1.3, Ex. 1.1, eq. 1.3):
+/// joints `[t1, t2, t3, θ4, θ5]`, three translations of the revolute centre along the
+/// frame's x, y, z, then `R(x, θ4) R(y, −θ5)`; the needle runs along the rotated x from the
+/// centre to its tip at `radius`. The flange is the tip with its z along the needle (the
+/// direction of insertion), `R(x,θ4) R(y,−θ5) R(y, 90°)`. A needle has no roll: poses that
+/// differ only by a turn about its axis are the same pose.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NeedleMechanism {
+    /// The frame's kinematics (its needle length, m in a room).
+    pub frame: StereotaxicFrame,
+}
+
+impl NeedleMechanism {
+    /// `base_from_flange` at `q = [t1, t2, t3, θ4, θ5]`.
+    pub fn fk(&self, q: &[f64; 5]) -> nalgebra::Isometry3<f64> {
+        use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+        let rotation = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), q[3])
+            * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), -q[4])
+            * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), std::f64::consts::FRAC_PI_2);
+        let tip = self.frame.tip(&Vector3::new(q[0], q[1], q[2]), q[3], q[4]);
+        Isometry3::from_parts(Translation3::from(tip), rotation)
+    }
+
+    /// The joints placing the tip at `base_from_needle`'s origin with the needle along its
+    /// z (eqs. 1.3–1.6 with the prismatic offset: θ5 = acos(e_x), θ4 = atan2(−e_y, e_z),
+    /// `t = p − R·e`). On the axis of θ4 (e = ±x) θ4 is free and `theta4_pref` is kept.
+    pub fn ik(
+        &self,
+        base_from_needle: &nalgebra::Isometry3<f64>,
+        theta4_pref: f64,
+    ) -> Result<[f64; 5], IkError> {
+        let p = base_from_needle.translation.vector;
+        let e = base_from_needle.rotation * Vector3::z();
+        if !(p.iter().chain(e.iter()).all(|x| x.is_finite())) {
+            return Err(IkError::Degenerate("the needle pose is not finite"));
+        }
+        let t5 = e.x.clamp(-1.0, 1.0).acos();
+        // Within 1e-7 rad of θ4's axis its angle is round-off (and moves the tip by less
+        // than 1e-7 needle lengths): keep the preference.
+        let t4 = if e.y.hypot(e.z) < 1e-7 {
+            theta4_pref
+        } else {
+            (-e.y).atan2(e.z)
+        };
+        let t = p - self.frame.radius * arc_direction(t4, t5);
+        Ok([t.x, t.y, t.z, t4, t5])
+    }
+}
+
 /// Two concentric needles (§11.3, Ex. 11.1; spec planning-replication-control.md §5.5.1): a
 /// straight outer needle inserted to depth l1 along −z, a pre-curved inner needle (a half
 /// circle of radius `radius`) advanced by arc length l2, the pair turned by θ about z.
@@ -255,6 +304,44 @@ mod tests {
         assert_relative_eq!(tip2, g, epsilon = 1e-9);
         let j = arc.ik(&g, &w, 20.0, 0.0).unwrap();
         assert_relative_eq!(arc.fk(&j).0, g, epsilon = 1e-12);
+    }
+
+    #[test]
+    fn needle_mechanism_ik_inverts_fk_and_matches_eq_1_3() {
+        use rand::{RngExt, SeedableRng};
+        let m = NeedleMechanism {
+            frame: StereotaxicFrame { radius: 0.1 },
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(39);
+        for _ in 0..500 {
+            let q = [
+                rng.random_range(-0.1..0.1),
+                rng.random_range(-0.1..0.1),
+                rng.random_range(-0.1..0.1),
+                rng.random_range(-3.0..3.0),
+                rng.random_range(0.05..3.09),
+            ];
+            let pose = m.fk(&q);
+            // The tip is eq. 1.3's, the flange's z the needle's direction.
+            let tip = m.frame.tip(&Vector3::new(q[0], q[1], q[2]), q[3], q[4]);
+            assert!((pose.translation.vector - tip).norm() < 1e-12);
+            let e = arc_direction(q[3], q[4]);
+            assert!((pose.rotation * Vector3::z() - e).norm() < 1e-12);
+            let back = m.ik(&pose, 0.0).unwrap();
+            for (a, b) in q.iter().zip(&back) {
+                assert!((a - b).abs() < 1e-9, "{q:?} -> {back:?}");
+            }
+        }
+        // A turn about the needle is the same pose: the same joints.
+        let q = [0.01, -0.02, 0.03, 0.4, 1.2];
+        let turned = m.fk(&q) * nalgebra::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.7);
+        let back = m.ik(&turned, 0.0).unwrap();
+        assert!(back.iter().zip(&q).all(|(a, b)| (a - b).abs() < 1e-9));
+        // On θ4's axis θ4 is free: the preference is kept.
+        let along_x = m.fk(&[0.0, 0.0, 0.0, 0.3, 0.0]);
+        assert_eq!(m.ik(&along_x, 0.3).unwrap()[3], 0.3);
+        let bad = nalgebra::Isometry3::translation(f64::NAN, 0.0, 0.0);
+        assert!(m.ik(&bad, 0.0).is_err());
     }
 
     #[test]

@@ -13,6 +13,17 @@ pub enum AnalyticKind {
     Lbr7(crate::kinematics::arm7::Lbr7),
     /// The C-arm (Table 3.2); its flange link is the beam frame O5 (z = beam axis).
     CArm(crate::kinematics::carm::CArm),
+    /// A stereotaxic frame's needle mechanism (Ex. 1.1, eq. 1.3); its flange is the needle's
+    /// tip, z along the needle.
+    Needle(crate::kinematics::arc::NeedleMechanism),
+}
+
+impl AnalyticKind {
+    /// The model has no roll about its tool's z (a needle): poses are compared by their
+    /// axis.
+    pub fn axis_only(&self) -> bool {
+        matches!(self, AnalyticKind::Needle(_))
+    }
 }
 
 /// A closed-form model and where its DH base frame sits in the URDF root frame.
@@ -31,6 +42,7 @@ impl AnalyticModel {
             AnalyticKind::Elbow6(r) => r.fk(&<[f64; 6]>::try_from(q).ok()?),
             AnalyticKind::Lbr7(r) => r.fk(&<[f64; 7]>::try_from(q).ok()?),
             AnalyticKind::CArm(c) => c.chain().fk(q).ok()?,
+            AnalyticKind::Needle(n) => n.fk(&<[f64; 5]>::try_from(q).ok()?),
         };
         Some(self.root_from_dh_base * local)
     }
@@ -40,7 +52,7 @@ impl AnalyticModel {
         match self.kind {
             AnalyticKind::Elbow6(_) => 6,
             AnalyticKind::Lbr7(_) => 7,
-            AnalyticKind::CArm(_) => 5,
+            AnalyticKind::CArm(_) | AnalyticKind::Needle(_) => 5,
         }
     }
 }

@@ -108,6 +108,8 @@ pub struct Recorder {
 }
 
 const ROBOT_COLOR: [u8; 4] = [230, 140, 40, 255];
+/// The length of a needle's tool drawn at its tip (m).
+const NEEDLE_WINDOW_M: f64 = 0.01;
 const STATIC_COLOR: [u8; 4] = [150, 150, 160, 255];
 const KINEMATIC_COLOR: [u8; 4] = [200, 60, 60, 255];
 /// Metal that distorts a magnetic tracker: bluish steel.
@@ -225,6 +227,31 @@ fn close_up(model: &Model) -> Option<ContainerLike> {
             _ => None,
         })
         .collect();
+    // Stereotaxy: the head with its frame, the slices' squares and the needle mechanism.
+    let framed: Vec<String> = model
+        .tasks
+        .iter()
+        .flat_map(|t| &t.correctors)
+        .filter_map(|c| match c {
+            crate::control::stack::CorrectorKind::FrameRegistration(f) => Some(format!(
+                "+ world/bodies/{}/**",
+                model.bodies[f.body.index()].id
+            )),
+            _ => None,
+        })
+        .collect();
+    if !framed.is_empty() {
+        let mut contents = framed;
+        contents.push("+ world/imagers/**".into());
+        contents.push("+ world/robots/**".into());
+        contents.push("+ world/targets/**".into());
+        return Some(
+            Spatial3DView::new("Stereotaxic frame")
+                .with_origin("world")
+                .with_contents(contents)
+                .into(),
+        );
+    }
     if !drr_bodies.is_empty() {
         let mut contents = drr_bodies;
         contents.push("+ world/registration/**".into());
@@ -374,6 +401,12 @@ impl Recorder {
                     log_shape(&rec, &format!("{entity}/collision_{k}"), ps, ROBOT_COLOR)
                         .map_err(e)?;
                 }
+                if let Some(visuals) = d.link_visuals.get(li) {
+                    for (k, ps) in visuals.iter().enumerate() {
+                        log_shape(&rec, &format!("{entity}/visual_{k}"), ps, ROBOT_COLOR)
+                            .map_err(e)?;
+                    }
+                }
                 tracks.push((
                     li,
                     PoseTrack {
@@ -411,6 +444,14 @@ impl Recorder {
         for task in &model.tasks {
             let r = &model.robots[task.device.index()];
             match &task.kind {
+                // A plan on CT slices is drawn when its registration places it.
+                TaskKind::Cartesian(_)
+                    if task.correctors.iter().any(|c| {
+                        matches!(
+                            c,
+                            crate::control::stack::CorrectorKind::FrameRegistration(_)
+                        )
+                    }) => {}
                 TaskKind::Cartesian(plan) => {
                     let n = 400;
                     let end = plan.end_s();
@@ -552,7 +593,17 @@ impl Recorder {
                             [p.x as f32, p.y as f32, p.z as f32]
                         };
                         let color = if on { BEAM_ON_COLOR } else { BEAM_OFF_COLOR };
-                        self.beams[i].push((sample, at(0.0), at(LINAC_BEAM_LENGTH_M), color));
+                        // A needle's tool works at its tip (a biopsy's window), not ahead.
+                        let needle = model.robots[i]
+                            .description
+                            .analytic
+                            .is_some_and(|a| a.kind.axis_only());
+                        let (from, to) = if needle {
+                            (at(-NEEDLE_WINDOW_M), at(0.0))
+                        } else {
+                            (at(0.0), at(LINAC_BEAM_LENGTH_M))
+                        };
+                        self.beams[i].push((sample, from, to, color));
                     }
                 }
                 TaskKind::Aim(_) => {

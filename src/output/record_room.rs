@@ -43,6 +43,16 @@ pub fn image_views(model: &Model) -> Vec<(String, String)> {
             ));
         }
     }
+    for s in &model.sensors {
+        if let SensorKind::CtSlice(ct) = &s.kind {
+            for (k, z) in ct.offsets_mm.iter().enumerate() {
+                out.push((
+                    format!("{} slice at {} mm", s.id, crate::bounds::fmt_num(*z)),
+                    format!("{}/slice{k}", ct_entity(&s.id)),
+                ));
+            }
+        }
+    }
     for task in &model.tasks {
         for c in &task.correctors {
             if let crate::control::stack::CorrectorKind::DrrRegistration(d) = c {
@@ -225,10 +235,88 @@ pub fn log_static(rec: &RecordingStream, model: &Model) -> Result {
                         .with_colors([[255, 140, 0, 255]]),
                 )?;
             }
-            SensorKind::CArm(_) | SensorKind::Encoders(_) => {}
+            SensorKind::CtSlice(ct) => {
+                // Each slice's square in the room, where the scanner images.
+                let e = format!("world/imagers/{}", s.id);
+                crate::output::rerun_convert::log_static_pose(rec, &e, &ct.world_from_scanner)?;
+                let h = (ct.size_px as f64 * ct.pixel_mm / 2.0e3) as f32;
+                let strips: Vec<Vec<[f32; 3]>> = ct
+                    .offsets_mm
+                    .iter()
+                    .map(|z| {
+                        let z = (*z * 1e-3) as f32;
+                        vec![[-h, -h, z], [h, -h, z], [h, h, z], [-h, h, z], [-h, -h, z]]
+                    })
+                    .collect();
+                rec.log_static(
+                    format!("{e}/slices"),
+                    &rerun::LineStrips3D::new(strips).with_colors([[120, 200, 255, 200]]),
+                )?;
+            }
+            SensorKind::CArm(_) | SensorKind::Encoders(_) | SensorKind::FrameContact(_) => {}
+        }
+    }
+    // A stereotaxic frame's localizer rods ride with the body they are screwed to.
+    for b in &model.bodies {
+        if let Some(frame) = &b.stereotaxic_frame {
+            let rods: Vec<Vec<[f32; 3]>> = frame
+                .rod_parts()
+                .iter()
+                .map(|p| {
+                    let crate::imaging::phantom::Solid::Cylinder { half_length, .. } = p.solid
+                    else {
+                        return Vec::new();
+                    };
+                    [-half_length, half_length]
+                        .map(|z| {
+                            let q = p.pose * nalgebra::Point3::new(0.0, 0.0, z);
+                            [
+                                (q.x * 1e-3) as f32,
+                                (q.y * 1e-3) as f32,
+                                (q.z * 1e-3) as f32,
+                            ]
+                        })
+                        .to_vec()
+                })
+                .collect();
+            rec.log_static(
+                format!("world/bodies/{}/stereotaxic_frame", b.id),
+                &rerun::LineStrips3D::new(rods)
+                    .with_radii([(frame.rod_radius_mm * 1e-3) as f32])
+                    .with_colors([[200, 200, 215, 255]]),
+            )?;
         }
     }
     Ok(())
+}
+
+/// The slices of a CT scan as 2-D images (`ct/<id>/slice<k>`, a window from −200 HU to
+/// 2000 HU: brain, bone and the rods), each with the rod dots found in it.
+fn log_scan(rec: &RecordingStream, id: &str, scan: &crate::sensors::ct_slice::CtScan) -> Result {
+    let n = scan.size_px;
+    for (k, (_, hu)) in scan.slices.iter().enumerate() {
+        let grey: Vec<u8> = hu
+            .iter()
+            .map(|v| (((v + 200.0) / 2200.0).clamp(0.0, 1.0) * 255.0) as u8)
+            .collect();
+        let entity = format!("{}/slice{k}", ct_entity(id));
+        rec.log(
+            format!("{entity}/image"),
+            &rerun::Image::from_elements(&grey, [n as u32, n as u32], rerun::ColorModel::L),
+        )?;
+        let dots = crate::registration::nlocalizer::find_dots(hu, n, 1500.0, 3);
+        rec.log(
+            format!("{entity}/dots"),
+            &rerun::Points2D::new(dots.iter().map(|d| [d.centre.x as f32, d.centre.y as f32]))
+                .with_radii([3.0])
+                .with_colors([[255, 80, 60, 255]]),
+        )?;
+    }
+    Ok(())
+}
+
+fn ct_entity(id: &str) -> String {
+    format!("ct/{id}")
 }
 
 /// The entity of a tool: under its carrier's (a body's, or a robot's flange link), so that it
@@ -491,7 +579,19 @@ impl RoomLog {
                     }
                     col.lengths.push(col.points.len() - before);
                 }
-                SensorKind::Encoders(_) => {}
+                SensorKind::CtSlice(_) => {
+                    let Some(d) = view.delivered(id) else {
+                        continue;
+                    };
+                    if self.last_xray[k] == Some(d.measured_at) {
+                        continue;
+                    }
+                    self.last_xray[k] = Some(d.measured_at);
+                    if let Reading::CtScan(scan) = &d.value {
+                        log_scan(rec, &s.id, scan)?;
+                    }
+                }
+                SensorKind::Encoders(_) | SensorKind::FrameContact(_) => {}
             }
         }
         self.calibrations_drawn.resize(model.stages.len(), false);
@@ -525,6 +625,38 @@ impl RoomLog {
                 {
                     self.registrations_drawn[t] = Some(r.measured_at);
                     draw_drr_registration(rec, view, &task.id, d, r)?;
+                }
+                // A plan on CT slices has a place in the room once registered: its path
+                // then, mapped by the registration (the robot's start as it was).
+                if let (
+                    crate::control::stack::CorrectorKind::FrameRegistration(_),
+                    crate::control::stack::CorrectorState::FrameRegistration(s),
+                    crate::control::TaskKind::Cartesian(plan),
+                ) = (c, st, &task.kind)
+                    && s.frame_from_image.is_some()
+                    && let Some(at) = s.measured_at
+                    && self.registrations_drawn[t] != Some(at)
+                {
+                    self.registrations_drawn[t] = Some(at);
+                    let world_from_plan = view.correction(id).world_from_plan;
+                    let n = 400;
+                    let end = plan.end_s();
+                    let pts: Vec<[f32; 3]> = (0..=n)
+                        .map(|k| {
+                            let p = plan
+                                .target_at(&world_from_plan, end * k as f64 / n as f64)
+                                .translation
+                                .vector;
+                            [p.x as f32, p.y as f32, p.z as f32]
+                        })
+                        .collect();
+                    rec.log(
+                        format!(
+                            "world/robots/{}/tool_reference",
+                            model.robots[task.device.index()].id
+                        ),
+                        &rerun::LineStrips3D::new([pts]).with_colors([[255, 255, 255, 160]]),
+                    )?;
                 }
             }
         }

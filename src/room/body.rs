@@ -205,12 +205,23 @@ pub struct BodyModel {
     /// `start_from_planned`: where the plan assumes the body, from where it truly starts (the
     /// patient's set-up error; identity without one).
     pub start_from_planned: Isometry3<f64>,
+    /// A stereotaxic frame screwed to it (its localizer rods are in its images).
+    pub stereotaxic_frame: Option<crate::room::frame::StereotaxicFrameModel>,
 }
 
 impl BodyModel {
     /// The solids an x-ray image shows of this body, in its frame (mm): its CT's, else its
     /// shape in its radiopaque tissue, else none.
     pub fn xray_parts(&self) -> Vec<crate::imaging::phantom::Part> {
+        let mut parts = self.own_xray_parts();
+        // The frame's rods are painted last: metal over the tissue they pass.
+        if let Some(frame) = &self.stereotaxic_frame {
+            parts.extend(frame.rod_parts());
+        }
+        parts
+    }
+
+    fn own_xray_parts(&self) -> Vec<crate::imaging::phantom::Part> {
         use crate::imaging::phantom::{Part, Solid};
         if let Some(ct) = &self.ct {
             return ct.parts.clone();

@@ -3,6 +3,7 @@
 //! read-only [`view::RoomView`] the sensors sample (shared/review/engine.md §B).
 
 pub mod body;
+pub mod frame;
 pub mod robot;
 pub mod tool;
 pub mod view;

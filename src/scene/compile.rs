@@ -162,6 +162,10 @@ pub(super) fn compile(
         &mut ids,
         &mut rejected,
     ));
+    sensors.extend(super::sensor::stereotaxy::frame_contacts(
+        &bodies,
+        s.physics_hz,
+    ));
     sensors.extend(super::sensor::imager::compile_imagers(
         &mut c,
         file,
@@ -568,6 +572,27 @@ fn compile_bodies(
             ok
         });
         let ct_ok = ct_ok && setup_ok;
+        let stereotaxic_frame = b.stereotaxic_frame.as_ref().map(|f| {
+            let fp = bp.key("stereotaxic_frame");
+            let body_from_frame = c.pose(fp.key("pose"), &f.pose);
+            let ok = c.positive_max(fp.key("rod_radius_mm"), f.rod_radius_mm, 10.0, "mm")
+                & c.positive_max(
+                    fp.key("contact_rate_hz"),
+                    f.contact_rate_hz,
+                    bounds::MAX_PHYSICS_HZ,
+                    "Hz",
+                )
+                & c.non_negative_max(fp.key("contact_noise_mm"), f.contact_noise_mm, 100.0, "mm");
+            ok.then(|| crate::room::frame::StereotaxicFrameModel {
+                body_from_frame,
+                localizers: crate::registration::nlocalizer::leksell_box().to_vec(),
+                rod_radius_mm: f.rod_radius_mm,
+                contact_rate_hz: f.contact_rate_hz,
+                contact_noise_m: f.contact_noise_mm * 1e-3,
+            })
+        });
+        let ct_ok = ct_ok && !matches!(stereotaxic_frame, Some(None));
+        let stereotaxic_frame = stereotaxic_frame.flatten();
         if shape.is_none() || kind.is_none() || !metal_ok || !ct_ok {
             rejected.push(b.id.clone());
         }
@@ -581,6 +606,7 @@ fn compile_bodies(
                 ct,
                 radiopaque: b.radiopaque.map(|r| r.tissue()),
                 start_from_planned,
+                stereotaxic_frame,
                 metal: b.metal.as_ref().map(|m| crate::room::body::Metal {
                     strength_m: m.bias_mm * 1e-3,
                     reach_m: m.reach_mm * 1e-3,
@@ -837,7 +863,8 @@ fn compile_tasks(
                 compile_plan(c, &tp, t, robot, s.duration_s).map(TaskKind::Joint)
             }
             TaskSection::Path(p) => {
-                compile_path(c, &tp, p, robot, bodies, rejected).map(TaskKind::Cartesian)
+                compile_path(c, &tp, p, robot, bodies, &file.scanners(), rejected)
+                    .map(TaskKind::Cartesian)
             }
             TaskSection::Aim(a) => compile_aim(c, &tp, a, robot).map(TaskKind::Aim),
         };
@@ -1332,6 +1359,7 @@ fn compile_path(
     p: &PathTaskSection,
     robot: &RobotModel,
     bodies: &[BodyModel],
+    scanners: &[&str],
     rejected: &[String],
 ) -> Option<CartesianPlan> {
     if !needs_model(c, tp, robot, false) {
@@ -1370,6 +1398,9 @@ fn compile_path(
         // navigated plan): a registering corrector maps it to where the body is found.
         let pose = match &w.frame {
             None => pose,
+            // On a CT scanner's slices: in its image coordinates, which only a registration
+            // (`frame_registration`) places in the room.
+            Some(id) if scanners.contains(&id.as_str()) => pose,
             Some(id) => match bodies.iter().find(|b| &b.id == id) {
                 Some(b) => b.planned_pose(bodies) * pose,
                 // A body rejected for its own problems is not reported again.

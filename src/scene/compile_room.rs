@@ -436,6 +436,7 @@ pub(super) fn compile_patient(
                 ct: None,
                 radiopaque: None,
                 start_from_planned: Isometry3::identity(),
+                stereotaxic_frame: None,
             });
         }
     }

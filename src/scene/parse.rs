@@ -33,6 +33,18 @@ pub(super) struct Parsed {
     pub rejected_ids: Vec<String>,
 }
 
+impl Parsed {
+    /// The ids of the scene's CT scanners (`ct_slice` imagers): a plan on their slices is
+    /// written in their image coordinates.
+    pub(super) fn scanners(&self) -> Vec<&str> {
+        self.imager
+            .iter()
+            .filter(|(_, x)| x.kind == crate::scene::schema::ImagerKindSpec::CtSlice)
+            .map(|(_, x)| x.id.as_str())
+            .collect()
+    }
+}
+
 /// Deserialises every entry of `text` (valid TOML), collecting the problems.
 pub(super) fn parse(text: &str) -> (Option<Parsed>, Vec<Problem>) {
     let mut problems = Vec::new();

@@ -322,6 +322,44 @@ pub struct BodySection {
     /// none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub setup_error: Option<SetupErrorSection>,
+    /// A stereotaxic frame screwed to the body (its skull): the N-localizer's rods show in
+    /// the room's images, and its base is clamped where the body starts, with a
+    /// frame-contact sensor `<id>.frame_contact`. Default none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stereotaxic_frame: Option<StereotaxicFrameSection>,
+}
+
+/// `stereotaxic_frame = { … }` of a `[[body]]` (book §1.1.3; spec registration.md §9.2):
+/// the Leksell-like localizer box of the spec (three N's, L = W = 120 mm, faces at
+/// x = ∓100 mm and y = +120 mm, z from 0 to 120 mm).
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct StereotaxicFrameSection {
+    /// `body_from_frame`: the frame's origin (its base's centroid) and axes (z along the
+    /// rods) in the body's frame. Default the body's frame.
+    #[serde(default)]
+    pub pose: PoseSpec,
+    /// The rods' radius (mm). Default 1.5.
+    #[serde(default = "default_rod_radius_mm")]
+    pub rod_radius_mm: f64,
+    /// The frame-contact sensor's rate (Hz). Default 1000.
+    #[serde(default = "default_contact_rate_hz")]
+    pub contact_rate_hz: f64,
+    /// Its noise σ per axis (mm). Default 0.01.
+    #[serde(default = "default_contact_noise_mm")]
+    pub contact_noise_mm: f64,
+}
+
+fn default_rod_radius_mm() -> f64 {
+    1.5
+}
+
+fn default_contact_rate_hz() -> f64 {
+    1000.0
+}
+
+fn default_contact_noise_mm() -> f64 {
+    0.01
 }
 
 /// `setup_error = { xyz_mm, rpy_deg }` of a `[[body]]`: the planned pose is the body's start
@@ -538,6 +576,58 @@ pub struct StackSection {
     /// `[task.drr_registration]`: parameters of that corrector.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub drr_registration: Option<DrrRegistrationSection>,
+    /// `[task.frame_registration]`: parameters of that corrector.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frame_registration: Option<FrameRegistrationSection>,
+    /// `[task.fixation_watchdog]`: parameters of that safety check.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fixation_watchdog: Option<FixationWatchdogSection>,
+}
+
+/// `[task.frame_registration]`: mode 1's registration of a plan on CT slices to a
+/// stereotaxic frame.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct FrameRegistrationSection {
+    /// The `ct_slice` imager whose slices the plan is on; default the scene's only one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub imager: Option<String>,
+    /// The `[[body]]` with the stereotaxic frame; default the scene's only one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub on: Option<String>,
+    /// Pixels above this are rod (HU). Default 1500.
+    #[serde(default = "default_rod_threshold_hu")]
+    pub threshold_hu: f64,
+    /// The parallel-rod check (mm). Default 0.5 (spec §9.3).
+    #[serde(default = "default_half")]
+    pub tolerance_mm: f64,
+}
+
+fn default_rod_threshold_hu() -> f64 {
+    1500.0
+}
+
+fn default_half() -> f64 {
+    0.5
+}
+
+/// `[task.fixation_watchdog]`: holds the device for good once the stereotaxic frame moved.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct FixationWatchdogSection {
+    /// The `[[body]]` whose frame's contact sensor it reads; default the scene's only frame.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub on: Option<String>,
+    /// ε_fix (mm). Default 0.5 (control spec §4.3).
+    #[serde(default = "default_half")]
+    pub limit_mm: f64,
+    /// The oldest reading that vouches for the fixation (ms). Default 20.
+    #[serde(default = "default_fixation_age_ms")]
+    pub max_age_ms: f64,
+}
+
+fn default_fixation_age_ms() -> f64 {
+    20.0
 }
 
 /// `[task.drr_registration]`: mode 2 on stereo x-rays registered to a body's CT.
@@ -1434,6 +1524,8 @@ pub enum ImagerKindSpec {
     StereoXray,
     /// The x-ray source and detector of a C-arm robot, posed by its joints.
     CArm,
+    /// A CT scanner's axial slices, taken once at the start (a stereotaxic plan's images).
+    CtSlice,
 }
 
 /// `[[imager]]`: an x-ray imager. A `stereo_xray` localises the patient's fiducials from two
@@ -1494,6 +1586,40 @@ pub struct ImagerSection {
     /// [`ImageSection`] for a `c_arm`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub image: Option<ImageSection>,
+    /// The slices of a `ct_slice` scanner (required there, nowhere else).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub slices: Option<CtSlicesSection>,
+}
+
+/// `slices = { … }` of a `ct_slice` imager: where its slices lie and how they are imaged.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct CtSlicesSection {
+    /// `world_from_scanner`: slice k is the plane z = `offsets_mm[k]` of this frame, its
+    /// columns along x and rows along y, centred on the z axis.
+    pub pose: PoseSpec,
+    /// The slices' offsets along the scanner's z (mm).
+    pub offsets_mm: Vec<f64>,
+    /// Pixel side (mm). Default 0.5.
+    #[serde(default = "default_half")]
+    pub pixel_mm: f64,
+    /// Pixels along each side. Default 512.
+    #[serde(default = "default_slice_px")]
+    pub size_px: usize,
+    /// Slab thickness (mm). Default 1.
+    #[serde(default = "default_one")]
+    pub thickness_mm: f64,
+    /// Noise σ per pixel (HU). Default 10.
+    #[serde(default = "default_slice_noise_hu")]
+    pub noise_hu: f64,
+}
+
+fn default_slice_px() -> usize {
+    512
+}
+
+fn default_slice_noise_hu() -> f64 {
+    10.0
 }
 
 /// `image = { … }` of an imager: the pixel images of the patient each acquisition takes

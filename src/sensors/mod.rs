@@ -9,8 +9,10 @@
 //! it measures) is in its own file, behind [`Sensor`].
 
 pub mod carm;
+pub mod ct_slice;
 pub mod encoders;
 pub mod four_d_ct;
+pub mod frame_contact;
 pub mod magnetic;
 pub mod optical;
 pub mod tracked;
@@ -45,6 +47,13 @@ pub enum Reading {
     Tracked(tracked::TrackerFrame),
     /// An x-ray acquisition: fiducials localised (world frame), and its pixel images.
     Xray(xray::XrayShot),
+    /// A CT scan's slices (HU).
+    CtScan(Box<ct_slice::CtScan>),
+    /// A stereotaxic frame's largest clamp displacement (m).
+    FrameContact {
+        /// The largest displacement of a clamp point from where it was clamped (m).
+        displacement_m: f64,
+    },
 }
 
 /// The random streams of one sensor (style.md §6 "Determinism": one per purpose).
@@ -152,6 +161,10 @@ pub enum SensorKind {
     Xray(Box<xray::StereoXray>),
     /// A C-arm's x-ray imager.
     CArm(Box<carm::CArmImager>),
+    /// A CT scanner's slices.
+    CtSlice(Box<ct_slice::CtScanner>),
+    /// A stereotaxic frame's contact sensor.
+    FrameContact(Box<frame_contact::FrameContactSensor>),
 }
 
 impl SensorKind {
@@ -182,6 +195,8 @@ impl SensorKind {
             SensorKind::Magnetic(m) => m.as_ref(),
             SensorKind::Xray(x) => x.as_ref(),
             SensorKind::CArm(x) => x.as_ref(),
+            SensorKind::CtSlice(x) => x.as_ref(),
+            SensorKind::FrameContact(x) => x.as_ref(),
         }
     }
 }

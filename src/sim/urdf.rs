@@ -38,6 +38,10 @@ pub struct RobotDescription {
     pub limits: Vec<JointLimits>,
     /// Collision shapes of each link, in the link frame.
     pub link_shapes: Vec<Vec<PlacedShape>>,
+    /// Per link without collision geometry, its visual boxes, spheres, cylinders and
+    /// capsules within the size bounds (drawn in recordings, not simulated; meshes are
+    /// not drawn).
+    pub link_visuals: Vec<Vec<PlacedShape>>,
     /// Mass of each link (kg), from `<inertial>`.
     pub link_mass_kg: Vec<f64>,
     /// The closed-form model the URDF declares (`<medrob_kinematics>`), verified against the
@@ -246,6 +250,7 @@ impl RobotDescription {
         }
 
         let mut link_shapes = Vec::with_capacity(robot.links.len());
+        let mut link_visuals = Vec::with_capacity(robot.links.len());
         let mut link_mass_kg = Vec::with_capacity(robot.links.len());
         for link in &robot.links {
             let mut shapes = Vec::new();
@@ -308,6 +313,21 @@ impl RobotDescription {
                     shape,
                 });
             }
+            // What a link without collision geometry looks like (drawn, not simulated).
+            let visuals = if shapes.is_empty() {
+                link.visual
+                    .iter()
+                    .filter_map(|v| {
+                        Some(PlacedShape {
+                            body_from_shape: pose_from_xyz_rpy(v.origin.xyz.0, v.origin.rpy.0),
+                            shape: visual_shape(&v.geometry)?,
+                        })
+                    })
+                    .collect()
+            } else {
+                Vec::new()
+            };
+            link_visuals.push(visuals);
             link_shapes.push(shapes);
             link_mass_kg.push(link.inertial.mass.value);
         }
@@ -337,6 +357,7 @@ impl RobotDescription {
             joint_names,
             limits,
             link_shapes,
+            link_visuals,
             link_mass_kg,
             analytic,
         };
@@ -426,6 +447,32 @@ impl RobotDescription {
     }
 }
 
+/// A visual geometry as a shape, if it is one medrob draws (no meshes) and within bounds.
+fn visual_shape(g: &urdf_rs::Geometry) -> Option<Shape> {
+    let ok = |v: f64| bounds::is_size(v);
+    match g {
+        urdf_rs::Geometry::Box { size } if size.0.iter().all(|v| ok(*v)) => Some(Shape::Box {
+            half_extents_m: [size[0] / 2.0, size[1] / 2.0, size[2] / 2.0],
+        }),
+        urdf_rs::Geometry::Sphere { radius } if ok(*radius) => {
+            Some(Shape::Sphere { radius_m: *radius })
+        }
+        urdf_rs::Geometry::Cylinder { radius, length } if ok(*radius) && ok(*length) => {
+            Some(Shape::Cylinder {
+                half_length_m: length / 2.0,
+                radius_m: *radius,
+            })
+        }
+        urdf_rs::Geometry::Capsule { radius, length } if ok(*radius) && ok(*length) => {
+            Some(Shape::Capsule {
+                half_length_m: length / 2.0,
+                radius_m: *radius,
+            })
+        }
+        _ => None,
+    }
+}
+
 /// The `<medrob_kinematics model=… …/>` element, if any.
 fn read_analytic(doc: &roxmltree::Document) -> Result<Option<AnalyticModel>, String> {
     use crate::kinematics::{arm6::Elbow6, arm7::Lbr7, carm::CArm};
@@ -479,9 +526,20 @@ fn read_analytic(doc: &roxmltree::Document) -> Result<Option<AnalyticModel>, Str
             a4: num("a4")?,
             a5: num("a5")?,
         }),
+        Some("stereotaxic") => {
+            let radius = num("radius")?;
+            if !(radius > 0.0) {
+                return Err(format!(
+                    "<medrob_kinematics> radius = {radius}: the needle's length must be positive"
+                ));
+            }
+            AnalyticKind::Needle(crate::kinematics::arc::NeedleMechanism {
+                frame: crate::kinematics::arc::StereotaxicFrame { radius },
+            })
+        }
         other => {
             return Err(format!(
-                "<medrob_kinematics> model = {other:?}: expected \"elbow6\", \"lbr7\" or \"carm\""
+                "<medrob_kinematics> model = {other:?}: expected \"elbow6\", \"lbr7\", \"carm\" or \"stereotaxic\""
             ));
         }
     };

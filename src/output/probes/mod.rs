@@ -23,6 +23,7 @@ pub mod registration;
 pub mod robot;
 pub mod run_probe;
 pub mod stack;
+pub mod stereotaxy;
 pub mod tool_path;
 pub mod tracker;
 
@@ -156,6 +157,8 @@ pub enum ProbeKind {
     Registration(Box<registration::RegistrationProbe>),
     /// A mode-2 task registered on DRRs.
     Drr(Box<drr::DrrProbe>),
+    /// A mode-1 task registered to a stereotaxic frame.
+    Stereotaxy(Box<stereotaxy::StereotaxyProbe>),
 }
 
 impl ProbeKind {
@@ -179,6 +182,7 @@ impl ProbeKind {
             ProbeKind::HandEye(p) => p,
             ProbeKind::Registration(p) => p.as_ref(),
             ProbeKind::Drr(p) => p.as_ref(),
+            ProbeKind::Stereotaxy(p) => p.as_ref(),
         }
     }
 
@@ -202,6 +206,7 @@ impl ProbeKind {
             ProbeKind::HandEye(p) => p,
             ProbeKind::Registration(p) => p.as_mut(),
             ProbeKind::Drr(p) => p.as_mut(),
+            ProbeKind::Stereotaxy(p) => p.as_mut(),
         }
     }
 }
@@ -313,6 +318,9 @@ impl Probes {
         }
         for p in drr::DrrProbe::for_model(model) {
             list.push(ProbeKind::Drr(Box::new(p)));
+        }
+        for p in stereotaxy::StereotaxyProbe::for_model(model) {
+            list.push(ProbeKind::Stereotaxy(Box::new(p)));
         }
         list.push(ProbeKind::Contacts(contacts::ContactsProbe::new(model)));
         list.push(ProbeKind::Bodies(bodies::BodiesProbe));

@@ -121,7 +121,22 @@ impl Probe for StackProbe {
             self.held_ticks += 1;
         }
         let correction = view.correction(self.task);
-        self.correction_now_mm = correction.world_from_plan.translation.vector.norm() * 1e3;
+        // A plan on CT slices is placed in the room by its registration, not corrected:
+        // the placement (a metre from the image's origin) is no correction to plot.
+        let placed = view.model().tasks[self.task.index()]
+            .correctors
+            .iter()
+            .any(|c| {
+                matches!(
+                    c,
+                    crate::control::stack::CorrectorKind::FrameRegistration(_)
+                )
+            });
+        self.correction_now_mm = if placed {
+            f64::NAN
+        } else {
+            correction.world_from_plan.translation.vector.norm() * 1e3
+        };
         if !self.measures_error() {
             return;
         }

@@ -94,7 +94,18 @@ impl Probe for ToolPathProbe {
             view.plan_time(self.task).t_s,
         );
         let e_mm = (actual.translation.vector - want.translation.vector).norm() * 1e3;
-        let e_deg = actual.rotation.angle_to(&want.rotation).to_degrees();
+        // A needle has no roll: its orientation is its axis.
+        let axis_only = model.robots[self.robot.index()]
+            .description
+            .analytic
+            .is_some_and(|a| a.kind.axis_only());
+        let e_deg = if axis_only {
+            let z = nalgebra::Vector3::z();
+            (actual.rotation * z).angle(&(want.rotation * z))
+        } else {
+            actual.rotation.angle_to(&want.rotation)
+        }
+        .to_degrees();
         self.error_now_mm = e_mm;
         self.max_mm = self.max_mm.max(e_mm);
         self.max_deg = self.max_deg.max(e_deg);

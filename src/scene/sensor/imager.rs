@@ -62,6 +62,22 @@ pub(in crate::scene) fn compile_imagers(
     for (i, x) in &file.imager {
         let xp = KeyPath::root().key("imager").index(*i);
         c.id(xp.key("id"), &x.id, ids);
+        if x.kind == ImagerKindSpec::CtSlice {
+            let list = radiopaque
+                .iter()
+                .map(|(body, parts, _)| RadiopaqueBody {
+                    body: *body,
+                    parts: parts.clone(),
+                    volume: None,
+                })
+                .filter(|b| !b.parts.is_empty())
+                .collect();
+            match super::stereotaxy::ct_slice_imager(c, &xp, x, physics_hz, duration_s, list) {
+                Some(s) => out.push(s),
+                None => rejected.push(x.id.clone()),
+            }
+            continue;
+        }
         let timing = timing(
             c,
             &xp,
@@ -84,7 +100,11 @@ pub(in crate::scene) fn compile_imagers(
         let (kind_name, foreign): (&str, Vec<(&str, bool)>) = match x.kind {
             ImagerKindSpec::StereoXray => (
                 "stereo_xray",
-                vec![("robot", x.robot.is_some()), ("sid_m", x.sid_m.is_some())],
+                vec![
+                    ("robot", x.robot.is_some()),
+                    ("sid_m", x.sid_m.is_some()),
+                    ("slices", x.slices.is_some()),
+                ],
             ),
             ImagerKindSpec::CArm => (
                 "c_arm",
@@ -95,8 +115,11 @@ pub(in crate::scene) fn compile_imagers(
                     ("beam_angle_deg", x.beam_angle_deg.is_some()),
                     ("noise_mm", x.noise_mm.is_some()),
                     ("four_d_ct", x.four_d_ct.is_some()),
+                    ("slices", x.slices.is_some()),
                 ],
             ),
+            // Compiled above.
+            ImagerKindSpec::CtSlice => continue,
         };
         for (key, given) in foreign {
             if given {
@@ -110,7 +133,7 @@ pub(in crate::scene) fn compile_imagers(
         let image = match (&x.image, x.kind) {
             (Some(img), _) => image_spec(c, &xp.key("image"), img),
             (None, ImagerKindSpec::CArm) => image_spec(c, &xp.key("image"), &Default::default()),
-            (None, ImagerKindSpec::StereoXray) => None,
+            (None, ImagerKindSpec::StereoXray | ImagerKindSpec::CtSlice) => None,
         };
         ok &= x.image.is_none() || image.is_some();
         if let Some(spec) = &image
@@ -140,7 +163,7 @@ pub(in crate::scene) fn compile_imagers(
         }
         let default_detector = match x.kind {
             ImagerKindSpec::StereoXray => sch::DEFAULT_STEREO_DETECTOR_M,
-            ImagerKindSpec::CArm => sch::DEFAULT_CARM_DETECTOR_M,
+            ImagerKindSpec::CArm | ImagerKindSpec::CtSlice => sch::DEFAULT_CARM_DETECTOR_M,
         };
         let detector_size_m = x.detector_size_m.unwrap_or(default_detector);
         ok &= c.positive_max(xp.key("detector_size_m"), detector_size_m, 10.0, "m");
@@ -165,6 +188,7 @@ pub(in crate::scene) fn compile_imagers(
             ImagerKindSpec::CArm => {
                 carm_imager(c, &xp, x, detector_size_m, image, robots, rejected, &mut ok)
             }
+            ImagerKindSpec::CtSlice => None,
         }
         .map(|kind| with_bodies(kind, &radiopaque));
         let (Some(kind), Some(timing)) = (kind.filter(|_| ok), timing) else {

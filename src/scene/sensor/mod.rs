@@ -6,6 +6,7 @@
 pub(super) mod imager;
 pub(super) mod magnetic;
 pub(super) mod optical;
+pub(super) mod stereotaxy;
 
 use crate::bounds::{self, fmt_num};
 use crate::clock::{Schedule, Tick, ticks_at};

@@ -10,6 +10,7 @@ mod hold_when_stale;
 mod image_guided;
 mod motion_compensation;
 mod point_registration;
+mod stereotaxy;
 
 use beam_enable::beam_enable;
 use hold_when_stale::hold_when_stale;
@@ -93,12 +94,17 @@ pub(super) fn compile_stacks(
             }
         }
         let (correctors, safety) = stack_of(c, &tp, stack, task, inputs, nav);
+        if let crate::scene::schema::TaskSection::Path(p) = entry {
+            slices_need_frame_registration(c, &tp, p, stack, &file.scanners());
+        }
         let lost = correctors.len() < stack.correctors.len() || safety.len() < stack.safety.len();
         // A registered plan is on the anatomy; the robot starts where it stands.
-        if correctors
-            .iter()
-            .any(|k| matches!(k, CorrectorKind::PointRegistration(_)))
-            && let TaskKind::Cartesian(plan) = &mut task.kind
+        if correctors.iter().any(|k| {
+            matches!(
+                k,
+                CorrectorKind::PointRegistration(_) | CorrectorKind::FrameRegistration(_)
+            )
+        }) && let TaskKind::Cartesian(plan) = &mut task.kind
         {
             plan.start_fixed = true;
         }
@@ -111,6 +117,38 @@ pub(super) fn compile_stacks(
         }
     }
     rejected
+}
+
+/// A plan on a CT scanner's slices (in its image coordinates) is placed in the room only by
+/// a `frame_registration`, and such a registration places nothing else: every waypoint of
+/// the plan must be on the slices.
+fn slices_need_frame_registration(
+    c: &mut Checker,
+    tp: &KeyPath,
+    p: &crate::scene::schema::PathTaskSection,
+    stack: &StackSection,
+    scanners: &[&str],
+) {
+    let registers = stack.correctors.iter().any(|n| n == "frame_registration");
+    for (k, w) in p.waypoints.iter().enumerate() {
+        let on_slices = w.frame.as_deref().is_some_and(|f| scanners.contains(&f));
+        let at = tp.key("waypoints").index(k).key("frame");
+        if on_slices && !registers {
+            c.problems.push(Problem::at(
+                at,
+                format!("\"{}\"", w.frame.as_deref().unwrap_or_default()),
+                "is a CT scanner's image frame, which only a registration places in the room: add \"frame_registration\" to correctors",
+            ));
+        } else if registers && !on_slices {
+            c.problems.push(Problem::missing(
+                at,
+                format!(
+                    "a plan registered by frame_registration is on the CT's slices: give frame = \"{}\" (its image coordinates)",
+                    scanners.first().copied().unwrap_or("<ct_slice imager>")
+                ),
+            ));
+        }
+    }
 }
 
 /// The `imager` of a `carm_aim` task: a `c_arm` imager riding on the task's C-arm.
@@ -278,6 +316,33 @@ fn stack_of(
                     )),
                 }
             }
+            "frame_registration" => {
+                if !matches!(executor, TaskKind::Cartesian(_)) {
+                    c.problems.push(Problem::at(
+                        kp,
+                        format!("\"{name}\""),
+                        "registers the poses of a plan: use executor = \"cartesian_path\"",
+                    ));
+                    continue;
+                }
+                let section = stack.frame_registration.clone().unwrap_or(
+                    crate::scene::schema::FrameRegistrationSection {
+                        imager: None,
+                        on: None,
+                        threshold_hu: 1500.0,
+                        tolerance_mm: 0.5,
+                    },
+                );
+                if let Some(f) = stereotaxy::frame_registration(
+                    c,
+                    &tp.key("frame_registration"),
+                    &section,
+                    inputs,
+                    nav,
+                ) {
+                    correctors.push(CorrectorKind::FrameRegistration(Box::new(f)));
+                }
+            }
             "follow_reference" => {
                 let before_it = stack.correctors[..k]
                     .iter()
@@ -351,6 +416,24 @@ fn stack_of(
                     "hold_when_stale needs its table: [task.hold_when_stale] with tool = \"…\" (the tracked tool to watch)",
                 )),
             },
+            "fixation_watchdog" => {
+                let section = stack.fixation_watchdog.clone().unwrap_or(
+                    crate::scene::schema::FixationWatchdogSection {
+                        on: None,
+                        limit_mm: 0.5,
+                        max_age_ms: 20.0,
+                    },
+                );
+                if let Some(w) = stereotaxy::fixation_watchdog(
+                    c,
+                    &tp.key("fixation_watchdog"),
+                    &section,
+                    inputs,
+                    nav,
+                ) {
+                    safety.push(SafetyKind::FixationWatchdog(w));
+                }
+            }
             "beam_enable" => {
                 if k + 1 != stack.safety.len() {
                     c.problems.push(Problem::at(
@@ -367,7 +450,9 @@ fn stack_of(
                 let registers = correctors.iter().any(|k| {
                     matches!(
                         k,
-                        CorrectorKind::ImageGuided(_) | CorrectorKind::DrrRegistration(_)
+                        CorrectorKind::ImageGuided(_)
+                            | CorrectorKind::DrrRegistration(_)
+                            | CorrectorKind::FrameRegistration(_)
                     )
                 });
                 if tracking.is_none() && !registers {
@@ -375,12 +460,13 @@ fn stack_of(
                     // A listed corrector that was rejected had its own problem reported.
                     if !(listed("motion_compensation")
                         || listed("image_guided")
-                        || listed("drr_registration"))
+                        || listed("drr_registration")
+                        || listed("frame_registration"))
                     {
                         c.problems.push(Problem::at(
                             kp,
                             format!("\"{name}\""),
-                            "gates the beam on a corrector that places it: add \"motion_compensation\" (mode 3) or \"image_guided\" / \"drr_registration\" (mode 2) to correctors",
+                            "gates the beam on a corrector that places it: add \"motion_compensation\" (mode 3), \"image_guided\" / \"drr_registration\" (mode 2) or \"frame_registration\" (mode 1) to correctors",
                         ));
                     }
                     continue;
