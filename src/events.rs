@@ -468,8 +468,8 @@ pub enum RunEvent {
         slices: usize,
         /// Slices refused.
         refused: usize,
-        /// RMS of the rigid fit over the slices (m).
-        fit_rms_m: f64,
+        /// FRE of the rigid fit over the slices' diagonal-rod dots (m).
+        fre_m: f64,
     },
     /// The fixation watchdog saw the frame move beyond ε_fix: the device holds for good.
     FixationLost {
@@ -952,9 +952,9 @@ impl RunEvent {
                 sensor,
                 slices,
                 refused,
-                fit_rms_m,
+                fre_m,
             } => format!(
-                "task `{}`: the plan is registered to the stereotaxic frame from the localizer's dots in {slices} slices of CT scanner `{}`{} (rigid fit RMS {:.3} mm)",
+                "task `{}`: the plan is registered to the stereotaxic frame from the localizer's dots in {slices} slices of CT scanner `{}`{} (FRE {:.3} mm over the diagonal rods' dots)",
                 n.task(*task),
                 n.sensor(*sensor),
                 if *refused > 0 {
@@ -962,7 +962,7 @@ impl RunEvent {
                 } else {
                     String::new()
                 },
-                fit_rms_m * 1e3
+                fre_m * 1e3
             ),
             RunEvent::FixationLost {
                 task,

@@ -357,6 +357,17 @@ fn femur_navigation_registers_two_carm_shots_and_guides_the_drill() {
         ["elbow.cartesian_path.tool_to_target_final_mm"]
     );
     assert!(m(&still, "tool_to_target_final_mm") > 2.0);
+    // The intensifier's distortion left in the images (spec §2.7): twice the error.
+    let raw = run_model(&load(
+        "femur_navigation.toml",
+        &["task.1.drr_registration.undistort=false"],
+    ));
+    assert_eq!(
+        failed(&raw),
+        ["elbow.cartesian_path.registration_error_max_mm"]
+    );
+    assert!(m(&raw, "registration_error_max_mm") > 1.5 * m(&r, "registration_error_max_mm"));
+    assert!(m(&raw, "tool_to_target_final_mm") > m(&r, "tool_to_target_final_mm"));
     let one = run_model(&load(
         "femur_navigation.toml",
         &["task.1.drr_registration.shots=1"],
@@ -459,6 +470,20 @@ fn stereotaxic_biopsy_registers_the_frame_and_the_watchdog_stops_the_tool_as_tv_
     assert_eq!(at(&r, "frame_registered"), [0.501]);
     let reg = m(&r, "frame_registration_error_max_mm");
     assert!(reg < 0.3, "{reg}");
+    // The accuracy chain over the nine diagonal-rod dots: FLE from FRE, TRE at the tumour
+    // beside Fitzpatrick's prediction, both a fraction of a voxel.
+    let (fre, fle) = (m(&r, "frame_fre_mm"), m(&r, "frame_fle_est_mm"));
+    assert!(fre > 0.0 && fle > fre && fle < 0.2, "{fre} {fle}");
+    let (tre, predicted) = (
+        m(&r, "frame_tre_target_mm"),
+        m(&r, "frame_tre_predicted_mm"),
+    );
+    assert!(
+        tre < 0.1 && predicted > 0.0 && predicted < 0.1,
+        "{tre} {predicted}"
+    );
+    assert!((m(&r, "anatomy_share_final_mm") - 2.0).abs() < 1e-6);
+    assert!(m(&r, "robot_share_final_mm") < 0.05);
     // TV-39, watchdog on: the frame crosses 0.5 mm at 5.05 s (2 mm over 0.2 s); the next
     // 100-Hz check holds the needle and the tool goes off with it.
     let crossing = m(&r, "fixation_crossing_s");

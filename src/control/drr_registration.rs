@@ -207,6 +207,10 @@ pub struct DrrRegistration {
     pub on: BodyId,
     /// Targets in the CT (m) where the probes measure the registration's error.
     pub targets: Vec<Point3<f64>>,
+    /// Correct a C-arm shot's distortion from its calibration disk before registering
+    /// (spec §2.7): a cubic polynomial fitted from the disk's crosses to where they were
+    /// detected, the image resampled through it.
+    pub undistort: bool,
 }
 
 /// Two registrations are the same if they share their preparation (made once per scene)
@@ -228,6 +232,7 @@ impl PartialEq for DrrRegistration {
             && self.centre == o.centre
             && self.on == o.on
             && self.targets == o.targets
+            && self.undistort == o.undistort
     }
 }
 
@@ -503,8 +508,12 @@ impl DrrRegistration {
             events.push(skip(CorrectionSkip::NoReference));
             return;
         };
+        let mut image = image.clone();
+        if self.undistort {
+            undistort(&mut image);
+        }
         st.shots.push(Shot {
-            image: image.clone(),
+            image,
             measured_at,
             world_from_reference: a.world_from_tracker * tracker_from_reference,
         });
@@ -566,6 +575,26 @@ impl DrrRegistration {
             events,
         );
     }
+}
+
+/// A shot's image corrected by its calibration disk (spec §2.7, Example 5.7): the cubic
+/// polynomial D̂ with D̂(cross on the disk) ≈ where it was detected, and the image resampled
+/// at D̂ of each pixel, so that it is the exact projection again. Fewer than 10 crosses, or
+/// crosses that fit no polynomial, leave the image as it is.
+fn undistort(image: &mut crate::sensors::xray_image::XrayImage) {
+    use crate::registration::carm_calibration::warp_detector_image;
+    use crate::registration::deformation::Poly3LeastSquares;
+    if image.disk.len() < 10 {
+        return;
+    }
+    let (nominal, detected): (Vec<_>, Vec<_>) = image.disk.iter().copied().unzip();
+    let Ok(field) = Poly3LeastSquares::fit(&nominal, &detected) else {
+        return;
+    };
+    let p = &image.projection;
+    image.attenuation = warp_detector_image(&image.attenuation, p.principal_px, p.pitch_mm, |x| {
+        field.apply(x)
+    });
 }
 
 impl Corrector for DrrRegistration {

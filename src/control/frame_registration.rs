@@ -3,9 +3,10 @@
 //! rods) and frame → robot by the rigid mount"; spec registration.md §9.3). The plan is
 //! written in the CT's image coordinates (a target and an entry picked on the slices). When
 //! the scan arrives, each slice's nine rod dots are found in its pixels, grouped into their
-//! N's, and the slice is registered to the frame by the ratios along the N's; every
-//! registered slice's pixel-to-frame map then gives points of both systems, and one rigid
-//! fit over all slices gives `frame_from_image`. The plan's poses go to the room once,
+//! N's, and the slice is registered to the frame by the ratios along the N's (each
+//! diagonal rod's dot is then a fiducial known in both systems: its pixel in the image, its
+//! point on the rod in the frame), and one rigid fit over the diagonal dots of all slices
+//! gives `frame_from_image`, its FRE over them. The plan's poses go to the room once,
 //! through the frame base's mount: `world_from_plan = world_from_frame · frame_from_image`.
 //! Nothing is re-planned afterwards (mode 1 never looks at the anatomy again).
 //!
@@ -64,9 +65,10 @@ pub struct FrameRegistrationState {
     pub slices_refused: usize,
     /// The largest parallel-rod residual of a used slice (mm).
     pub rod_residual_max_mm: f64,
-    /// RMS of the rigid fit over the slices' points (mm): how far the slices' maps are
-    /// from one rigid image frame.
-    pub fit_rms_mm: f64,
+    /// The fiducials of the fit: each used slice's diagonal-rod points (frame mm).
+    pub fiducials_mm: Vec<Point3<f64>>,
+    /// FRE of the rigid fit over them (mm).
+    pub fre_mm: f64,
 }
 
 impl FrameRegistration {
@@ -75,7 +77,13 @@ impl FrameRegistration {
         &self,
         scan: &CtScan,
         hu: &[f32],
-    ) -> Result<crate::registration::nlocalizer::SliceToFrame, String> {
+    ) -> Result<
+        (
+            crate::registration::nlocalizer::SliceToFrame,
+            Vec<crate::registration::nlocalizer::NDots>,
+        ),
+        String,
+    > {
         let n = scan.size_px;
         let s = scan.pixel_mm;
         let dots = find_dots(hu, n, self.threshold_hu, self.min_pixels);
@@ -112,7 +120,7 @@ impl FrameRegistration {
                 map.rod_residual_mm, self.tolerance_mm
             ));
         }
-        Ok(map)
+        Ok((map, grouped))
     }
 
     /// Registers a scan: `frame_from_image` (m) and the state's figures, or why not.
@@ -121,18 +129,23 @@ impl FrameRegistration {
         scan: &CtScan,
         st: &mut FrameRegistrationState,
     ) -> Result<Isometry3<f64>, String> {
-        let n = scan.size_px as f64 - 1.0;
         let mut frame_pts = Vec::new();
         let mut image_pts = Vec::new();
         let mut why = Vec::new();
         for (k, (z, hu)) in scan.slices.iter().enumerate() {
             match self.slice(scan, hu) {
-                Ok(map) => {
+                Ok((map, dots)) => {
                     st.slices_used += 1;
                     st.rod_residual_max_mm = st.rod_residual_max_mm.max(map.rod_residual_mm);
-                    for (u, v) in [(0.0, 0.0), (n, 0.0), (0.0, n), (n, n), (n / 2.0, n / 2.0)] {
-                        frame_pts.push(Point3::from(map.frame_point(u, v)));
-                        image_pts.push(image_point(scan.size_px, scan.pixel_mm, u, v, *z));
+                    for (f, d) in map.diagonal_points.iter().zip(&dots) {
+                        frame_pts.push(Point3::from(*f));
+                        image_pts.push(image_point(
+                            scan.size_px,
+                            scan.pixel_mm,
+                            d.diagonal.x,
+                            d.diagonal.y,
+                            *z,
+                        ));
                     }
                 }
                 Err(e) => {
@@ -149,7 +162,8 @@ impl FrameRegistration {
         }
         let fit = crate::registration::rigid::kabsch(&frame_pts, &image_pts)
             .map_err(|e| format!("the slices' maps give no rigid image frame: {e}"))?;
-        st.fit_rms_mm = fit.fre;
+        st.fre_mm = fit.fre;
+        st.fiducials_mm = frame_pts;
         let mm = fit.isometry();
         Ok(Isometry3::from_parts(
             nalgebra::Translation3::from(mm.translation.vector * 1e-3),
@@ -194,7 +208,7 @@ impl Corrector for FrameRegistration {
                     sensor: self.imager,
                     slices: st.slices_used,
                     refused: st.slices_refused,
-                    fit_rms_m: st.fit_rms_mm * 1e-3,
+                    fre_m: st.fre_mm * 1e-3,
                 });
             }
             Err(why) => {

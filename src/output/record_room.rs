@@ -126,7 +126,23 @@ fn log_view(rec: &RecordingStream, entity: &str, view: &XrayImage, fixed: bool) 
             [img.width as u32, img.height as u32],
             rerun::ColorModel::L,
         ),
-    )
+    )?;
+    // The calibration disk's crosses where they were detected in this image.
+    if !view.disk.is_empty() {
+        let p = &view.projection;
+        rec.log(
+            format!("{entity}/disk"),
+            &rerun::Points2D::new(view.disk.iter().map(|(_, d)| {
+                [
+                    (d.x / p.pitch_mm[0] + p.principal_px[0]) as f32,
+                    (d.y / p.pitch_mm[1] + p.principal_px[1]) as f32,
+                ]
+            }))
+            .with_radii([1.0])
+            .with_colors([[80, 220, 255, 255]]),
+        )?;
+    }
+    Ok(())
 }
 const BLOCKED: [u8; 4] = [235, 50, 40, 230];
 

@@ -56,6 +56,77 @@ impl Distortion {
         let r = x.norm();
         x + x * (self.k1 * r * r) + Vector2::new(-x.y, x.x) * (self.s * r / self.r_max)
     }
+
+    /// The undistorted point that appears at `x_d` (mm): the fixed point of
+    /// `x = x_d − (D(x) − x)`, which contracts for the percent-level distortions of an
+    /// image intensifier (each step gains about a factor of the distortion's size; it stops
+    /// when a step moves less than 1e-12 mm, or after 50).
+    pub fn invert(&self, x_d: &Vector2<f64>) -> Vector2<f64> {
+        let mut x = *x_d;
+        for _ in 0..50 {
+            let next = x_d - (self.apply(&x) - x);
+            let step = (next - x).norm();
+            x = next;
+            if !(step > 1e-12) {
+                break;
+            }
+        }
+        x
+    }
+}
+
+/// The detector point (mm, about the principal point) of pixel (col, row).
+pub fn detector_mm(col: f64, row: f64, principal_px: [f64; 2], pitch_mm: [f64; 2]) -> Vector2<f64> {
+    Vector2::new(
+        (col - principal_px[0]) * pitch_mm[0],
+        (row - principal_px[1]) * pitch_mm[1],
+    )
+}
+
+/// `img` resampled through a detector mapping: each pixel takes the value (bilinear; past
+/// the edge, the edge's) of `img` at `source_of(x)`, x the pixel's detector point
+/// ([`detector_mm`]). A mapping that leaves the image near its border repeats the border
+/// rather than inventing a black frame the other images would not have.
+/// Distorting an exact image is `source_of = D⁻¹`; correcting a distorted one is
+/// `source_of = D̂`, the distortion fitted on the calibration disk.
+pub fn warp_detector_image(
+    img: &crate::imaging::image::Image,
+    principal_px: [f64; 2],
+    pitch_mm: [f64; 2],
+    source_of: impl Fn(&Vector2<f64>) -> Vector2<f64>,
+) -> crate::imaging::image::Image {
+    let (w, h) = (img.width, img.height);
+    let mut out = crate::imaging::image::Image::zeros(w, h);
+    if w == 0 || h == 0 {
+        return out;
+    }
+    let at = |c: i64, r: i64| -> f64 {
+        let (c, r) = (c.clamp(0, w as i64 - 1), r.clamp(0, h as i64 - 1));
+        f64::from(img.data[r as usize * w + c as usize])
+    };
+    for row in 0..h {
+        for col in 0..w {
+            let x = detector_mm(col as f64, row as f64, principal_px, pitch_mm);
+            let s = source_of(&x);
+            let (c, r) = (
+                s.x / pitch_mm[0] + principal_px[0],
+                s.y / pitch_mm[1] + principal_px[1],
+            );
+            // Far outside (or not finite): nothing to take.
+            if !(c.abs() < 1e6 && r.abs() < 1e6) {
+                continue;
+            }
+            let (c0, r0) = (c.floor(), r.floor());
+            let (fc, fr) = (c - c0, r - r0);
+            let (c0, r0) = (c0 as i64, r0 as i64);
+            let v = at(c0, r0) * (1.0 - fc) * (1.0 - fr)
+                + at(c0 + 1, r0) * fc * (1.0 - fr)
+                + at(c0, r0 + 1) * (1.0 - fc) * fr
+                + at(c0 + 1, r0 + 1) * fc * fr;
+            out.data[row * w + col] = v as f32;
+        }
+    }
+    out
 }
 
 /// The calibration disk of spec §2.7: 11 × 11 crosses at 20 mm pitch about the centre.
@@ -119,6 +190,57 @@ mod tests {
     };
     use nalgebra::DMatrix;
     use rand_distr::{Distribution, Normal};
+
+    /// Spec §2.7 in the room's images: an exact image seen through the intensifier
+    /// ([`Distortion::invert`] per pixel) and corrected by the cubic fitted on the disk's
+    /// crosses comes back to the exact image (the corrected image's error a fraction of the
+    /// distorted one's), and the inverse inverts.
+    #[test]
+    fn a_distorted_image_is_corrected_by_its_calibration_disk() {
+        let d = Distortion {
+            k1: 2e-6,
+            s: 0.03,
+            r_max: 141.42,
+        };
+        for x in calibration_grid() {
+            assert!((d.apply(&d.invert(&x)) - x).norm() < 1e-9);
+        }
+        // A 256-px detector of 1.2 mm pixels with a smooth pattern on it.
+        let n = 256;
+        let (c, pitch) = ([n as f64 / 2.0; 2], [1.2; 2]);
+        let mut exact = crate::imaging::image::Image::zeros(n, n);
+        for row in 0..n {
+            for col in 0..n {
+                let x = detector_mm(col as f64, row as f64, c, pitch);
+                exact.data[row * n + col] =
+                    ((x.x / 9.0).sin() * (x.y / 13.0).cos() + 0.01 * x.x) as f32;
+            }
+        }
+        let distorted = warp_detector_image(&exact, c, pitch, |x| d.invert(x));
+        let (nominal, detected): (Vec<_>, Vec<_>) = calibration_grid()
+            .into_iter()
+            .map(|g| (g, d.apply(&g)))
+            .unzip();
+        let fit =
+            crate::registration::deformation::Poly3LeastSquares::fit(&nominal, &detected).unwrap();
+        let corrected = warp_detector_image(&distorted, c, pitch, |x| fit.apply(x));
+        // Inside the disk (±100 mm), away from the border the warps repeat.
+        let rms = |img: &crate::imaging::image::Image| {
+            let mut sq = (0.0, 0usize);
+            for row in 0..n {
+                for col in 0..n {
+                    let x = detector_mm(col as f64, row as f64, c, pitch);
+                    if x.amax() < 100.0 {
+                        let e = f64::from(img.data[row * n + col] - exact.data[row * n + col]);
+                        sq = (sq.0 + e * e, sq.1 + 1);
+                    }
+                }
+            }
+            (sq.0 / sq.1 as f64).sqrt()
+        };
+        let (before, after) = (rms(&distorted), rms(&corrected));
+        assert!(after < 0.25 * before, "{after} vs {before}");
+    }
 
     #[test]
     fn tv_carm_1_the_focal_length_of_ex_5_9() {

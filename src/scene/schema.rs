@@ -689,6 +689,10 @@ pub struct DrrRegistrationSection {
     /// C-arm shots registered together. Default 2.
     #[serde(default = "default_shots")]
     pub shots: usize,
+    /// C-arm: correct each shot's distortion from its calibration disk before registering
+    /// (when the imager models one). Default true.
+    #[serde(default = "default_true")]
+    pub undistort: bool,
 }
 
 fn default_shots() -> usize {
@@ -1589,6 +1593,39 @@ pub struct ImagerSection {
     /// The slices of a `ct_slice` scanner (required there, nowhere else).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub slices: Option<CtSlicesSection>,
+    /// A `c_arm`'s image-intensifier distortion with its calibration disk. Default none
+    /// (the images are exact).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub distortion: Option<DistortionSection>,
+}
+
+/// `distortion = { … }` of a `c_arm` imager (spec registration.md §2.7 [A], book Example
+/// 5.7): the image intensifier's pincushion and S-distortion, and a calibration disk of
+/// 11 × 11 crosses at 20 mm pitch on the detector whose detected positions each image carries.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct DistortionSection {
+    /// The pincushion coefficient k1 (mm⁻²). Default 2e-7.
+    #[serde(default = "default_k1")]
+    pub k1_per_mm2: f64,
+    /// The S-distortion's amount at θ5 = 90°: `s = s_max sin θ5`. Default 0.01.
+    #[serde(default = "default_s_max")]
+    pub s_max: f64,
+    /// σ of each cross's detection (px). Default 0.1.
+    #[serde(default = "default_disk_noise_px")]
+    pub disk_noise_px: f64,
+}
+
+fn default_k1() -> f64 {
+    2e-7
+}
+
+fn default_s_max() -> f64 {
+    0.01
+}
+
+fn default_disk_noise_px() -> f64 {
+    0.1
 }
 
 /// `slices = { … }` of a `ct_slice` imager: where its slices lie and how they are imaged.

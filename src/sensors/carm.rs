@@ -29,6 +29,22 @@ pub struct CArmImager {
     pub image: ImageSpec,
     /// The room's radiopaque bodies.
     pub bodies: Vec<RadiopaqueBody>,
+    /// Its image intensifier's distortion and calibration disk, if modelled.
+    pub distortion: Option<IntensifierDistortion>,
+}
+
+/// An image intensifier's distortion (spec registration.md §2.7 [A], book Example 5.7):
+/// pincushion `k1 x r²` and an S-distortion `s (−y, x) r / r_max` with
+/// `s = s_max sin θ5`, which changes as the C turns; a calibration disk of 11 × 11 crosses
+/// at 20 mm pitch on the detector, detected with Gaussian noise.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct IntensifierDistortion {
+    /// k1 (mm⁻²).
+    pub k1_per_mm2: f64,
+    /// s_max.
+    pub s_max: f64,
+    /// σ of each cross's detection (px).
+    pub disk_noise_px: f64,
 }
 
 impl CArmImager {
@@ -44,6 +60,44 @@ impl CArmImager {
             self.detector_m * 1e3 / n as f64,
         )
     }
+}
+
+/// What the intensifier makes of an exact image: the image seen through the distortion at
+/// orbital angle `theta5`, and the disk's crosses where they appear, detected with noise.
+fn distort(
+    image: &mut super::xray_image::XrayImage,
+    d: &IntensifierDistortion,
+    theta5: f64,
+    noise: &mut impl rand::Rng,
+) {
+    use crate::registration::carm_calibration::{
+        Distortion, calibration_grid, warp_detector_image,
+    };
+    use rand_distr::{Distribution, StandardNormal};
+    let field = Distortion {
+        k1: d.k1_per_mm2,
+        s: d.s_max * theta5.sin(),
+        r_max: 141.42,
+    };
+    let p = &image.projection;
+    image.attenuation = warp_detector_image(&image.attenuation, p.principal_px, p.pitch_mm, |x| {
+        field.invert(x)
+    });
+    let half = [
+        p.principal_px[0] * p.pitch_mm[0],
+        p.principal_px[1] * p.pitch_mm[1],
+    ];
+    image.disk = calibration_grid()
+        .into_iter()
+        .filter_map(|g| {
+            let seen = field.apply(&g);
+            let (a, b): (f64, f64) = (StandardNormal.sample(noise), StandardNormal.sample(noise));
+            let detected = seen
+                + nalgebra::Vector2::new(a * p.pitch_mm[0], b * p.pitch_mm[1]) * d.disk_noise_px;
+            // Crosses beyond the detector's edge are not seen.
+            (detected.x.abs() < half[0] && detected.y.abs() < half[1]).then_some((g, detected))
+        })
+        .collect();
 }
 
 impl Sensor for CArmImager {
@@ -76,6 +130,13 @@ impl Sensor for CArmImager {
                 &mut rngs.image,
                 &mut shot.images,
             );
+            if let Some(d) = &self.distortion {
+                // The orbital joint (θ5) sets the S-distortion.
+                let theta5 = view.joints(self.robot).get(4).copied().unwrap_or(0.0);
+                for image in &mut shot.images {
+                    distort(image, d, theta5, &mut rngs.noise);
+                }
+            }
         }
         Sample::Ok(Reading::Xray(shot))
     }

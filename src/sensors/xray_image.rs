@@ -106,6 +106,10 @@ pub struct XrayImage {
     pub projection: Projection,
     /// `L` per pixel (`img[row][col]`).
     pub attenuation: Image,
+    /// A C-arm's calibration disk (spec §2.7): each cross's place on the disk and where
+    /// it was detected in this image (detector mm about the principal point); empty
+    /// without a disk.
+    pub disk: Vec<(nalgebra::Vector2<f64>, nalgebra::Vector2<f64>)>,
 }
 
 /// Images the patient at `t` under each of `projections`, into `out` (cleared first): see
@@ -160,6 +164,7 @@ pub fn image_scene(
         out.push(XrayImage {
             projection,
             attenuation,
+            disk: Vec::new(),
         });
     }
 }

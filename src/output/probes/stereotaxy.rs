@@ -5,6 +5,13 @@
 //! head that moved after the scan shows as the error mode 1 does not correct), the time the
 //! tool was on and its error then, and the fixation watchdog against the truth: when the
 //! frame truly moved past ε_fix and when the watchdog held.
+//!
+//! The accuracy chain (spec registration.md §12): the fiducials are the diagonal rods'
+//! dots; FLE is estimated from their FRE (`E[FRE²] = (1 − 2/N) FLE²`, nothing configures
+//! the dots' localisation); TRE at the plan's target against the truth, beside
+//! Fitzpatrick's prediction from that FLE; and the shares at the end: the registration's
+//! (its TRE at the target), the robot's (the tip from the registered target) and the
+//! anatomy's (how far the target moved after the scan, which mode 1 never corrects).
 
 use nalgebra::{Isometry3, Point3, Vector3};
 
@@ -18,11 +25,17 @@ use crate::sensors::SensorKind;
 
 use super::{MetricMap, Probe, SeriesSpec};
 
-const METRICS: [&str; 13] = [
+const METRICS: [&str; 19] = [
     "frame_slices_used",
     "frame_slices_refused",
-    "frame_fit_rms_mm",
+    "frame_fre_mm",
+    "frame_fle_est_mm",
+    "frame_tre_target_mm",
+    "frame_tre_predicted_mm",
     "frame_registration_error_max_mm",
+    "registration_share_mm",
+    "robot_share_final_mm",
+    "anatomy_share_final_mm",
     "tool_to_target_max_mm",
     "tool_to_target_final_mm",
     "axis_angle_final_deg",
@@ -49,6 +62,13 @@ pub struct StereotaxyProbe {
     /// The body's pose at the scan, once scanned.
     body_at_scan: Option<Isometry3<f64>>,
     registration_error_mm: f64,
+    /// TRE at the plan's target (mm), and Fitzpatrick's prediction.
+    tre_target_mm: f64,
+    tre_predicted_mm: f64,
+    /// At the last dwelling tick: the tip from the registered target, the true target
+    /// from where it was at the scan (mm).
+    robot_last: f64,
+    anatomy_last: f64,
     dwell_max: f64,
     tool_last: f64,
     angle_last: f64,
@@ -94,6 +114,10 @@ impl StereotaxyProbe {
                         .collect(),
                     body_at_scan: None,
                     registration_error_mm: f64::NAN,
+                    tre_target_mm: f64::NAN,
+                    tre_predicted_mm: f64::NAN,
+                    robot_last: f64::NAN,
+                    anatomy_last: f64::NAN,
                     dwell_max: f64::NAN,
                     tool_last: f64::NAN,
                     angle_last: f64::NAN,
@@ -107,6 +131,16 @@ impl StereotaxyProbe {
             }
         }
         out
+    }
+}
+
+/// FLE (RMS, mm) from the FRE of `n` fiducials (Fitzpatrick: `E[FRE²] = (1 − 2/n) FLE²`);
+/// NaN for fewer than three.
+fn fle_estimate_mm(fre_mm: f64, n: usize) -> f64 {
+    if n < 3 {
+        f64::NAN
+    } else {
+        fre_mm / (1.0 - 2.0 / n as f64).sqrt()
     }
 }
 
@@ -178,6 +212,17 @@ impl Probe for StereotaxyProbe {
                     (registered * x - self.world_from_scanner * x).norm() * 1e3
                 })
                 .fold(f64::NAN, f64::max);
+            if let Some((_, last)) = plan.poses.last() {
+                let x = Point3::from(last.translation.vector);
+                self.tre_target_mm = (registered * x - self.world_from_scanner * x).norm() * 1e3;
+                let target_frame_mm = Point3::from((frame_from_image * x).coords * 1e3);
+                self.tre_predicted_mm = crate::registration::accuracy::predicted_tre_rms(
+                    &st.fiducials_mm,
+                    &target_frame_mm,
+                    fle_estimate_mm(st.fre_mm, st.fiducials_mm.len()),
+                )
+                .unwrap_or(f64::NAN);
+            }
         }
         self.now_mm = f64::NAN;
         let plan_t = view.plan_time(self.task).t_s;
@@ -189,6 +234,10 @@ impl Probe for StereotaxyProbe {
         let want = truly * plan.pose_at(plan_t);
         let tool = view.world_from_tool(self.robot);
         let e = (tool.translation.vector - want.translation.vector).norm() * 1e3;
+        let planned = view.correction(self.task).world_from_plan * plan.pose_at(plan_t);
+        self.robot_last = (tool.translation.vector - planned.translation.vector).norm() * 1e3;
+        let at_scan = self.world_from_scanner * plan.pose_at(plan_t);
+        self.anatomy_last = (want.translation.vector - at_scan.translation.vector).norm() * 1e3;
         self.now_mm = e;
         self.tool_last = e;
         self.dwell_max = self.dwell_max.max(e);
@@ -219,11 +268,19 @@ impl Probe for StereotaxyProbe {
             "frame_slices_refused",
             st.map_or(f64::NAN, |s| s.slices_refused as f64),
         );
+        let registered = st.filter(|s| s.frame_from_image.is_some());
+        put("frame_fre_mm", registered.map_or(f64::NAN, |s| s.fre_mm));
         put(
-            "frame_fit_rms_mm",
-            st.filter(|s| s.frame_from_image.is_some())
-                .map_or(f64::NAN, |s| s.fit_rms_mm),
+            "frame_fle_est_mm",
+            registered.map_or(f64::NAN, |s| {
+                fle_estimate_mm(s.fre_mm, s.fiducials_mm.len())
+            }),
         );
+        put("frame_tre_target_mm", self.tre_target_mm);
+        put("frame_tre_predicted_mm", self.tre_predicted_mm);
+        put("registration_share_mm", self.tre_target_mm);
+        put("robot_share_final_mm", self.robot_last);
+        put("anatomy_share_final_mm", self.anatomy_last);
         put(
             "frame_registration_error_max_mm",
             self.registration_error_mm,

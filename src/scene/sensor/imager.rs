@@ -104,6 +104,7 @@ pub(in crate::scene) fn compile_imagers(
                     ("robot", x.robot.is_some()),
                     ("sid_m", x.sid_m.is_some()),
                     ("slices", x.slices.is_some()),
+                    ("distortion", x.distortion.is_some()),
                 ],
             ),
             ImagerKindSpec::CArm => (
@@ -414,6 +415,24 @@ fn carm_imager(
         *ok = false;
         return None;
     }
+    let distortion = match &x.distortion {
+        Some(d) => {
+            let dp = xp.key("distortion");
+            let good = c.non_negative_max(dp.key("k1_per_mm2"), d.k1_per_mm2, 1e-5, "per mm²")
+                & c.non_negative_max(dp.key("s_max"), d.s_max, 0.1, "")
+                & c.non_negative_max(dp.key("disk_noise_px"), d.disk_noise_px, 5.0, "px");
+            if !good {
+                *ok = false;
+                return None;
+            }
+            Some(crate::sensors::carm::IntensifierDistortion {
+                k1_per_mm2: d.k1_per_mm2,
+                s_max: d.s_max,
+                disk_noise_px: d.disk_noise_px,
+            })
+        }
+        None => None,
+    };
     Some(SensorKind::CArm(Box::new(
         crate::sensors::carm::CArmImager {
             robot: RobotId::from_index(k),
@@ -421,6 +440,7 @@ fn carm_imager(
             detector_m: detector_size_m,
             image: image?,
             bodies: Vec::new(),
+            distortion,
         },
     )))
 }

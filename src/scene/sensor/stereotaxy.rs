@@ -45,6 +45,7 @@ pub(super) fn ct_slice_imager(
         ("noise_mm", x.noise_mm.is_some()),
         ("four_d_ct", x.four_d_ct.is_some()),
         ("image", x.image.is_some()),
+        ("distortion", x.distortion.is_some()),
     ] {
         if given {
             c.problems.push(Problem::missing(

@@ -259,5 +259,6 @@ pub(super) fn drr_registration(
         targets: std::iter::once(mm(&s.target_mm))
             .chain(s.targets_mm.iter().map(|t| mm(&t.0)))
             .collect(),
+        undistort: s.undistort,
     })
 }
