@@ -85,7 +85,16 @@ impl Probe for ToolPathProbe {
         // Against the plan as corrected, on its clock: this measures the executor, the stack
         // probe the correction.
         // While the plan waits for its registration there is nothing to follow.
-        if view.correction(self.task).awaiting {
+        // Nor has a plan on CT slices any place in the room before its registration (one
+        // that failed leaves it nowhere).
+        let unplaced = view.correction(self.task).revision == 0
+            && model.tasks[self.task.index()].correctors.iter().any(|c| {
+                matches!(
+                    c,
+                    crate::control::stack::CorrectorKind::FrameRegistration(_)
+                )
+            });
+        if view.correction(self.task).awaiting || unplaced {
             self.error_now_mm = f64::NAN;
             return;
         }

@@ -119,6 +119,32 @@ pub(super) fn compile_stacks(
     rejected
 }
 
+/// Why a registering corrector needs a tool path.
+const REGISTERS_A_PATH: &str = "registers the poses of a plan: use executor = \"cartesian_path\"";
+
+/// Whether corrector `name` listed at `kp` has the tool path it moves; a problem saying
+/// `why` if not.
+fn on_a_path(c: &mut Checker, kp: KeyPath, name: &str, executor: &TaskKind, why: &str) -> bool {
+    let ok = matches!(executor, TaskKind::Cartesian(_));
+    if !ok {
+        c.problems.push(Problem::at(kp, format!("\"{name}\""), why));
+    }
+    ok
+}
+
+/// A kind's parameter table that has required keys, or the problem `needs` at `at`.
+fn table_of<'a, T>(
+    c: &mut Checker,
+    at: &KeyPath,
+    table: &'a Option<T>,
+    needs: &str,
+) -> Option<&'a T> {
+    if table.is_none() {
+        c.problems.push(Problem::missing(at.clone(), needs));
+    }
+    table.as_ref()
+}
+
 /// A plan on a CT scanner's slices (in its image coordinates) is placed in the room only by
 /// a `frame_registration`, and such a registration places nothing else: every waypoint of
 /// the plan must be on the slices.
@@ -240,89 +266,58 @@ fn stack_of(
                 }
             }
             "motion_compensation" => {
-                if !matches!(executor, TaskKind::Cartesian(_)) {
-                    c.problems.push(Problem::at(
-                        kp,
-                        format!("\"{name}\""),
-                        "moves the beam poses of a plan: use executor = \"cartesian_path\" with the beam nodes as tool poses",
-                    ));
+                if !on_a_path(
+                    c,
+                    kp,
+                    name,
+                    executor,
+                    "moves the beam poses of a plan: use executor = \"cartesian_path\" with the beam nodes as tool poses",
+                ) {
                     continue;
                 }
-                match &stack.motion_compensation {
-                    Some(m) => {
-                        if let Some(m) =
-                            motion_compensation(c, &tp.key("motion_compensation"), m, task, inputs)
-                        {
-                            correctors.push(CorrectorKind::MotionCompensation(Box::new(m)));
-                        }
-                    }
-                    None => c.problems.push(Problem::missing(
-                        tp.key("motion_compensation"),
-                        "motion_compensation needs its table: [task.motion_compensation] with target_xyz_m = [x, y, z] (the planned target)",
-                    )),
+                let at = tp.key("motion_compensation");
+                if let Some(m) = table_of(
+                    c,
+                    &at,
+                    &stack.motion_compensation,
+                    "motion_compensation needs its table: [task.motion_compensation] with target_xyz_m = [x, y, z] (the planned target)",
+                ) && let Some(m) = motion_compensation(c, &at, m, task, inputs)
+                {
+                    correctors.push(CorrectorKind::MotionCompensation(Box::new(m)));
                 }
             }
             "point_registration" => {
-                if !matches!(executor, TaskKind::Cartesian(_)) {
-                    c.problems.push(Problem::at(
-                        kp,
-                        format!("\"{name}\""),
-                        "registers the poses of a plan: use executor = \"cartesian_path\"",
-                    ));
+                if !on_a_path(c, kp, name, executor, REGISTERS_A_PATH) {
                     continue;
                 }
-                match &stack.point_registration {
-                    Some(s) => {
-                        if let Some(p) = point_registration::point_registration(
-                            c,
-                            &tp.key("point_registration"),
-                            s,
-                            inputs,
-                            nav,
-                        ) {
-                            correctors.push(CorrectorKind::PointRegistration(Box::new(p)));
-                        }
-                    }
-                    None => c.problems.push(Problem::missing(
-                        tp.key("point_registration"),
-                        "point_registration needs its table: [task.point_registration] with digitiser = \"…\" (a [[digitise]] id)",
-                    )),
+                let at = tp.key("point_registration");
+                if let Some(s) = table_of(
+                    c,
+                    &at,
+                    &stack.point_registration,
+                    "point_registration needs its table: [task.point_registration] with digitiser = \"…\" (a [[digitise]] id)",
+                ) && let Some(p) = point_registration::point_registration(c, &at, s, inputs, nav)
+                {
+                    correctors.push(CorrectorKind::PointRegistration(Box::new(p)));
                 }
             }
             "drr_registration" => {
-                if !matches!(executor, TaskKind::Cartesian(_)) {
-                    c.problems.push(Problem::at(
-                        kp,
-                        format!("\"{name}\""),
-                        "registers the poses of a plan: use executor = \"cartesian_path\"",
-                    ));
+                if !on_a_path(c, kp, name, executor, REGISTERS_A_PATH) {
                     continue;
                 }
-                match &stack.drr_registration {
-                    Some(s) => {
-                        if let Some(d) = drr_registration::drr_registration(
-                            c,
-                            &tp.key("drr_registration"),
-                            s,
-                            inputs,
-                            nav,
-                        ) {
-                            correctors.push(CorrectorKind::DrrRegistration(Box::new(d)));
-                        }
-                    }
-                    None => c.problems.push(Problem::missing(
-                        tp.key("drr_registration"),
-                        "drr_registration needs its table: [task.drr_registration] with on = \"…\" (the [[body]] whose CT the plan was made on)",
-                    )),
+                let at = tp.key("drr_registration");
+                if let Some(s) = table_of(
+                    c,
+                    &at,
+                    &stack.drr_registration,
+                    "drr_registration needs its table: [task.drr_registration] with on = \"…\" (the [[body]] whose CT the plan was made on)",
+                ) && let Some(d) = drr_registration::drr_registration(c, &at, s, inputs, nav)
+                {
+                    correctors.push(CorrectorKind::DrrRegistration(Box::new(d)));
                 }
             }
             "frame_registration" => {
-                if !matches!(executor, TaskKind::Cartesian(_)) {
-                    c.problems.push(Problem::at(
-                        kp,
-                        format!("\"{name}\""),
-                        "registers the poses of a plan: use executor = \"cartesian_path\"",
-                    ));
+                if !on_a_path(c, kp, name, executor, REGISTERS_A_PATH) {
                     continue;
                 }
                 let section = stack.frame_registration.clone().unwrap_or(
@@ -333,13 +328,8 @@ fn stack_of(
                         tolerance_mm: 0.5,
                     },
                 );
-                if let Some(f) = stereotaxy::frame_registration(
-                    c,
-                    &tp.key("frame_registration"),
-                    &section,
-                    inputs,
-                    nav,
-                ) {
+                let at = tp.key("frame_registration");
+                if let Some(f) = stereotaxy::frame_registration(c, &at, &section, inputs, nav) {
                     correctors.push(CorrectorKind::FrameRegistration(Box::new(f)));
                 }
             }
