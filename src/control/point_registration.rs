@@ -63,6 +63,10 @@ pub struct PointRegistration {
     pub world_from_image_planned: Isometry3<f64>,
     /// A larger landmark FRE (m) refuses the registration.
     pub max_fre_m: f64,
+    /// How long one registration (the landmarks', each ICP) takes on the room's computer
+    /// (ticks): the plan waits that long after each (issue 19 item 6: an ICP on 10k points
+    /// takes seconds of wall time here, and sim time would not see it otherwise).
+    pub pause_ticks: Tick,
     /// The body whose CT this is: for the probes, which compare with where it truly is
     /// (the corrector never looks it up).
     pub on: crate::ids::BodyId,
@@ -112,6 +116,11 @@ pub struct PointRegistrationState {
     /// The registration last written into the plan correction (its tick): later ticks
     /// leave the correction to the correctors after this one.
     applied_at: Option<Tick>,
+    /// The registration whose pause was last started (its tick), and when the pause ends.
+    paused_for: Option<Tick>,
+    pause_until: Tick,
+    /// The modelled time of all registrations so far (ticks).
+    pub paused_ticks: Tick,
 }
 
 impl PointRegistration {
@@ -330,6 +339,15 @@ impl Corrector for PointRegistration {
         let Some(reg) = st.registered.as_mut() else {
             return;
         };
+        // Each new registration is computed in a pause the plan waits for.
+        if self.pause_ticks > 0 && st.paused_for != Some(reg.last_at) {
+            st.paused_for = Some(reg.last_at);
+            st.pause_until = now.tick + self.pause_ticks;
+            st.paused_ticks += self.pause_ticks;
+        }
+        if now.tick < st.pause_until {
+            correction.awaiting = true;
+        }
         if reg.tracker_from_reference.is_none() {
             reg.tracker_from_reference = st.last_reference.map(|(_, p)| p);
         }

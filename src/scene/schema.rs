@@ -737,6 +737,10 @@ pub struct PointRegistrationSection {
     /// leave (mm along x, y, z of the world). Default none.
     #[serde(default, deserialize_with = "vec3")]
     pub tracker_calibration_error_mm: [f64; 3],
+    /// The modelled time of each registration (the landmarks', each ICP) on the room's
+    /// computer (s): the plan waits that long after each. Default 0.
+    #[serde(default)]
+    pub pause_s: f64,
 }
 
 fn default_max_fre_mm() -> f64 {

@@ -24,7 +24,7 @@ use crate::registration::accuracy::predicted_tre_rms;
 
 use super::{MetricMap, Probe, SeriesSpec};
 
-const METRICS: [&str; 20] = [
+const METRICS: [&str; 21] = [
     "registered",
     "registered_at_s",
     "landmarks",
@@ -36,6 +36,7 @@ const METRICS: [&str; 20] = [
     "tre_max_mm",
     "icp_rms_mm",
     "surface_points",
+    "registration_pause_s",
     "landmarks_swapped",
     "tool_to_target_rms_mm",
     "tool_to_target_p95_mm",
@@ -221,6 +222,10 @@ impl Probe for RegistrationProbe {
             reg.and_then(|r| r.icp_rms_m).map_or(f64::NAN, |v| v * 1e3),
         );
         put("surface_points", reg.map_or(0.0, |r| r.surface_used as f64));
+        put(
+            "registration_pause_s",
+            st.paused_ticks as f64 / model.sim.physics_hz,
+        );
         put("landmarks_swapped", f64::from(u8::from(st.swapped)));
         let truth = true_reference_from_image(view, p);
         let digitised = view

@@ -28,6 +28,7 @@ pub(super) fn point_registration(
     nav: &Navigation<'_>,
 ) -> Option<PointRegistration> {
     let ok = c.positive_max(at.key("max_fre_mm"), s.max_fre_mm, 1e3, "mm")
+        & c.non_negative_max(at.key("pause_s"), s.pause_s, 600.0, "s")
         & c.count_within(
             at.key("min_surface_points"),
             s.min_surface_points,
@@ -100,6 +101,7 @@ pub(super) fn point_registration(
         )) * world_from_tracker,
         world_from_image_planned: body.planned_pose(nav.bodies),
         max_fre_m: s.max_fre_mm * 1e-3,
+        pause_ticks: crate::clock::ticks_at(s.pause_s, inputs.physics_hz),
         on: crate::ids::BodyId::from_index(d.on),
         targets: s
             .targets_mm
