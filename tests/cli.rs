@@ -182,6 +182,28 @@ fn validate_and_list() {
 
 #[test]
 fn kin_fk_and_ik_answer_in_json() {
+    // The stereotaxic frame's needle mechanism (Ex. 1.1, eq. 1.3): a pose with any roll is
+    // the needle's tip and axis; the one solution's FK lands on both.
+    let out = medrob(&[
+        "kin",
+        "ik",
+        "--robot",
+        "stereotaxic_needle",
+        "--pose",
+        "0.02 0.025 0.085 30 160 10",
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let sols = j["solutions"].as_array().unwrap();
+    assert_eq!(sols.len(), 1);
+    assert!(sols[0]["fk_position_error_m"].as_f64().unwrap() < 1e-9);
+    assert!(sols[0]["fk_angle_error_deg"].as_f64().unwrap() < 1e-7);
+
     let out = medrob(&[
         "kin",
         "ik",

@@ -357,8 +357,9 @@ pub fn ik(req: &IkRequest) -> Result<KinAnswer, KinToolError> {
             continue;
         };
         // Largest component, not the norm: squares of a target 1e200 m away overflow.
+        // A C-arm's beam and a needle have an axis, not a roll.
         let (dp, da) = match model.kind {
-            AnalyticKind::CArm(_) => (
+            AnalyticKind::CArm(_) | AnalyticKind::Needle(_) => (
                 (f.translation.vector - goal.translation.vector).amax(),
                 crate::math::angle_between(
                     &(f.rotation * Vector3::z()),

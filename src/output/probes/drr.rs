@@ -17,7 +17,7 @@ use crate::model::Model;
 
 use super::{MetricMap, Probe, SeriesSpec};
 
-const METRICS: [&str; 19] = [
+const METRICS: [&str; 21] = [
     "registrations",
     "registrations_refused",
     "registration_similarity_min",
@@ -37,6 +37,8 @@ const METRICS: [&str; 19] = [
     "beam_on_fraction",
     "beam_on_error_rms_mm",
     "beam_on_error_max_mm",
+    "robot_share_final_mm",
+    "navigation_share_final_mm",
 ];
 
 /// Measures one task with a `drr_registration` corrector.
@@ -58,6 +60,10 @@ pub struct DrrProbe {
     axis_last: f64,
     /// The tool's position error at the last tick the plan dwelt (mm).
     tool_last: f64,
+    /// Its two links then: the tool from the plan as corrected (the robot), that plan
+    /// from the plan on the true anatomy (registration, tracking of the base) (mm).
+    robot_last: f64,
+    navigation_last: f64,
     /// The angle of the tool's axis from the plan's on the true anatomy (deg): largest, last.
     angle_max: f64,
     angle_last: f64,
@@ -87,6 +93,8 @@ impl DrrProbe {
                         axis_max: f64::NAN,
                         axis_last: f64::NAN,
                         tool_last: f64::NAN,
+                        robot_last: f64::NAN,
+                        navigation_last: f64::NAN,
                         angle_max: f64::NAN,
                         angle_last: f64::NAN,
                         on_sq: 0.0,
@@ -169,6 +177,9 @@ impl Probe for DrrProbe {
         let actual = Point3::from(tool.translation.vector);
         let e = (actual - truly * planned).norm() * 1e3;
         self.tool_last = e;
+        let corrected = correction.world_from_plan * planned;
+        self.robot_last = (actual - corrected).norm() * 1e3;
+        self.navigation_last = (corrected - truly * planned).norm() * 1e3;
         let want_axis = truly.rotation * (plan_pose.rotation * nalgebra::Vector3::z());
         let angle = (tool.rotation * nalgebra::Vector3::z())
             .angle(&want_axis)
@@ -248,6 +259,8 @@ impl Probe for DrrProbe {
         );
         put("beam_on_error_rms_mm", rms_of(self.on_sq, self.on_n));
         put("beam_on_error_max_mm", self.on_max);
+        put("robot_share_final_mm", self.robot_last);
+        put("navigation_share_final_mm", self.navigation_last);
     }
 
     fn series(&self, model: &Model, out: &mut Vec<SeriesSpec>) {

@@ -317,7 +317,20 @@ fn stack_of(
                 }
             }
             "frame_registration" => {
-                if !on_a_path(c, kp, name, executor, REGISTERS_A_PATH) {
+                if !on_a_path(c, kp.clone(), name, executor, REGISTERS_A_PATH) {
+                    continue;
+                }
+                // Mode 1 never re-plans from the sensed anatomy (control spec §4.3).
+                if let Some(other) = stack
+                    .correctors
+                    .iter()
+                    .find(|n| n.as_str() != "frame_registration")
+                {
+                    c.problems.push(Problem::at(
+                        kp,
+                        format!("\"{name}\""),
+                        format!("is stereotaxy (mode 1), which never corrects the plan from the anatomy: it does not combine with \"{other}\""),
+                    ));
                     continue;
                 }
                 let section = stack.frame_registration.clone().unwrap_or(
