@@ -94,6 +94,16 @@ mod tests {
     use super::*;
     use crate::clock::Stamped;
 
+    /// An inbox holding only the frame-contact sensor's latest reading.
+    fn inbox_of(latest: &[Option<Stamped<Reading>>]) -> Inbox<'_> {
+        Inbox {
+            latest,
+            encoder_of: &[],
+            tool_seen_at: &[],
+            stages: &[],
+        }
+    }
+
     /// TV-39 at the watchdog: the frame moves 2 mm in x over 0.2 s from t = 5 s, read at
     /// 1 kHz, checked at 100 Hz with ε_fix = 0.5 mm. The watchdog holds at the first check
     /// at or after the crossing (t = 5.05 s), within one control period, and for good.
@@ -120,12 +130,7 @@ mod tests {
                     displacement_m: displacement(tick),
                 },
             })];
-            let inbox = Inbox {
-                latest: &latest,
-                encoder_of: &[],
-                tool_seen_at: &[],
-                stages: &[],
-            };
+            let inbox = inbox_of(&latest);
             let now = TaskTime {
                 tick,
                 t_s: tick as f64 * 1e-3,
@@ -171,12 +176,7 @@ mod tests {
             t_s: tick as f64 * 1e-3,
         };
         let none: [Option<Stamped<Reading>>; 1] = [None];
-        let inbox = Inbox {
-            latest: &none,
-            encoder_of: &[],
-            tool_seen_at: &[],
-            stages: &[],
-        };
+        let inbox = inbox_of(&none);
         assert_eq!(
             dog.check(
                 TaskId(0),
@@ -195,12 +195,7 @@ mod tests {
                 displacement_m: f64::NAN,
             },
         })];
-        let inbox = Inbox {
-            latest: &nan,
-            encoder_of: &[],
-            tool_seen_at: &[],
-            stages: &[],
-        };
+        let inbox = inbox_of(&nan);
         assert_eq!(
             dog.check(
                 TaskId(0),

@@ -55,11 +55,10 @@ pub struct FrameRegistration {
 pub struct FrameRegistrationState {
     /// `frame_from_image` (m), once registered.
     pub frame_from_image: Option<Isometry3<f64>>,
-    /// The scan was processed (registered or not).
-    pub done: bool,
-    /// The measurement tick of the scan used.
+    /// The measurement tick of the scan used (registered or not): once set, the scan was
+    /// processed.
     pub measured_at: Option<crate::clock::Tick>,
-    /// Slices registered, and slices refused.
+    /// Slices registered.
     pub slices_used: usize,
     /// Slices refused (too few dots, no grouping, the parallel-rod check).
     pub slices_refused: usize,
@@ -184,7 +183,7 @@ impl Corrector for FrameRegistration {
         correction: &mut PlanCorrection,
         events: &mut Vec<RunEvent>,
     ) {
-        if st.done {
+        if st.measured_at.is_some() {
             return;
         }
         // Until the scan is registered there is no plan in the room.
@@ -195,7 +194,6 @@ impl Corrector for FrameRegistration {
         let Reading::CtScan(scan) = &reading.value else {
             return;
         };
-        st.done = true;
         st.measured_at = Some(reading.measured_at);
         match self.register(scan, st) {
             Ok(frame_from_image) => {

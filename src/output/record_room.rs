@@ -307,8 +307,14 @@ pub fn log_static(rec: &RecordingStream, model: &Model) -> Result {
 }
 
 /// The slices of a CT scan as 2-D images (`ct/<id>/slice<k>`, a window from −200 HU to
-/// 2000 HU: brain, bone and the rods), each with the rod dots found in it.
-fn log_scan(rec: &RecordingStream, id: &str, scan: &crate::sensors::ct_slice::CtScan) -> Result {
+/// 2000 HU: brain, bone and the rods), each with the rod dots found in it above
+/// `threshold_hu` (the frame registration's).
+fn log_scan(
+    rec: &RecordingStream,
+    id: &str,
+    scan: &crate::sensors::ct_slice::CtScan,
+    threshold_hu: f32,
+) -> Result {
     let n = scan.size_px;
     for (k, (_, hu)) in scan.slices.iter().enumerate() {
         let grey: Vec<u8> = hu
@@ -320,7 +326,7 @@ fn log_scan(rec: &RecordingStream, id: &str, scan: &crate::sensors::ct_slice::Ct
             format!("{entity}/image"),
             &rerun::Image::from_elements(&grey, [n as u32, n as u32], rerun::ColorModel::L),
         )?;
-        let dots = crate::registration::nlocalizer::find_dots(hu, n, 1500.0, 3);
+        let dots = crate::registration::nlocalizer::find_dots(hu, n, threshold_hu, 3);
         rec.log(
             format!("{entity}/dots"),
             &rerun::Points2D::new(dots.iter().map(|d| [d.centre.x as f32, d.centre.y as f32]))
@@ -604,7 +610,21 @@ impl RoomLog {
                     }
                     self.last_xray[k] = Some(d.measured_at);
                     if let Reading::CtScan(scan) = &d.value {
-                        log_scan(rec, &s.id, scan)?;
+                        // The dots as the registration reading this scanner finds them.
+                        let threshold = model
+                            .tasks
+                            .iter()
+                            .flat_map(|t| &t.correctors)
+                            .find_map(|c| match c {
+                                crate::control::stack::CorrectorKind::FrameRegistration(f)
+                                    if f.imager == id =>
+                                {
+                                    Some(f.threshold_hu)
+                                }
+                                _ => None,
+                            })
+                            .unwrap_or(1500.0);
+                        log_scan(rec, &s.id, scan, threshold)?;
                     }
                 }
                 SensorKind::Encoders(_) | SensorKind::FrameContact(_) => {}

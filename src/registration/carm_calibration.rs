@@ -42,13 +42,22 @@ pub struct Distortion {
 }
 
 impl Distortion {
+    /// The radius that normalises the S term: the calibration disk's corner (mm).
+    pub const R_MAX_MM: f64 = 141.42;
+
+    /// The distortion of an intensifier of pincushion `k1` (mm⁻²) and S-distortion
+    /// `s_max` at C-arm orbital angle θ5 (rad): `s = s_max sin θ5`.
+    pub fn of_intensifier(k1: f64, s_max: f64, theta5: f64) -> Self {
+        Self {
+            k1,
+            s: s_max * theta5.sin(),
+            r_max: Self::R_MAX_MM,
+        }
+    }
+
     /// The distortion at C-arm orbital angle θ5 (rad): k1 = 2e-7 mm⁻², s = 0.01 sin θ5.
     pub fn at_orbital_angle(theta5: f64) -> Self {
-        Self {
-            k1: 2e-7,
-            s: 0.01 * theta5.sin(),
-            r_max: 141.42,
-        }
+        Self::of_intensifier(2e-7, 0.01, theta5)
     }
 
     /// Where the undistorted detector point x appears (mm).

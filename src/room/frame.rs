@@ -61,7 +61,7 @@ impl StereotaxicFrameModel {
     }
 
     /// Where the frame base is clamped to the couch (frame m): the bottoms of its parallel
-    /// rods, which the frame-contact sensor watches.
+    /// rods, which the frame-contact sensor watches ([`clamp_displacements`]).
     pub fn clamp_points_m(&self) -> Vec<Vector3<f64>> {
         self.localizers
             .iter()
@@ -69,4 +69,18 @@ impl StereotaxicFrameModel {
             .map(|x| Vector3::new(x.x, x.y, 0.0) * 1e-3)
             .collect()
     }
+}
+
+/// How far each clamp point (`points_m`, frame m) has moved (world m) from where it was
+/// clamped (`world_from_clamped`) to where the frame is now (`world_from_frame`): what the
+/// frame-contact sensor measures and the probes compare it with.
+pub fn clamp_displacements<'a>(
+    points_m: &'a [Vector3<f64>],
+    world_from_clamped: &'a Isometry3<f64>,
+    world_from_frame: &'a Isometry3<f64>,
+) -> impl Iterator<Item = Vector3<f64>> + 'a {
+    points_m.iter().map(move |p| {
+        let at = nalgebra::Point3::from(*p);
+        world_from_frame * at - world_from_clamped * at
+    })
 }

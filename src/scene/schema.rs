@@ -603,6 +603,17 @@ pub struct FrameRegistrationSection {
     pub tolerance_mm: f64,
 }
 
+impl Default for FrameRegistrationSection {
+    fn default() -> Self {
+        Self {
+            imager: None,
+            on: None,
+            threshold_hu: default_rod_threshold_hu(),
+            tolerance_mm: default_half(),
+        }
+    }
+}
+
 fn default_rod_threshold_hu() -> f64 {
     1500.0
 }
@@ -624,6 +635,16 @@ pub struct FixationWatchdogSection {
     /// The oldest reading that vouches for the fixation (ms). Default 20.
     #[serde(default = "default_fixation_age_ms")]
     pub max_age_ms: f64,
+}
+
+impl Default for FixationWatchdogSection {
+    fn default() -> Self {
+        Self {
+            on: None,
+            limit_mm: default_half(),
+            max_age_ms: default_fixation_age_ms(),
+        }
+    }
 }
 
 fn default_fixation_age_ms() -> f64 {

@@ -74,11 +74,7 @@ fn distort(
         Distortion, calibration_grid, warp_detector_image,
     };
     use rand_distr::{Distribution, StandardNormal};
-    let field = Distortion {
-        k1: d.k1_per_mm2,
-        s: d.s_max * theta5.sin(),
-        r_max: 141.42,
-    };
+    let field = Distortion::of_intensifier(d.k1_per_mm2, d.s_max, theta5);
     let p = &image.projection;
     image.attenuation = warp_detector_image(&image.attenuation, p.principal_px, p.pitch_mm, |x| {
         field.invert(x)

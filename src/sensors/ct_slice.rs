@@ -111,16 +111,15 @@ impl CtScanner {
                     .filter(|p| (p.centre.z - z).abs() <= p.radius + h / 2.0)
                     .collect();
                 let mut hu = vec![0f32; n * n];
+                let mut near: Vec<&Placed> = Vec::with_capacity(cut.len());
                 for v in 0..n {
                     for u in 0..n {
                         let centre = image_point(n, s, u as f64, v as f64, z);
-                        let near: Vec<&&Placed> = cut
-                            .iter()
-                            .filter(|p| {
-                                let d = centre - p.centre;
-                                d.x.hypot(d.y) <= p.radius + s
-                            })
-                            .collect();
+                        near.clear();
+                        near.extend(cut.iter().copied().filter(|p| {
+                            let d = centre - p.centre;
+                            d.x.hypot(d.y) <= p.radius + s
+                        }));
                         let mut sum = 0.0f64;
                         for dz in [-h / 3.0, 0.0, h / 3.0] {
                             for dv in [-s / 3.0, 0.0, s / 3.0] {

@@ -38,9 +38,9 @@ impl Sensor for FrameContactSensor {
     ) -> Sample<Reading> {
         let now = view.body_pose(self.body) * self.body_from_frame;
         let mut worst = 0.0f64;
-        for p in &self.points_m {
-            let at = nalgebra::Point3::from(*p);
-            let mut d = now * at - self.world_from_clamped * at;
+        for mut d in
+            crate::room::frame::clamp_displacements(&self.points_m, &self.world_from_clamped, &now)
+        {
             if self.noise_m > 0.0 {
                 for x in d.iter_mut() {
                     let g: f64 = StandardNormal.sample(&mut rngs.noise);

@@ -57,8 +57,9 @@ pub struct StereotaxyProbe {
     world_from_scanner: Isometry3<f64>,
     /// The watchdog's ε_fix (m), if the task has one.
     limit_m: Option<f64>,
-    /// The clamp points (frame m) and where they were clamped (world).
-    clamps: Vec<(Vector3<f64>, Point3<f64>)>,
+    /// The clamp points (frame m), and where the frame was clamped.
+    clamps: Vec<Vector3<f64>>,
+    world_from_clamped: Isometry3<f64>,
     /// The body's pose at the scan, once scanned.
     body_at_scan: Option<Isometry3<f64>>,
     registration_error_mm: f64,
@@ -107,11 +108,8 @@ impl StereotaxyProbe {
                     corrector: k,
                     world_from_scanner: scanner.world_from_scanner,
                     limit_m,
-                    clamps: frame
-                        .clamp_points_m()
-                        .into_iter()
-                        .map(|p| (p, clamped * Point3::from(p)))
-                        .collect(),
+                    clamps: frame.clamp_points_m(),
+                    world_from_clamped: clamped,
                     body_at_scan: None,
                     registration_error_mm: f64::NAN,
                     tre_target_mm: f64::NAN,
@@ -163,11 +161,13 @@ impl Probe for StereotaxyProbe {
         let body_now = view.body_pose(f.body);
         if let Some(frame) = &model.bodies[f.body.index()].stereotaxic_frame {
             let now = body_now * frame.body_from_frame;
-            let d = self
-                .clamps
-                .iter()
-                .map(|(p, at)| (now * Point3::from(*p) - at).norm())
-                .fold(0.0, f64::max);
+            let d = crate::room::frame::clamp_displacements(
+                &self.clamps,
+                &self.world_from_clamped,
+                &now,
+            )
+            .map(|d| d.norm())
+            .fold(0.0, f64::max);
             self.displacement_max = self.displacement_max.max(d);
             if let Some(limit) = self.limit_m
                 && d > limit

@@ -333,14 +333,7 @@ fn stack_of(
                     ));
                     continue;
                 }
-                let section = stack.frame_registration.clone().unwrap_or(
-                    crate::scene::schema::FrameRegistrationSection {
-                        imager: None,
-                        on: None,
-                        threshold_hu: 1500.0,
-                        tolerance_mm: 0.5,
-                    },
-                );
+                let section = stack.frame_registration.clone().unwrap_or_default();
                 let at = tp.key("frame_registration");
                 if let Some(f) = stereotaxy::frame_registration(c, &at, &section, inputs, nav) {
                     correctors.push(CorrectorKind::FrameRegistration(Box::new(f)));
@@ -420,13 +413,7 @@ fn stack_of(
                 )),
             },
             "fixation_watchdog" => {
-                let section = stack.fixation_watchdog.clone().unwrap_or(
-                    crate::scene::schema::FixationWatchdogSection {
-                        on: None,
-                        limit_mm: 0.5,
-                        max_age_ms: 20.0,
-                    },
-                );
+                let section = stack.fixation_watchdog.clone().unwrap_or_default();
                 if let Some(w) = stereotaxy::fixation_watchdog(
                     c,
                     &tp.key("fixation_watchdog"),
