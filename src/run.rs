@@ -45,6 +45,9 @@ pub fn run(model: &Model, opts: &RunOptions) -> Result<Report, RunError> {
         .as_deref()
         .map(|p| Recorder::create(model, &probes, p))
         .transpose()?;
+    let prepare_started = Instant::now();
+    prepare_offline(model);
+    let prepare_s = prepare_started.elapsed().as_secs_f64();
     let mut sim = Simulation::new(model);
     if opts.profile {
         sim.profile_phases();
@@ -111,12 +114,26 @@ pub fn run(model: &Model, opts: &RunOptions) -> Result<Report, RunError> {
     let wall_s = started.elapsed().as_secs_f64();
     let mut report = Report::new(model, simulated, sim.digest(), wall_s, sim.state().tick);
     report.stop_reason = stop_reason.map(str::to_string);
+    report.performance.prepare_s = prepare_s;
     report.performance.phases = sim.phase_times().map(|p| PhaseTimes {
         probes_ns,
         recording_ns,
         ..p
     });
     Ok(report)
+}
+
+/// Renders, before the first tick, what the scene's correctors prepare offline: each DRR
+/// registration's CT volume and library (spec registration.md §2.4 step 1). A preparation
+/// that fails is reported by its corrector at its first tick.
+fn prepare_offline(model: &Model) {
+    for task in &model.tasks {
+        for c in &task.correctors {
+            if let crate::control::stack::CorrectorKind::DrrRegistration(d) = c {
+                let _ = d.prepared.get();
+            }
+        }
+    }
 }
 
 fn progress_bar(wanted: bool, n: u64) -> Option<indicatif::ProgressBar> {

@@ -319,8 +319,9 @@ fn radiosurgery_head_steps_are_fixed_ignored_or_halted_as_tv_40_says() {
     assert_eq!(metric(&d, "linac.cartesian_path.plan_halted"), 1.0);
 }
 
-/// Radiologic navigation (book §1.1.2): two C-arm shots, each kept with the reference base's
-/// pose at its exposure, registered to the femur's CT at once in the base's frame; the drill
+/// Radiologic navigation (book §1.1.2): two C-arm shots, each placed by the C-arm's tracked
+/// ring relative to the reference base at its exposure, registered to the femur's CT at once
+/// in the base's frame; the drill
 /// guide placed on the CT-planned axis and carried with the drifting bone. Without following
 /// the base the guide stays where the bone was; with one shot the depth is undetermined.
 #[test]
@@ -356,8 +357,8 @@ fn femur_navigation_registers_two_carm_shots_and_guides_the_drill() {
         failed(&still),
         ["elbow.cartesian_path.tool_to_target_final_mm"]
     );
-    assert!(m(&still, "tool_to_target_final_mm") > 2.0);
-    // The intensifier's distortion left in the images (spec §2.7): twice the error.
+    assert!(m(&still, "tool_to_target_final_mm") > 1.5);
+    // The intensifier's distortion left in the images (spec §2.7): several times the error.
     let raw = run_model(&load(
         "femur_navigation.toml",
         &["task.1.drr_registration.undistort=false"],
@@ -366,8 +367,15 @@ fn femur_navigation_registers_two_carm_shots_and_guides_the_drill() {
         failed(&raw),
         ["elbow.cartesian_path.registration_error_max_mm"]
     );
-    assert!(m(&raw, "registration_error_max_mm") > 1.5 * m(&r, "registration_error_max_mm"));
-    assert!(m(&raw, "tool_to_target_final_mm") > m(&r, "tool_to_target_final_mm"));
+    assert!(m(&raw, "registration_error_max_mm") > 2.0 * m(&r, "registration_error_max_mm"));
+    // The views come from the C-arm's tracked ring and its calibration: 0.3° off there puts
+    // the source 1.1 m away 5.8 mm off, and the registration millimetres off.
+    let miscalibrated = run_model(&load(
+        "femur_navigation.toml",
+        &["task.1.drr_registration.carm_calibration_error={rpy_deg=[0.3,0,0]}"],
+    ));
+    assert!(m(&miscalibrated, "registration_error_max_mm") > 2.0);
+    assert!(!miscalibrated.passed);
     let one = run_model(&load(
         "femur_navigation.toml",
         &["task.1.drr_registration.shots=1"],

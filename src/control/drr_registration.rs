@@ -1,8 +1,9 @@
 //! `correctors = ["drr_registration"]`: control mode 2 without fiducials (book §5.1, the
 //! frameless radiosurgery set-up of §10.6; control spec §4.4; spec registration.md §2.4).
 //! Each stereo x-ray acquisition's two live images are registered to the patient's CT: first
-//! against the library of DRRs rendered before the run's first image (at its first control
-//! tick, shared per process: `medrob validate` renders nothing) for rotations about the
+//! against the library of DRRs rendered before the run's first tick (the run's offline
+//! preparation, timed in the report's `performance.prepare_s`; kept per process, and
+//! `medrob validate` renders nothing) for rotations about the
 //! isocentre (in-plane shifts by SSD, the translation from both views' shifts), then, if
 //! asked, by a continuous refinement that re-renders DRRs of the CT under the acquisition's
 //! own projections. The result is the CT's measured pose `T_meas,k`; the plan was made on
@@ -16,10 +17,12 @@
 //! With a C-arm and a tracked reference base instead (radiologic navigation, book §1.1.2),
 //! the corrector collects `shots` single images, each with the base's pose in the tracker
 //! reading nearest its exposure, so that every view is known in the base's frame however
-//! the bone moved between the shots. It then registers the CT to all of them at once in
-//! that frame, refining from where the plan assumes the CT (no library: the C-arm's views
-//! are where its controller put it), and anchors the plan on the base (`reference_from_plan`)
-//! for a `follow_reference` corrector to carry.
+//! the bone moved between the shots. The view itself comes from the C-arm's tracked marker
+//! in that same reading and the marker's calibration (`reference ← marker ← S5`), or,
+//! without a marker, from where the C-arm's kinematics put the beam. It then registers the
+//! CT to all of them at once in the base's frame, refining from where the plan assumes the
+//! CT (no library: the C-arm's views are wherever it was), and anchors the plan on the base
+//! (`reference_from_plan`) for a `follow_reference` corrector to carry.
 //!
 //! A registration takes time the control tick does not have: each one runs in a pause of
 //! `pause_ticks` after its images arrive, during which the plan waits (the device holds, the
@@ -38,7 +41,7 @@ use crate::ids::{BodyId, SensorId, TaskId};
 use crate::imaging::drr::{DrrVolume, Projection};
 use crate::imaging::image::Image;
 use crate::registration::drr_registration::{
-    DrrLibrary, match_library, projection_in_volume, refine,
+    DrrLibrary, match_library, projection_in_volume, projection_moved, refine,
 };
 use crate::sensors::Reading;
 use crate::sensors::xray_image::XrayImage;
@@ -78,7 +81,8 @@ pub struct DrrInputs {
 type Rendered = (Option<Arc<DrrLibrary>>, Arc<DrrVolume>);
 
 /// The CT's attenuation volume and the DRR library, rendered once when first asked for
-/// (at the run's first control tick) and kept per process by their inputs' exact bits, so
+/// (before a run's first tick; by the corrector's first tick when a driver did not prepare
+/// it) and kept per process by their inputs' exact bits, so
 /// that a sweep or a fuzz loop over one scene renders them once.
 #[derive(Debug)]
 pub struct DrrPrepared {
@@ -155,6 +159,16 @@ fn render(inputs: &DrrInputs) -> Result<Rendered, String> {
     Ok(rendered)
 }
 
+/// The marker on a C-arm's detector that places its shots (book §1.1.2).
+#[derive(Clone, Debug, PartialEq)]
+pub struct CArmMarker {
+    /// Its index among the tracker's tools.
+    pub tool: usize,
+    /// The C-arm's projection in the marker's frame (mm): the calibration `^Marker T_S5`
+    /// (spec §2.5, known) applied to the imager's source, detector and pixels.
+    pub view_in_marker: Projection,
+}
+
 /// A C-arm registration on a tracked reference base.
 #[derive(Clone, Debug, PartialEq)]
 pub struct DrrAnchor {
@@ -162,6 +176,8 @@ pub struct DrrAnchor {
     pub tracker: SensorId,
     /// The base: its index among the tracker's tools.
     pub reference: usize,
+    /// The C-arm's tracked marker; None places each view by the C-arm's kinematics.
+    pub carm_marker: Option<CArmMarker>,
     /// The room's calibration of the tracker.
     pub world_from_tracker: Isometry3<f64>,
     /// Shots registered together.
@@ -257,15 +273,26 @@ pub struct DrrResult {
     pub reference_from_image: Option<Isometry3<f64>>,
 }
 
-/// A C-arm shot waiting for the others: its image and the base's pose at its exposure.
+/// A C-arm shot waiting for the others: its image, its view in the base's frame and the
+/// base's pose at its exposure.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Shot {
-    /// The image, with its projection (world mm).
+    /// The image.
     pub image: XrayImage,
+    /// Its projection in the base's frame at the exposure (mm).
+    pub view: Projection,
     /// The exposure's tick.
     pub measured_at: Tick,
     /// `world_from_reference` at the exposure (m).
     pub world_from_reference: Isometry3<f64>,
+}
+
+/// A tracker reading's poses of the base and the C-arm's marker.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Seen {
+    measured_at: Tick,
+    tracker_from_reference: Isometry3<f64>,
+    tracker_from_carm_marker: Option<Isometry3<f64>>,
 }
 
 /// What a DRR registration remembers.
@@ -283,8 +310,8 @@ pub struct DrrRegistrationState {
     pub registered: bool,
     /// C-arm shots collected.
     pub shots: Vec<Shot>,
-    /// The base's recent poses: (measurement tick, tracker_from_reference).
-    references: std::collections::VecDeque<(Tick, Isometry3<f64>)>,
+    /// The base's (and the C-arm marker's) recent poses.
+    references: std::collections::VecDeque<Seen>,
     /// The base's reading last looked at.
     reference_measured_at: Option<Tick>,
     /// The anchored registration being computed: the plan in the base's frame.
@@ -332,7 +359,7 @@ fn similarity(
 }
 
 /// `T` in millimetres.
-fn mm(t: &Isometry3<f64>) -> Isometry3<f64> {
+pub fn mm(t: &Isometry3<f64>) -> Isometry3<f64> {
     Isometry3::from_parts(Translation3::from(t.translation.vector * 1e3), t.rotation)
 }
 
@@ -391,11 +418,7 @@ impl DrrRegistration {
     ) -> Result<DrrResult, CorrectionSkip> {
         let last = shots.last().ok_or(CorrectionSkip::NoImages)?;
         let live: Vec<Image> = shots.iter().map(|s| s.image.attenuation.clone()).collect();
-        // Each view in the base's frame, as the base was at its own exposure.
-        let views: Vec<Projection> = shots
-            .iter()
-            .map(|s| projection_in_volume(&s.image.projection, &mm(&s.world_from_reference)))
-            .collect();
+        let views: Vec<Projection> = shots.iter().map(|s| s.view.clone()).collect();
         let reference_from_world = last.world_from_reference.inverse();
         let guess =
             reference_from_world * correction.world_from_plan * self.world_from_image_planned;
@@ -468,8 +491,18 @@ impl DrrRegistration {
             if st.references.len() == REFERENCE_HISTORY {
                 st.references.pop_front();
             }
-            st.references
-                .push_back((reading.measured_at, base.tracker_from_tool));
+            let carm_marker = a.carm_marker.as_ref().and_then(|m| {
+                frame
+                    .tools
+                    .get(m.tool)
+                    .and_then(Option::as_ref)
+                    .map(|t| t.tracker_from_tool)
+            });
+            st.references.push_back(Seen {
+                measured_at: reading.measured_at,
+                tracker_from_reference: base.tracker_from_tool,
+                tracker_from_carm_marker: carm_marker,
+            });
         }
     }
 
@@ -499,14 +532,19 @@ impl DrrRegistration {
             events.push(skip(CorrectionSkip::NoImages));
             return;
         };
-        let nearest = st
-            .references
-            .iter()
-            .min_by_key(|(t, _)| t.abs_diff(measured_at))
-            .filter(|(t, _)| t.abs_diff(measured_at) <= a.max_skew_ticks);
-        let Some(&(_, tracker_from_reference)) = nearest else {
+        let Some((tracker_from_reference, reference_from_marker)) =
+            around_exposure(&st.references, measured_at, a)
+        else {
             events.push(skip(CorrectionSkip::NoReference));
             return;
+        };
+        let world_from_reference = a.world_from_tracker * tracker_from_reference;
+        let view = match (&a.carm_marker, reference_from_marker) {
+            (Some(m), Some(reference_from_marker)) => {
+                projection_moved(&m.view_in_marker, &mm(&reference_from_marker))
+            }
+            // Where the C-arm's kinematics put the beam, in the base's frame.
+            _ => projection_in_volume(&image.projection, &mm(&world_from_reference)),
         };
         let mut image = image.clone();
         if self.undistort {
@@ -514,8 +552,9 @@ impl DrrRegistration {
         }
         st.shots.push(Shot {
             image,
+            view,
             measured_at,
-            world_from_reference: a.world_from_tracker * tracker_from_reference,
+            world_from_reference,
         });
         if st.shots.len() < a.shots {
             return;
@@ -575,6 +614,48 @@ impl DrrRegistration {
             events,
         );
     }
+}
+
+/// The base's pose (tracker frame) and the C-arm marker's in the base's frame at an
+/// exposure: the mean over the readings that saw them (the marker too, when there is one)
+/// within a window centred on the exposure, as wide as `max_skew_ticks` allows and as the
+/// readings after it reach, so that the tracker's noise averages out while the C-arm holds
+/// for the shot and a drifting bone leaves no lag; the nearest such reading alone when none
+/// came after it. None when no reading is near enough.
+fn around_exposure(
+    seen: &std::collections::VecDeque<Seen>,
+    exposure: Tick,
+    a: &DrrAnchor,
+) -> Option<(Isometry3<f64>, Option<Isometry3<f64>>)> {
+    let usable = || {
+        seen.iter()
+            .filter(|s| a.carm_marker.is_none() || s.tracker_from_carm_marker.is_some())
+    };
+    let nearest = usable()
+        .map(|s| s.measured_at.abs_diff(exposure))
+        .min()
+        .filter(|&d| d <= a.max_skew_ticks)?;
+    let after = usable()
+        .filter(|s| s.measured_at >= exposure)
+        .map(|s| s.measured_at - exposure)
+        .max()
+        .unwrap_or(0);
+    let half = a.max_skew_ticks.min(after).max(nearest);
+    let window: Vec<&Seen> = usable()
+        .filter(|s| s.measured_at.abs_diff(exposure) <= half)
+        .collect();
+    let bases: Vec<Isometry3<f64>> = window.iter().map(|s| s.tracker_from_reference).collect();
+    let markers: Vec<Isometry3<f64>> = window
+        .iter()
+        .filter_map(|s| {
+            s.tracker_from_carm_marker
+                .map(|m| s.tracker_from_reference.inverse() * m)
+        })
+        .collect();
+    Some((
+        crate::math::mean_pose(&bases)?,
+        crate::math::mean_pose(&markers),
+    ))
 }
 
 /// A shot's image corrected by its calibration disk (spec §2.7, Example 5.7): the cubic

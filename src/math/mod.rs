@@ -7,5 +7,6 @@ mod pose;
 pub mod rotation;
 
 pub use pose::{
-    angle_between, fnv1a64, pose_from_xyz_rpy, rotation_from_rpy, unit_direction, wrap_angle,
+    angle_between, fnv1a64, mean_pose, pose_from_xyz_rpy, rotation_from_rpy, unit_direction,
+    wrap_angle,
 };

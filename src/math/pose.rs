@@ -57,6 +57,31 @@ pub fn unit_direction(v: &Vector3<f64>) -> Option<Vector3<f64>> {
     Some((v / m).normalize())
 }
 
+/// The mean of nearby poses: translations averaged, rotations by the normalised sum of
+/// their quaternions turned to the first one's hemisphere (the chordal L2 mean, accurate
+/// for the small spreads of repeated measurements of one pose). None for no poses or a
+/// sum that cancels.
+pub fn mean_pose(poses: &[Isometry3<f64>]) -> Option<Isometry3<f64>> {
+    let first = poses.first()?;
+    let mut t = Vector3::zeros();
+    let mut q = nalgebra::Vector4::zeros();
+    for p in poses {
+        t += p.translation.vector;
+        let c = p.rotation.coords;
+        q += if c.dot(&first.rotation.coords) < 0.0 {
+            -c
+        } else {
+            c
+        };
+    }
+    let n = poses.len() as f64;
+    let rotation = UnitQuaternion::try_new(nalgebra::Quaternion::from(q), 1e-12)?;
+    let t = t / n;
+    t.iter()
+        .all(|v| v.is_finite())
+        .then(|| Isometry3::from_parts(Translation3::from(t), rotation))
+}
+
 /// 64-bit FNV-1a hash: a stable hash for seeds, digests and scene hashes (std's
 /// `DefaultHasher` promises no stability across releases; style.md §6 "Determinism").
 pub fn fnv1a64(bytes: &[u8]) -> u64 {
@@ -72,6 +97,34 @@ pub fn fnv1a64(bytes: &[u8]) -> u64 {
 mod tests {
     use super::*;
     use approx::assert_relative_eq;
+
+    #[test]
+    fn the_mean_pose_of_a_symmetric_spread_is_its_centre() {
+        let centre = pose_from_xyz_rpy([0.1, -0.2, 0.3], [2.0, -1.0, 3.1]);
+        // Perturbations in pairs ±, one quaternion given with the opposite sign.
+        let mut poses = Vec::new();
+        for (k, d) in [[1e-3, 0.0, 2e-3], [0.0, -3e-3, 1e-3], [2e-3, 1e-3, 0.0]]
+            .iter()
+            .enumerate()
+        {
+            for s in [1.0, -1.0] {
+                let v = Vector3::from(*d) * s;
+                let mut p = centre
+                    * Isometry3::from_parts(
+                        Translation3::from(v),
+                        UnitQuaternion::from_scaled_axis(v),
+                    );
+                if k == 1 && s < 0.0 {
+                    p.rotation = UnitQuaternion::new_unchecked(-p.rotation.into_inner());
+                }
+                poses.push(p);
+            }
+        }
+        let m = mean_pose(&poses).unwrap();
+        assert!((m.translation.vector - centre.translation.vector).norm() < 1e-9);
+        assert!(m.rotation.angle_to(&centre.rotation) < 1e-5);
+        assert!(mean_pose(&[]).is_none());
+    }
 
     #[test]
     fn rpy_order_is_z_then_y_then_x() {

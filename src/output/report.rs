@@ -45,6 +45,11 @@ pub struct Performance {
     pub real_time_factor: f64,
     /// Physics steps per wall-clock second.
     pub steps_per_second: f64,
+    /// Wall time spent before the first tick preparing what the scene's correctors use
+    /// offline (the DRR libraries and CT volumes of `drr_registration`), included in
+    /// `wall_time_s` (s); 0 when there is nothing to prepare or it was ready (rendered
+    /// earlier in this process).
+    pub prepare_s: f64,
     /// Wall time per phase of the loop, when the run was profiled (`medrob bench core`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub phases: Option<crate::engine::PhaseTimes>,
@@ -103,6 +108,7 @@ impl Report {
         let simulated_s = ticks_run as f64 * model.sim.dt_s();
         let performance = Performance {
             phases: None,
+            prepare_s: 0.0,
             wall_time_s,
             real_time_factor: if wall_time_s > 0.0 {
                 simulated_s / wall_time_s
@@ -178,6 +184,7 @@ impl Report {
     pub fn deterministic_part(&self) -> Self {
         let mut r = self.clone();
         r.performance = Performance {
+            prepare_s: 0.0,
             wall_time_s: 0.0,
             real_time_factor: 0.0,
             steps_per_second: 0.0,

@@ -15,13 +15,18 @@ use crate::imaging::image::Image;
 /// The projection `proj` seen from a volume moved by `world_from_volume`: rendering the
 /// moved volume under `proj` equals rendering the unmoved one under this.
 pub fn projection_in_volume(proj: &Projection, world_from_volume: &Isometry3<f64>) -> Projection {
-    let inv = world_from_volume.inverse();
+    projection_moved(proj, &world_from_volume.inverse())
+}
+
+/// The projection `proj`, given in a frame b, in frame a: its source, detector and axes
+/// carried by `a_from_b`.
+pub fn projection_moved(proj: &Projection, a_from_b: &Isometry3<f64>) -> Projection {
     Projection {
-        source_mm: inv * proj.source_mm,
-        detector_centre_mm: inv * proj.detector_centre_mm,
+        source_mm: a_from_b * proj.source_mm,
+        detector_centre_mm: a_from_b * proj.detector_centre_mm,
         axes: [
-            nalgebra::Unit::new_unchecked(inv.rotation * proj.axes[0].into_inner()),
-            nalgebra::Unit::new_unchecked(inv.rotation * proj.axes[1].into_inner()),
+            nalgebra::Unit::new_unchecked(a_from_b.rotation * proj.axes[0].into_inner()),
+            nalgebra::Unit::new_unchecked(a_from_b.rotation * proj.axes[1].into_inner()),
         ],
         ..proj.clone()
     }

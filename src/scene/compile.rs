@@ -560,15 +560,7 @@ fn compile_bodies(
             let sp = bp.key("setup_error");
             let ok = c.within(sp.key("xyz_mm"), &e.xyz_mm, 1e3, "mm")
                 & c.within(sp.key("rpy_deg"), &e.rpy_deg, 90.0, "deg");
-            let [r, p, y] = e.rpy_deg.map(f64::to_radians);
-            start_from_planned = Isometry3::from_parts(
-                nalgebra::Translation3::new(
-                    e.xyz_mm[0] * 1e-3,
-                    e.xyz_mm[1] * 1e-3,
-                    e.xyz_mm[2] * 1e-3,
-                ),
-                nalgebra::UnitQuaternion::from_euler_angles(r, p, y),
-            );
+            start_from_planned = e.isometry();
             ok
         });
         let ct_ok = ct_ok && setup_ok;

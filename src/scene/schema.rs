@@ -375,6 +375,16 @@ pub struct SetupErrorSection {
     pub rpy_deg: [f64; 3],
 }
 
+impl SetupErrorSection {
+    /// The error as a pose (m, rad): `T(xyz) · R(rpy)`.
+    pub fn isometry(&self) -> nalgebra::Isometry3<f64> {
+        crate::math::pose_from_xyz_rpy(
+            self.xyz_mm.map(|v| v * 1e-3),
+            self.rpy_deg.map(f64::to_radians),
+        )
+    }
+}
+
 /// What a radiopaque body is made of, as x-rays see it.
 #[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
@@ -707,6 +717,17 @@ pub struct DrrRegistrationSection {
     /// The reference base on the body (a `[[tool]]` the tracker follows).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reference: Option<String>,
+    /// C-arm: the marker on the C-arm (a `[[tool]]` on its flange that the same tracker
+    /// follows, book §1.1.2). Each shot's view is then placed by the tracked marker and its
+    /// calibration `^Marker T_S5` (the tool's mount, known as in spec §2.5); without it the
+    /// views are where the C-arm's kinematics put them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub carm_marker: Option<String>,
+    /// C-arm: how far the calibration the registration assumes for `carm_marker` is from
+    /// the ring's true mount, `{ xyz_mm, rpy_deg }` (the assumed mount is the true one
+    /// times this). Default none: a perfect calibration.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub carm_calibration_error: Option<SetupErrorSection>,
     /// C-arm shots registered together. Default 2.
     #[serde(default = "default_shots")]
     pub shots: usize,

@@ -11,7 +11,7 @@ use nalgebra::{Isometry3, Point3, Translation3};
 
 use crate::bounds::fmt_num;
 use crate::control::drr_registration::{
-    DrrAnchor, DrrInputs, DrrPrepared, DrrRegistration, MAX_REFERENCE_SKEW_S,
+    CArmMarker, DrrAnchor, DrrInputs, DrrPrepared, DrrRegistration, MAX_REFERENCE_SKEW_S,
 };
 use crate::imaging::drr::Projection;
 use crate::scene::Problem;
@@ -145,12 +145,11 @@ pub(super) fn drr_registration(
                 ));
                 return None;
             };
-            for key in ["tracker", "reference"] {
-                let given = if key == "tracker" {
-                    &s.tracker
-                } else {
-                    &s.reference
-                };
+            for (key, given) in [
+                ("tracker", &s.tracker),
+                ("reference", &s.reference),
+                ("carm_marker", &s.carm_marker),
+            ] {
                 if given.is_some() {
                     c.problems.push(Problem::missing(
                         at.key(key),
@@ -179,7 +178,7 @@ pub(super) fn drr_registration(
             }
             (views, None)
         }
-        SensorKind::CArm(_) => {
+        SensorKind::CArm(carm) => {
             ok &= c.count_within(
                 at.key("shots"),
                 s.shots,
@@ -205,11 +204,25 @@ pub(super) fn drr_registration(
                 super::tracker_and_tool(c, &at.clone(), tracker, reference, inputs);
             let (sensor, tool) = (sensor?, tool?);
             let world_from_tracker = inputs.sensors[sensor.index()].kind.world_from_tracker()?;
+            let carm_marker = match &s.carm_marker {
+                Some(id) => Some(carm_marker(c, at, id, s, sensor, carm, inputs)?),
+                None => {
+                    if s.carm_calibration_error.is_some() {
+                        c.problems.push(Problem::missing(
+                            at.key("carm_calibration_error"),
+                            "is the error of the C-arm marker's calibration: give carm_marker = \"…\" too",
+                        ));
+                        return None;
+                    }
+                    None
+                }
+            };
             (
                 Vec::new(),
                 Some(DrrAnchor {
                     tracker: sensor,
                     reference: tool,
+                    carm_marker,
                     world_from_tracker,
                     shots: s.shots,
                     max_skew_ticks: crate::clock::ticks_at(MAX_REFERENCE_SKEW_S, inputs.physics_hz),
@@ -260,5 +273,50 @@ pub(super) fn drr_registration(
             .chain(s.targets_mm.iter().map(|t| mm(&t.0)))
             .collect(),
         undistort: s.undistort,
+    })
+}
+
+/// The C-arm's marker `id` of `at.carm_marker`: a tool on the C-arm's flange that `tracker`
+/// follows, with the shot's projection in that tool's frame (its calibration, spec §2.5).
+fn carm_marker(
+    c: &mut Checker,
+    at: &KeyPath,
+    id: &str,
+    s: &DrrRegistrationSection,
+    tracker: crate::ids::SensorId,
+    carm: &crate::sensors::carm::CArmImager,
+    inputs: &StackInputs<'_>,
+) -> Option<CArmMarker> {
+    let key = at.key("carm_marker");
+    let among = super::tracked_tool(c, &key, id, Some(tracker), inputs)?;
+    let tool = inputs.tools.iter().find(|t| t.id == id)?;
+    if tool.carrier != crate::room::tool::Carrier::Flange(carm.robot) {
+        c.problems.push(Problem::at(
+            key,
+            format!("\"{id}\""),
+            format!(
+                "is not on the C-arm `{}`: the marker that places its shots rides on its flange (give the tool robot = \"{}\")",
+                inputs.robot_ids[carm.robot.index()],
+                inputs.robot_ids[carm.robot.index()]
+            ),
+        ));
+        return None;
+    }
+    let mut assumed_mount = tool.carrier_from_tool;
+    if let Some(e) = &s.carm_calibration_error {
+        let ek = at.key("carm_calibration_error");
+        if !(c.within(ek.key("xyz_mm"), &e.xyz_mm, 1e3, "mm")
+            & c.within(ek.key("rpy_deg"), &e.rpy_deg, 90.0, "deg"))
+        {
+            return None;
+        }
+        assumed_mount *= e.isometry();
+    }
+    Some(CArmMarker {
+        tool: among,
+        view_in_marker: crate::registration::drr_registration::projection_moved(
+            &carm.projection(&Isometry3::identity()),
+            &crate::control::drr_registration::mm(&assumed_mount.inverse()),
+        ),
     })
 }
