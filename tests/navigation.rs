@@ -357,7 +357,7 @@ fn femur_navigation_registers_two_carm_shots_and_guides_the_drill() {
         failed(&still),
         ["elbow.cartesian_path.tool_to_target_final_mm"]
     );
-    assert!(m(&still, "tool_to_target_final_mm") > 1.5);
+    assert!(m(&still, "tool_to_target_final_mm") > 2.0);
     // The intensifier's distortion left in the images (spec §2.7): several times the error.
     let raw = run_model(&load(
         "femur_navigation.toml",
@@ -549,4 +549,51 @@ fn stereotaxic_biopsy_registers_the_frame_and_the_watchdog_stops_the_tool_as_tv_
     assert_eq!(at(&strict, "registration_failed").len(), 1);
     assert_eq!(metric(&strict, "needle.flange_path_length_m"), 0.0);
     assert_eq!(m(&strict, "tool_on_s"), 0.0);
+}
+
+/// A robot's instrument is radiopaque (issue 19 item 3): the C-arm's check shot at 21 s
+/// sees the steel drill guide where the arm holds it, and a guide of soft tissue barely.
+#[test]
+fn the_check_shot_sees_the_drill_guide_on_the_arm() {
+    use medrob::engine::Simulation;
+    use medrob::sensors::Reading;
+    let shot_at = |set: &[&str]| {
+        let model = load("femur_navigation.toml", set);
+        let fluoro = medrob::ids::SensorId::from_index(
+            model.sensors.iter().position(|s| s.id == "fluoro").unwrap(),
+        );
+        let elbow = medrob::ids::RobotId::from_index(
+            model.robots.iter().position(|r| r.id == "elbow").unwrap(),
+        );
+        let mut sim = Simulation::new(&model);
+        while sim.state().tick < 22_000 {
+            sim.step();
+            let view = sim.view();
+            if let Some(d) = view.delivered(fluoro)
+                && d.measured_at > 20_000
+                && let Reading::Xray(shot) = &d.value
+            {
+                // The guide's middle, 60 mm from the flange, where the room has it.
+                let mid = view.world_from_flange(elbow) * nalgebra::Point3::new(0.0, 0.0, 0.06);
+                let image = shot.images[0].clone();
+                let [c, r] = image.projection.project(&(mid * 1e3)).unwrap();
+                return (image, c, r);
+            }
+        }
+        panic!("no check shot");
+    };
+    let (steel, c, r) = shot_at(&[]);
+    let (soft, c2, r2) = shot_at(&["robot.1.instrument.radiopaque=\"soft_tissue\""]);
+    assert!((c - c2).abs() < 1e-6 && (r - r2).abs() < 1e-6);
+    let n = steel.attenuation.width as f64;
+    assert!(
+        c > 0.0 && c < n && r > 0.0 && r < n,
+        "the guide is in the shot: {c} {r}"
+    );
+    let at = |i: &medrob::sensors::xray_image::XrayImage| {
+        i.attenuation.data[r as usize * i.attenuation.width + c as usize] as f64
+    };
+    // The ray through the guide's axis crosses 10 mm of it (and the thigh): as metal it
+    // attenuates about one more e-fold than as soft tissue; not imaged, the two were equal.
+    assert!(at(&steel) - at(&soft) > 0.5, "{} {}", at(&steel), at(&soft));
 }

@@ -407,6 +407,16 @@ impl Recorder {
                             .map_err(e)?;
                     }
                 }
+                if li == d.flange
+                    && let Some(i) = &r.instrument
+                {
+                    let ps = PlacedShape {
+                        body_from_shape: i.flange_from_instrument,
+                        shape: i.shape,
+                    };
+                    log_shape(&rec, &format!("{entity}/instrument"), &ps, METAL_COLOR)
+                        .map_err(e)?;
+                }
                 tracks.push((
                     li,
                     PoseTrack {

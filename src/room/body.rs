@@ -222,14 +222,26 @@ impl BodyModel {
     }
 
     fn own_xray_parts(&self) -> Vec<crate::imaging::phantom::Part> {
-        use crate::imaging::phantom::{Part, Solid};
+        use crate::imaging::phantom::Part;
         if let Some(ct) = &self.ct {
             return ct.parts.clone();
         }
         let Some(tissue) = self.radiopaque else {
             return Vec::new();
         };
-        let solid = match self.shape {
+        vec![Part::new(
+            self.shape.solid_mm(),
+            Isometry3::identity(),
+            tissue,
+        )]
+    }
+}
+
+impl Shape {
+    /// The shape as an x-ray solid (mm), in the same frame.
+    pub fn solid_mm(&self) -> crate::imaging::phantom::Solid {
+        use crate::imaging::phantom::Solid;
+        match *self {
             Shape::Box { half_extents_m: h } => Solid::Box(Vector3::new(h[0], h[1], h[2]) * 1e3),
             Shape::Sphere { radius_m } => Solid::sphere(radius_m * 1e3),
             Shape::Capsule {
@@ -246,8 +258,7 @@ impl BodyModel {
                 radius: radius_m * 1e3,
                 half_length: half_length_m * 1e3,
             },
-        };
-        vec![Part::new(solid, Isometry3::identity(), tissue)]
+        }
     }
 }
 

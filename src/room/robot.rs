@@ -24,6 +24,35 @@ pub struct RobotModel {
     pub servo: ServoModel,
     /// `flange_from_tool`.
     pub flange_from_tool: Isometry3<f64>,
+    /// A radiopaque instrument on the flange.
+    pub instrument: Option<Instrument>,
+}
+
+/// A solid carried by a robot's flange that x-rays see (a drill guide, a needle holder).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Instrument {
+    /// Its shape, in its frame.
+    pub shape: crate::sim::shape::Shape,
+    /// `flange_from_instrument`.
+    pub flange_from_instrument: Isometry3<f64>,
+    /// What it is made of, as x-rays see it.
+    pub tissue: crate::imaging::attenuation::Tissue,
+}
+
+impl Instrument {
+    /// Its solid in the flange's frame (mm).
+    pub fn xray_parts(&self) -> Vec<crate::imaging::phantom::Part> {
+        let pose = self.flange_from_instrument;
+        let pose_mm = Isometry3::from_parts(
+            nalgebra::Translation3::from(pose.translation.vector * 1e3),
+            pose.rotation,
+        );
+        vec![crate::imaging::phantom::Part::new(
+            self.shape.solid_mm(),
+            pose_mm,
+            self.tissue,
+        )]
+    }
 }
 
 impl RobotModel {

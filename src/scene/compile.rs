@@ -400,6 +400,16 @@ fn compile_robots(
         };
         let world_from_base = c.pose(rp.key("base"), &r.base);
         let flange_from_tool = c.pose(rp.key("tool"), &r.tool);
+        let instrument = r.instrument.as_ref().and_then(|i| {
+            let ip = rp.key("instrument");
+            let shape = compile_shape(c, &ip.key("shape"), &i.shape);
+            let flange_from_instrument = c.pose(ip.key("pose"), &i.pose);
+            Some(crate::room::robot::Instrument {
+                shape: shape?,
+                flange_from_instrument,
+                tissue: i.radiopaque.tissue(),
+            })
+        });
         let bw_ok = c.positive(rp.key("servo").key("bandwidth_hz"), r.servo.bandwidth_hz);
         let lat_ok = c.non_negative(rp.key("servo").key("latency_ms"), r.servo.latency_ms);
         if lat_ok && ticks_ok && r.servo.latency_ms * 1e-3 >= s.duration_s {
@@ -460,6 +470,7 @@ fn compile_robots(
                 },
                 description: desc,
                 flange_from_tool,
+                instrument,
             },
         ));
     }

@@ -206,6 +206,28 @@ pub struct RobotSection {
     /// `flange_from_tool`: the tool frame on the flange (Cartesian control). Default identity.
     #[serde(default)]
     pub tool: PoseSpec,
+    /// An instrument on the flange (a drill guide, a needle holder) that x-rays and CT
+    /// slices see and the recording draws. Default none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub instrument: Option<InstrumentSection>,
+}
+
+/// `instrument = { shape, pose, radiopaque }` of a `[[robot]]`: a solid carried by its flange.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct InstrumentSection {
+    /// Its geometry (a cylinder or capsule along its z, a box, a sphere).
+    pub shape: ShapeSpec,
+    /// `flange_from_instrument`. Default identity.
+    #[serde(default)]
+    pub pose: PoseSpec,
+    /// What x-rays see it as. Default metal.
+    #[serde(default = "default_metal")]
+    pub radiopaque: RadiopaqueSpec,
+}
+
+fn default_metal() -> RadiopaqueSpec {
+    RadiopaqueSpec::Metal
 }
 
 fn default_bandwidth() -> f64 {

@@ -8,10 +8,10 @@
 
 use rand::Rng;
 
-use crate::ids::BodyId;
 use crate::imaging::analytic::PartsPhantom;
 use crate::imaging::drr::Projection;
 use crate::imaging::exposure::{blur, photon_noise};
+use crate::room::tool::Carrier;
 use std::sync::Arc;
 
 use nalgebra::Isometry3;
@@ -23,12 +23,14 @@ use crate::registration::drr_registration::projection_in_volume;
 use crate::room::view::RoomView;
 use crate::sources::patient::PatientModel;
 
-/// A body of the room that x-rays see: its solids in its frame (mm), or its CT volume.
+/// A body of the room that x-rays see, or a robot's instrument: its solids in its frame
+/// (mm), or its CT volume.
 #[derive(Clone, Debug)]
 pub struct RadiopaqueBody {
-    /// The body.
-    pub body: BodyId,
-    /// Its solids ([`crate::room::body::BodyModel::xray_parts`]).
+    /// What carries it: a body, or a robot's flange (an instrument).
+    pub carrier: Carrier,
+    /// Its solids ([`crate::room::body::BodyModel::xray_parts`],
+    /// [`crate::room::robot::Instrument::xray_parts`]).
     pub parts: Vec<Part>,
     /// A user's CT as attenuation (per mm, the body frame in mm), rendered like a DRR.
     pub volume: Option<Arc<DrrVolume>>,
@@ -36,7 +38,7 @@ pub struct RadiopaqueBody {
 
 impl PartialEq for RadiopaqueBody {
     fn eq(&self, o: &Self) -> bool {
-        self.body == o.body
+        self.carrier == o.carrier
             && self.parts == o.parts
             && match (&self.volume, &o.volume) {
                 (Some(a), Some(b)) => Arc::ptr_eq(a, b),
@@ -69,7 +71,10 @@ pub fn room_scene(view: &RoomView<'_>, bodies: &[RadiopaqueBody]) -> RoomScene {
     let mut parts = view.patient().map_or_else(Vec::new, |p| p.ct_parts(t));
     let mut volumes = Vec::new();
     for b in bodies {
-        let pose = view.body_pose(b.body);
+        let pose = match b.carrier {
+            Carrier::Body(body) => view.body_pose(body),
+            Carrier::Flange(robot) => view.world_from_flange(robot),
+        };
         let world_from_body_mm = Isometry3::from_parts(
             nalgebra::Translation3::from(pose.translation.vector * 1e3),
             pose.rotation,

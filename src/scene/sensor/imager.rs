@@ -42,9 +42,10 @@ pub(in crate::scene) fn compile_imagers(
 ) -> Vec<SensorModel> {
     use crate::scene::schema::{self as sch, ImagerKindSpec};
     let mut out = Vec::new();
-    // Each body x-rays see: its solids, or its CT volume (HU).
+    // Each body x-rays see: its solids, or its CT volume (HU); then the robots' instruments.
+    use crate::room::tool::Carrier;
     let radiopaque: Vec<(
-        crate::ids::BodyId,
+        Carrier,
         Vec<crate::imaging::phantom::Part>,
         Option<HuVolume>,
     )> = bodies
@@ -52,11 +53,19 @@ pub(in crate::scene) fn compile_imagers(
         .enumerate()
         .map(|(k, b)| {
             (
-                crate::ids::BodyId::from_index(k),
+                Carrier::Body(crate::ids::BodyId::from_index(k)),
                 b.xray_parts(),
                 b.ct.as_ref().and_then(|ct| ct.volume.clone()),
             )
         })
+        .chain(robots.iter().enumerate().filter_map(|(k, r)| {
+            let i = r.instrument.as_ref()?;
+            Some((
+                Carrier::Flange(crate::ids::RobotId::from_index(k)),
+                i.xray_parts(),
+                None,
+            ))
+        }))
         .filter(|(_, parts, volume)| !parts.is_empty() || volume.is_some())
         .collect();
     for (i, x) in &file.imager {
@@ -65,8 +74,8 @@ pub(in crate::scene) fn compile_imagers(
         if x.kind == ImagerKindSpec::CtSlice {
             let list = radiopaque
                 .iter()
-                .map(|(body, parts, _)| RadiopaqueBody {
-                    body: *body,
+                .map(|(carrier, parts, _)| RadiopaqueBody {
+                    carrier: *carrier,
                     parts: parts.clone(),
                     volume: None,
                 })
@@ -209,7 +218,7 @@ type HuVolume = std::sync::Arc<crate::imaging::volume::Volume<f32>>;
 fn with_bodies(
     mut kind: SensorKind,
     bodies: &[(
-        crate::ids::BodyId,
+        crate::room::tool::Carrier,
         Vec<crate::imaging::phantom::Part>,
         Option<HuVolume>,
     )],
@@ -222,8 +231,8 @@ fn with_bodies(
         });
     let list: Vec<RadiopaqueBody> = bodies
         .iter()
-        .map(|(body, parts, volume)| RadiopaqueBody {
-            body: *body,
+        .map(|(carrier, parts, volume)| RadiopaqueBody {
+            carrier: *carrier,
             parts: parts.clone(),
             volume: volume.as_ref().map(|v| {
                 std::sync::Arc::new(crate::imaging::drr::DrrVolume::new(
