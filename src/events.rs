@@ -370,6 +370,17 @@ pub enum RunEvent {
         /// The largest position residual of the direct solution (m).
         residual_m: f64,
     },
+    /// A C-arm's focal length was calibrated from a sphere phantom's images.
+    FocalCalibrated {
+        /// The stage.
+        calibration: StageId,
+        /// Shots used.
+        shots: usize,
+        /// The mean f̂ (mm).
+        focal_mm: f64,
+        /// The largest RMS reprojection residual of a shot (px).
+        residual_px: f64,
+    },
     /// A calibration stage could not solve (too few poses, no rotation).
     CalibrationFailed {
         /// The stage.
@@ -544,6 +555,7 @@ impl RunEvent {
             RunEvent::PivotCalibrated { .. } => "pivot_calibrated",
             RunEvent::CalibrationFailed { .. } => "calibration_failed",
             RunEvent::HandEyeCalibrated { .. } => "handeye_calibrated",
+            RunEvent::FocalCalibrated { .. } => "focal_calibrated",
             RunEvent::LandmarkDigitised { .. } => "landmark_digitised",
             RunEvent::LandmarkMissed { .. } => "landmark_missed",
             RunEvent::SurfaceDigitised { .. } => "surface_digitised",
@@ -575,6 +587,7 @@ impl RunEvent {
                 | RunEvent::TargetReachable { .. }
                 | RunEvent::PivotCalibrated { .. }
                 | RunEvent::HandEyeCalibrated { .. }
+                | RunEvent::FocalCalibrated { .. }
                 | RunEvent::LandmarkDigitised { .. }
                 | RunEvent::SurfaceDigitised { .. }
                 | RunEvent::PointsRegistered { .. }
@@ -869,6 +882,15 @@ impl RunEvent {
                 "calibration `{}`: hand-eye solved from {poses} pose pairs, largest position residual {:.3} mm",
                 n.stage(*calibration),
                 residual_m * 1e3
+            ),
+            RunEvent::FocalCalibrated {
+                calibration,
+                shots,
+                focal_mm,
+                residual_px,
+            } => format!(
+                "calibration `{}`: the C-arm's focal length is {focal_mm:.2} mm from {shots} shot(s) of the sphere phantom, largest RMS residual {residual_px:.2} px",
+                n.stage(*calibration)
             ),
             RunEvent::CalibrationFailed { calibration, why } => {
                 format!("calibration `{}` failed: {why}", n.stage(*calibration))

@@ -368,6 +368,24 @@ fn femur_navigation_registers_two_carm_shots_and_guides_the_drill() {
         ["elbow.cartesian_path.registration_error_max_mm"]
     );
     assert!(m(&raw, "registration_error_max_mm") > 2.0 * m(&r, "registration_error_max_mm"));
+    // The focal length measured on the sphere phantom's shot (Ex. 5.9): within a millimetre
+    // or two of the true 1 m where the data sheet says 0.98 m; the registration uses it.
+    assert_eq!(metric(&r, "focal.calibrated"), 1.0);
+    assert_eq!(metric(&r, "focal.shots"), 1.0);
+    assert!(metric(&r, "focal.focal_error_mm") < 2.0, "{}", r.summary());
+    assert_eq!(metric(&r, "focal.nominal_error_mm"), 20.0);
+    assert!(metric(&r, "focal.residual_max_px") < 1.0);
+    assert!(r.events.iter().any(|e| e.kind == "focal_calibrated"));
+    // Without it the sources are 20 mm off and the registration millimetres off.
+    let path = crate::common::scene_path("femur_navigation.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    assert!(text.contains("carm_focal = \"focal\"\n"));
+    let nominal = run_model(
+        &medrob::scene::load_str(&text.replace("carm_focal = \"focal\"\n", ""), &path, &[])
+            .unwrap(),
+    );
+    assert!(m(&nominal, "registration_error_max_mm") > 2.0);
+    assert!(!nominal.passed);
     // The views come from the C-arm's tracked ring and its calibration: 0.3° off there puts
     // the source 1.1 m away 5.8 mm off, and the registration millimetres off.
     let miscalibrated = run_model(&load(

@@ -164,9 +164,13 @@ fn render(inputs: &DrrInputs) -> Result<Rendered, String> {
 pub struct CArmMarker {
     /// Its index among the tracker's tools.
     pub tool: usize,
-    /// The C-arm's projection in the marker's frame (mm): the calibration `^Marker T_S5`
-    /// (spec §2.5, known) applied to the imager's source, detector and pixels.
-    pub view_in_marker: Projection,
+    /// The detector in the marker's frame (its calibration `^Marker T_S0`, spec §2.5), its
+    /// pixels and the nominal focal length.
+    pub detector: crate::sensors::carm::CArmDetector,
+    /// The `carm_focal` calibration whose focal length places the sources, and the last
+    /// exposure tick of its window (shots until then are its, not the registration's);
+    /// None: the nominal focal length.
+    pub focal: Option<(crate::ids::StageId, Tick)>,
 }
 
 /// A C-arm registration on a tracked reference base.
@@ -273,14 +277,24 @@ pub struct DrrResult {
     pub reference_from_image: Option<Isometry3<f64>>,
 }
 
-/// A C-arm shot waiting for the others: its image, its view in the base's frame and the
-/// base's pose at its exposure.
+/// Where a C-arm shot was taken from, in the base's frame at its exposure.
+#[derive(Clone, Debug, PartialEq)]
+pub enum ShotView {
+    /// Its projection as the C-arm's kinematics placed it (mm).
+    Placed(Projection),
+    /// The C-arm's marker, `reference_from_marker` (mm): the projection follows once the
+    /// focal length is known.
+    Marker(Isometry3<f64>),
+}
+
+/// A C-arm shot waiting for the others: its image, where it was taken from and the base's
+/// pose at its exposure.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Shot {
     /// The image.
     pub image: XrayImage,
-    /// Its projection in the base's frame at the exposure (mm).
-    pub view: Projection,
+    /// Where it was taken from.
+    pub view: ShotView,
     /// The exposure's tick.
     pub measured_at: Tick,
     /// `world_from_reference` at the exposure (m).
@@ -360,7 +374,7 @@ fn similarity(
 
 /// `T` in millimetres.
 pub fn mm(t: &Isometry3<f64>) -> Isometry3<f64> {
-    Isometry3::from_parts(Translation3::from(t.translation.vector * 1e3), t.rotation)
+    crate::math::isometry_mm(t)
 }
 
 /// `T` in metres, if finite.
@@ -414,11 +428,26 @@ impl DrrRegistration {
     fn register_shots(
         &self,
         shots: &[Shot],
+        focal_mm: f64,
         correction: &PlanCorrection,
     ) -> Result<DrrResult, CorrectionSkip> {
         let last = shots.last().ok_or(CorrectionSkip::NoImages)?;
         let live: Vec<Image> = shots.iter().map(|s| s.image.attenuation.clone()).collect();
-        let views: Vec<Projection> = shots.iter().map(|s| s.view.clone()).collect();
+        let marker = self.anchor.as_ref().and_then(|a| a.carm_marker.as_ref());
+        let views: Vec<Projection> = shots
+            .iter()
+            .filter_map(|s| match (&s.view, marker) {
+                (ShotView::Placed(p), _) => Some(p.clone()),
+                (ShotView::Marker(reference_from_marker), Some(m)) => Some(projection_moved(
+                    &m.detector.view_in_marker(focal_mm),
+                    reference_from_marker,
+                )),
+                (ShotView::Marker(_), None) => None,
+            })
+            .collect();
+        if views.len() != shots.len() {
+            return Err(CorrectionSkip::NoImages);
+        }
         let reference_from_world = last.world_from_reference.inverse();
         let guess =
             reference_from_world * correction.world_from_plan * self.world_from_image_planned;
@@ -514,13 +543,20 @@ impl DrrRegistration {
         task: TaskId,
         a: &DrrAnchor,
         st: &mut DrrRegistrationState,
-        images: &[XrayImage],
-        measured_at: Tick,
+        (images, measured_at): (&[XrayImage], Tick),
+        inbox: &Inbox<'_>,
         now: TaskTime,
         correction: &mut PlanCorrection,
         events: &mut Vec<RunEvent>,
     ) {
         if st.registered || st.pending_anchor.is_some() || st.shots.len() >= a.shots {
+            return;
+        }
+        if let Some(m) = &a.carm_marker
+            && let Some((_, until)) = m.focal
+            && measured_at <= until
+        {
+            // A shot of the focal-length calibration.
             return;
         }
         let skip = |why| RunEvent::CorrectionSkipped {
@@ -540,15 +576,16 @@ impl DrrRegistration {
         };
         let world_from_reference = a.world_from_tracker * tracker_from_reference;
         let view = match (&a.carm_marker, reference_from_marker) {
-            (Some(m), Some(reference_from_marker)) => {
-                projection_moved(&m.view_in_marker, &mm(&reference_from_marker))
-            }
+            (Some(_), Some(reference_from_marker)) => ShotView::Marker(mm(&reference_from_marker)),
             // Where the C-arm's kinematics put the beam, in the base's frame.
-            _ => projection_in_volume(&image.projection, &mm(&world_from_reference)),
+            _ => ShotView::Placed(projection_in_volume(
+                &image.projection,
+                &mm(&world_from_reference),
+            )),
         };
         let mut image = image.clone();
         if self.undistort {
-            undistort(&mut image);
+            crate::sensors::carm::undistort(&mut image);
         }
         st.shots.push(Shot {
             image,
@@ -556,10 +593,42 @@ impl DrrRegistration {
             measured_at,
             world_from_reference,
         });
-        if st.shots.len() < a.shots {
+        self.register_when_ready(task, a, st, inbox, now, correction, events);
+    }
+
+    /// Once every shot is in (and the focal length, when a calibration gives it), the
+    /// registration, its pause begun.
+    #[allow(clippy::too_many_arguments)]
+    fn register_when_ready(
+        &self,
+        task: TaskId,
+        a: &DrrAnchor,
+        st: &mut DrrRegistrationState,
+        inbox: &Inbox<'_>,
+        now: TaskTime,
+        correction: &mut PlanCorrection,
+        events: &mut Vec<RunEvent>,
+    ) {
+        if st.registered || st.pending_anchor.is_some() || st.shots.len() < a.shots {
             return;
         }
-        match self.register_shots(&st.shots, correction) {
+        let skip = |why| RunEvent::CorrectionSkipped {
+            task,
+            sensor: self.imager,
+            why,
+        };
+        let focal_mm = match &a.carm_marker {
+            Some(m) => match m.focal {
+                Some((stage, _)) => match inbox.stage(stage).and_then(|s| s.focal_mm()) {
+                    Some(f) => f,
+                    // The calibration has not solved yet: the shots wait for it.
+                    None => return,
+                },
+                None => m.detector.nominal_focal_mm,
+            },
+            None => f64::NAN,
+        };
+        match self.register_shots(&st.shots, focal_mm, correction) {
             Ok(r) => {
                 if self.refuse(task, &r, st, events) {
                     st.shots.clear();
@@ -617,65 +686,33 @@ impl DrrRegistration {
 }
 
 /// The base's pose (tracker frame) and the C-arm marker's in the base's frame at an
-/// exposure: the mean over the readings that saw them (the marker too, when there is one)
-/// within a window centred on the exposure, as wide as `max_skew_ticks` allows and as the
-/// readings after it reach, so that the tracker's noise averages out while the C-arm holds
-/// for the shot and a drifting bone leaves no lag; the nearest such reading alone when none
-/// came after it. None when no reading is near enough.
+/// exposure: each the mean of the readings around it that saw them (the marker too, when
+/// there is one; [`crate::math::mean_pose_around`]), so that the tracker's noise averages
+/// out while the C-arm holds for the shot. None when no reading is near enough.
 fn around_exposure(
     seen: &std::collections::VecDeque<Seen>,
     exposure: Tick,
     a: &DrrAnchor,
 ) -> Option<(Isometry3<f64>, Option<Isometry3<f64>>)> {
-    let usable = || {
-        seen.iter()
-            .filter(|s| a.carm_marker.is_none() || s.tracker_from_carm_marker.is_some())
-    };
-    let nearest = usable()
-        .map(|s| s.measured_at.abs_diff(exposure))
-        .min()
-        .filter(|&d| d <= a.max_skew_ticks)?;
-    let after = usable()
-        .filter(|s| s.measured_at >= exposure)
-        .map(|s| s.measured_at - exposure)
-        .max()
-        .unwrap_or(0);
-    let half = a.max_skew_ticks.min(after).max(nearest);
-    let window: Vec<&Seen> = usable()
-        .filter(|s| s.measured_at.abs_diff(exposure) <= half)
-        .collect();
-    let bases: Vec<Isometry3<f64>> = window.iter().map(|s| s.tracker_from_reference).collect();
-    let markers: Vec<Isometry3<f64>> = window
+    let usable = seen
         .iter()
-        .filter_map(|s| {
+        .filter(|s| a.carm_marker.is_none() || s.tracker_from_carm_marker.is_some());
+    let base = crate::math::mean_pose_around(
+        usable
+            .clone()
+            .map(|s| (s.measured_at, s.tracker_from_reference)),
+        exposure,
+        a.max_skew_ticks,
+    )?;
+    let marker = crate::math::mean_pose_around(
+        usable.filter_map(|s| {
             s.tracker_from_carm_marker
-                .map(|m| s.tracker_from_reference.inverse() * m)
-        })
-        .collect();
-    Some((
-        crate::math::mean_pose(&bases)?,
-        crate::math::mean_pose(&markers),
-    ))
-}
-
-/// A shot's image corrected by its calibration disk (spec §2.7, Example 5.7): the cubic
-/// polynomial D̂ with D̂(cross on the disk) ≈ where it was detected, and the image resampled
-/// at D̂ of each pixel, so that it is the exact projection again. Fewer than 10 crosses, or
-/// crosses that fit no polynomial, leave the image as it is.
-fn undistort(image: &mut crate::sensors::xray_image::XrayImage) {
-    use crate::registration::carm_calibration::warp_detector_image;
-    use crate::registration::deformation::Poly3LeastSquares;
-    if image.disk.len() < 10 {
-        return;
-    }
-    let (nominal, detected): (Vec<_>, Vec<_>) = image.disk.iter().copied().unzip();
-    let Ok(field) = Poly3LeastSquares::fit(&nominal, &detected) else {
-        return;
-    };
-    let p = &image.projection;
-    image.attenuation = warp_detector_image(&image.attenuation, p.principal_px, p.pitch_mm, |x| {
-        field.apply(x)
-    });
+                .map(|m| (s.measured_at, s.tracker_from_reference.inverse() * m))
+        }),
+        exposure,
+        a.max_skew_ticks,
+    );
+    Some((base, marker))
 }
 
 impl Corrector for DrrRegistration {
@@ -734,6 +771,7 @@ impl Corrector for DrrRegistration {
         correction.awaiting = !st.registered;
         if let Some(a) = &self.anchor {
             self.watch_reference(a, st, inbox);
+            self.register_when_ready(task, a, st, inbox, now, correction, events);
         }
         let Some(stamped) = inbox.reading(self.imager) else {
             return;
@@ -751,8 +789,8 @@ impl Corrector for DrrRegistration {
                 task,
                 a,
                 st,
-                &shot.images,
-                measured_at,
+                (&shot.images, measured_at),
+                inbox,
                 now,
                 correction,
                 events,

@@ -57,6 +57,11 @@ pub fn unit_direction(v: &Vector3<f64>) -> Option<Vector3<f64>> {
     Some((v / m).normalize())
 }
 
+/// A pose in metres as the same pose in millimetres.
+pub fn isometry_mm(t: &Isometry3<f64>) -> Isometry3<f64> {
+    Isometry3::from_parts(Translation3::from(t.translation.vector * 1e3), t.rotation)
+}
+
 /// The mean of nearby poses: translations averaged, rotations by the normalised sum of
 /// their quaternions turned to the first one's hemisphere (the chordal L2 mean, accurate
 /// for the small spreads of repeated measurements of one pose). None for no poses or a
@@ -80,6 +85,34 @@ pub fn mean_pose(poses: &[Isometry3<f64>]) -> Option<Isometry3<f64>> {
     t.iter()
         .all(|v| v.is_finite())
         .then(|| Isometry3::from_parts(Translation3::from(t), rotation))
+}
+
+/// The mean ([`mean_pose`]) of timed poses `(tick, pose)` around tick `at`: those within a
+/// window centred on `at`, as wide as `max_skew` allows and as the samples after `at` reach
+/// (so that a drifting pose leaves no lag), and at least wide enough for the nearest sample.
+/// None when no sample is within `max_skew`.
+pub fn mean_pose_around(
+    samples: impl Iterator<Item = (u64, Isometry3<f64>)> + Clone,
+    at: u64,
+    max_skew: u64,
+) -> Option<Isometry3<f64>> {
+    let nearest = samples
+        .clone()
+        .map(|(t, _)| t.abs_diff(at))
+        .min()
+        .filter(|&d| d <= max_skew)?;
+    let after = samples
+        .clone()
+        .filter(|(t, _)| *t >= at)
+        .map(|(t, _)| t - at)
+        .max()
+        .unwrap_or(0);
+    let half = max_skew.min(after).max(nearest);
+    let window: Vec<Isometry3<f64>> = samples
+        .filter(|(t, _)| t.abs_diff(at) <= half)
+        .map(|(_, p)| p)
+        .collect();
+    mean_pose(&window)
 }
 
 /// 64-bit FNV-1a hash: a stable hash for seeds, digests and scene hashes (std's

@@ -3,10 +3,12 @@
 //! command no device. Like a controller, a stage reads only its [`Inbox`]; the probes compare
 //! what it found with the truth.
 //!
-//! Kinds: the pivot calibration of a tracked pointer ([`pivot`]) and the digitiser of
-//! landmarks and surface points ([`digitise`]). What they remember is plain data
+//! Kinds: the pivot calibration of a tracked pointer ([`pivot`]), the digitiser of
+//! landmarks and surface points ([`digitise`]), the hand-eye calibration ([`handeye`]) and
+//! the C-arm's focal-length calibration on a sphere phantom ([`carm_focal`]). What they remember is plain data
 //! ([`state`]), which a task's inbox carries to a registering corrector.
 
+pub mod carm_focal;
 pub mod digitise;
 pub mod handeye;
 pub mod pivot;
@@ -27,6 +29,8 @@ pub enum StageKind {
     Digitise(digitise::DigitiseStage),
     /// The arm calibrating the tracker to itself (`A X = Y B`).
     HandEye(handeye::HandEyeStage),
+    /// The C-arm's focal length from a tracked sphere phantom (Ex. 5.9).
+    CarmFocal(carm_focal::CarmFocalStage),
 }
 
 impl StageKind {
@@ -36,11 +40,12 @@ impl StageKind {
             StageKind::Pivot(_) => "pivot",
             StageKind::Digitise(_) => "digitise",
             StageKind::HandEye(_) => "handeye",
+            StageKind::CarmFocal(_) => "carm_focal",
         }
     }
 
     /// Every kind's name, as scene messages list them.
-    pub const NAMES: [&'static str; 3] = ["pivot", "digitise", "handeye"];
+    pub const NAMES: [&'static str; 4] = ["pivot", "digitise", "handeye", "carm_focal"];
 }
 
 /// A calibration stage of the scene.
@@ -58,6 +63,7 @@ pub fn initial(model: &StageModel) -> StageState {
         StageKind::Pivot(_) => StageState::Pivot(Default::default()),
         StageKind::Digitise(_) => StageState::Digitise(Default::default()),
         StageKind::HandEye(_) => StageState::HandEye(Default::default()),
+        StageKind::CarmFocal(_) => StageState::CarmFocal(Default::default()),
     }
 }
 
@@ -77,6 +83,7 @@ pub fn update(
         (StageKind::HandEye(h), StageState::HandEye(s)) => {
             h.update(id, s, inbox, robots, now, events)
         }
+        (StageKind::CarmFocal(f), StageState::CarmFocal(s)) => f.update(id, s, inbox, now, events),
         // States are built from their kinds: they always match.
         _ => {}
     }

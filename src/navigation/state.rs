@@ -16,6 +16,8 @@ pub enum StageState {
     Digitise(DigitiseState),
     /// A hand-eye calibration's pose pairs and results.
     HandEye(HandEyeState),
+    /// A C-arm focal-length calibration's estimates and result.
+    CarmFocal(CarmFocalState),
 }
 
 impl StageState {
@@ -23,6 +25,14 @@ impl StageState {
     pub fn digitised(&self) -> Option<&DigitiseState> {
         match self {
             StageState::Digitise(d) => Some(d),
+            _ => None,
+        }
+    }
+
+    /// The C-arm's calibrated focal length (mm), once solved.
+    pub fn focal_mm(&self) -> Option<f64> {
+        match self {
+            StageState::CarmFocal(c) => c.outcome.as_ref()?.as_ref().ok().copied(),
             _ => None,
         }
     }
@@ -119,6 +129,27 @@ pub struct HandEyeState {
     pub book: Option<(Isometry3<f64>, Isometry3<f64>)>,
     /// Why it could not solve.
     pub failed: Option<String>,
+    /// When it solved (or failed).
+    pub solved_at: Option<Tick>,
+}
+
+/// What a C-arm focal-length calibration remembers.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct CarmFocalState {
+    /// Recent readings of the phantom relative to the C-arm's marker: (tick, pose, m).
+    pub(super) seen: std::collections::VecDeque<(Tick, Isometry3<f64>)>,
+    /// The measurement ticks of the last tracker reading and the last shot looked at.
+    pub(super) last_tracked_at: Option<Tick>,
+    /// See `last_tracked_at`.
+    pub(super) last_shot_at: Option<Tick>,
+    /// Each usable shot's f̂ (mm) and RMS reprojection residual (px).
+    pub focal_mm: Vec<f64>,
+    /// See `focal_mm`.
+    pub residual_px: Vec<f64>,
+    /// Shots in the window that could not be used.
+    pub missed: u64,
+    /// The mean f̂ (mm), or why there is none.
+    pub outcome: Option<Result<f64, String>>,
     /// When it solved (or failed).
     pub solved_at: Option<Tick>,
 }

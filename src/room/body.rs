@@ -207,6 +207,8 @@ pub struct BodyModel {
     pub start_from_planned: Isometry3<f64>,
     /// A stereotaxic frame screwed to it (its localizer rods are in its images).
     pub stereotaxic_frame: Option<crate::room::frame::StereotaxicFrameModel>,
+    /// Metal spheres in it (a calibration phantom's): centre (body frame, mm) and radius (mm).
+    pub xray_spheres: Vec<(nalgebra::Point3<f64>, f64)>,
 }
 
 impl BodyModel {
@@ -218,6 +220,13 @@ impl BodyModel {
         if let Some(frame) = &self.stereotaxic_frame {
             parts.extend(frame.rod_parts());
         }
+        parts.extend(self.xray_spheres.iter().map(|(c, r)| {
+            crate::imaging::phantom::Part::new(
+                crate::imaging::phantom::Solid::sphere(*r),
+                Isometry3::translation(c.x, c.y, c.z),
+                crate::imaging::attenuation::Tissue::Metal,
+            )
+        }));
         parts
     }
 

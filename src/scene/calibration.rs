@@ -3,6 +3,7 @@
 
 use crate::bounds;
 use crate::clock::ticks_at;
+use crate::navigation::carm_focal::CarmFocalStage;
 use crate::navigation::handeye::HandEyeStage;
 use crate::navigation::pivot::PivotStage;
 use crate::navigation::{StageKind, StageModel};
@@ -33,6 +34,9 @@ pub(super) fn compile_calibrations(
         let kind = match s.kind {
             CalibrationKindSpec::Pivot => pivot(c, &at, s, inputs).map(StageKind::Pivot),
             CalibrationKindSpec::Handeye => handeye(c, &at, s, inputs).map(StageKind::HandEye),
+            CalibrationKindSpec::CarmFocal => {
+                carm_focal(c, &at, s, inputs).map(StageKind::CarmFocal)
+            }
         };
         match kind {
             Some(kind) => out.push(StageModel {
@@ -101,6 +105,7 @@ fn pivot(
             ));
         }
     }
+    not_carm_focal(c, at, s, "pivot");
     let rate_ok = c.positive_max(at.key("rate_hz"), s.rate_hz, inputs.physics_hz, "Hz");
     if !(from_ok && to_ok && rate_ok) {
         return None;
@@ -193,6 +198,7 @@ fn handeye(
             ));
         }
     }
+    not_carm_focal(c, at, s, "handeye");
     if c.problems.len() != before {
         return None;
     }
@@ -205,5 +211,151 @@ fn handeye(
         robot: crate::ids::RobotId::from_index(robot?),
         at_ticks,
         solve_by_tick,
+    })
+}
+
+/// A problem for each carm_focal key given to another kind.
+fn not_carm_focal(
+    c: &mut Checker,
+    at: &KeyPath,
+    s: &crate::scene::schema::CalibrationSection,
+    kind: &str,
+) {
+    for (key, given) in [
+        ("imager", s.imager.is_some()),
+        ("carm_marker", s.carm_marker.is_some()),
+        ("spheres_mm", !s.spheres_mm.is_empty()),
+    ] {
+        if given {
+            c.problems.push(Problem::missing(
+                at.key(key),
+                format!("is not used by a {kind} calibration (it is a carm_focal key)"),
+            ));
+        }
+    }
+}
+
+/// The spec's phantom (§2.6): spheres at the origin and the tips of the x, y, z axes (mm).
+const SPEC_PHANTOM_L_MM: f64 = 50.0;
+
+fn carm_focal(
+    c: &mut Checker,
+    at: &KeyPath,
+    s: &crate::scene::schema::CalibrationSection,
+    inputs: &StackInputs<'_>,
+) -> Option<CarmFocalStage> {
+    use crate::sensors::SensorKind;
+    let before = c.problems.len();
+    let (tracker, phantom) = tracker_and_tool(c, at, &s.tracker, &s.tool, inputs);
+    let imager = super::stack::sensor_of(
+        c,
+        at.key("imager"),
+        s.imager.as_deref(),
+        inputs,
+        |k| matches!(k, SensorKind::CArm(_)),
+        ("a", "C-arm imager"),
+    );
+    let marker_id = match &s.carm_marker {
+        Some(m) => Some(m.as_str()),
+        None => {
+            c.problems.push(Problem::missing(
+                at.key("carm_marker"),
+                "a carm_focal calibration needs carm_marker = \"…\", the tracked marker on the C-arm",
+            ));
+            None
+        }
+    };
+    let marker =
+        marker_id.and_then(|m| tracked_tool(c, &at.key("carm_marker"), m, tracker, inputs));
+    for (key, given) in [
+        ("reference", s.reference.is_some()),
+        ("robot", s.robot.is_some()),
+        ("at_s", !s.at_s.is_empty()),
+    ] {
+        if given {
+            c.problems.push(Problem::missing(
+                at.key(key),
+                "is not used by a carm_focal calibration",
+            ));
+        }
+    }
+    let spheres: Vec<nalgebra::Point3<f64>> = if s.spheres_mm.is_empty() {
+        let l = SPEC_PHANTOM_L_MM;
+        vec![
+            nalgebra::Point3::origin(),
+            nalgebra::Point3::new(l, 0.0, 0.0),
+            nalgebra::Point3::new(0.0, l, 0.0),
+            nalgebra::Point3::new(0.0, 0.0, l),
+        ]
+    } else {
+        c.count_within(
+            at.key("spheres_mm"),
+            s.spheres_mm.len(),
+            2..=64,
+            "places 2 to 64 spheres",
+        );
+        for (k, p) in s.spheres_mm.iter().enumerate() {
+            c.within(at.key("spheres_mm").index(k), &p.0, 1e3, "mm");
+        }
+        s.spheres_mm
+            .iter()
+            .map(|p| nalgebra::Point3::from(p.0))
+            .collect()
+    };
+    if s.to_s.is_none() {
+        c.problems.push(Problem::missing(
+            at.key("to_s"),
+            "a carm_focal calibration needs to_s, the end of its window of shots (s): later shots are the registration's",
+        ));
+    }
+    let from_s = s.from_s.unwrap_or(0.0);
+    let to_s = s.to_s.unwrap_or(0.0);
+    if let Some(v) = s.from_s {
+        c.time(at.key("from_s"), v);
+    }
+    if let Some(v) = s.to_s
+        && c.time(at.key("to_s"), v)
+        && !(v > from_s)
+    {
+        c.problems.push(Problem::num(
+            at.key("to_s"),
+            v,
+            format!("must be after from_s = {}", bounds::fmt_num(from_s)),
+        ));
+    }
+    let imager = imager?;
+    let SensorKind::CArm(carm) = &inputs.sensors[imager.index()].kind else {
+        return None;
+    };
+    let marker_tool = marker_id.and_then(|m| inputs.tools.iter().find(|t| t.id == m));
+    if let Some(t) = marker_tool
+        && t.carrier != crate::room::tool::Carrier::Flange(carm.robot)
+    {
+        c.problems.push(Problem::at(
+            at.key("carm_marker"),
+            format!("\"{}\"", t.id),
+            format!(
+                "is not on the C-arm `{}`: give the tool robot = \"{}\"",
+                inputs.robot_ids[carm.robot.index()],
+                inputs.robot_ids[carm.robot.index()]
+            ),
+        ));
+    }
+    if c.problems.len() != before {
+        return None;
+    }
+    let hz = inputs.physics_hz;
+    let to_tick = ticks_at(to_s, hz);
+    Some(CarmFocalStage {
+        imager,
+        tracker: tracker?,
+        phantom: phantom?,
+        carm_marker: marker?,
+        spheres_mm: spheres,
+        detector: carm.detector(&marker_tool?.carrier_from_tool),
+        from_tick: ticks_at(from_s, hz),
+        to_tick,
+        solve_by_tick: to_tick.saturating_add(ticks_at(GRACE_S, hz)),
+        max_skew_ticks: ticks_at(crate::control::drr_registration::MAX_REFERENCE_SKEW_S, hz),
     })
 }

@@ -594,7 +594,27 @@ fn compile_bodies(
                 contact_noise_m: f.contact_noise_mm * 1e-3,
             })
         });
-        let ct_ok = ct_ok && !matches!(stereotaxic_frame, Some(None));
+        let mut xray_spheres = Vec::new();
+        let spheres_ok = b.xray_spheres.as_ref().is_none_or(|x| {
+            let sp = bp.key("xray_spheres");
+            let mut ok = c.positive_max(sp.key("radius_mm"), x.radius_mm, 50.0, "mm")
+                & c.count_within(
+                    sp.key("centres_mm"),
+                    x.centres_mm.len(),
+                    1..=64,
+                    "places 1 to 64 spheres",
+                );
+            for (k, p) in x.centres_mm.iter().enumerate() {
+                ok &= c.within(sp.key("centres_mm").index(k), &p.0, 1e3, "mm");
+            }
+            xray_spheres = x
+                .centres_mm
+                .iter()
+                .map(|p| (nalgebra::Point3::from(p.0), x.radius_mm))
+                .collect();
+            ok
+        });
+        let ct_ok = ct_ok && spheres_ok && !matches!(stereotaxic_frame, Some(None));
         let stereotaxic_frame = stereotaxic_frame.flatten();
         if shape.is_none() || kind.is_none() || !metal_ok || !ct_ok {
             rejected.push(b.id.clone());
@@ -610,6 +630,7 @@ fn compile_bodies(
                 radiopaque: b.radiopaque.map(|r| r.tissue()),
                 start_from_planned,
                 stereotaxic_frame,
+                xray_spheres,
                 metal: b.metal.as_ref().map(|m| crate::room::body::Metal {
                     strength_m: m.bias_mm * 1e-3,
                     reach_m: m.reach_mm * 1e-3,

@@ -437,6 +437,7 @@ pub(super) fn compile_patient(
                 radiopaque: None,
                 start_from_planned: Isometry3::identity(),
                 stereotaxic_frame: None,
+                xray_spheres: Vec::new(),
             });
         }
     }

@@ -349,6 +349,25 @@ pub struct BodySection {
     /// frame-contact sensor `<id>.frame_contact`. Default none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub stereotaxic_frame: Option<StereotaxicFrameSection>,
+    /// Metal spheres fixed in the body (a C-arm calibration phantom's, spec §2.6): x-rays
+    /// and CT slices see them. Default none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub xray_spheres: Option<XraySpheresSection>,
+}
+
+/// `xray_spheres = { centres_mm, radius_mm }` of a `[[body]]`.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct XraySpheresSection {
+    /// Their centres in the body frame (mm).
+    pub centres_mm: Vec<Xyz>,
+    /// Their radius (mm). Default 2.
+    #[serde(default = "default_sphere_radius_mm")]
+    pub radius_mm: f64,
+}
+
+fn default_sphere_radius_mm() -> f64 {
+    2.0
 }
 
 /// `stereotaxic_frame = { … }` of a `[[body]]` (book §1.1.3; spec registration.md §9.2):
@@ -750,6 +769,10 @@ pub struct DrrRegistrationSection {
     /// times this). Default none: a perfect calibration.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub carm_calibration_error: Option<SetupErrorSection>,
+    /// C-arm: a `[[calibration]]` of kind `carm_focal` whose focal length places the shots'
+    /// sources; the registration waits for it. Default none: the imager's `sid_nominal_m`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub carm_focal: Option<String>,
     /// C-arm shots registered together. Default 2.
     #[serde(default = "default_shots")]
     pub shots: usize,
@@ -1639,6 +1662,10 @@ pub struct ImagerSection {
     /// shipped C-arm's (`c_arm`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sid_m: Option<f64>,
+    /// The source–detector distance the C-arm's data give (m): what the registration and a
+    /// `carm_focal` calibration assume before measuring it. Default `sid_m` (`c_arm`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sid_nominal_m: Option<f64>,
     /// Angle of each beam from the vertical, in the room's x–z plane (deg). Default 45
     /// (`stereo_xray`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -1818,6 +1845,8 @@ pub enum CalibrationKindSpec {
     Pivot,
     /// The arm carries a marker plate through rest poses: `A X = Y B`.
     Handeye,
+    /// The C-arm's focal length from a tracked phantom's metal spheres (Ex. 5.9).
+    CarmFocal,
 }
 
 /// `[[calibration]]`: a calibration run in the room on what a tracker delivers.
@@ -1825,7 +1854,7 @@ pub enum CalibrationKindSpec {
 pub struct CalibrationSection {
     /// Id (its metrics are `<id>.<metric>`).
     pub id: String,
-    /// Kind: `pivot` or `handeye`.
+    /// Kind: `pivot`, `handeye` or `carm_focal`.
     pub kind: CalibrationKindSpec,
     /// The tracker read.
     pub tracker: String,
@@ -1850,6 +1879,17 @@ pub struct CalibrationSection {
     /// Handeye: the times (s) at which the arm rests in a pose, increasing.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub at_s: Vec<f64>,
+    /// Carm_focal: the C-arm imager (`tool` is the phantom, a `[[tool]]` on the body with the
+    /// spheres).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub imager: Option<String>,
+    /// Carm_focal: the C-arm's marker (a `[[tool]]` on its flange that the tracker follows).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub carm_marker: Option<String>,
+    /// Carm_focal: the sphere centres in the phantom's tool frame (mm). Default the spec's:
+    /// the origin and the tips of its x, y and z axes at 50 mm.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub spheres_mm: Vec<Xyz>,
 }
 
 fn default_calibration_hz() -> f64 {

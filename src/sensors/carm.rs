@@ -16,6 +16,39 @@ use super::xray::XrayShot;
 use super::xray_image::{ImageSpec, RadiopaqueBody, image_scene, room_scene};
 use super::{Reading, Sample, Sensor, SensorRngs};
 
+/// The C-arm's detector as the software knows it: the marker's calibration and the pixels.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CArmDetector {
+    /// `marker_from_detector` (mm): the detector frame S0 has its origin at the detector's
+    /// centre, x along the columns, y along the rows, z = x × y away from the source.
+    pub marker_from_detector_mm: Isometry3<f64>,
+    /// Pixels per side.
+    pub size_px: [usize; 2],
+    /// Pixel pitch (mm).
+    pub pitch_mm: f64,
+    /// The focal length the C-arm's data give (mm).
+    pub nominal_focal_mm: f64,
+}
+
+impl CArmDetector {
+    /// The C-arm's projection in the marker's frame (mm) for focal length `f_mm`: the
+    /// detector where the calibration puts it, the source `f_mm` in front of it.
+    pub fn view_in_marker(&self, f_mm: f64) -> Projection {
+        let d = &self.marker_from_detector_mm;
+        let u = d.rotation * Vector3::z_axis();
+        let col = d.rotation * Vector3::x_axis();
+        let centre = d * Point3::origin();
+        Projection::c_arm(
+            centre - u.into_inner() * (f_mm / 2.0),
+            u,
+            col,
+            f_mm,
+            self.size_px,
+            self.pitch_mm,
+        )
+    }
+}
+
 /// A C-arm imager's static description.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CArmImager {
@@ -23,6 +56,9 @@ pub struct CArmImager {
     pub robot: RobotId,
     /// Source–detector distance f (m).
     pub sid_m: f64,
+    /// The source–detector distance the C-arm's data give (m): what the software assumes
+    /// until a calibration measures it.
+    pub sid_nominal_m: f64,
     /// Square detector side (m).
     pub detector_m: f64,
     /// How it images.
@@ -48,6 +84,35 @@ pub struct IntensifierDistortion {
 }
 
 impl CArmImager {
+    /// The detector as the software knows it through a marker mounted on the flange at
+    /// `beam_from_marker` (its calibration `^Marker T_S0`, spec §2.5, known exactly): the
+    /// detector frame S0 at the detector's centre, x along the columns, y along the rows,
+    /// z away from the source; the nominal focal length.
+    pub fn detector(&self, beam_from_marker: &Isometry3<f64>) -> CArmDetector {
+        let truth = self.projection(&Isometry3::identity());
+        let [col, row] = truth.axes;
+        let rotation = nalgebra::UnitQuaternion::from_basis_unchecked(&[
+            col.into_inner(),
+            row.into_inner(),
+            col.cross(&row),
+        ]);
+        let beam_from_detector_mm = Isometry3::from_parts(
+            nalgebra::Translation3::from(truth.detector_centre_mm.coords),
+            rotation,
+        );
+        let marker_from_beam_mm = Isometry3::from_parts(
+            nalgebra::Translation3::from(beam_from_marker.translation.vector * 1e3),
+            beam_from_marker.rotation,
+        )
+        .inverse();
+        CArmDetector {
+            marker_from_detector_mm: marker_from_beam_mm * beam_from_detector_mm,
+            size_px: truth.size_px,
+            pitch_mm: truth.pitch_mm[0],
+            nominal_focal_mm: self.sid_nominal_m * 1e3,
+        }
+    }
+
     /// The projection (world mm) of the beam frame `world_from_beam` (S5).
     pub fn projection(&self, world_from_beam: &Isometry3<f64>) -> Projection {
         let n = self.image.size_px;
@@ -94,6 +159,26 @@ fn distort(
             (detected.x.abs() < half[0] && detected.y.abs() < half[1]).then_some((g, detected))
         })
         .collect();
+}
+
+/// A shot's image corrected by its calibration disk (spec §2.7, Example 5.7): the cubic
+/// polynomial D̂ with D̂(cross on the disk) ≈ where it was detected, and the image resampled
+/// at D̂ of each pixel, so that it is the exact projection again. Fewer than 10 crosses, or
+/// crosses that fit no polynomial, leave the image as it is.
+pub fn undistort(image: &mut super::xray_image::XrayImage) {
+    use crate::registration::carm_calibration::warp_detector_image;
+    use crate::registration::deformation::Poly3LeastSquares;
+    if image.disk.len() < 10 {
+        return;
+    }
+    let (nominal, detected): (Vec<_>, Vec<_>) = image.disk.iter().copied().unzip();
+    let Ok(field) = Poly3LeastSquares::fit(&nominal, &detected) else {
+        return;
+    };
+    let p = &image.projection;
+    image.attenuation = warp_detector_image(&image.attenuation, p.principal_px, p.pitch_mm, |x| {
+        field.apply(x)
+    });
 }
 
 impl Sensor for CArmImager {
@@ -153,5 +238,53 @@ impl Sensor for CArmImager {
                 images: shot.images.len(),
             });
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The detector a marker's calibration gives, with the true focal length, is the
+    /// imager's own projection wherever the C-arm is; with another focal length the
+    /// detector stays and only the source moves.
+    #[test]
+    fn the_marker_calibrated_detector_reproduces_the_imagers_projection() {
+        let imager = CArmImager {
+            robot: RobotId::from_index(0),
+            sid_m: 1.0,
+            sid_nominal_m: 0.98,
+            detector_m: 0.3,
+            image: ImageSpec {
+                size_px: 128,
+                photons_per_px: 0.0,
+                blur_px: 0.0,
+                mu_water_per_mm: 0.02,
+            },
+            bodies: Vec::new(),
+            distortion: None,
+        };
+        let beam_from_marker = crate::math::pose_from_xyz_rpy([0.05, -0.2, 0.6], [0.3, -0.2, 1.1]);
+        let world_from_beam = crate::math::pose_from_xyz_rpy([0.1, 0.4, 0.9], [2.0, 0.5, -1.0]);
+        let d = imager.detector(&beam_from_marker);
+        assert_eq!(d.nominal_focal_mm, 980.0);
+        let world_from_marker_mm =
+            crate::control::drr_registration::mm(&(world_from_beam * beam_from_marker));
+        let moved = |f: f64| {
+            crate::registration::drr_registration::projection_moved(
+                &d.view_in_marker(f),
+                &world_from_marker_mm,
+            )
+        };
+        let truth = imager.projection(&world_from_beam);
+        let p = moved(1000.0);
+        assert!((p.source_mm - truth.source_mm).norm() < 1e-9);
+        assert!((p.detector_centre_mm - truth.detector_centre_mm).norm() < 1e-9);
+        for k in 0..2 {
+            assert!((p.axes[k].into_inner() - truth.axes[k].into_inner()).norm() < 1e-12);
+        }
+        let short = moved(980.0);
+        assert!((short.detector_centre_mm - truth.detector_centre_mm).norm() < 1e-9);
+        assert!(((short.source_mm - truth.source_mm).norm() - 20.0).abs() < 1e-9);
     }
 }

@@ -241,3 +241,62 @@ impl Probe for HandEyeProbe {
         }
     }
 }
+
+/// A C-arm focal-length calibration against the truth: f̂ against the imager's true
+/// source–detector distance, beside the nominal one's error.
+#[derive(Clone, Debug)]
+pub struct CarmFocalProbe {
+    stage: StageId,
+}
+
+const CARM_FOCAL_METRICS: [&str; 6] = [
+    "calibrated",
+    "shots",
+    "focal_mm",
+    "focal_error_mm",
+    "nominal_error_mm",
+    "residual_max_px",
+];
+
+impl CarmFocalProbe {
+    /// For stage `stage`.
+    pub fn new(stage: StageId) -> Self {
+        Self { stage }
+    }
+}
+
+impl Probe for CarmFocalProbe {
+    fn names(&self, model: &Model, out: &mut Vec<String>) {
+        let id = &model.stages[self.stage.index()].id;
+        out.extend(CARM_FOCAL_METRICS.iter().map(|m| format!("{id}.{m}")));
+    }
+
+    fn observe(&mut self, _view: &Observation<'_>) {}
+
+    fn finish(&self, view: &Observation<'_>, _completed: bool, out: &mut MetricMap) {
+        let model = view.model();
+        let stage = &model.stages[self.stage.index()];
+        let (StageKind::CarmFocal(f), StageState::CarmFocal(st)) =
+            (&stage.kind, view.stage(self.stage))
+        else {
+            return;
+        };
+        let truth_mm = match &model.sensors[f.imager.index()].kind {
+            crate::sensors::SensorKind::CArm(c) => c.sid_m * 1e3,
+            _ => f64::NAN,
+        };
+        let found = st.outcome.as_ref().and_then(|o| o.as_ref().ok()).copied();
+        let values = [
+            f64::from(u8::from(found.is_some())),
+            st.focal_mm.len() as f64,
+            found.unwrap_or(f64::NAN),
+            found.map_or(f64::NAN, |v| (v - truth_mm).abs()),
+            (f.detector.nominal_focal_mm - truth_mm).abs(),
+            st.residual_px.iter().copied().fold(f64::NAN, f64::max),
+        ];
+        let id = &stage.id;
+        for (m, v) in CARM_FOCAL_METRICS.iter().zip(values) {
+            out.insert(format!("{id}.{m}"), v);
+        }
+    }
+}

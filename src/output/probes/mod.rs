@@ -153,6 +153,8 @@ pub enum ProbeKind {
     Digitise(calibration::DigitiseProbe),
     /// A hand-eye calibration against the truth.
     HandEye(calibration::HandEyeProbe),
+    /// A C-arm focal-length calibration against the truth.
+    CarmFocal(calibration::CarmFocalProbe),
     /// A navigated task's accuracy chain.
     Registration(Box<registration::RegistrationProbe>),
     /// A mode-2 task registered on DRRs.
@@ -180,6 +182,7 @@ impl ProbeKind {
             ProbeKind::Calibration(p) => p,
             ProbeKind::Digitise(p) => p,
             ProbeKind::HandEye(p) => p,
+            ProbeKind::CarmFocal(p) => p,
             ProbeKind::Registration(p) => p.as_ref(),
             ProbeKind::Drr(p) => p.as_ref(),
             ProbeKind::Stereotaxy(p) => p.as_ref(),
@@ -204,6 +207,7 @@ impl ProbeKind {
             ProbeKind::Calibration(p) => p,
             ProbeKind::Digitise(p) => p,
             ProbeKind::HandEye(p) => p,
+            ProbeKind::CarmFocal(p) => p,
             ProbeKind::Registration(p) => p.as_mut(),
             ProbeKind::Drr(p) => p.as_mut(),
             ProbeKind::Stereotaxy(p) => p.as_mut(),
@@ -310,6 +314,9 @@ impl Probes {
                 }
                 crate::navigation::StageKind::HandEye(_) => {
                     ProbeKind::HandEye(calibration::HandEyeProbe::new(id))
+                }
+                crate::navigation::StageKind::CarmFocal(_) => {
+                    ProbeKind::CarmFocal(calibration::CarmFocalProbe::new(id))
                 }
             });
         }

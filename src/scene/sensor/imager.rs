@@ -112,6 +112,7 @@ pub(in crate::scene) fn compile_imagers(
                 vec![
                     ("robot", x.robot.is_some()),
                     ("sid_m", x.sid_m.is_some()),
+                    ("sid_nominal_m", x.sid_nominal_m.is_some()),
                     ("slices", x.slices.is_some()),
                     ("distortion", x.distortion.is_some()),
                 ],
@@ -379,6 +380,8 @@ fn carm_imager(
     use crate::sim::urdf::AnalyticKind;
     let sid_m = x.sid_m.unwrap_or(crate::scene::schema::DEFAULT_CARM_SID_M);
     *ok &= c.positive_max(xp.key("sid_m"), sid_m, 100.0, "m");
+    let sid_nominal_m = x.sid_nominal_m.unwrap_or(sid_m);
+    *ok &= c.positive_max(xp.key("sid_nominal_m"), sid_nominal_m, 100.0, "m");
     let carms: Vec<&str> = robots
         .iter()
         .filter(|r| {
@@ -446,6 +449,7 @@ fn carm_imager(
         crate::sensors::carm::CArmImager {
             robot: RobotId::from_index(k),
             sid_m,
+            sid_nominal_m,
             detector_m: detector_size_m,
             image: image?,
             bodies: Vec::new(),

@@ -40,6 +40,7 @@ pub(super) fn ct_slice_imager(
         ("source_distance_m", x.source_distance_m.is_some()),
         ("detector_distance_m", x.detector_distance_m.is_some()),
         ("sid_m", x.sid_m.is_some()),
+        ("sid_nominal_m", x.sid_nominal_m.is_some()),
         ("beam_angle_deg", x.beam_angle_deg.is_some()),
         ("detector_size_m", x.detector_size_m.is_some()),
         ("noise_mm", x.noise_mm.is_some()),

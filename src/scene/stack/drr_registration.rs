@@ -205,14 +205,35 @@ pub(super) fn drr_registration(
             let (sensor, tool) = (sensor?, tool?);
             let world_from_tracker = inputs.sensors[sensor.index()].kind.world_from_tracker()?;
             let carm_marker = match &s.carm_marker {
-                Some(id) => Some(carm_marker(c, at, id, s, sensor, carm, inputs)?),
+                Some(id) => Some(carm_marker(
+                    c,
+                    at,
+                    id,
+                    s,
+                    (imager, sensor),
+                    carm,
+                    (inputs, nav),
+                )?),
                 None => {
-                    if s.carm_calibration_error.is_some() {
-                        c.problems.push(Problem::missing(
-                            at.key("carm_calibration_error"),
-                            "is the error of the C-arm marker's calibration: give carm_marker = \"…\" too",
-                        ));
-                        return None;
+                    for (key, given, what) in [
+                        (
+                            "carm_calibration_error",
+                            s.carm_calibration_error.is_some(),
+                            "is the error of the C-arm marker's calibration",
+                        ),
+                        (
+                            "carm_focal",
+                            s.carm_focal.is_some(),
+                            "places the shots by the C-arm's tracked marker",
+                        ),
+                    ] {
+                        if given {
+                            c.problems.push(Problem::missing(
+                                at.key(key),
+                                format!("{what}: give carm_marker = \"…\" too"),
+                            ));
+                            return None;
+                        }
                     }
                     None
                 }
@@ -283,9 +304,9 @@ fn carm_marker(
     at: &KeyPath,
     id: &str,
     s: &DrrRegistrationSection,
-    tracker: crate::ids::SensorId,
+    (imager, tracker): (crate::ids::SensorId, crate::ids::SensorId),
     carm: &crate::sensors::carm::CArmImager,
-    inputs: &StackInputs<'_>,
+    (inputs, nav): (&StackInputs<'_>, &Navigation<'_>),
 ) -> Option<CArmMarker> {
     let key = at.key("carm_marker");
     let among = super::tracked_tool(c, &key, id, Some(tracker), inputs)?;
@@ -312,11 +333,38 @@ fn carm_marker(
         }
         assumed_mount *= e.isometry();
     }
+    let focal = match &s.carm_focal {
+        Some(f) => {
+            let stage = nav.stages.iter().position(|st| &st.id == f);
+            match stage.map(|k| &nav.stages[k].kind) {
+                Some(crate::navigation::StageKind::CarmFocal(cf)) => {
+                    if cf.imager != imager {
+                        c.problems.push(Problem::at(
+                            at.key("carm_focal"),
+                            format!("\"{f}\""),
+                            "calibrates another imager than this registration's",
+                        ));
+                        return None;
+                    }
+                    stage.map(|k| (crate::ids::StageId::from_index(k), cf.to_tick))
+                }
+                _ => {
+                    if !nav.rejected.iter().any(|r| r == f) {
+                        c.problems.push(Problem::at(
+                            at.key("carm_focal"),
+                            format!("\"{f}\""),
+                            "is not a [[calibration]] of kind carm_focal of the scene",
+                        ));
+                    }
+                    return None;
+                }
+            }
+        }
+        None => None,
+    };
     Some(CArmMarker {
         tool: among,
-        view_in_marker: crate::registration::drr_registration::projection_moved(
-            &carm.projection(&Isometry3::identity()),
-            &crate::control::drr_registration::mm(&assumed_mount.inverse()),
-        ),
+        detector: carm.detector(&assumed_mount),
+        focal,
     })
 }
