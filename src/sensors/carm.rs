@@ -268,8 +268,7 @@ mod tests {
         let world_from_beam = crate::math::pose_from_xyz_rpy([0.1, 0.4, 0.9], [2.0, 0.5, -1.0]);
         let d = imager.detector(&beam_from_marker);
         assert_eq!(d.nominal_focal_mm, 980.0);
-        let world_from_marker_mm =
-            crate::control::drr_registration::mm(&(world_from_beam * beam_from_marker));
+        let world_from_marker_mm = crate::math::isometry_mm(&(world_from_beam * beam_from_marker));
         let moved = |f: f64| {
             crate::registration::drr_registration::projection_moved(
                 &d.view_in_marker(f),

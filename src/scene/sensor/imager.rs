@@ -381,7 +381,9 @@ fn carm_imager(
     let sid_m = x.sid_m.unwrap_or(crate::scene::schema::DEFAULT_CARM_SID_M);
     *ok &= c.positive_max(xp.key("sid_m"), sid_m, 100.0, "m");
     let sid_nominal_m = x.sid_nominal_m.unwrap_or(sid_m);
-    *ok &= c.positive_max(xp.key("sid_nominal_m"), sid_nominal_m, 100.0, "m");
+    if x.sid_nominal_m.is_some() {
+        *ok &= c.positive_max(xp.key("sid_nominal_m"), sid_nominal_m, 100.0, "m");
+    }
     let carms: Vec<&str> = robots
         .iter()
         .filter(|r| {
