@@ -40,6 +40,7 @@ use crate::events::{CorrectionSkip, RunEvent};
 use crate::ids::{BodyId, SensorId, TaskId};
 use crate::imaging::drr::{DrrVolume, Projection};
 use crate::imaging::image::Image;
+use crate::math::isometry_mm as mm;
 use crate::registration::drr_registration::{
     DrrLibrary, match_library, projection_in_volume, projection_moved, refine,
 };
@@ -370,11 +371,6 @@ fn similarity(
             .fold(f64::INFINITY, f64::min),
         Err(_) => 0.0,
     }
-}
-
-/// `T` in millimetres.
-pub fn mm(t: &Isometry3<f64>) -> Isometry3<f64> {
-    crate::math::isometry_mm(t)
 }
 
 /// `T` in metres, if finite.

@@ -132,6 +132,21 @@ mod tests {
     use approx::assert_relative_eq;
 
     #[test]
+    fn the_mean_around_a_tick_is_centred_on_it_and_needs_a_near_sample() {
+        // A pose drifting 1 mm per tick along x: the centred mean is the pose at the tick.
+        let at = |t: u64| Isometry3::translation(t as f64 * 1e-3, 0.0, 0.0);
+        let samples: Vec<(u64, Isometry3<f64>)> = (0..20).map(|t| (t, at(t))).collect();
+        let x = |m: Option<Isometry3<f64>>| m.unwrap().translation.vector.x;
+        // Samples reach 9 ticks past tick 10, the skew allows 5: ticks 5–15.
+        assert!((x(mean_pose_around(samples.iter().copied(), 10, 5)) - 0.010).abs() < 1e-12);
+        // Only 2 ticks past tick 17: the window shrinks to 15–19, still centred.
+        assert!((x(mean_pose_around(samples.iter().copied(), 17, 5)) - 0.017).abs() < 1e-12);
+        // Nothing after tick 25: the nearest sample (19) alone, if within the skew.
+        assert!((x(mean_pose_around(samples.iter().copied(), 22, 5)) - 0.019).abs() < 1e-12);
+        assert!(mean_pose_around(samples.iter().copied(), 30, 5).is_none());
+    }
+
+    #[test]
     fn the_mean_pose_of_a_symmetric_spread_is_its_centre() {
         let centre = pose_from_xyz_rpy([0.1, -0.2, 0.3], [2.0, -1.0, 3.1]);
         // Perturbations in pairs ±, one quaternion given with the opposite sign.

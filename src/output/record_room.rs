@@ -786,10 +786,7 @@ fn draw_drr_registration(
                 .with_colors([[90, 140, 255, 120]]),
         )?;
     }
-    let world_from_ct_mm = nalgebra::Isometry3::from_parts(
-        nalgebra::Translation3::from(r.world_from_image.translation.vector * 1e3),
-        r.world_from_image.rotation,
-    );
+    let world_from_ct_mm = crate::math::isometry_mm(&r.world_from_image);
     let Ok((_, volume)) = d.prepared.get() else {
         return Ok(());
     };

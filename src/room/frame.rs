@@ -29,10 +29,7 @@ impl StereotaxicFrameModel {
     /// The nine rods as metal cylinders in the body's frame (mm): per N the two parallel
     /// rods along z over `[z0, z0 + L]` and the diagonal from rod 1's bottom to rod 3's top.
     pub fn rod_parts(&self) -> Vec<Part> {
-        let body_from_frame_mm = Isometry3::from_parts(
-            Translation3::from(self.body_from_frame.translation.vector * 1e3),
-            self.body_from_frame.rotation,
-        );
+        let body_from_frame_mm = crate::math::isometry_mm(&self.body_from_frame);
         let r = self.rod_radius_mm;
         let mut out = Vec::with_capacity(3 * self.localizers.len());
         for n in &self.localizers {

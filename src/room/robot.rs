@@ -43,10 +43,7 @@ impl Instrument {
     /// Its solid in the flange's frame (mm).
     pub fn xray_parts(&self) -> Vec<crate::imaging::phantom::Part> {
         let pose = self.flange_from_instrument;
-        let pose_mm = Isometry3::from_parts(
-            nalgebra::Translation3::from(pose.translation.vector * 1e3),
-            pose.rotation,
-        );
+        let pose_mm = crate::math::isometry_mm(&pose);
         vec![crate::imaging::phantom::Part::new(
             self.shape.solid_mm(),
             pose_mm,

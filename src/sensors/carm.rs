@@ -100,11 +100,7 @@ impl CArmImager {
             nalgebra::Translation3::from(truth.detector_centre_mm.coords),
             rotation,
         );
-        let marker_from_beam_mm = Isometry3::from_parts(
-            nalgebra::Translation3::from(beam_from_marker.translation.vector * 1e3),
-            beam_from_marker.rotation,
-        )
-        .inverse();
+        let marker_from_beam_mm = crate::math::isometry_mm(beam_from_marker).inverse();
         CArmDetector {
             marker_from_detector_mm: marker_from_beam_mm * beam_from_detector_mm,
             size_px: truth.size_px,

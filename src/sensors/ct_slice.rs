@@ -79,14 +79,7 @@ impl CtScanner {
     /// The slices of `parts` (world mm, painting order: later parts replace what they
     /// overlap), noise from `noise`.
     pub fn scan(&self, parts: &[Part], noise: &mut impl rand::Rng) -> CtScan {
-        let scanner_from_world_mm = {
-            let w = self.world_from_scanner;
-            Isometry3::from_parts(
-                nalgebra::Translation3::from(w.translation.vector * 1e3),
-                w.rotation,
-            )
-            .inverse()
-        };
+        let scanner_from_world_mm = crate::math::isometry_mm(&self.world_from_scanner).inverse();
         let placed: Vec<Placed> = parts
             .iter()
             .map(|p| {

@@ -75,10 +75,7 @@ pub fn room_scene(view: &RoomView<'_>, bodies: &[RadiopaqueBody]) -> RoomScene {
             Carrier::Body(body) => view.body_pose(body),
             Carrier::Flange(robot) => view.world_from_flange(robot),
         };
-        let world_from_body_mm = Isometry3::from_parts(
-            nalgebra::Translation3::from(pose.translation.vector * 1e3),
-            pose.rotation,
-        );
+        let world_from_body_mm = crate::math::isometry_mm(&pose);
         parts.extend(b.parts.iter().map(|p| Part {
             pose: world_from_body_mm * p.pose,
             ..*p

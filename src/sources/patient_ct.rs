@@ -5,7 +5,7 @@
 //! cancellous bone, the target tumour, fiducials metal spheres of 1 mm; the couch is left
 //! out (it is not the patient's).
 
-use nalgebra::{Isometry3, Point3, Translation3, Vector3};
+use nalgebra::{Isometry3, Point3, Vector3};
 
 use crate::imaging::attenuation::Tissue;
 use crate::imaging::phantom::{Part, Solid, voxelise};
@@ -66,10 +66,7 @@ impl PatientModel {
             for i in self.of_role(role) {
                 let s = &self.structures[i];
                 let pose = self.world_from_structure(i, t);
-                let pose_mm = Isometry3::from_parts(
-                    Translation3::from(pose.translation.vector * 1e3),
-                    pose.rotation,
-                );
+                let pose_mm = crate::math::isometry_mm(&pose);
                 match (role, &s.shape) {
                     (Role::Fiducial, _) => parts.push(Part::new(
                         Solid::sphere(FIDUCIAL_MM),

@@ -7,7 +7,7 @@
 
 use std::sync::Arc;
 
-use nalgebra::{Isometry3, Point3, Translation3};
+use nalgebra::Point3;
 
 use crate::bounds::fmt_num;
 use crate::control::drr_registration::{
@@ -257,10 +257,7 @@ pub(super) fn drr_registration(
     }
     let b = &nav.bodies[body];
     let planned = b.planned_pose(nav.bodies);
-    let planned_mm = Isometry3::from_parts(
-        Translation3::from(planned.translation.vector * 1e3),
-        planned.rotation,
-    );
+    let planned_mm = crate::math::isometry_mm(&planned);
     let ct_of = b.ct.as_ref()?;
     let prepared = Arc::new(DrrPrepared::new(DrrInputs {
         phantom: ct_of.phantom.clone(),
