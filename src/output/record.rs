@@ -523,6 +523,21 @@ impl Recorder {
                 color
             };
             log_shape(&rec, &format!("{entity}/shape"), &shape, color).map_err(e)?;
+            if !b.xray_spheres.is_empty() {
+                // A calibration phantom's metal spheres (mm in the body's frame).
+                rec.log_static(
+                    format!("{entity}/xray_spheres"),
+                    &rerun::Ellipsoids3D::from_centers_and_radii(
+                        b.xray_spheres
+                            .iter()
+                            .map(|(c, _)| crate::output::rerun_convert::p32(&(c * 1e-3))),
+                        b.xray_spheres.iter().map(|(_, r)| (*r * 1e-3) as f32),
+                    )
+                    .with_colors([METAL_COLOR])
+                    .with_fill_mode(rerun::FillMode::Solid),
+                )
+                .map_err(e)?;
+            }
             if let Some(surface) = b.ct.as_ref().and_then(|ct| ct.surface()) {
                 let step = surface.points.len().div_ceil(CT_POINTS_DRAWN).max(1);
                 let points: Vec<[f32; 3]> = surface
