@@ -93,19 +93,7 @@ fn pivot(
         ));
         to_ok = false;
     }
-    for key in ["robot", "at_s"] {
-        let given = match key {
-            "robot" => s.robot.is_some(),
-            _ => !s.at_s.is_empty(),
-        };
-        if given {
-            c.problems.push(Problem::missing(
-                at.key(key),
-                "is not used by a pivot calibration (it is a handeye key)",
-            ));
-        }
-    }
-    not_carm_focal(c, at, s, "pivot");
+    foreign_keys(c, at, s, CalibrationKindSpec::Pivot);
     let rate_ok = c.positive_max(at.key("rate_hz"), s.rate_hz, inputs.physics_hz, "Hz");
     if !(from_ok && to_ok && rate_ok) {
         return None;
@@ -185,20 +173,7 @@ fn handeye(
         }
         last = *t;
     }
-    for key in ["from_s", "to_s", "reference"] {
-        let given = match key {
-            "from_s" => s.from_s.is_some(),
-            "to_s" => s.to_s.is_some(),
-            _ => s.reference.is_some(),
-        };
-        if given {
-            c.problems.push(Problem::missing(
-                at.key(key),
-                "is not used by a handeye calibration (it is a pivot key)",
-            ));
-        }
-    }
-    not_carm_focal(c, at, s, "handeye");
+    foreign_keys(c, at, s, CalibrationKindSpec::Handeye);
     if c.problems.len() != before {
         return None;
     }
@@ -214,22 +189,38 @@ fn handeye(
     })
 }
 
-/// A problem for each carm_focal key given to another kind.
-fn not_carm_focal(
+/// A problem for each key given that `kind` does not use, naming the kind it is for.
+fn foreign_keys(
     c: &mut Checker,
     at: &KeyPath,
     s: &crate::scene::schema::CalibrationSection,
-    kind: &str,
+    kind: CalibrationKindSpec,
 ) {
-    for (key, given) in [
-        ("imager", s.imager.is_some()),
-        ("carm_marker", s.carm_marker.is_some()),
-        ("spheres_mm", !s.spheres_mm.is_empty()),
-    ] {
-        if given {
+    use CalibrationKindSpec::{CarmFocal, Handeye, Pivot};
+    let name = |k: CalibrationKindSpec| match k {
+        Pivot => "pivot",
+        Handeye => "handeye",
+        CarmFocal => "carm_focal",
+    };
+    let keys: [(&str, bool, &[CalibrationKindSpec]); 8] = [
+        ("from_s", s.from_s.is_some(), &[Pivot, CarmFocal]),
+        ("to_s", s.to_s.is_some(), &[Pivot, CarmFocal]),
+        ("reference", s.reference.is_some(), &[Pivot]),
+        ("robot", s.robot.is_some(), &[Handeye]),
+        ("at_s", !s.at_s.is_empty(), &[Handeye]),
+        ("imager", s.imager.is_some(), &[CarmFocal]),
+        ("carm_marker", s.carm_marker.is_some(), &[CarmFocal]),
+        ("spheres_mm", !s.spheres_mm.is_empty(), &[CarmFocal]),
+    ];
+    for (key, given, used_by) in keys {
+        if given && !used_by.contains(&kind) {
             c.problems.push(Problem::missing(
                 at.key(key),
-                format!("is not used by a {kind} calibration (it is a carm_focal key)"),
+                format!(
+                    "is not used by a {} calibration (it is a {} key)",
+                    name(kind),
+                    name(used_by[0])
+                ),
             ));
         }
     }
@@ -267,18 +258,7 @@ fn carm_focal(
     };
     let marker =
         marker_id.and_then(|m| tracked_tool(c, &at.key("carm_marker"), m, tracker, inputs));
-    for (key, given) in [
-        ("reference", s.reference.is_some()),
-        ("robot", s.robot.is_some()),
-        ("at_s", !s.at_s.is_empty()),
-    ] {
-        if given {
-            c.problems.push(Problem::missing(
-                at.key(key),
-                "is not used by a carm_focal calibration",
-            ));
-        }
-    }
+    foreign_keys(c, at, s, CalibrationKindSpec::CarmFocal);
     let spheres: Vec<nalgebra::Point3<f64>> = if s.spheres_mm.is_empty() {
         let l = SPEC_PHANTOM_L_MM;
         vec![
