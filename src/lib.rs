@@ -34,6 +34,7 @@ pub mod model;
 pub mod motion;
 pub mod navigation;
 pub mod output;
+pub mod planning;
 pub mod registration;
 pub mod rng;
 pub mod room;

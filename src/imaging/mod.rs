@@ -11,6 +11,7 @@ pub mod exposure;
 pub mod image;
 pub mod nifti_io;
 pub mod phantom;
+pub mod removal;
 pub mod siddon;
 pub mod surface;
 pub mod volume;

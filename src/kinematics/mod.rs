@@ -15,6 +15,7 @@ pub mod closed_form;
 pub mod dexterity;
 pub mod dh;
 pub mod ik;
+pub mod statics;
 #[cfg(test)]
 mod jacobian_tests;
 mod trajectory;

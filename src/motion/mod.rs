@@ -18,10 +18,12 @@ pub mod online_svr;
 pub mod phantom;
 pub mod predict;
 pub mod predictors;
+pub mod replication;
 pub mod smo;
 pub mod svr;
 pub mod svr_predict;
 pub mod trace;
+pub mod tremor;
 pub mod updater;
 pub mod wavelet;
 

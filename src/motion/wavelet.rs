@@ -33,7 +33,15 @@ impl ATrous {
 
     /// Adds `y_n`: `c_{0,n} = y_n`, `c_{j+1,n} = ½ (c_{j,n−2^j} + c_{j,n})`.
     pub fn push(&mut self, y: f64) {
-        let mut row = vec![f64::NAN; self.levels + 1];
+        // The oldest row is recycled once the history is full: no allocation per sample (a
+        // tremor filter pushes at every control tick).
+        let mut row = if self.rows.len() >= self.keep {
+            self.rows.pop_front().unwrap_or_default()
+        } else {
+            Vec::with_capacity(self.levels + 1)
+        };
+        row.clear();
+        row.resize(self.levels + 1, f64::NAN);
         row[0] = y;
         for j in 0..self.levels {
             let lag = 1usize << j;
