@@ -213,4 +213,79 @@ mod tests {
         let nan = Wrench::force(Vector3::new(f64::NAN, 0.0, 0.0));
         assert_eq!(adm.velocity(&nan).0, Vector3::zeros());
     }
+    /// TV-43: a 20-mm circle at 0.5 Hz with a 0.1-mm 10-Hz tremor (and σ = 0.01 mm noise),
+    /// TF-B at 160 Hz with J = 4 and every band removed, scaled by 0.1: a circle of radius
+    /// 20 · 0.1 · 0.99591 = 1.99182 mm, lagging 46.875 ms, with no 10-Hz left; with noise the
+    /// tool follows 0.1 × MA16(intended) to within 0.1 × the noise's share.
+    #[test]
+    fn tv_43_scaled_tremor_free_circle() {
+        use crate::motion::tremor::{BandFilter, amplitude_at};
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let fs = 160.0;
+        let tau = std::f64::consts::TAU;
+        let intended = |n: usize| {
+            let t = n as f64 / fs;
+            Vector3::new(20.0 * (tau * 0.5 * t).cos(), 20.0 * (tau * 0.5 * t).sin(), 0.0)
+        };
+        let tremor = |n: usize| {
+            let t = n as f64 / fs;
+            Vector3::new(0.1 * (tau * 10.0 * t).sin(), 0.1 * (tau * 10.0 * t + 0.7).sin(), 0.0)
+        };
+        let s = Scaling {
+            scale: 0.1,
+            tool_from_master: UnitQuaternion::identity(),
+        };
+        let pi = std::f64::consts::PI;
+        let gain = (pi * 0.5 * 16.0 / fs).sin() / (16.0 * (pi * 0.5 / fs).sin());
+        assert!((gain - 0.99591).abs() < 5e-6);
+        for noisy in [false, true] {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(43);
+            let normal = Normal::new(0.0, 0.01).unwrap();
+            let mut filter = BandFilter::new(vec![0.0; 4]);
+            let mut anchor = None;
+            let mut radius = Vec::new();
+            let (mut resid_x, mut err2, mut count) = (Vec::new(), 0.0, 0);
+            let mut raw_hist: Vec<Vector3<f64>> = Vec::new();
+            for n in 0..3200 {
+                let noise = if noisy {
+                    Vector3::new(normal.sample(&mut rng), normal.sample(&mut rng), 0.0)
+                } else {
+                    Vector3::zeros()
+                };
+                let m = intended(n) + tremor(n) + noise;
+                raw_hist.push(intended(n));
+                let f = filter.filter(&m);
+                if n < 15 {
+                    continue;
+                }
+                let pose = Isometry3::translation(f.x, f.y, f.z);
+                let a = *anchor.get_or_insert(ClutchAnchor {
+                    master: Isometry3::translation(0.0, 0.0, 0.0),
+                    tool: Isometry3::translation(0.0, 0.0, 0.0),
+                });
+                let tool = s.tool_pose(&a, &pose).translation.vector;
+                radius.push(tool.norm());
+                // The intended circle delayed by 7.5 samples and scaled by the MA's gain.
+                let t = n as f64 / fs - 0.046875;
+                let ideal = Vector3::new((tau * 0.5 * t).cos(), (tau * 0.5 * t).sin(), 0.0)
+                    * (2.0 * gain);
+                resid_x.push(tool.x - ideal.x);
+                let ma16: Vector3<f64> = raw_hist[n - 15..=n].iter().sum::<Vector3<f64>>() / 16.0;
+                err2 += (tool - ma16 * 0.1).norm_squared();
+                count += 1;
+            }
+            let r_mean = radius.iter().sum::<f64>() / radius.len() as f64;
+            assert!((r_mean - 1.99182).abs() < 1e-4, "{r_mean}");
+            if !noisy {
+                assert!(radius.iter().all(|r| (r - 1.99182).abs() < 1e-4));
+                assert!(resid_x.iter().all(|r| r.abs() < 1e-12), "lag 46.875 ms");
+                assert!(amplitude_at(&resid_x, 10.0, fs) < 1e-9);
+                assert!((err2 / count as f64).sqrt() < 1e-12);
+            } else {
+                // σ/√16 = 2.5 µm of noise at the master, 0.25 µm at the tool.
+                assert!((err2 / count as f64).sqrt() <= 0.001, "{}", (err2 / count as f64).sqrt());
+            }
+        }
+    }
 }
