@@ -39,6 +39,7 @@ macro_rules! shipped {
 pub const ROBOTS: &[Shipped] = &[
     shipped!("carm", "assets/robots/carm.urdf"),
     shipped!("elbow6", "assets/robots/elbow6.urdf"),
+    shipped!("elbow6_small", "assets/robots/elbow6_small.urdf"),
     shipped!("lbr7", "assets/robots/lbr7.urdf"),
     shipped!(
         "stereotaxic_needle",
@@ -57,6 +58,7 @@ pub const SCENES: &[Shipped] = &[
     shipped!("femur_navigation", "scenes/femur_navigation.toml"),
     shipped!("handeye_room", "scenes/handeye_room.toml"),
     shipped!("image_guided", "scenes/image_guided.toml"),
+    shipped!("knee_virtual_wall", "scenes/knee_virtual_wall.toml"),
     shipped!("pointer_pivot", "scenes/pointer_pivot.toml"),
     shipped!("radiosurgery_head", "scenes/radiosurgery_head.toml"),
     shipped!("radiosurgery_lung", "scenes/radiosurgery_lung.toml"),
@@ -76,6 +78,8 @@ pub const SCENES: &[Shipped] = &[
         "radiosurgery_lung_trace",
         "scenes/radiosurgery_lung_trace.toml"
     ),
+    shipped!("replication_contact", "scenes/replication_contact.toml"),
+    shipped!("replication_tremor", "scenes/replication_tremor.toml"),
     shipped!("stereotaxic_biopsy", "scenes/stereotaxic_biopsy.toml"),
     shipped!("tms_head", "scenes/tms_head.toml"),
     shipped!("two_arms", "scenes/two_arms.toml"),

@@ -500,6 +500,40 @@ pub enum RunEvent {
         /// The frame-contact sensor.
         sensor: SensorId,
     },
+    /// A drive's torque set-point exceeded a joint's effort limit and was cut to it (the
+    /// first joint to saturate in an episode).
+    TorqueSaturated {
+        /// The robot.
+        robot: RobotId,
+        /// The joint (in q order).
+        joint: usize,
+        /// The torque asked (N·m, or N for a prismatic joint).
+        asked: f64,
+        /// The limit.
+        limit: f64,
+    },
+    /// A robot's tool (a bur) was switched on or off.
+    ToolSwitched {
+        /// The robot.
+        robot: RobotId,
+        /// On now.
+        on: bool,
+    },
+    /// A Cartesian set-point could not be resolved into joints (no IK solution, a singular
+    /// Jacobian): the device keeps its last set-point.
+    SetpointUnresolved {
+        /// The robot.
+        robot: RobotId,
+        /// Why.
+        why: String,
+    },
+    /// A replication task's clutch engaged or released.
+    Clutch {
+        /// The task.
+        task: TaskId,
+        /// Engaged now.
+        engaged: bool,
+    },
     /// rapier quarantined a body with non-finite numbers: the run stops.
     NonFinite,
 }
@@ -567,6 +601,10 @@ impl RunEvent {
             RunEvent::FrameRegistered { .. } => "frame_registered",
             RunEvent::FixationLost { .. } => "fixation_lost",
             RunEvent::FixationUnwatched { .. } => "fixation_unwatched",
+            RunEvent::TorqueSaturated { .. } => "torque_saturated",
+            RunEvent::ToolSwitched { .. } => "tool_switched",
+            RunEvent::SetpointUnresolved { .. } => "setpoint_unresolved",
+            RunEvent::Clutch { .. } => "clutch",
             RunEvent::NonFinite => "non_finite",
         }
     }
@@ -594,6 +632,8 @@ impl RunEvent {
                 | RunEvent::ImagesRegistered { .. }
                 | RunEvent::CtScanned { .. }
                 | RunEvent::FrameRegistered { .. }
+                | RunEvent::ToolSwitched { .. }
+                | RunEvent::Clutch { .. }
         )
     }
 
@@ -1002,6 +1042,30 @@ impl RunEvent {
                 "task `{}`: device holds: frame-contact sensor `{}` has no recent reading",
                 n.task(*task),
                 n.sensor(*sensor)
+            ),
+            RunEvent::TorqueSaturated {
+                robot,
+                joint,
+                asked,
+                limit,
+            } => format!(
+                "robot `{}`: joint {} asked {asked:.3} N·m, cut to its limit {limit:.3}",
+                n.robot(*robot),
+                joint + 1
+            ),
+            RunEvent::ToolSwitched { robot, on } => format!(
+                "robot `{}`: tool {}",
+                n.robot(*robot),
+                if *on { "on" } else { "off" }
+            ),
+            RunEvent::SetpointUnresolved { robot, why } => format!(
+                "robot `{}`: a Cartesian set-point was not resolved ({why}); it holds its last one",
+                n.robot(*robot)
+            ),
+            RunEvent::Clutch { task, engaged } => format!(
+                "task `{}`: clutch {}",
+                n.task(*task),
+                if *engaged { "engaged" } else { "released" }
             ),
             RunEvent::NonFinite => {
                 "rapier quarantined a body with non-finite numbers; the run stops".to_string()

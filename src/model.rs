@@ -54,6 +54,10 @@ pub struct Model {
     pub sensors: Vec<SensorModel>,
     /// Motion sources, run first in every step.
     pub sources: Vec<crate::sources::SourceKind>,
+    /// The surgeon's hands (motion sources that write inputs).
+    pub hands: Vec<crate::sources::hand::HandModel>,
+    /// Input channels written between steps (by the hands or from outside).
+    pub input_channels: Vec<crate::inputs::InputModel>,
     /// The phantom patient, if the scene has one.
     pub patient: Option<crate::sources::patient::PatientModel>,
     /// Tracked tools (marker sets).
@@ -89,6 +93,18 @@ pub struct Work {
 }
 
 impl Model {
+    /// The same room with its hands taken out and every input channel written from outside:
+    /// the model a logged run is replayed on (its inputs fed by `Simulation::set_input`).
+    pub fn with_external_inputs(&self) -> Model {
+        let mut m = self.clone();
+        m.sources
+            .retain(|s| !matches!(s, crate::sources::SourceKind::Hand(_)));
+        for c in &mut m.input_channels {
+            c.writer = crate::inputs::InputWriter::External;
+        }
+        m
+    }
+
     /// What a run of this scene costs: ticks, and the size of its recording.
     pub fn work(&self) -> Work {
         let samples =

@@ -12,4 +12,5 @@ mod readme;
 mod recording;
 mod scenes;
 mod sensing;
+mod touch;
 mod world;

@@ -322,6 +322,8 @@ fn a_controller_reads_only_its_hand_filled_inbox() {
         encoder_of: &[0],
         tool_seen_at: &[],
         stages: &[],
+        outputs: &[],
+        switches: &[],
     };
     let now = TaskTime { tick: 0, t_s: 0.0 };
     let id = medrob::ids::TaskId(0);
@@ -350,6 +352,8 @@ fn a_controller_reads_only_its_hand_filled_inbox() {
         encoder_of: &[0],
         tool_seen_at: &[],
         stages: &[],
+        outputs: &[],
+        switches: &[],
     };
     plan.update(
         id,
@@ -398,6 +402,8 @@ fn a_controller_reads_only_its_hand_filled_inbox() {
         encoder_of: &[0],
         tool_seen_at: &seen,
         stages: &[],
+        outputs: &[],
+        switches: &[],
     };
     assert_eq!(inbox.tool_age(SensorId(1), 0, 130), Some(30));
     assert_eq!(inbox.tool_age(SensorId(1), 1, 130), None, "never measured");

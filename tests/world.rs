@@ -15,6 +15,7 @@ fn simulated_link_poses_match_forward_kinematics_for_both_arms() {
         let mut world = World::new(SimParams {
             physics_hz: 1000.0,
             gravity_z_mps2: -9.81,
+            length_unit_m: 1.0,
         });
         let zero = vec![0.0; desc.dof()];
         let place = |q: &[f64]| -> Vec<nalgebra::Isometry3<f64>> {
@@ -139,6 +140,7 @@ fn urdf_arms_in_the_rapier_world_agree_with_their_dh_models() {
         let mut world = World::new(SimParams {
             physics_hz: 1000.0,
             gravity_z_mps2: -9.81,
+            length_unit_m: 1.0,
         });
         let place = |q: &[f64]| -> Vec<nalgebra::Isometry3<f64>> {
             desc.tree

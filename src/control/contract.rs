@@ -32,6 +32,57 @@ pub struct Command {
     /// How far the tool is, by its encoders, from the pose asked (m, rad), for executors
     /// that serve a pose.
     pub pose_error: Option<(f64, f64)>,
+    /// A Cartesian set-point (where `fresh` is set), which the device resolves into joints in
+    /// place of `joint`.
+    pub cartesian: Option<CartesianSetpoint>,
+    /// Joint torques for a torque drive (N·m / N), which the device cuts to its limits.
+    pub torque: Option<Vec<f64>>,
+    /// The tool (bur, beam) asked on or off; None leaves it as it is. Safety checks run
+    /// after the executor and can only switch it off.
+    pub tool_enable: Option<bool>,
+    /// What this update tells the other tasks (they read it at their next update).
+    pub output: Option<TaskOutput>,
+}
+
+/// A set-point in the room's frame that the device resolves (style.md §6 "Device").
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum CartesianSetpoint {
+    /// `world_from_tool`, by the arm's closed-form IK, the branch nearest its set-point.
+    Pose(Isometry3<f64>),
+    /// The tool point's velocity (m/s) and angular velocity (rad/s) in the world frame, held
+    /// for `period_s`: joints by the arm's Jacobian (damped least squares), integrated from
+    /// its last joint set-point.
+    Twist {
+        /// Linear velocity.
+        linear: nalgebra::Vector3<f64>,
+        /// Angular velocity.
+        angular: nalgebra::Vector3<f64>,
+        /// How long it is held (the task's period).
+        period_s: f64,
+    },
+}
+
+/// What a task publishes for the others (design.md §2.1: typed, read at the next update).
+#[derive(Clone, Debug, PartialEq)]
+pub enum TaskOutput {
+    /// A master console's motion: the hand's pose at the master as measured, tremor filtered,
+    /// and whether the clutch engages the replicator.
+    MasterMotion(MasterMotion),
+}
+
+/// A master console's output (mode 5).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MasterMotion {
+    /// `world_from_master_tool` by the master's encoders.
+    pub raw: Isometry3<f64>,
+    /// The same with the tremor filtered out of its position.
+    pub filtered: Isometry3<f64>,
+    /// The clutch engages the replicator.
+    pub engaged: bool,
+    /// The safety clamp moved the filtered position this update.
+    pub clamped: bool,
+    /// When the encoders measured it.
+    pub measured_at: Tick,
 }
 
 /// What a task reads: the latest delivered reading of each sensor, by sensor index, and
@@ -46,6 +97,11 @@ pub struct Inbox<'a> {
     /// What each navigation stage has delivered (digitised points, a calibrated tip), by
     /// stage index: for a task, every stage as updated in this tick.
     pub stages: &'a [StageState],
+    /// What each task published at its last update before this tick, by task index.
+    pub outputs: &'a [Option<TaskOutput>],
+    /// The operator's switches (a clutch pedal), by input channel; other channels are None
+    /// here (a hand's pose or push reaches a controller only through a sensor).
+    pub switches: &'a [Option<bool>],
 }
 
 impl Inbox<'_> {
@@ -73,6 +129,17 @@ impl Inbox<'_> {
     /// What navigation stage `stage` has delivered so far.
     pub fn stage(&self, stage: StageId) -> Option<&StageState> {
         self.stages.get(stage.index())
+    }
+
+    /// What task `task` last published.
+    pub fn output(&self, task: TaskId) -> Option<&TaskOutput> {
+        self.outputs.get(task.index())?.as_ref()
+    }
+
+    /// Whether the operator's switch on input channel `channel` is pressed (None before its
+    /// first value, or for a channel that is not a switch).
+    pub fn switch(&self, channel: usize) -> Option<bool> {
+        *self.switches.get(channel)?
     }
 }
 

@@ -101,6 +101,8 @@ mod tests {
             encoder_of: &[],
             tool_seen_at: &[],
             stages: &[],
+            outputs: &[],
+            switches: &[],
         }
     }
 

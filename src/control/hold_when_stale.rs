@@ -96,6 +96,8 @@ mod tests {
                 encoder_of: &[],
                 tool_seen_at: &seen_at,
                 stages: &[],
+                outputs: &[],
+                switches: &[],
             };
             let now = TaskTime {
                 tick,

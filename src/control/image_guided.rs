@@ -232,6 +232,8 @@ mod tests {
                 encoder_of: &[],
                 tool_seen_at: &[],
                 stages: &[],
+                outputs: &[],
+                switches: &[],
             };
             let mut events = Vec::new();
             // Twice: a task runs many times between acquisitions and uses each once.
@@ -368,6 +370,8 @@ mod tests {
                 encoder_of: &[],
                 tool_seen_at: &[],
                 stages: &[],
+                outputs: &[],
+                switches: &[],
             };
             let mut events = Vec::new();
             r.corrector.correct(

@@ -21,9 +21,11 @@ pub mod image_guided;
 pub mod joint;
 pub mod motion_compensation;
 pub mod point_registration;
+pub mod replication;
 pub mod solve;
 pub mod stack;
 pub mod task;
+pub mod virtual_wall;
 
 pub use contract::{Command, ExecInput, Executor, Inbox, TaskTime};
 pub use task::{TaskKind, TaskModel};
@@ -44,6 +46,12 @@ pub enum TaskState {
     Cartesian(cartesian::CartesianState),
     /// A C-arm aim.
     Aim(carm_aim::AimState),
+    /// A virtual wall.
+    VirtualWall(Box<virtual_wall::WallState>),
+    /// A master console.
+    Console(Box<replication::ConsoleState>),
+    /// A replicator.
+    Replication(Box<replication::ReplicationState>),
 }
 
 /// The changing state of one task: its schedule cursor and the memory of each layer.
@@ -60,9 +68,6 @@ pub struct TaskSlot {
     pub safety: Vec<SafetyState>,
     /// Whether the safety checks held the device at the last update.
     pub held: bool,
-    /// The beam of a task with a `beam_enable` check, as decided at the last update (None
-    /// for a task without a beam).
-    pub beam_on: Option<bool>,
     /// Ticks the plan's clock stood still while the device was held: a held plan resumes
     /// where it stopped instead of jumping to where its clock would be.
     pub paused_ticks: Tick,
@@ -81,6 +86,9 @@ impl TaskSlot {
                 TaskKind::Joint(_) => TaskState::Joint(joint::JointState),
                 TaskKind::Cartesian(_) => TaskState::Cartesian(Default::default()),
                 TaskKind::Aim(_) => TaskState::Aim(Default::default()),
+                TaskKind::VirtualWall(_) => TaskState::VirtualWall(Default::default()),
+                TaskKind::Console(_) => TaskState::Console(Default::default()),
+                TaskKind::Replication(_) => TaskState::Replication(Default::default()),
             },
             correction: PlanCorrection::default(),
             correctors: task
@@ -90,7 +98,6 @@ impl TaskSlot {
                 .collect(),
             safety: task.safety.iter().map(SafetyState::initial).collect(),
             held: false,
-            beam_on: None,
             paused_ticks: 0,
             last_tick: 0,
             tick_s,
@@ -131,6 +138,10 @@ pub fn update(
     out.unreachable = false;
     out.moving = false;
     out.pose_error = None;
+    out.cartesian = None;
+    out.torque = None;
+    out.tool_enable = None;
+    out.output = None;
     out.events.clear();
     out.acquire.clear();
     if !slot.cursor.due(&task.schedule, now.tick) {
@@ -165,6 +176,13 @@ pub fn update(
                 p.update(id, device, s, &input, out)
             }
             (TaskKind::Aim(p), TaskState::Aim(s)) => p.update(id, device, s, &input, out),
+            (TaskKind::VirtualWall(p), TaskState::VirtualWall(s)) => {
+                p.update(id, device, s, &input, out)
+            }
+            (TaskKind::Console(p), TaskState::Console(s)) => p.update(id, device, s, &input, out),
+            (TaskKind::Replication(p), TaskState::Replication(s)) => {
+                p.update(id, device, s, &input, out)
+            }
             // The slot was built from this task: the kinds always match.
             _ => {}
         }
@@ -182,9 +200,17 @@ pub fn update(
     );
     out.events = events;
     slot.held = decision.verdict == Verdict::Hold || waits;
-    slot.beam_on = decision.beam_on;
+    // The beam enable gates the tool like any other safety check: what it allows is what
+    // reaches the device, and a held device never has its tool on.
+    if let Some(on) = decision.beam_on {
+        out.tool_enable = Some(on && out.tool_enable != Some(false));
+    }
     if slot.held {
         out.fresh = false;
+        out.cartesian = None;
+        if out.tool_enable == Some(true) {
+            out.tool_enable = Some(false);
+        }
     }
     true
 }

@@ -7,7 +7,9 @@ use crate::ids::RobotId;
 use super::carm_aim::AimPlan;
 use super::cartesian::CartesianPlan;
 use super::joint::JointPlan;
+use super::replication::{ConsolePlan, ReplicationPlan};
 use super::stack::{CorrectorKind, SafetyKind};
+use super::virtual_wall::WallPlan;
 
 /// A control task: what it does and the device it commands.
 #[derive(Clone, Debug)]
@@ -37,11 +39,25 @@ pub enum TaskKind {
     Cartesian(CartesianPlan),
     /// Aim a C-arm's beam at targets (`carm_aim`).
     Aim(AimPlan),
+    /// Mode 4: the surgeon pushes a bur held inside the planned region (`virtual_wall`).
+    VirtualWall(Box<WallPlan>),
+    /// Mode 5's master: the hand's motion filtered and published, force fed back
+    /// (`master_console`).
+    Console(Box<ConsolePlan>),
+    /// Mode 5's replicator: the master's motion scaled (`replication`).
+    Replication(Box<ReplicationPlan>),
 }
 
 impl TaskKind {
     /// The scene's names of the executors (`executor = …`), in the enum's order.
-    pub const NAMES: [&'static str; 3] = ["joint_trajectory", "cartesian_path", "carm_aim"];
+    pub const NAMES: [&'static str; 6] = [
+        "joint_trajectory",
+        "cartesian_path",
+        "carm_aim",
+        "virtual_wall",
+        "master_console",
+        "replication",
+    ];
 
     /// The scene's name of the executor.
     pub fn name(&self) -> &'static str {
@@ -49,6 +65,9 @@ impl TaskKind {
             TaskKind::Joint(_) => 0,
             TaskKind::Cartesian(_) => 1,
             TaskKind::Aim(_) => 2,
+            TaskKind::VirtualWall(_) => 3,
+            TaskKind::Console(_) => 4,
+            TaskKind::Replication(_) => 5,
         }]
     }
 

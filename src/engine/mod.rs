@@ -10,16 +10,19 @@ use std::time::Instant;
 use nalgebra::Isometry3;
 
 use crate::clock::{Stamped, Tick};
+use crate::control::contract::TaskOutput;
 use crate::control::{self, Command, Inbox, TaskSlot};
+use crate::devices::{self, DeviceState};
 use crate::events::{RunEvent, Touched};
 use crate::ids::{RobotId, SensorId, TaskId};
+use crate::inputs::{InputLog, InputValue, InputWriter};
 use crate::math::fnv1a64;
 use crate::model::{BodyKind, Model};
 use crate::room::view::RoomView;
 use crate::sensors::{self, Reading, SensorState};
 use crate::sim::servo::ServoState;
 use crate::sim::{Contact, Entity, World};
-use crate::sources::MotionSource;
+use crate::sources::{MotionSource, Moves, SourceState};
 
 pub use view::Observation;
 
@@ -43,6 +46,18 @@ pub struct State {
     pub stages: Vec<crate::navigation::StageState>,
     /// The touching pairs after the last step (sorted), for contact started/ended events.
     pub touching: Vec<(RobotId, Touched)>,
+    /// One state per motion source (a hand's random stream, tremor and drift).
+    pub sources: Vec<SourceState>,
+    /// The input channels' values (None before the first write).
+    pub inputs: Vec<Option<InputValue>>,
+    /// What each task published at its last update (the others read it at their next).
+    pub outputs: Vec<Option<TaskOutput>>,
+    /// One state per robot's device: its last joint set-point, tool, torques.
+    pub devices: Vec<DeviceState>,
+    /// The loads on each robot's tool (contact, the hand's push).
+    pub loads: Vec<crate::room::load::ToolLoad>,
+    /// Each body's removable bone as cut so far (None for other bodies).
+    pub bones: Vec<Option<crate::imaging::removal::BoneVoxels>>,
 }
 
 /// What one step produced, for the outputs.
@@ -56,6 +71,9 @@ pub struct StepReport {
     pub non_finite: bool,
     /// Events of this step, in the order they happened.
     pub events: Vec<RunEvent>,
+    /// Bone voxels a bur removed in this step: the body and the voxel's centre (body frame,
+    /// mm).
+    pub removed_voxels: Vec<(crate::ids::BodyId, nalgebra::Point3<f64>)>,
 }
 
 /// Wall time (ns) spent in each phase of the loop over `steps` steps, measured only when
@@ -128,6 +146,12 @@ pub struct Simulation<'m> {
     touching_now: Vec<(RobotId, Touched)>,
     report: StepReport,
     profile: Option<PhaseTimes>,
+    /// Body poses the motion sources wrote for the next tick (scratch).
+    moves: Vec<(crate::ids::BodyId, Isometry3<f64>)>,
+    /// The operator's switches for the inbox (scratch, from the inputs).
+    switches: Vec<Option<bool>>,
+    /// Every change of every input, when logging (`--inputs-out`, replay tests).
+    input_log: Option<(InputLog, Vec<Option<InputValue>>)>,
 }
 
 fn touched(e: Entity) -> Touched {
@@ -222,6 +246,24 @@ impl<'m> Simulation<'m> {
                     .map(crate::navigation::initial)
                     .collect(),
                 touching: Vec::new(),
+                sources: model
+                    .sources
+                    .iter()
+                    .map(|k| k.initial(&model.hands))
+                    .collect(),
+                inputs: vec![None; model.input_channels.len()],
+                outputs: vec![None; model.tasks.len()],
+                devices: model
+                    .robots
+                    .iter()
+                    .map(|r| DeviceState::initial(&r.initial_q))
+                    .collect(),
+                loads: vec![Default::default(); model.robots.len()],
+                bones: model
+                    .bodies
+                    .iter()
+                    .map(|b| b.removable.as_deref().cloned())
+                    .collect(),
             },
             link_poses,
             commands,
@@ -233,7 +275,47 @@ impl<'m> Simulation<'m> {
                 ..StepReport::default()
             },
             profile: None,
+            moves: Vec::new(),
+            switches: vec![None; model.input_channels.len()],
+            input_log: None,
         }
+    }
+
+    /// Writes an external input channel (a test, a replayed log, a network client) for the
+    /// next step: an error if the channel does not exist, is written by a hand of the scene,
+    /// carries another kind, or the value is not finite.
+    pub fn set_input(&mut self, channel: usize, value: InputValue) -> Result<(), String> {
+        let Some(c) = self.model.input_channels.get(channel) else {
+            return Err(format!("the scene has no input channel {channel}"));
+        };
+        if c.writer != InputWriter::External {
+            return Err(format!("input `{}` is written by the scene's hand", c.id));
+        }
+        if c.kind != value.kind() {
+            return Err(format!(
+                "input `{}` carries a {}, not a {}",
+                c.id,
+                c.kind.name(),
+                value.kind().name()
+            ));
+        }
+        if !value.is_finite() {
+            return Err(format!("input `{}`: the value is not finite", c.id));
+        }
+        self.state.inputs[channel] = Some(value);
+        Ok(())
+    }
+
+    /// Starts logging every change of every input (what a replay needs).
+    pub fn log_inputs(&mut self) {
+        let n = self.model.input_channels.len();
+        self.input_log
+            .get_or_insert_with(|| (InputLog::default(), vec![None; n]));
+    }
+
+    /// The inputs logged so far.
+    pub fn input_log(&self) -> Option<&InputLog> {
+        self.input_log.as_ref().map(|(l, _)| l)
     }
 
     /// The room at the current tick, read-only (for sensors, probes and the recorder).
@@ -247,6 +329,11 @@ impl<'m> Simulation<'m> {
             tool_seen_at: &self.state.tool_seen_at,
             tasks: &self.state.tasks,
             stages: &self.state.stages,
+            devices: &self.state.devices,
+            inputs: &self.state.inputs,
+            outputs: &self.state.outputs,
+            bones: &self.state.bones,
+            removed_voxels: &self.report.removed_voxels,
         }
     }
 
@@ -258,6 +345,7 @@ impl<'m> Simulation<'m> {
             &self.world,
             &self.link_poses,
             &self.state.servos,
+            &self.state.loads,
         )
     }
 
@@ -279,19 +367,62 @@ impl<'m> Simulation<'m> {
         let t_next = (n + 1) as f64 * dt;
         let mut clock = self.profile.is_some().then(Instant::now);
         self.report.events.clear();
-        for source in &model.sources {
-            let world = &mut self.world;
+        self.report.removed_voxels.clear();
+        self.moves.clear();
+        {
+            let world = &self.world;
+            let body_pose = |b: crate::ids::BodyId| world.body_pose(b.index());
             let room = crate::sources::Moved {
                 bodies: &model.bodies,
                 patient: model.patient.as_ref(),
+                hands: &model.hands,
+                robots: &model.robots,
+                link_poses: &self.link_poses,
+                body_pose: &body_pose,
             };
-            source.advance(room, t_next, &mut |b, pose| {
-                world.set_body_next_pose(b.index(), pose)
-            });
+            let mut out = Moves {
+                poses: &mut self.moves,
+                inputs: &mut self.state.inputs,
+            };
+            for (source, st) in model.sources.iter().zip(self.state.sources.iter_mut()) {
+                source.advance(st, room, n as f64 * dt, t_next, &mut out);
+            }
+        }
+        for (b, pose) in &self.moves {
+            self.world.set_body_next_pose(b.index(), pose);
+        }
+        if let Some((log, last)) = self.input_log.as_mut() {
+            for (k, v) in self.state.inputs.iter().enumerate() {
+                if let Some(v) = v {
+                    log.note(n, k, v, &mut last[k]);
+                }
+            }
+        }
+        for h in &model.hands {
+            if let crate::sources::hand::HandRole::Pushes { robot, .. } = h.role {
+                let load = &mut self.state.loads[robot.index()];
+                (load.hand_force, load.hand_moment) = match self.state.inputs.get(h.channel) {
+                    Some(Some(InputValue::Wrench { force, moment })) => (*force, *moment),
+                    _ => Default::default(),
+                };
+            }
+        }
+        for (sw, v) in self.switches.iter_mut().zip(&self.state.inputs) {
+            *sw = match v {
+                Some(InputValue::Switch(b)) => Some(*b),
+                _ => None,
+            };
         }
         lap(&mut self.profile, &mut clock, |p| &mut p.motion_ns);
         {
-            let view = room_view(model, n, &self.world, &self.link_poses, &self.state.servos);
+            let view = room_view(
+                model,
+                n,
+                &self.world,
+                &self.link_poses,
+                &self.state.servos,
+                &self.state.loads,
+            );
             for (k, (sm, st)) in model
                 .sensors
                 .iter()
@@ -331,6 +462,8 @@ impl<'m> Simulation<'m> {
                 encoder_of: &self.encoder_of,
                 tool_seen_at: &self.state.tool_seen_at,
                 stages: done,
+                outputs: &self.state.outputs,
+                switches: &self.switches,
             };
             crate::navigation::update(
                 crate::ids::StageId::from_index(k),
@@ -347,6 +480,8 @@ impl<'m> Simulation<'m> {
             encoder_of: &self.encoder_of,
             tool_seen_at: &self.state.tool_seen_at,
             stages: &self.state.stages,
+            outputs: &self.state.outputs,
+            switches: &self.switches,
         };
         self.report.controller_ran = false;
         for (k, ((task, slot), cmd)) in model
@@ -373,14 +508,38 @@ impl<'m> Simulation<'m> {
                 }
             }
         }
+        // Published after every task ran: a task reads the others' outputs of earlier ticks.
+        for (out, cmd) in self.state.outputs.iter_mut().zip(self.commands.iter_mut()) {
+            if let Some(o) = cmd.output.take() {
+                *out = Some(o);
+            }
+        }
         lap(&mut self.profile, &mut clock, |p| &mut p.control_ns);
         for (task, cmd) in model.tasks.iter().zip(&self.commands) {
-            if cmd.fresh {
-                let i = task.device.index();
-                model.robots[i]
-                    .servo
-                    .command(&mut self.state.servos[i], n, &cmd.joint);
+            let i = task.device.index();
+            devices::apply(
+                task.device,
+                &model.robots[i],
+                &mut self.state.devices[i],
+                &mut self.state.servos[i],
+                cmd,
+                n,
+                &mut self.report.events,
+            );
+        }
+        for (i, r) in model.robots.iter().enumerate() {
+            if let Some(ch) = r.guided_by {
+                devices::guide(
+                    RobotId::from_index(i),
+                    r,
+                    &mut self.state.devices[i],
+                    &mut self.state.servos[i],
+                    self.state.inputs.get(ch).and_then(|v| v.as_ref()),
+                    n,
+                    &mut self.report.events,
+                );
             }
+            devices::tick(&mut self.state.devices[i]);
         }
         for (i, r) in model.robots.iter().enumerate() {
             let servo = &mut self.state.servos[i];
@@ -406,6 +565,7 @@ impl<'m> Simulation<'m> {
         self.state.tick = n + 1;
         self.world.contacts_into(&mut self.contacts);
         self.contact_events();
+        self.tool_contacts();
         self.report.non_finite = self.world.has_non_finite();
         if self.report.non_finite {
             self.report.events.push(RunEvent::NonFinite);
@@ -449,6 +609,47 @@ impl<'m> Simulation<'m> {
         std::mem::swap(&mut self.state.touching, &mut self.touching_now);
     }
 
+    /// The contact force on each tool tip (a robot with an effector) from the bodies that
+    /// resist it ([`crate::room::load`]): the deepest penetration of the tip's sphere.
+    fn tool_contacts(&mut self) {
+        let model = self.model;
+        let dt = model.sim.dt_s();
+        for (i, r) in model.robots.iter().enumerate() {
+            let Some(radius) = r.effector.map(|e| e.radius_m()) else {
+                continue;
+            };
+            let Some(flange) = self.link_poses[i].get(r.description.flange) else {
+                continue;
+            };
+            let tip = crate::room::load::tip_centre(&(flange * r.flange_from_tool));
+            let mut deepest = None;
+            for (b, body) in model.bodies.iter().enumerate() {
+                let Some(k) = body.stiffness else { continue };
+                let id = crate::ids::BodyId::from_index(b);
+                if let Some(sp) = self
+                    .world
+                    .signed_distance(crate::sim::Entity::Body(id), &tip)
+                {
+                    let depth = radius - sp.distance;
+                    if depth > 0.0 && deepest.is_none_or(|(_, d, _, _)| depth > d) {
+                        deepest = Some((id, depth, sp.normal, k));
+                    }
+                }
+            }
+            self.state.loads[i].update_contact(deepest, dt);
+            if r.effector.is_some_and(|e| e.cuts()) && self.state.devices[i].tool_on {
+                for (b, bone) in self.state.bones.iter_mut().enumerate() {
+                    let Some(bone) = bone else { continue };
+                    let body = self.world.body_pose(b);
+                    let p_mm = (body.inverse_transform_point(&tip).coords * 1e3).into();
+                    let id = crate::ids::BodyId::from_index(b);
+                    let removed = &mut self.report.removed_voxels;
+                    bone.remove_sphere(&p_mm, radius * 1e3, &mut |c| removed.push((id, *c)));
+                }
+            }
+        }
+    }
+
     /// Asks an on-request sensor for a sample at the next tick, as a controller's
     /// `Command::acquire` does.
     pub fn request(&mut self, sensor: SensorId) {
@@ -482,14 +683,28 @@ impl<'m> Simulation<'m> {
         &self.report
     }
 
-    /// A stable digest of the state: tick, every joint position and velocity (bitwise), and
-    /// every rapier body pose.
+    /// A stable digest of the state: tick, every joint position and velocity (bitwise), the
+    /// inputs, the devices' tools and torques, and every rapier body pose.
     pub fn digest(&self) -> u64 {
         let mut bytes = Vec::new();
         bytes.extend_from_slice(&self.state.tick.to_le_bytes());
         for s in &self.state.servos {
             for v in s.q.iter().chain(&s.v) {
                 bytes.extend_from_slice(&v.to_bits().to_le_bytes());
+            }
+        }
+        for v in self.state.inputs.iter().flatten() {
+            for x in v.numbers() {
+                bytes.extend_from_slice(&x.to_bits().to_le_bytes());
+            }
+        }
+        for b in self.state.bones.iter().flatten() {
+            bytes.extend_from_slice(&(b.removed_count() as u64).to_le_bytes());
+        }
+        for d in &self.state.devices {
+            bytes.push(u8::from(d.tool_on));
+            for t in &d.torque {
+                bytes.extend_from_slice(&t.to_bits().to_le_bytes());
             }
         }
         bytes.extend_from_slice(&self.world.digest().to_le_bytes());
@@ -505,6 +720,7 @@ fn room_view<'a>(
     world: &'a World,
     link_poses: &'a [Vec<Isometry3<f64>>],
     servos: &'a [ServoState],
+    loads: &'a [crate::room::load::ToolLoad],
 ) -> RoomView<'a> {
     RoomView {
         tick,
@@ -515,5 +731,6 @@ fn room_view<'a>(
         world,
         link_poses,
         servos,
+        loads,
     }
 }

@@ -27,6 +27,11 @@ pub struct Observation<'a> {
     pub(super) tool_seen_at: &'a [Vec<Option<Tick>>],
     pub(super) tasks: &'a [TaskSlot],
     pub(super) stages: &'a [crate::navigation::StageState],
+    pub(super) devices: &'a [crate::devices::DeviceState],
+    pub(super) inputs: &'a [Option<crate::inputs::InputValue>],
+    pub(super) outputs: &'a [Option<crate::control::contract::TaskOutput>],
+    pub(super) bones: &'a [Option<crate::imaging::removal::BoneVoxels>],
+    pub(super) removed_voxels: &'a [(crate::ids::BodyId, nalgebra::Point3<f64>)],
 }
 
 impl<'a> Deref for Observation<'a> {
@@ -65,14 +70,52 @@ impl<'a> Observation<'a> {
         &self.tasks[task.index()].correctors
     }
 
+    /// What a task's executor remembers (its belief, to compare with the truth).
+    pub fn task_state(&self, task: TaskId) -> &'a crate::control::TaskState {
+        &self.tasks[task.index()].state
+    }
+
     /// Whether a task's safety checks held its device at its last update.
     pub fn task_held(&self, task: TaskId) -> bool {
         self.tasks[task.index()].held
     }
 
-    /// The beam of a task with a `beam_enable` check as last decided (None without a beam).
+    /// The beam of a task with a `beam_enable` check: its device's tool, as the check last
+    /// allowed it (None for a task without a beam).
     pub fn beam_on(&self, task: TaskId) -> Option<bool> {
-        self.tasks[task.index()].beam_on
+        let t = &self.model.tasks[task.index()];
+        t.safety
+            .iter()
+            .any(|k| matches!(k, crate::control::stack::SafetyKind::BeamEnable(_)))
+            .then(|| self.devices[t.device.index()].tool_on)
+    }
+
+    /// A robot's device: its last set-point, tool, torques.
+    pub fn device(&self, robot: crate::ids::RobotId) -> &'a crate::devices::DeviceState {
+        &self.devices[robot.index()]
+    }
+
+    /// The value of input channel `k` now (None before its first write).
+    pub fn input(&self, k: usize) -> Option<&'a crate::inputs::InputValue> {
+        self.inputs.get(k)?.as_ref()
+    }
+
+    /// A body's removable bone as cut so far.
+    pub fn bone(
+        &self,
+        body: crate::ids::BodyId,
+    ) -> Option<&'a crate::imaging::removal::BoneVoxels> {
+        self.bones.get(body.index())?.as_ref()
+    }
+
+    /// Bone voxels a bur removed in the step that led here (body, centre in mm, body frame).
+    pub fn removed_voxels(&self) -> &'a [(crate::ids::BodyId, nalgebra::Point3<f64>)] {
+        self.removed_voxels
+    }
+
+    /// What task `task` last published.
+    pub fn task_output(&self, task: TaskId) -> Option<&'a crate::control::contract::TaskOutput> {
+        self.outputs.get(task.index())?.as_ref()
     }
 
     /// What calibration stage `k` has collected and found so far.

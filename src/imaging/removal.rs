@@ -54,7 +54,9 @@ impl BoneVoxels {
         is_bone: impl Fn(&Point3<f64>) -> bool,
     ) -> Result<Self, BoneError> {
         if !(spacing > 0.0) || !spacing.is_finite() {
-            return Err(BoneError::Grid(format!("spacing {spacing} must be positive")));
+            return Err(BoneError::Grid(format!(
+                "spacing {spacing} must be positive"
+            )));
         }
         if !origin.coords.iter().all(|v| v.is_finite()) {
             return Err(BoneError::Grid("origin must be finite".into()));
@@ -104,6 +106,11 @@ impl BoneVoxels {
     /// Centre of voxel `(i, j, k)`.
     pub fn centre(&self, i: usize, j: usize, k: usize) -> Point3<f64> {
         self.origin + Vector3::new(i as f64, j as f64, k as f64) * self.spacing
+    }
+
+    /// Bone voxels at the start (removed or not).
+    pub fn bone_count(&self) -> usize {
+        self.flags.iter().filter(|f| **f & BONE != 0).count()
     }
 
     /// Bone voxels removed so far.
@@ -219,15 +226,27 @@ mod tests {
         assert_eq!(n, seen);
         // Half a ball of radius 4 voxels below z = 8 (z < 8 is bone): about (2/3)π 4³ ≈ 134.
         assert!((100..=160).contains(&n), "{n}");
-        assert_eq!(b.remove_sphere(&Point3::new(10.0, 10.0, 8.0), 2.0, &mut |_| {}), 0);
+        assert_eq!(
+            b.remove_sphere(&Point3::new(10.0, 10.0, 8.0), 2.0, &mut |_| {}),
+            0
+        );
         assert_eq!(b.removed_count(), n);
         assert!(b.is_removed(20, 20, 15));
         assert!(!b.is_bone_left(20, 20, 15));
         assert!(b.is_bone_left(0, 0, 0));
         // Outside the grid, NaN, or a zero radius removes nothing.
-        assert_eq!(b.remove_sphere(&Point3::new(-50.0, 0.0, 0.0), 2.0, &mut |_| {}), 0);
-        assert_eq!(b.remove_sphere(&Point3::new(f64::NAN, 0.0, 0.0), 2.0, &mut |_| {}), 0);
-        assert_eq!(b.remove_sphere(&Point3::new(5.0, 5.0, 5.0), 0.0, &mut |_| {}), 0);
+        assert_eq!(
+            b.remove_sphere(&Point3::new(-50.0, 0.0, 0.0), 2.0, &mut |_| {}),
+            0
+        );
+        assert_eq!(
+            b.remove_sphere(&Point3::new(f64::NAN, 0.0, 0.0), 2.0, &mut |_| {}),
+            0
+        );
+        assert_eq!(
+            b.remove_sphere(&Point3::new(5.0, 5.0, 5.0), 0.0, &mut |_| {}),
+            0
+        );
     }
 
     #[test]

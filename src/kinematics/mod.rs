@@ -15,9 +15,9 @@ pub mod closed_form;
 pub mod dexterity;
 pub mod dh;
 pub mod ik;
-pub mod statics;
 #[cfg(test)]
 mod jacobian_tests;
+pub mod statics;
 mod trajectory;
 
 pub use chain::{JointKind, JointTree, KinError, TreeJoint};

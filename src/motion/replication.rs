@@ -35,7 +35,10 @@ impl Scaling {
         let r = self.tool_from_master;
         let dp = master.translation.vector - anchor.master.translation.vector;
         let p = anchor.tool.translation.vector + r * dp * self.scale;
-        let rot = r * master.rotation * anchor.master.rotation.inverse() * r.inverse()
+        let rot = r
+            * master.rotation
+            * anchor.master.rotation.inverse()
+            * r.inverse()
             * anchor.tool.rotation;
         Isometry3::from_parts(Translation3::from(p), rot)
     }
@@ -178,7 +181,12 @@ mod tests {
         let (p, cut) = slew_limit(&Vector3::zeros(), &Vector3::new(0.3, 0.0, 0.0), 50.0, 0.01);
         assert!(!cut);
         assert_eq!(p.x, 0.3);
-        let (p, cut) = slew_limit(&Vector3::zeros(), &Vector3::new(f64::NAN, 0.0, 0.0), 50.0, 0.01);
+        let (p, cut) = slew_limit(
+            &Vector3::zeros(),
+            &Vector3::new(f64::NAN, 0.0, 0.0),
+            50.0,
+            0.01,
+        );
         assert!(cut);
         assert_eq!(p, Vector3::zeros());
     }
@@ -226,11 +234,19 @@ mod tests {
         let tau = std::f64::consts::TAU;
         let intended = |n: usize| {
             let t = n as f64 / fs;
-            Vector3::new(20.0 * (tau * 0.5 * t).cos(), 20.0 * (tau * 0.5 * t).sin(), 0.0)
+            Vector3::new(
+                20.0 * (tau * 0.5 * t).cos(),
+                20.0 * (tau * 0.5 * t).sin(),
+                0.0,
+            )
         };
         let tremor = |n: usize| {
             let t = n as f64 / fs;
-            Vector3::new(0.1 * (tau * 10.0 * t).sin(), 0.1 * (tau * 10.0 * t + 0.7).sin(), 0.0)
+            Vector3::new(
+                0.1 * (tau * 10.0 * t).sin(),
+                0.1 * (tau * 10.0 * t + 0.7).sin(),
+                0.0,
+            )
         };
         let s = Scaling {
             scale: 0.1,
@@ -268,8 +284,8 @@ mod tests {
                 radius.push(tool.norm());
                 // The intended circle delayed by 7.5 samples and scaled by the MA's gain.
                 let t = n as f64 / fs - 0.046875;
-                let ideal = Vector3::new((tau * 0.5 * t).cos(), (tau * 0.5 * t).sin(), 0.0)
-                    * (2.0 * gain);
+                let ideal =
+                    Vector3::new((tau * 0.5 * t).cos(), (tau * 0.5 * t).sin(), 0.0) * (2.0 * gain);
                 resid_x.push(tool.x - ideal.x);
                 let ma16: Vector3<f64> = raw_hist[n - 15..=n].iter().sum::<Vector3<f64>>() / 16.0;
                 err2 += (tool - ma16 * 0.1).norm_squared();
@@ -284,7 +300,11 @@ mod tests {
                 assert!((err2 / count as f64).sqrt() < 1e-12);
             } else {
                 // σ/√16 = 2.5 µm of noise at the master, 0.25 µm at the tool.
-                assert!((err2 / count as f64).sqrt() <= 0.001, "{}", (err2 / count as f64).sqrt());
+                assert!(
+                    (err2 / count as f64).sqrt() <= 0.001,
+                    "{}",
+                    (err2 / count as f64).sqrt()
+                );
             }
         }
     }

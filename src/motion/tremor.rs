@@ -43,8 +43,13 @@ pub fn band_span(j: usize, fs: f64) -> (f64, f64, f64) {
         }
     }
     let half = peak / std::f64::consts::SQRT_2;
-    let lo = (0..=peak_k).rev().find(|&k| gain(k) < half).map_or(0, |k| k + 1);
-    let hi = (peak_k..=steps).find(|&k| gain(k) < half).map_or(steps, |k| k - 1);
+    let lo = (0..=peak_k)
+        .rev()
+        .find(|&k| gain(k) < half)
+        .map_or(0, |k| k + 1);
+    let hi = (peak_k..=steps)
+        .find(|&k| gain(k) < half)
+        .map_or(steps, |k| k - 1);
     (peak_k as f64 * 0.01, lo as f64 * 0.01, hi as f64 * 0.01)
 }
 
@@ -129,7 +134,7 @@ pub enum Regressor {
 /// and output the prediction while the master's step is ≤ `delta`; a larger step is intended
 /// motion: the raw sample goes out, the window is cleared, and samples pass through
 /// unfiltered until the window is full again (spec TV-29).
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct RegressionFilter {
     window: usize,
     delta: f64,
@@ -209,7 +214,10 @@ impl RegressionFilter {
     /// Filters sample `x` (the n-th): the prediction from the window, or `x` itself.
     pub fn filter(&mut self, x: &Vector3<f64>) -> Vector3<f64> {
         let n = self.first + self.past.len() as u64;
-        let step_ok = self.past.back().is_none_or(|last| (x - last).norm() <= self.delta);
+        let step_ok = self
+            .past
+            .back()
+            .is_none_or(|last| (x - last).norm() <= self.delta);
         let out = if !step_ok {
             self.past.clear();
             if let Some(s) = self.svr.as_mut() {
@@ -275,7 +283,11 @@ impl RegressionFilter {
             Regressor::Svr { .. } => {
                 let s = self.svr.as_ref()?;
                 let t = [self.time(n)];
-                Some(Vector3::new(s[0].predict(&t), s[1].predict(&t), s[2].predict(&t)))
+                Some(Vector3::new(
+                    s[0].predict(&t),
+                    s[1].predict(&t),
+                    s[2].predict(&t),
+                ))
             }
         }
     }
@@ -407,7 +419,8 @@ mod tests {
     /// The −3 dB table of spec §3.2.1 (peaks and spans of W1..W5 at three rates).
     #[test]
     fn band_spans_match_the_spec_table() {
-        let table: [(f64, [(f64, f64, f64); 5]); 3] = [
+        type Band = (f64, f64, f64);
+        let table: [(f64, [Band; 5]); 3] = [
             (
                 100.0,
                 [
@@ -443,7 +456,11 @@ mod tests {
             for (j, (peak, lo, hi)) in bands.iter().enumerate() {
                 let (p, l, h) = band_span(j + 1, fs);
                 let tol = |v: f64| 0.06 + 0.01 * v;
-                assert!((p - peak).abs() <= tol(*peak), "fs {fs} W{}: peak {p}", j + 1);
+                assert!(
+                    (p - peak).abs() <= tol(*peak),
+                    "fs {fs} W{}: peak {p}",
+                    j + 1
+                );
                 assert!((l - lo).abs() <= tol(*lo), "fs {fs} W{}: lo {l}", j + 1);
                 assert!((h - hi).abs() <= tol(*hi), "fs {fs} W{}: hi {h}", j + 1);
             }
@@ -468,7 +485,11 @@ mod tests {
                 let t = n as f64 / fs;
                 let x = 10.0 * t
                     + 0.1 * (std::f64::consts::TAU * 10.0 * t).sin()
-                    + if noise > 0.0 { normal.sample(&mut rng) } else { 0.0 };
+                    + if noise > 0.0 {
+                        normal.sample(&mut rng)
+                    } else {
+                        0.0
+                    };
                 let y = f.filter(&Vector3::new(x, 0.0, 0.0));
                 if n >= 15 {
                     out.push((t, y.x));
@@ -497,7 +518,11 @@ mod tests {
         let x = |n: usize| {
             let t = n as f64 / fs;
             let step = if n >= 100 { 2.0 } else { 0.0 };
-            Vector3::new(step + 0.05 * (std::f64::consts::TAU * 10.0 * t).sin(), 0.0, 0.0)
+            Vector3::new(
+                step + 0.05 * (std::f64::consts::TAU * 10.0 * t).sin(),
+                0.0,
+                0.0,
+            )
         };
         for n in 0..100 {
             let y = f.filter(&x(n));
@@ -527,7 +552,11 @@ mod tests {
             let mut out = Vec::new();
             for n in 0..1600 {
                 let t = n as f64 / fs;
-                let y = f.filter(&Vector3::new((std::f64::consts::TAU * 10.0 * t).sin(), 0.0, 0.0));
+                let y = f.filter(&Vector3::new(
+                    (std::f64::consts::TAU * 10.0 * t).sin(),
+                    0.0,
+                    0.0,
+                ));
                 if n >= 160 {
                     out.push(y.x);
                 }

@@ -274,6 +274,8 @@ mod tests {
                 encoder_of: &[],
                 tool_seen_at: &[],
                 stages,
+                outputs: &[],
+                switches: &[],
             };
             stage.update(
                 StageId(0),

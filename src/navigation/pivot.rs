@@ -164,6 +164,8 @@ mod tests {
                 encoder_of: &[],
                 tool_seen_at: &[],
                 stages: &[],
+                outputs: &[],
+                switches: &[],
             };
             stage.update(
                 StageId(0),
@@ -239,6 +241,8 @@ mod tests {
             encoder_of: &[],
             tool_seen_at: &[],
             stages: &[],
+            outputs: &[],
+            switches: &[],
         };
         for tick in 0..=6000 {
             stage(None).update(

@@ -240,6 +240,39 @@ fn close_up(model: &Model) -> Option<ContainerLike> {
             _ => None,
         })
         .collect();
+    // A virtual wall: the bone with its planned cut and the removed voxels, and the bur.
+    let walls: Vec<String> = model
+        .tasks
+        .iter()
+        .filter_map(|t| match &t.kind {
+            TaskKind::VirtualWall(w) => model.bodies.get(w.bone.index()).map(|b| b.id.clone()),
+            _ => None,
+        })
+        .collect();
+    if !walls.is_empty() {
+        let mut contents: Vec<String> = walls
+            .iter()
+            .flat_map(|b| {
+                [
+                    format!("+ world/bodies/{b}/planned_cut"),
+                    format!("+ world/bodies/{b}/removed/**"),
+                ]
+            })
+            .collect();
+        for t in &model.tasks {
+            if let TaskKind::VirtualWall(_) = t.kind {
+                let r = &model.robots[t.device.index()];
+                let flange = &r.description.tree.links[r.description.flange];
+                contents.push(format!("+ world/robots/{}/{flange}/tip", r.id));
+            }
+        }
+        return Some(
+            Spatial3DView::new("Pocket: planned (green), removed (yellow), bur")
+                .with_origin("world")
+                .with_contents(contents)
+                .into(),
+        );
+    }
     if !framed.is_empty() {
         let mut contents = framed;
         contents.push("+ world/imagers/**".into());
@@ -417,6 +450,30 @@ impl Recorder {
                     log_shape(&rec, &format!("{entity}/instrument"), &ps, METAL_COLOR)
                         .map_err(e)?;
                 }
+                // A bur or a probe: its tip sphere at the tool point, with a shaft to it.
+                if li == d.flange
+                    && let Some(eff) = r.effector
+                {
+                    let tip = PlacedShape {
+                        body_from_shape: r.flange_from_tool,
+                        shape: Shape::Sphere {
+                            radius_m: eff.radius_m(),
+                        },
+                    };
+                    log_shape(&rec, &format!("{entity}/tip"), &tip, [255, 255, 255, 255])
+                        .map_err(e)?;
+                    let t = r.flange_from_tool.translation.vector;
+                    rec.log_static(
+                        format!("{entity}/shaft"),
+                        &rerun::LineStrips3D::new([[
+                            [0.0f32, 0.0, 0.0],
+                            [t.x as f32, t.y as f32, t.z as f32],
+                        ]])
+                        .with_radii([(eff.radius_m() * 0.4) as f32])
+                        .with_colors([METAL_COLOR]),
+                    )
+                    .map_err(e)?;
+                }
                 tracks.push((
                     li,
                     PoseTrack {
@@ -499,7 +556,23 @@ impl Recorder {
                     )
                     .map_err(e)?;
                 }
-                TaskKind::Joint(_) => {}
+                TaskKind::VirtualWall(plan) => {
+                    // The planned cut's surface, sampled on the bone's voxel grid, in the
+                    // bone's frame.
+                    if let Some(bone) = model.bodies.get(plan.bone.index())
+                        && let Some(voxels) = bone.removable.as_deref()
+                    {
+                        let pts = plan_surface(plan, voxels);
+                        rec.log_static(
+                            format!("world/bodies/{}/planned_cut", bone.id),
+                            &rerun::Points3D::new(pts)
+                                .with_radii([0.0002])
+                                .with_colors([[80, 255, 120, 120]]),
+                        )
+                        .map_err(e)?;
+                    }
+                }
+                TaskKind::Joint(_) | TaskKind::Console(_) | TaskKind::Replication(_) => {}
             }
         }
         let mut bodies = Vec::new();
@@ -642,6 +715,11 @@ impl Recorder {
                         at(BEAM_HALF_LENGTH_M),
                         [120, 220, 255, 255],
                     ));
+                }
+                TaskKind::VirtualWall(_) | TaskKind::Console(_) | TaskKind::Replication(_) => {
+                    let tool = view.world_from_tool(task.device);
+                    let t = tool.translation.vector;
+                    self.tool_paths[i].push([t.x as f32, t.y as f32, t.z as f32]);
                 }
                 TaskKind::Joint(_) => {}
             }
@@ -800,4 +878,28 @@ impl Recorder {
             .send_columns(s.entity.as_str(), self.timelines(), cols)
             .map_err(|x| err(&self.path, x))
     }
+}
+
+/// Points on the surface of a wall's planned cut (not eroded): the bone-grid voxel centres
+/// within half a voxel of it, in the bone's frame (m).
+fn plan_surface(
+    plan: &crate::control::virtual_wall::WallPlan,
+    voxels: &crate::imaging::removal::BoneVoxels,
+) -> Vec<[f32; 3]> {
+    let mut planned = plan.region.clone();
+    planned.erosion = 0.0;
+    let d = voxels.dims();
+    let half = voxels.spacing() * 0.5e-3;
+    let mut out = Vec::new();
+    for k in 0..d[2] {
+        for j in 0..d[1] {
+            for i in 0..d[0] {
+                let p = voxels.centre(i, j, k) * 1e-3;
+                if planned.distance(&p).abs() <= half {
+                    out.push([p.x as f32, p.y as f32, p.z as f32]);
+                }
+            }
+        }
+    }
+    out
 }

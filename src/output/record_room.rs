@@ -269,7 +269,10 @@ pub fn log_static(rec: &RecordingStream, model: &Model) -> Result {
                     &rerun::LineStrips3D::new(strips).with_colors([[120, 200, 255, 200]]),
                 )?;
             }
-            SensorKind::CArm(_) | SensorKind::Encoders(_) | SensorKind::FrameContact(_) => {}
+            SensorKind::CArm(_)
+            | SensorKind::Encoders(_)
+            | SensorKind::FrameContact(_)
+            | SensorKind::ForceTorque(_) => {}
         }
     }
     // A stereotaxic frame's localizer rods ride with the body they are screwed to.
@@ -445,9 +448,67 @@ pub struct RoomLog {
     registrations_drawn: Vec<Option<Tick>>,
     points: Vec<PointColumn>,
     strips: Vec<StripColumn>,
+    /// Per body with a removable bone: which voxels are drawn as removed, and the current
+    /// chunk (its second and its points, body frame m).
+    bones: Vec<Option<BoneDrawn>>,
+}
+
+/// What the recording shows of one body's removed bone. The removed voxels are drawn in
+/// chunks of one second (`…/removed/<second>`), each growing over its second: the pocket
+/// grows as the time cursor moves, without every sample repeating every voxel.
+#[derive(Default)]
+struct BoneDrawn {
+    drawn: Vec<bool>,
+    chunk: Option<u64>,
+    points: Vec<[f32; 3]>,
 }
 
 impl RoomLog {
+    /// The voxels removed since the last sample, drawn into the current second's chunk.
+    fn sample_bones(&mut self, rec: &RecordingStream, view: &Observation<'_>) -> Result {
+        let model = view.model();
+        self.bones.resize_with(model.bodies.len(), || None);
+        for (b, body) in model.bodies.iter().enumerate() {
+            let Some(voxels) = view.bone(crate::ids::BodyId::from_index(b)) else {
+                continue;
+            };
+            let d = voxels.dims();
+            let drawn = self.bones[b].get_or_insert_with(|| BoneDrawn {
+                drawn: vec![false; d[0] * d[1] * d[2]],
+                ..BoneDrawn::default()
+            });
+            let second = view.t_s().floor() as u64;
+            if drawn.chunk != Some(second) {
+                drawn.chunk = Some(second);
+                drawn.points.clear();
+            }
+            let before = drawn.points.len();
+            if voxels.removed_count() > drawn.drawn.iter().filter(|x| **x).count() {
+                for k in 0..d[2] {
+                    for j in 0..d[1] {
+                        for i in 0..d[0] {
+                            let idx = i + d[0] * (j + d[1] * k);
+                            if !drawn.drawn[idx] && voxels.is_removed(i, j, k) {
+                                drawn.drawn[idx] = true;
+                                let c = voxels.centre(i, j, k) * 1e-3;
+                                drawn.points.push([c.x as f32, c.y as f32, c.z as f32]);
+                            }
+                        }
+                    }
+                }
+            }
+            if drawn.points.len() > before {
+                rec.log(
+                    format!("world/bodies/{}/removed/{second:04}", body.id),
+                    &rerun::Points3D::new(drawn.points.iter().copied())
+                        .with_radii([(voxels.spacing() * 0.3e-3) as f32])
+                        .with_colors([[255, 200, 40, 255]]),
+                )?;
+            }
+        }
+        Ok(())
+    }
+
     fn point_column(&mut self, entity: &str) -> &mut PointColumn {
         column(
             &mut self.points,
@@ -485,6 +546,7 @@ impl RoomLog {
 
     /// Logs one record sample (the caller has set the time lines).
     pub fn sample(&mut self, rec: &RecordingStream, view: &Observation<'_>) -> Result {
+        self.sample_bones(rec, view)?;
         let model = view.model();
         if let Some(p) = &model.patient {
             let t = view.t_s();
@@ -627,7 +689,9 @@ impl RoomLog {
                         log_scan(rec, &s.id, scan, threshold)?;
                     }
                 }
-                SensorKind::Encoders(_) | SensorKind::FrameContact(_) => {}
+                SensorKind::Encoders(_)
+                | SensorKind::FrameContact(_)
+                | SensorKind::ForceTorque(_) => {}
             }
         }
         self.calibrations_drawn.resize(model.stages.len(), false);

@@ -65,7 +65,11 @@ impl TotalKnee {
     pub fn planes(&self) -> Result<Vec<CutPlane>, RegionError> {
         let bad = |what, value, why| Err(RegionError::Parameter { what, value, why });
         if !(3..=5).contains(&self.femoral_cuts) {
-            return bad("femoral_cuts", self.femoral_cuts as f64, "must be 3, 4 or 5");
+            return bad(
+                "femoral_cuts",
+                self.femoral_cuts as f64,
+                "must be 3, 4 or 5",
+            );
         }
         for (what, v) in [
             ("distal", self.distal),
@@ -80,7 +84,11 @@ impl TotalKnee {
             }
         }
         if !(self.anterior > self.posterior) {
-            return bad("anterior", self.anterior, "must lie anterior of the posterior cut");
+            return bad(
+                "anterior",
+                self.anterior,
+                "must lie anterior of the posterior cut",
+            );
         }
         if self.femoral_cuts > 3 && !(self.chamfer > 0.0) {
             return bad("chamfer", self.chamfer, "must be positive for chamfer cuts");
@@ -171,7 +179,11 @@ mod tests {
             epsilon = 1e-12
         );
         // The chamfer meets the distal cut `chamfer` behind the anterior cut.
-        assert_relative_eq!(ac.beyond(&Point3::new(0.0, 17.0, 9.0)), 0.0, epsilon = 1e-12);
+        assert_relative_eq!(
+            ac.beyond(&Point3::new(0.0, 17.0, 9.0)),
+            0.0,
+            epsilon = 1e-12
+        );
         // The tibial cut: the tibia is below the joint line; posterior slope lowers it behind.
         let t = &planes[5];
         assert!(t.beyond(&Point3::new(0.0, 0.0, -2.0)) > 0.0);
@@ -181,10 +193,45 @@ mod tests {
 
     #[test]
     fn bad_sizes_are_errors() {
-        assert!(TotalKnee { femoral_cuts: 6, ..knee(5) }.planes().is_err());
-        assert!(TotalKnee { anterior: -40.0, ..knee(5) }.planes().is_err());
-        assert!(TotalKnee { chamfer: 0.0, ..knee(4) }.planes().is_err());
-        assert!(TotalKnee { distal: f64::NAN, ..knee(3) }.planes().is_err());
-        assert!(TotalKnee { chamfer: 0.0, ..knee(3) }.planes().is_ok());
+        assert!(
+            TotalKnee {
+                femoral_cuts: 6,
+                ..knee(5)
+            }
+            .planes()
+            .is_err()
+        );
+        assert!(
+            TotalKnee {
+                anterior: -40.0,
+                ..knee(5)
+            }
+            .planes()
+            .is_err()
+        );
+        assert!(
+            TotalKnee {
+                chamfer: 0.0,
+                ..knee(4)
+            }
+            .planes()
+            .is_err()
+        );
+        assert!(
+            TotalKnee {
+                distal: f64::NAN,
+                ..knee(3)
+            }
+            .planes()
+            .is_err()
+        );
+        assert!(
+            TotalKnee {
+                chamfer: 0.0,
+                ..knee(3)
+            }
+            .planes()
+            .is_ok()
+        );
     }
 }

@@ -120,7 +120,10 @@ fn positive(what: &'static str, v: f64) -> Result<f64, RegionError> {
 
 impl Region {
     /// A box of half extents `half` at `bone_from_box`, as its six faces.
-    pub fn cuboid(bone_from_box: &Isometry3<f64>, half: &Vector3<f64>) -> Result<Self, RegionError> {
+    pub fn cuboid(
+        bone_from_box: &Isometry3<f64>,
+        half: &Vector3<f64>,
+    ) -> Result<Self, RegionError> {
         for h in half.iter() {
             positive("a box's half extent", *h)?;
         }
@@ -255,7 +258,11 @@ impl SdfGrid {
     pub fn query(&self, p: &Point3<f64>) -> Constraint {
         let g = (p - self.origin) / self.spacing;
         let hi = |a: usize| (self.dims[a] as f64 - 1.0).max(0.0);
-        let c = Vector3::new(g.x.clamp(0.0, hi(0)), g.y.clamp(0.0, hi(1)), g.z.clamp(0.0, hi(2)));
+        let c = Vector3::new(
+            g.x.clamp(0.0, hi(0)),
+            g.y.clamp(0.0, hi(1)),
+            g.z.clamp(0.0, hi(2)),
+        );
         let outside = (g - c) * self.spacing;
         let base = [0, 1, 2].map(|a| (c[a].floor() as usize).min(self.dims[a].saturating_sub(2)));
         let f = [0, 1, 2].map(|a| c[a] - base[a] as f64);
@@ -351,7 +358,9 @@ impl SdfGrid {
             return Err(RegionError::Empty("the mesh has no triangles"));
         }
         if triangles.iter().flatten().any(|&i| i >= vertices.len())
-            || vertices.iter().any(|v| !v.coords.iter().all(|c| c.is_finite()))
+            || vertices
+                .iter()
+                .any(|v| !v.coords.iter().all(|c| c.is_finite()))
         {
             return Err(RegionError::Empty(
                 "the mesh names a vertex it does not have, or a vertex is not finite",
@@ -542,13 +551,28 @@ mod tests {
 
     #[test]
     fn a_box_is_its_six_faces_and_erodes_exactly() {
-        let r = Region::cuboid(&Isometry3::translation(1.0, 2.0, 3.0), &Vector3::new(4.0, 3.0, 2.0))
-            .unwrap();
+        let r = Region::cuboid(
+            &Isometry3::translation(1.0, 2.0, 3.0),
+            &Vector3::new(4.0, 3.0, 2.0),
+        )
+        .unwrap();
         assert_eq!(r.pieces.len(), 6);
-        assert_relative_eq!(r.distance(&Point3::new(1.0, 2.0, 3.0)), -2.0, epsilon = 1e-12);
-        assert_relative_eq!(r.distance(&Point3::new(1.0, 2.0, 6.0)), 1.0, epsilon = 1e-12);
+        assert_relative_eq!(
+            r.distance(&Point3::new(1.0, 2.0, 3.0)),
+            -2.0,
+            epsilon = 1e-12
+        );
+        assert_relative_eq!(
+            r.distance(&Point3::new(1.0, 2.0, 6.0)),
+            1.0,
+            epsilon = 1e-12
+        );
         let e = r.clone().eroded(0.5).unwrap();
-        assert_relative_eq!(e.distance(&Point3::new(1.0, 2.0, 3.0)), -1.5, epsilon = 1e-12);
+        assert_relative_eq!(
+            e.distance(&Point3::new(1.0, 2.0, 3.0)),
+            -1.5,
+            epsilon = 1e-12
+        );
         // Near a corner three faces are constraints.
         let mut cs = Vec::new();
         e.constraints_into(&Point3::new(4.8, 4.8, 4.8), 1.0, &mut cs);
@@ -561,10 +585,22 @@ mod tests {
     fn cylinder_and_sphere_distances() {
         let c = Region::cylinder(&Isometry3::identity(), 2.0, 1.0).unwrap();
         assert_relative_eq!(c.distance(&Point3::origin()), -1.0, epsilon = 1e-12);
-        assert_relative_eq!(c.distance(&Point3::new(3.0, 0.0, 0.0)), 1.0, epsilon = 1e-12);
-        assert_relative_eq!(c.distance(&Point3::new(0.0, 0.0, 1.5)), 0.5, epsilon = 1e-12);
+        assert_relative_eq!(
+            c.distance(&Point3::new(3.0, 0.0, 0.0)),
+            1.0,
+            epsilon = 1e-12
+        );
+        assert_relative_eq!(
+            c.distance(&Point3::new(0.0, 0.0, 1.5)),
+            0.5,
+            epsilon = 1e-12
+        );
         let s = Region::sphere(Point3::new(0.0, 0.0, 1.0), 20.0).unwrap();
-        assert_relative_eq!(s.distance(&Point3::new(0.0, 0.0, 22.0)), 1.0, epsilon = 1e-12);
+        assert_relative_eq!(
+            s.distance(&Point3::new(0.0, 0.0, 22.0)),
+            1.0,
+            epsilon = 1e-12
+        );
         let q = s.pieces[0].query(&Point3::new(0.0, 3.0, 1.0));
         assert_relative_eq!(q.normal, Vector3::y(), epsilon = 1e-12);
     }
@@ -607,7 +643,11 @@ mod tests {
             Point3::new(-1.1, 4.4, 3.3),
         ] {
             let q = g.query(&p);
-            assert!((q.distance - exact.distance(&p)).abs() < 0.3, "{p}: {}", q.distance);
+            assert!(
+                (q.distance - exact.distance(&p)).abs() < 0.3,
+                "{p}: {}",
+                q.distance
+            );
         }
         let q = g.query(&Point3::new(4.6, 0.1, 0.2));
         assert!(q.normal.x > 0.9, "{:?}", q.normal);
@@ -639,13 +679,20 @@ mod tests {
             Point3::new(2.0, 3.0, 4.0),
         ] {
             let want = (p - c).norm() - r;
-            assert!((g.query(&p).distance - want).abs() < 0.75, "{p}: {}", g.query(&p).distance);
+            assert!(
+                (g.query(&p).distance - want).abs() < 0.75,
+                "{p}: {}",
+                g.query(&p).distance
+            );
         }
         assert!(SdfGrid::from_mask(&vec![false; 27_000], dims, Point3::origin(), 1.0).is_err());
         assert!(SdfGrid::from_mask(&inside, [3, 3, 3], Point3::origin(), 1.0).is_err());
         // Outside the grid the distance keeps growing.
         let far = g.query(&Point3::new(60.0, 14.5, 14.5));
-        assert!((far.distance - 37.5).abs() < 1.0 && far.normal.x > 0.99, "{far:?}");
+        assert!(
+            (far.distance - 37.5).abs() < 1.0 && far.normal.x > 0.99,
+            "{far:?}"
+        );
     }
 
     #[test]

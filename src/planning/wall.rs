@@ -124,14 +124,22 @@ pub struct Constrained {
 
 /// `argmin ½‖v − v_s‖²` subject to `n_iᵀ v ≤ u_i` by clarabel's interior-point method; None if
 /// it reports anything but solved (an infeasible set, non-finite data).
-pub fn solve_qp(v_s: &Vector3<f64>, normals: &[Vector3<f64>], bounds: &[f64]) -> Option<Vector3<f64>> {
+pub fn solve_qp(
+    v_s: &Vector3<f64>,
+    normals: &[Vector3<f64>],
+    bounds: &[f64],
+) -> Option<Vector3<f64>> {
     use clarabel::algebra::CscMatrix;
     use clarabel::solver::{
         DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
     };
     if normals.len() != bounds.len()
         || !v_s.iter().all(|v| v.is_finite())
-        || normals.iter().flatten().chain(bounds).any(|v| !v.is_finite())
+        || normals
+            .iter()
+            .flatten()
+            .chain(bounds)
+            .any(|v| !v.is_finite())
     {
         return None;
     }
@@ -233,7 +241,13 @@ mod tests {
             zmax = zmax.max(p.z);
             Vector3::new(10.0, 0.0, 5.0)
         };
-        let (end, worst) = drive(Point3::new(0.0, 0.0, -2.0), 2.0, &mut track, &|_| plane(0.0), 0.0);
+        let (end, worst) = drive(
+            Point3::new(0.0, 0.0, -2.0),
+            2.0,
+            &mut track,
+            &|_| plane(0.0),
+            0.0,
+        );
         assert!(worst <= 0.5 && zmax <= 0.5);
         assert!(end.x >= 18.0, "{end}");
         assert!((-0.05..=0.5).contains(&end.z), "{end}");
@@ -251,7 +265,11 @@ mod tests {
                 rng.random_range(-1.0..1.0),
             );
             walk *= 0.99;
-            let out = if p.coords.norm() > 0.0 { p.coords.normalize() } else { Vector3::x() };
+            let out = if p.coords.norm() > 0.0 {
+                p.coords.normalize()
+            } else {
+                Vector3::x()
+            };
             walk + out * 5.0
         };
         let (_, worst) = drive(Point3::origin(), 60.0, &mut cmd, &|_| ball.clone(), 0.0);

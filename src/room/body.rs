@@ -209,6 +209,10 @@ pub struct BodyModel {
     pub stereotaxic_frame: Option<crate::room::frame::StereotaxicFrameModel>,
     /// Metal spheres in it (a calibration phantom's): centre (body frame, mm) and radius (mm).
     pub xray_spheres: Vec<(nalgebra::Point3<f64>, f64)>,
+    /// How it resists a tool tip pressed into it (soft tissue); None: tools pass through.
+    pub stiffness: Option<crate::room::load::Stiffness>,
+    /// The bone a bur can remove: voxels in the body frame (mm), as at the start.
+    pub removable: Option<Arc<crate::imaging::removal::BoneVoxels>>,
 }
 
 impl BodyModel {

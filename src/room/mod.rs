@@ -4,6 +4,7 @@
 
 pub mod body;
 pub mod frame;
+pub mod load;
 pub mod robot;
 pub mod tool;
 pub mod view;

@@ -25,6 +25,7 @@ pub struct RoomView<'a> {
     pub(crate) world: &'a World,
     pub(crate) link_poses: &'a [Vec<Isometry3<f64>>],
     pub(crate) servos: &'a [ServoState],
+    pub(crate) loads: &'a [crate::room::load::ToolLoad],
 }
 
 impl<'a> RoomView<'a> {
@@ -73,6 +74,11 @@ impl<'a> RoomView<'a> {
     pub fn world_from_tool(&self, robot: RobotId) -> Isometry3<f64> {
         let r = &self.robots[robot.index()];
         self.world_from_flange(robot) * r.flange_from_tool
+    }
+
+    /// The loads on a robot's tool now (contact, the hand's push).
+    pub fn load(&self, robot: RobotId) -> &'a crate::room::load::ToolLoad {
+        &self.loads[robot.index()]
     }
 
     /// A robot's joint positions (rad / m): the drive's true state.

@@ -140,7 +140,19 @@ pub(super) fn compile(
 
     let mut tasks = compile_tasks(&mut c, file, &timing, &mut robots, &bodies, &mut rejected);
     let sensors = encoder_sensors(&robots, s.physics_hz, hz_ok);
-    let robots: Vec<RobotModel> = robots.into_iter().map(|(_, r)| r).collect();
+    let mut robots: Vec<RobotModel> = robots.into_iter().map(|(_, r)| r).collect();
+    let first_hand_source = 1 + usize::from(patient.is_some());
+    let (hands, input_channels) = super::hand::compile_hands(
+        &mut c,
+        file,
+        s.seed,
+        if dur_ok { s.duration_s } else { 0.0 },
+        &mut robots,
+        &bodies,
+        first_hand_source,
+        &mut ids,
+        &mut rejected,
+    );
     let tools =
         super::compile_room::compile_tools(&mut c, file, &robots, &bodies, &mut ids, &mut rejected);
     let mut sensors = sensors;
@@ -166,6 +178,15 @@ pub(super) fn compile(
         &bodies,
         s.physics_hz,
     ));
+    sensors.extend(super::sensor::force::compile_force_sensors(
+        &mut c,
+        file,
+        s.physics_hz,
+        s.gravity_z_mps2,
+        &robots,
+        &mut ids,
+        &mut rejected,
+    ));
     sensors.extend(super::sensor::imager::compile_imagers(
         &mut c,
         file,
@@ -177,6 +198,28 @@ pub(super) fn compile(
         &mut ids,
         &mut rejected,
     ));
+    super::wall::resolve(
+        &mut c,
+        file,
+        &mut tasks,
+        &robots,
+        &bodies,
+        &tools,
+        &sensors,
+        base,
+        &mut assets,
+        &mut rejected,
+    );
+    super::replication::resolve(
+        &mut c,
+        file,
+        &mut tasks,
+        &robots,
+        &sensors,
+        &input_channels,
+        s.gravity_z_mps2,
+        &mut rejected,
+    );
     let robot_ids: Vec<&str> = robots.iter().map(|r| r.id.as_str()).collect();
     let inputs_rejected = rejected.clone();
     let inputs = super::stack::StackInputs {
@@ -216,6 +259,7 @@ pub(super) fn compile(
     if patient.is_some() {
         sources.push(crate::sources::SourceKind::Patient);
     }
+    sources.extend((0..hands.len()).map(crate::sources::SourceKind::Hand));
     let mut model = Model {
         name: s.name.clone(),
         file: scene_path.to_path_buf(),
@@ -225,6 +269,7 @@ pub(super) fn compile(
         sim: SimParams {
             physics_hz: s.physics_hz,
             gravity_z_mps2: s.gravity_z_mps2,
+            length_unit_m: s.length_unit_m,
         },
         duration_s: s.duration_s,
         n_ticks,
@@ -235,6 +280,8 @@ pub(super) fn compile(
         tasks,
         sensors,
         sources,
+        hands,
+        input_channels,
         patient,
         tools,
         stages: calibrations,
@@ -277,6 +324,7 @@ fn scene_timing(c: &mut Checker, s: &SceneSection) -> Timing {
     );
     let dur_ok = c.positive_max(sp.key("duration_s"), s.duration_s, bounds::MAX_TIME_S, "s");
     c.positive(sp.key("record_hz"), s.record_hz);
+    c.positive_max(sp.key("length_unit_m"), s.length_unit_m, 100.0, "m");
     c.within(
         sp.key("gravity_z_mps2"),
         &[s.gravity_z_mps2],
@@ -410,6 +458,18 @@ fn compile_robots(
                 tissue: i.radiopaque.tissue(),
             })
         });
+        let effector = r.effector.and_then(|e| {
+            use crate::scene::schema::EffectorSpec;
+            let ep = rp.key("effector");
+            match e {
+                EffectorSpec::BurRadiusMm(v) => c
+                    .positive_max(ep.key("bur_radius_mm"), v, 100.0, "mm")
+                    .then_some(crate::room::robot::Effector::Bur { radius_m: v * 1e-3 }),
+                EffectorSpec::ProbeRadiusMm(v) => c
+                    .positive_max(ep.key("probe_radius_mm"), v, 100.0, "mm")
+                    .then_some(crate::room::robot::Effector::Probe { radius_m: v * 1e-3 }),
+            }
+        });
         let bw_ok = c.positive(rp.key("servo").key("bandwidth_hz"), r.servo.bandwidth_hz);
         let lat_ok = c.non_negative(rp.key("servo").key("latency_ms"), r.servo.latency_ms);
         if lat_ok && ticks_ok && r.servo.latency_ms * 1e-3 >= s.duration_s {
@@ -471,6 +531,9 @@ fn compile_robots(
                 description: desc,
                 flange_from_tool,
                 instrument,
+                effector,
+                // Set by the hand that holds it.
+                guided_by: None,
             },
         ));
     }
@@ -614,6 +677,64 @@ fn compile_bodies(
                 .collect();
             ok
         });
+        let stiffness = b.stiffness.and_then(|k| {
+            let kp = bp.key("stiffness");
+            let ok = c.positive_max(kp.key("n_per_mm"), k.n_per_mm, 1e6, "N/mm")
+                & c.non_negative_max(
+                    kp.key("damping_ns_per_mm"),
+                    k.damping_ns_per_mm,
+                    1e6,
+                    "N·s/mm",
+                );
+            ok.then_some(crate::room::load::Stiffness {
+                stiffness_n_per_m: k.n_per_mm * 1e3,
+                damping_ns_per_m: k.damping_ns_per_mm * 1e3,
+            })
+        });
+        let spheres_ok = spheres_ok && (b.stiffness.is_none() || stiffness.is_some());
+        let removable = b.removable.as_ref().map(|r| {
+            let rp = bp.key("removable");
+            let mut ok = c.within(rp.key("centre_mm"), &r.centre_mm.0, 1e4, "mm")
+                & c.positive_max(rp.key("spacing_mm"), r.spacing_mm, 10.0, "mm");
+            for (k, h) in r.half_mm.0.iter().enumerate() {
+                ok &= c.positive_max(rp.key("half_mm").index(k), *h, 1e3, "mm");
+            }
+            let solid = shape.as_ref().map(|s| s.solid_mm());
+            match (ok, solid) {
+                (true, Some(solid)) => {
+                    let dims = r
+                        .half_mm
+                        .0
+                        .map(|h| (2.0 * h / r.spacing_mm).round() as usize + 1);
+                    let origin = nalgebra::Point3::from(
+                        nalgebra::Vector3::from(r.centre_mm.0)
+                            - nalgebra::Vector3::from(r.half_mm.0),
+                    );
+                    match crate::imaging::removal::BoneVoxels::new(
+                        origin,
+                        r.spacing_mm,
+                        dims,
+                        |p| solid.contains(&p.coords),
+                    ) {
+                        Ok(v) if v.bone_count() > 0 => Some(std::sync::Arc::new(v)),
+                        Ok(_) => {
+                            c.problems.push(Problem::missing(
+                                rp.clone(),
+                                "the box holds no bone: it must overlap the body's shape",
+                            ));
+                            None
+                        }
+                        Err(e) => {
+                            c.problems.push(Problem::missing(rp.clone(), e.to_string()));
+                            None
+                        }
+                    }
+                }
+                _ => None,
+            }
+        });
+        let spheres_ok = spheres_ok && !matches!(removable, Some(None));
+        let removable = removable.flatten();
         let ct_ok = ct_ok && spheres_ok && !matches!(stereotaxic_frame, Some(None));
         let stereotaxic_frame = stereotaxic_frame.flatten();
         if shape.is_none() || kind.is_none() || !metal_ok || !ct_ok {
@@ -631,6 +752,8 @@ fn compile_bodies(
                 start_from_planned,
                 stereotaxic_frame,
                 xray_spheres,
+                stiffness,
+                removable,
                 metal: b.metal.as_ref().map(|m| crate::room::body::Metal {
                     strength_m: m.bias_mm * 1e-3,
                     reach_m: m.reach_mm * 1e-3,
@@ -891,6 +1014,15 @@ fn compile_tasks(
                     .map(TaskKind::Cartesian)
             }
             TaskSection::Aim(a) => compile_aim(c, &tp, a, robot).map(TaskKind::Aim),
+            TaskSection::Wall(_) => Some(TaskKind::VirtualWall(Box::new(
+                super::wall::placeholder(1.0 / rate_hz),
+            ))),
+            TaskSection::Console(_) => Some(TaskKind::Console(Box::new(
+                super::replication::console_placeholder(),
+            ))),
+            TaskSection::Replication(_) => Some(TaskKind::Replication(Box::new(
+                super::replication::replication_placeholder(1.0 / rate_hz),
+            ))),
         };
         match task {
             Some(t) if rate_ok => slots[slot] = Some((t, rate_hz)),

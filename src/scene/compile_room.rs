@@ -438,6 +438,8 @@ pub(super) fn compile_patient(
                 start_from_planned: Isometry3::identity(),
                 stereotaxic_frame: None,
                 xray_spheres: Vec::new(),
+                stiffness: None,
+                removable: None,
             });
         }
     }

@@ -8,13 +8,16 @@ mod check;
 mod compile;
 mod compile_room;
 mod digitise;
+mod hand;
 pub mod keypath;
 pub mod locate;
 pub mod overrides;
 mod parse;
+mod replication;
 pub mod schema;
 mod sensor;
 mod stack;
+mod wall;
 
 use std::fmt;
 use std::path::{Path, PathBuf};

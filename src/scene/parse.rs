@@ -28,6 +28,8 @@ pub(super) struct Parsed {
     pub imager: Vec<(usize, ImagerSection)>,
     pub calibration: Vec<(usize, CalibrationSection)>,
     pub digitise: Vec<(usize, DigitiseSection)>,
+    pub hand: Vec<(usize, HandSection)>,
+    pub force_sensor: Vec<(usize, ForceSensorSection)>,
     /// Ids (as far as they could be read) of robots and bodies that did not deserialise:
     /// references to them are not reported again.
     pub rejected_ids: Vec<String>,
@@ -98,6 +100,20 @@ pub(super) fn parse(text: &str) -> (Option<Parsed>, Vec<Problem>) {
     let imager_values = list("imager", &mut problems);
     let calibration_values = list("calibration", &mut problems);
     let digitise_values = list("digitise", &mut problems);
+    let hand_values = list("hand", &mut problems);
+    let force_values = list("force_sensor", &mut problems);
+    let hand = entries(
+        hand_values,
+        &root.key("hand"),
+        &mut problems,
+        &mut rejected_ids,
+    );
+    let force_sensor = entries(
+        force_values,
+        &root.key("force_sensor"),
+        &mut problems,
+        &mut rejected_ids,
+    );
     let tool = entries(
         tool_values,
         &root.key("tool"),
@@ -183,6 +199,11 @@ pub(super) fn parse(text: &str) -> (Option<Parsed>, Vec<Problem>) {
             Some(Some("joint_trajectory")) => typed(&v, &at, &mut problems).map(TaskSection::Joint),
             Some(Some("cartesian_path")) => typed(&v, &at, &mut problems).map(TaskSection::Path),
             Some(Some("carm_aim")) => typed(&v, &at, &mut problems).map(TaskSection::Aim),
+            Some(Some("virtual_wall")) => typed(&v, &at, &mut problems).map(TaskSection::Wall),
+            Some(Some("master_console")) => typed(&v, &at, &mut problems).map(TaskSection::Console),
+            Some(Some("replication")) => {
+                typed(&v, &at, &mut problems).map(TaskSection::Replication)
+            }
             Some(other) => {
                 problems.push(Problem::at(
                     at.key("executor"),
@@ -223,6 +244,8 @@ pub(super) fn parse(text: &str) -> (Option<Parsed>, Vec<Problem>) {
         imager,
         calibration,
         digitise,
+        hand,
+        force_sensor,
         rejected_ids,
     });
     hint_missing_fields(&mut problems);
@@ -244,6 +267,9 @@ fn task_keys() -> &'static [&'static str] {
             .iter()
             .chain(fields_of::<PathTaskSection>())
             .chain(fields_of::<AimTaskSection>())
+            .chain(fields_of::<WallTaskSection>())
+            .chain(fields_of::<ConsoleTaskSection>())
+            .chain(fields_of::<ReplicationTaskSection>())
             .copied()
             .chain(StackSection::keys())
         {

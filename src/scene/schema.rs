@@ -134,9 +134,209 @@ pub struct SceneFile {
     /// `[[digitise]]`: a tracked pointer digitising landmarks and surfaces on a body.
     #[serde(default)]
     pub digitise: Vec<DigitiseSection>,
+    /// `[[hand]]`: the surgeon's hands: each holds a master's handle or pushes a robot's.
+    #[serde(default)]
+    pub hand: Vec<HandSection>,
+    /// `[[force_sensor]]`: force/torque sensors between a robot's flange and its tool.
+    #[serde(default)]
+    pub force_sensor: Vec<ForceSensorSection>,
     /// `[[expect]]`: pass/fail conditions on metrics.
     #[serde(default)]
     pub expect: Vec<ExpectSection>,
+}
+
+/// `[[hand]]`: the surgeon's hand (book §9.1), a seeded motion source writing an input.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct HandSection {
+    /// Unique id: its input channel's (and `<id>.clutch` for its pedal).
+    pub id: String,
+    /// A robot whose tool the hand holds (a master arm): the robot follows the hand's pose.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub holds: Option<String>,
+    /// A robot whose handle (tool point) the hand pushes: the channel carries the force.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pushes: Option<String>,
+    /// Pushing hands: the arm's stiffness pulling the handle to the intended point (N/mm).
+    /// Default 0.5.
+    #[serde(default = "default_hand_stiffness")]
+    pub stiffness_n_per_mm: f64,
+    /// Pushing hands: a constant push (N, in the path's axes), e.g. outward. Default none.
+    #[serde(default, deserialize_with = "vec3")]
+    pub push_n: [f64; 3],
+    /// Holding hands: the hand's orientation (roll, pitch, yaw, deg, in the frame). Default
+    /// zero.
+    #[serde(default, deserialize_with = "vec3")]
+    pub rpy_deg: [f64; 3],
+    /// The `[[body]]` whose frame the intended motion is in (the surgeon follows a moving
+    /// bone). Default the world.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frame: Option<String>,
+    /// Where the intended motion's axes sit in the frame (`frame_from_path`). Default
+    /// identity.
+    #[serde(default)]
+    pub path_pose: PoseSpec,
+    /// When it starts moving (s). Default 0.
+    #[serde(default)]
+    pub start_s: f64,
+    /// Where it means to be.
+    pub intended: IntendedSpec,
+    /// Physiological tremor. Default none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tremor: Option<TremorSection>,
+    /// Drift: an Ornstein–Uhlenbeck walk. Default none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drift: Option<DriftSection>,
+    /// White noise on the position (mm). Default 0.
+    #[serde(default)]
+    pub noise_mm: f64,
+    /// Windows `[from_s, to_s]` in which its clutch pedal is pressed (channel
+    /// `<id>.clutch`). Default: no pedal.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub clutch_s: Vec<[f64; 2]>,
+}
+
+fn default_hand_stiffness() -> f64 {
+    0.5
+}
+
+/// `intended = { still_mm | circle | path | raster }` of a `[[hand]]` (mm, in its frame).
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum IntendedSpec {
+    /// Held still at a point (mm).
+    StillMm(Xyz),
+    /// A circle.
+    Circle {
+        /// Centre (mm).
+        centre_mm: Xyz,
+        /// Radius (mm).
+        radius_mm: f64,
+        /// Revolutions per second.
+        hz: f64,
+        /// Its plane's orientation (its z is the normal; deg). Default: the xy plane.
+        #[serde(default, deserialize_with = "vec3")]
+        rpy_deg: [f64; 3],
+    },
+    /// Through points at a constant speed.
+    Path {
+        /// The points (mm).
+        points_mm: Vec<Xyz>,
+        /// Speed (mm/s).
+        speed_mm_s: f64,
+    },
+    /// A raster sweep: rows along x, back and forth, `step_mm` apart across y, one layer at
+    /// each depth (along −z).
+    Raster {
+        /// The first row's start (mm).
+        corner_mm: Xyz,
+        /// Row length and the span across rows (mm).
+        size_mm: [f64; 2],
+        /// Distance between rows (mm).
+        step_mm: f64,
+        /// The layers' depths below the corner (mm).
+        depths_mm: Vec<f64>,
+        /// Speed (mm/s).
+        speed_mm_s: f64,
+    },
+}
+
+/// `tremor = { amplitude_mm, band_hz, components }` of a `[[hand]]`.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TremorSection {
+    /// Amplitude of each component (mm). Default 0.1 (spec §3.2 [X]).
+    #[serde(default = "default_tremor_mm")]
+    pub amplitude_mm: f64,
+    /// The band its frequencies are drawn from (Hz). Default 8–12.
+    #[serde(default = "default_tremor_band")]
+    pub band_hz: [f64; 2],
+    /// Sinusoids. Default 1.
+    #[serde(default = "default_one_count")]
+    pub components: usize,
+    /// One direction for every component (frame axes). Default: a random one each.
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "opt_vec3"
+    )]
+    pub direction: Option<[f64; 3]>,
+}
+
+fn default_tremor_mm() -> f64 {
+    0.1
+}
+fn default_tremor_band() -> [f64; 2] {
+    [8.0, 12.0]
+}
+fn default_one_count() -> usize {
+    1
+}
+
+/// `drift = { sigma_mm_per_sqrt_s, correction_s }` of a `[[hand]]`.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct DriftSection {
+    /// The walk's spread (mm/√s).
+    pub sigma_mm_per_sqrt_s: f64,
+    /// How long the surgeon takes to correct it (s). Default 2.
+    #[serde(default = "default_drift_tau")]
+    pub correction_s: f64,
+}
+
+fn default_drift_tau() -> f64 {
+    2.0
+}
+
+/// `[[force_sensor]]`: a force/torque sensor between a robot's flange and its tool.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ForceSensorSection {
+    /// Unique id.
+    pub id: String,
+    /// The robot it is mounted on.
+    pub robot: String,
+    /// Sample rate (Hz). Default 1000.
+    #[serde(default = "default_ft_hz")]
+    pub rate_hz: f64,
+    /// Measurement to delivery (ms). Default 1.
+    #[serde(default = "default_one_f")]
+    pub latency_ms: f64,
+    /// Force noise σ per axis (N). Default 0.05.
+    #[serde(default = "default_ft_noise")]
+    pub noise_n: f64,
+    /// Moment noise σ per axis (N·m). Default 0.002.
+    #[serde(default = "default_ft_noise_nm")]
+    pub noise_nm: f64,
+    /// The tool's mass beyond it (kg). Default 0.
+    #[serde(default)]
+    pub payload_kg: f64,
+    /// The tool's centre of mass in the flange frame (mm). Default the flange.
+    #[serde(default, deserialize_with = "vec3")]
+    pub payload_centre_mm: [f64; 3],
+}
+
+fn default_ft_hz() -> f64 {
+    1000.0
+}
+fn default_one_f() -> f64 {
+    1.0
+}
+fn default_ft_noise() -> f64 {
+    0.05
+}
+fn default_ft_noise_nm() -> f64 {
+    0.002
+}
+
+/// `effector = { bur_radius_mm } | { probe_radius_mm }` of a `[[robot]]`: what its tool does.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum EffectorSpec {
+    /// A spherical bur: removes the bone of a removable body while on.
+    BurRadiusMm(f64),
+    /// A probe tip: feels the tissue it presses into.
+    ProbeRadiusMm(f64),
 }
 
 fn default_physics_hz() -> f64 {
@@ -174,6 +374,14 @@ pub struct SceneSection {
     /// Gravity along world z (m/s²). Default −9.81.
     #[serde(default = "default_gravity")]
     pub gravity_z_mps2: f64,
+    /// rapier's length unit (m), which scales its contact tolerances: 1 (default) for a room
+    /// of metre-sized objects, 0.01 where contacts matter at the millimetre.
+    #[serde(default = "default_length_unit")]
+    pub length_unit_m: f64,
+}
+
+fn default_length_unit() -> f64 {
+    1.0
 }
 
 /// A pose: translation (m) then rotation by roll-pitch-yaw (deg), `R(z,yaw)R(y,pitch)R(x,roll)`.
@@ -210,6 +418,10 @@ pub struct RobotSection {
     /// slices see and the recording draws. Default none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub instrument: Option<InstrumentSection>,
+    /// What its tool does: a bur (cuts a removable bone while on) or a probe (feels the
+    /// tissue it presses). Its tip is a sphere at the tool point. Default none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub effector: Option<EffectorSpec>,
 }
 
 /// `instrument = { shape, pose, radiopaque }` of a `[[robot]]`: a solid carried by its flange.
@@ -353,6 +565,38 @@ pub struct BodySection {
     /// and CT slices see them. Default none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub xray_spheres: Option<XraySpheresSection>,
+    /// How the body resists a tool tip pressed into it (soft tissue): the contact force is
+    /// `k d + b ḋ` along its normal. Default: tools pass through it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stiffness: Option<StiffnessSection>,
+    /// Part of the body is bone a bur can remove: voxels of `spacing_mm` over the box
+    /// `centre_mm ± half_mm` (body frame), bone where the body's shape is. Default none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub removable: Option<RemovableSection>,
+}
+
+/// `removable = { centre_mm, half_mm, spacing_mm }` of a `[[body]]`.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RemovableSection {
+    /// Centre of the voxel box (mm, body frame).
+    pub centre_mm: Xyz,
+    /// Its half extents (mm).
+    pub half_mm: Xyz,
+    /// Voxel size (mm). Default 0.5.
+    #[serde(default = "default_half")]
+    pub spacing_mm: f64,
+}
+
+/// `stiffness = { n_per_mm, damping_ns_per_mm }` of a `[[body]]`.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct StiffnessSection {
+    /// k (N/mm).
+    pub n_per_mm: f64,
+    /// b (N·s/mm). Default 0.
+    #[serde(default)]
+    pub damping_ns_per_mm: f64,
 }
 
 /// `xray_spheres = { centres_mm, radius_mm }` of a `[[body]]`.
@@ -562,6 +806,12 @@ pub enum ControlModeSpec {
     CartesianPath,
     /// Beam targets (point + viewing direction) for a C-arm.
     CarmAim,
+    /// Mode 4: a bur pushed by the surgeon, held inside a planned region.
+    VirtualWall,
+    /// Mode 5's master: the hand's motion filtered and published.
+    MasterConsole,
+    /// Mode 5's replicator.
+    Replication,
 }
 
 /// A `[[task]]` entry by its executor: the device it commands, its rate and its plan.
@@ -573,6 +823,12 @@ pub enum TaskSection {
     Path(PathTaskSection),
     /// `executor = "carm_aim"`.
     Aim(AimTaskSection),
+    /// `executor = "virtual_wall"`.
+    Wall(WallTaskSection),
+    /// `executor = "master_console"`.
+    Console(ConsoleTaskSection),
+    /// `executor = "replication"`.
+    Replication(ReplicationTaskSection),
 }
 
 impl TaskSection {
@@ -582,6 +838,9 @@ impl TaskSection {
             TaskSection::Joint(t) => &t.device,
             TaskSection::Path(t) => &t.device,
             TaskSection::Aim(t) => &t.device,
+            TaskSection::Wall(t) => &t.device,
+            TaskSection::Console(t) => &t.device,
+            TaskSection::Replication(t) => &t.device,
         }
     }
 
@@ -591,6 +850,9 @@ impl TaskSection {
             TaskSection::Joint(t) => t.rate_hz,
             TaskSection::Path(t) => t.rate_hz,
             TaskSection::Aim(t) => t.rate_hz,
+            TaskSection::Wall(t) => t.rate_hz,
+            TaskSection::Console(t) => t.rate_hz,
+            TaskSection::Replication(t) => t.rate_hz,
         }
     }
 }
@@ -1250,6 +1512,286 @@ pub struct AimTaskSection {
     /// hold.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub imager: Option<String>,
+}
+
+/// `[[task]] executor = "virtual_wall"`: control mode 4.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+pub struct WallTaskSection {
+    /// The arm holding the bur.
+    pub device: String,
+    /// `virtual_wall`.
+    pub executor: ControlModeSpec,
+    /// Control rate (Hz). Default 250, or physics_hz if that is lower.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rate_hz: Option<f64>,
+    /// `[task.virtual_wall]`: the plan and the wall's parameters.
+    pub virtual_wall: WallSection,
+}
+
+/// `[task.virtual_wall]`.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct WallSection {
+    /// The `[[body]]` cut: the plan is in its frame (a `removable` bone).
+    pub bone: String,
+    /// The tracker that follows the bone.
+    pub tracker: String,
+    /// The `[[tool]]` fixed on the bone (its marker fixture).
+    pub fixture: String,
+    /// The handle's `[[force_sensor]]`.
+    pub force_sensor: String,
+    /// The planned cut, in the bone's frame: its pieces' intersection.
+    pub region: Vec<RegionPieceSpec>,
+    /// Margin m over which the outward push is ramped down (mm). Default 1.
+    #[serde(default = "default_one_f")]
+    pub margin_mm: f64,
+    /// ε_pen: the bur is off beyond this penetration (mm). Default 0.5.
+    #[serde(default = "default_pen_mm")]
+    pub pen_tolerance_mm: f64,
+    /// k_p of the return beyond the wall (1/s). Default 20.
+    #[serde(default = "default_k_return")]
+    pub k_return_per_s: f64,
+    /// K_v: the bur's speed per newton of push (mm/(N·s)). Default 10.
+    #[serde(default = "default_kv")]
+    pub admittance_mm_per_n_s: f64,
+    /// Pushes below this are none (N). Default 0.5.
+    #[serde(default = "default_dead_band")]
+    pub dead_band_n: f64,
+    /// The fastest the bur is moved (mm/s). Default 50.
+    #[serde(default = "default_wall_speed")]
+    pub max_speed_mm_s: f64,
+    /// The wall is on. Default true (false: the hand moves the bur freely, the bur always
+    /// runs).
+    #[serde(default = "default_true")]
+    pub enabled: bool,
+}
+
+fn default_pen_mm() -> f64 {
+    0.5
+}
+fn default_k_return() -> f64 {
+    20.0
+}
+fn default_kv() -> f64 {
+    10.0
+}
+fn default_dead_band() -> f64 {
+    0.5
+}
+fn default_wall_speed() -> f64 {
+    50.0
+}
+
+/// `[[task]] executor = "master_console"`: mode 5's master.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+pub struct ConsoleTaskSection {
+    /// The master arm (held by a `[[hand]]`).
+    pub device: String,
+    /// `master_console`.
+    pub executor: ControlModeSpec,
+    /// Control rate (Hz): the master's sampling rate f_s. Default 250, or physics_hz if lower.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rate_hz: Option<f64>,
+    /// `[task.master_console]`.
+    #[serde(default)]
+    pub master_console: ConsoleSection,
+}
+
+/// The tremor filters of spec §3.2.2.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum TremorFilterSpec {
+    /// TF-B: the à trous bands (default).
+    #[default]
+    Bands,
+    /// TF-A: regression, predict, threshold.
+    Regression,
+    /// No filter.
+    Off,
+}
+
+/// TF-A's regressor.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum RegressorSpec {
+    /// A least-squares line in time (the deterministic reference).
+    #[default]
+    Line,
+    /// A least-squares parabola in time.
+    Quadratic,
+    /// An online ε-SVR with a linear kernel in time (the book's).
+    Svr,
+}
+
+/// `[task.master_console]`.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ConsoleSection {
+    /// The tremor filter. Default `bands`.
+    #[serde(default)]
+    pub filter: TremorFilterSpec,
+    /// TF-B: J, the number of bands. Default 4.
+    #[serde(default = "default_levels")]
+    pub levels: usize,
+    /// TF-B: bands whose −3 dB span reaches this are removed (Hz). Default 8.
+    #[serde(default = "default_f_lo")]
+    pub f_lo_hz: f64,
+    /// TF-B: the bands' gains, W1 first (overrides `f_lo_hz`). Default from `f_lo_hz`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gains: Option<Vec<f64>>,
+    /// TF-A: the window (samples). Default 32.
+    #[serde(default = "default_window")]
+    pub window: usize,
+    /// TF-A: δ (mm). Default 0.14.
+    #[serde(default = "default_delta_mm")]
+    pub delta_mm: f64,
+    /// TF-A: the regressor. Default `line`.
+    #[serde(default)]
+    pub regressor: RegressorSpec,
+    /// δ_safe (mm): the filtered position stays this close to the raw one. Default 0.5.
+    #[serde(default = "default_pen_mm")]
+    pub delta_safe_mm: f64,
+    /// The clutch pedal: a `[[hand]]`'s `<id>.clutch` input. Default: always engaged.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clutch: Option<String>,
+    /// Force feedback from the replicator's tool. Default none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub feedback: Option<FeedbackSection>,
+    /// Hold the master's own weight (gravity compensation). Default true.
+    #[serde(default = "default_true")]
+    pub gravity_compensation: bool,
+    /// R_map (deg), as the replicator's. Default identity.
+    #[serde(default, deserialize_with = "vec3")]
+    pub map_rpy_deg: [f64; 3],
+}
+
+impl Default for ConsoleSection {
+    fn default() -> Self {
+        Self {
+            filter: TremorFilterSpec::Bands,
+            levels: default_levels(),
+            f_lo_hz: default_f_lo(),
+            gains: None,
+            window: default_window(),
+            delta_mm: default_delta_mm(),
+            regressor: RegressorSpec::Line,
+            delta_safe_mm: default_pen_mm(),
+            clutch: None,
+            feedback: None,
+            gravity_compensation: true,
+            map_rpy_deg: [0.0; 3],
+        }
+    }
+}
+
+fn default_levels() -> usize {
+    4
+}
+fn default_f_lo() -> f64 {
+    8.0
+}
+fn default_window() -> usize {
+    32
+}
+fn default_delta_mm() -> f64 {
+    0.14
+}
+
+/// `feedback = { force_sensor, replicator, gain }` of a console.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct FeedbackSection {
+    /// The replicator's `[[force_sensor]]`.
+    pub force_sensor: String,
+    /// k_f: newtons at the master per newton at the tool. Default 1.
+    #[serde(default = "default_one_f")]
+    pub gain: f64,
+}
+
+/// `[[task]] executor = "replication"`: mode 5's replicator.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+pub struct ReplicationTaskSection {
+    /// The replicator arm.
+    pub device: String,
+    /// `replication`.
+    pub executor: ControlModeSpec,
+    /// Control rate (Hz). Default 250, or physics_hz if that is lower.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rate_hz: Option<f64>,
+    /// `[task.replication]`.
+    pub replication: ReplicationSection,
+}
+
+/// `[task.replication]`.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ReplicationSection {
+    /// The master arm (its `master_console` task).
+    pub master: String,
+    /// s. Default 0.1 (book: 1 cm → 1 mm).
+    #[serde(default = "default_scale")]
+    pub scale: f64,
+    /// R_map (deg): the master's frame into the replicator's. Default identity.
+    #[serde(default, deserialize_with = "vec3")]
+    pub map_rpy_deg: [f64; 3],
+    /// The tool's speed limit (mm/s). Default 50.
+    #[serde(default = "default_wall_speed")]
+    pub max_speed_mm_s: f64,
+}
+
+fn default_scale() -> f64 {
+    0.1
+}
+
+/// One piece of a planned region (mm, deg, in the bone's frame).
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum RegionPieceSpec {
+    /// A box.
+    Box {
+        /// Centre (mm).
+        centre_mm: Xyz,
+        /// Half extents (mm).
+        half_mm: Xyz,
+        /// Orientation (deg). Default none.
+        #[serde(default, deserialize_with = "vec3")]
+        rpy_deg: [f64; 3],
+    },
+    /// A ball.
+    Sphere {
+        /// Centre (mm).
+        centre_mm: Xyz,
+        /// Radius (mm).
+        radius_mm: f64,
+    },
+    /// A capped cylinder about its z.
+    Cylinder {
+        /// Centre (mm).
+        centre_mm: Xyz,
+        /// Radius (mm).
+        radius_mm: f64,
+        /// Half height (mm).
+        half_height_mm: f64,
+        /// Orientation (deg). Default none.
+        #[serde(default, deserialize_with = "vec3")]
+        rpy_deg: [f64; 3],
+    },
+    /// The half-space `n·p ≤ offset` (a cutting plane's kept side).
+    Plane {
+        /// Outward normal.
+        normal: Xyz,
+        /// Offset along it (mm).
+        offset_mm: f64,
+    },
+    /// A closed triangle mesh (Wavefront OBJ, mm), relative to the scene file, sampled on a
+    /// grid.
+    MeshObj {
+        /// The file.
+        file: String,
+        /// Grid spacing (mm). Default 0.5.
+        #[serde(default = "default_half")]
+        spacing_mm: f64,
+    },
 }
 
 /// A timed tool pose.

@@ -11,6 +11,7 @@
 pub mod carm;
 pub mod ct_slice;
 pub mod encoders;
+pub mod force;
 pub mod four_d_ct;
 pub mod frame_contact;
 pub mod magnetic;
@@ -49,6 +50,8 @@ pub enum Reading {
     Xray(xray::XrayShot),
     /// A CT scan's slices (HU).
     CtScan(Box<ct_slice::CtScan>),
+    /// A force/torque sensor's wrench, in its frame.
+    Wrench(force::WrenchReading),
     /// A stereotaxic frame's largest clamp displacement (m).
     FrameContact {
         /// The largest displacement of a clamp point from where it was clamped (m).
@@ -165,6 +168,8 @@ pub enum SensorKind {
     CtSlice(Box<ct_slice::CtScanner>),
     /// A stereotaxic frame's contact sensor.
     FrameContact(Box<frame_contact::FrameContactSensor>),
+    /// A force/torque sensor at a robot's flange.
+    ForceTorque(Box<force::ForceTorqueSensor>),
 }
 
 impl SensorKind {
@@ -197,6 +202,7 @@ impl SensorKind {
             SensorKind::CArm(x) => x.as_ref(),
             SensorKind::CtSlice(x) => x.as_ref(),
             SensorKind::FrameContact(x) => x.as_ref(),
+            SensorKind::ForceTorque(x) => x.as_ref(),
         }
     }
 }

@@ -8,4 +8,6 @@ pub mod shape;
 pub mod urdf;
 mod world;
 
-pub use world::{CONTACT_DISTANCE_M, Contact, Entity, RayHit, SimParams, World};
+pub use world::{
+    CONTACT_DISTANCE_M, Contact, Entity, Penetration, RayHit, SimParams, SurfacePoint, World,
+};

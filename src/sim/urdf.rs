@@ -44,6 +44,8 @@ pub struct RobotDescription {
     pub link_visuals: Vec<Vec<PlacedShape>>,
     /// Mass of each link (kg), from `<inertial>`.
     pub link_mass_kg: Vec<f64>,
+    /// Each link's centre of mass in its frame (m), from `<inertial><origin>`.
+    pub link_com_m: Vec<nalgebra::Point3<f64>>,
     /// The closed-form model the URDF declares (`<medrob_kinematics>`), verified against the
     /// joint tree when the file is loaded.
     pub analytic: Option<AnalyticModel>,
@@ -252,6 +254,7 @@ impl RobotDescription {
         let mut link_shapes = Vec::with_capacity(robot.links.len());
         let mut link_visuals = Vec::with_capacity(robot.links.len());
         let mut link_mass_kg = Vec::with_capacity(robot.links.len());
+        let mut link_com_m = Vec::with_capacity(robot.links.len());
         for link in &robot.links {
             let mut shapes = Vec::new();
             for c in &link.collision {
@@ -330,6 +333,8 @@ impl RobotDescription {
             link_visuals.push(visuals);
             link_shapes.push(shapes);
             link_mass_kg.push(link.inertial.mass.value);
+            let c = link.inertial.origin.xyz;
+            link_com_m.push(nalgebra::Point3::new(c[0], c[1], c[2]));
         }
 
         // `beam` is the C-arm's O5 frame (its "flange").
@@ -359,6 +364,7 @@ impl RobotDescription {
             link_shapes,
             link_visuals,
             link_mass_kg,
+            link_com_m,
             analytic,
         };
         desc.check_analytic().map_err(err)?;

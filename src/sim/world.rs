@@ -16,6 +16,10 @@ pub struct SimParams {
     pub physics_hz: f64,
     /// Gravity along world z (m/s², negative = down).
     pub gravity_z_mps2: f64,
+    /// rapier's `length_unit` (m): the size of a typical object, which scales its
+    /// tolerances (allowed penetration, prediction distance). 1 m by default; 0.01 for a room
+    /// whose contacts matter at the millimetre (crates.md).
+    pub length_unit_m: f64,
 }
 
 /// Distance (m) at or below which two colliders count as touching. rapier's solver stops a
@@ -108,6 +112,31 @@ impl Entity {
             link: usize::MAX,
         }
     }
+}
+
+/// The nearest surface point of an entity's shapes to a query point.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SurfacePoint {
+    /// Signed distance (m): negative inside.
+    pub distance: f64,
+    /// The closest point on the surface (world, m).
+    pub closest: nalgebra::Point3<f64>,
+    /// The outward unit normal there.
+    pub normal: nalgebra::Vector3<f64>,
+}
+
+/// How far one entity's shapes reach into another's.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Penetration {
+    /// Depth (m), > 0.
+    pub depth: f64,
+    /// Unit normal from the second entity towards the first: the direction of the contact
+    /// force on the first.
+    pub normal: nalgebra::Vector3<f64>,
+    /// The deepest point of the first entity (world, m).
+    pub on_a: nalgebra::Point3<f64>,
+    /// The deepest point of the second entity (world, m).
+    pub on_b: nalgebra::Point3<f64>,
 }
 
 /// A touching pair found after a step: a robot link and what it touches.
@@ -242,6 +271,7 @@ impl World {
         let mut physics = Physics(PhysicsWorld::new());
         physics.gravity = Vector::new(0.0, 0.0, params.gravity_z_mps2 as f32);
         physics.integration_parameters.dt = params.dt_s() as f32;
+        physics.integration_parameters.length_unit = params.length_unit_m as f32;
         Self {
             physics,
             robots: Vec::new(),
@@ -647,6 +677,104 @@ impl World {
                 ) {
                     let d = f64::from(d.distance);
                     best = Some(best.map_or(d, |b| b.min(d)));
+                }
+            }
+        }
+        best
+    }
+
+    /// The signed distance (m, negative inside) of the world point `p` to the shapes of
+    /// `entity` (the nearest of its colliders; inside any of them counts as inside), with the
+    /// closest surface point and the outward normal there. None when it has no collider.
+    pub fn signed_distance(
+        &self,
+        entity: Entity,
+        p: &nalgebra::Point3<f64>,
+    ) -> Option<SurfacePoint> {
+        if !p.coords.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        let q = Vector::new(p.x as f32, p.y as f32, p.z as f32);
+        let mut best: Option<SurfacePoint> = None;
+        for (_, c) in self
+            .physics
+            .colliders
+            .iter()
+            .filter(|(_, c)| entity_matches(Entity::decode(c.user_data), entity))
+        {
+            let proj = c.shape().project_point(c.position(), q, false);
+            let closest = nalgebra::Point3::new(
+                proj.point.x as f64,
+                proj.point.y as f64,
+                proj.point.z as f64,
+            );
+            // The offset in f32, from the rounded query point: a projection onto a face keeps
+            // the other coordinates exactly, so the normal does not pick up rounding.
+            let off = q - proj.point;
+            let away = nalgebra::Vector3::new(off.x as f64, off.y as f64, off.z as f64);
+            let d = away.norm();
+            let (distance, normal) = if proj.is_inside {
+                (
+                    -d,
+                    if d > 0.0 {
+                        -away / d
+                    } else {
+                        nalgebra::Vector3::z()
+                    },
+                )
+            } else {
+                (
+                    d,
+                    if d > 0.0 {
+                        away / d
+                    } else {
+                        nalgebra::Vector3::z()
+                    },
+                )
+            };
+            if best.as_ref().is_none_or(|b| distance < b.distance) {
+                best = Some(SurfacePoint {
+                    distance,
+                    closest,
+                    normal,
+                });
+            }
+        }
+        best
+    }
+
+    /// How deep the shapes of `a` reach into those of `b` (the deepest pair of their
+    /// colliders), with the normal pointing from `b` towards `a` (the direction that pushes
+    /// `a` out) and the contact points; None when they do not overlap or either has no
+    /// collider.
+    pub fn penetration(&self, a: Entity, b: Entity) -> Option<Penetration> {
+        let colliders = |e: Entity| {
+            self.physics
+                .colliders
+                .iter()
+                .filter(move |(_, c)| entity_matches(Entity::decode(c.user_data), e))
+        };
+        let v = |v: Vector| nalgebra::Vector3::new(v.x as f64, v.y as f64, v.z as f64);
+        let mut best: Option<Penetration> = None;
+        for (_, ca) in colliders(a) {
+            for (_, cb) in colliders(b) {
+                let Ok(Some(c)) = rapier3d::parry::query::contact(
+                    ca.position(),
+                    ca.shape(),
+                    cb.position(),
+                    cb.shape(),
+                    0.0,
+                ) else {
+                    continue;
+                };
+                let depth = -f64::from(c.dist);
+                if depth > 0.0 && best.as_ref().is_none_or(|p| depth > p.depth) {
+                    best = Some(Penetration {
+                        depth,
+                        normal: v(c.normal2),
+                        on_a: v(c.point1).into(),
+                        on_b: v(c.point2).into(),
+                    });
                 }
             }
         }

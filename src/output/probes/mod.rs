@@ -20,12 +20,14 @@ pub mod magnetic;
 pub mod motion;
 pub mod patient;
 pub mod registration;
+pub mod replication;
 pub mod robot;
 pub mod run_probe;
 pub mod stack;
 pub mod stereotaxy;
 pub mod tool_path;
 pub mod tracker;
+pub mod wall;
 
 use std::collections::BTreeMap;
 
@@ -161,6 +163,12 @@ pub enum ProbeKind {
     Drr(Box<drr::DrrProbe>),
     /// A mode-1 task registered to a stereotaxic frame.
     Stereotaxy(Box<stereotaxy::StereotaxyProbe>),
+    /// A virtual wall (mode 4).
+    Wall(Box<wall::WallProbe>),
+    /// A master console (mode 5).
+    Console(Box<replication::ConsoleProbe>),
+    /// A replicator (mode 5).
+    Replication(Box<replication::ReplicationProbe>),
 }
 
 impl ProbeKind {
@@ -186,6 +194,9 @@ impl ProbeKind {
             ProbeKind::Registration(p) => p.as_ref(),
             ProbeKind::Drr(p) => p.as_ref(),
             ProbeKind::Stereotaxy(p) => p.as_ref(),
+            ProbeKind::Wall(p) => p.as_ref(),
+            ProbeKind::Console(p) => p.as_ref(),
+            ProbeKind::Replication(p) => p.as_ref(),
         }
     }
 
@@ -211,6 +222,9 @@ impl ProbeKind {
             ProbeKind::Registration(p) => p.as_mut(),
             ProbeKind::Drr(p) => p.as_mut(),
             ProbeKind::Stereotaxy(p) => p.as_mut(),
+            ProbeKind::Wall(p) => p.as_mut(),
+            ProbeKind::Console(p) => p.as_mut(),
+            ProbeKind::Replication(p) => p.as_mut(),
         }
     }
 }
@@ -275,6 +289,16 @@ impl Probes {
                     ProbeKind::ToolPath(tool_path::ToolPathProbe::new(model, id))
                 }
                 TaskKind::Aim(p) => ProbeKind::Beam(beam::BeamProbe::new(model, id, p)),
+                TaskKind::VirtualWall(_) => match wall::WallProbe::new(model, id) {
+                    Some(p) => ProbeKind::Wall(Box::new(p)),
+                    None => ProbeKind::Run(run_probe::RunProbe),
+                },
+                TaskKind::Console(_) => {
+                    ProbeKind::Console(Box::new(replication::ConsoleProbe::new(model, id)))
+                }
+                TaskKind::Replication(_) => {
+                    ProbeKind::Replication(Box::new(replication::ReplicationProbe::new(model, id)))
+                }
             });
             if let Some(p) = stack::StackProbe::new(model, id) {
                 list.push(ProbeKind::Stack(Box::new(p)));

@@ -3,6 +3,7 @@
 //! here: when it samples (a rate, a period, or on request), its latency and its dropout
 //! bursts ([`Timing`] → [`SensorTiming`]). A device's encoders are built here too.
 
+pub(super) mod force;
 pub(super) mod imager;
 pub(super) mod magnetic;
 pub(super) mod optical;

@@ -1,0 +1,381 @@
+//! Motion replication (mode 5; spec planning-replication-control.md §4.7 (a)–(e)) against
+//! the truth. The replicator: its tool against the pose commanded (tracking), the tool's
+//! path (its mean distance from its centroid: a circle's radius), the tremor left at the tool
+//! against the master's (the largest amplitude in the 8–12 Hz band, Hann-windowed, over the
+//! run after the clutch engaged and the filter settled), the speed limit. The console: the
+//! safety clamp, and with force feedback the force the master's torques render, recovered
+//! from the applied torques by the statics inverse (`J^{−T} τ`, Theorem 9.1), against what
+//! the console asked (consistency), against `−k_f` times the true contact force at the tool
+//! (error), and the gain the hand feels (the least-squares ratio of the rendered force to
+//! the contact's).
+
+use nalgebra::Vector3;
+
+use crate::control::TaskKind;
+use crate::control::TaskState;
+use crate::engine::Observation;
+use crate::events::RunEvent;
+use crate::ids::{RobotId, TaskId};
+use crate::model::Model;
+
+use super::{MetricMap, Probe, SeriesSpec};
+
+/// The tremor band measured (Hz).
+const BAND_HZ: [f64; 2] = [8.0, 12.0];
+/// Time after the clutch engages before the tool's path counts (s): the filter's warm-up
+/// and the arm's settling.
+const SETTLE_S: f64 = 1.0;
+
+/// The largest amplitude of `x` (one axis, sampled at `fs`) in `band`, by a Hann-windowed
+/// DFT on a 0.05-Hz grid (the window keeps a large slow motion from leaking into the band).
+pub fn band_amplitude(x: &[f64], fs: f64, band: [f64; 2]) -> f64 {
+    let n = x.len();
+    if n < 16 {
+        return f64::NAN;
+    }
+    let mean = x.iter().sum::<f64>() / n as f64;
+    let w: Vec<f64> = (0..n)
+        .map(|k| 0.5 - 0.5 * (std::f64::consts::TAU * k as f64 / (n - 1) as f64).cos())
+        .collect();
+    let wsum: f64 = w.iter().sum();
+    let mut best = 0.0f64;
+    let steps = ((band[1] - band[0]) / 0.05).round() as usize;
+    for s in 0..=steps {
+        let f = band[0] + s as f64 * 0.05;
+        let om = std::f64::consts::TAU * f / fs;
+        let (mut re, mut im) = (0.0, 0.0);
+        for (k, (v, wk)) in x.iter().zip(&w).enumerate() {
+            let (sn, cs) = (om * k as f64).sin_cos();
+            re += (v - mean) * wk * cs;
+            im -= (v - mean) * wk * sn;
+        }
+        best = best.max(2.0 * (re * re + im * im).sqrt() / wsum);
+    }
+    best
+}
+
+/// Measures one replicator.
+#[derive(Clone, Debug)]
+pub struct ReplicationProbe {
+    task: TaskId,
+    robot: RobotId,
+    master: Option<RobotId>,
+    scale: f64,
+    engaged_at: Option<f64>,
+    tool: Vec<Vector3<f64>>,
+    master_path: Vec<Vector3<f64>>,
+    track_sq: f64,
+    track_n: u64,
+    track_max: f64,
+    track_now_mm: f64,
+    clutch_events: u64,
+}
+
+impl ReplicationProbe {
+    /// For task `task`.
+    pub fn new(model: &Model, task: TaskId) -> Self {
+        let t = &model.tasks[task.index()];
+        let (master, scale) = match &t.kind {
+            TaskKind::Replication(p) => (
+                model.tasks.get(p.master.index()).map(|m| m.device),
+                p.scaling.scale,
+            ),
+            _ => (None, f64::NAN),
+        };
+        Self {
+            task,
+            robot: t.device,
+            master,
+            scale,
+            engaged_at: None,
+            tool: Vec::new(),
+            master_path: Vec::new(),
+            track_sq: 0.0,
+            track_n: 0,
+            track_max: 0.0,
+            track_now_mm: f64::NAN,
+            clutch_events: 0,
+        }
+    }
+}
+
+impl Probe for ReplicationProbe {
+    fn names(&self, model: &Model, out: &mut Vec<String>) {
+        let id = &model.tasks[self.task.index()].id;
+        for m in [
+            "tracking_rms_mm",
+            "tracking_max_mm",
+            "tool_radius_mm",
+            "tool_tremor_mm",
+            "master_tremor_mm",
+            "tremor_ratio",
+            "speed_limited",
+            "clutch_events",
+        ] {
+            out.push(format!("{id}.{m}"));
+        }
+    }
+
+    fn observe(&mut self, view: &Observation<'_>) {
+        for e in view.events() {
+            if let RunEvent::Clutch { task, engaged } = e
+                && *task == self.task
+            {
+                self.clutch_events += 1;
+                if *engaged && self.engaged_at.is_none() {
+                    self.engaged_at = Some(view.t_s());
+                }
+            }
+        }
+        let Some(t0) = self.engaged_at else { return };
+        let tool = view.world_from_tool(self.robot).translation.vector;
+        if let TaskState::Replication(s) = view.task_state(self.task)
+            && let Some(target) = s.last_target
+        {
+            let e = (tool - target.translation.vector).norm() * 1e3;
+            self.track_now_mm = e;
+            if view.t_s() >= t0 + SETTLE_S {
+                self.track_sq += e * e;
+                self.track_n += 1;
+                self.track_max = self.track_max.max(e);
+            }
+        }
+        if view.t_s() >= t0 + SETTLE_S {
+            self.tool.push(tool);
+            if let Some(m) = self.master {
+                self.master_path
+                    .push(view.world_from_tool(m).translation.vector);
+            }
+        }
+    }
+
+    fn finish(&self, view: &Observation<'_>, _completed: bool, out: &mut MetricMap) {
+        let id = &view.model().tasks[self.task.index()].id;
+        let mut put = |k: &str, v: f64| {
+            out.insert(format!("{id}.{k}"), v);
+        };
+        put(
+            "tracking_rms_mm",
+            if self.track_n > 0 {
+                (self.track_sq / self.track_n as f64).sqrt()
+            } else {
+                f64::NAN
+            },
+        );
+        put(
+            "tracking_max_mm",
+            if self.track_n > 0 {
+                self.track_max
+            } else {
+                f64::NAN
+            },
+        );
+        let n = self.tool.len();
+        let radius = if n > 0 {
+            let c: Vector3<f64> = self.tool.iter().sum::<Vector3<f64>>() / n as f64;
+            self.tool.iter().map(|p| (p - c).norm()).sum::<f64>() / n as f64 * 1e3
+        } else {
+            f64::NAN
+        };
+        put("tool_radius_mm", radius);
+        let fs = view.model().sim.physics_hz;
+        let band = |path: &[Vector3<f64>]| -> f64 {
+            (0..3)
+                .map(|a| {
+                    let x: Vec<f64> = path.iter().map(|p| p[a] * 1e3).collect();
+                    band_amplitude(&x, fs, BAND_HZ)
+                })
+                .fold(f64::NAN, f64::max)
+        };
+        let tool_tremor = band(&self.tool);
+        let master_tremor = band(&self.master_path);
+        put("tool_tremor_mm", tool_tremor);
+        put("master_tremor_mm", master_tremor);
+        put("tremor_ratio", tool_tremor / (self.scale * master_tremor));
+        let limited = match view.task_state(self.task) {
+            TaskState::Replication(s) => s.speed_limited as f64,
+            _ => f64::NAN,
+        };
+        put("speed_limited", limited);
+        put("clutch_events", self.clutch_events as f64);
+    }
+
+    fn series(&self, model: &Model, out: &mut Vec<SeriesSpec>) {
+        let id = &model.tasks[self.task.index()].id;
+        out.push(format!("metrics/replication/{id}/tracking_mm").into());
+        SeriesSpec::joints(
+            &model.robots[self.robot.index()],
+            "q_cmd_rad",
+            "commanded",
+            out,
+        );
+    }
+
+    fn sample(&self, view: &Observation<'_>, out: &mut Vec<f64>) {
+        out.push(self.track_now_mm);
+        let drive = view.drive(self.robot);
+        out.extend_from_slice(&drive.q);
+        out.extend_from_slice(&drive.ramp_to);
+    }
+
+    fn panels(&self) -> &'static [(&'static str, &'static str)] {
+        &[("replicator tracking (mm)", "metrics/replication")]
+    }
+}
+
+/// Measures one master console.
+#[derive(Clone, Debug)]
+pub struct ConsoleProbe {
+    task: TaskId,
+    robot: RobotId,
+    /// The replicator whose tool force is fed back, and k_f.
+    feedback: Option<(RobotId, f64)>,
+    consistency_max: f64,
+    force_sq: f64,
+    force_n: u64,
+    force_now: f64,
+    contact_ticks: u64,
+    /// Σ rendered·(−f) and Σ |f|² over contact: the least-squares gain the hand feels.
+    felt: f64,
+    contact_sq: f64,
+}
+
+impl ConsoleProbe {
+    /// For task `task`.
+    pub fn new(model: &Model, task: TaskId) -> Self {
+        let t = &model.tasks[task.index()];
+        let feedback = match &t.kind {
+            TaskKind::Console(p) => p.feedback.as_ref().map(|f| (f.replicator, f.gain)),
+            _ => None,
+        };
+        Self {
+            task,
+            robot: t.device,
+            feedback,
+            consistency_max: 0.0,
+            force_sq: 0.0,
+            force_n: 0,
+            force_now: f64::NAN,
+            contact_ticks: 0,
+            felt: 0.0,
+            contact_sq: 0.0,
+        }
+    }
+}
+
+impl Probe for ConsoleProbe {
+    fn names(&self, model: &Model, out: &mut Vec<String>) {
+        let id = &model.tasks[self.task.index()].id;
+        for m in [
+            "clamps",
+            "torque_saturated_s",
+            "force_error_rms_n",
+            "torque_force_consistency_n",
+            "felt_force_ratio",
+            "contact_s",
+        ] {
+            out.push(format!("{id}.{m}"));
+        }
+    }
+
+    fn observe(&mut self, view: &Observation<'_>) {
+        let Some((replicator, gain)) = self.feedback else {
+            return;
+        };
+        let TaskState::Console(s) = view.task_state(self.task) else {
+            return;
+        };
+        if !s.published {
+            return;
+        }
+        let robot = &view.model().robots[self.robot.index()];
+        // At the joints the console measured (the torques were computed there).
+        let q = &s.feedback_q;
+        // The torques the console asked for the tool's force (its gravity part taken out),
+        // turned back into the force at the master's tool by J^{−T}: what the hand feels.
+        if let Ok(j) = robot.world_jacobian(q)
+            && s.feedback_torque.len() == j.ncols()
+        {
+            let tau = nalgebra::DVector::from_column_slice(&s.feedback_torque);
+            if let Ok(w) = crate::kinematics::statics::wrench_from_torques(&j, &tau) {
+                self.consistency_max = self
+                    .consistency_max
+                    .max((w.wrench.force - s.rendered_force).norm());
+            }
+        }
+        let contact = view.load(replicator).contact_force();
+        if contact.norm() > 0.0 {
+            self.contact_ticks += 1;
+            let want = -contact * gain;
+            self.felt -= s.rendered_force.dot(&contact);
+            self.contact_sq += contact.norm_squared();
+            let e = (s.rendered_force - want).norm();
+            self.force_now = e;
+            self.force_sq += e * e;
+            self.force_n += 1;
+        }
+    }
+
+    fn finish(&self, view: &Observation<'_>, _completed: bool, out: &mut MetricMap) {
+        let id = &view.model().tasks[self.task.index()].id;
+        let mut put = |k: &str, v: f64| {
+            out.insert(format!("{id}.{k}"), v);
+        };
+        let clamps = match view.task_state(self.task) {
+            TaskState::Console(s) => s.clamps as f64,
+            _ => f64::NAN,
+        };
+        put("clamps", clamps);
+        put(
+            "torque_saturated_s",
+            view.device(self.robot).torque_saturated_ticks as f64 * view.dt_s(),
+        );
+        let fed = self.feedback.is_some();
+        put(
+            "force_error_rms_n",
+            if self.force_n > 0 {
+                (self.force_sq / self.force_n as f64).sqrt()
+            } else {
+                f64::NAN
+            },
+        );
+        put(
+            "torque_force_consistency_n",
+            if fed { self.consistency_max } else { f64::NAN },
+        );
+        put(
+            "felt_force_ratio",
+            if self.contact_sq > 0.0 {
+                self.felt / self.contact_sq
+            } else {
+                f64::NAN
+            },
+        );
+        put("contact_s", self.contact_ticks as f64 * view.dt_s());
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn band_amplitude_sees_a_small_tremor_beside_a_large_slow_motion() {
+        let fs = 960.0;
+        let x: Vec<f64> = (0..9600)
+            .map(|k| {
+                let t = k as f64 / fs;
+                2.0 * (std::f64::consts::TAU * 0.5 * t).cos()
+                    + 0.001 * (std::f64::consts::TAU * 10.0 * t).sin()
+            })
+            .collect();
+        let a = band_amplitude(&x, fs, BAND_HZ);
+        assert!((a - 0.001).abs() < 1e-4, "{a}");
+        let slow: Vec<f64> = x.iter().map(|v| v - 0.001 * 0.0).collect();
+        let only_slow: Vec<f64> = (0..9600)
+            .map(|k| 2.0 * (std::f64::consts::TAU * 0.5 * k as f64 / fs).cos())
+            .collect();
+        assert!(band_amplitude(&only_slow, fs, BAND_HZ) < 1e-5);
+        assert!(band_amplitude(&slow[..8], fs, BAND_HZ).is_nan());
+    }
+}

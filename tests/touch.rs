@@ -1,0 +1,187 @@
+//! A room you can touch (issue 20): the surgeon's hand as inputs, the devices acting on
+//! them, forces and removable bone, and the virtual wall (mode 4) on the shipped knee scene.
+
+use medrob::engine::Simulation;
+
+use crate::common::{load, metric, run_model};
+
+const KNEE: &str = "knee_virtual_wall.toml";
+
+/// Spec §4.6 (a), (d) on the shipped scene: the bur's centre stays within ε_pen of Ω, the
+/// bur is never on beyond it, the pocket is cut as planned and nothing outside it; the bur
+/// slides along the walls (b). With the wall off the bur cuts outside the plan.
+#[test]
+fn knee_virtual_wall_cuts_the_planned_pocket_and_nothing_else() {
+    let r = run_model(&load(KNEE, &[]));
+    assert!(r.passed, "{:?}", r.expectations);
+    let m = |k: &str| metric(&r, &format!("arm.virtual_wall.{k}"));
+    assert!(m("max_penetration_mm") <= 0.5);
+    assert_eq!(m("bur_on_outside_ticks"), 0.0);
+    assert!(m("dice") >= 0.95, "{}", m("dice"));
+    assert_eq!(m("voxels_outside"), 0.0);
+    assert!(
+        m("tangential_speed_ratio") >= 0.9,
+        "{}",
+        m("tangential_speed_ratio")
+    );
+    // Edges and corners were resolved by the QP.
+    assert!(m("qp_updates") > 1000.0);
+    let off = run_model(&load(KNEE, &["task.0.virtual_wall.enabled=false"]));
+    assert!(!off.passed);
+    let o = |k: &str| metric(&off, &format!("arm.virtual_wall.{k}"));
+    assert!(o("voxels_outside") > 100.0, "{}", o("voxels_outside"));
+    assert!(o("max_penetration_mm") > 1.0);
+}
+
+/// Spec §4.6 (a) over 20 seeds (the hand's tremor, drift and the tracker's noise drawn
+/// anew): containment, the bur never on outside tolerance (checked at every tick by the
+/// probe), no voxel removed outside the plan.
+#[test]
+fn containment_holds_over_twenty_seeds() {
+    for seed in 0..20 {
+        let seed_set = format!("scene.seed={seed}");
+        let r = run_model(&load(KNEE, &[seed_set.as_str(), "scene.duration_s=14"]));
+        let m = |k: &str| metric(&r, &format!("arm.virtual_wall.{k}"));
+        assert!(
+            m("max_penetration_mm") <= 0.5,
+            "seed {seed}: {}",
+            m("max_penetration_mm")
+        );
+        assert_eq!(m("bur_on_outside_ticks"), 0.0, "seed {seed}");
+        assert_eq!(m("voxels_outside"), 0.0, "seed {seed}");
+        assert!(m("removed_voxels") > 1000.0, "seed {seed}: it cut");
+    }
+}
+
+/// A run with a hand replays bit for bit from its logged inputs: the same room with the hand
+/// taken out and its channel fed from the log reaches the same state at every tick.
+#[test]
+fn a_run_with_hand_inputs_replays_bit_for_bit_from_its_log() {
+    let model = load(KNEE, &["scene.duration_s=3"]);
+    let mut live = Simulation::new(&model);
+    live.log_inputs();
+    let mut digests = Vec::new();
+    while live.state().tick < model.n_ticks {
+        live.step();
+        digests.push(live.digest());
+    }
+    let log = live.input_log().expect("logged").clone();
+    assert!(log.records.len() > 1000, "the push changes every tick");
+    // Through the log's text form, as a file would carry it.
+    let text = log.to_json_lines(&model.input_channels);
+    let log = medrob::inputs::InputLog::from_json_lines(&text, &model.input_channels).unwrap();
+    let replay_model = model.with_external_inputs();
+    let mut replay = Simulation::new(&replay_model);
+    let mut next = 0;
+    let mut k = 0;
+    while replay.state().tick < replay_model.n_ticks {
+        let n = replay.state().tick;
+        while next < log.records.len() && log.records[next].tick == n {
+            let r = &log.records[next];
+            replay.set_input(r.channel, r.value).unwrap();
+            next += 1;
+        }
+        replay.step();
+        assert_eq!(replay.digest(), digests[k], "tick {n}");
+        k += 1;
+    }
+    // Without the inputs the arm stays where it is: the log is what moved it.
+    let mut idle = Simulation::new(&replay_model);
+    while idle.state().tick < replay_model.n_ticks {
+        idle.step();
+    }
+    assert_ne!(idle.digest(), *digests.last().unwrap());
+    // The live run's hand owns its channel: the outside cannot write it.
+    let mut sim = Simulation::new(&model);
+    assert!(sim.set_input(0, log.records[0].value).is_err());
+}
+
+/// TV-43 on the shipped scene: the replicator draws the master's 20-mm circle scaled by 0.1
+/// and filtered (radius 1.99182 mm), with no tremor left; without the filter a tenth of the
+/// tremor reaches the tool.
+#[test]
+fn replication_tremor_draws_the_scaled_filtered_circle_of_tv_43() {
+    let r = run_model(&load("replication_tremor.toml", &[]));
+    assert!(r.passed, "{:?}", r.expectations);
+    let m = |k: &str| metric(&r, &format!("replicator.replication.{k}"));
+    assert!(
+        (m("tool_radius_mm") - 1.99182).abs() <= 0.01,
+        "{}",
+        m("tool_radius_mm")
+    );
+    assert!(m("tremor_ratio") <= 0.25);
+    assert!(
+        m("master_tremor_mm") > 0.05,
+        "the hand's tremor reached the master"
+    );
+    assert!(m("tracking_rms_mm") <= 0.05);
+    assert_eq!(metric(&r, "master.master_console.clamps"), 0.0);
+    let off = run_model(&load(
+        "replication_tremor.toml",
+        &["task.0.master_console.filter=off"],
+    ));
+    assert!(!off.passed);
+    let ratio = metric(&off, "replicator.replication.tremor_ratio");
+    assert!(
+        (ratio - 1.0).abs() < 0.1,
+        "unfiltered: the tool carries s × the tremor ({ratio})"
+    );
+}
+
+/// The force the master renders follows the tissue's, and the torques are exactly Jᵀ of it
+/// (Theorem 9.1, recovered by the statics inverse); without feedback the hand feels nothing.
+#[test]
+fn replication_contact_renders_the_tissue_force_through_j_transpose() {
+    let r = run_model(&load("replication_contact.toml", &[]));
+    assert!(r.passed, "{:?}", r.expectations);
+    let m = |k: &str| metric(&r, &format!("master.master_console.{k}"));
+    assert!(m("torque_force_consistency_n") <= 1e-9);
+    assert!((m("felt_force_ratio") - 1.0).abs() < 0.05);
+    assert!(m("force_error_rms_n") < 0.1);
+    let off = run_model(&load(
+        "replication_contact.toml",
+        &["task.0.master_console.feedback.gain=0"],
+    ));
+    assert!(!off.passed);
+    assert_eq!(metric(&off, "master.master_console.felt_force_ratio"), 0.0);
+}
+
+/// The documented force model for kinematic arms, against the geometry: while the probe is
+/// in the tissue block, the contact force is vertical and equals `k d + b ḋ` with `d` the
+/// probe sphere's depth below the block's top face, from the tip's true height.
+#[test]
+fn contact_force_is_k_times_depth_against_the_geometry() {
+    let model = load("replication_contact.toml", &[]);
+    let replicator = medrob::ids::RobotId(1);
+    let tissue = model.bodies.iter().position(|b| b.id == "tissue").unwrap();
+    let top = model.bodies[tissue].world_from_body.translation.z + 0.02;
+    let (k, b) = (500.0, 2.0);
+    let mut sim = Simulation::new(&model);
+    let mut last_d = 0.0;
+    let mut checked = 0;
+    let dt = model.sim.dt_s();
+    while sim.state().tick < model.n_ticks {
+        sim.step();
+        let view = sim.view();
+        let tip = view.world_from_tool(replicator).translation.vector;
+        let d = top - (tip.z - 1.5e-3);
+        let f = view.load(replicator).contact_force();
+        if d > 1e-4 && last_d > 1e-4 {
+            let want = k * d + b * (d - last_d) / dt;
+            // rapier's shapes are f32: a micrometre of the depth.
+            assert!(
+                (f.z - want).abs() < 2e-3 + 1e-3 * want.abs(),
+                "{} vs {want}",
+                f.z
+            );
+            // The normal from f32 surface points: vertical to 1e-4.
+            assert!(f.x.abs() + f.y.abs() < 1e-4 * f.norm() + 1e-9, "{f:?}");
+            checked += 1;
+        }
+        if d <= 0.0 {
+            assert_eq!(f, nalgebra::Vector3::zeros());
+        }
+        last_d = d;
+    }
+    assert!(checked > 3000, "{checked} ticks in contact");
+}
