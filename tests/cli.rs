@@ -1726,3 +1726,33 @@ fn register_warp_corrects_a_grid_distortion_between_the_grid_points() {
     );
     let _ = std::fs::remove_dir_all(dir);
 }
+
+#[test]
+fn bench_control_reports_the_ticks_the_qp_the_queries_and_the_knee_rtf() {
+    let out = medrob(&["bench", "control"]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for k in [
+        "wall_tick_us",
+        "replication_tick_us",
+        "replication_update_us",
+        "wall_one_closed_form_us",
+        "qp_one_over_closed_form_ratio",
+        "region_query_us",
+        "parry_signed_distance_us",
+        "bone_removal_us",
+        "knee_rtf_recording_on",
+        "knee_rtf_recording_off",
+    ] {
+        let v = j[k].as_f64().unwrap_or(f64::NAN);
+        assert!(v.is_finite() && v > 0.0, "{k}: {v}");
+    }
+    let qp = j["qp_us"].as_array().unwrap();
+    assert_eq!(qp.len(), 3);
+    assert!(qp.iter().all(|v| v.as_f64().unwrap() > 0.0));
+}

@@ -185,3 +185,80 @@ fn contact_force_is_k_times_depth_against_the_geometry() {
     }
     assert!(checked > 3000, "{checked} ticks in contact");
 }
+
+/// A torque drive cuts a set-point beyond a joint's effort limit to the limit and says so
+/// once per episode (`torque_saturated`); within the limits the torques pass as asked.
+#[test]
+fn torque_set_points_are_cut_to_the_effort_limits() {
+    use medrob::control::Command;
+    use medrob::devices::{DeviceState, apply};
+    use medrob::events::RunEvent;
+    let model = load("replication_contact.toml", &[]);
+    let robot = &model.robots[1];
+    let limits: Vec<f64> = robot.servo.limits.iter().map(|l| l.effort).collect();
+    let mut dev = DeviceState::initial(&robot.initial_q);
+    let mut servo = robot.servo.initial_state(&robot.initial_q);
+    let mut events = Vec::new();
+    let mut cmd = Command {
+        torque: Some(limits.iter().map(|l| l * 0.5).collect()),
+        ..Command::default()
+    };
+    let id = medrob::ids::RobotId(1);
+    apply(id, robot, &mut dev, &mut servo, &cmd, 0, &mut events);
+    assert!(events.is_empty() && !dev.torque_saturated);
+    assert_eq!(dev.torque[0], limits[0] * 0.5);
+    let mut asked: Vec<f64> = limits.iter().map(|l| l * 0.5).collect();
+    asked[2] = -3.0 * limits[2];
+    cmd.torque = Some(asked);
+    apply(id, robot, &mut dev, &mut servo, &cmd, 1, &mut events);
+    apply(id, robot, &mut dev, &mut servo, &cmd, 2, &mut events);
+    assert_eq!(dev.torque[2], -limits[2]);
+    assert!(dev.torque_saturated);
+    assert_eq!(
+        events
+            .iter()
+            .filter(|e| matches!(e, RunEvent::TorqueSaturated { joint: 2, .. }))
+            .count(),
+        1
+    );
+    // NaN asks nothing rather than anything.
+    cmd.torque = Some(vec![f64::NAN; limits.len()]);
+    apply(id, robot, &mut dev, &mut servo, &cmd, 3, &mut events);
+    assert!(dev.torque.iter().all(|t| *t == 0.0));
+}
+
+/// Any URDF arm's Jacobian (the tree's, in the world) is the book's DH Jacobian of the same
+/// arm (Theorem 4.1), tool offset and base placement included; its gravity torques are the
+/// derivative of the links' potential energy.
+#[test]
+fn urdf_jacobian_and_gravity_torques_of_the_shipped_arm() {
+    let model = load("replication_contact.toml", &[]);
+    let robot = &model.robots[0];
+    let q = [0.1, 1.0, 0.4, -0.3, 1.2, 0.7];
+    let j = robot.world_jacobian(&q).unwrap();
+    let h = 1e-6;
+    let g = nalgebra::Vector3::new(0.0, 0.0, -9.81);
+    let tau = robot.gravity_torques(&q, &g).unwrap();
+    let potential = |q: &[f64]| -> f64 {
+        let poses = robot.description.tree.link_poses(q).unwrap();
+        robot
+            .description
+            .link_mass_kg
+            .iter()
+            .zip(&robot.description.link_com_m)
+            .zip(&poses)
+            .map(|((m, c), p)| -m * g.dot(&(robot.world_from_base * (p * c)).coords))
+            .sum()
+    };
+    for i in 0..6 {
+        let (mut qp, mut qm) = (q.to_vec(), q.to_vec());
+        qp[i] += h;
+        qm[i] -= h;
+        let dp = (robot.world_from_tool(&qp).unwrap().translation.vector
+            - robot.world_from_tool(&qm).unwrap().translation.vector)
+            / (2.0 * h);
+        assert!((dp - j.fixed_view::<3, 1>(0, i)).norm() < 1e-7, "joint {i}");
+        let dv = (potential(&qp) - potential(&qm)) / (2.0 * h);
+        assert!((tau[i] - dv).abs() < 1e-5, "joint {i}: {} vs {dv}", tau[i]);
+    }
+}

@@ -6,7 +6,9 @@
 //! by the bur radius) within the margin, and the wall law ([`crate::planning::wall`]: the
 //! ramp and the return term for one constraint, the QP at an edge or a corner) turns `v_s`
 //! into the velocity sent, as a twist the device resolves by the arm's Jacobian. The tool's
-//! orientation is held. The bur runs only while its centre is within ε_pen of Ω.
+//! orientation is held. The bur runs only while its centre is within ε_pen of Ω, and only
+//! while the bone's last measurement is recent (`max_age`): a hidden fixture stops the bur
+//! and holds the arm.
 //!
 //! Inputs: the arm's encoders (the bur by forward kinematics), the tracker's reading of the
 //! bone's markers, the handle's force/torque sensor. Output: a twist, the bur enable. With
@@ -44,6 +46,9 @@ pub struct WallPlan {
     pub fixture_from_bone: Isometry3<f64>,
     /// `world_from_tracker`.
     pub world_from_tracker: Isometry3<f64>,
+    /// The oldest bone measurement (ticks) the wall may rely on: older, the arm holds and the
+    /// bur stops (a bone that moved while hidden would be cut where it no longer is).
+    pub max_age_ticks: crate::clock::Tick,
     /// The handle's force/torque sensor.
     pub force_sensor: SensorId,
     /// The tool beyond the sensor: mass (kg) and centre of mass in the flange frame (m).
@@ -77,6 +82,8 @@ pub struct WallState {
     pub last_commanded: Vector3<f64>,
     /// The velocity sent at the last update (m/s).
     pub last_sent: Vector3<f64>,
+    /// Updates held because the bone's measurement was too old.
+    pub stale_updates: u64,
 }
 
 impl Executor for WallPlan {
@@ -113,6 +120,10 @@ impl Executor for WallPlan {
                 Some(self.world_from_tracker * bone.tracker_from_tool * self.fixture_from_bone);
         }
         let hold = *st.hold.get_or_insert(world_from_tool.rotation);
+        let stale = inbox
+            .tool_age(self.tracker, self.bone_tool, input.now.tick)
+            .is_none_or(|age| age > self.max_age_ticks);
+        st.stale_updates += u64::from(stale && self.enabled);
         // The operator's push: the handle's reading, in the world, less the tool's weight.
         let v_s = match inbox.reading(self.force_sensor).map(|r| &r.value) {
             Some(Reading::Wrench(w)) => {
@@ -133,7 +144,7 @@ impl Executor for WallPlan {
         let v_s = cap(v_s, self.max_speed_m_s);
         let tip = Point3::from(world_from_tool.translation.vector);
         let v = match (self.enabled, st.world_from_bone) {
-            (true, Some(world_from_bone)) => {
+            (true, Some(world_from_bone)) if !stale => {
                 let p_b = world_from_bone.inverse_transform_point(&tip);
                 let r = world_from_bone.rotation;
                 let mut cs: Vec<Constraint> = Vec::with_capacity(6);
@@ -144,8 +155,9 @@ impl Executor for WallPlan {
                 st.bur_on = self.law.bur_allowed(st.distance_m);
                 r * c.velocity
             }
-            // Without a bone pose there is no wall to respect: the bur stays still and off.
-            (true, None) => {
+            // Without a recent bone pose there is no wall to respect: the bur stays still and
+            // off until the fixture is seen again.
+            (true, _) => {
                 st.bur_on = false;
                 Vector3::zeros()
             }

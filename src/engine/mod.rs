@@ -86,7 +86,7 @@ pub struct PhaseTimes {
     pub motion_ns: u64,
     /// Sensors sampled and their samples delivered.
     pub sensors_ns: u64,
-    /// Control tasks run.
+    /// Control tasks run and the devices resolve their set-points (IK, Jacobian, torques).
     pub control_ns: u64,
     /// Servo models integrated and the links posed by forward kinematics.
     pub servo_fk_ns: u64,
@@ -332,7 +332,6 @@ impl<'m> Simulation<'m> {
             devices: &self.state.devices,
             inputs: &self.state.inputs,
             outputs: &self.state.outputs,
-            bones: &self.state.bones,
             removed_voxels: &self.report.removed_voxels,
         }
     }
@@ -346,6 +345,7 @@ impl<'m> Simulation<'m> {
             &self.link_poses,
             &self.state.servos,
             &self.state.loads,
+            &self.state.bones,
         )
     }
 
@@ -422,6 +422,7 @@ impl<'m> Simulation<'m> {
                 &self.link_poses,
                 &self.state.servos,
                 &self.state.loads,
+                &self.state.bones,
             );
             for (k, (sm, st)) in model
                 .sensors
@@ -514,7 +515,6 @@ impl<'m> Simulation<'m> {
                 *out = Some(o);
             }
         }
-        lap(&mut self.profile, &mut clock, |p| &mut p.control_ns);
         for (task, cmd) in model.tasks.iter().zip(&self.commands) {
             let i = task.device.index();
             devices::apply(
@@ -541,6 +541,7 @@ impl<'m> Simulation<'m> {
             }
             devices::tick(&mut self.state.devices[i]);
         }
+        lap(&mut self.profile, &mut clock, |p| &mut p.control_ns);
         for (i, r) in model.robots.iter().enumerate() {
             let servo = &mut self.state.servos[i];
             self.report.saturated[i] = r.servo.step(servo, n);
@@ -721,6 +722,7 @@ fn room_view<'a>(
     link_poses: &'a [Vec<Isometry3<f64>>],
     servos: &'a [ServoState],
     loads: &'a [crate::room::load::ToolLoad],
+    bones: &'a [Option<crate::imaging::removal::BoneVoxels>],
 ) -> RoomView<'a> {
     RoomView {
         tick,
@@ -732,5 +734,6 @@ fn room_view<'a>(
         link_poses,
         servos,
         loads,
+        bones,
     }
 }

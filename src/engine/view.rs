@@ -30,7 +30,6 @@ pub struct Observation<'a> {
     pub(super) devices: &'a [crate::devices::DeviceState],
     pub(super) inputs: &'a [Option<crate::inputs::InputValue>],
     pub(super) outputs: &'a [Option<crate::control::contract::TaskOutput>],
-    pub(super) bones: &'a [Option<crate::imaging::removal::BoneVoxels>],
     pub(super) removed_voxels: &'a [(crate::ids::BodyId, nalgebra::Point3<f64>)],
 }
 
@@ -98,14 +97,6 @@ impl<'a> Observation<'a> {
     /// The value of input channel `k` now (None before its first write).
     pub fn input(&self, k: usize) -> Option<&'a crate::inputs::InputValue> {
         self.inputs.get(k)?.as_ref()
-    }
-
-    /// A body's removable bone as cut so far.
-    pub fn bone(
-        &self,
-        body: crate::ids::BodyId,
-    ) -> Option<&'a crate::imaging::removal::BoneVoxels> {
-        self.bones.get(body.index())?.as_ref()
     }
 
     /// Bone voxels a bur removed in the step that led here (body, centre in mm, body frame).

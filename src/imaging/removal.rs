@@ -175,6 +175,69 @@ impl BoneVoxels {
         n
     }
 
+    /// The removed voxels merged into boxes (body frame, mm): runs along x, runs of equal
+    /// runs along y: `(centre, half extents)`. What x-rays see of the cut (a few hundred boxes
+    /// for a pocket instead of tens of thousands of voxels).
+    pub fn removed_boxes(&self) -> Vec<(Point3<f64>, Vector3<f64>)> {
+        let [nx, ny, nz] = self.dims;
+        let mut out = Vec::new();
+        for k in 0..nz {
+            // Runs of each row: (i0, i1) inclusive.
+            let mut rows: Vec<Vec<(usize, usize)>> = Vec::with_capacity(ny);
+            for j in 0..ny {
+                let mut runs = Vec::new();
+                let mut i = 0;
+                while i < nx {
+                    if self.flags[self.index(i, j, k)] == BONE | REMOVED {
+                        let start = i;
+                        while i + 1 < nx && self.flags[self.index(i + 1, j, k)] == BONE | REMOVED {
+                            i += 1;
+                        }
+                        runs.push((start, i));
+                    }
+                    i += 1;
+                }
+                rows.push(runs);
+            }
+            // Merge equal runs of consecutive rows.
+            let mut open: Vec<((usize, usize), usize)> = Vec::new();
+            for (j, runs) in rows.iter().enumerate() {
+                let mut next = Vec::new();
+                for r in runs {
+                    match open.iter().position(|(o, _)| o == r) {
+                        Some(p) => next.push(open.swap_remove(p)),
+                        None => next.push((*r, j)),
+                    }
+                }
+                for ((i0, i1), j0) in open.drain(..) {
+                    out.push(self.run_box(i0, i1, j0, j - 1, k));
+                }
+                open = next;
+            }
+            for ((i0, i1), j0) in open {
+                out.push(self.run_box(i0, i1, j0, ny - 1, k));
+            }
+        }
+        out
+    }
+
+    fn run_box(
+        &self,
+        i0: usize,
+        i1: usize,
+        j0: usize,
+        j1: usize,
+        k: usize,
+    ) -> (Point3<f64>, Vector3<f64>) {
+        let a = self.centre(i0, j0, k);
+        let b = self.centre(i1, j1, k);
+        let h = self.spacing * 0.5;
+        (
+            Point3::from((a.coords + b.coords) * 0.5),
+            Vector3::new((b.x - a.x) * 0.5 + h, (b.y - a.y) * 0.5 + h, h),
+        )
+    }
+
     /// Scores the cut against a plan given as its signed distance (negative inside the
     /// planned cut), counting removed voxels more than `tolerance` outside it.
     pub fn score(&self, plan_distance: impl Fn(&Point3<f64>) -> f64, tolerance: f64) -> CutScore {
@@ -247,6 +310,36 @@ mod tests {
             b.remove_sphere(&Point3::new(5.0, 5.0, 5.0), 0.0, &mut |_| {}),
             0
         );
+    }
+
+    #[test]
+    fn removed_boxes_cover_the_removed_voxels_exactly() {
+        let mut b = block();
+        b.remove_sphere(&Point3::new(10.0, 10.0, 8.0), 3.0, &mut |_| {});
+        b.remove_sphere(&Point3::new(14.0, 9.0, 7.0), 2.0, &mut |_| {});
+        let boxes = b.removed_boxes();
+        let volume: f64 = boxes.iter().map(|(_, h)| 8.0 * h.x * h.y * h.z).sum();
+        let voxel = 0.5f64.powi(3);
+        assert!((volume / voxel - b.removed_count() as f64).abs() < 1e-6);
+        assert!(
+            boxes.len() * 10 < b.removed_count(),
+            "{} boxes",
+            boxes.len()
+        );
+        // Every removed voxel's centre is in exactly one box.
+        let d = b.dims();
+        for k in 0..d[2] {
+            for j in 0..d[1] {
+                for i in 0..d[0] {
+                    let c = b.centre(i, j, k);
+                    let inside = boxes
+                        .iter()
+                        .filter(|(m, h)| (c - m).iter().zip(h.iter()).all(|(x, hh)| x.abs() < *hh))
+                        .count();
+                    assert_eq!(inside, usize::from(b.is_removed(i, j, k)), "{i} {j} {k}");
+                }
+            }
+        }
     }
 
     #[test]

@@ -26,6 +26,7 @@ pub struct RoomView<'a> {
     pub(crate) link_poses: &'a [Vec<Isometry3<f64>>],
     pub(crate) servos: &'a [ServoState],
     pub(crate) loads: &'a [crate::room::load::ToolLoad],
+    pub(crate) bones: &'a [Option<crate::imaging::removal::BoneVoxels>],
 }
 
 impl<'a> RoomView<'a> {
@@ -74,6 +75,11 @@ impl<'a> RoomView<'a> {
     pub fn world_from_tool(&self, robot: RobotId) -> Isometry3<f64> {
         let r = &self.robots[robot.index()];
         self.world_from_flange(robot) * r.flange_from_tool
+    }
+
+    /// A body's removable bone as cut so far (None for other bodies).
+    pub fn bone(&self, body: BodyId) -> Option<&'a crate::imaging::removal::BoneVoxels> {
+        self.bones.get(body.index())?.as_ref()
     }
 
     /// The loads on a robot's tool now (contact, the hand's push).

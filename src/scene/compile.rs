@@ -208,6 +208,7 @@ pub(super) fn compile(
         &sensors,
         base,
         &mut assets,
+        if hz_ok { s.physics_hz } else { 1.0 },
         &mut rejected,
     );
     super::replication::resolve(

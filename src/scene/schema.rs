@@ -1560,10 +1560,18 @@ pub struct WallSection {
     /// The fastest the bur is moved (mm/s). Default 50.
     #[serde(default = "default_wall_speed")]
     pub max_speed_mm_s: f64,
+    /// The oldest measurement of the bone the wall relies on (ms); older, the arm holds and
+    /// the bur stops. Default 20.
+    #[serde(default = "default_wall_max_age_ms")]
+    pub max_age_ms: f64,
     /// The wall is on. Default true (false: the hand moves the bur freely, the bur always
     /// runs).
     #[serde(default = "default_true")]
     pub enabled: bool,
+}
+
+fn default_wall_max_age_ms() -> f64 {
+    20.0
 }
 
 fn default_pen_mm() -> f64 {

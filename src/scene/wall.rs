@@ -43,6 +43,7 @@ pub(super) fn placeholder(period_s: f64) -> WallPlan {
         bone_tool: 0,
         fixture_from_bone: Isometry3::identity(),
         world_from_tracker: Isometry3::identity(),
+        max_age_ticks: 0,
         force_sensor: SensorId(0),
         payload: (0.0, Point3::origin()),
         gravity: Vector3::zeros(),
@@ -70,6 +71,7 @@ pub(super) fn resolve(
     sensors: &[SensorModel],
     base: &Base,
     assets: &mut AssetLog,
+    physics_hz: f64,
     rejected: &mut Vec<String>,
 ) {
     for (i, entry, _) in &file.task {
@@ -98,6 +100,7 @@ pub(super) fn resolve(
             tools,
             sensors,
             (base, assets),
+            physics_hz,
             rejected,
         );
         if !ok {
@@ -117,9 +120,11 @@ fn fill(
     tools: &[ToolModel],
     sensors: &[SensorModel],
     (base, assets): (&Base, &mut AssetLog),
+    physics_hz: f64,
     rejected: &[String],
 ) -> bool {
-    let mut ok = c.positive_max(at.key("margin_mm"), w.margin_mm, 100.0, "mm")
+    let mut ok = c.positive_max(at.key("max_age_ms"), w.max_age_ms, 1e4, "ms")
+        & c.positive_max(at.key("margin_mm"), w.margin_mm, 100.0, "mm")
         & c.positive_max(at.key("pen_tolerance_mm"), w.pen_tolerance_mm, 100.0, "mm")
         & c.positive_max(at.key("k_return_per_s"), w.k_return_per_s, 1e4, "1/s")
         & c.positive_max(
@@ -258,6 +263,7 @@ fn fill(
         dead_band_n: w.dead_band_n,
     };
     plan.max_speed_m_s = w.max_speed_mm_s * 1e-3;
+    plan.max_age_ticks = crate::clock::ticks_at(w.max_age_ms * 1e-3, physics_hz);
     true
 }
 

@@ -80,6 +80,19 @@ pub fn room_scene(view: &RoomView<'_>, bodies: &[RadiopaqueBody]) -> RoomScene {
             pose: world_from_body_mm * p.pose,
             ..*p
         }));
+        // A bur's cut: the removed bone is air, painted over the bone.
+        if let Carrier::Body(body) = b.carrier
+            && let Some(bone) = view.bone(body)
+            && bone.removed_count() > 0
+        {
+            for (c, h) in bone.removed_boxes() {
+                parts.push(Part::new(
+                    crate::imaging::phantom::Solid::Box(h),
+                    world_from_body_mm * Isometry3::translation(c.x, c.y, c.z),
+                    crate::imaging::attenuation::Tissue::Air,
+                ));
+            }
+        }
         if let Some(v) = &b.volume {
             volumes.push((world_from_body_mm, v.clone()));
         }

@@ -1,6 +1,7 @@
 //! `medrob bench …`: speed as ratios within one run (these machines are shared and noisy;
 //! shared/design.md §7), printed as JSON.
 
+pub mod control;
 pub mod core;
 pub mod kinematics;
 pub mod prediction;
@@ -42,6 +43,9 @@ pub enum Command {
         #[arg(long)]
         quick: bool,
     },
+    /// Control modes 4 and 5: their control ticks, the wall's QP, the signed-distance query,
+    /// bone removal, the knee scene's real-time factor.
+    Control,
     /// Closed-form IK against FK and against rapier's numerical multibody IK.
     Kinematics {
         /// Random poses per robot (10–1000000).
@@ -63,6 +67,7 @@ pub fn main(c: Command) -> ExitCode {
         Command::Registration { repeats, quick } => {
             json_answer(registration::run(usize::from(repeats), quick))
         }
+        Command::Control => json_answer(control::run()),
         Command::Kinematics { poses } => {
             json_answer(kinematics::kinematics(poses as usize).map_err(|e| e.to_string()))
         }

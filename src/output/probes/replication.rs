@@ -316,6 +316,21 @@ impl Probe for ConsoleProbe {
         }
     }
 
+    fn series(&self, model: &Model, out: &mut Vec<SeriesSpec>) {
+        SeriesSpec::joints(
+            &model.robots[self.robot.index()],
+            "q_cmd_rad",
+            "commanded",
+            out,
+        );
+    }
+
+    fn sample(&self, view: &Observation<'_>, out: &mut Vec<f64>) {
+        let drive = view.drive(self.robot);
+        out.extend_from_slice(&drive.q);
+        out.extend_from_slice(&drive.ramp_to);
+    }
+
     fn finish(&self, view: &Observation<'_>, _completed: bool, out: &mut MetricMap) {
         let id = &view.model().tasks[self.task.index()].id;
         let mut put = |k: &str, v: f64| {
