@@ -262,3 +262,78 @@ fn urdf_jacobian_and_gravity_torques_of_the_shipped_arm() {
         assert!((tau[i] - dv).abs() < 1e-5, "joint {i}: {} vs {dv}", tau[i]);
     }
 }
+
+/// The C-arm's lateral shot after the cut shows the pocket: through the pocket the bone's
+/// chord is shorter (the removed voxels are air to x-rays) than beside it along the femur.
+#[test]
+fn the_carm_shot_after_the_cut_shows_the_pocket() {
+    let model = load(KNEE, &[]);
+    let fluoro = model.sensors.iter().position(|s| s.id == "fluoro").unwrap();
+    let mut sim = Simulation::new(&model);
+    while sim.state().tick < model.n_ticks {
+        sim.step();
+    }
+    let view = sim.view();
+    let Some(medrob::sensors::Reading::Xray(shot)) = view
+        .delivered(medrob::ids::SensorId::from_index(fluoro))
+        .map(|r| &r.value)
+    else {
+        panic!("no shot delivered");
+    };
+    let image = shot.images.last().expect("an image");
+    let femur = view.body_pose(medrob::ids::BodyId(0));
+    // Mid-depth of the pocket (3 mm under the top), at its centre and 25 mm along the femur.
+    let at = |along_mm: f64| -> f32 {
+        let p = femur * nalgebra::Point3::new(-0.022, 0.0, along_mm * 1e-3);
+        let p_mm = nalgebra::Point3::from(p.coords * 1e3);
+        let [c, r] = image.projection.project(&p_mm).expect("in view");
+        image.attenuation.at(c.round() as usize, r.round() as usize)
+    };
+    let (pocket, bone) = (at(0.0), at(25.0));
+    assert!(bone > 0.0);
+    assert!(pocket < 0.75 * bone, "pocket {pocket} vs bone {bone}");
+}
+
+#[test]
+fn obj_files_read_into_a_grid_that_is_the_box() {
+    // Through the scene: a mesh_obj piece of a 20-mm cube plans a cut like a box piece would.
+    let dir = std::env::temp_dir().join(format!("medrob-obj-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let obj = "v -10 -10 -10\nv 10 -10 -10\nv -10 10 -10\nv 10 10 -10\nv -10 -10 10\nv 10 -10 10\nv -10 10 10\nv 10 10 10\nf 1 3 4 2\nf 5 6 8 7\nf 1 2 6 5\nf 3 7 8 4\nf 1 5 7 3\nf 2 4 8 6\n";
+    std::fs::write(dir.join("cube.obj"), obj).unwrap();
+    let text = std::fs::read_to_string(crate::common::scene_path(KNEE)).unwrap();
+    let text = text
+        .replace(
+            "../assets/",
+            &format!("{}/assets/", crate::common::root().display()),
+        )
+        .replace(
+            "region = [{ box = { centre_mm = [-26.75, 0, 0], half_mm = [8.25, 7, 14] } }]",
+            "region = [{ mesh_obj = { file = \"cube.obj\", spacing_mm = 1.0 } }]",
+        );
+    let path = dir.join("knee_mesh.toml");
+    std::fs::write(&path, text).unwrap();
+    let model = medrob::scene::load(&path, &[]).unwrap();
+    let Some(medrob::control::TaskKind::VirtualWall(plan)) = model
+        .tasks
+        .iter()
+        .map(|t| &t.kind)
+        .find(|k| matches!(k, medrob::control::TaskKind::VirtualWall(_)))
+    else {
+        panic!("no wall");
+    };
+    // Ω = the cube eroded by the 2-mm bur: the centre 8 mm inside, a face point on the wall.
+    let c = plan.region.distance(&nalgebra::Point3::origin());
+    assert!((c + 0.008).abs() < 1e-3, "{c}");
+    let face = plan
+        .region
+        .distance(&nalgebra::Point3::new(0.008, 0.0, 0.0));
+    assert!(face.abs() < 1e-3, "{face}");
+    // A broken file is an error naming it.
+    std::fs::write(dir.join("cube.obj"), "v 0 0 0\nf 1 2 3\n").unwrap();
+    let err = medrob::scene::load(&path, &[]).unwrap_err().to_string();
+    assert!(
+        err.contains("cube.obj") && err.contains("out of range"),
+        "{err}"
+    );
+}
