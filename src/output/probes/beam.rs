@@ -118,9 +118,7 @@ impl Probe for BeamProbe {
 
     fn sample(&self, view: &Observation<'_>, out: &mut Vec<f64>) {
         out.push(self.distance_now_mm);
-        let drive = view.drive(self.robot);
-        out.extend_from_slice(&drive.q);
-        out.extend_from_slice(&drive.ramp_to);
+        super::sample_commanded_joints(view, self.robot, out);
     }
 
     fn panels(&self) -> &'static [(&'static str, &'static str)] {

@@ -85,6 +85,14 @@ impl SeriesSpec {
     }
 }
 
+/// One sample of the two series [`SeriesSpec::joints`] declares with the label
+/// `commanded`: the drive's joints and the set-point it interpolates towards.
+pub fn sample_commanded_joints(view: &Observation<'_>, robot: RobotId, out: &mut Vec<f64>) {
+    let drive = view.drive(robot);
+    out.extend_from_slice(&drive.q);
+    out.extend_from_slice(&drive.ramp_to);
+}
+
 impl From<String> for SeriesSpec {
     fn from(entity: String) -> Self {
         Self {

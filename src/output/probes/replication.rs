@@ -213,9 +213,7 @@ impl Probe for ReplicationProbe {
 
     fn sample(&self, view: &Observation<'_>, out: &mut Vec<f64>) {
         out.push(self.track_now_mm);
-        let drive = view.drive(self.robot);
-        out.extend_from_slice(&drive.q);
-        out.extend_from_slice(&drive.ramp_to);
+        super::sample_commanded_joints(view, self.robot, out);
     }
 
     fn panels(&self) -> &'static [(&'static str, &'static str)] {
@@ -326,9 +324,7 @@ impl Probe for ConsoleProbe {
     }
 
     fn sample(&self, view: &Observation<'_>, out: &mut Vec<f64>) {
-        let drive = view.drive(self.robot);
-        out.extend_from_slice(&drive.q);
-        out.extend_from_slice(&drive.ramp_to);
+        super::sample_commanded_joints(view, self.robot, out);
     }
 
     fn finish(&self, view: &Observation<'_>, _completed: bool, out: &mut MetricMap) {

@@ -170,9 +170,7 @@ impl Probe for ToolPathProbe {
 
     fn sample(&self, view: &Observation<'_>, out: &mut Vec<f64>) {
         out.push(self.error_now_mm);
-        let drive = view.drive(self.robot);
-        out.extend_from_slice(&drive.q);
-        out.extend_from_slice(&drive.ramp_to);
+        super::sample_commanded_joints(view, self.robot, out);
     }
 
     fn panels(&self) -> &'static [(&'static str, &'static str)] {

@@ -195,9 +195,7 @@ impl Probe for WallProbe {
     fn sample(&self, view: &Observation<'_>, out: &mut Vec<f64>) {
         out.push(self.distance_now_m * 1e3);
         out.push(f64::from(u8::from(view.device(self.robot).tool_on)));
-        let drive = view.drive(self.robot);
-        out.extend_from_slice(&drive.q);
-        out.extend_from_slice(&drive.ramp_to);
+        super::sample_commanded_joints(view, self.robot, out);
     }
 
     fn panels(&self) -> &'static [(&'static str, &'static str)] {
