@@ -84,6 +84,8 @@ pub struct WallState {
     pub last_sent: Vector3<f64>,
     /// Updates held because the bone's measurement was too old.
     pub stale_updates: u64,
+    /// The constraints near the bur at the last update (kept: no allocation per tick).
+    pub constraints: Vec<Constraint>,
 }
 
 impl Executor for WallPlan {
@@ -147,10 +149,10 @@ impl Executor for WallPlan {
             (true, Some(world_from_bone)) if !stale => {
                 let p_b = world_from_bone.inverse_transform_point(&tip);
                 let r = world_from_bone.rotation;
-                let mut cs: Vec<Constraint> = Vec::with_capacity(6);
-                self.region.constraints_into(&p_b, self.law.margin, &mut cs);
+                let cs = &mut st.constraints;
+                self.region.constraints_into(&p_b, self.law.margin, cs);
                 st.distance_m = self.region.distance(&p_b);
-                let c = self.law.constrain(&(r.inverse() * v_s), &cs);
+                let c = self.law.constrain(&(r.inverse() * v_s), cs);
                 st.qp_updates += u64::from(c.qp);
                 st.bur_on = self.law.bur_allowed(st.distance_m);
                 r * c.velocity

@@ -73,24 +73,32 @@ pub fn apply(
     events: &mut Vec<RunEvent>,
 ) {
     if cmd.fresh {
+        // Joints go to the servo as they are (no copy: this runs at every control tick);
+        // a Cartesian set-point is resolved into joints first.
         let resolved = match &cmd.cartesian {
-            None => Ok(cmd.joint.clone()),
-            Some(CartesianSetpoint::Pose(target)) => resolve_pose(robot, target, &dev.setpoint),
+            None => Ok(None),
+            Some(CartesianSetpoint::Pose(target)) => {
+                resolve_pose(robot, target, &dev.setpoint).map(Some)
+            }
             Some(CartesianSetpoint::Twist {
                 linear,
                 angular,
                 period_s,
-            }) => resolve_twist(robot, linear, angular, *period_s, &dev.setpoint),
+            }) => resolve_twist(robot, linear, angular, *period_s, &dev.setpoint).map(Some),
         };
         match resolved {
-            Ok(q) if q.len() == dev.setpoint.len() && q.iter().all(|v| v.is_finite()) => {
-                robot.servo.command(servo, n, &q);
-                dev.setpoint = q;
+            Ok(q) => {
+                let q = q.as_deref().unwrap_or(&cmd.joint);
+                if q.len() == dev.setpoint.len() && q.iter().all(|v| v.is_finite()) {
+                    robot.servo.command(servo, n, q);
+                    dev.setpoint.copy_from_slice(q);
+                } else {
+                    events.push(RunEvent::SetpointUnresolved {
+                        robot: id,
+                        why: "the joints are not finite or not one per joint".into(),
+                    });
+                }
             }
-            Ok(_) => events.push(RunEvent::SetpointUnresolved {
-                robot: id,
-                why: "the joints are not finite or not one per joint".into(),
-            }),
             Err(why) => events.push(RunEvent::SetpointUnresolved { robot: id, why }),
         }
     }
