@@ -228,6 +228,8 @@ pub struct ConsoleProbe {
     robot: RobotId,
     /// The replicator whose tool force is fed back, and k_f.
     feedback: Option<(RobotId, f64)>,
+    /// The gravity the console compensates (its torques are taken out of the applied ones).
+    gravity: Option<Vector3<f64>>,
     consistency_max: f64,
     force_sq: f64,
     force_n: u64,
@@ -242,14 +244,18 @@ impl ConsoleProbe {
     /// For task `task`.
     pub fn new(model: &Model, task: TaskId) -> Self {
         let t = &model.tasks[task.index()];
-        let feedback = match &t.kind {
-            TaskKind::Console(p) => p.feedback.as_ref().map(|f| (f.replicator, f.gain)),
-            _ => None,
+        let (feedback, gravity) = match &t.kind {
+            TaskKind::Console(p) => (
+                p.feedback.as_ref().map(|f| (f.replicator, f.gain)),
+                p.gravity,
+            ),
+            _ => (None, None),
         };
         Self {
             task,
             robot: t.device,
             feedback,
+            gravity,
             consistency_max: 0.0,
             force_sq: 0.0,
             force_n: 0,
@@ -289,16 +295,26 @@ impl Probe for ConsoleProbe {
         let robot = &view.model().robots[self.robot.index()];
         // At the joints the console measured (the torques were computed there).
         let q = &s.feedback_q;
-        // The torques the console asked for the tool's force (its gravity part taken out),
-        // turned back into the force at the master's tool by J^{−T}: what the hand feels.
+        // The torques the master's drive applies (as cut by the device), less what holds the
+        // master's weight, turned back into the force at its tool by J^{−T}: what the hand
+        // feels, against what the console meant it to feel.
         if let Ok(j) = robot.world_jacobian(q)
-            && s.feedback_torque.len() == j.ncols()
+            && q.len() == j.ncols()
         {
-            let tau = nalgebra::DVector::from_column_slice(&s.feedback_torque);
-            if let Ok(w) = crate::kinematics::statics::wrench_from_torques(&j, &tau) {
-                self.consistency_max = self
-                    .consistency_max
-                    .max((w.wrench.force - s.rendered_force).norm());
+            let applied = &view.device(self.robot).torque;
+            let held = match self.gravity {
+                Some(g) => robot.gravity_torques(q, &g).ok(),
+                None => Some(nalgebra::DVector::zeros(q.len())),
+            };
+            if let Some(held) = held
+                && applied.len() == q.len()
+            {
+                let tau = nalgebra::DVector::from_column_slice(applied) - held;
+                if let Ok(w) = crate::kinematics::statics::wrench_from_torques(&j, &tau) {
+                    self.consistency_max = self
+                        .consistency_max
+                        .max((w.wrench.force - s.rendered_force).norm());
+                }
             }
         }
         let contact = view.load(replicator).contact_force();
