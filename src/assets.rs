@@ -52,6 +52,7 @@ pub const SCENES: &[Shipped] = &[
     shipped!("arm_cartesian", "scenes/arm_cartesian.toml"),
     shipped!("arm_trajectory", "scenes/arm_trajectory.toml"),
     shipped!("breathing_phantom", "scenes/breathing_phantom.toml"),
+    shipped!("cardiac_replication", "scenes/cardiac_replication.toml"),
     shipped!("carm_positioning", "scenes/carm_positioning.toml"),
     shipped!("carm_xray", "scenes/carm_xray.toml"),
     shipped!("em_needle", "scenes/em_needle.toml"),
@@ -86,7 +87,10 @@ pub const SCENES: &[Shipped] = &[
 ];
 
 /// The shipped phantom anatomies.
-pub const PHANTOMS: &[Shipped] = &[shipped!("chest", "assets/phantoms/chest.toml")];
+pub const PHANTOMS: &[Shipped] = &[
+    shipped!("chest", "assets/phantoms/chest.toml"),
+    shipped!("heart", "assets/phantoms/heart.toml"),
+];
 
 /// The shipped breathing traces.
 pub const TRACES: &[Shipped] = &[

@@ -128,6 +128,35 @@ fn replication_tremor_draws_the_scaled_filtered_circle_of_tv_43() {
     );
 }
 
+/// Modes 5 + 3 (spec §4.7 (f)): the replicator rides the beating heart's work site through
+/// the mode-3 corrector, its motion relative to the site a small part of the site's own;
+/// the prediction matters (without it the tool is ~20 ms late), and without compensation
+/// the tool stays still while the heart moves (the ratio is 1).
+#[test]
+fn cardiac_replication_rides_the_beating_heart_site() {
+    const CARDIAC: &str = "cardiac_replication.toml";
+    let r = run_model(&load(CARDIAC, &[]));
+    assert!(r.passed, "{:?}", r.expectations);
+    let m = |r: &medrob::output::report::Report, k: &str| {
+        metric(r, &format!("replicator.replication.{k}"))
+    };
+    assert!(m(&r, "compensation_ratio") <= 0.25);
+    // The heart moves: breathing and heartbeat together, several millimetres RMS.
+    assert!(m(&r, "target_motion_rms_mm") > 3.0, "{}", m(&r, "target_motion_rms_mm"));
+    let late = run_model(&load(CARDIAC, &["controller.prediction.method=none"]));
+    assert!(!late.passed);
+    assert!(
+        m(&late, "relative_rms_mm") > 2.0 * m(&r, "relative_rms_mm"),
+        "prediction: {} against {}",
+        m(&late, "relative_rms_mm"),
+        m(&r, "relative_rms_mm")
+    );
+    let still = run_model(&load(CARDIAC, &["task.1.replication.compensate=false"]));
+    assert!(!still.passed);
+    let ratio = m(&still, "compensation_ratio");
+    assert!((ratio - 1.0).abs() < 0.05, "uncompensated ratio {ratio}");
+}
+
 /// The force the master renders follows the tissue's, and the torques are exactly Jᵀ of it
 /// (Theorem 9.1, recovered by the statics inverse); without feedback the hand feels nothing.
 #[test]
@@ -334,6 +363,79 @@ fn obj_files_read_into_a_grid_that_is_the_box() {
     let err = medrob::scene::load(&path, &[]).unwrap_err().to_string();
     assert!(
         err.contains("cube.obj") && err.contains("out of range"),
+        "{err}"
+    );
+}
+
+/// Ω from a CT phantom's label volume (issue 20, 2): the shipped femur CT's bone voxels
+/// (400 and 1200 HU) through the scene. Away from the bone's surface, the region's sign is
+/// the CT's: inside bone negative (less the bur's erosion), outside positive; a range with
+/// no voxel is an error naming the file and the values it has.
+#[test]
+fn a_label_volume_of_the_ct_phantom_is_the_planned_region() {
+    let dir = std::env::temp_dir().join(format!("medrob-label-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = std::fs::read_to_string(crate::common::scene_path(KNEE)).unwrap();
+    let piece = "region = [{ box = { centre_mm = [-26.75, 0, 0], half_mm = [8.25, 7, 14] } }]";
+    assert!(text.contains(piece));
+    let with = |values: &str| {
+        text.replace(
+            "../assets/",
+            &format!("{}/assets/", crate::common::root().display()),
+        )
+        .replace(
+            piece,
+            &format!(
+                "region = [{{ label_volume = {{ file = \"shipped:femur_ct\", values = {values}, spacing_mm = 1.0 }} }}]"
+            ),
+        )
+    };
+    let path = dir.join("knee_label.toml");
+    std::fs::write(&path, with("[300, 3000]")).unwrap();
+    let model = medrob::scene::load(&path, &[]).unwrap();
+    let Some(medrob::control::TaskKind::VirtualWall(plan)) = model
+        .tasks
+        .iter()
+        .map(|t| &t.kind)
+        .find(|k| matches!(k, medrob::control::TaskKind::VirtualWall(_)))
+    else {
+        panic!("no wall");
+    };
+    let v = medrob::assets::volume("femur_ct").unwrap();
+    let ct = medrob::imaging::nifti_io::read_volume_bytes(v.path, v.bytes).unwrap();
+    let bone = |x: f32| x >= 300.0;
+    let [nx, ny, nz] = ct.dims();
+    let (mut inside, mut outside) = (0, 0);
+    // Voxels whose 7×7×7 neighbourhood is all bone or all not: ≥ 3 mm from the surface.
+    for k in (3..nz - 3).step_by(4) {
+        for j in (3..ny - 3).step_by(4) {
+            for i in (3..nx - 3).step_by(4) {
+                let here = bone(ct.get(i, j, k).unwrap());
+                let uniform = (0..343).all(|n| {
+                    let (a, b, c) = (n % 7, (n / 7) % 7, n / 49);
+                    bone(ct.get(i + a - 3, j + b - 3, k + c - 3).unwrap()) == here
+                });
+                if !uniform {
+                    continue;
+                }
+                let p = ct.world_of(&nalgebra::Point3::new(i as f64, j as f64, k as f64));
+                let d = plan.region.distance(&nalgebra::Point3::from(p.coords * 1e-3));
+                let d_no_erosion = d - plan.region.erosion;
+                if here {
+                    assert!(d_no_erosion < -2e-3, "bone voxel ({i},{j},{k}): {d_no_erosion}");
+                    inside += 1;
+                } else {
+                    assert!(d_no_erosion > 2e-3, "other voxel ({i},{j},{k}): {d_no_erosion}");
+                    outside += 1;
+                }
+            }
+        }
+    }
+    assert!(inside > 50 && outside > 500, "{inside} {outside}");
+    std::fs::write(&path, with("[5000, 6000]")).unwrap();
+    let err = medrob::scene::load(&path, &[]).unwrap_err().to_string();
+    assert!(
+        err.contains("label_volume.file") && err.contains("no voxel has a value in [5000, 6000]") && err.contains("-1000 to 1200"),
         "{err}"
     );
 }

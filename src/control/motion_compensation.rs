@@ -91,6 +91,21 @@ pub struct MotionCompensation {
     pub tick_s: f64,
     /// Measure the device latency in the run (spec §1.3) instead of assuming it.
     pub calibration: Option<LatencyCalibration>,
+    /// What the model reads of the surrogate.
+    pub surrogate: Surrogate,
+}
+
+/// What the correlation model reads of the surrogate markers' mean.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Surrogate {
+    /// Its coordinate along its principal direction of motion (spec §3.1): chest markers
+    /// whose excursion is mostly one breathing direction.
+    #[default]
+    Principal,
+    /// Its whole position: that coordinate first, then the two across it. For markers on
+    /// the moving organ itself (a beating heart's surface, book §10.4), whose breathing
+    /// and heartbeat move them in different directions that one coordinate cannot tell apart.
+    Position,
 }
 
 /// How the target is estimated from the surrogate.
@@ -249,6 +264,8 @@ pub struct MotionState {
     ct_rises_with_surrogate: Option<bool>,
     /// The surrogate's reference point and principal direction, fixed at the first fit.
     axis: Option<(Vector3<f64>, Vector3<f64>)>,
+    /// The two directions across the principal one (for [`Surrogate::Position`]).
+    across: [Vector3<f64>; 2],
     /// The model and its window.
     updater: Option<Correlator>,
     /// The x-ray acquisition last used.
@@ -370,16 +387,25 @@ impl MotionCompensation {
     fn features(
         &self,
         axis: &(Vector3<f64>, Vector3<f64>),
+        across: &[Vector3<f64>; 2],
         now: &Vector3<f64>,
         back: &Vector3<f64>,
     ) -> Vec<f64> {
         let s = axis.1.dot(&(now - axis.0));
+        let mut x = vec![s];
+        if self.surrogate == Surrogate::Position {
+            x.extend(across.iter().map(|d| d.dot(&(now - axis.0))));
+        }
         if self.velocity {
             let s_back = axis.1.dot(&(back - axis.0));
-            vec![s, (s - s_back) / VELOCITY_BACK_S]
-        } else {
-            vec![s]
+            x.push((s - s_back) / VELOCITY_BACK_S);
         }
+        x
+    }
+
+    /// How many features [`Self::features`] gives.
+    fn feature_count(&self) -> usize {
+        1 + usize::from(self.velocity) + if self.surrogate == Surrogate::Position { 2 } else { 0 }
     }
 
     fn back_ticks(&self) -> f64 {
@@ -457,7 +483,7 @@ impl MotionCompensation {
             (Some(axis), Some(updater)) => {
                 let shown = pick_half(&seen, axis, &now, &back, st.ct_rises_with_surrogate);
                 let centroid = self.model.target_of(&shown);
-                let x = self.features(axis, &now, &back);
+                let x = self.features(axis, &st.across, &now, &back);
                 let before = updater.predict(&x);
                 let update = if self.update || updater.predict(&x).is_none() {
                     updater.add(x, shown)
@@ -550,22 +576,30 @@ impl MotionCompensation {
         if !dir.iter().all(|v| v.is_finite()) {
             return;
         }
+        // The other two eigenvectors, signed the same way, span the plane across it.
+        let mut across = [Vector3::zeros(); 2];
+        for (slot, j) in across.iter_mut().zip((0..3).filter(|&j| j != k)) {
+            let mut d: Vector3<f64> = eig.eigenvectors.column(j).into_owned();
+            if d[d.iamax()] < 0.0 {
+                d = -d;
+            }
+            *slot = d;
+        }
         let axis = (mean, dir);
         let rises = ct_rises_with_surrogate(&axis, &st.pending);
         let mut updater = Correlator::new(&self.model, self.buffer, self.min_pairs);
         for (now, back, seen) in &st.pending {
-            let x = self.features(&axis, now, back);
+            let x = self.features(&axis, &across, now, back);
             updater.add(x, pick_half(seen, &axis, now, back, rises));
         }
         st.pending.clear();
-        if updater
-            .predict(&vec![0.0; if self.velocity { 2 } else { 1 }])
-            .is_none()
+        if updater.predict(&vec![0.0; self.feature_count()]).is_none()
         {
             // The fit failed (degenerate pairs): keep collecting.
             return;
         }
         st.axis = Some(axis);
+        st.across = across;
         st.ct_rises_with_surrogate = rises;
         st.updater = Some(updater);
     }
@@ -789,7 +823,7 @@ impl Corrector for MotionCompensation {
             let s_back = Self::surrogate_at(st, at as f64 - self.back_ticks());
             let (x, inside) = match (s_now, s_back) {
                 (Some(a), Some(b)) => {
-                    let (x, inside) = clamped(updater, self.features(axis, &a, &b));
+                    let (x, inside) = clamped(updater, self.features(axis, &st.across, &a, &b));
                     (Some(x), inside)
                 }
                 _ => (None, false),

@@ -226,6 +226,8 @@ pub struct ReplicationPlan {
     pub max_speed_m_s: f64,
     /// The task's period (s).
     pub period_s: f64,
+    /// Whether the tool moves with the corrector's target (mode 5 + 3).
+    pub compensate: bool,
 }
 
 /// What a replicator remembers.
@@ -233,10 +235,13 @@ pub struct ReplicationPlan {
 pub struct ReplicationState {
     /// The clutch's anchor while engaged.
     pub anchor: Option<ClutchAnchor>,
-    /// The plan correction when the clutch engaged (mode 3 moves the tool from there).
+    /// The plan correction when the clutch engaged, or when the compensator first placed
+    /// the target after that (mode 3 moves the tool from there).
     pub correction_at_anchor: Option<Isometry3<f64>>,
     /// The tool pose last commanded.
     pub last_target: Option<Isometry3<f64>>,
+    /// The tool pose the scaled master motion asks, before the target's motion is added.
+    pub last_scaled: Option<Isometry3<f64>>,
     /// The tool pose the scaling asked before the speed limit, at the last update.
     pub last_asked: Option<Isometry3<f64>>,
     /// Updates cut by the speed limit.
@@ -265,13 +270,21 @@ impl Executor for ReplicationPlan {
         else {
             return;
         };
+        // A motion compensator places the target only once its model is fitted: until then
+        // its correction is not a position, and the tool starts riding the target from the
+        // first one that is (no jump when the model arrives after the clutch).
+        let placed = input
+            .correction
+            .tracking
+            .as_ref()
+            .is_none_or(|t| t.predicted_m.is_some());
         match (m.engaged, st.anchor.is_some()) {
             (true, false) => {
                 st.anchor = Some(ClutchAnchor {
                     master: m.filtered,
                     tool: st.last_target.unwrap_or(tool_now),
                 });
-                st.correction_at_anchor = Some(input.correction.world_from_plan);
+                st.correction_at_anchor = placed.then_some(input.correction.world_from_plan);
                 out.events.push(RunEvent::Clutch {
                     task: id,
                     engaged: true,
@@ -290,8 +303,14 @@ impl Executor for ReplicationPlan {
             // Released: the tool stays where it is (no new set-point).
             return;
         };
+        if st.correction_at_anchor.is_none() && placed {
+            st.correction_at_anchor = Some(input.correction.world_from_plan);
+        }
         let mut target = self.scaling.tool_pose(&anchor, &m.filtered);
-        if let Some(c0) = st.correction_at_anchor {
+        st.last_scaled = Some(target);
+        if let Some(c0) = st.correction_at_anchor
+            && self.compensate
+        {
             target = input.correction.world_from_plan * c0.inverse() * target;
         }
         st.last_asked = Some(target);

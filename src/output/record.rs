@@ -273,6 +273,33 @@ fn close_up(model: &Model) -> Option<ContainerLike> {
                 .into(),
         );
     }
+    // A replicator: its tool's trail against its commands, and the target it rides.
+    let replicators: Vec<&str> = model
+        .tasks
+        .iter()
+        .filter(|t| matches!(t.kind, TaskKind::Replication(_)))
+        .map(|t| t.id.as_str())
+        .collect();
+    if !replicators.is_empty() {
+        let mut contents: Vec<String> = replicators
+            .iter()
+            .map(|id| format!("+ world/replication/{id}/**"))
+            .collect();
+        if let Some(p) = &model.patient {
+            contents.extend(
+                p.of_role(crate::sources::patient::Role::Target)
+                    .filter_map(|i| p.structures[i].body)
+                    .filter_map(|b| model.bodies.get(b.index()))
+                    .map(|b| format!("+ world/bodies/{}/**", b.id)),
+            );
+        }
+        return Some(
+            Spatial3DView::new("Replicator tool: its last 2 s (orange), commanded (blue)")
+                .with_origin("world")
+                .with_contents(contents)
+                .into(),
+        );
+    }
     if !framed.is_empty() {
         let mut contents = framed;
         contents.push("+ world/imagers/**".into());

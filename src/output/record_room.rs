@@ -451,7 +451,13 @@ pub struct RoomLog {
     /// Per body with a removable bone: which voxels are drawn as removed, and the current
     /// chunk (its second and its points, body frame m).
     bones: Vec<Option<BoneDrawn>>,
+    /// Per replication task: the tool's and the commanded positions over the last
+    /// [`TRAIL_S`] (world, m), drawn as trails.
+    trails: Vec<(std::collections::VecDeque<[f32; 3]>, std::collections::VecDeque<[f32; 3]>)>,
 }
+
+/// How far back a replicator's trails reach (s): one revolution of a 0.5-Hz circle.
+const TRAIL_S: f64 = 2.0;
 
 /// What the recording shows of one body's removed bone. The removed voxels are drawn in
 /// chunks of one second (`…/removed/<second>`), each growing over its second: the pocket
@@ -544,9 +550,57 @@ impl RoomLog {
         Ok(())
     }
 
+    /// A replicator's tool and commanded positions over the last seconds, as two trails
+    /// (`world/replication/<task>/tool`, `…/commanded`): a scaled circle is too small to
+    /// see in the room, and a tool riding a heart draws the heart's loop.
+    fn sample_trails(&mut self, view: &Observation<'_>) {
+        let model = view.model();
+        let keep = (TRAIL_S * model.record_hz.max(1.0)).ceil() as usize + 1;
+        self.trails.resize_with(model.tasks.len(), Default::default);
+        for (k, t) in model.tasks.iter().enumerate() {
+            let crate::control::TaskKind::Replication(_) = t.kind else {
+                continue;
+            };
+            let tool = view.world_from_tool(t.device).translation.vector;
+            let commanded = match view.task_state(crate::ids::TaskId::from_index(k)) {
+                crate::control::TaskState::Replication(s) => {
+                    s.last_target.map(|p| p.translation.vector)
+                }
+                _ => None,
+            };
+            let (tools, asked) = &mut self.trails[k];
+            for (trail, p) in [(&mut *tools, Some(tool)), (&mut *asked, commanded)] {
+                if let Some(p) = p {
+                    trail.push_back(p32(&Point3::from(p)));
+                }
+                while trail.len() > keep {
+                    trail.pop_front();
+                }
+            }
+            for (name, trail, color) in [
+                ("tool", &*tools, [255, 200, 60, 255]),
+                ("commanded", &*asked, [90, 200, 255, 255]),
+            ] {
+                let col = column(
+                    &mut self.strips,
+                    &format!("world/replication/{}/{name}", t.id),
+                    |c| c.entity.as_str(),
+                    |c, e| c.entity = e,
+                );
+                let strip: Vec<[f32; 3]> = trail.iter().copied().collect();
+                col.lengths.push(usize::from(!strip.is_empty()));
+                if !strip.is_empty() {
+                    col.strips.push(strip);
+                    col.colors.push(color);
+                }
+            }
+        }
+    }
+
     /// Logs one record sample (the caller has set the time lines).
     pub fn sample(&mut self, rec: &RecordingStream, view: &Observation<'_>) -> Result {
         self.sample_bones(rec, view)?;
+        self.sample_trails(view);
         let model = view.model();
         if let Some(p) = &model.patient {
             let t = view.t_s();

@@ -839,7 +839,7 @@ fn compile_body_ct(
 
 /// A user's CT volume (`ct = { nifti = "…" }`): read, checked (finite, at most
 /// [`MAX_CT_VOXELS`]) and recorded among the scene's assets.
-fn nifti_ct(
+pub(super) fn nifti_ct(
     c: &mut Checker,
     at: &KeyPath,
     written: &str,

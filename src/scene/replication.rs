@@ -41,6 +41,7 @@ pub(super) fn replication_placeholder(period_s: f64) -> ReplicationPlan {
         },
         max_speed_m_s: 0.05,
         period_s,
+        compensate: true,
     }
 }
 
@@ -225,6 +226,7 @@ pub(super) fn resolve(
                     };
                     plan.max_speed_m_s = s.max_speed_mm_s * 1e-3;
                     plan.period_s = 1.0 / rate;
+                    plan.compensate = s.compensate;
                 }
                 ok
             }

@@ -1156,6 +1156,18 @@ pub enum CorrelationModelSpec {
     Double,
 }
 
+/// `surrogate` of `[task.motion_compensation]`.
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum SurrogateSpec {
+    /// The coordinate along the markers' principal direction of motion (spec §3.1).
+    #[default]
+    Principal,
+    /// Their whole position (markers on the moving organ: breathing and heartbeat move it
+    /// in different directions).
+    Position,
+}
+
 /// `[task.motion_compensation]`: control mode 3 (control spec §4.5; motion spec §3–4, §9).
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -1181,6 +1193,9 @@ pub struct MotionCompensationSection {
     /// Use the surrogate's velocity as a feature (hysteresis). Default true.
     #[serde(default = "default_true")]
     pub velocity: bool,
+    /// What the model reads of the markers' mean. Default `principal`.
+    #[serde(default)]
+    pub surrogate: SurrogateSpec,
     /// Training pairs kept. Default 15 (40 for `svr`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub buffer: Option<usize>,
@@ -1745,6 +1760,10 @@ pub struct ReplicationSection {
     /// The tool's speed limit (mm/s). Default 50.
     #[serde(default = "default_wall_speed")]
     pub max_speed_mm_s: f64,
+    /// Move the tool with the target the task's `motion_compensation` corrector tracks
+    /// (mode 5 + 3). Default true; false leaves the corrector estimating and the tool still.
+    #[serde(default = "default_true")]
+    pub compensate: bool,
 }
 
 fn default_scale() -> f64 {
@@ -1790,6 +1809,19 @@ pub enum RegionPieceSpec {
         normal: Xyz,
         /// Offset along it (mm).
         offset_mm: f64,
+    },
+    /// The voxels of a label volume (a CT phantom's NIfTI, relative to the scene file, or
+    /// `shipped:femur_ct`) whose value lies in `values`: a label `L` is `[L, L]`, a CT's bone
+    /// `[300, 3000]` HU. The volume's world (mm) is the bone's frame, as for a body's `ct`;
+    /// resampled on an isotropic grid.
+    LabelVolume {
+        /// The volume.
+        file: String,
+        /// The values inside, lowest and highest.
+        values: [f64; 2],
+        /// Grid spacing (mm). Default 0.5.
+        #[serde(default = "default_half")]
+        spacing_mm: f64,
     },
     /// A closed triangle mesh (Wavefront OBJ, mm), relative to the scene file, sampled on a
     /// grid.

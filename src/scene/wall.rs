@@ -1,6 +1,6 @@
 //! `[[task]] executor = "virtual_wall"` → mode 4's plan ([`crate::control::virtual_wall`]):
 //! the planned cut in the bone's frame (its pieces: boxes, spheres, cylinders, planes, a
-//! closed OBJ mesh sampled on a grid), eroded by the arm's bur radius; the wall's
+//! closed OBJ mesh or a label volume's voxels sampled on a grid), eroded by the arm's bur radius; the wall's
 //! parameters; and what it reads, resolved once the sensors exist: the tracker, the bone's
 //! marker fixture on it, the handle's force/torque sensor and the tool's weight it measures.
 
@@ -23,6 +23,8 @@ use crate::sensors::{SensorKind, SensorModel};
 
 /// The largest OBJ file read (bytes).
 const MAX_OBJ_BYTES: u64 = 64 << 20;
+/// The most cells a resampled label volume's grid may have.
+const MAX_LABEL_CELLS: usize = 16 << 20;
 
 /// A placeholder plan until [`resolve`] fills it (the sensors do not exist yet when tasks
 /// are compiled).
@@ -358,6 +360,36 @@ fn piece(
                 }]
             })
         }
+        RegionPieceSpec::LabelVolume {
+            file,
+            values,
+            spacing_mm,
+        } => {
+            let lp = at.key("label_volume");
+            let mut ok = c.positive_max(lp.key("spacing_mm"), *spacing_mm, 100.0, "mm")
+                & c.within(lp.key("values"), values, 1e9, "");
+            if ok && values[0] > values[1] {
+                c.problems.push(Problem::at(
+                    lp.key("values"),
+                    crate::bounds::fmt_nums(values),
+                    "the lowest value is above the highest",
+                ));
+                ok = false;
+            }
+            let ct = super::compile::nifti_ct(c, &lp.key("file"), file, base, assets)?;
+            let volume = ct.volume?;
+            if !ok {
+                return None;
+            }
+            match label_grid(&volume, *values, *spacing_mm) {
+                Ok(g) => Some(vec![Piece::Grid(g)]),
+                Err(e) => {
+                    c.problems
+                        .push(Problem::at(lp.key("file"), format!("\"{file}\""), e));
+                    None
+                }
+            }
+        }
         RegionPieceSpec::MeshObj { file, spacing_mm } => {
             let mp = at.key("mesh_obj");
             if !c.positive_max(mp.key("spacing_mm"), *spacing_mm, 100.0, "mm") {
@@ -404,6 +436,83 @@ fn piece(
             }
         }
     }
+}
+
+/// The distance grid of the voxels of `volume` whose value is in `values`: the inside
+/// voxels' box (their faces, in the volume's world, mm) with two cells of margin, sampled
+/// every `spacing_mm` at the nearest voxel (any voxel size or orientation), in metres.
+fn label_grid(
+    volume: &crate::imaging::volume::Volume<f32>,
+    values: [f64; 2],
+    spacing_mm: f64,
+) -> Result<SdfGrid, String> {
+    let inside = |v: f32| (values[0]..=values[1]).contains(&f64::from(v));
+    let dims = volume.dims();
+    let (mut lo, mut hi) = ([usize::MAX; 3], [0usize; 3]);
+    let mut any = false;
+    for (n, v) in volume.data().iter().enumerate() {
+        if inside(*v) {
+            let ijk = [n % dims[0], (n / dims[0]) % dims[1], n / (dims[0] * dims[1])];
+            for a in 0..3 {
+                lo[a] = lo[a].min(ijk[a]);
+                hi[a] = hi[a].max(ijk[a]);
+            }
+            any = true;
+        }
+    }
+    if !any {
+        let range = volume
+            .finite_range()
+            .map_or("none finite".to_string(), |(a, b)| format!("{a} to {b}"));
+        return Err(format!(
+            "no voxel has a value in [{}, {}] (its values: {range})",
+            crate::bounds::fmt_num(values[0]),
+            crate::bounds::fmt_num(values[1])
+        ));
+    }
+    let (mut min, mut max) = (Vector3::repeat(f64::INFINITY), Vector3::repeat(f64::NEG_INFINITY));
+    for corner in 0..8 {
+        let pick = |a: usize| {
+            if corner & (1 << a) == 0 {
+                lo[a] as f64 - 0.5
+            } else {
+                hi[a] as f64 + 0.5
+            }
+        };
+        let w = volume.world_of(&Point3::new(pick(0), pick(1), pick(2))).coords;
+        min = min.inf(&w);
+        max = max.sup(&w);
+    }
+    let margin = 2.0 * spacing_mm;
+    let origin = min - Vector3::repeat(margin);
+    let cells = (max - min + Vector3::repeat(2.0 * margin)) / spacing_mm;
+    let n = cells.map(|c| c.ceil() as usize + 1);
+    let total = n.iter().try_fold(1usize, |acc, &k| acc.checked_mul(k));
+    if total.is_none_or(|t| t > MAX_LABEL_CELLS) {
+        return Err(format!(
+            "its labelled box ({:.0} × {:.0} × {:.0} mm) at spacing_mm = {} needs more than {MAX_LABEL_CELLS} cells: give a larger spacing",
+            max.x - min.x,
+            max.y - min.y,
+            max.z - min.z,
+            crate::bounds::fmt_num(spacing_mm)
+        ));
+    }
+    let mut mask = Vec::with_capacity(n.x * n.y * n.z);
+    for k in 0..n.z {
+        for j in 0..n.y {
+            for i in 0..n.x {
+                let p = origin + Vector3::new(i as f64, j as f64, k as f64) * spacing_mm;
+                mask.push(volume.at_world(&Point3::from(p)).is_some_and(inside));
+            }
+        }
+    }
+    SdfGrid::from_mask(
+        &mask,
+        [n.x, n.y, n.z],
+        Point3::from(origin * 1e-3),
+        spacing_mm * 1e-3,
+    )
+    .map_err(|e| e.to_string())
 }
 
 /// A mesh's vertices and its triangles by vertex index.

@@ -69,12 +69,69 @@ pub struct ReplicationProbe {
     track_max: f64,
     track_now_mm: f64,
     clutch_events: u64,
+    /// With a motion compensator: the target's body, and the relative motion.
+    target: Option<crate::ids::BodyId>,
+    relative: Option<Relative>,
+    relative_now_mm: f64,
+    /// Where the tool, the master and the target were when the clutch engaged, and the
+    /// displacements since (x, y: the master's, and the tool's against the target ÷ s; mm).
+    engaged_from: Option<[Vector3<f64>; 3]>,
+    paths_now_mm: [f64; 4],
+}
+
+/// The tool's motion against the moving target (spec §4.7 (f)), from the time the
+/// compensator placed the target (or the clutch engaged, without one) plus the settling:
+/// the tool less the scaled master command less the target (zero spread when the tool
+/// rides the target), against the target's own motion (what a tool that only follows the
+/// master shows). Sums about the first sample, so millimetres are not lost in metres.
+#[derive(Clone, Debug)]
+struct Relative {
+    from_s: f64,
+    origin: [Vector3<f64>; 2],
+    sum: [Vector3<f64>; 2],
+    sum_sq: [f64; 2],
+    n: u64,
+}
+
+impl Relative {
+    fn add(&mut self, sample: [Vector3<f64>; 2]) {
+        if self.n == 0 {
+            self.origin = sample;
+        }
+        for k in 0..2 {
+            let d = sample[k] - self.origin[k];
+            self.sum[k] += d;
+            self.sum_sq[k] += d.norm_squared();
+        }
+        self.n += 1;
+    }
+
+    /// The RMS spread about the mean (mm) of relative (0) and target (1) motion.
+    fn rms_mm(&self, k: usize) -> f64 {
+        if self.n < 2 {
+            return f64::NAN;
+        }
+        let n = self.n as f64;
+        let mean = self.sum[k] / n;
+        ((self.sum_sq[k] / n - mean.norm_squared()).max(0.0)).sqrt() * 1e3
+    }
 }
 
 impl ReplicationProbe {
     /// For task `task`.
     pub fn new(model: &Model, task: TaskId) -> Self {
         let t = &model.tasks[task.index()];
+        let compensated = t
+            .correctors
+            .iter()
+            .any(|c| matches!(c, crate::control::stack::CorrectorKind::MotionCompensation(_)));
+        let target = compensated
+            .then(|| model.patient.as_ref())
+            .flatten()
+            .and_then(|p| {
+                p.of_role(crate::sources::patient::Role::Target)
+                    .find_map(|i| p.structures[i].body)
+            });
         let (master, scale) = match &t.kind {
             TaskKind::Replication(p) => (
                 model.tasks.get(p.master.index()).map(|m| m.device),
@@ -95,6 +152,11 @@ impl ReplicationProbe {
             track_max: 0.0,
             track_now_mm: f64::NAN,
             clutch_events: 0,
+            target,
+            relative: None,
+            relative_now_mm: f64::NAN,
+            engaged_from: None,
+            paths_now_mm: [f64::NAN; 4],
         }
     }
 }
@@ -114,6 +176,15 @@ impl Probe for ReplicationProbe {
         ] {
             out.push(format!("{id}.{m}"));
         }
+        if self.target.is_some() {
+            for m in [
+                "relative_rms_mm",
+                "target_motion_rms_mm",
+                "compensation_ratio",
+            ] {
+                out.push(format!("{id}.{m}"));
+            }
+        }
     }
 
     fn observe(&mut self, view: &Observation<'_>) {
@@ -129,6 +200,16 @@ impl Probe for ReplicationProbe {
         }
         let Some(t0) = self.engaged_at else { return };
         let tool = view.world_from_tool(self.robot).translation.vector;
+        let master = self
+            .master
+            .map_or(Vector3::zeros(), |m| view.world_from_tool(m).translation.vector);
+        let goal = self
+            .target
+            .map_or(Vector3::zeros(), |b| view.body_pose(b).translation.vector);
+        let from = *self.engaged_from.get_or_insert([tool, master, goal]);
+        let m = (master - from[1]) * 1e3;
+        let t = ((tool - from[0]) - (goal - from[2])) * 1e3 / self.scale;
+        self.paths_now_mm = [m.x, m.y, t.x, t.y];
         if let TaskState::Replication(s) = view.task_state(self.task)
             && let Some(target) = s.last_target
         {
@@ -138,6 +219,25 @@ impl Probe for ReplicationProbe {
                 self.track_sq += e * e;
                 self.track_n += 1;
                 self.track_max = self.track_max.max(e);
+            }
+        }
+        if let (Some(body), TaskState::Replication(s)) =
+            (self.target, view.task_state(self.task))
+            && let (Some(_), Some(scaled)) = (s.correction_at_anchor, s.last_scaled)
+        {
+            let now = view.t_s();
+            let r = self.relative.get_or_insert_with(|| Relative {
+                from_s: now + SETTLE_S,
+                origin: [Vector3::zeros(); 2],
+                sum: [Vector3::zeros(); 2],
+                sum_sq: [0.0; 2],
+                n: 0,
+            });
+            let goal = view.body_pose(body).translation.vector;
+            let rel = tool - scaled.translation.vector - goal;
+            if view.t_s() >= r.from_s {
+                r.add([rel, goal]);
+                self.relative_now_mm = ((rel - r.origin[0]) - r.sum[0] / r.n as f64).norm() * 1e3;
             }
         }
         if view.t_s() >= t0 + SETTLE_S {
@@ -198,11 +298,26 @@ impl Probe for ReplicationProbe {
         };
         put("speed_limited", limited);
         put("clutch_events", self.clutch_events as f64);
+        if self.target.is_some() {
+            let (rel, goal) = self
+                .relative
+                .as_ref()
+                .map_or((f64::NAN, f64::NAN), |r| (r.rms_mm(0), r.rms_mm(1)));
+            put("relative_rms_mm", rel);
+            put("target_motion_rms_mm", goal);
+            put("compensation_ratio", rel / goal);
+        }
     }
 
     fn series(&self, model: &Model, out: &mut Vec<SeriesSpec>) {
         let id = &model.tasks[self.task.index()].id;
         out.push(format!("metrics/replication/{id}/tracking_mm").into());
+        if self.target.is_some() {
+            out.push(format!("metrics/replication/{id}/relative_to_target_mm").into());
+        }
+        for name in ["master_x", "master_y", "tool_x_over_scale", "tool_y_over_scale"] {
+            out.push(format!("metrics/replication_paths/{id}/{name}_mm").into());
+        }
         SeriesSpec::joints(
             &model.robots[self.robot.index()],
             "q_cmd_rad",
@@ -213,11 +328,21 @@ impl Probe for ReplicationProbe {
 
     fn sample(&self, view: &Observation<'_>, out: &mut Vec<f64>) {
         out.push(self.track_now_mm);
+        if self.target.is_some() {
+            out.push(self.relative_now_mm);
+        }
+        out.extend(self.paths_now_mm);
         super::sample_commanded_joints(view, self.robot, out);
     }
 
     fn panels(&self) -> &'static [(&'static str, &'static str)] {
-        &[("replicator tracking (mm)", "metrics/replication")]
+        &[
+            ("replicator tracking (mm)", "metrics/replication"),
+            (
+                "since the clutch: master, and tool ÷ scale less the target's motion (mm)",
+                "metrics/replication_paths",
+            ),
+        ]
     }
 }
 

@@ -266,13 +266,12 @@ fn stack_of(
                 }
             }
             "motion_compensation" => {
-                if !on_a_path(
-                    c,
-                    kp,
-                    name,
-                    executor,
-                    "moves the beam poses of a plan: use executor = \"cartesian_path\" with the beam nodes as tool poses",
-                ) {
+                if !matches!(executor, TaskKind::Cartesian(_) | TaskKind::Replication(_)) {
+                    c.problems.push(Problem::at(
+                        kp,
+                        format!("\"{name}\""),
+                        "moves the beam poses of a plan or a replicator's tool with the target: use executor = \"cartesian_path\" (the beam nodes as tool poses) or \"replication\"",
+                    ));
                     continue;
                 }
                 let at = tp.key("motion_compensation");

@@ -3,7 +3,9 @@
 //! predictor, the latency calibration and the sensors they read.
 
 use crate::bounds::{self, fmt_num};
-use crate::control::motion_compensation::{Correlation, LatencyCalibration, MotionCompensation};
+use crate::control::motion_compensation::{
+    Correlation, LatencyCalibration, MotionCompensation, Surrogate,
+};
 use crate::model::{Carrier, TaskKind, TaskModel};
 use crate::motion::double_correlation::PhaseTargets;
 use crate::motion::predictors::Params;
@@ -11,7 +13,7 @@ use crate::motion::updater::ModelKind;
 use crate::scene::Problem;
 use crate::scene::check::Checker;
 use crate::scene::keypath::KeyPath;
-use crate::scene::schema::{CorrelationModelSpec, MotionCompensationSection};
+use crate::scene::schema::{CorrelationModelSpec, MotionCompensationSection, SurrogateSpec};
 use crate::sensors::SensorKind;
 
 use super::{StackInputs, sensor_of, tracked_tool};
@@ -66,10 +68,14 @@ pub(super) fn motion_compensation(
         1..=buffer,
         format!("must be from 1 to buffer = {buffer}"),
     );
+    let position = m.surrogate == SurrogateSpec::Position;
     let model = match m.model {
         CorrelationModelSpec::TwoPoint => ModelKind::TwoPoint,
         CorrelationModelSpec::PiecewiseLinear => ModelKind::PiecewiseLinear,
-        CorrelationModelSpec::Poly if m.velocity => ModelKind::PolynomialPlus(m.degree),
+        // The position's other coordinates enter linearly, as the velocity does.
+        CorrelationModelSpec::Poly if m.velocity || position => {
+            ModelKind::PolynomialPlus(m.degree)
+        }
         CorrelationModelSpec::Poly => ModelKind::Polynomial(m.degree),
         CorrelationModelSpec::Affine => ModelKind::Affine,
         CorrelationModelSpec::TwoPoly => ModelKind::TwoBranch(m.degree, 0.1),
@@ -81,6 +87,28 @@ pub(super) fn motion_compensation(
         // The targets come from the imager's 4D CT, below.
         CorrelationModelSpec::Double => ModelKind::Affine,
     };
+    if position
+        && matches!(
+            m.model,
+            CorrelationModelSpec::TwoPoint
+                | CorrelationModelSpec::PiecewiseLinear
+                | CorrelationModelSpec::TwoPoly
+                | CorrelationModelSpec::Double
+        )
+    {
+        c.problems.push(Problem::at(
+            at.key("surrogate"),
+            "\"position\"",
+            format!(
+                "needs a model of several features (poly, affine or svr); `{}` reads the principal coordinate only",
+                serde_json::to_value(m.model)
+                    .ok()
+                    .and_then(|v| v.as_str().map(str::to_string))
+                    .unwrap_or_default()
+            ),
+        ));
+        ok = false;
+    }
     if m.model == CorrelationModelSpec::TwoPoly && !m.velocity {
         c.problems.push(Problem::at(
             at.key("velocity"),
@@ -212,11 +240,10 @@ pub(super) fn motion_compensation(
     let nominal_age_s = (tracker_model.latency_ticks as f64
         + 0.5 * tracker_model.schedule.period_ticks())
         / inputs.physics_hz;
-    let TaskKind::Cartesian(plan) = &task.kind else {
-        return None;
-    };
     let target = nalgebra::Point3::from(m.target_xyz_m);
-    if ok {
+    // A replicator carries the surgeon's motion, not beams: the target is the tissue point
+    // it moves with (mode 5 + 3).
+    if ok && let TaskKind::Cartesian(plan) = &task.kind {
         // Every beam of the plan must pass through the planned target (the tool's z axis).
         // (The first pose is the initial one, where the arm starts, not a beam.)
         for (t_s, pose) in plan.poses.iter().skip(1) {
@@ -336,5 +363,10 @@ pub(super) fn motion_compensation(
         nominal_age_s,
         tick_s: 1.0 / inputs.physics_hz,
         calibration: calibration_tool,
+        surrogate: if position {
+            Surrogate::Position
+        } else {
+            Surrogate::Principal
+        },
     })
 }
