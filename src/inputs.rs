@@ -85,13 +85,15 @@ impl InputValue {
         }
     }
 
-    /// The value of `kind` from [`Self::numbers`]; None if the count is wrong or a number is
-    /// not finite (a quaternion is taken as written, so a logged value returns bit for bit).
+    /// The value of `kind` from [`Self::numbers`]; None if the count is wrong, a number is
+    /// not finite, a quaternion is not unit (within 1e-6) or a switch not 0 or 1 (a
+    /// quaternion is taken as written, so a logged value returns bit for bit).
     pub fn from_numbers(kind: InputKind, v: &[f64]) -> Option<Self> {
         let value = match (kind, v) {
             (InputKind::Pose, [x, y, z, qx, qy, qz, qw]) => {
                 let q = Quaternion::new(*qw, *qx, *qy, *qz);
-                if !(q.norm() > 0.5 && q.norm() < 2.0) {
+                // Logged values are unit to rounding; anything else is not a rotation.
+                if !((q.norm() - 1.0).abs() <= 1e-6) {
                     return None;
                 }
                 InputValue::Pose(Isometry3::from_parts(
@@ -200,7 +202,9 @@ impl InputLog {
                 .as_u64()
                 .ok_or_else(|| at("\"tick\" must be a whole number".into()))?;
             if tick < last_tick {
-                return Err(at(format!("tick {tick} comes after tick {last_tick}")));
+                return Err(at(format!(
+                    "tick {tick} is before the previous line's tick {last_tick}: the log must be in tick order"
+                )));
             }
             last_tick = tick;
             let id = v["input"]
@@ -218,7 +222,17 @@ impl InputLog {
                 .map(|x| x.as_f64().unwrap_or(f64::NAN))
                 .collect();
             let value = InputValue::from_numbers(kind, &numbers)
-                .ok_or_else(|| at(format!("{numbers:?} is not a finite {} value", kind.name())))?;
+                .ok_or_else(|| {
+                    at(format!(
+                        "{numbers:?} is not a {} value for \"{id}\": {}",
+                        kind.name(),
+                        match kind {
+                            InputKind::Pose => "7 finite numbers, x y z (m) and a unit quaternion qx qy qz qw",
+                            InputKind::Wrench => "6 finite numbers, fx fy fz (N) and mx my mz (N·m)",
+                            InputKind::Switch => "one number, 0 or 1",
+                        }
+                    ))
+                })?;
             records.push(InputRecord {
                 tick,
                 channel,

@@ -25,6 +25,12 @@ pub struct RunOptions {
     pub stop: Option<Arc<AtomicBool>>,
     /// Measure the wall time of each phase of the loop into the report's `performance.phases`.
     pub profile: bool,
+    /// Write the run's inputs (what its hands wrote, or what was replayed) here, as JSON
+    /// lines ([`crate::inputs::InputLog::to_json_lines`]).
+    pub inputs_out: Option<PathBuf>,
+    /// Feed these inputs, each before the step of its tick: the model must take its
+    /// inputs from outside ([`Model::with_external_inputs`]).
+    pub replay: Option<crate::inputs::InputLog>,
 }
 
 /// A run that could not be carried out (as opposed to one whose expectations failed).
@@ -33,6 +39,9 @@ pub enum RunError {
     /// The recording could not be written.
     #[error(transparent)]
     Record(#[from] RecordError),
+    /// A replayed input does not fit the scene's channel, or the input log cannot be written.
+    #[error("{0}")]
+    Inputs(String),
 }
 
 /// Runs `model` to its end (or until the physics produce non-finite numbers), returning
@@ -52,6 +61,11 @@ pub fn run(model: &Model, opts: &RunOptions) -> Result<Report, RunError> {
     if opts.profile {
         sim.profile_phases();
     }
+    if opts.inputs_out.is_some() {
+        sim.log_inputs();
+    }
+    let replay = opts.replay.as_ref().map_or(&[][..], |l| l.records.as_slice());
+    let mut next_input = 0;
     let (mut probes_ns, mut recording_ns) = (0u64, 0u64);
     let timed = |on: bool| on.then(Instant::now);
     probes.observe(&sim.view());
@@ -74,6 +88,12 @@ pub fn run(model: &Model, opts: &RunOptions) -> Result<Report, RunError> {
             completed = false;
             stop_reason = Some("interrupted");
             break;
+        }
+        let now = sim.state().tick;
+        while let Some(r) = replay.get(next_input).filter(|r| r.tick <= now) {
+            sim.set_input(r.channel, r.value)
+                .map_err(|e| RunError::Inputs(format!("--inputs: tick {}: {e}", r.tick)))?;
+            next_input += 1;
         }
         sim.step();
         let t0 = timed(opts.profile);
@@ -110,6 +130,10 @@ pub fn run(model: &Model, opts: &RunOptions) -> Result<Report, RunError> {
     let simulated = probes.finish(&sim.view(), completed);
     if let Some(r) = recorder {
         r.finish(&simulated)?;
+    }
+    if let (Some(path), Some(log)) = (&opts.inputs_out, sim.input_log()) {
+        crate::files::write(path, log.to_json_lines(&model.input_channels))
+            .map_err(|e| RunError::Inputs(format!("--inputs-out {e}")))?;
     }
     let wall_s = started.elapsed().as_secs_f64();
     let mut report = Report::new(model, simulated, sim.digest(), wall_s, sim.state().tick);

@@ -1756,3 +1756,69 @@ fn bench_control_reports_the_ticks_the_qp_the_queries_and_the_knee_rtf() {
     assert_eq!(qp.len(), 3);
     assert!(qp.iter().all(|v| v.as_f64().unwrap() > 0.0));
 }
+
+/// `--inputs-out` logs what the hands wrote; `--inputs` replays it on the scene with its
+/// hands taken out, to the same final state and metrics bit for bit; a log that does not fit
+/// the scene is exit 2 naming the file and the line.
+#[test]
+fn run_logs_its_inputs_and_replays_them_bit_for_bit() {
+    let dir = temp_dir("inputs");
+    let log = dir.join("in.jsonl");
+    let (a, b) = (dir.join("a.json"), dir.join("b.json"));
+    let s = |p: &std::path::Path| p.to_str().unwrap().to_string();
+    let scene = "scenes/replication_tremor.toml";
+    let short = ["--set", "scene.duration_s=3"];
+    let out = medrob(
+        &[&["run", scene, "-q", "--inputs-out", &s(&log), "--report", &s(&a)], &short[..]].concat(),
+    );
+    assert_eq!(out.status.code(), Some(1), "3 s: the circle is not complete");
+    let text = std::fs::read_to_string(&log).unwrap();
+    assert!(text.lines().count() > 1000, "a pose every tick");
+    let out = medrob(
+        &[&["run", scene, "-q", "--inputs", &s(&log), "--report", &s(&b)], &short[..]].concat(),
+    );
+    assert_eq!(out.status.code(), Some(1), "{}", String::from_utf8_lossy(&out.stderr));
+    let ra: serde_json::Value = serde_json::from_slice(&std::fs::read(&a).unwrap()).unwrap();
+    let rb: serde_json::Value = serde_json::from_slice(&std::fs::read(&b).unwrap()).unwrap();
+    assert_eq!(ra["final_state_digest"], rb["final_state_digest"]);
+    assert_eq!(ra["metrics"], rb["metrics"]);
+    // Without the log the master does not move: the replay is what moved it.
+    let empty = dir.join("empty.jsonl");
+    std::fs::write(&empty, "").unwrap();
+    let out = medrob(
+        &[&["run", scene, "-q", "--inputs", &s(&empty), "--report", &s(&b)], &short[..]].concat(),
+    );
+    assert_eq!(out.status.code(), Some(1));
+    let rb: serde_json::Value = serde_json::from_slice(&std::fs::read(&b).unwrap()).unwrap();
+    assert_ne!(ra["final_state_digest"], rb["final_state_digest"]);
+    let bad = |name: &str, body: &str| {
+        let p = dir.join(name);
+        std::fs::write(&p, body).unwrap();
+        s(&p)
+    };
+    let cases = vec![
+        (
+            vec![scene.into(), "--inputs".into(), bad("nan.jsonl", "{\"tick\":0,\"input\":\"surgeon\",\"value\":[0.5,0,0.45,0,0,0,0]}\n")],
+            "nan.jsonl: line 1: [0.5, 0.0, 0.45, 0.0, 0.0, 0.0, 0.0] is not a pose value for \"surgeon\"",
+        ),
+        (
+            vec![scene.into(), "--inputs".into(), bad("who.jsonl", "{\"tick\":0,\"input\":\"nobody\",\"value\":[1]}\n")],
+            "who.jsonl: line 1: the scene has no input \"nobody\"",
+        ),
+        (
+            vec![scene.into(), "--inputs".into(), bad("order.jsonl", "{\"tick\":3,\"input\":\"surgeon.clutch\",\"value\":[1]}\n{\"tick\":2,\"input\":\"surgeon.clutch\",\"value\":[1]}\n")],
+            "order.jsonl: line 2: tick 2 is before the previous line's tick 3",
+        ),
+        (vec![scene.into(), "--inputs".into(), s(&dir)], "is a folder"),
+        (
+            vec!["scenes/two_arms.toml".into(), "--inputs".into(), s(&log)],
+            "the scene has no inputs to replay",
+        ),
+        (
+            vec![scene.into(), "--inputs".into(), s(&log), "--inputs-out".into(), s(&log)],
+            "would destroy the input",
+        ),
+    ];
+    assert_bad_inputs(&["run"], &cases);
+    let _ = std::fs::remove_dir_all(dir);
+}

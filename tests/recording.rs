@@ -137,9 +137,7 @@ fn recording_off_writes_nothing_and_does_not_change_the_result() {
         &model,
         &RunOptions {
             record: Some(rrd.clone()),
-            progress: false,
-            stop: None,
-            profile: false,
+            ..RunOptions::default()
         },
     )
     .unwrap();
