@@ -14,6 +14,7 @@ pub mod bodies;
 pub mod calibration;
 pub mod contacts;
 pub mod drr;
+pub mod force;
 pub mod imager;
 pub mod joint_tracking;
 pub mod magnetic;
@@ -177,6 +178,8 @@ pub enum ProbeKind {
     Console(Box<replication::ConsoleProbe>),
     /// A replicator (mode 5).
     Replication(Box<replication::ReplicationProbe>),
+    /// The forces at the force/torque sensors.
+    Force(force::ForceProbe),
 }
 
 impl ProbeKind {
@@ -205,6 +208,7 @@ impl ProbeKind {
             ProbeKind::Wall(p) => p.as_ref(),
             ProbeKind::Console(p) => p.as_ref(),
             ProbeKind::Replication(p) => p.as_ref(),
+            ProbeKind::Force(p) => p,
         }
     }
 
@@ -233,6 +237,7 @@ impl ProbeKind {
             ProbeKind::Wall(p) => p.as_mut(),
             ProbeKind::Console(p) => p.as_mut(),
             ProbeKind::Replication(p) => p.as_mut(),
+            ProbeKind::Force(p) => p,
         }
     }
 }
@@ -314,6 +319,9 @@ impl Probes {
             if let Some(p) = motion::MotionProbe::new(model, id) {
                 list.push(ProbeKind::Motion(Box::new(p)));
             }
+        }
+        if let Some(p) = force::ForceProbe::new(model) {
+            list.push(ProbeKind::Force(p));
         }
         if let Some(p) = &model.patient {
             list.push(ProbeKind::Patient(Box::new(patient::PatientProbe::new(p))));

@@ -74,9 +74,9 @@ pub struct ReplicationProbe {
     relative: Option<Relative>,
     relative_now_mm: f64,
     /// Where the tool, the master and the target were when the clutch engaged, and the
-    /// displacements since (x, y: the master's, and the tool's against the target ÷ s; mm).
+    /// displacements since (the master's, and the tool's against the target ÷ s; mm).
     engaged_from: Option<[Vector3<f64>; 3]>,
-    paths_now_mm: [f64; 4],
+    paths_now_mm: [f64; 6],
 }
 
 /// The tool's motion against the moving target (spec §4.7 (f)), from the time the
@@ -156,7 +156,7 @@ impl ReplicationProbe {
             relative: None,
             relative_now_mm: f64::NAN,
             engaged_from: None,
-            paths_now_mm: [f64::NAN; 4],
+            paths_now_mm: [f64::NAN; 6],
         }
     }
 }
@@ -209,7 +209,7 @@ impl Probe for ReplicationProbe {
         let from = *self.engaged_from.get_or_insert([tool, master, goal]);
         let m = (master - from[1]) * 1e3;
         let t = ((tool - from[0]) - (goal - from[2])) * 1e3 / self.scale;
-        self.paths_now_mm = [m.x, m.y, t.x, t.y];
+        self.paths_now_mm = [m.x, m.y, m.z, t.x, t.y, t.z];
         if let TaskState::Replication(s) = view.task_state(self.task)
             && let Some(target) = s.last_target
         {
@@ -315,7 +315,14 @@ impl Probe for ReplicationProbe {
         if self.target.is_some() {
             out.push(format!("metrics/replication/{id}/relative_to_target_mm").into());
         }
-        for name in ["master_x", "master_y", "tool_x_over_scale", "tool_y_over_scale"] {
+        for name in [
+            "master_x",
+            "master_y",
+            "master_z",
+            "tool_x_over_scale",
+            "tool_y_over_scale",
+            "tool_z_over_scale",
+        ] {
             out.push(format!("metrics/replication_paths/{id}/{name}_mm").into());
         }
         SeriesSpec::joints(
@@ -456,6 +463,10 @@ impl Probe for ConsoleProbe {
     }
 
     fn series(&self, model: &Model, out: &mut Vec<SeriesSpec>) {
+        if self.feedback.is_some() {
+            let id = &model.tasks[self.task.index()].id;
+            out.push(format!("metrics/forces/{id}/rendered_n").into());
+        }
         SeriesSpec::joints(
             &model.robots[self.robot.index()],
             "q_cmd_rad",
@@ -465,6 +476,12 @@ impl Probe for ConsoleProbe {
     }
 
     fn sample(&self, view: &Observation<'_>, out: &mut Vec<f64>) {
+        if self.feedback.is_some() {
+            out.push(match view.task_state(self.task) {
+                TaskState::Console(s) => s.rendered_force.norm(),
+                _ => f64::NAN,
+            });
+        }
         super::sample_commanded_joints(view, self.robot, out);
     }
 
