@@ -366,9 +366,15 @@ fn piece(
             spacing_mm,
         } => {
             let lp = at.key("label_volume");
-            let mut ok = c.positive_max(lp.key("spacing_mm"), *spacing_mm, 100.0, "mm")
-                & c.within(lp.key("values"), values, 1e9, "");
-            if ok && values[0] > values[1] {
+            let mut ok = c.positive_max(lp.key("spacing_mm"), *spacing_mm, 100.0, "mm");
+            if !values.iter().all(|v| v.is_finite()) {
+                c.problems.push(Problem::at(
+                    lp.key("values"),
+                    crate::bounds::fmt_nums(values),
+                    "must be two finite numbers, the lowest and the highest value inside",
+                ));
+                ok = false;
+            } else if values[0] > values[1] {
                 c.problems.push(Problem::at(
                     lp.key("values"),
                     crate::bounds::fmt_nums(values),
