@@ -1741,6 +1741,8 @@ fn bench_control_reports_the_ticks_the_qp_the_queries_and_the_knee_rtf() {
         "wall_tick_us",
         "replication_tick_us",
         "replication_update_us",
+        "cardiac_tick_us",
+        "cardiac_over_replication_ratio",
         "wall_one_closed_form_us",
         "qp_one_over_closed_form_ratio",
         "region_query_us",

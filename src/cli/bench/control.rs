@@ -1,6 +1,7 @@
 //! `medrob bench control`: the cost of control modes 4 and 5 (issue 20). The control tick
 //! of each shipped scene (its tasks' updates and the devices resolving their set-points, per
-//! physics tick: the virtual wall at 1 kHz, the replication's two 160-Hz tasks at 960 Hz),
+//! physics tick: the virtual wall at 1 kHz, the replication's two 160-Hz tasks at 960 Hz,
+//! with and without the beating heart's motion compensation),
 //! the wall's QP at an edge-free face (1 constraint, the closed form as the baseline), a
 //! corner (3) and a box shrunk to a point (6), the signed-distance query (the planned
 //! region's analytic one against parry's on a rapier collider), one step of bone removal
@@ -31,6 +32,11 @@ pub struct ControlBench {
     pub replication_tick_us: f64,
     /// The same per task update (µs): two updates every six ticks.
     pub replication_update_us: f64,
+    /// Modes 5 + 3 (`cardiac_replication`): the same two tasks, the replicator's mode-3
+    /// corrector (surrogate, affine model, wLMS per axis) on top, µs per physics tick.
+    pub cardiac_tick_us: f64,
+    /// `cardiac_tick_us / replication_tick_us`: what the compensation adds.
+    pub cardiac_over_replication_ratio: f64,
     /// The wall law's closed form for one constraint (µs per call).
     pub wall_one_closed_form_us: f64,
     /// The QP for 1, 3 and 6 active constraints (µs per solve).
@@ -84,6 +90,7 @@ fn control_tick_us(name: &str) -> Result<f64, String> {
 pub fn run() -> Result<ControlBench, String> {
     let wall_tick_us = control_tick_us("knee_virtual_wall")?;
     let replication_tick_us = control_tick_us("replication_tremor")?;
+    let cardiac_tick_us = control_tick_us("cardiac_replication")?;
     let law = WallLaw {
         margin: 1e-3,
         k_return: 20.0,
@@ -156,6 +163,8 @@ pub fn run() -> Result<ControlBench, String> {
         wall_tick_us,
         replication_tick_us,
         replication_update_us: replication_tick_us * 6.0 / 2.0,
+        cardiac_tick_us,
+        cardiac_over_replication_ratio: cardiac_tick_us / replication_tick_us,
         wall_one_closed_form_us,
         qp_us,
         qp_one_over_closed_form_ratio: qp_us[0] / wall_one_closed_form_us,
