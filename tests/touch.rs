@@ -439,3 +439,61 @@ fn a_label_volume_of_the_ct_phantom_is_the_planned_region() {
         "{err}"
     );
 }
+
+/// A total knee's cuts as planned regions (book §10.2) through the scene: each cut's region
+/// is the bone it removes, the knee frame placed in the bone's by `origin_mm` and `rpy_deg`;
+/// the chamfer cuts at 45°; a cut the knee does not have is an error listing the ones it has.
+#[test]
+fn total_knee_cuts_are_planned_regions_in_the_bones_frame() {
+    let dir = std::env::temp_dir().join(format!("medrob-tka-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = std::fs::read_to_string(crate::common::scene_path(KNEE)).unwrap();
+    let piece = "region = [{ box = { centre_mm = [-26.75, 0, 0], half_mm = [8.25, 7, 14] } }]";
+    let path = dir.join("knee_tka.toml");
+    let region_of = |cut: &str| {
+        let t = text
+            .replace(
+                "../assets/",
+                &format!("{}/assets/", crate::common::root().display()),
+            )
+            .replace(piece, &format!("region = [{{ total_knee = {cut} }}]"));
+        std::fs::write(&path, t).unwrap();
+        medrob::scene::load(&path, &[]).map(|model| {
+            model
+                .tasks
+                .iter()
+                .find_map(|t| match &t.kind {
+                    medrob::control::TaskKind::VirtualWall(p) => Some(p.region.clone()),
+                    _ => None,
+                })
+                .unwrap()
+        })
+    };
+    let raw = |r: &medrob::planning::region::Region, p: [f64; 3]| {
+        r.distance(&nalgebra::Point3::from(nalgebra::Vector3::from(p) * 1e-3)) - r.erosion
+    };
+    // Distal, 9 mm above the joint line; the knee's z (proximal) along the bone's −y.
+    let distal = region_of("{ cut = \"distal\", origin_mm = [0, 0, 0], rpy_deg = [90, 0, 0] }").unwrap();
+    assert!((raw(&distal, [0.0, 0.0, 0.0]) + 0.009).abs() < 1e-12);
+    assert!((raw(&distal, [5.0, -20.0, 3.0]) - 0.011).abs() < 1e-12);
+    // The anterior chamfer: through (y = 25 − 6, z = 9), its removed side anterior-distal.
+    let chamfer = region_of("{ cut = \"anterior_chamfer\", origin_mm = [1, 2, 3] }").unwrap();
+    assert!(raw(&chamfer, [1.0, 2.0 + 19.0, 3.0 + 9.0]).abs() < 1e-12);
+    let d = raw(&chamfer, [1.0, 2.0 + 29.0, 3.0 + 9.0]);
+    assert!((d + 0.010 / 2f64.sqrt()).abs() < 1e-12, "{d}");
+    // Tibial: 8 mm below the joint line, sloped 5° down posteriorly; it removes the 8 mm of
+    // the tibia's top, above the plane, and keeps what lies below.
+    let tibial = region_of("{ cut = \"tibial\" }").unwrap();
+    let cos5 = 5f64.to_radians().cos();
+    assert!((raw(&tibial, [0.0, 0.0, 0.0]) + 0.008 * cos5).abs() < 1e-12);
+    assert!(raw(&tibial, [0.0, 0.0, -20.0]) > 0.0);
+    let err = region_of("{ cut = \"posterior_chamfer\", femoral_cuts = 3 }")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("total_knee.cut = \"posterior_chamfer\": is not a cut of this knee (with femoral_cuts = 3: distal, anterior, posterior, tibial)"),
+        "{err}"
+    );
+    let err = region_of("{ cut = \"distal\", anterior_mm = -30 }").unwrap_err().to_string();
+    assert!(err.contains("total_knee.anterior_mm = -30: must lie anterior"), "{err}");
+}

@@ -1810,6 +1810,11 @@ pub enum RegionPieceSpec {
         /// Offset along it (mm).
         offset_mm: f64,
     },
+    /// The bone one cut of a total knee removes (book §10.2; its kept side, the removed bone,
+    /// is where the saw or bur may go): the cut's plane among the implant's 3–5 femoral
+    /// cuts and one tibial, in the knee's frame (origin the centre of the distal joint line, z
+    /// proximal along the mechanical axis, y anterior, x lateral) placed in the bone's frame.
+    TotalKnee(TotalKneeSpec),
     /// The voxels of a label volume (a CT phantom's NIfTI, relative to the scene file, or
     /// `shipped:femur_ct`) whose value lies in `values`: a label `L` is `[L, L]`, a CT's bone
     /// `[300, 3000]` HU. The volume's world (mm) is the bone's frame, as for a body's `ct`;
@@ -1832,6 +1837,65 @@ pub enum RegionPieceSpec {
         #[serde(default = "default_half")]
         spacing_mm: f64,
     },
+}
+
+/// `{ total_knee = { cut, … } }`: a total knee's cut (mm, deg); the sizes default to a
+/// mid-size implant.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TotalKneeSpec {
+    /// `distal`, `anterior`, `posterior`, `anterior_chamfer`, `posterior_chamfer` or
+    /// `tibial`.
+    pub cut: String,
+    /// The knee frame's origin in the bone's frame (mm). Default the bone's origin.
+    #[serde(default, deserialize_with = "vec3")]
+    pub origin_mm: [f64; 3],
+    /// The knee frame's orientation in the bone's frame (deg). Default none.
+    #[serde(default, deserialize_with = "vec3")]
+    pub rpy_deg: [f64; 3],
+    /// The distal resection above the joint line (mm). Default 9.
+    #[serde(default = "default_tka_distal")]
+    pub distal_mm: f64,
+    /// y of the anterior cut (mm). Default 25.
+    #[serde(default = "default_tka_anterior")]
+    pub anterior_mm: f64,
+    /// y of the posterior cut (mm). Default −25.
+    #[serde(default = "default_tka_posterior")]
+    pub posterior_mm: f64,
+    /// How far the chamfers cut into the distal cut's edges (mm). Default 6.
+    #[serde(default = "default_tka_chamfer")]
+    pub chamfer_mm: f64,
+    /// Femoral cuts, 3 to 5. Default 5.
+    #[serde(default = "default_tka_cuts")]
+    pub femoral_cuts: usize,
+    /// The tibial cut below the joint line (mm). Default 8.
+    #[serde(default = "default_tka_tibial")]
+    pub tibial_mm: f64,
+    /// The tibial cut's posterior slope (deg). Default 5.
+    #[serde(default = "default_tka_slope")]
+    pub tibial_slope_deg: f64,
+}
+
+fn default_tka_distal() -> f64 {
+    9.0
+}
+fn default_tka_anterior() -> f64 {
+    25.0
+}
+fn default_tka_posterior() -> f64 {
+    -25.0
+}
+fn default_tka_chamfer() -> f64 {
+    6.0
+}
+fn default_tka_cuts() -> usize {
+    5
+}
+fn default_tka_tibial() -> f64 {
+    8.0
+}
+fn default_tka_slope() -> f64 {
+    5.0
 }
 
 /// A timed tool pose.

@@ -360,6 +360,87 @@ fn piece(
                 }]
             })
         }
+        RegionPieceSpec::TotalKnee(k) => {
+            let kp = at.key("total_knee");
+            let mut ok = c.within(kp.key("origin_mm"), &k.origin_mm, 1e4, "mm")
+                & c.within(kp.key("rpy_deg"), &k.rpy_deg, 360.0, "deg");
+            for (key, v) in [
+                ("distal_mm", k.distal_mm),
+                ("anterior_mm", k.anterior_mm),
+                ("posterior_mm", k.posterior_mm),
+                ("chamfer_mm", k.chamfer_mm),
+                ("tibial_mm", k.tibial_mm),
+                ("tibial_slope_deg", k.tibial_slope_deg),
+            ] {
+                ok &= c.within(kp.key(key), &[v], 1e3, "mm or deg");
+            }
+            ok &= c.count_within(
+                kp.key("femoral_cuts"),
+                k.femoral_cuts,
+                3..=5,
+                "must be 3, 4 or 5",
+            );
+            if ok && k.anterior_mm <= k.posterior_mm {
+                c.problems.push(Problem::num(
+                    kp.key("anterior_mm"),
+                    k.anterior_mm,
+                    format!(
+                        "must lie anterior of the posterior cut (posterior_mm = {})",
+                        crate::bounds::fmt_num(k.posterior_mm)
+                    ),
+                ));
+                ok = false;
+            }
+            if ok && k.femoral_cuts > 3 && k.chamfer_mm <= 0.0 {
+                c.problems.push(Problem::num(
+                    kp.key("chamfer_mm"),
+                    k.chamfer_mm,
+                    "must be positive with chamfer cuts (femoral_cuts 4 or 5)",
+                ));
+                ok = false;
+            }
+            if !ok {
+                return None;
+            }
+            let knee = crate::planning::knee::TotalKnee {
+                distal: k.distal_mm * 1e-3,
+                anterior: k.anterior_mm * 1e-3,
+                posterior: k.posterior_mm * 1e-3,
+                chamfer: k.chamfer_mm * 1e-3,
+                femoral_cuts: k.femoral_cuts,
+                tibial: k.tibial_mm * 1e-3,
+                tibial_slope_rad: k.tibial_slope_deg.to_radians(),
+            };
+            let planes = match knee.planes() {
+                Ok(p) => p,
+                Err(e) => {
+                    c.problems
+                        .push(Problem::missing(kp.clone(), format!("cannot be cut: {e}")));
+                    return None;
+                }
+            };
+            let Some(plane) = planes.iter().find(|p| p.name == k.cut) else {
+                let names: Vec<&str> = planes.iter().map(|p| p.name).collect();
+                c.problems.push(Problem::at(
+                    kp.key("cut"),
+                    format!("\"{}\"", k.cut),
+                    format!(
+                        "is not a cut of this knee (with femoral_cuts = {}: {})",
+                        k.femoral_cuts,
+                        names.join(", ")
+                    ),
+                ));
+                return None;
+            };
+            let bone_from_knee = pose(k.origin_mm, k.rpy_deg);
+            // The removed side: {p : −n·(p − point) ≤ 0}, moved into the bone's frame.
+            let normal = bone_from_knee.rotation * (-plane.normal.into_inner());
+            let point = bone_from_knee * plane.point;
+            Some(vec![Piece::HalfSpace {
+                normal: Unit::new_normalize(normal),
+                offset: normal.dot(&point.coords),
+            }])
+        }
         RegionPieceSpec::LabelVolume {
             file,
             values,
