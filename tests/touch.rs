@@ -173,6 +173,23 @@ fn replication_contact_renders_the_tissue_force_through_j_transpose() {
     ));
     assert!(!off.passed);
     assert_eq!(metric(&off, "master.master_console.felt_force_ratio"), 0.0);
+    // A thousandfold gain asks more torque than the master's joints have: the drive cuts
+    // it (events, seconds saturated), and the hand feels the cut force, not the asked one.
+    let hard = run_model(&load(
+        "replication_contact.toml",
+        &["task.0.master_console.feedback.gain=1000"],
+    ));
+    assert!(!hard.passed);
+    let h = |k: &str| metric(&hard, &format!("master.master_console.{k}"));
+    assert!(h("torque_saturated_s") > 1.0, "{}", h("torque_saturated_s"));
+    assert!(h("felt_force_ratio") < 0.6 * 1000.0, "{}", h("felt_force_ratio"));
+    assert!(h("torque_force_consistency_n") > 1.0);
+    assert!(
+        hard.events
+            .iter()
+            .any(|e| e.kind == "torque_saturated" && e.message.contains("cut to its limit")),
+        "a torque_saturated event"
+    );
 }
 
 /// The documented force model for kinematic arms, against the geometry: while the probe is

@@ -6,8 +6,8 @@
 //! safety clamp, and with force feedback the force the master's torques render, recovered
 //! from the applied torques by the statics inverse (`J^{−T} τ`, Theorem 9.1), against what
 //! the console asked (consistency), against `−k_f` times the true contact force at the tool
-//! (error), and the gain the hand feels (the least-squares ratio of the rendered force to
-//! the contact's).
+//! (error), and the gain the hand feels (the least-squares ratio of that applied force to
+//! the contact's: a drive cut to its torque limits renders less than asked).
 
 use nalgebra::Vector3;
 
@@ -427,6 +427,7 @@ impl Probe for ConsoleProbe {
         let robot = &view.model().robots[self.robot.index()];
         // At the joints the console measured (the torques were computed there).
         let q = &s.feedback_q;
+        let mut felt_force = None;
         // The torques the master's drive applies (as cut by the device), less what holds the
         // master's weight, turned back into the force at its tool by J^{−T}: what the hand
         // feels, against what the console meant it to feel.
@@ -446,16 +447,23 @@ impl Probe for ConsoleProbe {
                     self.consistency_max = self
                         .consistency_max
                         .max((w.wrench.force - s.rendered_force).norm());
+                    felt_force = Some(w.wrench.force);
                 }
             }
         }
         let contact = view.load(replicator).contact_force();
         if contact.norm() > 0.0 {
             self.contact_ticks += 1;
+        }
+        // What the hand feels is what the drive applies (a torque cut to its limit renders
+        // less than the console asked).
+        if let Some(felt) = felt_force
+            && contact.norm() > 0.0
+        {
             let want = -contact * gain;
-            self.felt -= s.rendered_force.dot(&contact);
+            self.felt -= felt.dot(&contact);
             self.contact_sq += contact.norm_squared();
-            let e = (s.rendered_force - want).norm();
+            let e = (felt - want).norm();
             self.force_now = e;
             self.force_sq += e * e;
             self.force_n += 1;
