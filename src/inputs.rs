@@ -221,18 +221,18 @@ impl InputLog {
                 .iter()
                 .map(|x| x.as_f64().unwrap_or(f64::NAN))
                 .collect();
-            let value = InputValue::from_numbers(kind, &numbers)
-                .ok_or_else(|| {
-                    at(format!(
-                        "{numbers:?} is not a {} value for \"{id}\": {}",
-                        kind.name(),
-                        match kind {
-                            InputKind::Pose => "7 finite numbers, x y z (m) and a unit quaternion qx qy qz qw",
-                            InputKind::Wrench => "6 finite numbers, fx fy fz (N) and mx my mz (N·m)",
-                            InputKind::Switch => "one number, 0 or 1",
-                        }
-                    ))
-                })?;
+            let value = InputValue::from_numbers(kind, &numbers).ok_or_else(|| {
+                at(format!(
+                    "{numbers:?} is not a {} value for \"{id}\": {}",
+                    kind.name(),
+                    match kind {
+                        InputKind::Pose =>
+                            "7 finite numbers, x y z (m) and a unit quaternion qx qy qz qw",
+                        InputKind::Wrench => "6 finite numbers, fx fy fz (N) and mx my mz (N·m)",
+                        InputKind::Switch => "one number, 0 or 1",
+                    }
+                ))
+            })?;
             records.push(InputRecord {
                 tick,
                 channel,

@@ -64,7 +64,10 @@ pub fn run(model: &Model, opts: &RunOptions) -> Result<Report, RunError> {
     if opts.inputs_out.is_some() {
         sim.log_inputs();
     }
-    let replay = opts.replay.as_ref().map_or(&[][..], |l| l.records.as_slice());
+    let replay = opts
+        .replay
+        .as_ref()
+        .map_or(&[][..], |l| l.records.as_slice());
     let mut next_input = 0;
     let (mut probes_ns, mut recording_ns) = (0u64, 0u64);
     let timed = |on: bool| on.then(Instant::now);

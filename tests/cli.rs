@@ -1771,15 +1771,40 @@ fn run_logs_its_inputs_and_replays_them_bit_for_bit() {
     let scene = "scenes/replication_tremor.toml";
     let short = ["--set", "scene.duration_s=3"];
     let out = medrob(
-        &[&["run", scene, "-q", "--inputs-out", &s(&log), "--report", &s(&a)], &short[..]].concat(),
+        &[
+            &[
+                "run",
+                scene,
+                "-q",
+                "--inputs-out",
+                &s(&log),
+                "--report",
+                &s(&a),
+            ],
+            &short[..],
+        ]
+        .concat(),
     );
-    assert_eq!(out.status.code(), Some(1), "3 s: the circle is not complete");
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "3 s: the circle is not complete"
+    );
     let text = std::fs::read_to_string(&log).unwrap();
     assert!(text.lines().count() > 1000, "a pose every tick");
     let out = medrob(
-        &[&["run", scene, "-q", "--inputs", &s(&log), "--report", &s(&b)], &short[..]].concat(),
+        &[
+            &["run", scene, "-q", "--inputs", &s(&log), "--report", &s(&b)],
+            &short[..],
+        ]
+        .concat(),
     );
-    assert_eq!(out.status.code(), Some(1), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let ra: serde_json::Value = serde_json::from_slice(&std::fs::read(&a).unwrap()).unwrap();
     let rb: serde_json::Value = serde_json::from_slice(&std::fs::read(&b).unwrap()).unwrap();
     assert_eq!(ra["final_state_digest"], rb["final_state_digest"]);
@@ -1788,7 +1813,19 @@ fn run_logs_its_inputs_and_replays_them_bit_for_bit() {
     let empty = dir.join("empty.jsonl");
     std::fs::write(&empty, "").unwrap();
     let out = medrob(
-        &[&["run", scene, "-q", "--inputs", &s(&empty), "--report", &s(&b)], &short[..]].concat(),
+        &[
+            &[
+                "run",
+                scene,
+                "-q",
+                "--inputs",
+                &s(&empty),
+                "--report",
+                &s(&b),
+            ],
+            &short[..],
+        ]
+        .concat(),
     );
     assert_eq!(out.status.code(), Some(1));
     let rb: serde_json::Value = serde_json::from_slice(&std::fs::read(&b).unwrap()).unwrap();
@@ -1800,24 +1837,54 @@ fn run_logs_its_inputs_and_replays_them_bit_for_bit() {
     };
     let cases = vec![
         (
-            vec![scene.into(), "--inputs".into(), bad("nan.jsonl", "{\"tick\":0,\"input\":\"surgeon\",\"value\":[0.5,0,0.45,0,0,0,0]}\n")],
+            vec![
+                scene.into(),
+                "--inputs".into(),
+                bad(
+                    "nan.jsonl",
+                    "{\"tick\":0,\"input\":\"surgeon\",\"value\":[0.5,0,0.45,0,0,0,0]}\n",
+                ),
+            ],
             "nan.jsonl: line 1: [0.5, 0.0, 0.45, 0.0, 0.0, 0.0, 0.0] is not a pose value for \"surgeon\"",
         ),
         (
-            vec![scene.into(), "--inputs".into(), bad("who.jsonl", "{\"tick\":0,\"input\":\"nobody\",\"value\":[1]}\n")],
+            vec![
+                scene.into(),
+                "--inputs".into(),
+                bad(
+                    "who.jsonl",
+                    "{\"tick\":0,\"input\":\"nobody\",\"value\":[1]}\n",
+                ),
+            ],
             "who.jsonl: line 1: the scene has no input \"nobody\"",
         ),
         (
-            vec![scene.into(), "--inputs".into(), bad("order.jsonl", "{\"tick\":3,\"input\":\"surgeon.clutch\",\"value\":[1]}\n{\"tick\":2,\"input\":\"surgeon.clutch\",\"value\":[1]}\n")],
+            vec![
+                scene.into(),
+                "--inputs".into(),
+                bad(
+                    "order.jsonl",
+                    "{\"tick\":3,\"input\":\"surgeon.clutch\",\"value\":[1]}\n{\"tick\":2,\"input\":\"surgeon.clutch\",\"value\":[1]}\n",
+                ),
+            ],
             "order.jsonl: line 2: tick 2 is before the previous line's tick 3",
         ),
-        (vec![scene.into(), "--inputs".into(), s(&dir)], "is a folder"),
+        (
+            vec![scene.into(), "--inputs".into(), s(&dir)],
+            "is a folder",
+        ),
         (
             vec!["scenes/two_arms.toml".into(), "--inputs".into(), s(&log)],
             "the scene has no inputs to replay",
         ),
         (
-            vec![scene.into(), "--inputs".into(), s(&log), "--inputs-out".into(), s(&log)],
+            vec![
+                scene.into(),
+                "--inputs".into(),
+                s(&log),
+                "--inputs-out".into(),
+                s(&log),
+            ],
             "would destroy the input",
         ),
     ];

@@ -142,7 +142,11 @@ fn cardiac_replication_rides_the_beating_heart_site() {
     };
     assert!(m(&r, "compensation_ratio") <= 0.25);
     // The heart moves: breathing and heartbeat together, several millimetres RMS.
-    assert!(m(&r, "target_motion_rms_mm") > 3.0, "{}", m(&r, "target_motion_rms_mm"));
+    assert!(
+        m(&r, "target_motion_rms_mm") > 3.0,
+        "{}",
+        m(&r, "target_motion_rms_mm")
+    );
     let late = run_model(&load(CARDIAC, &["controller.prediction.method=none"]));
     assert!(!late.passed);
     assert!(
@@ -182,7 +186,11 @@ fn replication_contact_renders_the_tissue_force_through_j_transpose() {
     assert!(!hard.passed);
     let h = |k: &str| metric(&hard, &format!("master.master_console.{k}"));
     assert!(h("torque_saturated_s") > 1.0, "{}", h("torque_saturated_s"));
-    assert!(h("felt_force_ratio") < 0.6 * 1000.0, "{}", h("felt_force_ratio"));
+    assert!(
+        h("felt_force_ratio") < 0.6 * 1000.0,
+        "{}",
+        h("felt_force_ratio")
+    );
     assert!(h("torque_force_consistency_n") > 1.0);
     assert!(
         hard.events
@@ -436,13 +444,21 @@ fn a_label_volume_of_the_ct_phantom_is_the_planned_region() {
                     continue;
                 }
                 let p = ct.world_of(&nalgebra::Point3::new(i as f64, j as f64, k as f64));
-                let d = plan.region.distance(&nalgebra::Point3::from(p.coords * 1e-3));
+                let d = plan
+                    .region
+                    .distance(&nalgebra::Point3::from(p.coords * 1e-3));
                 let d_no_erosion = d - plan.region.erosion;
                 if here {
-                    assert!(d_no_erosion < -2e-3, "bone voxel ({i},{j},{k}): {d_no_erosion}");
+                    assert!(
+                        d_no_erosion < -2e-3,
+                        "bone voxel ({i},{j},{k}): {d_no_erosion}"
+                    );
                     inside += 1;
                 } else {
-                    assert!(d_no_erosion > 2e-3, "other voxel ({i},{j},{k}): {d_no_erosion}");
+                    assert!(
+                        d_no_erosion > 2e-3,
+                        "other voxel ({i},{j},{k}): {d_no_erosion}"
+                    );
                     outside += 1;
                 }
             }
@@ -452,7 +468,9 @@ fn a_label_volume_of_the_ct_phantom_is_the_planned_region() {
     std::fs::write(&path, with("[5000, 6000]")).unwrap();
     let err = medrob::scene::load(&path, &[]).unwrap_err().to_string();
     assert!(
-        err.contains("label_volume.file") && err.contains("no voxel has a value in [5000, 6000]") && err.contains("-1000 to 1200"),
+        err.contains("label_volume.file")
+            && err.contains("no voxel has a value in [5000, 6000]")
+            && err.contains("-1000 to 1200"),
         "{err}"
     );
 }
@@ -490,7 +508,8 @@ fn total_knee_cuts_are_planned_regions_in_the_bones_frame() {
         r.distance(&nalgebra::Point3::from(nalgebra::Vector3::from(p) * 1e-3)) - r.erosion
     };
     // Distal, 9 mm above the joint line; the knee's z (proximal) along the bone's −y.
-    let distal = region_of("{ cut = \"distal\", origin_mm = [0, 0, 0], rpy_deg = [90, 0, 0] }").unwrap();
+    let distal =
+        region_of("{ cut = \"distal\", origin_mm = [0, 0, 0], rpy_deg = [90, 0, 0] }").unwrap();
     assert!((raw(&distal, [0.0, 0.0, 0.0]) + 0.009).abs() < 1e-12);
     assert!((raw(&distal, [5.0, -20.0, 3.0]) - 0.011).abs() < 1e-12);
     // The anterior chamfer: through (y = 25 − 6, z = 9), its removed side anterior-distal.
@@ -511,6 +530,11 @@ fn total_knee_cuts_are_planned_regions_in_the_bones_frame() {
         err.contains("total_knee.cut = \"posterior_chamfer\": is not a cut of this knee (with femoral_cuts = 3: distal, anterior, posterior, tibial)"),
         "{err}"
     );
-    let err = region_of("{ cut = \"distal\", anterior_mm = -30 }").unwrap_err().to_string();
-    assert!(err.contains("total_knee.anterior_mm = -30: must lie anterior"), "{err}");
+    let err = region_of("{ cut = \"distal\", anterior_mm = -30 }")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("total_knee.anterior_mm = -30: must lie anterior"),
+        "{err}"
+    );
 }

@@ -126,8 +126,8 @@ fn read_inputs(
     }
     let bytes = crate::assets::read_data_file(path, MAX_INPUT_LOG_BYTES)
         .map_err(|e| format!("--inputs {shown}: {e}"))?;
-    let text = String::from_utf8(bytes)
-        .map_err(|e| format!("--inputs {shown}: not UTF-8 text ({e})"))?;
+    let text =
+        String::from_utf8(bytes).map_err(|e| format!("--inputs {shown}: not UTF-8 text ({e})"))?;
     crate::inputs::InputLog::from_json_lines(&text, &model.input_channels)
         .map_err(|e| format!("--inputs {shown}: {e}"))
 }

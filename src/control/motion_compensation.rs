@@ -405,7 +405,12 @@ impl MotionCompensation {
 
     /// How many features [`Self::features`] gives.
     fn feature_count(&self) -> usize {
-        1 + usize::from(self.velocity) + if self.surrogate == Surrogate::Position { 2 } else { 0 }
+        1 + usize::from(self.velocity)
+            + if self.surrogate == Surrogate::Position {
+                2
+            } else {
+                0
+            }
     }
 
     fn back_ticks(&self) -> f64 {
@@ -593,8 +598,7 @@ impl MotionCompensation {
             updater.add(x, pick_half(seen, &axis, now, back, rises));
         }
         st.pending.clear();
-        if updater.predict(&vec![0.0; self.feature_count()]).is_none()
-        {
+        if updater.predict(&vec![0.0; self.feature_count()]).is_none() {
             // The fit failed (degenerate pairs): keep collecting.
             return;
         }

@@ -7,6 +7,8 @@
 //! `world/patient`, `world/trackers/<id>` and `world/imagers/<id>` (views at
 //! `world/imagers/<id>/view<k>/image`).
 
+use std::collections::VecDeque;
+
 use nalgebra::Point3;
 use rerun::RecordingStream;
 
@@ -453,8 +455,11 @@ pub struct RoomLog {
     bones: Vec<Option<BoneDrawn>>,
     /// Per replication task: the tool's and the commanded positions over the last
     /// [`TRAIL_S`] (world, m), drawn as trails.
-    trails: Vec<(std::collections::VecDeque<[f32; 3]>, std::collections::VecDeque<[f32; 3]>)>,
+    trails: Vec<Trails>,
 }
+
+/// A replicator's tool and commanded positions, newest last (world, m).
+type Trails = (VecDeque<[f32; 3]>, VecDeque<[f32; 3]>);
 
 /// How far back a replicator's trails reach (s): one revolution of a 0.5-Hz circle.
 const TRAIL_S: f64 = 2.0;

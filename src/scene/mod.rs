@@ -11,6 +11,7 @@ mod digitise;
 mod hand;
 pub mod keypath;
 pub mod locate;
+mod nifti;
 pub mod overrides;
 mod parse;
 mod replication;

@@ -463,7 +463,7 @@ fn piece(
                 ));
                 ok = false;
             }
-            let ct = super::compile::nifti_ct(c, &lp.key("file"), file, base, assets)?;
+            let ct = super::nifti::nifti_ct(c, &lp.key("file"), file, base, assets)?;
             let volume = ct.volume?;
             if !ok {
                 return None;
@@ -539,7 +539,11 @@ fn label_grid(
     let mut any = false;
     for (n, v) in volume.data().iter().enumerate() {
         if inside(*v) {
-            let ijk = [n % dims[0], (n / dims[0]) % dims[1], n / (dims[0] * dims[1])];
+            let ijk = [
+                n % dims[0],
+                (n / dims[0]) % dims[1],
+                n / (dims[0] * dims[1]),
+            ];
             for a in 0..3 {
                 lo[a] = lo[a].min(ijk[a]);
                 hi[a] = hi[a].max(ijk[a]);
@@ -557,7 +561,10 @@ fn label_grid(
             crate::bounds::fmt_num(values[1])
         ));
     }
-    let (mut min, mut max) = (Vector3::repeat(f64::INFINITY), Vector3::repeat(f64::NEG_INFINITY));
+    let (mut min, mut max) = (
+        Vector3::repeat(f64::INFINITY),
+        Vector3::repeat(f64::NEG_INFINITY),
+    );
     for corner in 0..8 {
         let pick = |a: usize| {
             if corner & (1 << a) == 0 {
@@ -566,7 +573,9 @@ fn label_grid(
                 hi[a] as f64 + 0.5
             }
         };
-        let w = volume.world_of(&Point3::new(pick(0), pick(1), pick(2))).coords;
+        let w = volume
+            .world_of(&Point3::new(pick(0), pick(1), pick(2)))
+            .coords;
         min = min.inf(&w);
         max = max.sup(&w);
     }

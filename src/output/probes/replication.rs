@@ -121,13 +121,16 @@ impl ReplicationProbe {
     /// For task `task`.
     pub fn new(model: &Model, task: TaskId) -> Self {
         let t = &model.tasks[task.index()];
-        let compensated = t
-            .correctors
-            .iter()
-            .any(|c| matches!(c, crate::control::stack::CorrectorKind::MotionCompensation(_)));
-        let target = compensated
-            .then(|| model.patient.as_ref())
-            .flatten()
+        let compensated = t.correctors.iter().any(|c| {
+            matches!(
+                c,
+                crate::control::stack::CorrectorKind::MotionCompensation(_)
+            )
+        });
+        let target = model
+            .patient
+            .as_ref()
+            .filter(|_| compensated)
             .and_then(|p| {
                 p.of_role(crate::sources::patient::Role::Target)
                     .find_map(|i| p.structures[i].body)
@@ -200,9 +203,9 @@ impl Probe for ReplicationProbe {
         }
         let Some(t0) = self.engaged_at else { return };
         let tool = view.world_from_tool(self.robot).translation.vector;
-        let master = self
-            .master
-            .map_or(Vector3::zeros(), |m| view.world_from_tool(m).translation.vector);
+        let master = self.master.map_or(Vector3::zeros(), |m| {
+            view.world_from_tool(m).translation.vector
+        });
         let goal = self
             .target
             .map_or(Vector3::zeros(), |b| view.body_pose(b).translation.vector);
@@ -221,8 +224,7 @@ impl Probe for ReplicationProbe {
                 self.track_max = self.track_max.max(e);
             }
         }
-        if let (Some(body), TaskState::Replication(s)) =
-            (self.target, view.task_state(self.task))
+        if let (Some(body), TaskState::Replication(s)) = (self.target, view.task_state(self.task))
             && let (Some(_), Some(scaled)) = (s.correction_at_anchor, s.last_scaled)
         {
             let now = view.t_s();

@@ -73,9 +73,7 @@ pub(super) fn motion_compensation(
         CorrelationModelSpec::TwoPoint => ModelKind::TwoPoint,
         CorrelationModelSpec::PiecewiseLinear => ModelKind::PiecewiseLinear,
         // The position's other coordinates enter linearly, as the velocity does.
-        CorrelationModelSpec::Poly if m.velocity || position => {
-            ModelKind::PolynomialPlus(m.degree)
-        }
+        CorrelationModelSpec::Poly if m.velocity || position => ModelKind::PolynomialPlus(m.degree),
         CorrelationModelSpec::Poly => ModelKind::Polynomial(m.degree),
         CorrelationModelSpec::Affine => ModelKind::Affine,
         CorrelationModelSpec::TwoPoly => ModelKind::TwoBranch(m.degree, 0.1),
