@@ -7,6 +7,35 @@ use crate::common::{load, metric, run_model};
 
 const KNEE: &str = "knee_virtual_wall.toml";
 
+/// The knee scene written to `dir/name` with its planned region replaced by `region` (the
+/// TOML list), loaded: its wall's region, or the load's error.
+fn knee_region(
+    dir: &std::path::Path,
+    name: &str,
+    region: &str,
+) -> Result<medrob::planning::region::Region, String> {
+    let text = std::fs::read_to_string(crate::common::scene_path(KNEE)).unwrap();
+    let piece = "region = [{ box = { centre_mm = [-26.75, 0, 0], half_mm = [8.25, 7, 14] } }]";
+    assert!(text.contains(piece), "the knee scene's region moved");
+    let text = text
+        .replace(
+            "../assets/",
+            &format!("{}/assets/", crate::common::root().display()),
+        )
+        .replace(piece, &format!("region = {region}"));
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    let model = medrob::scene::load(&path, &[]).map_err(|e| e.to_string())?;
+    Ok(model
+        .tasks
+        .iter()
+        .find_map(|t| match &t.kind {
+            medrob::control::TaskKind::VirtualWall(p) => Some(p.region.clone()),
+            _ => None,
+        })
+        .expect("a wall"))
+}
+
 /// Spec §4.6 (a), (d) on the shipped scene: the bur's centre stays within ε_pen of Ω, the
 /// bur is never on beyond it, the pocket is cut as planned and nothing outside it; the bur
 /// slides along the walls (b). With the wall off the bur cuts outside the plan.
@@ -355,41 +384,21 @@ fn obj_files_read_into_a_grid_that_is_the_box() {
     std::fs::create_dir_all(&dir).unwrap();
     let obj = "v -10 -10 -10\nv 10 -10 -10\nv -10 10 -10\nv 10 10 -10\nv -10 -10 10\nv 10 -10 10\nv -10 10 10\nv 10 10 10\nf 1 3 4 2\nf 5 6 8 7\nf 1 2 6 5\nf 3 7 8 4\nf 1 5 7 3\nf 2 4 8 6\n";
     std::fs::write(dir.join("cube.obj"), obj).unwrap();
-    let text = std::fs::read_to_string(crate::common::scene_path(KNEE)).unwrap();
-    let text = text
-        .replace(
-            "../assets/",
-            &format!("{}/assets/", crate::common::root().display()),
-        )
-        .replace(
-            "region = [{ box = { centre_mm = [-26.75, 0, 0], half_mm = [8.25, 7, 14] } }]",
-            "region = [{ mesh_obj = { file = \"cube.obj\", spacing_mm = 1.0 } }]",
-        );
-    let path = dir.join("knee_mesh.toml");
-    std::fs::write(&path, text).unwrap();
-    let model = medrob::scene::load(&path, &[]).unwrap();
-    let Some(medrob::control::TaskKind::VirtualWall(plan)) = model
-        .tasks
-        .iter()
-        .map(|t| &t.kind)
-        .find(|k| matches!(k, medrob::control::TaskKind::VirtualWall(_)))
-    else {
-        panic!("no wall");
-    };
+    let mesh = "[{ mesh_obj = { file = \"cube.obj\", spacing_mm = 1.0 } }]";
+    let region = knee_region(&dir, "knee_mesh.toml", mesh).unwrap();
     // Ω = the cube eroded by the 2-mm bur: the centre 8 mm inside, a face point on the wall.
-    let c = plan.region.distance(&nalgebra::Point3::origin());
+    let c = region.distance(&nalgebra::Point3::origin());
     assert!((c + 0.008).abs() < 1e-3, "{c}");
-    let face = plan
-        .region
-        .distance(&nalgebra::Point3::new(0.008, 0.0, 0.0));
+    let face = region.distance(&nalgebra::Point3::new(0.008, 0.0, 0.0));
     assert!(face.abs() < 1e-3, "{face}");
     // A broken file is an error naming it.
     std::fs::write(dir.join("cube.obj"), "v 0 0 0\nf 1 2 3\n").unwrap();
-    let err = medrob::scene::load(&path, &[]).unwrap_err().to_string();
+    let err = knee_region(&dir, "knee_mesh.toml", mesh).unwrap_err();
     assert!(
         err.contains("cube.obj") && err.contains("out of range"),
         "{err}"
     );
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// Ω from a CT phantom's label volume (issue 20, 2): the shipped femur CT's bone voxels
@@ -400,32 +409,12 @@ fn obj_files_read_into_a_grid_that_is_the_box() {
 fn a_label_volume_of_the_ct_phantom_is_the_planned_region() {
     let dir = std::env::temp_dir().join(format!("medrob-label-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let text = std::fs::read_to_string(crate::common::scene_path(KNEE)).unwrap();
-    let piece = "region = [{ box = { centre_mm = [-26.75, 0, 0], half_mm = [8.25, 7, 14] } }]";
-    assert!(text.contains(piece));
-    let with = |values: &str| {
-        text.replace(
-            "../assets/",
-            &format!("{}/assets/", crate::common::root().display()),
-        )
-        .replace(
-            piece,
-            &format!(
-                "region = [{{ label_volume = {{ file = \"shipped:femur_ct\", values = {values}, spacing_mm = 1.0 }} }}]"
-            ),
+    let label = |values: &str| {
+        format!(
+            "[{{ label_volume = {{ file = \"shipped:femur_ct\", values = {values}, spacing_mm = 1.0 }} }}]"
         )
     };
-    let path = dir.join("knee_label.toml");
-    std::fs::write(&path, with("[300, 3000]")).unwrap();
-    let model = medrob::scene::load(&path, &[]).unwrap();
-    let Some(medrob::control::TaskKind::VirtualWall(plan)) = model
-        .tasks
-        .iter()
-        .map(|t| &t.kind)
-        .find(|k| matches!(k, medrob::control::TaskKind::VirtualWall(_)))
-    else {
-        panic!("no wall");
-    };
+    let region = knee_region(&dir, "knee_label.toml", &label("[300, 3000]")).unwrap();
     let v = medrob::assets::volume("femur_ct").unwrap();
     let ct = medrob::imaging::nifti_io::read_volume_bytes(v.path, v.bytes).unwrap();
     let bone = |x: f32| x >= 300.0;
@@ -444,10 +433,8 @@ fn a_label_volume_of_the_ct_phantom_is_the_planned_region() {
                     continue;
                 }
                 let p = ct.world_of(&nalgebra::Point3::new(i as f64, j as f64, k as f64));
-                let d = plan
-                    .region
-                    .distance(&nalgebra::Point3::from(p.coords * 1e-3));
-                let d_no_erosion = d - plan.region.erosion;
+                let d = region.distance(&nalgebra::Point3::from(p.coords * 1e-3));
+                let d_no_erosion = d - region.erosion;
                 if here {
                     assert!(
                         d_no_erosion < -2e-3,
@@ -465,14 +452,14 @@ fn a_label_volume_of_the_ct_phantom_is_the_planned_region() {
         }
     }
     assert!(inside > 50 && outside > 500, "{inside} {outside}");
-    std::fs::write(&path, with("[5000, 6000]")).unwrap();
-    let err = medrob::scene::load(&path, &[]).unwrap_err().to_string();
+    let err = knee_region(&dir, "knee_label.toml", &label("[5000, 6000]")).unwrap_err();
     assert!(
         err.contains("label_volume.file")
             && err.contains("no voxel has a value in [5000, 6000]")
             && err.contains("-1000 to 1200"),
         "{err}"
     );
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// A total knee's cuts as planned regions (book §10.2) through the scene: each cut's region
@@ -482,27 +469,12 @@ fn a_label_volume_of_the_ct_phantom_is_the_planned_region() {
 fn total_knee_cuts_are_planned_regions_in_the_bones_frame() {
     let dir = std::env::temp_dir().join(format!("medrob-tka-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let text = std::fs::read_to_string(crate::common::scene_path(KNEE)).unwrap();
-    let piece = "region = [{ box = { centre_mm = [-26.75, 0, 0], half_mm = [8.25, 7, 14] } }]";
-    let path = dir.join("knee_tka.toml");
     let region_of = |cut: &str| {
-        let t = text
-            .replace(
-                "../assets/",
-                &format!("{}/assets/", crate::common::root().display()),
-            )
-            .replace(piece, &format!("region = [{{ total_knee = {cut} }}]"));
-        std::fs::write(&path, t).unwrap();
-        medrob::scene::load(&path, &[]).map(|model| {
-            model
-                .tasks
-                .iter()
-                .find_map(|t| match &t.kind {
-                    medrob::control::TaskKind::VirtualWall(p) => Some(p.region.clone()),
-                    _ => None,
-                })
-                .unwrap()
-        })
+        knee_region(
+            &dir,
+            "knee_tka.toml",
+            &format!("[{{ total_knee = {cut} }}]"),
+        )
     };
     let raw = |r: &medrob::planning::region::Region, p: [f64; 3]| {
         r.distance(&nalgebra::Point3::from(nalgebra::Vector3::from(p) * 1e-3)) - r.erosion
@@ -523,18 +495,15 @@ fn total_knee_cuts_are_planned_regions_in_the_bones_frame() {
     let cos5 = 5f64.to_radians().cos();
     assert!((raw(&tibial, [0.0, 0.0, 0.0]) + 0.008 * cos5).abs() < 1e-12);
     assert!(raw(&tibial, [0.0, 0.0, -20.0]) > 0.0);
-    let err = region_of("{ cut = \"posterior_chamfer\", femoral_cuts = 3 }")
-        .unwrap_err()
-        .to_string();
+    let err = region_of("{ cut = \"posterior_chamfer\", femoral_cuts = 3 }").unwrap_err();
     assert!(
         err.contains("total_knee.cut = \"posterior_chamfer\": is not a cut of this knee (with femoral_cuts = 3: distal, anterior, posterior, tibial)"),
         "{err}"
     );
-    let err = region_of("{ cut = \"distal\", anterior_mm = -30 }")
-        .unwrap_err()
-        .to_string();
+    let err = region_of("{ cut = \"distal\", anterior_mm = -30 }").unwrap_err();
     assert!(
         err.contains("total_knee.anterior_mm = -30: must lie anterior"),
         "{err}"
     );
+    let _ = std::fs::remove_dir_all(&dir);
 }
