@@ -113,7 +113,7 @@ impl Probe for BeamProbe {
         let r = &model.robots[self.robot.index()];
         out.push(format!("metrics/beam_axis_distance_mm/{}", r.id).into());
         // One entity per quantity, a value per joint.
-        SeriesSpec::joints(r, "q_cmd_rad", "commanded", out);
+        SeriesSpec::commanded_joints(r, out);
     }
 
     fn sample(&self, view: &Observation<'_>, out: &mut Vec<f64>) {

@@ -86,8 +86,17 @@ impl SeriesSpec {
     }
 }
 
-/// One sample of the two series [`SeriesSpec::joints`] declares with the label
-/// `commanded`: the drive's joints and the set-point it interpolates towards.
+impl SeriesSpec {
+    /// A robot's joints and the set-point its drive interpolates towards
+    /// ([`SeriesSpec::joints`] with `q_cmd_rad`, labelled `commanded`), sampled by
+    /// [`sample_commanded_joints`].
+    pub fn commanded_joints(robot: &crate::model::RobotModel, out: &mut Vec<Self>) {
+        Self::joints(robot, "q_cmd_rad", "commanded", out);
+    }
+}
+
+/// One sample of the two series [`SeriesSpec::commanded_joints`] declares: the drive's
+/// joints and the set-point it interpolates towards.
 pub fn sample_commanded_joints(view: &Observation<'_>, robot: RobotId, out: &mut Vec<f64>) {
     let drive = view.drive(robot);
     out.extend_from_slice(&drive.q);

@@ -327,12 +327,7 @@ impl Probe for ReplicationProbe {
         ] {
             out.push(format!("metrics/replication_paths/{id}/{name}_mm").into());
         }
-        SeriesSpec::joints(
-            &model.robots[self.robot.index()],
-            "q_cmd_rad",
-            "commanded",
-            out,
-        );
+        SeriesSpec::commanded_joints(&model.robots[self.robot.index()], out);
     }
 
     fn sample(&self, view: &Observation<'_>, out: &mut Vec<f64>) {
@@ -477,12 +472,7 @@ impl Probe for ConsoleProbe {
             let id = &model.tasks[self.task.index()].id;
             out.push(format!("metrics/forces/{id}/rendered_n").into());
         }
-        SeriesSpec::joints(
-            &model.robots[self.robot.index()],
-            "q_cmd_rad",
-            "commanded",
-            out,
-        );
+        SeriesSpec::commanded_joints(&model.robots[self.robot.index()], out);
     }
 
     fn sample(&self, view: &Observation<'_>, out: &mut Vec<f64>) {

@@ -165,7 +165,7 @@ impl Probe for ToolPathProbe {
         let r = &model.robots[self.robot.index()];
         out.push(format!("metrics/tool_position_error_mm/{}", r.id).into());
         // One entity per quantity, a value per joint.
-        SeriesSpec::joints(r, "q_cmd_rad", "commanded", out);
+        SeriesSpec::commanded_joints(r, out);
     }
 
     fn sample(&self, view: &Observation<'_>, out: &mut Vec<f64>) {

@@ -184,12 +184,7 @@ impl Probe for WallProbe {
             names: Vec::new(),
             points: false,
         });
-        SeriesSpec::joints(
-            &model.robots[self.robot.index()],
-            "q_cmd_rad",
-            "commanded",
-            out,
-        );
+        SeriesSpec::commanded_joints(&model.robots[self.robot.index()], out);
     }
 
     fn sample(&self, view: &Observation<'_>, out: &mut Vec<f64>) {
