@@ -1891,3 +1891,75 @@ fn run_logs_its_inputs_and_replays_them_bit_for_bit() {
     assert_bad_inputs(&["run"], &cases);
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// `--junit` writes one testcase per expectation, its bound as the name; an unmet one is a
+/// `<failure>` (never an `<error>`) whose message has the value and the bound. The XML parses,
+/// whatever the scene's name holds.
+#[test]
+fn run_writes_junit_xml_with_a_testcase_per_expectation() {
+    let dir = temp_dir("junit");
+    let xml_path = dir.join("r.xml");
+    let p = xml_path.to_str().unwrap();
+    let scene = "scenes/replication_tremor.toml";
+    let short = "scene.duration_s=3";
+    let out = medrob(&[
+        "run",
+        scene,
+        "-q",
+        "--set",
+        short,
+        "--set",
+        "scene.name=\"<a & 'b'>\"",
+        "--junit",
+        p,
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&xml_path).unwrap();
+    let doc = roxmltree::Document::parse(&text).expect("well-formed XML");
+    let suite = doc
+        .descendants()
+        .find(|n| n.has_tag_name("testsuite"))
+        .unwrap();
+    assert_eq!(suite.attribute("name"), Some("<a & 'b'>"));
+    assert_eq!(suite.attribute("errors"), Some("0"));
+    let cases: Vec<_> = suite
+        .children()
+        .filter(|n| n.has_tag_name("testcase"))
+        .collect();
+    assert_eq!(cases.len(), 4, "one per expectation");
+    let failed: Vec<_> = cases
+        .iter()
+        .filter_map(|c| c.children().find(|n| n.has_tag_name("failure")))
+        .collect();
+    // 3 s of an 11.5-s circle: the radius is off; the tremor is still filtered.
+    assert_eq!(
+        suite.attribute("failures"),
+        Some(failed.len().to_string().as_str())
+    );
+    assert!(!failed.is_empty());
+    let radius = cases
+        .iter()
+        .find(|c| c.attribute("name").unwrap().contains("tool_radius_mm"))
+        .unwrap();
+    let m = radius
+        .children()
+        .find(|n| n.has_tag_name("failure"))
+        .and_then(|f| f.attribute("message"))
+        .unwrap();
+    assert!(
+        m.starts_with("value ")
+            && m.contains(
+                "does not meet 1.98182 ≤ replicator.replication.tool_radius_mm ≤ 2.00182"
+            ),
+        "{m}"
+    );
+    // The scene's own path cannot be the XML's.
+    let out = medrob(&["run", scene, "--junit", scene]);
+    assert_eq!(out.status.code(), Some(2));
+    let _ = std::fs::remove_dir_all(dir);
+}

@@ -21,6 +21,9 @@ pub struct Args {
     /// Write the JSON report here.
     #[arg(long, value_name = "FILE")]
     report: Option<PathBuf>,
+    /// Write the expectations as JUnit XML here (one testcase each), for CI.
+    #[arg(long, value_name = "FILE")]
+    junit: Option<PathBuf>,
     /// Override a scene value, e.g. --set scene.seed=8 (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     set: Vec<String>,
@@ -53,6 +56,7 @@ pub fn main(a: Args) -> ExitCode {
     let outputs = crate::files::given(&[
         ("--record", a.record.as_deref()),
         ("--report", a.report.as_deref()),
+        ("--junit", a.junit.as_deref()),
         ("--inputs-out", a.inputs_out.as_deref()),
     ]);
     // The paths first (a missing folder is said before a long load), then against every
@@ -106,6 +110,11 @@ pub fn main(a: Args) -> ExitCode {
         && let Err(e) = crate::files::write(&path, result.to_json())
     {
         return bad_input(format!("--report {e}"));
+    }
+    if let Some(path) = a.junit
+        && let Err(e) = crate::files::write(&path, result.to_junit())
+    {
+        return bad_input(format!("--junit {e}"));
     }
     ExitCode::from(result.exit_code())
 }

@@ -1,6 +1,7 @@
 //! The outputs of a run: probes (the metrics), the rerun recording and the report. They
 //! only read the room, through [`crate::engine::Observation`].
 
+pub mod junit;
 pub mod probes;
 pub mod record;
 pub mod record_room;
