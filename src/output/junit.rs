@@ -6,7 +6,7 @@
 
 use std::fmt::Write;
 
-use super::report::{ExpectationResult, Report};
+use super::report::Report;
 
 /// `s` as XML text or attribute value: the five markup characters as entities, and the
 /// characters XML 1.0 cannot carry (controls other than tab and newlines) as U+FFFD.
@@ -32,16 +32,6 @@ fn num(v: Option<f64>) -> String {
     match v {
         Some(x) if !x.is_nan() => format!("{x}"),
         _ => "unmeasured".into(),
-    }
-}
-
-/// The expectation's bound, as `metric ≤ max`, `min ≤ metric` or both.
-fn bound(e: &ExpectationResult) -> String {
-    match (e.min, e.max) {
-        (Some(lo), Some(hi)) => format!("{lo} ≤ {} ≤ {hi}", e.metric),
-        (Some(lo), None) => format!("{} ≥ {lo}", e.metric),
-        (None, Some(hi)) => format!("{} ≤ {hi}", e.metric),
-        (None, None) => e.metric.clone(),
     }
 }
 
@@ -102,7 +92,7 @@ impl Report {
             }
         };
         for e in &self.expectations {
-            let b = bound(e);
+            let b = e.bound();
             let failure = (!e.passed).then(|| match e.value {
                 Some(v) if !v.is_nan() => format!("value {} does not meet {b}", num(Some(v))),
                 _ => format!("{} was not measured; expected {b}", e.metric),

@@ -90,6 +90,18 @@ pub struct Report {
     pub passed: bool,
 }
 
+impl ExpectationResult {
+    /// Its bound in words: `min ≤ metric ≤ max`, `metric ≥ min` or `metric ≤ max`.
+    pub fn bound(&self) -> String {
+        match (self.min, self.max) {
+            (Some(lo), Some(hi)) => format!("{lo} ≤ {} ≤ {hi}", self.metric),
+            (Some(lo), None) => format!("{} ≥ {lo}", self.metric),
+            (None, Some(hi)) => format!("{} ≤ {hi}", self.metric),
+            (None, None) => self.metric.clone(),
+        }
+    }
+}
+
 fn check(e: &Expectation, value: Option<f64>) -> bool {
     value.is_some_and(|v| {
         !v.is_nan() && e.min.is_none_or(|lo| v >= lo) && e.max.is_none_or(|hi| v <= hi)
@@ -254,12 +266,7 @@ impl Report {
             let _ = writeln!(s, "\nexpectations");
         }
         for e in &self.expectations {
-            let range = match (e.min, e.max) {
-                (Some(lo), Some(hi)) => format!("{lo} ≤ {} ≤ {hi}", e.metric),
-                (Some(lo), None) => format!("{} ≥ {lo}", e.metric),
-                (None, Some(hi)) => format!("{} ≤ {hi}", e.metric),
-                (None, None) => e.metric.clone(),
-            };
+            let range = e.bound();
             let _ = writeln!(
                 s,
                 "  {}  {range}   (value {})",
