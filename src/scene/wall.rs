@@ -364,15 +364,15 @@ fn piece(
             let kp = at.key("total_knee");
             let mut ok = c.within(kp.key("origin_mm"), &k.origin_mm, 1e4, "mm")
                 & c.within(kp.key("rpy_deg"), &k.rpy_deg, 360.0, "deg");
-            for (key, v) in [
-                ("distal_mm", k.distal_mm),
-                ("anterior_mm", k.anterior_mm),
-                ("posterior_mm", k.posterior_mm),
-                ("chamfer_mm", k.chamfer_mm),
-                ("tibial_mm", k.tibial_mm),
-                ("tibial_slope_deg", k.tibial_slope_deg),
+            for (key, v, unit) in [
+                ("distal_mm", k.distal_mm, "mm"),
+                ("anterior_mm", k.anterior_mm, "mm"),
+                ("posterior_mm", k.posterior_mm, "mm"),
+                ("chamfer_mm", k.chamfer_mm, "mm"),
+                ("tibial_mm", k.tibial_mm, "mm"),
+                ("tibial_slope_deg", k.tibial_slope_deg, "deg"),
             ] {
-                ok &= c.within(kp.key(key), &[v], 1e3, "mm or deg");
+                ok &= c.within(kp.key(key), &[v], 1e3, unit);
             }
             ok &= c.count_within(
                 kp.key("femoral_cuts"),
