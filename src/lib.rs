@@ -3,9 +3,10 @@
 //! A scene file (TOML) is parsed and validated into an immutable [`model::Model`]. The
 //! engine ([`engine`]) advances the simulated operating room ([`sim`]) one tick at a time:
 //! sensors ([`sensors`]) sample it into latency queues, control tasks ([`control`]) read
-//! their inbox and command the devices. The driver ([`run`]) loops over the engine and feeds
-//! the outputs ([`output`]): probes reduce the run to metrics and expectations in a report,
-//! and the recorder writes a rerun `.rrd` file.
+//! their inbox and command the devices. A session ([`session`]) steps the engine and feeds
+//! the outputs ([`output`]), and thin drivers ([`run`], `medrob sweep`, `medrob serve`)
+//! loop over it: probes reduce the run to metrics and expectations in a report, and the
+//! recorder writes a rerun `.rrd` file.
 //!
 //! Layers (shared/design.md §2): the algorithm modules [`math`], [`kinematics`], [`motion`]
 //! and [`registration`] depend on nalgebra (and the seeded streams) only; [`sim`] owns rapier
@@ -43,6 +44,7 @@ pub mod room;
 pub mod run;
 pub mod scene;
 pub mod sensors;
+pub mod session;
 pub mod sim;
 pub mod sources;
 pub mod text;

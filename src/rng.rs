@@ -15,6 +15,22 @@ pub fn rng_for(seed: u64, purpose: &str) -> ChaCha8Rng {
     rng
 }
 
+/// A stream's seed, stream number and word position, as `Debug` shows it (ChaCha's own
+/// `Debug` hides its state): two streams that print alike draw alike from here on.
+pub struct Position<'a>(pub &'a ChaCha8Rng);
+
+impl std::fmt::Debug for Position<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "stream {} of seed {:x} at word {}",
+            self.0.get_stream(),
+            fnv1a64(&self.0.get_seed()),
+            self.0.get_word_pos()
+        )
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

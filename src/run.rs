@@ -1,17 +1,15 @@
-//! The scenario driver: the loop around the engine's step, feeding the probes and the
-//! recorder and writing the report. The engine ([`crate::engine`]) knows nothing of them.
+//! The scenario driver: a [`Session`] stepped to the scene's end, with replayed inputs fed
+//! before their ticks, a stop flag polled, and a progress bar. `medrob run` and each point
+//! of a study (`medrob sweep`) run through it.
 
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Instant;
 
-use crate::clock::{Schedule, ScheduleCursor};
-use crate::engine::{PhaseTimes, Simulation};
 use crate::model::Model;
-use crate::output::probes::Probes;
-use crate::output::record::{RecordError, Recorder};
 use crate::output::report::Report;
+pub use crate::session::RunError;
+use crate::session::{Session, SessionOptions};
 
 /// How to run.
 #[derive(Clone, Debug, Default)]
@@ -33,134 +31,55 @@ pub struct RunOptions {
     pub replay: Option<crate::inputs::InputLog>,
 }
 
-/// A run that could not be carried out (as opposed to one whose expectations failed).
-#[derive(Debug, thiserror::Error)]
-pub enum RunError {
-    /// The recording could not be written.
-    #[error(transparent)]
-    Record(#[from] RecordError),
-    /// A replayed input does not fit the scene's channel, or the input log cannot be written.
-    #[error("{0}")]
-    Inputs(String),
-}
-
-/// Runs `model` to its end (or until the physics produce non-finite numbers), returning
-/// the report. Recording, when asked for, is buffered in memory and written at the end.
-pub fn run(model: &Model, opts: &RunOptions) -> Result<Report, RunError> {
-    let started = Instant::now();
-    let mut probes = Probes::for_model(model);
-    let mut recorder = opts
-        .record
-        .as_deref()
-        .map(|p| Recorder::create(model, &probes, p))
-        .transpose()?;
-    let prepare_started = Instant::now();
-    prepare_offline(model);
-    let prepare_s = prepare_started.elapsed().as_secs_f64();
-    let mut sim = Simulation::new(model);
-    if opts.profile {
-        sim.profile_phases();
-    }
-    if opts.inputs_out.is_some() {
-        sim.log_inputs();
-    }
+/// Runs `model` to its end (or until the physics produce non-finite numbers, or the stop
+/// flag is set), returning the report. Recording, when asked for, is buffered in memory and
+/// written at the end.
+pub fn run(model: impl Into<Arc<Model>>, opts: &RunOptions) -> Result<Report, RunError> {
+    let mut session = Session::start(
+        model,
+        &SessionOptions {
+            record: opts.record.clone(),
+            profile: opts.profile,
+            log_inputs: opts.inputs_out.is_some(),
+        },
+    )?;
     let replay = opts
         .replay
         .as_ref()
         .map_or(&[][..], |l| l.records.as_slice());
     let mut next_input = 0;
-    let (mut probes_ns, mut recording_ns) = (0u64, 0u64);
-    let timed = |on: bool| on.then(Instant::now);
-    probes.observe(&sim.view());
-    let record_schedule = Schedule::new(model.record_hz, model.sim.physics_hz);
-    let mut record_cursor = ScheduleCursor::default();
-    if let Some(r) = recorder.as_mut()
-        && record_cursor.due(&record_schedule, 0)
-    {
-        r.observe(&sim.view(), &probes)?;
-    }
-    let bar = progress_bar(opts.progress, model.n_ticks);
-    let mut completed = true;
-    let mut stop_reason = None;
-    while sim.state().tick < model.n_ticks {
+    let bar = progress_bar(opts.progress, session.model().n_ticks);
+    while !session.is_over() {
         if opts
             .stop
             .as_ref()
             .is_some_and(|s| s.load(Ordering::Relaxed))
         {
-            completed = false;
-            stop_reason = Some("interrupted");
+            session.stop("interrupted");
             break;
         }
-        let now = sim.state().tick;
+        let now = session.tick();
         while let Some(r) = replay.get(next_input).filter(|r| r.tick <= now) {
-            sim.set_input(r.channel, r.value)
+            session
+                .set_input(r.channel, r.value)
                 .map_err(|e| RunError::Inputs(format!("--inputs: tick {}: {e}", r.tick)))?;
             next_input += 1;
         }
-        sim.step();
-        let t0 = timed(opts.profile);
-        probes.observe(&sim.view());
-        if let Some(t) = t0 {
-            probes_ns += t.elapsed().as_nanos() as u64;
-        }
-        if sim.last_report().non_finite {
-            completed = false;
-            stop_reason = Some("non-finite physics");
-        }
-        let tick = sim.state().tick;
-        if let Some(r) = recorder.as_mut()
-            && (record_cursor.due(&record_schedule, tick) || !completed)
-        {
-            let t0 = timed(opts.profile);
-            r.observe(&sim.view(), &probes)?;
-            if let Some(t) = t0 {
-                recording_ns += t.elapsed().as_nanos() as u64;
-            }
-        }
+        session.step()?;
         if let Some(b) = &bar
-            && tick.is_multiple_of(1000)
+            && session.tick().is_multiple_of(1000)
         {
-            b.set_position(tick);
-        }
-        if !completed {
-            break;
+            b.set_position(session.tick());
         }
     }
     if let Some(b) = bar {
         b.finish_and_clear();
     }
-    let simulated = probes.finish(&sim.view(), completed);
-    if let Some(r) = recorder {
-        r.finish(&simulated)?;
-    }
-    if let (Some(path), Some(log)) = (&opts.inputs_out, sim.input_log()) {
-        crate::files::write(path, log.to_json_lines(&model.input_channels))
+    if let (Some(path), Some(lines)) = (&opts.inputs_out, session.input_log_json_lines()) {
+        crate::files::write(path, lines)
             .map_err(|e| RunError::Inputs(format!("--inputs-out {e}")))?;
     }
-    let wall_s = started.elapsed().as_secs_f64();
-    let mut report = Report::new(model, simulated, sim.digest(), wall_s, sim.state().tick);
-    report.stop_reason = stop_reason.map(str::to_string);
-    report.performance.prepare_s = prepare_s;
-    report.performance.phases = sim.phase_times().map(|p| PhaseTimes {
-        probes_ns,
-        recording_ns,
-        ..p
-    });
-    Ok(report)
-}
-
-/// Renders, before the first tick, what the scene's correctors prepare offline: each DRR
-/// registration's CT volume and library (spec registration.md §2.4 step 1). A preparation
-/// that fails is reported by its corrector at its first tick.
-fn prepare_offline(model: &Model) {
-    for task in &model.tasks {
-        for c in &task.correctors {
-            if let crate::control::stack::CorrectorKind::DrrRegistration(d) = c {
-                let _ = d.prepared.get();
-            }
-        }
-    }
+    session.finish()
 }
 
 fn progress_bar(wanted: bool, n: u64) -> Option<indicatif::ProgressBar> {

@@ -26,7 +26,7 @@ pub fn load(name: &str, overrides: &[&str]) -> Model {
 
 /// Runs a model headless without recording.
 pub fn run_model(model: &Model) -> Report {
-    run(model, &RunOptions::default()).expect("run")
+    run(model.clone(), &RunOptions::default()).expect("run")
 }
 
 /// A metric of a report (panics if absent or NaN).

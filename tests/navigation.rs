@@ -583,7 +583,7 @@ fn the_check_shot_sees_the_drill_guide_on_the_arm() {
         let elbow = medrob::ids::RobotId::from_index(
             model.robots.iter().position(|r| r.id == "elbow").unwrap(),
         );
-        let mut sim = Simulation::new(&model);
+        let mut sim = Simulation::new(model.clone());
         while sim.state().tick < 22_000 {
             sim.step();
             let view = sim.view();

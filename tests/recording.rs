@@ -9,7 +9,7 @@ use crate::common::*;
 /// Runs `model` recording to `rrd`.
 fn record(model: &medrob::model::Model, rrd: &std::path::Path) -> medrob::output::report::Report {
     run(
-        model,
+        model.clone(),
         &RunOptions {
             record: Some(rrd.to_path_buf()),
             ..RunOptions::default()
@@ -134,14 +134,14 @@ fn recording_off_writes_nothing_and_does_not_change_the_result() {
     let rrd = dir.join("two.rrd");
     let model = load("two_arms.toml", &["scene.duration_s=2.0"]);
     let with = run(
-        &model,
+        model.clone(),
         &RunOptions {
             record: Some(rrd.clone()),
             ..RunOptions::default()
         },
     )
     .unwrap();
-    let without = run(&model, &RunOptions::default()).unwrap();
+    let without = run(model.clone(), &RunOptions::default()).unwrap();
     assert_eq!(with.deterministic_part(), without.deterministic_part());
     verify_rrd(&rrd);
     // Only the recording: its temporary file was renamed onto it.

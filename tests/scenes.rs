@@ -179,8 +179,8 @@ fn another_seed_gives_other_metrics_in_two_arms() {
 fn equal_models_step_alike_and_the_cli_runs_the_library_step() {
     use medrob::engine::Simulation;
     let model = load("two_arms.toml", &[]);
-    let mut a = Simulation::new(&model);
-    let mut b = Simulation::new(&model);
+    let mut a = Simulation::new(model.clone());
+    let mut b = Simulation::new(model.clone());
     for _ in 0..500 {
         a.step();
         b.step();
@@ -214,6 +214,58 @@ fn equal_models_step_alike_and_the_cli_runs_the_library_step() {
     let _ = std::fs::remove_dir_all(dir);
 }
 
+/// The digest covers the whole state, not only joints and poses: one draw more from a
+/// sensor's random stream, one sample fewer in a latency queue, a task's memory or a
+/// velocity one bit off each change it.
+#[test]
+fn the_digest_covers_streams_queues_task_states_and_velocities() {
+    use medrob::engine::Simulation;
+    use rand::Rng;
+    let model = load("image_guided.toml", &["scene.duration_s=6"]);
+    let mut sim = Simulation::new(model.clone());
+    // Into the run, and to a tick with a sample in flight.
+    while sim.state().tick < model.n_ticks
+        && (sim.state().tick < 2000 || sim.state().sensors.iter().all(|q| q.queue.is_empty()))
+    {
+        sim.step();
+    }
+    let base = sim.state().clone();
+    let d = base.digest();
+    assert_eq!(base.clone().digest(), d);
+    let mut s = base.clone();
+    s.sensors[0].rngs.noise.next_u64();
+    assert_ne!(s.digest(), d, "a random stream");
+    let mut s = base.clone();
+    let queued = s.sensors.iter().position(|q| !q.queue.is_empty());
+    let k = queued.expect("a sample in flight");
+    s.sensors[k].queue.pop_due(u64::MAX);
+    assert_ne!(s.digest(), d, "a latency queue");
+    let mut s = base.clone();
+    s.tasks[0].held = !s.tasks[0].held;
+    assert_ne!(s.digest(), d, "a task's state");
+    let mut s = base.clone();
+    let v = &mut s.servos[0].v[0];
+    *v = f64::from_bits(v.to_bits() ^ 1);
+    assert_ne!(s.digest(), d, "a joint velocity");
+}
+
+/// Parallel work inside a run (the DRR library, the DRR renders of a registration) is
+/// reduced in a fixed order: the same seed gives the same report on 1 and on 2 threads.
+#[test]
+fn the_report_is_the_same_on_one_and_two_threads() {
+    let model = load("femur_navigation.toml", &["scene.duration_s=10"]);
+    let on = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| run_model(&model))
+    };
+    let (one, two) = (on(1), on(2));
+    assert!(metric(&one, "elbow.cartesian_path.registrations") >= 1.0);
+    assert_eq!(one.deterministic_part(), two.deterministic_part());
+}
+
 /// A running simulation, physics included, cloned mid-run (here after the elbow arm has met
 /// the box and while the seven-joint arm pushes the loose instrument) and resumed, reaches
 /// the same final digest and metrics as the original: a researcher can branch a run.
@@ -222,7 +274,7 @@ fn a_clone_taken_mid_run_resumes_to_the_same_end() {
     use medrob::engine::Simulation;
     use medrob::output::probes::Probes;
     let model = load("two_arms.toml", &[]);
-    let mut a = Simulation::new(&model);
+    let mut a = Simulation::new(model.clone());
     let mut ma = Probes::for_model(&model);
     ma.observe(&a.view());
     let half = model.n_ticks * 3 / 4;
@@ -272,7 +324,7 @@ fn a_profiled_run_times_every_phase_and_reports_the_same() {
     let model = load("two_arms.toml", &["scene.duration_s=1.0"]);
     let plain = run_model(&model);
     let profiled = run(
-        &model,
+        model.clone(),
         &RunOptions {
             profile: true,
             ..RunOptions::default()

@@ -135,7 +135,7 @@ fn the_phantom_is_deterministic_and_a_clone_resumes_to_the_same_end() {
     let b = run_model(&model);
     assert_eq!(a.deterministic_part(), b.deterministic_part());
     assert!(metric(&a, "camera.dropouts") > 0.0);
-    let mut sim = Simulation::new(&model);
+    let mut sim = Simulation::new(model.clone());
     let mut probes = Probes::for_model(&model);
     probes.observe(&sim.view());
     let half = 20_500; // during the occlusion, with samples in flight
@@ -272,7 +272,7 @@ fn tv_trk_3_a_tool_leaving_the_working_volume_is_reported_missing() {
 #[test]
 fn tv_trk_3_a_tool_at_100_mm_per_s_with_5_ms_latency_lags_by_half_a_millimetre() {
     let model = tv_trk_3_scene("", 0.1, 2.0);
-    let mut sim = Simulation::new(&model);
+    let mut sim = Simulation::new(model.clone());
     let cam = SensorId::from_index(0);
     let mut truth_tip = Vec::new();
     let mut checked = 0;
@@ -414,7 +414,7 @@ fn a_controller_reads_only_its_hand_filled_inbox() {
 #[test]
 fn a_probe_counts_the_scripted_contact_events_it_is_fed() {
     let model = load("two_arms.toml", &[]);
-    let sim = Simulation::new(&model);
+    let sim = Simulation::new(model.clone());
     let mut probes = Probes::for_model(&model);
     let script = [
         RunEvent::ContactStarted {
@@ -468,7 +468,7 @@ latency_ms = 0
     let model = medrob::scene::load_str(text, Path::new("on_request.toml"), &[])
         .unwrap_or_else(|e| panic!("{e}"));
     let xray = SensorId::from_index(0);
-    let mut sim = Simulation::new(&model);
+    let mut sim = Simulation::new(model.clone());
     let mut exposures = Vec::new();
     for tick in 0..model.n_ticks {
         if tick == 1000 || tick == 2500 {
@@ -551,7 +551,7 @@ waypoints = [
 fn ray_casts_and_distances_name_what_they_meet() {
     use medrob::sim::Entity;
     let model = load("arm_trajectory.toml", &[]);
-    let mut sim = Simulation::new(&model);
+    let mut sim = Simulation::new(model.clone());
     let table = Entity::Body(BodyId(0));
     let from = nalgebra::Point3::new(0.55, -0.75, 1.5);
     let to = nalgebra::Point3::new(0.55, -0.75, -0.5);
@@ -582,7 +582,7 @@ fn ray_casts_and_distances_name_what_they_meet() {
         "arm_trajectory.toml",
         &["robot[0].initial_q_deg=[-55, 60, 0, 60, 0, 0, 0]"],
     );
-    let sim2 = Simulation::new(&lowered);
+    let sim2 = Simulation::new(lowered.clone());
     let d1 = sim2
         .view()
         .world()
@@ -629,7 +629,7 @@ fn image_guided_corrects_the_shift_at_the_next_image_and_holds_while_the_referen
     // without a catch-up jump (a plan that ran on would be ~10 mm ahead at the release).
     assert!(metric(&r, "elbow.tool_position_error_max_mm") < 5.0);
     // While held the arm does not move.
-    let mut sim = Simulation::new(&model);
+    let mut sim = Simulation::new(model.clone());
     let at = |tick: u64, sim: &mut Simulation| {
         while sim.view().tick() < tick {
             sim.step();
@@ -1126,7 +1126,7 @@ waypoints = [{}]
     );
     let model = medrob::scene::load_str(&text, &root().join("tv_he_5.toml"), &[])
         .unwrap_or_else(|e| panic!("{e}"));
-    let mut sim = Simulation::new(&model);
+    let mut sim = Simulation::new(model.clone());
     let robot = RobotId::from_index(0);
     let cam = SensorId::from_index(1);
     let base = model.robots[0].world_from_base;

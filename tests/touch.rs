@@ -87,7 +87,7 @@ fn containment_holds_over_twenty_seeds() {
 #[test]
 fn a_run_with_hand_inputs_replays_bit_for_bit_from_its_log() {
     let model = load(KNEE, &["scene.duration_s=3"]);
-    let mut live = Simulation::new(&model);
+    let mut live = Simulation::new(model.clone());
     live.log_inputs();
     let mut digests = Vec::new();
     while live.state().tick < model.n_ticks {
@@ -100,7 +100,7 @@ fn a_run_with_hand_inputs_replays_bit_for_bit_from_its_log() {
     let text = log.to_json_lines(&model.input_channels);
     let log = medrob::inputs::InputLog::from_json_lines(&text, &model.input_channels).unwrap();
     let replay_model = model.with_external_inputs();
-    let mut replay = Simulation::new(&replay_model);
+    let mut replay = Simulation::new(replay_model.clone());
     let mut next = 0;
     let mut k = 0;
     while replay.state().tick < replay_model.n_ticks {
@@ -115,13 +115,13 @@ fn a_run_with_hand_inputs_replays_bit_for_bit_from_its_log() {
         k += 1;
     }
     // Without the inputs the arm stays where it is: the log is what moved it.
-    let mut idle = Simulation::new(&replay_model);
+    let mut idle = Simulation::new(replay_model.clone());
     while idle.state().tick < replay_model.n_ticks {
         idle.step();
     }
     assert_ne!(idle.digest(), *digests.last().unwrap());
     // The live run's hand owns its channel: the outside cannot write it.
-    let mut sim = Simulation::new(&model);
+    let mut sim = Simulation::new(model.clone());
     assert!(sim.set_input(0, log.records[0].value).is_err());
 }
 
@@ -239,7 +239,7 @@ fn contact_force_is_k_times_depth_against_the_geometry() {
     let tissue = model.bodies.iter().position(|b| b.id == "tissue").unwrap();
     let top = model.bodies[tissue].world_from_body.translation.z + 0.02;
     let (k, b) = (500.0, 2.0);
-    let mut sim = Simulation::new(&model);
+    let mut sim = Simulation::new(model.clone());
     let mut last_d = 0.0;
     let mut checked = 0;
     let dt = model.sim.dt_s();
@@ -352,7 +352,7 @@ fn urdf_jacobian_and_gravity_torques_of_the_shipped_arm() {
 fn the_carm_shot_after_the_cut_shows_the_pocket() {
     let model = load(KNEE, &[]);
     let fluoro = model.sensors.iter().position(|s| s.id == "fluoro").unwrap();
-    let mut sim = Simulation::new(&model);
+    let mut sim = Simulation::new(model.clone());
     while sim.state().tick < model.n_ticks {
         sim.step();
     }

@@ -79,7 +79,7 @@ shape = { kind = "box", size_m = [0.1, 0.1, 0.1] }
 pose = { xyz_m = [0.3, 0.0, 0.05] }
 "#;
     let model = medrob::scene::load_str(scene, &root().join("tests/inline.toml"), &[]).unwrap();
-    let report = run(&model, &RunOptions::default()).unwrap();
+    let report = run(model.clone(), &RunOptions::default()).unwrap();
     let m = |k: &str| report.metrics[k].unwrap();
     // After half a period the slab is back where it started: 0.3 · sin(π) ≈ 0.
     assert!(
@@ -110,7 +110,7 @@ shape = { kind = "sphere", radius_m = 0.05 }
 pose = { xyz_m = [0.0, 0.0, 0.5] }
 "#;
     let model = medrob::scene::load_str(scene, &root().join("tests/inline.toml"), &[]).unwrap();
-    let report = run(&model, &RunOptions::default()).unwrap();
+    let report = run(model.clone(), &RunOptions::default()).unwrap();
     // From z = 0.5 to resting on the floor at z = 0.05: 0.45 m down (within rapier's
     // allowed penetration of a few mm).
     let fell = report.metrics["ball.displacement_m"].unwrap();
@@ -122,7 +122,7 @@ pose = { xyz_m = [0.0, 0.0, 0.5] }
         &["scene.floor=false".into()],
     )
     .unwrap();
-    let report = run(&model, &RunOptions::default()).unwrap();
+    let report = run(model.clone(), &RunOptions::default()).unwrap();
     let fell = report.metrics["ball.displacement_m"].unwrap();
     assert!((fell - 4.905).abs() < 0.05, "fell {fell} m");
 }

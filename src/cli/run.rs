@@ -90,7 +90,7 @@ pub fn main(a: Args) -> ExitCode {
         return bad_input(m);
     }
     let result = match run(
-        &model,
+        model,
         &RunOptions {
             record: a.record,
             progress: !a.quiet,

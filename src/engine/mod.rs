@@ -5,6 +5,7 @@
 
 mod view;
 
+use std::sync::Arc;
 use std::time::Instant;
 
 use nalgebra::Isometry3;
@@ -16,7 +17,6 @@ use crate::devices::{self, DeviceState};
 use crate::events::{RunEvent, Touched};
 use crate::ids::{RobotId, SensorId, TaskId};
 use crate::inputs::{InputLog, InputValue, InputWriter};
-use crate::math::fnv1a64;
 use crate::model::{BodyKind, Model};
 use crate::room::view::RoomView;
 use crate::sensors::{self, Reading, SensorState};
@@ -132,8 +132,9 @@ fn lap(
 /// A world, its state and the per-step scratch buffers. A clone taken mid-run is a branch
 /// point: stepped on, it reaches the same final state as the original (physics included).
 #[derive(Clone)]
-pub struct Simulation<'m> {
-    model: &'m Model,
+pub struct Simulation {
+    /// Shared, never changed: a clone of the simulation (a branch point) shares it too.
+    model: Arc<Model>,
     world: World,
     state: State,
     /// `world_from_link` of every link of every robot, after the last step (f64 ground truth).
@@ -162,10 +163,13 @@ fn touched(e: Entity) -> Touched {
     }
 }
 
-impl<'m> Simulation<'m> {
+impl Simulation {
     /// Builds the world of `model` at tick 0: robots at their initial joint values, bodies
-    /// at their initial poses.
-    pub fn new(model: &'m Model) -> Self {
+    /// at their initial poses. The simulation owns (a share of) its model, so a session can
+    /// hold both and outlive the scope that loaded the scene.
+    pub fn new(model: impl Into<Arc<Model>>) -> Self {
+        let shared: Arc<Model> = model.into();
+        let model = &*shared;
         let mut world = World::new(model.sim);
         if model.floor {
             world.add_floor();
@@ -223,7 +227,7 @@ impl<'m> Simulation<'m> {
             })
             .collect();
         Self {
-            model,
+            model: Arc::clone(&shared),
             world,
             state: State {
                 tick: 0,
@@ -322,7 +326,7 @@ impl<'m> Simulation<'m> {
     pub fn view(&self) -> Observation<'_> {
         Observation {
             room: self.room(),
-            model: self.model,
+            model: &self.model,
             contacts: &self.contacts,
             events: &self.report.events,
             inbox: &self.state.inbox,
@@ -339,7 +343,7 @@ impl<'m> Simulation<'m> {
     /// The room at the current tick as the sensors sample it.
     fn room(&self) -> RoomView<'_> {
         room_view(
-            self.model,
+            &self.model,
             self.state.tick,
             &self.world,
             &self.link_poses,
@@ -361,7 +365,7 @@ impl<'m> Simulation<'m> {
     /// 7. the touching pairs are collected and their changes become events; probes and the
     ///    recorder (in the driver) only read.
     pub fn step(&mut self) -> &StepReport {
-        let model = self.model;
+        let model = &*self.model;
         let n = self.state.tick;
         let dt = model.sim.dt_s();
         let t_next = (n + 1) as f64 * dt;
@@ -613,7 +617,7 @@ impl<'m> Simulation<'m> {
     /// The contact force on each tool tip (a robot with an effector) from the bodies that
     /// resist it ([`crate::room::load`]): the deepest penetration of the tip's sphere.
     fn tool_contacts(&mut self) {
-        let model = self.model;
+        let model = &*self.model;
         let dt = model.sim.dt_s();
         for (i, r) in model.robots.iter().enumerate() {
             let Some(radius) = r.effector.map(|e| e.radius_m()) else {
@@ -670,8 +674,8 @@ impl<'m> Simulation<'m> {
     }
 
     /// The model being run.
-    pub fn model(&self) -> &'m Model {
-        self.model
+    pub fn model(&self) -> &Arc<Model> {
+        &self.model
     }
 
     /// The run state.
@@ -684,32 +688,53 @@ impl<'m> Simulation<'m> {
         &self.report
     }
 
-    /// A stable digest of the state: tick, every joint position and velocity (bitwise), the
-    /// inputs, the devices' tools and torques, and every rapier body pose.
+    /// A stable digest of everything that changes in a run: the whole [`State`] (see
+    /// [`State::digest`]) and every rapier body's pose, next pose and velocities. Two
+    /// simulations with equal digests step on alike.
     pub fn digest(&self) -> u64 {
-        let mut bytes = Vec::new();
-        bytes.extend_from_slice(&self.state.tick.to_le_bytes());
-        for s in &self.state.servos {
-            for v in s.q.iter().chain(&s.v) {
-                bytes.extend_from_slice(&v.to_bits().to_le_bytes());
-            }
-        }
-        for v in self.state.inputs.iter().flatten() {
-            for x in v.numbers() {
-                bytes.extend_from_slice(&x.to_bits().to_le_bytes());
-            }
-        }
-        for b in self.state.bones.iter().flatten() {
-            bytes.extend_from_slice(&(b.removed_count() as u64).to_le_bytes());
-        }
-        for d in &self.state.devices {
-            bytes.push(u8::from(d.tool_on));
-            for t in &d.torque {
-                bytes.extend_from_slice(&t.to_bits().to_le_bytes());
-            }
-        }
-        bytes.extend_from_slice(&self.world.digest().to_le_bytes());
-        fnv1a64(&bytes)
+        let mut h = crate::math::Fnv1a::new();
+        h.update(&self.state.digest().to_le_bytes());
+        h.update(&self.world.digest().to_le_bytes());
+        h.finish()
+    }
+}
+
+impl State {
+    /// A stable digest of the state: FNV-1a over the `Debug` form of its parts, which shows
+    /// every number exactly (Rust prints an f64 so that it reads back to the same bits). It
+    /// covers the joints and velocities, the sensors' latency queues and random streams, the
+    /// inbox, the tasks' and stages' states, the inputs, the devices, the loads and the
+    /// bones; large arrays (images, bone voxels) print as the hash of their contents. The
+    /// motion sources are left out: a hand is the operator, outside the room, and what it
+    /// does enters through the inputs, so a run replayed from its input log (the hand taken
+    /// out) reaches the live run's digest.
+    pub fn digest(&self) -> u64 {
+        use std::fmt::Write;
+        // Every field named, so that a new one is a decision here.
+        let State {
+            tick,
+            servos,
+            sensors,
+            inbox,
+            tool_seen_at,
+            tasks,
+            stages,
+            touching,
+            sources: _,
+            inputs,
+            outputs,
+            devices,
+            loads,
+            bones,
+        } = self;
+        let mut h = crate::math::Fnv1a::new();
+        // Writing into a hasher cannot fail.
+        let _ = write!(
+            h,
+            "{tick:?}{servos:?}{sensors:?}{inbox:?}{tool_seen_at:?}{tasks:?}{stages:?}\
+             {touching:?}{inputs:?}{outputs:?}{devices:?}{loads:?}{bones:?}"
+        );
+        h.finish()
     }
 }
 

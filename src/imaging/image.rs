@@ -5,7 +5,7 @@
 use std::path::Path;
 
 /// A row-major image of f32 values.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, PartialEq)]
 pub struct Image {
     /// Columns.
     pub width: usize,
@@ -13,6 +13,22 @@ pub struct Image {
     pub height: usize,
     /// `data[row * width + col]`.
     pub data: Vec<f32>,
+}
+
+/// The pixels as the hash of their bits (an image has ~10⁵): enough for a run's digest,
+/// which is taken over the state's `Debug` form (an x-ray in flight or in the inbox).
+impl std::fmt::Debug for Image {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let mut h = crate::math::Fnv1a::new();
+        for v in &self.data {
+            h.update(&v.to_bits().to_le_bytes());
+        }
+        f.debug_struct("Image")
+            .field("width", &self.width)
+            .field("height", &self.height)
+            .field("data_fnv1a", &h.finish())
+            .finish()
+    }
 }
 
 /// Why an image cannot be written.

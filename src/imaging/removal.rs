@@ -10,13 +10,27 @@ const BONE: u8 = 1;
 const REMOVED: u8 = 2;
 
 /// The voxels of a removable bone.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, PartialEq)]
 pub struct BoneVoxels {
     origin: Point3<f64>,
     spacing: f64,
     dims: [usize; 3],
     flags: Vec<u8>,
     removed: usize,
+}
+
+/// The flags as their hash (a bone has millions): enough for the run's digest, which is
+/// taken over the state's `Debug` form.
+impl std::fmt::Debug for BoneVoxels {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("BoneVoxels")
+            .field("origin", &self.origin)
+            .field("spacing", &self.spacing)
+            .field("dims", &self.dims)
+            .field("flags_fnv1a", &crate::math::fnv1a64(&self.flags))
+            .field("removed", &self.removed)
+            .finish()
+    }
 }
 
 /// How a cut compares with its plan.

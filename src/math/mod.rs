@@ -7,6 +7,6 @@ mod pose;
 pub mod rotation;
 
 pub use pose::{
-    angle_between, fnv1a64, isometry_mm, mean_pose, mean_pose_around, pose_from_xyz_rpy,
+    Fnv1a, angle_between, fnv1a64, isometry_mm, mean_pose, mean_pose_around, pose_from_xyz_rpy,
     rotation_from_rpy, unit_direction, wrap_angle,
 };

@@ -60,7 +60,7 @@ pub enum Reading {
 }
 
 /// The random streams of one sensor (style.md §6 "Determinism": one per purpose).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, PartialEq)]
 pub struct SensorRngs {
     /// Measurement noise.
     pub noise: ChaCha8Rng,
@@ -69,6 +69,18 @@ pub struct SensorRngs {
     /// Image noise (photon counts), so that taking images never shifts the measurement
     /// noise of later samples.
     pub image: ChaCha8Rng,
+}
+
+/// Shows where each stream stands (ChaCha's own `Debug` hides it), so that the run's
+/// digest, taken over the state's `Debug` form, covers the random streams too.
+impl std::fmt::Debug for SensorRngs {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SensorRngs")
+            .field("noise", &crate::rng::Position(&self.noise))
+            .field("dropout", &crate::rng::Position(&self.dropout))
+            .field("image", &crate::rng::Position(&self.image))
+            .finish()
+    }
 }
 
 /// What a kind measures, so that the consumers (probe wiring, the recorder's views, the

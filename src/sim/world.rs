@@ -4,7 +4,6 @@ use rapier3d::parry::query::RayCast;
 use rapier3d::prelude::*;
 
 use crate::ids::{BodyId, RobotId};
-use crate::math::fnv1a64;
 use crate::sim::convert::{from_rapier, to_rapier};
 use crate::sim::shape::{PlacedShape, Shape};
 use crate::sim::urdf::RobotDescription;
@@ -781,23 +780,29 @@ impl World {
         best
     }
 
-    /// A stable 64-bit digest of every body pose (bitwise), for determinism checks.
+    /// A stable 64-bit digest of every body's pose, next pose (a kinematic body's target)
+    /// and velocities (bitwise), for determinism checks.
     pub fn digest(&self) -> u64 {
-        let mut bytes = Vec::with_capacity(self.physics.bodies.len() * 28);
+        let mut h = crate::math::Fnv1a::new();
         for (_, b) in self.physics.bodies.iter() {
-            let p = b.position();
-            for v in [
-                p.translation.x,
-                p.translation.y,
-                p.translation.z,
-                p.rotation.x,
-                p.rotation.y,
-                p.rotation.z,
-                p.rotation.w,
-            ] {
-                bytes.extend_from_slice(&v.to_bits().to_le_bytes());
+            let (v, w) = (b.linvel(), b.angvel());
+            for p in [b.position(), b.next_position()] {
+                for x in [
+                    p.translation.x,
+                    p.translation.y,
+                    p.translation.z,
+                    p.rotation.x,
+                    p.rotation.y,
+                    p.rotation.z,
+                    p.rotation.w,
+                ] {
+                    h.update(&x.to_bits().to_le_bytes());
+                }
+            }
+            for x in [v.x, v.y, v.z, w.x, w.y, w.z] {
+                h.update(&x.to_bits().to_le_bytes());
             }
         }
-        fnv1a64(&bytes)
+        h.finish()
     }
 }

@@ -170,13 +170,25 @@ pub struct HandModel {
 }
 
 /// What changes: the random stream, the tremor drawn, the drift.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, PartialEq)]
 pub struct HandState {
     rng: ChaCha8Rng,
     /// Tremor components: frequency (Hz), phase (rad), direction (unit).
     tremor: Vec<(f64, f64, Vector3<f64>)>,
     drift: Vector3<f64>,
     last_t: f64,
+}
+
+/// Shows where the stream stands (ChaCha's own `Debug` hides it), for the run's digest.
+impl std::fmt::Debug for HandState {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("HandState")
+            .field("rng", &crate::rng::Position(&self.rng))
+            .field("tremor", &self.tremor)
+            .field("drift", &self.drift)
+            .field("last_t", &self.last_t)
+            .finish()
+    }
 }
 
 impl HandModel {

@@ -71,11 +71,12 @@ fn per_call_us(n: usize, mut f: impl FnMut(usize)) -> f64 {
 
 /// The control phase of a shipped scene, µs per physics tick (the fastest of three runs).
 fn control_tick_us(name: &str) -> Result<f64, String> {
-    let model =
-        scene::load(&PathBuf::from(format!("shipped:{name}")), &[]).map_err(|e| e.to_string())?;
+    let model = std::sync::Arc::new(
+        scene::load(&PathBuf::from(format!("shipped:{name}")), &[]).map_err(|e| e.to_string())?,
+    );
     let mut best = f64::INFINITY;
     for _ in 0..3 {
-        let mut sim = Simulation::new(&model);
+        let mut sim = Simulation::new(model.clone());
         sim.profile_phases();
         while sim.state().tick < model.n_ticks {
             sim.step();
@@ -143,7 +144,7 @@ pub fn run() -> Result<ControlBench, String> {
     });
     let model =
         scene::load(&PathBuf::from("shipped:knee_virtual_wall"), &[]).map_err(|e| e.to_string())?;
-    let sim = Simulation::new(&model);
+    let sim = Simulation::new(model);
     let femur = crate::sim::Entity::Body(crate::ids::BodyId(0));
     let parry_signed_distance_us = per_call_us(n, |k| {
         let p = Point3::new(0.45 + 1e-6 * (k % 100) as f64, 0.0, 0.61);

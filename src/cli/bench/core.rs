@@ -110,8 +110,8 @@ fn phantom_bench(path: &Path, repeats: usize) -> Result<PhantomBench, BenchError
     use crate::engine::Simulation;
     use crate::sensors::{Sensor, SensorKind, SensorRngs};
     let core = scene_core(path, repeats)?;
-    let model = scene::load(path, &[])?;
-    let mut sim = Simulation::new(&model);
+    let model = std::sync::Arc::new(scene::load(path, &[])?);
+    let mut sim = Simulation::new(model.clone());
     for _ in 0..21_000.min(model.n_ticks) {
         sim.step();
     }
@@ -170,16 +170,20 @@ fn phantom_bench(path: &Path, repeats: usize) -> Result<PhantomBench, BenchError
 
 /// Runs `scene` `repeats` times with recording off and on, alternating, after one warm-up.
 pub fn scene_core(scene_path: &Path, repeats: usize) -> Result<CoreBench, BenchError> {
-    let model = scene::load(scene_path, &[])?;
+    let model = std::sync::Arc::new(scene::load(scene_path, &[])?);
     let repeats = repeats.max(1);
     let rrd = std::env::temp_dir().join(format!("medrob-bench-{}.rrd", std::process::id()));
-    run(&model, &RunOptions::default())?;
+    run(model.clone(), &RunOptions::default())?;
     let (mut off, mut on) = (Vec::new(), Vec::new());
     for _ in 0..repeats {
-        off.push(run(&model, &RunOptions::default())?.performance.wall_time_s);
+        off.push(
+            run(model.clone(), &RunOptions::default())?
+                .performance
+                .wall_time_s,
+        );
         on.push(
             run(
-                &model,
+                model.clone(),
                 &RunOptions {
                     record: Some(rrd.clone()),
                     ..RunOptions::default()
@@ -193,7 +197,7 @@ pub fn scene_core(scene_path: &Path, repeats: usize) -> Result<CoreBench, BenchE
     let mut best: Option<crate::engine::PhaseTimes> = None;
     for _ in 0..repeats.min(5) {
         let r = run(
-            &model,
+            model.clone(),
             &RunOptions {
                 record: Some(rrd.clone()),
                 profile: true,
