@@ -47,6 +47,7 @@ pub mod sensors;
 pub mod session;
 pub mod sim;
 pub mod sources;
+pub mod study;
 pub mod text;
 
 /// The medrob version written into every report.

@@ -11,6 +11,8 @@ mod navigation;
 mod readme;
 mod recording;
 mod scenes;
+mod schema;
 mod sensing;
+mod study;
 mod touch;
 mod world;

@@ -11,6 +11,8 @@ pub mod phantom;
 pub mod predict;
 pub mod register;
 pub mod run;
+pub mod schema;
+pub mod sweep;
 pub mod trace;
 pub mod validate;
 
@@ -34,8 +36,14 @@ pub struct Cli {
 enum Command {
     /// Run a scene: print a summary, check its expectations (exit 0/1), optionally record.
     Run(run::Args),
+    /// Run a study: a scene over axes of overrides and seeds, by local workers, one point
+    /// (`--index`), or as a Slurm / Kubernetes job array (`--emit`); `sweep collect` merges
+    /// the runs into one table (Parquet, CSV, per-group summaries).
+    Sweep(sweep::Args),
     /// Check a scene without running it.
     Validate(validate::Args),
+    /// Print the JSON Schema of scene files, for editors (completion, checks as you type).
+    Schema(schema::Args),
     /// List the shipped scenes and robot models (carried in the binary), or the scenes and
     /// URDFs of folders.
     List(list::Args),
@@ -86,7 +94,9 @@ pub fn main() -> ExitCode {
     };
     match cli.command {
         Command::Run(a) => run::main(a),
+        Command::Sweep(a) => sweep::main(a),
         Command::Validate(a) => validate::main(a),
+        Command::Schema(a) => schema::main(a),
         Command::List(a) => list::main(a),
         Command::Kin { which } => kin::main(which),
         Command::Predict(a) => predict::main(a),

@@ -9,7 +9,17 @@ use super::volume::Volume;
 pub const MU_WATER_PER_MM: f64 = 0.02;
 
 /// The tissue classes of medrob's label volumes.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Clone,
+    Copy,
+    Debug,
+    PartialEq,
+    Eq,
+    Hash,
+    serde::Serialize,
+    serde::Deserialize,
+    schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 #[repr(u8)]
 pub enum Tissue {

@@ -42,7 +42,9 @@ pub struct GeneratorParams {
 }
 
 /// The named presets of spec motion §2.2.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
 pub enum Preset {
     /// "sine": y = A sin(2πt/T), A = 10 mm, T = 4 s, fs = 20 Hz (analytic tests).
     R0,

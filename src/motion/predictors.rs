@@ -11,7 +11,9 @@ use super::svr_predict::{SvrPredictor, SvrSettings};
 use super::wavelet::Wlms;
 
 /// The predictors by name.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Serialize, Deserialize)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Serialize, Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Method {
     /// No prediction: the robot follows with the latency (the reference).

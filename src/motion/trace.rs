@@ -7,7 +7,9 @@
 //! first field is not a number is a header. Every row has the first row's column count.
 
 /// What happens after the trace's last sample.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum TraceEnd {
     /// Start again from the first sample: the period is the time from the first sample to

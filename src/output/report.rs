@@ -4,14 +4,14 @@
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::clock::Tick;
 use crate::model::{Expectation, Model};
 use crate::output::probes::{Event, Simulated};
 
 /// The scene a report belongs to.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SceneInfo {
     /// Scene name.
     pub name: String,
@@ -22,7 +22,7 @@ pub struct SceneInfo {
 }
 
 /// One expectation and how it came out.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ExpectationResult {
     /// Metric name.
     pub metric: String,
@@ -88,6 +88,10 @@ pub struct Report {
     pub performance: Performance,
     /// All expectations met and the run completed.
     pub passed: bool,
+    /// The study point this run is (`medrob sweep`): the study, the index, the id and the
+    /// overrides.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub study: Option<crate::study::PointRecord>,
 }
 
 impl ExpectationResult {
@@ -179,6 +183,7 @@ impl Report {
             final_state_digest: format!("{digest:016x}"),
             performance,
             passed,
+            study: None,
         }
     }
 

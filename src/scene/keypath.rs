@@ -9,6 +9,9 @@ pub enum Seg {
     Key(String),
     /// An array index.
     Index(usize),
+    /// An element of an array of tables named by its `id` (a task by its `device`):
+    /// `robot[linac]`. `--set` resolves it to an index before writing.
+    Id(String),
 }
 
 /// A path to a value in a TOML document.
@@ -40,7 +43,8 @@ impl KeyPath {
         self.0.starts_with(&prefix.0)
     }
 
-    /// Parses `a.b[2].c` (also accepting `a.b.2.c`). Keys are bare TOML keys.
+    /// Parses `a.b[2].c` (also accepting `a.b.2.c`), and `robot[linac].c` (an element named
+    /// by its id). Keys and ids are bare TOML keys.
     pub fn parse(s: &str) -> Result<Self, String> {
         let mut segs = Vec::new();
         if s.trim().is_empty() {
@@ -57,10 +61,7 @@ impl KeyPath {
             if !name.is_empty() {
                 if let Ok(i) = name.parse::<usize>() {
                     segs.push(Seg::Index(i));
-                } else if name
-                    .chars()
-                    .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
-                {
+                } else if is_bare_key(name) {
                     segs.push(Seg::Key(name.to_string()));
                 } else {
                     return Err(format!("`{name}` in `{s}` is not a bare key"));
@@ -70,10 +71,14 @@ impl KeyPath {
                 let close = rest
                     .find(']')
                     .ok_or_else(|| format!("`{s}` has an unclosed `[`"))?;
-                let idx: usize = rest[1..close]
-                    .parse()
-                    .map_err(|_| format!("`{}` in `{s}` is not an array index", &rest[1..close]))?;
-                segs.push(Seg::Index(idx));
+                let inner = &rest[1..close];
+                if let Ok(idx) = inner.parse::<usize>() {
+                    segs.push(Seg::Index(idx));
+                } else if is_bare_key(inner) {
+                    segs.push(Seg::Id(inner.to_string()));
+                } else {
+                    return Err(format!("`{inner}` in `{s}` is not an array index or an id"));
+                }
                 rest = &rest[close + 1..];
                 if !rest.is_empty() && !rest.starts_with('[') {
                     return Err(format!("`{s}` has text after `]`"));
@@ -121,6 +126,13 @@ impl KeyPath {
     }
 }
 
+/// Whether `s` is a bare TOML key (letters, digits, `_`, `-`).
+fn is_bare_key(s: &str) -> bool {
+    !s.is_empty()
+        && s.chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+}
+
 impl fmt::Display for KeyPath {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         if self.0.is_empty() {
@@ -131,6 +143,7 @@ impl fmt::Display for KeyPath {
                 Seg::Key(k) if i == 0 => write!(f, "{k}")?,
                 Seg::Key(k) => write!(f, ".{k}")?,
                 Seg::Index(n) => write!(f, "[{n}]")?,
+                Seg::Id(id) => write!(f, "[{id}]")?,
             }
         }
         Ok(())
@@ -151,7 +164,16 @@ mod tests {
             assert_eq!(KeyPath::parse(s)?.to_string(), s);
         }
         assert_eq!(KeyPath::parse("robot.0.id")?.to_string(), "robot[0].id");
-        assert!(KeyPath::parse("robot[x]").is_err());
+        assert_eq!(
+            KeyPath::parse("robot[linac].servo")?.0[1],
+            Seg::Id("linac".into())
+        );
+        assert_eq!(
+            KeyPath::parse("robot[linac].servo")?.to_string(),
+            "robot[linac].servo"
+        );
+        assert!(KeyPath::parse("robot[x y]").is_err());
+        assert!(KeyPath::parse("robot[]").is_err());
         assert!(KeyPath::parse("a..b").is_err());
         assert!(KeyPath::parse("").is_err());
         Ok(())

@@ -9,6 +9,7 @@ mod compile;
 mod compile_room;
 mod digitise;
 mod hand;
+pub mod json_schema;
 pub mod keypath;
 pub mod locate;
 mod nifti;

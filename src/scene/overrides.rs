@@ -30,7 +30,13 @@ impl Override {
     /// The path to write: `controller.…` names the parameter table of the scene's one
     /// controller corrector (`task[i].motion_compensation.…`, control mode 3), so a
     /// researcher can switch a method off without looking up the task's index.
+    /// Elements named by id (`robot[linac]`) become their indices.
     fn resolved(&self, doc: &DocumentMut) -> Result<KeyPath, String> {
+        let path = self.controller_resolved(doc)?;
+        resolve_ids(doc, &path)
+    }
+
+    fn controller_resolved(&self, doc: &DocumentMut) -> Result<KeyPath, String> {
         let Some((Seg::Key(first), rest)) = self.path.0.split_first() else {
             return Ok(self.path.clone());
         };
@@ -96,6 +102,8 @@ impl Override {
             walked = match seg {
                 Seg::Key(k) => walked.key(k),
                 Seg::Index(i) => walked.index(*i),
+                // Resolved to indices above.
+                Seg::Id(_) => return Err(err(format!("`{path}`: an id was not resolved"))),
             };
             node = node
                 .child(seg)
@@ -132,6 +140,80 @@ impl Override {
             }
         }
         Ok(path)
+    }
+}
+
+/// `path` with each element named by id (`robot[linac]`) replaced by its index: the one
+/// table of that array whose `id` is the name, or for an array without ids (`task`) whose
+/// `device` is. The error names the ids there are.
+fn resolve_ids(doc: &DocumentMut, path: &KeyPath) -> Result<KeyPath, String> {
+    if !path.0.iter().any(|s| matches!(s, Seg::Id(_))) {
+        return Ok(path.clone());
+    }
+    let mut out = KeyPath::root();
+    // Past the end of the document the rest is kept as given: the writer creates missing
+    // tables and reports missing indices.
+    let mut node: Option<&Item> = Some(doc.as_item());
+    for seg in &path.0 {
+        let (resolved, here) = match seg {
+            Seg::Key(k) => (seg.clone(), node.and_then(|it| it.get(k.as_str()))),
+            Seg::Index(i) => (seg.clone(), node.and_then(|it| it.get(*i))),
+            Seg::Id(name) => {
+                let Some(it) = node else {
+                    return Err(format!("`{out}` does not exist in the scene"));
+                };
+                let i = named_entry(it, name, &out)?;
+                (Seg::Index(i), it.get(i))
+            }
+        };
+        out.0.push(resolved);
+        node = here;
+    }
+    Ok(out)
+}
+
+/// The index of the entry of the array `array` (at `at`) named `name`.
+fn named_entry(array: &Item, name: &str, at: &KeyPath) -> Result<usize, String> {
+    let n = match array {
+        Item::ArrayOfTables(a) => a.len(),
+        Item::Value(Value::Array(a)) => a.len(),
+        _ => return Err(format!("`{at}` is not an array: `[{name}]` names nothing")),
+    };
+    let named = |key: &str| -> Vec<(usize, String)> {
+        (0..n)
+            .filter_map(|i| {
+                let v = array.get(i)?.get(key)?.as_str()?;
+                Some((i, v.to_string()))
+            })
+            .collect()
+    };
+    let ids = named("id");
+    let by = if ids.is_empty() { named("device") } else { ids };
+    let hits: Vec<usize> = by
+        .iter()
+        .filter(|(_, v)| v == name)
+        .map(|(i, _)| *i)
+        .collect();
+    match hits.as_slice() {
+        [i] => Ok(*i),
+        [] => {
+            let there: Vec<&str> = by.iter().map(|(_, v)| v.as_str()).collect();
+            Err(format!(
+                "`{at}` has no entry `{name}` (there are: {})",
+                if there.is_empty() {
+                    "none with an id".to_string()
+                } else {
+                    there.join(", ")
+                }
+            ))
+        }
+        _ => Err(format!(
+            "`{at}[{name}]` is ambiguous: entries {} are all `{name}`; write an index",
+            hits.iter()
+                .map(|i| i.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        )),
     }
 }
 
@@ -194,6 +276,32 @@ mod tests {
         // Untouched lines keep their place.
         let out = apply(text, "scene.seed=7")?;
         assert_eq!(out.lines().nth(4), Some("id = \"a\""));
+        Ok(())
+    }
+
+    #[test]
+    fn entries_are_addressed_by_id_and_tasks_by_device() -> TestResult {
+        let text = "[[robot]]\nid = \"elbow\"\n\n[[robot]]\nid = \"linac\"\nservo = { latency_ms = 2 }\n\n[[task]]\ndevice = \"linac\"\nrate_hz = 100\n";
+        let t: toml::Table = toml::from_str(&apply(text, "robot[linac].servo.latency_ms=9")?)?;
+        assert_eq!(t["robot"][1]["servo"]["latency_ms"].as_integer(), Some(9));
+        assert!(t["robot"][0].get("servo").is_none());
+        let t: toml::Table = toml::from_str(&apply(text, "task[linac].rate_hz=50")?)?;
+        assert_eq!(t["task"][0]["rate_hz"].as_integer(), Some(50));
+        let e = apply(text, "robot[kuka].servo.latency_ms=1")
+            .err()
+            .ok_or("accepted")?;
+        assert!(
+            e.to_string()
+                .contains("no entry `kuka` (there are: elbow, linac)"),
+            "{e}"
+        );
+        let two = format!("{text}\n[[task]]\ndevice = \"linac\"\n");
+        let e = apply(&two, "task[linac].rate_hz=1")
+            .err()
+            .ok_or("accepted")?;
+        assert!(e.to_string().contains("ambiguous"), "{e}");
+        let e = apply(text, "scene[x].seed=1").err().ok_or("accepted")?;
+        assert!(e.to_string().contains("does not exist"), "{e}");
         Ok(())
     }
 

@@ -563,6 +563,7 @@ fn get_at<'a>(v: &'a toml::Value, path: &KeyPath) -> Option<&'a toml::Value> {
     path.0.iter().try_fold(v, |v, seg| match seg {
         Seg::Key(k) => v.get(k.as_str()),
         Seg::Index(i) => v.get(*i),
+        Seg::Id(_) => None,
     })
 }
 
@@ -570,6 +571,7 @@ fn get_at_mut<'a>(v: &'a mut toml::Value, path: &KeyPath) -> Option<&'a mut toml
     path.0.iter().try_fold(v, |v, seg| match seg {
         Seg::Key(k) => v.get_mut(k.as_str()),
         Seg::Index(i) => v.get_mut(*i),
+        Seg::Id(_) => None,
     })
 }
 
@@ -643,7 +645,7 @@ fn known_keys(path: &KeyPath) -> &'static [&'static str] {
         .iter()
         .filter_map(|s| match s {
             Seg::Key(k) => Some(k.as_str()),
-            Seg::Index(_) => None,
+            Seg::Index(_) | Seg::Id(_) => None,
         })
         .collect();
     let parent = &keys[..keys.len().saturating_sub(1)];

@@ -100,7 +100,7 @@ impl<'de> Deserialize<'de> for Element {
 }
 
 /// A whole scene file.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 pub struct SceneFile {
     /// `[scene]`: name, timing, seed.
     pub scene: SceneSection,
@@ -112,9 +112,11 @@ pub struct SceneFile {
     pub body: Vec<BodySection>,
     /// `[[task]]`: control tasks, each naming the device it commands.
     #[serde(default)]
+    #[schemars(schema_with = "task_schema")]
     pub task: Vec<toml::Value>,
     /// The `[controller]` of scenes before medrob 0.2: rejected with what to write instead.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(skip)]
     pub controller: Option<toml::Value>,
     /// `[patient]`: the phantom patient, its breathing and shifts.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -146,7 +148,7 @@ pub struct SceneFile {
 }
 
 /// `[[hand]]`: the surgeon's hand (book §9.1), a seeded motion source writing an input.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct HandSection {
     /// Unique id: its input channel's (and `<id>.clutch` for its pedal).
@@ -201,7 +203,7 @@ fn default_hand_stiffness() -> f64 {
 }
 
 /// `intended = { still_mm | circle | path | raster }` of a `[[hand]]` (mm, in its frame).
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum IntendedSpec {
     /// Held still at a point (mm).
@@ -242,7 +244,7 @@ pub enum IntendedSpec {
 }
 
 /// `tremor = { amplitude_mm, band_hz, components }` of a `[[hand]]`.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct TremorSection {
     /// Amplitude of each component (mm). Default 0.1 (spec §3.2 [X]).
@@ -274,7 +276,7 @@ fn default_one_count() -> usize {
 }
 
 /// `drift = { sigma_mm_per_sqrt_s, correction_s }` of a `[[hand]]`.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct DriftSection {
     /// The walk's spread (mm/√s).
@@ -289,7 +291,7 @@ fn default_drift_tau() -> f64 {
 }
 
 /// `[[force_sensor]]`: a force/torque sensor between a robot's flange and its tool.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ForceSensorSection {
     /// Unique id.
@@ -330,7 +332,7 @@ fn default_ft_noise_nm() -> f64 {
 }
 
 /// `effector = { bur_radius_mm } | { probe_radius_mm }` of a `[[robot]]`: what its tool does.
-#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum EffectorSpec {
     /// A spherical bur: removes the bone of a removable body while on.
@@ -353,7 +355,7 @@ fn default_gravity() -> f64 {
 }
 
 /// `[scene]`.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 pub struct SceneSection {
     /// Human-readable name.
     pub name: String,
@@ -385,7 +387,7 @@ fn default_length_unit() -> f64 {
 }
 
 /// A pose: translation (m) then rotation by roll-pitch-yaw (deg), `R(z,yaw)R(y,pitch)R(x,roll)`.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, Default)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, Default, schemars::JsonSchema)]
 pub struct PoseSpec {
     /// Position (m). Default origin.
     #[serde(default, deserialize_with = "vec3")]
@@ -396,7 +398,7 @@ pub struct PoseSpec {
 }
 
 /// `[[robot]]`.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 pub struct RobotSection {
     /// Unique id, used by controllers, metrics and the recording.
     pub id: String,
@@ -425,7 +427,7 @@ pub struct RobotSection {
 }
 
 /// `instrument = { shape, pose, radiopaque }` of a `[[robot]]`: a solid carried by its flange.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct InstrumentSection {
     /// Its geometry (a cylinder or capsule along its z, a box, a sphere).
@@ -450,7 +452,7 @@ fn default_latency() -> f64 {
 }
 
 /// `servo = { .. }` of a robot: the position-servo model (see `sim::servo::ServoModel`).
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 pub struct ServoSection {
     /// First-order lag bandwidth (Hz). Default 8.
     #[serde(default = "default_bandwidth")]
@@ -470,7 +472,7 @@ impl Default for ServoSection {
 }
 
 /// How a body moves.
-#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum BodyKindSpec {
     /// Fixed in the room (table, wall).
@@ -482,7 +484,7 @@ pub enum BodyKindSpec {
 }
 
 /// Primitive shape kinds.
-#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum ShapeKindSpec {
     /// Box of full size `size_m`.
@@ -496,7 +498,7 @@ pub enum ShapeKindSpec {
 }
 
 /// `shape = { kind = "box", size_m = [..] }` and the like.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 pub struct ShapeSpec {
     /// Which primitive.
     pub kind: ShapeKindSpec,
@@ -520,7 +522,7 @@ fn default_friction() -> f64 {
 }
 
 /// `[[body]]`.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 pub struct BodySection {
     /// Unique id.
     pub id: String,
@@ -576,7 +578,7 @@ pub struct BodySection {
 }
 
 /// `removable = { centre_mm, half_mm, spacing_mm }` of a `[[body]]`.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RemovableSection {
     /// Centre of the voxel box (mm, body frame).
@@ -589,7 +591,7 @@ pub struct RemovableSection {
 }
 
 /// `stiffness = { n_per_mm, damping_ns_per_mm }` of a `[[body]]`.
-#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct StiffnessSection {
     /// k (N/mm).
@@ -600,7 +602,7 @@ pub struct StiffnessSection {
 }
 
 /// `xray_spheres = { centres_mm, radius_mm }` of a `[[body]]`.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct XraySpheresSection {
     /// Their centres in the body frame (mm).
@@ -617,7 +619,7 @@ fn default_sphere_radius_mm() -> f64 {
 /// `stereotaxic_frame = { … }` of a `[[body]]` (book §1.1.3; spec registration.md §9.2):
 /// the Leksell-like localizer box of the spec (three N's, L = W = 120 mm, faces at
 /// x = ∓100 mm and y = +120 mm, z from 0 to 120 mm).
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct StereotaxicFrameSection {
     /// `body_from_frame`: the frame's origin (its base's centroid) and axes (z along the
@@ -649,7 +651,7 @@ fn default_contact_noise_mm() -> f64 {
 
 /// `setup_error = { xyz_mm, rpy_deg }` of a `[[body]]`: the planned pose is the body's start
 /// pose moved by this, in the body's frame.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SetupErrorSection {
     /// Translation (mm).
@@ -671,7 +673,7 @@ impl SetupErrorSection {
 }
 
 /// What a radiopaque body is made of, as x-rays see it.
-#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum RadiopaqueSpec {
     /// Metal (rods, instruments): brightest.
@@ -695,7 +697,7 @@ impl RadiopaqueSpec {
 }
 
 /// The procedural CT phantoms a body may carry.
-#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum PhantomSpec {
     /// An adult head: scalp, three-layer skull, brain, a tumour (180 × 220 × 200 mm).
@@ -705,7 +707,7 @@ pub enum PhantomSpec {
 }
 
 /// `ct = { .. }` of a `[[body]]`.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct BodyCtSection {
     /// The phantom, in the body's frame (its origin at the body's origin).
@@ -725,7 +727,7 @@ fn default_ct_spacing_mm() -> f64 {
 }
 
 /// Motion kinds of kinematic bodies.
-#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum MotionKindSpec {
     /// `pose + axis · amplitude · sin(2π t / period + phase)`.
@@ -739,7 +741,7 @@ pub enum MotionKindSpec {
 }
 
 /// `motion = { .. }` of a kinematic body.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 pub struct MotionSpec {
     /// sinusoid or waypoints.
     pub kind: MotionKindSpec,
@@ -784,7 +786,7 @@ pub struct MotionSpec {
 }
 
 /// One timed pose of a waypoint motion.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 pub struct MotionPoint {
     /// Time (s) from the start of the run (before jitter).
     pub t_s: f64,
@@ -797,7 +799,7 @@ pub struct MotionPoint {
 }
 
 /// Control modes.
-#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum ControlModeSpec {
     /// Timed joint waypoints per robot, cubic interpolation (book Ex. 4.8).
@@ -859,7 +861,7 @@ impl TaskSection {
 
 /// The stack keys of a `[[task]]` of any executor (style.md §6): its correctors (run before
 /// the executor, in order), its safety checks (run after it), and their parameter tables.
-#[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct StackSection {
     /// Corrector kinds ([`CorrectorKind::NAMES`]).
@@ -899,7 +901,7 @@ pub struct StackSection {
 
 /// `[task.frame_registration]`: mode 1's registration of a plan on CT slices to a
 /// stereotaxic frame.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct FrameRegistrationSection {
     /// The `ct_slice` imager whose slices the plan is on; default the scene's only one.
@@ -936,7 +938,7 @@ fn default_half() -> f64 {
 }
 
 /// `[task.fixation_watchdog]`: holds the device for good once the stereotaxic frame moved.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct FixationWatchdogSection {
     /// The `[[body]]` whose frame's contact sensor it reads; default the scene's only frame.
@@ -965,7 +967,7 @@ fn default_fixation_age_ms() -> f64 {
 }
 
 /// `[task.drr_registration]`: mode 2 on stereo x-rays registered to a body's CT.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct DrrRegistrationSection {
     /// The stereo x-ray imager read (it must take images); default the scene's only one.
@@ -1065,7 +1067,7 @@ fn default_refine_renders() -> usize {
 }
 
 /// `[task.point_registration]`: register the plan on a digitiser's points.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PointRegistrationSection {
     /// The `[[digitise]]` whose points are registered.
@@ -1101,7 +1103,7 @@ fn default_min_surface_points() -> usize {
 }
 
 /// `[task.follow_reference]`: the plan rides on the registered reference base.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct FollowReferenceSection {
     /// A larger jump of the plan between two readings (mm) halts it. Default 50.
@@ -1135,7 +1137,7 @@ impl StackSection {
 }
 
 /// Correlation model kinds of `[task.motion_compensation]` (motion spec §3, §9).
-#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum CorrelationModelSpec {
     /// M0 two-point.
@@ -1157,7 +1159,9 @@ pub enum CorrelationModelSpec {
 }
 
 /// `surrogate` of `[task.motion_compensation]`.
-#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
+#[derive(
+    Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum SurrogateSpec {
     /// The coordinate along the markers' principal direction of motion (spec §3.1).
@@ -1169,7 +1173,7 @@ pub enum SurrogateSpec {
 }
 
 /// `[task.motion_compensation]`: control mode 3 (control spec §4.5; motion spec §3–4, §9).
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct MotionCompensationSection {
     /// The tracker of the chest markers; default the scene's only one.
@@ -1235,7 +1239,7 @@ pub struct MotionCompensationSection {
 /// corrections move the device, the delay between the commanded displacement and the tool's
 /// tracked displacement (spec §1.3's shift estimate) replaces `device_latency_ms`, and the
 /// predictors restart over the new horizon.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct LatencyCalibrationSection {
     /// The tool (a `[[tool]]` id on the task's robot, watched by the surrogate's tracker).
@@ -1278,7 +1282,7 @@ fn default_svr_epsilon() -> f64 {
 }
 
 /// `[task.motion_compensation.prediction]`: the predictor (motion spec §4, defaults §9).
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PredictionSection {
     /// `none`, `extrapolate`, `mulin`, `lms`, `nlms`, `wlms`, `fast_lane`, `svr`, `aosvr` or
@@ -1379,7 +1383,7 @@ fn default_prediction_method() -> crate::motion::predictors::Method {
 
 /// `[task.beam_enable]`: when a motion-compensated LINAC's beam may be on (control spec
 /// §4.5). The surrogate watched is the task's `motion_compensation` one.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct BeamEnableSection {
     /// The oldest surrogate reading the beam may rely on (ms). Default 100.
@@ -1433,7 +1437,7 @@ fn default_model_age_s() -> f64 {
 }
 
 /// `[task.image_guided]`: control mode 2 (control spec §4.4).
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ImageGuidedSection {
     /// The x-ray imager read; default the scene's only one.
@@ -1463,7 +1467,7 @@ fn default_stop_mm() -> f64 {
 }
 
 /// `[task.hold_when_stale]`: hold the device while a tracked tool's measurement is stale.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct HoldWhenStaleSection {
     /// The tool watched (a `[[tool]]` id).
@@ -1482,7 +1486,7 @@ fn default_max_age_ms() -> f64 {
 
 /// `[[task]] executor = "joint_trajectory"`: timed joint waypoints, cubic interpolation
 /// (book Ex. 4.8).
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 pub struct JointTaskSection {
     /// The robot commanded.
     pub device: String,
@@ -1497,7 +1501,7 @@ pub struct JointTaskSection {
 
 /// `[[task]] executor = "cartesian_path"`: timed tool poses, closed-form IK at every
 /// control tick.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 pub struct PathTaskSection {
     /// The robot commanded.
     pub device: String,
@@ -1512,7 +1516,7 @@ pub struct PathTaskSection {
 }
 
 /// `[[task]] executor = "carm_aim"`: beam targets of a C-arm.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 pub struct AimTaskSection {
     /// The C-arm commanded.
     pub device: String,
@@ -1530,7 +1534,7 @@ pub struct AimTaskSection {
 }
 
 /// `[[task]] executor = "virtual_wall"`: control mode 4.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 pub struct WallTaskSection {
     /// The arm holding the bur.
     pub device: String,
@@ -1544,7 +1548,7 @@ pub struct WallTaskSection {
 }
 
 /// `[task.virtual_wall]`.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct WallSection {
     /// The `[[body]]` cut: the plan is in its frame (a `removable` bone).
@@ -1606,7 +1610,7 @@ fn default_wall_speed() -> f64 {
 }
 
 /// `[[task]] executor = "master_console"`: mode 5's master.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 pub struct ConsoleTaskSection {
     /// The master arm (held by a `[[hand]]`).
     pub device: String,
@@ -1621,7 +1625,9 @@ pub struct ConsoleTaskSection {
 }
 
 /// The tremor filters of spec §3.2.2.
-#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, Default)]
+#[derive(
+    Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, Default, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum TremorFilterSpec {
     /// TF-B: the à trous bands (default).
@@ -1634,7 +1640,9 @@ pub enum TremorFilterSpec {
 }
 
 /// TF-A's regressor.
-#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, Default)]
+#[derive(
+    Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, Default, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum RegressorSpec {
     /// A least-squares line in time (the deterministic reference).
@@ -1647,7 +1655,7 @@ pub enum RegressorSpec {
 }
 
 /// `[task.master_console]`.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ConsoleSection {
     /// The tremor filter. Default `bands`.
@@ -1721,7 +1729,7 @@ fn default_delta_mm() -> f64 {
 }
 
 /// `feedback = { force_sensor, replicator, gain }` of a console.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct FeedbackSection {
     /// The replicator's `[[force_sensor]]`.
@@ -1732,7 +1740,7 @@ pub struct FeedbackSection {
 }
 
 /// `[[task]] executor = "replication"`: mode 5's replicator.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 pub struct ReplicationTaskSection {
     /// The replicator arm.
     pub device: String,
@@ -1746,7 +1754,7 @@ pub struct ReplicationTaskSection {
 }
 
 /// `[task.replication]`.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ReplicationSection {
     /// The master arm (its `master_console` task).
@@ -1771,7 +1779,7 @@ fn default_scale() -> f64 {
 }
 
 /// One piece of a planned region (mm, deg, in the bone's frame).
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum RegionPieceSpec {
     /// A box.
@@ -1841,7 +1849,7 @@ pub enum RegionPieceSpec {
 
 /// `{ total_knee = { cut, … } }`: a total knee's cut (mm, deg); the sizes default to a
 /// mid-size implant.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct TotalKneeSpec {
     /// `distal`, `anterior`, `posterior`, `anterior_chamfer`, `posterior_chamfer` or
@@ -1899,7 +1907,7 @@ fn default_tka_slope() -> f64 {
 }
 
 /// A timed tool pose.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 pub struct PoseWaypoint {
     /// Arrival time (s).
     pub t_s: f64,
@@ -1919,7 +1927,7 @@ pub struct PoseWaypoint {
 }
 
 /// Aim the beam through `point_m` along `direction` (source → detector) by `t_s`.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 pub struct AimTarget {
     /// Arrival time (s).
     pub t_s: f64,
@@ -1939,7 +1947,7 @@ fn default_aim_hold() -> f64 {
 }
 
 /// A timed joint waypoint.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 pub struct WaypointSpec {
     /// Arrival time (s).
     pub t_s: f64,
@@ -1952,7 +1960,7 @@ pub struct WaypointSpec {
 }
 
 /// `[[expect]]`: `min ≤ metric ≤ max`.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 pub struct ExpectSection {
     /// Metric name as listed in the report.
     pub metric: String,
@@ -1965,7 +1973,7 @@ pub struct ExpectSection {
 }
 
 /// `[patient]`: the phantom patient (spec motion.md §2.2 "3-D phantom").
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 pub struct PatientSection {
     /// Anatomy file (`assets/phantoms/…`, or `shipped:chest`).
     pub anatomy: String,
@@ -1990,7 +1998,7 @@ fn default_heart_hz() -> f64 {
 }
 
 /// `[patient.breathing]`: a preset of generator G, or a recorded trace.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 pub struct BreathingSection {
     /// `R0` (sine), `R1` (realistic) or `H1` (hysteresis pair); default R1 without a trace.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -2014,7 +2022,7 @@ pub struct BreathingSection {
 
 /// `[[patient.shift]]`: the whole patient moves by `xyz_mm` (patient frame: LR, SI, AP)
 /// from `t_s` over `duration_s`.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 pub struct ShiftSection {
     /// Start (s).
     pub t_s: f64,
@@ -2031,7 +2039,7 @@ fn default_shift_duration() -> f64 {
 }
 
 /// `[patient.random_shifts]`: shifts drawn from the seed (Poisson times, uniform offsets).
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 pub struct RandomShiftsSection {
     /// Mean shifts per minute.
     pub per_minute: f64,
@@ -2040,7 +2048,7 @@ pub struct RandomShiftsSection {
 }
 
 /// `[[tool]]`: a marker set in its own frame, carried by a robot's flange or a body.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 pub struct ToolSection {
     /// Tool id.
     pub id: String,
@@ -2063,7 +2071,7 @@ pub struct ToolSection {
 }
 
 /// Tracker kinds.
-#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum TrackerKindSpec {
     /// An infrared stereo camera (spec registration §10.2).
@@ -2075,7 +2083,7 @@ pub enum TrackerKindSpec {
 /// `[[tracker]]` of `kind = "magnetic"`: a field generator with a cubic working volume
 /// centred on its pose, no line of sight, noise that doubles from the centre to the faces
 /// and a bias near metal bodies (spec registration §10.3; defaults [A]).
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 pub struct MagneticTrackerSection {
     /// Tracker id.
     pub id: String,
@@ -2128,7 +2136,7 @@ fn default_magnetic_noise_deg() -> f64 {
 /// `metal = { .. }` of a body: it distorts a magnetic tracker's field, biasing a sensor at
 /// distance d from the body's centre by `bias_mm · (reach_mm / d)³`, away from it, with d
 /// taken as at least reach_mm (spec registration §10.3).
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 pub struct MetalSection {
     /// c: the bias at distance reach_mm (mm).
     pub bias_mm: f64,
@@ -2137,7 +2145,7 @@ pub struct MetalSection {
 }
 
 /// `[[tracker]]`: an optical tracking camera (spec registration §10.2; defaults [A]).
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 pub struct TrackerSection {
     /// Tracker id.
     pub id: String,
@@ -2206,7 +2214,9 @@ pub struct TrackerSection {
 }
 
 /// Tracker noise models.
-#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
+#[derive(
+    Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum NoiseModelSpec {
     /// 3-D noise in the camera frame.
@@ -2258,7 +2268,7 @@ fn default_burst() -> f64 {
 }
 
 /// Imager kinds.
-#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum ImagerKindSpec {
     /// Two fixed x-ray source/detector pairs (robotic radiosurgery rooms).
@@ -2272,7 +2282,7 @@ pub enum ImagerKindSpec {
 /// `[[imager]]`: an x-ray imager. A `stereo_xray` localises the patient's fiducials from two
 /// fixed views (and takes their pixel images when `image` is given); a `c_arm` takes pixel
 /// images along a C-arm robot's beam.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 pub struct ImagerSection {
     /// Imager id.
     pub id: String,
@@ -2343,7 +2353,7 @@ pub struct ImagerSection {
 /// `distortion = { … }` of a `c_arm` imager (spec registration.md §2.7 [A], book Example
 /// 5.7): the image intensifier's pincushion and S-distortion, and a calibration disk of
 /// 11 × 11 crosses at 20 mm pitch on the detector whose detected positions each image carries.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct DistortionSection {
     /// The pincushion coefficient k1 (mm⁻²). Default 2e-7.
@@ -2370,7 +2380,7 @@ fn default_disk_noise_px() -> f64 {
 }
 
 /// `slices = { … }` of a `ct_slice` imager: where its slices lie and how they are imaged.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CtSlicesSection {
     /// `world_from_scanner`: slice k is the plane z = `offsets_mm[k]` of this frame, its
@@ -2403,7 +2413,7 @@ fn default_slice_noise_hu() -> f64 {
 /// `image = { … }` of an imager: the pixel images of the patient each acquisition takes
 /// (exact line integrals through the patient's CT phantom at the exposure, spec
 /// registration.md §2.3).
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ImageSection {
     /// Pixels along each side of the square detector. Default 256.
@@ -2440,7 +2450,7 @@ fn default_mu_water() -> f64 {
 }
 
 /// `four_d_ct = { … }` of an imager: the planning 4D CT, one breathing cycle in K phases.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct FourDctSection {
     /// K, the phases. Default 10.
@@ -2480,11 +2490,11 @@ pub const DEFAULT_CARM_SID_M: f64 = 1.0;
 pub const DEFAULT_XRAY_NOISE_MM: f64 = 0.15;
 
 /// Three numbers `[x, y, z]` in a list of points.
-#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 pub struct Xyz(#[serde(deserialize_with = "vec3")] pub [f64; 3]);
 
 /// Calibration kinds.
-#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum CalibrationKindSpec {
     /// A tracked pointer pivoted in a divot: its tip offset.
@@ -2496,7 +2506,7 @@ pub enum CalibrationKindSpec {
 }
 
 /// `[[calibration]]`: a calibration run in the room on what a tracker delivers.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 pub struct CalibrationSection {
     /// Id (its metrics are `<id>.<metric>`).
     pub id: String,
@@ -2545,7 +2555,7 @@ fn default_calibration_hz() -> f64 {
 /// `[[digitise]]`: the surgeon's hand touches landmarks on a body with a tracked pointer,
 /// pressing a pedal at each, then swipes the pointer over the body's surface; the digitiser
 /// takes the tip's points relative to a reference base.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct DigitiseSection {
     /// Id (its metrics are `<id>.<metric>`).
@@ -2603,7 +2613,7 @@ fn default_lift_mm() -> f64 {
 }
 
 /// `swipe = { .. }` of a `[[digitise]]`: a spiral over a cap of the body's surface.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SwipeSection {
     /// How long the swipe takes (s).
@@ -2634,4 +2644,67 @@ fn default_cap_deg() -> f64 {
 
 fn default_turns() -> f64 {
     6.0
+}
+
+/// The properties of `T`'s own schema (inline, not a reference).
+fn schema_properties<T: schemars::JsonSchema>(
+    g: &mut schemars::SchemaGenerator,
+) -> (
+    serde_json::Map<String, serde_json::Value>,
+    Vec<serde_json::Value>,
+) {
+    let s = T::json_schema(g).to_value();
+    let props = s
+        .get("properties")
+        .and_then(serde_json::Value::as_object)
+        .cloned()
+        .unwrap_or_default();
+    let required = s
+        .get("required")
+        .and_then(serde_json::Value::as_array)
+        .cloned()
+        .unwrap_or_default();
+    (props, required)
+}
+
+/// The JSON Schema of `[[task]]` (`medrob schema`): an array of tables, each one executor's
+/// keys with the stack's, as the loader reads them (the stack's keys apart).
+fn task_schema(g: &mut schemars::SchemaGenerator) -> schemars::Schema {
+    let (stack, _) = schema_properties::<StackSection>(g);
+    let kinds = [
+        ("joint_trajectory", schema_properties::<JointTaskSection>(g)),
+        ("cartesian_path", schema_properties::<PathTaskSection>(g)),
+        ("carm_aim", schema_properties::<AimTaskSection>(g)),
+        ("virtual_wall", schema_properties::<WallTaskSection>(g)),
+        ("master_console", schema_properties::<ConsoleTaskSection>(g)),
+        (
+            "replication",
+            schema_properties::<ReplicationTaskSection>(g),
+        ),
+    ];
+    let one_of: Vec<serde_json::Value> = kinds
+        .into_iter()
+        .map(|(name, (mut props, required))| {
+            for (k, v) in &stack {
+                props.insert(k.clone(), v.clone());
+            }
+            props.insert(
+                "executor".into(),
+                serde_json::json!({ "const": name, "description": "The task's executor." }),
+            );
+            serde_json::json!({
+                "title": format!("task: {name}"),
+                "type": "object",
+                "properties": props,
+                "required": required,
+                "additionalProperties": false,
+            })
+        })
+        .collect();
+    let schema = serde_json::json!({
+        "description": "`[[task]]`: control tasks, each naming the device it commands, its executor, and its stack (correctors, safety checks and their tables).",
+        "type": "array",
+        "items": { "oneOf": one_of },
+    });
+    schemars::Schema::try_from(schema).unwrap_or_default()
 }
