@@ -44,6 +44,7 @@ pub mod room;
 pub mod run;
 pub mod scene;
 pub mod sensors;
+pub mod serve;
 pub mod session;
 pub mod sim;
 pub mod sources;

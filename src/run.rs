@@ -48,7 +48,7 @@ pub fn run(model: impl Into<Arc<Model>>, opts: &RunOptions) -> Result<Report, Ru
         .as_ref()
         .map_or(&[][..], |l| l.records.as_slice());
     let mut next_input = 0;
-    let bar = progress_bar(opts.progress, session.model().n_ticks);
+    let bar = progress_bar(opts.progress, session.model().n_ticks, "ticks");
     while !session.is_over() {
         if opts
             .stop
@@ -82,15 +82,17 @@ pub fn run(model: impl Into<Arc<Model>>, opts: &RunOptions) -> Result<Report, Ru
     session.finish()
 }
 
-fn progress_bar(wanted: bool, n: u64) -> Option<indicatif::ProgressBar> {
+/// A progress bar over `n` `unit`s on stderr, only when `wanted` and stderr is a terminal
+/// (a log file gets no bar codes).
+pub fn progress_bar(wanted: bool, n: u64, unit: &str) -> Option<indicatif::ProgressBar> {
     use std::io::IsTerminal;
-    if !wanted || !std::io::stderr().is_terminal() {
+    if !wanted || n == 0 || !std::io::stderr().is_terminal() {
         return None;
     }
     let bar = indicatif::ProgressBar::new(n);
-    if let Ok(style) =
-        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} ticks  {elapsed} ~{eta} left")
-    {
+    if let Ok(style) = indicatif::ProgressStyle::with_template(&format!(
+        "{{bar:40}} {{pos}}/{{len}} {unit}  {{elapsed}} ~{{eta}} left"
+    )) {
         bar.set_style(style);
     }
     Some(bar)

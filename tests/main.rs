@@ -13,6 +13,7 @@ mod recording;
 mod scenes;
 mod schema;
 mod sensing;
+mod serve;
 mod study;
 mod touch;
 mod world;

@@ -192,15 +192,8 @@ fn reports(out: &Path) -> usize {
 fn worker_pid(out: &Path) -> Option<u32> {
     let deadline = Instant::now() + Duration::from_secs(30);
     while Instant::now() < deadline {
-        for e in std::fs::read_dir("/proc").ok()?.flatten() {
-            let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
-                continue;
-            };
-            let cmd = std::fs::read(e.path().join("cmdline")).unwrap_or_default();
-            let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
-            if cmd.contains("--index") && cmd.contains(s(out)) {
-                return Some(pid);
-            }
+        if let Some(pid) = worker_pid_now(out) {
+            return Some(pid);
         }
         std::thread::sleep(Duration::from_millis(20));
     }

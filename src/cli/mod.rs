@@ -12,6 +12,7 @@ pub mod predict;
 pub mod register;
 pub mod run;
 pub mod schema;
+pub mod serve;
 pub mod sweep;
 pub mod trace;
 pub mod validate;
@@ -40,6 +41,9 @@ enum Command {
     /// (`--index`), or as a Slurm / Kubernetes job array (`--emit`); `sweep collect` merges
     /// the runs into one table (Parquet, CSV, per-group summaries).
     Sweep(sweep::Args),
+    /// Serve a scene as a live room over OpenIGTLink (3D Slicer, PLUS clients): tracked
+    /// tools and x-rays out, targets and start/pause/stop in.
+    Serve(serve::Args),
     /// Check a scene without running it.
     Validate(validate::Args),
     /// Print the JSON Schema of scene files, for editors (completion, checks as you type).
@@ -95,6 +99,7 @@ pub fn main() -> ExitCode {
     match cli.command {
         Command::Run(a) => run::main(a),
         Command::Sweep(a) => sweep::main(a),
+        Command::Serve(a) => serve::main(a),
         Command::Validate(a) => validate::main(a),
         Command::Schema(a) => schema::main(a),
         Command::List(a) => list::main(a),

@@ -41,7 +41,7 @@ pub struct Args {
 
 /// SIGINT and SIGTERM set the flag the run loop polls, so an interrupted run still writes
 /// its report and a recording that opens; a second SIGINT ends the process at once.
-fn stop_on_signals() -> Arc<AtomicBool> {
+pub fn stop_on_signals() -> Arc<AtomicBool> {
     use signal_hook::consts::{SIGINT, SIGTERM};
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [SIGINT, SIGTERM] {

@@ -333,7 +333,7 @@ fn local(study: &Study, path: &Path, a: &Args) -> ExitCode {
         .collect();
     let skipped = study.points.len() - todo.len();
     let stop = stop_on_signals();
-    let bar = progress_bar(!a.quiet, todo.len() as u64);
+    let bar = crate::run::progress_bar(!a.quiet, todo.len() as u64, "runs");
     let started = Instant::now();
     let mut queue = todo.iter().copied();
     let mut running: Vec<Worker> = Vec::new();
@@ -482,20 +482,6 @@ fn record_failure(out: &Path, study: &Study, p: &Point, reason: &str) {
     })
     .unwrap_or_default();
     let _ = crate::files::write(&folder(out, p).join("failure.json"), text);
-}
-
-fn progress_bar(wanted: bool, n: u64) -> Option<indicatif::ProgressBar> {
-    use std::io::IsTerminal;
-    if !wanted || !std::io::stderr().is_terminal() || n == 0 {
-        return None;
-    }
-    let bar = indicatif::ProgressBar::new(n);
-    if let Ok(style) =
-        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} runs  {elapsed} ~{eta} left")
-    {
-        bar.set_style(style);
-    }
-    Some(bar)
 }
 
 /// A path as an absolute one (a job runs from its own working folder).
