@@ -1,8 +1,9 @@
-//! A run's expectations as JUnit XML, the form CI systems (GitLab, Jenkins, GitHub's test
-//! reporters) show: one `<testsuite>` for the scene, one `<testcase>` per expectation with its
-//! value and bound in the message, and a `run completed` case when the run stopped early. An
-//! unmet expectation or an incomplete run is a `<failure>`, never an `<error>`: the scene ran,
-//! and its result was measured.
+//! Runs' expectations as JUnit XML, the form CI systems (GitLab, Jenkins, GitHub's test
+//! reporters) show: one `<testsuite>` per run (the scene's, or each study point's, named
+//! `study[index]`), one `<testcase>` per expectation with its value and bound in the message,
+//! and a `run completed` case when the run stopped early or left no report. An unmet
+//! expectation or an incomplete run is a `<failure>`, never an `<error>`: the scene ran, and
+//! its result was measured.
 
 use std::fmt::Write;
 
