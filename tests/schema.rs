@@ -22,6 +22,15 @@ pub fn python() -> PathBuf {
     PathBuf::from(String::from_utf8_lossy(&out.stdout).trim())
 }
 
+/// The tests' Python as a command, without the `LD_LIBRARY_PATH` cargo sets for tests (its
+/// build folders): with it, pyarrow aborts at import under `cargo test` ("terminate called
+/// without an active exception"); run by hand, or without it, it reads the tables.
+pub fn python_command() -> Command {
+    let mut c = Command::new(python());
+    c.env_remove("LD_LIBRARY_PATH");
+    c
+}
+
 /// A scene file as the JSON a schema validator reads (TOML datetimes as strings).
 fn scene_json(text: &str) -> Option<serde_json::Value> {
     let v: toml::Value = toml::from_str(text).ok()?;
@@ -125,7 +134,7 @@ for line in (d / "cases.txt").read_text().splitlines():
               first.message[:300] if first else "no error", "at", list(first.path) if first else "")
 sys.exit(1 if bad else 0)
 "#;
-    let checked = Command::new(python())
+    let checked = python_command()
         .arg("-c")
         .arg(script)
         .arg(&dir)

@@ -61,7 +61,7 @@ impl Server {
 
 /// Runs the Python client; its JSON answer.
 fn client(args: &[&str]) -> serde_json::Value {
-    let out = Command::new(crate::schema::python())
+    let out = crate::schema::python_command()
         .arg(root().join("tests/python/igtl_client.py"))
         .args(args)
         .output()
