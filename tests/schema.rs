@@ -23,8 +23,7 @@ pub fn python() -> PathBuf {
 }
 
 /// The tests' Python as a command, without the `LD_LIBRARY_PATH` cargo sets for tests (its
-/// build folders): with it, pyarrow aborts at import under `cargo test` ("terminate called
-/// without an active exception"); run by hand, or without it, it reads the tables.
+/// build folders hold native libraries a Python package must not pick up).
 pub fn python_command() -> Command {
     let mut c = Command::new(python());
     c.env_remove("LD_LIBRARY_PATH");

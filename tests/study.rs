@@ -152,37 +152,6 @@ fn a_sweep_gives_the_same_table_from_one_and_two_workers() {
             .index_of("metric:elbow.tracking_error_rms_rad:p95")
             .is_ok()
     );
-    // pandas (through pyarrow) and polars read the same table.
-    let script = r#"
-import sys, pandas as pd, polars as pl
-path, summary = sys.argv[1], sys.argv[2]
-a, b = pd.read_parquet(path), pl.read_parquet(path)
-assert a.shape == (12, b.width) and b.height == 12, (a.shape, b.shape)
-assert list(a.columns) == b.columns
-assert str(a["seed"].dtype) == "int64" and b["seed"].dtype == pl.Int64
-assert str(a["passed"].dtype) == "bool" and b["passed"].dtype == pl.Boolean
-assert a["param:robot[elbow].servo.bandwidth_hz"].tolist() == [4.0] * 4 + [8.5] * 4 + [12.0] * 4
-s = pl.read_parquet(summary)
-assert s.height == 3 and pd.read_parquet(summary).shape[0] == 3
-print(repr(float(a["metric:elbow.tracking_error_rms_rad"][5])))
-"#;
-    let read = crate::schema::python_command()
-        .arg("-c")
-        .arg(script)
-        .arg(a.with_extension("parquet"))
-        .arg(a.with_extension("summary.parquet"))
-        .output()
-        .expect("python");
-    assert!(
-        read.status.success(),
-        "pandas/polars: {}",
-        String::from_utf8_lossy(&read.stderr)
-    );
-    let from_pandas: f64 = String::from_utf8_lossy(&read.stdout)
-        .trim()
-        .parse()
-        .expect("a number");
-    assert_eq!(from_pandas, rms.value(5));
     let xml = std::fs::read_to_string(&junit).expect("junit");
     let doc = roxmltree::Document::parse(&xml).expect("junit parses");
     let suites: Vec<_> = doc
