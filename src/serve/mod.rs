@@ -556,22 +556,19 @@ pub fn serve(model: Model, opts: &ServeOptions) -> Result<(Report, ServeStats, S
         }
         std::thread::sleep(Duration::from_millis(5));
     }
-    let mut stats = ServeStats {
-        address,
-        ..ServeStats::default()
-    };
     if let Ok(clients) = shared.clients.lock() {
         for c in clients.iter() {
             c.alive.store(false, Ordering::SeqCst);
             let _ = c.stream.shutdown(Shutdown::Both);
         }
     }
-    if let Ok(all) = shared.sent.lock() {
-        stats.sent_per_client = all.iter().map(|n| n.load(Ordering::SeqCst)).collect();
-    }
     let (report, mut run_stats, log) = result.map_err(|e| e.to_string())?;
-    run_stats.address = stats.address;
-    run_stats.sent_per_client = stats.sent_per_client;
+    run_stats.address = address;
+    run_stats.sent_per_client = shared
+        .sent
+        .lock()
+        .map(|all| all.iter().map(|n| n.load(Ordering::SeqCst)).collect())
+        .unwrap_or_default();
     run_stats.clients = shared.accepted.load(Ordering::SeqCst);
     run_stats.refused = shared.refused.load(Ordering::SeqCst);
     run_stats.closed = shared.closed.lock().map(|c| c.clone()).unwrap_or_default();

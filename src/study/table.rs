@@ -390,40 +390,36 @@ pub fn runs_table(runs: &[RunFile]) -> Table {
             ),
         });
     }
+    let report_text = |key: &str| -> Vec<Option<String>> {
+        order
+            .iter()
+            .map(|r| match r {
+                RunFile::Report(v) => v.get(key).and_then(Value::as_str).map(str::to_string),
+                RunFile::Failure(_) => None,
+            })
+            .collect()
+    };
     cols.push(Column {
         name: "digest".into(),
-        values: Values::Text(
-            order
-                .iter()
-                .map(|r| match r {
-                    RunFile::Report(v) => v
-                        .get("final_state_digest")
-                        .and_then(Value::as_str)
-                        .map(str::to_string),
-                    RunFile::Failure(_) => None,
-                })
-                .collect(),
-        ),
+        values: Values::Text(report_text("final_state_digest")),
     });
+    // A report's stop reason, or a failure record's reason.
+    let errors = report_text("stop_reason")
+        .into_iter()
+        .zip(&order)
+        .map(|(e, r)| match r {
+            RunFile::Failure(v) => Some(
+                v.get("reason")
+                    .and_then(Value::as_str)
+                    .unwrap_or("crashed")
+                    .to_string(),
+            ),
+            RunFile::Report(_) => e,
+        })
+        .collect();
     cols.push(Column {
         name: "error".into(),
-        values: Values::Text(
-            order
-                .iter()
-                .map(|r| match r {
-                    RunFile::Report(v) => v
-                        .get("stop_reason")
-                        .and_then(Value::as_str)
-                        .map(str::to_string),
-                    RunFile::Failure(v) => Some(
-                        v.get("reason")
-                            .and_then(Value::as_str)
-                            .unwrap_or("crashed")
-                            .to_string(),
-                    ),
-                })
-                .collect(),
-        ),
+        values: Values::Text(errors),
     });
     Table { columns: cols }
 }
