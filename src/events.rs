@@ -350,6 +350,15 @@ pub enum RunEvent {
         /// The task.
         task: TaskId,
     },
+    /// A path task took a new commanded target (`target.input`).
+    TargetCommanded {
+        /// The task.
+        task: TaskId,
+        /// The target's position in the plan's frame (m).
+        position_m: [f64; 3],
+        /// The time the tool takes to get there (s).
+        transit_s: f64,
+    },
     /// A pivot calibration was solved.
     PivotCalibrated {
         /// The stage.
@@ -586,6 +595,7 @@ impl RunEvent {
             RunEvent::BeamOff { .. } => "beam_off",
             RunEvent::TargetUnreachable { .. } => "target_unreachable",
             RunEvent::TargetReachable { .. } => "target_reachable",
+            RunEvent::TargetCommanded { .. } => "target_commanded",
             RunEvent::PivotCalibrated { .. } => "pivot_calibrated",
             RunEvent::CalibrationFailed { .. } => "calibration_failed",
             RunEvent::HandEyeCalibrated { .. } => "handeye_calibrated",
@@ -623,6 +633,7 @@ impl RunEvent {
                 | RunEvent::CorrelationUpdated { .. }
                 | RunEvent::BeamOn { .. }
                 | RunEvent::TargetReachable { .. }
+                | RunEvent::TargetCommanded { .. }
                 | RunEvent::PivotCalibrated { .. }
                 | RunEvent::HandEyeCalibrated { .. }
                 | RunEvent::FocalCalibrated { .. }
@@ -901,6 +912,18 @@ impl RunEvent {
             RunEvent::TargetReachable { task } => {
                 format!("task `{}`: target in reach again", n.task(*task))
             }
+            RunEvent::TargetCommanded {
+                task,
+                position_m: p,
+                transit_s,
+            } => format!(
+                "task `{}`: new target at ({:.4}, {:.4}, {:.4}) m in its plan's frame, reached in {:.2} s",
+                n.task(*task),
+                p[0],
+                p[1],
+                p[2],
+                transit_s
+            ),
             RunEvent::PivotCalibrated {
                 calibration,
                 poses,

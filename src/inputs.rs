@@ -7,6 +7,11 @@
 
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 
+/// The farthest a pose input may be from the room's origin (m): a room is not larger.
+pub const MAX_POSITION_M: f64 = 1e3;
+/// The largest force (N) or moment (N·m) a wrench input may have.
+pub const MAX_WRENCH: f64 = 1e6;
+
 /// One input's value.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum InputValue {
@@ -55,16 +60,19 @@ impl InputValue {
         }
     }
 
-    /// Whether every number in it is finite.
-    pub fn is_finite(&self) -> bool {
+    /// Whether it is a value the room can take: every number finite, a pose's position
+    /// within [`MAX_POSITION_M`] of the room's origin, a wrench's parts within
+    /// [`MAX_WRENCH`].
+    pub fn is_valid(&self) -> bool {
         match self {
             InputValue::Pose(p) => {
-                p.translation.vector.iter().all(|v| v.is_finite())
+                p.translation.vector.iter().all(|v| v.abs() <= MAX_POSITION_M)
                     && p.rotation.coords.iter().all(|v| v.is_finite())
             }
-            InputValue::Wrench { force, moment } => {
-                force.iter().chain(moment.iter()).all(|v| v.is_finite())
-            }
+            InputValue::Wrench { force, moment } => force
+                .iter()
+                .chain(moment.iter())
+                .all(|v| v.abs() <= MAX_WRENCH),
             InputValue::Switch(_) => true,
         }
     }
@@ -108,7 +116,7 @@ impl InputValue {
             (InputKind::Switch, [b]) if *b == 0.0 || *b == 1.0 => InputValue::Switch(*b == 1.0),
             _ => return None,
         };
-        value.is_finite().then_some(value)
+        value.is_valid().then_some(value)
     }
 }
 
@@ -121,6 +129,10 @@ pub struct InputModel {
     pub kind: InputKind,
     /// Who writes it.
     pub writer: InputWriter,
+    /// A command to a task (a target pose a navigation system sends,
+    /// `[[task]] target.input`): controllers read it through the inbox. A hand's channels
+    /// are not commands: a hand acts on the devices, and controllers see it through sensors.
+    pub command: bool,
 }
 
 /// Who writes a channel.
@@ -227,8 +239,8 @@ impl InputLog {
                     kind.name(),
                     match kind {
                         InputKind::Pose =>
-                            "7 finite numbers, x y z (m) and a unit quaternion qx qy qz qw",
-                        InputKind::Wrench => "6 finite numbers, fx fy fz (N) and mx my mz (N·m)",
+                            "7 numbers, x y z (m, within 1000 m) and a unit quaternion qx qy qz qw",
+                        InputKind::Wrench => "6 numbers, fx fy fz (N) and mx my mz (N·m), each within 1e6",
                         InputKind::Switch => "one number, 0 or 1",
                     }
                 ))
@@ -254,16 +266,19 @@ mod tests {
                 id: "hand".into(),
                 kind: InputKind::Pose,
                 writer: InputWriter::External,
+                command: false,
             },
             InputModel {
                 id: "hand.clutch".into(),
                 kind: InputKind::Switch,
                 writer: InputWriter::External,
+                command: false,
             },
             InputModel {
                 id: "push".into(),
                 kind: InputKind::Wrench,
                 writer: InputWriter::External,
+                command: false,
             },
         ];
         let mut log = InputLog::default();

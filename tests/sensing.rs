@@ -324,6 +324,7 @@ fn a_controller_reads_only_its_hand_filled_inbox() {
         stages: &[],
         outputs: &[],
         switches: &[],
+        targets: &[],
     };
     let now = TaskTime { tick: 0, t_s: 0.0 };
     let id = medrob::ids::TaskId(0);
@@ -354,6 +355,7 @@ fn a_controller_reads_only_its_hand_filled_inbox() {
         stages: &[],
         outputs: &[],
         switches: &[],
+        targets: &[],
     };
     plan.update(
         id,
@@ -404,6 +406,7 @@ fn a_controller_reads_only_its_hand_filled_inbox() {
         stages: &[],
         outputs: &[],
         switches: &[],
+        targets: &[],
     };
     assert_eq!(inbox.tool_age(SensorId(1), 0, 130), Some(30));
     assert_eq!(inbox.tool_age(SensorId(1), 1, 130), None, "never measured");

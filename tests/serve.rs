@@ -218,6 +218,94 @@ fn a_served_target_is_reached_and_the_session_replays_from_its_log() {
     let _ = std::fs::remove_dir_all(dir);
 }
 
+/// A POINT target for the coil arm's `CoilTarget` input (a path task's `target.input`, in the
+/// head's CT frame) moves the coil 3.6 mm, to where the plan's pose was moved by the target;
+/// the coil then holds on the new target on the true head (the report's measure, against
+/// the target asked), and the session replays from its log.
+#[test]
+fn a_served_target_moves_a_path_task_and_the_session_replays_from_its_log() {
+    let dir = temp_dir("serve-retarget");
+    let (report, inputs) = (dir.join("served.json"), dir.join("inputs.jsonl"));
+    let server = Server::start(&[
+        "scenes/tms_head.toml",
+        "--realtime",
+        "10",
+        "--report",
+        report.to_str().unwrap(),
+        "--inputs-out",
+        inputs.to_str().unwrap(),
+    ]);
+    // The plan's last waypoint in the head's CT is (-25.53, 81.21, 35.62) mm; after the
+    // head's jump at 44.2 s, the coil is asked 3 mm and -2 mm off it.
+    let got = client(&[
+        "retarget",
+        &server.port.to_string(),
+        "Elbow",
+        "CoilTarget",
+        "46",
+        "-22.53",
+        "79.21",
+        "35.62",
+    ]);
+    let _ = server.wait();
+    let xyz = |k: &str| -> Vec<f64> {
+        got[k]
+            .as_array()
+            .unwrap_or_else(|| panic!("{k} in {got}"))
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect()
+    };
+    let (before, last) = (xyz("before_mm"), xyz("last_mm"));
+    let moved = (0..3)
+        .map(|k| (last[k] - before[k]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    let asked = 13f64.sqrt();
+    assert!(
+        (moved - asked).abs() < 0.3,
+        "the coil moved {moved} mm, asked {asked} mm"
+    );
+    let served = json_file(&report);
+    let events = served["events"].as_array().expect("events");
+    assert_eq!(
+        events
+            .iter()
+            .filter(|e| e["kind"] == "target_commanded")
+            .count(),
+        1,
+        "{events:?}"
+    );
+    assert_eq!(served["passed"], true, "{}", served["expectations"]);
+    assert!(
+        served["metrics"]["elbow.cartesian_path.tool_to_target_p95_mm"]
+            .as_f64()
+            .unwrap()
+            < 1.0
+    );
+    let replay = dir.join("replay.json");
+    let out = medrob(&[
+        "run",
+        "scenes/tms_head.toml",
+        "--inputs",
+        inputs.to_str().unwrap(),
+        "-q",
+        "--report",
+        replay.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(
+        served["final_state_digest"],
+        json_file(&replay)["final_state_digest"]
+    );
+    let _ = std::fs::remove_dir_all(dir);
+}
+
 /// A wrong CRC, a header announcing 4 GB, an unknown type, half a message and a burst of
 /// 100 connects each close their connection with a logged reason, and a client after them
 /// is served.

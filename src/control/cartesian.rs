@@ -5,8 +5,17 @@
 //! furthest from their limits along it, and approached smoothly from the Δ of the initial
 //! configuration during the first segment.
 //!
-//! Inputs: joint encoders. Output: joint set-points. State: the Δ schedule, the stop flag.
-//! An unreachable pose stops the robot (no further set-points) and is reported once.
+//! With `target.input`, a pose commanded from outside (a navigation system over
+//! OpenIGTLink, a replayed log) takes over from the waypoints once it arrives: the tool moves
+//! from where it was asked to be to the target on a straight line and a slerp, with cubic
+//! time scaling at bounded speed and turn rate, and holds there until the next one. The
+//! target is in the waypoints' frame, so the task's correctors move it as they move the
+//! path (a registration, following a reference).
+//!
+//! Inputs: joint encoders, the commanded target. Output: joint set-points. State: the Δ
+//! schedule, the transit to the last target, the stop flag. An unreachable pose of the path
+//! stops the robot (no further set-points) and is reported once; an unreachable target (or a
+//! live-corrected pose) holds the robot until a reachable one arrives.
 
 use nalgebra::Isometry3;
 
@@ -29,6 +38,72 @@ pub struct CartesianPlan {
     /// plan correction leaves it alone (a registered plan moves the robot from where it is
     /// to the corrected poses).
     pub start_fixed: bool,
+    /// Targets commanded from outside, if the task takes them.
+    pub target: Option<PathTarget>,
+}
+
+/// Where a path task's commanded targets come from and how fast it goes to them.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PathTarget {
+    /// The input channel (a command channel of poses).
+    pub channel: usize,
+    /// `plan_from_frame`: the frame targets are given in, placed as the waypoints' frame is
+    /// (a body's CT where the scene places the body; the identity for the room).
+    pub plan_from_frame: Isometry3<f64>,
+    /// Top tool speed on the way to a target (m/s).
+    pub speed_m_s: f64,
+    /// Top turn rate on the way to a target (rad/s).
+    pub turn_rad_s: f64,
+}
+
+/// The way to the last commanded target, in the plan's frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Transit {
+    /// The target as commanded (in its frame): a new value starts a new transit.
+    pub commanded: Isometry3<f64>,
+    /// Where the tool was asked to be when it arrived.
+    pub from: Isometry3<f64>,
+    /// The target.
+    pub to: Isometry3<f64>,
+    /// When the transit started (s).
+    pub start_s: f64,
+    /// How long it takes (s).
+    pub duration_s: f64,
+}
+
+impl Transit {
+    /// The transit's pose at `t_s` (cubic time scaling).
+    pub fn pose_at(&self, t_s: f64) -> Isometry3<f64> {
+        let tau = ((t_s - self.start_s) / self.duration_s).clamp(0.0, 1.0);
+        self.from
+            .lerp_slerp(&self.to, tau * tau * (3.0 - 2.0 * tau))
+    }
+
+    /// Whether the tool is still on its way at `t_s`.
+    pub fn moving_at(&self, t_s: f64) -> bool {
+        t_s < self.start_s + self.duration_s
+    }
+}
+
+impl PathTarget {
+    /// The transit from `from` to the commanded target `commanded` starting at `now_s`:
+    /// cubic time scaling peaks at 1.5× the mean speed, so the duration keeps both the
+    /// speed and the turn rate within their bounds.
+    pub fn transit(&self, commanded: Isometry3<f64>, from: Isometry3<f64>, now_s: f64) -> Transit {
+        let to = self.plan_from_frame * commanded;
+        let dist = (to.translation.vector - from.translation.vector).norm();
+        let turn = from.rotation.angle_to(&to.rotation);
+        // Bounded, so that even a crawling speed leaves a finite transit.
+        let duration_s =
+            (1.5 * (dist / self.speed_m_s).max(turn / self.turn_rad_s)).clamp(1e-3, 1e7);
+        Transit {
+            commanded,
+            from,
+            to,
+            start_s: now_s,
+            duration_s,
+        }
+    }
 }
 
 impl CartesianPlan {
@@ -76,6 +151,31 @@ impl CartesianPlan {
         self.poses[i - 1].1 == self.poses[i].1
     }
 
+    /// What the task asks for at plan time `t_s`, in the plan's frame, and whether it
+    /// dwells there: the way to the last commanded target once one has arrived, else the
+    /// path.
+    pub fn asked_at(&self, state: &CartesianState, t_s: f64) -> (Isometry3<f64>, bool) {
+        match &state.transit {
+            Some(t) => (t.pose_at(t_s), !t.moving_at(t_s)),
+            None => (self.pose_at(t_s), self.dwells_at(t_s)),
+        }
+    }
+
+    /// The tool pose the task asks for in the world at plan time `t_s` under the correction
+    /// `world_from_plan` ([`Self::target_at`] of the path, or the transit to the last
+    /// commanded target moved by the correction), and whether the tool is to move there.
+    pub fn world_target(
+        &self,
+        state: &CartesianState,
+        world_from_plan: &Isometry3<f64>,
+        t_s: f64,
+    ) -> (Isometry3<f64>, bool) {
+        match &state.transit {
+            Some(t) => (world_from_plan * t.pose_at(t_s), t.moving_at(t_s)),
+            None => (self.target_at(world_from_plan, t_s), !self.dwells_at(t_s)),
+        }
+    }
+
     /// Time of the last pose (s).
     pub fn end_s(&self) -> f64 {
         self.poses.last().map_or(0.0, |p| p.0)
@@ -91,6 +191,8 @@ pub struct CartesianState {
     pub stopped: bool,
     /// A live-corrected target is out of reach (the device holds until it is back).
     pub unreachable: bool,
+    /// The way to the last commanded target, once one has arrived.
+    pub transit: Option<Transit>,
 }
 
 /// Samples of Δ and of the path used to choose Δ.
@@ -164,8 +266,31 @@ impl Executor for CartesianPlan {
             .get_or_insert_with(|| plan_delta(self, robot, q));
         let f = (now.t_s / t_reach).clamp(0.0, 1.0);
         let delta = d0 + crate::math::wrap_angle(d1 - d0) * f * f * (3.0 - 2.0 * f);
-        let target = self.target_at(&correction.world_from_plan, now.t_s);
-        out.moving = !self.dwells_at(now.t_s);
+        let commanded = self
+            .target
+            .as_ref()
+            .and_then(|tg| Some((tg, *inbox.target(tg.channel)?)));
+        if let Some((tg, commanded)) = commanded
+            && st.transit.is_none_or(|t| t.commanded != commanded)
+        {
+            let from = match &st.transit {
+                Some(t) => t.pose_at(now.t_s),
+                None => {
+                    correction.world_from_plan.inverse()
+                        * self.target_at(&correction.world_from_plan, now.t_s)
+                }
+            };
+            let transit = tg.transit(commanded, from, now.t_s);
+            let p = transit.to.translation.vector;
+            out.events.push(RunEvent::TargetCommanded {
+                task,
+                position_m: [p.x, p.y, p.z],
+                transit_s: transit.duration_s,
+            });
+            st.transit = Some(transit);
+        }
+        let (target, moving) = self.world_target(st, &correction.world_from_plan, now.t_s);
+        out.moving = moving;
         // A needle has no roll: only its axis is served.
         let axis_only = robot
             .description
@@ -191,9 +316,9 @@ impl Executor for CartesianPlan {
                     out.events.push(RunEvent::TargetReachable { task });
                 }
             }
-            // A target that follows moving anatomy may come back into reach: hold, do not
-            // stop.
-            Err(_) if correction.live => {
+            // A target that follows moving anatomy may come back into reach, and a commanded
+            // one may be replaced by one in reach: hold, do not stop.
+            Err(_) if correction.live || st.transit.is_some() => {
                 out.unreachable = true;
                 if !st.unreachable {
                     st.unreachable = true;

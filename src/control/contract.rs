@@ -102,6 +102,9 @@ pub struct Inbox<'a> {
     /// The operator's switches (a clutch pedal), by input channel; other channels are None
     /// here (a hand's pose or push reaches a controller only through a sensor).
     pub switches: &'a [Option<bool>],
+    /// The target poses commanded from outside (`[[task]] target.input`), by input channel;
+    /// other channels are None here.
+    pub targets: &'a [Option<Isometry3<f64>>],
 }
 
 impl Inbox<'_> {
@@ -140,6 +143,12 @@ impl Inbox<'_> {
     /// first value, or for a channel that is not a switch).
     pub fn switch(&self, channel: usize) -> Option<bool> {
         *self.switches.get(channel)?
+    }
+
+    /// The latest target pose commanded on input channel `channel` (None before its first
+    /// value, or for a channel that is not a task's target).
+    pub fn target(&self, channel: usize) -> Option<&Isometry3<f64>> {
+        self.targets.get(channel)?.as_ref()
     }
 }
 

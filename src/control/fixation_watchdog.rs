@@ -103,6 +103,7 @@ mod tests {
             stages: &[],
             outputs: &[],
             switches: &[],
+            targets: &[],
         }
     }
 

@@ -98,6 +98,7 @@ mod tests {
                 stages: &[],
                 outputs: &[],
                 switches: &[],
+                targets: &[],
             };
             let now = TaskTime {
                 tick,

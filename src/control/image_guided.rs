@@ -234,6 +234,7 @@ mod tests {
                 stages: &[],
                 outputs: &[],
                 switches: &[],
+                targets: &[],
             };
             let mut events = Vec::new();
             // Twice: a task runs many times between acquisitions and uses each once.
@@ -372,6 +373,7 @@ mod tests {
                 stages: &[],
                 outputs: &[],
                 switches: &[],
+                targets: &[],
             };
             let mut events = Vec::new();
             r.corrector.correct(

@@ -151,6 +151,8 @@ pub struct Simulation {
     moves: Vec<(crate::ids::BodyId, Isometry3<f64>)>,
     /// The operator's switches for the inbox (scratch, from the inputs).
     switches: Vec<Option<bool>>,
+    /// The tasks' commanded targets for the inbox (scratch, from the inputs).
+    targets: Vec<Option<Isometry3<f64>>>,
     /// Every change of every input, when logging (`--inputs-out`, replay tests).
     input_log: Option<(InputLog, Vec<Option<InputValue>>)>,
 }
@@ -281,6 +283,7 @@ impl Simulation {
             profile: None,
             moves: Vec::new(),
             switches: vec![None; model.input_channels.len()],
+            targets: vec![None; model.input_channels.len()],
             input_log: None,
         }
     }
@@ -303,8 +306,14 @@ impl Simulation {
                 value.kind().name()
             ));
         }
-        if !value.is_finite() {
-            return Err(format!("input `{}`: the value is not finite", c.id));
+        if !value.is_valid() {
+            return Err(format!(
+                "input `{}`: the value {:?} is not finite or is beyond the room (positions within {} m, forces and moments within {})",
+                c.id,
+                value.numbers(),
+                crate::inputs::MAX_POSITION_M,
+                crate::inputs::MAX_WRENCH
+            ));
         }
         self.state.inputs[channel] = Some(value);
         Ok(())
@@ -417,6 +426,17 @@ impl Simulation {
                 _ => None,
             };
         }
+        for ((t, v), c) in self
+            .targets
+            .iter_mut()
+            .zip(&self.state.inputs)
+            .zip(&model.input_channels)
+        {
+            *t = match v {
+                Some(InputValue::Pose(p)) if c.command => Some(*p),
+                _ => None,
+            };
+        }
         lap(&mut self.profile, &mut clock, |p| &mut p.motion_ns);
         {
             let view = room_view(
@@ -469,6 +489,7 @@ impl Simulation {
                 stages: done,
                 outputs: &self.state.outputs,
                 switches: &self.switches,
+                targets: &self.targets,
             };
             crate::navigation::update(
                 crate::ids::StageId::from_index(k),
@@ -487,6 +508,7 @@ impl Simulation {
             stages: &self.state.stages,
             outputs: &self.state.outputs,
             switches: &self.switches,
+            targets: &self.targets,
         };
         self.report.controller_ran = false;
         for (k, ((task, slot), cmd)) in model

@@ -74,6 +74,31 @@ impl<'a> Observation<'a> {
         &self.tasks[task.index()].state
     }
 
+    /// What a tool-path task asks for at its plan time, in its plan's frame, and whether it
+    /// dwells there (None for other tasks).
+    pub fn asked_pose(&self, task: TaskId) -> Option<(nalgebra::Isometry3<f64>, bool)> {
+        let slot = &self.tasks[task.index()];
+        match (&self.model.tasks[task.index()].kind, &slot.state) {
+            (crate::control::TaskKind::Cartesian(p), crate::control::TaskState::Cartesian(st)) => {
+                Some(p.asked_at(st, slot.plan_time(self.room.tick).t_s))
+            }
+            _ => None,
+        }
+    }
+
+    /// The tool pose a tool-path task asks for in the world now, as its correctors place it
+    /// (None for other tasks).
+    pub fn asked_world_pose(&self, task: TaskId) -> Option<nalgebra::Isometry3<f64>> {
+        let slot = &self.tasks[task.index()];
+        match (&self.model.tasks[task.index()].kind, &slot.state) {
+            (crate::control::TaskKind::Cartesian(p), crate::control::TaskState::Cartesian(st)) => {
+                let t_s = slot.plan_time(self.room.tick).t_s;
+                Some(p.world_target(st, &slot.correction.world_from_plan, t_s).0)
+            }
+            _ => None,
+        }
+    }
+
     /// Whether a task's safety checks held its device at its last update.
     pub fn task_held(&self, task: TaskId) -> bool {
         self.tasks[task.index()].held

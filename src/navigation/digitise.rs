@@ -276,6 +276,7 @@ mod tests {
                 stages,
                 outputs: &[],
                 switches: &[],
+                targets: &[],
             };
             stage.update(
                 StageId(0),

@@ -166,6 +166,7 @@ mod tests {
                 stages: &[],
                 outputs: &[],
                 switches: &[],
+                targets: &[],
             };
             stage.update(
                 StageId(0),
@@ -243,6 +244,7 @@ mod tests {
             stages: &[],
             outputs: &[],
             switches: &[],
+            targets: &[],
         };
         for tick in 0..=6000 {
             stage(None).update(

@@ -448,6 +448,8 @@ pub struct RoomLog {
     calibrations_drawn: Vec<bool>,
     /// Per task, the registration last drawn (its tick).
     registrations_drawn: Vec<Option<Tick>>,
+    /// Per task, when its last drawn commanded target started (s of plan time).
+    targets_drawn: Vec<Option<f64>>,
     points: Vec<PointColumn>,
     strips: Vec<StripColumn>,
     /// Per body with a removable bone: which voxels are drawn as removed, and the current
@@ -761,8 +763,29 @@ impl RoomLog {
             }
         }
         self.registrations_drawn.resize(model.tasks.len(), None);
+        self.targets_drawn.resize(model.tasks.len(), None);
         for (t, task) in model.tasks.iter().enumerate() {
             let id = crate::ids::TaskId::from_index(t);
+            // A commanded target where the task's correction puts it when it arrives.
+            if let crate::control::TaskState::Cartesian(st) = view.task_state(id)
+                && let Some(transit) = &st.transit
+                && self.targets_drawn[t] != Some(transit.start_s)
+            {
+                self.targets_drawn[t] = Some(transit.start_s);
+                let at = (view.correction(id).world_from_plan * transit.to)
+                    .translation
+                    .vector
+                    .map(|v| v as f32);
+                rec.log(
+                    format!(
+                        "world/robots/{}/commanded_target",
+                        model.robots[task.device.index()].id
+                    ),
+                    &rerun::Points3D::new([[at.x, at.y, at.z]])
+                        .with_radii([0.002f32])
+                        .with_colors([[255, 140, 0]]),
+                )?;
+            }
             for (c, st) in task.correctors.iter().zip(view.correctors(id)) {
                 if let (
                     crate::control::stack::CorrectorKind::PointRegistration(p),

@@ -10,6 +10,7 @@ use super::check::{AssetLog, Checker, compile_shape};
 use crate::assets::{Base, Source};
 use crate::bounds::{self, fmt_num, fmt_nums};
 use crate::clock::Schedule;
+use crate::control::cartesian::PathTarget;
 use crate::ids::RobotId;
 use crate::kinematics::{CubicTrajectory, JointKind, Knot};
 use crate::math::fnv1a64;
@@ -142,7 +143,7 @@ pub(super) fn compile(
     let sensors = encoder_sensors(&robots, s.physics_hz, hz_ok);
     let mut robots: Vec<RobotModel> = robots.into_iter().map(|(_, r)| r).collect();
     let first_hand_source = 1 + usize::from(patient.is_some());
-    let (hands, input_channels) = super::hand::compile_hands(
+    let (hands, mut input_channels) = super::hand::compile_hands(
         &mut c,
         file,
         s.seed,
@@ -152,6 +153,14 @@ pub(super) fn compile(
         first_hand_source,
         &mut ids,
         &mut rejected,
+    );
+    resolve_targets(
+        &mut c,
+        file,
+        &mut tasks,
+        &robots,
+        &mut input_channels,
+        &mut ids,
     );
     let tools =
         super::compile_room::compile_tools(&mut c, file, &robots, &bodies, &mut ids, &mut rejected);
@@ -1476,25 +1485,9 @@ fn compile_path(
             // On a CT scanner's slices: in its image coordinates, which only a registration
             // (`frame_registration`) places in the room.
             Some(id) if scanners.contains(&id.as_str()) => pose,
-            Some(id) => match bodies.iter().find(|b| &b.id == id) {
-                Some(b) => b.planned_pose(bodies) * pose,
-                // A body rejected for its own problems is not reported again.
-                None if rejected.iter().any(|r| r == id) => continue,
-                None => {
-                    c.problems
-                        .push(Problem::at(wp.key("frame"), format!("\"{id}\""), {
-                            let known: Vec<&str> = bodies.iter().map(|b| b.id.as_str()).collect();
-                            format!(
-                                "is not a body of the scene (bodies: {})",
-                                if known.is_empty() {
-                                    "none".into()
-                                } else {
-                                    crate::text::backticked(&known)
-                                }
-                            )
-                        }));
-                    continue;
-                }
+            Some(id) => match body_frame(c, wp.key("frame"), id, bodies, rejected) {
+                Some(plan_from_body) => plan_from_body * pose,
+                None => continue,
             },
         };
         poses.push((w.t_s, pose));
@@ -1503,10 +1496,111 @@ fn compile_path(
         }
         prev_end = w.t_s + w.hold_s;
     }
+    let target = p.target.as_ref().and_then(|t| {
+        let kp = tp.key("target");
+        let mut ok = c.positive_max(kp.key("speed_mm_s"), t.speed_mm_s, 1e4, "mm/s");
+        ok &= c.positive_max(kp.key("turn_deg_s"), t.turn_deg_s, 1e5, "deg/s");
+        let plan_from_frame = match &t.frame {
+            None => Some(Isometry3::identity()),
+            Some(id) => body_frame(c, kp.key("frame"), id, bodies, rejected),
+        }?;
+        ok.then_some(PathTarget {
+            // Set once the input channels exist (`resolve_targets`).
+            channel: usize::MAX,
+            plan_from_frame,
+            speed_m_s: t.speed_mm_s * 1e-3,
+            turn_rad_s: t.turn_deg_s.to_radians(),
+        })
+    });
     (c.problems.len() == before).then_some(CartesianPlan {
         poses,
         start_fixed: false,
+        target,
     })
+}
+
+/// `plan_from_body` of the body `id` named at `at`, where the scene places it; a body
+/// that is not there is a problem (unless it was rejected for its own problems).
+fn body_frame(
+    c: &mut Checker,
+    at: KeyPath,
+    id: &str,
+    bodies: &[BodyModel],
+    rejected: &[String],
+) -> Option<Isometry3<f64>> {
+    if let Some(b) = bodies.iter().find(|b| b.id == id) {
+        return Some(b.planned_pose(bodies));
+    }
+    if !rejected.iter().any(|r| r == id) {
+        let known: Vec<&str> = bodies.iter().map(|b| b.id.as_str()).collect();
+        c.problems.push(Problem::at(
+            at,
+            format!("\"{id}\""),
+            format!(
+                "is not a body of the scene (bodies: {})",
+                if known.is_empty() {
+                    "none".into()
+                } else {
+                    crate::text::backticked(&known)
+                }
+            ),
+        ));
+    }
+    None
+}
+
+/// Gives each path task that takes commanded targets its input channel (a command
+/// channel written from outside, after the hands' channels), its id checked against the
+/// scene's ids.
+fn resolve_targets(
+    c: &mut Checker,
+    file: &Parsed,
+    tasks: &mut [TaskModel],
+    robots: &[RobotModel],
+    channels: &mut Vec<crate::inputs::InputModel>,
+    ids: &mut Vec<String>,
+) {
+    for (i, entry, _) in &file.task {
+        let TaskSection::Path(p) = entry else {
+            continue;
+        };
+        let Some(spec) = &p.target else {
+            continue;
+        };
+        let at = KeyPath::root()
+            .key("task")
+            .index(*i)
+            .key("target")
+            .key("input");
+        if spec.input.len() > crate::serve::igtl::NAME_BYTES {
+            c.problems.push(Problem::at(
+                at.clone(),
+                format!("\"{}\"", crate::text::escape_capped(&spec.input)),
+                format!(
+                    "is longer than {} bytes, the most an OpenIGTLink device name holds",
+                    crate::serve::igtl::NAME_BYTES
+                ),
+            ));
+        }
+        c.id(at, &spec.input, ids);
+        let Some(TaskKind::Cartesian(plan)) = tasks
+            .iter_mut()
+            .find(|t| robots[t.device.index()].id == p.device)
+            .map(|t| &mut t.kind)
+        else {
+            continue;
+        };
+        let Some(target) = plan.target.as_mut() else {
+            continue;
+        };
+        target.channel = channels.len();
+        channels.push(crate::inputs::InputModel {
+            id: spec.input.clone(),
+            kind: crate::inputs::InputKind::Pose,
+            writer: crate::inputs::InputWriter::External,
+            command: true,
+        });
+    }
 }
 
 fn compile_aim(

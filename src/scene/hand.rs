@@ -179,12 +179,14 @@ pub(super) fn compile_hands(
             id: h.id.clone(),
             kind,
             writer: InputWriter::Source(source),
+            command: false,
         });
         let clutch = (!h.clutch_s.is_empty()).then(|| {
             channels.push(InputModel {
                 id: format!("{}.clutch", h.id),
                 kind: InputKind::Switch,
                 writer: InputWriter::Source(source),
+                command: false,
             });
             (channels.len() - 1, h.clutch_s.clone())
         });

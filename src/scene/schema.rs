@@ -1513,6 +1513,38 @@ pub struct PathTaskSection {
     /// Timed tool poses in the world; the path starts at the tool pose of the initial
     /// configuration.
     pub waypoints: Vec<PoseWaypoint>,
+    /// Targets commanded from outside (a navigation system over OpenIGTLink, a log):
+    /// once one arrives it takes over from the waypoints. Default none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target: Option<PathTargetSpec>,
+}
+
+/// `target = { input = "CoilTarget" }` on a `cartesian_path` task.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PathTargetSpec {
+    /// The input channel's id: the device name an OpenIGTLink client sends its TRANSFORM or
+    /// POINT to, and the `input` of an inputs log.
+    pub input: String,
+    /// A body whose frame the targets are in (as the scene places it), as a waypoint's
+    /// `frame`: the task's correctors move them as they move the waypoints. Default the
+    /// world.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frame: Option<String>,
+    /// Top tool speed on the way to a target (mm/s). Default 20.
+    #[serde(default = "default_target_speed")]
+    pub speed_mm_s: f64,
+    /// Top turn rate on the way to a target (deg/s). Default 30.
+    #[serde(default = "default_target_turn")]
+    pub turn_deg_s: f64,
+}
+
+fn default_target_speed() -> f64 {
+    20.0
+}
+
+fn default_target_turn() -> f64 {
+    30.0
 }
 
 /// `[[task]] executor = "carm_aim"`: beam targets of a C-arm.

@@ -6,6 +6,9 @@
 
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion};
 
+/// The bytes of a header's device name (longer names are cut).
+pub const NAME_BYTES: usize = 20;
+
 /// The header's size (bytes).
 pub const HEADER_BYTES: usize = 58;
 /// The version-3 extended header's size (bytes).
@@ -117,7 +120,7 @@ pub fn encode(
     let mut out = Vec::with_capacity(HEADER_BYTES + body.len());
     out.extend_from_slice(&version.to_be_bytes());
     out.extend_from_slice(&fixed(kind, 12));
-    out.extend_from_slice(&fixed(device, 20));
+    out.extend_from_slice(&fixed(device, NAME_BYTES));
     out.extend_from_slice(&timestamp(t_s).to_be_bytes());
     out.extend_from_slice(&(body.len() as u64).to_be_bytes());
     out.extend_from_slice(&crc64(&body).to_be_bytes());

@@ -782,9 +782,9 @@ fn send_tools(
 }
 
 /// Writes a client's target into the scene's input channel named `device` (a pose
-/// channel written from outside); `pose` gets the channel's last pose, or before the first
-/// the tool pose of the robot it guides. A target for anything else is logged (once per
-/// name) and dropped.
+/// channel written from outside: a master's hand, a path task's `target.input`); `pose` gets
+/// the channel's last pose, or before the first the tool pose of the robot it moves (in the
+/// target's frame). A target for anything else is logged (once per name) and dropped.
 fn set_pose(
     session: &mut Session,
     device: &str,
@@ -821,15 +821,28 @@ fn set_pose(
         return;
     };
     let view = session.view();
+    let tool = |robot: crate::ids::RobotId| view.room().world_from_tool(robot);
     let old = match view.input(k) {
         Some(InputValue::Pose(p)) => *p,
         _ => model
             .robots
             .iter()
             .position(|r| r.guided_by == Some(k))
-            .map(|i| {
-                view.room()
-                    .world_from_tool(crate::ids::RobotId::from_index(i))
+            .map(|i| tool(crate::ids::RobotId::from_index(i)))
+            // A task's target is in its frame: the pose the task asks for, there.
+            .or_else(|| {
+                model
+                    .tasks
+                    .iter()
+                    .enumerate()
+                    .find_map(|(i, t)| match &t.kind {
+                        crate::model::TaskKind::Cartesian(p) => {
+                            let tg = p.target.as_ref().filter(|tg| tg.channel == k)?;
+                            let (asked, _) = view.asked_pose(crate::ids::TaskId::from_index(i))?;
+                            Some(tg.plan_from_frame.inverse() * asked)
+                        }
+                        _ => None,
+                    })
             })
             .unwrap_or_else(Isometry3::identity),
     };

@@ -152,6 +152,27 @@ def reach(port, robot, channel, offset):
     print(json.dumps({"target_mm": target, "last": last}))
 
 
+def retarget(port, robot, channel, after_s, xyz_mm):
+    """Sends a POINT target (in the target's own frame) once the robot's pose is stamped
+    after `after_s` of simulated time: the robot's position then and at the end."""
+    sock = socket.create_connection(("127.0.0.1", port), timeout=60)
+    sock.sendall(string("start"))
+    name = robot + "ToolToRoom"
+    before, before_s, last = None, None, None
+    while True:
+        got = read_message(sock)
+        if got is None:
+            break
+        fields, _, msg = got
+        if fields["device_name"] != name:
+            continue
+        last = [msg.matrix[i, 3] for i in range(3)]
+        if before is None and fields["timestamp"] >= after_s:
+            before, before_s = last, fields["timestamp"]
+            sock.sendall(point(channel, xyz_mm))
+    print(json.dumps({"before_mm": before, "before_s": before_s, "last_mm": last}))
+
+
 def expect_closed(make, what):
     """Sends bad bytes on a fresh connection; the server must close it."""
     s = socket.create_connection(("127.0.0.1", PORT), timeout=10)
@@ -302,6 +323,9 @@ if __name__ == "__main__":
         receive(PORT, target, stop_after, pivot_of)
     elif mode == "reach":
         reach(PORT, sys.argv[3], sys.argv[4], [float(x) for x in sys.argv[5:8]])
+    elif mode == "retarget":
+        retarget(PORT, sys.argv[3], sys.argv[4], float(sys.argv[5]),
+                 [float(x) for x in sys.argv[6:9]])
     elif mode == "hostile":
         hostile(PORT)
     elif mode == "load":

@@ -126,7 +126,7 @@ impl Probe for DrrProbe {
     fn observe(&mut self, view: &Observation<'_>) {
         let model = view.model();
         let task = &model.tasks[self.task.index()];
-        let (Some(CorrectorKind::DrrRegistration(d)), TaskKind::Cartesian(plan)) =
+        let (Some(CorrectorKind::DrrRegistration(d)), TaskKind::Cartesian(_)) =
             (task.correctors.get(self.corrector), &task.kind)
         else {
             return;
@@ -166,11 +166,9 @@ impl Probe for DrrProbe {
         if !st.registered || correction.halted {
             return;
         }
-        let plan_t = view.plan_time(self.task).t_s;
-        if !plan.dwells_at(plan_t) {
+        let Some((plan_pose, true)) = view.asked_pose(self.task) else {
             return;
-        }
-        let plan_pose = plan.pose_at(plan_t);
+        };
         let planned = Point3::from(plan_pose.translation.vector);
         let truly = view.body_pose(d.on) * d.world_from_image_planned.inverse();
         let tool = view.world_from_tool(self.robot);

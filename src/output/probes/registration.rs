@@ -140,7 +140,7 @@ impl Probe for RegistrationProbe {
     fn observe(&mut self, view: &Observation<'_>) {
         let model = view.model();
         let task = &model.tasks[self.task.index()];
-        let (Some(CorrectorKind::PointRegistration(p)), TaskKind::Cartesian(plan)) =
+        let (Some(CorrectorKind::PointRegistration(p)), TaskKind::Cartesian(_)) =
             (task.correctors.get(self.corrector), &task.kind)
         else {
             return;
@@ -154,11 +154,11 @@ impl Probe for RegistrationProbe {
         if st.registered.is_none() {
             return;
         }
-        let plan_t = view.plan_time(self.task).t_s;
-        if !plan.dwells_at(plan_t) {
+        // While the task dwells on its plan (or on a commanded target).
+        let Some((asked, true)) = view.asked_pose(self.task) else {
             return;
-        }
-        let planned = plan.pose_at(plan_t).translation.vector;
+        };
+        let planned = asked.translation.vector;
         // Where the plan's pose is on the anatomy as it truly is now.
         let truly = view.body_pose(p.on) * p.world_from_image_planned.inverse();
         let want_true = truly * Point3::from(planned);

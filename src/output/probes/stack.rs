@@ -141,7 +141,7 @@ impl Probe for StackProbe {
             return;
         }
         let model = view.model();
-        let (Some(p), TaskKind::Cartesian(plan)) =
+        let (Some(p), TaskKind::Cartesian(_)) =
             (&model.patient, &model.tasks[self.task.index()].kind)
         else {
             return;
@@ -173,7 +173,10 @@ impl Probe for StackProbe {
         let Some(moved) = moved else {
             return;
         };
-        let want = moved * plan.pose_at(view.plan_time(self.task).t_s);
+        let Some((asked, _)) = view.asked_pose(self.task) else {
+            return;
+        };
+        let want = moved * asked;
         let tool = view.world_from_tool(self.robot);
         let e = (tool.translation.vector - want.translation.vector).norm() * 1e3;
         self.error_now_mm = e;

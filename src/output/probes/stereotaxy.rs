@@ -225,18 +225,20 @@ impl Probe for StereotaxyProbe {
             }
         }
         self.now_mm = f64::NAN;
-        let plan_t = view.plan_time(self.task).t_s;
-        if view.correction(self.task).halted || !plan.dwells_at(plan_t) {
+        let Some((asked, true)) = view.asked_pose(self.task) else {
+            return;
+        };
+        if view.correction(self.task).halted {
             return;
         }
         // The plan's pose on the anatomy where it truly is now.
         let truly = body_now * body_at_scan.inverse() * self.world_from_scanner;
-        let want = truly * plan.pose_at(plan_t);
+        let want = truly * asked;
         let tool = view.world_from_tool(self.robot);
         let e = (tool.translation.vector - want.translation.vector).norm() * 1e3;
-        let planned = view.correction(self.task).world_from_plan * plan.pose_at(plan_t);
+        let planned = view.correction(self.task).world_from_plan * asked;
         self.robot_last = (tool.translation.vector - planned.translation.vector).norm() * 1e3;
-        let at_scan = self.world_from_scanner * plan.pose_at(plan_t);
+        let at_scan = self.world_from_scanner * asked;
         self.anatomy_last = (want.translation.vector - at_scan.translation.vector).norm() * 1e3;
         self.now_mm = e;
         self.tool_last = e;

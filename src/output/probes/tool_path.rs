@@ -78,9 +78,9 @@ impl Probe for ToolPathProbe {
 
     fn observe(&mut self, view: &Observation<'_>) {
         let model = view.model();
-        let TaskKind::Cartesian(plan) = &model.tasks[self.task.index()].kind else {
+        if !matches!(model.tasks[self.task.index()].kind, TaskKind::Cartesian(_)) {
             return;
-        };
+        }
         let actual = view.world_from_tool(self.robot);
         // Against the plan as corrected, on its clock: this measures the executor, the stack
         // probe the correction.
@@ -98,10 +98,9 @@ impl Probe for ToolPathProbe {
             self.error_now_mm = f64::NAN;
             return;
         }
-        let want = plan.target_at(
-            &view.correction(self.task).world_from_plan,
-            view.plan_time(self.task).t_s,
-        );
+        let Some(want) = view.asked_world_pose(self.task) else {
+            return;
+        };
         let e_mm = (actual.translation.vector - want.translation.vector).norm() * 1e3;
         // A needle has no roll: its orientation is its axis.
         let axis_only = model.robots[self.robot.index()]
