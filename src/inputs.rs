@@ -66,7 +66,10 @@ impl InputValue {
     pub fn is_valid(&self) -> bool {
         match self {
             InputValue::Pose(p) => {
-                p.translation.vector.iter().all(|v| v.abs() <= MAX_POSITION_M)
+                p.translation
+                    .vector
+                    .iter()
+                    .all(|v| v.abs() <= MAX_POSITION_M)
                     && p.rotation.coords.iter().all(|v| v.is_finite())
             }
             InputValue::Wrench { force, moment } => force
@@ -240,7 +243,8 @@ impl InputLog {
                     match kind {
                         InputKind::Pose =>
                             "7 numbers, x y z (m, within 1000 m) and a unit quaternion qx qy qz qw",
-                        InputKind::Wrench => "6 numbers, fx fy fz (N) and mx my mz (N·m), each within 1e6",
+                        InputKind::Wrench =>
+                            "6 numbers, fx fy fz (N) and mx my mz (N·m), each within 1e6",
                         InputKind::Switch => "one number, 0 or 1",
                     }
                 ))

@@ -152,6 +152,16 @@ fn a_sweep_gives_the_same_table_from_one_and_two_workers() {
             .index_of("metric:elbow.tracking_error_rms_rad:p95")
             .is_ok()
     );
+    // pandas (through pyarrow) and polars read the same table, each in its own process
+    // (pyarrow and polars each bring their allocator and thread pools).
+    for reader in ["pandas", "polars"] {
+        let got = read_back(
+            reader,
+            &a.with_extension("parquet"),
+            &a.with_extension("summary.parquet"),
+        );
+        assert_eq!(got, rms.value(5), "{reader}");
+    }
     let xml = std::fs::read_to_string(&junit).expect("junit");
     let doc = roxmltree::Document::parse(&xml).expect("junit parses");
     let suites: Vec<_> = doc
@@ -473,4 +483,197 @@ fn a_study_runs_as_a_slurm_job_array_and_gives_the_local_table() {
         "12 points: local 2 workers {local_s:.1} s, Slurm array (submit to done) {slurm_s:.1} s"
     );
     let _ = std::fs::remove_dir_all(dir);
+}
+
+/// `--emit k8s` on a copy of the test study (the study, its scene and the URDFs it reads in
+/// one folder): the manifest, read by PyYAML, is an Indexed Job whose volume holds every
+/// file; each index's container command, run as the kubelet would (`sh -c` with
+/// `JOB_COMPLETION_INDEX` set, from another working folder), gives the local run's table.
+#[test]
+fn a_study_emitted_as_a_kubernetes_indexed_job_runs_each_index_and_gives_the_local_table() {
+    let dir = temp_dir("sweep-k8s");
+    let copy = dir.join("lab");
+    for f in [
+        "tests/studies/two_arms_servo.toml",
+        "scenes/two_arms.toml",
+        "assets/robots/lbr7.urdf",
+        "assets/robots/elbow6.urdf",
+    ] {
+        let to = copy.join(f);
+        std::fs::create_dir_all(to.parent().unwrap()).expect("folder");
+        std::fs::copy(root().join(f), &to).expect("copy");
+    }
+    let study = copy.join("tests/studies/two_arms_servo.toml");
+    let (jobs, local) = (copy.join("runs"), dir.join("local"));
+    let manifest = ok(&medrob(&[
+        "sweep",
+        s(&study),
+        "--emit",
+        "k8s",
+        "--image",
+        "lab/medrob:1",
+        "--out",
+        s(&jobs),
+    ]));
+    let read = crate::schema::python_command()
+        .arg("-c")
+        .arg(
+            r#"
+import json, sys, yaml
+docs = list(yaml.safe_load_all(sys.stdin))
+assert len(docs) == 1, len(docs)
+job = docs[0]
+assert job["apiVersion"] == "batch/v1" and job["kind"] == "Job", job
+spec = job["spec"]
+assert spec["completionMode"] == "Indexed", spec
+pod = spec["template"]["spec"]
+assert pod["restartPolicy"] == "Never", pod
+(c,) = pod["containers"]
+(m,) = c["volumeMounts"]
+(v,) = pod["volumes"]
+assert m["name"] == v["name"], (m, v)
+print(json.dumps({"completions": spec["completions"], "parallelism": spec["parallelism"],
+                  "command": c["command"], "image": c["image"],
+                  "mount": m["mountPath"], "host": v["hostPath"]["path"]}))
+"#,
+        )
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .and_then(|mut child| {
+            use std::io::Write as _;
+            child
+                .stdin
+                .take()
+                .expect("stdin")
+                .write_all(manifest.as_bytes())?;
+            child.wait_with_output()
+        })
+        .expect("python");
+    assert!(
+        read.status.success(),
+        "PyYAML: {}\n{manifest}",
+        String::from_utf8_lossy(&read.stderr)
+    );
+    let job: serde_json::Value = serde_json::from_slice(&read.stdout).expect("json");
+    assert_eq!(job["completions"], 12);
+    assert_eq!(job["image"], "lab/medrob:1");
+    assert_eq!(job["mount"], s(&copy), "{manifest}");
+    assert_eq!(job["host"], s(&copy));
+    let command: Vec<&str> = job["command"]
+        .as_array()
+        .expect("command")
+        .iter()
+        .map(|v| v.as_str().expect("a string"))
+        .collect();
+    assert_eq!(command[..2], ["sh", "-c"], "{command:?}");
+    // The image's `medrob` on the PATH; two pods at a time.
+    let bin = Path::new(env!("CARGO_BIN_EXE_medrob")).parent().unwrap();
+    let path = format!(
+        "{}:{}",
+        bin.display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
+    for pair in (0..12).collect::<Vec<_>>().chunks(2) {
+        let pods: Vec<_> = pair
+            .iter()
+            .map(|k| {
+                Command::new(command[0])
+                    .args(&command[1..])
+                    .env("JOB_COMPLETION_INDEX", k.to_string())
+                    .env("PATH", &path)
+                    .current_dir(&dir)
+                    .stdout(Stdio::null())
+                    .stderr(Stdio::piped())
+                    .spawn()
+                    .expect("pod")
+            })
+            .collect();
+        for pod in pods {
+            let out = pod.wait_with_output().expect("pod ends");
+            assert!(
+                out.status.success(),
+                "{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+    }
+    assert_eq!(reports(&jobs), 12, "a report per index");
+    ok(&medrob(&[
+        "sweep",
+        s(&study),
+        "--jobs",
+        "2",
+        "--out",
+        s(&local),
+        "-q",
+    ]));
+    for d in [&jobs, &local] {
+        ok(&medrob(&[
+            "sweep",
+            "collect",
+            s(d),
+            "--out",
+            s(&d.with_extension("csv")),
+        ]));
+    }
+    assert_eq!(
+        std::fs::read_to_string(jobs.with_extension("csv")).expect("job table"),
+        std::fs::read_to_string(local.with_extension("csv")).expect("local table"),
+    );
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// The study table of `a_sweep_gives_the_same_table_from_one_and_two_workers` as pandas or
+/// polars read it: its shape, column names and types checked, and one metric's value.
+fn read_back(reader: &str, table: &Path, summary: &Path) -> f64 {
+    let script = r#"
+import sys
+reader, path, summary = sys.argv[1:4]
+if reader == "pandas":
+    import pandas as pd
+    a, s = pd.read_parquet(path), pd.read_parquet(summary)
+    assert a.shape[0] == 12 and s.shape[0] == 3, (a.shape, s.shape)
+    assert list(a.columns[:6]) == ["study", "index", "id", "seed", "status", "passed"], list(a.columns)
+    assert str(a["seed"].dtype) == "int64" and str(a["passed"].dtype) == "bool"
+    assert a["param:robot[elbow].servo.bandwidth_hz"].tolist() == [4.0] * 4 + [8.5] * 4 + [12.0] * 4
+    value = a["metric:elbow.tracking_error_rms_rad"][5]
+else:
+    import polars as pl
+    a, s = pl.read_parquet(path), pl.read_parquet(summary)
+    assert a.height == 12 and s.height == 3, (a.shape, s.shape)
+    assert a.columns[:6] == ["study", "index", "id", "seed", "status", "passed"], a.columns
+    assert a["seed"].dtype == pl.Int64 and a["passed"].dtype == pl.Boolean
+    assert a["param:robot[elbow].servo.bandwidth_hz"].to_list() == [4.0] * 4 + [8.5] * 4 + [12.0] * 4
+    value = a["metric:elbow.tracking_error_rms_rad"][5]
+print(repr(float(value)), flush=True)
+"#;
+    let out = crate::schema::python_command()
+        // One thread each: the test run is busy enough.
+        .env("OMP_NUM_THREADS", "1")
+        .env("POLARS_MAX_THREADS", "1")
+        .arg("-c")
+        .arg(script)
+        .arg(reader)
+        .arg(table)
+        .arg(summary)
+        .output()
+        .expect("python");
+    assert!(
+        out.status.success(),
+        "{reader}: {:?}\n{}{}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout)
+        .trim()
+        .parse()
+        .unwrap_or_else(|e| {
+            panic!(
+                "{reader} printed {:?}: {e}",
+                String::from_utf8_lossy(&out.stdout)
+            )
+        })
 }

@@ -119,7 +119,12 @@ pub fn main(a: Args) -> ExitCode {
         return bad_input(format!("--threads {n}: give 1 … 1024 threads"));
     }
     if let Some(engine) = a.emit {
-        return match emit(engine, &study, &a) {
+        // A bad point is said now, not by every array task on the cluster.
+        let model = match check_points(&study) {
+            Ok(m) => m,
+            Err(e) => return bad_input(e),
+        };
+        return match emit(engine, &study, &a, &model) {
             Ok(text) => {
                 say(&text);
                 ExitCode::SUCCESS
@@ -146,9 +151,9 @@ pub fn main(a: Args) -> ExitCode {
 /// Loads the scene with the overrides of point 0, and with each axis's every value set on
 /// point 0's: a bad key or value is said before anything runs (without loading every
 /// point of a large study).
-fn check_points(study: &Study) -> Result<(), String> {
+fn check_points(study: &Study) -> Result<Option<crate::model::Model>, String> {
     let Some(first) = study.points.first() else {
-        return Ok(());
+        return Ok(None);
     };
     let mut tried: Vec<Vec<String>> = vec![first.overrides.clone()];
     for p in &study.points {
@@ -163,10 +168,12 @@ fn check_points(study: &Study) -> Result<(), String> {
             tried.push(p.overrides.clone());
         }
     }
+    let mut model = None;
     for o in &tried {
-        crate::scene::load(&study.scene, o).map_err(|e| e.to_string())?;
+        let m = crate::scene::load(&study.scene, o).map_err(|e| e.to_string())?;
+        model.get_or_insert(m);
     }
-    Ok(())
+    Ok(model)
 }
 
 /// The folder of a point's run.
@@ -495,7 +502,13 @@ fn sh(s: &str) -> String {
 }
 
 /// The job array script for `engine`: every task runs `medrob sweep STUDY --index $I`.
-fn emit(engine: Engine, study: &Study, a: &Args) -> Result<String, String> {
+/// `model` is point 0's: the files it reads must be inside a Kubernetes job's volume.
+fn emit(
+    engine: Engine,
+    study: &Study,
+    a: &Args,
+    model: &Option<crate::model::Model>,
+) -> Result<String, String> {
     let n = study.points.len();
     if n == 0 {
         return Err("the study has no points".into());
@@ -556,10 +569,27 @@ fn emit(engine: Engine, study: &Study, a: &Args) -> Result<String, String> {
         }
         Engine::K8s => {
             let yaml = |s: &str| serde_json::to_string(s).unwrap_or_default();
+            // One volume holds the study, its scene, every file the scene reads and the
+            // output folder, mounted at the same path as here.
+            let mut files = vec![file.clone(), absolute(&study.scene)?, out.clone()];
+            for f in model.iter().flat_map(|m| &m.inputs) {
+                files.push(absolute(f)?);
+            }
+            let mount = files
+                .iter()
+                .map(|f| lexical(f))
+                .reduce(|a, b| common_root(&a, &b))
+                .unwrap_or_else(|| PathBuf::from("/"));
+            if mount.parent().is_none() {
+                return Err(format!(
+                    "--emit k8s: the study, its scene, the files it reads and --out {} share no folder but /, which a job cannot mount; keep them under one folder",
+                    out.display()
+                ));
+            }
             format!(
                 "# medrob sweep of study {study}: {n} runs as a Kubernetes Indexed Job (written by medrob {v}).\n\
-                 # The image must carry medrob; the study, its scene and the output folder are\n\
-                 # mounted at the same paths (edit the volume to your cluster's storage).\n\
+                 # The image must carry medrob; the study, its scene, the files the scene reads and\n\
+                 # the output folder are mounted at the same paths (edit the volume to your storage).\n\
                  # Apply: kubectl apply -f THIS_FILE; then merge: medrob sweep collect {out} --out {study}.parquet\n\
                  apiVersion: batch/v1\n\
                  kind: Job\n\
@@ -580,10 +610,25 @@ fn emit(engine: Engine, study: &Study, a: &Args) -> Result<String, String> {
                     sh(&file.display().to_string()),
                     sh(&out.display().to_string())
                 )),
-                mount = yaml(&common_root(&file, &out).display().to_string()),
+                mount = yaml(&mount.display().to_string()),
             )
         }
     })
+}
+
+/// `p` without `.` and `..` (absolute, as written: symbolic links are not followed).
+fn lexical(p: &Path) -> PathBuf {
+    let mut out = PathBuf::new();
+    for c in p.components() {
+        match c {
+            std::path::Component::CurDir => {}
+            std::path::Component::ParentDir => {
+                out.pop();
+            }
+            c => out.push(c),
+        }
+    }
+    out
 }
 
 /// The deepest folder holding both paths (what the job's volume must mount).
