@@ -306,6 +306,73 @@ fn a_served_target_moves_a_path_task_and_the_session_replays_from_its_log() {
     let _ = std::fs::remove_dir_all(dir);
 }
 
+/// Two tools a client could not tell apart (`ref_base` and `ref-base` are both
+/// `RefBaseToTracker`) stop `serve` before it listens, naming both; a long id that stays
+/// distinct is served cut to the header's 20 bytes, and said so.
+#[test]
+fn serve_refuses_device_names_a_client_cannot_tell_apart() {
+    let dir = temp_dir("serve-names");
+    let scene = |second: &str| {
+        format!(
+            r#"[scene]
+name = "tools a client must tell apart"
+duration_s = 0.2
+
+[[body]]
+id = "table"
+kind = "kinematic"
+shape = {{ kind = "box", size_m = [0.4, 0.4, 0.04] }}
+pose = {{ xyz_m = [0.0, 0.0, 0.8] }}
+
+[[tool]]
+id = "ref_base"
+body = "table"
+markers_mm = [[0, 0, 0], [0, 60, 0], [-40, -35, 0], [45, -30, 0]]
+
+[[tool]]
+id = "{second}"
+body = "table"
+pose = {{ xyz_m = [0.1, 0.0, 0.0] }}
+markers_mm = [[0, 0, 0], [0, 70, 0], [-40, -35, 0], [55, -30, 0]]
+
+[[tracker]]
+id = "camera"
+kind = "optical"
+pose = {{ xyz_m = [0.0, -1.0, 2.0], rpy_deg = [-150, 0, 0] }}
+"#
+        )
+    };
+    let clash = dir.join("clash.toml");
+    std::fs::write(&clash, scene("ref-base")).expect("write");
+    let out = medrob(&["serve", clash.to_str().unwrap(), "--igtl", "127.0.0.1:0"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains(
+            "tool `ref_base` and tool `ref-base` would both be sent as `RefBaseToTracker`"
+        ),
+        "{err}"
+    );
+    assert!(!err.contains("listening"), "{err}");
+    let long = dir.join("long.toml");
+    std::fs::write(&long, scene("a_very_long_reference_frame")).expect("write");
+    let out = medrob(&[
+        "serve",
+        long.to_str().unwrap(),
+        "--igtl",
+        "127.0.0.1:0",
+        "--realtime",
+        "0",
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{err}");
+    assert!(
+        err.contains("`AVeryLongReferenceFrameToTracker` is sent as `AVeryLongReferenceFr`"),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(dir);
+}
+
 /// A wrong CRC, a header announcing 4 GB, an unknown type, half a message and a burst of
 /// 100 connects each close their connection with a logged reason, and a client after them
 /// is served.

@@ -164,6 +164,82 @@ impl Shared {
     }
 }
 
+/// The device names the room sends under, by tool and by robot.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Served {
+    /// `<Tool>ToTracker`, by tool index.
+    pub tools: Vec<String>,
+    /// `<Robot>ToolToRoom`, by robot index.
+    pub robots: Vec<String>,
+    /// Names longer than a header holds, with the scene entry they come from: sent cut (or,
+    /// for an input, not reachable).
+    pub cut: Vec<String>,
+}
+
+/// The name of view `v` of imager `id`'s images (`Fluoro0`).
+fn image_name(id: &str, v: usize) -> String {
+    format!("{}{v}", pascal(id))
+}
+
+/// The names every tool, robot and image view is sent under. Two that a client could not
+/// tell apart (the same once PascalCased, or once cut to the header's 20 bytes) are an
+/// error naming both scene entries; a longer name that stays distinct is sent cut, and
+/// listed in `cut`.
+pub fn served_names(model: &Model) -> Result<Served, String> {
+    let tools: Vec<String> = model
+        .tools
+        .iter()
+        .map(|t| format!("{}ToTracker", pascal(&t.id)))
+        .collect();
+    let robots: Vec<String> = model
+        .robots
+        .iter()
+        .map(|r| format!("{}ToolToRoom", pascal(&r.id)))
+        .collect();
+    let mut all: Vec<(String, String)> = Vec::new();
+    all.extend(
+        model
+            .tools
+            .iter()
+            .zip(&tools)
+            .map(|(t, n)| (format!("tool `{}`", t.id), n.clone())),
+    );
+    all.extend(
+        model
+            .robots
+            .iter()
+            .zip(&robots)
+            .map(|(r, n)| (format!("robot `{}`", r.id), n.clone())),
+    );
+    for s in &model.sensors {
+        let views = s.kind.capabilities().images.map_or(0, |i| i.views);
+        all.extend((0..views).map(|v| (format!("imager `{}`", s.id), image_name(&s.id, v))));
+    }
+    let mut cut = Vec::new();
+    let mut seen: std::collections::BTreeMap<Vec<u8>, usize> = Default::default();
+    for (k, (entry, name)) in all.iter().enumerate() {
+        let bytes = name.as_bytes();
+        let key = bytes[..bytes.len().min(igtl::NAME_BYTES)].to_vec();
+        if bytes.len() > igtl::NAME_BYTES {
+            cut.push(format!(
+                "{entry}: `{name}` is sent as `{}`",
+                String::from_utf8_lossy(&key)
+            ));
+        }
+        if let Some(&j) = seen.get(&key) {
+            return Err(format!(
+                "{}: {} and {entry} would both be sent as `{}` (OpenIGTLink device names are PascalCase ids, at most {} bytes); rename one",
+                model.file.display(),
+                all[j].0,
+                String::from_utf8_lossy(&key),
+                igtl::NAME_BYTES
+            ));
+        }
+        seen.insert(key, k);
+    }
+    Ok(Served { tools, robots, cut })
+}
+
 /// `PascalCase` of an id (`femur_base` → `FemurBase`), as PLUS names its tools.
 pub fn pascal(id: &str) -> String {
     id.split(|c: char| !c.is_ascii_alphanumeric())
@@ -516,6 +592,11 @@ fn broadcast(
 /// (JSON lines) for a replay.
 pub fn serve(model: Model, opts: &ServeOptions) -> Result<(Report, ServeStats, String), String> {
     let model = Arc::new(model.with_external_inputs());
+    // Said before anything listens: a client could not tell two of these apart.
+    let served = served_names(&model)?;
+    for line in &served.cut {
+        log_line(opts.log, &format!("{line} (device names hold 20 bytes)"));
+    }
     let listener = TcpListener::bind(opts.addr)
         .map_err(|e| format!("--igtl {}: cannot listen: {e}", opts.addr))?;
     let address = listener
@@ -539,7 +620,7 @@ pub fn serve(model: Model, opts: &ServeOptions) -> Result<(Report, ServeStats, S
         let (shared, opts, done) = (Arc::clone(&shared), opts.clone(), Arc::clone(&done));
         std::thread::spawn(move || acceptor(listener, shared, opts, done, in_tx))
     };
-    let result = run_served(&model, opts, &shared, &in_rx);
+    let result = run_served(&model, &served, opts, &shared, &in_rx);
     done.store(true, Ordering::SeqCst);
     let _ = accept.join();
     // The writers send what is queued (the last poses) before the connections close.
@@ -579,6 +660,7 @@ pub fn serve(model: Model, opts: &ServeOptions) -> Result<(Report, ServeStats, S
 /// out after each, paced.
 fn run_served(
     model: &Arc<Model>,
+    served: &Served,
     opts: &ServeOptions,
     shared: &Shared,
     inbound: &Receiver<Inbound>,
@@ -597,16 +679,7 @@ fn run_served(
     let mut pace: Option<(Instant, Tick)> = None;
     let mut paused_since = (!running).then(Instant::now);
     let mut last: Vec<Option<Tick>> = vec![None; model.sensors.len()];
-    let names: Vec<String> = model
-        .tools
-        .iter()
-        .map(|t| format!("{}ToTracker", pascal(&t.id)))
-        .collect();
-    let robots: Vec<String> = model
-        .robots
-        .iter()
-        .map(|r| format!("{}ToolToRoom", pascal(&r.id)))
-        .collect();
+    let (names, robots) = (&served.tools, &served.robots);
     let robot_schedule = (opts.robot_hz > 0.0)
         .then(|| crate::clock::Schedule::new(opts.robot_hz, model.sim.physics_hz));
     let mut robot_cursor = crate::clock::ScheduleCursor::default();
@@ -714,7 +787,7 @@ fn run_served(
                         stats.sent_image += broadcast(
                             shared,
                             "IMAGE",
-                            &format!("{}{v}", pascal(&s.id)),
+                            &image_name(&s.id, v),
                             t_s,
                             &content,
                             &[("SourcePositionMm", &src)],
