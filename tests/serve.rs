@@ -373,6 +373,24 @@ pose = {{ xyz_m = [0.0, -1.0, 2.0], rpy_deg = [-150, 0, 0] }}
     let _ = std::fs::remove_dir_all(dir);
 }
 
+/// Every shipped scene serves every tool, robot and image view under its full name.
+#[test]
+fn every_shipped_scene_serves_its_devices_under_full_names() {
+    let mut scenes: Vec<_> = std::fs::read_dir(root().join("scenes"))
+        .expect("scenes")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .collect();
+    scenes.sort();
+    let mut cut = Vec::new();
+    for p in scenes {
+        let name = p.file_name().unwrap().to_string_lossy().to_string();
+        let served = medrob::serve::served_names(&load(&name, &[])).expect(&name);
+        cut.extend(served.cut.iter().map(|c| format!("{name}: {c}")));
+    }
+    assert!(cut.is_empty(), "{cut:#?}");
+}
+
 /// A wrong CRC, a header announcing 4 GB, an unknown type, half a message and a burst of
 /// 100 connects each close their connection with a logged reason, and a client after them
 /// is served.
