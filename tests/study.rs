@@ -375,6 +375,26 @@ fn job_arrays_count_index_and_emit() {
     let err = String::from_utf8_lossy(&bad.stderr);
     assert!(err.contains("bandwidth_hz"), "{err}");
     assert!(!runs.exists(), "nothing ran");
+    // On a 2000-value axis, the largest value (too high for the physics rate) is found, from
+    // a few loads, before anything runs or is emitted.
+    std::fs::write(
+        &study,
+        format!(
+            "[study]\nscene = {:?}\n[[axis]]\nkey = \"robot[elbow].servo.bandwidth_hz\"\nrange = {{ from = 0.1, to = 200, step = 0.1 }}\n",
+            s(&root().join("scenes/two_arms.toml"))
+        ),
+    )
+    .expect("write");
+    for args in [
+        vec!["--out", s(&runs)],
+        vec!["--emit", "slurm", "--out", s(&runs)],
+    ] {
+        let bad = medrob(&[&["sweep", s(&study)][..], &args].concat());
+        assert_eq!(bad.status.code(), Some(2));
+        let err = String::from_utf8_lossy(&bad.stderr);
+        assert!(err.contains("bandwidth_hz = 200: is too high"), "{err}");
+        assert!(!runs.exists(), "nothing ran");
+    }
     std::fs::write(&study, "[study]\nscene = \"x.toml\"\nseeds = 0\n").expect("write");
     let bad = medrob(&["sweep", s(&study), "--count"]);
     assert_eq!(bad.status.code(), Some(2));

@@ -148,24 +148,57 @@ pub fn main(a: Args) -> ExitCode {
     local(&study, &path, &a)
 }
 
-/// Loads the scene with the overrides of point 0, and with each axis's every value set on
-/// point 0's: a bad key or value is said before anything runs (without loading every
-/// point of a large study).
+/// Loads the scene with the overrides of point 0, and with each axis's values set on point
+/// 0's (every value of a non-numeric axis; the extremes and one of each number type of a
+/// numeric one): a bad key or value is said before anything runs, without loading every
+/// point of a large study.
 fn check_points(study: &Study) -> Result<Option<crate::model::Model>, String> {
     let Some(first) = study.points.first() else {
         return Ok(None);
     };
-    let mut tried: Vec<Vec<String>> = vec![first.overrides.clone()];
+    // Per axis, the points differing from point 0 in that parameter alone (same seed).
+    let mut by_axis: Vec<Vec<&Point>> = vec![Vec::new(); first.params.len()];
     for p in &study.points {
-        // Points differing from point 0 in one parameter (any seed).
-        let differing = p
+        let mut differing = p
             .params
             .iter()
             .zip(&first.params)
-            .filter(|(a, b)| a != b)
-            .count();
-        if differing == 1 && p.seed == first.seed {
-            tried.push(p.overrides.clone());
+            .enumerate()
+            .filter(|(_, (a, b))| a != b);
+        if let (Some((k, _)), None) = (differing.next(), differing.next())
+            && p.seed == first.seed
+        {
+            by_axis[k].push(p);
+        }
+    }
+    let mut tried: Vec<Vec<String>> = vec![first.overrides.clone()];
+    for (k, points) in by_axis.iter().enumerate() {
+        let number = |p: &Point| p.params[k].1.parse::<f64>().ok().filter(|v| v.is_finite());
+        if points.iter().all(|p| number(p).is_some()) {
+            // A numeric axis: its smallest and largest values stand for the range (a scene's
+            // bounds are ranges), and its first integer and first fractional value for the
+            // types (a count takes no 2.5), so a long axis costs four loads at most.
+            let by_value = |a: &&&Point, b: &&&Point| {
+                number(a)
+                    .partial_cmp(&number(b))
+                    .unwrap_or(std::cmp::Ordering::Equal)
+            };
+            let integer = |p: &&&Point| !p.params[k].1.contains(['.', 'e', 'E']);
+            for p in [
+                points.iter().min_by(by_value),
+                points.iter().max_by(by_value),
+                points.iter().find(integer),
+                points.iter().find(|p| !integer(p)),
+            ]
+            .into_iter()
+            .flatten()
+            {
+                if !tried.contains(&p.overrides) {
+                    tried.push(p.overrides.clone());
+                }
+            }
+        } else {
+            tried.extend(points.iter().map(|p| p.overrides.clone()));
         }
     }
     let mut model = None;
