@@ -757,10 +757,10 @@ fn run_served(
             let t_s = r.measured_at as f64 * dt;
             match (&s.kind, &r.value) {
                 (SensorKind::Optical(o), Reading::Tracked(f)) => {
-                    send_tools(shared, &mut stats, &o.tools, f, &names, t_s)
+                    send_tools(shared, &mut stats, &o.tools, f, names, t_s)
                 }
                 (SensorKind::Magnetic(m), Reading::Tracked(f)) => {
-                    send_tools(shared, &mut stats, &m.tools, f, &names, t_s)
+                    send_tools(shared, &mut stats, &m.tools, f, names, t_s)
                 }
                 (_, Reading::Xray(shot)) => {
                     for (v, img) in shot.images.iter().enumerate() {
