@@ -51,7 +51,7 @@ mod tests {
     /// weight of 1000 gives it 300 cGy, under its 400, where the end-exhale model says 0.
     #[test]
     fn tv_21_a_critical_point_moving_into_the_beam_for_30_percent_gets_0_3() {
-        let in_beam = |t: f64| f64::from(u8::from(t >= 0.4 && t < 0.7));
+        let in_beam = |t: f64| f64::from(u8::from((0.4..0.7).contains(&t)));
         let a = phase_weighted(&equal_phases(10), in_beam);
         assert!((a - 0.3).abs() < 1e-12);
         assert!(1000.0 * a <= 400.0);
