@@ -184,7 +184,8 @@ pub enum Weights {
     },
 }
 
-/// The weights for `rows` over `n` beams: feasibility first; if feasible the least total
+/// The weights for `rows` (deduplicated, not pruned) over `n` beams: feasibility first, on
+/// the pruned rows; if feasible the least total
 /// weight (MinTotal), else the least `Σ w_f n_j u_j` with one slack per row in its relaxing
 /// direction (`family_weight` gives w_f; `n_j` is the number of grid points the row stands
 /// for, so that deduplication leaves the optimum alone), then the least total weight at
@@ -200,9 +201,11 @@ pub fn solve_weights(
         cmp: r.family.cmp(),
         rhs: r.bound_cgy,
     };
+    // Pruning keeps the feasible set, so feasibility and the least total are solved on the
+    // pruned rows; the slack is not (a pruned row's violation would go uncounted).
     let min_total = Lp {
         objective: vec![-1.0; n],
-        rows: rows.iter().map(to_row).collect(),
+        rows: prune(rows.to_vec()).iter().map(to_row).collect(),
     };
     match solve(&min_total, solver)? {
         Outcome::Optimal { x, .. } => return Ok(Weights::Feasible { x }),
