@@ -253,15 +253,13 @@ mod tests {
         assert!(plan.rounds.len() >= 2, "{:?}", plan.rounds);
         for w in plan.rounds.windows(2) {
             let (a, b) = (&w[0], &w[1]);
-            assert!(
-                (a.feasible && b.feasible && b.objective <= a.objective * (1.0 + 1e-7))
-                    || (!a.feasible
-                        && !b.feasible
-                        && b.objective <= a.objective * (1.0 + 1e-7) + 1e-6)
-                    || (!a.feasible && b.feasible),
-                "{:?}",
-                plan.rounds
-            );
+            let kept = match (a.feasible, b.feasible) {
+                (true, true) => b.objective <= a.objective * (1.0 + 1e-7),
+                (false, false) => b.objective <= a.objective * (1.0 + 1e-7) + 1e-6,
+                (false, true) => true,
+                (true, false) => false,
+            };
+            assert!(kept, "{:?}", plan.rounds);
         }
         if plan.rounds.iter().any(|r| r.feasible) {
             assert!(matches!(plan.weights, Weights::Feasible { .. }));
