@@ -1727,6 +1727,31 @@ fn register_warp_corrects_a_grid_distortion_between_the_grid_points() {
     let _ = std::fs::remove_dir_all(dir);
 }
 
+/// `bench planning` on a 600-beam plan: both solvers find the same least total weight, and
+/// pruning leaves fewer rows than deduplication, which leaves fewer than were generated.
+#[test]
+fn bench_planning_solves_one_plan_by_both_solvers() {
+    let out = medrob(&["bench", "planning", "--beams", "600"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let b: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+    assert_eq!(b["beams"], 600);
+    let rows: Vec<u64> = (0..3).map(|k| b["rows"][k].as_u64().unwrap()).collect();
+    assert!(rows[0] > rows[1] && rows[1] > rows[2], "{rows:?}");
+    if b["feasible"] == true {
+        let (s, i) = (
+            b["optimum_cgy"][0].as_f64().unwrap(),
+            b["optimum_cgy"][1].as_f64().unwrap(),
+        );
+        assert!((s - i).abs() <= 1e-4 * s, "{s} against {i}");
+    }
+    let bad = medrob(&["bench", "planning", "--beams", "5"]);
+    assert_eq!(bad.status.code(), Some(2));
+}
+
 #[test]
 fn bench_control_reports_the_ticks_the_qp_the_queries_and_the_knee_rtf() {
     let out = medrob(&["bench", "control"]);

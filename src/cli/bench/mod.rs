@@ -4,6 +4,7 @@
 pub mod control;
 pub mod core;
 pub mod kinematics;
+pub mod planning;
 pub mod prediction;
 pub mod registration;
 
@@ -46,6 +47,13 @@ pub enum Command {
     /// Control modes 4 and 5: their control ticks, the wall's QP, the signed-distance query,
     /// bone removal, the knee scene's real-time factor.
     Control,
+    /// Radiosurgery inverse planning: 1200 beams, the dose rows, the LP by simplex and by
+    /// interior point, end to end.
+    Planning {
+        /// Random beams of the plan (10–5000).
+        #[arg(long, default_value_t = 1200, value_parser = clap::value_parser!(u16).range(10..=5000))]
+        beams: u16,
+    },
     /// Closed-form IK against FK and against rapier's numerical multibody IK.
     Kinematics {
         /// Random poses per robot (10–1000000).
@@ -68,6 +76,7 @@ pub fn main(c: Command) -> ExitCode {
             json_answer(registration::run(usize::from(repeats), quick))
         }
         Command::Control => json_answer(control::run()),
+        Command::Planning { beams } => json_answer(planning::run(usize::from(beams))),
         Command::Kinematics { poses } => {
             json_answer(kinematics::kinematics(poses as usize).map_err(|e| e.to_string()))
         }
