@@ -51,18 +51,13 @@ pub fn rows_for(
             })
             .collect()
     };
-    let mut rows = Vec::new();
-    let mut add = |family: Family, bound: f64, p: &Point3<f64>| {
-        rows.push(DoseRow {
-            family,
-            bound_cgy: bound,
-            row: row_of(p),
-            points: 1,
-        });
-    };
+    use rayon::prelude::*;
+    // (family, bound, point) in a fixed order; the rows computed in parallel, collected in
+    // that order.
+    let mut wanted: Vec<(Family, f64, &Point3<f64>)> = Vec::new();
     for p in &points.target {
-        add(Family::TargetMin, prescription.target_min_cgy, p);
-        add(Family::TargetMax, prescription.target_max_cgy, p);
+        wanted.push((Family::TargetMin, prescription.target_min_cgy, p));
+        wanted.push((Family::TargetMax, prescription.target_max_cgy, p));
     }
     for (k, (pts, max)) in points
         .critical
@@ -70,15 +65,20 @@ pub fn rows_for(
         .zip(&prescription.critical_max_cgy)
         .enumerate()
     {
-        for p in pts {
-            add(Family::Critical(k), *max, p);
-        }
+        wanted.extend(pts.iter().map(|p| (Family::Critical(k), *max, p)));
     }
     if let Some(max) = prescription.shell_max_cgy {
-        for p in &points.shell {
-            add(Family::Shell, max, p);
-        }
+        wanted.extend(points.shell.iter().map(|p| (Family::Shell, max, p)));
     }
+    let mut rows: Vec<DoseRow> = wanted
+        .par_iter()
+        .map(|&(family, bound_cgy, p)| DoseRow {
+            family,
+            bound_cgy,
+            row: row_of(p),
+            points: 1,
+        })
+        .collect();
     // An upper row no beam reaches holds for any weights.
     rows.retain(|r| !(r.row.is_empty() && r.family != Family::TargetMin && r.bound_cgy >= 0.0));
     dedupe(rows)
