@@ -84,6 +84,27 @@ pub fn rows_for(
     dedupe(rows)
 }
 
+/// The points of a grid of spacing `h_mm` through `centre` inside the ball of radius `r_mm`
+/// around it (a primitive region's constraint points).
+pub fn ball_points(centre: Point3<f64>, r_mm: f64, h_mm: f64) -> Vec<Point3<f64>> {
+    if !(h_mm > 0.0 && r_mm >= 0.0 && (r_mm / h_mm) < 1e4) {
+        return Vec::new();
+    }
+    let n = (r_mm / h_mm).ceil() as i32;
+    let mut out = Vec::new();
+    for i in -n..=n {
+        for j in -n..=n {
+            for k in -n..=n {
+                let p = centre + nalgebra::Vector3::new(i as f64, j as f64, k as f64) * h_mm;
+                if (p - centre).norm() <= r_mm {
+                    out.push(p);
+                }
+            }
+        }
+    }
+    out
+}
+
 /// One round of the loop.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Round {
@@ -173,22 +194,6 @@ mod tests {
     use nalgebra::Vector3;
     use rand::{RngExt, SeedableRng};
 
-    fn ball(centre: Point3<f64>, r: f64, h: f64) -> Vec<Point3<f64>> {
-        let n = (r / h).ceil() as i32;
-        let mut out = Vec::new();
-        for i in -n..=n {
-            for j in -n..=n {
-                for k in -n..=n {
-                    let p = centre + Vector3::new(i as f64, j as f64, k as f64) * h;
-                    if (p - centre).norm() <= r {
-                        out.push(p);
-                    }
-                }
-            }
-        }
-        out
-    }
-
     /// TV-18: resampling a plan whose organ sits beside the target: the objective sequence
     /// never increases, and the plan returned is feasible once a round was. With a healthy
     /// shell 3 mm outside the target the 12.5-mm cones cannot meet every row (the slack
@@ -224,10 +229,10 @@ mod tests {
             }
         };
         let points = Points {
-            target: ball(Point3::origin(), 10.0, 2.5),
-            critical: vec![ball(Point3::new(0.0, 17.0, 0.0), 5.0, 2.5)],
+            target: ball_points(Point3::origin(), 10.0, 2.5),
+            critical: vec![ball_points(Point3::new(0.0, 17.0, 0.0), 5.0, 2.5)],
             // The healthy ring 3–6 mm outside the target (spec §2.5.2's shell).
-            shell: ball(Point3::origin(), 16.0, 2.5)
+            shell: ball_points(Point3::origin(), 16.0, 2.5)
                 .into_iter()
                 .filter(|p| p.coords.norm() >= 13.0)
                 .collect(),

@@ -387,21 +387,7 @@ mod tests {
             })
             .collect();
         let organ = Point3::new(0.0, 25.0, 0.0);
-        let grid = |centre: Point3<f64>, r: f64| -> Vec<Point3<f64>> {
-            let n = (r / 2.0).ceil() as i32;
-            let mut out = Vec::new();
-            for i in -n..=n {
-                for j in -n..=n {
-                    for k in -n..=n {
-                        let p = centre + Vector3::new(i as f64, j as f64, k as f64) * 2.0;
-                        if (p - centre).norm() <= r {
-                            out.push(p);
-                        }
-                    }
-                }
-            }
-            out
-        };
+        let grid = |centre, r| crate::planning::inverse::ball_points(centre, r, 2.0);
         let row_of = |p: &Point3<f64>| -> Vec<(usize, f64)> {
             beams
                 .iter()

@@ -174,6 +174,28 @@ impl Checker {
         }
     }
 
+    /// A problem at `at`: `id` is not one of `bodies` (the scene's body ids, listed).
+    pub(super) fn unknown_body<'a>(
+        &mut self,
+        at: KeyPath,
+        id: &str,
+        bodies: impl Iterator<Item = &'a str>,
+    ) {
+        let known: Vec<&str> = bodies.collect();
+        self.problems.push(Problem::at(
+            at,
+            format!("\"{id}\""),
+            format!(
+                "is not a body of the scene (bodies: {})",
+                if known.is_empty() {
+                    "none".into()
+                } else {
+                    crate::text::backticked(&known)
+                }
+            ),
+        ));
+    }
+
     pub(super) fn pose(&mut self, p: KeyPath, pose: &PoseSpec) -> Isometry3<f64> {
         self.within(p.key("xyz_m"), &pose.xyz_m, bounds::MAX_LENGTH_M, "m");
         self.within(

@@ -1532,19 +1532,7 @@ fn body_frame(
         return Some(b.planned_pose(bodies));
     }
     if !rejected.iter().any(|r| r == id) {
-        let known: Vec<&str> = bodies.iter().map(|b| b.id.as_str()).collect();
-        c.problems.push(Problem::at(
-            at,
-            format!("\"{id}\""),
-            format!(
-                "is not a body of the scene (bodies: {})",
-                if known.is_empty() {
-                    "none".into()
-                } else {
-                    crate::text::backticked(&known)
-                }
-            ),
-        ));
+        c.unknown_body(at, id, bodies.iter().map(|b| b.id.as_str()));
     }
     None
 }

@@ -92,19 +92,7 @@ fn one(
         // Rejected for its own problems: not reported again.
         None if inputs.rejected.iter().any(|r| r == &s.on) => None,
         None => {
-            let known: Vec<&str> = bodies.iter().map(|b| b.id.as_str()).collect();
-            c.problems.push(Problem::at(
-                at.key("on"),
-                format!("\"{}\"", s.on),
-                format!(
-                    "is not a body of the scene (bodies: {})",
-                    if known.is_empty() {
-                        "none".into()
-                    } else {
-                        crate::text::backticked(&known)
-                    }
-                ),
-            ));
+            c.unknown_body(at.key("on"), &s.on, bodies.iter().map(|b| b.id.as_str()));
             None
         }
     };

@@ -13,7 +13,7 @@ use rand::{RngExt, SeedableRng};
 use serde::Serialize;
 
 use crate::planning::beam::{Beam, Collimator, DoseModel};
-use crate::planning::inverse::{Points, Prescription, rows_for};
+use crate::planning::inverse::{Points, Prescription, ball_points, rows_for};
 use crate::planning::lp::{Lp, Outcome, Row, solve_interior, solve_simplex};
 use crate::planning::weights::{DoseRow, prune};
 
@@ -44,22 +44,6 @@ pub struct PlanningBench {
     pub end_to_end_s: f64,
 }
 
-fn ball(centre: Point3<f64>, r: f64, h: f64) -> Vec<Point3<f64>> {
-    let n = (r / h).ceil() as i32;
-    let mut out = Vec::new();
-    for i in -n..=n {
-        for j in -n..=n {
-            for k in -n..=n {
-                let p = centre + Vector3::new(i as f64, j as f64, k as f64) * h;
-                if (p - centre).norm() <= r {
-                    out.push(p);
-                }
-            }
-        }
-    }
-    out
-}
-
 /// Points of a z-aligned cylinder (radius, z half length) on the grid.
 fn cylinder(centre: Point3<f64>, r: f64, half: f64, h: f64) -> Vec<Point3<f64>> {
     let (n, m) = ((r / h).ceil() as i32, (half / h).ceil() as i32);
@@ -81,13 +65,13 @@ fn cylinder(centre: Point3<f64>, r: f64, half: f64, h: f64) -> Vec<Point3<f64>> 
 pub fn run(n_beams: usize) -> Result<PlanningBench, String> {
     let h = 2.0;
     let tumour = Point3::new(0.0, 0.0, 0.0);
-    let target = ball(tumour, 12.0, h);
+    let target = ball_points(tumour, 12.0, h);
     // The spinal canal 40 mm posterior, the oesophagus 25 mm medial (patient frame: z is SI).
     let critical = vec![
         cylinder(Point3::new(0.0, -40.0, 0.0), 7.0, 60.0, h),
         cylinder(Point3::new(-25.0, -15.0, 0.0), 8.0, 60.0, h),
     ];
-    let shell: Vec<Point3<f64>> = ball(tumour, 18.0, h)
+    let shell: Vec<Point3<f64>> = ball_points(tumour, 18.0, h)
         .into_iter()
         .filter(|p| (p - tumour).norm() >= 15.0)
         .collect();
