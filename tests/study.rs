@@ -486,19 +486,7 @@ fn a_study_runs_as_a_slurm_job_array_and_gives_the_local_table() {
     }
     let slurm_s = started.elapsed().as_secs_f64();
     assert_eq!(reports(&slurm), 12, "a report per array task");
-    for d in [&local, &slurm] {
-        ok(&medrob(&[
-            "sweep",
-            "collect",
-            s(d),
-            "--out",
-            s(&d.with_extension("csv")),
-        ]));
-    }
-    assert_eq!(
-        std::fs::read_to_string(slurm.with_extension("csv")).expect("slurm table"),
-        std::fs::read_to_string(local.with_extension("csv")).expect("local table"),
-    );
+    assert_eq!(table_csv(&slurm), table_csv(&local));
     eprintln!(
         "12 points: local 2 workers {local_s:.1} s, Slurm array (submit to done) {slurm_s:.1} s"
     );
@@ -629,19 +617,7 @@ print(json.dumps({"completions": spec["completions"], "parallelism": spec["paral
         s(&local),
         "-q",
     ]));
-    for d in [&jobs, &local] {
-        ok(&medrob(&[
-            "sweep",
-            "collect",
-            s(d),
-            "--out",
-            s(&d.with_extension("csv")),
-        ]));
-    }
-    assert_eq!(
-        std::fs::read_to_string(jobs.with_extension("csv")).expect("job table"),
-        std::fs::read_to_string(local.with_extension("csv")).expect("local table"),
-    );
+    assert_eq!(table_csv(&jobs), table_csv(&local));
     let _ = std::fs::remove_dir_all(dir);
 }
 
@@ -696,4 +672,11 @@ print(repr(float(value)), flush=True)
                 String::from_utf8_lossy(&out.stdout)
             )
         })
+}
+
+/// `medrob sweep collect DIR --out DIR.csv`, and the CSV's text.
+fn table_csv(dir: &Path) -> String {
+    let csv = dir.with_extension("csv");
+    ok(&medrob(&["sweep", "collect", s(dir), "--out", s(&csv)]));
+    std::fs::read_to_string(&csv).expect("the table")
 }

@@ -133,21 +133,27 @@ def point(device, xyz_mm):
     return pyigtl.PointMessage(positions=[xyz_mm], names=["target"], device_name=device).pack()
 
 
-def reach(port, robot, channel, offset):
+def robot_poses(port, robot):
+    """Starts the room and yields (header fields, 4×4 matrix) of each `<robot>ToolToRoom`
+    until the server ends, with the socket to send on."""
     sock = socket.create_connection(("127.0.0.1", port), timeout=60)
     sock.sendall(string("start"))
     name = robot + "ToolToRoom"
-    target, last = None, None
     while True:
         got = read_message(sock)
         if got is None:
-            break
+            return
         fields, _, msg = got
-        if fields["device_name"] != name:
-            continue
-        last = msg.matrix.tolist()
+        if fields["device_name"] == name:
+            yield sock, fields, msg.matrix
+
+
+def reach(port, robot, channel, offset):
+    target, last = None, None
+    for sock, _, m in robot_poses(port, robot):
+        last = m.tolist()
         if target is None:
-            target = [msg.matrix[i, 3] + offset[i] for i in range(3)]
+            target = [m[i, 3] + offset[i] for i in range(3)]
             sock.sendall(point(channel, target))
     print(json.dumps({"target_mm": target, "last": last}))
 
@@ -155,18 +161,9 @@ def reach(port, robot, channel, offset):
 def retarget(port, robot, channel, after_s, xyz_mm):
     """Sends a POINT target (in the target's own frame) once the robot's pose is stamped
     after `after_s` of simulated time: the robot's position then and at the end."""
-    sock = socket.create_connection(("127.0.0.1", port), timeout=60)
-    sock.sendall(string("start"))
-    name = robot + "ToolToRoom"
     before, before_s, last = None, None, None
-    while True:
-        got = read_message(sock)
-        if got is None:
-            break
-        fields, _, msg = got
-        if fields["device_name"] != name:
-            continue
-        last = [msg.matrix[i, 3] for i in range(3)]
+    for sock, fields, m in robot_poses(port, robot):
+        last = [m[i, 3] for i in range(3)]
         if before is None and fields["timestamp"] >= after_s:
             before, before_s = last, fields["timestamp"]
             sock.sendall(point(channel, xyz_mm))
