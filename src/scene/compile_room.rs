@@ -43,6 +43,9 @@ struct StructureSpec {
     motion: Option<MotionSpec>,
     #[serde(default)]
     moves_with: Option<String>,
+    /// What the CT paints it as (skin, organs and targets; default: the role's).
+    #[serde(default)]
+    tissue: Option<crate::imaging::attenuation::Tissue>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -236,6 +239,16 @@ fn anatomy(
             }
             (None, true) => None,
         };
+        if let Some(t) = s
+            .tissue
+            .filter(|_| !matches!(s.role, Role::Skin | Role::Organ | Role::Target))
+        {
+            bad(
+                "tissue",
+                serde_json::to_string(&t).unwrap_or_default(),
+                "is only for skin, organs and targets (bones are cortex over cancellous bone; points are not painted)",
+            );
+        }
         out.push(Structure {
             id: s.id.clone(),
             role: s.role,
@@ -243,6 +256,7 @@ fn anatomy(
             patient_from_rest: pose_from_xyz_rpy(s.position_m, s.rpy_deg.map(f64::to_radians)),
             motion,
             body: None,
+            tissue: s.tissue,
         });
     }
     ok.then_some((file.name, out))

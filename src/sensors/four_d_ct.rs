@@ -94,7 +94,15 @@ impl FourDct {
             .structures
             .iter()
             .enumerate()
-            .filter(|(_, s)| matches!(s.role, Role::Bone | Role::Organ))
+            // Bones and air-filled organs: a 4D CT is gated to breathing, not to the
+            // heartbeat, so a soft-tissue organ such as the heart is blurred in it and has
+            // little contrast for the match.
+            .filter(|(_, s)| {
+                s.role == Role::Bone
+                    || (s.role == Role::Organ
+                        && s.tissue
+                            .is_none_or(|t| t == crate::imaging::attenuation::Tissue::Lung))
+            })
             .map(|(i, _)| i)
             .collect();
         if imaged.len() < 2 {

@@ -53,6 +53,8 @@ pub struct Structure {
     pub motion: StructureMotion,
     /// The rapier body it is (bodies only), once the scene's bodies are numbered.
     pub body: Option<BodyId>,
+    /// What the CT paints it as, when the anatomy says (a heart is soft tissue, not lung).
+    pub tissue: Option<crate::imaging::attenuation::Tissue>,
 }
 
 /// The breathing driver.

@@ -83,11 +83,11 @@ impl PatientModel {
                         );
                     }
                     (_, Some(shape)) => {
-                        let tissue = match role {
+                        let tissue = s.tissue.unwrap_or(match role {
                             Role::Skin => Tissue::SoftTissue,
                             Role::Organ => Tissue::Lung,
                             _ => Tissue::Tumour,
-                        };
+                        });
                         parts.extend(solid(shape, 0.0).map(|s| Part::new(s, pose_mm, tissue)));
                     }
                     _ => {}
