@@ -50,6 +50,7 @@ pub mod sim;
 pub mod sources;
 pub mod study;
 pub mod text;
+pub mod treatment;
 
 /// The medrob version written into every report.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");

@@ -68,6 +68,8 @@ pub struct Model {
     pub expectations: Vec<Expectation>,
     /// The effective scene text (after `--set`).
     pub effective_toml: String,
+    /// `[plan]`: radiosurgery inverse planning, for `medrob plan`.
+    pub plan: Option<crate::treatment::PlanModel>,
 }
 
 /// `min ≤ metric ≤ max`.

@@ -1988,3 +1988,116 @@ fn run_writes_junit_xml_with_a_testcase_per_expectation() {
     assert_eq!(out.status.code(), Some(2));
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// `medrob plan` on the shipped lung plan (book §6.2): a feasible plan whose tumour gets at
+/// least the prescription at 95 % of its points and whose organs stay within their maxima
+/// (on the 1-mm evaluation grid the constraints, set on the 2-mm grid, may be passed between
+/// grid points by at most a few per cent); every beam with weight is in the plan file, on a
+/// node of the route, and its monitor units add up to the LP's total weight. The recording
+/// verifies. A prescription too tight to meet exits 1 with the violated groups named, and a
+/// scene without `[plan]` is bad input.
+#[test]
+fn plan_gives_a_feasible_lung_plan_its_dvh_and_a_route_over_the_nodes() {
+    let dir = temp_dir("plan_lung");
+    let out_json = dir.join("plan.json");
+    let rrd = dir.join("plan.rrd");
+    let out = medrob(&[
+        "plan",
+        "scenes/lung_plan.toml",
+        "--out",
+        out_json.to_str().unwrap(),
+        "--record",
+        rrd.to_str().unwrap(),
+    ]);
+    let text = String::from_utf8_lossy(&out.stdout).to_string();
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("result: FEASIBLE"), "{text}");
+    let p: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out_json).unwrap()).unwrap();
+    assert_eq!(p["feasible"], true);
+    let structures = p["evaluation"]["structures"].as_array().unwrap();
+    let get = |id: &str| {
+        structures
+            .iter()
+            .find(|s| s["id"] == id)
+            .unwrap_or_else(|| panic!("{id}"))
+    };
+    let tumour = get("tumour");
+    assert!(tumour["d95_cgy"].as_f64().unwrap() >= 2000.0, "{tumour}");
+    assert!(tumour["v_presc_pct"].as_f64().unwrap() >= 95.0, "{tumour}");
+    for (organ, max) in [("spine", 600.0), ("oesophagus", 800.0), ("heart", 800.0)] {
+        let s = get(organ);
+        assert!(s["max_cgy"].as_f64().unwrap() <= 1.05 * max, "{s}");
+    }
+    assert!(get("lung_left")["limit_cgy"].is_null());
+    let nodes = p["nodes"].as_array().unwrap();
+    let beams: Vec<&serde_json::Value> = nodes
+        .iter()
+        .flat_map(|n| n["beams"].as_array().unwrap())
+        .collect();
+    assert_eq!(
+        beams.len() as u64,
+        p["report"]["beams_used"].as_u64().unwrap()
+    );
+    let total: f64 = beams
+        .iter()
+        .map(|b| b["weight_cgy"].as_f64().unwrap())
+        .sum();
+    let lp = p["report"]["objective_cgy"].as_f64().unwrap();
+    assert!((total - lp).abs() <= 1e-6 * lp, "{total} against {lp}");
+    let mu: f64 = beams.iter().map(|b| b["mu"].as_f64().unwrap()).sum();
+    let on = p["beam_on_s"].as_f64().unwrap();
+    assert!(
+        (mu / p["mu_per_s"].as_f64().unwrap() - on).abs() < 1e-6 * on,
+        "{mu} MU, {on} s"
+    );
+    for n in nodes {
+        let src: Vec<f64> = n["source_m"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        let c: Vec<f64> = p["target_centre_m"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        let r =
+            ((src[0] - c[0]).powi(2) + (src[1] - c[1]).powi(2) + (src[2] - c[2]).powi(2)).sqrt();
+        assert!((r - 0.160).abs() < 1e-9, "a node {r} m from the target");
+        assert_eq!(n["q_rad"].as_array().unwrap().len(), 6);
+    }
+    let verify = std::process::Command::new("rerun")
+        .args(["rrd", "verify", rrd.to_str().unwrap()])
+        .output();
+    if let Ok(v) = verify {
+        assert!(v.status.success(), "{}", String::from_utf8_lossy(&v.stderr));
+    }
+    // Too tight: the homogeneity bound 2% above the minimum cannot be met.
+    let tight = medrob(&[
+        "plan",
+        "scenes/lung_plan.toml",
+        "--set",
+        "plan.target_max_cgy=2040",
+        "--set",
+        "plan.rounds=1",
+        "--set",
+        "plan.beams=120",
+    ]);
+    let t = String::from_utf8_lossy(&tight.stdout);
+    assert_eq!(tight.status.code(), Some(1), "{t}");
+    assert!(
+        t.contains("INFEASIBLE") && t.contains("target minimum:"),
+        "{t}"
+    );
+    let none = medrob(&["plan", "scenes/radiosurgery_lung.toml"]);
+    assert_eq!(none.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&none.stderr).contains("has no [plan]"));
+}

@@ -8,6 +8,7 @@ pub mod kin;
 pub mod list;
 pub mod nlocalizer;
 pub mod phantom;
+pub mod plan;
 pub mod predict;
 pub mod register;
 pub mod run;
@@ -78,6 +79,10 @@ enum Command {
         #[command(subcommand)]
         which: register::Command,
     },
+    /// Radiosurgery inverse planning on a scene's [plan]: nodes the robot reaches, LP beam
+    /// weights, DVH and conformity; the plan file (--out) and a recording (--record). Exit 1
+    /// when the constraints cannot all hold (the violated groups are listed).
+    Plan(plan::Args),
     /// Benchmarks (JSON on stdout).
     Bench {
         #[command(subcommand)]
@@ -110,6 +115,7 @@ pub fn main() -> ExitCode {
         Command::Nlocalizer(a) => nlocalizer::main(a),
         Command::Phantom(a) => phantom::main(a),
         Command::Register { which } => register::main(which),
+        Command::Plan(a) => plan::main(a),
         Command::Bench { which } => bench::main(which),
     }
 }

@@ -128,6 +128,73 @@ pub fn tool_ik(
     }
 }
 
+/// Every closed-form branch placing the tool at `world_from_tool` within the joint limits,
+/// as (branch index, joints): the configuration classes of a treatment node (book §6.2.4;
+/// spec planning §2.8). The index is the slot of `Config::all()` (six-joint) or of
+/// `Lbr7::configs()` at redundancy `delta` (seven-joint), so equal indices are one class
+/// across nodes. A joint outside its limits is tried a turn either way. Empty when nothing
+/// reaches; an error when the robot has no closed-form model for tool poses.
+pub fn tool_ik_branches(
+    robot: &RobotModel,
+    world_from_tool: &Isometry3<f64>,
+    delta: f64,
+) -> Result<Vec<(usize, Vec<f64>)>, IkError> {
+    let Some(a) = robot.description.analytic else {
+        return Err(IkError::Degenerate(
+            "the robot's URDF declares no closed-form model",
+        ));
+    };
+    let target = (robot.world_from_base * a.root_from_dh_base).inverse()
+        * world_from_tool
+        * robot.flange_from_tool.inverse();
+    let limits = limits(robot);
+    let fit = |q: &[f64]| -> Option<Vec<f64>> {
+        let mut out = q.to_vec();
+        for (v, (lo, hi)) in out.iter_mut().zip(&limits) {
+            if *v < *lo {
+                *v += std::f64::consts::TAU;
+            } else if *v > *hi {
+                *v -= std::f64::consts::TAU;
+            }
+            if !(*v >= *lo && *v <= *hi) {
+                return None;
+            }
+        }
+        Some(out)
+    };
+    let mut out = Vec::new();
+    match a.kind {
+        AnalyticKind::Elbow6(r) => {
+            for (i, q) in r
+                .ik_all_array(&target, Prefs6::default())
+                .iter()
+                .enumerate()
+            {
+                if let Some(q) = q.as_ref().and_then(|q| fit(q)) {
+                    out.push((i, q));
+                }
+            }
+        }
+        AnalyticKind::Lbr7(r) => {
+            for (i, q) in r
+                .ik_all_array(&target, delta, Prefs7::default())
+                .iter()
+                .enumerate()
+            {
+                if let Some(q) = q.as_ref().and_then(|q| fit(q)) {
+                    out.push((i, q));
+                }
+            }
+        }
+        AnalyticKind::CArm(_) | AnalyticKind::Needle(_) => {
+            return Err(IkError::Degenerate(
+                "only an arm carries a beam from a node (a C-arm is aimed, a needle mechanism is not an arm)",
+            ));
+        }
+    }
+    Ok(out)
+}
+
 /// Smallest normalised distance of any joint from its limits (1 at mid-range, 0 at a limit).
 pub fn limit_margin(q: &[f64], limits: &[(f64, f64)]) -> f64 {
     q.iter()

@@ -165,6 +165,48 @@ fn touched(e: Entity) -> Touched {
     }
 }
 
+/// The room of `model` at tick 0: the floor, the robots at their initial joint values and
+/// the bodies at their initial poses, with each robot's link poses. A run starts from it;
+/// a planner probes it for collisions.
+pub fn room_world(model: &Model) -> (World, Vec<Vec<Isometry3<f64>>>) {
+    let mut world = World::new(model.sim);
+    if model.floor {
+        world.add_floor();
+    }
+    let mut link_poses = Vec::with_capacity(model.robots.len());
+    for r in &model.robots {
+        let mut poses = Vec::new();
+        // The initial joint values were checked against the chain when the scene was
+        // compiled, so FK cannot fail here; an empty pose list would only hide links.
+        if r.description
+            .tree
+            .link_poses_into(&r.initial_q, &mut poses)
+            .is_ok()
+        {
+            for p in &mut poses {
+                *p = r.world_from_base * *p;
+            }
+        }
+        world.add_robot(&r.description, &poses);
+        link_poses.push(poses);
+    }
+    for b in &model.bodies {
+        let (kinematic, mass) = match &b.kind {
+            BodyKind::Static => (false, None),
+            BodyKind::Dynamic { mass_kg } => (false, Some(*mass_kg)),
+            BodyKind::Kinematic(_) | BodyKind::Patient { .. } => (true, None),
+        };
+        world.add_body(
+            &b.shape,
+            &b.start_pose(&model.bodies),
+            kinematic,
+            mass,
+            b.friction,
+        );
+    }
+    (world, link_poses)
+}
+
 impl Simulation {
     /// Builds the world of `model` at tick 0: robots at their initial joint values, bodies
     /// at their initial poses. The simulation owns (a share of) its model, so a session can
@@ -172,43 +214,12 @@ impl Simulation {
     pub fn new(model: impl Into<Arc<Model>>) -> Self {
         let shared: Arc<Model> = model.into();
         let model = &*shared;
-        let mut world = World::new(model.sim);
-        if model.floor {
-            world.add_floor();
-        }
-        let mut link_poses = Vec::with_capacity(model.robots.len());
-        let mut servos = Vec::with_capacity(model.robots.len());
-        for r in &model.robots {
-            let mut poses = Vec::new();
-            // The initial joint values were checked against the chain when the scene was
-            // compiled, so FK cannot fail here; an empty pose list would only hide links.
-            if r.description
-                .tree
-                .link_poses_into(&r.initial_q, &mut poses)
-                .is_ok()
-            {
-                for p in &mut poses {
-                    *p = r.world_from_base * *p;
-                }
-            }
-            world.add_robot(&r.description, &poses);
-            link_poses.push(poses);
-            servos.push(r.servo.initial_state(&r.initial_q));
-        }
-        for b in &model.bodies {
-            let (kinematic, mass) = match &b.kind {
-                BodyKind::Static => (false, None),
-                BodyKind::Dynamic { mass_kg } => (false, Some(*mass_kg)),
-                BodyKind::Kinematic(_) | BodyKind::Patient { .. } => (true, None),
-            };
-            world.add_body(
-                &b.shape,
-                &b.start_pose(&model.bodies),
-                kinematic,
-                mass,
-                b.friction,
-            );
-        }
+        let (world, link_poses) = room_world(model);
+        let servos = model
+            .robots
+            .iter()
+            .map(|r| r.servo.initial_state(&r.initial_q))
+            .collect();
         let commands = model
             .tasks
             .iter()

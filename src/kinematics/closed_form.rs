@@ -19,6 +19,11 @@ pub enum AnalyticKind {
 }
 
 impl AnalyticKind {
+    /// The model is an arm whose tool takes any pose it reaches (six- or seven-joint).
+    pub fn is_arm(&self) -> bool {
+        matches!(self, AnalyticKind::Elbow6(_) | AnalyticKind::Lbr7(_))
+    }
+
     /// The model has no roll about its tool's z (a needle): poses are compared by their
     /// axis.
     pub fn axis_only(&self) -> bool {

@@ -4,6 +4,7 @@
 pub mod junit;
 pub mod probes;
 pub mod record;
+pub mod record_plan;
 pub mod record_room;
 pub mod report;
 pub mod rerun_convert;

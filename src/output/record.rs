@@ -361,7 +361,7 @@ fn close_up(model: &Model) -> Option<ContainerLike> {
 /// The most points of a body's CT surface drawn.
 const CT_POINTS_DRAWN: usize = 8000;
 
-fn log_shape(
+pub(crate) fn log_shape(
     rec: &RecordingStream,
     entity: &str,
     ps: &PlacedShape,

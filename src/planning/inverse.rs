@@ -33,20 +33,24 @@ pub struct Points {
     pub shell: Vec<Point3<f64>>,
 }
 
-/// The rows of `points` for `beams`, deduplicated; `coefficient(beam, point)` is
-/// the dose factor a_ji (0 outside the beam).
+/// The dose factor a_ji of a beam at a constraint point of a family (0 outside the beam).
+/// The family says which region the point belongs to, for a coefficient that moves each
+/// region's points over the breathing cycle (4-D planning, book §6.3).
+pub type Coefficient<'a> = dyn Fn(&Beam, Family, &Point3<f64>) -> f64 + Sync + 'a;
+
+/// The rows of `points` for `beams`, deduplicated.
 pub fn rows_for(
     points: &Points,
     prescription: &Prescription,
     beams: &[Beam],
-    coefficient: &(dyn Fn(&Beam, &Point3<f64>) -> f64 + Sync),
+    coefficient: &Coefficient<'_>,
 ) -> Vec<DoseRow> {
-    let row_of = |p: &Point3<f64>| -> Vec<(usize, f64)> {
+    let row_of = |family: Family, p: &Point3<f64>| -> Vec<(usize, f64)> {
         beams
             .iter()
             .enumerate()
             .filter_map(|(i, b)| {
-                let a = coefficient(b, p);
+                let a = coefficient(b, family, p);
                 (a > 0.0 && a.is_finite()).then_some((i, a))
             })
             .collect()
@@ -75,7 +79,7 @@ pub fn rows_for(
         .map(|&(family, bound_cgy, p)| DoseRow {
             family,
             bound_cgy,
-            row: row_of(p),
+            row: row_of(family, p),
             points: 1,
         })
         .collect();
@@ -116,6 +120,10 @@ pub struct Round {
     pub feasible: bool,
     /// The total weight (feasible) or the slack (infeasible), cGy.
     pub objective: f64,
+    /// Time (s) to compute and deduplicate the dose rows.
+    pub rows_s: f64,
+    /// Time (s) to prune and solve the LP (both stages when infeasible).
+    pub lp_s: f64,
 }
 
 /// The outcome of [`plan`].
@@ -137,7 +145,7 @@ pub fn plan(
     points: &Points,
     prescription: &Prescription,
     mut beams: Vec<Beam>,
-    coefficient: &(dyn Fn(&Beam, &Point3<f64>) -> f64 + Sync),
+    coefficient: &Coefficient<'_>,
     mut draw: impl FnMut() -> Beam,
     max_rounds: usize,
     solver: Solver,
@@ -146,8 +154,11 @@ pub fn plan(
     let mut rounds: Vec<Round> = Vec::new();
     let mut best: Option<(Vec<Beam>, Weights)> = None;
     for _ in 0..max_rounds.max(1) {
+        let start = std::time::Instant::now();
         let rows = rows_for(points, prescription, &beams, coefficient);
+        let rows_s = start.elapsed().as_secs_f64();
         let weights = solve_weights(&rows, beams.len(), solver, |_| 1.0)?;
+        let lp_s = start.elapsed().as_secs_f64() - rows_s;
         let (x, feasible, objective) = match &weights {
             Weights::Feasible { x } => (x.clone(), true, x.iter().sum()),
             Weights::Infeasible { x, slack_cgy, .. } => (x.clone(), false, *slack_cgy),
@@ -159,6 +170,8 @@ pub fn plan(
             used_beams: used.iter().filter(|u| **u).count(),
             feasible,
             objective,
+            rows_s,
+            lp_s,
         });
         best = Some((beams.clone(), weights));
         let k = rounds.len();
@@ -243,7 +256,8 @@ mod tests {
             critical_max_cgy: vec![1000.0],
             shell_max_cgy: with_shell.then_some(1000.0),
         };
-        let coefficient = |b: &Beam, p: &Point3<f64>| b.factor(p, &DoseModel::Binary, 0.0);
+        let coefficient =
+            |b: &Beam, _: Family, p: &Point3<f64>| b.factor(p, &DoseModel::Binary, 0.0);
         let first: Vec<Beam> = (0..40).map(|_| draw()).collect();
         let plan = plan(
             &points,

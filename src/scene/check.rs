@@ -114,6 +114,29 @@ impl Checker {
         }
     }
 
+    /// lo ≤ v ≤ hi.
+    pub(super) fn within_range(
+        &mut self,
+        p: KeyPath,
+        v: f64,
+        lo: f64,
+        hi: f64,
+        unit: &str,
+    ) -> bool {
+        if v >= lo && v <= hi {
+            true
+        } else {
+            self.problems.push(Problem::num(
+                p,
+                v,
+                format!("must be from {} to {} {unit}", fmt_num(lo), fmt_num(hi))
+                    .trim_end()
+                    .to_string(),
+            ));
+            false
+        }
+    }
+
     /// A time of a plan or motion: 0 ≤ t ≤ MAX_TIME_S.
     pub(super) fn time(&mut self, p: KeyPath, v: f64) -> bool {
         self.non_negative_max(p, v, bounds::MAX_TIME_S, "s")

@@ -265,6 +265,13 @@ pub(super) fn compile(
         },
     );
     rejected.extend(stacks_rejected);
+    let plan = super::plan::compile_plan(
+        &mut c,
+        file.plan.as_ref(),
+        &robots,
+        patient.as_ref(),
+        &rejected,
+    );
     let mut sources = vec![crate::sources::SourceKind::Scripted];
     if patient.is_some() {
         sources.push(crate::sources::SourceKind::Patient);
@@ -297,6 +304,7 @@ pub(super) fn compile(
         stages: calibrations,
         expectations: Vec::new(),
         effective_toml: effective.to_string(),
+        plan,
     };
 
     rejected.append(&mut c.rejected_ids);

@@ -15,6 +15,7 @@ pub mod locate;
 mod nifti;
 pub mod overrides;
 mod parse;
+mod plan;
 mod replication;
 pub mod schema;
 mod sensor;

@@ -30,6 +30,8 @@ pub(super) struct Parsed {
     pub digitise: Vec<(usize, DigitiseSection)>,
     pub hand: Vec<(usize, HandSection)>,
     pub force_sensor: Vec<(usize, ForceSensorSection)>,
+    /// `[plan]`, when it deserialised.
+    pub plan: Option<PlanSection>,
     /// Ids (as far as they could be read) of robots and bodies that did not deserialise:
     /// references to them are not reported again.
     pub rejected_ids: Vec<String>,
@@ -182,6 +184,9 @@ pub(super) fn parse(text: &str) -> (Option<Parsed>, Vec<Problem>) {
     if table.contains_key("controller") {
         problems.push(Problem::missing(root.key("controller"), OLD_CONTROLLER));
     }
+    let plan = table
+        .get("plan")
+        .and_then(|v| typed::<PlanSection>(v, &root.key("plan"), &mut problems));
     let mut task = Vec::new();
     for (i, mut v) in list("task", &mut problems) {
         let at = root.key("task").index(i);
@@ -246,6 +251,7 @@ pub(super) fn parse(text: &str) -> (Option<Parsed>, Vec<Problem>) {
         digitise,
         hand,
         force_sensor,
+        plan,
         rejected_ids,
     });
     hint_missing_fields(&mut problems);

@@ -145,6 +145,9 @@ pub struct SceneFile {
     /// `[[expect]]`: pass/fail conditions on metrics.
     #[serde(default)]
     pub expect: Vec<ExpectSection>,
+    /// `[plan]`: radiosurgery inverse planning (`medrob plan`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plan: Option<PlanSection>,
 }
 
 /// `[[hand]]`: the surgeon's hand (book §9.1), a seeded motion source writing an input.
@@ -2739,4 +2742,198 @@ fn task_schema(g: &mut schemars::SchemaGenerator) -> schemars::Schema {
         "items": { "oneOf": one_of },
     });
     schemars::Schema::try_from(schema).unwrap_or_default()
+}
+
+/// `[plan]`: radiosurgery inverse planning on the room's patient (book §6.2–6.3; spec
+/// planning-replication-control.md §2): beams from a node sphere the robot can reach, LP
+/// weights, the dose evaluated against the prescription. `medrob plan` reads it; `medrob
+/// run` ignores it.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PlanSection {
+    /// The robot that carries the LINAC: its tool's z axis is the beam.
+    pub robot: String,
+    /// The anatomy structure to treat (role `target`).
+    pub target: String,
+    /// The instant (s) of the planning CT: regions are the structures where they are then.
+    #[serde(default)]
+    pub reference_s: f64,
+    /// The target's least dose (cGy), the prescription.
+    pub target_min_cgy: f64,
+    /// The target's greatest dose (cGy), the homogeneity bound.
+    pub target_max_cgy: f64,
+    /// `[[plan.critical]]`: the organs at risk and their maxima.
+    #[serde(default)]
+    pub critical: Vec<CriticalSection>,
+    /// Structures whose dose is evaluated (DVH, statistics) without a constraint, e.g. a lung
+    /// whose tolerance is a dose-volume limit the LP's maxima cannot state.
+    #[serde(default)]
+    pub evaluate: Vec<String>,
+    /// A healthy shell around the target with a maximum (requirements 3–4 of book §6.2).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shell: Option<ShellSection>,
+    /// Spacing of the constraint points (mm). Default 2.
+    #[serde(default = "default_plan_grid")]
+    pub grid_mm: f64,
+    /// Spacing of the dose grid the plan is evaluated on (mm). Default 1.
+    #[serde(default = "default_eval_grid")]
+    pub eval_grid_mm: f64,
+    /// Beams per round. Default 300.
+    #[serde(default = "default_plan_beams")]
+    pub beams: usize,
+    /// Candidate nodes on the sphere (before reachability). Default 200.
+    #[serde(default = "default_plan_nodes")]
+    pub nodes: usize,
+    /// Radius of the node sphere, source to the target's centre (mm): the arm's reach decides.
+    pub sad_mm: f64,
+    /// The sphere's cap: a node's direction from the target has world z ≥ this. Default 0.2.
+    #[serde(default = "default_cap")]
+    pub cap_min_z: f64,
+    /// `cone` (default) or `cylinder` (book Fig. 6.21).
+    #[serde(default)]
+    pub collimator: CollimatorSpec,
+    /// The collimator radii (mm) a beam draws from. Default [7.5, 10, 12.5].
+    #[serde(default = "default_collimators")]
+    pub collimators_mm: Vec<f64>,
+    /// `binary` (default), `depth` or `full` (spec §2.3).
+    #[serde(default)]
+    pub dose_model: DoseModelSpec,
+    /// `isocentric` (every beam through the target's centre) or `random` (default: aim
+    /// points drawn in the target, retracted by the collimator, book §6.2.1).
+    #[serde(default)]
+    pub placement: PlacementSpec,
+    /// Rounds of resampling (spec §2.7). Default 6.
+    #[serde(default = "default_rounds")]
+    pub rounds: usize,
+    /// `simplex` (microlp, default) or `interior_point` (clarabel).
+    #[serde(default)]
+    pub solver: SolverSpec,
+    /// The least clearance (mm) of the robot from the couch, the patient and the room. Default 20.
+    #[serde(default = "default_clearance")]
+    pub clearance_mm: f64,
+    /// 4-D planning (book §6.3): coefficients weighted over the breathing cycle.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub four_d: Option<FourDSection>,
+}
+
+/// `[[plan.critical]]`: an organ at risk.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct CriticalSection {
+    /// The anatomy structure.
+    pub structure: String,
+    /// The most dose any of its points may get (cGy).
+    pub max_cgy: f64,
+}
+
+/// `[plan.shell]`: the ring of healthy tissue `gap_mm` to `gap_mm + width_mm` outside the target.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ShellSection {
+    /// Distance from the target's surface (mm). Default 3.
+    #[serde(default = "default_shell_mm")]
+    pub gap_mm: f64,
+    /// Thickness (mm). Default 3.
+    #[serde(default = "default_shell_mm")]
+    pub width_mm: f64,
+    /// The most dose there (cGy).
+    pub max_cgy: f64,
+}
+
+/// `[plan.four_d]`: the breathing cycle in phases (book §6.3: a 4-D CT has about ten).
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct FourDSection {
+    /// Phases, equally spaced over the cycle. Default 10.
+    #[serde(default = "default_phases")]
+    pub phases: usize,
+    /// The cycle (s, from and to). Default: the breathing generator's cycle at `reference_s`
+    /// (a recorded trace needs it written).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cycle_s: Option<Vec<f64>>,
+}
+
+/// A beam's collimator opening.
+#[derive(
+    Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq, schemars::JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum CollimatorSpec {
+    /// The collimator's radius at the aim point, apex at the source.
+    #[default]
+    Cone,
+    /// The collimator's radius all along.
+    Cylinder,
+}
+
+/// A plan's dose model (spec §2.3).
+#[derive(
+    Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq, schemars::JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum DoseModelSpec {
+    /// 1 inside the beam.
+    #[default]
+    Binary,
+    /// The depth-dose table from the skin.
+    Depth,
+    /// Depth, inverse square and penumbra.
+    Full,
+}
+
+/// Where the beams aim.
+#[derive(
+    Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq, schemars::JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum PlacementSpec {
+    /// Every beam through the target's centre.
+    Isocentric,
+    /// Aim points drawn in the target.
+    #[default]
+    Random,
+}
+
+/// The LP solver.
+#[derive(
+    Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq, schemars::JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum SolverSpec {
+    /// microlp's simplex.
+    #[default]
+    Simplex,
+    /// clarabel's interior point.
+    InteriorPoint,
+}
+
+fn default_plan_grid() -> f64 {
+    2.0
+}
+fn default_eval_grid() -> f64 {
+    1.0
+}
+fn default_plan_beams() -> usize {
+    300
+}
+fn default_plan_nodes() -> usize {
+    200
+}
+fn default_cap() -> f64 {
+    0.2
+}
+fn default_collimators() -> Vec<f64> {
+    vec![7.5, 10.0, 12.5]
+}
+fn default_rounds() -> usize {
+    6
+}
+fn default_clearance() -> f64 {
+    20.0
+}
+fn default_shell_mm() -> f64 {
+    3.0
+}
+fn default_phases() -> usize {
+    10
 }

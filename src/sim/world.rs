@@ -413,6 +413,74 @@ impl World {
         }
     }
 
+    /// Puts the links of `robot` at `world_from_links` now, without a step: for probes of a
+    /// room (a planner asking whether a configuration collides), never during a run.
+    pub fn place_robot_now(&mut self, robot: usize, world_from_links: &[Isometry3<f64>]) {
+        let Some(r) = self.robots.get(robot) else {
+            return;
+        };
+        let links: Vec<(RigidBodyHandle, Isometry3<f64>)> = r
+            .links
+            .iter()
+            .zip(world_from_links)
+            .filter_map(|(h, pose)| h.map(|h| (h, *pose)))
+            .collect();
+        for (h, pose) in links {
+            self.place_now(h, &pose);
+        }
+    }
+
+    /// Puts scene body `index` at `world_from_body` now (a probe, as [`Self::place_robot_now`]).
+    pub fn place_body_now(&mut self, index: usize, world_from_body: &Isometry3<f64>) {
+        if let Some(&h) = self.bodies.get(index) {
+            self.place_now(h, world_from_body);
+        }
+    }
+
+    fn place_now(&mut self, h: RigidBodyHandle, pose: &Isometry3<f64>) {
+        let pose = to_rapier(pose);
+        let p = &mut self.physics.0;
+        let Some(b) = p.bodies.get_mut(h) else {
+            return;
+        };
+        b.set_position(pose, false);
+        for &ch in b.colliders() {
+            if let Some(c) = p.colliders.get_mut(ch)
+                && let Some(&body_from_collider) = c.position_wrt_parent()
+            {
+                c.set_position(pose * body_from_collider);
+            }
+        }
+    }
+
+    /// Whether the segment `from → to` (world, m) passes through a collider of `entity`.
+    pub fn segment_hits(
+        &self,
+        from: &nalgebra::Point3<f64>,
+        to: &nalgebra::Point3<f64>,
+        entity: Entity,
+    ) -> bool {
+        let d = to - from;
+        let length = d.norm();
+        if !(length > 0.0) || !length.is_finite() {
+            return false;
+        }
+        let dir = d / length;
+        let ray = Ray::new(
+            Vector::new(from.x as f32, from.y as f32, from.z as f32),
+            Vector::new(dir.x as f32, dir.y as f32, dir.z as f32),
+        );
+        self.physics
+            .colliders
+            .iter()
+            .filter(|(_, c)| entity_matches(Entity::decode(c.user_data), entity))
+            .any(|(_, c)| {
+                c.shape()
+                    .cast_ray(c.position(), &ray, length as f32, true)
+                    .is_some()
+            })
+    }
+
     /// Sets where kinematic body `index` will be after the next step.
     pub fn set_body_next_pose(&mut self, index: usize, world_from_body: &Isometry3<f64>) {
         let h = self.bodies[index];

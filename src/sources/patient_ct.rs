@@ -19,7 +19,8 @@ const CORTEX_MM: f64 = 2.0;
 /// The radius of a fiducial in the CT (mm).
 pub const FIDUCIAL_MM: f64 = 1.0;
 
-fn solid(shape: &Shape, shrink_mm: f64) -> Option<Solid> {
+/// A body shape (m) as a CT solid (mm), shrunk by `shrink_mm` (None when nothing is left).
+pub fn solid_of(shape: &Shape, shrink_mm: f64) -> Option<Solid> {
     let mm = |m: f64| m * 1e3 - shrink_mm;
     let s = match *shape {
         Shape::Box { half_extents_m } => Solid::Box(Vector3::from(half_extents_m.map(mm))),
@@ -75,10 +76,10 @@ impl PatientModel {
                     )),
                     (Role::Bone, Some(shape)) => {
                         parts.extend(
-                            solid(shape, 0.0).map(|s| Part::new(s, pose_mm, Tissue::Cortical)),
+                            solid_of(shape, 0.0).map(|s| Part::new(s, pose_mm, Tissue::Cortical)),
                         );
                         parts.extend(
-                            solid(shape, CORTEX_MM)
+                            solid_of(shape, CORTEX_MM)
                                 .map(|s| Part::new(s, pose_mm, Tissue::Cancellous)),
                         );
                     }
@@ -88,7 +89,7 @@ impl PatientModel {
                             Role::Organ => Tissue::Lung,
                             _ => Tissue::Tumour,
                         });
-                        parts.extend(solid(shape, 0.0).map(|s| Part::new(s, pose_mm, tissue)));
+                        parts.extend(solid_of(shape, 0.0).map(|s| Part::new(s, pose_mm, tissue)));
                     }
                     _ => {}
                 }

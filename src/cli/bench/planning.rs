@@ -112,7 +112,9 @@ pub fn run(n_beams: usize) -> Result<PlanningBench, String> {
             }
         })
         .collect();
-    let coefficient = |b: &Beam, p: &Point3<f64>| b.factor(p, &DoseModel::Binary, 0.0);
+    let coefficient = |b: &Beam, _: crate::planning::weights::Family, p: &Point3<f64>| {
+        b.factor(p, &DoseModel::Binary, 0.0)
+    };
     let n_points = points.target.len()
         + points.critical.iter().map(Vec::len).sum::<usize>()
         + points.shell.len();
