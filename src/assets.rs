@@ -60,6 +60,8 @@ pub const SCENES: &[Shipped] = &[
     shipped!("handeye_room", "scenes/handeye_room.toml"),
     shipped!("image_guided", "scenes/image_guided.toml"),
     shipped!("knee_virtual_wall", "scenes/knee_virtual_wall.toml"),
+    shipped!("lung_plan", "scenes/lung_plan.toml"),
+    shipped!("lung_plan_4d", "scenes/lung_plan_4d.toml"),
     shipped!("pointer_pivot", "scenes/pointer_pivot.toml"),
     shipped!("radiosurgery_head", "scenes/radiosurgery_head.toml"),
     shipped!("radiosurgery_lung", "scenes/radiosurgery_lung.toml"),

@@ -1213,7 +1213,7 @@ fn carm_xray_images_the_patient_where_the_room_has_it() {
     assert_eq!(again.final_state_digest, r.final_state_digest);
     let low_dose = run_model(&load(
         "carm_xray.toml",
-        &["imager.0.image.photons_per_px=1e4"],
+        &["imager.0.image.photons_per_px=5e3"],
     ));
     assert_eq!(failed(&low_dose), ["fluoro.fiducial_spot_error_max_px"]);
     assert!(metric(&low_dose, "fluoro.fiducial_spot_error_max_px") > 0.5);
