@@ -273,30 +273,28 @@ impl<'a> RoomProbe<'a> {
     /// are not kept in transit: the beam is off, and the tracker sees the markers again at
     /// the node ([`Self::blocks_in_transit`] tells whether it loses them).
     pub fn motion_clear(&mut self, from: &[f64], to: &[f64]) -> bool {
-        let to = self.nearest_turn(from, to);
-        let travel = from
-            .iter()
-            .zip(&to)
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0, f64::max);
-        let n = ((travel / 1f64.to_radians()).ceil() as usize).clamp(1, 100_000);
-        let mut q = from.to_vec();
         // In motion the arm may pass nearer than it may stand: a quarter of the clearance.
         let stand = self.clearance_m;
         self.clearance_m = stand * TRANSIT_CLEARANCE;
-        let clear = (1..n).all(|k| {
-            let s = k as f64 / n as f64;
-            for (v, (a, b)) in q.iter_mut().zip(from.iter().zip(&to)) {
-                *v = a + s * (b - a);
-            }
-            self.verdict_of(&q, false) == Verdict::Clear
-        });
+        let hit = self.first_on_motion(from, to, |v| v != Verdict::Clear, false);
         self.clearance_m = stand;
-        clear
+        !hit
     }
 
     /// Whether the straight motion `from → to` crosses a line of sight somewhere.
     pub fn blocks_in_transit(&mut self, from: &[f64], to: &[f64]) -> bool {
+        self.first_on_motion(from, to, |v| v == Verdict::BlocksSight, true)
+    }
+
+    /// Whether some sample of the straight motion `from → to` (every 1° of the largest
+    /// joint's travel, to the nearest turn) has a verdict for which `hit` holds.
+    fn first_on_motion(
+        &mut self,
+        from: &[f64],
+        to: &[f64],
+        hit: impl Fn(Verdict) -> bool,
+        sights: bool,
+    ) -> bool {
         let to = self.nearest_turn(from, to);
         let travel = from
             .iter()
@@ -310,7 +308,7 @@ impl<'a> RoomProbe<'a> {
             for (v, (a, b)) in q.iter_mut().zip(from.iter().zip(&to)) {
                 *v = a + s * (b - a);
             }
-            self.verdict_of(&q, true) == Verdict::BlocksSight
+            hit(self.verdict_of(&q, sights))
         })
     }
 

@@ -18,7 +18,7 @@ use crate::sources::patient::{Driver, PatientModel, Role};
 
 use super::evaluate::{Evaluation, Regions, evaluate};
 use super::file::{FORMAT, PlanBeam, PlanFile, PlanNode};
-use super::nodes::{Node, Rejections, RoomProbe, node_set, rolls};
+use super::nodes::{Node, Rejections, RoomProbe, node_set};
 use super::regions::{Region, shell_points};
 use super::{DoseKind, PlanModel};
 
@@ -285,7 +285,6 @@ pub fn make_plan(model: &Model) -> Result<PlanOutcome, String> {
         }
     };
     let aims: Vec<Vec<Point3<f64>>> = plan_m.collimators_mm.iter().map(|r| inner(*r)).collect();
-    let all_rolls = rolls();
     let redrawn = RefCell::new(0usize);
     let mut draw = || -> Beam {
         for _ in 0..1000 {
@@ -302,9 +301,7 @@ pub fn make_plan(model: &Model) -> Result<PlanOutcome, String> {
                 radius_mm: plan_m.collimators_mm[c],
                 collimator: plan_m.collimator,
             };
-            if aim == centre
-                || exact_reach(&mut probe.borrow_mut(), node, &beam, &all_rolls).is_some()
-            {
+            if aim == centre || exact_reach(&mut probe.borrow_mut(), node, &beam).is_some() {
                 return beam;
             }
             *redrawn.borrow_mut() += 1;
@@ -603,12 +600,7 @@ pub fn make_plan(model: &Model) -> Result<PlanOutcome, String> {
 
 /// A configuration of `node` for `beam`'s exact pose (aimed at its own aim point), in one of
 /// the node's classes at its roll, that is clear in the room.
-fn exact_reach(
-    probe: &mut RoomProbe<'_>,
-    node: &Node,
-    beam: &Beam,
-    _rolls: &[f64],
-) -> Option<(usize, Vec<f64>)> {
+fn exact_reach(probe: &mut RoomProbe<'_>, node: &Node, beam: &Beam) -> Option<(usize, Vec<f64>)> {
     node.reaches.iter().find_map(|r| {
         let (found, _) = probe.reaches(&beam.source_mm, &beam.aim_mm, &[r.roll_rad], Some(r.class));
         found.into_iter().next().map(|x| (x.class, x.q))
